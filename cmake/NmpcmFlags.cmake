@@ -1,0 +1,44 @@
+# Strict warnings for the code that runs on the MCU (protocol/, firmware/):
+# warnings are errors, no exceptions, no RTTI, no silent float->double.
+set(NMPCM_STRICT_WARNINGS
+  -Wall -Wextra -Werror -Wshadow -Wdouble-promotion -Wconversion -Wsign-conversion
+  -Wcast-align -Wnull-dereference -Wformat=2 -Wundef -Wold-style-cast -Wno-psabi)
+
+function(nmpcm_strict target)
+  get_target_property(type ${target} TYPE)
+  if(type STREQUAL "INTERFACE_LIBRARY")
+    target_compile_options(${target} INTERFACE $<$<COMPILE_LANGUAGE:CXX>:${NMPCM_STRICT_WARNINGS}>)
+    target_compile_options(${target} INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
+  else()
+    target_compile_options(${target} PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${NMPCM_STRICT_WARNINGS}>)
+    target_compile_options(${target} PRIVATE $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
+  endif()
+endfunction()
+
+# Host code: warnings on, not fatal (third-party headers are noisy).
+set(NMPCM_HOST_WARNINGS -Wall -Wextra)
+
+if(NMPCM_SANITIZE AND NOT CMAKE_CROSSCOMPILING)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# nmpcm_m7_size(target [RAM_BUDGET bytes] [FLASH_BUDGET bytes]): print
+# arm-none-eabi-size after each link and fail the build over budget.
+function(nmpcm_m7_size target)
+  cmake_parse_arguments(ARG "" "RAM_BUDGET;FLASH_BUDGET" "" ${ARGN})
+  if(NOT CMAKE_CROSSCOMPILING)
+    return()
+  endif()
+  if(NOT ARG_RAM_BUDGET)
+    set(ARG_RAM_BUDGET 0)
+  endif()
+  if(NOT ARG_FLASH_BUDGET)
+    set(ARG_FLASH_BUDGET 0)
+  endif()
+  add_custom_command(TARGET ${target} POST_BUILD
+    COMMAND ${CMAKE_COMMAND} -DSIZE=${CMAKE_SIZE} -DFILE=$<TARGET_FILE:${target}>
+      -DRAM_BUDGET=${ARG_RAM_BUDGET} -DFLASH_BUDGET=${ARG_FLASH_BUDGET}
+      -P ${CMAKE_SOURCE_DIR}/cmake/size_report.cmake
+    VERBATIM)
+endfunction()

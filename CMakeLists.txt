@@ -28,8 +28,12 @@ if(NOT NMPCM_GIT_DESCRIBE)
   set(NMPCM_GIT_DESCRIBE "unknown")
 endif()
 
+# NMPCM_SKIP_PARTS: directories (relative to the source root) to leave out,
+# e.g. -DNMPCM_SKIP_PARTS="sim;host" to build only the firmware side.
+set(NMPCM_SKIP_PARTS "" CACHE STRING "Source directories to leave out of the build")
 macro(nmpcm_add_part dir)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+  file(RELATIVE_PATH _nmpcm_rel ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt AND NOT _nmpcm_rel IN_LIST NMPCM_SKIP_PARTS)
     add_subdirectory(${dir})
   endif()
 endmacro()

@@ -360,9 +360,13 @@ inline size_t cobs_encode(const uint8_t* in, size_t n, uint8_t* out, size_t out_
       out[w++] = in[i];
       ++code;
       if (code == 0xFF) {
-        // A full block of 254 non-zero bytes carries no implied zero.
+        // A full block of 254 non-zero bytes carries no implied zero; a new
+        // block starts only if input remains (the canonical encoding).
         out[code_at] = code;
         code = 1;
+        if (i + 1u == n) {
+          return w;
+        }
         if (w >= out_capacity) {
           return 0;
         }
@@ -548,7 +552,7 @@ struct DecoderStats {
 };
 
 // Streaming frame decoder: feed it bytes in any chunking; it calls on_frame
-// for every valid frame. A fixed buffer of kMaxFrameBytes, no heap. After
+// for every valid frame. A fixed buffer of kMaxFrameBytes - 1, no heap. After
 // garbage it resynchronises at the next 0x00 (garbage without a 0x00 costs
 // at most the frame it runs into).
 class Decoder {
@@ -650,7 +654,8 @@ class Decoder {
     on_frame(static_cast<const FrameView&>(f));
   }
 
-  uint8_t buf_[kMaxFrameBytes];  // encoded bytes of the current frame, decoded in place
+  uint8_t
+      buf_[kMaxFrameBytes - 1];  // encoded bytes of the current frame (no 0x00), decoded in place
   size_t len_;                   // bytes in buf_
   bool overflowed_;              // discarding until the next 0x00
   DecoderStats stats_;

@@ -54,4 +54,24 @@ bool round_trip(const Msg& m, Msg* back) {
   return got == 1;
 }
 
+// A frame built by hand (not by encode_frame), so any header field can be
+// made wrong while the CRC stays valid. crc_delta != 0 corrupts the CRC.
+inline std::vector<uint8_t> hand_frame(uint8_t version, uint8_t type, uint16_t seq,
+                                       uint16_t len_field, const std::vector<uint8_t>& payload,
+                                       uint32_t crc_delta = 0) {
+  std::vector<uint8_t> raw = {version,
+                              type,
+                              static_cast<uint8_t>(seq & 0xFF),
+                              static_cast<uint8_t>(seq >> 8),
+                              static_cast<uint8_t>(len_field & 0xFF),
+                              static_cast<uint8_t>(len_field >> 8)};
+  raw.insert(raw.end(), payload.begin(), payload.end());
+  const uint32_t crc = crc32c(raw.data(), raw.size()) ^ crc_delta;
+  for (int i = 0; i < 4; ++i) raw.push_back(static_cast<uint8_t>(crc >> (8 * i)));
+  std::vector<uint8_t> out(cobs_max_encoded_size(raw.size()));
+  out.resize(cobs_encode(raw.data(), raw.size(), out.data(), out.size()));
+  out.push_back(0x00);
+  return out;
+}
+
 }  // namespace nmpcm::protocol::test

@@ -14,24 +14,7 @@ namespace {
 
 using Bytes = std::vector<uint8_t>;
 
-// A frame built by hand (not by encode_frame), so any header field can be
-// made wrong. crc_delta != 0 corrupts the CRC.
-Bytes hand_frame(uint8_t version, uint8_t type, uint16_t seq, uint16_t len_field,
-                 const Bytes& payload, uint32_t crc_delta = 0) {
-  Bytes raw = {version,
-               type,
-               uint8_t(seq & 0xFF),
-               uint8_t(seq >> 8),
-               uint8_t(len_field & 0xFF),
-               uint8_t(len_field >> 8)};
-  raw.insert(raw.end(), payload.begin(), payload.end());
-  const uint32_t crc = crc32c(raw.data(), raw.size()) ^ crc_delta;
-  for (int i = 0; i < 4; ++i) raw.push_back(uint8_t(crc >> (8 * i)));
-  Bytes out(cobs_max_encoded_size(raw.size()));
-  out.resize(cobs_encode(raw.data(), raw.size(), out.data(), out.size()));
-  out.push_back(0x00);
-  return out;
-}
+using test::hand_frame;
 
 // A frame, what it should decode to, for comparisons.
 struct Seen {

@@ -1,0 +1,708 @@
+// Dense convex QP solver for the condensed NMPC subproblem.
+//
+//   minimise   0.5 z' H z + g' z
+//   subject to lb  <= z   <= ub     (simple bounds, handled as +-e_i, never as dense rows)
+//              lbA <= A z <= ubA    (general two-sided constraints)
+//
+// Method: the dual active-set method of Goldfarb and Idnani (1983). It keeps
+// J = L^-T Q (H = L L', Q from the QR factorisation of L^-1 N_active) and the
+// upper-triangular R of that QR, and updates both with Givens rotations when a
+// constraint enters or leaves the active set, so one iteration costs O(n^2)
+// (O(n) extra for a simple bound, O(n m) to evaluate the general rows). Warm
+// start re-adds the previous active set to the new factorisation. A singular
+// (positive semi-definite) H is handled by proximal-point outer iterations on
+// H + eps I (see docs/qp.md). No heap, no exceptions; all storage is inside
+// the object (see workspace_bytes()).
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+
+namespace nmpcm::core {
+
+// Outcome of DenseQp::solve(). Same order as nmpc's SolverStatus.
+enum class QpStatus : uint8_t {
+  kOptimal,        // KKT conditions hold within the tolerances
+  kMaxIterations,  // iteration limit reached; solution() is the last iterate clipped to [lb, ub]
+  kInfeasible,     // constraints cannot be met; solution() keeps the previous solution
+  kNanDetected     // NaN in the data or the iterates; solution() keeps the previous solution
+};
+
+// Tolerances of DenseQp. Defaults depend on the precision of T.
+template <typename T>
+struct QpSettings {
+  T primal_tol;        // accepted violation of n'z >= b, relative to (|n| + |b|)
+  T dependency_tol;    // |J2' n| / |J' n| below this: n is (nearly) a combination of active normals
+  T singular_tol;      // Cholesky pivot / max diag(H) below this: H is treated as singular
+  T prox_eps_rel;      // proximal weight relative to max(1, max diag(H)) when H is singular
+  T equality_tol;      // ub - lb at or below this (absolute): the pair is an equality
+  int max_prox_outer;  // cap on proximal outer iterations (each also counts as one iteration)
+
+  // Defaults tuned for float (24-bit mantissa) or double.
+  static constexpr QpSettings defaults() {
+    if constexpr (sizeof(T) <= 4) {
+      return QpSettings{T(1e-5), T(3e-5), T(1e-4), T(1e-3), T(0), 200};
+    } else {
+      return QpSettings{T(1e-10), T(1e-10), T(1e-10), T(1e-6), T(0), 200};
+    }
+  }
+};
+
+// Dense QP with compile-time maximum sizes. Matrices are row-major with row
+// stride kMaxVars: H(i, j) = H()[i * kMaxVars + j], A(i, j) = A()[i * kMaxVars + j].
+template <typename T, int kMaxVars, int kMaxCons>
+class DenseQp {
+  static_assert(kMaxVars > 0, "need at least one variable");
+  static_assert(kMaxCons >= 0, "constraint count cannot be negative");
+  static constexpr int kC = kMaxCons > 0 ? kMaxCons : 1;  // storage size (no zero-length arrays)
+  static constexpr size_t kNv = static_cast<size_t>(kMaxVars);  // array extents
+  static constexpr size_t kNc = static_cast<size_t>(kC);
+
+ public:
+  using Scalar = T;
+  static constexpr int kStride = kMaxVars;  // row stride of H() and A()
+
+  DenseQp() { resize(kMaxVars, kMaxCons); }
+
+  // Set the active sizes (clamped to the maxima); clears the data to an
+  // unconstrained zero problem (H = I, g = 0, bounds +-inf) and the warm start.
+  void resize(int n_vars, int n_cons) {
+    n_ = n_vars < 0 ? 0 : (n_vars > kMaxVars ? kMaxVars : n_vars);
+    m_ = n_cons < 0 ? 0 : (n_cons > kMaxCons ? kMaxCons : n_cons);
+    const T inf = std::numeric_limits<T>::infinity();
+    for (int i = 0; i < kMaxVars * kMaxVars; ++i) H_[i] = T(0);
+    for (int i = 0; i < kMaxVars; ++i) {
+      H_[i * kMaxVars + i] = T(1);
+      g_[i] = T(0);
+      lb_[i] = -inf;
+      ub_[i] = inf;
+      sol_[i] = T(0);
+      ybound_[i] = T(0);
+    }
+    for (int i = 0; i < kC * kMaxVars; ++i) A_[i] = T(0);
+    for (int j = 0; j < kC; ++j) {
+      lbA_[j] = -inf;
+      ubA_[j] = inf;
+      ycons_[j] = T(0);
+    }
+    q_ = 0;
+    have_active_set_ = false;
+    iterations_ = 0;
+  }
+
+  int n_vars() const { return n_; }
+  int n_cons() const { return m_; }
+
+  // Problem data, written by the caller before solve().
+  T* H() { return H_; }      // kMaxVars x kMaxVars, symmetric (the full square is read)
+  T* g() { return g_; }      // n
+  T* lb() { return lb_; }    // n, -inf allowed
+  T* ub() { return ub_; }    // n, +inf allowed
+  T* A() { return A_; }      // kMaxCons x kMaxVars
+  T* lbA() { return lbA_; }  // m, -inf allowed
+  T* ubA() { return ubA_; }  // m, +inf allowed
+  const T* H() const { return H_; }
+  const T* g() const { return g_; }
+  const T* lb() const { return lb_; }
+  const T* ub() const { return ub_; }
+  const T* A() const { return A_; }
+  const T* lbA() const { return lbA_; }
+  const T* ubA() const { return ubA_; }
+
+  // Tolerances; change before solve().
+  QpSettings<T>& settings() { return settings_; }
+  const QpSettings<T>& settings() const { return settings_; }
+
+  // Forget the active set so the next warm start is a cold start.
+  void reset_warm_start() {
+    q_ = 0;
+    have_active_set_ = false;
+  }
+
+  // Solve the problem. max_iterations bounds the number of active-set changes
+  // (and proximal outer iterations). warm_start: start from the active set of
+  // the previous solve (the factorisation of H is always rebuilt from H()).
+  QpStatus solve(int max_iterations, bool warm_start);
+
+  const T* solution() const { return sol_; }  // n; never NaN
+  // Multipliers with H z + g = y_bound + A' y_cons; y >= 0 where a lower side
+  // is active, y <= 0 where an upper side is active, 0 where inactive.
+  const T* bound_multipliers() const { return ybound_; }      // n
+  const T* constraint_multipliers() const { return ycons_; }  // m
+  int iterations() const {
+    return iterations_;
+  }  // active-set changes (+ proximal outer) of the last solve
+  int active_set_size() const { return q_; }  // constraints in the final active set
+  bool regularized() const {
+    return regularized_;
+  }  // last solve used proximal iterations (singular H)
+
+  // Bytes of storage of one solver object (data + factorisation + workspace).
+  static constexpr size_t workspace_bytes() { return sizeof(DenseQp); }
+
+ private:
+  // Constraint ids: 0..n-1 simple bound on z_i; n..n+m-1 general row j = id - n.
+  // An oriented constraint is (id, side): n'z >= b with n = side * e_i or side * a_j,
+  // b = lb (side +1) or -ub (side -1).
+
+  T& J(int i, int j) { return J_[i * kMaxVars + j]; }
+  T& R(int i, int j) { return R_[i * kMaxVars + j]; }
+
+  T bound_value(int id, int side) const {
+    if (id < n_) return side > 0 ? lb_[id] : -ub_[id];
+    return side > 0 ? lbA_[id - n_] : -ubA_[id - n_];
+  }
+  bool is_equality(int id) const {
+    if (id < n_) return ub_[id] - lb_[id] <= settings_.equality_tol;
+    return ubA_[id - n_] - lbA_[id - n_] <= settings_.equality_tol;
+  }
+  // n' z for the oriented constraint.
+  T normal_dot(int id, int side, const T* z) const {
+    if (id < n_) return side > 0 ? z[id] : -z[id];
+    const T* a = A_ + (id - n_) * kMaxVars;
+    T s = T(0);
+    for (int i = 0; i < n_; ++i) s += a[i] * z[i];
+    return side > 0 ? s : -s;
+  }
+  // d = J' n.
+  void compute_d(int id, int side) {
+    if (id < n_) {
+      const T* row = J_ + id * kMaxVars;
+      if (side > 0) {
+        for (int j = 0; j < n_; ++j) d_[j] = row[j];
+      } else {
+        for (int j = 0; j < n_; ++j) d_[j] = -row[j];
+      }
+      return;
+    }
+    const T* a = A_ + (id - n_) * kMaxVars;
+    for (int j = 0; j < n_; ++j) d_[j] = T(0);
+    for (int i = 0; i < n_; ++i) {
+      const T ai = side > 0 ? a[i] : -a[i];
+      if (ai == T(0)) continue;
+      const T* row = J_ + i * kMaxVars;
+      for (int j = 0; j < n_; ++j) d_[j] += ai * row[j];
+    }
+  }
+
+  bool factorize(T shift);
+  bool add_active(int id, int side, T multiplier);
+  void drop_active(int k);
+  void solve_eqp(const T* gw);
+  bool drop_negative_multipliers(const T* gw, int max_iterations);
+  QpStatus dual_iterations(int max_iterations);
+  bool data_finite() const;
+  void write_outputs(const T* z);
+
+  // Problem data.
+  int n_ = 0;
+  int m_ = 0;
+  T H_[kNv * kNv];  // kMaxVars x kMaxVars
+  T g_[kNv];
+  T lb_[kNv];
+  T ub_[kNv];
+  T A_[kNc * kNv];  // kMaxCons x kMaxVars
+  T lbA_[kNc];
+  T ubA_[kNc];
+  QpSettings<T> settings_ = QpSettings<T>::defaults();
+
+  // Factorisation and active set.
+  T J_[kNv * kNv];           // n x n, J = L^-T Q; columns 0..q-1 belong to the active normals
+  T R_[kNv * kNv];           // q x q upper triangular, J' N_active = [R; 0]
+  int q_ = 0;                // active constraints
+  int act_id_[kNv];          // q, constraint id of each active constraint
+  int act_side_[kNv];        // q, +1 lower side, -1 upper side
+  T u_[kNv];                 // q, multipliers (>= 0 for inequalities)
+  int8_t state_[kNv + kNc];  // n + m: 0 inactive, +1 / -1 active side
+  int prev_id_[kNv];         // warm-start copy of the active set
+  int prev_side_[kNv];
+  bool have_active_set_ = false;
+  bool regularized_ = false;
+  T prox_eps_ = T(0);
+
+  // Iterates and workspace.
+  T z_[kNv];      // current primal iterate
+  T zs_[kNv];     // primal step direction
+  T d_[kNv];      // J' n of the entering constraint
+  T r_[kNv];      // dual step direction, q
+  T gw_[kNv];     // effective linear term (g, or g - eps z_prev with proximal)
+  T zprev_[kNv];  // proximal centre
+  T w_[kNv];      // scratch
+  T anorm_[kNc];  // |a_j|
+  int iterations_ = 0;
+
+  // Outputs.
+  T sol_[kNv];
+  T ybound_[kNv];
+  T ycons_[kNc];
+};
+
+// ---------------------------------------------------------------------------
+// Implementation.
+
+template <typename T, int kMaxVars, int kMaxCons>
+bool DenseQp<T, kMaxVars, kMaxCons>::data_finite() const {
+  // NaN (not inf: infinite bounds are allowed) in any input.
+  for (int i = 0; i < n_; ++i) {
+    const T* h = H_ + i * kMaxVars;
+    for (int j = 0; j < n_; ++j) {
+      if (!std::isfinite(h[j])) return false;
+    }
+    if (!std::isfinite(g_[i]) || std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
+  }
+  for (int j = 0; j < m_; ++j) {
+    const T* a = A_ + j * kMaxVars;
+    for (int i = 0; i < n_; ++i) {
+      if (!std::isfinite(a[i])) return false;
+    }
+    if (std::isnan(lbA_[j]) || std::isnan(ubA_[j])) return false;
+  }
+  return true;
+}
+
+// Cholesky H + shift I = L L' into J_, then J = L^-T (upper triangular).
+// Returns false if a pivot is below singular_tol * max diag (H singular).
+template <typename T, int kMaxVars, int kMaxCons>
+bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
+  const int n = n_;
+  T max_diag = T(0);
+  for (int i = 0; i < n; ++i) {
+    const T h = H_[i * kMaxVars + i];
+    if (h > max_diag) max_diag = h;
+  }
+  const T pivot_min = settings_.singular_tol * (max_diag > T(1) ? max_diag : T(1));
+  // L lower triangular in J_, row-major so the inner products run along rows.
+  for (int j = 0; j < n; ++j) {
+    T* lj = J_ + j * kMaxVars;
+    T s = H_[j * kMaxVars + j] + shift;
+    for (int k = 0; k < j; ++k) s -= lj[k] * lj[k];
+    if (!(s > pivot_min)) return false;
+    const T ljj = std::sqrt(s);
+    const T inv = T(1) / ljj;
+    lj[j] = ljj;
+    for (int i = j + 1; i < n; ++i) {
+      T* li = J_ + i * kMaxVars;
+      T t = H_[i * kMaxVars + j];
+      for (int k = 0; k < j; ++k) t -= li[k] * lj[k];
+      li[j] = t * inv;
+    }
+  }
+  // In-place inverse of L, column by column (columns > j still hold L).
+  for (int j = 0; j < n; ++j) {
+    const T inv_jj = T(1) / J(j, j);
+    J(j, j) = inv_jj;
+    for (int i = j + 1; i < n; ++i) {
+      // Linv(i,j) = -(sum_{k=j}^{i-1} L(i,k) Linv(k,j)) / L(i,i)
+      T s = T(0);
+      for (int k = j; k < i; ++k) s += J(i, k) * J(k, j);
+      J(i, j) = -s / J(i, i);
+    }
+  }
+  // J = Linv' (upper triangular).
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      J(i, j) = J(j, i);
+      J(j, i) = T(0);
+    }
+  }
+  return true;
+}
+
+// Add the oriented constraint whose d = J'n is in d_. Zeroes d_[q+1..n-1]
+// by Givens rotations applied to the columns of J. False if n depends on
+// the active normals (nothing changed then).
+template <typename T, int kMaxVars, int kMaxCons>
+bool DenseQp<T, kMaxVars, kMaxCons>::add_active(int id, int side, T multiplier) {
+  const int n = n_;
+  const int q = q_;
+  if (q >= n) return false;
+  T d2 = T(0);
+  T dall = T(0);
+  for (int j = 0; j < n; ++j) {
+    const T dj2 = d_[j] * d_[j];
+    dall += dj2;
+    if (j >= q) d2 += dj2;
+  }
+  const T dep = settings_.dependency_tol;
+  if (!(d2 > dep * dep * dall)) return false;
+  for (int j = n - 1; j > q; --j) {
+    const T b = d_[j];
+    if (b == T(0)) continue;
+    const T a = d_[j - 1];
+    const T h = std::sqrt(a * a + b * b);
+    const T ih = T(1) / h;
+    const T c = a * ih;
+    const T s = b * ih;
+    d_[j - 1] = h;
+    d_[j] = T(0);
+    for (int i = 0; i < n; ++i) {
+      T* row = J_ + i * kMaxVars;
+      const T t1 = row[j - 1];
+      const T t2 = row[j];
+      row[j - 1] = c * t1 + s * t2;
+      row[j] = c * t2 - s * t1;
+    }
+  }
+  for (int i = 0; i <= q; ++i) R(i, q) = d_[i];
+  act_id_[q] = id;
+  act_side_[q] = side;
+  u_[q] = multiplier;
+  state_[id] = static_cast<int8_t>(side);
+  q_ = q + 1;
+  return true;
+}
+
+// Remove active constraint k: shift R's columns left and restore the
+// triangle with Givens rotations on its rows (and the same on J's columns).
+template <typename T, int kMaxVars, int kMaxCons>
+void DenseQp<T, kMaxVars, kMaxCons>::drop_active(int k) {
+  const int n = n_;
+  const int q = q_;
+  state_[act_id_[k]] = 0;
+  for (int l = k; l < q - 1; ++l) {
+    for (int i = 0; i <= l + 1; ++i) R(i, l) = R(i, l + 1);
+    act_id_[l] = act_id_[l + 1];
+    act_side_[l] = act_side_[l + 1];
+    u_[l] = u_[l + 1];
+  }
+  for (int l = k; l < q - 1; ++l) {
+    const T a = R(l, l);
+    const T b = R(l + 1, l);
+    if (b == T(0)) continue;
+    const T h = std::sqrt(a * a + b * b);
+    const T ih = T(1) / h;
+    const T c = a * ih;
+    const T s = b * ih;
+    R(l, l) = h;
+    R(l + 1, l) = T(0);
+    for (int col = l + 1; col < q - 1; ++col) {
+      const T t1 = R(l, col);
+      const T t2 = R(l + 1, col);
+      R(l, col) = c * t1 + s * t2;
+      R(l + 1, col) = c * t2 - s * t1;
+    }
+    for (int i = 0; i < n; ++i) {
+      T* row = J_ + i * kMaxVars;
+      const T t1 = row[l];
+      const T t2 = row[l + 1];
+      row[l] = c * t1 + s * t2;
+      row[l + 1] = c * t2 - s * t1;
+    }
+  }
+  q_ = q - 1;
+}
+
+// Minimiser of the equality-constrained problem on the active set, and its
+// multipliers: z = J1 R^-T b - J2 J2' gw, R u = R^-T b + J1' gw.
+template <typename T, int kMaxVars, int kMaxCons>
+void DenseQp<T, kMaxVars, kMaxCons>::solve_eqp(const T* gw) {
+  const int n = n_;
+  const int q = q_;
+  // w_ = J' gw
+  for (int j = 0; j < n; ++j) w_[j] = T(0);
+  for (int i = 0; i < n; ++i) {
+    const T gi = gw[i];
+    if (gi == T(0)) continue;
+    const T* row = J_ + i * kMaxVars;
+    for (int j = 0; j < n; ++j) w_[j] += gi * row[j];
+  }
+  // v = R^-T b (forward substitution) into r_
+  for (int i = 0; i < q; ++i) {
+    T s = bound_value(act_id_[i], act_side_[i]);
+    for (int k = 0; k < i; ++k) s -= R(k, i) * r_[k];
+    r_[i] = s / R(i, i);
+  }
+  // z = J [v; -J2' gw]
+  for (int i = 0; i < n; ++i) {
+    const T* row = J_ + i * kMaxVars;
+    T s = T(0);
+    for (int j = 0; j < q; ++j) s += row[j] * r_[j];
+    for (int j = q; j < n; ++j) s -= row[j] * w_[j];
+    z_[i] = s;
+  }
+  // u = R^-1 (v + J1' gw)
+  for (int i = q - 1; i >= 0; --i) {
+    T s = r_[i] + w_[i];
+    for (int k = i + 1; k < q; ++k) s -= R(i, k) * u_[k];
+    u_[i] = s / R(i, i);
+  }
+}
+
+// Make the start dual feasible: drop the most negative inequality multiplier
+// and re-solve until none is negative. False when the iteration limit hits.
+template <typename T, int kMaxVars, int kMaxCons>
+bool DenseQp<T, kMaxVars, kMaxCons>::drop_negative_multipliers(const T* gw, int max_iterations) {
+  for (;;) {
+    solve_eqp(gw);
+    int worst = -1;
+    T worst_u = T(0);
+    for (int k = 0; k < q_; ++k) {
+      if (is_equality(act_id_[k])) continue;
+      if (u_[k] < worst_u) {
+        worst_u = u_[k];
+        worst = k;
+      }
+    }
+    if (worst < 0) return true;
+    if (iterations_ >= max_iterations) return false;
+    drop_active(worst);
+    ++iterations_;
+  }
+}
+
+// Goldfarb-Idnani iterations from a dual-feasible start (z_, u_ solve the
+// equality problem of the active set).
+template <typename T, int kMaxVars, int kMaxCons>
+QpStatus DenseQp<T, kMaxVars, kMaxCons>::dual_iterations(int max_iterations) {
+  const int n = n_;
+  const int m = m_;
+  const T inf = std::numeric_limits<T>::infinity();
+  const T tol = settings_.primal_tol;
+  const T dep2 = settings_.dependency_tol * settings_.dependency_tol;
+  for (;;) {
+    // Most violated constraint, violation scaled by |n|.
+    int p = -1;
+    int p_side = 0;
+    T p_viol = T(0);  // most negative scaled slack
+    T p_slack = T(0);
+    for (int i = 0; i < n; ++i) {
+      if (state_[i] != 0) continue;
+      const T zi = z_[i];
+      const T s_lo = zi - lb_[i];
+      const T s_hi = ub_[i] - zi;
+      if (s_lo < -tol * (T(1) + std::fabs(lb_[i])) && s_lo < p_viol) {
+        p = i, p_side = 1, p_viol = s_lo, p_slack = s_lo;
+      }
+      if (s_hi < -tol * (T(1) + std::fabs(ub_[i])) && s_hi < p_viol) {
+        p = i, p_side = -1, p_viol = s_hi, p_slack = s_hi;
+      }
+    }
+    for (int j = 0; j < m; ++j) {
+      if (state_[n + j] != 0) continue;
+      const T* a = A_ + j * kMaxVars;
+      T v = T(0);
+      for (int i = 0; i < n; ++i) v += a[i] * z_[i];
+      const T an = anorm_[j];
+      const T scale = an > T(0) ? T(1) / an : T(1);
+      const T s_lo = v - lbA_[j];
+      const T s_hi = ubA_[j] - v;
+      if (s_lo < -tol * (an + std::fabs(lbA_[j])) && s_lo * scale < p_viol) {
+        p = n + j, p_side = 1, p_viol = s_lo * scale, p_slack = s_lo;
+      }
+      if (s_hi < -tol * (an + std::fabs(ubA_[j])) && s_hi * scale < p_viol) {
+        p = n + j, p_side = -1, p_viol = s_hi * scale, p_slack = s_hi;
+      }
+    }
+    if (p < 0) return QpStatus::kOptimal;
+
+    T u_p = T(0);  // multiplier of the entering constraint
+    T s_p = p_slack;
+    for (;;) {
+      if (iterations_ >= max_iterations) return QpStatus::kMaxIterations;
+      compute_d(p, p_side);
+      const int q = q_;
+      // Primal direction zs = J2 d2 and its curvature d2'd2 = zs'n_p.
+      T d2 = T(0);
+      T dall = T(0);
+      for (int j = 0; j < n; ++j) {
+        const T dj2 = d_[j] * d_[j];
+        dall += dj2;
+        if (j >= q) d2 += dj2;
+      }
+      const bool primal_step = d2 > dep2 * dall;
+      if (primal_step) {
+        for (int i = 0; i < n; ++i) {
+          const T* row = J_ + i * kMaxVars;
+          T s = T(0);
+          for (int j = q; j < n; ++j) s += row[j] * d_[j];
+          zs_[i] = s;
+        }
+      }
+      // Dual direction r = R^-1 d1.
+      for (int i = q - 1; i >= 0; --i) {
+        T s = d_[i];
+        for (int k = i + 1; k < q; ++k) s -= R(i, k) * r_[k];
+        r_[i] = s / R(i, i);
+      }
+      // Partial step: largest t keeping the inequality multipliers >= 0.
+      T t1 = inf;
+      int l = -1;
+      for (int k = 0; k < q; ++k) {
+        if (r_[k] > T(0) && !is_equality(act_id_[k])) {
+          const T t = u_[k] / r_[k];
+          if (t < t1) {
+            t1 = t;
+            l = k;
+          }
+        }
+      }
+      // Full step: makes the entering constraint active.
+      const T t2 = primal_step ? -s_p / d2 : inf;
+      const T t = t1 < t2 ? t1 : t2;
+      if (t == inf) return QpStatus::kInfeasible;
+      if (std::isnan(t)) return QpStatus::kNanDetected;
+      if (primal_step) {
+        for (int i = 0; i < n; ++i) z_[i] += t * zs_[i];
+        s_p += t * d2;
+      }
+      for (int k = 0; k < q; ++k) u_[k] -= t * r_[k];
+      u_p += t;
+      ++iterations_;
+      if (primal_step && t2 <= t1) {
+        if (!add_active(p, p_side, u_p)) return QpStatus::kInfeasible;  // cannot happen: d2 checked
+        break;
+      }
+      drop_active(l);
+    }
+  }
+}
+
+template <typename T, int kMaxVars, int kMaxCons>
+void DenseQp<T, kMaxVars, kMaxCons>::write_outputs(const T* z) {
+  for (int i = 0; i < n_; ++i) {
+    sol_[i] = z[i];
+    ybound_[i] = T(0);
+  }
+  for (int j = 0; j < m_; ++j) ycons_[j] = T(0);
+  for (int k = 0; k < q_; ++k) {
+    const int id = act_id_[k];
+    const T y = act_side_[k] > 0 ? u_[k] : -u_[k];
+    if (id < n_) {
+      ybound_[id] = y;
+    } else {
+      ycons_[id - n_] = y;
+    }
+  }
+}
+
+template <typename T, int kMaxVars, int kMaxCons>
+QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_start) {
+  const int n = n_;
+  const int m = m_;
+  iterations_ = 0;
+  const bool warm = warm_start && have_active_set_;
+  // Keep the previous active set for the warm start, then clear it.
+  const int prev_q = warm ? q_ : 0;
+  for (int k = 0; k < prev_q; ++k) {
+    prev_id_[k] = act_id_[k];
+    prev_side_[k] = act_side_[k];
+  }
+  q_ = 0;
+  have_active_set_ = false;
+  regularized_ = false;
+  for (int i = 0; i < n + m; ++i) state_[i] = 0;
+
+  if (!data_finite()) return QpStatus::kNanDetected;
+  for (int i = 0; i < n; ++i) {
+    if (lb_[i] > ub_[i]) return QpStatus::kInfeasible;
+  }
+  for (int j = 0; j < m; ++j) {
+    if (lbA_[j] > ubA_[j]) return QpStatus::kInfeasible;
+    const T* a = A_ + j * kMaxVars;
+    T s = T(0);
+    for (int i = 0; i < n; ++i) s += a[i] * a[i];
+    anorm_[j] = std::sqrt(s);
+  }
+
+  // Factorise; a singular H gets the proximal term eps I.
+  prox_eps_ = T(0);
+  if (!factorize(T(0))) {
+    T max_diag = T(1);
+    for (int i = 0; i < n; ++i) {
+      const T h = H_[i * kMaxVars + i];
+      if (h > max_diag) max_diag = h;
+    }
+    prox_eps_ = settings_.prox_eps_rel * max_diag;
+    regularized_ = true;
+    if (!factorize(prox_eps_)) return QpStatus::kNanDetected;  // H indefinite or not symmetric
+  }
+
+  // Equalities first (never dropped), then the previous active set.
+  for (int id = 0; id < n + m; ++id) {
+    if (!is_equality(id)) continue;
+    if (!std::isfinite(bound_value(id, 1))) continue;
+    compute_d(id, 1);
+    add_active(id, 1, T(0));  // a dependent equality is checked as a violated row later
+  }
+  for (int k = 0; k < prev_q; ++k) {
+    const int id = prev_id_[k];
+    if (id >= n + m || state_[id] != 0) continue;
+    if (!std::isfinite(bound_value(id, prev_side_[k]))) continue;
+    compute_d(id, prev_side_[k]);
+    add_active(id, prev_side_[k], T(0));
+  }
+
+  QpStatus status = QpStatus::kOptimal;
+  if (!regularized_) {
+    for (int i = 0; i < n; ++i) gw_[i] = g_[i];
+    if (!drop_negative_multipliers(gw_, max_iterations)) {
+      status = QpStatus::kMaxIterations;
+    } else {
+      status = dual_iterations(max_iterations);
+    }
+  } else {
+    // Proximal point: min 0.5 z'(H + eps I)z + (g - eps z_k)'z, z_k -> solution.
+    T gmax = T(0);
+    for (int i = 0; i < n; ++i) {
+      zprev_[i] = warm ? sol_[i] : T(0);
+      const T a = std::fabs(g_[i]);
+      if (a > gmax) gmax = a;
+    }
+    const T stat_tol = settings_.primal_tol * (T(1) + gmax);
+    int outer = 0;
+    for (;;) {
+      for (int i = 0; i < n; ++i) gw_[i] = g_[i] - prox_eps_ * zprev_[i];
+      if (!drop_negative_multipliers(gw_, max_iterations)) {
+        status = QpStatus::kMaxIterations;
+        break;
+      }
+      status = dual_iterations(max_iterations);
+      if (status != QpStatus::kOptimal) break;
+      T dz = T(0);
+      for (int i = 0; i < n; ++i) {
+        const T a = std::fabs(z_[i] - zprev_[i]);
+        if (a > dz) dz = a;
+        zprev_[i] = z_[i];
+      }
+      if (prox_eps_ * dz <= stat_tol) break;
+      ++outer;
+      if (outer >= settings_.max_prox_outer || iterations_ >= max_iterations) {
+        status = QpStatus::kMaxIterations;
+        break;
+      }
+      ++iterations_;
+    }
+  }
+
+  if (status == QpStatus::kInfeasible || status == QpStatus::kNanDetected) {
+    q_ = 0;
+    return status;
+  }
+  // Never hand out NaN: check the iterate before publishing it.
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(z_[i])) {
+      q_ = 0;
+      return QpStatus::kNanDetected;
+    }
+  }
+  for (int k = 0; k < q_; ++k) {
+    if (!std::isfinite(u_[k])) {
+      q_ = 0;
+      return QpStatus::kNanDetected;
+    }
+  }
+  if (status == QpStatus::kMaxIterations) {
+    // The iterate meets its active constraints only; keep it inside the bounds.
+    for (int i = 0; i < n; ++i) {
+      if (z_[i] < lb_[i]) z_[i] = lb_[i];
+      if (z_[i] > ub_[i]) z_[i] = ub_[i];
+    }
+  }
+  write_outputs(z_);
+  have_active_set_ = true;
+  return status;
+}
+
+}  // namespace nmpcm::core

@@ -1,0 +1,43 @@
+// The model concept the NMPC and its integrator are written against, so that
+// another vehicle can be added without touching the solver.
+//
+// A model M provides (T = M::Scalar):
+//   static constexpr int kNx, kNu;           state and input sizes
+//   void f(const T x[kNx], const T u[kNu], T xdot[kNx]) const;
+//       continuous-time dynamics xdot = f(x, u)
+//   void jacobians(const T x[kNx], const T u[kNu], T dfdx[kNx * kNx], T dfdu[kNx * kNu]) const;
+//       dense Jacobians (row-major), for tests and generic tools
+//   void f_sens(const T x[kNx], const T u[kNu], const T S[kNx * (kNx + kNu)],
+//               T xdot[kNx], T dS[kNx * (kNx + kNu)]) const;
+//       xdot = f(x, u) and dS = df/dx * S + df/du * [0 I]: the right-hand side of the
+//       forward sensitivity equations for S = d x / d(x0, u). This is where a model
+//       exploits its sparsity (identity blocks, zero blocks); the integrator stays generic.
+//   void input_bounds(T lo[kNu], T hi[kNu]) const;   hard input bounds
+#pragma once
+
+namespace nmpcm::core {
+
+// Generic f_sens from the dense Jacobians, for models that do not hand-code the product.
+// dS (nx x nw) = A (nx x nx) * S (nx x nw) + [0 | B] with nw = nx + nu.
+template <class Model>
+void dense_f_sens(const Model& model, const typename Model::Scalar* x,
+                  const typename Model::Scalar* u, const typename Model::Scalar* S,
+                  typename Model::Scalar* xdot, typename Model::Scalar* dS) {
+  using T = typename Model::Scalar;
+  constexpr int nx = Model::kNx;
+  constexpr int nu = Model::kNu;
+  constexpr int nw = nx + nu;
+  T A[nx * nx];
+  T B[nx * nu];
+  model.f(x, u, xdot);
+  model.jacobians(x, u, A, B);
+  for (int r = 0; r < nx; ++r) {
+    for (int c = 0; c < nw; ++c) {
+      T acc = c >= nx ? B[r * nu + (c - nx)] : T(0);
+      for (int k = 0; k < nx; ++k) acc += A[r * nx + k] * S[k * nw + c];
+      dS[r * nw + c] = acc;
+    }
+  }
+}
+
+}  // namespace nmpcm::core

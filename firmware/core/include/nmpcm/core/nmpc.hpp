@@ -1,0 +1,751 @@
+// Real-time-iteration NMPC (multiple shooting, RK4 sensitivities, Gauss-Newton Hessian, full
+// condensing, warm-started dense active-set QP), static memory, templated on the scalar.
+//
+// One control step:   set_reference*() ; prepare() ; feedback(x0, u0)
+//   prepare():  shift of the previous solution, integration + sensitivities of every interval,
+//               condensed Hessian (O(N^2) backward recursion) and soft-constraint rows.
+//   feedback(): everything that needs x0 or the references: gradient (O(N) vector recursions),
+//               constraint bounds, the QP, u0, expansion of the step.
+// OCP (same as host/ipopt's IpoptNmpc):
+//   min  sum_{k<N} ||h(x_k,u_k) - y_k||^2_W + ||hN(x_N) - yN||^2_WN + sum_j (l1 s_j + l2 s_j^2)
+//   s.t. x_0 = x0, x_{k+1} = phi(x_k, u_k) (RK4, kIntegratorSteps steps over ts_s),
+//        u_lo <= u_k <= u_hi (hard), s >= 0,
+//        lower_j - s_j <= x_k[state_j] <= upper_j + s_j, k = 1..N  (soft: exact l1 penalty,
+//        one slack per soft-bounded state over the whole horizon, so the QP is always feasible).
+// h and hN select states/inputs (linear), so the Gauss-Newton Hessian is exact for the cost.
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+
+#include "nmpcm/core/integrator.hpp"
+#include "nmpcm/core/qp.hpp"
+#include "nmpcm/core/quad_model.hpp"
+
+namespace nmpcm::core {
+
+// Outcome of an NMPC step; same order as protocol::SolverStatus.
+enum class SolverStatus : uint8_t { kOptimal, kMaxIterations, kInfeasible, kNanDetected };
+
+// Which outputs the least-squares cost tracks.
+enum class CostLayout : uint8_t {
+  kPaper,      // y = [z phi theta psi U1 U2 U3 U4], yN = [z phi theta psi] (NMPC-PID)
+  kFullState,  // y = [x(12) u(4)], yN = [x(12)]
+};
+
+template <typename T, int kMaxHorizon, int kIntegratorSteps, class Model = QuadModel<T>>
+class Nmpc {
+ public:
+  static constexpr int kNx = Model::kNx;
+  static constexpr int kNu = Model::kNu;
+  static constexpr int kNw = kNx + kNu;
+  static constexpr int kMaxNy = kNx + kNu;  // stage outputs
+  static constexpr int kMaxNyN = kNx;       // terminal outputs
+  static constexpr int kMaxSoft = 4;        // soft-bounded states
+  static constexpr int kMaxRowsPerStage = 2 * kMaxSoft;
+  static constexpr int kMaxVars = kMaxHorizon * kNu + kMaxSoft;
+  static constexpr int kMaxCons = kMaxHorizon * kMaxRowsPerStage;
+  static_assert(kMaxHorizon >= 1, "horizon");
+  using Qp = DenseQp<T, kMaxVars, kMaxCons>;
+  using Integrator = Rk4<Model, kIntegratorSteps>;
+  // Bound value meaning "no bound" for soft bounds.
+  static constexpr T kNoBound = T(1e30);
+
+  // A soft bound lower <= x[state] <= upper (either side may be +-kNoBound).
+  struct SoftBound {
+    int state;
+    T lower;
+    T upper;
+  };
+
+  // Everything configure() takes. Start from default_settings(layout).
+  struct Settings {
+    int horizon;            // N, 1..kMaxHorizon
+    T ts_s;                 // shooting interval [s]
+    CostLayout layout;      // which outputs are tracked
+    int max_qp_iterations;  // active-set iteration cap per QP (bounded worst case)
+    typename Model::Params model;  // model parameters (mass_kg etc.) and input bounds
+    T W[kMaxNy];            // diagonal of W, first ny(layout) used
+    T WN[kMaxNyN];          // diagonal of WN, first nyN(layout) used
+    bool use_custom_weights;  // false: configure() takes the layout's default W, WN
+    int num_soft;           // soft-bounded states used
+    SoftBound soft[kMaxSoft];
+    T slack_l1;             // exact-penalty weight per unit of violation
+    T slack_l2;             // small quadratic slack weight (keeps the QP Hessian definite)
+  };
+
+  // Stage / terminal output counts of a layout.
+  static constexpr int ny(CostLayout l) { return l == CostLayout::kPaper ? 8 : kNx + kNu; }
+  static constexpr int nyN(CostLayout l) { return l == CostLayout::kPaper ? 4 : kNx; }
+
+  // Defaults: N = min(10, kMaxHorizon), Ts = 0.02 s, paper weights for kPaper, tuned weights
+  // for kFullState (docs/nmpc.md), soft |phi|,|theta| <= 0.5 rad and z >= 0.
+  static Settings default_settings(CostLayout layout) {
+    Settings s{};
+    s.horizon = kMaxHorizon < 10 ? kMaxHorizon : 10;
+    s.ts_s = T(0.02);
+    s.layout = layout;
+    s.max_qp_iterations = 100;
+    s.model = Model::default_params();
+    default_weights(layout, s.W, s.WN);
+    s.use_custom_weights = false;
+    s.num_soft = 3;
+    s.soft[0] = SoftBound{kZ, T(0), kNoBound};
+    s.soft[1] = SoftBound{kPhi, T(-0.5), T(0.5)};
+    s.soft[2] = SoftBound{kTheta, T(-0.5), T(0.5)};
+    s.soft[3] = SoftBound{kPsi, -kNoBound, kNoBound};
+    s.slack_l1 = T(1000);
+    s.slack_l2 = T(10);
+    return s;
+  }
+
+  // The layout's default weights.
+  static void default_weights(CostLayout layout, T W[kMaxNy], T WN[kMaxNyN]) {
+    for (int i = 0; i < kMaxNy; ++i) W[i] = T(0);
+    for (int i = 0; i < kMaxNyN; ++i) WN[i] = T(0);
+    if (layout == CostLayout::kPaper) {
+      const T w[8] = {T(5.75), T(12.5), T(12.5), T(12.5), T(0.25), T(25.75), T(25.75), T(25.75)};
+      for (int i = 0; i < 8; ++i) W[i] = w[i];
+      for (int i = 0; i < 4; ++i) WN[i] = T(0.25);
+    } else {
+      // Tuned for the paper's step (docs/nmpc.md): position, attitude, velocity, rates, inputs.
+      const T w[16] = {T(20),  T(20),  T(20),  T(2),   T(2),  T(2),   T(4),   T(4),
+                       T(4),   T(0.2), T(0.2), T(0.2), T(0.5), T(50), T(50), T(50)};
+      for (int i = 0; i < 16; ++i) W[i] = w[i];
+      const T wn[12] = {T(200), T(200), T(200), T(20), T(20), T(20),
+                        T(60),  T(60),  T(60),  T(2),  T(2),  T(2)};
+      for (int i = 0; i < 12; ++i) WN[i] = wn[i];
+    }
+  }
+
+  Nmpc() { configure(default_settings(CostLayout::kFullState)); }
+
+  // Apply settings. False (nothing changed) if invalid. Resets trajectory and warm start.
+  bool configure(const Settings& s) {
+    if (s.horizon < 1 || s.horizon > kMaxHorizon || !(s.ts_s > T(0)) ||
+        s.max_qp_iterations < 1 || s.num_soft < 0 || s.num_soft > kMaxSoft ||
+        !(s.slack_l1 >= T(0)) || !(s.slack_l2 > T(0))) {
+      return false;
+    }
+    for (int j = 0; j < s.num_soft; ++j) {
+      if (s.soft[j].state < 0 || s.soft[j].state >= kNx || !(s.soft[j].lower <= s.soft[j].upper))
+        return false;
+    }
+    Model m;
+    if (!m.set_params(s.model)) return false;
+    Settings c = s;
+    if (!c.use_custom_weights) default_weights(c.layout, c.W, c.WN);
+    const int n_y = ny(c.layout);
+    const int n_yN = nyN(c.layout);
+    for (int i = 0; i < n_y; ++i)
+      if (!(c.W[i] >= T(0)) || !std::isfinite(c.W[i])) return false;
+    for (int i = 0; i < n_yN; ++i)
+      if (!(c.WN[i] >= T(0)) || !std::isfinite(c.WN[i])) return false;
+
+    settings_ = c;
+    model_ = m;
+    N_ = c.horizon;
+    ny_ = n_y;
+    nyN_ = n_yN;
+    if (c.layout == CostLayout::kPaper) {
+      const int sel[8] = {kZ, kPhi, kTheta, kPsi, kNx + kU1, kNx + kU2, kNx + kU3, kNx + kU4};
+      for (int i = 0; i < 8; ++i) ysel_[i] = sel[i];
+      for (int i = 0; i < 4; ++i) yNsel_[i] = sel[i];
+    } else {
+      for (int i = 0; i < kNw; ++i) ysel_[i] = i;
+      for (int i = 0; i < kNx; ++i) yNsel_[i] = i;
+    }
+    // Diagonal Gauss-Newton Hessian blocks (factor 2: the cost has no 1/2).
+    for (int i = 0; i < kNx; ++i) Qh_[i] = QhN_[i] = T(0);
+    for (int i = 0; i < kNu; ++i) Rh_[i] = T(0);
+    for (int j = 0; j < ny_; ++j) {
+      if (ysel_[j] < kNx)
+        Qh_[ysel_[j]] += T(2) * c.W[j];
+      else
+        Rh_[ysel_[j] - kNx] += T(2) * c.W[j];
+    }
+    for (int j = 0; j < nyN_; ++j) QhN_[yNsel_[j]] += T(2) * c.WN[j];
+    model_.input_bounds(ulo_, uhi_);
+
+    // Soft rows: one per finite side of each soft bound: sign * x[state] - s_j <= bound.
+    ns_ = c.num_soft;
+    nrows_ = 0;
+    for (int j = 0; j < ns_; ++j) {
+      if (c.soft[j].upper < kNoBound) add_row(c.soft[j].state, T(1), c.soft[j].upper, j);
+      if (c.soft[j].lower > -kNoBound) add_row(c.soft[j].state, T(-1), -c.soft[j].lower, j);
+    }
+    nvars_ = N_ * kNu + ns_;
+    ncons_ = N_ * nrows_;
+    qp_.resize(nvars_, ncons_);
+    T* A = qp_.A();
+    for (int i = 0; i < ncons_ * kMaxVars; ++i) A[i] = T(0);
+    for (int k = 1; k <= N_; ++k) {
+      for (int r = 0; r < nrows_; ++r) A[row_index(k, r) * kMaxVars + N_ * kNu + row_slack_[r]] = T(-1);
+    }
+
+    // Initial guess: hover at the origin, zero references except hover thrust.
+    T x0[kNx] = {};
+    T u0[kNu] = {};
+    u0[kU1] = model_.hover_thrust_N();
+    reset_trajectory(x0, u0);
+    T y[kMaxNy] = {};
+    T yN[kMaxNyN] = {};
+    for (int j = 0; j < ny_; ++j) y[j] = ysel_[j] >= kNx ? u0[ysel_[j] - kNx] : T(0);
+    set_reference_constant(y, yN);
+    return true;
+  }
+
+  // The active settings (weights resolved).
+  const Settings& settings() const { return settings_; }
+  // The model with the active parameters.
+  const Model& model() const { return model_; }
+  // Active horizon N.
+  int horizon() const { return N_; }
+
+  // Initial guess: every node at x, every input at u (clipped). Clears the warm start.
+  void reset_trajectory(const T x[kNx], const T u[kNu]) {
+    for (int k = 0; k <= N_; ++k)
+      for (int i = 0; i < kNx; ++i) xs_[k * kNx + i] = x[i];
+    for (int k = 0; k < N_; ++k)
+      for (int i = 0; i < kNu; ++i) us_[k * kNu + i] = clip(u[i], ulo_[i], uhi_[i]);
+    for (int j = 0; j < kMaxSoft; ++j) slack_[j] = T(0);
+    pending_shift_ = false;
+    prepared_ = false;
+    warm_ = false;
+  }
+
+  // Reference of one stage: stage 0..N-1 takes ny values, stage N takes nyN values.
+  void set_reference(int stage, const T* y) {
+    if (stage < 0 || stage > N_) return;
+    if (stage == N_) {
+      for (int j = 0; j < nyN_; ++j) yN_[j] = y[j];
+    } else {
+      for (int j = 0; j < ny_; ++j) yref_[stage * kMaxNy + j] = y[j];
+    }
+  }
+
+  // The same reference for every stage (y: ny values) and the terminal (yN: nyN values).
+  void set_reference_constant(const T* y, const T* yN) {
+    for (int k = 0; k < N_; ++k) set_reference(k, y);
+    set_reference(N_, yN);
+  }
+
+  // Everything that does not need the new x0 or the references: shift of the previous
+  // solution, integration with sensitivities, condensed Hessian and constraint matrix.
+  void prepare() {
+    if (pending_shift_) shift();
+    linearize_and_condense();
+  }
+
+  // The latency-critical half: x0 (12 values) in, u0 (4 values) out. u0 is never NaN: on a QP
+  // failure it is the shifted previous input clipped to the bounds, and the status says why.
+  SolverStatus feedback(const T x0[kNx], T u0[kNu]) {
+    if (!prepared_) linearize_and_condense();
+    prepared_ = false;
+    pending_shift_ = true;
+    for (int i = 0; i < kNx; ++i) {
+      if (!std::isfinite(x0[i])) {
+        fallback_input(u0);
+        status_ = SolverStatus::kNanDetected;
+        return status_;
+      }
+    }
+    T dx0[kNx];
+    for (int i = 0; i < kNx; ++i) dx0[i] = x0[i] - xs_[i];
+    status_ = solve_qp(dx0);
+    if (status_ == SolverStatus::kInfeasible || status_ == SolverStatus::kNanDetected) {
+      fallback_input(u0);
+      return status_;
+    }
+    expand(dx0, T(1));
+    for (int i = 0; i < kNu; ++i) u0[i] = clip(us_[i], ulo_[i], uhi_[i]);
+    return status_;
+  }
+
+  // Full SQP from the current trajectory (x_0 fixed to x0) until the step and the shooting gaps
+  // are below tolerance, with a backtracking line search on an l1 merit function. u0 as in
+  // feedback(). Leaves the solution in states()/inputs(); a following prepare() shifts it.
+  SolverStatus solve_to_convergence(const T x0[kNx], int max_sqp_iterations, T tolerance,
+                                    T u0[kNu]) {
+    for (int i = 0; i < kNx; ++i) {
+      if (!std::isfinite(x0[i])) {
+        fallback_input(u0);
+        status_ = SolverStatus::kNanDetected;
+        return status_;
+      }
+    }
+    if (pending_shift_) shift();
+    for (int i = 0; i < kNx; ++i) xs_[i] = x0[i];
+    sqp_iterations_ = 0;
+    status_ = SolverStatus::kMaxIterations;
+    const T dx0[kNx] = {};
+    int total_qp = 0;
+    for (int it = 0; it < max_sqp_iterations; ++it) {
+      linearize_and_condense();
+      const SolverStatus qs = solve_qp(dx0);
+      total_qp += qp_iterations_;
+      ++sqp_iterations_;
+      if (qs == SolverStatus::kInfeasible || qs == SolverStatus::kNanDetected) {
+        status_ = qs;
+        break;
+      }
+      compute_step(dx0);
+      const T step = step_norm();
+      const T alpha = line_search();
+      expand(dx0, alpha);
+      if (step * alpha <= tolerance && max_gap() <= tolerance && qs == SolverStatus::kOptimal) {
+        status_ = SolverStatus::kOptimal;
+        break;
+      }
+    }
+    qp_iterations_ = total_qp;
+    prepared_ = false;
+    pending_shift_ = true;
+    if (status_ == SolverStatus::kInfeasible || status_ == SolverStatus::kNanDetected) {
+      fallback_input(u0);
+    } else {
+      for (int i = 0; i < kNu; ++i) u0[i] = clip(us_[i], ulo_[i], uhi_[i]);
+    }
+    return status_;
+  }
+
+  // QP iterations of the last feedback (sum over SQP iterations after solve_to_convergence).
+  int qp_iterations() const { return qp_iterations_; }
+  // SQP iterations of the last solve_to_convergence().
+  int sqp_iterations() const { return sqp_iterations_; }
+  // Status of the last feedback / solve_to_convergence.
+  SolverStatus status() const { return status_; }
+  // OCP objective at the current trajectory and references.
+  T objective() const { return objective_of(xs_, us_, slack_); }
+  // Current trajectory: (N+1) x 12 states, N x 4 inputs, row-major.
+  const T* states() const { return xs_; }
+  const T* inputs() const { return us_; }
+  // Slack of each soft bound (num_soft values).
+  const T* slacks() const { return slack_; }
+  // Largest shooting gap |phi(x_k,u_k) - x_{k+1}| of the last linearisation.
+  T max_gap() const {
+    T g = T(0);
+    for (int i = 0; i < N_ * kNx; ++i) g = std::fabs(gap_[i]) > g ? std::fabs(gap_[i]) : g;
+    return g;
+  }
+  // Bytes of this object (all the solver's memory: no heap, nothing else).
+  static constexpr size_t workspace_bytes() { return sizeof(Nmpc); }
+
+ private:
+  static T clip(T v, T lo, T hi) { return v < lo ? lo : (v > hi ? hi : v); }
+  int row_index(int stage, int r) const { return (stage - 1) * nrows_ + r; }
+
+  void add_row(int state, T sign, T bound, int slack) {
+    row_state_[nrows_] = state;
+    row_sign_[nrows_] = sign;
+    row_bound_[nrows_] = bound;
+    row_slack_[nrows_] = slack;
+    ++nrows_;
+  }
+
+  // Previous solution one interval ahead; the last input and state are repeated.
+  void shift() {
+    for (int k = 0; k < N_; ++k)
+      for (int i = 0; i < kNx; ++i) xs_[k * kNx + i] = xs_[(k + 1) * kNx + i];
+    for (int k = 0; k + 1 < N_; ++k)
+      for (int i = 0; i < kNu; ++i) us_[k * kNu + i] = us_[(k + 1) * kNu + i];
+    pending_shift_ = false;
+  }
+
+  void fallback_input(T u0[kNu]) {
+    // us_[0] is the previous plan's input for this interval (prepare() shifted it).
+    for (int i = 0; i < kNu; ++i) {
+      const T v = us_[i];
+      u0[i] = std::isfinite(v) ? clip(v, ulo_[i], uhi_[i]) : clip(T(0), ulo_[i], uhi_[i]);
+    }
+    if (!std::isfinite(us_[0])) u0[kU1] = clip(model_.hover_thrust_N(), ulo_[0], uhi_[0]);
+  }
+
+  // Integrate all intervals, condense the Hessian and the soft-constraint rows.
+  void linearize_and_condense() {
+    const T ts = settings_.ts_s;
+    for (int k = 0; k < N_; ++k) {
+      T xn[kNx];
+      Integrator::integrate_sens(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn, AB_ + k * kNx * kNw);
+      for (int i = 0; i < kNx; ++i) gap_[k * kNx + i] = xn[i] - xs_[(k + 1) * kNx + i];
+    }
+    T* H = qp_.H();
+    // Backward Lyapunov recursion: L_N = QhN, L_i = Qh + A_i' L_{i+1} A_i; with it
+    // BtL_i = B_i' L_{i+1} and the diagonal blocks H_ii = Rh + B_i' L_{i+1} B_i.
+    T L[kNx * kNx];
+    T LA[kNx * kNx];
+    for (int i = 0; i < kNx * kNx; ++i) L[i] = T(0);
+    for (int i = 0; i < kNx; ++i) L[i * kNx + i] = QhN_[i];
+    for (int i = N_ - 1; i >= 0; --i) {
+      const T* AB = AB_ + i * kNx * kNw;
+      T* btl = BtL_ + i * kNu * kNx;
+      for (int a = 0; a < kNu; ++a) {
+        for (int c = 0; c < kNx; ++c) btl[a * kNx + c] = T(0);
+        for (int r = 0; r < kNx; ++r) {
+          const T b = AB[r * kNw + kNx + a];
+          const T* lr = L + r * kNx;  // L symmetric: B' L row a = sum_r B[r][a] L[r][:]
+          for (int c = 0; c < kNx; ++c) btl[a * kNx + c] += b * lr[c];
+        }
+      }
+      for (int a = 0; a < kNu; ++a) {
+        for (int b = 0; b < kNu; ++b) {
+          T acc = a == b ? Rh_[a] : T(0);
+          for (int r = 0; r < kNx; ++r) acc += btl[a * kNx + r] * AB[r * kNw + kNx + b];
+          H[(i * kNu + a) * kMaxVars + i * kNu + b] = acc;
+        }
+      }
+      if (i == 0) break;
+      // LA = L * A
+      for (int r = 0; r < kNx; ++r) {
+        T* out = LA + r * kNx;
+        for (int c = 0; c < kNx; ++c) out[c] = T(0);
+        for (int m = 0; m < kNx; ++m) {
+          const T l = L[r * kNx + m];
+          const T* arow = AB + m * kNw;
+          for (int c = 0; c < kNx; ++c) out[c] += l * arow[c];
+        }
+      }
+      // L = Qh + A' LA
+      for (int r = 0; r < kNx * kNx; ++r) L[r] = T(0);
+      for (int m = 0; m < kNx; ++m) {
+        const T* arow = AB + m * kNw;
+        const T* larow = LA + m * kNx;
+        for (int r = 0; r < kNx; ++r) {
+          const T a = arow[r];
+          T* out = L + r * kNx;
+          for (int c = 0; c < kNx; ++c) out[c] += a * larow[c];
+        }
+      }
+      for (int r = 0; r < kNx; ++r) L[r * kNx + r] += Qh_[r];
+    }
+    // Forward columns G = Gamma_{k,n} = A_{k-1}..A_{n+1} B_n (only one kept): off-diagonal
+    // blocks H_{k-1,n} = BtL_{k-1} G and the soft rows sign * G[state] of stage k.
+    T* Aqp = qp_.A();
+    T G[kNx * kNu];
+    T G2[kNx * kNu];
+    for (int n = 0; n < N_; ++n) {
+      const T* ABn = AB_ + n * kNx * kNw;
+      for (int r = 0; r < kNx; ++r)
+        for (int a = 0; a < kNu; ++a) G[r * kNu + a] = ABn[r * kNw + kNx + a];
+      for (int k = n + 1; k <= N_; ++k) {
+        for (int r = 0; r < nrows_; ++r) {
+          T* row = Aqp + row_index(k, r) * kMaxVars + n * kNu;
+          const T sg = row_sign_[r];
+          const T* gs = G + row_state_[r] * kNu;
+          for (int a = 0; a < kNu; ++a) row[a] = sg * gs[a];
+        }
+        if (k - 1 > n) {
+          const T* btl = BtL_ + (k - 1) * kNu * kNx;
+          for (int a = 0; a < kNu; ++a) {
+            for (int b = 0; b < kNu; ++b) {
+              T acc = T(0);
+              for (int r = 0; r < kNx; ++r) acc += btl[a * kNx + r] * G[r * kNu + b];
+              H[((k - 1) * kNu + a) * kMaxVars + n * kNu + b] = acc;
+              H[(n * kNu + b) * kMaxVars + (k - 1) * kNu + a] = acc;
+            }
+          }
+        }
+        if (k < N_) {
+          const T* ABk = AB_ + k * kNx * kNw;
+          for (int r = 0; r < kNx; ++r) {
+            T acc[kNu] = {};
+            for (int m = 0; m < kNx; ++m) {
+              const T a = ABk[r * kNw + m];
+              for (int b = 0; b < kNu; ++b) acc[b] += a * G[m * kNu + b];
+            }
+            for (int b = 0; b < kNu; ++b) G2[r * kNu + b] = acc[b];
+          }
+          for (int i = 0; i < kNx * kNu; ++i) G[i] = G2[i];
+        }
+      }
+    }
+    // Slack block: diagonal 2 l2, no coupling with the inputs.
+    const int s0 = N_ * kNu;
+    for (int j = 0; j < ns_; ++j) {
+      T* hr = H + (s0 + j) * kMaxVars;
+      for (int c = 0; c < nvars_; ++c) hr[c] = T(0);
+      for (int r = 0; r < s0; ++r) H[r * kMaxVars + s0 + j] = T(0);
+      hr[s0 + j] = T(2) * settings_.slack_l2;
+    }
+    // Input bounds of the step.
+    T* lb = qp_.lb();
+    T* ub = qp_.ub();
+    for (int k = 0; k < N_; ++k) {
+      for (int a = 0; a < kNu; ++a) {
+        lb[k * kNu + a] = ulo_[a] - us_[k * kNu + a];
+        ub[k * kNu + a] = uhi_[a] - us_[k * kNu + a];
+      }
+    }
+    for (int j = 0; j < ns_; ++j) {
+      lb[s0 + j] = T(0);
+      ub[s0 + j] = kQpInfinity;
+    }
+    prepared_ = true;
+  }
+
+  // Gradient, constraint bounds and the QP for the initial-state step dx0.
+  SolverStatus solve_qp(const T dx0[kNx]) {
+    // e_k: state deviation with zero input step, e_0 = dx0, e_{k+1} = A_k e_k + gap_k.
+    for (int i = 0; i < kNx; ++i) e_[i] = dx0[i];
+    for (int k = 0; k < N_; ++k) {
+      const T* AB = AB_ + k * kNx * kNw;
+      const T* ek = e_ + k * kNx;
+      T* en = e_ + (k + 1) * kNx;
+      for (int r = 0; r < kNx; ++r) {
+        T acc = gap_[k * kNx + r];
+        for (int m = 0; m < kNx; ++m) acc += AB[r * kNw + m] * ek[m];
+        en[r] = acc;
+      }
+    }
+    // Backward adjoint: lam_N = QhN e_N + gN, lam_k = Qh e_k + g_k + A_k' lam_{k+1};
+    // gradient of the input step g_n = gu_n + B_n' lam_{n+1}.
+    T* g = qp_.g();
+    T lam[kNx];
+    T lam2[kNx];
+    {
+      T gx[kNx];
+      terminal_gradient(gx);
+      for (int i = 0; i < kNx; ++i) lam[i] = QhN_[i] * e_[N_ * kNx + i] + gx[i];
+    }
+    for (int n = N_ - 1; n >= 0; --n) {
+      const T* AB = AB_ + n * kNx * kNw;
+      T gu[kNu];
+      T gx[kNx];
+      stage_gradient(n, gx, gu);
+      for (int a = 0; a < kNu; ++a) {
+        T acc = gu[a];
+        for (int r = 0; r < kNx; ++r) acc += AB[r * kNw + kNx + a] * lam[r];
+        g[n * kNu + a] = acc;
+      }
+      if (n == 0) break;
+      for (int c = 0; c < kNx; ++c) lam2[c] = Qh_[c] * e_[n * kNx + c] + gx[c];
+      for (int r = 0; r < kNx; ++r) {
+        const T l = lam[r];
+        const T* arow = AB + r * kNw;
+        for (int c = 0; c < kNx; ++c) lam2[c] += arow[c] * l;
+      }
+      for (int c = 0; c < kNx; ++c) lam[c] = lam2[c];
+    }
+    const int s0 = N_ * kNu;
+    for (int j = 0; j < ns_; ++j) g[s0 + j] = settings_.slack_l1;
+    // Soft rows: sign * (xbar + e + Gamma du)[state] - s <= bound.
+    T* lbA = qp_.lbA();
+    T* ubA = qp_.ubA();
+    for (int k = 1; k <= N_; ++k) {
+      for (int r = 0; r < nrows_; ++r) {
+        const int st = row_state_[r];
+        const int ri = row_index(k, r);
+        lbA[ri] = -kQpInfinity;
+        ubA[ri] = row_bound_[r] - row_sign_[r] * (xs_[k * kNx + st] + e_[k * kNx + st]);
+      }
+    }
+    const QpStatus qs = qp_.solve(settings_.max_qp_iterations, warm_);
+    qp_iterations_ = qp_.iterations();
+    warm_ = true;
+    const T* z = qp_.solution();
+    for (int i = 0; i < nvars_; ++i) {
+      if (!std::isfinite(z[i])) {
+        warm_ = false;
+        return SolverStatus::kNanDetected;
+      }
+    }
+    switch (qs) {
+      case QpStatus::kOptimal:
+        return SolverStatus::kOptimal;
+      case QpStatus::kMaxIterations:
+        return SolverStatus::kMaxIterations;
+      case QpStatus::kInfeasible:
+        warm_ = false;
+        return SolverStatus::kInfeasible;
+      case QpStatus::kNanDetected:
+      default:
+        warm_ = false;
+        return SolverStatus::kNanDetected;
+    }
+  }
+
+  // gx (kNx), gu (kNu): gradient of stage n's cost at the current trajectory.
+  void stage_gradient(int n, T gx[kNx], T gu[kNu]) const {
+    for (int i = 0; i < kNx; ++i) gx[i] = T(0);
+    for (int i = 0; i < kNu; ++i) gu[i] = T(0);
+    const T* y = yref_ + n * kMaxNy;
+    const T* x = xs_ + n * kNx;
+    const T* u = us_ + n * kNu;
+    for (int j = 0; j < ny_; ++j) {
+      const int s = ysel_[j];
+      const T w2 = T(2) * settings_.W[j];
+      if (s < kNx)
+        gx[s] += w2 * (x[s] - y[j]);
+      else
+        gu[s - kNx] += w2 * (u[s - kNx] - y[j]);
+    }
+  }
+
+  void terminal_gradient(T gx[kNx]) const {
+    for (int i = 0; i < kNx; ++i) gx[i] = T(0);
+    const T* x = xs_ + N_ * kNx;
+    for (int j = 0; j < nyN_; ++j) {
+      const int s = yNsel_[j];
+      gx[s] += T(2) * settings_.WN[j] * (x[s] - yN_[j]);
+    }
+  }
+
+  // Full-step state trajectory dx_ of the QP solution (dx_0 = dx0).
+  void compute_step(const T dx0[kNx]) {
+    const T* z = qp_.solution();
+    for (int i = 0; i < kNx; ++i) dx_[i] = dx0[i];
+    for (int k = 0; k < N_; ++k) {
+      const T* AB = AB_ + k * kNx * kNw;
+      const T* du = z + k * kNu;
+      for (int r = 0; r < kNx; ++r) {
+        T acc = gap_[k * kNx + r];
+        for (int m = 0; m < kNx; ++m) acc += AB[r * kNw + m] * dx_[k * kNx + m];
+        for (int a = 0; a < kNu; ++a) acc += AB[r * kNw + kNx + a] * du[a];
+        dx_[(k + 1) * kNx + r] = acc;
+      }
+    }
+  }
+
+  T step_norm() const {
+    const T* z = qp_.solution();
+    T m = T(0);
+    for (int i = 0; i < (N_ + 1) * kNx; ++i) m = std::fabs(dx_[i]) > m ? std::fabs(dx_[i]) : m;
+    for (int i = 0; i < N_ * kNu; ++i) m = std::fabs(z[i]) > m ? std::fabs(z[i]) : m;
+    for (int j = 0; j < ns_; ++j) {
+      const T d = std::fabs(z[N_ * kNu + j] - slack_[j]);
+      m = d > m ? d : m;
+    }
+    return m;
+  }
+
+  // Apply alpha * step (alpha = 1: feedback). For feedback the step is computed here.
+  void expand(const T dx0[kNx], T alpha) {
+    if (alpha == T(1) && !step_ready_) compute_step(dx0);
+    step_ready_ = false;
+    const T* z = qp_.solution();
+    for (int i = 0; i < (N_ + 1) * kNx; ++i) xs_[i] += alpha * dx_[i];
+    for (int i = 0; i < N_ * kNu; ++i) us_[i] += alpha * z[i];
+    for (int j = 0; j < ns_; ++j) slack_[j] += alpha * (z[N_ * kNu + j] - slack_[j]);
+  }
+
+  // l1 merit: objective + mu * (shooting gaps + soft-row violations); backtracking on alpha.
+  T line_search() {
+    step_ready_ = true;
+    const T* z = qp_.solution();
+    const T mu = merit_weight();
+    const T m0 = merit(xs_, us_, slack_, mu);
+    T alpha = T(1);
+    for (int it = 0; it < 20; ++it) {
+      for (int i = 0; i < (N_ + 1) * kNx; ++i) xt_[i] = xs_[i] + alpha * dx_[i];
+      for (int i = 0; i < N_ * kNu; ++i) ut_[i] = us_[i] + alpha * z[i];
+      for (int j = 0; j < ns_; ++j) st_[j] = slack_[j] + alpha * (z[N_ * kNu + j] - slack_[j]);
+      const T m1 = merit(xt_, ut_, st_, mu);
+      if (m1 <= m0 - T(1e-4) * alpha * std::fabs(m0) * T(0) || !(m0 > T(0)) ||
+          m1 <= m0 + T(16) * eps() * (T(1) + std::fabs(m0))) {
+        return alpha;
+      }
+      alpha *= T(0.5);
+    }
+    return alpha;
+  }
+
+  static constexpr T eps() { return std::numeric_limits<T>::epsilon(); }
+
+  // Penalty weight above the largest dynamics multiplier estimate (adjoint of the QP).
+  T merit_weight() const {
+    T m = T(1);
+    for (int i = 0; i < N_ * kNu; ++i) {
+      const T v = std::fabs(qp_.g()[i]);
+      m = v > m ? v : m;
+    }
+    return T(10) * m;
+  }
+
+  T merit(const T* xs, const T* us, const T* sl, T mu) const {
+    T viol = T(0);
+    for (int k = 0; k < N_; ++k) {
+      T xn[kNx];
+      Integrator::integrate(model_, xs + k * kNx, us + k * kNu, settings_.ts_s, xn);
+      for (int i = 0; i < kNx; ++i) viol += std::fabs(xn[i] - xs[(k + 1) * kNx + i]);
+    }
+    for (int k = 1; k <= N_; ++k) {
+      for (int r = 0; r < nrows_; ++r) {
+        const T v = row_sign_[r] * xs[k * kNx + row_state_[r]] - sl[row_slack_[r]] - row_bound_[r];
+        if (v > T(0)) viol += v;
+      }
+    }
+    return objective_of(xs, us, sl) + mu * viol;
+  }
+
+  T objective_of(const T* xs, const T* us, const T* sl) const {
+    T J = T(0);
+    for (int k = 0; k < N_; ++k) {
+      const T* y = yref_ + k * kMaxNy;
+      for (int j = 0; j < ny_; ++j) {
+        const int s = ysel_[j];
+        const T v = s < kNx ? xs[k * kNx + s] : us[k * kNu + s - kNx];
+        const T d = v - y[j];
+        J += settings_.W[j] * d * d;
+      }
+    }
+    for (int j = 0; j < nyN_; ++j) {
+      const T d = xs[N_ * kNx + yNsel_[j]] - yN_[j];
+      J += settings_.WN[j] * d * d;
+    }
+    for (int j = 0; j < ns_; ++j) J += settings_.slack_l1 * sl[j] + settings_.slack_l2 * sl[j] * sl[j];
+    return J;
+  }
+
+  static constexpr T kQpInfinity = T(1e20);
+
+  // Configuration.
+  Settings settings_{};
+  Model model_{};
+  int N_ = 0;
+  int ny_ = 0;
+  int nyN_ = 0;
+  int ysel_[kMaxNy] = {};   // output j of a stage: state index, or kNx + input index
+  int yNsel_[kMaxNyN] = {};
+  T Qh_[kNx] = {};          // 2 * stage state weights (diagonal)
+  T Rh_[kNu] = {};          // 2 * stage input weights
+  T QhN_[kNx] = {};         // 2 * terminal weights
+  T ulo_[kNu] = {};
+  T uhi_[kNu] = {};
+  int ns_ = 0;              // slacks
+  int nrows_ = 0;           // soft rows per stage
+  int row_state_[kMaxRowsPerStage] = {};
+  T row_sign_[kMaxRowsPerStage] = {};
+  T row_bound_[kMaxRowsPerStage] = {};
+  int row_slack_[kMaxRowsPerStage] = {};
+  int nvars_ = 0;
+  int ncons_ = 0;
+  // References.
+  T yref_[kMaxHorizon * kMaxNy] = {};  // N x ny
+  T yN_[kMaxNyN] = {};
+  // Iterate.
+  T xs_[(kMaxHorizon + 1) * kNx] = {};  // (N+1) x nx
+  T us_[kMaxHorizon * kNu] = {};        // N x nu
+  T slack_[kMaxSoft] = {};
+  // Linearisation.
+  T AB_[kMaxHorizon * kNx * kNw] = {};  // N x (nx x (nx+nu)): [A_k B_k]
+  T gap_[kMaxHorizon * kNx] = {};       // N x nx: phi(x_k,u_k) - x_{k+1}
+  T BtL_[kMaxHorizon * kNu * kNx] = {}; // N x (nu x nx): B_i' L_{i+1}
+  T e_[(kMaxHorizon + 1) * kNx] = {};   // (N+1) x nx: free response to dx0 and the gaps
+  T dx_[(kMaxHorizon + 1) * kNx] = {};  // (N+1) x nx: state step
+  // Line-search trial point (solve_to_convergence only).
+  T xt_[(kMaxHorizon + 1) * kNx] = {};
+  T ut_[kMaxHorizon * kNu] = {};
+  T st_[kMaxSoft] = {};
+  Qp qp_{};
+  // Flags and counters.
+  bool prepared_ = false;
+  bool pending_shift_ = false;
+  bool warm_ = false;
+  bool step_ready_ = false;
+  int qp_iterations_ = 0;
+  int sqp_iterations_ = 0;
+  SolverStatus status_ = SolverStatus::kOptimal;
+};
+
+}  // namespace nmpcm::core

@@ -1,0 +1,214 @@
+// The paper's 12-state Euler-angle quadrotor (DESIGN.md) as a model for the NMPC
+// (see model.hpp for the concept). x = [x y z phi theta psi vx vy vz phid thetad psid]
+// (world ENU position and velocity, ZYX Euler angles and their rates), u = [U1 U2 U3 U4]
+// (total thrust [N], roll/pitch/yaw torques [N m]).
+#pragma once
+
+#include <cmath>
+
+#include "nmpcm/core/quad_params.hpp"
+
+namespace nmpcm::core {
+
+template <typename T>
+class QuadModel {
+ public:
+  using Scalar = T;
+  static constexpr int kNx = kStateSize;
+  static constexpr int kNu = kInputSize;
+  static constexpr int kNw = kNx + kNu;  // columns of the sensitivity matrix [dx/dx0 dx/du]
+
+  // Run-time model parameters (Config.mass_kg changes mass_kg).
+  struct Params {
+    T mass_kg;
+    T gravity_mps2;
+    T ixx_kgm2;
+    T iyy_kgm2;
+    T izz_kgm2;
+    T u1_min_N;      // hard bounds on the inputs
+    T u1_max_N;
+    T torque_max_Nm;  // |U2..U4|
+  };
+
+  // The paper's parameters from QuadParams.
+  static Params default_params() {
+    const QuadParams q{};
+    return Params{T(q.mass_kg),  T(q.gravity_mps2), T(q.ixx_kgm2), T(q.iyy_kgm2),
+                  T(q.izz_kgm2), T(q.u1_min_N),     T(q.u1_max_N), T(q.torque_max_Nm)};
+  }
+
+  QuadModel() { set_params(default_params()); }
+
+  // False (and nothing changed) if a parameter is not finite/positive or the bounds are empty.
+  bool set_params(const Params& p) {
+    const bool ok = p.mass_kg > T(0) && p.gravity_mps2 >= T(0) && p.ixx_kgm2 > T(0) &&
+                    p.iyy_kgm2 > T(0) && p.izz_kgm2 > T(0) && p.u1_min_N <= p.u1_max_N &&
+                    p.torque_max_Nm >= T(0) && std::isfinite(p.mass_kg) &&
+                    std::isfinite(p.ixx_kgm2) && std::isfinite(p.iyy_kgm2) &&
+                    std::isfinite(p.izz_kgm2) && std::isfinite(p.u1_max_N) &&
+                    std::isfinite(p.torque_max_Nm);
+    if (!ok) return false;
+    p_ = p;
+    inv_m_ = T(1) / p.mass_kg;
+    inv_ixx_ = T(1) / p.ixx_kgm2;
+    inv_iyy_ = T(1) / p.iyy_kgm2;
+    inv_izz_ = T(1) / p.izz_kgm2;
+    a_phi_ = (p.iyy_kgm2 - p.izz_kgm2) * inv_ixx_;
+    a_theta_ = (p.izz_kgm2 - p.ixx_kgm2) * inv_iyy_;
+    a_psi_ = (p.ixx_kgm2 - p.iyy_kgm2) * inv_izz_;
+    return true;
+  }
+
+  // The current parameters.
+  const Params& params() const { return p_; }
+
+  // Hover thrust m g [N].
+  T hover_thrust_N() const { return p_.mass_kg * p_.gravity_mps2; }
+
+  // Hard input bounds lo <= u <= hi.
+  void input_bounds(T lo[kNu], T hi[kNu]) const {
+    lo[kU1] = p_.u1_min_N;
+    hi[kU1] = p_.u1_max_N;
+    for (int i = kU2; i <= kU4; ++i) {
+      lo[i] = -p_.torque_max_Nm;
+      hi[i] = p_.torque_max_Nm;
+    }
+  }
+
+  // xdot = f(x, u).
+  void f(const T x[kNx], const T u[kNu], T xdot[kNx]) const {
+    Trig t;
+    t.compute(x);
+    for (int i = 0; i < 6; ++i) xdot[i] = x[6 + i];
+    const T a = u[kU1] * inv_m_;
+    xdot[kVx] = (t.sps * t.sph + t.cps * t.sth * t.cph) * a;
+    xdot[kVy] = (t.sps * t.sth * t.cph - t.cps * t.sph) * a;
+    xdot[kVz] = t.cth * t.cph * a - p_.gravity_mps2;
+    rot_accel(x, u, xdot);
+  }
+
+  // Dense Jacobians df/dx (12 x 12) and df/du (12 x 4), row-major.
+  void jacobians(const T x[kNx], const T u[kNu], T dfdx[kNx * kNx], T dfdu[kNx * kNu]) const {
+    for (int i = 0; i < kNx * kNx; ++i) dfdx[i] = T(0);
+    for (int i = 0; i < kNx * kNu; ++i) dfdu[i] = T(0);
+    for (int i = 0; i < 6; ++i) dfdx[i * kNx + 6 + i] = T(1);
+    Trig t;
+    t.compute(x);
+    T ja[3][3];
+    T jt[3];
+    trans_jac(t, u[kU1], ja, jt);
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) dfdx[(kVx + r) * kNx + kPhi + c] = ja[r][c];
+      dfdu[(kVx + r) * kNu + kU1] = jt[r];
+    }
+    T jw[3][3];
+    rot_jac(x, jw);
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) dfdx[(kPhiDot + r) * kNx + kPhiDot + c] = jw[r][c];
+    }
+    dfdu[kPhiDot * kNu + kU2] = inv_ixx_;
+    dfdu[kThetaDot * kNu + kU3] = inv_iyy_;
+    dfdu[kPsiDot * kNu + kU4] = inv_izz_;
+  }
+
+  // Forward-sensitivity right-hand side, structure exploited: the 6 kinematic rows are copies
+  // of the velocity rows of S, the translational accelerations depend only on the angles and
+  // U1, the rotational ones only on the rates and (diagonally) on the torques.
+  void f_sens(const T x[kNx], const T u[kNu], const T S[kNx * kNw], T xdot[kNx],
+              T dS[kNx * kNw]) const {
+    Trig t;
+    t.compute(x);
+    for (int i = 0; i < 6; ++i) xdot[i] = x[6 + i];
+    const T a = u[kU1] * inv_m_;
+    xdot[kVx] = (t.sps * t.sph + t.cps * t.sth * t.cph) * a;
+    xdot[kVy] = (t.sps * t.sth * t.cph - t.cps * t.sph) * a;
+    xdot[kVz] = t.cth * t.cph * a - p_.gravity_mps2;
+    rot_accel(x, u, xdot);
+
+    for (int i = 0; i < 6 * kNw; ++i) dS[i] = S[6 * kNw + i];
+    T ja[3][3];
+    T jt[3];
+    trans_jac(t, u[kU1], ja, jt);
+    const T* s_ang = S + kPhi * kNw;
+    for (int r = 0; r < 3; ++r) {
+      T* out = dS + (kVx + r) * kNw;
+      for (int c = 0; c < kNw; ++c) {
+        out[c] = ja[r][0] * s_ang[c] + ja[r][1] * s_ang[kNw + c] + ja[r][2] * s_ang[2 * kNw + c];
+      }
+      out[kNx + kU1] += jt[r];
+    }
+    T jw[3][3];
+    rot_jac(x, jw);
+    const T* s_rate = S + kPhiDot * kNw;
+    for (int r = 0; r < 3; ++r) {
+      T* out = dS + (kPhiDot + r) * kNw;
+      for (int c = 0; c < kNw; ++c) {
+        out[c] = jw[r][0] * s_rate[c] + jw[r][1] * s_rate[kNw + c] + jw[r][2] * s_rate[2 * kNw + c];
+      }
+    }
+    dS[kPhiDot * kNw + kNx + kU2] += inv_ixx_;
+    dS[kThetaDot * kNw + kNx + kU3] += inv_iyy_;
+    dS[kPsiDot * kNw + kNx + kU4] += inv_izz_;
+  }
+
+ private:
+  struct Trig {
+    T sph, cph, sth, cth, sps, cps;
+    void compute(const T x[kNx]) {
+      sph = std::sin(x[kPhi]);
+      cph = std::cos(x[kPhi]);
+      sth = std::sin(x[kTheta]);
+      cth = std::cos(x[kTheta]);
+      sps = std::sin(x[kPsi]);
+      cps = std::cos(x[kPsi]);
+    }
+  };
+
+  void rot_accel(const T x[kNx], const T u[kNu], T xdot[kNx]) const {
+    const T p = x[kPhiDot];
+    const T q = x[kThetaDot];
+    const T r = x[kPsiDot];
+    xdot[kPhiDot] = a_phi_ * q * r + u[kU2] * inv_ixx_;
+    xdot[kThetaDot] = a_theta_ * r * p + u[kU3] * inv_iyy_;
+    xdot[kPsiDot] = a_psi_ * p * q + u[kU4] * inv_izz_;
+  }
+
+  // d(translational acceleration)/d(phi, theta, psi) and d/dU1.
+  void trans_jac(const Trig& t, T u1, T ja[3][3], T jt[3]) const {
+    const T a = u1 * inv_m_;
+    ja[0][0] = (t.sps * t.cph - t.cps * t.sth * t.sph) * a;
+    ja[0][1] = t.cps * t.cth * t.cph * a;
+    ja[0][2] = (t.cps * t.sph - t.sps * t.sth * t.cph) * a;
+    ja[1][0] = (-t.sps * t.sth * t.sph - t.cps * t.cph) * a;
+    ja[1][1] = t.sps * t.cth * t.cph * a;
+    ja[1][2] = (t.cps * t.sth * t.cph + t.sps * t.sph) * a;
+    ja[2][0] = -t.cth * t.sph * a;
+    ja[2][1] = -t.sth * t.cph * a;
+    ja[2][2] = T(0);
+    jt[0] = (t.sps * t.sph + t.cps * t.sth * t.cph) * inv_m_;
+    jt[1] = (t.sps * t.sth * t.cph - t.cps * t.sph) * inv_m_;
+    jt[2] = t.cth * t.cph * inv_m_;
+  }
+
+  // d(rotational acceleration)/d(phid, thetad, psid).
+  void rot_jac(const T x[kNx], T jw[3][3]) const {
+    const T p = x[kPhiDot];
+    const T q = x[kThetaDot];
+    const T r = x[kPsiDot];
+    jw[0][0] = T(0);
+    jw[0][1] = a_phi_ * r;
+    jw[0][2] = a_phi_ * q;
+    jw[1][0] = a_theta_ * r;
+    jw[1][1] = T(0);
+    jw[1][2] = a_theta_ * p;
+    jw[2][0] = a_psi_ * q;
+    jw[2][1] = a_psi_ * p;
+    jw[2][2] = T(0);
+  }
+
+  Params p_{};
+  T inv_m_{}, inv_ixx_{}, inv_iyy_{}, inv_izz_{};
+  T a_phi_{}, a_theta_{}, a_psi_{};  // (Iyy - Izz)/Ixx etc.
+};
+
+}  // namespace nmpcm::core

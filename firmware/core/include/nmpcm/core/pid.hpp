@@ -1,0 +1,226 @@
+// Cascaded PID for the paper's quadrotor (DESIGN.md), usable alone and as the
+// reference source of the NMPC-PID layout.
+//
+// Structure (the paper's):
+//   altitude:  z error -> vertical acceleration (PID, derivative on measured vz)
+//              -> U1 = m (g + a_z) / (cos phi cos theta)  (hover feed-forward + tilt compensation)
+//   position:  x/y error -> world acceleration (PID, derivative on measured velocity)
+//              -> rotated by yaw into roll/pitch references (small-angle inversion of the
+//              model's translational equations), clamped to max_tilt_rad
+//   attitude:  roll/pitch error -> angular acceleration (PID, derivative on measured rates)
+//              -> torque = inertia * acceleration (+ gyroscopic feed-forward cancelled)
+//   yaw:       wrapped yaw error -> yaw torque, same form.
+// Every output is clamped to the NMPC's input bounds (U1 in [17.5, 25] N, |U2..U4| <= 0.1 N m).
+// Anti-windup: an integrator only integrates while its loop's output is not saturated in
+// the direction the error pushes (conditional integration), and is clamped to a limit.
+// No heap, no exceptions; all state in the object.
+#pragma once
+
+#include <cmath>
+
+#include "nmpcm/core/quad_params.hpp"
+
+namespace nmpcm::core {
+
+/// Cascaded position/altitude/attitude PID; scalar type T (float on the MCU).
+template <typename T>
+class CascadedPid {
+ public:
+  /// Gains and limits. Loop gains are in acceleration units (m/s^2 per m, rad/s^2 per rad),
+  /// so they do not change with mass or inertia; the model parameters convert to U.
+  struct Gains {
+    // Altitude loop: a_z = kp_z e_z + ki_z int(e_z) - kd_z vz.
+    T kp_z;         // [1/s^2]
+    T ki_z;         // [1/s^3]
+    T kd_z;         // [1/s]
+    T z_int_limit;  // [m s] clamp of the integral
+    // Horizontal position loop, world frame.
+    T kp_xy;         // [1/s^2]
+    T ki_xy;         // [1/s^3]
+    T kd_xy;         // [1/s]
+    T xy_int_limit;  // [m s]
+    T max_accel_xy;  // [m/s^2] clamp of the commanded horizontal acceleration
+    T max_tilt_rad;  // [rad] clamp of the roll/pitch references
+    // Roll/pitch loop.
+    T kp_att;         // [1/s^2]
+    T ki_att;         // [1/s^3]
+    T kd_att;         // [1/s]
+    T att_int_limit;  // [rad s]
+    // Yaw loop.
+    T kp_yaw;         // [1/s^2]
+    T ki_yaw;         // [1/s^3]
+    T kd_yaw;         // [1/s]
+    T yaw_int_limit;  // [rad s]
+    // Model and bounds (QuadParams by default; mass may be reconfigured at run time).
+    T mass_kg;
+    T gravity_mps2;
+    T ixx_kgm2, iyy_kgm2, izz_kgm2;
+    T u1_min_N, u1_max_N;
+    T torque_max_Nm;
+  };
+
+  /// What one update produced: U1..U4 (clamped) and the attitude references used.
+  struct Output {
+    T u[kInputSize];  // [N, N m, N m, N m]
+    T phi_ref_rad;    // roll reference the attitude loop tracked
+    T theta_ref_rad;  // pitch reference the attitude loop tracked
+  };
+
+  /// Gains tuned on the paper's step (0, 0, 0.15) -> (5, 5, 5) m on the paper's model
+  /// (tests/core/test_pid.cpp checks settling, overshoot and that it does not oscillate).
+  static Gains default_gains(const QuadParams& p = QuadParams{}) {
+    Gains g{};
+    g.kp_z = T(1.2);
+    g.ki_z = T(0.15);
+    g.kd_z = T(1.8);
+    g.z_int_limit = T(2.0);
+    g.kp_xy = T(0.30);
+    g.ki_xy = T(0.0);
+    g.kd_xy = T(0.85);
+    g.xy_int_limit = T(2.0);
+    g.max_accel_xy = T(2.5);
+    g.max_tilt_rad = T(0.3);
+    g.kp_att = T(16.0);
+    g.ki_att = T(0.5);
+    g.kd_att = T(6.0);
+    g.att_int_limit = T(0.2);
+    g.kp_yaw = T(4.0);
+    g.ki_yaw = T(0.1);
+    g.kd_yaw = T(3.0);
+    g.yaw_int_limit = T(0.2);
+    g.mass_kg = static_cast<T>(p.mass_kg);
+    g.gravity_mps2 = static_cast<T>(p.gravity_mps2);
+    g.ixx_kgm2 = static_cast<T>(p.ixx_kgm2);
+    g.iyy_kgm2 = static_cast<T>(p.iyy_kgm2);
+    g.izz_kgm2 = static_cast<T>(p.izz_kgm2);
+    g.u1_min_N = static_cast<T>(p.u1_min_N);
+    g.u1_max_N = static_cast<T>(p.u1_max_N);
+    g.torque_max_Nm = static_cast<T>(p.torque_max_Nm);
+    return g;
+  }
+
+  /// Default gains for the paper's parameters.
+  CascadedPid() : gains_(default_gains()) {}
+  /// Given gains.
+  explicit CascadedPid(const Gains& gains) : gains_(gains) {}
+
+  /// Replaces the gains (integrators kept; call reset() to clear them).
+  void set_gains(const Gains& gains) { gains_ = gains; }
+  /// Current gains.
+  const Gains& gains() const { return gains_; }
+
+  /// Clears every integrator.
+  void reset() {
+    int_z_ = T(0);
+    int_x_ = T(0);
+    int_y_ = T(0);
+    int_phi_ = T(0);
+    int_theta_ = T(0);
+    int_psi_ = T(0);
+  }
+
+  /// Position mode: x[12] state, pos_ref_W_m[3] setpoint, yaw_ref_rad, dt_s since the
+  /// last update (<= 0 or non-finite: integrators frozen).
+  Output update_position(const T x[kStateSize], const T pos_ref_W_m[3], T yaw_ref_rad, T dt_s) {
+    const Gains& g = gains_;
+    const T dt = valid_dt(dt_s);
+    // Horizontal: world acceleration request.
+    const T ex = pos_ref_W_m[0] - x[kX];
+    const T ey = pos_ref_W_m[1] - x[kY];
+    T ax = g.kp_xy * ex + g.ki_xy * int_x_ - g.kd_xy * x[kVx];
+    T ay = g.kp_xy * ey + g.ki_xy * int_y_ - g.kd_xy * x[kVy];
+    const bool sat_x = std::fabs(ax) > g.max_accel_xy;
+    const bool sat_y = std::fabs(ay) > g.max_accel_xy;
+    ax = clamp(ax, -g.max_accel_xy, g.max_accel_xy);
+    ay = clamp(ay, -g.max_accel_xy, g.max_accel_xy);
+    integrate(&int_x_, ex, dt, sat_x && (ex * ax > T(0)), g.xy_int_limit);
+    integrate(&int_y_, ey, dt, sat_y && (ey * ay > T(0)), g.xy_int_limit);
+    // Small-angle inversion of m xdd = (s_psi s_phi + c_psi s_theta c_phi) U1 and
+    // m ydd = (s_psi s_theta c_phi - c_psi s_phi) U1 with U1 ~ m g.
+    const T cpsi = std::cos(x[kPsi]);
+    const T spsi = std::sin(x[kPsi]);
+    const T theta_ref =
+        clamp((cpsi * ax + spsi * ay) / g.gravity_mps2, -g.max_tilt_rad, g.max_tilt_rad);
+    const T phi_ref =
+        clamp((spsi * ax - cpsi * ay) / g.gravity_mps2, -g.max_tilt_rad, g.max_tilt_rad);
+    return update_attitude(x, pos_ref_W_m[2], phi_ref, theta_ref, yaw_ref_rad, dt_s);
+  }
+
+  /// Attitude mode: altitude setpoint z_ref_m, roll/pitch/yaw references [rad].
+  Output update_attitude(const T x[kStateSize], T z_ref_m, T roll_ref_rad, T pitch_ref_rad,
+                         T yaw_ref_rad, T dt_s) {
+    const Gains& g = gains_;
+    const T dt = valid_dt(dt_s);
+    Output out{};
+    out.phi_ref_rad = roll_ref_rad;
+    out.theta_ref_rad = pitch_ref_rad;
+
+    // Altitude -> thrust with hover feed-forward and tilt compensation.
+    const T ez = z_ref_m - x[kZ];
+    const T az = g.kp_z * ez + g.ki_z * int_z_ - g.kd_z * x[kVz];
+    T tilt = std::cos(x[kPhi]) * std::cos(x[kTheta]);
+    tilt = clamp(tilt, T(0.5), T(1));  // beyond 60 deg of tilt thrust cannot hold altitude
+    const T u1_raw = g.mass_kg * (g.gravity_mps2 + az) / tilt;
+    out.u[kU1] = clamp(u1_raw, g.u1_min_N, g.u1_max_N);
+    integrate(&int_z_, ez, dt, saturated_along(u1_raw, g.u1_min_N, g.u1_max_N, ez), g.z_int_limit);
+
+    // Attitude -> torques. Gyroscopic coupling of the model is cancelled so each axis
+    // is a double integrator.
+    const T phid = x[kPhiDot], thetad = x[kThetaDot], psid = x[kPsiDot];
+    const T e_phi = roll_ref_rad - x[kPhi];
+    const T e_theta = pitch_ref_rad - x[kTheta];
+    const T e_psi = wrap_pi(yaw_ref_rad - x[kPsi]);
+    const T u2_raw = g.ixx_kgm2 * (g.kp_att * e_phi + g.ki_att * int_phi_ - g.kd_att * phid) -
+                     thetad * psid * (g.iyy_kgm2 - g.izz_kgm2);
+    const T u3_raw = g.iyy_kgm2 * (g.kp_att * e_theta + g.ki_att * int_theta_ - g.kd_att * thetad) -
+                     psid * phid * (g.izz_kgm2 - g.ixx_kgm2);
+    const T u4_raw = g.izz_kgm2 * (g.kp_yaw * e_psi + g.ki_yaw * int_psi_ - g.kd_yaw * psid) -
+                     phid * thetad * (g.ixx_kgm2 - g.iyy_kgm2);
+    const T tm = g.torque_max_Nm;
+    out.u[kU2] = clamp(u2_raw, -tm, tm);
+    out.u[kU3] = clamp(u3_raw, -tm, tm);
+    out.u[kU4] = clamp(u4_raw, -tm, tm);
+    integrate(&int_phi_, e_phi, dt, saturated_along(u2_raw, -tm, tm, e_phi), g.att_int_limit);
+    integrate(&int_theta_, e_theta, dt, saturated_along(u3_raw, -tm, tm, e_theta), g.att_int_limit);
+    integrate(&int_psi_, e_psi, dt, saturated_along(u4_raw, -tm, tm, e_psi), g.yaw_int_limit);
+
+    // A NaN must never leave the controller: fall back to hover thrust, no torque.
+    bool finite = true;
+    for (int i = 0; i < kInputSize; ++i) finite = finite && std::isfinite(out.u[i]);
+    finite = finite && std::isfinite(out.phi_ref_rad) && std::isfinite(out.theta_ref_rad);
+    if (!finite) {
+      out.u[kU1] = clamp(g.mass_kg * g.gravity_mps2, g.u1_min_N, g.u1_max_N);
+      out.u[kU2] = out.u[kU3] = out.u[kU4] = T(0);
+      out.phi_ref_rad = out.theta_ref_rad = T(0);
+      reset();
+    }
+    return out;
+  }
+
+  /// Wraps an angle to [-pi, pi].
+  static T wrap_pi(T a) {
+    const T pi = T(3.14159265358979323846);
+    if (!std::isfinite(a)) return a;
+    a = std::fmod(a + pi, T(2) * pi);
+    if (a < T(0)) a += T(2) * pi;
+    return a - pi;
+  }
+
+ private:
+  static T clamp(T v, T lo, T hi) { return v < lo ? lo : (v > hi ? hi : v); }
+  static T valid_dt(T dt_s) { return (std::isfinite(dt_s) && dt_s > T(0)) ? dt_s : T(0); }
+  // True when the raw output is beyond a bound and the error pushes it further out.
+  static bool saturated_along(T raw, T lo, T hi, T err) {
+    return (raw > hi && err > T(0)) || (raw < lo && err < T(0));
+  }
+  static void integrate(T* acc, T err, T dt, bool hold, T limit) {
+    if (hold || dt <= T(0) || !std::isfinite(err)) return;
+    *acc = clamp(*acc + err * dt, -limit, limit);
+  }
+
+  Gains gains_;
+  T int_z_{0}, int_x_{0}, int_y_{0};          // [m s]
+  T int_phi_{0}, int_theta_{0}, int_psi_{0};  // [rad s]
+};
+
+}  // namespace nmpcm::core

@@ -1,0 +1,163 @@
+// The NMPCM firmware application: link handling (Hello, Ping, Config, Status),
+// the control tick on each SensorFrame (estimate -> reference -> controller ->
+// mixer -> MotorCommand) and the failsafe, over a Board. Portable: no heap, no
+// exceptions, float. One static instance per real board; the host board may
+// construct several (EmulatedMcu owns one each).
+//
+// Determinism: given the same received bytes and the same Board::now_us()
+// values, the App produces the same motor outputs and the same bytes, except
+// the fields that report Board::cycles() (MotorCommand.solve_cycles/solve_us,
+// Status.loop_overruns): cycles never feed a control decision.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#include "nmpcm/app/board.hpp"
+#include "nmpcm/app/ekf.hpp"
+#include "nmpcm/core/mixer.hpp"
+#include "nmpcm/core/pid.hpp"
+#include "nmpcm/protocol/codec.hpp"
+#include "nmpcm/protocol/messages.hpp"
+
+#ifndef NMPCM_MAX_HORIZON
+#define NMPCM_MAX_HORIZON 20
+#endif
+#ifndef NMPCM_INTEGRATOR_STEPS
+#define NMPCM_INTEGRATOR_STEPS 5
+#endif
+// NMPCM_APP_WITH_NMPC (0/1) is set by firmware/app/CMakeLists.txt when the core's
+// nmpc.hpp is available; without it the NMPC controllers are refused in Config.
+#ifndef NMPCM_APP_WITH_NMPC
+#define NMPCM_APP_WITH_NMPC 0
+#endif
+#if NMPCM_APP_WITH_NMPC
+#include "nmpcm/core/nmpc.hpp"
+#endif
+
+namespace nmpcm::app {
+
+/// Compile-time sizes of the firmware's NMPC.
+inline constexpr int kMaxHorizon = NMPCM_MAX_HORIZON;
+inline constexpr int kIntegratorSteps = NMPCM_INTEGRATOR_STEPS;
+static_assert(kMaxHorizon >= 1 && kMaxHorizon <= 255, "horizon is a uint8_t on the wire");
+static_assert(kIntegratorSteps >= 1 && kIntegratorSteps <= 9, "integrator steps 1..9");
+
+/// Defaults and limits (docs/firmware.md explains the choices).
+inline constexpr int kDefaultHorizon = 10;
+inline constexpr float kDefaultTsS = 0.02f;  // [s] control period = shooting interval
+inline constexpr float kMinTsS = 0.002f;     // [s] Config.ts_s accepted range
+inline constexpr float kMaxTsS = 0.1f;       // [s]
+inline constexpr uint16_t kDefaultSensorTimeoutMs = 50;
+inline constexpr uint16_t kMaxSensorTimeoutMs = 2000;
+inline constexpr uint64_t kStatusPeriodUs = 100000;  // [us] Status at 10 Hz of MCU time
+inline constexpr int kSolverFailureStreak = 5;       // consecutive failed solves -> failsafe
+inline constexpr float kMaxWeight = 1.0e6f;          // Config.stage_weights accepted range [0, max]
+
+/// The configuration in force (set by Config; defaults at boot).
+struct AppConfig {
+  protocol::ControllerKind controller = protocol::ControllerKind::kPid;
+  protocol::Estimator estimator = protocol::Estimator::kTruth;
+  int horizon = kDefaultHorizon;                         // [-] NMPC N
+  float ts_s = kDefaultTsS;                              // [s]
+  float mass_kg = 2.11f;                                 // [kg] controller model mass
+  uint16_t sensor_timeout_ms = kDefaultSensorTimeoutMs;  // [ms]
+  bool weights_valid = false;                            // stage_weights replace the layout's W
+  float stage_weights[16] = {};                          // diag W (first ny used)
+};
+
+/// Counters reported in Status (and a few more for tests / logs).
+struct AppCounters {
+  uint32_t frames_ok = 0;         // frames decoded (any type)
+  uint32_t crc_errors = 0;        // frames dropped for a bad CRC
+  uint32_t decode_errors = 0;     // frames dropped for any other reason (incl. bad payloads)
+  uint32_t loop_overruns = 0;     // ticks whose solve took longer than ts_s (cycle counter)
+  uint32_t solver_failures = 0;   // ticks with a non-optimal solver status
+  uint32_t sensor_timeouts = 0;   // sensor timeouts seen
+  uint32_t nonfinite_inputs = 0;  // SensorFrames or Configs carrying NaN/Inf
+  uint32_t tx_shortfalls = 0;     // frames the board's write() did not fully accept
+  uint32_t control_ticks = 0;     // SensorFrames answered
+};
+
+/// The MCU program. Construct over a Board, call boot() once, then poll() from the
+/// main loop (or on_bytes() + service() from a push-style board).
+class App {
+ public:
+  /// Binds to board; does nothing else until boot().
+  explicit App(Board& board);
+
+  /// Reset state: defaults, disarmed, no failsafe, motors to the safe command.
+  void boot();
+  /// Reads every pending byte from the board, handles the frames, then service().
+  void poll();
+  /// Handles received bytes (frames are processed as they complete).
+  void on_bytes(const uint8_t* data, size_t n);
+  /// Time-driven work at board.now_us(): sensor-timeout failsafe, periodic Status.
+  void service();
+
+  /// True when armed (and not in failsafe).
+  bool armed() const { return armed_ && failsafe_ == protocol::FailsafeReason::kNone; }
+  /// Latched failsafe reason (kNone when clear).
+  protocol::FailsafeReason failsafe() const { return failsafe_; }
+  /// Configuration in force.
+  const AppConfig& config() const { return config_; }
+  /// Counters.
+  const AppCounters& counters() const { return counters_; }
+  /// The last state estimate used by the controller (12, state layout).
+  const float* state_estimate() const { return x_est_; }
+  /// The last rotor command applied to the board [rad/s].
+  const float* last_rotor_radps() const { return rotor_radps_; }
+  /// Whether the NMPC controllers are compiled in.
+  static constexpr bool has_nmpc() { return NMPCM_APP_WITH_NMPC != 0; }
+
+ private:
+  void handle_frame(const protocol::FrameView& f);
+  void handle_hello(const protocol::Hello& m);
+  void handle_ping(const protocol::Ping& m, uint64_t rx_us);
+  void handle_config(const protocol::Config& m);
+  void handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us);
+  protocol::ConfigRefusal validate(const protocol::Config& m) const;
+  void apply(const protocol::Config& m);
+  void reconfigure_controllers();
+  void latch_failsafe(protocol::FailsafeReason why);
+  void safe_motors();
+  void send_status(uint64_t now_us);
+  template <class Msg>
+  void send(const Msg& msg);
+  // Runs the selected controller on x_est_; fills u[4]; returns the solver status.
+  protocol::SolverStatus run_controller(const protocol::SensorFrame& m, float u[4],
+                                        uint16_t* qp_iterations, bool* fallback);
+
+  Board& board_;
+  BoardInfo info_{};
+  protocol::Decoder decoder_{};
+  uint8_t tx_buf_[protocol::kMaxFrameBytes]{};
+  uint16_t tx_seq_ = 0;
+
+  AppConfig config_{};
+  AppCounters counters_{};
+  bool armed_ = false;
+  bool disarmed_since_failsafe_ = true;
+  protocol::FailsafeReason failsafe_ = protocol::FailsafeReason::kNone;
+  uint64_t last_valid_sensor_us_ = 0;
+  uint64_t next_status_us_ = 0;
+  int solver_failure_streak_ = 0;
+  bool have_last_sensor_time_ = false;
+  uint64_t last_sensor_sim_us_ = 0;
+  bool controller_primed_ = false;  // NMPC prepared for the next feedback
+
+  float x_est_[12]{};
+  float rotor_radps_[4]{};
+  core::CascadedPid<float> pid_{};
+  core::Mixer<float> mixer_{};
+  Ekf<float> ekf_{};
+#if NMPCM_APP_WITH_NMPC
+  using Nmpc = core::Nmpc<float, kMaxHorizon, kIntegratorSteps>;
+  Nmpc nmpc_{};
+#endif
+};
+
+/// The firmware's build id (git describe), NUL-terminated; defined in build_id.cpp.
+extern const char kBuildId[];
+
+}  // namespace nmpcm::app

@@ -1,0 +1,369 @@
+// Extended Kalman filter for the raw-sensor mode: fuses the IMU (propagation
+// with specific force and angular rate), gyro-compensated optical flow and the
+// downward range finder into the 12-state estimate the controllers need.
+//
+// Filter state (12): [p_W(3) m, v_W(3) m/s, euler(3) rad (ZYX: phi theta psi), b_g(3) rad/s]
+//   p_dot   = v
+//   v_dot   = R(euler) f_B - g e_z        (f_B: accelerometer specific force, body FLU)
+//   eul_dot = E(euler) (w_B - b_g)        (w_B: gyro, E: body rates -> ZYX Euler rates)
+//   b_g_dot = 0 (random walk)
+// Measurements (scalar sequential updates, each with a 5-sigma innovation gate):
+//   range  = p_z / (cos phi cos theta)       (flat ground at z = 0, along body -z)
+//   flow * range_meas = (R^T v)_x, (R^T v)_y (body-frame ground velocity, messages.def)
+// Observability: z, velocity, roll, pitch (through the coupling of tilt into the
+// predicted velocity that flow corrects) and the roll/pitch gyro biases. x/y come only
+// from integrating velocity (they drift) and yaw only from the gyro (it drifts; there
+// is no magnetometer). Accelerometer bias is not estimated.
+// Fixed size, no heap; float on the MCU (double in some tests).
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+namespace nmpcm::app {
+
+/// Why an EKF call did or did not change the estimate.
+enum class EkfStatus : uint8_t {
+  kOk = 0,
+  kNotInitialized = 1,  // predict/update before init()
+  kNonFinite = 2,       // an input was NaN/Inf: ignored
+  kOutOfRange = 3,      // measurement outside its valid geometry (too close, too tilted, dt bad)
+  kRejected = 4,        // innovation beyond the gate: treated as an outlier
+};
+
+/// The filter; T = float on the MCU.
+template <typename T>
+class Ekf {
+ public:
+  static constexpr int kN = 12;  // error-state size
+  enum Index : int { kPx = 0, kPy, kPz, kVx, kVy, kVz, kPhi, kTheta, kPsi, kBgx, kBgy, kBgz };
+
+  /// Noise densities and initial uncertainties (1 sigma).
+  struct Noise {
+    T accel_mps2;        // [m/s^2] accelerometer white noise per sample interval
+    T gyro_radps;        // [rad/s] gyro white noise
+    T gyro_bias_rw;      // [rad/s/sqrt(s)] gyro bias random walk
+    T flow_radps;        // [rad/s] optical flow noise
+    T flow_vel_mps;      // [m/s] extra velocity noise of flow (texture, vibration)
+    T range_m;           // [m] range noise
+    T init_pos_m;        // [m]
+    T init_vel_mps;      // [m/s]
+    T init_att_rad;      // [rad]
+    T init_bias_radps;   // [rad/s]
+    T gate_sigma;        // innovation gate in standard deviations
+  };
+
+  /// Defaults matching the rig's sensor models at about their noise levels.
+  static Noise default_noise() {
+    Noise n{};
+    n.accel_mps2 = T(0.35);
+    n.gyro_radps = T(0.02);
+    n.gyro_bias_rw = T(0.002);
+    n.flow_radps = T(0.05);
+    n.flow_vel_mps = T(0.05);
+    n.range_m = T(0.02);
+    n.init_pos_m = T(0.1);
+    n.init_vel_mps = T(0.2);
+    n.init_att_rad = T(0.1);
+    n.init_bias_radps = T(0.02);
+    n.gate_sigma = T(5);
+    return n;
+  }
+
+  Ekf() : noise_(default_noise()) {}
+
+  /// Replaces the noise model (takes effect at the next call).
+  void set_noise(const Noise& n) { noise_ = n; }
+  /// Forgets everything; the next init() starts over.
+  void reset() {
+    initialized_ = false;
+    rejected_ = 0;
+    for (int i = 0; i < kN; ++i) s_[i] = T(0);
+    for (int i = 0; i < 3; ++i) gyro_last_[i] = T(0);
+  }
+  /// True after init().
+  bool initialized() const { return initialized_; }
+  /// Measurements rejected by the gate so far.
+  uint32_t rejected() const { return rejected_; }
+
+  /// Starts at rest: roll/pitch from the gravity direction in accel_B, yaw 0, x = y = 0,
+  /// z from the range (if range_valid), zero velocity and bias.
+  EkfStatus init(const T accel_B[3], T range_m, bool range_valid) {
+    if (!finite3(accel_B)) return EkfStatus::kNonFinite;
+    reset();
+    const T ax = accel_B[0], ay = accel_B[1], az = accel_B[2];
+    const T norm = std::sqrt(ax * ax + ay * ay + az * az);
+    if (norm > T(1)) {
+      s_[kPhi] = std::atan2(ay, az);
+      s_[kTheta] = std::atan2(-ax, std::sqrt(ay * ay + az * az));
+    }
+    if (range_valid && std::isfinite(range_m) && range_m > T(0)) {
+      s_[kPz] = range_m * std::cos(s_[kPhi]) * std::cos(s_[kTheta]);
+    }
+    for (int i = 0; i < kN; ++i)
+      for (int j = 0; j < kN; ++j) P_[i][j] = T(0);
+    for (int i = 0; i < 3; ++i) {
+      P_[kPx + i][kPx + i] = sq(noise_.init_pos_m);
+      P_[kVx + i][kVx + i] = sq(noise_.init_vel_mps);
+      P_[kPhi + i][kPhi + i] = sq(noise_.init_att_rad);
+      P_[kBgx + i][kBgx + i] = sq(noise_.init_bias_radps);
+    }
+    initialized_ = true;
+    return EkfStatus::kOk;
+  }
+
+  /// Propagates over dt_s with the IMU sample (specific force, angular rate, body frame).
+  EkfStatus predict(const T accel_B[3], const T gyro_B[3], T dt_s) {
+    if (!initialized_) return EkfStatus::kNotInitialized;
+    if (!finite3(accel_B) || !finite3(gyro_B) || !std::isfinite(dt_s)) {
+      return EkfStatus::kNonFinite;
+    }
+    if (dt_s <= T(0) || dt_s > T(0.5)) return EkfStatus::kOutOfRange;
+    for (int i = 0; i < 3; ++i) gyro_last_[i] = gyro_B[i];
+    const T g = T(9.8);
+    T R[3][3], dR[3][3][3];
+    rotation(s_[kPhi], s_[kTheta], s_[kPsi], R, dR);
+    const T w[3] = {gyro_B[0] - s_[kBgx], gyro_B[1] - s_[kBgy], gyro_B[2] - s_[kBgz]};
+    T E[3][3];
+    euler_rate_matrix(s_[kPhi], s_[kTheta], E);
+
+    // Continuous Jacobian A (only the non-zero blocks are filled).
+    T A[kN][kN] = {};
+    for (int i = 0; i < 3; ++i) A[kPx + i][kVx + i] = T(1);
+    for (int j = 0; j < 3; ++j) {  // d(R f)/d euler_j
+      for (int i = 0; i < 3; ++i) {
+        T acc = T(0);
+        for (int k = 0; k < 3; ++k) acc += dR[j][i][k] * accel_B[k];
+        A[kVx + i][kPhi + j] = acc;
+      }
+    }
+    const T sphi = std::sin(s_[kPhi]), cphi = std::cos(s_[kPhi]);
+    const T cth = std::cos(s_[kTheta]), sth = std::sin(s_[kTheta]);
+    const T a_term = w[1] * sphi + w[2] * cphi;  // q sphi + r cphi
+    const T b_term = w[1] * cphi - w[2] * sphi;  // q cphi - r sphi
+    const T tth = sth / cth;
+    A[kPhi][kPhi] = b_term * tth;
+    A[kPhi][kTheta] = a_term / (cth * cth);
+    A[kTheta][kPhi] = -a_term;
+    A[kPsi][kPhi] = b_term / cth;
+    A[kPsi][kTheta] = a_term * sth / (cth * cth);
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) A[kPhi + i][kBgx + j] = -E[i][j];
+
+    // State propagation (explicit Euler: the IMU rate is well above the dynamics).
+    T f_W[3];
+    for (int i = 0; i < 3; ++i) f_W[i] = R[i][0] * accel_B[0] + R[i][1] * accel_B[1] +
+                                         R[i][2] * accel_B[2];
+    f_W[2] -= g;
+    T eul_dot[3];
+    for (int i = 0; i < 3; ++i) eul_dot[i] = E[i][0] * w[0] + E[i][1] * w[1] + E[i][2] * w[2];
+    for (int i = 0; i < 3; ++i) {
+      s_[kPx + i] += dt_s * s_[kVx + i] + T(0.5) * dt_s * dt_s * f_W[i];
+      s_[kVx + i] += dt_s * f_W[i];
+      s_[kPhi + i] += dt_s * eul_dot[i];
+    }
+    constrain_angles();
+
+    // P <- F P F' + Q with F = I + A dt.
+    T F[kN][kN];
+    for (int i = 0; i < kN; ++i)
+      for (int j = 0; j < kN; ++j) F[i][j] = (i == j ? T(1) : T(0)) + A[i][j] * dt_s;
+    T FP[kN][kN];
+    for (int i = 0; i < kN; ++i)
+      for (int j = 0; j < kN; ++j) {
+        T acc = T(0);
+        for (int k = 0; k < kN; ++k) acc += F[i][k] * P_[k][j];
+        FP[i][j] = acc;
+      }
+    for (int i = 0; i < kN; ++i)
+      for (int j = 0; j < kN; ++j) {
+        T acc = T(0);
+        for (int k = 0; k < kN; ++k) acc += FP[i][k] * F[j][k];
+        P_[i][j] = acc;
+      }
+    // Process noise: accel noise into velocity (isotropic, so R Q R' = Q), gyro noise
+    // through E into the Euler angles, bias random walk.
+    const T qa = sq(noise_.accel_mps2) * dt_s;
+    const T qg = sq(noise_.gyro_radps) * dt_s;
+    const T qb = sq(noise_.gyro_bias_rw) * dt_s;
+    for (int i = 0; i < 3; ++i) {
+      P_[kVx + i][kVx + i] += qa;
+      P_[kPx + i][kPx + i] += qa * dt_s * dt_s * T(0.25);
+      P_[kBgx + i][kBgx + i] += qb;
+      for (int j = 0; j < 3; ++j) {
+        T acc = T(0);
+        for (int k = 0; k < 3; ++k) acc += E[i][k] * E[j][k];
+        P_[kPhi + i][kPhi + j] += qg * acc;
+      }
+    }
+    condition();
+    return EkfStatus::kOk;
+  }
+
+  /// Fuses one range reading [m] (along body -z to flat ground at z = 0).
+  EkfStatus update_range(T range_m) {
+    if (!initialized_) return EkfStatus::kNotInitialized;
+    if (!std::isfinite(range_m)) return EkfStatus::kNonFinite;
+    const T cphi = std::cos(s_[kPhi]), sphi = std::sin(s_[kPhi]);
+    const T cth = std::cos(s_[kTheta]), sth = std::sin(s_[kTheta]);
+    const T c = cphi * cth;
+    if (range_m <= T(0.01) || range_m > T(40) || c < T(0.7)) return EkfStatus::kOutOfRange;
+    T H[kN] = {};
+    H[kPz] = T(1) / c;
+    H[kPhi] = s_[kPz] * sphi / (cphi * c);
+    H[kTheta] = s_[kPz] * sth / (cth * c);
+    return scalar_update(H, range_m - s_[kPz] / c, sq(noise_.range_m));
+  }
+
+  /// Fuses gyro-compensated flow [rad/s] (body x/y ground velocity / range) using the
+  /// measured range_m to turn it into a body-frame velocity.
+  EkfStatus update_flow(const T flow_B_radps[2], T range_m) {
+    if (!initialized_) return EkfStatus::kNotInitialized;
+    if (!std::isfinite(flow_B_radps[0]) || !std::isfinite(flow_B_radps[1]) ||
+        !std::isfinite(range_m)) {
+      return EkfStatus::kNonFinite;
+    }
+    if (range_m < T(0.05) || range_m > T(40)) return EkfStatus::kOutOfRange;
+    EkfStatus result = EkfStatus::kOk;
+    for (int axis = 0; axis < 2; ++axis) {
+      T R[3][3], dR[3][3][3];
+      rotation(s_[kPhi], s_[kTheta], s_[kPsi], R, dR);
+      T H[kN] = {};
+      T pred = T(0);
+      for (int k = 0; k < 3; ++k) {
+        H[kVx + k] = R[k][axis];  // (R^T v)_axis = sum_k R[k][axis] v_k
+        pred += R[k][axis] * s_[kVx + k];
+      }
+      for (int j = 0; j < 3; ++j) {
+        T acc = T(0);
+        for (int k = 0; k < 3; ++k) acc += dR[j][k][axis] * s_[kVx + k];
+        H[kPhi + j] = acc;
+      }
+      const T r = sq(noise_.flow_radps * range_m) + sq(noise_.flow_vel_mps);
+      const EkfStatus st = scalar_update(H, flow_B_radps[axis] * range_m - pred, r);
+      if (st != EkfStatus::kOk) result = st;
+    }
+    return result;
+  }
+
+  /// The controllers' 12-state: [x y z phi theta psi vx vy vz phid thetad psid]; Euler
+  /// rates from the last gyro sample minus the bias estimate.
+  void state12(T x[12]) const {
+    for (int i = 0; i < 3; ++i) {
+      x[i] = s_[kPx + i];
+      x[3 + i] = s_[kPhi + i];
+      x[6 + i] = s_[kVx + i];
+    }
+    T E[3][3];
+    euler_rate_matrix(s_[kPhi], s_[kTheta], E);
+    const T w[3] = {gyro_last_[0] - s_[kBgx], gyro_last_[1] - s_[kBgy], gyro_last_[2] - s_[kBgz]};
+    for (int i = 0; i < 3; ++i) x[9 + i] = E[i][0] * w[0] + E[i][1] * w[1] + E[i][2] * w[2];
+  }
+
+  /// Filter state (12) and covariance (12 x 12, row-major).
+  const T* state() const { return s_; }
+  const T* covariance() const { return &P_[0][0]; }
+
+ private:
+  static T sq(T v) { return v * v; }
+  static bool finite3(const T* v) {
+    return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
+  }
+
+  // R = Rz(psi) Ry(theta) Rx(phi) (body -> world) and dR[j] = dR/d euler_j.
+  static void rotation(T phi, T theta, T psi, T R[3][3], T dR[3][3][3]) {
+    const T sf = std::sin(phi), cf = std::cos(phi);
+    const T st = std::sin(theta), ct = std::cos(theta);
+    const T sp = std::sin(psi), cp = std::cos(psi);
+    const T Rx[3][3] = {{T(1), T(0), T(0)}, {T(0), cf, -sf}, {T(0), sf, cf}};
+    const T Ry[3][3] = {{ct, T(0), st}, {T(0), T(1), T(0)}, {-st, T(0), ct}};
+    const T Rz[3][3] = {{cp, -sp, T(0)}, {sp, cp, T(0)}, {T(0), T(0), T(1)}};
+    const T dRx[3][3] = {{T(0), T(0), T(0)}, {T(0), -sf, -cf}, {T(0), cf, -sf}};
+    const T dRy[3][3] = {{-st, T(0), ct}, {T(0), T(0), T(0)}, {-ct, T(0), -st}};
+    const T dRz[3][3] = {{-sp, -cp, T(0)}, {cp, -sp, T(0)}, {T(0), T(0), T(0)}};
+    T tmp[3][3];
+    mul3(Ry, Rx, tmp);
+    mul3(Rz, tmp, R);
+    T a[3][3];
+    mul3(Ry, dRx, a);
+    mul3(Rz, a, dR[0]);
+    mul3(dRy, Rx, a);
+    mul3(Rz, a, dR[1]);
+    mul3(dRz, tmp, dR[2]);
+  }
+  static void mul3(const T a[3][3], const T b[3][3], T out[3][3]) {
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) out[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
+  }
+  // Body rates -> ZYX Euler rates.
+  static void euler_rate_matrix(T phi, T theta, T E[3][3]) {
+    const T sf = std::sin(phi), cf = std::cos(phi);
+    const T ct = std::cos(theta), tt = std::tan(theta);
+    E[0][0] = T(1);
+    E[0][1] = sf * tt;
+    E[0][2] = cf * tt;
+    E[1][0] = T(0);
+    E[1][1] = cf;
+    E[1][2] = -sf;
+    E[2][0] = T(0);
+    E[2][1] = sf / ct;
+    E[2][2] = cf / ct;
+  }
+
+  EkfStatus scalar_update(const T H[kN], T innovation, T r) {
+    T PH[kN];
+    for (int i = 0; i < kN; ++i) {
+      T acc = T(0);
+      for (int k = 0; k < kN; ++k) acc += P_[i][k] * H[k];
+      PH[i] = acc;
+    }
+    T S = r;
+    for (int i = 0; i < kN; ++i) S += H[i] * PH[i];
+    if (!std::isfinite(S) || S <= T(0) || !std::isfinite(innovation)) return EkfStatus::kNonFinite;
+    if (innovation * innovation > sq(noise_.gate_sigma) * S) {
+      ++rejected_;
+      return EkfStatus::kRejected;
+    }
+    for (int i = 0; i < kN; ++i) s_[i] += PH[i] / S * innovation;
+    // P <- P - K H P with K = PH / S (P symmetric, so H P = PH').
+    for (int i = 0; i < kN; ++i)
+      for (int j = 0; j < kN; ++j) P_[i][j] -= PH[i] * PH[j] / S;
+    constrain_angles();
+    condition();
+    return EkfStatus::kOk;
+  }
+
+  // Keeps roll/pitch away from the Euler singularity and yaw wrapped.
+  void constrain_angles() {
+    const T lim = T(1.3);
+    if (s_[kPhi] > lim) s_[kPhi] = lim;
+    if (s_[kPhi] < -lim) s_[kPhi] = -lim;
+    if (s_[kTheta] > lim) s_[kTheta] = lim;
+    if (s_[kTheta] < -lim) s_[kTheta] = -lim;
+    const T pi = T(3.14159265358979323846);
+    if (s_[kPsi] > pi) s_[kPsi] -= T(2) * pi;
+    if (s_[kPsi] < -pi) s_[kPsi] += T(2) * pi;
+  }
+  // Symmetrises P and bounds its diagonal: float round-off must not make it indefinite,
+  // and the unobservable x/y/yaw variances must not grow without bound.
+  void condition() {
+    for (int i = 0; i < kN; ++i) {
+      for (int j = i + 1; j < kN; ++j) {
+        const T m = T(0.5) * (P_[i][j] + P_[j][i]);
+        P_[i][j] = m;
+        P_[j][i] = m;
+      }
+      if (P_[i][i] < T(1e-9)) P_[i][i] = T(1e-9);
+      if (P_[i][i] > T(1e4)) P_[i][i] = T(1e4);
+    }
+  }
+
+  Noise noise_;
+  bool initialized_ = false;
+  uint32_t rejected_ = 0;
+  T s_[kN] = {};         // filter state, Index order
+  T P_[kN][kN] = {};     // covariance
+  T gyro_last_[3] = {};  // [rad/s] last gyro sample (for the Euler-rate output)
+};
+
+}  // namespace nmpcm::app

@@ -1,0 +1,44 @@
+# Bare metal for QEMU's mps2-an500 (Cortex-M7). Cross build only.
+#  - nmpcm_qemu_m7_bsp: startup, vector table, SysTick, UART, semihosting
+#  - nmpcm-m7-tests.elf: the target test runner (sources in tests/m7/target)
+#  - nmpcm-m7-bench-N<h>-S<s>-<precision>.elf: closed-loop RTI benchmark
+#  - nmpcm-m7-firmware.elf: the App speaking the protocol on UART0
+enable_language(ASM)
+
+add_library(nmpcm_qemu_m7_bsp OBJECT
+  src/startup.cpp src/timing.cpp src/uart.cpp src/semihosting.cpp)
+target_include_directories(nmpcm_qemu_m7_bsp PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+nmpcm_strict(nmpcm_qemu_m7_bsp)
+
+set(NMPCM_QEMU_M7_LD ${CMAKE_CURRENT_SOURCE_DIR}/mps2_an500.ld)
+
+# nmpcm_qemu_m7_image(name SOURCES ... [RAM_BUDGET b] [FLASH_BUDGET b]
+#                     [STACK_BYTES b] [LIBS ...]): one linked image, bin/<name>.elf.
+function(nmpcm_qemu_m7_image name)
+  cmake_parse_arguments(ARG "" "RAM_BUDGET;FLASH_BUDGET;STACK_BYTES" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  set_target_properties(${name} PROPERTIES SUFFIX ".elf" LINK_DEPENDS ${NMPCM_QEMU_M7_LD})
+  target_link_libraries(${name} PRIVATE nmpcm_qemu_m7_bsp ${ARG_LIBS})
+  if(NOT ARG_STACK_BYTES)
+    set(ARG_STACK_BYTES 32768)
+  endif()
+  target_link_options(${name} PRIVATE
+    -T${NMPCM_QEMU_M7_LD} -nostartfiles --specs=nano.specs --specs=nosys.specs
+    -Wl,--defsym=__stack_size=${ARG_STACK_BYTES}
+    -Wl,-Map=$<TARGET_FILE:${name}>.map -Wl,--print-memory-usage)
+  nmpcm_strict(${name})
+  nmpcm_m7_size(${name} RAM_BUDGET ${ARG_RAM_BUDGET} FLASH_BUDGET ${ARG_FLASH_BUDGET})
+endfunction()
+
+# ---- Target test runner -----------------------------------------------------
+set(_tt ${PROJECT_SOURCE_DIR}/tests/m7/target)
+file(GLOB _tt_sources CONFIGURE_DEPENDS ${_tt}/test_*.cpp)
+set(_tt_libs nmpcm_core)
+if(TARGET nmpcm_protocol)
+  list(APPEND _tt_libs nmpcm_protocol)
+endif()
+nmpcm_qemu_m7_image(nmpcm-m7-tests
+  SOURCES ${_tt}/runner.cpp ${_tt}/calibration_loop.S ${_tt_sources}
+  LIBS ${_tt_libs}
+  RAM_BUDGET 262144 FLASH_BUDGET 1048576)
+target_include_directories(nmpcm-m7-tests PRIVATE ${_tt})

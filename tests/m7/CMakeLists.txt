@@ -1,0 +1,35 @@
+# Cortex-M7 under QEMU (label "qemu"). The images come from the cross build
+# (<build>/m7/bin, built by the firmware_m7 external project as part of `all`).
+if(NOT NMPCM_BUILD_M7)
+  return()
+endif()
+if(NOT NMPCM_M7_BIN_DIR)
+  # The top level sets the cache entry after adding tests/ on the first configure.
+  set(NMPCM_M7_BIN_DIR ${CMAKE_BINARY_DIR}/m7/bin)
+endif()
+find_program(NMPCM_QEMU_ARM qemu-system-arm)
+if(NOT NMPCM_QEMU_ARM)
+  message(WARNING "qemu-system-arm not found: Cortex-M7 tests are not registered")
+  return()
+endif()
+find_program(NMPCM_ARM_OBJDUMP arm-none-eabi-objdump REQUIRED)
+
+set(_run ${CMAKE_CURRENT_SOURCE_DIR}/run_qemu.sh)
+
+# The core's and protocol's checks, and the board's own, on the target.
+add_test(NAME m7.target_tests COMMAND ${_run} ${NMPCM_M7_BIN_DIR}/nmpcm-m7-tests.elf)
+# The instruction counter's reference loop is what the test assumes.
+add_test(NAME m7.calibration_loop_disassembly
+  COMMAND ${CMAKE_COMMAND} -DOBJDUMP=${NMPCM_ARM_OBJDUMP}
+    -DIMAGE=${NMPCM_M7_BIN_DIR}/nmpcm-m7-tests.elf -P ${CMAKE_CURRENT_SOURCE_DIR}/check_calibration_loop.cmake)
+# A filter that matches no test must fail (the runner cannot pass vacuously),
+# and a failing check must turn into a failing exit status.
+add_test(NAME m7.target_runner_rejects_empty_filter
+  COMMAND ${_run} ${NMPCM_M7_BIN_DIR}/nmpcm-m7-tests.elf no_such_test)
+set_tests_properties(m7.target_runner_rejects_empty_filter PROPERTIES WILL_FAIL TRUE)
+add_test(NAME m7.target_runner_reports_failure
+  COMMAND ${_run} ${NMPCM_M7_BIN_DIR}/nmpcm-m7-tests.elf SelfCheck.DeliberateFailure)
+set_tests_properties(m7.target_runner_reports_failure PROPERTIES WILL_FAIL TRUE)
+set_tests_properties(m7.target_tests m7.calibration_loop_disassembly
+  m7.target_runner_rejects_empty_filter m7.target_runner_reports_failure
+  PROPERTIES LABELS "qemu" TIMEOUT 150)

@@ -114,6 +114,9 @@ std::vector<std::string> transport_specs();
 // has it). Used for "serial:PATH" and underneath pty/qemu. Throws LinkError.
 std::unique_ptr<Transport> open_serial(const std::string& device_path, const LinkOptions& options);
 
+// The QEMU board image open_transport("qemu") uses when LinkOptions::qemu_image is empty.
+std::string default_qemu_image();
+
 // Cortex-M7 timing under QEMU (-icount): the firmware counts instructions per tick;
 // the rig turns them into a control delay with a cycles-per-instruction figure.
 inline constexpr double kDefaultCpi = 2.74;        // [cycles/instr] the paper's calibration

@@ -1,0 +1,53 @@
+// Sensor models, kept apart from the physics truth: IMU, optical flow, range
+// finder and ground truth, each with its own rate, delay, noise, seed and
+// faults. Same seed and same truth sequence -> bit-identical samples. Host only.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "nmpcm/protocol/messages.hpp"
+#include "nmpcm/sim/quad_plant.hpp"
+#include "nmpcm/sim/scenario.hpp"
+
+namespace nmpcm::sim {
+
+// Counters of what the sensor models produced and what faults did.
+struct SensorStats {
+  uint64_t imu_samples = 0, flow_samples = 0, range_samples = 0, truth_samples = 0;
+  uint64_t flow_invalid = 0, range_invalid = 0;  // out of range / tilt
+  uint64_t faulted_samples = 0;                  // samples altered or dropped by a fault
+};
+
+class SensorSuite {
+ public:
+  // run_seed: one seed per sensor is derived from it (imu, flow, range, faults).
+  SensorSuite(const SensorSettings& settings, uint64_t run_seed, std::vector<Fault> faults = {});
+  ~SensorSuite();
+
+  // Feeds the truth at time t_s; call every physics step so each sensor
+  // samples at its own rate (sample instants k / rate_hz) and delays are exact.
+  void observe(const PlantTruth& truth);
+  // observe(truth) at t_s, then fills the IMU/flow/range/truth fields of out
+  // with each sensor's newest sample delivered by t_s (sample time + delay <= t_s)
+  // and sets out->valid bits; sim_time_us = t_s. A group's bit is clear when
+  // it is disabled, has no sample yet, is invalid (range limits) or dropped.
+  // ref_* and sensor_seq are left alone. Returns true if any bit is set.
+  bool sample(double t_s, const PlantTruth& truth, protocol::SensorFrame* out);
+  // Adds a fault at run time (sensor targets; rotor faults go to QuadPlant).
+  void add_fault(const Fault& fault);
+  // Back to t = 0 with the same seeds (bit-identical replay).
+  void reset();
+  const SensorStats& stats() const;
+  const SensorSettings& settings() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Seed of sensor stream `stream` (0 imu, 1 flow, 2 range, 3 truth, 4 faults) from a run seed.
+uint64_t derive_seed(uint64_t run_seed, uint32_t stream);
+
+}  // namespace nmpcm::sim

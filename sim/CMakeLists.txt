@@ -1,0 +1,27 @@
+# The simulator: MuJoCo quadrotor, motor and sensor models, scenarios, rendering.
+# Host only (heap, exceptions, double).
+find_package(mujoco REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(NMPCM_EGL REQUIRED IMPORTED_TARGET egl)
+find_package(OpenGL REQUIRED COMPONENTS OpenGL)
+
+add_library(nmpcm_sim STATIC
+  src/scenario.cpp
+  src/quad_plant.cpp
+  src/sensors.cpp
+  src/render.cpp)
+target_include_directories(nmpcm_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+if(TARGET nmpcm_protocol)
+  target_link_libraries(nmpcm_sim PUBLIC nmpcm_protocol)
+else()
+  target_include_directories(nmpcm_sim PUBLIC ${PROJECT_SOURCE_DIR}/protocol/include)
+endif()
+target_include_directories(nmpcm_sim PUBLIC ${PROJECT_SOURCE_DIR}/firmware/core/include)
+target_link_libraries(nmpcm_sim PUBLIC mujoco::mujoco PRIVATE nlohmann_json::nlohmann_json
+  PkgConfig::NMPCM_EGL OpenGL::OpenGL)
+target_compile_options(nmpcm_sim PRIVATE ${NMPCM_HOST_WARNINGS})
+# Defaults found relative to the source tree; env vars override at run time.
+target_compile_definitions(nmpcm_sim PRIVATE
+  NMPCM_SIM_SCENARIO_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenarios"
+  NMPCM_SIM_MODEL_PATH="${CMAKE_CURRENT_SOURCE_DIR}/models/quadrotor.xml")

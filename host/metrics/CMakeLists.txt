@@ -1,0 +1,4 @@
+# Metric definitions (host only): step response, integrals, percentiles.
+add_library(nmpcm_metrics STATIC src/metrics.cpp)
+target_include_directories(nmpcm_metrics PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_options(nmpcm_metrics PRIVATE ${NMPCM_HOST_WARNINGS})

@@ -1,0 +1,143 @@
+#include "nmpcm/metrics/metrics.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace nmpcm::metrics {
+
+StepMetrics step_response(const double* t_s, const double* err, const double* along, size_t n,
+                          double step_size, double t_step_s, double band_fraction) {
+  StepMetrics m;
+  m.step_size = step_size;
+  if (n == 0) return m;
+  size_t first = 0;
+  while (first < n && t_s[first] < t_step_s) ++first;
+  if (first == n) return m;
+
+  // Trapezoidal integrals over [t_step, t_end], weights from the step start.
+  for (size_t i = first + 1; i < n; ++i) {
+    const double dt = t_s[i] - t_s[i - 1];
+    const double ea = std::fabs(err[i - 1]), eb = std::fabs(err[i]);
+    const double ta = t_s[i - 1] - t_step_s, tb = t_s[i] - t_step_s;
+    m.iae += 0.5 * dt * (ea + eb);
+    m.ise += 0.5 * dt * (ea * ea + eb * eb);
+    m.itae += 0.5 * dt * (ta * ea + tb * eb);
+    m.itse += 0.5 * dt * (ta * ea * ea + tb * eb * eb);
+  }
+  m.final_error = std::fabs(err[n - 1]);
+
+  if (step_size <= 0.0) {
+    // No step on this signal: settling and overshoot have no meaning.
+    m.settled = true;
+    m.settling_time_s = 0.0;
+    return m;
+  }
+  double max_along = 0.0;
+  for (size_t i = first; i < n; ++i) max_along = std::max(max_along, along[i]);
+  m.overshoot_pct = max_along / step_size * 100.0;
+
+  const double band = band_fraction * step_size;
+  size_t last_out = n;  // n = never outside
+  for (size_t i = n; i-- > first;) {
+    if (std::fabs(err[i]) > band) {
+      last_out = i;
+      break;
+    }
+  }
+  if (last_out == n) {
+    m.settled = true;
+    m.settling_time_s = 0.0;
+  } else if (last_out == n - 1) {
+    m.settled = false;
+  } else {
+    // Interpolate the crossing of the band between last_out and last_out + 1.
+    const double ea = std::fabs(err[last_out]), eb = std::fabs(err[last_out + 1]);
+    const double frac = (ea - band) / (ea - eb);
+    const double t_cross = t_s[last_out] + frac * (t_s[last_out + 1] - t_s[last_out]);
+    m.settled = true;
+    m.settling_time_s = t_cross - t_step_s;
+  }
+  return m;
+}
+
+bool violates(const double u[4], const InputBounds& b) {
+  if (!(u[0] >= b.u1_min_N - b.tolerance && u[0] <= b.u1_max_N + b.tolerance)) return true;
+  for (int i = 1; i < 4; ++i) {
+    if (!(std::fabs(u[i]) <= b.torque_max_Nm + b.tolerance)) return true;
+  }
+  return false;
+}
+
+Tracking compute_tracking(const std::vector<TrackSample>& s, const InputBounds& bounds) {
+  Tracking tr;
+  tr.samples = s.size();
+  const size_t n = s.size();
+  if (n == 0) return tr;
+
+  for (const auto& x : s) {
+    if (!x.armed) continue;
+    for (int i = 0; i < 4; ++i)
+      tr.u_max[static_cast<size_t>(i)] =
+          std::max(tr.u_max[static_cast<size_t>(i)], std::fabs(x.u[i]));
+    if (violates(x.u, bounds)) ++tr.input_violations;
+  }
+
+  const double* r = s[n - 1].ref_pos_W_m;
+  size_t k0 = n - 1;
+  while (k0 > 0 && s[k0 - 1].ref_pos_W_m[0] == r[0] && s[k0 - 1].ref_pos_W_m[1] == r[1] &&
+         s[k0 - 1].ref_pos_W_m[2] == r[2]) {
+    --k0;
+  }
+  tr.t_step_s = s[k0].t_s;
+  const double* p0 = s[k0].pos_W_m;
+
+  std::vector<double> t(n), err(n), along(n);
+  for (size_t i = 0; i < n; ++i) t[i] = s[i].t_s;
+
+  // Norm of the position error, overshoot along the step direction.
+  double d[3], step = 0.0;
+  for (int j = 0; j < 3; ++j) {
+    d[j] = r[j] - p0[j];
+    step += d[j] * d[j];
+  }
+  step = std::sqrt(step);
+  for (int j = 0; j < 3; ++j) d[j] = step > 0.0 ? d[j] / step : 0.0;
+  for (size_t i = 0; i < n; ++i) {
+    double e2 = 0.0, a = 0.0;
+    for (int j = 0; j < 3; ++j) {
+      const double e = s[i].pos_W_m[j] - r[j];
+      e2 += e * e;
+      a += e * d[j];
+    }
+    err[i] = std::sqrt(e2);
+    along[i] = a;
+  }
+  tr.norm = step_response(t.data(), err.data(), along.data(), n, step, tr.t_step_s);
+
+  for (int j = 0; j < 3; ++j) {
+    const double dj = r[j] - p0[j];
+    const double sign = dj >= 0.0 ? 1.0 : -1.0;
+    for (size_t i = 0; i < n; ++i) {
+      const double e = s[i].pos_W_m[j] - r[j];
+      err[i] = std::fabs(e);
+      along[i] = e * sign;
+    }
+    // A step below a millimetre is no step: report integrals only.
+    const double step_j = std::fabs(dj) > 1e-3 ? std::fabs(dj) : 0.0;
+    tr.axes[static_cast<size_t>(j)] =
+        step_response(t.data(), err.data(), along.data(), n, step_j, tr.t_step_s);
+  }
+  return tr;
+}
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(v.begin(), v.end());
+  // Nearest rank: the smallest value with at least p % of the values <= it.
+  const double rank = std::ceil(p / 100.0 * static_cast<double>(v.size()));
+  size_t idx = rank < 1.0 ? 0 : static_cast<size_t>(rank) - 1;
+  if (idx >= v.size()) idx = v.size() - 1;
+  return v[idx];
+}
+
+}  // namespace nmpcm::metrics

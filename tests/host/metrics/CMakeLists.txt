@@ -1,0 +1,5 @@
+if(TARGET nmpcm_metrics)
+  add_executable(test_metrics test_metrics.cpp)
+  target_link_libraries(test_metrics PRIVATE nmpcm_metrics GTest::gtest_main)
+  gtest_discover_tests(test_metrics PROPERTIES LABELS "unit")
+endif()

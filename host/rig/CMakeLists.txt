@@ -1,0 +1,26 @@
+# nmpcm_rig: recorder (LCM log), report, lockstep session, replay.
+# The recorder and report need only the LCM types; the session needs the
+# simulator, the protocol and a link (host/link, or the in-process host board).
+add_library(nmpcm_rig_log STATIC src/recorder.cpp src/report.cpp)
+target_include_directories(nmpcm_rig_log PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(nmpcm_rig_log PUBLIC nmpcm_lcmtypes nmpcm_metrics nmpcm_protocol)
+target_compile_options(nmpcm_rig_log PRIVATE ${NMPCM_HOST_WARNINGS})
+
+if(TARGET nmpcm_sim AND TARGET nmpcm_link)
+  add_library(nmpcm_rig STATIC src/session.cpp src/emulated_transport.cpp src/host_controller.cpp src/replay.cpp)
+  target_link_libraries(nmpcm_rig PUBLIC nmpcm_rig_log nmpcm_sim nmpcm_link nmpcm_core)
+  target_compile_definitions(nmpcm_rig PRIVATE NMPCM_SOURCE_VERSION="${NMPCM_GIT_DESCRIBE}")
+  if(TARGET nmpcm_board_host)
+    target_link_libraries(nmpcm_rig PRIVATE nmpcm_board_host)
+    target_compile_definitions(nmpcm_rig PRIVATE NMPCM_RIG_HAVE_BOARD_HOST=1)
+  else()
+    target_compile_definitions(nmpcm_rig PRIVATE NMPCM_RIG_HAVE_BOARD_HOST=0)
+  endif()
+  if(TARGET nmpcm_ipopt)
+    target_link_libraries(nmpcm_rig PRIVATE nmpcm_ipopt)
+    target_compile_definitions(nmpcm_rig PRIVATE NMPCM_RIG_HAVE_IPOPT=1)
+  endif()
+  target_compile_options(nmpcm_rig PRIVATE ${NMPCM_HOST_WARNINGS})
+else()
+  message(STATUS "host/rig: nmpcm_sim or nmpcm_link missing; building the recorder/report only (no sessions)")
+endif()

@@ -1,0 +1,107 @@
+// The rig's recording: an LCM log (lcm::LogFile, file only, never multicast)
+// with one channel per kind of event. Channel names, types and the timestamp
+// each event carries are listed in docs/rig.md; every event timestamp is the
+// simulation time in microseconds (lockstep logs are then independent of the
+// host clock and lcm-logplayer plays them back at simulated speed).
+#pragma once
+
+#include <lcm/lcm-cpp.hpp>
+
+#include <cstdint>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "nmpcm_lcm/manifest_t.hpp"
+#include "nmpcm_lcm/motor_command_t.hpp"
+#include "nmpcm_lcm/sensor_frame_t.hpp"
+#include "nmpcm_lcm/session_end_t.hpp"
+#include "nmpcm_lcm/status_t.hpp"
+#include "nmpcm_lcm/timing_t.hpp"
+#include "nmpcm_lcm/truth_t.hpp"
+#include "nmpcm_lcm/wire_bytes_t.hpp"
+
+namespace nmpcm::rig {
+
+// Version of the recording layout (channels + LCM types). Bumped on any change.
+inline constexpr int32_t kLogFormat = 1;
+
+// Channel names.
+inline constexpr const char* kChManifest = "NMPCM_MANIFEST";
+inline constexpr const char* kChTruth = "NMPCM_TRUTH";
+inline constexpr const char* kChSensor = "NMPCM_SENSOR";
+inline constexpr const char* kChCommand = "NMPCM_COMMAND";
+inline constexpr const char* kChStatus = "NMPCM_STATUS";
+inline constexpr const char* kChTiming = "NMPCM_TIMING";
+inline constexpr const char* kChWireTx = "NMPCM_WIRE_TX";  // host -> MCU
+inline constexpr const char* kChWireRx = "NMPCM_WIRE_RX";  // MCU -> host
+inline constexpr const char* kChSessionEnd = "NMPCM_SESSION_END";
+
+// Thrown when a log cannot be written or read; what() names the file.
+class LogError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Writes events to an LCM log file. Not thread-safe (one session loop).
+class Recorder {
+ public:
+  // Creates (truncates) the log at path. Throws LogError if it cannot.
+  explicit Recorder(const std::string& path);
+
+  // Appends one LCM message on channel with event timestamp utime_us.
+  template <class LcmMsg>
+  void write(const char* channel, int64_t utime_us, const LcmMsg& msg) {
+    const int n = msg.getEncodedSize();
+    buffer_.resize(static_cast<size_t>(n));
+    if (msg.encode(buffer_.data(), 0, n) != n) throw LogError("recorder: LCM encode failed on " + std::string(channel));
+    write_raw(channel, utime_us, buffer_.data(), n);
+  }
+
+  // Appends raw wire bytes on kChWireTx / kChWireRx.
+  void write_wire(const char* channel, int64_t utime_us, const uint8_t* data, size_t n);
+
+  // Flushes and closes; further writes throw.
+  void close();
+
+  // Path of the log.
+  const std::string& path() const { return path_; }
+  // Events written so far.
+  int64_t events() const { return events_; }
+
+ private:
+  void write_raw(const char* channel, int64_t utime_us, const void* data, int n);
+  std::string path_;
+  std::unique_ptr<lcm::LogFile> log_;
+  std::vector<uint8_t> buffer_;
+  nmpcm_lcm::wire_bytes_t wire_;
+  int64_t events_ = 0;
+};
+
+// Everything a log holds, decoded, in file order per channel.
+struct RunLog {
+  bool has_manifest = false;
+  nmpcm_lcm::manifest_t manifest;
+  std::vector<nmpcm_lcm::truth_t> truth;
+  std::vector<nmpcm_lcm::sensor_frame_t> sensors;
+  std::vector<nmpcm_lcm::motor_command_t> commands;
+  std::vector<nmpcm_lcm::status_t> status;
+  std::vector<nmpcm_lcm::timing_t> timing;
+  std::vector<nmpcm_lcm::wire_bytes_t> wire_tx;
+  std::vector<nmpcm_lcm::wire_bytes_t> wire_rx;
+  bool has_end = false;
+  nmpcm_lcm::session_end_t end;
+  int64_t events = 0;          // all events read
+  int64_t unknown_events = 0;  // events on channels this rig does not know
+};
+
+// Reads a whole log. Throws LogError if the file cannot be read, an event does
+// not decode, or the manifest is missing.
+RunLog read_log(const std::string& path);
+
+// Checks that the log was written with this rig's protocol schema and log
+// format; returns an empty string if so, else a message naming both versions.
+std::string check_log_compatible(const RunLog& log);
+
+}  // namespace nmpcm::rig

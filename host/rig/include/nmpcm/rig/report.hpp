@@ -1,0 +1,27 @@
+// The run report: every figure of a session computed from what the log holds,
+// so `nmpcm-rig replay LOG --report` gives the same numbers as the run.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "nmpcm/rig/recorder.hpp"
+
+namespace nmpcm::rig {
+
+// report.json content (keys: docs/rig.md) from a log's events.
+nlohmann::json compute_report(const RunLog& log);
+
+// report.md: the same figures for a human.
+std::string report_markdown(const nlohmann::json& report);
+
+// Writes dir/report.json and dir/report.md; throws LogError if it cannot.
+void write_report(const std::string& dir, const nlohmann::json& report);
+
+// Writes one CSV per channel of the log into dir (manifest as manifest.json);
+// returns the files written. Throws LogError.
+std::vector<std::string> export_csv(const RunLog& log, const std::string& dir);
+
+}  // namespace nmpcm::rig

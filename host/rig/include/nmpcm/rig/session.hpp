@@ -1,0 +1,96 @@
+// One rig session: handshake, arming, then the scenario in lockstep with the
+// MCU (the physics waits for the command answering each SensorFrame), every
+// frame recorded, the report written at the end.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "nmpcm/link/transport.hpp"
+#include "nmpcm/protocol/messages.hpp"
+
+namespace nmpcm::rig {
+
+// A session that could not run (handshake refused, command timeout, link
+// gone, bad option). what() says what happened and what to check.
+class SessionError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// How the command of tick k is delayed before it reaches the motor model.
+struct DelayPolicy {
+  enum class Kind : uint8_t { kZero, kMeasured, kFixed };
+  Kind kind = Kind::kZero;
+  int64_t fixed_us = 0;  // kFixed only
+  // Parses "zero" | "measured" | "fixed:US"; throws SessionError otherwise.
+  static DelayPolicy parse(const std::string& text);
+  std::string to_string() const;
+};
+
+// A controller name of --controller.
+struct ControllerChoice {
+  std::string name;                     // canonical: pid, nmpc-pid, nmpc-full, nmpc-ipopt
+  protocol::ControllerKind mcu_kind{};  // what the MCU runs
+  bool host_ipopt = false;              // the host computes u with IpoptNmpc
+  // Parses pid | nmpc | nmpc-pid | nmpc-full | nmpc-ipopt ("nmpc" = nmpc-pid); throws SessionError.
+  static ControllerChoice parse(const std::string& text);
+};
+
+// One progress report (about every 0.25 s of wall time).
+struct Progress {
+  double sim_time_s = 0;
+  double duration_s = 0;
+  double wall_s = 0;
+  double realtime_factor = 0;
+  double solve_us_last = 0;       // [us] last tick's solve time
+  double position_error_m = 0;    // [m] |p - p_ref| now
+};
+
+struct SessionOptions {
+  std::string scenario = "paper-step";  // name or path (sim::load_scenario)
+  std::string scenario_json;            // non-empty: use this scenario text instead (rerun)
+  std::string controller = "nmpc-pid";
+  std::string mcu = "emulated";
+  std::string mode = "lockstep";        // lockstep (realtime: not in this build)
+  std::optional<uint64_t> seed;         // default: the scenario's seed
+  std::string delay = "zero";           // DelayPolicy text
+  std::string out_dir;                  // empty: a fresh folder under runs/
+  double duration_s = 0;                // > 0: override the scenario's duration
+  int horizon = 0;                      // NMPC horizon N; 0 = firmware default
+  std::chrono::milliseconds command_timeout{2000};  // wall time to wait for each answer
+  bool record_wire = true;              // raw wire bytes in the log
+  link::LinkOptions link;
+  // Tests: use this transport instead of opening options.mcu.
+  std::function<std::unique_ptr<link::Transport>()> transport_factory;
+  // Called about every 0.25 s of wall time.
+  std::function<void(const Progress&)> on_progress;
+};
+
+struct SessionResult {
+  std::string out_dir;      // where report.json, report.md and run.lcm are
+  std::string log_path;     // OUT/run.lcm
+  nlohmann::json report;    // the content of report.json
+  nlohmann::json manifest;  // the manifest's JSON (every parameter)
+};
+
+// Runs a session to the end of the scenario. Writes OUT/run.lcm, OUT/report.json,
+// OUT/report.md. Throws SessionError (the log then ends with a session_end event
+// carrying the error, and no report is written).
+SessionResult run_session(const SessionOptions& options);
+
+// Options to run the session of a recorded manifest again (replay --rerun).
+SessionOptions options_from_manifest(const nlohmann::json& manifest);
+
+// A fresh directory name under base: base/YYYYmmdd-HHMMSS-<scenario>-<controller>-s<seed>[-n].
+std::string fresh_run_dir(const std::string& base, const std::string& scenario,
+                          const std::string& controller, uint64_t seed);
+
+}  // namespace nmpcm::rig

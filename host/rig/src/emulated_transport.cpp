@@ -1,0 +1,60 @@
+#include "nmpcm/rig/emulated_transport.hpp"
+
+#include <vector>
+
+#if NMPCM_RIG_HAVE_BOARD_HOST
+#include "nmpcm/boards/host/emulated_mcu.hpp"
+#endif
+
+namespace nmpcm::rig {
+
+namespace {
+
+#if NMPCM_RIG_HAVE_BOARD_HOST
+// Bytes go straight into the emulated MCU, which runs the app synchronously
+// on receive(); whatever it produced is there to read at once.
+class InProcessMcu final : public link::Transport {
+ public:
+  explicit InProcessMcu(uint32_t boot_counter) : mcu_(boot_counter) {}
+  void write(const uint8_t* data, size_t n) override {
+    mcu_.receive(data, n);
+    stats_.bytes_written += n;
+  }
+  size_t read(uint8_t* out, size_t cap, std::chrono::microseconds) override {
+    const size_t n = mcu_.transmit(out, cap);
+    stats_.bytes_read += n;
+    return n;
+  }
+  std::string describe() const override { return "emulated (in-process EmulatedMcu, rig adapter)"; }
+  void set_mcu_time_us(uint64_t t_us) override { mcu_.set_time_us(t_us); }
+  bool has_virtual_clock() const override { return true; }
+
+ private:
+  nmpcm::boards::host::EmulatedMcu mcu_;
+};
+#endif
+
+}  // namespace
+
+std::unique_ptr<link::Transport> make_in_process_mcu(uint32_t boot_counter) {
+#if NMPCM_RIG_HAVE_BOARD_HOST
+  return std::make_unique<InProcessMcu>(boot_counter);
+#else
+  (void)boot_counter;
+  throw link::LinkError(link::LinkErrorKind::kNotImplemented,
+                        "emulated MCU: this build has no firmware host board (firmware/boards/host)");
+#endif
+}
+
+std::unique_ptr<link::Transport> open_rig_transport(const std::string& spec, const link::LinkOptions& options) {
+  try {
+    return link::open_transport(spec, options);
+  } catch (const link::LinkError& e) {
+    if (spec == "emulated" && e.kind() == link::LinkErrorKind::kNotImplemented) {
+      return make_in_process_mcu(options.boot_counter);
+    }
+    throw;
+  }
+}
+
+}  // namespace nmpcm::rig

@@ -1,0 +1,343 @@
+#include "nmpcm/rig/report.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "nmpcm/metrics/metrics.hpp"
+#include "nmpcm/protocol/messages.hpp"
+
+namespace nmpcm::rig {
+
+namespace {
+
+nlohmann::json num(double v) {
+  // JSON has no NaN: a figure that does not exist (never settled) is null.
+  if (!std::isfinite(v)) return nullptr;
+  return v;
+}
+
+nlohmann::json step_json(const metrics::StepMetrics& m) {
+  return {{"step_size_m", m.step_size},
+          {"settling_time_s", m.settled ? num(m.settling_time_s) : nlohmann::json(nullptr)},
+          {"settled", m.settled},
+          {"overshoot_pct", m.overshoot_pct},
+          {"iae", m.iae},
+          {"ise", m.ise},
+          {"itae", m.itae},
+          {"itse", m.itse},
+          {"final_error_m", m.final_error}};
+}
+
+}  // namespace
+
+nlohmann::json compute_report(const RunLog& log) {
+  nlohmann::json j;
+  nlohmann::json man = nlohmann::json::object();
+  if (!log.manifest.json.empty()) man = nlohmann::json::parse(log.manifest.json, nullptr, false);
+  if (man.is_discarded()) man = nlohmann::json::object();
+  j["scenario"] = log.manifest.scenario;
+  j["controller"] = log.manifest.controller;
+  j["mcu"] = log.manifest.mcu;
+  j["mode"] = log.manifest.mode;
+  j["seed"] = log.manifest.seed;
+  j["delay"] = man.value("delay", std::string("zero"));
+  j["firmware_build_id"] = log.manifest.firmware_build_id;
+  j["source_version"] = log.manifest.source_version;
+  char hash[16];
+  std::snprintf(hash, sizeof(hash), "0x%08x", static_cast<unsigned>(log.manifest.schema_hash));
+  j["schema_hash"] = hash;
+
+  const double duration = log.has_end ? log.end.duration_s : 0.0;
+  const double wall = log.has_end ? log.end.wall_s : 0.0;
+  j["duration_s"] = duration;
+  j["wall_s"] = wall;
+  j["realtime_factor"] = wall > 0 ? num(duration / wall) : nlohmann::json(nullptr);
+  j["ok"] = log.has_end && log.end.ok != 0;
+  if (log.has_end && !log.end.error.empty()) j["error"] = log.end.error;
+
+  // Tracking: truth of tick k with the input the plant got at tick k.
+  std::map<int32_t, const nmpcm_lcm::timing_t*> by_tick;
+  for (const auto& t : log.timing) by_tick[t.tick] = &t;
+  std::vector<metrics::TrackSample> samples;
+  samples.reserve(log.truth.size());
+  for (const auto& tr : log.truth) {
+    metrics::TrackSample s;
+    s.t_s = static_cast<double>(tr.utime) * 1e-6;
+    for (int i = 0; i < 3; ++i) {
+      s.pos_W_m[i] = tr.state[i];
+      s.ref_pos_W_m[i] = tr.ref_pos_W_m[i];
+    }
+    auto it = by_tick.find(tr.tick);
+    if (it != by_tick.end()) {
+      for (int i = 0; i < 4; ++i) s.u[i] = it->second->u[i];
+      s.armed = it->second->armed != 0;
+    }
+    samples.push_back(s);
+  }
+  const metrics::Tracking tr = metrics::compute_tracking(samples);
+  nlohmann::json tracking = step_json(tr.norm);
+  tracking["u_max"] = {tr.u_max[0], tr.u_max[1], tr.u_max[2], tr.u_max[3]};
+  tracking["t_step_s"] = tr.t_step_s;
+  tracking["axes"] = {{"x", step_json(tr.axes[0])}, {"y", step_json(tr.axes[1])}, {"z", step_json(tr.axes[2])}};
+  j["tracking"] = tracking;
+  j["constraints"] = {{"input_violations", tr.input_violations}};
+
+  // Timing: every tick that got an answer.
+  std::vector<double> solve, qp, rtt;
+  for (const auto& t : log.timing) {
+    solve.push_back(t.solve_us);
+    qp.push_back(t.qp_iterations);
+    rtt.push_back(static_cast<double>(t.round_trip_wall_ns) * 1e-3);
+  }
+  auto mx = [](const std::vector<double>& v) { return v.empty() ? NAN : metrics::percentile(v, 100); };
+  j["timing"] = {
+      {"solve_us", {{"p50", num(metrics::percentile(solve, 50))}, {"p99", num(metrics::percentile(solve, 99))}, {"max", num(mx(solve))}}},
+      {"qp_iterations", {{"p50", num(metrics::percentile(qp, 50))}, {"max", num(mx(qp))}}},
+      {"round_trip_wall_us", {{"p50", num(metrics::percentile(rtt, 50))}, {"p99", num(metrics::percentile(rtt, 99))}, {"max", num(mx(rtt))}}},
+      {"ticks", log.has_end ? log.end.ticks : static_cast<int32_t>(log.timing.size())}};
+
+  // Firmware-side counters from the last heartbeat.
+  if (!log.status.empty()) {
+    const auto& st = log.status.back();
+    j["firmware"] = {{"frames_ok", st.frames_ok},           {"crc_errors", st.crc_errors},
+                     {"decode_errors", st.decode_errors},   {"loop_overruns", st.loop_overruns},
+                     {"solver_failures", st.solver_failures}, {"sensor_timeouts", st.sensor_timeouts},
+                     {"stack_free_bytes", st.stack_free_bytes}, {"failsafe", st.failsafe},
+                     {"boot_counter", st.boot_counter}};
+  }
+  if (log.has_end) {
+    j["link"] = {{"frames_sent", log.end.frames_sent}, {"frames_received", log.end.frames_received},
+                 {"crc_errors", log.end.crc_errors},   {"dropped", log.end.dropped},
+                 {"timeouts", log.end.timeouts}};
+  } else {
+    j["link"] = {{"frames_sent", 0}, {"frames_received", 0}, {"crc_errors", 0}, {"dropped", 0}, {"timeouts", 0}};
+  }
+  return j;
+}
+
+namespace {
+
+std::string fmt(const nlohmann::json& v, const char* f = "%.4g") {
+  if (v.is_null()) return "-";
+  if (v.is_boolean()) return v.get<bool>() ? "yes" : "no";
+  if (v.is_number()) {
+    char b[64];
+    std::snprintf(b, sizeof(b), f, v.get<double>());
+    return b;
+  }
+  if (v.is_string()) return v.get<std::string>();
+  return v.dump();
+}
+
+}  // namespace
+
+std::string report_markdown(const nlohmann::json& r) {
+  std::ostringstream o;
+  o << "# nmpcm-rig run: " << fmt(r["scenario"]) << " / " << fmt(r["controller"]) << "\n\n";
+  o << "| | |\n|---|---|\n";
+  for (const char* k : {"scenario", "controller", "mcu", "mode", "seed", "delay", "firmware_build_id", "source_version",
+                        "schema_hash", "ok"}) {
+    if (r.contains(k)) o << "| " << k << " | " << fmt(r[k], "%.0f") << " |\n";
+  }
+  o << "| duration_s | " << fmt(r["duration_s"]) << " |\n";
+  o << "| wall_s | " << fmt(r["wall_s"]) << " |\n";
+  o << "| realtime_factor | " << fmt(r["realtime_factor"], "%.1f") << " |\n";
+  if (r.contains("error")) o << "| error | " << fmt(r["error"]) << " |\n";
+
+  const auto& t = r["tracking"];
+  o << "\n## Tracking (step to the final reference, 5 % band)\n\n";
+  o << "| signal | step [m] | settling [s] | overshoot [%] | IAE | ISE | ITAE | ITSE | final error [m] |\n";
+  o << "|---|---|---|---|---|---|---|---|---|\n";
+  auto row = [&](const std::string& name, const nlohmann::json& m) {
+    o << "| " << name << " | " << fmt(m["step_size_m"]) << " | " << fmt(m["settling_time_s"]) << " | "
+      << fmt(m["overshoot_pct"]) << " | " << fmt(m["iae"]) << " | " << fmt(m["ise"]) << " | " << fmt(m["itae"]) << " | "
+      << fmt(m["itse"]) << " | " << fmt(m["final_error_m"]) << " |\n";
+  };
+  row("norm", t);
+  for (const char* a : {"x", "y", "z"}) row(a, t["axes"][a]);
+  o << "\nU max: U1 " << fmt(t["u_max"][0]) << " N, U2 " << fmt(t["u_max"][1]) << " N m, U3 " << fmt(t["u_max"][2])
+    << " N m, U4 " << fmt(t["u_max"][3]) << " N m; input-bound violations: "
+    << fmt(r["constraints"]["input_violations"], "%.0f") << "\n";
+
+  const auto& tm = r["timing"];
+  o << "\n## Timing\n\n| figure | p50 | p99 | max |\n|---|---|---|---|\n";
+  o << "| solve time [us] | " << fmt(tm["solve_us"]["p50"]) << " | " << fmt(tm["solve_us"]["p99"]) << " | "
+    << fmt(tm["solve_us"]["max"]) << " |\n";
+  o << "| QP iterations | " << fmt(tm["qp_iterations"]["p50"]) << " | | " << fmt(tm["qp_iterations"]["max"]) << " |\n";
+  o << "| host round trip [us] | " << fmt(tm["round_trip_wall_us"]["p50"]) << " | "
+    << fmt(tm["round_trip_wall_us"]["p99"]) << " | " << fmt(tm["round_trip_wall_us"]["max"]) << " |\n";
+  o << "\nTicks: " << fmt(tm["ticks"], "%.0f") << "\n";
+
+  const auto& l = r["link"];
+  o << "\n## Link (host side)\n\n| frames sent | frames received | CRC errors | dropped | timeouts |\n"
+       "|---|---|---|---|---|\n";
+  o << "| " << fmt(l["frames_sent"], "%.0f") << " | " << fmt(l["frames_received"], "%.0f") << " | "
+    << fmt(l["crc_errors"], "%.0f") << " | " << fmt(l["dropped"], "%.0f") << " | " << fmt(l["timeouts"], "%.0f")
+    << " |\n";
+  if (r.contains("firmware")) {
+    o << "\n## Firmware counters (last Status)\n\n| | |\n|---|---|\n";
+    for (auto it = r["firmware"].begin(); it != r["firmware"].end(); ++it) {
+      o << "| " << it.key() << " | " << fmt(it.value(), "%.0f") << " |\n";
+    }
+  }
+  return o.str();
+}
+
+void write_report(const std::string& dir, const nlohmann::json& report) {
+  std::filesystem::create_directories(dir);
+  {
+    std::ofstream f(dir + "/report.json");
+    if (!f) throw LogError("cannot write " + dir + "/report.json");
+    f << report.dump(2) << "\n";
+  }
+  std::ofstream f(dir + "/report.md");
+  if (!f) throw LogError("cannot write " + dir + "/report.md");
+  f << report_markdown(report);
+}
+
+namespace {
+
+// A CSV writer with %.17g doubles (exact round trip).
+class Csv {
+ public:
+  Csv(const std::string& path) : f_(path) {
+    if (!f_) throw LogError("cannot write " + path);
+  }
+  Csv& h(const std::string& name, int count = 1) {
+    for (int i = 0; i < count; ++i) cell(count == 1 ? name : name + "_" + std::to_string(i));
+    return *this;
+  }
+  template <class T>
+  Csv& v(const T& x) {
+    if constexpr (std::is_floating_point_v<T>) {
+      char b[40];
+      std::snprintf(b, sizeof(b), "%.17g", static_cast<double>(x));
+      cell(b);
+    } else {
+      cell(std::to_string(x));
+    }
+    return *this;
+  }
+  template <class T, size_t N>
+  Csv& v(const T (&x)[N]) {
+    for (size_t i = 0; i < N; ++i) v(x[i]);
+    return *this;
+  }
+  Csv& s(const std::string& x) {
+    std::string q = "\"";
+    for (char c : x) q += (c == '"') ? std::string("\"\"") : std::string(1, c);
+    cell(q + "\"");
+    return *this;
+  }
+  void end() {
+    f_ << line_ << "\n";
+    line_.clear();
+    first_ = true;
+  }
+
+ private:
+  void cell(const std::string& c) {
+    if (!first_) line_ += ',';
+    line_ += c;
+    first_ = false;
+  }
+  std::ofstream f_;
+  std::string line_;
+  bool first_ = true;
+};
+
+std::string hex(const std::vector<uint8_t>& d) {
+  static const char* k = "0123456789abcdef";
+  std::string s;
+  s.reserve(d.size() * 2);
+  for (uint8_t b : d) {
+    s += k[b >> 4];
+    s += k[b & 15];
+  }
+  return s;
+}
+
+}  // namespace
+
+std::vector<std::string> export_csv(const RunLog& log, const std::string& dir) {
+  std::filesystem::create_directories(dir);
+  std::vector<std::string> files;
+  auto path = [&](const char* ch) {
+    files.push_back(dir + "/" + ch + ".csv");
+    return files.back();
+  };
+  {
+    files.push_back(dir + "/NMPCM_MANIFEST.json");
+    std::ofstream f(files.back());
+    nlohmann::json m = nlohmann::json::parse(log.manifest.json, nullptr, false);
+    if (m.is_discarded()) m = log.manifest.json;
+    f << m.dump(2) << "\n";
+  }
+  {
+    Csv c(path(kChTruth));
+    c.h("utime").h("tick").h("x").h("y").h("z").h("phi").h("theta").h("psi").h("vx").h("vy").h("vz").h("phid")
+        .h("thetad").h("psid").h("rotor_radps", 4).h("ref_mode").h("ref_pos_W_m", 3).h("ref_yaw_rad")
+        .h("ref_att_rad", 2).end();
+    for (const auto& e : log.truth)
+      c.v(e.utime).v(e.tick).v(e.state).v(e.rotor_radps).v(int{e.ref_mode}).v(e.ref_pos_W_m).v(e.ref_yaw_rad)
+          .v(e.ref_att_rad).end();
+  }
+  {
+    Csv c(path(kChSensor));
+    c.h("utime").h("sensor_seq").h("sim_time_us").h("valid").h("accel_B_mps2", 3).h("gyro_B_radps", 3)
+        .h("flow_B_radps", 2).h("range_m").h("truth_state", 12).h("ref_mode").h("ref_pos_W_m", 3).h("ref_yaw_rad")
+        .h("ref_att_rad", 2).end();
+    for (const auto& e : log.sensors)
+      c.v(e.utime).v(e.sensor_seq).v(e.sim_time_us).v(e.valid).v(e.accel_B_mps2).v(e.gyro_B_radps).v(e.flow_B_radps)
+          .v(e.range_m).v(e.truth_state).v(e.ref_mode).v(e.ref_pos_W_m).v(e.ref_yaw_rad).v(e.ref_att_rad).end();
+  }
+  {
+    Csv c(path(kChCommand));
+    c.h("utime").h("sensor_seq").h("rotor_radps", 4).h("u", 4).h("t_rx_us").h("t_solve_start_us")
+        .h("t_solve_end_us").h("t_tx_us").h("solve_cycles").h("solve_us").h("qp_iterations").h("solver_status")
+        .h("controller").h("flags").h("apply_utime").end();
+    for (const auto& e : log.commands)
+      c.v(e.utime).v(e.sensor_seq).v(e.rotor_radps).v(e.u).v(e.t_rx_us).v(e.t_solve_start_us).v(e.t_solve_end_us)
+          .v(e.t_tx_us).v(e.solve_cycles).v(e.solve_us).v(e.qp_iterations).v(e.solver_status).v(e.controller)
+          .v(e.flags).v(e.apply_utime).end();
+  }
+  {
+    Csv c(path(kChStatus));
+    c.h("utime").h("uptime_us").h("boot_counter").h("armed").h("failsafe").h("controller").h("frames_ok")
+        .h("crc_errors").h("decode_errors").h("loop_overruns").h("solver_failures").h("sensor_timeouts")
+        .h("stack_free_bytes").end();
+    for (const auto& e : log.status)
+      c.v(e.utime).v(e.uptime_us).v(e.boot_counter).v(e.armed).v(e.failsafe).v(e.controller).v(e.frames_ok)
+          .v(e.crc_errors).v(e.decode_errors).v(e.loop_overruns).v(e.solver_failures).v(e.sensor_timeouts)
+          .v(e.stack_free_bytes).end();
+  }
+  {
+    Csv c(path(kChTiming));
+    c.h("utime").h("tick").h("round_trip_wall_ns").h("host_solve_wall_ns").h("delay_us").h("solve_us")
+        .h("qp_iterations").h("armed").h("u", 4).h("rotor_cmd_radps", 4).end();
+    for (const auto& e : log.timing)
+      c.v(e.utime).v(e.tick).v(e.round_trip_wall_ns).v(e.host_solve_wall_ns).v(e.delay_us).v(e.solve_us)
+          .v(e.qp_iterations).v(int{e.armed}).v(e.u).v(e.rotor_cmd_radps).end();
+  }
+  for (const auto* ch : {kChWireTx, kChWireRx}) {
+    const auto& v = std::string(ch) == kChWireTx ? log.wire_tx : log.wire_rx;
+    Csv c(path(ch));
+    c.h("utime").h("size").h("data_hex").end();
+    for (const auto& e : v) c.v(e.utime).v(e.size).s(hex(e.data)).end();
+  }
+  if (log.has_end) {
+    Csv c(path(kChSessionEnd));
+    c.h("utime").h("ticks").h("duration_s").h("wall_s").h("frames_sent").h("frames_received").h("crc_errors")
+        .h("dropped").h("timeouts").h("ok").h("error").end();
+    const auto& e = log.end;
+    c.v(e.utime).v(e.ticks).v(e.duration_s).v(e.wall_s).v(e.frames_sent).v(e.frames_received).v(e.crc_errors)
+        .v(e.dropped).v(e.timeouts).v(int{e.ok}).s(e.error).end();
+  }
+  return files;
+}
+
+}  // namespace nmpcm::rig

@@ -1,0 +1,660 @@
+#include "nmpcm/rig/session.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+
+#include "nmpcm/core/quad_params.hpp"
+#include "nmpcm/protocol/codec.hpp"
+#include "nmpcm/rig/emulated_transport.hpp"
+#include "nmpcm/rig/host_controller.hpp"
+#include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/report.hpp"
+#include "nmpcm/sim/quad_plant.hpp"
+#include "nmpcm/sim/scenario.hpp"
+#include "nmpcm/sim/sensors.hpp"
+
+#ifndef NMPCM_SOURCE_VERSION
+#define NMPCM_SOURCE_VERSION "unknown"
+#endif
+
+namespace nmpcm::rig {
+
+namespace proto = nmpcm::protocol;
+using Clock = std::chrono::steady_clock;
+
+DelayPolicy DelayPolicy::parse(const std::string& text) {
+  DelayPolicy d;
+  if (text == "zero") return d;
+  if (text == "measured") {
+    d.kind = Kind::kMeasured;
+    return d;
+  }
+  if (text.rfind("fixed:", 0) == 0) {
+    const std::string n = text.substr(6);
+    char* end = nullptr;
+    const long long us = std::strtoll(n.c_str(), &end, 10);
+    if (!n.empty() && end && *end == '\0' && us >= 0) {
+      d.kind = Kind::kFixed;
+      d.fixed_us = us;
+      return d;
+    }
+  }
+  throw SessionError("--delay '" + text + "': expected zero, measured or fixed:US (microseconds >= 0)");
+}
+
+std::string DelayPolicy::to_string() const {
+  switch (kind) {
+    case Kind::kZero:
+      return "zero";
+    case Kind::kMeasured:
+      return "measured";
+    case Kind::kFixed:
+      return "fixed:" + std::to_string(fixed_us);
+  }
+  return "?";
+}
+
+ControllerChoice ControllerChoice::parse(const std::string& t) {
+  ControllerChoice c;
+  if (t == "pid") {
+    c.name = "pid";
+    c.mcu_kind = proto::ControllerKind::kPid;
+  } else if (t == "nmpc" || t == "nmpc-pid") {
+    c.name = "nmpc-pid";
+    c.mcu_kind = proto::ControllerKind::kNmpcPid;
+  } else if (t == "nmpc-full") {
+    c.name = "nmpc-full";
+    c.mcu_kind = proto::ControllerKind::kNmpcFull;
+  } else if (t == "nmpc-ipopt") {
+    c.name = "nmpc-ipopt";
+    c.mcu_kind = proto::ControllerKind::kHold;
+    c.host_ipopt = true;
+  } else {
+    throw SessionError("--controller '" + t + "': expected pid, nmpc, nmpc-pid, nmpc-full or nmpc-ipopt");
+  }
+  return c;
+}
+
+std::string fresh_run_dir(const std::string& base, const std::string& scenario, const std::string& controller,
+                          uint64_t seed) {
+  std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char stamp[32];
+  std::strftime(stamp, sizeof(stamp), "%Y%m%d-%H%M%S", &tm);
+  std::string name = std::string(stamp) + "-" + scenario + "-" + controller + "-s" + std::to_string(seed);
+  for (char& c : name)
+    if (c == '/' || c == ' ') c = '_';
+  std::string dir = base + "/" + name;
+  for (int n = 2; std::filesystem::exists(dir); ++n) dir = base + "/" + name + "-" + std::to_string(n);
+  return dir;
+}
+
+namespace {
+
+const char* refusal_name(uint8_t r) {
+  switch (static_cast<proto::ConfigRefusal>(r)) {
+    case proto::ConfigRefusal::kNone:
+      return "none";
+    case proto::ConfigRefusal::kBadController:
+      return "controller not available on this firmware";
+    case proto::ConfigRefusal::kBadHorizon:
+      return "horizon out of range";
+    case proto::ConfigRefusal::kBadTimeout:
+      return "bad sensor timeout";
+    case proto::ConfigRefusal::kBadPeriod:
+      return "bad control period";
+    case proto::ConfigRefusal::kBadMass:
+      return "bad mass";
+    case proto::ConfigRefusal::kBadWeights:
+      return "bad weights";
+    case proto::ConfigRefusal::kRearmNeedsDisarm:
+      return "re-arm needs a disarm first";
+  }
+  return "unknown reason";
+}
+
+std::string hex32(uint32_t v) {
+  char b[16];
+  std::snprintf(b, sizeof(b), "0x%08x", v);
+  return b;
+}
+
+// The session's state; one instance per run_session call.
+class Session {
+ public:
+  explicit Session(const SessionOptions& o) : opt_(o) {}
+
+  SessionResult run();
+
+ private:
+  // Sends one message as a frame (recorded on NMPCM_WIRE_TX).
+  template <class Msg>
+  void send(const Msg& m) {
+    const size_t n = proto::encode_frame(m, tx_seq_++, tx_buf_, sizeof(tx_buf_));
+    if (n == 0) throw SessionError("internal: frame buffer too small for " + std::string(Msg::kName));
+    if (rec_ && opt_.record_wire) rec_->write_wire(kChWireTx, now_us_, tx_buf_, n);
+    transport_->write(tx_buf_, n);
+    ++frames_sent_;
+  }
+
+  // Reads and dispatches frames until done() is true or the timeout passes.
+  // Returns false on timeout.
+  template <class Done>
+  bool pump_until(Done&& done, std::chrono::milliseconds timeout);
+
+  void on_frame(const proto::FrameView& f);
+  void record_status(const proto::Status& s);
+  [[noreturn]] void fail(const std::string& what);
+
+  SessionOptions opt_;
+  std::unique_ptr<link::Transport> transport_;
+  std::unique_ptr<Recorder> rec_;
+  proto::Decoder decoder_;
+  uint8_t tx_buf_[proto::kMaxFrameBytes];
+  uint8_t rx_buf_[4096];
+  uint16_t tx_seq_ = 0;
+  int64_t now_us_ = 0;  // simulation time: every event's timestamp
+  uint64_t frames_sent_ = 0;
+  uint64_t timeouts_ = 0;
+  uint64_t unexpected_ = 0;  // valid frames whose payload did not decode
+
+  // What the dispatcher saw last.
+  bool have_hello_ack_ = false;
+  proto::HelloAck hello_ack_{};
+  bool have_config_ack_ = false;
+  proto::ConfigAck config_ack_{};
+  bool have_command_ = false;
+  proto::MotorCommand command_{};
+  std::vector<std::string> firmware_log_;
+
+  RunLog log_;  // what the report is computed from (wire bytes not kept)
+  Clock::time_point wall_start_;
+  int ticks_done_ = 0;
+  double duration_s_ = 0;
+};
+
+template <class Done>
+bool Session::pump_until(Done&& done, std::chrono::milliseconds timeout) {
+  const auto deadline = Clock::now() + timeout;
+  while (!done()) {
+    const auto now = Clock::now();
+    if (now >= deadline) return false;
+    const auto left = std::chrono::duration_cast<std::chrono::microseconds>(deadline - now);
+    const size_t n = transport_->read(rx_buf_, sizeof(rx_buf_), left);
+    if (n == 0) {
+      // An in-process MCU answers synchronously: nothing now means nothing ever.
+      if (transport_->has_virtual_clock()) return done();
+      continue;
+    }
+    if (rec_ && opt_.record_wire) rec_->write_wire(kChWireRx, now_us_, rx_buf_, n);
+    decoder_.feed(rx_buf_, n, [this](const proto::FrameView& f) { on_frame(f); });
+  }
+  return true;
+}
+
+void Session::on_frame(const proto::FrameView& f) {
+  const bool ok = proto::dispatch(f, [this](const auto& m) {
+    using M = std::decay_t<decltype(m)>;
+    if constexpr (std::is_same_v<M, proto::HelloAck>) {
+      hello_ack_ = m;
+      have_hello_ack_ = true;
+    } else if constexpr (std::is_same_v<M, proto::ConfigAck>) {
+      config_ack_ = m;
+      have_config_ack_ = true;
+    } else if constexpr (std::is_same_v<M, proto::MotorCommand>) {
+      command_ = m;
+      have_command_ = true;
+    } else if constexpr (std::is_same_v<M, proto::Status>) {
+      record_status(m);
+    } else if constexpr (std::is_same_v<M, proto::Log>) {
+      char text[sizeof(m.text) + 1] = {};
+      std::memcpy(text, m.text, sizeof(m.text));
+      firmware_log_.emplace_back(text);
+    }
+  });
+  if (!ok) ++unexpected_;
+}
+
+void Session::record_status(const proto::Status& s) {
+  nmpcm_lcm::status_t e;
+  e.utime = now_us_;
+  e.uptime_us = static_cast<int64_t>(s.uptime_us);
+  e.boot_counter = s.boot_counter;
+  e.armed = s.armed;
+  e.failsafe = s.failsafe;
+  e.controller = s.controller;
+  e.frames_ok = s.frames_ok;
+  e.crc_errors = s.crc_errors;
+  e.decode_errors = s.decode_errors;
+  e.loop_overruns = s.loop_overruns;
+  e.solver_failures = s.solver_failures;
+  e.sensor_timeouts = s.sensor_timeouts;
+  e.stack_free_bytes = s.stack_free_bytes;
+  if (rec_) rec_->write(kChStatus, now_us_, e);
+  log_.status.push_back(e);
+}
+
+void Session::fail(const std::string& what) {
+  // The log says why it ends, then the caller hears it.
+  if (rec_) {
+    nmpcm_lcm::session_end_t end{};
+    end.utime = now_us_;
+    end.ticks = ticks_done_;
+    end.duration_s = static_cast<double>(now_us_) * 1e-6;
+    end.wall_s = std::chrono::duration<double>(Clock::now() - wall_start_).count();
+    const auto& st = decoder_.stats();
+    end.frames_sent = static_cast<int64_t>(frames_sent_);
+    end.frames_received = st.frames_ok;
+    end.crc_errors = st.dropped_for(proto::DropReason::kBadCrc);
+    end.dropped = st.dropped_total() - st.dropped_for(proto::DropReason::kBadCrc) + unexpected_;
+    end.timeouts = static_cast<int64_t>(timeouts_);
+    end.ok = 0;
+    end.error = what;
+    try {
+      rec_->write(kChSessionEnd, now_us_, end);
+      rec_->close();
+    } catch (const std::exception&) {
+      // The original error matters more than a failed log close.
+    }
+  }
+  throw SessionError(what);
+}
+
+SessionResult Session::run() {
+  const ControllerChoice ctl = ControllerChoice::parse(opt_.controller);
+  const DelayPolicy delay = DelayPolicy::parse(opt_.delay);
+  if (opt_.mode != "lockstep") {
+    throw SessionError("--mode '" + opt_.mode + "': only lockstep is implemented in this build");
+  }
+
+  sim::Scenario sc;
+  try {
+    sc = opt_.scenario_json.empty() ? sim::load_scenario(opt_.scenario)
+                                    : sim::parse_scenario(opt_.scenario_json, "manifest of " + opt_.scenario);
+  } catch (const std::exception& e) {
+    throw SessionError(std::string("scenario: ") + e.what());
+  }
+  if (opt_.duration_s > 0) sc.duration_s = opt_.duration_s;
+  const uint64_t seed = opt_.seed ? *opt_.seed : sc.seed;
+  const double dt = sc.physics_dt_s;
+  const long steps_per_tick = std::lround(sc.control_period_s / dt);
+  if (steps_per_tick < 1 || std::fabs(static_cast<double>(steps_per_tick) * dt - sc.control_period_s) > 1e-9) {
+    throw SessionError("scenario '" + sc.name + "': control_period_s must be a whole number of physics steps");
+  }
+  const long ticks = std::lround(sc.duration_s / sc.control_period_s);
+  const int64_t physics_dt_us = std::llround(dt * 1e6);
+  const int64_t period_us = static_cast<int64_t>(steps_per_tick) * physics_dt_us;
+
+  std::unique_ptr<HostController> host_ctl;
+  if (ctl.host_ipopt) host_ctl = make_ipopt_controller(sc, opt_.horizon);  // throws SessionError if not built
+
+  // Output folder and log.
+  std::string out = opt_.out_dir.empty() ? fresh_run_dir("runs", sc.name, ctl.name, seed) : opt_.out_dir;
+  std::filesystem::create_directories(out);
+  SessionResult result;
+  result.out_dir = out;
+  result.log_path = out + "/run.lcm";
+
+  // Link.
+  try {
+    if (opt_.transport_factory) {
+      transport_ = opt_.transport_factory();
+    } else {
+      transport_ = open_rig_transport(opt_.mcu, opt_.link);
+    }
+  } catch (const link::LinkError& e) {
+    throw SessionError(std::string("link: ") + e.what());
+  }
+
+  // Plant and sensors.
+  sim::PlantConfig pc = sim::PlantConfig::from_scenario(sc);
+  sim::QuadPlant plant(pc);
+  plant.reset(sc.initial_state, true);
+  sim::SensorSuite sensors(sc.sensors, seed, sc.faults);
+
+  rec_ = std::make_unique<Recorder>(result.log_path);
+  wall_start_ = Clock::now();
+
+  // Handshake: Hello -> HelloAck with our nonce and schema.
+  now_us_ = 0;
+  transport_->set_mcu_time_us(0);
+  proto::Hello hello;
+  hello.protocol_version = proto::kProtocolVersion;
+  hello.schema_hash = proto::kSchemaHash;
+  hello.host_nonce = static_cast<uint32_t>(seed * 2654435761u + 1u);
+  try {
+    send(hello);
+    if (!pump_until([&] { return have_hello_ack_ && hello_ack_.host_nonce == hello.host_nonce; },
+                    opt_.command_timeout)) {
+      ++timeouts_;
+      fail("handshake: no HelloAck from the MCU (" + transport_->describe() + ") within " +
+           std::to_string(opt_.command_timeout.count()) + " ms; is the firmware running and speaking protocol v" +
+           std::to_string(int{proto::kProtocolVersion}) + "?");
+    }
+  } catch (const link::LinkError& e) {
+    fail(std::string("handshake: link: ") + e.what());
+  }
+  if (hello_ack_.schema_hash != proto::kSchemaHash || hello_ack_.protocol_version != proto::kProtocolVersion) {
+    fail("handshake: firmware schema hash " + hex32(hello_ack_.schema_hash) + " (protocol v" +
+         std::to_string(int{hello_ack_.protocol_version}) + ") differs from the rig's " + hex32(proto::kSchemaHash) +
+         " (protocol v" + std::to_string(int{proto::kProtocolVersion}) +
+         "): rebuild the firmware and the rig from the same messages.def");
+  }
+  char build_id[sizeof(hello_ack_.build_id) + 1] = {};
+  std::memcpy(build_id, hello_ack_.build_id, sizeof(hello_ack_.build_id));
+
+  // Manifest: every parameter of the session.
+  nlohmann::json man;
+  man["log_format"] = kLogFormat;
+  man["source_version"] = NMPCM_SOURCE_VERSION;
+  man["scenario"] = sc.name;
+  man["scenario_arg"] = opt_.scenario;
+  man["scenario_source_path"] = sc.source_path;
+  man["scenario_json"] = sc.source_json.empty() ? opt_.scenario_json : sc.source_json;
+  man["controller"] = ctl.name;
+  man["controller_mcu_kind"] = static_cast<int>(ctl.mcu_kind);
+  man["mcu"] = opt_.mcu;
+  man["mcu_describe"] = transport_->describe();
+  man["mode"] = opt_.mode;
+  man["seed"] = seed;
+  man["sensor_seeds"] = {sim::derive_seed(seed, 0), sim::derive_seed(seed, 1), sim::derive_seed(seed, 2),
+                         sim::derive_seed(seed, 3), sim::derive_seed(seed, 4)};
+  man["delay"] = delay.to_string();
+  man["duration_s"] = sc.duration_s;
+  man["duration_override_s"] = opt_.duration_s;
+  man["physics_dt_s"] = dt;
+  man["control_period_s"] = sc.control_period_s;
+  man["horizon"] = opt_.horizon;
+  man["command_timeout_ms"] = opt_.command_timeout.count();
+  man["record_wire"] = opt_.record_wire;
+  man["protocol_version"] = proto::kProtocolVersion;
+  man["schema_hash"] = proto::kSchemaHash;
+  man["firmware"] = {{"build_id", build_id},
+                     {"schema_hash", hello_ack_.schema_hash},
+                     {"boot_counter", hello_ack_.boot_counter},
+                     {"board", hello_ack_.board},
+                     {"controller", hello_ack_.controller},
+                     {"horizon", hello_ack_.horizon},
+                     {"max_horizon", hello_ack_.max_horizon},
+                     {"integrator_steps", hello_ack_.integrator_steps},
+                     {"scalar_bytes", hello_ack_.scalar_bytes},
+                     {"ts_s", hello_ack_.ts_s},
+                     {"capabilities", hello_ack_.capabilities},
+                     {"cpu_hz", hello_ack_.cpu_hz}};
+  result.manifest = man;
+
+  nmpcm_lcm::manifest_t m;
+  m.utime = 0;
+  m.log_format = kLogFormat;
+  m.source_version = NMPCM_SOURCE_VERSION;
+  m.firmware_build_id = build_id;
+  m.schema_hash = proto::kSchemaHash;
+  m.mcu_schema_hash = hello_ack_.schema_hash;
+  m.protocol_version = proto::kProtocolVersion;
+  m.scenario = sc.name;
+  m.controller = ctl.name;
+  m.mcu = opt_.mcu;
+  m.mode = opt_.mode;
+  m.seed = static_cast<int64_t>(seed);
+  m.json = man.dump();
+  rec_->write(kChManifest, 0, m);
+  log_.manifest = m;
+  log_.has_manifest = true;
+
+  // Arming: controller, horizon, estimator, period.
+  proto::Config cfg;
+  cfg.config_id = 1;
+  cfg.arm = 1;
+  cfg.controller = static_cast<uint8_t>(ctl.mcu_kind);
+  cfg.horizon = static_cast<uint8_t>(opt_.horizon);
+  cfg.estimator = static_cast<uint8_t>(sc.estimator);
+  cfg.sensor_timeout_ms = 0;
+  cfg.ts_s = static_cast<float>(sc.control_period_s);
+  cfg.mass_kg = 0.0f;
+  try {
+    send(cfg);
+    if (!pump_until([&] { return have_config_ack_ && config_ack_.config_id == cfg.config_id; },
+                    opt_.command_timeout)) {
+      ++timeouts_;
+      fail("arming: no ConfigAck from the MCU (" + transport_->describe() + ") within " +
+           std::to_string(opt_.command_timeout.count()) + " ms");
+    }
+  } catch (const link::LinkError& e) {
+    fail(std::string("arming: link: ") + e.what());
+  }
+  if (!config_ack_.accepted) {
+    fail(std::string("arming: the firmware refused the configuration (") + refusal_name(config_ack_.reason) +
+         ") for controller " + ctl.name);
+  }
+
+  // The lockstep loop.
+  struct Pending {
+    long long apply_step;
+    double rotor[4];
+  };
+  std::deque<Pending> pending;
+  sim::PlantTruth truth;
+  long long step_index = 0;
+  auto last_progress = wall_start_;
+  for (long k = 0; k <= ticks; ++k) {
+    now_us_ = static_cast<int64_t>(k) * period_us;
+    const double t = static_cast<double>(now_us_) * 1e-6;
+    plant.truth(&truth);
+
+    const sim::ReferenceSample ref = sc.reference_at(t);
+    nmpcm_lcm::truth_t te;
+    te.utime = now_us_;
+    te.tick = static_cast<int32_t>(k);
+    std::copy(truth.x, truth.x + 12, te.state);
+    std::copy(truth.rotor_radps, truth.rotor_radps + 4, te.rotor_radps);
+    te.ref_mode = static_cast<int8_t>(ref.mode);
+    std::copy(ref.pos_W_m, ref.pos_W_m + 3, te.ref_pos_W_m);
+    te.ref_yaw_rad = ref.yaw_rad;
+    te.ref_att_rad[0] = ref.att_rad[0];
+    te.ref_att_rad[1] = ref.att_rad[1];
+    rec_->write(kChTruth, now_us_, te);
+    log_.truth.push_back(te);
+    if (k == ticks) break;  // the last truth closes the run; no command after it
+
+    proto::SensorFrame sf{};
+    sensors.sample(t, truth, &sf);
+    sf.sensor_seq = static_cast<uint32_t>(k);
+    sf.sim_time_us = static_cast<uint64_t>(now_us_);
+    sf.ref_mode = static_cast<uint8_t>(ref.mode);
+    for (int i = 0; i < 3; ++i) sf.ref_pos_W_m[i] = static_cast<float>(ref.pos_W_m[i]);
+    sf.ref_yaw_rad = static_cast<float>(ref.yaw_rad);
+    sf.ref_att_rad[0] = static_cast<float>(ref.att_rad[0]);
+    sf.ref_att_rad[1] = static_cast<float>(ref.att_rad[1]);
+
+    nmpcm_lcm::sensor_frame_t se;
+    se.utime = now_us_;
+    se.sensor_seq = sf.sensor_seq;
+    se.sim_time_us = static_cast<int64_t>(sf.sim_time_us);
+    se.valid = sf.valid;
+    std::copy(sf.accel_B_mps2, sf.accel_B_mps2 + 3, se.accel_B_mps2);
+    std::copy(sf.gyro_B_radps, sf.gyro_B_radps + 3, se.gyro_B_radps);
+    std::copy(sf.flow_B_radps, sf.flow_B_radps + 2, se.flow_B_radps);
+    se.range_m = sf.range_m;
+    std::copy(sf.truth_state, sf.truth_state + 12, se.truth_state);
+    se.ref_mode = sf.ref_mode;
+    std::copy(sf.ref_pos_W_m, sf.ref_pos_W_m + 3, se.ref_pos_W_m);
+    se.ref_yaw_rad = sf.ref_yaw_rad;
+    std::copy(sf.ref_att_rad, sf.ref_att_rad + 2, se.ref_att_rad);
+    rec_->write(kChSensor, now_us_, se);
+    log_.sensors.push_back(se);
+
+    // Frame out, wait for its answer.
+    transport_->set_mcu_time_us(static_cast<uint64_t>(now_us_));
+    have_command_ = false;
+    const auto t_sent = Clock::now();
+    try {
+      send(sf);
+      if (!pump_until([&] { return have_command_ && command_.sensor_seq == sf.sensor_seq; },
+                      opt_.command_timeout)) {
+        ++timeouts_;
+        fail("lockstep: no MotorCommand answering SensorFrame " + std::to_string(k) + " (t = " +
+             std::to_string(t) + " s) within " + std::to_string(opt_.command_timeout.count()) + " ms from " +
+             transport_->describe() + "; the firmware stopped answering");
+      }
+    } catch (const link::LinkError& e) {
+      fail("lockstep: link lost at SensorFrame " + std::to_string(k) + ": " + e.what());
+    }
+    const auto t_rx = Clock::now();
+    const proto::MotorCommand& mc = command_;
+
+    // What the plant gets: the MCU's rotors, or the host controller's.
+    double rotor[4], u[4];
+    int64_t solve_us = mc.solve_us;
+    int qp_it = mc.qp_iterations;
+    int64_t host_solve_ns = 0;
+    bool armed = (mc.flags & proto::kFlagArmed) != 0;
+    if (host_ctl) {
+      const auto h0 = Clock::now();
+      const HostCommand hc = host_ctl->compute(t, truth.x, ref);
+      host_solve_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - h0).count();
+      std::copy(hc.rotor_radps, hc.rotor_radps + 4, rotor);
+      std::copy(hc.u, hc.u + 4, u);
+      solve_us = host_solve_ns / 1000;
+      qp_it = hc.iterations;
+      armed = armed || mc.controller == static_cast<uint8_t>(proto::ControllerKind::kHold);
+    } else {
+      for (int i = 0; i < 4; ++i) {
+        rotor[i] = mc.rotor_radps[i];
+        u[i] = mc.u[i];
+      }
+    }
+    int64_t delay_us = 0;
+    if (delay.kind == DelayPolicy::Kind::kMeasured) delay_us = solve_us;
+    if (delay.kind == DelayPolicy::Kind::kFixed) delay_us = delay.fixed_us;
+    // Quantised up to whole physics steps: the plant sees the command at the
+    // first physics instant at or after t + delay.
+    const long long apply_step =
+        static_cast<long long>(k) * steps_per_tick + (delay_us + physics_dt_us - 1) / physics_dt_us;
+
+    nmpcm_lcm::motor_command_t ce;
+    ce.utime = now_us_;
+    ce.sensor_seq = mc.sensor_seq;
+    std::copy(mc.rotor_radps, mc.rotor_radps + 4, ce.rotor_radps);
+    std::copy(mc.u, mc.u + 4, ce.u);
+    ce.t_rx_us = static_cast<int64_t>(mc.t_rx_us);
+    ce.t_solve_start_us = static_cast<int64_t>(mc.t_solve_start_us);
+    ce.t_solve_end_us = static_cast<int64_t>(mc.t_solve_end_us);
+    ce.t_tx_us = static_cast<int64_t>(mc.t_tx_us);
+    ce.solve_cycles = mc.solve_cycles;
+    ce.solve_us = mc.solve_us;
+    ce.qp_iterations = mc.qp_iterations;
+    ce.solver_status = mc.solver_status;
+    ce.controller = mc.controller;
+    ce.flags = mc.flags;
+    ce.apply_utime = apply_step * physics_dt_us;
+    rec_->write(kChCommand, now_us_, ce);
+    log_.commands.push_back(ce);
+
+    nmpcm_lcm::timing_t tt;
+    tt.utime = now_us_;
+    tt.tick = static_cast<int32_t>(k);
+    tt.round_trip_wall_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(t_rx - t_sent).count();
+    tt.host_solve_wall_ns = host_solve_ns;
+    tt.delay_us = delay_us;
+    tt.solve_us = static_cast<int32_t>(solve_us);
+    tt.qp_iterations = qp_it;
+    tt.armed = armed ? 1 : 0;
+    std::copy(u, u + 4, tt.u);
+    std::copy(rotor, rotor + 4, tt.rotor_cmd_radps);
+    rec_->write(kChTiming, now_us_, tt);
+    log_.timing.push_back(tt);
+
+    Pending p{apply_step, {rotor[0], rotor[1], rotor[2], rotor[3]}};
+    pending.push_back(p);
+
+    // Physics to the next tick; commands take effect at their step.
+    const long long end_step = static_cast<long long>(k + 1) * steps_per_tick;
+    while (step_index < end_step) {
+      while (!pending.empty() && pending.front().apply_step <= step_index) {
+        plant.set_rotor_commands(pending.front().rotor);
+        pending.pop_front();
+      }
+      plant.step();
+      ++step_index;
+      if (step_index < end_step) {
+        plant.truth(&truth);
+        sensors.observe(truth);
+      }
+    }
+    ticks_done_ = static_cast<int>(k + 1);
+
+    if (opt_.on_progress) {
+      const auto wall_now = Clock::now();
+      if (wall_now - last_progress >= std::chrono::milliseconds(250)) {
+        last_progress = wall_now;
+        Progress pr;
+        pr.sim_time_s = static_cast<double>(end_step) * dt;
+        pr.duration_s = sc.duration_s;
+        pr.wall_s = std::chrono::duration<double>(wall_now - wall_start_).count();
+        pr.realtime_factor = pr.wall_s > 0 ? pr.sim_time_s / pr.wall_s : 0;
+        pr.solve_us_last = static_cast<double>(solve_us);
+        double e2 = 0;
+        for (int i = 0; i < 3; ++i) e2 += (truth.x[i] - ref.pos_W_m[i]) * (truth.x[i] - ref.pos_W_m[i]);
+        pr.position_error_m = std::sqrt(e2);
+        opt_.on_progress(pr);
+      }
+    }
+  }
+
+  // The end: counters, then the report from what was recorded.
+  nmpcm_lcm::session_end_t end{};
+  end.utime = now_us_;
+  end.ticks = ticks_done_;
+  end.duration_s = static_cast<double>(now_us_) * 1e-6;
+  end.wall_s = std::chrono::duration<double>(Clock::now() - wall_start_).count();
+  const auto& st = decoder_.stats();
+  end.frames_sent = static_cast<int64_t>(frames_sent_);
+  end.frames_received = st.frames_ok;
+  end.crc_errors = st.dropped_for(proto::DropReason::kBadCrc);
+  end.dropped = st.dropped_total() - st.dropped_for(proto::DropReason::kBadCrc) + unexpected_;
+  end.timeouts = static_cast<int64_t>(timeouts_);
+  end.ok = 1;
+  rec_->write(kChSessionEnd, now_us_, end);
+  rec_->close();
+  log_.end = end;
+  log_.has_end = true;
+
+  result.report = compute_report(log_);
+  write_report(out, result.report);
+  return result;
+}
+
+}  // namespace
+
+SessionResult run_session(const SessionOptions& options) {
+  Session s(options);
+  return s.run();
+}
+
+SessionOptions options_from_manifest(const nlohmann::json& man) {
+  SessionOptions o;
+  try {
+    o.scenario = man.at("scenario").get<std::string>();
+    o.scenario_json = man.value("scenario_json", std::string());
+    o.controller = man.at("controller").get<std::string>();
+    o.mcu = man.at("mcu").get<std::string>();
+    o.mode = man.at("mode").get<std::string>();
+    o.seed = man.at("seed").get<uint64_t>();
+    o.delay = man.value("delay", std::string("zero"));
+    o.duration_s = man.value("duration_override_s", 0.0);
+    o.horizon = man.value("horizon", 0);
+    o.command_timeout = std::chrono::milliseconds(man.value("command_timeout_ms", 2000));
+    o.record_wire = man.value("record_wire", true);
+  } catch (const nlohmann::json::exception& e) {
+    throw SessionError(std::string("manifest: missing or malformed key: ") + e.what());
+  }
+  return o;
+}
+
+}  // namespace nmpcm::rig

@@ -3,6 +3,8 @@
 // supplies the structure-exploiting Jacobian products.
 #pragma once
 
+#include "nmpcm/core/model.hpp"
+
 namespace nmpcm::core {
 
 template <class Model, int kSteps>
@@ -17,13 +19,13 @@ class Rk4 {
   static constexpr int kStepCount = kSteps;
 
   // x_next = phi(x, u) over dt_s (no sensitivities).
-  static void integrate(const Model& m, const T x[kNx], const T u[kNu], T dt_s, T x_next[kNx]) {
+  static void integrate(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s, T x_next[dim(kNx)]) {
     const T h = dt_s / T(kSteps);
     const T h2 = h * T(0.5);
     const T h6 = h / T(6);
-    T xs[kNx];
-    T k[kNx];
-    T acc[kNx];
+    T xs[dim(kNx)];
+    T k[dim(kNx)];
+    T acc[dim(kNx)];
     for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
     for (int s = 0; s < kSteps; ++s) {
       m.f(x_next, u, k);
@@ -48,18 +50,18 @@ class Rk4 {
 
   // x_next = phi(x, u) and AB = [d phi/dx | d phi/du] (kNx x kNw, row-major), the exact
   // derivative of the discrete RK4 map (what the OCP and IPOPT use).
-  static void integrate_sens(const Model& m, const T x[kNx], const T u[kNu], T dt_s,
-                             T x_next[kNx], T AB[kNx * kNw]) {
+  static void integrate_sens(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
+                             T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
     constexpr int kS = kNx * kNw;
     const T h = dt_s / T(kSteps);
     const T h2 = h * T(0.5);
     const T h6 = h / T(6);
-    T xs[kNx];
-    T k[kNx];
-    T acc[kNx];
-    T Ss[kS];
-    T dS[kS];
-    T Sacc[kS];
+    T xs[dim(kNx)];
+    T k[dim(kNx)];
+    T acc[dim(kNx)];
+    T Ss[dim(kS)];
+    T dS[dim(kS)];
+    T Sacc[dim(kS)];
     for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
     for (int i = 0; i < kS; ++i) AB[i] = T(0);
     for (int i = 0; i < kNx; ++i) AB[i * kNw + i] = T(1);

@@ -15,7 +15,13 @@
 //   void input_bounds(T lo[kNu], T hi[kNu]) const;   hard input bounds
 #pragma once
 
+#include <cstddef>
+
 namespace nmpcm::core {
+
+// Array extent from an int size. Sizes are int (they mix with int loop indices); an extent
+// that depends on a template parameter would otherwise be an implicit sign conversion.
+constexpr size_t dim(int n) { return static_cast<size_t>(n); }
 
 // Generic f_sens from the dense Jacobians, for models that do not hand-code the product.
 // dS (nx x nw) = A (nx x nx) * S (nx x nw) + [0 | B] with nw = nx + nu.
@@ -27,8 +33,8 @@ void dense_f_sens(const Model& model, const typename Model::Scalar* x,
   constexpr int nx = Model::kNx;
   constexpr int nu = Model::kNu;
   constexpr int nw = nx + nu;
-  T A[nx * nx];
-  T B[nx * nu];
+  T A[dim(nx * nx)];
+  T B[dim(nx * nu)];
   model.f(x, u, xdot);
   model.jacobians(x, u, A, B);
   for (int r = 0; r < nx; ++r) {

@@ -37,6 +37,9 @@ enum class CostLayout : uint8_t {
 template <typename T, int kMaxHorizon, int kIntegratorSteps, class Model = QuadModel<T>>
 class Nmpc {
  public:
+  using Scalar = T;
+  static constexpr int kHorizonMax = kMaxHorizon;
+  static constexpr int kSteps = kIntegratorSteps;
   static constexpr int kNx = Model::kNx;
   static constexpr int kNu = Model::kNu;
   static constexpr int kNw = kNx + kNu;
@@ -66,11 +69,11 @@ class Nmpc {
     CostLayout layout;      // which outputs are tracked
     int max_qp_iterations;  // active-set iteration cap per QP (bounded worst case)
     typename Model::Params model;  // model parameters (mass_kg etc.) and input bounds
-    T W[kMaxNy];            // diagonal of W, first ny(layout) used
-    T WN[kMaxNyN];          // diagonal of WN, first nyN(layout) used
+    T W[dim(kMaxNy)];            // diagonal of W, first ny(layout) used
+    T WN[dim(kMaxNyN)];          // diagonal of WN, first nyN(layout) used
     bool use_custom_weights;  // false: configure() takes the layout's default W, WN
     int num_soft;           // soft-bounded states used
-    SoftBound soft[kMaxSoft];
+    SoftBound soft[dim(kMaxSoft)];
     T slack_l1;             // exact-penalty weight per unit of violation
     T slack_l2;             // small quadratic slack weight (keeps the QP Hessian definite)
   };
@@ -79,11 +82,13 @@ class Nmpc {
   static constexpr int ny(CostLayout l) { return l == CostLayout::kPaper ? 8 : kNx + kNu; }
   static constexpr int nyN(CostLayout l) { return l == CostLayout::kPaper ? 4 : kNx; }
 
-  // Defaults: N = min(10, kMaxHorizon), Ts = 0.02 s, paper weights for kPaper, tuned weights
-  // for kFullState (docs/nmpc.md), soft |phi|,|theta| <= 0.5 rad and z >= 0.
+  // Defaults: Ts = 0.02 s; kPaper: N = min(10, kMaxHorizon) and the paper's weights;
+  // kFullState: N = min(20, kMaxHorizon) and the weights tuned for N = 20 (docs/controller.md;
+  // with a shorter horizon they settle slowly); soft |phi|,|theta| <= 0.5 rad and z >= 0.
   static Settings default_settings(CostLayout layout) {
     Settings s{};
-    s.horizon = kMaxHorizon < 10 ? kMaxHorizon : 10;
+    const int n_default = layout == CostLayout::kPaper ? 10 : 20;
+    s.horizon = kMaxHorizon < n_default ? kMaxHorizon : n_default;
     s.ts_s = T(0.02);
     s.layout = layout;
     s.max_qp_iterations = 100;
@@ -101,7 +106,7 @@ class Nmpc {
   }
 
   // The layout's default weights.
-  static void default_weights(CostLayout layout, T W[kMaxNy], T WN[kMaxNyN]) {
+  static void default_weights(CostLayout layout, T W[dim(kMaxNy)], T WN[dim(kMaxNyN)]) {
     for (int i = 0; i < kMaxNy; ++i) W[i] = T(0);
     for (int i = 0; i < kMaxNyN; ++i) WN[i] = T(0);
     if (layout == CostLayout::kPaper) {
@@ -109,12 +114,14 @@ class Nmpc {
       for (int i = 0; i < 8; ++i) W[i] = w[i];
       for (int i = 0; i < 4; ++i) WN[i] = T(0.25);
     } else {
-      // Tuned for the paper's step (docs/nmpc.md): position, attitude, velocity, rates, inputs.
-      const T w[16] = {T(20),  T(20),  T(20),  T(2),   T(2),  T(2),   T(4),   T(4),
-                       T(4),   T(0.2), T(0.2), T(0.2), T(0.5), T(50), T(50), T(50)};
+      // Tuned on the paper's step with N = 20, Ts = 0.02 s (docs/controller.md): position,
+      // attitude, velocity, rates, U1, torques; the terminal weights are what keeps the short
+      // (0.4 s) horizon stable, above all those on attitude and velocity.
+      const T w[16] = {T(5),    T(5),    T(5),    T(1.5), T(1.5), T(1.5), T(0.55), T(0.55),
+                       T(0.55), T(1.0),  T(1.0),  T(1.0), T(0.05), T(5),  T(5),    T(5)};
       for (int i = 0; i < 16; ++i) W[i] = w[i];
-      const T wn[12] = {T(200), T(200), T(200), T(20), T(20), T(20),
-                        T(60),  T(60),  T(60),  T(2),  T(2),  T(2)};
+      const T wn[12] = {T(10), T(10), T(10), T(75), T(75), T(75),
+                        T(11), T(11), T(11), T(7),  T(7),  T(7)};
       for (int i = 0; i < 12; ++i) WN[i] = wn[i];
     }
   }
@@ -185,12 +192,12 @@ class Nmpc {
     }
 
     // Initial guess: hover at the origin, zero references except hover thrust.
-    T x0[kNx] = {};
-    T u0[kNu] = {};
+    T x0[dim(kNx)] = {};
+    T u0[dim(kNu)] = {};
     u0[kU1] = model_.hover_thrust_N();
     reset_trajectory(x0, u0);
-    T y[kMaxNy] = {};
-    T yN[kMaxNyN] = {};
+    T y[dim(kMaxNy)] = {};
+    T yN[dim(kMaxNyN)] = {};
     for (int j = 0; j < ny_; ++j) y[j] = ysel_[j] >= kNx ? u0[ysel_[j] - kNx] : T(0);
     set_reference_constant(y, yN);
     return true;
@@ -204,7 +211,7 @@ class Nmpc {
   int horizon() const { return N_; }
 
   // Initial guess: every node at x, every input at u (clipped). Clears the warm start.
-  void reset_trajectory(const T x[kNx], const T u[kNu]) {
+  void reset_trajectory(const T x[dim(kNx)], const T u[dim(kNu)]) {
     for (int k = 0; k <= N_; ++k)
       for (int i = 0; i < kNx; ++i) xs_[k * kNx + i] = x[i];
     for (int k = 0; k < N_; ++k)
@@ -240,8 +247,10 @@ class Nmpc {
 
   // The latency-critical half: x0 (12 values) in, u0 (4 values) out. u0 is never NaN: on a QP
   // failure it is the shifted previous input clipped to the bounds, and the status says why.
-  SolverStatus feedback(const T x0[kNx], T u0[kNu]) {
-    if (!prepared_) linearize_and_condense();
+  SolverStatus feedback(const T x0[dim(kNx)], T u0[dim(kNu)]) {
+    // Without a prepare() since the last step, do it now (shift included), so that
+    // feedback() alone is the one-shot RTI and gives the same result as the split.
+    if (!prepared_) prepare();
     prepared_ = false;
     pending_shift_ = true;
     for (int i = 0; i < kNx; ++i) {
@@ -251,7 +260,7 @@ class Nmpc {
         return status_;
       }
     }
-    T dx0[kNx];
+    T dx0[dim(kNx)];
     for (int i = 0; i < kNx; ++i) dx0[i] = x0[i] - xs_[i];
     status_ = solve_qp(dx0);
     if (status_ == SolverStatus::kInfeasible || status_ == SolverStatus::kNanDetected) {
@@ -266,8 +275,8 @@ class Nmpc {
   // Full SQP from the current trajectory (x_0 fixed to x0) until the step and the shooting gaps
   // are below tolerance, with a backtracking line search on an l1 merit function. u0 as in
   // feedback(). Leaves the solution in states()/inputs(); a following prepare() shifts it.
-  SolverStatus solve_to_convergence(const T x0[kNx], int max_sqp_iterations, T tolerance,
-                                    T u0[kNu]) {
+  SolverStatus solve_to_convergence(const T x0[dim(kNx)], int max_sqp_iterations, T tolerance,
+                                    T u0[dim(kNu)]) {
     for (int i = 0; i < kNx; ++i) {
       if (!std::isfinite(x0[i])) {
         fallback_input(u0);
@@ -278,8 +287,9 @@ class Nmpc {
     if (pending_shift_) shift();
     for (int i = 0; i < kNx; ++i) xs_[i] = x0[i];
     sqp_iterations_ = 0;
+    merit_mu_ = T(0);
     status_ = SolverStatus::kMaxIterations;
-    const T dx0[kNx] = {};
+    const T dx0[dim(kNx)] = {};
     int total_qp = 0;
     for (int it = 0; it < max_sqp_iterations; ++it) {
       linearize_and_condense();
@@ -353,7 +363,7 @@ class Nmpc {
     pending_shift_ = false;
   }
 
-  void fallback_input(T u0[kNu]) {
+  void fallback_input(T u0[dim(kNu)]) {
     // us_[0] is the previous plan's input for this interval (prepare() shifted it).
     for (int i = 0; i < kNu; ++i) {
       const T v = us_[i];
@@ -366,15 +376,15 @@ class Nmpc {
   void linearize_and_condense() {
     const T ts = settings_.ts_s;
     for (int k = 0; k < N_; ++k) {
-      T xn[kNx];
+      T xn[dim(kNx)];
       Integrator::integrate_sens(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn, AB_ + k * kNx * kNw);
       for (int i = 0; i < kNx; ++i) gap_[k * kNx + i] = xn[i] - xs_[(k + 1) * kNx + i];
     }
     T* H = qp_.H();
     // Backward Lyapunov recursion: L_N = QhN, L_i = Qh + A_i' L_{i+1} A_i; with it
     // BtL_i = B_i' L_{i+1} and the diagonal blocks H_ii = Rh + B_i' L_{i+1} B_i.
-    T L[kNx * kNx];
-    T LA[kNx * kNx];
+    T L[dim(kNx * kNx)];
+    T LA[dim(kNx * kNx)];
     for (int i = 0; i < kNx * kNx; ++i) L[i] = T(0);
     for (int i = 0; i < kNx; ++i) L[i * kNx + i] = QhN_[i];
     for (int i = N_ - 1; i >= 0; --i) {
@@ -422,8 +432,8 @@ class Nmpc {
     // Forward columns G = Gamma_{k,n} = A_{k-1}..A_{n+1} B_n (only one kept): off-diagonal
     // blocks H_{k-1,n} = BtL_{k-1} G and the soft rows sign * G[state] of stage k.
     T* Aqp = qp_.A();
-    T G[kNx * kNu];
-    T G2[kNx * kNu];
+    T G[dim(kNx * kNu)];
+    T G2[dim(kNx * kNu)];
     for (int n = 0; n < N_; ++n) {
       const T* ABn = AB_ + n * kNx * kNw;
       for (int r = 0; r < kNx; ++r)
@@ -449,7 +459,7 @@ class Nmpc {
         if (k < N_) {
           const T* ABk = AB_ + k * kNx * kNw;
           for (int r = 0; r < kNx; ++r) {
-            T acc[kNu] = {};
+            T acc[dim(kNu)] = {};
             for (int m = 0; m < kNx; ++m) {
               const T a = ABk[r * kNw + m];
               for (int b = 0; b < kNu; ++b) acc[b] += a * G[m * kNu + b];
@@ -485,7 +495,7 @@ class Nmpc {
   }
 
   // Gradient, constraint bounds and the QP for the initial-state step dx0.
-  SolverStatus solve_qp(const T dx0[kNx]) {
+  SolverStatus solve_qp(const T dx0[dim(kNx)]) {
     // e_k: state deviation with zero input step, e_0 = dx0, e_{k+1} = A_k e_k + gap_k.
     for (int i = 0; i < kNx; ++i) e_[i] = dx0[i];
     for (int k = 0; k < N_; ++k) {
@@ -501,17 +511,17 @@ class Nmpc {
     // Backward adjoint: lam_N = QhN e_N + gN, lam_k = Qh e_k + g_k + A_k' lam_{k+1};
     // gradient of the input step g_n = gu_n + B_n' lam_{n+1}.
     T* g = qp_.g();
-    T lam[kNx];
-    T lam2[kNx];
+    T lam[dim(kNx)];
+    T lam2[dim(kNx)];
     {
-      T gx[kNx];
+      T gx[dim(kNx)];
       terminal_gradient(gx);
       for (int i = 0; i < kNx; ++i) lam[i] = QhN_[i] * e_[N_ * kNx + i] + gx[i];
     }
     for (int n = N_ - 1; n >= 0; --n) {
       const T* AB = AB_ + n * kNx * kNw;
-      T gu[kNu];
-      T gx[kNx];
+      T gu[dim(kNu)];
+      T gx[dim(kNx)];
       stage_gradient(n, gx, gu);
       for (int a = 0; a < kNu; ++a) {
         T acc = gu[a];
@@ -566,7 +576,7 @@ class Nmpc {
   }
 
   // gx (kNx), gu (kNu): gradient of stage n's cost at the current trajectory.
-  void stage_gradient(int n, T gx[kNx], T gu[kNu]) const {
+  void stage_gradient(int n, T gx[dim(kNx)], T gu[dim(kNu)]) const {
     for (int i = 0; i < kNx; ++i) gx[i] = T(0);
     for (int i = 0; i < kNu; ++i) gu[i] = T(0);
     const T* y = yref_ + n * kMaxNy;
@@ -582,7 +592,7 @@ class Nmpc {
     }
   }
 
-  void terminal_gradient(T gx[kNx]) const {
+  void terminal_gradient(T gx[dim(kNx)]) const {
     for (int i = 0; i < kNx; ++i) gx[i] = T(0);
     const T* x = xs_ + N_ * kNx;
     for (int j = 0; j < nyN_; ++j) {
@@ -592,7 +602,7 @@ class Nmpc {
   }
 
   // Full-step state trajectory dx_ of the QP solution (dx_0 = dx0).
-  void compute_step(const T dx0[kNx]) {
+  void compute_step(const T dx0[dim(kNx)]) {
     const T* z = qp_.solution();
     for (int i = 0; i < kNx; ++i) dx_[i] = dx0[i];
     for (int k = 0; k < N_; ++k) {
@@ -620,7 +630,7 @@ class Nmpc {
   }
 
   // Apply alpha * step (alpha = 1: feedback). For feedback the step is computed here.
-  void expand(const T dx0[kNx], T alpha) {
+  void expand(const T dx0[dim(kNx)], T alpha) {
     if (alpha == T(1) && !step_ready_) compute_step(dx0);
     step_ready_ = false;
     const T* z = qp_.solution();
@@ -629,22 +639,41 @@ class Nmpc {
     for (int j = 0; j < ns_; ++j) slack_[j] += alpha * (z[N_ * kNu + j] - slack_[j]);
   }
 
-  // l1 merit: objective + mu * (shooting gaps + soft-row violations); backtracking on alpha.
+  // l1 merit phi = objective + mu * (shooting gaps + soft-row violations), Armijo
+  // backtracking along the SQP step. mu stays above the largest multiplier estimate, so the
+  // step is a descent direction of phi: D phi = grad f'd - mu |c|_1 < 0.
   T line_search() {
     step_ready_ = true;
     const T* z = qp_.solution();
-    const T mu = merit_weight();
-    const T m0 = merit(xs_, us_, slack_, mu);
+    // Directional derivative of the objective along the step.
+    T dfd = T(0);
+    T gx[dim(kNx)];
+    T gu[dim(kNu)];
+    for (int n = 0; n < N_; ++n) {
+      stage_gradient(n, gx, gu);
+      for (int i = 0; i < kNx; ++i) dfd += gx[i] * dx_[n * kNx + i];
+      for (int a = 0; a < kNu; ++a) dfd += gu[a] * z[n * kNu + a];
+    }
+    terminal_gradient(gx);
+    for (int i = 0; i < kNx; ++i) dfd += gx[i] * dx_[N_ * kNx + i];
+    for (int j = 0; j < ns_; ++j) {
+      dfd += (settings_.slack_l1 + T(2) * settings_.slack_l2 * slack_[j]) *
+             (z[N_ * kNu + j] - slack_[j]);
+    }
+    const T lam = multiplier_bound();
+    if (T(2) * lam + T(1) > merit_mu_) merit_mu_ = T(2) * lam + T(1);
+    const T mu = merit_mu_;
+    const T viol0 = violation(xs_, us_, slack_);
+    const T m0 = objective_of(xs_, us_, slack_) + mu * viol0;
+    T D = dfd - mu * viol0;
+    if (D > T(0)) D = T(0);
     T alpha = T(1);
-    for (int it = 0; it < 20; ++it) {
+    for (int it = 0; it < 30; ++it) {
       for (int i = 0; i < (N_ + 1) * kNx; ++i) xt_[i] = xs_[i] + alpha * dx_[i];
       for (int i = 0; i < N_ * kNu; ++i) ut_[i] = us_[i] + alpha * z[i];
       for (int j = 0; j < ns_; ++j) st_[j] = slack_[j] + alpha * (z[N_ * kNu + j] - slack_[j]);
-      const T m1 = merit(xt_, ut_, st_, mu);
-      if (m1 <= m0 - T(1e-4) * alpha * std::fabs(m0) * T(0) || !(m0 > T(0)) ||
-          m1 <= m0 + T(16) * eps() * (T(1) + std::fabs(m0))) {
-        return alpha;
-      }
+      const T m1 = objective_of(xt_, ut_, st_) + mu * violation(xt_, ut_, st_);
+      if (m1 <= m0 + T(1e-4) * alpha * D + T(16) * eps() * (T(1) + std::fabs(m0))) return alpha;
       alpha *= T(0.5);
     }
     return alpha;
@@ -652,20 +681,44 @@ class Nmpc {
 
   static constexpr T eps() { return std::numeric_limits<T>::epsilon(); }
 
-  // Penalty weight above the largest dynamics multiplier estimate (adjoint of the QP).
-  T merit_weight() const {
-    T m = T(1);
-    for (int i = 0; i < N_ * kNu; ++i) {
-      const T v = std::fabs(qp_.g()[i]);
-      m = v > m ? v : m;
+  // Bound on the dynamics multipliers of the QP solution: the adjoint recursion of the
+  // stationarity conditions, lam_N = QhN dx_N + gN, lam_k = Qh dx_k + g_k + A_k' lam_{k+1},
+  // plus the soft rows' multipliers.
+  T multiplier_bound() const {
+    T gx[dim(kNx)];
+    T gu[dim(kNu)];
+    T lam[dim(kNx)];
+    T lam2[dim(kNx)];
+    T ysum = T(0);
+    const T* yc = qp_.constraint_multipliers();
+    for (int i = 0; i < ncons_; ++i) ysum += std::fabs(yc[i]);
+    terminal_gradient(gx);
+    T m = T(0);
+    for (int i = 0; i < kNx; ++i) {
+      lam[i] = QhN_[i] * dx_[N_ * kNx + i] + gx[i];
+      m = std::fabs(lam[i]) > m ? std::fabs(lam[i]) : m;
     }
-    return T(10) * m;
+    for (int k = N_ - 1; k >= 1; --k) {
+      stage_gradient(k, gx, gu);
+      const T* AB = AB_ + k * kNx * kNw;
+      for (int c = 0; c < kNx; ++c) lam2[c] = Qh_[c] * dx_[k * kNx + c] + gx[c];
+      for (int r = 0; r < kNx; ++r) {
+        const T* arow = AB + r * kNw;
+        for (int c = 0; c < kNx; ++c) lam2[c] += arow[c] * lam[r];
+      }
+      for (int c = 0; c < kNx; ++c) {
+        lam[c] = lam2[c];
+        m = std::fabs(lam[c]) > m ? std::fabs(lam[c]) : m;
+      }
+    }
+    return m + ysum;
   }
 
-  T merit(const T* xs, const T* us, const T* sl, T mu) const {
+  // l1 norm of the shooting gaps and soft-row violations of a trajectory.
+  T violation(const T* xs, const T* us, const T* sl) const {
     T viol = T(0);
     for (int k = 0; k < N_; ++k) {
-      T xn[kNx];
+      T xn[dim(kNx)];
       Integrator::integrate(model_, xs + k * kNx, us + k * kNu, settings_.ts_s, xn);
       for (int i = 0; i < kNx; ++i) viol += std::fabs(xn[i] - xs[(k + 1) * kNx + i]);
     }
@@ -675,7 +728,7 @@ class Nmpc {
         if (v > T(0)) viol += v;
       }
     }
-    return objective_of(xs, us, sl) + mu * viol;
+    return viol;
   }
 
   T objective_of(const T* xs, const T* us, const T* sl) const {
@@ -705,38 +758,38 @@ class Nmpc {
   int N_ = 0;
   int ny_ = 0;
   int nyN_ = 0;
-  int ysel_[kMaxNy] = {};   // output j of a stage: state index, or kNx + input index
-  int yNsel_[kMaxNyN] = {};
-  T Qh_[kNx] = {};          // 2 * stage state weights (diagonal)
-  T Rh_[kNu] = {};          // 2 * stage input weights
-  T QhN_[kNx] = {};         // 2 * terminal weights
-  T ulo_[kNu] = {};
-  T uhi_[kNu] = {};
+  int ysel_[dim(kMaxNy)] = {};   // output j of a stage: state index, or kNx + input index
+  int yNsel_[dim(kMaxNyN)] = {};
+  T Qh_[dim(kNx)] = {};          // 2 * stage state weights (diagonal)
+  T Rh_[dim(kNu)] = {};          // 2 * stage input weights
+  T QhN_[dim(kNx)] = {};         // 2 * terminal weights
+  T ulo_[dim(kNu)] = {};
+  T uhi_[dim(kNu)] = {};
   int ns_ = 0;              // slacks
   int nrows_ = 0;           // soft rows per stage
-  int row_state_[kMaxRowsPerStage] = {};
-  T row_sign_[kMaxRowsPerStage] = {};
-  T row_bound_[kMaxRowsPerStage] = {};
-  int row_slack_[kMaxRowsPerStage] = {};
+  int row_state_[dim(kMaxRowsPerStage)] = {};
+  T row_sign_[dim(kMaxRowsPerStage)] = {};
+  T row_bound_[dim(kMaxRowsPerStage)] = {};
+  int row_slack_[dim(kMaxRowsPerStage)] = {};
   int nvars_ = 0;
   int ncons_ = 0;
   // References.
-  T yref_[kMaxHorizon * kMaxNy] = {};  // N x ny
-  T yN_[kMaxNyN] = {};
+  T yref_[dim(kMaxHorizon * kMaxNy)] = {};  // N x ny
+  T yN_[dim(kMaxNyN)] = {};
   // Iterate.
-  T xs_[(kMaxHorizon + 1) * kNx] = {};  // (N+1) x nx
-  T us_[kMaxHorizon * kNu] = {};        // N x nu
-  T slack_[kMaxSoft] = {};
+  T xs_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx
+  T us_[dim(kMaxHorizon * kNu)] = {};        // N x nu
+  T slack_[dim(kMaxSoft)] = {};
   // Linearisation.
-  T AB_[kMaxHorizon * kNx * kNw] = {};  // N x (nx x (nx+nu)): [A_k B_k]
-  T gap_[kMaxHorizon * kNx] = {};       // N x nx: phi(x_k,u_k) - x_{k+1}
-  T BtL_[kMaxHorizon * kNu * kNx] = {}; // N x (nu x nx): B_i' L_{i+1}
-  T e_[(kMaxHorizon + 1) * kNx] = {};   // (N+1) x nx: free response to dx0 and the gaps
-  T dx_[(kMaxHorizon + 1) * kNx] = {};  // (N+1) x nx: state step
+  T AB_[dim(kMaxHorizon * kNx * kNw)] = {};  // N x (nx x (nx+nu)): [A_k B_k]
+  T gap_[dim(kMaxHorizon * kNx)] = {};       // N x nx: phi(x_k,u_k) - x_{k+1}
+  T BtL_[dim(kMaxHorizon * kNu * kNx)] = {}; // N x (nu x nx): B_i' L_{i+1}
+  T e_[dim((kMaxHorizon + 1) * kNx)] = {};   // (N+1) x nx: free response to dx0 and the gaps
+  T dx_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx: state step
   // Line-search trial point (solve_to_convergence only).
-  T xt_[(kMaxHorizon + 1) * kNx] = {};
-  T ut_[kMaxHorizon * kNu] = {};
-  T st_[kMaxSoft] = {};
+  T xt_[dim((kMaxHorizon + 1) * kNx)] = {};
+  T ut_[dim(kMaxHorizon * kNu)] = {};
+  T st_[dim(kMaxSoft)] = {};
   Qp qp_{};
   // Flags and counters.
   bool prepared_ = false;
@@ -745,6 +798,7 @@ class Nmpc {
   bool step_ready_ = false;
   int qp_iterations_ = 0;
   int sqp_iterations_ = 0;
+  T merit_mu_ = T(0);  // l1 merit weight of the running solve_to_convergence()
   SolverStatus status_ = SolverStatus::kOptimal;
 };
 

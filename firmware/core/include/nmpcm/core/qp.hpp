@@ -571,6 +571,9 @@ void DenseQp<T, kMaxVars, kMaxCons>::write_outputs(const T* z) {
     const T y = act_side_[k] > 0 ? u_[k] : -u_[k];
     if (id < n_) {
       ybound_[id] = y;
+      // An active bound holds exactly (the factorised solve leaves rounding error), so
+      // a caller's hard bounds (the NMPC's input bounds) are never exceeded by an ulp.
+      sol_[id] = act_side_[k] > 0 ? lb_[id] : ub_[id];
     } else {
       ycons_[id - n_] = y;
     }

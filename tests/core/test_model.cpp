@@ -1,0 +1,201 @@
+// QuadModel Jacobians and the RK4 sensitivities against central finite differences, in
+// double and float; f_sens (sparsity exploited) against the dense product.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "core_test_util.hpp"
+#include "nmpcm/core/integrator.hpp"
+#include "nmpcm/core/model.hpp"
+#include "nmpcm/core/quad_model.hpp"
+
+namespace nmpcm::core {
+namespace {
+
+using test::Rng;
+constexpr int kNx = QuadModel<double>::kNx;
+constexpr int kNu = QuadModel<double>::kNu;
+constexpr int kNw = kNx + kNu;
+
+template <typename T>
+void random_point(Rng* rng, T x[kNx], T u[kNu]) {
+  for (int i = 0; i < 3; ++i) x[i] = T(rng->uniform(-5, 5));
+  for (int i = 3; i < 6; ++i) x[i] = T(rng->uniform(-0.8, 0.8));
+  for (int i = 6; i < 9; ++i) x[i] = T(rng->uniform(-3, 3));
+  for (int i = 9; i < 12; ++i) x[i] = T(rng->uniform(-2, 2));
+  u[0] = T(rng->uniform(17.5, 25));
+  for (int i = 1; i < 4; ++i) u[i] = T(rng->uniform(-0.1, 0.1));
+}
+
+template <typename T>
+class ModelTest : public ::testing::Test {};
+using Scalars = ::testing::Types<float, double>;
+TYPED_TEST_SUITE(ModelTest, Scalars);
+
+// Finite-difference step and tolerance per precision: central differences have error
+// O(h^2) + O(eps/h).
+template <typename T>
+constexpr T fd_step() {
+  return sizeof(T) <= 4 ? T(3e-3) : T(1e-6);
+}
+template <typename T>
+constexpr double fd_tol() {
+  return sizeof(T) <= 4 ? 2e-2 : 1e-7;
+}
+
+TYPED_TEST(ModelTest, JacobiansMatchCentralDifferences) {
+  using T = TypeParam;
+  const QuadModel<T> m;
+  Rng rng(1);
+  for (int trial = 0; trial < 20; ++trial) {
+    T x[kNx], u[kNu];
+    random_point(&rng, x, u);
+    T A[kNx * kNx], B[kNx * kNu];
+    m.jacobians(x, u, A, B);
+    const T h = fd_step<T>();
+    for (int c = 0; c < kNw; ++c) {
+      T xp[kNx], xm[kNx], up[kNu], um[kNu];
+      std::copy(x, x + kNx, xp);
+      std::copy(x, x + kNx, xm);
+      std::copy(u, u + kNu, up);
+      std::copy(u, u + kNu, um);
+      if (c < kNx) {
+        xp[c] += h;
+        xm[c] -= h;
+      } else {
+        up[c - kNx] += h;
+        um[c - kNx] -= h;
+      }
+      T fp[kNx], fm[kNx];
+      m.f(xp, up, fp);
+      m.f(xm, um, fm);
+      for (int r = 0; r < kNx; ++r) {
+        const double fd = (double(fp[r]) - double(fm[r])) / (2.0 * double(h));
+        const double an = c < kNx ? double(A[r * kNx + c]) : double(B[r * kNu + c - kNx]);
+        EXPECT_NEAR(an, fd, fd_tol<T>() * (1 + std::fabs(fd))) << "row " << r << " col " << c;
+      }
+    }
+  }
+}
+
+TYPED_TEST(ModelTest, SparseSensitivityProductMatchesDense) {
+  using T = TypeParam;
+  const QuadModel<T> m;
+  Rng rng(2);
+  for (int trial = 0; trial < 10; ++trial) {
+    T x[kNx], u[kNu], S[kNx * kNw];
+    random_point(&rng, x, u);
+    for (int i = 0; i < kNx * kNw; ++i) S[i] = T(rng.uniform(-1, 1));
+    T xd1[kNx], xd2[kNx], dS1[kNx * kNw], dS2[kNx * kNw];
+    m.f_sens(x, u, S, xd1, dS1);
+    dense_f_sens(m, x, u, S, xd2, dS2);
+    for (int i = 0; i < kNx; ++i) EXPECT_NEAR(double(xd1[i]), double(xd2[i]), 1e-5);
+    for (int i = 0; i < kNx * kNw; ++i)
+      EXPECT_NEAR(double(dS1[i]), double(dS2[i]), test::tol<T>() * (1 + std::fabs(double(dS2[i]))));
+  }
+}
+
+TYPED_TEST(ModelTest, HoverIsAnEquilibrium) {
+  using T = TypeParam;
+  const QuadModel<T> m;
+  T x[kNx] = {};
+  x[kX] = T(1);
+  x[kZ] = T(3);
+  x[kPsi] = T(0.7);  // any yaw
+  const T u[kNu] = {m.hover_thrust_N(), T(0), T(0), T(0)};
+  T xd[kNx];
+  m.f(x, u, xd);
+  for (int i = 0; i < kNx; ++i) EXPECT_NEAR(double(xd[i]), 0.0, 1e-6) << i;
+}
+
+template <int kSteps, typename T>
+void check_rk4_sensitivities() {
+  using I = Rk4<QuadModel<T>, kSteps>;
+  const QuadModel<T> m;
+  Rng rng(3 + kSteps);
+  const T dt = T(0.02);
+  for (int trial = 0; trial < 10; ++trial) {
+    T x[kNx], u[kNu];
+    random_point(&rng, x, u);
+    T xn[kNx], xn2[kNx], AB[kNx * kNw];
+    I::integrate_sens(m, x, u, dt, xn, AB);
+    I::integrate(m, x, u, dt, xn2);
+    for (int i = 0; i < kNx; ++i) EXPECT_NEAR(double(xn[i]), double(xn2[i]), 1e-6 * (1 + std::fabs(double(xn2[i]))));
+    const T h = fd_step<T>();
+    for (int c = 0; c < kNw; ++c) {
+      T xp[kNx], xm[kNx], up[kNu], um[kNu];
+      std::copy(x, x + kNx, xp);
+      std::copy(x, x + kNx, xm);
+      std::copy(u, u + kNu, up);
+      std::copy(u, u + kNu, um);
+      if (c < kNx) {
+        xp[c] += h;
+        xm[c] -= h;
+      } else {
+        up[c - kNx] += h;
+        um[c - kNx] -= h;
+      }
+      T fp[kNx], fm[kNx];
+      I::integrate(m, xp, up, dt, fp);
+      I::integrate(m, xm, um, dt, fm);
+      for (int r = 0; r < kNx; ++r) {
+        const double fd = (double(fp[r]) - double(fm[r])) / (2.0 * double(h));
+        // Float differences of values near |x| ~ 5 lose about eps * 5 / h.
+        const double t = sizeof(T) <= 4 ? 3e-3 * (1 + std::fabs(double(x[r]))) : 1e-7;
+        EXPECT_NEAR(double(AB[r * kNw + c]), fd, t * (1 + std::fabs(fd))) << "row " << r << " col " << c;
+      }
+    }
+  }
+}
+
+TYPED_TEST(ModelTest, Rk4SensitivitiesMatchCentralDifferences) {
+  check_rk4_sensitivities<1, TypeParam>();
+  check_rk4_sensitivities<5, TypeParam>();
+  check_rk4_sensitivities<9, TypeParam>();
+}
+
+TEST(ModelTest, Rk4IsFourthOrder) {
+  // Halving the step cuts the one-interval error ~16x (reference: 9 steps of 0.1 s / 9 vs 1..2 steps).
+  const QuadModel<double> m;
+  Rng rng(7);
+  double x[kNx], u[kNu];
+  random_point(&rng, x, u);
+  double x1[kNx], x2[kNx], xr[kNx];
+  const double dt = 0.2;
+  Rk4<QuadModel<double>, 1>::integrate(m, x, u, dt, x1);
+  Rk4<QuadModel<double>, 2>::integrate(m, x, u, dt, x2);
+  // Reference: 9 steps applied 4 times over dt/4.
+  double xs[kNx];
+  std::copy(x, x + kNx, xs);
+  for (int k = 0; k < 4; ++k) {
+    Rk4<QuadModel<double>, 9>::integrate(m, xs, u, dt / 4, xr);
+    std::copy(xr, xr + kNx, xs);
+  }
+  double e1 = 0, e2 = 0;
+  for (int i = 0; i < kNx; ++i) {
+    e1 = std::max(e1, std::fabs(x1[i] - xr[i]));
+    e2 = std::max(e2, std::fabs(x2[i] - xr[i]));
+  }
+  ASSERT_GT(e1, 0);
+  EXPECT_GT(e1 / e2, 10.0);
+  EXPECT_LT(e1 / e2, 24.0);
+}
+
+TEST(ModelTest, SetParamsRejectsInvalid) {
+  QuadModel<double> m;
+  auto p = QuadModel<double>::default_params();
+  p.mass_kg = -1;
+  EXPECT_FALSE(m.set_params(p));
+  EXPECT_DOUBLE_EQ(m.params().mass_kg, 2.11);
+  p = QuadModel<double>::default_params();
+  p.u1_min_N = 30;
+  EXPECT_FALSE(m.set_params(p));
+  p = QuadModel<double>::default_params();
+  p.mass_kg = 2.5;
+  EXPECT_TRUE(m.set_params(p));
+  EXPECT_DOUBLE_EQ(m.hover_thrust_N(), 2.5 * 9.8);
+}
+
+}  // namespace
+}  // namespace nmpcm::core

@@ -1,0 +1,7 @@
+if(TARGET nmpcm_ipopt)
+  add_executable(test_ipopt_nmpc test_ipopt_nmpc.cpp)
+  target_include_directories(test_ipopt_nmpc PRIVATE ${PROJECT_SOURCE_DIR}/tests/core)
+  target_link_libraries(test_ipopt_nmpc PRIVATE nmpcm_ipopt GTest::gtest_main)
+  target_compile_options(test_ipopt_nmpc PRIVATE ${NMPCM_HOST_WARNINGS})
+  gtest_discover_tests(test_ipopt_nmpc PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
+endif()

@@ -32,7 +32,17 @@
 #define NMPCM_APP_WITH_NMPC 0
 #endif
 #if NMPCM_APP_WITH_NMPC
+// GCC 12 flags the int-sized arrays inside the core's templates with -Wsign-conversion
+// at instantiation (T xs[kNx] with an int kNx); the diagnostic is located in the core's
+// headers, so it is silenced for them alone until the core changes its size types.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wsign-conversion"
+#endif
 #include "nmpcm/core/nmpc.hpp"
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
 #endif
 
 namespace nmpcm::app {
@@ -122,6 +132,14 @@ class App {
   void latch_failsafe(protocol::FailsafeReason why);
   void safe_motors();
   void send_status(uint64_t now_us);
+  // Latches kSensorTimeout when armed and no valid SensorFrame came for the timeout.
+  void check_sensor_timeout(uint64_t now_us);
+  // True if every field of m the App uses (the groups marked valid, the references) is finite.
+  bool sensor_finite(const protocol::SensorFrame& m) const;
+  // Updates x_est_ from m (truth copy or EKF); false if m lacks what the estimator needs.
+  bool estimate(const protocol::SensorFrame& m, float dt_s);
+  // Refreshes the counters mirrored from the decoder's statistics.
+  void sync_decoder_counters();
   template <class Msg>
   void send(const Msg& msg);
   // Runs the selected controller on x_est_; fills u[4]; returns the solver status.
@@ -144,7 +162,11 @@ class App {
   int solver_failure_streak_ = 0;
   bool have_last_sensor_time_ = false;
   uint64_t last_sensor_sim_us_ = 0;
-  bool controller_primed_ = false;  // NMPC prepared for the next feedback
+  bool controller_primed_ = false;  // NMPC trajectory initialised (reset on arm / reconfigure)
+  bool nmpc_prepared_ = false;      // prepare() ran after the last command was sent
+  uint32_t unexpected_frames_ = 0;  // valid frames of a host-bound type (counted as decode errors)
+  float u_last_[4]{};
+  float tick_dt_s_ = 0.0f;          // [s] sample time since the previous valid SensorFrame               // [N, N m] U of the last command applied
 
   float x_est_[12]{};
   float rotor_radps_[4]{};

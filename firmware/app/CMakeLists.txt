@@ -1,0 +1,16 @@
+# The portable MCU program (no heap, no exceptions, float): link handling,
+# control tick, estimator and failsafe over the Board interface. Linked by every
+# board: host (EmulatedMcu, nmpcm-mcu-host), qemu_m7 and teensy41.
+configure_file(src/build_id.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp @ONLY)
+add_library(nmpcm_app STATIC src/app.cpp ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp)
+# The core is linked PRIVATE (its INTERFACE carries the strict MCU flags, which must not
+# reach host code that links nmpcm_app); its headers are still public through app.hpp.
+target_include_directories(nmpcm_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+  $<TARGET_PROPERTY:nmpcm_core,INTERFACE_INCLUDE_DIRECTORIES>)
+target_link_libraries(nmpcm_app PUBLIC nmpcm_protocol PRIVATE nmpcm_core)
+# nmpc.hpp exists in the core: the NMPC controllers are compiled in. PUBLIC, so
+# every translation unit that includes app.hpp sees the same App layout.
+if(EXISTS ${PROJECT_SOURCE_DIR}/firmware/core/include/nmpcm/core/nmpc.hpp)
+  target_compile_definitions(nmpcm_app PUBLIC NMPCM_APP_WITH_NMPC=1)
+endif()
+nmpcm_strict(nmpcm_app)

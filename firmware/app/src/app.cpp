@@ -1,0 +1,537 @@
+// The NMPCM firmware application (see app.hpp and docs/firmware.md).
+#include "nmpcm/app/app.hpp"
+
+#include <cmath>
+#include <cstring>
+
+namespace nmpcm::app {
+
+namespace {
+
+using protocol::ConfigRefusal;
+using protocol::ControllerKind;
+using protocol::Estimator;
+using protocol::FailsafeReason;
+using protocol::SolverStatus;
+
+// Accepted controller model mass [kg] (Config.mass_kg, 0 = keep).
+constexpr float kMinMassKg = 0.5f;
+constexpr float kMaxMassKg = 5.0f;
+constexpr float kPi = 3.14159265358979323846f;
+
+float wrap_pi(float a) {
+  if (!std::isfinite(a)) return a;
+  a = std::fmod(a + kPi, 2.0f * kPi);
+  if (a < 0.0f) a += 2.0f * kPi;
+  return a - kPi;
+}
+
+bool is_nmpc(ControllerKind k) {
+  return k == ControllerKind::kNmpcPid || k == ControllerKind::kNmpcFull;
+}
+
+// Elapsed cycles -> us at cpu_hz (0 Hz: unknown, 0 us).
+uint32_t cycles_to_us(uint32_t cycles, uint32_t cpu_hz) {
+  if (cpu_hz == 0) return 0;
+  const uint64_t us = static_cast<uint64_t>(cycles) * 1000000u / cpu_hz;
+  return us > UINT32_MAX ? UINT32_MAX : static_cast<uint32_t>(us);
+}
+
+}  // namespace
+
+App::App(Board& board) : board_(board) {}
+
+void App::boot() {
+  info_ = board_.info();
+  decoder_.reset();
+  tx_seq_ = 0;
+  config_ = AppConfig{};
+  counters_ = AppCounters{};
+  armed_ = false;
+  disarmed_since_failsafe_ = true;
+  failsafe_ = FailsafeReason::kNone;
+  const uint64_t now = board_.now_us();
+  last_valid_sensor_us_ = now;
+  next_status_us_ = now + kStatusPeriodUs;
+  solver_failure_streak_ = 0;
+  have_last_sensor_time_ = false;
+  last_sensor_sim_us_ = 0;
+  controller_primed_ = false;
+  nmpc_prepared_ = false;
+  unexpected_frames_ = 0;
+  for (float& v : x_est_) v = 0.0f;
+  for (float& v : u_last_) v = 0.0f;
+  pid_.reset();
+  ekf_.reset();
+  reconfigure_controllers();
+  safe_motors();
+  board_.set_led(false);
+}
+
+void App::poll() {
+  uint8_t buf[64];
+  // Bounded: a flooding link cannot starve the time-driven work below.
+  for (int chunk = 0; chunk < 64; ++chunk) {
+    const size_t n = board_.read(buf, sizeof(buf));
+    if (n == 0) break;
+    on_bytes(buf, n);
+  }
+  service();
+}
+
+void App::on_bytes(const uint8_t* data, size_t n) {
+  decoder_.feed(data, n, [this](const protocol::FrameView& f) { handle_frame(f); });
+  sync_decoder_counters();
+}
+
+void App::sync_decoder_counters() {
+  const protocol::DecoderStats& st = decoder_.stats();
+  counters_.frames_ok = st.frames_ok;
+  counters_.crc_errors = st.dropped_for(protocol::DropReason::kBadCrc);
+  counters_.decode_errors = st.dropped_total() - counters_.crc_errors + unexpected_frames_;
+}
+
+void App::service() {
+  const uint64_t now = board_.now_us();
+  check_sensor_timeout(now);
+  if (now >= next_status_us_) {
+    send_status(now);
+    next_status_us_ += kStatusPeriodUs;
+    if (next_status_us_ <= now) next_status_us_ = now + kStatusPeriodUs;  // after a long stall
+  }
+}
+
+void App::check_sensor_timeout(uint64_t now_us) {
+  if (!armed()) return;
+  const uint64_t timeout_us = static_cast<uint64_t>(config_.sensor_timeout_ms) * 1000u;
+  if (now_us >= last_valid_sensor_us_ && now_us - last_valid_sensor_us_ >= timeout_us) {
+    ++counters_.sensor_timeouts;
+    latch_failsafe(FailsafeReason::kSensorTimeout);
+  }
+}
+
+void App::handle_frame(const protocol::FrameView& f) {
+  const uint64_t rx_us = board_.now_us();
+  switch (f.type) {
+    case protocol::MsgType::kHello: {
+      protocol::Hello m{};
+      if (protocol::decode_payload(f, &m)) handle_hello(m);
+      return;
+    }
+    case protocol::MsgType::kPing: {
+      protocol::Ping m{};
+      if (protocol::decode_payload(f, &m)) handle_ping(m, rx_us);
+      return;
+    }
+    case protocol::MsgType::kConfig: {
+      protocol::Config m{};
+      if (protocol::decode_payload(f, &m)) handle_config(m);
+      return;
+    }
+    case protocol::MsgType::kSensorFrame: {
+      protocol::SensorFrame m{};
+      if (protocol::decode_payload(f, &m)) handle_sensor(m, rx_us);
+      return;
+    }
+    case protocol::MsgType::kLog:
+      return;  // host text: nothing to do
+    default:
+      // A frame only the MCU sends (HelloAck, MotorCommand, ...): well formed, but not for us.
+      ++unexpected_frames_;
+      return;
+  }
+}
+
+void App::handle_hello(const protocol::Hello& m) {
+  // Answered whatever the host's schema: the host compares and refuses a mismatch.
+  protocol::HelloAck a{};
+  a.protocol_version = protocol::kProtocolVersion;
+  a.schema_hash = protocol::kSchemaHash;
+  a.host_nonce = m.host_nonce;
+  const size_t cap = sizeof(a.build_id) - 1u;  // always NUL-terminated
+  for (size_t i = 0; i < cap && kBuildId[i] != '\0'; ++i) a.build_id[i] = kBuildId[i];
+  a.boot_counter = info_.boot_counter;
+  a.board = static_cast<uint8_t>(info_.board);
+  a.controller = static_cast<uint8_t>(config_.controller);
+  a.horizon = static_cast<uint8_t>(config_.horizon);
+  a.max_horizon = static_cast<uint8_t>(kMaxHorizon);
+  a.integrator_steps = static_cast<uint8_t>(kIntegratorSteps);
+  a.scalar_bytes = static_cast<uint8_t>(sizeof(float));
+  a.ts_s = config_.ts_s;
+  const uint32_t nmpc_cap = has_nmpc() ? static_cast<uint32_t>(protocol::kCapNmpc) : 0u;
+  a.capabilities = info_.capabilities | static_cast<uint32_t>(protocol::kCapEkf) | nmpc_cap;
+  a.cpu_hz = info_.cpu_hz;
+  send(a);
+}
+
+void App::handle_ping(const protocol::Ping& m, uint64_t rx_us) {
+  protocol::Pong p{};
+  p.ping_id = m.ping_id;
+  p.host_tx_us = m.host_tx_us;
+  p.mcu_rx_us = rx_us;
+  p.mcu_tx_us = board_.now_us();
+  send(p);
+}
+
+ConfigRefusal App::validate(const protocol::Config& m) const {
+  const uint8_t kind = m.controller;
+  if (kind > static_cast<uint8_t>(ControllerKind::kHold)) return ConfigRefusal::kBadController;
+  if (!has_nmpc() && is_nmpc(static_cast<ControllerKind>(kind))) {
+    return ConfigRefusal::kBadController;
+  }
+  // No code of its own for the estimator: an unknown one is a bad controller setup.
+  if (m.estimator > static_cast<uint8_t>(Estimator::kEkf)) return ConfigRefusal::kBadController;
+  if (m.arm > 1) return ConfigRefusal::kBadController;
+  if (m.horizon > kMaxHorizon) return ConfigRefusal::kBadHorizon;
+  if (m.sensor_timeout_ms > kMaxSensorTimeoutMs) return ConfigRefusal::kBadTimeout;
+  if (!std::isfinite(m.ts_s) || (m.ts_s != 0.0f && (m.ts_s < kMinTsS || m.ts_s > kMaxTsS))) {
+    return ConfigRefusal::kBadPeriod;
+  }
+  if (!std::isfinite(m.mass_kg) ||
+      (m.mass_kg != 0.0f && (m.mass_kg < kMinMassKg || m.mass_kg > kMaxMassKg))) {
+    return ConfigRefusal::kBadMass;
+  }
+  if (m.weights_valid > 1) return ConfigRefusal::kBadWeights;
+  if (m.weights_valid == 1) {
+    for (float w : m.stage_weights) {
+      if (!std::isfinite(w) || w < 0.0f || w > kMaxWeight) return ConfigRefusal::kBadWeights;
+    }
+  }
+  if (m.arm == 1 && failsafe_ != FailsafeReason::kNone && !disarmed_since_failsafe_) {
+    return ConfigRefusal::kRearmNeedsDisarm;
+  }
+  return ConfigRefusal::kNone;
+}
+
+void App::handle_config(const protocol::Config& m) {
+  protocol::ConfigAck ack{};
+  ack.config_id = m.config_id;
+  const ConfigRefusal why = validate(m);
+  if (why != ConfigRefusal::kNone) {
+    if (!protocol::finite_all(&m.ts_s, 1) || !protocol::finite_all(&m.mass_kg, 1) ||
+        (m.weights_valid == 1 && !protocol::finite_all(m.stage_weights, 16))) {
+      ++counters_.nonfinite_inputs;
+    }
+    ack.accepted = 0;
+    ack.reason = static_cast<uint8_t>(why);
+    send(ack);
+    return;
+  }
+  apply(m);
+  ack.accepted = 1;
+  ack.reason = static_cast<uint8_t>(ConfigRefusal::kNone);
+  send(ack);
+}
+
+void App::apply(const protocol::Config& m) {
+  const ControllerKind kind = static_cast<ControllerKind>(m.controller);
+  const Estimator est = static_cast<Estimator>(m.estimator);
+  if (est != config_.estimator) {
+    ekf_.reset();
+    have_last_sensor_time_ = false;
+  }
+  config_.controller = kind;
+  config_.estimator = est;
+  if (m.horizon != 0) config_.horizon = m.horizon;
+  if (m.sensor_timeout_ms != 0) config_.sensor_timeout_ms = m.sensor_timeout_ms;
+  if (m.ts_s != 0.0f) config_.ts_s = m.ts_s;
+  if (m.mass_kg != 0.0f) config_.mass_kg = m.mass_kg;
+  config_.weights_valid = m.weights_valid == 1;
+  for (int i = 0; i < 16; ++i) config_.stage_weights[i] = config_.weights_valid ? m.stage_weights[i] : 0.0f;
+  reconfigure_controllers();
+
+  if (m.arm == 1) {
+    if (!armed()) {
+      // Fresh start: clear a latched failsafe (validate() checked the disarm before it).
+      failsafe_ = FailsafeReason::kNone;
+      armed_ = true;
+      pid_.reset();
+      solver_failure_streak_ = 0;
+      controller_primed_ = false;
+      nmpc_prepared_ = false;
+      last_valid_sensor_us_ = board_.now_us();  // the sensor timeout counts from arming
+      board_.set_led(true);
+    }
+  } else {
+    armed_ = false;
+    disarmed_since_failsafe_ = true;
+    safe_motors();
+    board_.set_led(false);
+  }
+}
+
+void App::reconfigure_controllers() {
+  core::QuadParams qp{};
+  qp.mass_kg = static_cast<double>(config_.mass_kg);
+  pid_.set_gains(core::CascadedPid<float>::default_gains(qp));
+#if NMPCM_APP_WITH_NMPC
+  const core::CostLayout layout = config_.controller == ControllerKind::kNmpcPid
+                                      ? core::CostLayout::kPaper
+                                      : core::CostLayout::kFullState;
+  Nmpc::Settings s = Nmpc::default_settings(layout);
+  s.horizon = config_.horizon;
+  s.ts_s = config_.ts_s;
+  s.model.mass_kg = config_.mass_kg;
+  if (config_.weights_valid) {
+    Nmpc::default_weights(layout, s.W, s.WN);  // WN stays the layout's
+    for (int i = 0; i < Nmpc::ny(layout); ++i) s.W[i] = config_.stage_weights[i];
+    s.use_custom_weights = true;
+  }
+  // validate() keeps every field inside what configure() accepts; if it still refused,
+  // the previous configuration stays and the controller runs on it.
+  (void)nmpc_.configure(s);
+#endif
+  controller_primed_ = false;
+  nmpc_prepared_ = false;
+}
+
+void App::latch_failsafe(FailsafeReason why) {
+  if (failsafe_ == FailsafeReason::kNone) failsafe_ = why;
+  disarmed_since_failsafe_ = false;
+  safe_motors();
+  board_.set_led(false);
+}
+
+void App::safe_motors() {
+  for (float& w : rotor_radps_) w = 0.0f;
+  for (float& u : u_last_) u = 0.0f;
+  board_.set_motors(rotor_radps_);
+}
+
+void App::send_status(uint64_t now_us) {
+  protocol::Status s{};
+  s.uptime_us = now_us;
+  s.boot_counter = info_.boot_counter;
+  s.armed = armed() ? 1 : 0;
+  s.failsafe = static_cast<uint8_t>(failsafe_);
+  s.controller = static_cast<uint8_t>(config_.controller);
+  s.frames_ok = counters_.frames_ok;
+  s.crc_errors = counters_.crc_errors;
+  s.decode_errors = counters_.decode_errors;
+  s.loop_overruns = counters_.loop_overruns;
+  s.solver_failures = counters_.solver_failures;
+  s.sensor_timeouts = counters_.sensor_timeouts;
+  s.stack_free_bytes = board_.stack_free_bytes();
+  send(s);
+}
+
+template <class Msg>
+void App::send(const Msg& msg) {
+  const size_t n = protocol::encode_frame(msg, tx_seq_, tx_buf_, sizeof(tx_buf_));
+  ++tx_seq_;
+  if (n == 0) return;
+  if (board_.write(tx_buf_, n) != n) ++counters_.tx_shortfalls;
+}
+
+bool App::sensor_finite(const protocol::SensorFrame& m) const {
+  using protocol::finite_all;
+  bool ok = finite_all(m.ref_pos_W_m, 3) && finite_all(&m.ref_yaw_rad, 1) &&
+            finite_all(m.ref_att_rad, 2);
+  if ((m.valid & protocol::kValidImu) != 0) {
+    ok = ok && finite_all(m.accel_B_mps2, 3) && finite_all(m.gyro_B_radps, 3);
+  }
+  if ((m.valid & protocol::kValidFlow) != 0) ok = ok && finite_all(m.flow_B_radps, 2);
+  if ((m.valid & protocol::kValidRange) != 0) ok = ok && finite_all(&m.range_m, 1);
+  if ((m.valid & protocol::kValidTruth) != 0) ok = ok && finite_all(m.truth_state, 12);
+  return ok;
+}
+
+bool App::estimate(const protocol::SensorFrame& m, float dt_s) {
+  if (config_.estimator == Estimator::kTruth) {
+    if ((m.valid & protocol::kValidTruth) == 0) return false;
+    for (int i = 0; i < 12; ++i) x_est_[i] = m.truth_state[i];
+    return true;
+  }
+  if ((m.valid & protocol::kValidImu) == 0) return false;
+  const bool range_ok = (m.valid & protocol::kValidRange) != 0;
+  if (!ekf_.initialized()) {
+    if (ekf_.init(m.accel_B_mps2, m.range_m, range_ok) != EkfStatus::kOk) return false;
+  } else {
+    (void)ekf_.predict(m.accel_B_mps2, m.gyro_B_radps, dt_s);
+  }
+  if (range_ok) (void)ekf_.update_range(m.range_m);
+  if (range_ok && (m.valid & protocol::kValidFlow) != 0) {
+    (void)ekf_.update_flow(m.flow_B_radps, m.range_m);
+  }
+  float x[12];
+  ekf_.state12(x);
+  // The EKF's Euler rates use the raw gyro sample of this frame.
+  if (!protocol::finite_all(x, 12)) return false;
+  for (int i = 0; i < 12; ++i) x_est_[i] = x[i];
+  return true;
+}
+
+void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
+  check_sensor_timeout(rx_us);
+  ++counters_.control_ticks;
+
+  protocol::MotorCommand cmd{};
+  cmd.sensor_seq = m.sensor_seq;
+  cmd.t_rx_us = rx_us;
+  cmd.controller = static_cast<uint8_t>(config_.controller);
+  cmd.solver_status = static_cast<uint8_t>(SolverStatus::kNotRun);
+
+  // dt from the frames' own sample times (the NMPC assumes ts_s; the PID integrates dt).
+  float dt_s = config_.ts_s;
+  if (have_last_sensor_time_ && m.sim_time_us > last_sensor_sim_us_) {
+    dt_s = static_cast<float>(m.sim_time_us - last_sensor_sim_us_) * 1e-6f;
+  } else if (have_last_sensor_time_) {
+    dt_s = 0.0f;  // repeated or reordered sample: no integration
+  }
+
+  tick_dt_s_ = have_last_sensor_time_ ? dt_s : 0.0f;  // first sample: integrators frozen
+  bool valid = false;
+  if (!sensor_finite(m)) {
+    ++counters_.nonfinite_inputs;
+    if (armed()) latch_failsafe(FailsafeReason::kNonFinite);
+  } else if (estimate(m, dt_s)) {
+    valid = true;
+    last_valid_sensor_us_ = rx_us;
+    have_last_sensor_time_ = true;
+    last_sensor_sim_us_ = m.sim_time_us;
+  }
+
+  cmd.t_solve_start_us = board_.now_us();
+  uint32_t solve_cycles = 0;
+  float u[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+  uint16_t flags = 0;
+  if (armed() && valid && config_.controller != ControllerKind::kHold) {
+    const uint32_t c0 = board_.cycles();
+    uint16_t qp_iterations = 0;
+    bool fallback = false;
+    const SolverStatus st = run_controller(m, u, &qp_iterations, &fallback);
+    float rotor[4];
+    uint8_t sat_mask = 0;
+    const core::MixStatus ms = mixer_.mix(u, rotor, &sat_mask);
+    solve_cycles = board_.cycles() - c0;
+    cmd.qp_iterations = qp_iterations;
+    cmd.solver_status = static_cast<uint8_t>(st);
+    if (fallback) flags = static_cast<uint16_t>(flags | protocol::kFlagFallback);
+    if (ms == core::MixStatus::kNonFinite || !protocol::finite_all(rotor, 4)) {
+      ++counters_.nonfinite_inputs;
+      latch_failsafe(FailsafeReason::kNonFinite);
+    } else if (armed()) {  // run_controller() may have latched the solver-failure failsafe
+      if (ms == core::MixStatus::kSaturated) {
+        flags = static_cast<uint16_t>(flags | protocol::kFlagSaturated);
+      }
+      for (int i = 0; i < 4; ++i) {
+        rotor_radps_[i] = rotor[i];
+        u_last_[i] = u[i];
+      }
+      board_.set_motors(rotor_radps_);
+    }
+  } else if (armed() && !valid) {
+    // A finite frame without the data the estimator needs: hold the last command until
+    // the sensor timeout decides.
+    for (int i = 0; i < 4; ++i) u[i] = u_last_[i];
+  } else if (!armed() || config_.controller == ControllerKind::kHold) {
+    // Disarmed, in failsafe, or the host drives the plant: the safe command.
+    if (rotor_radps_[0] != 0.0f || rotor_radps_[1] != 0.0f || rotor_radps_[2] != 0.0f ||
+        rotor_radps_[3] != 0.0f) {
+      safe_motors();
+    }
+  }
+  cmd.t_solve_end_us = board_.now_us();
+  cmd.solve_cycles = solve_cycles;
+  cmd.solve_us = cycles_to_us(solve_cycles, info_.cpu_hz);
+  if (cmd.solve_us > static_cast<uint32_t>(config_.ts_s * 1e6f)) ++counters_.loop_overruns;
+  for (int i = 0; i < 4; ++i) {
+    cmd.rotor_radps[i] = rotor_radps_[i];
+    cmd.u[i] = armed() ? u[i] : 0.0f;
+  }
+  if (armed()) flags = static_cast<uint16_t>(flags | protocol::kFlagArmed);
+  if (failsafe_ != FailsafeReason::kNone) {
+    flags = static_cast<uint16_t>(flags | protocol::kFlagFailsafe);
+  }
+  if (config_.estimator == Estimator::kEkf) {
+    flags = static_cast<uint16_t>(flags | protocol::kFlagEstimatorEkf);
+  }
+  cmd.flags = flags;
+  cmd.t_tx_us = board_.now_us();
+  send(cmd);
+
+#if NMPCM_APP_WITH_NMPC
+  // RTI preparation for the next tick, after the command left: only feedback() sits
+  // between a SensorFrame and its MotorCommand.
+  if (armed() && is_nmpc(config_.controller) && controller_primed_) {
+    nmpc_.prepare();
+    nmpc_prepared_ = true;
+  }
+#endif
+}
+
+SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
+                                 uint16_t* qp_iterations, bool* fallback) {
+  *qp_iterations = 0;
+  *fallback = false;
+  const float* x = x_est_;
+  const bool attitude = m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kAttitude);
+  // The PID runs on every tick: it is the kPid command, the NMPC-PID's reference source
+  // and the fallback when a solve fails.
+  const float dt = tick_dt_s_;
+  const core::CascadedPid<float>::Output pid =
+      attitude ? pid_.update_attitude(x, m.ref_pos_W_m[2], m.ref_att_rad[0], m.ref_att_rad[1],
+                                      m.ref_yaw_rad, dt)
+               : pid_.update_position(x, m.ref_pos_W_m, m.ref_yaw_rad, dt);
+  for (int i = 0; i < 4; ++i) u[i] = pid.u[i];
+  if (config_.controller == ControllerKind::kPid) return SolverStatus::kNotRun;
+
+#if NMPCM_APP_WITH_NMPC
+  // Yaw reference unwrapped next to the current yaw, so the NMPC never turns the long way.
+  const float psi_ref = x[core::kPsi] + wrap_pi(m.ref_yaw_rad - x[core::kPsi]);
+  float y[Nmpc::kMaxNy] = {};
+  float yN[Nmpc::kMaxNyN] = {};
+  const float hover = config_.mass_kg * 9.8f;
+  if (config_.controller == ControllerKind::kNmpcPid) {
+    // Paper layout y = [z phi theta psi U1 U2 U3 U4]: attitude and input references from the PID.
+    y[0] = m.ref_pos_W_m[2];
+    y[1] = pid.phi_ref_rad;
+    y[2] = pid.theta_ref_rad;
+    y[3] = psi_ref;
+    for (int i = 0; i < 4; ++i) y[4 + i] = pid.u[i];
+    for (int i = 0; i < 4; ++i) yN[i] = y[i];
+  } else {
+    // Full state y = [x(12) u(4)]: hold the setpoint at rest, hover thrust.
+    y[core::kX] = attitude ? x[core::kX] : m.ref_pos_W_m[0];
+    y[core::kY] = attitude ? x[core::kY] : m.ref_pos_W_m[1];
+    y[core::kZ] = m.ref_pos_W_m[2];
+    y[core::kPhi] = attitude ? m.ref_att_rad[0] : 0.0f;
+    y[core::kTheta] = attitude ? m.ref_att_rad[1] : 0.0f;
+    y[core::kPsi] = psi_ref;
+    y[12 + core::kU1] = hover;
+    for (int i = 0; i < 12; ++i) yN[i] = y[i];
+  }
+  if (!controller_primed_) {
+    float u0[4] = {hover, 0.0f, 0.0f, 0.0f};
+    nmpc_.reset_trajectory(x, u0);
+    controller_primed_ = true;
+    nmpc_prepared_ = false;
+  }
+  nmpc_.set_reference_constant(y, yN);
+  float u_nmpc[4];
+  const core::SolverStatus cs = nmpc_.feedback(x, u_nmpc);
+  nmpc_prepared_ = false;
+  const int it = nmpc_.qp_iterations();
+  *qp_iterations = static_cast<uint16_t>(it < 0 ? 0 : (it > 65535 ? 65535 : it));
+  const SolverStatus st = static_cast<SolverStatus>(static_cast<uint8_t>(cs));
+  if (st != SolverStatus::kOptimal) ++counters_.solver_failures;
+  const bool failed = st == SolverStatus::kInfeasible || st == SolverStatus::kNanDetected ||
+                      !protocol::finite_all(u_nmpc, 4);
+  if (failed) {
+    // The PID's command this tick; a streak of failures latches the failsafe.
+    *fallback = true;
+    if (++solver_failure_streak_ >= kSolverFailureStreak) {
+      latch_failsafe(FailsafeReason::kSolverFailures);
+    }
+    return st == SolverStatus::kOptimal ? SolverStatus::kNanDetected : st;
+  }
+  solver_failure_streak_ = 0;
+  for (int i = 0; i < 4; ++i) u[i] = u_nmpc[i];
+  return st;
+#else
+  (void)wrap_pi;
+  return SolverStatus::kNotRun;
+#endif
+}
+
+}  // namespace nmpcm::app

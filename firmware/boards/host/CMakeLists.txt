@@ -1,0 +1,11 @@
+# The firmware on the host: nmpcm_board_host (EmulatedMcu, for the rig's in-process
+# MCU) and nmpcm-mcu-host (the App over stdin/stdout or a pty/tty).
+add_library(nmpcm_board_host STATIC src/emulated_mcu.cpp)
+target_include_directories(nmpcm_board_host PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(nmpcm_board_host PRIVATE nmpcm_app)
+target_compile_options(nmpcm_board_host PRIVATE ${NMPCM_HOST_WARNINGS})
+
+find_package(CLI11 CONFIG REQUIRED)
+add_executable(nmpcm-mcu-host src/mcu_host_main.cpp)
+target_link_libraries(nmpcm-mcu-host PRIVATE nmpcm_app CLI11::CLI11)
+target_compile_options(nmpcm-mcu-host PRIVATE ${NMPCM_HOST_WARNINGS})

@@ -4,7 +4,7 @@ if(NOT TARGET nmpcm_board_host)
   return()
 endif()
 
-add_executable(test_firmware_app test_app.cpp test_failsafe.cpp test_mcu_host.cpp)
+add_executable(test_firmware_app test_app.cpp test_failsafe.cpp test_ekf.cpp test_mcu_host.cpp)
 target_link_libraries(test_firmware_app PRIVATE nmpcm_board_host nmpcm_app GTest::gtest_main util)
 target_compile_options(test_firmware_app PRIVATE ${NMPCM_HOST_WARNINGS})
 target_compile_definitions(test_firmware_app PRIVATE

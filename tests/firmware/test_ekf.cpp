@@ -1,0 +1,193 @@
+// The EKF on synthetic sensor data from a known smooth trajectory: IMU (specific force,
+// body rate with a constant gyro bias), gyro-compensated flow and range, with noise.
+// Checks convergence of the observable states (z, velocity, roll, pitch, roll/pitch
+// gyro bias), alone and inside the App in EKF mode.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "firmware_test_util.hpp"
+#include "nmpcm/app/ekf.hpp"
+
+namespace nmpcm::test {
+namespace {
+
+constexpr double kG = 9.8;
+
+// Truth at time t: position, velocity, acceleration (world), Euler angles and rates.
+struct Truth {
+  double p[3], v[3], a[3], eul[3], eul_dot[3];
+};
+
+Truth trajectory(double t) {
+  Truth s{};
+  const double A = 1.0, w = 0.5, B = 0.3, w2 = 0.7;
+  s.p[0] = A * std::sin(w * t);
+  s.v[0] = A * w * std::cos(w * t);
+  s.a[0] = -A * w * w * std::sin(w * t);
+  s.p[1] = 0.5 * A * (1.0 - std::cos(w * t));
+  s.v[1] = 0.5 * A * w * std::sin(w * t);
+  s.a[1] = 0.5 * A * w * w * std::cos(w * t);
+  s.p[2] = 1.5 + B * std::sin(w2 * t);
+  s.v[2] = B * w2 * std::cos(w2 * t);
+  s.a[2] = -B * w2 * w2 * std::sin(w2 * t);
+  const double amp[3] = {0.10, 0.08, 0.20}, fr[3] = {0.9, 1.1, 0.3}, ph[3] = {0.0, 0.3, 0.0};
+  for (int i = 0; i < 3; ++i) {
+    s.eul[i] = amp[i] * std::sin(fr[i] * t + ph[i]);
+    s.eul_dot[i] = amp[i] * fr[i] * std::cos(fr[i] * t + ph[i]);
+  }
+  return s;
+}
+
+// R = Rz(psi) Ry(theta) Rx(phi), body -> world.
+void rotation(const double e[3], double R[3][3]) {
+  const double cf = std::cos(e[0]), sf = std::sin(e[0]);
+  const double ct = std::cos(e[1]), st = std::sin(e[1]);
+  const double cp = std::cos(e[2]), sp = std::sin(e[2]);
+  R[0][0] = cp * ct;
+  R[0][1] = cp * st * sf - sp * cf;
+  R[0][2] = cp * st * cf + sp * sf;
+  R[1][0] = sp * ct;
+  R[1][1] = sp * st * sf + cp * cf;
+  R[1][2] = sp * st * cf - cp * sf;
+  R[2][0] = -st;
+  R[2][1] = ct * sf;
+  R[2][2] = ct * cf;
+}
+
+const double kGyroBias[3] = {0.01, -0.008, 0.005};  // [rad/s]
+
+// The sensors of the truth at t, with noise from rng.
+protocol::SensorFrame sensors(const Truth& s, uint32_t seq, uint64_t t_us, std::mt19937& rng) {
+  std::normal_distribution<double> n_acc(0.0, 0.05), n_gyro(0.0, 0.003), n_flow(0.0, 0.02),
+      n_range(0.0, 0.01);
+  double R[3][3];
+  rotation(s.eul, R);
+  const double phi = s.eul[0], th = s.eul[1];
+  // Body rates from Euler rates (ZYX).
+  const double w_B[3] = {s.eul_dot[0] - std::sin(th) * s.eul_dot[2],
+                         std::cos(phi) * s.eul_dot[1] + std::sin(phi) * std::cos(th) * s.eul_dot[2],
+                         -std::sin(phi) * s.eul_dot[1] + std::cos(phi) * std::cos(th) * s.eul_dot[2]};
+  const double f_W[3] = {s.a[0], s.a[1], s.a[2] + kG};
+  const double range = s.p[2] / (std::cos(phi) * std::cos(th));
+  protocol::SensorFrame f{};
+  f.sensor_seq = seq;
+  f.sim_time_us = t_us;
+  f.valid = protocol::kValidImu | protocol::kValidFlow | protocol::kValidRange;
+  for (int i = 0; i < 3; ++i) {
+    const double f_B = R[0][i] * f_W[0] + R[1][i] * f_W[1] + R[2][i] * f_W[2];
+    f.accel_B_mps2[i] = static_cast<float>(f_B + n_acc(rng));
+    f.gyro_B_radps[i] = static_cast<float>(w_B[i] + kGyroBias[i] + n_gyro(rng));
+  }
+  for (int i = 0; i < 2; ++i) {
+    const double v_B = R[0][i] * s.v[0] + R[1][i] * s.v[1] + R[2][i] * s.v[2];
+    f.flow_B_radps[i] = static_cast<float>(v_B / range + n_flow(rng));
+  }
+  f.range_m = static_cast<float>(range + n_range(rng));
+  f.ref_pos_W_m[2] = 1.5f;
+  return f;
+}
+
+// RMS of the estimate errors over the second half of a run.
+struct Errors {
+  double z = 0, v = 0, att = 0;
+  int n = 0;
+  void add(const float* x, const Truth& s) {
+    z += std::pow(x[2] - s.p[2], 2);
+    for (int i = 0; i < 3; ++i) v += std::pow(x[6 + i] - s.v[i], 2) / 3.0;
+    for (int i = 0; i < 2; ++i) att += std::pow(x[3 + i] - s.eul[i], 2) / 2.0;
+    ++n;
+  }
+  double rms_z() const { return std::sqrt(z / n); }
+  double rms_v() const { return std::sqrt(v / n); }
+  double rms_att() const { return std::sqrt(att / n); }
+};
+
+TEST(FirmwareEkf, ConvergesOnSyntheticImuFlowRangeFromAKnownTrajectory) {
+  std::mt19937 rng(12345);
+  app::Ekf<float> ekf;
+  const double dt = 0.01;
+  const int steps = 3000;  // 30 s at 100 Hz
+  Errors late;
+  double first_att_err = 0.0;
+  for (int k = 0; k < steps; ++k) {
+    const double t = dt * k;
+    const Truth s = trajectory(t);
+    const protocol::SensorFrame f = sensors(s, static_cast<uint32_t>(k), static_cast<uint64_t>(t * 1e6), rng);
+    if (k == 0) {
+      ASSERT_EQ(ekf.init(f.accel_B_mps2, f.range_m, true), app::EkfStatus::kOk);
+      float x0[12];
+      ekf.state12(x0);
+      first_att_err = std::fabs(x0[3] - s.eul[0]) + std::fabs(x0[4] - s.eul[1]);
+    } else {
+      ASSERT_EQ(ekf.predict(f.accel_B_mps2, f.gyro_B_radps, static_cast<float>(dt)), app::EkfStatus::kOk);
+    }
+    ekf.update_range(f.range_m);
+    ekf.update_flow(f.flow_B_radps, f.range_m);
+    float x[12];
+    ekf.state12(x);
+    for (float v : x) ASSERT_TRUE(std::isfinite(v));
+    if (t >= 15.0) late.add(x, s);
+  }
+  std::printf("EKF alone: rms z %.4f m, v %.4f m/s, roll/pitch %.4f rad (initial error %.4f rad)\n",
+              late.rms_z(), late.rms_v(), late.rms_att(), first_att_err);
+  EXPECT_LT(late.rms_z(), 0.015);
+  EXPECT_LT(late.rms_v(), 0.08);
+  EXPECT_LT(late.rms_att(), 0.006);
+  // The roll/pitch gyro biases are observable and found.
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kBgx], kGyroBias[0], 0.004);
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kBgy], kGyroBias[1], 0.004);
+  EXPECT_LT(ekf.rejected(), 30u) << "the gate rejects only outliers";
+}
+
+TEST(FirmwareEkf, AppInEkfModeEstimatesFromRawSensors) {
+  std::mt19937 rng(777);
+  MemoryBoard board;
+  app::App a(board);
+  a.boot();
+  protocol::Config c = arm_config(protocol::ControllerKind::kHold, 1, 0);
+  c.estimator = static_cast<uint8_t>(protocol::Estimator::kEkf);
+  std::vector<uint8_t> b = encode(c);
+  a.on_bytes(b.data(), b.size());
+  ASSERT_EQ(a.config().estimator, protocol::Estimator::kEkf);
+  Errors late;
+  const double dt = 0.02;  // the control rate: 50 Hz
+  for (int k = 0; k < 1000; ++k) {
+    const double t = dt * k;
+    const Truth s = trajectory(t);
+    board.time_us = static_cast<uint64_t>(t * 1e6);
+    b = encode(sensors(s, static_cast<uint32_t>(k), board.time_us, rng));
+    a.on_bytes(b.data(), b.size());
+    if (t >= 10.0) late.add(a.state_estimate(), s);
+  }
+  std::printf("EKF in the App at 50 Hz: rms z %.4f m, v %.4f m/s, roll/pitch %.4f rad\n",
+              late.rms_z(), late.rms_v(), late.rms_att());
+  EXPECT_LT(late.rms_z(), 0.02);
+  EXPECT_LT(late.rms_v(), 0.12);
+  EXPECT_LT(late.rms_att(), 0.008);
+  FrameSink sink;
+  sink.feed(board.tx.data(), board.tx.size());
+  const auto cmds = sink.take<protocol::MotorCommand>();
+  ASSERT_EQ(cmds.size(), 1000u);
+  EXPECT_NE(cmds.back().flags & protocol::kFlagEstimatorEkf, 0);
+}
+
+TEST(FirmwareEkf, RejectsNonFiniteAndOutOfRangeMeasurements) {
+  app::Ekf<float> ekf;
+  const float acc[3] = {0.0f, 0.0f, 9.8f};
+  const float gyro[3] = {0.0f, 0.0f, 0.0f};
+  EXPECT_EQ(ekf.predict(acc, gyro, 0.01f), app::EkfStatus::kNotInitialized);
+  ASSERT_EQ(ekf.init(acc, 1.0f, true), app::EkfStatus::kOk);
+  const float nan_acc[3] = {std::nanf(""), 0.0f, 9.8f};
+  EXPECT_EQ(ekf.predict(nan_acc, gyro, 0.01f), app::EkfStatus::kNonFinite);
+  EXPECT_EQ(ekf.predict(acc, gyro, -0.01f), app::EkfStatus::kOutOfRange);
+  EXPECT_EQ(ekf.update_range(std::nanf("")), app::EkfStatus::kNonFinite);
+  EXPECT_EQ(ekf.update_range(0.0f), app::EkfStatus::kOutOfRange);
+  EXPECT_EQ(ekf.update_range(30.0f), app::EkfStatus::kRejected);  // 29 m from the estimate
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kPz], 1.0f, 1e-3f);
+  for (int i = 0; i < 12; ++i) EXPECT_TRUE(std::isfinite(ekf.state()[i]));
+}
+
+}  // namespace
+}  // namespace nmpcm::test

@@ -403,7 +403,13 @@ Scenario parse_scenario(const std::string& json_text, const std::string& origin)
   if (s.name.empty()) top.fail("name", "must not be empty");
   s.description = top.string("description", "");
   s.duration_s = top.positive("duration_s", s.duration_s, true);
-  s.physics_dt_s = top.number("physics_dt_s", s.physics_dt_s, 1e-5, 0.01);
+  // The physics step, as a rate or as a period (one of the two).
+  if (top.has("physics_rate_hz")) {
+    if (top.has("physics_dt_s")) top.fail("physics_dt_s", "give physics_rate_hz or physics_dt_s, not both");
+    s.physics_dt_s = 1.0 / top.number("physics_rate_hz", 1000, 100, 1e5);
+  } else {
+    s.physics_dt_s = top.number("physics_dt_s", s.physics_dt_s, 1e-5, 0.01);
+  }
   s.control_period_s = top.number("control_period_s", s.control_period_s, 1e-4, 1.0);
   {
     const double ratio = s.control_period_s / s.physics_dt_s;

@@ -1,5 +1,5 @@
 // Scenarios: one run's plant, sensors, disturbances, faults and reference,
-// loaded from a JSON data file (format in docs/sim.md). Host only.
+// loaded from a JSON data file (format in docs/scenarios.md). Host only.
 #pragma once
 
 #include <array>

@@ -69,7 +69,11 @@ struct SensorSuite::Impl {
   uint64_t seed = 0;
   std::vector<Fault> faults;
   std::mt19937_64 rng_imu, rng_flow, rng_range, rng_faults;
-  std::normal_distribution<double> normal{0.0, 1.0};
+  // One distribution per stream: std::normal_distribution caches its second
+  // variate, so a shared one would couple the streams (changing the flow noise
+  // would change the IMU samples).
+  std::normal_distribution<double> normal_imu{0.0, 1.0}, normal_flow{0.0, 1.0},
+      normal_range{0.0, 1.0};
   std::uniform_real_distribution<double> uniform{0.0, 1.0};
   Channel imu, flow, range, truth;
   double accel_bias[3] = {}, gyro_bias[3] = {};
@@ -82,7 +86,9 @@ struct SensorSuite::Impl {
     rng_flow.seed(derive_seed(seed, kStreamFlow));
     rng_range.seed(derive_seed(seed, kStreamRange));
     rng_faults.seed(derive_seed(seed, kStreamFaults));
-    normal.reset();
+    normal_imu.reset();
+    normal_flow.reset();
+    normal_range.reset();
     uniform.reset();
     auto setup = [](Channel& c, bool en, double rate, double delay) {
       c = Channel();
@@ -153,12 +159,12 @@ struct SensorSuite::Impl {
     s.t_sample_s = t;
     s.t_deliver_s = t + imu.delay_s;
     // Fixed draw order (bias walk, then noise; accel, then gyro) for determinism.
-    for (int k = 0; k < 3; ++k) accel_bias[k] += ba * normal(rng_imu);
-    for (int k = 0; k < 3; ++k) gyro_bias[k] += bg * normal(rng_imu);
+    for (int k = 0; k < 3; ++k) accel_bias[k] += ba * normal_imu(rng_imu);
+    for (int k = 0; k < 3; ++k) gyro_bias[k] += bg * normal_imu(rng_imu);
     for (int k = 0; k < 3; ++k)
-      s.v[k] = tr.specific_force_B_mps2[k] + accel_bias[k] + sa * normal(rng_imu);
+      s.v[k] = tr.specific_force_B_mps2[k] + accel_bias[k] + sa * normal_imu(rng_imu);
     for (int k = 0; k < 3; ++k)
-      s.v[3 + k] = tr.omega_B_radps[k] + gyro_bias[k] + sg * normal(rng_imu);
+      s.v[3 + k] = tr.omega_B_radps[k] + gyro_bias[k] + sg * normal_imu(rng_imu);
     const bool keep_a = apply_faults(FaultTarget::kImu, 0, t, s.v, 3, stuck_imu);
     const bool keep_g = apply_faults(FaultTarget::kImu, 1, t, s.v + 3, 3, stuck_imu + 3);
     s.valid = keep_a && keep_g;
@@ -179,7 +185,7 @@ struct SensorSuite::Impl {
     s.t_sample_s = t;
     s.t_deliver_s = t + range.delay_s;
     const double h = beam_range_m(tr, cfg.range.max_tilt_rad);
-    const double noise = cfg.range.noise_m * normal(rng_range);  // drawn always: fixed stream
+    const double noise = cfg.range.noise_m * normal_range(rng_range);  // drawn always: fixed stream
     const bool in_range = h >= cfg.range.min_m && h <= cfg.range.max_m;
     s.v[0] = h + noise;
     if (!in_range) ++stats.range_invalid;
@@ -194,8 +200,8 @@ struct SensorSuite::Impl {
     s.t_sample_s = t;
     s.t_deliver_s = t + flow.delay_s;
     const double h = beam_range_m(tr, cfg.range.max_tilt_rad);
-    const double n0 = cfg.flow.noise_radps * normal(rng_flow);
-    const double n1 = cfg.flow.noise_radps * normal(rng_flow);
+    const double n0 = cfg.flow.noise_radps * normal_flow(rng_flow);
+    const double n1 = cfg.flow.noise_radps * normal_flow(rng_flow);
     const bool in_range = h >= cfg.flow.min_range_m && h <= cfg.flow.max_range_m;
     // Gyro-compensated flow: the translational part only, body x/y velocity over range.
     s.v[0] = in_range ? tr.vel_B_mps[0] / h + n0 : 0;

@@ -34,6 +34,10 @@ class SensorSuite {
   // and sets out->valid bits; sim_time_us = t_s. A group's bit is clear when
   // it is disabled, has no sample yet, is invalid (range limits) or dropped.
   // ref_* and sensor_seq are left alone. Returns true if any bit is set.
+  // A sample is handed out once: a group whose newest sample already went into
+  // an earlier frame has its bit clear (no stale repeats; e.g. a 20 Hz sensor
+  // in a 50 Hz frame stream is valid in every second or third frame). The
+  // fields of a group whose bit is clear are left as they were.
   bool sample(double t_s, const PlantTruth& truth, protocol::SensorFrame* out);
   // Adds a fault at run time (sensor targets; rotor faults go to QuadPlant).
   void add_fault(const Fault& fault);

@@ -38,9 +38,12 @@ class EglContext {
       dpy_ = EGL_NO_DISPLAY;
       fail("eglInitialize on the surfaceless platform failed");
     }
-    const EGLint attribs[] = {EGL_RED_SIZE,        8, EGL_GREEN_SIZE, 8, EGL_BLUE_SIZE, 8,
-                              EGL_DEPTH_SIZE,      24, EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT,
-                              EGL_NONE};
+    // EGL_SURFACE_TYPE defaults to EGL_WINDOW_BIT, which the surfaceless
+    // platform never offers: ask for pbuffer-capable configs (no surface is made).
+    const EGLint attribs[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RED_SIZE,   8,
+                              EGL_GREEN_SIZE,   8,               EGL_BLUE_SIZE,  8,
+                              EGL_DEPTH_SIZE,   24,              EGL_RENDERABLE_TYPE,
+                              EGL_OPENGL_BIT,   EGL_NONE};
     EGLConfig config = nullptr;
     EGLint n = 0;
     if (!eglChooseConfig(dpy_, attribs, &config, 1, &n) || n < 1)
@@ -160,8 +163,19 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
   char err[1000] = "";
   mjModel* m = mj_loadXML(model_path.c_str(), nullptr, err, sizeof(err));
   if (!m) throw RenderError("render_trajectory: cannot load " + model_path + ": " + err);
-  m->vis.global.offwidth = std::max(m->vis.global.offwidth, opt.width);
-  m->vis.global.offheight = std::max(m->vis.global.offheight, opt.height);
+  // An offscreen buffer of exactly the frame size (software GL pays per pixel),
+  // clip planes in metres rather than in units of the tiny model's extent (the
+  // skybox and a long path must not be clipped), and a brighter headlight.
+  m->vis.global.offwidth = opt.width;
+  m->vis.global.offheight = opt.height;
+  m->vis.quality.shadowsize = std::min(m->vis.quality.shadowsize, 1024);
+  const double model_extent = m->stat.extent > 0 ? m->stat.extent : 1.0;
+  m->vis.map.znear = static_cast<float>(0.02 / model_extent);
+  m->vis.map.zfar = static_cast<float>(400.0 / model_extent);
+  for (int k = 0; k < 3; ++k) {
+    m->vis.headlight.ambient[k] = 0.35f;
+    m->vis.headlight.diffuse[k] = 0.55f;
+  }
   mjData* d = mj_makeData(m);
   mjvScene scn;
   mjrContext con;
@@ -216,6 +230,8 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
   const bool track = opt.camera != "fixed";
   cam.distance = opt.distance_m > 0 ? opt.distance_m : (track ? 2.5 : std::max(2.0, 1.6 * extent + 1.0));
 
+  // Lines a few pixels wide whatever the camera distance.
+  const double line_m = std::max(0.01, 2.5e-3 * cam.distance * 640.0 / opt.width);
   const double t0 = samples.front().t_s, t1 = samples.back().t_s;
   int n_frames = static_cast<int>(std::floor((t1 - t0) * opt.fps + 1e-9)) + 1;
   if (opt.max_frames > 0) n_frames = std::min(n_frames, opt.max_frames);
@@ -256,7 +272,7 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
     if (ref_path.size() > 1 && room > 0) {
       const size_t stride = std::max<size_t>(1, ref_path.size() / static_cast<size_t>(room));
       for (size_t i = stride; i < ref_path.size(); i += stride)
-        add_segment(&scn, ref_path[i - stride].data(), ref_path[i].data(), 0.015, kRefRgba);
+        add_segment(&scn, ref_path[i - stride].data(), ref_path[i].data(), line_m, kRefRgba);
     }
     {
       size_t n_past = 0;
@@ -265,7 +281,7 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
       if (n_past > 1 && room2 > 0) {
         const size_t stride = std::max<size_t>(1, n_past / static_cast<size_t>(room2));
         for (size_t i = stride; i < n_past; i += stride)
-          add_segment(&scn, samples[i - stride].x, samples[i].x, 0.01, kTrailRgba);
+          add_segment(&scn, samples[i - stride].x, samples[i].x, 0.7 * line_m, kTrailRgba);
       }
     }
     mjr_render(viewport, &scn, &con);

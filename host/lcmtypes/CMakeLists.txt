@@ -23,5 +23,5 @@ add_custom_target(nmpcm_lcmtypes_gen DEPENDS ${_headers})
 
 add_library(nmpcm_lcmtypes INTERFACE)
 add_dependencies(nmpcm_lcmtypes nmpcm_lcmtypes_gen)
-target_include_directories(nmpcm_lcmtypes INTERFACE ${_gen_dir})
+target_include_directories(nmpcm_lcmtypes SYSTEM INTERFACE ${_gen_dir})
 target_link_libraries(nmpcm_lcmtypes INTERFACE PkgConfig::LCM)

@@ -36,6 +36,20 @@ StepMetrics step_response(const double* t_s, const double* err, const double* al
   for (size_t i = first; i < n; ++i) max_along = std::max(max_along, along[i]);
   m.overshoot_pct = max_along / step_size * 100.0;
 
+  // Rise time on the progress 1 + along / step_size (0 at the start, 1 at the target).
+  auto crossing = [&](double level) {
+    for (size_t i = first; i < n; ++i) {
+      const double pb = 1.0 + along[i] / step_size;
+      if (pb < level) continue;
+      if (i == first) return t_s[i];
+      const double pa = 1.0 + along[i - 1] / step_size;
+      return t_s[i - 1] + (level - pa) / (pb - pa) * (t_s[i] - t_s[i - 1]);
+    }
+    return std::numeric_limits<double>::quiet_NaN();
+  };
+  const double t10 = crossing(0.1), t90 = crossing(0.9);
+  if (std::isfinite(t10) && std::isfinite(t90)) m.rise_time_s = t90 - t10;
+
   const double band = band_fraction * step_size;
   size_t last_out = n;  // n = never outside
   for (size_t i = n; i-- > first;) {

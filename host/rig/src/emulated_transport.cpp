@@ -15,7 +15,10 @@ namespace {
 // on receive(); whatever it produced is there to read at once.
 class InProcessMcu final : public link::Transport {
  public:
-  explicit InProcessMcu(uint32_t boot_counter) : mcu_(boot_counter) {}
+  InProcessMcu(uint32_t boot_counter, bool virtual_cycles)
+      : mcu_(boot_counter, virtual_cycles ? nmpcm::boards::host::CycleSource::kVirtual
+                                          : nmpcm::boards::host::CycleSource::kRealClock),
+        virtual_cycles_(virtual_cycles) {}
   void write(const uint8_t* data, size_t n) override {
     mcu_.receive(data, n);
     stats_.bytes_written += n;
@@ -25,36 +28,37 @@ class InProcessMcu final : public link::Transport {
     stats_.bytes_read += n;
     return n;
   }
-  std::string describe() const override { return "emulated (in-process EmulatedMcu, rig adapter)"; }
+  std::string describe() const override {
+    return std::string("emulated (in-process EmulatedMcu, ") + (virtual_cycles_ ? "virtual" : "steady-clock") +
+           " solve timing)";
+  }
   void set_mcu_time_us(uint64_t t_us) override { mcu_.set_time_us(t_us); }
   bool has_virtual_clock() const override { return true; }
 
  private:
   nmpcm::boards::host::EmulatedMcu mcu_;
+  bool virtual_cycles_;
 };
 #endif
 
 }  // namespace
 
-std::unique_ptr<link::Transport> make_in_process_mcu(uint32_t boot_counter) {
+std::unique_ptr<link::Transport> make_in_process_mcu(uint32_t boot_counter, bool virtual_cycles) {
 #if NMPCM_RIG_HAVE_BOARD_HOST
-  return std::make_unique<InProcessMcu>(boot_counter);
+  return std::make_unique<InProcessMcu>(boot_counter, virtual_cycles);
 #else
   (void)boot_counter;
+  (void)virtual_cycles;
   throw link::LinkError(link::LinkErrorKind::kNotImplemented,
                         "emulated MCU: this build has no firmware host board (firmware/boards/host)");
 #endif
 }
 
-std::unique_ptr<link::Transport> open_rig_transport(const std::string& spec, const link::LinkOptions& options) {
-  try {
-    return link::open_transport(spec, options);
-  } catch (const link::LinkError& e) {
-    if (spec == "emulated" && e.kind() == link::LinkErrorKind::kNotImplemented) {
-      return make_in_process_mcu(options.boot_counter);
-    }
-    throw;
-  }
+std::unique_ptr<link::Transport> open_rig_transport(const std::string& spec, const link::LinkOptions& options,
+                                                    bool virtual_cycles) {
+  // The rig's own adapter for "emulated": it owns the choice of cycle source.
+  if (spec == "emulated") return make_in_process_mcu(options.boot_counter, virtual_cycles);
+  return link::open_transport(spec, options);
 }
 
 }  // namespace nmpcm::rig

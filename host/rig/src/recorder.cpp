@@ -22,6 +22,13 @@ void Recorder::write_raw(const char* channel, int64_t utime_us, const void* data
   ev.data = const_cast<void*>(data);  // LogFile's API takes non-const; it only reads.
   if (log_->writeEvent(&ev) != 0) throw LogError("recorder: write failed on " + path_);
   ++events_;
+  // Flushed every few hundred events: a crash or a kill loses at most a
+  // fraction of a second of simulated time, and the log stays readable.
+  if (events_ % kFlushEvery == 0) flush();
+}
+
+void Recorder::flush() {
+  if (log_ && log_->getFilePtr()) std::fflush(log_->getFilePtr());
 }
 
 void Recorder::write_wire(const char* channel, int64_t utime_us, const uint8_t* data, size_t n) {

@@ -25,6 +25,7 @@ nlohmann::json step_json(const metrics::StepMetrics& m) {
           {"settling_time_s", m.settled ? num(m.settling_time_s) : nlohmann::json(nullptr)},
           {"settled", m.settled},
           {"overshoot_pct", m.overshoot_pct},
+          {"rise_time_s", num(m.rise_time_s)},
           {"iae", m.iae},
           {"ise", m.ise},
           {"itae", m.itae},
@@ -150,10 +151,11 @@ std::string report_markdown(const nlohmann::json& r) {
 
   const auto& t = r["tracking"];
   o << "\n## Tracking (step to the final reference, 5 % band)\n\n";
-  o << "| signal | step [m] | settling [s] | overshoot [%] | IAE | ISE | ITAE | ITSE | final error [m] |\n";
-  o << "|---|---|---|---|---|---|---|---|---|\n";
+  o << "| signal | step [m] | rise 10-90 % [s] | settling [s] | overshoot [%] | IAE | ISE | ITAE | ITSE | final error [m] |\n";
+  o << "|---|---|---|---|---|---|---|---|---|---|\n";
   auto row = [&](const std::string& name, const nlohmann::json& m) {
-    o << "| " << name << " | " << fmt(m["step_size_m"]) << " | " << fmt(m["settling_time_s"]) << " | "
+    o << "| " << name << " | " << fmt(m["step_size_m"]) << " | " << fmt(m["rise_time_s"]) << " | "
+      << fmt(m["settling_time_s"]) << " | "
       << fmt(m["overshoot_pct"]) << " | " << fmt(m["iae"]) << " | " << fmt(m["ise"]) << " | " << fmt(m["itae"]) << " | "
       << fmt(m["itse"]) << " | " << fmt(m["final_error_m"]) << " |\n";
   };

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <deque>
 #include <filesystem>
@@ -306,7 +307,7 @@ SessionResult Session::run() {
     if (opt_.transport_factory) {
       transport_ = opt_.transport_factory();
     } else {
-      transport_ = open_rig_transport(opt_.mcu, opt_.link);
+      transport_ = open_rig_transport(opt_.mcu, opt_.link, opt_.virtual_cycles);
     }
   } catch (const link::LinkError& e) {
     throw SessionError(std::string("link: ") + e.what());
@@ -373,6 +374,7 @@ SessionResult Session::run() {
   man["horizon"] = opt_.horizon;
   man["command_timeout_ms"] = opt_.command_timeout.count();
   man["record_wire"] = opt_.record_wire;
+  man["virtual_cycles"] = opt_.virtual_cycles;
   man["protocol_version"] = proto::kProtocolVersion;
   man["schema_hash"] = proto::kSchemaHash;
   man["firmware"] = {{"build_id", build_id},
@@ -388,6 +390,11 @@ SessionResult Session::run() {
                      {"capabilities", hello_ack_.capabilities},
                      {"cpu_hz", hello_ack_.cpu_hz}};
   result.manifest = man;
+  {
+    std::ofstream mf(out + "/manifest.json");
+    if (!mf) fail("cannot write " + out + "/manifest.json");
+    mf << man.dump(2) << "\n";
+  }
 
   nmpcm_lcm::manifest_t m;
   m.utime = 0;
@@ -651,6 +658,7 @@ SessionOptions options_from_manifest(const nlohmann::json& man) {
     o.horizon = man.value("horizon", 0);
     o.command_timeout = std::chrono::milliseconds(man.value("command_timeout_ms", 2000));
     o.record_wire = man.value("record_wire", true);
+    o.virtual_cycles = man.value("virtual_cycles", false);
   } catch (const nlohmann::json::exception& e) {
     throw SessionError(std::string("manifest: missing or malformed key: ") + e.what());
   }

@@ -17,6 +17,8 @@ struct StepMetrics {
       std::numeric_limits<double>::quiet_NaN();  // [s] from t_step; NaN = never settled
   bool settled = false;                          // the error is inside the band at the last sample
   double overshoot_pct = 0.0;                    // [%] max(0, max_t along(t)) / step_size * 100
+  double rise_time_s =
+      std::numeric_limits<double>::quiet_NaN();  // [s] 10 % -> 90 % of the step; NaN = never reached 90 %
   double iae = 0.0;                              // [m s]     int |e| dt
   double ise = 0.0;                              // [m^2 s]   int e^2 dt
   double itae = 0.0;                             // [m s^2]   int (t - t_step) |e| dt
@@ -32,6 +34,8 @@ struct StepMetrics {
 // Settling time: the last time err leaves the band (band_fraction * step_size),
 // found by linear interpolation between the last sample outside the band and the
 // next one; 0 if err never leaves the band; NaN if the last sample is outside.
+// Rise time: from the first time the progress along the step (1 + along / step_size)
+// reaches 10 % to the first time it reaches 90 %, both linearly interpolated.
 // Integrals use the trapezoidal rule over the samples.
 StepMetrics step_response(const double* t_s, const double* err, const double* along, size_t n,
                           double step_size, double t_step_s, double band_fraction = 0.05);

@@ -62,6 +62,10 @@ class Recorder {
   // Appends raw wire bytes on kChWireTx / kChWireRx.
   void write_wire(const char* channel, int64_t utime_us, const uint8_t* data, size_t n);
 
+  // Pushes buffered events to the file (also done every kFlushEvery events).
+  void flush();
+  static constexpr int64_t kFlushEvery = 256;
+
   // Flushes and closes; further writes throw.
   void close();
 

@@ -67,6 +67,7 @@ struct SessionOptions {
   int horizon = 0;                      // NMPC horizon N; 0 = firmware default
   std::chrono::milliseconds command_timeout{2000};  // wall time to wait for each answer
   bool record_wire = true;              // raw wire bytes in the log
+  bool virtual_cycles = false;          // emulated MCU: solve times from its virtual clock (repeatable)
   link::LinkOptions link;
   // Tests: use this transport instead of opening options.mcu.
   std::function<std::unique_ptr<link::Transport>()> transport_factory;

@@ -47,6 +47,21 @@ TEST(StepResponse, ExponentialDecayMatchesClosedFormIntegrals) {
   EXPECT_NEAR(m.final_error, A * x, 1e-12);
 }
 
+TEST(StepResponse, RiseTimeOfAFirstOrderStepIsTauLn9) {
+  Decay d;
+  const auto m = nm::step_response(d.t.data(), d.e.data(), d.along.data(), d.t.size(), d.A, 0.0);
+  // progress 1 - exp(-t / tau): 10 % at tau ln(10/9), 90 % at tau ln 10.
+  EXPECT_NEAR(m.rise_time_s, d.tau * std::log(9.0), 1e-6);
+  // A response that never reaches 90 % has no rise time.
+  std::vector<double> e(d.t.size()), along(d.t.size());
+  for (size_t i = 0; i < d.t.size(); ++i) {
+    along[i] = -d.A * (0.5 + 0.5 * std::exp(-d.t[i] / d.tau));
+    e[i] = -along[i];
+  }
+  const auto h = nm::step_response(d.t.data(), e.data(), along.data(), d.t.size(), d.A, 0.0);
+  EXPECT_TRUE(std::isnan(h.rise_time_s));
+}
+
 TEST(StepResponse, TimeWeightsStartAtTheStep) {
   // The same decay shifted by t0: the same figures when t_step = t0; samples
   // before the step do not count.

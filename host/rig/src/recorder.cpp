@@ -14,6 +14,11 @@ Recorder::Recorder(const std::string& path) : path_(path) {
 
 void Recorder::write_raw(const char* channel, int64_t utime_us, const void* data, int n) {
   if (!log_) throw LogError("recorder: write after close on " + path_);
+  if (holding_) {
+    const auto* b = static_cast<const uint8_t*>(data);
+    held_.push_back(Held{channel, utime_us, std::vector<uint8_t>(b, b + n)});
+    return;
+  }
   lcm::LogEvent ev{};
   ev.eventnum = events_;
   ev.timestamp = utime_us;
@@ -27,6 +32,13 @@ void Recorder::write_raw(const char* channel, int64_t utime_us, const void* data
   if (events_ % kFlushEvery == 0) flush();
 }
 
+void Recorder::release_held() {
+  holding_ = false;
+  std::vector<Held> held;
+  held.swap(held_);
+  for (const Held& h : held) write_raw(h.channel.c_str(), h.utime_us, h.data.data(), static_cast<int>(h.data.size()));
+}
+
 void Recorder::flush() {
   if (log_ && log_->getFilePtr()) std::fflush(log_->getFilePtr());
 }
@@ -38,7 +50,10 @@ void Recorder::write_wire(const char* channel, int64_t utime_us, const uint8_t* 
   write(channel, utime_us, wire_);
 }
 
-void Recorder::close() { log_.reset(); }
+void Recorder::close() {
+  if (!held_.empty() && log_) release_held();
+  log_.reset();
+}
 
 namespace {
 

@@ -174,6 +174,8 @@ class Session {
   proto::MotorCommand command_{};
   std::vector<std::string> firmware_log_;
 
+  std::function<void(bool)> write_manifest_;
+  bool manifest_written_ = false;
   RunLog log_;  // what the report is computed from (wire bytes not kept)
   Clock::time_point wall_start_;
   int ticks_done_ = 0;
@@ -244,6 +246,12 @@ void Session::record_status(const proto::Status& s) {
 void Session::fail(const std::string& what) {
   // The log says why it ends, then the caller hears it.
   if (rec_) {
+    if (!manifest_written_ && write_manifest_) {
+      try {
+        write_manifest_(have_hello_ack_);
+      } catch (const std::exception&) {
+      }
+    }
     nmpcm_lcm::session_end_t end{};
     end.utime = now_us_;
     end.ticks = ticks_done_;
@@ -319,8 +327,89 @@ SessionResult Session::run() {
   plant.reset(sc.initial_state, true);
   sim::SensorSuite sensors(sc.sensors, seed, sc.faults);
 
-  rec_ = std::make_unique<Recorder>(result.log_path);
+  try {
+    rec_ = std::make_unique<Recorder>(result.log_path);
+  } catch (const LogError& e) {
+    throw SessionError(e.what());
+  }
+  rec_->set_holding(true);  // until the manifest is written
   wall_start_ = Clock::now();
+
+  // Manifest: every parameter of the session; the first event of the log. Written
+  // after the HelloAck (firmware fields), or by fail() without them.
+  write_manifest_ = [&, this](bool have_firmware) {
+    if (manifest_written_) return;
+    manifest_written_ = true;
+    char build_id[sizeof(hello_ack_.build_id) + 1] = {};
+    if (have_firmware) std::memcpy(build_id, hello_ack_.build_id, sizeof(hello_ack_.build_id));
+    nlohmann::json man;
+    man["log_format"] = kLogFormat;
+    man["source_version"] = NMPCM_SOURCE_VERSION;
+    man["scenario"] = sc.name;
+    man["scenario_arg"] = opt_.scenario;
+    man["scenario_source_path"] = sc.source_path;
+    man["scenario_json"] = sc.source_json.empty() ? opt_.scenario_json : sc.source_json;
+    man["controller"] = ctl.name;
+    man["controller_mcu_kind"] = static_cast<int>(ctl.mcu_kind);
+    man["mcu"] = opt_.mcu;
+    man["mcu_describe"] = transport_->describe();
+    man["mode"] = opt_.mode;
+    man["seed"] = seed;
+    man["sensor_seeds"] = {sim::derive_seed(seed, 0), sim::derive_seed(seed, 1), sim::derive_seed(seed, 2),
+                           sim::derive_seed(seed, 3), sim::derive_seed(seed, 4)};
+    man["delay"] = delay.to_string();
+    man["duration_s"] = sc.duration_s;
+    man["duration_override_s"] = opt_.duration_s;
+    man["physics_dt_s"] = dt;
+    man["control_period_s"] = sc.control_period_s;
+    man["horizon"] = opt_.horizon;
+    man["command_timeout_ms"] = opt_.command_timeout.count();
+    man["record_wire"] = opt_.record_wire;
+    man["virtual_cycles"] = opt_.virtual_cycles;
+    man["protocol_version"] = proto::kProtocolVersion;
+    man["schema_hash"] = proto::kSchemaHash;
+    if (have_firmware) {
+      man["firmware"] = {{"build_id", build_id},
+                         {"schema_hash", hello_ack_.schema_hash},
+                         {"protocol_version", hello_ack_.protocol_version},
+                         {"boot_counter", hello_ack_.boot_counter},
+                         {"board", hello_ack_.board},
+                         {"controller", hello_ack_.controller},
+                         {"horizon", hello_ack_.horizon},
+                         {"max_horizon", hello_ack_.max_horizon},
+                         {"integrator_steps", hello_ack_.integrator_steps},
+                         {"scalar_bytes", hello_ack_.scalar_bytes},
+                         {"ts_s", hello_ack_.ts_s},
+                         {"capabilities", hello_ack_.capabilities},
+                         {"cpu_hz", hello_ack_.cpu_hz}};
+    } else {
+      man["firmware"] = nullptr;  // the handshake did not complete
+    }
+    result.manifest = man;
+    std::ofstream mf(out + "/manifest.json");
+    if (mf) mf << man.dump(2) << "\n";
+
+    nmpcm_lcm::manifest_t m;
+    m.utime = 0;
+    m.log_format = kLogFormat;
+    m.source_version = NMPCM_SOURCE_VERSION;
+    m.firmware_build_id = build_id;
+    m.schema_hash = proto::kSchemaHash;
+    m.mcu_schema_hash = have_firmware ? hello_ack_.schema_hash : 0;
+    m.protocol_version = proto::kProtocolVersion;
+    m.scenario = sc.name;
+    m.controller = ctl.name;
+    m.mcu = opt_.mcu;
+    m.mode = opt_.mode;
+    m.seed = static_cast<int64_t>(seed);
+    m.json = man.dump();
+    rec_->set_holding(false);
+    rec_->write(kChManifest, 0, m);
+    rec_->release_held();
+    log_.manifest = m;
+    log_.has_manifest = true;
+    if (!mf) fail("cannot write " + out + "/manifest.json");
+  };
 
   // Handshake: Hello -> HelloAck with our nonce and schema.
   now_us_ = 0;
@@ -347,72 +436,8 @@ SessionResult Session::run() {
          " (protocol v" + std::to_string(int{proto::kProtocolVersion}) +
          "): rebuild the firmware and the rig from the same messages.def");
   }
-  char build_id[sizeof(hello_ack_.build_id) + 1] = {};
-  std::memcpy(build_id, hello_ack_.build_id, sizeof(hello_ack_.build_id));
 
-  // Manifest: every parameter of the session.
-  nlohmann::json man;
-  man["log_format"] = kLogFormat;
-  man["source_version"] = NMPCM_SOURCE_VERSION;
-  man["scenario"] = sc.name;
-  man["scenario_arg"] = opt_.scenario;
-  man["scenario_source_path"] = sc.source_path;
-  man["scenario_json"] = sc.source_json.empty() ? opt_.scenario_json : sc.source_json;
-  man["controller"] = ctl.name;
-  man["controller_mcu_kind"] = static_cast<int>(ctl.mcu_kind);
-  man["mcu"] = opt_.mcu;
-  man["mcu_describe"] = transport_->describe();
-  man["mode"] = opt_.mode;
-  man["seed"] = seed;
-  man["sensor_seeds"] = {sim::derive_seed(seed, 0), sim::derive_seed(seed, 1), sim::derive_seed(seed, 2),
-                         sim::derive_seed(seed, 3), sim::derive_seed(seed, 4)};
-  man["delay"] = delay.to_string();
-  man["duration_s"] = sc.duration_s;
-  man["duration_override_s"] = opt_.duration_s;
-  man["physics_dt_s"] = dt;
-  man["control_period_s"] = sc.control_period_s;
-  man["horizon"] = opt_.horizon;
-  man["command_timeout_ms"] = opt_.command_timeout.count();
-  man["record_wire"] = opt_.record_wire;
-  man["virtual_cycles"] = opt_.virtual_cycles;
-  man["protocol_version"] = proto::kProtocolVersion;
-  man["schema_hash"] = proto::kSchemaHash;
-  man["firmware"] = {{"build_id", build_id},
-                     {"schema_hash", hello_ack_.schema_hash},
-                     {"boot_counter", hello_ack_.boot_counter},
-                     {"board", hello_ack_.board},
-                     {"controller", hello_ack_.controller},
-                     {"horizon", hello_ack_.horizon},
-                     {"max_horizon", hello_ack_.max_horizon},
-                     {"integrator_steps", hello_ack_.integrator_steps},
-                     {"scalar_bytes", hello_ack_.scalar_bytes},
-                     {"ts_s", hello_ack_.ts_s},
-                     {"capabilities", hello_ack_.capabilities},
-                     {"cpu_hz", hello_ack_.cpu_hz}};
-  result.manifest = man;
-  {
-    std::ofstream mf(out + "/manifest.json");
-    if (!mf) fail("cannot write " + out + "/manifest.json");
-    mf << man.dump(2) << "\n";
-  }
-
-  nmpcm_lcm::manifest_t m;
-  m.utime = 0;
-  m.log_format = kLogFormat;
-  m.source_version = NMPCM_SOURCE_VERSION;
-  m.firmware_build_id = build_id;
-  m.schema_hash = proto::kSchemaHash;
-  m.mcu_schema_hash = hello_ack_.schema_hash;
-  m.protocol_version = proto::kProtocolVersion;
-  m.scenario = sc.name;
-  m.controller = ctl.name;
-  m.mcu = opt_.mcu;
-  m.mode = opt_.mode;
-  m.seed = static_cast<int64_t>(seed);
-  m.json = man.dump();
-  rec_->write(kChManifest, 0, m);
-  log_.manifest = m;
-  log_.has_manifest = true;
+  write_manifest_(true);
 
   // Arming: controller, horizon, estimator, period.
   proto::Config cfg;

@@ -62,6 +62,13 @@ class Recorder {
   // Appends raw wire bytes on kChWireTx / kChWireRx.
   void write_wire(const char* channel, int64_t utime_us, const uint8_t* data, size_t n);
 
+  // While holding, events are kept in memory instead of written; release_held()
+  // writes them in order after whatever was written meanwhile. The session holds
+  // the handshake's events so that the manifest (which needs the HelloAck) is
+  // the first event of every log.
+  void set_holding(bool holding) { holding_ = holding; }
+  void release_held();
+
   // Pushes buffered events to the file (also done every kFlushEvery events).
   void flush();
   static constexpr int64_t kFlushEvery = 256;
@@ -81,6 +88,13 @@ class Recorder {
   std::vector<uint8_t> buffer_;
   nmpcm_lcm::wire_bytes_t wire_;
   int64_t events_ = 0;
+  struct Held {
+    std::string channel;
+    int64_t utime_us;
+    std::vector<uint8_t> data;
+  };
+  bool holding_ = false;
+  std::vector<Held> held_;
 };
 
 // Everything a log holds, decoded, in file order per channel.

@@ -1,0 +1,19 @@
+# The rig: recording, reports and session error paths (unit), and closed-loop
+# sessions on the in-process emulated MCU (when the firmware host board exists).
+if(TARGET nmpcm_rig)
+  add_executable(test_rig_unit test_recorder.cpp test_session_errors.cpp)
+  target_link_libraries(test_rig_unit PRIVATE nmpcm_rig GTest::gtest_main)
+  target_compile_options(test_rig_unit PRIVATE ${NMPCM_HOST_WARNINGS})
+  find_program(NMPCM_LCM_LOGPLAYER lcm-logplayer)
+  if(NMPCM_LCM_LOGPLAYER)
+    target_compile_definitions(test_rig_unit PRIVATE NMPCM_LCM_LOGPLAYER="${NMPCM_LCM_LOGPLAYER}")
+  endif()
+  gtest_discover_tests(test_rig_unit PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
+
+  if(TARGET nmpcm_board_host)
+    add_executable(test_rig_closed_loop test_closed_loop.cpp)
+    target_link_libraries(test_rig_closed_loop PRIVATE nmpcm_rig GTest::gtest_main)
+    target_compile_options(test_rig_closed_loop PRIVATE ${NMPCM_HOST_WARNINGS})
+    gtest_discover_tests(test_rig_closed_loop PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
+  endif()
+endif()

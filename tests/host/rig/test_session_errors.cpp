@@ -1,0 +1,209 @@
+// Session error paths: an MCU that never answers gives a clear error within the
+// timeout (never a hang), a firmware of another schema is refused, a refused
+// configuration is reported; option parsing.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstring>
+#include <deque>
+#include <filesystem>
+#include <thread>
+#include <vector>
+
+#include "nmpcm/protocol/codec.hpp"
+#include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/session.hpp"
+#include "rig_test_util.hpp"
+
+namespace proto = nmpcm::protocol;
+using nmpcm::rig::SessionError;
+using nmpcm::rig::SessionOptions;
+using namespace nmpcm::rig::test;
+
+namespace {
+
+// A link whose far end never says anything (a board that hangs after boot).
+class SilentTransport final : public nmpcm::link::Transport {
+ public:
+  void write(const uint8_t*, size_t n) override { stats_.bytes_written += n; }
+  size_t read(uint8_t*, size_t, std::chrono::microseconds timeout) override {
+    std::this_thread::sleep_for(std::min<std::chrono::microseconds>(timeout, std::chrono::milliseconds(5)));
+    return 0;
+  }
+  std::string describe() const override { return "silent test link"; }
+};
+
+// A scripted far end speaking the real codec: answers Hello with HelloAck
+// (schema hash chosen by the test), Config with ConfigAck (accepted or not),
+// and never answers a SensorFrame when mute_sensor is set.
+class ScriptedMcu final : public nmpcm::link::Transport {
+ public:
+  uint32_t schema_hash = proto::kSchemaHash;
+  bool accept_config = true;
+  uint8_t refusal = 0;
+  void write(const uint8_t* data, size_t n) override {
+    decoder_.feed(data, n, [this](const proto::FrameView& f) {
+      proto::dispatch(f, [this](const auto& m) {
+        using M = std::decay_t<decltype(m)>;
+        if constexpr (std::is_same_v<M, proto::Hello>) {
+          proto::HelloAck a{};
+          a.protocol_version = proto::kProtocolVersion;
+          a.schema_hash = schema_hash;
+          a.host_nonce = m.host_nonce;
+          std::memcpy(a.build_id, "scripted", 8);
+          queue(a);
+        } else if constexpr (std::is_same_v<M, proto::Config>) {
+          proto::ConfigAck a{};
+          a.config_id = m.config_id;
+          a.accepted = accept_config ? 1 : 0;
+          a.reason = refusal;
+          queue(a);
+        }
+      });
+    });
+  }
+  size_t read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) override {
+    if (rx_.empty()) {
+      std::this_thread::sleep_for(std::min<std::chrono::microseconds>(timeout, std::chrono::milliseconds(5)));
+      return 0;
+    }
+    size_t n = 0;
+    while (n < cap && !rx_.empty()) {
+      out[n++] = rx_.front();
+      rx_.pop_front();
+    }
+    return n;
+  }
+  std::string describe() const override { return "scripted test MCU"; }
+
+ private:
+  template <class Msg>
+  void queue(const Msg& m) {
+    uint8_t buf[proto::kMaxFrameBytes];
+    const size_t n = proto::encode_frame(m, seq_++, buf, sizeof(buf));
+    rx_.insert(rx_.end(), buf, buf + n);
+  }
+  proto::Decoder decoder_;
+  std::deque<uint8_t> rx_;
+  uint16_t seq_ = 0;
+};
+
+SessionOptions options(const std::string& out) {
+  SessionOptions o;
+  o.scenario = "test-step";
+  o.scenario_json = step_scenario("test-step", 1.0, 1, 0, 1);
+  o.controller = "pid";
+  o.out_dir = out;
+  o.command_timeout = std::chrono::milliseconds(150);
+  return o;
+}
+
+// Runs the session expecting a SessionError; returns its message.
+std::string expect_error(const SessionOptions& o) {
+  try {
+    nmpcm::rig::run_session(o);
+  } catch (const SessionError& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "the session did not fail";
+  return {};
+}
+
+}  // namespace
+
+TEST(SessionErrors, SilentMcuTimesOutWithAClearErrorAndTheLogSaysWhy) {
+  const std::string out = scratch_dir("out");
+  SessionOptions o = options(out);
+  o.transport_factory = [] { return std::make_unique<SilentTransport>(); };
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string what = expect_error(o);
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_NE(what.find("no HelloAck"), std::string::npos) << what;
+  EXPECT_NE(what.find("silent test link"), std::string::npos) << what;
+  EXPECT_NE(what.find("150 ms"), std::string::npos) << what;
+  EXPECT_LT(waited, 5.0);
+  // The log ends with the reason; no report was written.
+  const auto log = nmpcm::rig::read_log(out + "/run.lcm");
+  ASSERT_TRUE(log.has_end);
+  EXPECT_EQ(log.end.ok, 0);
+  EXPECT_EQ(log.end.timeouts, 1);
+  EXPECT_EQ(log.end.error, what);
+  EXPECT_FALSE(std::filesystem::exists(out + "/report.json"));
+}
+
+TEST(SessionErrors, SensorFrameWithoutAnswerTimesOutNamingTheTick) {
+  SessionOptions o = options(scratch_dir("out"));
+  o.transport_factory = [] { return std::make_unique<ScriptedMcu>(); };  // never answers SensorFrame
+  const std::string what = expect_error(o);
+  EXPECT_NE(what.find("no MotorCommand answering SensorFrame 0"), std::string::npos) << what;
+}
+
+TEST(SessionErrors, OtherSchemaHashIsRefusedNamingBothHashes) {
+  SessionOptions o = options(scratch_dir("out"));
+  const uint32_t other = proto::kSchemaHash ^ 0x5a5a5a5au;
+  o.transport_factory = [other] {
+    auto t = std::make_unique<ScriptedMcu>();
+    t->schema_hash = other;
+    return t;
+  };
+  const std::string what = expect_error(o);
+  char ours[16], theirs[16];
+  std::snprintf(ours, sizeof(ours), "0x%08x", static_cast<unsigned>(proto::kSchemaHash));
+  std::snprintf(theirs, sizeof(theirs), "0x%08x", static_cast<unsigned>(other));
+  EXPECT_NE(what.find(ours), std::string::npos) << what;
+  EXPECT_NE(what.find(theirs), std::string::npos) << what;
+}
+
+TEST(SessionErrors, RefusedConfigurationSaysWhy) {
+  SessionOptions o = options(scratch_dir("out"));
+  o.transport_factory = [] {
+    auto t = std::make_unique<ScriptedMcu>();
+    t->accept_config = false;
+    t->refusal = static_cast<uint8_t>(proto::ConfigRefusal::kBadHorizon);
+    return t;
+  };
+  const std::string what = expect_error(o);
+  EXPECT_NE(what.find("refused"), std::string::npos) << what;
+  EXPECT_NE(what.find("horizon out of range"), std::string::npos) << what;
+}
+
+TEST(SessionErrors, BadScenarioAndOptionsAreRejectedBeforeTheLinkOpens) {
+  SessionOptions o = options(scratch_dir("out"));
+  bool opened = false;
+  o.transport_factory = [&opened] {
+    opened = true;
+    return std::make_unique<SilentTransport>();
+  };
+  o.scenario_json = R"({"name": "x", "duration_s": 1, "no_such_key": 1})";
+  EXPECT_NE(expect_error(o).find("no_such_key"), std::string::npos);
+  o.scenario_json = step_scenario("test-step", 1.0, 1, 0, 1);
+  o.delay = "later";
+  EXPECT_NE(expect_error(o).find("--delay"), std::string::npos);
+  o.delay = "zero";
+  o.controller = "lqr";
+  EXPECT_NE(expect_error(o).find("--controller"), std::string::npos);
+  EXPECT_FALSE(opened);
+}
+
+TEST(SessionOptionsParsing, DelayPolicy) {
+  using nmpcm::rig::DelayPolicy;
+  EXPECT_EQ(DelayPolicy::parse("zero").kind, DelayPolicy::Kind::kZero);
+  EXPECT_EQ(DelayPolicy::parse("measured").kind, DelayPolicy::Kind::kMeasured);
+  const DelayPolicy f = DelayPolicy::parse("fixed:2500");
+  EXPECT_EQ(f.kind, DelayPolicy::Kind::kFixed);
+  EXPECT_EQ(f.fixed_us, 2500);
+  EXPECT_EQ(f.to_string(), "fixed:2500");
+  EXPECT_THROW(DelayPolicy::parse("fixed:"), SessionError);
+  EXPECT_THROW(DelayPolicy::parse("fixed:-1"), SessionError);
+  EXPECT_THROW(DelayPolicy::parse("fixed:12ms"), SessionError);
+}
+
+TEST(SessionOptionsParsing, ControllerNames) {
+  using nmpcm::rig::ControllerChoice;
+  EXPECT_EQ(ControllerChoice::parse("nmpc").name, "nmpc-pid");
+  EXPECT_EQ(ControllerChoice::parse("nmpc-pid").mcu_kind, proto::ControllerKind::kNmpcPid);
+  EXPECT_EQ(ControllerChoice::parse("nmpc-full").mcu_kind, proto::ControllerKind::kNmpcFull);
+  EXPECT_EQ(ControllerChoice::parse("pid").mcu_kind, proto::ControllerKind::kPid);
+  EXPECT_TRUE(ControllerChoice::parse("nmpc-ipopt").host_ipopt);
+  EXPECT_THROW(ControllerChoice::parse("NMPC"), SessionError);
+}

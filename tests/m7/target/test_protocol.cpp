@@ -2,6 +2,7 @@
 // message and the decoder's drop reasons, compiled with the target's flags.
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
 
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/protocol/messages.hpp"
@@ -17,14 +18,16 @@ template <class Msg>
 Msg patterned(uint8_t seed) {
   Msg m{};
   uint8_t k = seed;
-  proto::detail::for_each_field(m, [&k](auto& field) {
-    using F = std::remove_reference_t<decltype(field)>;
-    if constexpr (std::is_floating_point_v<F>) {
-      field = static_cast<F>(k) * static_cast<F>(0.37) - static_cast<F>(20);
-    } else {
-      field = static_cast<F>(k * 7 + 1);
+  proto::for_each_field(m, [&k](const char*, auto* first, size_t count) {
+    using F = std::remove_pointer_t<decltype(first)>;
+    for (size_t i = 0; i < count; ++i) {
+      if constexpr (std::is_floating_point_v<F>) {
+        first[i] = static_cast<F>(k) * static_cast<F>(0.37) - static_cast<F>(20);
+      } else {
+        first[i] = static_cast<F>(k * 7 + 1);
+      }
+      k = static_cast<uint8_t>(k + 13);
     }
-    k = static_cast<uint8_t>(k + 13);
   });
   return m;
 }

@@ -99,7 +99,7 @@ void check_random_problems(double tol) {
 
 // min 0.5 |z|^2 - z1 - z2  s.t. z1 + z2 <= 1  ->  z = (0.5, 0.5), y = -0.5.
 NMPCM_TEST(Qp, KnownOptimumWithOneActiveRow) {
-  DenseQp<float, 2, 1> qp;
+  DenseQp<float, 4, 2> qp;  // spare capacity: exercises n < kMaxVars
   qp.resize(2, 1);
   qp.H()[0] = 1.0f;
   qp.H()[1] = 0.0f;
@@ -118,7 +118,7 @@ NMPCM_TEST(Qp, KnownOptimumWithOneActiveRow) {
 
 // min 0.5 z^2 - 3 z, z <= 1 -> z = 1 on the bound.
 NMPCM_TEST(Qp, KnownOptimumOnABound) {
-  DenseQp<float, 1, 0> qp;
+  DenseQp<float, 3, 1> qp;
   qp.resize(1, 0);
   qp.H()[0] = 1.0f;
   qp.g()[0] = -3.0f;

@@ -30,6 +30,14 @@ set_tests_properties(m7.target_runner_rejects_empty_filter PROPERTIES WILL_FAIL 
 add_test(NAME m7.target_runner_reports_failure
   COMMAND ${_run} ${NMPCM_M7_BIN_DIR}/nmpcm-m7-tests.elf SelfCheck.DeliberateFailure)
 set_tests_properties(m7.target_runner_reports_failure PROPERTIES WILL_FAIL TRUE)
+# One closed-loop RTI benchmark image completes with a sane result line, and
+# scripts/bench_m7.sh turns a run into the JSON record with the documented keys.
+add_test(NAME m7.bench_closed_loop_completes
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_bench.sh ${_run} ${NMPCM_M7_BIN_DIR}/nmpcm-m7-bench-N10-S5-float.elf)
+add_test(NAME m7.bench_script_json
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_bench_script.sh ${PROJECT_SOURCE_DIR}/scripts/bench_m7.sh
+    ${CMAKE_BINARY_DIR})
 set_tests_properties(m7.target_tests m7.calibration_loop_disassembly
   m7.target_runner_rejects_empty_filter m7.target_runner_reports_failure
+  m7.bench_closed_loop_completes m7.bench_script_json
   PROPERTIES LABELS "qemu" TIMEOUT 150)

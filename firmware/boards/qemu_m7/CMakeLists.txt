@@ -42,3 +42,41 @@ nmpcm_qemu_m7_image(nmpcm-m7-tests
   LIBS ${_tt_libs}
   RAM_BUDGET 262144 FLASH_BUDGET 1048576)
 target_include_directories(nmpcm-m7-tests PRIVATE ${_tt})
+
+# ---- Closed-loop RTI benchmark images -----------------------------------------
+# One image per "N:steps:precision[:layout]" entry (layout: paper = NMPC-PID, the
+# default; full = full-state NMPC): bin/nmpcm-m7-bench-N<N>-S<steps>-<precision>[-full].elf.
+# scripts/bench_m7.sh runs them; the default set is a horizon sweep at 5 RK4 steps
+# (the paper's), a step sweep at N = 10, and double precision at a few horizons.
+set(NMPCM_M7_BENCH_CONFIGS
+  "4:5:float;6:5:float;8:5:float;10:5:float;12:5:float;14:5:float;16:5:float;18:5:float;20:5:float;10:1:float;10:3:float;10:7:float;10:9:float;4:5:double;10:5:double;16:5:double;20:5:double;10:5:float:full;20:5:float:full"
+  CACHE STRING "Benchmark images: N:steps:precision[:layout] entries")
+foreach(cfg IN LISTS NMPCM_M7_BENCH_CONFIGS)
+  string(REPLACE ":" ";" parts "${cfg}")
+  list(LENGTH parts nparts)
+  list(GET parts 0 bn)
+  list(GET parts 1 bs)
+  list(GET parts 2 bp)
+  set(bl paper)
+  if(nparts GREATER 3)
+    list(GET parts 3 bl)
+  endif()
+  set(bname nmpcm-m7-bench-N${bn}-S${bs}-${bp})
+  if(bl STREQUAL "full")
+    set(bname ${bname}-full)
+  endif()
+  nmpcm_qemu_m7_image(${bname}
+    SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_rti.cpp
+    LIBS nmpcm_core
+    RAM_BUDGET 524288 FLASH_BUDGET 1048576)
+  set(_dbl 0)
+  if(bp STREQUAL "double")
+    set(_dbl 1)
+  endif()
+  set(_full 0)
+  if(bl STREQUAL "full")
+    set(_full 1)
+  endif()
+  target_compile_definitions(${bname} PRIVATE NMPCM_BENCH_HORIZON=${bn} NMPCM_BENCH_STEPS=${bs}
+    NMPCM_BENCH_DOUBLE=${_dbl} NMPCM_BENCH_FULL=${_full})
+endforeach()

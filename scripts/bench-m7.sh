@@ -1,0 +1,1 @@
+bench_m7.sh

@@ -41,3 +41,16 @@ set_tests_properties(m7.target_tests m7.calibration_loop_disassembly
   m7.target_runner_rejects_empty_filter m7.target_runner_reports_failure
   m7.bench_closed_loop_completes m7.bench_script_json
   PROPERTIES LABELS "qemu" TIMEOUT 150)
+
+# The full firmware image speaking the protocol on UART0 (host side: the real
+# codec from protocol/). Only when the App exists (the image needs it).
+if(TARGET nmpcm_app)
+  add_executable(test_m7_firmware host/test_qemu_firmware.cpp)
+  target_link_libraries(test_m7_firmware PRIVATE nmpcm_protocol GTest::gtest_main)
+  target_compile_options(test_m7_firmware PRIVATE ${NMPCM_HOST_WARNINGS})
+  target_compile_definitions(test_m7_firmware PRIVATE
+    NMPCM_QEMU_ARM="${NMPCM_QEMU_ARM}"
+    NMPCM_M7_FIRMWARE="${NMPCM_M7_BIN_DIR}/nmpcm-m7-firmware.elf")
+  gtest_discover_tests(test_m7_firmware TEST_PREFIX m7.
+    PROPERTIES LABELS "qemu" TIMEOUT 60)
+endif()

@@ -80,3 +80,15 @@ foreach(cfg IN LISTS NMPCM_M7_BENCH_CONFIGS)
   target_compile_definitions(${bname} PRIVATE NMPCM_BENCH_HORIZON=${bn} NMPCM_BENCH_STEPS=${bs}
     NMPCM_BENCH_DOUBLE=${_dbl} NMPCM_BENCH_FULL=${_full})
 endforeach()
+
+# ---- Full firmware: the App over the qemu_m7 Board, protocol on UART0 ----------
+# NMPC sized by the App (NMPCM_MAX_HORIZON, default 20). Static RAM budget: the
+# 512 kB RAM less the 32 kB main stack (the linker script also asserts the fit).
+if(TARGET nmpcm_app)
+  nmpcm_qemu_m7_image(nmpcm-m7-firmware
+    SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/firmware/main.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/qemu_board.cpp
+    LIBS nmpcm_app nmpcm_core
+    RAM_BUDGET 491520 FLASH_BUDGET 1048576)
+else()
+  message(STATUS "nmpcm_app not available: nmpcm-m7-firmware.elf is not built")
+endif()

@@ -171,3 +171,13 @@ __attribute__((section(".isr_vector"), used)) const Vector g_vectors[16 + kExter
     Default_Handler,
     Default_Handler,
 };
+
+// The Board interface has a virtual destructor, so the compiler emits deleting
+// destructors that name operator delete; nothing here is ever heap-allocated,
+// and defining these keeps newlib's free()/malloc() out of every image.
+void operator delete(void*) noexcept {
+  nmpcm::boards::qemu_m7::fatal("operator delete called (no heap)");
+}
+void operator delete(void*, size_t) noexcept {
+  nmpcm::boards::qemu_m7::fatal("operator delete called (no heap)");
+}

@@ -13,7 +13,8 @@ add_executable(protocol_gen_corpus gen_corpus.cpp)
 target_link_libraries(protocol_gen_corpus PRIVATE nmpcm_protocol)
 
 # libFuzzer target on the Decoder. The project compiler is g++, so clang++
-# builds it directly; not in the sanitizer build (it carries its own ASan).
+# builds it directly (a custom command, no second configure); not in the
+# sanitizer build (it carries its own ASan + UBSan).
 find_program(NMPCM_CLANGXX NAMES clang++-14 clang++)
 if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
   set(_fuzz_bin ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/fuzz_protocol_decoder)
@@ -27,18 +28,28 @@ if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
     COMMENT "clang++ libFuzzer target fuzz_protocol_decoder"
     VERBATIM)
   add_custom_target(fuzz_protocol_decoder ALL DEPENDS ${_fuzz_bin})
-  # Bounded run: 10 s or 200000 executions, whichever comes first; new
-  # inputs go to a work dir in the build tree, never into the repo's corpus.
+  # Bounded run (~30 s) from a corpus generated at test time (fixture) plus the
+  # committed one; new inputs go to a work dir in the build tree, never into the
+  # repo (scripts/fuzz.sh runs long campaigns and merges what they find).
   set(_fuzz_work ${CMAKE_CURRENT_BINARY_DIR}/fuzz-work-decoder)
-  add_test(NAME fuzz_protocol_decoder_smoke
-    COMMAND sh -c "mkdir -p '${_fuzz_work}' && exec '${_fuzz_bin}' -max_total_time=10 -runs=200000 -print_final_stats=1 -artifact_prefix='${_fuzz_work}/' '${_fuzz_work}' '${CMAKE_CURRENT_SOURCE_DIR}/corpus'")
-  set_tests_properties(fuzz_protocol_decoder_smoke PROPERTIES LABELS "fuzz" TIMEOUT 120)
+  set(_fuzz_gen ${CMAKE_CURRENT_BINARY_DIR}/fuzz-corpus-generated)
+  add_test(NAME fuzz_protocol_decoder_corpus
+    COMMAND sh -c "rm -rf '${_fuzz_gen}' && mkdir -p '${_fuzz_gen}' && exec '$<TARGET_FILE:protocol_gen_corpus>' '${_fuzz_gen}'")
+  set_tests_properties(fuzz_protocol_decoder_corpus PROPERTIES
+    LABELS "fuzz" FIXTURES_SETUP fuzz_protocol_corpus)
+  add_test(NAME fuzz_protocol_decoder_30s
+    COMMAND sh -c "rm -rf '${_fuzz_work}' && mkdir -p '${_fuzz_work}' && exec '${_fuzz_bin}' -max_total_time=30 -timeout=5 -rss_limit_mb=1024 -print_final_stats=1 -artifact_prefix='${_fuzz_work}/' '${_fuzz_work}' '${_fuzz_gen}' '${CMAKE_CURRENT_SOURCE_DIR}/corpus'")
+  set_tests_properties(fuzz_protocol_decoder_30s PROPERTIES
+    LABELS "fuzz" TIMEOUT 120 FIXTURES_REQUIRED fuzz_protocol_corpus)
 else()
   message(STATUS "clang++ not found (or NMPCM_SANITIZE): no libFuzzer target")
 endif()
 
-# clang-format check of the paths the protocol developer owns (widen with more dirs).
-add_test(NAME format
-  COMMAND ${PROJECT_SOURCE_DIR}/scripts/format-check.sh protocol host/faults tests/protocol tests/host_faults
-  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-set_tests_properties(format PROPERTIES LABELS "unit")
+# clang-format check of the link/faults/protocol paths (.clang-format at the top).
+find_program(NMPCM_CLANG_FORMAT NAMES clang-format-14 clang-format)
+if(NMPCM_CLANG_FORMAT)
+  add_test(NAME format_protocol_link
+    COMMAND sh -c "find protocol host/link host/faults tests/protocol tests/host_link tests/host_faults \\( -name '*.cpp' -o -name '*.hpp' \\) 2>/dev/null | xargs '${NMPCM_CLANG_FORMAT}' --dry-run --Werror"
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(format_protocol_link PROPERTIES LABELS "unit")
+endif()

@@ -24,13 +24,15 @@ enum class MsgType : uint8_t {
 
 // One struct per message; field order and types exactly as in messages.def.
 // The structs are never sent as memory: the codec encodes field by field.
-#define NMPCM_MESSAGE(Name, id)                                  \
-  struct Name {                                                  \
-    static constexpr MsgType kType = MsgType::k##Name;           \
+#define NMPCM_MESSAGE(Name, id)                        \
+  struct Name {                                        \
+    static constexpr MsgType kType = MsgType::k##Name; \
     static constexpr const char* kName = #Name;
 #define NMPCM_FIELD(Name, ctype, field) ctype field{};
 #define NMPCM_ARRAY(Name, ctype, field, count) ctype field[count]{};
-#define NMPCM_MESSAGE_END(Name) };
+#define NMPCM_MESSAGE_END(Name) \
+  }                             \
+  ;
 #include "nmpcm/protocol/messages.def"
 #undef NMPCM_MESSAGE
 #undef NMPCM_FIELD
@@ -74,8 +76,8 @@ enum class SolverStatus : uint8_t {
 enum CommandFlag : uint16_t {
   kFlagArmed = 1u << 0,
   kFlagFailsafe = 1u << 1,
-  kFlagSaturated = 1u << 2,      // the mixer clipped at least one rotor
-  kFlagFallback = 1u << 3,       // solver failed: command from the PID / shifted input
+  kFlagSaturated = 1u << 2,  // the mixer clipped at least one rotor
+  kFlagFallback = 1u << 3,   // solver failed: command from the PID / shifted input
   kFlagEstimatorEkf = 1u << 4,
 };
 

@@ -9,18 +9,13 @@ add_library(nmpcm_link STATIC
   src/child_process.cpp
   src/clock_sync.cpp)
 target_include_directories(nmpcm_link PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(nmpcm_link PUBLIC Boost::headers Threads::Threads PRIVATE util)
+target_link_libraries(nmpcm_link PUBLIC Boost::headers Threads::Threads)
 target_compile_options(nmpcm_link PRIVATE ${NMPCM_HOST_WARNINGS})
 # Where open_transport looks for nmpcm-mcu-host and the Cortex-M7 images by default.
 target_compile_definitions(nmpcm_link PRIVATE
   NMPCM_LINK_DEFAULT_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
   NMPCM_LINK_DEFAULT_M7_DIR="${CMAKE_BINARY_DIR}/m7/bin")
 
-# The in-process MCU, when the host board is part of this build.
-if(TARGET nmpcm_board_host)
-  target_sources(nmpcm_link PRIVATE src/emulated_transport.cpp)
-  target_link_libraries(nmpcm_link PUBLIC nmpcm_board_host)
-  target_compile_definitions(nmpcm_link PUBLIC NMPCM_LINK_HAVE_EMULATED=1)
-else()
-  target_compile_definitions(nmpcm_link PUBLIC NMPCM_LINK_HAVE_EMULATED=0)
-endif()
+# "emulated" is the rig's in-process EmulatedMcu (host/rig wraps it; it catches the
+# kNotImplemented that open_transport throws for it here).
+target_compile_definitions(nmpcm_link PUBLIC NMPCM_LINK_HAVE_EMULATED=0)

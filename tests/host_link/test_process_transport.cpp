@@ -9,6 +9,7 @@
 
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <thread>
 
@@ -33,7 +34,9 @@ std::vector<uint8_t> read_n(Transport& t, size_t want, std::chrono::milliseconds
   return got;
 }
 
-bool process_gone(pid_t pid) { return ::kill(pid, 0) != 0 && errno == ESRCH; }
+bool process_gone(pid_t pid) {
+  return ::kill(pid, 0) != 0 && errno == ESRCH;
+}
 
 // State letter of /proc/<pid>/stat ('Z' zombie), or 0 if the process does not exist.
 char process_state(pid_t pid) {
@@ -192,7 +195,8 @@ TEST(PtyTransport, NoStrayFirmwareAfterTheRigIsKilled) {
   // The firmware, orphaned to us, must die of SIGKILL (PR_SET_PDEATHSIG) on its own.
   pid_t r = 0;
   const auto deadline = std::chrono::steady_clock::now() + 5s;
-  while ((r = ::waitpid(fw, &status, WNOHANG)) == 0 && std::chrono::steady_clock::now() < deadline) {
+  while ((r = ::waitpid(fw, &status, WNOHANG)) == 0 &&
+         std::chrono::steady_clock::now() < deadline) {
     std::this_thread::sleep_for(5ms);
   }
   if (r == 0) ::kill(fw, SIGKILL);  // do not leave it behind even when the test fails
@@ -216,7 +220,7 @@ TEST(PtyTransport, NoStrayFirmwareAfterCtrlCUnwinds) {
     static volatile sig_atomic_t stop = 0;
     ::signal(SIGINT, [](int) { stop = 1; });
     int code = 0;
-    {
+    try {
       LinkOptions opt;
       opt.firmware_host_exe = "/bin/cat";
       auto link = open_transport("pty", opt);
@@ -226,6 +230,8 @@ TEST(PtyTransport, NoStrayFirmwareAfterCtrlCUnwinds) {
         uint8_t buf[8];
         link->read(buf, sizeof buf, 5ms);
       }
+    } catch (...) {  // never let the forked rig continue into the test runner
+      code = 1;
     }  // transport destroyed here
     _exit(code);
   }
@@ -246,8 +252,7 @@ TEST(PtyTransport, NoStrayFirmwareAfterCtrlCUnwinds) {
 }
 
 TEST(QemuTransport, ParsesTheUartPtyLine) {
-  EXPECT_EQ(parse_qemu_pty("char device redirected to /dev/pts/7 (label serial0)\n"),
-            "/dev/pts/7");
+  EXPECT_EQ(parse_qemu_pty("char device redirected to /dev/pts/7 (label serial0)\n"), "/dev/pts/7");
   EXPECT_EQ(parse_qemu_pty("qemu: warning\nchar device redirected to /dev/pts/12\n"),
             "/dev/pts/12");
   EXPECT_EQ(parse_qemu_pty("nothing here"), "");
@@ -277,6 +282,133 @@ TEST(QemuTransport, MissingQemuOrImageSayWhatToDo) {
     EXPECT_NE(std::string(e.what()).find("not-built.elf"), std::string::npos);
     EXPECT_NE(std::string(e.what()).find("NMPCM_BUILD_M7"), std::string::npos);
   }
+  ::unlink(image.c_str());
+  ::rmdir(dir.c_str());
+}
+
+// A 32-byte raw Cortex-M image (vector table + UART0 echo loop, assembled with
+// arm-none-eabi-as): enables the CMSDK UART0 at 0x40004000 and echoes every byte it
+// receives. It lets the QEMU process management be tested without the firmware build.
+const uint8_t kUartEchoImage[] = {
+    0x00, 0x10, 0x00, 0x20, 0x09, 0x00, 0x00, 0x00,  // SP = 0x20001000, reset = 0x8 | thumb
+    0x4f, 0xf0, 0x40, 0x20,                          // mov.w r0, #0x40004000
+    0x03, 0x21, 0x81, 0x60,                          // movs r1, #3; str r1, [r0, #8] (TX|RX en)
+    0x4b, 0x21, 0x01, 0x60,                          // movs r1, #'K'; str r1, [r0]
+    0x42, 0x68, 0x92, 0x07, 0xfc, 0xd5,              // loop: ldr r2,[r0,#4]; lsls #30; bpl loop
+    0x01, 0x68, 0x01, 0x60, 0xf9, 0xe7};             // ldr r1,[r0]; str r1,[r0]; b loop
+
+bool have_qemu() {
+  return std::system("command -v qemu-system-arm >/dev/null 2>&1") == 0;
+}
+
+std::string write_echo_image(const std::string& dir) {
+  const std::string path = dir + "/uart-echo.bin";
+  std::ofstream(path, std::ios::binary)
+      .write(reinterpret_cast<const char*>(kUartEchoImage), sizeof kUartEchoImage);
+  return path;
+}
+
+// qemu-system-arm -M mps2-an500 -cpu cortex-m7 -icount shift=0: the UART0 pty is found
+// from QEMU's output, bytes cross both ways, and the process goes with the transport.
+TEST(QemuTransport, StartsQemuFindsItsUartPtyAndStopsIt) {
+  if (!have_qemu()) GTEST_SKIP() << "qemu-system-arm not installed";
+  const std::string dir = testing::make_temp_dir();
+  const std::string image = write_echo_image(dir);
+  LinkOptions opt;
+  opt.qemu_image = image;
+  pid_t pid = -1;
+  {
+    auto link = open_transport("qemu", opt);
+    auto* q = static_cast<QemuTransport*>(link.get());
+    pid = q->process().pid();
+    ASSERT_GT(pid, 0);
+    EXPECT_EQ(q->device().rfind("/dev/pts/", 0), 0u) << q->device();
+    EXPECT_NE(link->describe().find("qemu-system-arm"), std::string::npos) << link->describe();
+    // Its command line is the one the issue asks for.
+    std::ifstream cmdline_file("/proc/" + std::to_string(pid) + "/cmdline");
+    std::string cmdline((std::istreambuf_iterator<char>(cmdline_file)),
+                        std::istreambuf_iterator<char>());
+    for (char& c : cmdline) c = c == '\0' ? ' ' : c;
+    for (const char* want : {"-M mps2-an500", "-cpu cortex-m7", "-icount shift=0", "-kernel"}) {
+      EXPECT_NE(cmdline.find(want), std::string::npos) << cmdline;
+    }
+    std::vector<uint8_t> bytes;
+    for (int i = 0; i < 64; ++i) bytes.push_back(static_cast<uint8_t>(i * 37 + 1));
+    // The echo image may have sent its 'K' before we opened the pty; ignore leading Ks.
+    link->write(bytes.data(), bytes.size());
+    std::vector<uint8_t> got = read_n(*link, bytes.size() + 1, 5000ms);
+    while (!got.empty() && got.front() == 'K' && got.size() > bytes.size()) got.erase(got.begin());
+    EXPECT_EQ(got, bytes);
+  }
+  EXPECT_TRUE(process_gone(pid)) << "qemu still running after the transport was destroyed";
+  ::unlink(image.c_str());
+  ::rmdir(dir.c_str());
+}
+
+// QEMU dies mid-run (here: SIGKILLed from outside): a disconnect naming how it ended.
+TEST(QemuTransport, QemuDyingMidRunIsADisconnect) {
+  if (!have_qemu()) GTEST_SKIP() << "qemu-system-arm not installed";
+  const std::string dir = testing::make_temp_dir();
+  LinkOptions opt;
+  opt.qemu_image = write_echo_image(dir);
+  auto link = open_transport("qemu", opt);
+  const pid_t pid = static_cast<QemuTransport*>(link.get())->process().pid();
+  ASSERT_EQ(::kill(pid, SIGKILL), 0);
+  try {
+    for (int i = 0; i < 300; ++i) {
+      uint8_t buf[8];
+      link->read(buf, sizeof buf, 10ms);
+    }
+    FAIL() << "QEMU's death not detected";
+  } catch (const LinkError& e) {
+    EXPECT_EQ(e.kind(), LinkErrorKind::kDisconnected);
+    EXPECT_NE(std::string(e.what()).find("killed by signal 9"), std::string::npos) << e.what();
+  }
+  link.reset();
+  ::unlink(opt.qemu_image.c_str());
+  ::rmdir(dir.c_str());
+}
+
+// An image QEMU cannot run (garbage) ends QEMU early or leaves it spinning; either way
+// the transport either comes up or reports QEMU's own output, and leaves no process.
+TEST(QemuTransport, NoStrayQemuAfterTheRigIsKilled) {
+  if (!have_qemu()) GTEST_SKIP() << "qemu-system-arm not installed";
+  const std::string dir = testing::make_temp_dir();
+  const std::string image = write_echo_image(dir);
+  ASSERT_EQ(::prctl(PR_SET_CHILD_SUBREAPER, 1), 0);
+  int report[2];
+  ASSERT_EQ(::pipe(report), 0);
+  const pid_t rig = ::fork();
+  ASSERT_GE(rig, 0);
+  if (rig == 0) {
+    ::close(report[0]);
+    try {
+      LinkOptions opt;
+      opt.qemu_image = image;
+      auto link = open_transport("qemu", opt);
+      const pid_t q = static_cast<QemuTransport*>(link.get())->process().pid();
+      if (::write(report[1], &q, sizeof q) != sizeof q) _exit(2);
+      for (;;) ::pause();
+    } catch (...) {
+      _exit(1);
+    }
+  }
+  ::close(report[1]);
+  pid_t q = -1;
+  ASSERT_EQ(::read(report[0], &q, sizeof q), static_cast<ssize_t>(sizeof q));
+  ::close(report[0]);
+  ASSERT_GT(q, 0);
+  ASSERT_EQ(::kill(rig, SIGKILL), 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(rig, &status, 0), rig);
+  pid_t r = 0;
+  const auto deadline = std::chrono::steady_clock::now() + 5s;
+  while ((r = ::waitpid(q, &status, WNOHANG)) == 0 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(5ms);
+  }
+  if (r == 0) ::kill(q, SIGKILL);
+  EXPECT_EQ(r, q) << "qemu still running after its rig was killed";
+  ::prctl(PR_SET_CHILD_SUBREAPER, 0);
   ::unlink(image.c_str());
   ::rmdir(dir.c_str());
 }

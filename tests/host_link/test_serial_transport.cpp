@@ -1,6 +1,7 @@
 // SerialTransport (serial:PATH) against a pseudo-terminal whose master plays the MCU.
 #include <gtest/gtest.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -187,27 +188,47 @@ TEST(SerialTransport, MissingDeviceSaysSoAndHowToCheck) {
   }
 }
 
-// EACCES -> the dialout / udev-rule hint. Root bypasses file permissions, so as root
-// there is no way to provoke EACCES on a local file: the test is skipped then.
+// EACCES -> the dialout / udev-rule hint. The tty node gets mode 000; root bypasses file
+// permissions, so the open runs in a forked child that first drops to user "nobody"
+// (uid/gid 65534) when the test runs as root; it reports kind and message through a pipe.
 TEST(SerialTransport, PermissionDeniedGivesTheDialoutAndUdevHint) {
-  if (::geteuid() == 0) GTEST_SKIP() << "running as root: permission checks do not apply";
-  const std::string dir = testing::make_temp_dir();
-  const std::string path = dir + "/ttyLOCKED";
-  FILE* f = std::fopen(path.c_str(), "w");
-  ASSERT_NE(f, nullptr);
-  std::fclose(f);
+  FakeMcuPty mcu;  // a real tty node, owned by root
+  ASSERT_TRUE(mcu.ok());
+  const std::string path = mcu.slave_path();
   ASSERT_EQ(::chmod(path.c_str(), 0), 0);
-  try {
-    open_serial(path, LinkOptions{});
-    FAIL() << "opened a file without permission";
-  } catch (const LinkError& e) {
-    EXPECT_EQ(e.kind(), LinkErrorKind::kPermission);
-    const std::string msg = e.what();
-    EXPECT_NE(msg.find("dialout"), std::string::npos) << msg;
-    EXPECT_NE(msg.find("99-nmpcm-teensy.rules"), std::string::npos) << msg;
+  int pipe_fd[2];
+  ASSERT_EQ(::pipe(pipe_fd), 0);
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    ::close(pipe_fd[0]);
+    if (::geteuid() == 0 && (::setgid(65534) != 0 || ::setuid(65534) != 0)) _exit(3);
+    std::string out = "none";
+    try {
+      open_serial(path, LinkOptions{});
+    } catch (const LinkError& e) {
+      out = std::to_string(static_cast<int>(e.kind())) + " " + e.what();
+    } catch (...) {
+      out = "other";
+    }
+    const ssize_t w = ::write(pipe_fd[1], out.data(), out.size());
+    _exit(w == static_cast<ssize_t>(out.size()) ? 0 : 4);
   }
-  ::unlink(path.c_str());
-  ::rmdir(dir.c_str());
+  ::close(pipe_fd[1]);
+  std::string got;
+  char buf[512];
+  ssize_t n;
+  while ((n = ::read(pipe_fd[0], buf, sizeof buf)) > 0) got.append(buf, static_cast<size_t>(n));
+  ::close(pipe_fd[0]);
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  if (WEXITSTATUS(status) == 3) GTEST_SKIP() << "cannot drop privileges here";
+  ASSERT_EQ(got.rfind(std::to_string(static_cast<int>(LinkErrorKind::kPermission)) + " ", 0), 0u)
+      << got;
+  EXPECT_NE(got.find(path), std::string::npos) << got;
+  EXPECT_NE(got.find("dialout"), std::string::npos) << got;
+  EXPECT_NE(got.find("99-nmpcm-teensy.rules"), std::string::npos) << got;
 }
 
 TEST(SerialTransport, NonTtyPathIsRefused) {

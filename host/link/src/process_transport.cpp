@@ -8,13 +8,21 @@
 
 #include <cerrno>
 #include <cstring>
+#include <thread>
 
 namespace nmpcm::link {
 
 // ---- ProcessTransport ----
 
 void ProcessTransport::fail_exited() {
-  std::string how = child_.running() ? "link lost" : child_.exit_description();
+  // The hang-up can reach us a moment before the exit is reapable: give the child a
+  // little time so the message can say how it ended.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(300);
+  while (child_.running() && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  std::string how =
+      child_.running() ? "link lost, process still running" : child_.exit_description();
   std::string extra = diagnostics();
   throw LinkError(LinkErrorKind::kDisconnected, "link: " + kind_ + " firmware " + child_.name() +
                                                     " on " + device_ + " went away (" + how + ")" +

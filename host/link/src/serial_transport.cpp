@@ -85,11 +85,13 @@ void SerialTransport::configure(int fd) {
                     "link: " + name_ + " is not a serial device (" + std::strerror(e) + ")");
   }
   // Raw 8N1: no echo, no line editing, no CR/LF translation, no software flow control;
-  // reads return whatever arrived (VMIN=0/VTIME=0 with O_NONBLOCK under Asio's reactor).
+  // reads return whatever arrived. VMIN=1 (not 0): with VMIN=0/VTIME=0 an empty tty's
+  // read() returns 0 even under O_NONBLOCK, which Asio (rightly) takes for end of file;
+  // with VMIN=1 it is EAGAIN and Asio's reactor waits.
   ::cfmakeraw(&tio);
   tio.c_cflag |= CLOCAL | CREAD;
   tio.c_cflag &= ~static_cast<tcflag_t>(CSTOPB | CRTSCTS);
-  tio.c_cc[VMIN] = 0;
+  tio.c_cc[VMIN] = 1;
   tio.c_cc[VTIME] = 0;
   ::tcsetattr(fd, TCSANOW, &tio);
   // Low latency (8250/FTDI drivers; cdc-acm and pty have no such setting: ENOTTY, ignored).

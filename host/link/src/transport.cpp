@@ -1,6 +1,5 @@
 #include "nmpcm/link/transport.hpp"
 
-#include <dirent.h>
 #include <unistd.h>
 
 #include <climits>
@@ -54,23 +53,14 @@ std::string default_host_exe() {
 }  // namespace
 
 std::string default_qemu_image() {
-  // The QEMU board's image in the cross build's bin dir: the first *.elf naming qemu.
-  std::vector<std::string> dirs{self_dir() + "/../m7/bin", NMPCM_LINK_DEFAULT_M7_DIR};
+  // The boards helper's QEMU image (docs/boards.md): nmpcm-m7-firmware.elf in the cross
+  // build's bin dir, next to the running program's build tree first.
+  const std::vector<std::string> dirs{self_dir() + "/../m7/bin", NMPCM_LINK_DEFAULT_M7_DIR};
   for (const auto& dir : dirs) {
-    DIR* d = ::opendir(dir.c_str());
-    if (d == nullptr) continue;
-    std::string found;
-    while (dirent* e = ::readdir(d)) {
-      const std::string name = e->d_name;
-      if (name.size() > 4 && name.compare(name.size() - 4, 4, ".elf") == 0 &&
-          name.find("qemu") != std::string::npos && (found.empty() || name < found)) {
-        found = name;
-      }
-    }
-    ::closedir(d);
-    if (!found.empty()) return dir + "/" + found;
+    const std::string image = dir + "/nmpcm-m7-firmware.elf";
+    if (::access(image.c_str(), R_OK) == 0) return image;
   }
-  return std::string(NMPCM_LINK_DEFAULT_M7_DIR) + "/nmpcm-qemu-m7.elf";
+  return std::string(NMPCM_LINK_DEFAULT_M7_DIR) + "/nmpcm-m7-firmware.elf";
 }
 
 std::unique_ptr<Transport> open_serial(const std::string& device_path, const LinkOptions& options) {

@@ -13,7 +13,7 @@ add_dependencies(test_firmware_app nmpcm-mcu-host)
 gtest_discover_tests(test_firmware_app PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
 
 # The App flying the core's own model (RK4) through EmulatedMcu: closed loop, no MuJoCo.
-#add_executable(test_firmware_closed_loop test_closed_loop.cpp)
-#target_link_libraries(test_firmware_closed_loop PRIVATE nmpcm_board_host nmpcm_app GTest::gtest_main)
-#target_compile_options(test_firmware_closed_loop PRIVATE ${NMPCM_HOST_WARNINGS})
-#gtest_discover_tests(test_firmware_closed_loop PROPERTIES LABELS "closed-loop" DISCOVERY_TIMEOUT 30)
+add_executable(test_firmware_closed_loop test_closed_loop.cpp)
+target_link_libraries(test_firmware_closed_loop PRIVATE nmpcm_board_host nmpcm_app GTest::gtest_main)
+target_compile_options(test_firmware_closed_loop PRIVATE ${NMPCM_HOST_WARNINGS})
+gtest_discover_tests(test_firmware_closed_loop PROPERTIES LABELS "closed-loop" DISCOVERY_TIMEOUT 30)

@@ -142,6 +142,7 @@ const Refusal kRefusals[] = {
     {"arm_not_0_or_1", [](protocol::Config* c) { c->arm = 2; }, ConfigRefusal::kBadController},
     {"horizon_too_long", [](protocol::Config* c) { c->horizon = app::kMaxHorizon + 1; }, ConfigRefusal::kBadHorizon},
     {"timeout_too_long", [](protocol::Config* c) { c->sensor_timeout_ms = app::kMaxSensorTimeoutMs + 1; }, ConfigRefusal::kBadTimeout},
+    {"timeout_under_two_periods", [](protocol::Config* c) { c->ts_s = 0.05f; }, ConfigRefusal::kBadTimeout},
     {"period_nan", [](protocol::Config* c) { c->ts_s = std::nanf(""); }, ConfigRefusal::kBadPeriod},
     {"period_inf", [](protocol::Config* c) { c->ts_s = INFINITY; }, ConfigRefusal::kBadPeriod},
     {"period_too_short", [](protocol::Config* c) { c->ts_s = 0.001f; }, ConfigRefusal::kBadPeriod},

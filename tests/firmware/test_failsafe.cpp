@@ -229,14 +229,27 @@ TEST(FirmwareFailsafe, SolverFailureStreakLatches) {
   ASSERT_EQ(cmds.size(), static_cast<size_t>(app::kSolverFailureStreak) + 2);
   EXPECT_EQ(a.failsafe(), FailsafeReason::kSolverFailures);
   EXPECT_GE(a.counters().solver_failures, static_cast<uint32_t>(app::kSolverFailureStreak));
-  // Before the streak: PID fallback flagged, finite rotors; at the streak: safe command.
-  EXPECT_NE(cmds[0].flags & protocol::kFlagFallback, 0);
-  EXPECT_NE(cmds[0].solver_status, static_cast<uint8_t>(protocol::SolverStatus::kOptimal));
+  // Before the latch: failed solves flagged as PID fallback with their status; finite
+  // rotors throughout; from the latch on: the safe command.
+  size_t latched_at = cmds.size();
+  for (size_t i = 0; i < cmds.size(); ++i) {
+    if ((cmds[i].flags & protocol::kFlagFailsafe) != 0) {
+      latched_at = i;
+      break;
+    }
+  }
+  ASSERT_LT(latched_at, cmds.size());
+  EXPECT_NE(cmds[latched_at].flags & protocol::kFlagFallback, 0);
+  EXPECT_NE(cmds[latched_at].solver_status, static_cast<uint8_t>(protocol::SolverStatus::kOptimal));
+  int fallbacks_before = 0;
+  for (size_t i = 0; i < latched_at; ++i) {
+    fallbacks_before += (cmds[i].flags & protocol::kFlagFallback) != 0 ? 1 : 0;
+  }
+  EXPECT_EQ(fallbacks_before, app::kSolverFailureStreak - 1);
+  for (size_t i = latched_at; i < cmds.size(); ++i) EXPECT_TRUE(all_zero(cmds[i].rotor_radps));
   for (const auto& c : cmds) {
     for (float w : c.rotor_radps) EXPECT_TRUE(std::isfinite(w));
   }
-  EXPECT_TRUE(all_zero(cmds.back().rotor_radps));
-  EXPECT_NE(cmds.back().flags & protocol::kFlagFailsafe, 0);
 }
 
 }  // namespace

@@ -18,6 +18,8 @@ using protocol::SolverStatus;
 constexpr float kMinMassKg = 0.5f;
 constexpr float kMaxMassKg = 5.0f;
 constexpr float kPi = 3.14159265358979323846f;
+// [m] furthest position reference the full-state NMPC is given (see run_controller()).
+constexpr float kFullStateCarrotM = 1.0f;
 
 float wrap_pi(float a) {
   if (!std::isfinite(a)) return a;
@@ -187,6 +189,10 @@ ConfigRefusal App::validate(const protocol::Config& m) const {
   if (!std::isfinite(m.ts_s) || (m.ts_s != 0.0f && (m.ts_s < kMinTsS || m.ts_s > kMaxTsS))) {
     return ConfigRefusal::kBadPeriod;
   }
+  // The timeout must span at least two periods, or every tick would be a timeout.
+  const float ts = m.ts_s != 0.0f ? m.ts_s : config_.ts_s;
+  const uint16_t timeout_ms = m.sensor_timeout_ms != 0 ? m.sensor_timeout_ms : config_.sensor_timeout_ms;
+  if (static_cast<float>(timeout_ms) < 2000.0f * ts) return ConfigRefusal::kBadTimeout;
   if (!std::isfinite(m.mass_kg) ||
       (m.mass_kg != 0.0f && (m.mass_kg < kMinMassKg || m.mass_kg > kMaxMassKg))) {
     return ConfigRefusal::kBadMass;
@@ -491,10 +497,20 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     for (int i = 0; i < 4; ++i) y[4 + i] = pid.u[i];
     for (int i = 0; i < 4; ++i) yN[i] = y[i];
   } else {
-    // Full state y = [x(12) u(4)]: hold the setpoint at rest, hover thrust.
-    y[core::kX] = attitude ? x[core::kX] : m.ref_pos_W_m[0];
-    y[core::kY] = attitude ? x[core::kY] : m.ref_pos_W_m[1];
-    y[core::kZ] = m.ref_pos_W_m[2];
+    // Full state y = [x(12) u(4)]: the setpoint at rest, hover thrust. The position
+    // reference is a carrot at most kFullStateCarrotM ahead of the estimate: the horizon
+    // (N ts_s, 0.2 s by default) is far shorter than a large step, and an RTI tracking a
+    // 5 m error over 0.2 s tilts past what the torque bounds can bring back.
+    for (int i = 0; i < 3; ++i) {
+      const float e = m.ref_pos_W_m[i] - x[core::kX + i];
+      const float c = e > kFullStateCarrotM ? kFullStateCarrotM
+                                            : (e < -kFullStateCarrotM ? -kFullStateCarrotM : e);
+      y[core::kX + i] = x[core::kX + i] + c;
+    }
+    if (attitude) {
+      y[core::kX] = x[core::kX];
+      y[core::kY] = x[core::kY];
+    }
     y[core::kPhi] = attitude ? m.ref_att_rad[0] : 0.0f;
     y[core::kTheta] = attitude ? m.ref_att_rad[1] : 0.0f;
     y[core::kPsi] = psi_ref;

@@ -1,0 +1,162 @@
+// Closed loop through EmulatedMcu: the App's bytes in and out through the real codec,
+// its rotor commands unmixed into U and applied to the paper's model (core QuadModel,
+// double, RK4). No MuJoCo here (sim/ and the rig do that); this checks the App's whole
+// tick (estimate -> reference -> controller -> mixer) flies, per controller and with the
+// EKF on raw sensors.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+#include "firmware_test_util.hpp"
+#include "nmpcm/core/integrator.hpp"
+#include "nmpcm/core/mixer.hpp"
+#include "nmpcm/core/quad_model.hpp"
+
+namespace nmpcm::test {
+namespace {
+
+using protocol::ControllerKind;
+using Plant = core::QuadModel<double>;
+using PlantRk4 = core::Rk4<Plant, 8>;
+
+
+struct Flight {
+  double x[12] = {};
+  double max_tilt = 0.0;
+  double min_z = 1e9;
+  int failsafe_ticks = 0;
+  int fallback_ticks = 0;
+  int nonfinite = 0;
+};
+
+// Sensors of the plant state x under input u (specific force, body rates, flow, range).
+protocol::SensorFrame raw_sensors(const double x[12], const double u[4], const Plant& plant) {
+  protocol::SensorFrame f{};
+  const double phi = x[core::kPhi], th = x[core::kTheta], psi = x[core::kPsi];
+  // Thrust along body z is the only specific force of this model.
+  f.accel_B_mps2[2] = static_cast<float>(u[core::kU1] / plant.params().mass_kg);
+  const double pd = x[core::kPhiDot], td = x[core::kThetaDot], sd = x[core::kPsiDot];
+  f.gyro_B_radps[0] = static_cast<float>(pd - std::sin(th) * sd);
+  f.gyro_B_radps[1] = static_cast<float>(std::cos(phi) * td + std::sin(phi) * std::cos(th) * sd);
+  f.gyro_B_radps[2] = static_cast<float>(-std::sin(phi) * td + std::cos(phi) * std::cos(th) * sd);
+  const double cf = std::cos(phi), sf = std::sin(phi), ct = std::cos(th), st = std::sin(th);
+  const double cp = std::cos(psi), sp = std::sin(psi);
+  const double R[3][3] = {{cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf},
+                          {sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf},
+                          {-st, ct * sf, ct * cf}};
+  const double range = x[core::kZ] / (cf * ct);
+  for (int i = 0; i < 2; ++i) {
+    const double v_B = R[0][i] * x[core::kVx] + R[1][i] * x[core::kVy] + R[2][i] * x[core::kVz];
+    f.flow_B_radps[i] = static_cast<float>(v_B / range);
+  }
+  f.range_m = static_cast<float>(range);
+  f.valid = protocol::kValidImu | protocol::kValidFlow | protocol::kValidRange;
+  return f;
+}
+
+// Flies `seconds` from x0 towards ref with the given controller and estimator.
+// The tick period is the configured ts_s (the RTI shifts by one interval per tick).
+Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], const float ref[3],
+           double seconds, float ts_s = app::kDefaultTsS) {
+  const uint64_t kTickUs = static_cast<uint64_t>(std::lround(ts_s * 1e6));
+  McuLink link(boards::host::CycleSource::kVirtual);
+  protocol::Config c = arm_config(kind);
+  c.estimator = static_cast<uint8_t>(est);
+  c.ts_s = ts_s;
+  c.sensor_timeout_ms = static_cast<uint16_t>(std::lround(ts_s * 1e3 * 2.5));
+  link.send(c);
+  Plant plant;
+  const core::Mixer<double> mixer;
+  Flight out;
+  for (int i = 0; i < 12; ++i) out.x[i] = x0[i];
+  double u[4] = {plant.hover_thrust_N(), 0.0, 0.0, 0.0};
+  const int ticks = static_cast<int>(seconds * 1e6 / static_cast<double>(kTickUs));
+  for (int k = 0; k < ticks; ++k) {
+    const uint64_t t = kTickUs * static_cast<uint64_t>(k);
+    link.mcu.set_time_us(t);
+    protocol::SensorFrame f = raw_sensors(out.x, u, plant);
+    f.sensor_seq = static_cast<uint32_t>(k);
+    f.sim_time_us = t;
+    f.valid |= protocol::kValidTruth;
+    for (int i = 0; i < 12; ++i) f.truth_state[i] = static_cast<float>(out.x[i]);
+    f.ref_mode = static_cast<uint8_t>(protocol::RefMode::kPosition);
+    for (int i = 0; i < 3; ++i) f.ref_pos_W_m[i] = ref[i];
+    link.send(f);
+    const auto cmds = link.take<protocol::MotorCommand>();
+    EXPECT_EQ(cmds.size(), 1u);
+    if (cmds.size() != 1u) break;
+    const protocol::MotorCommand& m = cmds[0];
+    EXPECT_EQ(m.sensor_seq, f.sensor_seq);
+    if ((m.flags & protocol::kFlagFailsafe) != 0) ++out.failsafe_ticks;
+    if ((m.flags & protocol::kFlagFallback) != 0) ++out.fallback_ticks;
+
+    double w[4];
+    for (int i = 0; i < 4; ++i) {
+      if (!std::isfinite(m.rotor_radps[i])) ++out.nonfinite;
+      w[i] = m.rotor_radps[i];
+    }
+    mixer.unmix(w, u);
+    double xn[12];
+    PlantRk4::integrate(plant, out.x, u, static_cast<double>(kTickUs) * 1e-6, xn);
+    for (int i = 0; i < 12; ++i) out.x[i] = xn[i];
+    if (out.x[core::kZ] < 0.0) {  // the ground
+      out.x[core::kZ] = 0.0;
+      if (out.x[core::kVz] < 0.0) out.x[core::kVz] = 0.0;
+    }
+    out.min_z = std::min(out.min_z, out.x[core::kZ]);
+    out.max_tilt = std::max(out.max_tilt, std::max(std::fabs(out.x[core::kPhi]), std::fabs(out.x[core::kTheta])));
+  }
+  return out;
+}
+
+std::string kind_name(const ::testing::TestParamInfo<ControllerKind>& i) {
+  static const char* const kNames[] = {"Pid", "NmpcPid", "NmpcFull", "Hold"};
+  return kNames[static_cast<int>(i.param)];
+}
+
+class ClosedLoopStep : public ::testing::TestWithParam<ControllerKind> {};
+
+TEST_P(ClosedLoopStep, PaperStepWithGroundTruthReachesTheSetpoint) {
+  // The paper's step: (0, 0, 0.15) -> (5, 5, 5) m.
+  const double x0[12] = {0.0, 0.0, 0.15};
+  const float ref[3] = {5.0f, 5.0f, 5.0f};
+  // The full-state layout needs a longer horizon than 10 x 20 ms (docs/firmware.md).
+  const float ts = GetParam() == ControllerKind::kNmpcFull ? 0.05f : app::kDefaultTsS;
+  const Flight f = fly(GetParam(), protocol::Estimator::kTruth, x0, ref, 25.0, ts);
+  std::printf("%s: final (%.3f, %.3f, %.3f) m, max tilt %.3f rad, fallback ticks %d\n",
+              kind_name({GetParam(), 0}).c_str(), f.x[0], f.x[1], f.x[2], f.max_tilt,
+              f.fallback_ticks);
+  EXPECT_EQ(f.failsafe_ticks, 0);
+  EXPECT_EQ(f.nonfinite, 0);
+  // A few early ticks of the NMPC-PID fall back to the PID: the core's QP reports
+  // infeasible / NaN while the PID's references sit on the input bounds (reported to the
+  // core). The App's fallback keeps flying; more than 1 % of the ticks would be a regression.
+  EXPECT_LE(f.fallback_ticks, 25 * 50 / 100);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(f.x[i], ref[i], 0.15) << "axis " << i;
+  for (int i = 6; i < 12; ++i) EXPECT_NEAR(f.x[i], 0.0, 0.05) << "rate " << i;
+  EXPECT_LT(f.max_tilt, 0.6);  // the soft bound is 0.5 rad
+}
+
+INSTANTIATE_TEST_SUITE_P(Controllers, ClosedLoopStep,
+                         ::testing::Values(ControllerKind::kPid, ControllerKind::kNmpcPid,
+                                           ControllerKind::kNmpcFull),
+                         kind_name);
+
+TEST(ClosedLoopEkf, PidOnRawSensorsClimbsAndHoldsAltitude) {
+  // x/y and yaw are not observable from IMU + flow + range (they drift), so the check
+  // is on what is: altitude, attitude, velocity.
+  const double x0[12] = {0.0, 0.0, 0.5};
+  const float ref[3] = {0.0f, 0.0f, 2.0f};
+  const Flight f = fly(ControllerKind::kPid, protocol::Estimator::kEkf, x0, ref, 15.0);
+  std::printf("PID + EKF: final z %.3f m, v (%.3f, %.3f, %.3f) m/s, max tilt %.3f rad\n", f.x[2],
+              f.x[6], f.x[7], f.x[8], f.max_tilt);
+  EXPECT_EQ(f.failsafe_ticks, 0);
+  EXPECT_EQ(f.nonfinite, 0);
+  EXPECT_NEAR(f.x[core::kZ], 2.0, 0.1);
+  for (int i = 6; i < 9; ++i) EXPECT_NEAR(f.x[i], 0.0, 0.1);
+  EXPECT_LT(f.max_tilt, 0.2);
+}
+
+}  // namespace
+}  // namespace nmpcm::test

@@ -25,3 +25,8 @@ target_compile_options(nmpcm_sim PRIVATE ${NMPCM_HOST_WARNINGS})
 target_compile_definitions(nmpcm_sim PRIVATE
   NMPCM_SIM_SCENARIO_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenarios"
   NMPCM_SIM_MODEL_PATH="${CMAKE_CURRENT_SOURCE_DIR}/models/quadrotor.xml")
+
+# Benchmark of the plant + sensors (prints steps/s): build/bin/bench_sim [SCENARIO].
+add_executable(bench_sim tools/bench_sim.cpp)
+target_link_libraries(bench_sim PRIVATE nmpcm_sim)
+target_compile_options(bench_sim PRIVATE ${NMPCM_HOST_WARNINGS})

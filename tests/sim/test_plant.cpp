@@ -270,6 +270,34 @@ TEST(QuadPlant, MassMismatchWindAndWeakRotor) {
   }
 }
 
+TEST(QuadPlant, ScheduledRotorFaultAndRuntimeThrustScale) {
+  const QuadParams p;
+  PlantConfig cfg;
+  nmpcm::sim::Fault f;
+  f.target = nmpcm::sim::FaultTarget::kRotor;
+  f.kind = nmpcm::sim::FaultKind::kThrustLoss;
+  f.rotor = 1;
+  f.value = 0;  // rotor 1 (rear-left) lost at 0.1 s
+  f.start_s = 0.1;
+  cfg.faults.push_back(f);
+  QuadPlant plant(cfg);
+  double x0[12];
+  state_at(x0, 0, 0, 10);
+  plant.reset(x0, true);
+  PlantTruth t;
+  plant.truth(&t);
+  EXPECT_NEAR(t.accel_W_mps2[2], 0, 1e-9);
+  plant.step_until(0.1);
+  plant.truth(&t);
+  // Three rotors left: 3/4 of the hover thrust.
+  EXPECT_NEAR(t.accel_W_mps2[2], -0.25 * p.gravity_mps2, 1e-6);
+  // Run-time API on top: rotor 0 at half thrust as well.
+  plant.set_rotor_thrust_scale(0, 0.5);
+  plant.truth(&t);
+  EXPECT_NEAR(t.accel_W_mps2[2], -0.375 * p.gravity_mps2, 1e-3);
+  EXPECT_THROW(plant.set_rotor_thrust_scale(4, 1.0), nmpcm::sim::SimError);
+}
+
 TEST(QuadPlant, TwoRunsAreBitIdentical) {
   auto run = [](std::vector<double>* out) {
     PlantConfig cfg;

@@ -16,8 +16,12 @@ namespace {
 
 // MuJoCo's default error handler prints and then waits on stdin before
 // exiting, which hangs a headless run; ours reports and throws instead.
-void mujoco_error_handler(const char* msg) { throw SimError(std::string("MuJoCo error: ") + msg); }
-void mujoco_warning_handler(const char* msg) { std::fprintf(stderr, "MuJoCo warning: %s\n", msg); }
+void mujoco_error_handler(const char* msg) {
+  throw SimError(std::string("MuJoCo error: ") + msg);
+}
+void mujoco_warning_handler(const char* msg) {
+  std::fprintf(stderr, "MuJoCo warning: %s\n", msg);
+}
 
 }  // namespace
 
@@ -230,7 +234,9 @@ void QuadPlant::step_until(double t_s) {
   while (impl_->d->time < t_s - 0.5 * impl_->cfg.physics_dt_s) step();
 }
 
-double QuadPlant::time_s() const { return impl_->d->time; }
+double QuadPlant::time_s() const {
+  return impl_->d->time;
+}
 
 void QuadPlant::truth(double x[12]) const {
   const mjData* d = impl_->d;
@@ -262,7 +268,9 @@ void QuadPlant::truth(PlantTruth* out) const {
   for (int i = 0; i < 4; ++i) out->rotor_radps[i] = s.w_radps[i];
 }
 
-const double* QuadPlant::rotor_speeds_radps() const { return impl_->w_radps; }
+const double* QuadPlant::rotor_speeds_radps() const {
+  return impl_->w_radps;
+}
 
 void QuadPlant::set_rotor_thrust_scale(int rotor, double scale) {
   if (rotor < 0 || rotor >= core::kRotorCount || !(scale >= 0))
@@ -279,14 +287,20 @@ double QuadPlant::hover_speed_radps() const {
   return std::sqrt(p.mass_kg * p.gravity_mps2 / (4.0 * p.kt_N_per_radps2));
 }
 
-double QuadPlant::plant_mass_kg() const { return impl_->m->body_mass[impl_->body]; }
+double QuadPlant::plant_mass_kg() const {
+  return impl_->m->body_mass[impl_->body];
+}
 
 void QuadPlant::plant_inertia_kgm2(double diag[3]) const {
   for (int k = 0; k < 3; ++k) diag[k] = impl_->m->body_inertia[3 * impl_->body + k];
 }
 
-const PlantConfig& QuadPlant::config() const { return impl_->cfg; }
+const PlantConfig& QuadPlant::config() const {
+  return impl_->cfg;
+}
 
-long long QuadPlant::steps() const { return impl_->steps; }
+long long QuadPlant::steps() const {
+  return impl_->steps;
+}
 
 }  // namespace nmpcm::sim

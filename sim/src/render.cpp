@@ -40,10 +40,19 @@ class EglContext {
     }
     // EGL_SURFACE_TYPE defaults to EGL_WINDOW_BIT, which the surfaceless
     // platform never offers: ask for pbuffer-capable configs (no surface is made).
-    const EGLint attribs[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RED_SIZE,   8,
-                              EGL_GREEN_SIZE,   8,               EGL_BLUE_SIZE,  8,
-                              EGL_DEPTH_SIZE,   24,              EGL_RENDERABLE_TYPE,
-                              EGL_OPENGL_BIT,   EGL_NONE};
+    const EGLint attribs[] = {EGL_SURFACE_TYPE,
+                              EGL_PBUFFER_BIT,
+                              EGL_RED_SIZE,
+                              8,
+                              EGL_GREEN_SIZE,
+                              8,
+                              EGL_BLUE_SIZE,
+                              8,
+                              EGL_DEPTH_SIZE,
+                              24,
+                              EGL_RENDERABLE_TYPE,
+                              EGL_OPENGL_BIT,
+                              EGL_NONE};
     EGLConfig config = nullptr;
     EGLint n = 0;
     if (!eglChooseConfig(dpy_, attribs, &config, 1, &n) || n < 1)
@@ -147,8 +156,8 @@ bool egl_available(std::string* why_not) {
 }
 
 int render_trajectory(const std::vector<TrajectorySample>& samples,
-                      const std::vector<std::array<double, 3>>& ref_path,
-                      const RenderOptions& opt, const std::string& out_path) {
+                      const std::vector<std::array<double, 3>>& ref_path, const RenderOptions& opt,
+                      const std::string& out_path) {
   if (samples.empty()) throw RenderError("render_trajectory: no samples");
   if (opt.width < 16 || opt.height < 16 || opt.width % 2 || opt.height % 2)
     throw RenderError("render_trajectory: width and height must be even and >= 16");
@@ -202,8 +211,8 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
   try {
     mjr_makeContext(m, &con, mjFONTSCALE_100);
   } catch (const SimError& e) {
-    throw RenderError(std::string("render_trajectory: MuJoCo could not use the EGL/OpenGL context: ") +
-                      e.what());
+    throw RenderError(
+        std::string("render_trajectory: MuJoCo could not use the EGL/OpenGL context: ") + e.what());
   }
   mjr_setBuffer(mjFB_OFFSCREEN, &con);
   if (con.currentBuffer != mjFB_OFFSCREEN)
@@ -228,7 +237,8 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
   cam.azimuth = opt.azimuth_deg;
   cam.elevation = opt.elevation_deg;
   const bool track = opt.camera != "fixed";
-  cam.distance = opt.distance_m > 0 ? opt.distance_m : (track ? 2.5 : std::max(2.0, 1.6 * extent + 1.0));
+  cam.distance =
+      opt.distance_m > 0 ? opt.distance_m : (track ? 2.5 : std::max(2.0, 1.6 * extent + 1.0));
 
   // Lines a few pixels wide whatever the camera distance.
   const double line_m = std::max(0.01, 2.5e-3 * cam.distance * 640.0 / opt.width);
@@ -243,7 +253,8 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
   if (!opt.frames_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(opt.frames_dir, ec);
-    if (ec) throw RenderError("render_trajectory: cannot create " + opt.frames_dir + ": " + ec.message());
+    if (ec)
+      throw RenderError("render_trajectory: cannot create " + opt.frames_dir + ": " + ec.message());
     cmd += "-start_number 0 " + shell_quote(opt.frames_dir + "/frame_%05d.png");
   } else {
     cmd += "-pix_fmt yuv420p " + shell_quote(out_path);

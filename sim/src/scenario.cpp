@@ -190,8 +190,8 @@ void parse_reference(const Reader& top, Scenario* s) {
     ref.linear = parse_interpolate(r);
     parse_points(r, true, &ref);
   } else {
-    r.fail(r.key("type"), "expected \"step\", \"waypoints\", \"figure8\" or \"attitude\", got \"" +
-                              type + "\"");
+    r.fail(r.key("type"),
+           "expected \"step\", \"waypoints\", \"figure8\" or \"attitude\", got \"" + type + "\"");
   }
   r.finish();
 }
@@ -286,7 +286,8 @@ FaultTarget parse_target(const Reader& r) {
   if (t == "range") return FaultTarget::kRange;
   if (t == "truth") return FaultTarget::kTruth;
   if (t == "rotor") return FaultTarget::kRotor;
-  r.fail(r.key("target"), "expected imu, accel, gyro, flow, range, truth or rotor, got \"" + t + "\"");
+  r.fail(r.key("target"),
+         "expected imu, accel, gyro, flow, range, truth or rotor, got \"" + t + "\"");
 }
 
 FaultKind parse_kind(const Reader& r) {
@@ -405,7 +406,8 @@ Scenario parse_scenario(const std::string& json_text, const std::string& origin)
   s.duration_s = top.positive("duration_s", s.duration_s, true);
   // The physics step, as a rate or as a period (one of the two).
   if (top.has("physics_rate_hz")) {
-    if (top.has("physics_dt_s")) top.fail("physics_dt_s", "give physics_rate_hz or physics_dt_s, not both");
+    if (top.has("physics_dt_s"))
+      top.fail("physics_dt_s", "give physics_rate_hz or physics_dt_s, not both");
     s.physics_dt_s = 1.0 / top.number("physics_rate_hz", 1000, 100, 1e5);
   } else {
     s.physics_dt_s = top.number("physics_dt_s", s.physics_dt_s, 1e-5, 0.01);
@@ -449,9 +451,9 @@ Scenario parse_scenario(const std::string& json_text, const std::string& origin)
 
 Scenario load_scenario(const std::string& name_or_path) {
   namespace fs = std::filesystem;
-  const bool is_path = name_or_path.find('/') != std::string::npos ||
-                       (name_or_path.size() > 5 &&
-                        name_or_path.compare(name_or_path.size() - 5, 5, ".json") == 0);
+  const bool is_path =
+      name_or_path.find('/') != std::string::npos ||
+      (name_or_path.size() > 5 && name_or_path.compare(name_or_path.size() - 5, 5, ".json") == 0);
   const std::string path = is_path ? name_or_path : scenario_dir() + "/" + name_or_path + ".json";
   std::ifstream in(path);
   if (!in) {

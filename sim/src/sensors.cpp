@@ -259,7 +259,9 @@ SensorSuite::SensorSuite(const SensorSettings& settings, uint64_t run_seed,
 
 SensorSuite::~SensorSuite() = default;
 
-void SensorSuite::observe(const PlantTruth& truth) { impl_->observe(truth); }
+void SensorSuite::observe(const PlantTruth& truth) {
+  impl_->observe(truth);
+}
 
 bool SensorSuite::sample(double t_s, const PlantTruth& truth, protocol::SensorFrame* out) {
   Impl& s = *impl_;
@@ -300,10 +302,16 @@ void SensorSuite::add_fault(const Fault& fault) {
   if (fault.target != FaultTarget::kRotor) impl_->faults.push_back(fault);
 }
 
-void SensorSuite::reset() { impl_->init(); }
+void SensorSuite::reset() {
+  impl_->init();
+}
 
-const SensorStats& SensorSuite::stats() const { return impl_->stats; }
+const SensorStats& SensorSuite::stats() const {
+  return impl_->stats;
+}
 
-const SensorSettings& SensorSuite::settings() const { return impl_->cfg; }
+const SensorSettings& SensorSuite::settings() const {
+  return impl_->cfg;
+}
 
 }  // namespace nmpcm::sim

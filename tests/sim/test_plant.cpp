@@ -329,6 +329,28 @@ TEST(QuadPlant, TwoRunsAreBitIdentical) {
   EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(double)));
 }
 
+TEST(QuadPlant, ReadingTruthDoesNotChangeTheTrajectory) {
+  // truth() recomputes MuJoCo's acceleration stage; how often the rig calls it
+  // must not matter to the physics.
+  auto run = [](bool read_every_step) {
+    QuadPlant plant;
+    double x0[12] = {0, 0, 1, 0.1, 0.05, 0, 0.2, 0, 0, 0.3, -0.2, 0.1};
+    plant.reset(x0, true);
+    const double w = plant.hover_speed_radps();
+    const double cmd[4] = {w + 5, w - 3, w + 1, w};
+    plant.set_rotor_commands(cmd);
+    PlantTruth t;
+    for (int k = 0; k < 1000; ++k) {
+      plant.step();
+      if (read_every_step) plant.truth(&t);
+    }
+    plant.truth(&t);
+    return std::vector<double>(t.x, t.x + 12);
+  };
+  const auto a = run(true), b = run(false);
+  EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(double)));
+}
+
 TEST(QuadPlant, BadModelPathIsAClearError) {
   PlantConfig cfg;
   cfg.model_path = "/nonexistent/quad.xml";

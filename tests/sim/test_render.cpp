@@ -36,8 +36,8 @@ void make_path(std::vector<TrajectorySample>* samples, std::vector<std::array<do
 
 // Decodes a PNG with ffmpeg into raw RGB24 (kW x kH).
 std::vector<unsigned char> decode_png(const std::string& path) {
-  const std::string cmd = "ffmpeg -hide_banner -loglevel error -i '" + path +
-                          "' -f rawvideo -pix_fmt rgb24 -";
+  const std::string cmd =
+      "ffmpeg -hide_banner -loglevel error -i '" + path + "' -f rawvideo -pix_fmt rgb24 -";
   FILE* p = popen(cmd.c_str(), "r");
   std::vector<unsigned char> out;
   if (!p) return out;
@@ -149,7 +149,8 @@ TEST(Render, ClearErrors) {
   bad.height = 32;
   bad.ffmpeg = "/nonexistent/ffmpeg";
   try {
-    nmpcm::sim::render_trajectory(samples, {}, bad, (fresh_dir("nmpcm_render_err") / "o.mp4").string());
+    nmpcm::sim::render_trajectory(samples, {}, bad,
+                                  (fresh_dir("nmpcm_render_err") / "o.mp4").string());
     FAIL() << "no exception";
   } catch (const nmpcm::sim::RenderError& e) {
     EXPECT_NE(std::string(e.what()).find("ffmpeg"), std::string::npos) << e.what();

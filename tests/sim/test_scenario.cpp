@@ -45,12 +45,14 @@ TEST(Scenario, EveryFileLoadsAndValidates) {
     const double ratio = s.control_period_s / s.physics_dt_s;
     EXPECT_NEAR(ratio, std::round(ratio), 1e-9);
     // Same scenario by path.
-    const Scenario by_path = nmpcm::sim::load_scenario(nmpcm::sim::scenario_dir() + "/" + n + ".json");
+    const Scenario by_path =
+        nmpcm::sim::load_scenario(nmpcm::sim::scenario_dir() + "/" + n + ".json");
     EXPECT_EQ(by_path.source_json, s.source_json);
     // The reference is finite over the whole run.
     for (double t = 0; t <= s.duration_s; t += 0.1) {
       const auto r = s.reference_at(t);
-      for (double v : {r.pos_W_m[0], r.pos_W_m[1], r.pos_W_m[2], r.yaw_rad, r.att_rad[0], r.att_rad[1]})
+      for (double v :
+           {r.pos_W_m[0], r.pos_W_m[1], r.pos_W_m[2], r.yaw_rad, r.att_rad[0], r.att_rad[1]})
         ASSERT_TRUE(std::isfinite(v)) << "t = " << t;
     }
   }
@@ -100,9 +102,10 @@ TEST(Scenario, DefaultsAndBothPhysicsKeys) {
                                         "control_period_s": 0.01})",
                                     "r.json");
   EXPECT_DOUBLE_EQ(r.physics_dt_s, 0.0005);
-  EXPECT_NE(error_of(R"({"name": "m", "duration_s": 5, "physics_rate_hz": 2000, "physics_dt_s": 0.001})")
-                .find("physics_dt_s"),
-            std::string::npos);
+  EXPECT_NE(
+      error_of(R"({"name": "m", "duration_s": 5, "physics_rate_hz": 2000, "physics_dt_s": 0.001})")
+          .find("physics_dt_s"),
+      std::string::npos);
 }
 
 TEST(Scenario, BadFilesNameTheField) {

@@ -157,4 +157,23 @@ TEST(Render, ClearErrors) {
   }
 }
 
+// Run by the ctest entry sim_render_no_egl with glvnd pointed at no EGL vendor,
+// as on a machine without GL: the error must say what is missing.
+TEST(RenderNoEgl, IsAClearError) {
+  if (!std::getenv("NMPCM_TEST_NO_EGL")) GTEST_SKIP() << "only under the sim_render_no_egl entry";
+  std::string why;
+  EXPECT_FALSE(nmpcm::sim::egl_available(&why));
+  EXPECT_NE(why.find("EGL"), std::string::npos) << why;
+  std::vector<TrajectorySample> samples(2);
+  samples[1].t_s = 1;
+  try {
+    nmpcm::sim::render_trajectory(samples, {}, RenderOptions(), "/tmp/never.mp4");
+    FAIL() << "no exception";
+  } catch (const nmpcm::sim::RenderError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("EGL"), std::string::npos) << what;
+    EXPECT_NE(what.find("libegl-mesa0"), std::string::npos) << what;
+  }
+}
+
 }  // namespace

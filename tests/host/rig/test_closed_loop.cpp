@@ -1,0 +1,146 @@
+// Closed-loop sessions on the in-process emulated MCU (the firmware's host board,
+// every byte through the real protocol codec): hover stays put, a step reaches
+// its target with NMPC-PID, the PID alone flies too, a lockstep run is
+// bit-for-bit repeatable for a seed, and the delay policy reaches the plant.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+
+#include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/session.hpp"
+#include "rig_test_util.hpp"
+
+using namespace nmpcm::rig;
+using namespace nmpcm::rig::test;
+
+namespace {
+
+SessionOptions options(const std::string& name, const std::string& scenario_json, const std::string& controller) {
+  SessionOptions o;
+  o.scenario = name;
+  o.scenario_json = scenario_json;
+  o.controller = controller;
+  o.mcu = "emulated";
+  o.out_dir = scratch_dir(name + "-" + controller);
+  return o;
+}
+
+double dist3(const double a[3], const double b[3]) {
+  double s = 0;
+  for (int i = 0; i < 3; ++i) s += (a[i] - b[i]) * (a[i] - b[i]);
+  return std::sqrt(s);
+}
+
+// Largest distance of the truth from p over the log.
+double max_deviation(const RunLog& log, const double p[3]) {
+  double m = 0;
+  for (const auto& t : log.truth) m = std::max(m, dist3(t.state, p));
+  return m;
+}
+
+}  // namespace
+
+TEST(ClosedLoop, HoverStaysPutWithNMPCPID) {
+  const SessionOptions o = options("hover", hover_scenario(3.0), "nmpc-pid");
+  const SessionResult r = run_session(o);
+  const RunLog log = read_log(r.log_path);
+  const double p[3] = {0, 0, 1};
+  EXPECT_LT(max_deviation(log, p), 0.05);
+  EXPECT_EQ(log.truth.size(), 151u);  // 3 s at 50 Hz, plus the closing truth
+  EXPECT_EQ(r.report["constraints"]["input_violations"].get<int>(), 0);
+  EXPECT_EQ(r.report["link"]["timeouts"].get<int>(), 0);
+  EXPECT_EQ(r.report["link"]["crc_errors"].get<int>(), 0);
+  EXPECT_TRUE(r.report["ok"].get<bool>());
+  // Every tick was answered armed, by the NMPC.
+  for (const auto& t : log.timing) ASSERT_EQ(t.armed, 1) << "tick " << t.tick;
+}
+
+// The paper's step (sim/scenarios/paper-step.json, 20 s of simulation, well
+// under a second of wall time in lockstep).
+SessionOptions paper_step(const std::string& controller) {
+  SessionOptions o;
+  o.scenario = "paper-step";
+  o.controller = controller;
+  o.out_dir = scratch_dir("paper-step-" + controller);
+  return o;
+}
+
+TEST(ClosedLoop, PaperStepReachesTheTargetWithNMPCPID) {
+  const SessionResult r = run_session(paper_step("nmpc-pid"));
+  const auto& tr = r.report["tracking"];
+  EXPECT_NEAR(tr["step_size_m"].get<double>(), std::sqrt(25.0 + 25.0 + 4.85 * 4.85), 1e-9);
+  EXPECT_LT(tr["final_error_m"].get<double>(), 0.1) << r.report.dump(2);
+  ASSERT_TRUE(tr["settled"].get<bool>()) << r.report.dump(2);
+  EXPECT_LT(tr["settling_time_s"].get<double>(), 10.0);
+  EXPECT_LT(tr["overshoot_pct"].get<double>(), 10.0);
+  EXPECT_EQ(r.report["constraints"]["input_violations"].get<int>(), 0);
+  EXPECT_GT(r.report["timing"]["solve_us"]["p50"].get<double>(), 0.0);
+  EXPECT_GT(r.report["timing"]["qp_iterations"]["max"].get<double>(), 0.0);
+  EXPECT_EQ(r.report["timing"]["ticks"].get<int>(), 1000);
+}
+
+TEST(ClosedLoop, PaperStepWithTheCascadedPidAlone) {
+  const SessionResult r = run_session(paper_step("pid"));
+  const auto& tr = r.report["tracking"];
+  EXPECT_LT(tr["final_error_m"].get<double>(), 0.2) << r.report.dump(2);
+  EXPECT_TRUE(tr["settled"].get<bool>());
+  // The PID runs no QP.
+  EXPECT_EQ(r.report["timing"]["qp_iterations"]["max"].get<double>(), 0.0);
+}
+
+TEST(ClosedLoop, LockstepRunIsBitForBitRepeatableForASeed) {
+  SessionOptions a = options("rep-a", hover_scenario(2.0), "nmpc-pid");
+  SessionOptions b = options("rep-b", hover_scenario(2.0), "nmpc-pid");
+  SessionOptions c = options("rep-c", hover_scenario(2.0), "nmpc-pid");
+  a.virtual_cycles = b.virtual_cycles = c.virtual_cycles = true;
+  a.seed = b.seed = 11;
+  c.seed = 12;
+  const RunLog la = read_log(run_session(a).log_path);
+  const RunLog lb = read_log(run_session(b).log_path);
+  const RunLog lc = read_log(run_session(c).log_path);
+  ASSERT_EQ(la.events, lb.events);
+  ASSERT_EQ(la.truth.size(), lb.truth.size());
+  // Every event equal, apart from the host wall-clock fields.
+  auto zero_wall = [](RunLog l) {
+    for (auto& t : l.timing) t.round_trip_wall_ns = t.host_solve_wall_ns = 0;
+    l.end.wall_s = 0;
+    return l;
+  };
+  const RunLog za = zero_wall(la), zb = zero_wall(lb);
+  for (size_t k = 0; k < za.truth.size(); ++k) {
+    ASSERT_EQ(std::memcmp(za.truth[k].state, zb.truth[k].state, sizeof(za.truth[k].state)), 0) << "tick " << k;
+  }
+  ASSERT_EQ(za.sensors.size(), zb.sensors.size());
+  for (size_t k = 0; k < za.sensors.size(); ++k) {
+    ASSERT_EQ(std::memcmp(za.sensors[k].accel_B_mps2, zb.sensors[k].accel_B_mps2, sizeof(float) * 3), 0);
+  }
+  ASSERT_EQ(za.commands.size(), zb.commands.size());
+  for (size_t k = 0; k < za.commands.size(); ++k) {
+    ASSERT_EQ(std::memcmp(za.commands[k].rotor_radps, zb.commands[k].rotor_radps, sizeof(float) * 4), 0);
+    ASSERT_EQ(za.commands[k].solve_us, zb.commands[k].solve_us);
+  }
+  // The raw bytes of both directions are identical too.
+  ASSERT_EQ(za.wire_tx.size(), zb.wire_tx.size());
+  ASSERT_EQ(za.wire_rx.size(), zb.wire_rx.size());
+  for (size_t k = 0; k < za.wire_tx.size(); ++k) ASSERT_EQ(za.wire_tx[k].data, zb.wire_tx[k].data) << k;
+  for (size_t k = 0; k < za.wire_rx.size(); ++k) ASSERT_EQ(za.wire_rx[k].data, zb.wire_rx[k].data) << k;
+  // Another seed gives other sensor noise.
+  bool differs = false;
+  for (size_t k = 0; k < lc.sensors.size() && k < la.sensors.size(); ++k)
+    differs = differs || std::memcmp(lc.sensors[k].accel_B_mps2, la.sensors[k].accel_B_mps2, sizeof(float) * 3) != 0;
+  EXPECT_TRUE(differs);
+}
+
+TEST(ClosedLoop, FixedDelayIsAppliedToThePlant) {
+  SessionOptions o = options("delay", step_scenario("test-step", 1.0, 1, 0, 1), "nmpc-pid");
+  o.delay = "fixed:4500";
+  const SessionResult r = run_session(o);
+  const RunLog log = read_log(r.log_path);
+  ASSERT_FALSE(log.commands.empty());
+  for (const auto& c : log.commands) {
+    // 4.5 ms rounds up to the next 1 ms physics step.
+    ASSERT_EQ(c.apply_utime - c.utime, 5000) << "tick " << c.sensor_seq;
+  }
+  for (const auto& t : log.timing) ASSERT_EQ(t.delay_us, 4500);
+}

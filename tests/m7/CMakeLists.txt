@@ -54,3 +54,12 @@ if(TARGET nmpcm_app)
   gtest_discover_tests(test_m7_firmware TEST_PREFIX m7.
     PROPERTIES LABELS "qemu" TIMEOUT 60)
 endif()
+
+# The Teensy 4.1 image cannot run here (no board): check statically that the
+# boot ROM's FCFB, IVT and boot data and the vector table are right.
+if(TARGET nmpcm_app)
+  add_test(NAME m7.teensy41_boot_image
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_teensy_image.sh
+      ${NMPCM_M7_BIN_DIR}/nmpcm-teensy41-firmware.elf ${NMPCM_M7_BIN_DIR}/nmpcm-teensy41-firmware.hex)
+  set_tests_properties(m7.teensy41_boot_image PROPERTIES LABELS "qemu" TIMEOUT 60)
+endif()

@@ -47,7 +47,8 @@ if [ ! -d "$bin" ]; then
   exit 2
 fi
 
-# Images matching the filters, in sweep order (precision, layout, steps, N).
+# Images matching the filters, in sweep order: float before double, NMPC-PID
+# before full state, the horizon sweep at 5 steps, then the step sweep.
 mapfile -t images < <(
   for f in "$bin"/nmpcm-m7-bench-N*-S*-*.elf; do
     [ -e "$f" ] || continue
@@ -59,9 +60,10 @@ mapfile -t images < <(
       [ -n "$steps" ] && [ "$steps" != "$s" ] && continue
       [ -n "$precision" ] && [ "$precision" != "$p" ] && continue
       [ -n "$layout" ] && [ "$layout" != "$l" ] && continue
-      printf '%s %s %02d %02d %s\n' "$p" "$l" "$s" "$n" "$f"
+      grp=1; [ "$s" = 5 ] && grp=0
+      printf '%s %s %d %02d %02d %s\n' "$p" "$l" "$grp" "$s" "$n" "$f"
     fi
-  done | sort -k1,1r -k2,2r -k3,3n -k4,4n | awk '{print $5}')
+  done | sort -k1,1r -k2,2r -k3,3n -k4,4n -k5,5n | awk '{print $6}')
 if [ ${#images[@]} -eq 0 ]; then
   echo "bench_m7.sh: no benchmark image matches; add the configuration to" \
        "NMPCM_M7_BENCH_CONFIGS (firmware/boards/qemu_m7/CMakeLists.txt) and rebuild" >&2

@@ -290,6 +290,24 @@ void converse(QemuFirmware::Chardev kind) {
       EXPECT_GT(w, 0.0f);
     }
   }
+  // The periodic Status (10 Hz of MCU time) reports the link counters and the
+  // stack the firmware has never touched (QemuBoard paints it at reset).
+  // (An older Status may still be queued: take the first sent after the ticks.)
+  std::optional<proto::Status> status;
+  const auto status_deadline = Clock::now() + std::chrono::seconds(5);
+  while (Clock::now() < status_deadline) {
+    status = link.receive<proto::Status>(std::chrono::milliseconds(1000));
+    if (status && status->frames_ok >= 7u) break;
+  }
+  ASSERT_TRUE(status.has_value()) << "no Status";
+  EXPECT_EQ(status->armed, 1);
+  EXPECT_EQ(status->failsafe, 0);
+  EXPECT_GE(status->frames_ok, 7u);  // Hello(s), Config, 5 SensorFrames
+  EXPECT_EQ(status->crc_errors, 0u);
+  EXPECT_EQ(status->decode_errors, 0u);
+  EXPECT_GT(status->stack_free_bytes, 0u);
+  EXPECT_LT(status->stack_free_bytes, 32768u);
+  ::testing::Test::RecordProperty("stack_used_bytes", std::to_string(32768u - status->stack_free_bytes));
   EXPECT_EQ(link.decoder().stats().dropped_total(), 0u);
 }
 

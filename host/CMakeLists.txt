@@ -9,6 +9,7 @@
 nmpcm_add_part(lcmtypes)
 nmpcm_add_part(metrics)
 nmpcm_add_part(link)
+nmpcm_add_part(faults)
 nmpcm_add_part(ipopt)
 nmpcm_add_part(bench)
 nmpcm_add_part(rig)

@@ -61,7 +61,8 @@ std::string ProcessTransport::describe() const {
 
 // ---- PtyTransport ----
 
-PtyTransport::PtyTransport(const std::string& exe, const LinkOptions& options, ChildEnd end) {
+PtyTransport::PtyTransport(const std::string& exe, const LinkOptions& options, ChildEnd end)
+    : exe_(exe), options_(options), end_(end) {
   kind_ = "pty";
   if (::access(exe.c_str(), X_OK) != 0) {
     throw LinkError(LinkErrorKind::kNotFound,
@@ -69,6 +70,13 @@ PtyTransport::PtyTransport(const std::string& exe, const LinkOptions& options, C
                         " not found or not executable (build it: cmake --build build --target "
                         "nmpcm-mcu-host, or pass its path)");
   }
+  start();
+}
+
+void PtyTransport::start() {
+  const std::string& exe = exe_;
+  const LinkOptions& options = options_;
+  const ChildEnd end = end_;
   int master = -1;
   int slave = -1;
   char name[128] = {};
@@ -113,9 +121,22 @@ PtyTransport::PtyTransport(const std::string& exe, const LinkOptions& options, C
 }
 
 PtyTransport::~PtyTransport() {
-  if (held_slave_fd_ >= 0) ::close(held_slave_fd_);
+  close_held_slave();
   serial_.reset();
   child_.stop();
+}
+
+void PtyTransport::close_held_slave() {
+  if (held_slave_fd_ >= 0) ::close(held_slave_fd_);
+  held_slave_fd_ = -1;
+}
+
+bool PtyTransport::reset_mcu() {
+  close_held_slave();
+  serial_.reset();
+  child_.stop();
+  start();
+  return true;
 }
 
 size_t PtyTransport::read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) {
@@ -143,7 +164,8 @@ std::string parse_qemu_pty(const std::string& text) {
   return text.substr(begin, stop - begin);
 }
 
-QemuTransport::QemuTransport(const std::string& image, const LinkOptions& options) {
+QemuTransport::QemuTransport(const std::string& image, const LinkOptions& options)
+    : image_(image), options_(options) {
   kind_ = "qemu";
   if (::access(image.c_str(), R_OK) != 0) {
     throw LinkError(LinkErrorKind::kNotFound,
@@ -151,6 +173,14 @@ QemuTransport::QemuTransport(const std::string& image, const LinkOptions& option
                         " not found (build the Cortex-M7 images: configure with "
                         "-DNMPCM_BUILD_M7=ON and build target firmware_m7, or pass its path)");
   }
+  start();
+}
+
+void QemuTransport::start() {
+  const std::string& image = image_;
+  const LinkOptions& options = options_;
+  device_.clear();
+  qemu_output_.clear();
   int out_pipe[2];
   if (::pipe2(out_pipe, O_CLOEXEC) != 0) {
     throw LinkError(LinkErrorKind::kIo, std::string("link: pipe2: ") + std::strerror(errno));
@@ -214,9 +244,20 @@ QemuTransport::QemuTransport(const std::string& image, const LinkOptions& option
 }
 
 QemuTransport::~QemuTransport() {
+  stop();
+}
+
+void QemuTransport::stop() {
   serial_.reset();
   child_.stop();
   if (output_fd_ >= 0) ::close(output_fd_);
+  output_fd_ = -1;
+}
+
+bool QemuTransport::reset_mcu() {
+  stop();
+  start();
+  return true;
 }
 
 size_t QemuTransport::read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) {

@@ -27,6 +27,10 @@ bool Transport::reconnect(std::chrono::milliseconds /*timeout*/) {
 
 void Transport::set_mcu_time_us(uint64_t /*t_us*/) {}
 
+bool Transport::reset_mcu() {
+  return false;
+}
+
 std::vector<std::string> transport_specs() {
   return {"emulated", "pty", "qemu", "serial:PATH"};
 }

@@ -52,8 +52,15 @@ class PtyTransport : public ProcessTransport {
                ChildEnd end = ChildEnd::kStdioMaster);
   ~PtyTransport() override;
   size_t read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) override;
+  // MCU reset: the firmware process is stopped and started again on a fresh pty.
+  bool reset_mcu() override;
 
  private:
+  void start();
+  void close_held_slave();
+  std::string exe_;
+  LinkOptions options_;
+  ChildEnd end_;
   int held_slave_fd_ = -1;  // kDeviceArg: kept open until the child spoke (no early EIO)
 };
 
@@ -64,6 +71,8 @@ class QemuTransport : public ProcessTransport {
  public:
   QemuTransport(const std::string& image, const LinkOptions& options);
   ~QemuTransport() override;
+  // MCU reset: QEMU is stopped and started again (a cold boot of the image).
+  bool reset_mcu() override;
   // Also drains QEMU's output pipe so a chatty QEMU never blocks on it.
   size_t read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) override;
   // QEMU's output so far (diagnostics), last few kB.
@@ -72,6 +81,10 @@ class QemuTransport : public ProcessTransport {
  private:
   std::string diagnostics() override;
   void drain_output();
+  void start();
+  void stop();
+  std::string image_;
+  LinkOptions options_;
   int output_fd_ = -1;
   std::string qemu_output_;
 };

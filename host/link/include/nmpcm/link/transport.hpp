@@ -72,6 +72,10 @@ class Transport {
   // True when set_mcu_time_us() drives the MCU clock (the emulated link).
   virtual bool has_virtual_clock() const { return false; }
 
+  // Resets the MCU (the fault layer's mcu-reset-at): a firmware process is restarted, an
+  // in-process MCU reset. The rig then sees a new Hello. False if this link cannot.
+  virtual bool reset_mcu();
+
   // Byte counters.
   const TransportStats& stats() const { return stats_; }
 

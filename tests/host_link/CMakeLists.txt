@@ -10,3 +10,15 @@ add_executable(test_host_link
 target_link_libraries(test_host_link PRIVATE nmpcm_link GTest::gtest_main util)
 target_compile_options(test_host_link PRIVATE ${NMPCM_HOST_WARNINGS})
 gtest_discover_tests(test_host_link PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
+
+# End to end against the firmware's host board executable, when this build has it.
+if(TARGET nmpcm-mcu-host AND TARGET nmpcm_faults)
+  add_executable(test_host_link_e2e test_mcu_host_e2e.cpp)
+  target_link_libraries(test_host_link_e2e PRIVATE nmpcm_link nmpcm_faults nmpcm_protocol
+    GTest::gtest_main)
+  target_compile_options(test_host_link_e2e PRIVATE ${NMPCM_HOST_WARNINGS})
+  target_compile_definitions(test_host_link_e2e PRIVATE
+    NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>")
+  add_dependencies(test_host_link_e2e nmpcm-mcu-host)
+  gtest_discover_tests(test_host_link_e2e PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
+endif()

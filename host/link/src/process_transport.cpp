@@ -62,7 +62,7 @@ std::string ProcessTransport::describe() const {
 // ---- PtyTransport ----
 
 PtyTransport::PtyTransport(const std::string& exe, const LinkOptions& options, ChildEnd end)
-    : exe_(exe), options_(options), end_(end) {
+    : exe_(exe), options_(options), end_(end), boot_counter_(options.boot_counter) {
   kind_ = "pty";
   if (::access(exe.c_str(), X_OK) != 0) {
     throw LinkError(LinkErrorKind::kNotFound,
@@ -90,6 +90,14 @@ void PtyTransport::start() {
   ::fcntl(slave, F_SETFD, FD_CLOEXEC);
   device_ = name;
   std::vector<std::string> argv{exe};
+  // The host board executable reports the rig's boot counter (and a higher one after
+  // every reset_mcu(), as a real board would).
+  const size_t slash = exe.rfind('/');
+  if (exe.compare(slash == std::string::npos ? 0 : slash + 1, std::string::npos,
+                  "nmpcm-mcu-host") == 0) {
+    argv.push_back("--boot-counter");
+    argv.push_back(std::to_string(boot_counter_));
+  }
   try {
     if (end == ChildEnd::kStdioMaster) {
       // The rig's end first (flush on open happens before the child can write).
@@ -135,6 +143,7 @@ bool PtyTransport::reset_mcu() {
   close_held_slave();
   serial_.reset();
   child_.stop();
+  ++boot_counter_;
   start();
   return true;
 }

@@ -38,7 +38,9 @@ class ProcessTransport : public Transport {
   std::unique_ptr<SerialTransport> serial_;
 };
 
-// "pty": openpty(); the child (nmpcm-mcu-host) gets one end, the rig the other.
+// "pty": openpty(); the child (nmpcm-mcu-host) gets one end, the rig the other. An
+// executable named nmpcm-mcu-host also gets "--boot-counter N" (LinkOptions::boot_counter,
+// +1 after each reset_mcu()).
 // Default: the child's stdin/stdout is the pty master and the rig opens the slave
 // /dev/pts/N by path through SerialTransport, exactly as it opens a USB device.
 class PtyTransport : public ProcessTransport {
@@ -61,6 +63,7 @@ class PtyTransport : public ProcessTransport {
   std::string exe_;
   LinkOptions options_;
   ChildEnd end_;
+  uint32_t boot_counter_;   // passed to nmpcm-mcu-host as --boot-counter
   int held_slave_fd_ = -1;  // kDeviceArg: kept open until the child spoke (no early EIO)
 };
 

@@ -4,6 +4,7 @@
 // faults, delays keep order, disconnect and MCU reset happen at their time.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <deque>
 #include <map>
 #include <set>
@@ -151,6 +152,13 @@ TEST(FaultLayer, EveryCorruptedFrameIsRejectedByTheDecoder) {
     // in two, so there can be more drops than corrupted frames, never fewer).
     EXPECT_GE(r.stats.dropped_total(), c.corrupted[di]);
     EXPECT_GT(r.stats.dropped_for(proto::DropReason::kBadCrc), c.corrupted[di] / 2);
+    std::printf(
+        "[ figures  ] %s: %u frames, %llu corrupted (injected), %zu accepted, %u decoder "
+        "drops (bad_crc %u, bad_length %u, bad_cobs %u), 0 undetected\n",
+        direction_name(d), kN, static_cast<unsigned long long>(c.corrupted[di]), r.ids.size(),
+        r.stats.dropped_total(), r.stats.dropped_for(proto::DropReason::kBadCrc),
+        r.stats.dropped_for(proto::DropReason::kBadLength),
+        r.stats.dropped_for(proto::DropReason::kBadCobs));
   }
 }
 
@@ -168,6 +176,13 @@ TEST(FaultLayer, BurstsAreRejectedAndUntouchedFramesSurvive) {
   EXPECT_EQ(r.wrong_content, 0u);
   // The layer frames after the noise (merged frames count once).
   EXPECT_EQ(r.ids.size(), c.frames[1] - c.frames_hit_by_burst[1]);
+  std::printf(
+      "[ figures  ] bursts: %u frames sent, %llu bursts (%llu bytes), %llu frames hit, "
+      "%zu accepted intact, %u decoder drops, 0 undetected\n",
+      kN, static_cast<unsigned long long>(c.bursts[1]),
+      static_cast<unsigned long long>(c.burst_bytes[1]),
+      static_cast<unsigned long long>(c.frames_hit_by_burst[1]), r.ids.size(),
+      r.stats.dropped_total());
   EXPECT_EQ(c.bursts[0], 0u);  // "down." only
   EXPECT_EQ(c.frames[0], 0u);
 }

@@ -22,3 +22,17 @@ if(TARGET nmpcm-mcu-host AND TARGET nmpcm_faults)
   add_dependencies(test_host_link_e2e nmpcm-mcu-host)
   gtest_discover_tests(test_host_link_e2e PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
 endif()
+
+# The Cortex-M7 firmware image under QEMU (label qemu). The image is the cross build's
+# (NMPCM_BUILD_M7); NMPCM_M7_FIRMWARE in the environment overrides it; skipped without one.
+if(NMPCM_M7_BIN_DIR)
+  set(_m7_dir ${NMPCM_M7_BIN_DIR})
+else()
+  set(_m7_dir ${CMAKE_BINARY_DIR}/m7/bin)
+endif()
+add_executable(test_host_link_qemu test_qemu_e2e.cpp)
+target_link_libraries(test_host_link_qemu PRIVATE nmpcm_link nmpcm_protocol GTest::gtest_main)
+target_compile_options(test_host_link_qemu PRIVATE ${NMPCM_HOST_WARNINGS})
+target_compile_definitions(test_host_link_qemu PRIVATE
+  NMPCM_M7_FIRMWARE_IMAGE="${_m7_dir}/nmpcm-m7-firmware.elf")
+gtest_discover_tests(test_host_link_qemu PROPERTIES LABELS "qemu" DISCOVERY_TIMEOUT 30)

@@ -1,11 +1,109 @@
 #include "nmpcm/rig/host_controller.hpp"
 
+#include <cmath>
+#include <string>
+#include <vector>
+
 #include "nmpcm/rig/session.hpp"
+
+#if NMPCM_RIG_HAVE_IPOPT
+#include "nmpcm/core/mixer.hpp"
+#include "nmpcm/core/nmpc.hpp"
+#include "nmpcm/ipopt/ipopt_nmpc.hpp"
+#endif
 
 namespace nmpcm::rig {
 
-std::unique_ptr<HostController> make_ipopt_controller(const sim::Scenario&, int) {
-  throw SessionError("--controller nmpc-ipopt: this build has no host/ipopt (IpoptNmpc) yet");
+#if NMPCM_RIG_HAVE_IPOPT
+namespace {
+
+// The firmware's compile-time NMPC shape (firmware/app/app.hpp defaults): the
+// host solves the same discretised problem.
+constexpr int kFirmwareDefaultHorizon = 10;
+constexpr int kIntegratorSteps = 5;
+constexpr double kCarrotM = 1.0;  // as the firmware's full-state reference (app.cpp)
+
+double wrap_pi(double a) {
+  while (a > M_PI) a -= 2 * M_PI;
+  while (a < -M_PI) a += 2 * M_PI;
+  return a;
 }
+
+class IpoptController final : public HostController {
+ public:
+  IpoptController(const ipopt::IpoptNmpcSettings& s, double mass_kg)
+      : solver_(s), settings_(s), hover_N_(mass_kg * s.model.gravity_mps2) {}
+
+  HostCommand compute(double, const double x[12], const sim::ReferenceSample& ref) override {
+    constexpr int kNy = 16, kNyN = 12;
+    const bool attitude = ref.mode == protocol::RefMode::kAttitude;
+    double y[kNy] = {};
+    for (int i = 0; i < 3; ++i) {
+      const double e = ref.pos_W_m[i] - x[i];
+      y[i] = x[i] + std::fmax(-kCarrotM, std::fmin(kCarrotM, e));
+    }
+    if (attitude) {
+      y[0] = x[0];
+      y[1] = x[1];
+    }
+    y[3] = attitude ? ref.att_rad[0] : 0.0;
+    y[4] = attitude ? ref.att_rad[1] : 0.0;
+    y[5] = x[5] + wrap_pi(ref.yaw_rad - x[5]);
+    y[12] = hover_N_;
+    std::vector<double> yref(static_cast<size_t>(settings_.horizon) * kNy);
+    for (int k = 0; k < settings_.horizon; ++k)
+      for (int i = 0; i < kNy; ++i) yref[static_cast<size_t>(k * kNy + i)] = y[i];
+    double yN[kNyN];
+    for (int i = 0; i < kNyN; ++i) yN[i] = y[i];
+
+    HostCommand c;
+    ipopt::IpoptNmpcStats st;
+    c.converged = solver_.solve(x, yref.data(), yN, c.u, &st);
+    c.iterations = st.iterations;
+    c.solve_us = st.solve_time_us;
+    mixer_.mix(c.u, c.rotor_radps);
+    return c;
+  }
+
+  std::string describe() const override {
+    return "IpoptNmpc full-state, N = " + std::to_string(settings_.horizon) + ", ts = " +
+           std::to_string(settings_.ts_s) + " s, RK4 x" + std::to_string(settings_.integrator_steps) +
+           ", tol " + std::to_string(settings_.tol);
+  }
+
+ private:
+  ipopt::IpoptNmpc solver_;
+  ipopt::IpoptNmpcSettings settings_;
+  double hover_N_;
+  core::Mixer<double> mixer_{};
+};
+
+}  // namespace
+
+bool have_ipopt_controller() { return true; }
+
+std::unique_ptr<HostController> make_ipopt_controller(const sim::Scenario& scenario, int horizon) {
+  using Nmpc = core::Nmpc<double, 40, kIntegratorSteps>;
+  Nmpc::Settings s = Nmpc::default_settings(core::CostLayout::kFullState);
+  s.horizon = horizon > 0 ? horizon : kFirmwareDefaultHorizon;
+  s.ts_s = scenario.control_period_s;
+  ipopt::IpoptNmpcSettings is = ipopt::IpoptNmpcSettings::from_nmpc(s, kIntegratorSteps);
+  is.tol = 1e-8;
+  try {
+    return std::make_unique<IpoptController>(is, s.model.mass_kg);
+  } catch (const std::exception& e) {
+    throw SessionError(std::string("--controller nmpc-ipopt: ") + e.what());
+  }
+}
+
+#else
+
+bool have_ipopt_controller() { return false; }
+
+std::unique_ptr<HostController> make_ipopt_controller(const sim::Scenario&, int) {
+  throw SessionError("--controller nmpc-ipopt: this build has no host/ipopt (IpoptNmpc; needs coinor-libipopt-dev)");
+}
+
+#endif
 
 }  // namespace nmpcm::rig

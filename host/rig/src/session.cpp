@@ -366,6 +366,7 @@ SessionResult Session::run() {
     man["command_timeout_ms"] = opt_.command_timeout.count();
     man["record_wire"] = opt_.record_wire;
     man["virtual_cycles"] = opt_.virtual_cycles;
+    man["host_controller"] = host_ctl ? nlohmann::json(host_ctl->describe()) : nlohmann::json(nullptr);
     man["protocol_version"] = proto::kProtocolVersion;
     man["schema_hash"] = proto::kSchemaHash;
     if (have_firmware) {

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/session.hpp"
 #include "rig_test_util.hpp"
@@ -143,4 +144,28 @@ TEST(ClosedLoop, FixedDelayIsAppliedToThePlant) {
     ASSERT_EQ(c.apply_utime - c.utime, 5000) << "tick " << c.sensor_seq;
   }
   for (const auto& t : log.timing) ASSERT_EQ(t.delay_us, 4500);
+}
+
+TEST(ClosedLoop, IpoptBaselineAppliesItsRealSolveTimeAsTheDelay) {
+  if (!have_ipopt_controller()) GTEST_SKIP() << "this build has no host/ipopt";
+  SessionOptions o = options("ipopt", step_scenario("test-step", 0.4, 0.5, 0, 1.2), "nmpc-ipopt");
+  o.delay = "measured";
+  const SessionResult r = run_session(o);
+  const RunLog log = read_log(r.log_path);
+  ASSERT_EQ(log.timing.size(), 20u);
+  ASSERT_EQ(log.commands.size(), 20u);
+  for (size_t k = 0; k < log.timing.size(); ++k) {
+    const auto& t = log.timing[k];
+    EXPECT_GT(t.host_solve_wall_ns, 0);
+    EXPECT_GT(t.qp_iterations, 0);  // IPOPT iterations
+    EXPECT_EQ(t.delay_us, t.solve_us);
+    // Rounded up to whole 1 ms physics steps.
+    EXPECT_EQ(log.commands[k].apply_utime - log.commands[k].utime, (t.delay_us + 999) / 1000 * 1000);
+    // The plant got the host's command, not the MCU's (which holds).
+    EXPECT_GT(t.u[0], 17.5 - 1e-6);
+  }
+  EXPECT_FALSE(r.manifest["host_controller"].is_null());
+  // It climbs towards the target.
+  EXPECT_GT(log.truth.back().state[2], 0.15 + 0.01);
+  EXPECT_GT(log.truth.back().state[8], 0.05);
 }

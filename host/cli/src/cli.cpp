@@ -9,9 +9,11 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <ostream>
 #include <sstream>
 
+#include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/rig/session.hpp"
@@ -165,6 +167,23 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   exp->add_flag("--csv", ea.csv, "CSV per channel (the only format; the flag is accepted for clarity)");
   exp->add_option("--out", ea.out, "Folder for the CSV files (default: <log folder>/csv)");
 
+  // compare
+  std::string cmp_scenario = "paper-step", cmp_out, cmp_results, cmp_delay = "zero";
+  std::vector<std::string> cmp_controllers;
+  uint64_t cmp_seed = 0;
+  bool cmp_quiet = false;
+  CLI::App* cmp = app.add_subcommand(
+      "compare", "Run one scenario with every controller and write the comparison table (docs/results.md)");
+  cmp->add_option("--scenario", cmp_scenario, "Scenario name or path")->capture_default_str();
+  cmp->add_option("--controllers", cmp_controllers,
+                  "Controllers to run (default: pid nmpc-pid nmpc-full, and nmpc-ipopt when built)")
+      ->check(names({"pid", "nmpc", "nmpc-pid", "nmpc-full", "nmpc-ipopt"}));
+  cmp->add_option("--out", cmp_out, "Folder for the runs, one subfolder per controller (default: runs/compare-...)");
+  cmp->add_option("--results", cmp_results, "Where to write the table (default: OUT/results.md)");
+  cmp->add_option("--delay", cmp_delay, "zero | measured | fixed:US")->capture_default_str();
+  auto* cmp_seed_opt = cmp->add_option("--seed", cmp_seed, "Run seed (default: the scenario's)");
+  cmp->add_flag("-q,--quiet", cmp_quiet, "No progress lines");
+
   std::vector<std::string> args(args_in.rbegin(), args_in.rend());  // CLI11 parses a reversed vector
   try {
     app.parse(args);
@@ -250,6 +269,56 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       err << "nmpcm-rig export: error: " << e.what() << "\n";
       return 1;
     }
+  }
+  if (*cmp) {
+    if (cmp_controllers.empty()) {
+      cmp_controllers = {"pid", "nmpc-pid", "nmpc-full"};
+      if (rig::have_ipopt_controller()) cmp_controllers.push_back("nmpc-ipopt");
+    }
+    if (cmp_out.empty()) cmp_out = rig::fresh_run_dir("runs", "compare-" + cmp_scenario, "all", cmp_seed);
+    if (cmp_results.empty()) cmp_results = cmp_out + "/results.md";
+    std::string command = "nmpcm-rig compare --scenario " + cmp_scenario + " --delay " + cmp_delay;
+    if (*cmp_seed_opt) command += " --seed " + std::to_string(cmp_seed);
+    command += " --controllers";
+    for (const auto& c : cmp_controllers) command += " " + c;
+    std::vector<nlohmann::json> reports;
+    for (const auto& c : cmp_controllers) {
+      rig::SessionOptions o;
+      o.scenario = cmp_scenario;
+      o.controller = c;
+      o.delay = cmp_delay;
+      if (*cmp_seed_opt) o.seed = cmp_seed;
+      o.out_dir = cmp_out + "/" + c;
+      o.command_timeout = std::chrono::milliseconds(10000);
+      ProgressPrinter progress(err, isatty(STDERR_FILENO) != 0 && &err == &std::cerr);
+      if (!cmp_quiet) {
+        o.on_progress = [&](const rig::Progress& p) { progress(p); };
+        err << "nmpcm-rig compare: " << cmp_scenario << " / " << c << "\n";
+      }
+      try {
+        const rig::SessionResult r = rig::run_session(o);
+        progress.finish();
+        print_summary(out, r);
+        reports.push_back(r.report);
+      } catch (const std::exception& e) {
+        progress.finish();
+        err << "nmpcm-rig compare: error: " << c << ": " << e.what() << "\n";
+        return 1;
+      }
+    }
+    try {
+      const auto parent = std::filesystem::path(cmp_results).parent_path();
+      if (!parent.empty()) std::filesystem::create_directories(parent);
+      std::ofstream f(cmp_results);
+      if (!f) throw std::runtime_error("cannot write " + cmp_results);
+      f << rig::comparison_markdown(reports, command);
+      if (!f) throw std::runtime_error("cannot write " + cmp_results);
+    } catch (const std::exception& e) {
+      err << "nmpcm-rig compare: error: " << e.what() << "\n";
+      return 1;
+    }
+    out << "comparison table: " << cmp_results << " (runs in " << cmp_out << ")\n";
+    return 0;
   }
   return 2;
 }

@@ -25,3 +25,13 @@ void write_report(const std::string& dir, const nlohmann::json& report);
 std::vector<std::string> export_csv(const RunLog& log, const std::string& dir);
 
 }  // namespace nmpcm::rig
+
+namespace nmpcm::rig {
+
+// docs/results.md: the comparison table of several runs of one scenario (one
+// report.json each, in the order given), the paper's published rows beside
+// them, and the goals of the rig issue checked against our numbers.
+// `command` is the command line that produced the runs (quoted in the page).
+std::string comparison_markdown(const std::vector<nlohmann::json>& reports, const std::string& command);
+
+}  // namespace nmpcm::rig

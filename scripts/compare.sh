@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# The comparison table: runs the paper's step (paper-step, lockstep, zero delay,
+# emulated MCU) with every controller -- pid, nmpc-pid, nmpc-full, and the
+# IPOPT baseline nmpc-ipopt when the build has it -- and writes docs/results.md
+# (the runs themselves go to runs/compare/<controller>/).
+# Extra arguments go to `nmpcm-rig compare` (see `build/bin/nmpcm-rig compare --help`).
+set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
+nmpcm_install_packages
+build="${NMPCM_BUILD_DIR:-$NMPCM_ROOT/build}"
+if [ ! -f "$build/build.ninja" ]; then
+  echo "[compare] configuring $build"
+  cmake -S "$NMPCM_ROOT" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+fi
+echo "[compare] building nmpcm-rig"
+cmake --build "$build" --target nmpcm-rig -j "${NMPCM_JOBS:-$(nproc)}" >/dev/null || \
+  cmake --build "$build" --target nmpcm-rig -j "${NMPCM_JOBS:-$(nproc)}"
+cd "$NMPCM_ROOT"
+rm -rf runs/compare
+exec "$build/bin/nmpcm-rig" compare --scenario paper-step --delay zero --out runs/compare \
+  --results docs/results.md "$@"

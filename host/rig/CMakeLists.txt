@@ -7,7 +7,7 @@ target_link_libraries(nmpcm_rig_log PUBLIC nmpcm_lcmtypes nmpcm_metrics nmpcm_pr
 target_compile_options(nmpcm_rig_log PRIVATE ${NMPCM_HOST_WARNINGS})
 
 if(TARGET nmpcm_sim AND TARGET nmpcm_link)
-  add_library(nmpcm_rig STATIC src/session.cpp src/emulated_transport.cpp src/host_controller.cpp)
+  add_library(nmpcm_rig STATIC src/session.cpp src/emulated_transport.cpp src/host_controller.cpp src/replay.cpp)
   target_link_libraries(nmpcm_rig PUBLIC nmpcm_rig_log nmpcm_sim nmpcm_link)
   target_compile_definitions(nmpcm_rig PRIVATE NMPCM_SOURCE_VERSION="${NMPCM_GIT_DESCRIBE}")
   if(TARGET nmpcm_board_host)

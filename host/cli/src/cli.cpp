@@ -15,6 +15,7 @@
 
 #include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/replay.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/rig/session.hpp"
 #include "nmpcm/sim/scenario.hpp"
@@ -167,6 +168,34 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   exp->add_flag("--csv", ea.csv, "CSV per channel (the only format; the flag is accepted for clarity)");
   exp->add_option("--out", ea.out, "Folder for the CSV files (default: <log folder>/csv)");
 
+  // replay
+  std::string rp_log, rp_out, rp_mcu = "emulated";
+  bool rp_report = false, rp_redrive = false, rp_rerun = false, rp_virtual = false, rp_quiet = false;
+  double rp_tolerance = 1e-4;
+  int rp_timeout_ms = 2000;
+  CLI::App* rp = app.add_subcommand("replay", "Learn from a recorded run: recompute its report, re-drive a "
+                                              "controller with its sensor frames, or run it again");
+  rp->add_option("log", rp_log, "The run's log (OUT/run.lcm) or its folder")->required();
+  rp->add_flag("--report", rp_report,
+               "Recompute every figure from the log alone (default when no other mode is given); "
+               "checked against the run's report.json when it is next to the log");
+  rp->add_flag("--redrive", rp_redrive,
+               "Feed the recorded sensor frames, open loop and in lockstep, to the controller on --mcu and "
+               "compare each command with the recorded one; exit status 1 when a channel exceeds --tolerance");
+  rp->add_flag("--rerun", rp_rerun,
+               "Run the manifest's session again (same scenario, controller, seeds, parameters) and compare the "
+               "new log with the old one event for event");
+  rp->add_option("--mcu", rp_mcu, "--redrive: emulated | pty | qemu | serial:PATH")->capture_default_str();
+  rp->add_option("--tolerance", rp_tolerance, "--redrive: per-channel absolute tolerance [rad/s, N, N m]")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  rp->add_option("--timeout-ms", rp_timeout_ms, "--redrive: wall time to wait for each answer")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 600000));
+  rp->add_flag("--virtual-cycles", rp_virtual, "--redrive on the emulated MCU: virtual cycle counter");
+  rp->add_option("--out", rp_out, "--report: write report.json/report.md here; --rerun: the new run's folder");
+  rp->add_flag("-q,--quiet", rp_quiet, "--rerun: no progress line");
+
   // compare
   std::string cmp_scenario = "paper-step", cmp_out, cmp_results, cmp_delay = "zero";
   std::vector<std::string> cmp_controllers;
@@ -270,6 +299,75 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       return 1;
     }
   }
+  if (*rp) {
+    try {
+      std::string log_path = rp_log;
+      if (std::filesystem::is_directory(log_path)) log_path += "/run.lcm";
+      const rig::RunLog log = rig::read_log(log_path);
+      const std::string incompatible = rig::check_log_compatible(log);
+      if (!incompatible.empty()) {
+        err << "nmpcm-rig replay: refused: " << log_path << ": " << incompatible << "\n";
+        return 1;
+      }
+      if (!rp_redrive && !rp_rerun) rp_report = true;
+      int status = 0;
+      if (rp_report) {
+        const nlohmann::json report = rig::compute_report(log);
+        if (!rp_out.empty()) rig::write_report(rp_out, report);
+        out << rig::report_markdown(report);
+        const auto saved = std::filesystem::path(log_path).parent_path() / "report.json";
+        if (std::filesystem::exists(saved)) {
+          std::ifstream f(saved);
+          const nlohmann::json old = nlohmann::json::parse(f, nullptr, false);
+          if (old == report) {
+            out << "\nreplay --report: every figure equals " << saved.string() << "\n";
+          } else {
+            out << "\nreplay --report: differs from " << saved.string() << ":\n";
+            const nlohmann::json patch = nlohmann::json::diff(old, report);
+            for (const auto& p : patch) out << "  " << p.dump() << "\n";
+            status = 1;
+          }
+        }
+      }
+      if (rp_redrive) {
+        rig::RedriveOptions o;
+        o.mcu = rp_mcu;
+        o.tolerance = rp_tolerance;
+        o.command_timeout = std::chrono::milliseconds(rp_timeout_ms);
+        o.virtual_cycles = rp_virtual;
+        const rig::RedriveResult r = rig::redrive(log, o);
+        out << rig::redrive_text(r, rp_tolerance);
+        if (!r.pass) status = 1;
+      }
+      if (rp_rerun) {
+        const nlohmann::json man = nlohmann::json::parse(log.manifest.json);
+        rig::SessionOptions o = rig::options_from_manifest(man);
+        o.out_dir = rp_out;
+        ProgressPrinter progress(err, isatty(STDERR_FILENO) != 0 && &err == &std::cerr);
+        if (!rp_quiet) o.on_progress = [&](const rig::Progress& p) { progress(p); };
+        const rig::SessionResult r = rig::run_session(o);
+        progress.finish();
+        print_summary(out, r);
+        const std::string diff = rig::compare_logs(log_path, r.log_path);
+        if (diff.empty()) {
+          out << "replay --rerun: the new log matches " << log_path << " event for event\n";
+        } else {
+          out << "replay --rerun: the new log differs from " << log_path << ": " << diff << "\n";
+          if (o.virtual_cycles) {
+            status = 1;
+          } else {
+            out << "  (the run was recorded without --virtual-cycles: reported solve times come from the host "
+                   "clock and may differ)\n";
+          }
+        }
+      }
+      return status;
+    } catch (const std::exception& e) {
+      err << "nmpcm-rig replay: error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+
   if (*cmp) {
     if (cmp_controllers.empty()) {
       cmp_controllers = {"pid", "nmpc-pid", "nmpc-full"};

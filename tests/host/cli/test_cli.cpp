@@ -29,12 +29,19 @@ Result cli(const std::vector<std::string>& args) {
 TEST(Cli, HelpOnEverySubcommand) {
   const Result top = cli({"--help"});
   EXPECT_EQ(top.status, 0);
-  for (const char* sub : {"run", "list-scenarios", "export"}) EXPECT_NE(top.out.find(sub), std::string::npos) << sub;
+  for (const char* sub : {"run", "list-scenarios", "export", "replay", "compare"}) EXPECT_NE(top.out.find(sub), std::string::npos) << sub;
   const Result run = cli({"run", "--help"});
   EXPECT_EQ(run.status, 0);
   for (const char* opt : {"--scenario", "--controller", "--mcu", "--mode", "--seed", "--delay", "--out", "--quiet"})
     EXPECT_NE(run.out.find(opt), std::string::npos) << opt;
   EXPECT_EQ(cli({"list-scenarios", "--help"}).status, 0);
+  const Result rp = cli({"replay", "--help"});
+  EXPECT_EQ(rp.status, 0);
+  for (const char* opt : {"--report", "--redrive", "--rerun", "--tolerance", "--mcu"})
+    EXPECT_NE(rp.out.find(opt), std::string::npos) << opt;
+  const Result cmp = cli({"compare", "--help"});
+  EXPECT_EQ(cmp.status, 0);
+  EXPECT_NE(cmp.out.find("--controllers"), std::string::npos);
   const Result exp = cli({"export", "--help"});
   EXPECT_EQ(exp.status, 0);
   EXPECT_NE(exp.out.find("--csv"), std::string::npos);

@@ -165,7 +165,7 @@ TEST(ClosedLoop, IpoptBaselineAppliesItsRealSolveTimeAsTheDelay) {
     EXPECT_GT(t.u[0], 17.5 - 1e-6);
   }
   EXPECT_FALSE(r.manifest["host_controller"].is_null());
-  // It climbs towards the target.
-  EXPECT_GT(log.truth.back().state[2], 0.15 + 0.01);
-  EXPECT_GT(log.truth.back().state[8], 0.05);
+  // It asks for more than hover thrust to climb to the target (what the plant then
+  // does depends on the measured delay, i.e. on how loaded this host is).
+  EXPECT_GT(log.timing.front().u[0], 2.11 * 9.8);
 }

@@ -1,11 +1,25 @@
-# Teensy 4.1 (i.MX RT1062), bare metal. Cross build only; nothing here can run
-# in this environment (no board): the image is built and size-checked.
+# Teensy 4.1 (i.MX RT1062). Cross build only; nothing here can run in this
+# environment (no board).
+#  - teensyduino/: glue over the user's Teensyduino core (USB serial), built by
+#    PlatformIO or the Arduino IDE elsewhere; here only compile-checked against
+#    teensyduino/compile_check/Arduino.h (declarations only, never linked).
+#  - the bare-metal image below (boot headers, LPUART6), built and size-checked.
 #  - nmpcm-teensy41-firmware.elf / .hex: the App over TeensyBoard, protocol on
 #    LPUART6 (pins 0/1). Flash: teensy_loader_cli --mcu=TEENSY41 -w -v <hex>.
 if(NOT TARGET nmpcm_app)
   message(STATUS "nmpcm_app not available: nmpcm-teensy41-firmware.elf is not built")
   return()
 endif()
+add_library(nmpcm_teensyduino_compile_check OBJECT
+  teensyduino/src/teensyduino_board.cpp teensyduino/src/nmpcm_teensyduino.cpp
+  teensyduino/src/build_id_teensyduino.cpp teensyduino/pio_main.cpp)
+target_include_directories(nmpcm_teensyduino_compile_check SYSTEM PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/teensyduino/compile_check)
+target_include_directories(nmpcm_teensyduino_compile_check PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/teensyduino/src)
+target_link_libraries(nmpcm_teensyduino_compile_check PRIVATE nmpcm_app nmpcm_core)
+nmpcm_strict(nmpcm_teensyduino_compile_check)
+
 enable_language(ASM)
 set(_t41_ld ${CMAKE_CURRENT_SOURCE_DIR}/imxrt1062_t41.ld)
 add_executable(nmpcm-teensy41-firmware

@@ -1,0 +1,47 @@
+// The App's Board over the Teensyduino core (the user's toolchain, which is not
+// installed here): USB serial (`Serial`, USB CDC, the baud rate is ignored),
+// micros(), ARM_DWT_CYCCNT at F_CPU_ACTUAL (600 MHz by default), ESC PWM on four
+// pins, the LED on pin 13. Compile-checked here against compile_check/Arduino.h,
+// which declares only what this file calls; never built against the real core.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#include "nmpcm/app/board.hpp"
+
+namespace nmpcm::boards::teensy41 {
+
+// ESC outputs: standard servo-style PWM, 400 Hz, 1000 us (stop) .. 2000 us (full).
+struct EscConfig {
+  uint8_t pins[4] = {2, 3, 4, 5};  // rotor order of quad_params.hpp
+  float frequency_hz = 400.0f;
+  float min_pulse_us = 1000.0f;
+  float max_pulse_us = 2000.0f;
+  float rotor_max_radps = 1000.0f;  // = core::Mixer's default rotor limit
+};
+
+class TeensyduinoBoard final : public app::Board {
+ public:
+  explicit TeensyduinoBoard(const EscConfig& esc = EscConfig{}) : esc_(esc) {}
+
+  // Pins, PWM, the cycle counter; ESCs to the stop pulse. Call from setup().
+  void begin();
+  size_t read(uint8_t* out, size_t capacity) override;
+  size_t write(const uint8_t* data, size_t n) override;
+  uint64_t now_us() override;
+  uint32_t cycles() override;
+  void set_motors(const float rotor_radps[4]) override;
+  void set_led(bool on) override;
+  app::BoardInfo info() const override;
+
+  // PWM compare value for a rotor speed (12-bit resolution).
+  uint32_t duty_for(float rotor_radps) const;
+
+ private:
+  EscConfig esc_;
+  uint32_t last_micros_ = 0;
+  uint32_t micros_wraps_ = 0;
+};
+
+}  // namespace nmpcm::boards::teensy41

@@ -21,16 +21,10 @@
 #include <cstdint>
 
 #include "nmpcm/boards/qemu_m7/bsp.hpp"
-// GCC 12 warns -Wsign-conversion on every `T a[kNx]` array parameter of the core's
-// templates (an int constant used as an array bound); reported to the core, silenced
-// here only for the core's headers until they change.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wsign-conversion"
 #include "nmpcm/core/integrator.hpp"
 #include "nmpcm/core/nmpc.hpp"
 #include "nmpcm/core/pid.hpp"
 #include "nmpcm/core/quad_model.hpp"
-#pragma GCC diagnostic pop
 
 #ifndef NMPCM_BENCH_HORIZON
 #error "NMPCM_BENCH_HORIZON must be defined"

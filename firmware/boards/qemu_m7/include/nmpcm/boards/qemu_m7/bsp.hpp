@@ -1,15 +1,16 @@
 // Board support for QEMU's mps2-an500 (Cortex-M7, FPv5-D16): memory map,
-// CMSDK UART, SysTick time base, semihosting and stack painting.
+// CMSDK UART, time base (CMSDK timer 0 + SysTick), semihosting, stack painting.
 //
 // Memory map (QEMU 7.2 `info mtree`): code in ZBT SSRAM1 at 0x00000000 (4 MB),
 // data in SSRAM2/3 at 0x20000000 (4 MB; the linker script uses 512 kB, the
 // Teensy 4.1's RAM1, so a build that would not fit there fails here too),
-// UART0..2 (CMSDK APB UART) at 0x40004000/5000/6000, SysTick at 0xE000E010.
+// timer 0 (CMSDK APB timer) at 0x40000000, UART0..2 (CMSDK APB UART) at
+// 0x40004000/5000/6000, SysTick at 0xE000E010.
 //
 // Time: QEMU clocks SysTick and the CMSDK timers from the 25 MHz system clock
 // (timer 0 is the free-running time base, SysTick the 1 kHz tick). With -icount shift=0
 // the virtual clock advances exactly 1 ns per executed instruction, so one
-// SysTick tick is 40 instructions; instructions() is therefore an instruction
+// tick of the 25 MHz timer is 40 instructions; instructions() is therefore an instruction
 // counter with a resolution of 40 instructions (QEMU does not emulate the DWT
 // cycle counter). tests/m7 proves the factor on a loop of known length.
 #pragma once

@@ -63,3 +63,16 @@ if(TARGET nmpcm_app)
       ${NMPCM_M7_BIN_DIR}/nmpcm-teensy41-firmware.elf ${NMPCM_M7_BIN_DIR}/nmpcm-teensy41-firmware.hex)
   set_tests_properties(m7.teensy41_boot_image PROPERTIES LABELS "qemu" TIMEOUT 60)
 endif()
+
+# The size report fails a build whose image exceeds its budget (checked on the
+# target test image: over a 1 kB RAM budget it must fail, within 512 kB pass).
+find_program(NMPCM_ARM_SIZE arm-none-eabi-size REQUIRED)
+add_test(NAME m7.size_budget_exceeded_fails
+  COMMAND ${CMAKE_COMMAND} -DSIZE=${NMPCM_ARM_SIZE} -DFILE=${NMPCM_M7_BIN_DIR}/nmpcm-m7-tests.elf
+    -DRAM_BUDGET=1024 -DFLASH_BUDGET=0 -P ${PROJECT_SOURCE_DIR}/cmake/size_report.cmake)
+set_tests_properties(m7.size_budget_exceeded_fails PROPERTIES WILL_FAIL TRUE)
+add_test(NAME m7.size_budget_within_passes
+  COMMAND ${CMAKE_COMMAND} -DSIZE=${NMPCM_ARM_SIZE} -DFILE=${NMPCM_M7_BIN_DIR}/nmpcm-m7-tests.elf
+    -DRAM_BUDGET=524288 -DFLASH_BUDGET=4194304 -P ${PROJECT_SOURCE_DIR}/cmake/size_report.cmake)
+set_tests_properties(m7.size_budget_exceeded_fails m7.size_budget_within_passes
+  PROPERTIES LABELS "qemu" TIMEOUT 60)

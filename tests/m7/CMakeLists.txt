@@ -47,6 +47,9 @@ set_tests_properties(m7.target_tests m7.calibration_loop_disassembly
 if(TARGET nmpcm_app)
   add_executable(test_m7_firmware host/test_qemu_firmware.cpp)
   target_link_libraries(test_m7_firmware PRIVATE nmpcm_protocol GTest::gtest_main)
+  # The host-side plant uses the core's model (headers only; not nmpcm_core's strict flags).
+  target_include_directories(test_m7_firmware PRIVATE
+    $<TARGET_PROPERTY:nmpcm_core,INTERFACE_INCLUDE_DIRECTORIES>)
   target_compile_options(test_m7_firmware PRIVATE ${NMPCM_HOST_WARNINGS})
   target_compile_definitions(test_m7_firmware PRIVATE
     NMPCM_QEMU_ARM="${NMPCM_QEMU_ARM}"

@@ -12,6 +12,7 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -26,6 +27,8 @@
 
 #include <gtest/gtest.h>
 
+#include "nmpcm/core/integrator.hpp"
+#include "nmpcm/core/quad_model.hpp"
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/protocol/messages.hpp"
 
@@ -224,21 +227,40 @@ proto::SensorFrame hover_frame(uint32_t seq) {
   return s;
 }
 
-void converse(QemuFirmware::Chardev kind) {
-  QemuFirmware qemu(kind);
-  ASSERT_GE(qemu.fd(), 0) << "QEMU did not come up:\n" << qemu.qemu_output();
-  HostLink link(qemu.fd());
-
-  // Hello -> HelloAck (resent once a second: a pty may connect late).
+// Hello until HelloAck (resent once a second: a pty may connect late).
+std::optional<proto::HelloAck> handshake(HostLink& link) {
   proto::Hello hello{};
   hello.protocol_version = proto::kProtocolVersion;
   hello.schema_hash = proto::kSchemaHash;
   hello.host_nonce = 0xC0FFEEu;
   std::optional<proto::HelloAck> ack;
   for (int attempt = 0; attempt < 10 && !ack; ++attempt) {
-    ASSERT_TRUE(link.send(hello));
+    if (!link.send(hello)) return std::nullopt;
     ack = link.receive<proto::HelloAck>(std::chrono::milliseconds(1000));
   }
+  return ack;
+}
+
+// Arms the firmware with NMPC-PID at N = 10 on ground truth; true when accepted.
+bool arm_nmpc_pid(HostLink& link) {
+  proto::Config cfg{};
+  cfg.config_id = 7;
+  cfg.arm = 1;
+  cfg.controller = static_cast<uint8_t>(proto::ControllerKind::kNmpcPid);
+  cfg.horizon = 10;
+  cfg.estimator = static_cast<uint8_t>(proto::Estimator::kTruth);
+  cfg.sensor_timeout_ms = 2000;
+  if (!link.send(cfg)) return false;
+  const auto cack = link.receive<proto::ConfigAck>(std::chrono::milliseconds(5000));
+  return cack && cack->config_id == 7u && cack->accepted == 1;
+}
+
+void converse(QemuFirmware::Chardev kind) {
+  QemuFirmware qemu(kind);
+  ASSERT_GE(qemu.fd(), 0) << "QEMU did not come up:\n" << qemu.qemu_output();
+  HostLink link(qemu.fd());
+
+  const auto ack = handshake(link);
   ASSERT_TRUE(ack.has_value()) << "no HelloAck from the firmware";
   EXPECT_EQ(ack->host_nonce, 0xC0FFEEu);
   EXPECT_EQ(ack->schema_hash, proto::kSchemaHash);
@@ -249,20 +271,7 @@ void converse(QemuFirmware::Chardev kind) {
   EXPECT_EQ(ack->scalar_bytes, 4);
   EXPECT_NE(ack->build_id[0], '\0');
   ASSERT_GE(ack->max_horizon, 10);
-
-  // Arm with the paper's NMPC-PID at N = 10 on ground truth.
-  proto::Config cfg{};
-  cfg.config_id = 7;
-  cfg.arm = 1;
-  cfg.controller = static_cast<uint8_t>(proto::ControllerKind::kNmpcPid);
-  cfg.horizon = 10;
-  cfg.estimator = static_cast<uint8_t>(proto::Estimator::kTruth);
-  cfg.sensor_timeout_ms = 2000;
-  ASSERT_TRUE(link.send(cfg));
-  const auto cack = link.receive<proto::ConfigAck>(std::chrono::milliseconds(5000));
-  ASSERT_TRUE(cack.has_value()) << "no ConfigAck";
-  EXPECT_EQ(cack->config_id, 7u);
-  ASSERT_EQ(cack->accepted, 1) << "refused, reason " << int(cack->reason);
+  ASSERT_TRUE(arm_nmpc_pid(link)) << "Config (arm, NMPC-PID, N = 10) not accepted";
 
   // Lockstep: each SensorFrame is answered by the MotorCommand carrying its seq.
   for (uint32_t seq = 1; seq <= 5; ++seq) {
@@ -312,6 +321,52 @@ void converse(QemuFirmware::Chardev kind) {
 }
 
 }  // namespace
+
+// The loop closed over the UART: the host integrates the paper's model (the
+// plant) with the U1..U4 of each MotorCommand and sends the new state as the next
+// SensorFrame, for the paper's step (0, 0, 0.15) -> (5, 5, 5) m over 10 s
+// (500 ticks of 20 ms, lockstep). The firmware must bring the quadrotor near
+// the setpoint, every command answering its frame.
+TEST(QemuFirmware, ClosesThePaperStepOverItsUart) {
+  QemuFirmware qemu(QemuFirmware::Chardev::kUnixSocket);
+  ASSERT_GE(qemu.fd(), 0) << "QEMU did not come up:\n" << qemu.qemu_output();
+  HostLink link(qemu.fd());
+  ASSERT_TRUE(handshake(link).has_value());
+  ASSERT_TRUE(arm_nmpc_pid(link));
+
+  using Model = nmpcm::core::QuadModel<double>;
+  using Plant = nmpcm::core::Rk4<Model, 8>;
+  const Model plant;
+  double x[12] = {};
+  x[2] = 0.15;
+  const double target[3] = {5.0, 5.0, 5.0};
+  auto error = [&]() {
+    double e2 = 0.0;
+    for (int i = 0; i < 3; ++i) e2 += (x[i] - target[i]) * (x[i] - target[i]);
+    return std::sqrt(e2);
+  };
+  const double initial_error = error();
+  double max_solve_cycles = 0.0;
+  for (uint32_t seq = 1; seq <= 500; ++seq) {
+    proto::SensorFrame f = hover_frame(seq);
+    for (int i = 0; i < 12; ++i) f.truth_state[i] = static_cast<float>(x[i]);
+    ASSERT_TRUE(link.send(f));
+    const auto cmd = link.receive<proto::MotorCommand>(std::chrono::milliseconds(5000));
+    ASSERT_TRUE(cmd.has_value()) << "no MotorCommand for sensor_seq " << seq;
+    ASSERT_EQ(cmd->sensor_seq, seq);
+    ASSERT_EQ(cmd->flags & proto::kFlagFailsafe, 0) << "failsafe at tick " << seq;
+    max_solve_cycles = std::max(max_solve_cycles, static_cast<double>(cmd->solve_cycles));
+    const double u[4] = {cmd->u[0], cmd->u[1], cmd->u[2], cmd->u[3]};
+    double xn[12];
+    Plant::integrate(plant, x, u, 0.02, xn);
+    for (int i = 0; i < 12; ++i) x[i] = xn[i];
+  }
+  ::testing::Test::RecordProperty("final_error_mm", std::to_string(static_cast<int>(error() * 1000)));
+  ::testing::Test::RecordProperty("max_solve_cycles", std::to_string(static_cast<long>(max_solve_cycles)));
+  EXPECT_GT(initial_error, 8.0);
+  EXPECT_LT(error(), 0.5) << "the quadrotor did not reach the setpoint";
+  EXPECT_EQ(link.decoder().stats().dropped_total(), 0u);
+}
 
 TEST(QemuFirmware, HelloConfigAndClosedTicksOverUnixSocket) {
   converse(QemuFirmware::Chardev::kUnixSocket);

@@ -5,6 +5,8 @@ add_library(nmpcm_rig_log STATIC src/recorder.cpp src/report.cpp src/compare.cpp
 target_include_directories(nmpcm_rig_log PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(nmpcm_rig_log PUBLIC nmpcm_lcmtypes nmpcm_metrics nmpcm_protocol)
 target_compile_options(nmpcm_rig_log PRIVATE ${NMPCM_HOST_WARNINGS})
+target_compile_definitions(nmpcm_rig_log PRIVATE
+  NMPCM_REPORT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot/nmpcm_report.py")
 
 if(TARGET nmpcm_sim AND TARGET nmpcm_link)
   add_library(nmpcm_rig STATIC src/session.cpp src/emulated_transport.cpp src/host_controller.cpp src/replay.cpp)

@@ -196,6 +196,14 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   rp->add_option("--out", rp_out, "--report: write report.json/report.md here; --rerun: the new run's folder");
   rp->add_flag("-q,--quiet", rp_quiet, "--rerun: no progress line");
 
+  // report
+  std::vector<std::string> rep_runs;
+  std::string rep_out;
+  CLI::App* rep = app.add_subcommand(
+      "report", "PNG plots, report.md and a self-contained report.html of one or more runs (overlaid)");
+  rep->add_option("runs", rep_runs, "Run folders (or their run.lcm)")->required();
+  rep->add_option("--out", rep_out, "Output folder (default: the run's folder/report for one run, else runs/report-...)");
+
   // compare
   std::string cmp_scenario = "paper-step", cmp_out, cmp_results, cmp_delay = "zero";
   std::vector<std::string> cmp_controllers;
@@ -364,6 +372,23 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       return status;
     } catch (const std::exception& e) {
       err << "nmpcm-rig replay: error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+
+  if (*rep) {
+    try {
+      if (rep_out.empty()) {
+        rep_out = rep_runs.size() == 1 && std::filesystem::is_directory(rep_runs[0])
+                      ? rep_runs[0] + "/report"
+                      : rig::fresh_run_dir("runs", "report", "overlay", 0);
+      }
+      const std::vector<std::string> files = rig::make_report(rep_runs, rep_out);
+      out << "report of " << rep_runs.size() << " run(s) in " << rep_out << ":\n";
+      for (const auto& f : files) out << "  " << f << "\n";
+      return 0;
+    } catch (const std::exception& e) {
+      err << "nmpcm-rig report: error: " << e.what() << "\n";
       return 1;
     }
   }

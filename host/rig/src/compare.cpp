@@ -1,5 +1,12 @@
-// The comparison table (docs/results.md), from the runs' report.json alone.
+// The comparison table (docs/results.md), from the runs' report.json alone, and
+// the multi-run report (plots through host/rig/plot/nmpcm_report.py).
+#include <sys/wait.h>
+
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
 #include <cstdio>
 #include <sstream>
 
@@ -100,6 +107,92 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
     row("lockstep >= 20x real time (nmpc-pid, N = 10)", f((*npid)["realtime_factor"], "%.1fx"), true, rt >= 20.0);
   }
   return o.str();
+}
+
+}  // namespace nmpcm::rig
+
+// ---- make_report -----------------------------------------------------------
+#ifndef NMPCM_REPORT_SCRIPT
+#define NMPCM_REPORT_SCRIPT "host/rig/plot/nmpcm_report.py"
+#endif
+
+namespace nmpcm::rig {
+
+namespace {
+
+std::string shell_quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// The figures the script draws, in order (file, title).
+const char* const kFigures[][2] = {
+    {"position.png", "Position and reference per axis"}, {"attitude.png", "Attitude and references"},
+    {"inputs.png", "Inputs with their bounds"},          {"rotors.png", "Rotor commands"},
+    {"solve_time.png", "Solve time"},                    {"qp_iterations.png", "QP iterations"},
+    {"latency.png", "Latency"},                          {"link.png", "Link counters"}};
+
+}  // namespace
+
+std::vector<std::string> make_report(const std::vector<std::string>& runs, const std::string& out) {
+  namespace fs = std::filesystem;
+  if (runs.empty()) throw LogError("report: no run given");
+  fs::create_directories(out);
+  std::vector<std::string> files;
+  std::vector<std::pair<std::string, nlohmann::json>> reports;
+  std::map<std::string, int> used;
+  std::string args;
+  for (const std::string& run : runs) {
+    std::string log_path = run;
+    if (fs::is_directory(log_path)) log_path += "/run.lcm";
+    const RunLog log = read_log(log_path);
+    // Label: the controller, made unique by the folder name when two runs share it.
+    std::string label = log.manifest.controller.empty() ? "run" : log.manifest.controller;
+    if (used[label]++ > 0) label += "-" + fs::path(log_path).parent_path().filename().string();
+    if (used[label]++ > 1) label += "-" + std::to_string(used[label]);
+    const std::string stage = out + "/runs/" + label;
+    export_csv(log, stage + "/csv");
+    const nlohmann::json report = compute_report(log);
+    write_report(stage, report);
+    reports.emplace_back(label, report);
+    args += " " + shell_quote(label + "=" + stage);
+  }
+  const char* env = std::getenv("NMPCM_REPORT_SCRIPT");
+  const std::string script = env && *env ? env : NMPCM_REPORT_SCRIPT;
+  if (!fs::exists(script)) throw LogError("report: plot script " + script + " not found (set NMPCM_REPORT_SCRIPT)");
+  if (!fs::exists("/usr/bin/python3")) throw LogError("report: /usr/bin/python3 not found (apt-get install python3-matplotlib)");
+  const std::string cmd = "/usr/bin/python3 " + shell_quote(script) + " --out " + shell_quote(out) + args +
+                          " > " + shell_quote(out + "/plot.log") + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  if (rc != 0) {
+    std::ifstream lf(out + "/plot.log");
+    std::string tail, line;
+    while (std::getline(lf, line)) tail = line;
+    throw LogError("report: the plot script failed (exit " + std::to_string(WIFEXITED(rc) ? WEXITSTATUS(rc) : rc) +
+                   "): " + tail + " (full output in " + out + "/plot.log; needs python3-matplotlib)");
+  }
+  for (const auto& f : kFigures) files.push_back(out + "/" + f[0]);
+  files.push_back(out + "/report.html");
+
+  std::ostringstream md;
+  md << "# nmpcm-rig report:";
+  for (const auto& r : reports) md << " " << r.first;
+  md << "\n\n";
+  for (const auto& f : kFigures) md << "## " << f[1] << "\n\n![" << f[1] << "](" << f[0] << ")\n\n";
+  for (const auto& r : reports) {
+    std::string section = report_markdown(r.second);
+    // One level down: each run is a section of this page.
+    std::string demoted;
+    std::istringstream in(section);
+    for (std::string line; std::getline(in, line);) demoted += (line.rfind("#", 0) == 0 ? "#" : "") + line + "\n";
+    md << demoted << "\n";
+  }
+  std::ofstream f(out + "/report.md");
+  if (!f) throw LogError("report: cannot write " + out + "/report.md");
+  f << md.str();
+  files.push_back(out + "/report.md");
+  return files;
 }
 
 }  // namespace nmpcm::rig

@@ -95,10 +95,20 @@ nlohmann::json compute_report(const RunLog& log) {
     rtt.push_back(static_cast<double>(t.round_trip_wall_ns) * 1e-3);
   }
   auto mx = [](const std::vector<double>& v) { return v.empty() ? NAN : metrics::percentile(v, 100); };
+  // Deadline: the control period; a solve longer than it would miss the next tick on the MCU.
+  const double period_us = man.value("control_period_s", 0.0) * 1e6;
+  int deadline_misses = 0;
+  if (period_us > 0)
+    for (double s_us : solve) deadline_misses += s_us > period_us ? 1 : 0;
+  // MCU-side latency: SensorFrame received -> MotorCommand sent, on the MCU's clock.
+  std::vector<double> mcu_latency;
+  for (const auto& c : log.commands) mcu_latency.push_back(static_cast<double>(c.t_tx_us - c.t_rx_us));
   j["timing"] = {
       {"solve_us", {{"p50", num(metrics::percentile(solve, 50))}, {"p99", num(metrics::percentile(solve, 99))}, {"max", num(mx(solve))}}},
       {"qp_iterations", {{"p50", num(metrics::percentile(qp, 50))}, {"max", num(mx(qp))}}},
       {"round_trip_wall_us", {{"p50", num(metrics::percentile(rtt, 50))}, {"p99", num(metrics::percentile(rtt, 99))}, {"max", num(mx(rtt))}}},
+      {"mcu_latency_us", {{"p50", num(metrics::percentile(mcu_latency, 50))}, {"p99", num(metrics::percentile(mcu_latency, 99))}, {"max", num(mx(mcu_latency))}}},
+      {"deadline_misses", deadline_misses},
       {"ticks", log.has_end ? log.end.ticks : static_cast<int32_t>(log.timing.size())}};
 
   // Firmware-side counters from the last heartbeat.
@@ -172,7 +182,10 @@ std::string report_markdown(const nlohmann::json& r) {
   o << "| QP iterations | " << fmt(tm["qp_iterations"]["p50"]) << " | | " << fmt(tm["qp_iterations"]["max"]) << " |\n";
   o << "| host round trip [us] | " << fmt(tm["round_trip_wall_us"]["p50"]) << " | "
     << fmt(tm["round_trip_wall_us"]["p99"]) << " | " << fmt(tm["round_trip_wall_us"]["max"]) << " |\n";
-  o << "\nTicks: " << fmt(tm["ticks"], "%.0f") << "\n";
+  o << "| MCU latency rx -> tx [us] | " << fmt(tm["mcu_latency_us"]["p50"]) << " | " << fmt(tm["mcu_latency_us"]["p99"])
+    << " | " << fmt(tm["mcu_latency_us"]["max"]) << " |\n";
+  o << "\nTicks: " << fmt(tm["ticks"], "%.0f") << "; deadline misses (solve time > control period): "
+    << fmt(tm["deadline_misses"], "%.0f") << "\n";
 
   const auto& l = r["link"];
   o << "\n## Link (host side)\n\n| frames sent | frames received | CRC errors | dropped | timeouts |\n"

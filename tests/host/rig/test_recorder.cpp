@@ -40,7 +40,7 @@ struct SyntheticRun {
     m.mcu = "emulated";
     m.mode = "lockstep";
     m.seed = 3;
-    m.json = R"({"delay": "fixed:100"})";
+    m.json = R"({"delay": "fixed:100", "control_period_s": 0.0002})";
     rec.write(kChManifest, 0, m);
     for (int k = 0; k <= kTicks; ++k) {
       const int64_t t_us = int64_t{k} * 20000;
@@ -155,6 +155,8 @@ TEST(Report, MatchesTheMetricFunctionsOnTheSameSamples) {
   EXPECT_EQ(r["timing"]["solve_us"]["p99"].get<double>(), 347);
   EXPECT_EQ(r["timing"]["solve_us"]["max"].get<double>(), 349);
   EXPECT_EQ(r["timing"]["qp_iterations"]["max"].get<double>(), 3);
+  // Period 200 us: the solves of 201 .. 349 us miss it.
+  EXPECT_EQ(r["timing"]["deadline_misses"].get<int>(), 149);
   EXPECT_EQ(r["timing"]["ticks"].get<int>(), SyntheticRun::kTicks);
   EXPECT_DOUBLE_EQ(r["realtime_factor"].get<double>(), 20.0);
   EXPECT_EQ(r["delay"], "fixed:100");

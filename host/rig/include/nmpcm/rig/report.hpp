@@ -35,3 +35,15 @@ namespace nmpcm::rig {
 std::string comparison_markdown(const std::vector<nlohmann::json>& reports, const std::string& command);
 
 }  // namespace nmpcm::rig
+
+namespace nmpcm::rig {
+
+// `nmpcm-rig report RUN...`: for each run (folder or log) its CSV export and
+// recomputed report.json under out/runs/<label>/, then the plots (one PNG per
+// figure, runs overlaid) and report.html drawn by host/rig/plot/nmpcm_report.py
+// with Debian's /usr/bin/python3 + matplotlib, and out/report.md (metrics of
+// every run, links to the plots). Returns the files written. Throws LogError.
+// The script: $NMPCM_REPORT_SCRIPT, else the source tree's (compiled in).
+std::vector<std::string> make_report(const std::vector<std::string>& runs, const std::string& out);
+
+}  // namespace nmpcm::rig

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <thread>
 #include <cstdio>
 #include <sstream>
 
@@ -48,7 +49,9 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
   o << "\nTracking figures are on the position error norm |p - p_ref| of the step "
        "(definitions: host/metrics/include/nmpcm/metrics/metrics.hpp and docs/rig.md); settling in the 5 % band. "
        "Solve time: what the MCU reports from its cycle counter (emulated MCU: the host's steady clock), "
-       "or the host's wall time for nmpc-ipopt.\n\n";
+       "or the host's wall time for nmpc-ipopt. Wall-clock figures (emulated solve times, x real time) "
+       "depend on the host and its load (this one: "
+    << std::thread::hardware_concurrency() << " hardware threads).\n\n";
 
   o << "| controller | settling 5 % [s] | overshoot [%] | U1 max [N] | U2 max [N m] | U3 max [N m] | U4 max [N m] | "
        "ITAE | IAE | ISE | ITSE | final error [m] | solve p50 / p99 / max [us] | QP it. max | bound violations | "

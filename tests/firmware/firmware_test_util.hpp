@@ -23,7 +23,8 @@ struct Frame {
     protocol::FrameView v{protocol::kProtocolVersion, type, seq, payload.data(),
                           static_cast<uint16_t>(payload.size())};
     Msg m{};
-    if (!protocol::decode_payload(v, &m)) throw std::runtime_error("frame is not a " + std::string(Msg::kName));
+    if (!protocol::decode_payload(v, &m))
+      throw std::runtime_error("frame is not a " + std::string(Msg::kName));
     return m;
   }
 };
@@ -41,7 +42,8 @@ class FrameSink {
  public:
   void feed(const uint8_t* data, size_t n) {
     decoder_.feed(data, n, [this](const protocol::FrameView& f) {
-      frames_.push_back(Frame{f.type, f.seq, std::vector<uint8_t>(f.payload, f.payload + f.payload_len)});
+      frames_.push_back(
+          Frame{f.type, f.seq, std::vector<uint8_t>(f.payload, f.payload + f.payload_len)});
     });
   }
   // Frames of type Msg received so far (and removes every frame from the sink).
@@ -131,7 +133,8 @@ inline protocol::SensorFrame hover_frame(uint32_t seq, uint64_t sim_time_us, flo
   protocol::SensorFrame s{};
   s.sensor_seq = seq;
   s.sim_time_us = sim_time_us;
-  s.valid = protocol::kValidTruth | protocol::kValidImu | protocol::kValidRange | protocol::kValidFlow;
+  s.valid =
+      protocol::kValidTruth | protocol::kValidImu | protocol::kValidRange | protocol::kValidFlow;
   s.truth_state[2] = z;
   s.accel_B_mps2[2] = 9.8f;
   s.range_m = z;
@@ -141,7 +144,8 @@ inline protocol::SensorFrame hover_frame(uint32_t seq, uint64_t sim_time_us, flo
 }
 
 // A Config that arms the given controller with everything else kept.
-inline protocol::Config arm_config(protocol::ControllerKind kind, uint32_t id = 1, uint8_t arm = 1) {
+inline protocol::Config arm_config(protocol::ControllerKind kind, uint32_t id = 1,
+                                   uint8_t arm = 1) {
   protocol::Config c{};
   c.config_id = id;
   c.arm = arm;

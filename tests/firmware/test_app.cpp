@@ -137,12 +137,18 @@ TEST_P(ConfigRefusalTest, OutOfRangeOrNonFiniteConfigIsRefusedWithItsReasonAndCh
 }
 
 const Refusal kRefusals[] = {
-    {"unknown_controller", [](protocol::Config* c) { c->controller = 9; }, ConfigRefusal::kBadController},
-    {"unknown_estimator", [](protocol::Config* c) { c->estimator = 5; }, ConfigRefusal::kBadController},
+    {"unknown_controller", [](protocol::Config* c) { c->controller = 9; },
+     ConfigRefusal::kBadController},
+    {"unknown_estimator", [](protocol::Config* c) { c->estimator = 5; },
+     ConfigRefusal::kBadController},
     {"arm_not_0_or_1", [](protocol::Config* c) { c->arm = 2; }, ConfigRefusal::kBadController},
-    {"horizon_too_long", [](protocol::Config* c) { c->horizon = app::kMaxHorizon + 1; }, ConfigRefusal::kBadHorizon},
-    {"timeout_too_long", [](protocol::Config* c) { c->sensor_timeout_ms = app::kMaxSensorTimeoutMs + 1; }, ConfigRefusal::kBadTimeout},
-    {"timeout_under_two_periods", [](protocol::Config* c) { c->ts_s = 0.05f; }, ConfigRefusal::kBadTimeout},
+    {"horizon_too_long", [](protocol::Config* c) { c->horizon = app::kMaxHorizon + 1; },
+     ConfigRefusal::kBadHorizon},
+    {"timeout_too_long",
+     [](protocol::Config* c) { c->sensor_timeout_ms = app::kMaxSensorTimeoutMs + 1; },
+     ConfigRefusal::kBadTimeout},
+    {"timeout_under_two_periods", [](protocol::Config* c) { c->ts_s = 0.05f; },
+     ConfigRefusal::kBadTimeout},
     {"period_nan", [](protocol::Config* c) { c->ts_s = std::nanf(""); }, ConfigRefusal::kBadPeriod},
     {"period_inf", [](protocol::Config* c) { c->ts_s = INFINITY; }, ConfigRefusal::kBadPeriod},
     {"period_too_short", [](protocol::Config* c) { c->ts_s = 0.001f; }, ConfigRefusal::kBadPeriod},
@@ -151,14 +157,32 @@ const Refusal kRefusals[] = {
     {"mass_nan", [](protocol::Config* c) { c->mass_kg = std::nanf(""); }, ConfigRefusal::kBadMass},
     {"mass_negative", [](protocol::Config* c) { c->mass_kg = -2.0f; }, ConfigRefusal::kBadMass},
     {"mass_huge", [](protocol::Config* c) { c->mass_kg = 50.0f; }, ConfigRefusal::kBadMass},
-    {"weight_nan", [](protocol::Config* c) { c->weights_valid = 1; c->stage_weights[3] = std::nanf(""); }, ConfigRefusal::kBadWeights},
-    {"weight_negative", [](protocol::Config* c) { c->weights_valid = 1; c->stage_weights[0] = -1.0f; }, ConfigRefusal::kBadWeights},
-    {"weight_huge", [](protocol::Config* c) { c->weights_valid = 1; c->stage_weights[15] = 1e7f; }, ConfigRefusal::kBadWeights},
-    {"weights_flag_not_0_or_1", [](protocol::Config* c) { c->weights_valid = 3; }, ConfigRefusal::kBadWeights},
+    {"weight_nan",
+     [](protocol::Config* c) {
+       c->weights_valid = 1;
+       c->stage_weights[3] = std::nanf("");
+     },
+     ConfigRefusal::kBadWeights},
+    {"weight_negative",
+     [](protocol::Config* c) {
+       c->weights_valid = 1;
+       c->stage_weights[0] = -1.0f;
+     },
+     ConfigRefusal::kBadWeights},
+    {"weight_huge",
+     [](protocol::Config* c) {
+       c->weights_valid = 1;
+       c->stage_weights[15] = 1e7f;
+     },
+     ConfigRefusal::kBadWeights},
+    {"weights_flag_not_0_or_1", [](protocol::Config* c) { c->weights_valid = 3; },
+     ConfigRefusal::kBadWeights},
 };
 
 INSTANTIATE_TEST_SUITE_P(Reasons, ConfigRefusalTest, ::testing::ValuesIn(kRefusals),
-                         [](const ::testing::TestParamInfo<Refusal>& i) { return std::string(i.param.name); });
+                         [](const ::testing::TestParamInfo<Refusal>& i) {
+                           return std::string(i.param.name);
+                         });
 
 TEST(FirmwareApp, ValidConfigIsAppliedAndZeroFieldsKeepTheirValues) {
   MemoryBoard board;
@@ -388,7 +412,9 @@ TEST_P(HoverTest, ControllerGivesTheHoverCommandOnTheHoverState) {
   for (const auto& c : cmds) {
     EXPECT_EQ(c.controller, static_cast<uint8_t>(GetParam()));
     EXPECT_NE(c.flags & protocol::kFlagArmed, 0);
-    EXPECT_EQ(c.flags & (protocol::kFlagFallback | protocol::kFlagFailsafe | protocol::kFlagSaturated), 0);
+    EXPECT_EQ(
+        c.flags & (protocol::kFlagFallback | protocol::kFlagFailsafe | protocol::kFlagSaturated),
+        0);
     if (GetParam() != ControllerKind::kPid) {
       EXPECT_EQ(c.solver_status, static_cast<uint8_t>(protocol::SolverStatus::kOptimal));
     }

@@ -20,7 +20,6 @@ using protocol::ControllerKind;
 using Plant = core::QuadModel<double>;
 using PlantRk4 = core::Rk4<Plant, 8>;
 
-
 struct Flight {
   double x[12] = {};
   double max_tilt = 0.0;
@@ -105,7 +104,8 @@ Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], co
       if (out.x[core::kVz] < 0.0) out.x[core::kVz] = 0.0;
     }
     out.min_z = std::min(out.min_z, out.x[core::kZ]);
-    out.max_tilt = std::max(out.max_tilt, std::max(std::fabs(out.x[core::kPhi]), std::fabs(out.x[core::kTheta])));
+    out.max_tilt = std::max(out.max_tilt,
+                            std::max(std::fabs(out.x[core::kPhi]), std::fabs(out.x[core::kTheta])));
   }
   return out;
 }

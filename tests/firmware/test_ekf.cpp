@@ -66,9 +66,10 @@ protocol::SensorFrame sensors(const Truth& s, uint32_t seq, uint64_t t_us, std::
   rotation(s.eul, R);
   const double phi = s.eul[0], th = s.eul[1];
   // Body rates from Euler rates (ZYX).
-  const double w_B[3] = {s.eul_dot[0] - std::sin(th) * s.eul_dot[2],
-                         std::cos(phi) * s.eul_dot[1] + std::sin(phi) * std::cos(th) * s.eul_dot[2],
-                         -std::sin(phi) * s.eul_dot[1] + std::cos(phi) * std::cos(th) * s.eul_dot[2]};
+  const double w_B[3] = {
+      s.eul_dot[0] - std::sin(th) * s.eul_dot[2],
+      std::cos(phi) * s.eul_dot[1] + std::sin(phi) * std::cos(th) * s.eul_dot[2],
+      -std::sin(phi) * s.eul_dot[1] + std::cos(phi) * std::cos(th) * s.eul_dot[2]};
   const double f_W[3] = {s.a[0], s.a[1], s.a[2] + kG};
   const double range = s.p[2] / (std::cos(phi) * std::cos(th));
   protocol::SensorFrame f{};
@@ -114,14 +115,16 @@ TEST(FirmwareEkf, ConvergesOnSyntheticImuFlowRangeFromAKnownTrajectory) {
   for (int k = 0; k < steps; ++k) {
     const double t = dt * k;
     const Truth s = trajectory(t);
-    const protocol::SensorFrame f = sensors(s, static_cast<uint32_t>(k), static_cast<uint64_t>(t * 1e6), rng);
+    const protocol::SensorFrame f =
+        sensors(s, static_cast<uint32_t>(k), static_cast<uint64_t>(t * 1e6), rng);
     if (k == 0) {
       ASSERT_EQ(ekf.init(f.accel_B_mps2, f.range_m, true), app::EkfStatus::kOk);
       float x0[12];
       ekf.state12(x0);
       first_att_err = std::fabs(x0[3] - s.eul[0]) + std::fabs(x0[4] - s.eul[1]);
     } else {
-      ASSERT_EQ(ekf.predict(f.accel_B_mps2, f.gyro_B_radps, static_cast<float>(dt)), app::EkfStatus::kOk);
+      ASSERT_EQ(ekf.predict(f.accel_B_mps2, f.gyro_B_radps, static_cast<float>(dt)),
+                app::EkfStatus::kOk);
     }
     ekf.update_range(f.range_m);
     ekf.update_flow(f.flow_B_radps, f.range_m);

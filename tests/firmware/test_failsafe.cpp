@@ -14,7 +14,9 @@ using protocol::ConfigRefusal;
 using protocol::ControllerKind;
 using protocol::FailsafeReason;
 
-bool all_zero(const float w[4]) { return w[0] == 0.0f && w[1] == 0.0f && w[2] == 0.0f && w[3] == 0.0f; }
+bool all_zero(const float w[4]) {
+  return w[0] == 0.0f && w[1] == 0.0f && w[2] == 0.0f && w[3] == 0.0f;
+}
 
 // Arms the PID at t = 0 and flies hover frames every 20 ms until t_end_us (inclusive).
 void fly_until(McuLink& link, uint64_t t_end_us, ControllerKind kind = ControllerKind::kPid) {

@@ -184,7 +184,7 @@ TEST(McuHost, ExitsWhenTheOtherSideOfThePtyCloses) {
   FrameSink sink;
   write_all(master, encode(hello(1)));
   ASSERT_EQ(read_until<protocol::HelloAck>(master, sink, 1).size(), 1u);
-  ::close(slave);  // kept open until the child had the device open (else master reads EIO)
+  ::close(slave);   // kept open until the child had the device open (else master reads EIO)
   ::close(master);  // the rig went away: the device hangs up
   const int status = wait_exit(pid);
   ASSERT_NE(status, -1) << "did not exit on hang-up";

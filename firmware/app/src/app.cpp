@@ -191,7 +191,8 @@ ConfigRefusal App::validate(const protocol::Config& m) const {
   }
   // The timeout must span at least two periods, or every tick would be a timeout.
   const float ts = m.ts_s != 0.0f ? m.ts_s : config_.ts_s;
-  const uint16_t timeout_ms = m.sensor_timeout_ms != 0 ? m.sensor_timeout_ms : config_.sensor_timeout_ms;
+  const uint16_t timeout_ms =
+      m.sensor_timeout_ms != 0 ? m.sensor_timeout_ms : config_.sensor_timeout_ms;
   if (static_cast<float>(timeout_ms) < 2000.0f * ts) return ConfigRefusal::kBadTimeout;
   if (!std::isfinite(m.mass_kg) ||
       (m.mass_kg != 0.0f && (m.mass_kg < kMinMassKg || m.mass_kg > kMaxMassKg))) {
@@ -243,7 +244,8 @@ void App::apply(const protocol::Config& m) {
   if (m.ts_s != 0.0f) config_.ts_s = m.ts_s;
   if (m.mass_kg != 0.0f) config_.mass_kg = m.mass_kg;
   config_.weights_valid = m.weights_valid == 1;
-  for (int i = 0; i < 16; ++i) config_.stage_weights[i] = config_.weights_valid ? m.stage_weights[i] : 0.0f;
+  for (int i = 0; i < 16; ++i)
+    config_.stage_weights[i] = config_.weights_valid ? m.stage_weights[i] : 0.0f;
   reconfigure_controllers();
 
   if (m.arm == 1) {
@@ -331,8 +333,8 @@ void App::send(const Msg& msg) {
 
 bool App::sensor_finite(const protocol::SensorFrame& m) const {
   using protocol::finite_all;
-  bool ok = finite_all(m.ref_pos_W_m, 3) && finite_all(&m.ref_yaw_rad, 1) &&
-            finite_all(m.ref_att_rad, 2);
+  bool ok =
+      finite_all(m.ref_pos_W_m, 3) && finite_all(&m.ref_yaw_rad, 1) && finite_all(m.ref_att_rad, 2);
   if ((m.valid & protocol::kValidImu) != 0) {
     ok = ok && finite_all(m.accel_B_mps2, 3) && finite_all(m.gyro_B_radps, 3);
   }

@@ -81,7 +81,9 @@ size_t EmulatedMcu::transmit(uint8_t* out, size_t capacity) {
   return n;
 }
 
-size_t EmulatedMcu::pending_tx() const { return impl_->board.tx_.size(); }
+size_t EmulatedMcu::pending_tx() const {
+  return impl_->board.tx_.size();
+}
 
 void EmulatedMcu::reset() {
   // Bytes in flight in the UART are lost with the MCU; the clock keeps running.
@@ -90,16 +92,24 @@ void EmulatedMcu::reset() {
   impl_->boot();
 }
 
-uint64_t EmulatedMcu::time_us() const { return impl_->board.time_us_; }
+uint64_t EmulatedMcu::time_us() const {
+  return impl_->board.time_us_;
+}
 
-uint32_t EmulatedMcu::boot_counter() const { return impl_->board.boot_counter_; }
+uint32_t EmulatedMcu::boot_counter() const {
+  return impl_->board.boot_counter_;
+}
 
 void EmulatedMcu::motors(float rotor_radps[4]) const {
   for (int i = 0; i < 4; ++i) rotor_radps[i] = impl_->board.motors_[i];
 }
 
-bool EmulatedMcu::armed() const { return impl_->app->armed(); }
+bool EmulatedMcu::armed() const {
+  return impl_->app->armed();
+}
 
-uint8_t EmulatedMcu::failsafe() const { return static_cast<uint8_t>(impl_->app->failsafe()); }
+uint8_t EmulatedMcu::failsafe() const {
+  return static_cast<uint8_t>(impl_->app->failsafe());
+}
 
 }  // namespace nmpcm::boards::host

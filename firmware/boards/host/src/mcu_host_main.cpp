@@ -22,13 +22,17 @@ namespace {
 
 volatile sig_atomic_t g_stop = 0;
 
-void on_signal(int /*sig*/) { g_stop = 1; }
+void on_signal(int /*sig*/) {
+  g_stop = 1;
+}
 
 // The App's board over two file descriptors (the same one for a device).
 class FdBoard final : public nmpcm::app::Board {
  public:
   FdBoard(int in_fd, int out_fd, uint32_t boot_counter)
-      : in_fd_(in_fd), out_fd_(out_fd), boot_counter_(boot_counter),
+      : in_fd_(in_fd),
+        out_fd_(out_fd),
+        boot_counter_(boot_counter),
         start_(std::chrono::steady_clock::now()) {}
 
   size_t read(uint8_t* out, size_t capacity) override {
@@ -162,8 +166,8 @@ int main(int argc, char** argv) {
   if (verbose) {
     const auto& c = app->counters();
     std::fprintf(stderr, "nmpcm-mcu-host: exit (%s), %u frames, %u ticks, %u crc errors\n",
-                 g_stop ? "signal" : (board.eof() ? "end of input" : "write failed"),
-                 c.frames_ok, c.control_ticks, c.crc_errors);
+                 g_stop ? "signal" : (board.eof() ? "end of input" : "write failed"), c.frames_ok,
+                 c.control_ticks, c.crc_errors);
   }
   if (!device.empty()) ::close(in_fd);
   return 0;

@@ -166,7 +166,8 @@ class App {
   bool nmpc_prepared_ = false;      // prepare() ran after the last command was sent
   uint32_t unexpected_frames_ = 0;  // valid frames of a host-bound type (counted as decode errors)
   float u_last_[4]{};
-  float tick_dt_s_ = 0.0f;          // [s] sample time since the previous valid SensorFrame               // [N, N m] U of the last command applied
+  float tick_dt_s_ = 0.0f;  // [s] sample time since the previous valid SensorFrame               //
+                            // [N, N m] U of the last command applied
 
   float x_est_[12]{};
   float rotor_radps_[4]{};

@@ -13,4 +13,10 @@ target_link_libraries(nmpcm_app PUBLIC nmpcm_protocol PRIVATE nmpcm_core)
 if(EXISTS ${PROJECT_SOURCE_DIR}/firmware/core/include/nmpcm/core/nmpc.hpp)
   target_compile_definitions(nmpcm_app PUBLIC NMPCM_APP_WITH_NMPC=1)
 endif()
+# Compile-time NMPC sizes: PUBLIC, so every translation unit that includes app.hpp sees the
+# same App layout (a board must never be built with other values than nmpcm_app).
+set(NMPCM_MAX_HORIZON 20 CACHE STRING "Largest NMPC horizon the App accepts (sizes the NMPC workspace)")
+set(NMPCM_INTEGRATOR_STEPS 5 CACHE STRING "RK4 steps per shooting interval of the App's NMPC (1..9)")
+target_compile_definitions(nmpcm_app PUBLIC NMPCM_MAX_HORIZON=${NMPCM_MAX_HORIZON}
+  NMPCM_INTEGRATOR_STEPS=${NMPCM_INTEGRATOR_STEPS})
 nmpcm_strict(nmpcm_app)

@@ -50,7 +50,6 @@ class FrameSink {
   template <class Msg>
   std::vector<Msg> take() {
     std::vector<Msg> out;
-    std::vector<Frame> rest;
     for (const Frame& f : frames_) {
       if (f.type == Msg::kType) out.push_back(f.as<Msg>());
     }

@@ -426,6 +426,22 @@ TEST_P(HoverTest, ControllerGivesTheHoverCommandOnTheHoverState) {
   EXPECT_NEAR(cmds.back().u[0], kHoverN, 0.01f * kHoverN);
 }
 
+// A board whose link takes only half of each frame.
+class ShortWriteBoard : public MemoryBoard {
+ public:
+  size_t write(const uint8_t* data, size_t n) override { return MemoryBoard::write(data, n / 2); }
+};
+
+TEST(FirmwareApp, WritesTheLinkDidNotTakeAreCounted) {
+  ShortWriteBoard board;
+  app::App a(board);
+  a.boot();
+  const std::vector<uint8_t> b = encode(protocol::Ping{});
+  a.on_bytes(b.data(), b.size());
+  a.on_bytes(b.data(), b.size());
+  EXPECT_EQ(a.counters().tx_shortfalls, 2u);
+}
+
 std::string controller_name(const ::testing::TestParamInfo<ControllerKind>& i) {
   static const char* const kNames[] = {"Pid", "NmpcPid", "NmpcFull", "Hold"};
   return kNames[static_cast<int>(i.param)];

@@ -9,3 +9,10 @@ find_package(CLI11 CONFIG REQUIRED)
 add_executable(nmpcm-mcu-host src/mcu_host_main.cpp)
 target_link_libraries(nmpcm-mcu-host PRIVATE nmpcm_app CLI11::CLI11)
 target_compile_options(nmpcm-mcu-host PRIVATE ${NMPCM_HOST_WARNINGS})
+
+# Host figures of the App's tick (prints a table; not a test).
+add_executable(nmpcm-app-bench bench/app_tick_bench.cpp)
+target_link_libraries(nmpcm-app-bench PRIVATE nmpcm_board_host nmpcm_protocol CLI11::CLI11)
+target_include_directories(nmpcm-app-bench PRIVATE
+  $<TARGET_PROPERTY:nmpcm_core,INTERFACE_INCLUDE_DIRECTORIES>)
+target_compile_options(nmpcm-app-bench PRIVATE ${NMPCM_HOST_WARNINGS})

@@ -113,6 +113,17 @@ TEST(McuHost, AnswersHelloAndTicksOverAPipeAndExitsOnEof) {
     EXPECT_NE(cmds[i].flags & protocol::kFlagArmed, 0);
     EXPECT_GT(cmds[i].solve_cycles, 0u) << "real clock: a solve takes time";
   }
+  // Frames stop: the executable's own clock trips the sensor timeout (50 ms) without any
+  // input, and the next Status (10 Hz) reports it.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  bool reported = false;
+  while (!reported && std::chrono::steady_clock::now() < deadline) {
+    for (const auto& st : read_until<protocol::Status>(from_child[0], sink, 1, 500)) {
+      reported =
+          reported || st.failsafe == static_cast<uint8_t>(protocol::FailsafeReason::kSensorTimeout);
+    }
+  }
+  EXPECT_TRUE(reported);
   ::close(to_child[1]);  // EOF
   const int status = wait_exit(pid);
   ASSERT_NE(status, -1) << "did not exit on EOF";

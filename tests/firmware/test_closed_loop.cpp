@@ -57,12 +57,13 @@ protocol::SensorFrame raw_sensors(const double x[12], const double u[4], const P
 // Flies `seconds` from x0 towards ref with the given controller and estimator.
 // The tick period is the configured ts_s (the RTI shifts by one interval per tick).
 Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], const float ref[3],
-           double seconds, float ts_s = app::kDefaultTsS) {
+           double seconds, float ts_s = app::kDefaultTsS, int horizon = 0) {
   const uint64_t kTickUs = static_cast<uint64_t>(std::lround(ts_s * 1e6));
   McuLink link(boards::host::CycleSource::kVirtual);
   protocol::Config c = arm_config(kind);
   c.estimator = static_cast<uint8_t>(est);
   c.ts_s = ts_s;
+  c.horizon = static_cast<uint8_t>(horizon);
   c.sensor_timeout_ms = static_cast<uint16_t>(std::lround(ts_s * 1e3 * 2.5));
   link.send(c);
   Plant plant;
@@ -121,17 +122,19 @@ TEST_P(ClosedLoopStep, PaperStepWithGroundTruthReachesTheSetpoint) {
   // The paper's step: (0, 0, 0.15) -> (5, 5, 5) m.
   const double x0[12] = {0.0, 0.0, 0.15};
   const float ref[3] = {5.0f, 5.0f, 5.0f};
-  // The full-state layout needs a longer horizon than 10 x 20 ms (docs/firmware.md).
-  const float ts = GetParam() == ControllerKind::kNmpcFull ? 0.05f : app::kDefaultTsS;
-  const Flight f = fly(GetParam(), protocol::Estimator::kTruth, x0, ref, 25.0, ts);
+  // The full-state layout at the horizon its weights are tuned for (N = 20, 0.4 s).
+  const int horizon = GetParam() == ControllerKind::kNmpcFull ? 20 : 0;
+  const Flight f =
+      fly(GetParam(), protocol::Estimator::kTruth, x0, ref, 25.0, app::kDefaultTsS, horizon);
   std::printf("%s: final (%.3f, %.3f, %.3f) m, max tilt %.3f rad, fallback ticks %d\n",
               kind_name({GetParam(), 0}).c_str(), f.x[0], f.x[1], f.x[2], f.max_tilt,
               f.fallback_ticks);
   EXPECT_EQ(f.failsafe_ticks, 0);
   EXPECT_EQ(f.nonfinite, 0);
-  // A few early ticks of the NMPC-PID fall back to the PID: the core's QP reports
-  // infeasible / NaN while the PID's references sit on the input bounds (reported to the
-  // core). The App's fallback keeps flying; more than 1 % of the ticks would be a regression.
+  // An early tick of the NMPC-PID falls back to the PID: the core's QP reports NaN on the
+  // solve after a warm start while the PID's references sit on the input bounds (reported
+  // to the core). The App restarts the NMPC and keeps flying; more than 1 % of the ticks
+  // would be a regression.
   EXPECT_LE(f.fallback_ticks, 25 * 50 / 100);
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(f.x[i], ref[i], 0.15) << "axis " << i;
   for (int i = 6; i < 12; ++i) EXPECT_NEAR(f.x[i], 0.0, 0.05) << "rate " << i;

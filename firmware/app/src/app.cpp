@@ -18,8 +18,6 @@ using protocol::SolverStatus;
 constexpr float kMinMassKg = 0.5f;
 constexpr float kMaxMassKg = 5.0f;
 constexpr float kPi = 3.14159265358979323846f;
-// [m] furthest position reference the full-state NMPC is given (see run_controller()).
-constexpr float kFullStateCarrotM = 1.0f;
 
 float wrap_pi(float a) {
   if (!std::isfinite(a)) return a;
@@ -499,20 +497,11 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     for (int i = 0; i < 4; ++i) y[4 + i] = pid.u[i];
     for (int i = 0; i < 4; ++i) yN[i] = y[i];
   } else {
-    // Full state y = [x(12) u(4)]: the setpoint at rest, hover thrust. The position
-    // reference is a carrot at most kFullStateCarrotM ahead of the estimate: the horizon
-    // (N ts_s, 0.2 s by default) is far shorter than a large step, and an RTI tracking a
-    // 5 m error over 0.2 s tilts past what the torque bounds can bring back.
-    for (int i = 0; i < 3; ++i) {
-      const float e = m.ref_pos_W_m[i] - x[core::kX + i];
-      const float c = e > kFullStateCarrotM ? kFullStateCarrotM
-                                            : (e < -kFullStateCarrotM ? -kFullStateCarrotM : e);
-      y[core::kX + i] = x[core::kX + i] + c;
-    }
-    if (attitude) {
-      y[core::kX] = x[core::kX];
-      y[core::kY] = x[core::kY];
-    }
+    // Full state y = [x(12) u(4)]: the setpoint at rest, hover thrust (attitude mode:
+    // x/y held where they are, roll/pitch from the sticks).
+    y[core::kX] = attitude ? x[core::kX] : m.ref_pos_W_m[0];
+    y[core::kY] = attitude ? x[core::kY] : m.ref_pos_W_m[1];
+    y[core::kZ] = m.ref_pos_W_m[2];
     y[core::kPhi] = attitude ? m.ref_att_rad[0] : 0.0f;
     y[core::kTheta] = attitude ? m.ref_att_rad[1] : 0.0f;
     y[core::kPsi] = psi_ref;
@@ -536,8 +525,11 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   const bool failed = st == SolverStatus::kInfeasible || st == SolverStatus::kNanDetected ||
                       !protocol::finite_all(u_nmpc, 4);
   if (failed) {
-    // The PID's command this tick; a streak of failures latches the failsafe.
+    // The PID's command this tick; a streak of failures latches the failsafe. The NMPC's
+    // iterate is not trusted after a failure: the next tick restarts it from the estimate
+    // (cold start, no warm active set) instead of shifting it.
     *fallback = true;
+    controller_primed_ = false;
     if (++solver_failure_streak_ >= kSolverFailureStreak) {
       latch_failsafe(FailsafeReason::kSolverFailures);
     }

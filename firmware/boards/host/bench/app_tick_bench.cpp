@@ -109,8 +109,8 @@ int main(int argc, char** argv) {
       {"pid", protocol::ControllerKind::kPid, 10, 0.02f},
       {"nmpc-pid N=10", protocol::ControllerKind::kNmpcPid, 10, 0.02f},
       {"nmpc-pid N=20", protocol::ControllerKind::kNmpcPid, 20, 0.02f},
-      {"nmpc-full N=10 ts=0.05", protocol::ControllerKind::kNmpcFull, 10, 0.05f},
-      {"nmpc-full N=20 ts=0.05", protocol::ControllerKind::kNmpcFull, 20, 0.05f},
+      {"nmpc-full N=10", protocol::ControllerKind::kNmpcFull, 10, 0.02f},
+      {"nmpc-full N=20", protocol::ControllerKind::kNmpcFull, 20, 0.02f},
   };
   std::printf("%-24s %8s %8s %8s %6s %6s %6s %10s\n", "controller", "us p50", "us p99", "us max",
               "qp p50", "qp p99", "qp max", "final err");

@@ -32,17 +32,7 @@
 #define NMPCM_APP_WITH_NMPC 0
 #endif
 #if NMPCM_APP_WITH_NMPC
-// GCC 12 flags the int-sized arrays inside the core's templates with -Wsign-conversion
-// at instantiation (T xs[kNx] with an int kNx); the diagnostic is located in the core's
-// headers, so it is silenced for them alone until the core changes its size types.
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wsign-conversion"
-#endif
 #include "nmpcm/core/nmpc.hpp"
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic pop
-#endif
 #endif
 
 namespace nmpcm::app {

@@ -470,6 +470,26 @@ Scenario load_scenario(const std::string& name_or_path) {
   return parse_scenario(text.str(), path);
 }
 
+std::vector<std::array<double, 3>> reference_path(const Scenario& s, double step_s) {
+  std::vector<std::array<double, 3>> path;
+  if (s.reference.type == Reference::Type::kAttitude) return path;
+  if (!(step_s > 0)) step_s = 0.05;
+  const long n = static_cast<long>(std::ceil(s.duration_s / step_s));
+  for (long k = 0; k <= n; ++k) {
+    const ReferenceSample r = s.reference_at(std::min(s.duration_s, k * step_s));
+    const std::array<double, 3> p = {r.pos_W_m[0], r.pos_W_m[1], r.pos_W_m[2]};
+    // A held reference repeats: keep only the points where it moves.
+    if (path.empty() || p != path.back()) path.push_back(p);
+  }
+  // A step drawn from where the vehicle starts.
+  if (s.reference.type == Reference::Type::kStep) {
+    const std::array<double, 3> start = {s.initial_state[0], s.initial_state[1],
+                                         s.initial_state[2]};
+    if (path.front() != start) path.insert(path.begin(), start);
+  }
+  return path;
+}
+
 std::vector<std::string> list_scenarios() {
   namespace fs = std::filesystem;
   std::vector<std::string> names;

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <string>
 
@@ -153,6 +154,18 @@ TEST(Scenario, BadFilesNameTheField) {
     EXPECT_NE(err.find("bad.json"), std::string::npos) << err;
   }
   EXPECT_NE(error_of("{\"name\": ").find("not valid JSON"), std::string::npos);
+}
+
+TEST(Scenario, ReferencePathForDrawing) {
+  const auto step = nmpcm::sim::reference_path(nmpcm::sim::load_scenario("paper-step"));
+  ASSERT_EQ(step.size(), 2u);  // start, target
+  EXPECT_EQ(step[0], (std::array<double, 3>{0, 0, 0.15}));
+  EXPECT_EQ(step[1], (std::array<double, 3>{5, 5, 5}));
+  const Scenario f8 = nmpcm::sim::load_scenario("figure8");
+  const auto loop = nmpcm::sim::reference_path(f8, 0.1);
+  EXPECT_EQ(loop.size(), 201u);  // 20 s every 0.1 s, both ends
+  for (const auto& p : loop) EXPECT_DOUBLE_EQ(p[2], 1.5);
+  EXPECT_TRUE(nmpcm::sim::reference_path(nmpcm::sim::load_scenario("attitude-steps")).empty());
 }
 
 TEST(Scenario, UnknownNameListsTheKnownOnes) {

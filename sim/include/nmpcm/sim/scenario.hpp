@@ -192,4 +192,10 @@ Scenario parse_scenario(const std::string& json_text, const std::string& origin)
 // Names (without .json) of every scenario in scenario_dir(), sorted.
 std::vector<std::string> list_scenarios();
 
+// The position reference as a polyline, for drawing (render_trajectory's
+// ref_path): sampled every step_s over [0, duration_s] (a step: the initial
+// position, then the target; waypoints: their positions, interpolated or held).
+// Empty for attitude references, which have no position path.
+std::vector<std::array<double, 3>> reference_path(const Scenario& s, double step_s = 0.05);
+
 }  // namespace nmpcm::sim

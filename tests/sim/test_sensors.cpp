@@ -285,6 +285,11 @@ TEST(Sensors, FaultHooks) {
   nan.duration_s = 0.1;
   nan.probability = 0.5;
   faults.push_back(nan);
+  Fault inf;
+  inf.target = FaultTarget::kAccel;
+  inf.kind = FaultKind::kInf;
+  inf.start_s = 0.45;
+  faults.push_back(inf);
   SensorSuite suite(s, 9, faults);
   float range_at_fault = -1;
   int nan_frames = 0, truth_frames = 0;
@@ -309,7 +314,12 @@ TEST(Sensors, FaultHooks) {
     }
     ASSERT_TRUE(f.valid & protocol::kValidImu);
     EXPECT_NEAR(f.gyro_B_radps[0], t + (t >= 0.2 ? 0.25 : 0.0), 1e-5) << k;
-    EXPECT_NEAR(f.accel_B_mps2[2], 9.8, 1e-5) << k;  // gyro fault only
+    if (t < 0.45) {
+      EXPECT_NEAR(f.accel_B_mps2[2], 9.8, 1e-5) << k;  // gyro fault only
+    } else {
+      EXPECT_TRUE(std::isinf(f.accel_B_mps2[0]) && f.accel_B_mps2[2] > 0) << k;
+      EXPECT_FALSE(std::isinf(f.gyro_B_radps[0])) << k;  // the accel half only
+    }
     if (t >= 0.3 && t < 0.4) {
       ++truth_frames;
       if (std::isnan(f.truth_state[0])) ++nan_frames;

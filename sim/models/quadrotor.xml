@@ -2,13 +2,12 @@
      joint. Rotor thrust kt w^2 and drag torque kd w^2 are applied by QuadPlant as
      xfrc_applied each step, so there are no actuators here. Body frame FLU;
      rotors in the X layout at arm 0.159 m (0.159 / sqrt(2) = 0.112430 per axis).
-     Contacts are disabled: the plane is only scenery for rendering.
+     The hub and arms collide with the ground plane (and nothing else), so a
+     vehicle whose motors stop lands instead of falling through the floor.
      QuadPlant overrides timestep, mass and inertia from its configuration. -->
 <mujoco model="nmpcm_quadrotor">
   <compiler angle="radian" inertiafromgeom="false"/>
-  <option timestep="0.001" gravity="0 0 -9.8" integrator="Euler" density="0" viscosity="0">
-    <flag contact="disable"/>
-  </option>
+  <option timestep="0.001" gravity="0 0 -9.8" integrator="Euler" density="0" viscosity="0"/>
   <visual>
     <global offwidth="1920" offheight="1080"/>
     <quality shadowsize="2048"/>
@@ -22,15 +21,15 @@
   </asset>
   <worldbody>
     <light name="sun" pos="0 0 30" dir="0 0 -1" directional="true" diffuse="0.8 0.8 0.8"/>
-    <geom name="ground" type="plane" size="50 50 0.1" material="grid" contype="0" conaffinity="0"/>
+    <geom name="ground" type="plane" size="50 50 0.1" material="grid" contype="1" conaffinity="1"/>
     <body name="quad" pos="0 0 0.15">
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="2.11" diaginertia="0.0785 0.0785 0.105"/>
-      <geom name="hub" type="box" size="0.06 0.06 0.025" rgba="0.2 0.2 0.25 1" contype="0" conaffinity="0"/>
+      <geom name="hub" type="box" size="0.06 0.06 0.025" rgba="0.2 0.2 0.25 1" contype="1" conaffinity="0"/>
       <geom name="arm_a" type="capsule" fromto="-0.11243 0.11243 0 0.11243 -0.11243 0" size="0.01"
-            rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0"/>
+            rgba="0.3 0.3 0.3 1" contype="1" conaffinity="0"/>
       <geom name="arm_b" type="capsule" fromto="-0.11243 -0.11243 0 0.11243 0.11243 0" size="0.01"
-            rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0"/>
+            rgba="0.3 0.3 0.3 1" contype="1" conaffinity="0"/>
       <!-- Rotor order of quad_params.hpp: 0 front-right, 1 rear-left, 2 front-left, 3 rear-right. -->
       <site name="rotor0" pos="0.11243 -0.11243 0.03" type="cylinder" size="0.07 0.004" rgba="0.9 0.2 0.2 0.6"/>
       <site name="rotor1" pos="-0.11243 0.11243 0.03" type="cylinder" size="0.07 0.004" rgba="0.2 0.2 0.9 0.6"/>

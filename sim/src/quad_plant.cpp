@@ -141,6 +141,18 @@ struct QuadPlant::Impl {
         for (int k = 0; k < 3; ++k) xfrc[k] += g.force_W_N[k];
   }
 
+  // Collision detection costs more than the rest of a step, and only matters
+  // near the ground: it runs only while some geom of the vehicle could touch
+  // the plane z = 0 within the next steps (centre below reach + margin). Above
+  // that there can be no contact, so the physics is the same either way.
+  double contact_gate_m = 0;
+  void gate_contacts() {
+    if (d->qpos[2] < contact_gate_m)
+      m->opt.disableflags &= ~mjDSBL_CONTACT;
+    else
+      m->opt.disableflags |= mjDSBL_CONTACT;
+  }
+
   // Exact discretisation of the first-order lag over one step.
   void motor_update(double dt) {
     const double tau = cfg.motor.time_constant_s;
@@ -178,6 +190,15 @@ QuadPlant::QuadPlant(const PlantConfig& config) : impl_(std::make_unique<Impl>()
   s.m->body_inertia[3 * s.body + 0] = p.ixx_kgm2 * config.disturbances.inertia_scale;
   s.m->body_inertia[3 * s.body + 1] = p.iyy_kgm2 * config.disturbances.inertia_scale;
   s.m->body_inertia[3 * s.body + 2] = p.izz_kgm2 * config.disturbances.inertia_scale;
+  // Farthest point of the vehicle's geoms from its origin, plus 0.3 m of travel.
+  double reach = 0;
+  for (int g = 0; g < s.m->ngeom; ++g) {
+    if (s.m->geom_bodyid[g] != s.body) continue;
+    const double* gp = s.m->geom_pos + 3 * g;
+    reach = std::max(reach, std::sqrt(gp[0] * gp[0] + gp[1] * gp[1] + gp[2] * gp[2]) +
+                                s.m->geom_rbound[g]);
+  }
+  s.contact_gate_m = reach + 0.3;
   s.d = mj_makeData(s.m);
   mj_setConst(s.m, s.d);
   const double x0[12] = {0, 0, 0.15, 0, 0, 0, 0, 0, 0, 0, 0, 0};
@@ -203,6 +224,7 @@ void QuadPlant::reset(const double x0[12], bool hover_rotors) {
   }
   for (double& f : s.ext_force_W_N) f = 0;
   s.steps = 0;
+  s.gate_contacts();
   mj_forward(s.m, s.d);  // position stage for apply_forces
   s.apply_forces();
   mj_forward(s.m, s.d);
@@ -225,6 +247,7 @@ void QuadPlant::step() {
   s.apply_forces();
   mj_step2(s.m, s.d);
   s.motor_update(s.cfg.physics_dt_s);
+  s.gate_contacts();
   mj_step1(s.m, s.d);
   ++s.steps;
 }

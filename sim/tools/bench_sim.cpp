@@ -26,7 +26,8 @@ int main(int argc, char** argv) {
     if (k % per_frame == 0) {
       plant.truth(&truth);
       sensors.sample(plant.time_s(), truth, &frame);
-      const double cmd[4] = {w * 1.0005, w, w * 1.0005, w};  // a slow climb and yaw
+      // Climb with a slow yaw: the diagonal pair 0/1 a little faster than 2/3.
+      const double cmd[4] = {w * 1.01, w * 1.01, w * 1.0095, w * 1.0095};
       plant.set_rotor_commands(cmd);
     }
     plant.step();
@@ -36,6 +37,9 @@ int main(int argc, char** argv) {
   const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
   std::printf("scenario %s: %ld physics steps (%.0f s simulated) in %.3f s wall\n", sc.name.c_str(),
               steps, sc.duration_s, wall);
+  double x[12];
+  plant.truth(x);
+  std::printf("  final height %.2f m\n", x[2]);
   std::printf("  %.0f steps/s, %.2f us/step, %.0fx real time (physics + sensors only)\n",
               static_cast<double>(steps) / wall, 1e6 * wall / static_cast<double>(steps),
               sc.duration_s / wall);

@@ -351,6 +351,28 @@ TEST(QuadPlant, ReadingTruthDoesNotChangeTheTrajectory) {
   EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(double)));
 }
 
+TEST(QuadPlant, MotorsOffLandsOnTheGround) {
+  // Failsafe (all rotors stopped) at 1 m: the vehicle falls and rests on the
+  // ground plane on its hub (half height 0.025 m), level; the IMU reads +g.
+  QuadPlant plant;
+  double x0[12];
+  state_at(x0, 0.5, -0.5, 1.0);
+  plant.reset(x0, false);
+  plant.step_until(0.3);
+  double x[12];
+  plant.truth(x);
+  EXPECT_NEAR(x[2], 1.0 - 0.5 * 9.8 * 0.09, 1e-2);  // free fall before the impact
+  plant.step_until(3.0);
+  PlantTruth t;
+  plant.truth(&t);
+  EXPECT_NEAR(t.x[2], 0.025, 0.01);
+  EXPECT_NEAR(t.x[0], 0.5, 0.05);
+  EXPECT_NEAR(t.x[1], -0.5, 0.05);
+  for (int i = 3; i < 5; ++i) EXPECT_NEAR(t.x[i], 0.0, 0.02) << i;
+  for (int i = 6; i < 12; ++i) EXPECT_NEAR(t.x[i], 0.0, 0.02) << i;
+  EXPECT_NEAR(t.specific_force_B_mps2[2], 9.8, 0.2);
+}
+
 TEST(QuadPlant, BadModelPathIsAClearError) {
   PlantConfig cfg;
   cfg.model_path = "/nonexistent/quad.xml";

@@ -195,8 +195,8 @@ QuadPlant::QuadPlant(const PlantConfig& config) : impl_(std::make_unique<Impl>()
   for (int g = 0; g < s.m->ngeom; ++g) {
     if (s.m->geom_bodyid[g] != s.body) continue;
     const double* gp = s.m->geom_pos + 3 * g;
-    reach = std::max(reach, std::sqrt(gp[0] * gp[0] + gp[1] * gp[1] + gp[2] * gp[2]) +
-                                s.m->geom_rbound[g]);
+    reach = std::max(
+        reach, std::sqrt(gp[0] * gp[0] + gp[1] * gp[1] + gp[2] * gp[2]) + s.m->geom_rbound[g]);
   }
   s.contact_gate_m = reach + 0.3;
   s.d = mj_makeData(s.m);

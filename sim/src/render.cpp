@@ -206,8 +206,16 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
       mj_deleteModel(m);
     }
   } cleanup{m, d, &scn, &con};
-  const int kMaxGeom = 4000;
+  // Software GL (llvmpipe) pays for every pixel and pass: no multisampling,
+  // no reflection pass, coarser tessellation of the path's capsules, and at
+  // most kMaxSegments segments per polyline.
+  m->vis.quality.offsamples = 0;
+  m->vis.quality.numslices = std::min(m->vis.quality.numslices, 12);
+  m->vis.quality.numstacks = std::min(m->vis.quality.numstacks, 4);
+  const int kMaxGeom = 1000;
+  const size_t kMaxSegments = 300;
   mjv_makeScene(m, &scn, kMaxGeom);
+  scn.flags[mjRND_REFLECTION] = 0;
   try {
     mjr_makeContext(m, &con, mjFONTSCALE_100);
   } catch (const SimError& e) {
@@ -279,7 +287,7 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
     for (int k = 0; k < 3; ++k) cam.lookat[k] = track ? x[k] : centre[k];
     mjv_updateScene(m, d, &vopt, nullptr, &cam, mjCAT_ALL, &scn);
     // Reference path, then the trail flown so far (decimated to fit the scene).
-    const int room = (scn.maxgeom - scn.ngeom) / 2;
+    const int room = std::min<int>(static_cast<int>(kMaxSegments), (scn.maxgeom - scn.ngeom) / 2);
     if (ref_path.size() > 1 && room > 0) {
       const size_t stride = std::max<size_t>(1, ref_path.size() / static_cast<size_t>(room));
       for (size_t i = stride; i < ref_path.size(); i += stride)
@@ -288,7 +296,7 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
     {
       size_t n_past = 0;
       while (n_past < samples.size() && samples[n_past].t_s <= t) ++n_past;
-      const int room2 = scn.maxgeom - scn.ngeom;
+      const int room2 = std::min<int>(static_cast<int>(kMaxSegments), scn.maxgeom - scn.ngeom);
       if (n_past > 1 && room2 > 0) {
         const size_t stride = std::max<size_t>(1, n_past / static_cast<size_t>(room2));
         for (size_t i = stride; i < n_past; i += stride)

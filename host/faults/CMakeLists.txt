@@ -6,3 +6,11 @@ add_library(nmpcm_faults STATIC src/fault_spec.cpp src/fault_layer.cpp)
 target_include_directories(nmpcm_faults PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(nmpcm_faults PUBLIC nmpcm_link)
 target_compile_options(nmpcm_faults PRIVATE ${NMPCM_HOST_WARNINGS})
+
+# nmpcm-link-check: handshake + Ping/Pong RTT, clock offset, drops, injected faults.
+find_package(CLI11 CONFIG QUIET)
+if(CLI11_FOUND)
+  add_executable(nmpcm-link-check tools/link_check.cpp)
+  target_link_libraries(nmpcm-link-check PRIVATE nmpcm_faults nmpcm_protocol CLI11::CLI11)
+  target_compile_options(nmpcm-link-check PRIVATE ${NMPCM_HOST_WARNINGS})
+endif()

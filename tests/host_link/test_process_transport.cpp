@@ -1,6 +1,7 @@
 // pty transport and ChildProcess: the firmware process lives exactly as long as the
 // transport, and dies with a crashed rig. A loopback "firmware" (/bin/cat, or sh for
 // scripted exits) stands in for nmpcm-mcu-host so these run without the app's code.
+#include <dirent.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/prctl.h>
@@ -11,6 +12,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <map>
 #include <thread>
 
 #include "nmpcm/link/child_process.hpp"
@@ -249,6 +251,50 @@ TEST(PtyTransport, NoStrayFirmwareAfterCtrlCUnwinds) {
   EXPECT_EQ(errno, ECHILD);
   EXPECT_TRUE(process_gone(fw));
   ::prctl(PR_SET_CHILD_SUBREAPER, 0);
+}
+
+// Every open file descriptor of a process: fd -> what it points to (readlink).
+std::map<int, std::string> open_fds(pid_t pid) {
+  std::map<int, std::string> out;
+  const std::string dir = "/proc/" + std::to_string(pid) + "/fd";
+  DIR* d = ::opendir(dir.c_str());
+  if (d == nullptr) return out;
+  while (dirent* e = ::readdir(d)) {
+    if (e->d_name[0] == '.') continue;
+    char target[256] = {};
+    const std::string path = dir + "/" + e->d_name;
+    const ssize_t n = ::readlink(path.c_str(), target, sizeof target - 1);
+    if (n > 0) out[std::atoi(e->d_name)] = std::string(target, static_cast<size_t>(n));
+  }
+  ::closedir(d);
+  return out;
+}
+
+// The link opens only its pty (plus Asio's epoll/eventfd), never a socket; the firmware
+// inherits nothing but its stdio; closing the link (also after resets) returns every fd.
+TEST(PtyTransport, OpensOnlyItsPtyLeaksNothingIntoTheFirmwareOrAfterwards) {
+  const auto before = open_fds(::getpid());
+  {
+    LinkOptions opt;
+    opt.firmware_host_exe = "/bin/cat";
+    PtyTransport link("/bin/cat", opt);
+    for (int reset = 0; reset < 5; ++reset) ASSERT_TRUE(link.reset_mcu());
+    const uint8_t b[3] = {1, 2, 3};
+    link.write(b, 3);
+    EXPECT_EQ(read_n(link, 3, 3000ms), (std::vector<uint8_t>{1, 2, 3}));
+    for (const auto& [fd, what] : open_fds(::getpid())) {
+      if (before.count(fd)) continue;
+      EXPECT_TRUE(what.rfind("/dev/pts/", 0) == 0 || what.rfind("anon_inode:", 0) == 0)
+          << "fd " << fd << " -> " << what;
+      EXPECT_EQ(what.find("socket:"), std::string::npos) << what;
+    }
+    const auto child = open_fds(link.process().pid());
+    for (const auto& [fd, what] : child) {
+      EXPECT_LE(fd, 2) << "firmware inherited fd " << fd << " -> " << what;
+    }
+    EXPECT_EQ(child.size(), 3u);
+  }
+  EXPECT_EQ(open_fds(::getpid()).size(), before.size());
 }
 
 TEST(QemuTransport, ParsesTheUartPtyLine) {

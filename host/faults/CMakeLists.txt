@@ -5,6 +5,11 @@ endif()
 add_library(nmpcm_faults STATIC src/fault_spec.cpp src/fault_layer.cpp)
 target_include_directories(nmpcm_faults PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(nmpcm_faults PUBLIC nmpcm_link)
+# fault_report.hpp (JSON for report.json) is header-only over nlohmann json.
+find_package(nlohmann_json 3 CONFIG QUIET)
+if(nlohmann_json_FOUND)
+  target_link_libraries(nmpcm_faults PUBLIC nlohmann_json::nlohmann_json)
+endif()
 target_compile_options(nmpcm_faults PRIVATE ${NMPCM_HOST_WARNINGS})
 
 # nmpcm-link-check: handshake + Ping/Pong RTT, clock offset, drops, injected faults.

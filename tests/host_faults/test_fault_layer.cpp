@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "nmpcm/faults/fault_layer.hpp"
+#include "nmpcm/faults/fault_report.hpp"
 #include "nmpcm/link/process_transport.hpp"
 #include "nmpcm/protocol/codec.hpp"
 
@@ -222,6 +223,13 @@ TEST(FaultLayer, DropAndDupCountsMatchTheSeedsInjections) {
     }
     // Order is kept (a duplicate follows its original).
     EXPECT_TRUE(std::is_sorted(r.ids.begin(), r.ids.end()));
+    // The report's numbers are the counters.
+    const nlohmann::json j = fault_report_json(layer);
+    EXPECT_EQ(j[direction_name(d)]["dropped"].get<uint64_t>(), c.dropped[di]);
+    EXPECT_EQ(j[direction_name(d)]["duplicated"].get<uint64_t>(), c.duplicated[di]);
+    EXPECT_EQ(j[direction_name(d)]["frames"].get<uint64_t>(), uint64_t{kN});
+    EXPECT_EQ(j["seed"].get<uint64_t>(), 99u);
+    EXPECT_EQ(j["spec"].get<std::string>(), "drop:0.1,dup:0.05,seed:99");
   }
 }
 

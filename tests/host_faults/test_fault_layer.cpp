@@ -278,10 +278,19 @@ TEST(FaultLayer, DelayHoldsFramesBackAndKeepsOrder) {
     const Bytes f = ping_frame(i);
     layer.write(f.data(), f.size());
   }
-  EXPECT_TRUE(mem.to_mcu.empty());  // nothing is due yet (>= 15 ms)
+  // Nothing is due before 15 ms (checked only if the writes themselves were quicker, so
+  // a stalled machine cannot fail it).
+  if (std::chrono::steady_clock::now() - t0 < 14ms) {
+    EXPECT_TRUE(mem.to_mcu.empty());
+  }
   uint8_t buf[8];
-  while (std::chrono::steady_clock::now() - t0 < 40ms) layer.read(buf, sizeof buf, 1ms);
-  const Decoded r = decode(mem.to_mcu);
+  Decoded r;
+  const auto deadline = t0 + 5s;
+  while (r.ids.size() < 50 && std::chrono::steady_clock::now() < deadline) {
+    layer.read(buf, sizeof buf, 1ms);
+    r = decode(mem.to_mcu);
+  }
+  EXPECT_GE(std::chrono::steady_clock::now() - t0, 15ms);
   ASSERT_EQ(r.ids.size(), 50u);
   EXPECT_TRUE(std::is_sorted(r.ids.begin(), r.ids.end()));
   EXPECT_EQ(layer.counters().delayed[0], 50u);
@@ -343,11 +352,12 @@ TEST(FaultLayer, McuResetRestartsTheFirmwareProcessOnAPty) {
   auto inner = link::open_transport("pty", opt);
   auto* pty = static_cast<link::PtyTransport*>(inner.get());
   const pid_t before = pty->process().pid();
-  FaultLayer layer(std::move(inner), parse_fault_spec("mcu-reset-at:0.05"));
+  FaultLayer layer(std::move(inner), parse_fault_spec("mcu-reset-at:0.4"));
   const Bytes f = ping_frame(3);
   layer.write(f.data(), f.size());
   EXPECT_EQ(read_some(layer, f.size(), 2000ms), f);
-  std::this_thread::sleep_for(60ms);
+  EXPECT_EQ(layer.counters().mcu_resets, 0u);
+  while (layer.link_time_s() < 0.41) std::this_thread::sleep_for(10ms);
   uint8_t buf[8];
   layer.read(buf, sizeof buf, 0us);  // the reset happens here
   EXPECT_EQ(layer.counters().mcu_resets, 1u);

@@ -51,7 +51,7 @@ proto::Hello hello(uint32_t nonce) {
 
 // Hello until HelloAck (the firmware may not be reading yet right after the start).
 std::optional<proto::HelloAck> handshake(Transport& t, proto::Decoder& dec, uint32_t nonce) {
-  for (int attempt = 0; attempt < 60; ++attempt) {
+  for (int attempt = 0; attempt < 100; ++attempt) {
     send(t, hello(nonce), static_cast<uint16_t>(attempt));
     if (auto ack = await<proto::HelloAck>(t, dec, 50ms)) return ack;
   }

@@ -182,7 +182,12 @@ QemuTransport::QemuTransport(const std::string& image, const LinkOptions& option
                         " not found (build the Cortex-M7 images: configure with "
                         "-DNMPCM_BUILD_M7=ON and build target firmware_m7, or pass its path)");
   }
-  start();
+  try {
+    start();
+  } catch (...) {
+    stop();  // no destructor runs for a throwing constructor: close the pipe, stop QEMU
+    throw;
+  }
 }
 
 void QemuTransport::start() {

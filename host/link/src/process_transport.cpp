@@ -31,7 +31,7 @@ void ProcessTransport::fail_exited() {
 
 void ProcessTransport::write(const uint8_t* data, size_t n) {
   // A dead child with the pty still held open would swallow bytes until the buffer fills.
-  if (!child_.running()) fail_exited();
+  if (!serial_ || !child_.running()) fail_exited();
   try {
     serial_->write(data, n);
   } catch (const LinkError& e) {
@@ -42,6 +42,7 @@ void ProcessTransport::write(const uint8_t* data, size_t n) {
 }
 
 size_t ProcessTransport::read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) {
+  if (!serial_) fail_exited();  // a restart (reset_mcu) that failed
   size_t got = 0;
   try {
     got = serial_->read(out, cap, timeout);

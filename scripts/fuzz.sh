@@ -2,12 +2,13 @@
 # Long libFuzzer campaign on the protocol decoder (not in CI).
 #
 #   scripts/fuzz.sh [RUNS] [JOBS]     default RUNS=10000000 executions, JOBS=1
+#   FUZZ_SECONDS=3600 scripts/fuzz.sh  also stop after that much time (default: no limit)
 #
 # Builds build/bin/fuzz_protocol_decoder (clang++ -fsanitize=fuzzer,address,undefined)
 # if needed, regenerates the seed corpus, runs until RUNS executions (or a crash),
 # then merges the inputs that add coverage into the committed corpus
-# tests/protocol/corpus/ (review and commit them). Crash reproducers land in
-# build/fuzz/artifacts/. Exit status: libFuzzer's (0 = no crash).
+# tests/protocol/corpus/ (review and commit them). Work files and crash reproducers land
+# in build/fuzz/<date>-<pid>/ (artifacts/). Exit status: libFuzzer's (0 = no crash).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS=${1:-10000000}
@@ -18,20 +19,22 @@ if [ ! -f "$BUILD/build.ninja" ]; then
 fi
 cmake --build "$BUILD" --target fuzz_protocol_decoder protocol_gen_corpus -j2
 FUZZ=$BUILD/bin/fuzz_protocol_decoder
-WORK=$BUILD/fuzz
-rm -rf "$WORK/gen" "$WORK/new"
+# One work dir per campaign, so two campaigns never share (or delete) each other's.
+WORK=$BUILD/fuzz/$(date +%Y%m%d-%H%M%S)-$$
 mkdir -p "$WORK/gen" "$WORK/new" "$WORK/artifacts"
 "$BUILD/bin/protocol_gen_corpus" "$WORK/gen" >/dev/null
-echo "fuzz.sh: $RUNS executions, $JOBS job(s), corpus tests/protocol/corpus + generated seeds"
+TIME_LIMIT=()
+if [ -n "${FUZZ_SECONDS:-}" ]; then TIME_LIMIT=(-max_total_time="$FUZZ_SECONDS"); fi
+echo "fuzz.sh: $RUNS executions${FUZZ_SECONDS:+ or $FUZZ_SECONDS s}, $JOBS job(s), corpus tests/protocol/corpus + generated seeds"
 start=$(date +%s)
 set +e
 if [ "$JOBS" -gt 1 ]; then
   # -runs counts per job: split the budget.
-  "$FUZZ" -runs=$((RUNS / JOBS)) -jobs="$JOBS" -workers="$JOBS" -timeout=5 -rss_limit_mb=2048 \
-    -print_final_stats=1 -artifact_prefix="$WORK/artifacts/" \
+  "$FUZZ" -runs=$((RUNS / JOBS)) "${TIME_LIMIT[@]}" -jobs="$JOBS" -workers="$JOBS" -timeout=5 \
+    -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$WORK/artifacts/" \
     "$WORK/new" "$WORK/gen" tests/protocol/corpus
 else
-  "$FUZZ" -runs="$RUNS" -timeout=5 -rss_limit_mb=2048 -print_final_stats=1 \
+  "$FUZZ" -runs="$RUNS" "${TIME_LIMIT[@]}" -timeout=5 -rss_limit_mb=2048 -print_final_stats=1 \
     -artifact_prefix="$WORK/artifacts/" "$WORK/new" "$WORK/gen" tests/protocol/corpus
 fi
 rc=$?

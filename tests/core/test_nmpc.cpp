@@ -95,6 +95,16 @@ TEST(NmpcClosedLoop, PaperLayoutRtiWithPidReferencesConverges) {
   EXPECT_LE(r.max_input_violation, 1e-5);
 }
 
+// Regression: one RK4 step per interval in float gave a QP whose Givens rotations underflowed
+// (a * a + b * b of entries below 1e-19) and turned into NaN at the 4th tick.
+TEST(NmpcClosedLoop, PaperLayoutFloatOneIntegratorStepNeverFails) {
+  static Nmpc<float, 10, 1> c;
+  ASSERT_TRUE(c.configure(Nmpc<float, 10, 1>::default_settings(CostLayout::kPaper)));
+  const auto r = test::run_step(&c, 6.0);
+  EXPECT_EQ(r.failures, 0);
+  EXPECT_LE(r.max_input_violation, 1e-5);
+}
+
 TEST(NmpcClosedLoop, RtiCostWithinFewPercentOfConvergedNmpc) {
   static Nmpc20<double> rti;
   static Nmpc20<double> conv;

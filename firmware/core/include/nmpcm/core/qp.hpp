@@ -187,6 +187,21 @@ class DenseQp {
     }
   }
 
+  // Rotation with c a + s b = h, c b - s a = 0. Scaled: in float, a * a + b * b of tiny
+  // entries (the J of a badly scaled H holds some below 1e-19) underflows to 0 and the
+  // unscaled form turns the whole factorisation into NaN.
+  static void givens(T a, T b, T* c, T* s, T* h) {
+    const T aa = std::fabs(a);
+    const T ab = std::fabs(b);
+    const T mx = aa > ab ? aa : ab;
+    const T an = a / mx;
+    const T bn = b / mx;
+    const T hn = std::sqrt(an * an + bn * bn);
+    *c = an / hn;
+    *s = bn / hn;
+    *h = mx * hn;
+  }
+
   bool factorize(T shift);
   bool add_active(int id, int side, T multiplier);
   void drop_active(int k);
@@ -331,10 +346,8 @@ bool DenseQp<T, kMaxVars, kMaxCons>::add_active(int id, int side, T multiplier) 
     const T b = d_[j];
     if (b == T(0)) continue;
     const T a = d_[j - 1];
-    const T h = std::sqrt(a * a + b * b);
-    const T ih = T(1) / h;
-    const T c = a * ih;
-    const T s = b * ih;
+    T c, s, h;
+    givens(a, b, &c, &s, &h);
     d_[j - 1] = h;
     d_[j] = T(0);
     for (int i = 0; i < n; ++i) {
@@ -371,10 +384,8 @@ void DenseQp<T, kMaxVars, kMaxCons>::drop_active(int k) {
     const T a = R(l, l);
     const T b = R(l + 1, l);
     if (b == T(0)) continue;
-    const T h = std::sqrt(a * a + b * b);
-    const T ih = T(1) / h;
-    const T c = a * ih;
-    const T s = b * ih;
+    T c, s, h;
+    givens(a, b, &c, &s, &h);
     R(l, l) = h;
     R(l + 1, l) = T(0);
     for (int col = l + 1; col < q - 1; ++col) {

@@ -1,0 +1,10 @@
+# nmpcm-bench: solve-time figures of the core's NMPC on the host (and IPOPT's for the ratio).
+find_package(CLI11 CONFIG QUIET)
+add_executable(nmpcm-bench src/bench.cpp)
+get_target_property(_nmpcm_core_inc nmpcm_core INTERFACE_INCLUDE_DIRECTORIES)
+target_include_directories(nmpcm-bench PRIVATE ${_nmpcm_core_inc})
+target_link_libraries(nmpcm-bench PRIVATE nmpcm_ipopt)
+if(TARGET CLI11::CLI11)
+  target_link_libraries(nmpcm-bench PRIVATE CLI11::CLI11)
+endif()
+target_compile_options(nmpcm-bench PRIVATE ${NMPCM_HOST_WARNINGS})

@@ -275,6 +275,37 @@ TYPED_TEST(QpTest, WarmStartSameSolutionFewerIterations) {
   EXPECT_LT(2 * warm_total, cold_total);
 }
 
+TYPED_TEST(QpTest, PreparedFactorizationGivesTheSameSolve) {
+  using T = TypeParam;
+  static Qp<T> a;
+  static Qp<T> b;
+  for (uint64_t seed = 1; seed <= 8; ++seed) {
+    random_problem(&a, 20, 10, seed, 0.3);
+    random_problem(&b, 20, 10, seed, 0.3);
+    ASSERT_EQ(a.solve(500, false), QpStatus::kOptimal);
+    ASSERT_EQ(b.solve(500, false), QpStatus::kOptimal);
+    // b factorises (and re-adds its active set) before g and the row bounds change.
+    ASSERT_EQ(b.prepare_factorization(true), QpStatus::kOptimal);
+    Rng rng(seed + 50);
+    for (int i = 0; i < 20; ++i) {
+      const T dg = T(rng.uniform(-0.5, 0.5));
+      a.g()[i] += dg;
+      b.g()[i] += dg;
+    }
+    for (int j = 0; j < 10; ++j) {
+      const T d = T(rng.uniform(-0.05, 0.05));
+      a.ubA()[j] += d;
+      b.ubA()[j] += d;
+    }
+    a.lbA()[0] = b.lbA()[0] = -std::numeric_limits<T>::infinity();  // a side disappears
+    ASSERT_EQ(a.solve(500, true), QpStatus::kOptimal);
+    ASSERT_EQ(b.solve(500, true), QpStatus::kOptimal);
+    EXPECT_EQ(a.iterations(), b.iterations());
+    for (int i = 0; i < 20; ++i) EXPECT_EQ(a.solution()[i], b.solution()[i]);
+    expect_kkt(b);
+  }
+}
+
 TYPED_TEST(QpTest, IterationCapReportedAndIterateInsideBounds) {
   using T = TypeParam;
   static Qp<T> qp;

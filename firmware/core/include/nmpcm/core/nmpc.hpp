@@ -491,6 +491,9 @@ class Nmpc {
       lb[s0 + j] = T(0);
       ub[s0 + j] = kQpInfinity;
     }
+    // H, A and the input bounds are final: factorise and re-add the warm-start active set
+    // here, so feedback() only builds the gradient and bounds and iterates.
+    qp_.prepare_factorization(warm_);
     prepared_ = true;
   }
 

@@ -11,7 +11,7 @@
 // (O(n) extra for a simple bound, O(n m) to evaluate the general rows). Warm
 // start re-adds the previous active set to the new factorisation. A singular
 // (positive semi-definite) H is handled by proximal-point outer iterations on
-// H + eps I (see docs/qp.md). No heap, no exceptions; all storage is inside
+// H + eps I (see docs/controller.md). No heap, no exceptions; all storage is inside
 // the object (see workspace_bytes()).
 #pragma once
 
@@ -89,6 +89,7 @@ class DenseQp {
     }
     q_ = 0;
     have_active_set_ = false;
+    prepared_ = false;
     iterations_ = 0;
   }
 
@@ -119,12 +120,21 @@ class DenseQp {
   void reset_warm_start() {
     q_ = 0;
     have_active_set_ = false;
+    prepared_ = false;
   }
 
   // Solve the problem. max_iterations bounds the number of active-set changes
   // (and proximal outer iterations). warm_start: start from the active set of
-  // the previous solve (the factorisation of H is always rebuilt from H()).
+  // the previous solve. The factorisation of H is rebuilt from H() unless
+  // prepare_factorization() was called since the last solve.
   QpStatus solve(int max_iterations, bool warm_start);
+
+  // The part of solve() that needs only H, A, lb and ub: factorise H and re-add the
+  // previous active set (warm_start) to the factorisation. Call it when those are final
+  // and before g, lbA, ubA are known (the NMPC's preparation phase); the next solve() then
+  // only runs the iterations. kOptimal when ready; kNanDetected if H or A is not finite or
+  // H is not positive (semi-)definite (solve() then returns that status).
+  QpStatus prepare_factorization(bool warm_start);
 
   const T* solution() const { return sol_; }  // n; never NaN
   // Multipliers with H z + g = y_bound + A' y_cons; y >= 0 where a lower side
@@ -208,7 +218,8 @@ class DenseQp {
   void solve_eqp(const T* gw);
   bool drop_negative_multipliers(const T* gw, int max_iterations);
   QpStatus dual_iterations(int max_iterations);
-  bool data_finite() const;
+  bool matrices_finite() const;
+  bool vectors_finite() const;
   void write_outputs(const T* z);
 
   // Problem data.
@@ -235,6 +246,9 @@ class DenseQp {
   int prev_side_[kNv];
   bool have_active_set_ = false;
   bool regularized_ = false;
+  bool prepared_ = false;        // prepare_factorization() ran since the last solve()
+  bool prepared_warm_ = false;   // ... and re-added a previous active set
+  QpStatus prepare_status_ = QpStatus::kOptimal;
   T prox_eps_ = T(0);
 
   // Iterates and workspace.
@@ -258,20 +272,30 @@ class DenseQp {
 // Implementation.
 
 template <typename T, int kMaxVars, int kMaxCons>
-bool DenseQp<T, kMaxVars, kMaxCons>::data_finite() const {
-  // NaN (not inf: infinite bounds are allowed) in any input.
+bool DenseQp<T, kMaxVars, kMaxCons>::matrices_finite() const {
   for (int i = 0; i < n_; ++i) {
     const T* h = H_ + i * kMaxVars;
     for (int j = 0; j < n_; ++j) {
       if (!std::isfinite(h[j])) return false;
     }
-    if (!std::isfinite(g_[i]) || std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
+    if (std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
   }
   for (int j = 0; j < m_; ++j) {
     const T* a = A_ + j * kMaxVars;
     for (int i = 0; i < n_; ++i) {
       if (!std::isfinite(a[i])) return false;
     }
+  }
+  return true;
+}
+
+// NaN (not inf: infinite bounds are allowed) in the vectors.
+template <typename T, int kMaxVars, int kMaxCons>
+bool DenseQp<T, kMaxVars, kMaxCons>::vectors_finite() const {
+  for (int i = 0; i < n_; ++i) {
+    if (!std::isfinite(g_[i]) || std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
+  }
+  for (int j = 0; j < m_; ++j) {
     if (std::isnan(lbA_[j]) || std::isnan(ubA_[j])) return false;
   }
   return true;
@@ -592,12 +616,12 @@ void DenseQp<T, kMaxVars, kMaxCons>::write_outputs(const T* z) {
 }
 
 template <typename T, int kMaxVars, int kMaxCons>
-QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_start) {
+QpStatus DenseQp<T, kMaxVars, kMaxCons>::prepare_factorization(bool warm_start) {
   const int n = n_;
   const int m = m_;
-  iterations_ = 0;
-  const bool warm = warm_start && have_active_set_;
-  // Keep the previous active set for the warm start, then clear it.
+  // Keep the previous active set for the warm start (a preparation not yet consumed by a
+  // solve holds it re-added), then clear it.
+  const bool warm = warm_start && (have_active_set_ || prepared_);
   const int prev_q = warm ? q_ : 0;
   for (int k = 0; k < prev_q; ++k) {
     prev_id_[k] = act_id_[k];
@@ -606,14 +630,11 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_sta
   q_ = 0;
   have_active_set_ = false;
   regularized_ = false;
+  prepared_ = true;
+  prepared_warm_ = warm;
   for (int i = 0; i < n + m; ++i) state_[i] = 0;
-
-  if (!data_finite()) return QpStatus::kNanDetected;
-  for (int i = 0; i < n; ++i) {
-    if (lb_[i] > ub_[i]) return QpStatus::kInfeasible;
-  }
+  if (!matrices_finite()) return prepare_status_ = QpStatus::kNanDetected;
   for (int j = 0; j < m; ++j) {
-    if (lbA_[j] > ubA_[j]) return QpStatus::kInfeasible;
     const T* a = A_ + j * kMaxVars;
     T s = T(0);
     for (int i = 0; i < n; ++i) s += a[i] * a[i];
@@ -630,22 +651,64 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_sta
     }
     prox_eps_ = settings_.prox_eps_rel * max_diag;
     regularized_ = true;
-    if (!factorize(prox_eps_)) return QpStatus::kNanDetected;  // H indefinite or not symmetric
+    if (!factorize(prox_eps_)) {
+      return prepare_status_ = QpStatus::kNanDetected;  // H indefinite or not symmetric
+    }
   }
 
-  // Equalities first (never dropped), then the previous active set.
-  for (int id = 0; id < n + m; ++id) {
-    if (!is_equality(id)) continue;
-    if (!std::isfinite(bound_value(id, 1))) continue;
+  // Equal simple bounds first (never dropped), then the previous active set. The general
+  // rows' bounds are not known yet: solve() drops a re-added row whose side is now infinite.
+  for (int id = 0; id < n; ++id) {
+    if (!is_equality(id) || !std::isfinite(lb_[id])) continue;
     compute_d(id, 1);
-    add_active(id, 1, T(0));  // a dependent equality is checked as a violated row later
+    add_active(id, 1, T(0));
   }
   for (int k = 0; k < prev_q; ++k) {
     const int id = prev_id_[k];
     if (id >= n + m || state_[id] != 0) continue;
-    if (!std::isfinite(bound_value(id, prev_side_[k]))) continue;
+    if (id < n && !std::isfinite(bound_value(id, prev_side_[k]))) continue;
     compute_d(id, prev_side_[k]);
     add_active(id, prev_side_[k], T(0));
+  }
+  return prepare_status_ = QpStatus::kOptimal;
+}
+
+template <typename T, int kMaxVars, int kMaxCons>
+QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_start) {
+  const int n = n_;
+  const int m = m_;
+  iterations_ = 0;
+  if (!prepared_) prepare_factorization(warm_start);
+  prepared_ = false;
+  const bool warm = prepared_warm_;
+  if (prepare_status_ != QpStatus::kOptimal) {
+    q_ = 0;
+    return prepare_status_;
+  }
+  if (!vectors_finite()) {
+    q_ = 0;
+    return QpStatus::kNanDetected;
+  }
+  for (int i = 0; i < n; ++i) {
+    if (lb_[i] > ub_[i]) {
+      q_ = 0;
+      return QpStatus::kInfeasible;
+    }
+  }
+  for (int j = 0; j < m; ++j) {
+    if (lbA_[j] > ubA_[j]) {
+      q_ = 0;
+      return QpStatus::kInfeasible;
+    }
+  }
+  // Re-added rows whose side has no bound now leave; equal general rows join.
+  for (int k = q_ - 1; k >= 0; --k) {
+    if (!std::isfinite(bound_value(act_id_[k], act_side_[k]))) drop_active(k);
+  }
+  for (int id = n; id < n + m; ++id) {
+    if (state_[id] != 0 || !is_equality(id) || !std::isfinite(bound_value(id, 1))) continue;
+    compute_d(id, 1);
+    add_active(id, 1, T(0));  // a dependent equality is checked as a violated row later
   }
 
   QpStatus status = QpStatus::kOptimal;

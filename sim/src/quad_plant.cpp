@@ -16,8 +16,12 @@ namespace {
 
 // MuJoCo's default error handler prints and then waits on stdin before
 // exiting, which hangs a headless run; ours reports and throws instead.
-void mujoco_error_handler(const char* msg) { throw SimError(std::string("MuJoCo error: ") + msg); }
-void mujoco_warning_handler(const char* msg) { std::fprintf(stderr, "MuJoCo warning: %s\n", msg); }
+void mujoco_error_handler(const char* msg) {
+  throw SimError(std::string("MuJoCo error: ") + msg);
+}
+void mujoco_warning_handler(const char* msg) {
+  std::fprintf(stderr, "MuJoCo warning: %s\n", msg);
+}
 
 }  // namespace
 
@@ -137,6 +141,18 @@ struct QuadPlant::Impl {
         for (int k = 0; k < 3; ++k) xfrc[k] += g.force_W_N[k];
   }
 
+  // Collision detection costs more than the rest of a step, and only matters
+  // near the ground: it runs only while some geom of the vehicle could touch
+  // the plane z = 0 within the next steps (centre below reach + margin). Above
+  // that there can be no contact, so the physics is the same either way.
+  double contact_gate_m = 0;
+  void gate_contacts() {
+    if (d->qpos[2] < contact_gate_m)
+      m->opt.disableflags &= ~mjDSBL_CONTACT;
+    else
+      m->opt.disableflags |= mjDSBL_CONTACT;
+  }
+
   // Exact discretisation of the first-order lag over one step.
   void motor_update(double dt) {
     const double tau = cfg.motor.time_constant_s;
@@ -174,6 +190,15 @@ QuadPlant::QuadPlant(const PlantConfig& config) : impl_(std::make_unique<Impl>()
   s.m->body_inertia[3 * s.body + 0] = p.ixx_kgm2 * config.disturbances.inertia_scale;
   s.m->body_inertia[3 * s.body + 1] = p.iyy_kgm2 * config.disturbances.inertia_scale;
   s.m->body_inertia[3 * s.body + 2] = p.izz_kgm2 * config.disturbances.inertia_scale;
+  // Farthest point of the vehicle's geoms from its origin, plus 0.3 m of travel.
+  double reach = 0;
+  for (int g = 0; g < s.m->ngeom; ++g) {
+    if (s.m->geom_bodyid[g] != s.body) continue;
+    const double* gp = s.m->geom_pos + 3 * g;
+    reach = std::max(
+        reach, std::sqrt(gp[0] * gp[0] + gp[1] * gp[1] + gp[2] * gp[2]) + s.m->geom_rbound[g]);
+  }
+  s.contact_gate_m = reach + 0.3;
   s.d = mj_makeData(s.m);
   mj_setConst(s.m, s.d);
   const double x0[12] = {0, 0, 0.15, 0, 0, 0, 0, 0, 0, 0, 0, 0};
@@ -199,6 +224,7 @@ void QuadPlant::reset(const double x0[12], bool hover_rotors) {
   }
   for (double& f : s.ext_force_W_N) f = 0;
   s.steps = 0;
+  s.gate_contacts();
   mj_forward(s.m, s.d);  // position stage for apply_forces
   s.apply_forces();
   mj_forward(s.m, s.d);
@@ -221,6 +247,7 @@ void QuadPlant::step() {
   s.apply_forces();
   mj_step2(s.m, s.d);
   s.motor_update(s.cfg.physics_dt_s);
+  s.gate_contacts();
   mj_step1(s.m, s.d);
   ++s.steps;
 }
@@ -230,7 +257,9 @@ void QuadPlant::step_until(double t_s) {
   while (impl_->d->time < t_s - 0.5 * impl_->cfg.physics_dt_s) step();
 }
 
-double QuadPlant::time_s() const { return impl_->d->time; }
+double QuadPlant::time_s() const {
+  return impl_->d->time;
+}
 
 void QuadPlant::truth(double x[12]) const {
   const mjData* d = impl_->d;
@@ -262,7 +291,9 @@ void QuadPlant::truth(PlantTruth* out) const {
   for (int i = 0; i < 4; ++i) out->rotor_radps[i] = s.w_radps[i];
 }
 
-const double* QuadPlant::rotor_speeds_radps() const { return impl_->w_radps; }
+const double* QuadPlant::rotor_speeds_radps() const {
+  return impl_->w_radps;
+}
 
 void QuadPlant::set_rotor_thrust_scale(int rotor, double scale) {
   if (rotor < 0 || rotor >= core::kRotorCount || !(scale >= 0))
@@ -279,14 +310,20 @@ double QuadPlant::hover_speed_radps() const {
   return std::sqrt(p.mass_kg * p.gravity_mps2 / (4.0 * p.kt_N_per_radps2));
 }
 
-double QuadPlant::plant_mass_kg() const { return impl_->m->body_mass[impl_->body]; }
+double QuadPlant::plant_mass_kg() const {
+  return impl_->m->body_mass[impl_->body];
+}
 
 void QuadPlant::plant_inertia_kgm2(double diag[3]) const {
   for (int k = 0; k < 3; ++k) diag[k] = impl_->m->body_inertia[3 * impl_->body + k];
 }
 
-const PlantConfig& QuadPlant::config() const { return impl_->cfg; }
+const PlantConfig& QuadPlant::config() const {
+  return impl_->cfg;
+}
 
-long long QuadPlant::steps() const { return impl_->steps; }
+long long QuadPlant::steps() const {
+  return impl_->steps;
+}
 
 }  // namespace nmpcm::sim

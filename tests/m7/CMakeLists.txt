@@ -47,6 +47,9 @@ set_tests_properties(m7.target_tests m7.calibration_loop_disassembly
 if(TARGET nmpcm_app)
   add_executable(test_m7_firmware host/test_qemu_firmware.cpp)
   target_link_libraries(test_m7_firmware PRIVATE nmpcm_protocol GTest::gtest_main)
+  # The host-side plant uses the core's model (headers only; not nmpcm_core's strict flags).
+  target_include_directories(test_m7_firmware PRIVATE
+    $<TARGET_PROPERTY:nmpcm_core,INTERFACE_INCLUDE_DIRECTORIES>)
   target_compile_options(test_m7_firmware PRIVATE ${NMPCM_HOST_WARNINGS})
   target_compile_definitions(test_m7_firmware PRIVATE
     NMPCM_QEMU_ARM="${NMPCM_QEMU_ARM}"
@@ -54,3 +57,25 @@ if(TARGET nmpcm_app)
   gtest_discover_tests(test_m7_firmware TEST_PREFIX m7.
     PROPERTIES LABELS "qemu" TIMEOUT 60)
 endif()
+
+# The Teensy 4.1 image cannot run here (no board): check statically that the
+# boot ROM's FCFB, IVT and boot data and the vector table are right.
+if(TARGET nmpcm_app)
+  add_test(NAME m7.teensy41_boot_image
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_teensy_image.sh
+      ${NMPCM_M7_BIN_DIR}/nmpcm-teensy41-firmware.elf ${NMPCM_M7_BIN_DIR}/nmpcm-teensy41-firmware.hex)
+  set_tests_properties(m7.teensy41_boot_image PROPERTIES LABELS "qemu" TIMEOUT 60)
+endif()
+
+# The size report fails a build whose image exceeds its budget (checked on the
+# target test image: over a 1 kB RAM budget it must fail, within 512 kB pass).
+find_program(NMPCM_ARM_SIZE arm-none-eabi-size REQUIRED)
+add_test(NAME m7.size_budget_exceeded_fails
+  COMMAND ${CMAKE_COMMAND} -DSIZE=${NMPCM_ARM_SIZE} -DFILE=${NMPCM_M7_BIN_DIR}/nmpcm-m7-tests.elf
+    -DRAM_BUDGET=1024 -DFLASH_BUDGET=0 -P ${PROJECT_SOURCE_DIR}/cmake/size_report.cmake)
+set_tests_properties(m7.size_budget_exceeded_fails PROPERTIES WILL_FAIL TRUE)
+add_test(NAME m7.size_budget_within_passes
+  COMMAND ${CMAKE_COMMAND} -DSIZE=${NMPCM_ARM_SIZE} -DFILE=${NMPCM_M7_BIN_DIR}/nmpcm-m7-tests.elf
+    -DRAM_BUDGET=524288 -DFLASH_BUDGET=4194304 -P ${PROJECT_SOURCE_DIR}/cmake/size_report.cmake)
+set_tests_properties(m7.size_budget_exceeded_fails m7.size_budget_within_passes
+  PROPERTIES LABELS "qemu" TIMEOUT 60)

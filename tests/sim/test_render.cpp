@@ -36,8 +36,8 @@ void make_path(std::vector<TrajectorySample>* samples, std::vector<std::array<do
 
 // Decodes a PNG with ffmpeg into raw RGB24 (kW x kH).
 std::vector<unsigned char> decode_png(const std::string& path) {
-  const std::string cmd = "ffmpeg -hide_banner -loglevel error -i '" + path +
-                          "' -f rawvideo -pix_fmt rgb24 -";
+  const std::string cmd =
+      "ffmpeg -hide_banner -loglevel error -i '" + path + "' -f rawvideo -pix_fmt rgb24 -";
   FILE* p = popen(cmd.c_str(), "r");
   std::vector<unsigned char> out;
   if (!p) return out;
@@ -149,10 +149,30 @@ TEST(Render, ClearErrors) {
   bad.height = 32;
   bad.ffmpeg = "/nonexistent/ffmpeg";
   try {
-    nmpcm::sim::render_trajectory(samples, {}, bad, (fresh_dir("nmpcm_render_err") / "o.mp4").string());
+    nmpcm::sim::render_trajectory(samples, {}, bad,
+                                  (fresh_dir("nmpcm_render_err") / "o.mp4").string());
     FAIL() << "no exception";
   } catch (const nmpcm::sim::RenderError& e) {
     EXPECT_NE(std::string(e.what()).find("ffmpeg"), std::string::npos) << e.what();
+  }
+}
+
+// Run by the ctest entry sim_render_no_egl with glvnd pointed at no EGL vendor,
+// as on a machine without GL: the error must say what is missing.
+TEST(RenderNoEgl, IsAClearError) {
+  if (!std::getenv("NMPCM_TEST_NO_EGL")) GTEST_SKIP() << "only under the sim_render_no_egl entry";
+  std::string why;
+  EXPECT_FALSE(nmpcm::sim::egl_available(&why));
+  EXPECT_NE(why.find("EGL"), std::string::npos) << why;
+  std::vector<TrajectorySample> samples(2);
+  samples[1].t_s = 1;
+  try {
+    nmpcm::sim::render_trajectory(samples, {}, RenderOptions(), "/tmp/never.mp4");
+    FAIL() << "no exception";
+  } catch (const nmpcm::sim::RenderError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("EGL"), std::string::npos) << what;
+    EXPECT_NE(what.find("libegl-mesa0"), std::string::npos) << what;
   }
 }
 

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <string>
 
@@ -45,12 +46,14 @@ TEST(Scenario, EveryFileLoadsAndValidates) {
     const double ratio = s.control_period_s / s.physics_dt_s;
     EXPECT_NEAR(ratio, std::round(ratio), 1e-9);
     // Same scenario by path.
-    const Scenario by_path = nmpcm::sim::load_scenario(nmpcm::sim::scenario_dir() + "/" + n + ".json");
+    const Scenario by_path =
+        nmpcm::sim::load_scenario(nmpcm::sim::scenario_dir() + "/" + n + ".json");
     EXPECT_EQ(by_path.source_json, s.source_json);
     // The reference is finite over the whole run.
     for (double t = 0; t <= s.duration_s; t += 0.1) {
       const auto r = s.reference_at(t);
-      for (double v : {r.pos_W_m[0], r.pos_W_m[1], r.pos_W_m[2], r.yaw_rad, r.att_rad[0], r.att_rad[1]})
+      for (double v :
+           {r.pos_W_m[0], r.pos_W_m[1], r.pos_W_m[2], r.yaw_rad, r.att_rad[0], r.att_rad[1]})
         ASSERT_TRUE(std::isfinite(v)) << "t = " << t;
     }
   }
@@ -100,9 +103,10 @@ TEST(Scenario, DefaultsAndBothPhysicsKeys) {
                                         "control_period_s": 0.01})",
                                     "r.json");
   EXPECT_DOUBLE_EQ(r.physics_dt_s, 0.0005);
-  EXPECT_NE(error_of(R"({"name": "m", "duration_s": 5, "physics_rate_hz": 2000, "physics_dt_s": 0.001})")
-                .find("physics_dt_s"),
-            std::string::npos);
+  EXPECT_NE(
+      error_of(R"({"name": "m", "duration_s": 5, "physics_rate_hz": 2000, "physics_dt_s": 0.001})")
+          .find("physics_dt_s"),
+      std::string::npos);
 }
 
 TEST(Scenario, BadFilesNameTheField) {
@@ -150,6 +154,18 @@ TEST(Scenario, BadFilesNameTheField) {
     EXPECT_NE(err.find("bad.json"), std::string::npos) << err;
   }
   EXPECT_NE(error_of("{\"name\": ").find("not valid JSON"), std::string::npos);
+}
+
+TEST(Scenario, ReferencePathForDrawing) {
+  const auto step = nmpcm::sim::reference_path(nmpcm::sim::load_scenario("paper-step"));
+  ASSERT_EQ(step.size(), 2u);  // start, target
+  EXPECT_EQ(step[0], (std::array<double, 3>{0, 0, 0.15}));
+  EXPECT_EQ(step[1], (std::array<double, 3>{5, 5, 5}));
+  const Scenario f8 = nmpcm::sim::load_scenario("figure8");
+  const auto loop = nmpcm::sim::reference_path(f8, 0.1);
+  EXPECT_EQ(loop.size(), 201u);  // 20 s every 0.1 s, both ends
+  for (const auto& p : loop) EXPECT_DOUBLE_EQ(p[2], 1.5);
+  EXPECT_TRUE(nmpcm::sim::reference_path(nmpcm::sim::load_scenario("attitude-steps")).empty());
 }
 
 TEST(Scenario, UnknownNameListsTheKnownOnes) {

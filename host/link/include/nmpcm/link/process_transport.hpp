@@ -38,7 +38,9 @@ class ProcessTransport : public Transport {
   std::unique_ptr<SerialTransport> serial_;
 };
 
-// "pty": openpty(); the child (nmpcm-mcu-host) gets one end, the rig the other.
+// "pty": openpty(); the child (nmpcm-mcu-host) gets one end, the rig the other. An
+// executable named nmpcm-mcu-host also gets "--boot-counter N" (LinkOptions::boot_counter,
+// +1 after each reset_mcu()).
 // Default: the child's stdin/stdout is the pty master and the rig opens the slave
 // /dev/pts/N by path through SerialTransport, exactly as it opens a USB device.
 class PtyTransport : public ProcessTransport {
@@ -52,8 +54,16 @@ class PtyTransport : public ProcessTransport {
                ChildEnd end = ChildEnd::kStdioMaster);
   ~PtyTransport() override;
   size_t read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) override;
+  // MCU reset: the firmware process is stopped and started again on a fresh pty.
+  bool reset_mcu() override;
 
  private:
+  void start();
+  void close_held_slave();
+  std::string exe_;
+  LinkOptions options_;
+  ChildEnd end_;
+  uint32_t boot_counter_;   // passed to nmpcm-mcu-host as --boot-counter
   int held_slave_fd_ = -1;  // kDeviceArg: kept open until the child spoke (no early EIO)
 };
 
@@ -64,6 +74,8 @@ class QemuTransport : public ProcessTransport {
  public:
   QemuTransport(const std::string& image, const LinkOptions& options);
   ~QemuTransport() override;
+  // MCU reset: QEMU is stopped and started again (a cold boot of the image).
+  bool reset_mcu() override;
   // Also drains QEMU's output pipe so a chatty QEMU never blocks on it.
   size_t read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) override;
   // QEMU's output so far (diagnostics), last few kB.
@@ -72,6 +84,10 @@ class QemuTransport : public ProcessTransport {
  private:
   std::string diagnostics() override;
   void drain_output();
+  void start();
+  void stop();
+  std::string image_;
+  LinkOptions options_;
   int output_fd_ = -1;
   std::string qemu_output_;
 };

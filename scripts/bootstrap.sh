@@ -12,7 +12,7 @@ NMPCM_PACKAGES=(
   libmujoco-dev libqhull-dev
   liblcm-dev liblcm-bin libglib2.0-dev
   googletest libgtest-dev
-  coinor-libipopt-dev
+  coinor-libipopt-dev valgrind
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib binutils-arm-none-eabi
   qemu-system-arm
   clang libclang-rt-14-dev

@@ -328,23 +328,26 @@ bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
       li[j] = t * inv;
     }
   }
-  // In-place inverse of L, column by column (columns > j still hold L).
-  for (int j = 0; j < n; ++j) {
-    const T inv_jj = T(1) / J(j, j);
-    J(j, j) = inv_jj;
-    for (int i = j + 1; i < n; ++i) {
-      // Linv(i,j) = -(sum_{k=j}^{i-1} L(i,k) Linv(k,j)) / L(i,i)
-      T s = T(0);
-      for (int k = j; k < i; ++k) s += J(i, k) * J(k, j);
-      J(i, j) = -s / J(i, i);
+  // J = L^-T (upper triangular), by rows from the bottom: L' J = I gives
+  // J(i,:) = (e_i' - sum_{k>i} L(k,i) J(k,:)) / L(i,i). Row k of J_ holds L(k, <k) left of
+  // its diagonal and J(k, >=k) from it, so no row overwrites what is still needed (the
+  // diagonal of L is kept in w_), and every update is a contiguous row operation.
+  for (int i = 0; i < n; ++i) w_[i] = J(i, i);
+  for (int i = n - 1; i >= 0; --i) {
+    T* ri = J_ + i * kMaxVars;
+    const T inv = T(1) / w_[i];
+    ri[i] = inv;
+    for (int c = i + 1; c < n; ++c) ri[c] = T(0);
+    for (int k = i + 1; k < n; ++k) {
+      const T lki = J_[k * kMaxVars + i] * inv;
+      if (lki == T(0)) continue;
+      const T* rk = J_ + k * kMaxVars;
+      for (int c = k; c < n; ++c) ri[c] -= lki * rk[c];
     }
   }
-  // J = Linv' (upper triangular).
-  for (int i = 0; i < n; ++i) {
-    for (int j = i + 1; j < n; ++j) {
-      J(i, j) = J(j, i);
-      J(j, i) = T(0);
-    }
+  for (int i = 1; i < n; ++i) {
+    T* ri = J_ + i * kMaxVars;
+    for (int c = 0; c < i; ++c) ri[c] = T(0);
   }
   return true;
 }

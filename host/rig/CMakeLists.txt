@@ -1,7 +1,7 @@
 # nmpcm_rig: recorder (LCM log), report, lockstep session, replay.
 # The recorder and report need only the LCM types; the session needs the
 # simulator, the protocol and a link (host/link, or the in-process host board).
-add_library(nmpcm_rig_log STATIC src/recorder.cpp src/report.cpp src/compare.cpp)
+add_library(nmpcm_rig_log STATIC src/recorder.cpp src/report.cpp src/compare.cpp src/latency_report.cpp)
 target_include_directories(nmpcm_rig_log PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(nmpcm_rig_log PUBLIC nmpcm_lcmtypes nmpcm_metrics nmpcm_protocol)
 target_compile_options(nmpcm_rig_log PRIVATE ${NMPCM_HOST_WARNINGS})
@@ -9,7 +9,7 @@ target_compile_definitions(nmpcm_rig_log PRIVATE
   NMPCM_REPORT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot/nmpcm_report.py")
 
 if(TARGET nmpcm_sim AND TARGET nmpcm_link)
-  add_library(nmpcm_rig STATIC src/session.cpp src/emulated_transport.cpp src/host_controller.cpp src/replay.cpp)
+  add_library(nmpcm_rig STATIC src/session.cpp src/realtime.cpp src/emulated_transport.cpp src/host_controller.cpp src/replay.cpp)
   target_link_libraries(nmpcm_rig PUBLIC nmpcm_rig_log nmpcm_sim nmpcm_link)
   target_compile_definitions(nmpcm_rig PRIVATE NMPCM_SOURCE_VERSION="${NMPCM_GIT_DESCRIBE}")
   if(TARGET nmpcm_board_host)

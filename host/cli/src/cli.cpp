@@ -58,6 +58,14 @@ void print_summary(std::ostream& out, const rig::SessionResult& r) {
   out << "  link: " << l["frames_sent"].dump() << " frames sent, " << l["frames_received"].dump() << " received, "
       << l["crc_errors"].dump() << " CRC errors, " << l["dropped"].dump() << " dropped, " << l["timeouts"].dump()
       << " timeouts\n";
+  const auto& lt = j["timing"]["latency_us"];
+  if (lt.is_object()) {
+    out << "  latency p50/p99 [us]: uplink " << fmt(lt["uplink"]["p50"], "%.0f") << "/" << fmt(lt["uplink"]["p99"], "%.0f")
+        << ", solve " << fmt(lt["solve"]["p50"], "%.0f") << "/" << fmt(lt["solve"]["p99"], "%.0f") << ", downlink "
+        << fmt(lt["downlink"]["p50"], "%.0f") << "/" << fmt(lt["downlink"]["p99"], "%.0f") << ", total "
+        << fmt(lt["total"]["p50"], "%.0f") << "/" << fmt(lt["total"]["p99"], "%.0f") << "; deadline misses "
+        << j["timing"]["deadline_misses"].dump() << "\n";
+  }
   out << "report: " << r.out_dir << "/report.md (report.json, run.lcm, manifest.json)\n";
 }
 
@@ -132,7 +140,9 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       ->capture_default_str()
       ->check(names({"pid", "nmpc", "nmpc-pid", "nmpc-full", "nmpc-ipopt"}));
   run->add_option("--mcu", ra.opt.mcu, "Link to the MCU: emulated | pty | qemu | serial:PATH")->capture_default_str();
-  run->add_option("--mode", ra.opt.mode, "Session mode: lockstep (the physics waits for each command)")
+  run->add_option("--mode", ra.opt.mode,
+                  "Session mode: lockstep (the physics waits for each command) | realtime (physics paced by the "
+                  "wall clock, each command applied when it arrives)")
       ->capture_default_str()
       ->check(names({"lockstep", "realtime"}));
   auto* seed_opt = run->add_option("--seed", ra.seed, "Run seed (sensor noise); default: the scenario's seed");
@@ -149,6 +159,9 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       ->capture_default_str()
       ->check(CLI::Range(1, 600000));
   run->add_flag("--no-wire", ra.no_wire, "Do not record the raw wire bytes");
+  bool no_rt = false;
+  run->add_flag("--no-rt-priority", no_rt, "realtime: do not try SCHED_FIFO and mlockall")
+      ->each([&](const std::string&) { ra.opt.realtime_priority = false; });
   run->add_flag("--virtual-cycles", ra.opt.virtual_cycles,
                 "Emulated MCU: solve times from its virtual clock, so the log is bit-for-bit repeatable");
   run->add_option("--firmware-exe", ra.opt.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");

@@ -1,5 +1,7 @@
 #include "nmpcm/rig/replay.hpp"
 
+#include "nmpcm/rig/latency_report.hpp"
+
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -253,8 +255,7 @@ std::vector<uint8_t> encode(const Msg& m) {
 std::vector<uint8_t> normalised(const RawEvent& e) {
   if (e.channel == kChTiming) {
     auto m = decode<nmpcm_lcm::timing_t>(e);
-    m.round_trip_wall_ns = 0;
-    m.host_solve_wall_ns = 0;
+    clear_wall_clock_fields(&m);
     return encode(m);
   }
   if (e.channel == kChSessionEnd) {

@@ -1,5 +1,7 @@
 #include "nmpcm/rig/report.hpp"
 
+#include "nmpcm/rig/latency_report.hpp"
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -110,6 +112,9 @@ nlohmann::json compute_report(const RunLog& log) {
       {"mcu_latency_us", {{"p50", num(metrics::percentile(mcu_latency, 50))}, {"p99", num(metrics::percentile(mcu_latency, 99))}, {"max", num(mx(mcu_latency))}}},
       {"deadline_misses", deadline_misses},
       {"ticks", log.has_end ? log.end.ticks : static_cast<int32_t>(log.timing.size())}};
+  // Latency accounting (latency_report.hpp): its deadline_misses include late commands.
+  const nlohmann::json latency = latency_report(log, man);
+  for (auto it = latency.begin(); it != latency.end(); ++it) j["timing"][it.key()] = it.value();
 
   // Firmware-side counters from the last heartbeat.
   if (!log.status.empty()) {
@@ -186,6 +191,7 @@ std::string report_markdown(const nlohmann::json& r) {
     << " | " << fmt(tm["mcu_latency_us"]["max"]) << " |\n";
   o << "\nTicks: " << fmt(tm["ticks"], "%.0f") << "; deadline misses (solve time > control period): "
     << fmt(tm["deadline_misses"], "%.0f") << "\n";
+  o << latency_markdown(r);
 
   const auto& l = r["link"];
   o << "\n## Link (host side)\n\n| frames sent | frames received | CRC errors | dropped | timeouts |\n"

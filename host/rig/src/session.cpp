@@ -8,11 +8,13 @@
 #include <deque>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include "nmpcm/core/quad_params.hpp"
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/rig/emulated_transport.hpp"
 #include "nmpcm/rig/host_controller.hpp"
+#include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/sim/quad_plant.hpp"
@@ -150,6 +152,10 @@ class Session {
   bool pump_until(Done&& done, std::chrono::milliseconds timeout);
 
   void on_frame(const proto::FrameView& f);
+  // Real-time mode and latency accounting (realtime.hpp).
+  void ping_once(uint32_t id);
+  void run_realtime(const sim::Scenario& sc, sim::QuadPlant& plant, sim::SensorSuite& sensors, long ticks,
+                    long steps_per_tick, int64_t physics_dt_us);
   void record_status(const proto::Status& s);
   [[noreturn]] void fail(const std::string& what);
 
@@ -180,6 +186,13 @@ class Session {
   Clock::time_point wall_start_;
   int ticks_done_ = 0;
   double duration_s_ = 0;
+  HostClock host_clock_;
+  std::unique_ptr<LatencyAccount> account_;
+  std::unique_ptr<RealtimeGuard> rt_guard_;
+  RealtimeLoop* rt_loop_ = nullptr;  // set while the real-time loop runs
+  nlohmann::json realtime_stats_;   // RealtimeStats of the run (report.json "realtime")
+  uint32_t last_pong_id_ = 0;
+  double last_rtt_us_ = 0;  // lockstep: last Ping round trip since the previous tick
 };
 
 template <class Done>
@@ -211,8 +224,23 @@ void Session::on_frame(const proto::FrameView& f) {
       config_ack_ = m;
       have_config_ack_ = true;
     } else if constexpr (std::is_same_v<M, proto::MotorCommand>) {
+      if (rt_loop_) {
+        rt_loop_->on_command(m);
+        return;
+      }
       command_ = m;
       have_command_ = true;
+    } else if constexpr (std::is_same_v<M, proto::Pong>) {
+      if (rt_loop_) {
+        rt_loop_->on_pong(m);
+        return;
+      }
+      link::PingSample ps{m.host_tx_us, m.mcu_rx_us, m.mcu_tx_us, static_cast<uint64_t>(host_clock_.now_us())};
+      if (account_) {
+        account_->add_pong(ps);
+        if (!account_->rtts_us().empty()) last_rtt_us_ = account_->rtts_us().back();
+      }
+      last_pong_id_ = m.ping_id;
     } else if constexpr (std::is_same_v<M, proto::Status>) {
       record_status(m);
     } else if constexpr (std::is_same_v<M, proto::Log>) {
@@ -275,11 +303,150 @@ void Session::fail(const std::string& what) {
   throw SessionError(what);
 }
 
+void Session::ping_once(uint32_t id) {
+  proto::Ping p;
+  p.ping_id = id;
+  p.host_tx_us = static_cast<uint64_t>(host_clock_.now_us());
+  send(p);
+  try {
+    if (!pump_until([&] { return last_pong_id_ == id; }, opt_.command_timeout)) ++timeouts_;
+  } catch (const link::LinkError& e) {
+    fail(std::string("ping: link: ") + e.what());
+  }
+}
+
+// --mode realtime: the loop is RealtimeLoop (realtime.cpp); this wires it to the
+// plant, the sensors, the link and the recorder.
+void Session::run_realtime(const sim::Scenario& sc, sim::QuadPlant& plant, sim::SensorSuite& sensors, long ticks,
+                           long steps_per_tick, int64_t physics_dt_us) {
+  const bool virtual_clock = transport_->has_virtual_clock();
+  sim::PlantTruth truth;
+  RealtimeIo io;
+  io.set_time = [&](int64_t sim_us) { now_us_ = sim_us; };
+  io.begin_tick = [&](long k, proto::SensorFrame* sf) {
+    const double t = static_cast<double>(now_us_) * 1e-6;
+    plant.truth(&truth);
+    const sim::ReferenceSample ref = sc.reference_at(t);
+    nmpcm_lcm::truth_t te{};
+    te.utime = now_us_;
+    te.tick = static_cast<int32_t>(k);
+    std::copy(truth.x, truth.x + 12, te.state);
+    std::copy(truth.rotor_radps, truth.rotor_radps + 4, te.rotor_radps);
+    te.ref_mode = static_cast<int8_t>(ref.mode);
+    std::copy(ref.pos_W_m, ref.pos_W_m + 3, te.ref_pos_W_m);
+    te.ref_yaw_rad = ref.yaw_rad;
+    te.ref_att_rad[0] = ref.att_rad[0];
+    te.ref_att_rad[1] = ref.att_rad[1];
+    rec_->write(kChTruth, now_us_, te);
+    log_.truth.push_back(te);
+    if (!sf) return;
+    sensors.sample(t, truth, sf);
+    sf->sensor_seq = static_cast<uint32_t>(k);
+    sf->sim_time_us = static_cast<uint64_t>(now_us_);
+    sf->ref_mode = static_cast<uint8_t>(ref.mode);
+    for (int i = 0; i < 3; ++i) sf->ref_pos_W_m[i] = static_cast<float>(ref.pos_W_m[i]);
+    sf->ref_yaw_rad = static_cast<float>(ref.yaw_rad);
+    sf->ref_att_rad[0] = static_cast<float>(ref.att_rad[0]);
+    sf->ref_att_rad[1] = static_cast<float>(ref.att_rad[1]);
+    nmpcm_lcm::sensor_frame_t se{};
+    se.utime = now_us_;
+    se.sensor_seq = sf->sensor_seq;
+    se.sim_time_us = static_cast<int64_t>(sf->sim_time_us);
+    se.valid = sf->valid;
+    std::copy(sf->accel_B_mps2, sf->accel_B_mps2 + 3, se.accel_B_mps2);
+    std::copy(sf->gyro_B_radps, sf->gyro_B_radps + 3, se.gyro_B_radps);
+    std::copy(sf->flow_B_radps, sf->flow_B_radps + 2, se.flow_B_radps);
+    se.range_m = sf->range_m;
+    std::copy(sf->truth_state, sf->truth_state + 12, se.truth_state);
+    se.ref_mode = sf->ref_mode;
+    std::copy(sf->ref_pos_W_m, sf->ref_pos_W_m + 3, se.ref_pos_W_m);
+    se.ref_yaw_rad = sf->ref_yaw_rad;
+    std::copy(sf->ref_att_rad, sf->ref_att_rad + 2, se.ref_att_rad);
+    rec_->write(kChSensor, now_us_, se);
+    log_.sensors.push_back(se);
+  };
+  // The in-process MCU's clock is the host clock here (set before each write).
+  auto mcu_clock = [&] {
+    if (virtual_clock) transport_->set_mcu_time_us(static_cast<uint64_t>(host_clock_.now_us()));
+  };
+  io.send_sensor = [&](const proto::SensorFrame& sf) {
+    mcu_clock();
+    send(sf);
+  };
+  io.send_ping = [&](const proto::Ping& p) {
+    mcu_clock();
+    send(p);
+  };
+  io.poll = [&](std::chrono::microseconds timeout) {
+    mcu_clock();
+    const size_t n = transport_->read(rx_buf_, sizeof(rx_buf_), timeout);
+    if (n == 0) {
+      // The in-process MCU answers inside write(): nothing to wait for.
+      if (virtual_clock && timeout.count() > 0) std::this_thread::sleep_for(timeout);
+      return;
+    }
+    if (rec_ && opt_.record_wire) rec_->write_wire(kChWireRx, now_us_, rx_buf_, n);
+    decoder_.feed(rx_buf_, n, [this](const proto::FrameView& f) { on_frame(f); });
+  };
+  io.apply = [&](const double rotor[4]) { plant.set_rotor_commands(rotor); };
+  io.step = [&] {
+    plant.step();
+    plant.truth(&truth);
+    sensors.observe(truth);
+  };
+  io.record = [&](const nmpcm_lcm::motor_command_t& ce, const nmpcm_lcm::timing_t& tt) {
+    rec_->write(kChCommand, now_us_, ce);
+    log_.commands.push_back(ce);
+    rec_->write(kChTiming, now_us_, tt);
+    log_.timing.push_back(tt);
+  };
+  auto last_progress = Clock::now();
+  io.progress = [&](long k, double) {
+    ticks_done_ = static_cast<int>(k);
+    if (!opt_.on_progress) return;
+    const auto wall_now = Clock::now();
+    if (wall_now - last_progress < std::chrono::milliseconds(250)) return;
+    last_progress = wall_now;
+    Progress pr;
+    pr.sim_time_s = static_cast<double>(now_us_) * 1e-6;
+    pr.duration_s = sc.duration_s;
+    pr.wall_s = std::chrono::duration<double>(wall_now - wall_start_).count();
+    pr.realtime_factor = pr.wall_s > 0 ? pr.sim_time_s / pr.wall_s : 0;
+    pr.solve_us_last = log_.timing.empty() ? 0.0 : static_cast<double>(log_.timing.back().solve_us);
+    opt_.on_progress(pr);
+  };
+  RealtimeLoop loop(io, *account_, host_clock_, physics_dt_us, steps_per_tick, ticks, !virtual_clock);
+  rt_loop_ = &loop;
+  RealtimeStats st;
+  try {
+    st = loop.run();
+  } catch (const link::LinkError& e) {
+    rt_loop_ = nullptr;
+    fail("realtime: link lost at t = " + std::to_string(static_cast<double>(now_us_) * 1e-6) + " s: " + e.what());
+  }
+  rt_loop_ = nullptr;
+  rt_guard_.reset();  // back to the normal scheduler before the report
+  ticks_done_ = static_cast<int>(ticks);
+  timeouts_ += st.missing;
+  realtime_stats_ = {{"frames", st.frames},         {"commands", st.commands},
+                     {"missing", st.missing},       {"late", st.late},
+                     {"stale", st.stale},           {"unmatched", st.unmatched},
+                     {"late_steps", st.late_steps}, {"max_step_lateness_us", st.max_step_lateness_us},
+                     {"pings", st.pings},           {"pongs", st.pongs}};
+}
+
 SessionResult Session::run() {
   const ControllerChoice ctl = ControllerChoice::parse(opt_.controller);
   const DelayPolicy delay = DelayPolicy::parse(opt_.delay);
-  if (opt_.mode != "lockstep") {
-    throw SessionError("--mode '" + opt_.mode + "': only lockstep is implemented in this build");
+  const bool realtime = opt_.mode == "realtime";
+  if (opt_.mode != "lockstep" && !realtime) {
+    throw SessionError("--mode '" + opt_.mode + "': expected lockstep or realtime");
+  }
+  if (realtime && ctl.host_ipopt) {
+    throw SessionError("--mode realtime: nmpc-ipopt solves on the host inside the loop; use lockstep");
+  }
+  if (realtime && delay.kind != DelayPolicy::Kind::kZero) {
+    throw SessionError("--mode realtime: the delay is the real one; --delay must be zero");
   }
 
   sim::Scenario sc;
@@ -332,8 +499,14 @@ SessionResult Session::run() {
   } catch (const LogError& e) {
     throw SessionError(e.what());
   }
+  // Lockstep over a byte link: the MCU's wall clock runs while the host computes
+  // physics, so the firmware's sensor timeout is raised to its maximum (realtime.hpp).
+  const uint16_t sensor_timeout_ms = session_sensor_timeout_ms(opt_.mode, transport_->has_virtual_clock());
   rec_->set_holding(true);  // until the manifest is written
   wall_start_ = Clock::now();
+  host_clock_ = HostClock(wall_start_);
+  account_ = std::make_unique<LatencyAccount>(transport_->has_virtual_clock());
+  if (realtime) rt_guard_ = std::make_unique<RealtimeGuard>(opt_.realtime_priority);
 
   // Manifest: every parameter of the session; the first event of the log. Written
   // after the HelloAck (firmware fields), or by fail() without them.
@@ -364,6 +537,10 @@ SessionResult Session::run() {
     man["control_period_s"] = sc.control_period_s;
     man["horizon"] = opt_.horizon;
     man["command_timeout_ms"] = opt_.command_timeout.count();
+    man["sensor_timeout_ms"] = sensor_timeout_ms;  // 0 = the firmware's default (50 ms)
+    man["rt"] = {{"sched_fifo", rt_guard_ && rt_guard_->sched_fifo()},
+                 {"mlock", rt_guard_ && rt_guard_->mlock()},
+                 {"notes", rt_guard_ ? rt_guard_->notes() : std::string("lockstep: not requested")}};
     man["record_wire"] = opt_.record_wire;
     man["virtual_cycles"] = opt_.virtual_cycles;
     man["host_controller"] = host_ctl ? nlohmann::json(host_ctl->describe()) : nlohmann::json(nullptr);
@@ -447,7 +624,7 @@ SessionResult Session::run() {
   cfg.controller = static_cast<uint8_t>(ctl.mcu_kind);
   cfg.horizon = static_cast<uint8_t>(opt_.horizon);
   cfg.estimator = static_cast<uint8_t>(sc.estimator);
-  cfg.sensor_timeout_ms = 0;
+  cfg.sensor_timeout_ms = sensor_timeout_ms;
   cfg.ts_s = static_cast<float>(sc.control_period_s);
   cfg.mass_kg = 0.0f;
   try {
@@ -466,7 +643,13 @@ SessionResult Session::run() {
          ") for controller " + ctl.name);
   }
 
-  // The lockstep loop.
+  // Clock offset from a burst of Pings (byte links; the in-process MCU's clock is set by the rig).
+  if (!transport_->has_virtual_clock()) {
+    for (uint32_t id = 1; id <= 8; ++id) ping_once(id);
+  }
+  if (realtime) run_realtime(sc, plant, sensors, ticks, steps_per_tick, physics_dt_us);
+
+  // The lockstep loop (not entered in realtime mode).
   struct Pending {
     long long apply_step;
     double rotor[4];
@@ -475,7 +658,7 @@ SessionResult Session::run() {
   sim::PlantTruth truth;
   long long step_index = 0;
   auto last_progress = wall_start_;
-  for (long k = 0; k <= ticks; ++k) {
+  for (long k = 0; !realtime && k <= ticks; ++k) {
     now_us_ = static_cast<int64_t>(k) * period_us;
     const double t = static_cast<double>(now_us_) * 1e-6;
     plant.truth(&truth);
@@ -526,6 +709,7 @@ SessionResult Session::run() {
     transport_->set_mcu_time_us(static_cast<uint64_t>(now_us_));
     have_command_ = false;
     const auto t_sent = Clock::now();
+    account_->set_known_offset(static_cast<double>(now_us_ - host_clock_.now_us()));
     try {
       send(sf);
       if (!pump_until([&] { return have_command_ && command_.sensor_seq == sf.sensor_seq; },
@@ -589,7 +773,7 @@ SessionResult Session::run() {
     rec_->write(kChCommand, now_us_, ce);
     log_.commands.push_back(ce);
 
-    nmpcm_lcm::timing_t tt;
+    nmpcm_lcm::timing_t tt{};
     tt.utime = now_us_;
     tt.tick = static_cast<int32_t>(k);
     tt.round_trip_wall_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(t_rx - t_sent).count();
@@ -600,11 +784,26 @@ SessionResult Session::run() {
     tt.armed = armed ? 1 : 0;
     std::copy(u, u + 4, tt.u);
     std::copy(rotor, rotor + 4, tt.rotor_cmd_radps);
+    {
+      TickTimes times;
+      times.host_tx_us = std::chrono::duration_cast<std::chrono::microseconds>(t_sent - wall_start_).count();
+      times.host_rx_us = std::chrono::duration_cast<std::chrono::microseconds>(t_rx - wall_start_).count();
+      times.mcu_rx_us = mc.t_rx_us;
+      times.mcu_solve_start_us = mc.t_solve_start_us;
+      times.mcu_solve_end_us = mc.t_solve_end_us;
+      times.mcu_tx_us = mc.t_tx_us;
+      account_->derive(times, &tt);
+      tt.ping_rtt_us = last_rtt_us_;
+      last_rtt_us_ = 0;
+      tt.deadline_miss = tt.total_us > static_cast<double>(period_us) ? 1 : 0;
+    }
     rec_->write(kChTiming, now_us_, tt);
     log_.timing.push_back(tt);
 
     Pending p{apply_step, {rotor[0], rotor[1], rotor[2], rotor[3]}};
     pending.push_back(p);
+    // A Ping every 5 ticks keeps the clock offset (and its drift) current.
+    if (!transport_->has_virtual_clock() && k % 5 == 4) ping_once(static_cast<uint32_t>(100 + k));
 
     // Physics to the next tick; commands take effect at their step.
     const long long end_step = static_cast<long long>(k + 1) * steps_per_tick;
@@ -659,6 +858,7 @@ SessionResult Session::run() {
   log_.has_end = true;
 
   result.report = compute_report(log_);
+  if (!realtime_stats_.is_null()) result.report["realtime"] = realtime_stats_;
   write_report(out, result.report);
   return result;
 }

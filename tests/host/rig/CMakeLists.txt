@@ -17,3 +17,14 @@ if(TARGET nmpcm_rig)
     gtest_discover_tests(test_rig_closed_loop PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
   endif()
 endif()
+
+# Sessions over the pseudo-terminal link to the firmware's host board: lockstep
+# with a slow host, realtime mode and the latency accounting.
+if(TARGET nmpcm_rig AND TARGET nmpcm-mcu-host)
+  add_executable(test_rig_realtime test_realtime.cpp)
+  target_link_libraries(test_rig_realtime PRIVATE nmpcm_rig GTest::gtest_main)
+  target_compile_options(test_rig_realtime PRIVATE ${NMPCM_HOST_WARNINGS})
+  target_compile_definitions(test_rig_realtime PRIVATE NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>")
+  add_dependencies(test_rig_realtime nmpcm-mcu-host)
+  gtest_discover_tests(test_rig_realtime PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
+endif()

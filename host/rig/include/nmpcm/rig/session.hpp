@@ -59,7 +59,8 @@ struct SessionOptions {
   std::string scenario_json;            // non-empty: use this scenario text instead (rerun)
   std::string controller = "nmpc-pid";
   std::string mcu = "emulated";
-  std::string mode = "lockstep";        // lockstep (realtime: not in this build)
+  std::string mode = "lockstep";        // lockstep | realtime (docs/rig.md)
+  bool realtime_priority = true;        // realtime: try SCHED_FIFO and mlockall (never required)
   std::optional<uint64_t> seed;         // default: the scenario's seed
   std::string delay = "zero";           // DelayPolicy text
   std::string out_dir;                  // empty: a fresh folder under runs/

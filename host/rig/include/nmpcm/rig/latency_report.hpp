@@ -1,0 +1,30 @@
+// The latency part of report.json and report.md (docs/rig.md, "Real-time mode and
+// latency"), computed from a log's timing_t events and manifest only.
+#pragma once
+
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "nmpcm/rig/recorder.hpp"
+
+namespace nmpcm::rig {
+
+// Keys added to report.json "timing": rtt_us (Ping/Pong round trips without the
+// MCU's turnaround) and latency_us.{uplink, queue, solve, downlink, total}, each
+// {p50, p99, max}; period_jitter_us {p50, p99, max} of |SensorFrame interval -
+// control period| (realtime mode; null in lockstep, where nothing is paced);
+// deadline_misses: ticks whose command arrived more than one control period after
+// its SensorFrame was written (after the next frame was due) or whose solve took
+// longer than the period; rt {sched_fifo, mlock} from the manifest; histograms of
+// total and solve latency (bin width and counts) for report.md.
+nlohmann::json latency_report(const RunLog& log, const nlohmann::json& manifest);
+
+// report.md section for the keys above: a table and text histograms.
+std::string latency_markdown(const nlohmann::json& report);
+
+// Clears the timing_t fields that come from the host's wall clock (and so differ
+// between two equal lockstep runs): replay's log comparison ignores them.
+void clear_wall_clock_fields(nmpcm_lcm::timing_t* t);
+
+}  // namespace nmpcm::rig

@@ -1,0 +1,173 @@
+// Real-time mode and latency accounting of the rig (docs/rig.md, "Real-time mode
+// and latency"). The session (session.cpp) does the handshake and arming for both
+// modes; lockstep then runs its own loop, --mode realtime runs run_realtime_loop()
+// below: physics paced by the wall clock, sensor frames at the control rate,
+// each MotorCommand applied at the first physics step after it arrived, nothing
+// waiting on the MCU. Both modes account for where the time of each tick went
+// (LatencyAccount) and record it in timing_t.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "nmpcm/link/clock_sync.hpp"
+#include "nmpcm/protocol/messages.hpp"
+#include "nmpcm/rig/recorder.hpp"
+
+namespace nmpcm::rig {
+
+// The firmware's largest accepted Config.sensor_timeout_ms (app.hpp kMaxSensorTimeoutMs).
+inline constexpr uint16_t kLockstepSensorTimeoutMs = 2000;
+
+// Config.sensor_timeout_ms of a session: in lockstep over a byte link (pty, qemu,
+// serial) the MCU's clock is a wall clock that runs while the host computes
+// physics, so a slow host would trip the 50 ms default: the firmware's maximum
+// (2000 ms). On the in-process MCU (virtual clock = simulation time) and in
+// realtime mode: 0 = keep the firmware's default (50 ms).
+uint16_t session_sensor_timeout_ms(const std::string& mode, bool virtual_clock);
+
+// SCHED_FIFO and memory locking for the real-time loop, when permitted (never
+// required). The destructor undoes what the constructor did.
+class RealtimeGuard {
+ public:
+  explicit RealtimeGuard(bool want);
+  ~RealtimeGuard();
+  RealtimeGuard(const RealtimeGuard&) = delete;
+  RealtimeGuard& operator=(const RealtimeGuard&) = delete;
+  bool sched_fifo() const { return sched_fifo_; }
+  bool mlock() const { return mlock_; }
+  std::string notes() const { return notes_; }  // why one was not in effect
+
+ private:
+  bool sched_fifo_ = false;
+  bool mlock_ = false;
+  int old_policy_ = 0;
+  int old_priority_ = 0;
+  std::string notes_;
+};
+
+// Host clock of the latency accounting: steady clock [us] since the session started.
+class HostClock {
+ public:
+  HostClock() : start_(std::chrono::steady_clock::now()) {}
+  explicit HostClock(std::chrono::steady_clock::time_point start) : start_(start) {}
+  int64_t now_us() const {
+    return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - start_)
+        .count();
+  }
+  std::chrono::steady_clock::time_point start() const { return start_; }
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+};
+
+// The times of one control tick and what they give.
+struct TickTimes {
+  int64_t host_tx_us = 0;  // [us, host] SensorFrame written
+  int64_t host_rx_us = 0;  // [us, host] MotorCommand decoded
+  uint64_t mcu_rx_us = 0, mcu_solve_start_us = 0, mcu_solve_end_us = 0, mcu_tx_us = 0;  // [us, MCU]
+};
+
+// Clock offset (Ping/Pong, with drift, link::estimate_clock over a sliding window)
+// and the per-tick derivation: uplink = MCU rx - host tx, queueing = solve start -
+// MCU rx, solve = solve end - solve start, downlink = host rx - MCU tx, total =
+// host rx - host tx; the MCU times mapped to the host clock by the estimate.
+// Link delays below zero (the estimate's error, at most about half the round trip's
+// asymmetry) are clamped at 0 and counted.
+class LatencyAccount {
+ public:
+  // virtual_clock: the in-process MCU, whose clock the rig sets before each write
+  // (known offset, no Ping/Pong needed): set_known_offset() per tick.
+  explicit LatencyAccount(bool virtual_clock, size_t window = 64) : virtual_(virtual_clock), window_(window) {}
+
+  void add_pong(const link::PingSample& s);
+  // In-process MCU: MCU time minus host time, as the rig just set it.
+  void set_known_offset(double offset_us) { known_offset_us_ = offset_us; }
+  const link::ClockEstimate& estimate() const { return est_; }
+  size_t pongs() const { return samples_.size(); }
+  const std::vector<double>& rtts_us() const { return rtts_; }  // every Ping round trip [us]
+
+  // Fills the latency fields of t (offset, drift, host/MCU times, derived delays).
+  void derive(const TickTimes& times, nmpcm_lcm::timing_t* t);
+  uint64_t clamped() const { return clamped_; }
+
+ private:
+  bool virtual_;
+  size_t window_;
+  double known_offset_us_ = 0;
+  std::vector<link::PingSample> samples_;
+  std::vector<double> rtts_;
+  link::ClockEstimate est_;
+  uint64_t clamped_ = 0;
+};
+
+// The rig-side operations the real-time loop drives (the session implements them).
+struct RealtimeIo {
+  // Sets the session's simulation time [us] (timestamps of recorded events).
+  std::function<void(int64_t sim_us)> set_time;
+  // Tick k: records the truth; k < ticks: samples the sensors into *sf and records
+  // them (sf is null for the closing truth at k == ticks).
+  std::function<void(long k, protocol::SensorFrame* sf)> begin_tick;
+  std::function<void(const protocol::SensorFrame&)> send_sensor;
+  std::function<void(const protocol::Ping&)> send_ping;
+  // Reads the link for at most the timeout and dispatches what arrived (the session
+  // calls RealtimeLoop::on_command / on_pong for MotorCommand / Pong).
+  std::function<void(std::chrono::microseconds)> poll;
+  std::function<void(const double rotor[4])> apply;  // rotor command to the motor model
+  std::function<void()> step;                         // one physics step (plus sensor observation)
+  std::function<void(const nmpcm_lcm::motor_command_t&, const nmpcm_lcm::timing_t&)> record;
+  std::function<void(long k, double solve_us)> progress;  // after each tick's frame
+};
+
+// Counters of a real-time run (also in the manifest's realtime section).
+struct RealtimeStats {
+  uint64_t frames = 0;            // SensorFrames written
+  uint64_t commands = 0;          // MotorCommands answering one of them
+  uint64_t missing = 0;           // frames never answered (timed out at the end)
+  uint64_t late = 0;              // answers more than one control period after their frame
+  uint64_t stale = 0;             // answers older than one already applied (not applied)
+  uint64_t unmatched = 0;         // MotorCommands for no outstanding frame
+  uint64_t late_steps = 0;        // physics steps started more than one step late
+  int64_t max_step_lateness_us = 0;  // [us] worst lateness of a physics step
+  uint64_t pings = 0, pongs = 0;
+};
+
+// Physics paced by the wall clock at physics_dt_us, a SensorFrame every
+// steps_per_tick steps, each MotorCommand applied (io.apply) before the first
+// physics step after it arrived; Pings every ping_period_us.
+class RealtimeLoop {
+ public:
+  RealtimeLoop(RealtimeIo io, LatencyAccount& account, const HostClock& clock, int64_t physics_dt_us,
+               long steps_per_tick, long ticks, bool ping);
+  // From io.poll(): a MotorCommand or a Pong arrived.
+  void on_command(const protocol::MotorCommand& mc);
+  void on_pong(const protocol::Pong& p);
+  // Runs to the end of the scenario; returns the counters.
+  RealtimeStats run();
+
+ private:
+  struct Outstanding {
+    long tick;
+    int64_t host_tx_us;
+  };
+  RealtimeIo io_;
+  LatencyAccount& account_;
+  const HostClock& clock_;
+  int64_t dt_us_;
+  long steps_per_tick_;
+  long ticks_;
+  bool ping_;
+  int64_t period_us_;
+  int64_t sim_us_ = 0;
+  long newest_applied_ = -1;
+  double last_rtt_us_ = 0;
+  std::vector<Outstanding> outstanding_;
+  RealtimeStats st_;
+};
+
+}  // namespace nmpcm::rig

@@ -1,0 +1,149 @@
+#include "nmpcm/rig/latency_report.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <vector>
+
+#include "nmpcm/metrics/metrics.hpp"
+
+namespace nmpcm::rig {
+
+namespace {
+
+nlohmann::json num(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+}
+
+nlohmann::json pct(const std::vector<double>& v) {
+  if (v.empty()) return {{"p50", nullptr}, {"p99", nullptr}, {"max", nullptr}, {"n", 0}};
+  return {{"p50", num(metrics::percentile(v, 50))},
+          {"p99", num(metrics::percentile(v, 99))},
+          {"max", num(metrics::percentile(v, 100))},
+          {"n", v.size()}};
+}
+
+// Equal-width bins from 0 to the largest value (20 bins).
+nlohmann::json histogram(const std::vector<double>& v) {
+  constexpr int kBins = 20;
+  if (v.empty()) return nullptr;
+  const double hi = *std::max_element(v.begin(), v.end());
+  double w = hi > 0 ? hi / kBins : 1.0;
+  // A round bin width: 1, 2 or 5 x 10^n us.
+  const double mag = std::pow(10.0, std::floor(std::log10(w)));
+  for (double m : {1.0, 2.0, 5.0, 10.0}) {
+    if (m * mag >= w) {
+      w = m * mag;
+      break;
+    }
+  }
+  std::vector<int> counts(static_cast<size_t>(std::floor(hi / w)) + 1, 0);
+  for (double x : v) ++counts[std::min(counts.size() - 1, static_cast<size_t>(std::max(0.0, x) / w))];
+  return {{"bin_us", w}, {"counts", counts}};
+}
+
+std::string fmt(const nlohmann::json& v, const char* f = "%.4g") {
+  if (!v.is_number()) return "-";
+  char b[64];
+  std::snprintf(b, sizeof(b), f, v.get<double>());
+  return b;
+}
+
+}  // namespace
+
+void clear_wall_clock_fields(nmpcm_lcm::timing_t* t) {
+  t->round_trip_wall_ns = 0;
+  t->host_solve_wall_ns = 0;
+  t->host_tx_us = 0;
+  t->host_rx_us = 0;
+  t->clock_valid = 0;
+  t->clock_offset_us = 0;
+  t->clock_drift_ppm = 0;
+  t->uplink_us = 0;
+  t->downlink_us = 0;
+  t->total_us = 0;
+  t->ping_rtt_us = 0;
+  t->deadline_miss = 0;
+}
+
+nlohmann::json latency_report(const RunLog& log, const nlohmann::json& man) {
+  const double period_us = man.value("control_period_s", 0.0) * 1e6;
+  const bool realtime = man.value("mode", std::string()) == "realtime";
+  std::vector<double> up, queue, solve, down, total, rtt, jitter;
+  int misses = 0;
+  const nmpcm_lcm::timing_t* prev = nullptr;
+  for (const auto& t : log.timing) {
+    if (t.clock_valid) {
+      up.push_back(t.uplink_us);
+      down.push_back(t.downlink_us);
+    }
+    if (std::isfinite(t.queue_us)) queue.push_back(t.queue_us);
+    if (std::isfinite(t.mcu_solve_us)) solve.push_back(t.mcu_solve_us);
+    if (t.host_rx_us > 0 || t.host_tx_us > 0) total.push_back(t.total_us);
+    if (std::isfinite(t.ping_rtt_us) && t.ping_rtt_us > 0) rtt.push_back(t.ping_rtt_us);
+    if (t.deadline_miss || (period_us > 0 && t.solve_us > period_us)) ++misses;
+    // Interval between consecutive frames (ticks in order, none skipped).
+    if (realtime && prev && t.tick == prev->tick + 1 && period_us > 0) {
+      jitter.push_back(std::fabs(static_cast<double>(t.host_tx_us - prev->host_tx_us) - period_us));
+    }
+    prev = &t;
+  }
+  nlohmann::json j;
+  j["rtt_us"] = pct(rtt);
+  j["latency_us"] = {{"uplink", pct(up)}, {"queue", pct(queue)}, {"solve", pct(solve)},
+                     {"downlink", pct(down)}, {"total", pct(total)}};
+  j["period_jitter_us"] = realtime ? pct(jitter) : nlohmann::json(nullptr);
+  j["deadline_misses"] = misses;
+  j["deadline_definition"] = "command later than one control period after its SensorFrame, or solve > period";
+  j["rt"] = man.contains("rt") ? man["rt"] : nlohmann::json({{"sched_fifo", false}, {"mlock", false}});
+  if (man.contains("clock_sync")) j["clock_sync"] = man["clock_sync"];
+  j["latency_histograms"] = {{"total", histogram(total)}, {"solve", histogram(solve)}};
+  return j;
+}
+
+std::string latency_markdown(const nlohmann::json& r) {
+  if (!r.contains("timing") || !r["timing"].contains("latency_us")) return {};
+  const auto& tm = r["timing"];
+  std::ostringstream o;
+  o << "\n## Latency (host tx -> MCU rx -> solve -> MCU tx -> host rx)\n\n"
+       "| figure [us] | p50 | p99 | max |\n|---|---|---|---|\n";
+  auto row = [&](const char* name, const nlohmann::json& v) {
+    if (!v.is_object()) {
+      o << "| " << name << " | - | - | - |\n";
+      return;
+    }
+    o << "| " << name << " | " << fmt(v["p50"]) << " | " << fmt(v["p99"]) << " | " << fmt(v["max"]) << " |\n";
+  };
+  const auto& l = tm["latency_us"];
+  row("uplink", l["uplink"]);
+  row("MCU queueing", l["queue"]);
+  row("solve (MCU clock)", l["solve"]);
+  row("downlink", l["downlink"]);
+  row("total (sensor to actuator)", l["total"]);
+  row("Ping round trip", tm["rtt_us"]);
+  row("period jitter", tm["period_jitter_us"]);
+  const auto& rt = tm["rt"];
+  o << "\nDeadline misses: " << fmt(tm["deadline_misses"], "%.0f")
+    << " (command later than one control period after its frame, or solve > period). SCHED_FIFO: "
+    << (rt.value("sched_fifo", false) ? "yes" : "no") << ", mlockall: " << (rt.value("mlock", false) ? "yes" : "no")
+    << ".\n";
+  for (const char* h : {"total", "solve"}) {
+    const auto& hist = tm["latency_histograms"][h];
+    if (!hist.is_object()) continue;
+    const double w = hist["bin_us"].get<double>();
+    const auto counts = hist["counts"].get<std::vector<int>>();
+    const int top = std::max(1, *std::max_element(counts.begin(), counts.end()));
+    o << "\nHistogram of " << h << " latency [us] (bin " << fmt(hist["bin_us"]) << " us):\n\n```\n";
+    for (size_t i = 0; i < counts.size(); ++i) {
+      char b[64];
+      std::snprintf(b, sizeof(b), "%8.0f-%-8.0f %6d ", static_cast<double>(i) * w, static_cast<double>(i + 1) * w,
+                    counts[i]);
+      o << b << std::string(static_cast<size_t>(counts[i] * 50 / top), '#') << "\n";
+    }
+    o << "```\n";
+  }
+  return o.str();
+}
+
+}  // namespace nmpcm::rig

@@ -1,0 +1,213 @@
+// Sessions over real byte links (the firmware's host board on a pseudo-terminal):
+// lockstep survives a slow host, and the latency accounting.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <thread>
+
+#include "nmpcm/link/transport.hpp"
+#include "nmpcm/protocol/messages.hpp"
+#include "nmpcm/rig/emulated_transport.hpp"
+#include "nmpcm/rig/realtime.hpp"
+#include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/session.hpp"
+#include "rig_test_util.hpp"
+
+using namespace nmpcm::rig;
+using namespace nmpcm::rig::test;
+namespace proto = nmpcm::protocol;
+
+namespace {
+
+nmpcm::link::LinkOptions pty_options() {
+  nmpcm::link::LinkOptions l;
+  l.firmware_host_exe = NMPCM_MCU_HOST_EXE;
+  return l;
+}
+
+// A host that stalls: sleeps `stall` before every `every`-th write (a slow
+// physics step or a descheduled rig), then passes the bytes on.
+class StallingTransport final : public nmpcm::link::Transport {
+ public:
+  StallingTransport(std::unique_ptr<nmpcm::link::Transport> inner, int every, std::chrono::milliseconds stall)
+      : inner_(std::move(inner)), every_(every), stall_(stall) {}
+  void write(const uint8_t* d, size_t n) override {
+    if (++writes_ % every_ == 0) std::this_thread::sleep_for(stall_);
+    inner_->write(d, n);
+  }
+  size_t read(uint8_t* out, size_t cap, std::chrono::microseconds t) override { return inner_->read(out, cap, t); }
+  std::string describe() const override { return "stalling " + inner_->describe(); }
+
+ private:
+  std::unique_ptr<nmpcm::link::Transport> inner_;
+  int every_;
+  std::chrono::milliseconds stall_;
+  int writes_ = 0;
+};
+
+}  // namespace
+
+TEST(RealLinks, SensorTimeoutPolicy) {
+  EXPECT_EQ(session_sensor_timeout_ms("lockstep", false), kLockstepSensorTimeoutMs);
+  EXPECT_EQ(session_sensor_timeout_ms("lockstep", true), 0);
+  EXPECT_EQ(session_sensor_timeout_ms("realtime", false), 0);
+}
+
+// The MCU's clock is a wall clock: a host stalling 120 ms (more than the firmware's
+// 50 ms default sensor timeout) between frames must not trip the failsafe in lockstep.
+TEST(RealLinks, LockstepHoverOnPtyOutlivesASlowHost) {
+  SessionOptions o;
+  o.scenario = "test-hover";
+  o.scenario_json = hover_scenario(2.0);
+  o.controller = "nmpc-pid";
+  o.mcu = "pty";
+  o.out_dir = scratch_dir("pty-hover");
+  o.transport_factory = [] {
+    return std::make_unique<StallingTransport>(nmpcm::link::open_transport("pty", pty_options()), 30,
+                                               std::chrono::milliseconds(120));
+  };
+  const SessionResult r = run_session(o);
+  EXPECT_EQ(r.manifest.at("sensor_timeout_ms").get<int>(), kLockstepSensorTimeoutMs);
+  const RunLog log = read_log(r.log_path);
+  ASSERT_EQ(log.commands.size(), 100u);
+  for (const auto& c : log.commands) {
+    ASSERT_EQ(c.flags & proto::kFlagFailsafe, 0) << "failsafe at sensor_seq " << c.sensor_seq;
+    ASSERT_NE(c.flags & proto::kFlagArmed, 0) << "disarmed at sensor_seq " << c.sensor_seq;
+  }
+  for (const auto& s : log.status) EXPECT_EQ(s.failsafe, 0);
+  // It hovered: still near (0, 0, 1) at the end.
+  const auto& last = log.truth.back();
+  EXPECT_NEAR(last.state[2], 1.0, 0.1);
+}
+
+namespace {
+
+// Holds every byte the MCU sends for a fixed time before the rig sees it (an MCU
+// or a downlink `delay` slower than it should be).
+class DelayedTransport final : public nmpcm::link::Transport {
+ public:
+  using Clock = std::chrono::steady_clock;
+  DelayedTransport(std::unique_ptr<nmpcm::link::Transport> inner, std::chrono::microseconds delay)
+      : inner_(std::move(inner)), delay_(delay) {}
+  void write(const uint8_t* d, size_t n) override { inner_->write(d, n); }
+  size_t read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) override {
+    const auto end = Clock::now() + timeout;
+    for (;;) {
+      uint8_t buf[4096];
+      const size_t n = inner_->read(buf, sizeof(buf), std::chrono::microseconds(0));
+      for (size_t i = 0; i < n; ++i) q_.push_back({Clock::now() + delay_, buf[i]});
+      size_t got = 0;
+      while (got < cap && !q_.empty() && q_.front().first <= Clock::now()) {
+        out[got++] = q_.front().second;
+        q_.erase(q_.begin());
+      }
+      if (got > 0 || Clock::now() >= end) return got;
+      std::this_thread::sleep_for(std::chrono::microseconds(100));
+    }
+  }
+  std::string describe() const override { return "delayed " + inner_->describe(); }
+  void set_mcu_time_us(uint64_t t) override { inner_->set_mcu_time_us(t); }
+  bool has_virtual_clock() const override { return inner_->has_virtual_clock(); }
+
+ private:
+  std::unique_ptr<nmpcm::link::Transport> inner_;
+  std::chrono::microseconds delay_;
+  std::vector<std::pair<Clock::time_point, uint8_t>> q_;
+};
+
+SessionOptions realtime_options(const std::string& mcu, const std::string& dir) {
+  SessionOptions o;
+  o.scenario = "test-hover";
+  o.scenario_json = hover_scenario(2.0);
+  o.controller = "nmpc-pid";
+  o.mcu = mcu;
+  o.mode = "realtime";
+  o.link = pty_options();
+  o.out_dir = scratch_dir(dir);
+  return o;
+}
+
+// The timing section of a realtime report: present, consistent, physically sane.
+void expect_sane_timing(const SessionResult& r, bool pings) {
+  const auto& tm = r.report.at("timing");
+  for (const char* k : {"uplink", "queue", "solve", "downlink", "total"}) {
+    ASSERT_TRUE(tm["latency_us"][k]["p50"].is_number()) << k;
+    EXPECT_GE(tm["latency_us"][k]["p50"].get<double>(), 0.0) << k;
+  }
+  EXPECT_GE(tm["latency_us"]["total"]["p50"].get<double>(), tm["latency_us"]["solve"]["p50"].get<double>());
+  EXPECT_GE(tm["latency_us"]["total"]["max"].get<double>(), tm["latency_us"]["solve"]["max"].get<double>());
+  ASSERT_TRUE(tm["period_jitter_us"]["p50"].is_number());
+  EXPECT_GE(tm["period_jitter_us"]["p50"].get<double>(), 0.0);
+  EXPECT_TRUE(tm["rt"]["sched_fifo"].is_boolean());
+  EXPECT_TRUE(tm["rt"]["mlock"].is_boolean());
+  EXPECT_TRUE(tm["deadline_misses"].is_number_integer());
+  if (pings) {
+    ASSERT_TRUE(tm["rtt_us"]["p50"].is_number());
+    EXPECT_GT(tm["rtt_us"]["p50"].get<double>(), 0.0);
+  }
+  // Every frame answered or counted missing; the physics kept the wall clock.
+  const auto& rt = r.report.at("realtime");
+  EXPECT_EQ(rt["frames"].get<int>(), 100);
+  EXPECT_EQ(rt["commands"].get<int>() + rt["missing"].get<int>(), rt["frames"].get<int>());
+  EXPECT_GE(rt["commands"].get<int>(), 90);
+  const RunLog log = read_log(r.log_path);
+  for (const auto& t : log.timing) {
+    EXPECT_GE(t.total_us, t.mcu_solve_us) << "tick " << t.tick;
+    EXPECT_GE(t.uplink_us, 0.0);
+    EXPECT_GE(t.downlink_us, 0.0);
+    EXPECT_GE(t.queue_us, 0.0);
+  }
+  // Hovered under real time: near (0, 0, 1) at the end.
+  EXPECT_NEAR(log.truth.back().state[2], 1.0, 0.15);
+  EXPECT_GE(r.report["wall_s"].get<double>(), 1.9);  // paced by the wall clock, not faster
+}
+
+}  // namespace
+
+TEST(Realtime, HoverOnPtyReportsTiming) {
+  const SessionResult r = run_session(realtime_options("pty", "rt-pty"));
+  EXPECT_EQ(r.manifest.at("sensor_timeout_ms").get<int>(), 0);  // realtime keeps the 50 ms default
+  expect_sane_timing(r, true);
+}
+
+TEST(Realtime, HoverOnEmulatedReportsTiming) {
+  const SessionResult r = run_session(realtime_options("emulated", "rt-emu"));
+  expect_sane_timing(r, false);
+}
+
+// A 30 ms downlink (more than the 20 ms control period): every command is late.
+TEST(Realtime, SlowAnswersAreCountedAsDeadlineMisses) {
+  SessionOptions o = realtime_options("emulated", "rt-slow");
+  o.transport_factory = [] {
+    return std::make_unique<DelayedTransport>(make_in_process_mcu(1), std::chrono::milliseconds(30));
+  };
+  const SessionResult r = run_session(o);
+  const auto& tm = r.report.at("timing");
+  EXPECT_GE(tm["deadline_misses"].get<int>(), 90);
+  EXPECT_GE(tm["latency_us"]["total"]["p50"].get<double>(), 30000.0);
+  EXPECT_GE(tm["latency_us"]["downlink"]["p50"].get<double>(), 29000.0);
+  EXPECT_LT(tm["latency_us"]["uplink"]["p50"].get<double>(), 5000.0);
+  EXPECT_EQ(r.report["realtime"]["late"].get<int>(), tm["deadline_misses"].get<int>());
+}
+
+// Lockstep over the pty: Ping/Pong give an offset, the latencies add up.
+TEST(RealLinks, LockstepOnPtyAccountsLatency) {
+  SessionOptions o;
+  o.scenario = "test-hover";
+  o.scenario_json = hover_scenario(1.0);
+  o.controller = "nmpc-pid";
+  o.mcu = "pty";
+  o.link = pty_options();
+  o.out_dir = scratch_dir("pty-latency");
+  const SessionResult r = run_session(o);
+  const auto& tm = r.report.at("timing");
+  EXPECT_GE(tm["rtt_us"]["n"].get<int>(), 9);  // one Ping every 5 ticks
+  EXPECT_TRUE(tm["period_jitter_us"].is_null());  // nothing is paced in lockstep
+  const RunLog log = read_log(r.log_path);
+  ASSERT_EQ(log.timing.size(), 50u);
+  for (const auto& t : log.timing) {
+    ASSERT_EQ(t.clock_valid, 1);
+    EXPECT_GE(t.total_us, t.mcu_solve_us);
+    EXPECT_GE(t.host_rx_us, t.host_tx_us);
+  }
+}

@@ -21,7 +21,6 @@ namespace {
 // host solves the same discretised problem.
 constexpr int kFirmwareDefaultHorizon = 10;
 constexpr int kIntegratorSteps = 5;
-constexpr double kCarrotM = 1.0;  // as the firmware's full-state reference (app.cpp)
 
 double wrap_pi(double a) {
   while (a > M_PI) a -= 2 * M_PI;
@@ -38,14 +37,11 @@ class IpoptController final : public HostController {
     constexpr int kNy = 16, kNyN = 12;
     const bool attitude = ref.mode == protocol::RefMode::kAttitude;
     double y[kNy] = {};
-    for (int i = 0; i < 3; ++i) {
-      const double e = ref.pos_W_m[i] - x[i];
-      y[i] = x[i] + std::fmax(-kCarrotM, std::fmin(kCarrotM, e));
-    }
-    if (attitude) {
-      y[0] = x[0];
-      y[1] = x[1];
-    }
+    // As the firmware's full-state reference (app.cpp): the setpoint at rest, hover
+    // thrust; attitude mode holds x/y where they are and takes roll/pitch from the sticks.
+    y[0] = attitude ? x[0] : ref.pos_W_m[0];
+    y[1] = attitude ? x[1] : ref.pos_W_m[1];
+    y[2] = ref.pos_W_m[2];
     y[3] = attitude ? ref.att_rad[0] : 0.0;
     y[4] = attitude ? ref.att_rad[1] : 0.0;
     y[5] = x[5] + wrap_pi(ref.yaw_rad - x[5]);

@@ -33,7 +33,7 @@ class HostController {
 bool have_ipopt_controller();
 
 // The IPOPT-converged NMPC (host/ipopt): the full-state OCP of the firmware's
-// nmpc-full (same model, weights, bounds, soft bounds, carrot reference), solved
+// nmpc-full (same model, weights, bounds, soft bounds, reference), solved
 // to convergence each tick. horizon 0 = the firmware's default N.
 // Throws SessionError if this build has no host/ipopt.
 std::unique_ptr<HostController> make_ipopt_controller(const sim::Scenario& scenario, int horizon);

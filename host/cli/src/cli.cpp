@@ -9,10 +9,13 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <ostream>
 #include <sstream>
 
+#include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/replay.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/rig/session.hpp"
 #include "nmpcm/sim/scenario.hpp"
@@ -165,6 +168,59 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   exp->add_flag("--csv", ea.csv, "CSV per channel (the only format; the flag is accepted for clarity)");
   exp->add_option("--out", ea.out, "Folder for the CSV files (default: <log folder>/csv)");
 
+  // replay
+  std::string rp_log, rp_out, rp_mcu = "emulated";
+  bool rp_report = false, rp_redrive = false, rp_rerun = false, rp_virtual = false, rp_quiet = false;
+  double rp_tolerance = 1e-4;
+  int rp_timeout_ms = 2000;
+  CLI::App* rp = app.add_subcommand("replay", "Learn from a recorded run: recompute its report, re-drive a "
+                                              "controller with its sensor frames, or run it again");
+  rp->add_option("log", rp_log, "The run's log (OUT/run.lcm) or its folder")->required();
+  rp->add_flag("--report", rp_report,
+               "Recompute every figure from the log alone (default when no other mode is given); "
+               "checked against the run's report.json when it is next to the log");
+  rp->add_flag("--redrive", rp_redrive,
+               "Feed the recorded sensor frames, open loop and in lockstep, to the controller on --mcu and "
+               "compare each command with the recorded one; exit status 1 when a channel exceeds --tolerance");
+  rp->add_flag("--rerun", rp_rerun,
+               "Run the manifest's session again (same scenario, controller, seeds, parameters) and compare the "
+               "new log with the old one event for event");
+  rp->add_option("--mcu", rp_mcu, "--redrive: emulated | pty | qemu | serial:PATH")->capture_default_str();
+  rp->add_option("--tolerance", rp_tolerance, "--redrive: per-channel absolute tolerance [rad/s, N, N m]")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  rp->add_option("--timeout-ms", rp_timeout_ms, "--redrive: wall time to wait for each answer")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 600000));
+  rp->add_flag("--virtual-cycles", rp_virtual, "--redrive on the emulated MCU: virtual cycle counter");
+  rp->add_option("--out", rp_out, "--report: write report.json/report.md here; --rerun: the new run's folder");
+  rp->add_flag("-q,--quiet", rp_quiet, "--rerun: no progress line");
+
+  // report
+  std::vector<std::string> rep_runs;
+  std::string rep_out;
+  CLI::App* rep = app.add_subcommand(
+      "report", "PNG plots, report.md and a self-contained report.html of one or more runs (overlaid)");
+  rep->add_option("runs", rep_runs, "Run folders (or their run.lcm)")->required();
+  rep->add_option("--out", rep_out, "Output folder (default: the run's folder/report for one run, else runs/report-...)");
+
+  // compare
+  std::string cmp_scenario = "paper-step", cmp_out, cmp_results, cmp_delay = "zero";
+  std::vector<std::string> cmp_controllers;
+  uint64_t cmp_seed = 0;
+  bool cmp_quiet = false;
+  CLI::App* cmp = app.add_subcommand(
+      "compare", "Run one scenario with every controller and write the comparison table (docs/results.md)");
+  cmp->add_option("--scenario", cmp_scenario, "Scenario name or path")->capture_default_str();
+  cmp->add_option("--controllers", cmp_controllers,
+                  "Controllers to run (default: pid nmpc-pid nmpc-full, and nmpc-ipopt when built)")
+      ->check(names({"pid", "nmpc", "nmpc-pid", "nmpc-full", "nmpc-ipopt"}));
+  cmp->add_option("--out", cmp_out, "Folder for the runs, one subfolder per controller (default: runs/compare-...)");
+  cmp->add_option("--results", cmp_results, "Where to write the table (default: OUT/results.md)");
+  cmp->add_option("--delay", cmp_delay, "zero | measured | fixed:US")->capture_default_str();
+  auto* cmp_seed_opt = cmp->add_option("--seed", cmp_seed, "Run seed (default: the scenario's)");
+  cmp->add_flag("-q,--quiet", cmp_quiet, "No progress lines");
+
   std::vector<std::string> args(args_in.rbegin(), args_in.rend());  // CLI11 parses a reversed vector
   try {
     app.parse(args);
@@ -250,6 +306,142 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       err << "nmpcm-rig export: error: " << e.what() << "\n";
       return 1;
     }
+  }
+  if (*rp) {
+    try {
+      std::string log_path = rp_log;
+      if (std::filesystem::is_directory(log_path)) log_path += "/run.lcm";
+      const rig::RunLog log = rig::read_log(log_path);
+      const std::string incompatible = rig::check_log_compatible(log);
+      if (!incompatible.empty()) {
+        err << "nmpcm-rig replay: refused: " << log_path << ": " << incompatible << "\n";
+        return 1;
+      }
+      if (!rp_redrive && !rp_rerun) rp_report = true;
+      int status = 0;
+      if (rp_report) {
+        const nlohmann::json report = rig::compute_report(log);
+        if (!rp_out.empty()) rig::write_report(rp_out, report);
+        out << rig::report_markdown(report);
+        const auto saved = std::filesystem::path(log_path).parent_path() / "report.json";
+        if (std::filesystem::exists(saved)) {
+          std::ifstream f(saved);
+          const nlohmann::json old = nlohmann::json::parse(f, nullptr, false);
+          if (old == report) {
+            out << "\nreplay --report: every figure equals " << saved.string() << "\n";
+          } else {
+            out << "\nreplay --report: differs from " << saved.string() << ":\n";
+            const nlohmann::json patch = nlohmann::json::diff(old, report);
+            for (const auto& p : patch) out << "  " << p.dump() << "\n";
+            status = 1;
+          }
+        }
+      }
+      if (rp_redrive) {
+        rig::RedriveOptions o;
+        o.mcu = rp_mcu;
+        o.tolerance = rp_tolerance;
+        o.command_timeout = std::chrono::milliseconds(rp_timeout_ms);
+        o.virtual_cycles = rp_virtual;
+        const rig::RedriveResult r = rig::redrive(log, o);
+        out << rig::redrive_text(r, rp_tolerance);
+        if (!r.pass) status = 1;
+      }
+      if (rp_rerun) {
+        const nlohmann::json man = nlohmann::json::parse(log.manifest.json);
+        rig::SessionOptions o = rig::options_from_manifest(man);
+        o.out_dir = rp_out;
+        ProgressPrinter progress(err, isatty(STDERR_FILENO) != 0 && &err == &std::cerr);
+        if (!rp_quiet) o.on_progress = [&](const rig::Progress& p) { progress(p); };
+        const rig::SessionResult r = rig::run_session(o);
+        progress.finish();
+        print_summary(out, r);
+        const std::string diff = rig::compare_logs(log_path, r.log_path);
+        if (diff.empty()) {
+          out << "replay --rerun: the new log matches " << log_path << " event for event\n";
+        } else {
+          out << "replay --rerun: the new log differs from " << log_path << ": " << diff << "\n";
+          if (o.virtual_cycles) {
+            status = 1;
+          } else {
+            out << "  (the run was recorded without --virtual-cycles: reported solve times come from the host "
+                   "clock and may differ)\n";
+          }
+        }
+      }
+      return status;
+    } catch (const std::exception& e) {
+      err << "nmpcm-rig replay: error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+
+  if (*rep) {
+    try {
+      if (rep_out.empty()) {
+        rep_out = rep_runs.size() == 1 && std::filesystem::is_directory(rep_runs[0])
+                      ? rep_runs[0] + "/report"
+                      : rig::fresh_run_dir("runs", "report", "overlay", 0);
+      }
+      const std::vector<std::string> files = rig::make_report(rep_runs, rep_out);
+      out << "report of " << rep_runs.size() << " run(s) in " << rep_out << ":\n";
+      for (const auto& f : files) out << "  " << f << "\n";
+      return 0;
+    } catch (const std::exception& e) {
+      err << "nmpcm-rig report: error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+
+  if (*cmp) {
+    if (cmp_controllers.empty()) {
+      cmp_controllers = {"pid", "nmpc-pid", "nmpc-full"};
+      if (rig::have_ipopt_controller()) cmp_controllers.push_back("nmpc-ipopt");
+    }
+    if (cmp_out.empty()) cmp_out = rig::fresh_run_dir("runs", "compare-" + cmp_scenario, "all", cmp_seed);
+    if (cmp_results.empty()) cmp_results = cmp_out + "/results.md";
+    std::string command = "nmpcm-rig compare --scenario " + cmp_scenario + " --delay " + cmp_delay;
+    if (*cmp_seed_opt) command += " --seed " + std::to_string(cmp_seed);
+    command += " --controllers";
+    for (const auto& c : cmp_controllers) command += " " + c;
+    std::vector<nlohmann::json> reports;
+    for (const auto& c : cmp_controllers) {
+      rig::SessionOptions o;
+      o.scenario = cmp_scenario;
+      o.controller = c;
+      o.delay = cmp_delay;
+      if (*cmp_seed_opt) o.seed = cmp_seed;
+      o.out_dir = cmp_out + "/" + c;
+      o.command_timeout = std::chrono::milliseconds(10000);
+      ProgressPrinter progress(err, isatty(STDERR_FILENO) != 0 && &err == &std::cerr);
+      if (!cmp_quiet) {
+        o.on_progress = [&](const rig::Progress& p) { progress(p); };
+        err << "nmpcm-rig compare: " << cmp_scenario << " / " << c << "\n";
+      }
+      try {
+        const rig::SessionResult r = rig::run_session(o);
+        progress.finish();
+        print_summary(out, r);
+        reports.push_back(r.report);
+      } catch (const std::exception& e) {
+        progress.finish();
+        err << "nmpcm-rig compare: error: " << c << ": " << e.what() << "\n";
+        return 1;
+      }
+    }
+    try {
+      const auto parent = std::filesystem::path(cmp_results).parent_path();
+      if (!parent.empty()) std::filesystem::create_directories(parent);
+      std::ofstream f(cmp_results);
+      if (!f) throw std::runtime_error("cannot write " + cmp_results);
+      f << rig::comparison_markdown(reports, command);
+      if (!f) throw std::runtime_error("cannot write " + cmp_results);
+    } catch (const std::exception& e) {
+      err << "nmpcm-rig compare: error: " << e.what() << "\n";
+      return 1;
+    }
+    out << "comparison table: " << cmp_results << " (runs in " << cmp_out << ")\n";
+    return 0;
   }
   return 2;
 }

@@ -25,3 +25,25 @@ void write_report(const std::string& dir, const nlohmann::json& report);
 std::vector<std::string> export_csv(const RunLog& log, const std::string& dir);
 
 }  // namespace nmpcm::rig
+
+namespace nmpcm::rig {
+
+// docs/results.md: the comparison table of several runs of one scenario (one
+// report.json each, in the order given), the paper's published rows beside
+// them, and the goals of the rig issue checked against our numbers.
+// `command` is the command line that produced the runs (quoted in the page).
+std::string comparison_markdown(const std::vector<nlohmann::json>& reports, const std::string& command);
+
+}  // namespace nmpcm::rig
+
+namespace nmpcm::rig {
+
+// `nmpcm-rig report RUN...`: for each run (folder or log) its CSV export and
+// recomputed report.json under out/runs/<label>/, then the plots (one PNG per
+// figure, runs overlaid) and report.html drawn by host/rig/plot/nmpcm_report.py
+// with Debian's /usr/bin/python3 + matplotlib, and out/report.md (metrics of
+// every run, links to the plots). Returns the files written. Throws LogError.
+// The script: $NMPCM_REPORT_SCRIPT, else the source tree's (compiled in).
+std::vector<std::string> make_report(const std::vector<std::string>& runs, const std::string& out);
+
+}  // namespace nmpcm::rig

@@ -3,7 +3,8 @@
 //
 // One control step:   set_reference*() ; prepare() ; feedback(x0, u0)
 //   prepare():  shift of the previous solution, integration + sensitivities of every interval,
-//               condensed Hessian (O(N^2) backward recursion) and soft-constraint rows.
+//               condensed Hessian (O(N^2) backward recursion), soft-constraint rows, and the
+//               QP's factorisation with the warm-start active set (DenseQp::prefactor).
 //   feedback(): everything that needs x0 or the references: gradient (O(N) vector recursions),
 //               constraint bounds, the QP, u0, expansion of the step.
 // OCP (same as host/ipopt's IpoptNmpc):
@@ -243,6 +244,9 @@ class Nmpc {
   void prepare() {
     if (pending_shift_) shift();
     linearize_and_condense();
+    // Factorisation of the condensed Hessian and the warm-start active set: they need only
+    // H, A and the input bounds, not x0, so they are done here and not in feedback().
+    qp_.prefactor(warm_);
   }
 
   // The latency-critical half: x0 (12 values) in, u0 (4 values) out. u0 is never NaN: on a QP

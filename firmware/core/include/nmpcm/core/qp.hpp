@@ -89,6 +89,7 @@ class DenseQp {
     }
     q_ = 0;
     have_active_set_ = false;
+    pre_valid_ = false;
     iterations_ = 0;
   }
 
@@ -96,11 +97,12 @@ class DenseQp {
   int n_cons() const { return m_; }
 
   // Problem data, written by the caller before solve().
-  T* H() { return H_; }      // kMaxVars x kMaxVars, symmetric (the full square is read)
-  T* g() { return g_; }      // n
-  T* lb() { return lb_; }    // n, -inf allowed
-  T* ub() { return ub_; }    // n, +inf allowed
-  T* A() { return A_; }      // kMaxCons x kMaxVars
+  // H, lb, ub and A: writing access drops a prefactor() (it is redone by solve()).
+  T* H() { pre_valid_ = false; return H_; }    // kMaxVars x kMaxVars, symmetric (the full square is read)
+  T* g() { return g_; }                        // n
+  T* lb() { pre_valid_ = false; return lb_; }  // n, -inf allowed
+  T* ub() { pre_valid_ = false; return ub_; }  // n, +inf allowed
+  T* A() { pre_valid_ = false; return A_; }    // kMaxCons x kMaxVars
   T* lbA() { return lbA_; }  // m, -inf allowed
   T* ubA() { return ubA_; }  // m, +inf allowed
   const T* H() const { return H_; }
@@ -119,6 +121,20 @@ class DenseQp {
   void reset_warm_start() {
     q_ = 0;
     have_active_set_ = false;
+    pre_valid_ = false;
+  }
+
+  // Optional first half of solve(), for when H, A, lb and ub are known before g, lbA and ubA
+  // (the NMPC's preparation phase): checks H and A, factorises H and re-adds the warm-start
+  // active set (the O(n^3) and O(n^2 q) part). A following solve() with the same warm_start
+  // flag then starts from there, with the same result as without prefactor(), as long as H(),
+  // A(), lb() and ub() are not written in between (writing access drops the prefactorisation)
+  // and the equality pattern of lbA/ubA and the finiteness of the previously active row
+  // bounds are unchanged (solve() checks this and otherwise redoes the set-up).
+  void prefactor(bool warm_start) {
+    setup(warm_start && have_active_set_);
+    pre_valid_ = true;
+    pre_warm_ = warm_start;
   }
 
   // Solve the problem. max_iterations bounds the number of active-set changes
@@ -188,12 +204,19 @@ class DenseQp {
   }
 
   bool factorize(T shift);
+  void setup(bool warm);
+  void factorize_and_add();
+  bool setup_still_valid() const;
+  int8_t row_code(int j) const {  // what the set-up read of general row j's bounds
+    const int id = n_ + j;
+    if (!is_equality(id)) return 0;
+    return std::isfinite(bound_value(id, 1)) ? 1 : 2;
+  }
   bool add_active(int id, int side, T multiplier);
   void drop_active(int k);
   void solve_eqp(const T* gw);
   bool drop_negative_multipliers(const T* gw, int max_iterations);
   QpStatus dual_iterations(int max_iterations);
-  bool data_finite() const;
   void write_outputs(const T* z);
 
   // Problem data.
@@ -220,6 +243,15 @@ class DenseQp {
   int prev_side_[kNv];
   bool have_active_set_ = false;
   bool regularized_ = false;
+  // Set-up (factorisation + warm-start active set) state, see prefactor().
+  bool pre_valid_ = false;  // a prefactor() is pending for the next solve()
+  bool pre_warm_ = false;   // its warm_start flag
+  bool setup_warm_ = false; // the set-up started from the previous active set
+  bool data_ok_ = false;    // H and A finite
+  bool setup_ok_ = false;   // and H (possibly shifted) factorised
+  int prev_q_ = 0;          // warm-start active set size the set-up used
+  int8_t row_code_[kNc];    // row_code(j) seen by the set-up
+  int8_t prev_fin_[kNv];    // isfinite(bound) of each warm-start constraint seen by the set-up
   T prox_eps_ = T(0);
 
   // Iterates and workspace.
@@ -241,26 +273,6 @@ class DenseQp {
 
 // ---------------------------------------------------------------------------
 // Implementation.
-
-template <typename T, int kMaxVars, int kMaxCons>
-bool DenseQp<T, kMaxVars, kMaxCons>::data_finite() const {
-  // NaN (not inf: infinite bounds are allowed) in any input.
-  for (int i = 0; i < n_; ++i) {
-    const T* h = H_ + i * kMaxVars;
-    for (int j = 0; j < n_; ++j) {
-      if (!std::isfinite(h[j])) return false;
-    }
-    if (!std::isfinite(g_[i]) || std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
-  }
-  for (int j = 0; j < m_; ++j) {
-    const T* a = A_ + j * kMaxVars;
-    for (int i = 0; i < n_; ++i) {
-      if (!std::isfinite(a[i])) return false;
-    }
-    if (std::isnan(lbA_[j]) || std::isnan(ubA_[j])) return false;
-  }
-  return true;
-}
 
 // Cholesky H + shift I = L L' into J_, then J = L^-T (upper triangular).
 // Returns false if a pivot is below singular_tol * max diag (H singular).
@@ -580,35 +592,59 @@ void DenseQp<T, kMaxVars, kMaxCons>::write_outputs(const T* z) {
   }
 }
 
+// Set-up of a solve: keeps the previous active set (warm), checks H and A, computes |a_j|,
+// factorises H (proximal shift when singular) and re-adds equalities and the previous set.
 template <typename T, int kMaxVars, int kMaxCons>
-QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_start) {
+void DenseQp<T, kMaxVars, kMaxCons>::setup(bool warm) {
   const int n = n_;
   const int m = m_;
-  iterations_ = 0;
-  const bool warm = warm_start && have_active_set_;
   // Keep the previous active set for the warm start, then clear it.
-  const int prev_q = warm ? q_ : 0;
-  for (int k = 0; k < prev_q; ++k) {
+  prev_q_ = warm ? q_ : 0;
+  for (int k = 0; k < prev_q_; ++k) {
     prev_id_[k] = act_id_[k];
     prev_side_[k] = act_side_[k];
   }
-  q_ = 0;
   have_active_set_ = false;
+  setup_warm_ = warm;
   regularized_ = false;
-  for (int i = 0; i < n + m; ++i) state_[i] = 0;
-
-  if (!data_finite()) return QpStatus::kNanDetected;
+  setup_ok_ = false;
+  data_ok_ = false;
+  // NaN or inf in H or A.
   for (int i = 0; i < n; ++i) {
-    if (lb_[i] > ub_[i]) return QpStatus::kInfeasible;
+    const T* h = H_ + i * kMaxVars;
+    for (int j = 0; j < n; ++j) {
+      if (!std::isfinite(h[j])) {
+        q_ = 0;
+        return;
+      }
+    }
   }
   for (int j = 0; j < m; ++j) {
-    if (lbA_[j] > ubA_[j]) return QpStatus::kInfeasible;
     const T* a = A_ + j * kMaxVars;
     T s = T(0);
-    for (int i = 0; i < n; ++i) s += a[i] * a[i];
+    for (int i = 0; i < n; ++i) {
+      if (!std::isfinite(a[i])) {
+        q_ = 0;
+        return;
+      }
+      s += a[i] * a[i];
+    }
     anorm_[j] = std::sqrt(s);
   }
+  data_ok_ = true;
+  factorize_and_add();
+}
 
+// Factorisation and the initial active set (equalities, then prev_id_[0..prev_q_)).
+template <typename T, int kMaxVars, int kMaxCons>
+void DenseQp<T, kMaxVars, kMaxCons>::factorize_and_add() {
+  const int n = n_;
+  const int m = m_;
+  q_ = 0;
+  setup_ok_ = false;
+  regularized_ = false;
+  for (int i = 0; i < n + m; ++i) state_[i] = 0;
+  for (int j = 0; j < m; ++j) row_code_[j] = row_code(j);
   // Factorise; a singular H gets the proximal term eps I.
   prox_eps_ = T(0);
   if (!factorize(T(0))) {
@@ -619,9 +655,8 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_sta
     }
     prox_eps_ = settings_.prox_eps_rel * max_diag;
     regularized_ = true;
-    if (!factorize(prox_eps_)) return QpStatus::kNanDetected;  // H indefinite or not symmetric
+    if (!factorize(prox_eps_)) return;  // H indefinite or not symmetric
   }
-
   // Equalities first (never dropped), then the previous active set.
   for (int id = 0; id < n + m; ++id) {
     if (!is_equality(id)) continue;
@@ -629,12 +664,88 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_sta
     compute_d(id, 1);
     add_active(id, 1, T(0));  // a dependent equality is checked as a violated row later
   }
-  for (int k = 0; k < prev_q; ++k) {
+  for (int k = 0; k < prev_q_; ++k) {
     const int id = prev_id_[k];
+    prev_fin_[k] = 0;
     if (id >= n + m || state_[id] != 0) continue;
     if (!std::isfinite(bound_value(id, prev_side_[k]))) continue;
+    prev_fin_[k] = 1;
     compute_d(id, prev_side_[k]);
     add_active(id, prev_side_[k], T(0));
+  }
+  setup_ok_ = true;
+}
+
+// The general rows' bounds still give the set-up's decisions (lb, ub, H, A cannot have
+// changed: their writing accessors drop the prefactorisation).
+template <typename T, int kMaxVars, int kMaxCons>
+bool DenseQp<T, kMaxVars, kMaxCons>::setup_still_valid() const {
+  const int n = n_;
+  const int m = m_;
+  for (int j = 0; j < m; ++j) {
+    if (row_code(j) != row_code_[j]) return false;
+  }
+  for (int k = 0; k < prev_q_; ++k) {
+    const int id = prev_id_[k];
+    if (id < n || id >= n + m || prev_fin_[k] == 0) continue;
+    if (!std::isfinite(bound_value(id, prev_side_[k]))) return false;
+  }
+  // A previously active row skipped (prev_fin_ 0) because its bound was infinite must still be.
+  for (int k = 0; k < prev_q_; ++k) {
+    const int id = prev_id_[k];
+    if (id < n || id >= n + m || prev_fin_[k] != 0 || state_[id] != 0) continue;
+    if (std::isfinite(bound_value(id, prev_side_[k]))) return false;
+  }
+  return true;
+}
+
+template <typename T, int kMaxVars, int kMaxCons>
+QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_start) {
+  const int n = n_;
+  const int m = m_;
+  iterations_ = 0;
+  if (pre_valid_ && pre_warm_ == warm_start) {
+    // prefactor() did the set-up; redo its cheap part if the row bounds changed its decisions.
+    if (setup_ok_ && !setup_still_valid()) factorize_and_add();
+  } else {
+    setup(warm_start && have_active_set_);
+  }
+  pre_valid_ = false;
+  have_active_set_ = false;
+  const bool warm = setup_warm_;
+
+  // NaN (not inf: infinite bounds are allowed) in the vectors, then in H or A.
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(g_[i]) || std::isnan(lb_[i]) || std::isnan(ub_[i])) {
+      q_ = 0;
+      return QpStatus::kNanDetected;
+    }
+  }
+  for (int j = 0; j < m; ++j) {
+    if (std::isnan(lbA_[j]) || std::isnan(ubA_[j])) {
+      q_ = 0;
+      return QpStatus::kNanDetected;
+    }
+  }
+  if (!data_ok_) {
+    q_ = 0;
+    return QpStatus::kNanDetected;
+  }
+  for (int i = 0; i < n; ++i) {
+    if (lb_[i] > ub_[i]) {
+      q_ = 0;
+      return QpStatus::kInfeasible;
+    }
+  }
+  for (int j = 0; j < m; ++j) {
+    if (lbA_[j] > ubA_[j]) {
+      q_ = 0;
+      return QpStatus::kInfeasible;
+    }
+  }
+  if (!setup_ok_) {  // H indefinite or not symmetric even with the proximal shift
+    q_ = 0;
+    return QpStatus::kNanDetected;
   }
 
   QpStatus status = QpStatus::kOptimal;

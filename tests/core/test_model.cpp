@@ -96,6 +96,47 @@ TYPED_TEST(ModelTest, SparseSensitivityProductMatchesDense) {
   }
 }
 
+// f_sens_structured (what Rk4 uses) equals f_sens for every S with the sensitivity structure,
+// and that structure is closed: one RK4 interval from [I 0] stays inside it.
+TYPED_TEST(ModelTest, StructuredSensitivityMatchesGeneralOnSensitivityStructure) {
+  using T = TypeParam;
+  const QuadModel<T> m;
+  Rng rng(3);
+  // Structurally nonzero columns per row block (positions, angles, velocities, rates).
+  auto may_be_nonzero = [](int r, int c) {
+    const bool ang_col = c >= kPhi && c <= kPsi;
+    const bool rate_col = c >= kPhiDot && c <= kPsiDot;
+    const bool torque_col = c >= kNx + kU2;
+    if (r >= kPhiDot) return rate_col || torque_col;
+    if (r >= kPhi && r <= kPsi) return ang_col || rate_col || torque_col;
+    if (r >= kVx && r <= kVz) return c >= kPhi && !(c >= kX && c <= kZ);
+    return true;
+  };
+  for (int trial = 0; trial < 10; ++trial) {
+    T x[kNx], u[kNu], S[kNx * kNw];
+    random_point(&rng, x, u);
+    for (int r = 0; r < kNx; ++r)
+      for (int c = 0; c < kNw; ++c)
+        S[r * kNw + c] = may_be_nonzero(r, c) ? T(rng.uniform(-1, 1)) : T(0);
+    T xd1[kNx], xd2[kNx], dS1[kNx * kNw], dS2[kNx * kNw];
+    m.f_sens_structured(x, u, S, xd1, dS1);
+    m.f_sens(x, u, S, xd2, dS2);
+    for (int i = 0; i < kNx; ++i) EXPECT_EQ(xd1[i], xd2[i]);
+    for (int i = 0; i < kNx * kNw; ++i)
+      EXPECT_NEAR(double(dS1[i]), double(dS2[i]), 1e-12 * (1 + std::fabs(double(dS2[i])))) << i;
+  }
+  T x[kNx], u[kNu], xn[kNx], AB[kNx * kNw];
+  random_point(&rng, x, u);
+  Rk4<QuadModel<T>, 5>::integrate_sens(m, x, u, T(0.02), xn, AB);
+  for (int r = 0; r < kNx; ++r) {
+    for (int c = 0; c < kNw; ++c) {
+      if (!may_be_nonzero(r, c) && r != c) {
+        EXPECT_EQ(AB[r * kNw + c], T(0)) << r << "," << c;
+      }
+    }
+  }
+}
+
 TYPED_TEST(ModelTest, HoverIsAnEquilibrium) {
   using T = TypeParam;
   const QuadModel<T> m;

@@ -66,7 +66,7 @@ class Rk4 {
     for (int i = 0; i < kS; ++i) AB[i] = T(0);
     for (int i = 0; i < kNx; ++i) AB[i * kNw + i] = T(1);
     for (int s = 0; s < kSteps; ++s) {
-      m.f_sens(x_next, u, AB, k, dS);
+      call_f_sens(m, x_next, u, AB, k, dS);
       for (int i = 0; i < kNx; ++i) {
         acc[i] = k[i];
         xs[i] = x_next[i] + h2 * k[i];
@@ -75,7 +75,7 @@ class Rk4 {
         Sacc[i] = dS[i];
         Ss[i] = AB[i] + h2 * dS[i];
       }
-      m.f_sens(xs, u, Ss, k, dS);
+      call_f_sens(m, xs, u, Ss, k, dS);
       for (int i = 0; i < kNx; ++i) {
         acc[i] += T(2) * k[i];
         xs[i] = x_next[i] + h2 * k[i];
@@ -84,7 +84,7 @@ class Rk4 {
         Sacc[i] += T(2) * dS[i];
         Ss[i] = AB[i] + h2 * dS[i];
       }
-      m.f_sens(xs, u, Ss, k, dS);
+      call_f_sens(m, xs, u, Ss, k, dS);
       for (int i = 0; i < kNx; ++i) {
         acc[i] += T(2) * k[i];
         xs[i] = x_next[i] + h * k[i];
@@ -93,7 +93,7 @@ class Rk4 {
         Sacc[i] += T(2) * dS[i];
         Ss[i] = AB[i] + h * dS[i];
       }
-      m.f_sens(xs, u, Ss, k, dS);
+      call_f_sens(m, xs, u, Ss, k, dS);
       for (int i = 0; i < kNx; ++i) x_next[i] += h6 * (acc[i] + k[i]);
       for (int i = 0; i < kS; ++i) AB[i] += h6 * (Sacc[i] + dS[i]);
     }

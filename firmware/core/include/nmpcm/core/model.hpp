@@ -13,9 +13,16 @@
 //       forward sensitivity equations for S = d x / d(x0, u). This is where a model
 //       exploits its sparsity (identity blocks, zero blocks); the integrator stays generic.
 //   void input_bounds(T lo[kNu], T hi[kNu]) const;   hard input bounds
+// and optionally
+//   void f_sens_structured(x, u, S, xdot, dS) const;
+//       f_sens() for the S the integrator passes (d x / d(x0, u) started from [I 0]), free to
+//       skip the columns that are structurally zero in such an S. Rk4 uses it when present
+//       (call_f_sens below), f_sens() otherwise.
 #pragma once
 
 #include <cstddef>
+#include <type_traits>
+#include <utility>
 
 namespace nmpcm::core {
 
@@ -43,6 +50,30 @@ void dense_f_sens(const Model& model, const typename Model::Scalar* x,
       for (int k = 0; k < nx; ++k) acc += A[r * nx + k] * S[k * nw + c];
       dS[r * nw + c] = acc;
     }
+  }
+}
+
+// Detection of Model::f_sens_structured.
+template <class Model, class = void>
+struct HasStructuredSens : std::false_type {};
+template <class Model>
+struct HasStructuredSens<
+    Model, std::void_t<decltype(std::declval<const Model&>().f_sens_structured(
+               static_cast<const typename Model::Scalar*>(nullptr),
+               static_cast<const typename Model::Scalar*>(nullptr),
+               static_cast<const typename Model::Scalar*>(nullptr),
+               static_cast<typename Model::Scalar*>(nullptr),
+               static_cast<typename Model::Scalar*>(nullptr)))>> : std::true_type {};
+
+// The sensitivity right-hand side the integrator uses: the structured one when the model has it.
+template <class Model>
+void call_f_sens(const Model& model, const typename Model::Scalar* x,
+                 const typename Model::Scalar* u, const typename Model::Scalar* S,
+                 typename Model::Scalar* xdot, typename Model::Scalar* dS) {
+  if constexpr (HasStructuredSens<Model>::value) {
+    model.f_sens_structured(x, u, S, xdot, dS);
+  } else {
+    model.f_sens(x, u, S, xdot, dS);
   }
 }
 

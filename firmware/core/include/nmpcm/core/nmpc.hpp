@@ -398,6 +398,7 @@ class Nmpc {
         for (int c = 0; c < kNx; ++c) btl[a * kNx + c] = T(0);
         for (int r = 0; r < kNx; ++r) {
           const T b = AB[r * kNw + kNx + a];
+          if (b == T(0)) continue;  // structural zeros of B (most of them for the quadrotor)
           const T* lr = L + r * kNx;  // L symmetric: B' L row a = sum_r B[r][a] L[r][:]
           for (int c = 0; c < kNx; ++c) btl[a * kNx + c] += b * lr[c];
         }
@@ -410,14 +411,15 @@ class Nmpc {
         }
       }
       if (i == 0) break;
-      // LA = L * A
-      for (int r = 0; r < kNx; ++r) {
-        T* out = LA + r * kNx;
-        for (int c = 0; c < kNx; ++c) out[c] = T(0);
-        for (int m = 0; m < kNx; ++m) {
-          const T l = L[r * kNx + m];
-          const T* arow = AB + m * kNw;
-          for (int c = 0; c < kNx; ++c) out[c] += l * arow[c];
+      // LA = L * A, column by column of A so that A's structural zeros (about half of
+      // A for the quadrotor: identity blocks, decoupled rates) are skipped.
+      for (int r = 0; r < kNx * kNx; ++r) LA[r] = T(0);
+      for (int m = 0; m < kNx; ++m) {
+        const T* arow = AB + m * kNw;
+        for (int c = 0; c < kNx; ++c) {
+          const T a = arow[c];
+          if (a == T(0)) continue;
+          for (int r = 0; r < kNx; ++r) LA[r * kNx + c] += L[r * kNx + m] * a;
         }
       }
       // L = Qh + A' LA
@@ -427,6 +429,7 @@ class Nmpc {
         const T* larow = LA + m * kNx;
         for (int r = 0; r < kNx; ++r) {
           const T a = arow[r];
+          if (a == T(0)) continue;
           T* out = L + r * kNx;
           for (int c = 0; c < kNx; ++c) out[c] += a * larow[c];
         }
@@ -466,6 +469,7 @@ class Nmpc {
             T acc[dim(kNu)] = {};
             for (int m = 0; m < kNx; ++m) {
               const T a = ABk[r * kNw + m];
+              if (a == T(0)) continue;
               for (int b = 0; b < kNu; ++b) acc[b] += a * G[m * kNu + b];
             }
             for (int b = 0; b < kNu; ++b) G2[r * kNu + b] = acc[b];

@@ -301,16 +301,21 @@ bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
       li[j] = t * inv;
     }
   }
-  // In-place inverse of L, column by column (columns > j still hold L).
-  for (int j = 0; j < n; ++j) {
-    const T inv_jj = T(1) / J(j, j);
-    J(j, j) = inv_jj;
-    for (int i = j + 1; i < n; ++i) {
-      // Linv(i,j) = -(sum_{k=j}^{i-1} L(i,k) Linv(k,j)) / L(i,i)
-      T s = T(0);
-      for (int k = j; k < i; ++k) s += J(i, k) * J(k, j);
-      J(i, j) = -s / J(i, i);
+  // In-place inverse of L, row by row (rows < i already hold Linv):
+  // Linv(i,j) = -(sum_{k=j}^{i-1} L(i,k) Linv(k,j)) / L(i,i), accumulated over k as rows
+  // (contiguous, and a zero L(i,k) skips its row), in the same order of k for every j.
+  for (int i = 0; i < n; ++i) {
+    T* li = J_ + i * kMaxVars;
+    for (int j = 0; j < i; ++j) w_[j] = T(0);
+    for (int k = 0; k < i; ++k) {
+      const T l = li[k];
+      if (l == T(0)) continue;
+      const T* lk = J_ + k * kMaxVars;
+      for (int j = 0; j <= k; ++j) w_[j] += l * lk[j];
     }
+    const T lii = li[i];
+    for (int j = 0; j < i; ++j) li[j] = -w_[j] / lii;
+    li[i] = T(1) / lii;
   }
   // J = Linv' (upper triangular).
   for (int i = 0; i < n; ++i) {
@@ -609,27 +614,25 @@ void DenseQp<T, kMaxVars, kMaxCons>::setup(bool warm) {
   regularized_ = false;
   setup_ok_ = false;
   data_ok_ = false;
-  // NaN or inf in H or A.
+  // NaN or inf in H or A: x * 0 is 0 for a finite x and NaN otherwise, so the sums below
+  // are 0 exactly when every entry is finite (branch-free scan).
+  T bad = T(0);
   for (int i = 0; i < n; ++i) {
     const T* h = H_ + i * kMaxVars;
-    for (int j = 0; j < n; ++j) {
-      if (!std::isfinite(h[j])) {
-        q_ = 0;
-        return;
-      }
-    }
+    for (int j = 0; j < n; ++j) bad += h[j] * T(0);
   }
   for (int j = 0; j < m; ++j) {
     const T* a = A_ + j * kMaxVars;
     T s = T(0);
     for (int i = 0; i < n; ++i) {
-      if (!std::isfinite(a[i])) {
-        q_ = 0;
-        return;
-      }
+      bad += a[i] * T(0);
       s += a[i] * a[i];
     }
     anorm_[j] = std::sqrt(s);
+  }
+  if (bad != T(0)) {
+    q_ = 0;
+    return;
   }
   data_ok_ = true;
   factorize_and_add();

@@ -151,6 +151,58 @@ class QuadModel {
     dS[kPsiDot * kNw + kNx + kU4] += inv_izz_;
   }
 
+  // f_sens() for an S with the structure every sensitivity d x / d(x0, u) of this model has
+  // when it starts from [I 0] (what Rk4::integrate_sens passes): the rate rows are zero
+  // outside the rate and torque columns, and the angle rows (hence the velocity rows' product)
+  // outside the angle, rate and torque columns. The products are taken over those columns
+  // only; the other entries of the two product blocks are exactly zero and written as such.
+  // Same result as f_sens() for such an S (the skipped terms are exact zeros).
+  void f_sens_structured(const T x[kNx], const T u[kNu], const T S[kNx * kNw], T xdot[kNx],
+                         T dS[kNx * kNw]) const {
+    Trig t;
+    t.compute(x);
+    for (int i = 0; i < 6; ++i) xdot[i] = x[6 + i];
+    const T a = u[kU1] * inv_m_;
+    xdot[kVx] = (t.sps * t.sph + t.cps * t.sth * t.cph) * a;
+    xdot[kVy] = (t.sps * t.sth * t.cph - t.cps * t.sph) * a;
+    xdot[kVz] = t.cth * t.cph * a - p_.gravity_mps2;
+    rot_accel(x, u, xdot);
+
+    for (int i = 0; i < 6 * kNw; ++i) dS[i] = S[6 * kNw + i];
+    T ja[3][3];
+    T jt[3];
+    trans_jac(t, u[kU1], ja, jt);
+    // Columns where the angle rows of S can be nonzero: angles, rates, torques.
+    constexpr int kAngCols[9] = {kPhi,         kTheta,       kPsi,         kPhiDot,     kThetaDot,
+                                 kPsiDot,      kNx + kU2,    kNx + kU3,    kNx + kU4};
+    const T* s_ang = S + kPhi * kNw;
+    for (int r = 0; r < 3; ++r) {
+      T* out = dS + (kVx + r) * kNw;
+      for (int c = 0; c < kNw; ++c) out[c] = T(0);
+      for (int j = 0; j < 9; ++j) {
+        const int c = kAngCols[j];
+        out[c] = ja[r][0] * s_ang[c] + ja[r][1] * s_ang[kNw + c] + ja[r][2] * s_ang[2 * kNw + c];
+      }
+      out[kNx + kU1] += jt[r];
+    }
+    // Columns where the rate rows of S can be nonzero: rates, torques.
+    constexpr int kRateCols[6] = {kPhiDot, kThetaDot, kPsiDot, kNx + kU2, kNx + kU3, kNx + kU4};
+    T jw[3][3];
+    rot_jac(x, jw);
+    const T* s_rate = S + kPhiDot * kNw;
+    for (int r = 0; r < 3; ++r) {
+      T* out = dS + (kPhiDot + r) * kNw;
+      for (int c = 0; c < kNw; ++c) out[c] = T(0);
+      for (int j = 0; j < 6; ++j) {
+        const int c = kRateCols[j];
+        out[c] = jw[r][0] * s_rate[c] + jw[r][1] * s_rate[kNw + c] + jw[r][2] * s_rate[2 * kNw + c];
+      }
+    }
+    dS[kPhiDot * kNw + kNx + kU2] += inv_ixx_;
+    dS[kThetaDot * kNw + kNx + kU3] += inv_iyy_;
+    dS[kPsiDot * kNw + kNx + kU4] += inv_izz_;
+  }
+
  private:
   struct Trig {
     T sph, cph, sth, cth, sps, cps;

@@ -11,7 +11,7 @@
 // (O(n) extra for a simple bound, O(n m) to evaluate the general rows). Warm
 // start re-adds the previous active set to the new factorisation. A singular
 // (positive semi-definite) H is handled by proximal-point outer iterations on
-// H + eps I (see docs/qp.md). No heap, no exceptions; all storage is inside
+// H + eps I (see docs/controller.md). No heap, no exceptions; all storage is inside
 // the object (see workspace_bytes()).
 #pragma once
 
@@ -89,7 +89,7 @@ class DenseQp {
     }
     q_ = 0;
     have_active_set_ = false;
-    pre_valid_ = false;
+    prepared_ = false;
     iterations_ = 0;
   }
 
@@ -97,12 +97,11 @@ class DenseQp {
   int n_cons() const { return m_; }
 
   // Problem data, written by the caller before solve().
-  // H, lb, ub and A: writing access drops a prefactor() (it is redone by solve()).
-  T* H() { pre_valid_ = false; return H_; }    // kMaxVars x kMaxVars, symmetric (the full square is read)
-  T* g() { return g_; }                        // n
-  T* lb() { pre_valid_ = false; return lb_; }  // n, -inf allowed
-  T* ub() { pre_valid_ = false; return ub_; }  // n, +inf allowed
-  T* A() { pre_valid_ = false; return A_; }    // kMaxCons x kMaxVars
+  T* H() { return H_; }      // kMaxVars x kMaxVars, symmetric (the full square is read)
+  T* g() { return g_; }      // n
+  T* lb() { return lb_; }    // n, -inf allowed
+  T* ub() { return ub_; }    // n, +inf allowed
+  T* A() { return A_; }      // kMaxCons x kMaxVars
   T* lbA() { return lbA_; }  // m, -inf allowed
   T* ubA() { return ubA_; }  // m, +inf allowed
   const T* H() const { return H_; }
@@ -121,26 +120,21 @@ class DenseQp {
   void reset_warm_start() {
     q_ = 0;
     have_active_set_ = false;
-    pre_valid_ = false;
-  }
-
-  // Optional first half of solve(), for when H, A, lb and ub are known before g, lbA and ubA
-  // (the NMPC's preparation phase): checks H and A, factorises H and re-adds the warm-start
-  // active set (the O(n^3) and O(n^2 q) part). A following solve() with the same warm_start
-  // flag then starts from there, with the same result as without prefactor(), as long as H(),
-  // A(), lb() and ub() are not written in between (writing access drops the prefactorisation)
-  // and the equality pattern of lbA/ubA and the finiteness of the previously active row
-  // bounds are unchanged (solve() checks this and otherwise redoes the set-up).
-  void prefactor(bool warm_start) {
-    setup(warm_start && have_active_set_);
-    pre_valid_ = true;
-    pre_warm_ = warm_start;
+    prepared_ = false;
   }
 
   // Solve the problem. max_iterations bounds the number of active-set changes
   // (and proximal outer iterations). warm_start: start from the active set of
-  // the previous solve (the factorisation of H is always rebuilt from H()).
+  // the previous solve. The factorisation of H is rebuilt from H() unless
+  // prepare_factorization() was called since the last solve.
   QpStatus solve(int max_iterations, bool warm_start);
+
+  // The part of solve() that needs only H, A, lb and ub: factorise H and re-add the
+  // previous active set (warm_start) to the factorisation. Call it when those are final
+  // and before g, lbA, ubA are known (the NMPC's preparation phase); the next solve() then
+  // only runs the iterations. kOptimal when ready; kNanDetected if H or A is not finite or
+  // H is not positive (semi-)definite (solve() then returns that status).
+  QpStatus prepare_factorization(bool warm_start);
 
   const T* solution() const { return sol_; }  // n; never NaN
   // Multipliers with H z + g = y_bound + A' y_cons; y >= 0 where a lower side
@@ -203,20 +197,29 @@ class DenseQp {
     }
   }
 
-  bool factorize(T shift);
-  void setup(bool warm);
-  void factorize_and_add();
-  bool setup_still_valid() const;
-  int8_t row_code(int j) const {  // what the set-up read of general row j's bounds
-    const int id = n_ + j;
-    if (!is_equality(id)) return 0;
-    return std::isfinite(bound_value(id, 1)) ? 1 : 2;
+  // Rotation with c a + s b = h, c b - s a = 0. Scaled: in float, a * a + b * b of tiny
+  // entries (the J of a badly scaled H holds some below 1e-19) underflows to 0 and the
+  // unscaled form turns the whole factorisation into NaN.
+  static void givens(T a, T b, T* c, T* s, T* h) {
+    const T aa = std::fabs(a);
+    const T ab = std::fabs(b);
+    const T mx = aa > ab ? aa : ab;
+    const T an = a / mx;
+    const T bn = b / mx;
+    const T hn = std::sqrt(an * an + bn * bn);
+    *c = an / hn;
+    *s = bn / hn;
+    *h = mx * hn;
   }
+
+  bool factorize(T shift);
   bool add_active(int id, int side, T multiplier);
   void drop_active(int k);
   void solve_eqp(const T* gw);
   bool drop_negative_multipliers(const T* gw, int max_iterations);
   QpStatus dual_iterations(int max_iterations);
+  bool matrices_finite() const;
+  bool vectors_finite() const;
   void write_outputs(const T* z);
 
   // Problem data.
@@ -243,15 +246,9 @@ class DenseQp {
   int prev_side_[kNv];
   bool have_active_set_ = false;
   bool regularized_ = false;
-  // Set-up (factorisation + warm-start active set) state, see prefactor().
-  bool pre_valid_ = false;  // a prefactor() is pending for the next solve()
-  bool pre_warm_ = false;   // its warm_start flag
-  bool setup_warm_ = false; // the set-up started from the previous active set
-  bool data_ok_ = false;    // H and A finite
-  bool setup_ok_ = false;   // and H (possibly shifted) factorised
-  int prev_q_ = 0;          // warm-start active set size the set-up used
-  int8_t row_code_[kNc];    // row_code(j) seen by the set-up
-  int8_t prev_fin_[kNv];    // isfinite(bound) of each warm-start constraint seen by the set-up
+  bool prepared_ = false;        // prepare_factorization() ran since the last solve()
+  bool prepared_warm_ = false;   // ... and re-added a previous active set
+  QpStatus prepare_status_ = QpStatus::kOptimal;
   T prox_eps_ = T(0);
 
   // Iterates and workspace.
@@ -273,6 +270,35 @@ class DenseQp {
 
 // ---------------------------------------------------------------------------
 // Implementation.
+
+template <typename T, int kMaxVars, int kMaxCons>
+bool DenseQp<T, kMaxVars, kMaxCons>::matrices_finite() const {
+  // x * 0 is 0 for a finite x and NaN for inf or NaN, so the sum is 0 exactly when every
+  // entry of H and A is finite (a branch-free scan).
+  T bad = T(0);
+  for (int i = 0; i < n_; ++i) {
+    const T* h = H_ + i * kMaxVars;
+    for (int j = 0; j < n_; ++j) bad += h[j] * T(0);
+    if (std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
+  }
+  for (int j = 0; j < m_; ++j) {
+    const T* a = A_ + j * kMaxVars;
+    for (int i = 0; i < n_; ++i) bad += a[i] * T(0);
+  }
+  return bad == T(0);
+}
+
+// NaN (not inf: infinite bounds are allowed) in the vectors.
+template <typename T, int kMaxVars, int kMaxCons>
+bool DenseQp<T, kMaxVars, kMaxCons>::vectors_finite() const {
+  for (int i = 0; i < n_; ++i) {
+    if (!std::isfinite(g_[i]) || std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
+  }
+  for (int j = 0; j < m_; ++j) {
+    if (std::isnan(lbA_[j]) || std::isnan(ubA_[j])) return false;
+  }
+  return true;
+}
 
 // Cholesky H + shift I = L L' into J_, then J = L^-T (upper triangular).
 // Returns false if a pivot is below singular_tol * max diag (H singular).
@@ -348,10 +374,8 @@ bool DenseQp<T, kMaxVars, kMaxCons>::add_active(int id, int side, T multiplier) 
     const T b = d_[j];
     if (b == T(0)) continue;
     const T a = d_[j - 1];
-    const T h = std::sqrt(a * a + b * b);
-    const T ih = T(1) / h;
-    const T c = a * ih;
-    const T s = b * ih;
+    T c, s, h;
+    givens(a, b, &c, &s, &h);
     d_[j - 1] = h;
     d_[j] = T(0);
     for (int i = 0; i < n; ++i) {
@@ -388,10 +412,8 @@ void DenseQp<T, kMaxVars, kMaxCons>::drop_active(int k) {
     const T a = R(l, l);
     const T b = R(l + 1, l);
     if (b == T(0)) continue;
-    const T h = std::sqrt(a * a + b * b);
-    const T ih = T(1) / h;
-    const T c = a * ih;
-    const T s = b * ih;
+    T c, s, h;
+    givens(a, b, &c, &s, &h);
     R(l, l) = h;
     R(l + 1, l) = T(0);
     for (int col = l + 1; col < q - 1; ++col) {
@@ -597,57 +619,32 @@ void DenseQp<T, kMaxVars, kMaxCons>::write_outputs(const T* z) {
   }
 }
 
-// Set-up of a solve: keeps the previous active set (warm), checks H and A, computes |a_j|,
-// factorises H (proximal shift when singular) and re-adds equalities and the previous set.
 template <typename T, int kMaxVars, int kMaxCons>
-void DenseQp<T, kMaxVars, kMaxCons>::setup(bool warm) {
+QpStatus DenseQp<T, kMaxVars, kMaxCons>::prepare_factorization(bool warm_start) {
   const int n = n_;
   const int m = m_;
-  // Keep the previous active set for the warm start, then clear it.
-  prev_q_ = warm ? q_ : 0;
-  for (int k = 0; k < prev_q_; ++k) {
+  // Keep the previous active set for the warm start (a preparation not yet consumed by a
+  // solve holds it re-added), then clear it.
+  const bool warm = warm_start && (have_active_set_ || prepared_);
+  const int prev_q = warm ? q_ : 0;
+  for (int k = 0; k < prev_q; ++k) {
     prev_id_[k] = act_id_[k];
     prev_side_[k] = act_side_[k];
   }
+  q_ = 0;
   have_active_set_ = false;
-  setup_warm_ = warm;
   regularized_ = false;
-  setup_ok_ = false;
-  data_ok_ = false;
-  // NaN or inf in H or A: x * 0 is 0 for a finite x and NaN otherwise, so the sums below
-  // are 0 exactly when every entry is finite (branch-free scan).
-  T bad = T(0);
-  for (int i = 0; i < n; ++i) {
-    const T* h = H_ + i * kMaxVars;
-    for (int j = 0; j < n; ++j) bad += h[j] * T(0);
-  }
+  prepared_ = true;
+  prepared_warm_ = warm;
+  for (int i = 0; i < n + m; ++i) state_[i] = 0;
+  if (!matrices_finite()) return prepare_status_ = QpStatus::kNanDetected;
   for (int j = 0; j < m; ++j) {
     const T* a = A_ + j * kMaxVars;
     T s = T(0);
-    for (int i = 0; i < n; ++i) {
-      bad += a[i] * T(0);
-      s += a[i] * a[i];
-    }
+    for (int i = 0; i < n; ++i) s += a[i] * a[i];
     anorm_[j] = std::sqrt(s);
   }
-  if (bad != T(0)) {
-    q_ = 0;
-    return;
-  }
-  data_ok_ = true;
-  factorize_and_add();
-}
 
-// Factorisation and the initial active set (equalities, then prev_id_[0..prev_q_)).
-template <typename T, int kMaxVars, int kMaxCons>
-void DenseQp<T, kMaxVars, kMaxCons>::factorize_and_add() {
-  const int n = n_;
-  const int m = m_;
-  q_ = 0;
-  setup_ok_ = false;
-  regularized_ = false;
-  for (int i = 0; i < n + m; ++i) state_[i] = 0;
-  for (int j = 0; j < m; ++j) row_code_[j] = row_code(j);
   // Factorise; a singular H gets the proximal term eps I.
   prox_eps_ = T(0);
   if (!factorize(T(0))) {
@@ -658,48 +655,26 @@ void DenseQp<T, kMaxVars, kMaxCons>::factorize_and_add() {
     }
     prox_eps_ = settings_.prox_eps_rel * max_diag;
     regularized_ = true;
-    if (!factorize(prox_eps_)) return;  // H indefinite or not symmetric
+    if (!factorize(prox_eps_)) {
+      return prepare_status_ = QpStatus::kNanDetected;  // H indefinite or not symmetric
+    }
   }
-  // Equalities first (never dropped), then the previous active set.
-  for (int id = 0; id < n + m; ++id) {
-    if (!is_equality(id)) continue;
-    if (!std::isfinite(bound_value(id, 1))) continue;
+
+  // Equal simple bounds first (never dropped), then the previous active set. The general
+  // rows' bounds are not known yet: solve() drops a re-added row whose side is now infinite.
+  for (int id = 0; id < n; ++id) {
+    if (!is_equality(id) || !std::isfinite(lb_[id])) continue;
     compute_d(id, 1);
-    add_active(id, 1, T(0));  // a dependent equality is checked as a violated row later
+    add_active(id, 1, T(0));
   }
-  for (int k = 0; k < prev_q_; ++k) {
+  for (int k = 0; k < prev_q; ++k) {
     const int id = prev_id_[k];
-    prev_fin_[k] = 0;
     if (id >= n + m || state_[id] != 0) continue;
-    if (!std::isfinite(bound_value(id, prev_side_[k]))) continue;
-    prev_fin_[k] = 1;
+    if (id < n && !std::isfinite(bound_value(id, prev_side_[k]))) continue;
     compute_d(id, prev_side_[k]);
     add_active(id, prev_side_[k], T(0));
   }
-  setup_ok_ = true;
-}
-
-// The general rows' bounds still give the set-up's decisions (lb, ub, H, A cannot have
-// changed: their writing accessors drop the prefactorisation).
-template <typename T, int kMaxVars, int kMaxCons>
-bool DenseQp<T, kMaxVars, kMaxCons>::setup_still_valid() const {
-  const int n = n_;
-  const int m = m_;
-  for (int j = 0; j < m; ++j) {
-    if (row_code(j) != row_code_[j]) return false;
-  }
-  for (int k = 0; k < prev_q_; ++k) {
-    const int id = prev_id_[k];
-    if (id < n || id >= n + m || prev_fin_[k] == 0) continue;
-    if (!std::isfinite(bound_value(id, prev_side_[k]))) return false;
-  }
-  // A previously active row skipped (prev_fin_ 0) because its bound was infinite must still be.
-  for (int k = 0; k < prev_q_; ++k) {
-    const int id = prev_id_[k];
-    if (id < n || id >= n + m || prev_fin_[k] != 0 || state_[id] != 0) continue;
-    if (std::isfinite(bound_value(id, prev_side_[k]))) return false;
-  }
-  return true;
+  return prepare_status_ = QpStatus::kOptimal;
 }
 
 template <typename T, int kMaxVars, int kMaxCons>
@@ -707,30 +682,14 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_sta
   const int n = n_;
   const int m = m_;
   iterations_ = 0;
-  if (pre_valid_ && pre_warm_ == warm_start) {
-    // prefactor() did the set-up; redo its cheap part if the row bounds changed its decisions.
-    if (setup_ok_ && !setup_still_valid()) factorize_and_add();
-  } else {
-    setup(warm_start && have_active_set_);
+  if (!prepared_) prepare_factorization(warm_start);
+  prepared_ = false;
+  const bool warm = prepared_warm_;
+  if (prepare_status_ != QpStatus::kOptimal) {
+    q_ = 0;
+    return prepare_status_;
   }
-  pre_valid_ = false;
-  have_active_set_ = false;
-  const bool warm = setup_warm_;
-
-  // NaN (not inf: infinite bounds are allowed) in the vectors, then in H or A.
-  for (int i = 0; i < n; ++i) {
-    if (!std::isfinite(g_[i]) || std::isnan(lb_[i]) || std::isnan(ub_[i])) {
-      q_ = 0;
-      return QpStatus::kNanDetected;
-    }
-  }
-  for (int j = 0; j < m; ++j) {
-    if (std::isnan(lbA_[j]) || std::isnan(ubA_[j])) {
-      q_ = 0;
-      return QpStatus::kNanDetected;
-    }
-  }
-  if (!data_ok_) {
+  if (!vectors_finite()) {
     q_ = 0;
     return QpStatus::kNanDetected;
   }
@@ -746,9 +705,14 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_sta
       return QpStatus::kInfeasible;
     }
   }
-  if (!setup_ok_) {  // H indefinite or not symmetric even with the proximal shift
-    q_ = 0;
-    return QpStatus::kNanDetected;
+  // Re-added rows whose side has no bound now leave; equal general rows join.
+  for (int k = q_ - 1; k >= 0; --k) {
+    if (!std::isfinite(bound_value(act_id_[k], act_side_[k]))) drop_active(k);
+  }
+  for (int id = n; id < n + m; ++id) {
+    if (state_[id] != 0 || !is_equality(id) || !std::isfinite(bound_value(id, 1))) continue;
+    compute_d(id, 1);
+    add_active(id, 1, T(0));  // a dependent equality is checked as a violated row later
   }
 
   QpStatus status = QpStatus::kOptimal;

@@ -137,6 +137,24 @@ TYPED_TEST(ModelTest, StructuredSensitivityMatchesGeneralOnSensitivityStructure)
   }
 }
 
+// The compact path of Rk4::integrate_sens (closed-form position/velocity columns, the rest
+// integrated) gives the sensitivities of the full 16-column integration.
+TYPED_TEST(ModelTest, CompactSensitivityIntegrationMatchesFull) {
+  using T = TypeParam;
+  const QuadModel<T> m;
+  Rng rng(4);
+  for (int trial = 0; trial < 5; ++trial) {
+    T x[kNx], u[kNu];
+    random_point(&rng, x, u);
+    T xn1[kNx], xn2[kNx], AB1[kNx * kNw], AB2[kNx * kNw];
+    Rk4<QuadModel<T>, 3>::integrate_sens(m, x, u, T(0.02), xn1, AB1);
+    Rk4<QuadModel<T>, 3>::integrate_sens_full(m, x, u, T(0.02), xn2, AB2);
+    for (int i = 0; i < kNx; ++i) EXPECT_EQ(xn1[i], xn2[i]);
+    for (int i = 0; i < kNx * kNw; ++i)
+      EXPECT_NEAR(double(AB1[i]), double(AB2[i]), test::tol<T>() * (1 + std::fabs(double(AB2[i])))) << i;
+  }
+}
+
 TYPED_TEST(ModelTest, HoverIsAnEquilibrium) {
   using T = TypeParam;
   const QuadModel<T> m;

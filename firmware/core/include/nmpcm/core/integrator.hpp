@@ -52,6 +52,16 @@ class Rk4 {
   // derivative of the discrete RK4 map (what the OCP and IPOPT use).
   static void integrate_sens(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
                              T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+    if constexpr (HasCompactSens<Model>::value) {
+      integrate_sens_compact(m, x, u, dt_s, x_next, AB);
+    } else {
+      integrate_sens_full(m, x, u, dt_s, x_next, AB);
+    }
+  }
+
+  // integrate_sens() on all kNw columns of the sensitivity.
+  static void integrate_sens_full(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)],
+                                  T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
     constexpr int kS = kNx * kNw;
     const T h = dt_s / T(kSteps);
     const T h2 = h * T(0.5);
@@ -97,6 +107,64 @@ class Rk4 {
       for (int i = 0; i < kNx; ++i) x_next[i] += h6 * (acc[i] + k[i]);
       for (int i = 0; i < kS; ++i) AB[i] += h6 * (Sacc[i] + dS[i]);
     }
+  }
+
+ private:
+  // integrate_sens() for a model with closed-form sensitivity columns (model.hpp): the same
+  // RK4 recursion on the kSensCols integrated columns only, then both parts written to AB.
+  template <class M = Model>
+  static void integrate_sens_compact(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
+                                     T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+    constexpr int nc = M::kSensCols;
+    constexpr int kS = kNx * nc;
+    const T h = dt_s / T(kSteps);
+    const T h2 = h * T(0.5);
+    const T h6 = h / T(6);
+    T xs[dim(kNx)];
+    T k[dim(kNx)];
+    T acc[dim(kNx)];
+    T S[dim(kS)];
+    T Ss[dim(kS)];
+    T dS[dim(kS)];
+    T Sacc[dim(kS)];
+    for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
+    for (int r = 0; r < kNx; ++r)
+      for (int c = 0; c < nc; ++c) S[r * nc + c] = M::kSensCol[c] == r ? T(1) : T(0);
+    for (int s = 0; s < kSteps; ++s) {
+      m.f_sens_compact(x_next, u, S, k, dS);
+      for (int i = 0; i < kNx; ++i) {
+        acc[i] = k[i];
+        xs[i] = x_next[i] + h2 * k[i];
+      }
+      for (int i = 0; i < kS; ++i) {
+        Sacc[i] = dS[i];
+        Ss[i] = S[i] + h2 * dS[i];
+      }
+      m.f_sens_compact(xs, u, Ss, k, dS);
+      for (int i = 0; i < kNx; ++i) {
+        acc[i] += T(2) * k[i];
+        xs[i] = x_next[i] + h2 * k[i];
+      }
+      for (int i = 0; i < kS; ++i) {
+        Sacc[i] += T(2) * dS[i];
+        Ss[i] = S[i] + h2 * dS[i];
+      }
+      m.f_sens_compact(xs, u, Ss, k, dS);
+      for (int i = 0; i < kNx; ++i) {
+        acc[i] += T(2) * k[i];
+        xs[i] = x_next[i] + h * k[i];
+      }
+      for (int i = 0; i < kS; ++i) {
+        Sacc[i] += T(2) * dS[i];
+        Ss[i] = S[i] + h * dS[i];
+      }
+      m.f_sens_compact(xs, u, Ss, k, dS);
+      for (int i = 0; i < kNx; ++i) x_next[i] += h6 * (acc[i] + k[i]);
+      for (int i = 0; i < kS; ++i) S[i] += h6 * (Sacc[i] + dS[i]);
+    }
+    m.sens_fixed_columns(dt_s, AB);
+    for (int r = 0; r < kNx; ++r)
+      for (int c = 0; c < nc; ++c) AB[r * kNw + M::kSensCol[c]] = S[r * nc + c];
   }
 };
 

@@ -18,6 +18,13 @@
 //       f_sens() for the S the integrator passes (d x / d(x0, u) started from [I 0]), free to
 //       skip the columns that are structurally zero in such an S. Rk4 uses it when present
 //       (call_f_sens below), f_sens() otherwise.
+//   static constexpr int kSensCols; static constexpr int kSensCol[kSensCols];
+//   void f_sens_compact(x, u, S, xdot, dS) const;   S, dS: kNx x kSensCols
+//   void sens_fixed_columns(T dt_s, T AB[kNx * kNw]) const;
+//       a model whose sensitivity has columns known in closed form (for the quadrotor those of
+//       the initial position and velocity) integrates only the other columns kSensCol
+//       (f_sens_compact: f_sens restricted to them) and writes the known ones itself; Rk4
+//       takes this path when all three are present (HasCompactSens below).
 #pragma once
 
 #include <cstddef>
@@ -64,6 +71,22 @@ struct HasStructuredSens<
                static_cast<const typename Model::Scalar*>(nullptr),
                static_cast<typename Model::Scalar*>(nullptr),
                static_cast<typename Model::Scalar*>(nullptr)))>> : std::true_type {};
+
+// Detection of the compact-sensitivity hooks.
+template <class Model, class = void>
+struct HasCompactSens : std::false_type {};
+template <class Model>
+struct HasCompactSens<
+    Model, std::void_t<decltype(Model::kSensCols), decltype(Model::kSensCol[0]),
+                       decltype(std::declval<const Model&>().f_sens_compact(
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::Scalar*>(nullptr))),
+                       decltype(std::declval<const Model&>().sens_fixed_columns(
+                           typename Model::Scalar(0),
+                           static_cast<typename Model::Scalar*>(nullptr)))>> : std::true_type {};
 
 // The sensitivity right-hand side the integrator uses: the structured one when the model has it.
 template <class Model>

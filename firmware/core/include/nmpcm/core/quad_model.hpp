@@ -203,6 +203,69 @@ class QuadModel {
     dS[kPsiDot * kNw + kNx + kU4] += inv_izz_;
   }
 
+  // Compact sensitivities (optional model hook, see model.hpp): of the 16 columns of
+  // S = d x / d(x0, u), those of the initial position and velocity are known in closed form for
+  // this model (accelerations do not depend on position or velocity): d x / d p0 = [I; 0; 0; 0]
+  // and d x / d v0 = [t I; 0; I; 0]. Only the other kSensCols columns are integrated.
+  static constexpr int kSensCols = 10;
+  static constexpr int kSensCol[kSensCols] = {kPhi,      kTheta,    kPsi,      kPhiDot,  kThetaDot,
+                                             kPsiDot,   kNx + kU1, kNx + kU2, kNx + kU3, kNx + kU4};
+
+  // f_sens() on the integrated columns only: S and dS are kNx x kSensCols (row-major, columns
+  // in kSensCol order), S has the structure of a sensitivity started from [I 0] (the rate rows
+  // are zero in the angle and U1 columns, the angle rows in the U1 column).
+  void f_sens_compact(const T x[kNx], const T u[kNu], const T S[kNx * kSensCols], T xdot[kNx],
+                      T dS[kNx * kSensCols]) const {
+    constexpr int nc = kSensCols;
+    Trig t;
+    t.compute(x);
+    for (int i = 0; i < 6; ++i) xdot[i] = x[6 + i];
+    const T a = u[kU1] * inv_m_;
+    xdot[kVx] = (t.sps * t.sph + t.cps * t.sth * t.cph) * a;
+    xdot[kVy] = (t.sps * t.sth * t.cph - t.cps * t.sph) * a;
+    xdot[kVz] = t.cth * t.cph * a - p_.gravity_mps2;
+    rot_accel(x, u, xdot);
+
+    for (int i = 0; i < 6 * nc; ++i) dS[i] = S[6 * nc + i];
+    T ja[3][3];
+    T jt[3];
+    trans_jac(t, u[kU1], ja, jt);
+    const T* s_ang = S + kPhi * nc;
+    for (int r = 0; r < 3; ++r) {
+      T* out = dS + (kVx + r) * nc;
+      for (int c = 0; c < nc; ++c) {
+        out[c] = ja[r][0] * s_ang[c] + ja[r][1] * s_ang[nc + c] + ja[r][2] * s_ang[2 * nc + c];
+      }
+      out[6] += jt[r];  // U1 column
+    }
+    T jw[3][3];
+    rot_jac(x, jw);
+    const T* s_rate = S + kPhiDot * nc;
+    for (int r = 0; r < 3; ++r) {
+      T* out = dS + (kPhiDot + r) * nc;
+      for (int c = 0; c < 3; ++c) out[c] = T(0);
+      out[6] = T(0);
+      for (int c = 3; c < nc; ++c) {
+        if (c == 6) continue;
+        out[c] = jw[r][0] * s_rate[c] + jw[r][1] * s_rate[nc + c] + jw[r][2] * s_rate[2 * nc + c];
+      }
+    }
+    dS[kPhiDot * nc + 7] += inv_ixx_;
+    dS[kThetaDot * nc + 8] += inv_iyy_;
+    dS[kPsiDot * nc + 9] += inv_izz_;
+  }
+
+  // The closed-form columns of AB = [d phi/dx | d phi/du] (kNx x kNw) after dt_s: position
+  // and velocity columns.
+  void sens_fixed_columns(T dt_s, T AB[kNx * kNw]) const {
+    for (int r = 0; r < kNx; ++r) {
+      for (int c = kX; c <= kZ; ++c) AB[r * kNw + c] = r == c ? T(1) : T(0);
+      for (int c = kVx; c <= kVz; ++c) {
+        AB[r * kNw + c] = r == c ? T(1) : (r == c - kVx ? dt_s : T(0));
+      }
+    }
+  }
+
  private:
   struct Trig {
     T sph, cph, sth, cth, sps, cps;

@@ -273,20 +273,19 @@ class DenseQp {
 
 template <typename T, int kMaxVars, int kMaxCons>
 bool DenseQp<T, kMaxVars, kMaxCons>::matrices_finite() const {
+  // x * 0 is 0 for a finite x and NaN for inf or NaN, so the sum is 0 exactly when every
+  // entry of H and A is finite (a branch-free scan).
+  T bad = T(0);
   for (int i = 0; i < n_; ++i) {
     const T* h = H_ + i * kMaxVars;
-    for (int j = 0; j < n_; ++j) {
-      if (!std::isfinite(h[j])) return false;
-    }
+    for (int j = 0; j < n_; ++j) bad += h[j] * T(0);
     if (std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
   }
   for (int j = 0; j < m_; ++j) {
     const T* a = A_ + j * kMaxVars;
-    for (int i = 0; i < n_; ++i) {
-      if (!std::isfinite(a[i])) return false;
-    }
+    for (int i = 0; i < n_; ++i) bad += a[i] * T(0);
   }
-  return true;
+  return bad == T(0);
 }
 
 // NaN (not inf: infinite bounds are allowed) in the vectors.
@@ -328,23 +327,26 @@ bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
       li[j] = t * inv;
     }
   }
-  // In-place inverse of L, column by column (columns > j still hold L).
-  for (int j = 0; j < n; ++j) {
-    const T inv_jj = T(1) / J(j, j);
-    J(j, j) = inv_jj;
-    for (int i = j + 1; i < n; ++i) {
-      // Linv(i,j) = -(sum_{k=j}^{i-1} L(i,k) Linv(k,j)) / L(i,i)
-      T s = T(0);
-      for (int k = j; k < i; ++k) s += J(i, k) * J(k, j);
-      J(i, j) = -s / J(i, i);
+  // J = L^-T (upper triangular), by rows from the bottom: L' J = I gives
+  // J(i,:) = (e_i' - sum_{k>i} L(k,i) J(k,:)) / L(i,i). Row k of J_ holds L(k, <k) left of
+  // its diagonal and J(k, >=k) from it, so no row overwrites what is still needed (the
+  // diagonal of L is kept in w_), and every update is a contiguous row operation.
+  for (int i = 0; i < n; ++i) w_[i] = J(i, i);
+  for (int i = n - 1; i >= 0; --i) {
+    T* ri = J_ + i * kMaxVars;
+    const T inv = T(1) / w_[i];
+    ri[i] = inv;
+    for (int c = i + 1; c < n; ++c) ri[c] = T(0);
+    for (int k = i + 1; k < n; ++k) {
+      const T lki = J_[k * kMaxVars + i] * inv;
+      if (lki == T(0)) continue;
+      const T* rk = J_ + k * kMaxVars;
+      for (int c = k; c < n; ++c) ri[c] -= lki * rk[c];
     }
   }
-  // J = Linv' (upper triangular).
-  for (int i = 0; i < n; ++i) {
-    for (int j = i + 1; j < n; ++j) {
-      J(i, j) = J(j, i);
-      J(j, i) = T(0);
-    }
+  for (int i = 1; i < n; ++i) {
+    T* ri = J_ + i * kMaxVars;
+    for (int c = 0; c < i; ++c) ri[c] = T(0);
   }
   return true;
 }

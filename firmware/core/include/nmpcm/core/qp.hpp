@@ -273,20 +273,19 @@ class DenseQp {
 
 template <typename T, int kMaxVars, int kMaxCons>
 bool DenseQp<T, kMaxVars, kMaxCons>::matrices_finite() const {
+  // x * 0 is 0 for a finite x and NaN for inf or NaN, so the sum is 0 exactly when every
+  // entry of H and A is finite (a branch-free scan).
+  T bad = T(0);
   for (int i = 0; i < n_; ++i) {
     const T* h = H_ + i * kMaxVars;
-    for (int j = 0; j < n_; ++j) {
-      if (!std::isfinite(h[j])) return false;
-    }
+    for (int j = 0; j < n_; ++j) bad += h[j] * T(0);
     if (std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
   }
   for (int j = 0; j < m_; ++j) {
     const T* a = A_ + j * kMaxVars;
-    for (int i = 0; i < n_; ++i) {
-      if (!std::isfinite(a[i])) return false;
-    }
+    for (int i = 0; i < n_; ++i) bad += a[i] * T(0);
   }
-  return true;
+  return bad == T(0);
 }
 
 // NaN (not inf: infinite bounds are allowed) in the vectors.

@@ -65,6 +65,10 @@ void LatencyAccount::add_pong(const link::PingSample& s) {
   }
   if (samples_.size() > window_) samples_.erase(samples_.begin());
   est_ = link::estimate_clock(samples_, 0.25, 4);
+  // A drift fitted over less than kMinDriftSpanUs is noise (8 Pings within a
+  // millisecond give any slope): offset only until the samples span enough time.
+  const double span = static_cast<double>(samples_.back().host_tx_us) - static_cast<double>(samples_.front().host_tx_us);
+  if (est_.valid && span < kMinDriftSpanUs) est_.drift_ppm = 0.0;
 }
 
 void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
@@ -86,6 +90,15 @@ void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
     t->clock_drift_ppm = 0;
     mcu_rx_host = static_cast<double>(x.mcu_rx_us) - known_offset_us_;
     mcu_tx_host = static_cast<double>(x.mcu_tx_us) - known_offset_us_;
+  } else if (est_.valid && (!steady_ || std::fabs(est_.drift_ppm) > kMaxClockDriftPpm)) {
+    // Not a crystal next to ours (QEMU's -icount virtual time runs at a fraction of the
+    // host's rate, with jumps): no uplink/downlink split; total and solve still hold.
+    t->clock_valid = 0;
+    t->clock_offset_us = est_.host_to_mcu_us(tx) - tx;
+    t->clock_drift_ppm = est_.drift_ppm;
+    t->uplink_us = 0;
+    t->downlink_us = 0;
+    return;
   } else if (est_.valid) {
     t->clock_valid = 1;
     t->clock_offset_us = est_.host_to_mcu_us(tx) - tx;

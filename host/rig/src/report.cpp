@@ -339,10 +339,17 @@ std::vector<std::string> export_csv(const RunLog& log, const std::string& dir) {
   {
     Csv c(path(kChTiming));
     c.h("utime").h("tick").h("round_trip_wall_ns").h("host_solve_wall_ns").h("delay_us").h("solve_us")
-        .h("qp_iterations").h("armed").h("u", 4).h("rotor_cmd_radps", 4).end();
+        .h("qp_iterations").h("armed").h("u", 4).h("rotor_cmd_radps", 4)
+        // latency accounting (latency_report.hpp)
+        .h("host_tx_us").h("host_rx_us").h("mcu_rx_us").h("mcu_solve_start_us").h("mcu_solve_end_us").h("mcu_tx_us")
+        .h("clock_valid").h("clock_offset_us").h("clock_drift_ppm").h("uplink_us").h("queue_us").h("mcu_solve_us")
+        .h("downlink_us").h("total_us").h("ping_rtt_us").h("deadline_miss").end();
     for (const auto& e : log.timing)
       c.v(e.utime).v(e.tick).v(e.round_trip_wall_ns).v(e.host_solve_wall_ns).v(e.delay_us).v(e.solve_us)
-          .v(e.qp_iterations).v(int{e.armed}).v(e.u).v(e.rotor_cmd_radps).end();
+          .v(e.qp_iterations).v(int{e.armed}).v(e.u).v(e.rotor_cmd_radps)
+          .v(e.host_tx_us).v(e.host_rx_us).v(e.mcu_rx_us).v(e.mcu_solve_start_us).v(e.mcu_solve_end_us).v(e.mcu_tx_us)
+          .v(int{e.clock_valid}).v(e.clock_offset_us).v(e.clock_drift_ppm).v(e.uplink_us).v(e.queue_us)
+          .v(e.mcu_solve_us).v(e.downlink_us).v(e.total_us).v(e.ping_rtt_us).v(int{e.deadline_miss}).end();
   }
   for (const auto* ch : {kChWireTx, kChWireRx}) {
     const auto& v = std::string(ch) == kChWireTx ? log.wire_tx : log.wire_rx;

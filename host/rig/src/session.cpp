@@ -616,6 +616,8 @@ SessionResult Session::run() {
   }
 
   write_manifest_(true);
+  // QEMU's -icount clock is virtual time, not a crystal running beside the host's.
+  account_->set_steady_clock(hello_ack_.board != static_cast<uint8_t>(proto::Board::kQemuM7));
 
   // Arming: controller, horizon, estimator, period.
   proto::Config cfg;

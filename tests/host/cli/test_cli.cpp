@@ -110,7 +110,9 @@ TEST(Cli, ExportWritesOneCsvPerChannel) {
   std::getline(f, header);
   EXPECT_EQ(header,
             "utime,tick,round_trip_wall_ns,host_solve_wall_ns,delay_us,solve_us,qp_iterations,armed,u_0,u_1,u_2,u_3,"
-            "rotor_cmd_radps_0,rotor_cmd_radps_1,rotor_cmd_radps_2,rotor_cmd_radps_3");
+            "rotor_cmd_radps_0,rotor_cmd_radps_1,rotor_cmd_radps_2,rotor_cmd_radps_3,host_tx_us,host_rx_us,"
+            "mcu_rx_us,mcu_solve_start_us,mcu_solve_end_us,mcu_tx_us,clock_valid,clock_offset_us,clock_drift_ppm,"
+            "uplink_us,queue_us,mcu_solve_us,downlink_us,total_us,ping_rtt_us,deadline_miss");
   int rows = 0;
   while (std::getline(f, row)) ++rows;
   EXPECT_EQ(rows, 5);

@@ -66,6 +66,13 @@ class HostClock {
   std::chrono::steady_clock::time_point start_;
 };
 
+// A fitted MCU clock drifting more than this against the host's is not a crystal
+// oscillator (they stay within ~100 ppm) but an emulator's virtual time: the
+// uplink/downlink split is then not given (timing_t.clock_valid = 0).
+inline constexpr double kMaxClockDriftPpm = 2000.0;
+// Drift is fitted only once the Ping samples span this long [us, host].
+inline constexpr double kMinDriftSpanUs = 1.0e6;
+
 // The times of one control tick and what they give.
 struct TickTimes {
   int64_t host_tx_us = 0;  // [us, host] SensorFrame written
@@ -88,6 +95,9 @@ class LatencyAccount {
   void add_pong(const link::PingSample& s);
   // In-process MCU: MCU time minus host time, as the rig just set it.
   void set_known_offset(double offset_us) { known_offset_us_ = offset_us; }
+  // False for an MCU whose clock is an emulator's virtual time (the qemu board):
+  // no uplink/downlink split, as for a drift beyond kMaxClockDriftPpm.
+  void set_steady_clock(bool steady) { steady_ = steady; }
   const link::ClockEstimate& estimate() const { return est_; }
   size_t pongs() const { return samples_.size(); }
   const std::vector<double>& rtts_us() const { return rtts_; }  // every Ping round trip [us]
@@ -100,6 +110,7 @@ class LatencyAccount {
   bool virtual_;
   size_t window_;
   double known_offset_us_ = 0;
+  bool steady_ = true;
   std::vector<link::PingSample> samples_;
   std::vector<double> rtts_;
   link::ClockEstimate est_;

@@ -327,26 +327,30 @@ bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
       li[j] = t * inv;
     }
   }
-  // J = L^-T (upper triangular), by rows from the bottom: L' J = I gives
-  // J(i,:) = (e_i' - sum_{k>i} L(k,i) J(k,:)) / L(i,i). Row k of J_ holds L(k, <k) left of
-  // its diagonal and J(k, >=k) from it, so no row overwrites what is still needed (the
-  // diagonal of L is kept in w_), and every update is a contiguous row operation.
-  for (int i = 0; i < n; ++i) w_[i] = J(i, i);
-  for (int i = n - 1; i >= 0; --i) {
-    T* ri = J_ + i * kMaxVars;
-    const T inv = T(1) / w_[i];
-    ri[i] = inv;
-    for (int c = i + 1; c < n; ++c) ri[c] = T(0);
-    for (int k = i + 1; k < n; ++k) {
-      const T lki = J_[k * kMaxVars + i] * inv;
-      if (lki == T(0)) continue;
-      const T* rk = J_ + k * kMaxVars;
-      for (int c = k; c < n; ++c) ri[c] -= lki * rk[c];
+  // In-place inverse of L, row by row (rows < i already hold Linv):
+  // Linv(i,j) = -(sum_{k=j}^{i-1} L(i,k) Linv(k,j)) / L(i,i), accumulated over k as rows
+  // (contiguous, and a zero L(i,k) skips its row), in the same order of k for every j.
+  // Fewer instructions than the bottom-up L' J = I rows (M7: -24 k per RTI at N = 10,
+  // -133 k at N = 20; x86 -10 k at N = 10).
+  for (int i = 0; i < n; ++i) {
+    T* li = J_ + i * kMaxVars;
+    for (int j = 0; j < i; ++j) w_[j] = T(0);
+    for (int k = 0; k < i; ++k) {
+      const T l = li[k];
+      if (l == T(0)) continue;
+      const T* lk = J_ + k * kMaxVars;
+      for (int j = 0; j <= k; ++j) w_[j] += l * lk[j];
     }
+    const T lii = li[i];
+    for (int j = 0; j < i; ++j) li[j] = -w_[j] / lii;
+    li[i] = T(1) / lii;
   }
-  for (int i = 1; i < n; ++i) {
-    T* ri = J_ + i * kMaxVars;
-    for (int c = 0; c < i; ++c) ri[c] = T(0);
+  // J = Linv' (upper triangular).
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      J(i, j) = J(j, i);
+      J(j, i) = T(0);
+    }
   }
   return true;
 }

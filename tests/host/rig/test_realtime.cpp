@@ -8,6 +8,7 @@
 #include "nmpcm/link/transport.hpp"
 #include "nmpcm/protocol/messages.hpp"
 #include "nmpcm/rig/emulated_transport.hpp"
+#include "nmpcm/rig/latency_report.hpp"
 #include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/session.hpp"
@@ -210,4 +211,44 @@ TEST(RealLinks, LockstepOnPtyAccountsLatency) {
     EXPECT_GE(t.total_us, t.mcu_solve_us);
     EXPECT_GE(t.host_rx_us, t.host_tx_us);
   }
+}
+
+// The report's latency figures from synthetic ticks: percentiles, deadline misses
+// (late command or long solve), jitter only in realtime, histograms add up.
+TEST(LatencyReport, FiguresFromTimingEvents) {
+  RunLog log;
+  for (int k = 0; k < 100; ++k) {
+    nmpcm_lcm::timing_t t{};
+    t.tick = k;
+    t.solve_us = k == 50 ? 25000 : 100;  // one solve longer than the 20 ms period
+    t.host_tx_us = 20000LL * k + (k % 2 == 0 ? 0 : 300);  // frames alternately 300 us late
+    t.total_us = k < 10 ? 30000.0 : 1000.0;                // the first 10 answers late
+    t.host_rx_us = t.host_tx_us + static_cast<int64_t>(t.total_us);
+    t.clock_valid = 1;
+    t.uplink_us = 200;
+    t.downlink_us = 300;
+    t.queue_us = 5;
+    t.mcu_solve_us = 100;
+    t.ping_rtt_us = k % 5 == 0 ? 450.0 : 0.0;
+    t.deadline_miss = t.total_us > 20000 ? 1 : 0;
+    log.timing.push_back(t);
+  }
+  nlohmann::json man = {{"control_period_s", 0.02}, {"mode", "realtime"},
+                        {"rt", {{"sched_fifo", true}, {"mlock", false}}}};
+  const nlohmann::json j = latency_report(log, man);
+  EXPECT_EQ(j["deadline_misses"].get<int>(), 11);
+  EXPECT_EQ(j["latency_us"]["total"]["p50"].get<double>(), 1000.0);
+  EXPECT_EQ(j["latency_us"]["total"]["max"].get<double>(), 30000.0);
+  EXPECT_EQ(j["latency_us"]["uplink"]["p99"].get<double>(), 200.0);
+  EXPECT_EQ(j["rtt_us"]["n"].get<int>(), 20);
+  EXPECT_EQ(j["period_jitter_us"]["max"].get<double>(), 300.0);
+  EXPECT_EQ(j["rt"]["sched_fifo"].get<bool>(), true);
+  int sum = 0;
+  for (int c : j["latency_histograms"]["total"]["counts"]) sum += c;
+  EXPECT_EQ(sum, 100);
+  man["mode"] = "lockstep";
+  EXPECT_TRUE(latency_report(log, man)["period_jitter_us"].is_null());
+  const std::string md = latency_markdown(nlohmann::json{{"timing", j}});
+  EXPECT_NE(md.find("Histogram of total latency"), std::string::npos);
+  EXPECT_NE(md.find("SCHED_FIFO: yes, mlockall: no"), std::string::npos);
 }

@@ -13,6 +13,18 @@ namespace nmpcm::rig {
 
 namespace proto = nmpcm::protocol;
 
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitizedBuild = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kSanitizedBuild = true;
+#else
+constexpr bool kSanitizedBuild = false;
+#endif
+#else
+constexpr bool kSanitizedBuild = false;
+#endif
+
 uint16_t session_sensor_timeout_ms(const std::string& mode, bool virtual_clock) {
   if (mode == "lockstep" && !virtual_clock) return kLockstepSensorTimeoutMs;
   return 0;
@@ -29,7 +41,10 @@ RealtimeGuard::RealtimeGuard(bool want) {
   // (with a limit, MCL_FUTURE could make later allocations fail).
   rlimit lim{};
   const bool unlimited = ::getrlimit(RLIMIT_MEMLOCK, &lim) == 0 && lim.rlim_cur == RLIM_INFINITY;
-  if (::mlockall(MCL_CURRENT | (unlimited ? MCL_FUTURE : 0)) == 0) {
+  if (kSanitizedBuild) {
+    // AddressSanitizer's shadow is terabytes of mapped address space: never lock it.
+    notes_ += "mlockall: skipped under AddressSanitizer; ";
+  } else if (::mlockall(MCL_CURRENT | (unlimited ? MCL_FUTURE : 0)) == 0) {
     mlock_ = true;
   } else {
     notes_ += std::string("mlockall: ") + std::strerror(errno) + "; ";

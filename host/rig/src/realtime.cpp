@@ -105,6 +105,10 @@ void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
     t->clock_drift_ppm = 0;
     mcu_rx_host = static_cast<double>(x.mcu_rx_us) - known_offset_us_;
     mcu_tx_host = static_cast<double>(x.mcu_tx_us) - known_offset_us_;
+    // Its microsecond clock may stand still inside a write (the rig sets it): the solve
+    // is the cycle counter's, and the send is no earlier than receive + solve.
+    t->mcu_solve_us = static_cast<double>(x.solve_us);
+    mcu_tx_host = std::max(mcu_tx_host, mcu_rx_host + t->mcu_solve_us);
   } else if (est_.valid && (!steady_ || std::fabs(est_.drift_ppm) > kMaxClockDriftPpm)) {
     // Not a crystal next to ours (QEMU's -icount virtual time runs at a fraction of the
     // host's rate, with jumps): no uplink/downlink split; total and solve still hold.
@@ -218,6 +222,7 @@ void RealtimeLoop::on_command(const proto::MotorCommand& mc) {
   times.mcu_solve_start_us = mc.t_solve_start_us;
   times.mcu_solve_end_us = mc.t_solve_end_us;
   times.mcu_tx_us = mc.t_tx_us;
+  times.solve_us = mc.solve_us;
   account_.derive(times, &tt);
   tt.ping_rtt_us = last_rtt_us_;
   last_rtt_us_ = 0;

@@ -794,6 +794,7 @@ SessionResult Session::run() {
       times.mcu_solve_start_us = mc.t_solve_start_us;
       times.mcu_solve_end_us = mc.t_solve_end_us;
       times.mcu_tx_us = mc.t_tx_us;
+      times.solve_us = mc.solve_us;
       account_->derive(times, &tt);
       tt.ping_rtt_us = last_rtt_us_;
       last_rtt_us_ = 0;

@@ -78,6 +78,7 @@ struct TickTimes {
   int64_t host_tx_us = 0;  // [us, host] SensorFrame written
   int64_t host_rx_us = 0;  // [us, host] MotorCommand decoded
   uint64_t mcu_rx_us = 0, mcu_solve_start_us = 0, mcu_solve_end_us = 0, mcu_tx_us = 0;  // [us, MCU]
+  uint32_t solve_us = 0;  // [us] MotorCommand.solve_us (cycle counter): the in-process MCU's solve
 };
 
 // Clock offset (Ping/Pong, with drift, link::estimate_clock over a sliding window)

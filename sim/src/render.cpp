@@ -306,6 +306,7 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
     mjr_render(viewport, &scn, &con);
     mjr_readPixels(rgb.data(), nullptr, viewport, &con);
     if (std::fwrite(rgb.data(), 1, rgb.size(), pipe) != rgb.size()) write_failed = true;
+    if (opt.on_frame) opt.on_frame(frame + 1, n_frames);
   }
   const int status = pclose(pipe);
   if (write_failed || status != 0)

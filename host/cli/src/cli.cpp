@@ -19,6 +19,7 @@
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/rig/session.hpp"
 #include "nmpcm/sim/scenario.hpp"
+#include "render_cmd.hpp"
 
 namespace nmpcm::cli {
 
@@ -221,6 +222,9 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   auto* cmp_seed_opt = cmp->add_option("--seed", cmp_seed, "Run seed (default: the scenario's)");
   cmp->add_flag("-q,--quiet", cmp_quiet, "No progress lines");
 
+  RenderArgs rna;
+  CLI::App* rnd = add_render_command(app, rna);
+
   std::vector<std::string> args(args_in.rbegin(), args_in.rend());  // CLI11 parses a reversed vector
   try {
     app.parse(args);
@@ -228,6 +232,7 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
     return app.exit(e, out, err) == 0 ? 0 : 2;
   }
 
+  if (*rnd) return run_render(rna, out, err);
   if (*run) {
     if (*seed_opt) ra.opt.seed = ra.seed;
     ra.opt.command_timeout = std::chrono::milliseconds(ra.timeout_ms);

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <functional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -34,6 +35,8 @@ struct RenderOptions {
   int max_frames = 0;      // 0: the whole trajectory
   std::string ffmpeg = "ffmpeg";
   std::string model_path;  // empty: default_model_path()
+  // Called after each frame with (frames done, frames in total), e.g. for a progress line.
+  std::function<void(int, int)> on_frame;
 };
 
 // Renders samples (interpolated to fps) with the reference path drawn as a

@@ -179,6 +179,10 @@ int run_render(const RenderArgs& a, std::ostream& out, std::ostream& err) {
     // The renderer asks for the surfaceless platform itself; this also steers
     // any EGL client that consults the variable.
     setenv("EGL_PLATFORM", "surfaceless", 0);
+    if (!to_frames) {
+      const fs::path parent = fs::path(out_path).parent_path();
+      if (!parent.empty()) fs::create_directories(parent);
+    }
     int n = 0;
     try {
       n = sim::render_trajectory(samples, ref, o, to_frames ? std::string() : out_path);
@@ -186,11 +190,8 @@ int run_render(const RenderArgs& a, std::ostream& out, std::ostream& err) {
       progress.finish();
       err << me << ": error: " << e.what() << "\n";
       std::string why;
-      if (!sim::egl_available(&why)) {
-        err << "  no OpenGL on this machine: offscreen rendering needs EGL with Mesa's surfaceless "
-               "platform "
-               "(Debian: libegl1, libegl-mesa0, libgl1-mesa-dri)\n";
-      }
+      if (!sim::egl_available(&why))
+        err << "  no OpenGL on this machine: EGL gave no context, nothing was rendered\n";
       return 1;
     }
     progress.finish();

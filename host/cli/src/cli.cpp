@@ -14,6 +14,8 @@
 #include <sstream>
 
 #include "nmpcm/rig/host_controller.hpp"
+#include "nmpcm/rig/interrupt.hpp"
+#include "nmpcm/rig/log_check.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/replay.hpp"
 #include "nmpcm/rig/report.hpp"
@@ -149,12 +151,28 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       ->capture_default_str()
       ->check(CLI::Range(1, 600000));
   run->add_flag("--no-wire", ra.no_wire, "Do not record the raw wire bytes");
+  run->add_option("--fault", ra.opt.fault,
+                  "Seeded fault injection on the link, both directions (docs/reliability.md), e.g. "
+                  "drop:0.01,corrupt:0.001,dup:0.001,delay:2000±500,burst:8@0.001");
+  run->add_option("--resend", ra.opt.resend_limit,
+                  "Timeout policy: resend an unanswered SensorFrame up to K times")->capture_default_str();
+  run->add_option("--hold", ra.opt.hold_limit,
+                  "Timeout policy: then hold the last command up to L ticks in a row, then abort")
+      ->capture_default_str();
   run->add_flag("--virtual-cycles", ra.opt.virtual_cycles,
                 "Emulated MCU: solve times from its virtual clock, so the log is bit-for-bit repeatable");
   run->add_option("--firmware-exe", ra.opt.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
   run->add_option("--qemu-image", ra.opt.link.qemu_image, "qemu: the Cortex-M7 image (.elf)");
   run->add_option("--baud", ra.opt.link.baud, "serial: line speed")->capture_default_str();
   run->add_flag("-q,--quiet", ra.quiet, "No progress line (the summary and the report path are still printed)");
+
+  // check
+  std::string ck_log;
+  bool ck_truncate = false;
+  CLI::App* ck = app.add_subcommand("check", "Validate a run log: every event decodes, manifest first, the frame "
+                                             "counters reconcile; reports the first bad byte offset");
+  ck->add_option("log", ck_log, "The run's log (OUT/run.lcm) or its folder")->required();
+  ck->add_flag("--truncate", ck_truncate, "Cut a damaged tail: keep the good prefix (the file is rewritten)");
 
   // list-scenarios
   bool list_json = false;
@@ -239,9 +257,15 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
         err << "nmpcm-rig run: " << ra.opt.scenario << " / " << ra.opt.controller << " on " << ra.opt.mcu << " ("
             << ra.opt.mode << ", delay " << ra.opt.delay << ")\n";
       }
+      rig::install_interrupt_handlers();  // Ctrl-C: a clean end, report marked interrupted
       const rig::SessionResult r = rig::run_session(ra.opt);
       progress.finish();
       print_summary(out, r);
+      if (r.report.value("interrupted", false)) {
+        err << "nmpcm-rig run: interrupted; the log and report.json are complete up to t = "
+            << r.report.value("duration_s", 0.0) << " s\n";
+        return 128 + rig::interrupt_signal();
+      }
       return 0;
     } catch (const std::exception& e) {
       progress.finish();
@@ -286,6 +310,19 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       err << "nmpcm-rig list-scenarios: error: " << e.what() << "\n";
       return 1;
     }
+  }
+
+  if (*ck) {
+    std::string log = ck_log;
+    if (std::filesystem::is_directory(log)) log += "/run.lcm";
+    const rig::LogCheckResult c = rig::check_log_file(log, ck_truncate);
+    out << log << ": " << c.events << " good events, " << c.good_bytes << " of " << c.file_bytes << " bytes"
+        << (c.truncated ? " (truncated)" : "") << "\n";
+    for (const auto& n : c.notes) out << "  " << n << "\n";
+    if (c.bad_offset >= 0 && !c.truncated) out << "first bad event at byte offset " << c.bad_offset << "\n";
+    for (const auto& p : c.problems) err << "nmpcm-rig check: " << p << "\n";
+    out << (c.ok ? "OK" : (c.readable ? "READABLE (incomplete)" : "BAD")) << "\n";
+    return c.ok ? 0 : 1;
   }
 
   if (*exp) {

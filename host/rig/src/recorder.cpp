@@ -29,7 +29,11 @@ void Recorder::write_raw(const char* channel, int64_t utime_us, const void* data
   ++events_;
   // Flushed every few hundred events: a crash or a kill loses at most a
   // fraction of a second of simulated time, and the log stays readable.
-  if (events_ % kFlushEvery == 0) flush();
+  if (events_ % kFlushEvery == 0) {
+    flush();
+  } else if (std::chrono::steady_clock::now() - last_flush_ >= std::chrono::milliseconds(kFlushEveryMs)) {
+    flush();
+  }
 }
 
 void Recorder::release_held() {
@@ -41,6 +45,7 @@ void Recorder::release_held() {
 
 void Recorder::flush() {
   if (log_ && log_->getFilePtr()) std::fflush(log_->getFilePtr());
+  last_flush_ = std::chrono::steady_clock::now();
 }
 
 void Recorder::write_wire(const char* channel, int64_t utime_us, const uint8_t* data, size_t n) {

@@ -13,7 +13,9 @@
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/rig/emulated_transport.hpp"
 #include "nmpcm/rig/host_controller.hpp"
+#include "nmpcm/rig/interrupt.hpp"
 #include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/reliability.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/sim/quad_plant.hpp"
 #include "nmpcm/sim/scenario.hpp"
@@ -141,6 +143,13 @@ class Session {
     if (n == 0) throw SessionError("internal: frame buffer too small for " + std::string(Msg::kName));
     if (rec_ && opt_.record_wire) rec_->write_wire(kChWireTx, now_us_, tx_buf_, n);
     transport_->write(tx_buf_, n);
+    tx_len_ = n;
+    ++frames_sent_;
+  }
+  // Sends the last frame again, byte for byte (same seq): the timeout policy's resend.
+  void resend_last() {
+    if (rec_ && opt_.record_wire) rec_->write_wire(kChWireTx, now_us_, tx_buf_, tx_len_);
+    transport_->write(tx_buf_, tx_len_);
     ++frames_sent_;
   }
 
@@ -160,6 +169,9 @@ class Session {
   uint8_t tx_buf_[proto::kMaxFrameBytes];
   uint8_t rx_buf_[4096];
   uint16_t tx_seq_ = 0;
+  size_t tx_len_ = 0;
+  faults::FaultLayer* fault_layer_ = nullptr;  // owned by transport_, if --fault
+  LockstepCounters lockstep_;
   int64_t now_us_ = 0;  // simulation time: every event's timestamp
   uint64_t frames_sent_ = 0;
   uint64_t timeouts_ = 0;
@@ -179,6 +191,7 @@ class Session {
   RunLog log_;  // what the report is computed from (wire bytes not kept)
   Clock::time_point wall_start_;
   int ticks_done_ = 0;
+  uint64_t held_streak_ = 0;
   double duration_s_ = 0;
 };
 
@@ -211,6 +224,7 @@ void Session::on_frame(const proto::FrameView& f) {
       config_ack_ = m;
       have_config_ack_ = true;
     } else if constexpr (std::is_same_v<M, proto::MotorCommand>) {
+      if (have_command_ && m.sensor_seq != command_.sensor_seq) ++lockstep_.stale_commands;
       command_ = m;
       have_command_ = true;
     } else if constexpr (std::is_same_v<M, proto::Status>) {
@@ -320,6 +334,12 @@ SessionResult Session::run() {
   } catch (const link::LinkError& e) {
     throw SessionError(std::string("link: ") + e.what());
   }
+  try {
+    fault_layer_ = wrap_with_faults(transport_, opt_.fault, seed);
+  } catch (const faults::FaultSpecError& e) {
+    throw SessionError(std::string("--fault: ") + e.what());
+  }
+  if (opt_.resend_limit < 0 || opt_.hold_limit < 0) throw SessionError("--resend/--hold: limits must be >= 0");
 
   // Plant and sensors.
   sim::PlantConfig pc = sim::PlantConfig::from_scenario(sc);
@@ -366,6 +386,9 @@ SessionResult Session::run() {
     man["command_timeout_ms"] = opt_.command_timeout.count();
     man["record_wire"] = opt_.record_wire;
     man["virtual_cycles"] = opt_.virtual_cycles;
+    man["fault"] = opt_.fault;
+    man["resend_limit"] = opt_.resend_limit;
+    man["hold_limit"] = opt_.hold_limit;
     man["host_controller"] = host_ctl ? nlohmann::json(host_ctl->describe()) : nlohmann::json(nullptr);
     man["protocol_version"] = proto::kProtocolVersion;
     man["schema_hash"] = proto::kSchemaHash;
@@ -421,11 +444,22 @@ SessionResult Session::run() {
   hello.host_nonce = static_cast<uint32_t>(seed * 2654435761u + 1u);
   try {
     send(hello);
-    if (!pump_until([&] { return have_hello_ack_ && hello_ack_.host_nonce == hello.host_nonce; },
-                    opt_.command_timeout)) {
+    bool got_ack = false;
+    for (int attempt = 0; !got_ack; ++attempt) {  // a lost Hello/HelloAck is resent (timeout policy's K)
+      got_ack = pump_until([&] { return have_hello_ack_ && hello_ack_.host_nonce == hello.host_nonce; },
+                           opt_.command_timeout);
+      if (got_ack || attempt >= opt_.resend_limit) break;
       ++timeouts_;
+      ++lockstep_.timeouts;
+      ++lockstep_.resends;
+      resend_last();
+    }
+    if (!got_ack) {
+      ++timeouts_;
+      ++lockstep_.timeouts;
       fail("handshake: no HelloAck from the MCU (" + transport_->describe() + ") within " +
-           std::to_string(opt_.command_timeout.count()) + " ms; is the firmware running and speaking protocol v" +
+           std::to_string(opt_.command_timeout.count()) + " ms (" + std::to_string(opt_.resend_limit + 1) +
+           " tries); is the firmware running and speaking protocol v" +
            std::to_string(int{proto::kProtocolVersion}) + "?");
     }
   } catch (const link::LinkError& e) {
@@ -452,11 +486,22 @@ SessionResult Session::run() {
   cfg.mass_kg = 0.0f;
   try {
     send(cfg);
-    if (!pump_until([&] { return have_config_ack_ && config_ack_.config_id == cfg.config_id; },
-                    opt_.command_timeout)) {
+    bool got_ack = false;
+    for (int attempt = 0; !got_ack; ++attempt) {  // a lost Config/ConfigAck is resent (same bytes)
+      got_ack = pump_until([&] { return have_config_ack_ && config_ack_.config_id == cfg.config_id; },
+                           opt_.command_timeout);
+      if (got_ack || attempt >= opt_.resend_limit) break;
       ++timeouts_;
+      ++lockstep_.timeouts;
+      ++lockstep_.resends;
+      resend_last();
+    }
+    if (!got_ack) {
+      ++timeouts_;
+      ++lockstep_.timeouts;
       fail("arming: no ConfigAck from the MCU (" + transport_->describe() + ") within " +
-           std::to_string(opt_.command_timeout.count()) + " ms");
+           std::to_string(opt_.command_timeout.count()) + " ms (" + std::to_string(opt_.resend_limit + 1) +
+           " tries)");
     }
   } catch (const link::LinkError& e) {
     fail(std::string("arming: link: ") + e.what());
@@ -474,6 +519,7 @@ SessionResult Session::run() {
   std::deque<Pending> pending;
   sim::PlantTruth truth;
   long long step_index = 0;
+  int interrupted = 0;  // the signal that stopped the run, or 0
   auto last_progress = wall_start_;
   for (long k = 0; k <= ticks; ++k) {
     now_us_ = static_cast<int64_t>(k) * period_us;
@@ -494,6 +540,10 @@ SessionResult Session::run() {
     rec_->write(kChTruth, now_us_, te);
     log_.truth.push_back(te);
     if (k == ticks) break;  // the last truth closes the run; no command after it
+    if (interrupt_signal() != 0) {  // Ctrl-C: this truth closes the run, as the last one would
+      interrupted = interrupt_signal();
+      break;
+    }
 
     proto::SensorFrame sf{};
     sensors.sample(t, truth, &sf);
@@ -524,19 +574,46 @@ SessionResult Session::run() {
 
     // Frame out, wait for its answer.
     transport_->set_mcu_time_us(static_cast<uint64_t>(now_us_));
+    const bool had_command = have_command_;
+    const proto::MotorCommand last_command = command_;
     have_command_ = false;
     const auto t_sent = Clock::now();
+    // Timeout policy: resend the same frame up to K times, then hold the last
+    // command up to L ticks in a row, then abort (docs/reliability.md).
+    bool answered = false;
     try {
       send(sf);
-      if (!pump_until([&] { return have_command_ && command_.sensor_seq == sf.sensor_seq; },
-                      opt_.command_timeout)) {
+      for (int attempt = 0;; ++attempt) {
+        if (pump_until([&] { return have_command_ && command_.sensor_seq == sf.sensor_seq; },
+                       opt_.command_timeout)) {
+          answered = true;
+          break;
+        }
         ++timeouts_;
-        fail("lockstep: no MotorCommand answering SensorFrame " + std::to_string(k) + " (t = " +
-             std::to_string(t) + " s) within " + std::to_string(opt_.command_timeout.count()) + " ms from " +
-             transport_->describe() + "; the firmware stopped answering");
+        ++lockstep_.timeouts;
+        if (attempt >= opt_.resend_limit) break;
+        ++lockstep_.resends;
+        resend_last();
       }
     } catch (const link::LinkError& e) {
       fail("lockstep: link lost at SensorFrame " + std::to_string(k) + ": " + e.what());
+    }
+    if (answered) {
+      held_streak_ = 0;
+    } else {
+      if (!had_command || held_streak_ >= static_cast<uint64_t>(opt_.hold_limit)) {
+        fail("lockstep: no MotorCommand answering SensorFrame " + std::to_string(k) + " (t = " +
+             std::to_string(t) + " s) after " + std::to_string(opt_.resend_limit + 1) + " tries of " +
+             std::to_string(opt_.command_timeout.count()) + " ms from " + transport_->describe() +
+             (had_command ? "; the last command was already held for " + std::to_string(held_streak_) + " ticks"
+                          : std::string("; no earlier command to hold")) +
+             ": the firmware stopped answering");
+      }
+      ++held_streak_;
+      ++lockstep_.held_ticks;
+      lockstep_.max_held_streak = std::max(lockstep_.max_held_streak, held_streak_);
+      command_ = last_command;  // hold: the plant keeps the last rotors
+      have_command_ = true;
     }
     const auto t_rx = Clock::now();
     const proto::MotorCommand& mc = command_;
@@ -652,13 +729,18 @@ SessionResult Session::run() {
   end.crc_errors = st.dropped_for(proto::DropReason::kBadCrc);
   end.dropped = st.dropped_total() - st.dropped_for(proto::DropReason::kBadCrc) + unexpected_;
   end.timeouts = static_cast<int64_t>(timeouts_);
-  end.ok = 1;
+  end.ok = interrupted ? 0 : 1;
+  if (interrupted) end.error = "interrupted by signal " + std::to_string(interrupted) + " at t = " +
+                               std::to_string(static_cast<double>(now_us_) * 1e-6) + " s";
   rec_->write(kChSessionEnd, now_us_, end);
   rec_->close();
   log_.end = end;
   log_.has_end = true;
 
   result.report = compute_report(log_);
+  result.report["faults"] = faults_report(fault_layer_, decoder_.stats(), unexpected_, lockstep_,
+                                          log_.status.empty() ? nullptr : &log_.status.back());
+  result.report["interrupted"] = interrupted != 0;
   write_report(out, result.report);
   return result;
 }
@@ -685,6 +767,9 @@ SessionOptions options_from_manifest(const nlohmann::json& man) {
     o.command_timeout = std::chrono::milliseconds(man.value("command_timeout_ms", 2000));
     o.record_wire = man.value("record_wire", true);
     o.virtual_cycles = man.value("virtual_cycles", false);
+    o.fault = man.value("fault", std::string());
+    o.resend_limit = man.value("resend_limit", 3);
+    o.hold_limit = man.value("hold_limit", 10);
   } catch (const nlohmann::json::exception& e) {
     throw SessionError(std::string("manifest: missing or malformed key: ") + e.what());
   }

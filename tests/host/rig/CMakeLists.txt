@@ -15,5 +15,11 @@ if(TARGET nmpcm_rig)
     target_link_libraries(test_rig_closed_loop PRIVATE nmpcm_rig GTest::gtest_main)
     target_compile_options(test_rig_closed_loop PRIVATE ${NMPCM_HOST_WARNINGS})
     gtest_discover_tests(test_rig_closed_loop PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
+
+    # Reliability: sessions under link faults, the timeout policy (docs/reliability.md).
+    add_executable(test_rig_reliability test_reliability.cpp)
+    target_link_libraries(test_rig_reliability PRIVATE nmpcm_rig GTest::gtest_main)
+    target_compile_options(test_rig_reliability PRIVATE ${NMPCM_HOST_WARNINGS})
+    gtest_discover_tests(test_rig_reliability PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
   endif()
 endif()

@@ -33,7 +33,10 @@ SessionResult record(const std::string& name, const std::string& controller, uin
 TEST(Replay, ReportFromTheLogEqualsTheRunsReport) {
   const SessionResult r = record("rec", "nmpc-pid", 4);
   std::ifstream f(r.out_dir + "/report.json");
-  const nlohmann::json saved = nlohmann::json::parse(f);
+  nlohmann::json saved = nlohmann::json::parse(f);
+  // What only the live session knows (the fault layer's counters, the Ctrl-C flag) is not in the log.
+  saved.erase("faults");
+  saved.erase("interrupted");
   EXPECT_EQ(compute_report(read_log(r.log_path)), saved);
 }
 

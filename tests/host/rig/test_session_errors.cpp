@@ -126,7 +126,7 @@ TEST(SessionErrors, SilentMcuTimesOutWithAClearErrorAndTheLogSaysWhy) {
   const auto log = nmpcm::rig::read_log(out + "/run.lcm");
   ASSERT_TRUE(log.has_end);
   EXPECT_EQ(log.end.ok, 0);
-  EXPECT_EQ(log.end.timeouts, 1);
+  EXPECT_EQ(log.end.timeouts, 1 + o.resend_limit);  // the Hello is resent K times (docs/reliability.md)
   EXPECT_EQ(log.end.error, what);
   EXPECT_FALSE(std::filesystem::exists(out + "/report.json"));
 }

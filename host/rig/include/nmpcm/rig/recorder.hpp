@@ -7,6 +7,7 @@
 
 #include <lcm/lcm-cpp.hpp>
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <stdexcept>
@@ -72,6 +73,9 @@ class Recorder {
   // Pushes buffered events to the file (also done every kFlushEvery events).
   void flush();
   static constexpr int64_t kFlushEvery = 256;
+  // ... and at least every kFlushEveryMs of wall time: after a SIGKILL the log is
+  // readable up to its last flush, at most this old.
+  static constexpr int64_t kFlushEveryMs = 100;
 
   // Flushes and closes; further writes throw.
   void close();
@@ -88,6 +92,7 @@ class Recorder {
   std::vector<uint8_t> buffer_;
   nmpcm_lcm::wire_bytes_t wire_;
   int64_t events_ = 0;
+  std::chrono::steady_clock::time_point last_flush_ = std::chrono::steady_clock::now();
   struct Held {
     std::string channel;
     int64_t utime_us;

@@ -69,6 +69,10 @@ struct SessionOptions {
   bool record_wire = true;              // raw wire bytes in the log
   bool virtual_cycles = false;          // emulated MCU: solve times from its virtual clock (repeatable)
   link::LinkOptions link;
+  // Reliability (docs/reliability.md, "Rig behaviour under faults").
+  std::string fault;        // --fault SPEC: a seeded FaultLayer on the link, both directions ("" = none)
+  int resend_limit = 3;     // K: a SensorFrame whose answer times out is resent (same bytes, same seq) up to K times
+  int hold_limit = 10;      // L: then the last command is held, up to L ticks in a row; then the session aborts
   // Tests: use this transport instead of opening options.mcu.
   std::function<std::unique_ptr<link::Transport>()> transport_factory;
   // Called about every 0.25 s of wall time.

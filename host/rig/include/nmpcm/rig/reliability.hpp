@@ -1,0 +1,42 @@
+// The rig's reliability accounting (docs/reliability.md, "Rig behaviour under
+// faults"): the FaultLayer on a session's link, the lockstep timeout policy's
+// counters, and the report.json "faults" object that reconciles what the layer
+// injected with what each side detected.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "nmpcm/faults/fault_layer.hpp"
+#include "nmpcm/link/transport.hpp"
+#include "nmpcm/protocol/codec.hpp"
+#include "nmpcm_lcm/status_t.hpp"
+
+namespace nmpcm::rig {
+
+// What the lockstep loop did about missing answers.
+struct LockstepCounters {
+  uint64_t timeouts = 0;        // [-] waits for an answer that ended without it
+  uint64_t resends = 0;         // [-] SensorFrames sent again (same bytes, same seq)
+  uint64_t held_ticks = 0;      // [-] ticks that reused the last command
+  uint64_t max_held_streak = 0; // [-] longest run of held ticks
+  uint64_t stale_commands = 0;  // [-] MotorCommands answering an older SensorFrame (late or duplicated)
+};
+
+// Wraps transport in a FaultLayer for spec (seeded with rig_seed unless the spec
+// has "seed:N"). Returns the layer (owned by the returned transport), or nullptr
+// when spec is empty. Throws faults::FaultSpecError.
+faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport, const std::string& spec,
+                                     uint64_t rig_seed);
+
+// The report's "faults" object: {spec, seed, injected{up, down, ...}, detected{...},
+// reconciled{...}}. layer may be nullptr (no faults: the detected counters only).
+// last_status: the MCU's last Status (its decoder counters), or nullptr.
+nlohmann::json faults_report(const faults::FaultLayer* layer, const protocol::DecoderStats& rig_decoder,
+                             uint64_t unexpected_frames, const LockstepCounters& lockstep,
+                             const nmpcm_lcm::status_t* last_status);
+
+}  // namespace nmpcm::rig

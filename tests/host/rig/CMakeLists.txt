@@ -19,6 +19,11 @@ if(TARGET nmpcm_rig)
     # Reliability: sessions under link faults, the timeout policy (docs/reliability.md).
     add_executable(test_rig_reliability test_reliability.cpp)
     target_link_libraries(test_rig_reliability PRIVATE nmpcm_rig GTest::gtest_main)
+    if(TARGET nmpcm-rig)  # Ctrl-C, SIGKILL and `check` on the real executable
+      target_sources(test_rig_reliability PRIVATE test_reliability_process.cpp)
+      target_compile_definitions(test_rig_reliability PRIVATE NMPCM_RIG_EXE="$<TARGET_FILE:nmpcm-rig>")
+      add_dependencies(test_rig_reliability nmpcm-rig)
+    endif()
     target_compile_options(test_rig_reliability PRIVATE ${NMPCM_HOST_WARNINGS})
     gtest_discover_tests(test_rig_reliability PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
   endif()

@@ -252,7 +252,7 @@ RealtimeStats RealtimeLoop::run() {
 
     if (step % steps_per_tick_ == 0) {
       const long k = step / steps_per_tick_;
-      if (k == ticks_) {
+      if (k == ticks_ || (io_.stop && io_.stop())) {  // the closing truth
         io_.begin_tick(k, nullptr);
         break;
       }

@@ -134,6 +134,7 @@ struct RealtimeIo {
   std::function<void()> step;                         // one physics step (plus sensor observation)
   std::function<void(const nmpcm_lcm::motor_command_t&, const nmpcm_lcm::timing_t&)> record;
   std::function<void(long k, double solve_us)> progress;  // after each tick's frame
+  std::function<bool()> stop;  // optional: true ends the run at the next tick (Ctrl-C)
 };
 
 // Counters of a real-time run (also in the manifest's realtime section).

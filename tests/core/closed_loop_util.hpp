@@ -6,6 +6,7 @@
 #include <cmath>
 #include <vector>
 
+#include "nmpcm/core/full_state_reference.hpp"
 #include "nmpcm/core/integrator.hpp"
 #include "nmpcm/core/nmpc.hpp"
 #include "nmpcm/core/pid.hpp"
@@ -43,13 +44,13 @@ void paper_references(CascadedPid<T>* pid, const T x[12], T ts, T y[8], T yN[4])
   for (int i = 0; i < 4; ++i) yN[i] = y[i];
 }
 
-// Full-state references: hover at the target.
+// Full-state references: the firmware's guidance law toward the target
+// (full_state_reference.hpp, default parameters).
 template <typename T>
-void full_state_references(const QuadModel<T>& m, T y[16], T yN[12]) {
-  for (int i = 0; i < 16; ++i) y[i] = T(0);
-  for (int i = 0; i < 3; ++i) y[i] = T(kStepTarget[i]);
-  y[12] = m.hover_thrust_N();
-  for (int i = 0; i < 12; ++i) yN[i] = y[i];
+void full_state_references(const QuadModel<T>& m, const T x[12], T y[16], T yN[12]) {
+  const T target[3] = {T(kStepTarget[0]), T(kStepTarget[1]), T(kStepTarget[2])};
+  full_state_reference(x, target, T(0), m.hover_thrust_N(), full_state_guidance_defaults<T>(),
+                       false, static_cast<const T*>(nullptr), y, yN);
 }
 
 // Runs duration_s of closed loop. converged = true uses solve_to_convergence each step.
@@ -91,7 +92,7 @@ LoopResult run_step(Controller* nmpc, double duration_s, bool converged = false)
       nmpc->set_reference_constant(y, yN);
     } else {
       T y[16], yN[12];
-      full_state_references(nmpc->model(), y, yN);
+      full_state_references(nmpc->model(), xt, y, yN);
       nmpc->set_reference_constant(y, yN);
     }
     T u[4];

@@ -67,18 +67,18 @@ TYPED_TEST(NmpcTest, HoverIsAnEquilibrium) {
 
 // Tuning record of the full-state weights (docs/controller.md): prints the step metrics.
 TEST(NmpcClosedLoop, FullStateRtiStepConvergesWithBoundedInputs) {
-  static Nmpc20<float> c;
-  const auto s = Nmpc20<float>::default_settings(CostLayout::kFullState);
-  ASSERT_EQ(s.horizon, 20);
+  static Nmpc10<float> c;
+  const auto s = Nmpc10<float>::default_settings(CostLayout::kFullState);
+  ASSERT_EQ(s.horizon, 10);
   ASSERT_TRUE(c.configure(s));
   const auto r = test::run_step(&c, 20.0);
-  std::printf("full-state RTI float N=20: settling %.2f s, overshoot %.1f/%.1f/%.1f %%, final %.4f m, max QP it %d\n",
+  std::printf("full-state RTI float N=10: settling %.2f s, overshoot %.1f/%.1f/%.1f %%, final %.4f m, max QP it %d\n",
               r.settling_s, r.overshoot_pct[0], r.overshoot_pct[1], r.overshoot_pct[2], r.final_err_m,
               r.max_qp_iterations);
   EXPECT_EQ(r.failures, 0);
-  // The paper's NMPCM: 8.6 s, 23.5 %.
+  // The paper's NMPCM: 8.6 s, 23.5 %; the rig's goal: <= 5 s, <= 5 %.
   EXPECT_LT(r.final_err_m, 0.01);
-  EXPECT_LT(r.settling_s, 8.6);
+  EXPECT_LT(r.settling_s, 5.0);
   for (double o : r.overshoot_pct) EXPECT_LT(o, 5.0);
   EXPECT_LE(r.max_input_violation, 1e-5);
 }

@@ -122,8 +122,8 @@ TEST_P(ClosedLoopStep, PaperStepWithGroundTruthReachesTheSetpoint) {
   // The paper's step: (0, 0, 0.15) -> (5, 5, 5) m.
   const double x0[12] = {0.0, 0.0, 0.15};
   const float ref[3] = {5.0f, 5.0f, 5.0f};
-  // The full-state layout at the horizon its weights are tuned for (N = 20, 0.4 s).
-  const int horizon = GetParam() == ControllerKind::kNmpcFull ? 20 : 0;
+  // Every controller at the firmware's default horizon (N = 10, the full-state weights' too).
+  const int horizon = 0;
   const Flight f =
       fly(GetParam(), protocol::Estimator::kTruth, x0, ref, 25.0, app::kDefaultTsS, horizon);
   std::printf("%s: final (%.3f, %.3f, %.3f) m, max tilt %.3f rad, fallback ticks %d\n",

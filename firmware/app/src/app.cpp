@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstring>
 
+#include "nmpcm/core/full_state_reference.hpp"
+
 namespace nmpcm::app {
 
 namespace {
@@ -497,16 +499,12 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     for (int i = 0; i < 4; ++i) y[4 + i] = pid.u[i];
     for (int i = 0; i < 4; ++i) yN[i] = y[i];
   } else {
-    // Full state y = [x(12) u(4)]: the setpoint at rest, hover thrust (attitude mode:
-    // x/y held where they are, roll/pitch from the sticks).
-    y[core::kX] = attitude ? x[core::kX] : m.ref_pos_W_m[0];
-    y[core::kY] = attitude ? x[core::kY] : m.ref_pos_W_m[1];
-    y[core::kZ] = m.ref_pos_W_m[2];
-    y[core::kPhi] = attitude ? m.ref_att_rad[0] : 0.0f;
-    y[core::kTheta] = attitude ? m.ref_att_rad[1] : 0.0f;
-    y[core::kPsi] = psi_ref;
-    y[12 + core::kU1] = hover;
-    for (int i = 0; i < 12; ++i) yN[i] = y[i];
+    // Full state y = [x(12) u(4)]: the guidance law of core/full_state_reference.hpp toward
+    // the setpoint (carrot position, velocity toward it), hover thrust (attitude mode: x/y
+    // held where they are, roll/pitch from the sticks).
+    core::full_state_reference(x, m.ref_pos_W_m, psi_ref, hover,
+                               core::full_state_guidance_defaults<float>(), attitude,
+                               m.ref_att_rad, y, yN);
   }
   if (!controller_primed_) {
     float u0[4] = {hover, 0.0f, 0.0f, 0.0f};

@@ -7,6 +7,7 @@
 #include "nmpcm/rig/session.hpp"
 
 #if NMPCM_RIG_HAVE_IPOPT
+#include "nmpcm/core/full_state_reference.hpp"
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/nmpc.hpp"
 #include "nmpcm/ipopt/ipopt_nmpc.hpp"
@@ -21,7 +22,6 @@ namespace {
 // host solves the same discretised problem.
 constexpr int kFirmwareDefaultHorizon = 10;
 constexpr int kIntegratorSteps = 5;
-constexpr double kCarrotM = 1.0;  // as the firmware's full-state reference (app.cpp)
 
 double wrap_pi(double a) {
   while (a > M_PI) a -= 2 * M_PI;
@@ -37,24 +37,16 @@ class IpoptController final : public HostController {
   HostCommand compute(double, const double x[12], const sim::ReferenceSample& ref) override {
     constexpr int kNy = 16, kNyN = 12;
     const bool attitude = ref.mode == protocol::RefMode::kAttitude;
-    double y[kNy] = {};
-    for (int i = 0; i < 3; ++i) {
-      const double e = ref.pos_W_m[i] - x[i];
-      y[i] = x[i] + std::fmax(-kCarrotM, std::fmin(kCarrotM, e));
-    }
-    if (attitude) {
-      y[0] = x[0];
-      y[1] = x[1];
-    }
-    y[3] = attitude ? ref.att_rad[0] : 0.0;
-    y[4] = attitude ? ref.att_rad[1] : 0.0;
-    y[5] = x[5] + wrap_pi(ref.yaw_rad - x[5]);
-    y[12] = hover_N_;
+    const double psi_ref = x[5] + wrap_pi(ref.yaw_rad - x[5]);
+    // The firmware's full-state references (app.cpp): the same guidance law and parameters.
+    double y[kNy];
+    double yN[kNyN];
+    core::full_state_reference(x, ref.pos_W_m, psi_ref, hover_N_,
+                               core::full_state_guidance_defaults<double>(), attitude, ref.att_rad,
+                               y, yN);
     std::vector<double> yref(static_cast<size_t>(settings_.horizon) * kNy);
     for (int k = 0; k < settings_.horizon; ++k)
       for (int i = 0; i < kNy; ++i) yref[static_cast<size_t>(k * kNy + i)] = y[i];
-    double yN[kNyN];
-    for (int i = 0; i < kNyN; ++i) yN[i] = y[i];
 
     HostCommand c;
     ipopt::IpoptNmpcStats st;

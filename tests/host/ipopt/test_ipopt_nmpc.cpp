@@ -29,12 +29,11 @@ struct Refs {
 Refs step_refs(CostLayout layout, int N, const double x[12]) {
   Refs r;
   if (layout == CostLayout::kFullState) {
-    r.y.assign(static_cast<size_t>(N * 16), 0.0);
-    for (int k = 0; k < N; ++k) {
-      for (int i = 0; i < 3; ++i) r.y[static_cast<size_t>(k * 16 + i)] = core::test::kStepTarget[i];
-      r.y[static_cast<size_t>(k * 16 + 12)] = 2.11 * 9.8;
-    }
-    r.yN.assign(r.y.begin(), r.y.begin() + 12);
+    // The firmware's full-state references toward the step's target (full_state_reference.hpp).
+    double y[16], yN[12];
+    core::test::full_state_references(core::QuadModel<double>(), x, y, yN);
+    for (int k = 0; k < N; ++k) r.y.insert(r.y.end(), y, y + 16);
+    r.yN.assign(yN, yN + 12);
   } else {
     core::CascadedPid<double> pid;
     double y[8], yN[4];

@@ -82,12 +82,12 @@ class Nmpc {
   static constexpr int ny(CostLayout l) { return l == CostLayout::kPaper ? 8 : kNx + kNu; }
   static constexpr int nyN(CostLayout l) { return l == CostLayout::kPaper ? 4 : kNx; }
 
-  // Defaults: Ts = 0.02 s; kPaper: N = min(10, kMaxHorizon) and the paper's weights;
-  // kFullState: N = min(20, kMaxHorizon) and the weights tuned for N = 20 (docs/controller.md;
-  // with a shorter horizon they settle slowly); soft |phi|,|theta| <= 0.5 rad and z >= 0.
+  // Defaults: Ts = 0.02 s, N = min(10, kMaxHorizon); kPaper: the paper's weights;
+  // kFullState: the weights tuned at N = 10 for the references of full_state_reference.hpp
+  // (docs/controller.md); soft |phi|,|theta| <= 0.5 rad and z >= 0.
   static Settings default_settings(CostLayout layout) {
     Settings s{};
-    const int n_default = layout == CostLayout::kPaper ? 10 : 20;
+    const int n_default = 10;
     s.horizon = kMaxHorizon < n_default ? kMaxHorizon : n_default;
     s.ts_s = T(0.02);
     s.layout = layout;
@@ -114,14 +114,15 @@ class Nmpc {
       for (int i = 0; i < 8; ++i) W[i] = w[i];
       for (int i = 0; i < 4; ++i) WN[i] = T(0.25);
     } else {
-      // Tuned on the paper's step with N = 20, Ts = 0.02 s (docs/controller.md): position,
-      // attitude, velocity, rates, U1, torques; the terminal weights are what keeps the short
-      // (0.4 s) horizon stable, above all those on attitude and velocity.
-      const T w[16] = {T(5),    T(5),    T(5),    T(1.5), T(1.5), T(1.5), T(0.55), T(0.55),
-                       T(0.55), T(1.0),  T(1.0),  T(1.0), T(0.05), T(5),  T(5),    T(5)};
+      // Tuned on the paper's step with N = 10, Ts = 0.02 s, with the guidance references of
+      // full_state_reference.hpp (docs/controller.md, "Full-state weights"): position,
+      // attitude, velocity, rates, U1, torques. The stage cost tracks the velocity reference;
+      // the terminal weights on attitude and rates make the 0.2 s horizon end level and at rest.
+      const T w[16] = {T(0.2),  T(0.2),  T(0.2),  T(0.4),   T(0.4),   T(0.4),   T(7),     T(7),
+                       T(7),    T(0.03), T(0.03), T(0.03),  T(0.008), T(0.025), T(0.025), T(0.025)};
       for (int i = 0; i < 16; ++i) W[i] = w[i];
-      const T wn[12] = {T(10), T(10), T(10), T(75), T(75), T(75),
-                        T(11), T(11), T(11), T(7),  T(7),  T(7)};
+      const T wn[12] = {T(6.5), T(6.5), T(6.5), T(350), T(350), T(350),
+                        T(60),  T(60),  T(60),  T(800), T(800), T(800)};
       for (int i = 0; i < 12; ++i) WN[i] = wn[i];
     }
   }

@@ -273,20 +273,19 @@ class DenseQp {
 
 template <typename T, int kMaxVars, int kMaxCons>
 bool DenseQp<T, kMaxVars, kMaxCons>::matrices_finite() const {
+  // x * 0 is 0 for a finite x and NaN for inf or NaN, so the sum is 0 exactly when every
+  // entry of H and A is finite (a branch-free scan).
+  T bad = T(0);
   for (int i = 0; i < n_; ++i) {
     const T* h = H_ + i * kMaxVars;
-    for (int j = 0; j < n_; ++j) {
-      if (!std::isfinite(h[j])) return false;
-    }
+    for (int j = 0; j < n_; ++j) bad += h[j] * T(0);
     if (std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
   }
   for (int j = 0; j < m_; ++j) {
     const T* a = A_ + j * kMaxVars;
-    for (int i = 0; i < n_; ++i) {
-      if (!std::isfinite(a[i])) return false;
-    }
+    for (int i = 0; i < n_; ++i) bad += a[i] * T(0);
   }
-  return true;
+  return bad == T(0);
 }
 
 // NaN (not inf: infinite bounds are allowed) in the vectors.
@@ -328,26 +327,30 @@ bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
       li[j] = t * inv;
     }
   }
-  // J = L^-T (upper triangular), by rows from the bottom: L' J = I gives
-  // J(i,:) = (e_i' - sum_{k>i} L(k,i) J(k,:)) / L(i,i). Row k of J_ holds L(k, <k) left of
-  // its diagonal and J(k, >=k) from it, so no row overwrites what is still needed (the
-  // diagonal of L is kept in w_), and every update is a contiguous row operation.
-  for (int i = 0; i < n; ++i) w_[i] = J(i, i);
-  for (int i = n - 1; i >= 0; --i) {
-    T* ri = J_ + i * kMaxVars;
-    const T inv = T(1) / w_[i];
-    ri[i] = inv;
-    for (int c = i + 1; c < n; ++c) ri[c] = T(0);
-    for (int k = i + 1; k < n; ++k) {
-      const T lki = J_[k * kMaxVars + i] * inv;
-      if (lki == T(0)) continue;
-      const T* rk = J_ + k * kMaxVars;
-      for (int c = k; c < n; ++c) ri[c] -= lki * rk[c];
+  // In-place inverse of L, row by row (rows < i already hold Linv):
+  // Linv(i,j) = -(sum_{k=j}^{i-1} L(i,k) Linv(k,j)) / L(i,i), accumulated over k as rows
+  // (contiguous, and a zero L(i,k) skips its row), in the same order of k for every j.
+  // Fewer instructions than the bottom-up L' J = I rows (M7: -24 k per RTI at N = 10,
+  // -133 k at N = 20; x86 -10 k at N = 10).
+  for (int i = 0; i < n; ++i) {
+    T* li = J_ + i * kMaxVars;
+    for (int j = 0; j < i; ++j) w_[j] = T(0);
+    for (int k = 0; k < i; ++k) {
+      const T l = li[k];
+      if (l == T(0)) continue;
+      const T* lk = J_ + k * kMaxVars;
+      for (int j = 0; j <= k; ++j) w_[j] += l * lk[j];
     }
+    const T lii = li[i];
+    for (int j = 0; j < i; ++j) li[j] = -w_[j] / lii;
+    li[i] = T(1) / lii;
   }
-  for (int i = 1; i < n; ++i) {
-    T* ri = J_ + i * kMaxVars;
-    for (int c = 0; c < i; ++c) ri[c] = T(0);
+  // J = Linv' (upper triangular).
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      J(i, j) = J(j, i);
+      J(j, i) = T(0);
+    }
   }
   return true;
 }

@@ -183,5 +183,55 @@ TEST(IpoptNmpcTest, WarmStartedSolvesAndInvalidSettings) {
   EXPECT_THROW(IpoptNmpc{bad}, std::invalid_argument);
 }
 
+
+// The least ISE of |p - p_ref| any controller can reach on the paper step under the input
+// bounds and the soft tilt bound (nominal model, zero-order hold at 0.02 s): one OCP over 5 s
+// with only the position weighted, solved by IPOPT. The tuned full-state RTI closed loop
+// cannot beat it and should come close (docs/controller.md, "Full-state weights").
+TEST(IpoptNmpcTest, MinimumIseOfThePaperStepBoundsTheFullStateNmpc) {
+  constexpr int kN = 250;
+  constexpr double kTs = 0.02;
+  IpoptNmpcSettings is = IpoptNmpcSettings::from_nmpc(NmpcD::default_settings(CostLayout::kFullState), 5);
+  is.horizon = kN;
+  is.ts_s = kTs;
+  for (double& w : is.W) w = 1e-9;
+  for (double& w : is.WN) w = 0.0;
+  for (int i = 0; i < 3; ++i) is.W[i] = is.WN[i] = 1.0;
+  is.tol = 1e-8;
+  IpoptNmpc ip(is);
+  double x0[12] = {};
+  for (int i = 0; i < 3; ++i) x0[i] = core::test::kStepStart[i];
+  std::vector<double> y(static_cast<size_t>(kN * 16), 0.0);
+  for (int k = 0; k < kN; ++k) {
+    for (int i = 0; i < 3; ++i) y[static_cast<size_t>(k * 16 + i)] = core::test::kStepTarget[i];
+    y[static_cast<size_t>(k * 16 + 12)] = 2.11 * 9.8;
+  }
+  const double yN[12] = {core::test::kStepTarget[0], core::test::kStepTarget[1], core::test::kStepTarget[2]};
+  double u0[4];
+  ASSERT_TRUE(ip.solve(x0, y.data(), yN, u0, nullptr));
+  auto e2 = [](const double* p) {
+    double s = 0;
+    for (int i = 0; i < 3; ++i) s += (p[i] - core::test::kStepTarget[i]) * (p[i] - core::test::kStepTarget[i]);
+    return s;
+  };
+  double ise_min = 0;  // trapezoid, as the closed loop below
+  for (int k = 0; k < kN; ++k) ise_min += 0.5 * kTs * (e2(ip.states() + k * 12) + e2(ip.states() + (k + 1) * 12));
+
+  static NmpcF rti;
+  ASSERT_TRUE(rti.configure(NmpcF::default_settings(CostLayout::kFullState)));
+  const auto r = core::test::run_step(&rti, 20.0);
+  ASSERT_EQ(r.failures, 0);
+  double e_prev = std::sqrt(e2(x0));
+  double ise = 0;
+  for (double e : r.err_norm_m) {
+    ise += 0.5 * kTs * (e_prev * e_prev + e * e);
+    e_prev = e;
+  }
+  std::printf("paper step ISE: least possible %.2f, full-state RTI N=%d %.2f (ratio %.3f)\n", ise_min,
+              rti.horizon(), ise, ise / ise_min);
+  EXPECT_GE(ise, ise_min);
+  EXPECT_LT(ise, 1.2 * ise_min);
+}
+
 }  // namespace
 }  // namespace nmpcm::ipopt

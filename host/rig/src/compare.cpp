@@ -109,6 +109,18 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
     const double rt = num((*npid)["realtime_factor"]);
     row("lockstep >= 20x real time (nmpc-pid, N = 10)", f((*npid)["realtime_factor"], "%.1fx"), true, rt >= 20.0);
   }
+  if (pid && scenario == "paper-step") {
+    // The least ISE of the paper step under the input bounds (nominal model), from
+    // IpoptNmpcTest.MinimumIseOfThePaperStepBoundsTheFullStateNmpc.
+    constexpr double kLeastIse = 98.7;
+    char r[32];
+    std::snprintf(r, sizeof(r), "%.2f", kLeastIse / num((*pid)["tracking"]["ise"]));
+    o << "\nThe two ISE goals are below what any controller can reach on this step: the least ISE under the "
+         "input bounds is "
+      << kLeastIse << " on the nominal model (" << r
+      << " x our PID's; `IpoptNmpcTest.MinimumIseOfThePaperStepBoundsTheFullStateNmpc`, docs/controller.md, "
+         "\"Full-state weights\").\n";
+  }
   return o.str();
 }
 

@@ -218,7 +218,8 @@ size_t FaultLayer::read(uint8_t* out, size_t cap, std::chrono::microseconds time
     check_link_events();
     // An in-process MCU with a virtual clock answers synchronously: with nothing
     // held back, no bytes now means none before the deadline (no busy wait).
-    if (got == 0 && inner_->has_virtual_clock() && lanes_[0].queue.empty() && lanes_[1].queue.empty()) {
+    if (got == 0 && inner_->has_virtual_clock() && lanes_[0].queue.empty() &&
+        lanes_[1].queue.empty()) {
       pump();
       if (ready_down_.empty()) return 0;
     }

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdint>
 
+#include "nmpcm/core/full_state_reference.hpp"
 #include "nmpcm/core/integrator.hpp"
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/nmpc.hpp"
@@ -91,7 +92,9 @@ NMPCM_TEST(Core, PidHoldsHover) {
 }
 
 // Full-state NMPC (float, N = 10, 2 RK4 steps) closes a loop on its own model from
-// (0, 0, 0.15) m to (0, 0, 1) m within 5 s, every tick optimal and inside the bounds.
+// (0, 0, 0.15) m to (0, 0, 1) m within 5 s, every tick optimal and inside the bounds. The
+// references are shaped each tick as the firmware shapes them (full_state_reference.hpp):
+// the full-state weights are tuned for that guidance, not for a raw step.
 NMPCM_TEST(Core, NmpcClosedLoopReachesSetpoint) {
   using Nmpc = core::Nmpc<float, 10, 2>;
   static Nmpc nmpc;  // static: the solver's memory stays off the test's stack
@@ -105,14 +108,15 @@ NMPCM_TEST(Core, NmpcClosedLoopReachesSetpoint) {
   const float target[3] = {0.0f, 0.0f, 1.0f};
   float y[Nmpc::kMaxNy] = {};
   float yN[Nmpc::kMaxNyN] = {};
-  for (int i = 0; i < 3; ++i) y[i] = yN[i] = target[i];
-  y[core::kStateSize + core::kU1] = nmpc.model().hover_thrust_N();
-  nmpc.set_reference_constant(y, yN);
   int not_optimal = 0;
   bool in_bounds = true;
   for (int k = 0; k < 250; ++k) {
     float x0[core::kStateSize];
     for (int i = 0; i < core::kStateSize; ++i) x0[i] = static_cast<float>(x[i]);
+    core::full_state_reference(x0, target, 0.0f, nmpc.model().hover_thrust_N(),
+                               core::full_state_guidance_defaults<float>(), false,
+                               static_cast<const float*>(nullptr), y, yN);
+    nmpc.set_reference_constant(y, yN);
     float u[core::kInputSize];
     if (nmpc.feedback(x0, u) != core::SolverStatus::kOptimal) ++not_optimal;
     nmpc.prepare();

@@ -264,3 +264,34 @@ TEST(LatencyReport, FiguresFromTimingEvents) {
   EXPECT_NE(md.find("Histogram of total latency"), std::string::npos);
   EXPECT_NE(md.find("SCHED_FIFO: yes, mlockall: no"), std::string::npos);
 }
+
+// The same lockstep session over the in-process MCU and over the pty gives the same
+// tracking for a seed: the same bytes reach the same App, so the plant's trajectory is
+// identical tick for tick (only clocks and solve times differ between the links).
+TEST(RealLinks, LockstepTrackingIsIdenticalOverEmulatedAndPty) {
+  auto run = [](const std::string& mcu) {
+    SessionOptions o;
+    o.scenario = "test-step";
+    o.scenario_json = step_scenario("test-step", 2.0, 1.0, 0.5, 1.5);
+    o.controller = "nmpc-pid";
+    o.mcu = mcu;
+    o.seed = 11;
+    if (mcu == "pty") o.link = pty_options();
+    o.out_dir = scratch_dir(mcu);
+    return run_session(o);
+  };
+  const SessionResult a = run("emulated");
+  const SessionResult b = run("pty");
+  const RunLog la = read_log(a.log_path);
+  const RunLog lb = read_log(b.log_path);
+  ASSERT_GE(la.truth.size(), 100u);  // 2 s at 50 Hz (and the final sample)
+  ASSERT_EQ(la.truth.size(), lb.truth.size());
+  for (size_t k = 0; k < la.truth.size(); ++k) {
+    for (int i = 0; i < 12; ++i) {
+      ASSERT_EQ(la.truth[k].state[i], lb.truth[k].state[i]) << "tick " << k << " state " << i;
+    }
+  }
+  // The step was really flown (not a trivially identical hover).
+  EXPECT_GT(la.truth.back().state[0], 0.2);  // 0.32 m of the 1 m step after 2 s
+  EXPECT_EQ(a.report["tracking"]["ise"], b.report["tracking"]["ise"]);
+}

@@ -159,6 +159,19 @@ class Session {
   // Returns false on timeout.
   template <class Done>
   bool pump_until(Done&& done, std::chrono::milliseconds timeout);
+  // Waits for done() after the frame just sent, resending it (same bytes) up to
+  // resend_limit times; every unanswered wait counts as a timeout. False: no answer.
+  template <class Done>
+  bool await_answer(Done&& done) {
+    for (int attempt = 0;; ++attempt) {
+      if (pump_until(done, opt_.command_timeout)) return true;
+      ++timeouts_;
+      ++lockstep_.timeouts;
+      if (attempt >= opt_.resend_limit) return false;
+      ++lockstep_.resends;
+      resend_last();
+    }
+  }
 
   void on_frame(const proto::FrameView& f);
   // Real-time mode and latency accounting (realtime.hpp).
@@ -621,20 +634,8 @@ SessionResult Session::run() {
   hello.schema_hash = proto::kSchemaHash;
   hello.host_nonce = static_cast<uint32_t>(seed * 2654435761u + 1u);
   try {
-    send(hello);
-    bool got_ack = false;
-    for (int attempt = 0; !got_ack; ++attempt) {  // a lost Hello/HelloAck is resent (timeout policy's K)
-      got_ack = pump_until([&] { return have_hello_ack_ && hello_ack_.host_nonce == hello.host_nonce; },
-                           opt_.command_timeout);
-      if (got_ack || attempt >= opt_.resend_limit) break;
-      ++timeouts_;
-      ++lockstep_.timeouts;
-      ++lockstep_.resends;
-      resend_last();
-    }
-    if (!got_ack) {
-      ++timeouts_;
-      ++lockstep_.timeouts;
+    send(hello);  // a lost Hello/HelloAck is resent (timeout policy's K)
+    if (!await_answer([&] { return have_hello_ack_ && hello_ack_.host_nonce == hello.host_nonce; })) {
       fail("handshake: no HelloAck from the MCU (" + transport_->describe() + ") within " +
            std::to_string(opt_.command_timeout.count()) + " ms (" + std::to_string(opt_.resend_limit + 1) +
            " tries); is the firmware running and speaking protocol v" +
@@ -665,20 +666,8 @@ SessionResult Session::run() {
   cfg.ts_s = static_cast<float>(sc.control_period_s);
   cfg.mass_kg = 0.0f;
   try {
-    send(cfg);
-    bool got_ack = false;
-    for (int attempt = 0; !got_ack; ++attempt) {  // a lost Config/ConfigAck is resent (same bytes)
-      got_ack = pump_until([&] { return have_config_ack_ && config_ack_.config_id == cfg.config_id; },
-                           opt_.command_timeout);
-      if (got_ack || attempt >= opt_.resend_limit) break;
-      ++timeouts_;
-      ++lockstep_.timeouts;
-      ++lockstep_.resends;
-      resend_last();
-    }
-    if (!got_ack) {
-      ++timeouts_;
-      ++lockstep_.timeouts;
+    send(cfg);  // a lost Config/ConfigAck is resent (same bytes)
+    if (!await_answer([&] { return have_config_ack_ && config_ack_.config_id == cfg.config_id; })) {
       fail("arming: no ConfigAck from the MCU (" + transport_->describe() + ") within " +
            std::to_string(opt_.command_timeout.count()) + " ms (" + std::to_string(opt_.resend_limit + 1) +
            " tries)");

@@ -151,7 +151,7 @@ const Refusal kRefusals[] = {
      ConfigRefusal::kBadTimeout},
     {"period_nan", [](protocol::Config* c) { c->ts_s = std::nanf(""); }, ConfigRefusal::kBadPeriod},
     {"period_inf", [](protocol::Config* c) { c->ts_s = INFINITY; }, ConfigRefusal::kBadPeriod},
-    {"period_too_short", [](protocol::Config* c) { c->ts_s = 0.001f; }, ConfigRefusal::kBadPeriod},
+    {"period_too_short", [](protocol::Config* c) { c->ts_s = 0.0005f; }, ConfigRefusal::kBadPeriod},
     {"period_too_long", [](protocol::Config* c) { c->ts_s = 0.2f; }, ConfigRefusal::kBadPeriod},
     {"period_negative", [](protocol::Config* c) { c->ts_s = -0.02f; }, ConfigRefusal::kBadPeriod},
     {"mass_nan", [](protocol::Config* c) { c->mass_kg = std::nanf(""); }, ConfigRefusal::kBadMass},

@@ -12,10 +12,12 @@
 #include <fstream>
 #include <ostream>
 #include <sstream>
+#include <stdexcept>
 
 #include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/interrupt.hpp"
 #include "nmpcm/rig/log_check.hpp"
+#include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/replay.hpp"
 #include "nmpcm/rig/report.hpp"
@@ -110,6 +112,7 @@ struct RunArgs {
   int timeout_ms = 2000;
   bool no_wire = false;
   bool quiet = false;
+  double control_rate_hz = 0;  // > 0: --control-rate
 };
 
 struct ExportArgs {
@@ -156,6 +159,10 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   run->add_option("--out", ra.opt.out_dir, "Output folder (default: a fresh folder under runs/)");
   run->add_option("--duration", ra.opt.duration_s, "Simulated seconds (default: the scenario's duration)")
       ->check(CLI::NonNegativeNumber);
+  run->add_option("--control-rate", ra.control_rate_hz,
+                  "Control (sensor frame) rate [Hz], e.g. 1000; IMU and truth sensors at least as fast "
+                  "(default: the scenario's control_period_s)")
+      ->check(CLI::PositiveNumber);
   run->add_option("--horizon", ra.opt.horizon, "NMPC horizon N (0 = the firmware's default)")
       ->check(CLI::Range(0, 255));
   run->add_option("--timeout-ms", ra.timeout_ms, "Wall time to wait for each answer before failing")
@@ -266,6 +273,18 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   if (*rnd) return run_render(rna, out, err);
   if (*run) {
     if (*seed_opt) ra.opt.seed = ra.seed;
+    if (ra.control_rate_hz > 0) {
+      try {
+        ra.opt.scenario_json =
+            rig::scenario_with_control_rate(sim::load_scenario(ra.opt.scenario).source_json, ra.control_rate_hz);
+      } catch (const std::invalid_argument& e) {
+        err << "nmpcm-rig run: " << e.what() << "\n";
+        return 2;
+      } catch (const std::exception& e) {
+        err << "nmpcm-rig run: error: " << e.what() << "\n";
+        return 1;
+      }
+    }
     ra.opt.command_timeout = std::chrono::milliseconds(ra.timeout_ms);
     ra.opt.record_wire = !ra.no_wire;
     ProgressPrinter progress(err, isatty(STDERR_FILENO) != 0 && &err == &std::cerr);

@@ -7,7 +7,9 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
+#include <stdexcept>
 
 namespace nmpcm::rig {
 
@@ -28,6 +30,25 @@ constexpr bool kSanitizedBuild = false;
 uint16_t session_sensor_timeout_ms(const std::string& mode, bool virtual_clock) {
   if (mode == "lockstep" && !virtual_clock) return kLockstepSensorTimeoutMs;
   return 0;
+}
+
+std::string scenario_with_control_rate(const std::string& scenario_json, double rate_hz) {
+  nlohmann::json j = nlohmann::json::parse(scenario_json);
+  const double physics_hz = j.value("physics_rate_hz", 1000.0);
+  const double steps = physics_hz / rate_hz;
+  if (!(rate_hz > 0) || !std::isfinite(rate_hz) || steps < 1.0 || std::fabs(steps - std::round(steps)) > 1e-9) {
+    char b[160];
+    std::snprintf(b, sizeof(b), "--control-rate %g Hz: must divide the physics rate (%g Hz) into whole steps", rate_hz,
+                  physics_hz);
+    throw std::invalid_argument(b);
+  }
+  j["control_period_s"] = std::round(steps) / physics_hz;
+  for (const char* s : {"imu", "truth"}) {
+    if (!j.contains("sensors") || !j["sensors"].contains(s)) continue;
+    auto& sensor = j["sensors"][s];
+    if (sensor.value("rate_hz", 0.0) < rate_hz) sensor["rate_hz"] = rate_hz;
+  }
+  return j.dump();
 }
 
 // ---------------------------------------------------------------- RealtimeGuard

@@ -1,7 +1,7 @@
 # The rig: recording, reports and session error paths (unit), and closed-loop
 # sessions on the in-process emulated MCU (when the firmware host board exists).
 if(TARGET nmpcm_rig)
-  add_executable(test_rig_unit test_recorder.cpp test_session_errors.cpp)
+  add_executable(test_rig_unit test_recorder.cpp test_session_errors.cpp test_timing.cpp)
   target_link_libraries(test_rig_unit PRIVATE nmpcm_rig GTest::gtest_main)
   target_compile_options(test_rig_unit PRIVATE ${NMPCM_HOST_WARNINGS})
   find_program(NMPCM_LCM_LOGPLAYER lcm-logplayer)

@@ -46,7 +46,7 @@ static_assert(kIntegratorSteps >= 1 && kIntegratorSteps <= 9, "integrator steps 
 /// Defaults and limits (docs/firmware.md explains the choices).
 inline constexpr int kDefaultHorizon = 10;
 inline constexpr float kDefaultTsS = 0.02f;  // [s] control period = shooting interval
-inline constexpr float kMinTsS = 0.002f;     // [s] Config.ts_s accepted range
+inline constexpr float kMinTsS = 0.001f;     // [s] Config.ts_s accepted range (1 kHz control)
 inline constexpr float kMaxTsS = 0.1f;       // [s]
 inline constexpr uint16_t kDefaultSensorTimeoutMs = 50;
 inline constexpr uint16_t kMaxSensorTimeoutMs = 2000;

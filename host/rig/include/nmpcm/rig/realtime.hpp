@@ -31,6 +31,13 @@ inline constexpr uint16_t kLockstepSensorTimeoutMs = 2000;
 // realtime mode: 0 = keep the firmware's default (50 ms).
 uint16_t session_sensor_timeout_ms(const std::string& mode, bool virtual_clock);
 
+// A scenario's JSON text with its control rate set to rate_hz (`run --control-rate`):
+// control_period_s = 1 / rate_hz, and the IMU and truth sensors sampled at least at
+// rate_hz (so every frame carries a fresh sample; flow and range keep their rates).
+// Throws std::invalid_argument for a rate <= 0 or not a whole divisor of the physics
+// rate, naming both.
+std::string scenario_with_control_rate(const std::string& scenario_json, double rate_hz);
+
 // SCHED_FIFO and memory locking for the real-time loop, when permitted (never
 // required). The destructor undoes what the constructor did.
 class RealtimeGuard {

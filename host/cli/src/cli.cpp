@@ -22,6 +22,7 @@
 #include "nmpcm/rig/replay.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/rig/session.hpp"
+#include "nmpcm/rig/timing.hpp"
 #include "nmpcm/sim/scenario.hpp"
 #include "render_cmd.hpp"
 
@@ -163,6 +164,10 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
                   "Control (sensor frame) rate [Hz], e.g. 1000; IMU and truth sensors at least as fast "
                   "(default: the scenario's control_period_s)")
       ->check(CLI::PositiveNumber);
+  run->add_option("--spin-us", ra.opt.realtime_spin_us,
+                  "realtime: busy-poll the link this long before each due time instead of sleeping")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100000));
   run->add_option("--horizon", ra.opt.horizon, "NMPC horizon N (0 = the firmware's default)")
       ->check(CLI::Range(0, 255));
   run->add_option("--timeout-ms", ra.timeout_ms, "Wall time to wait for each answer before failing")
@@ -263,6 +268,25 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   RenderArgs rna;
   CLI::App* rnd = add_render_command(app, rna);
 
+  // wakeup
+  rig::WakeupOptions wk;
+  bool wk_no_rt = false;
+  std::string wk_json;
+  CLI::App* wake = app.add_subcommand(
+      "wakeup", "Measure this machine's wake-up latency the way cyclictest does (absolute-time sleeps one "
+                "interval apart; how late each wake-up ran): the stalls behind real-time deadline misses");
+  wake->add_option("--interval-us", wk.interval_us, "Interval between wake-ups [us]")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{50}, int64_t{1000000}));
+  wake->add_option("--duration", wk.duration_s, "Measured wall time [s]")->capture_default_str()->check(CLI::PositiveNumber);
+  wake->add_option("--spin-us", wk.spin_us,
+                   "Sleep until this long before each wake-up time, then busy-wait (run --spin-us)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{0}, int64_t{1000000}));
+  wake->add_option("--cpu", wk.cpu, "Pin the measuring thread to this CPU (default: not pinned)");
+  wake->add_flag("--no-rt-priority", wk_no_rt, "Do not try SCHED_FIFO and mlockall");
+  wake->add_option("--json", wk_json, "Also write the figures and the histogram to this JSON file");
+
   std::vector<std::string> args(args_in.rbegin(), args_in.rend());  // CLI11 parses a reversed vector
   try {
     app.parse(args);
@@ -271,6 +295,21 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   }
 
   if (*rnd) return run_render(rna, out, err);
+  if (*wake) {
+    wk.rt_priority = !wk_no_rt;
+    const rig::WakeupResult r = rig::measure_wakeup(wk);
+    const nlohmann::json j = rig::wakeup_json(wk, r);
+    out << rig::wakeup_text(j);
+    if (!wk_json.empty()) {
+      std::ofstream f(wk_json);
+      f << j.dump(2) << "\n";
+      if (!f) {
+        err << "nmpcm-rig wakeup: error: cannot write " << wk_json << "\n";
+        return 1;
+      }
+    }
+    return 0;
+  }
   if (*run) {
     if (*seed_opt) ra.opt.seed = ra.seed;
     if (ra.control_rate_hz > 0) {

@@ -1,14 +1,18 @@
 #include "nmpcm/rig/realtime.hpp"
 
+#include <dirent.h>
 #include <sched.h>
 #include <sys/mman.h>
 #include <sys/resource.h>
+#include <sys/utsname.h>
 
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <fstream>
 #include <stdexcept>
 
 namespace nmpcm::rig {
@@ -53,7 +57,31 @@ std::string scenario_with_control_rate(const std::string& scenario_json, double 
 
 // ---------------------------------------------------------------- RealtimeGuard
 
-RealtimeGuard::RealtimeGuard(bool want) {
+namespace {
+
+std::string read_first_line(const char* path) {
+  std::ifstream f(path);
+  std::string line;
+  std::getline(f, line);
+  return line;
+}
+
+// Every thread of process pid (its /proc/pid/task entries).
+std::vector<pid_t> threads_of(int pid) {
+  std::vector<pid_t> tids;
+  DIR* d = ::opendir(("/proc/" + std::to_string(pid) + "/task").c_str());
+  if (!d) return {static_cast<pid_t>(pid)};
+  while (dirent* e = ::readdir(d)) {
+    if (e->d_name[0] >= '0' && e->d_name[0] <= '9') tids.push_back(static_cast<pid_t>(std::atoi(e->d_name)));
+  }
+  ::closedir(d);
+  if (tids.empty()) tids.push_back(static_cast<pid_t>(pid));
+  return tids;
+}
+
+}  // namespace
+
+RealtimeGuard::RealtimeGuard(bool want, int mcu_pid, bool mcu_fifo) {
   if (!want) {
     notes_ = "not requested";
     return;
@@ -67,6 +95,8 @@ RealtimeGuard::RealtimeGuard(bool want) {
     notes_ += "mlockall: skipped under AddressSanitizer; ";
   } else if (::mlockall(MCL_CURRENT | (unlimited ? MCL_FUTURE : 0)) == 0) {
     mlock_ = true;
+    mlock_future_ = unlimited;
+    if (!unlimited) notes_ += "mlockall: MCL_CURRENT only (RLIMIT_MEMLOCK is finite); ";
   } else {
     notes_ += std::string("mlockall: ") + std::strerror(errno) + "; ";
   }
@@ -81,6 +111,52 @@ RealtimeGuard::RealtimeGuard(bool want) {
   } else {
     notes_ += std::string("SCHED_FIFO: ") + std::strerror(errno) + "; ";
   }
+  // CPUs: the rig on the last allowed one, the MCU's process on the first.
+  cpu_set_t mask;
+  CPU_ZERO(&mask);
+  if (::sched_getaffinity(0, sizeof(mask), &mask) != 0) {
+    notes_ += std::string("sched_getaffinity: ") + std::strerror(errno) + "; ";
+    return;
+  }
+  std::vector<int> cpus;
+  for (int c = 0; c < CPU_SETSIZE; ++c) {
+    if (CPU_ISSET(c, &mask)) cpus.push_back(c);
+  }
+  if (cpus.size() < 2) {
+    notes_ += "one CPU: nothing pinned; ";
+    return;
+  }
+  old_mask_.assign(reinterpret_cast<const unsigned char*>(&mask), reinterpret_cast<const unsigned char*>(&mask) + sizeof(mask));
+  cpu_set_t rig;
+  CPU_ZERO(&rig);
+  CPU_SET(cpus.back(), &rig);
+  if (::sched_setaffinity(0, sizeof(rig), &rig) == 0) {
+    rig_cpu_ = cpus.back();
+    restore_mask_ = true;
+  } else {
+    notes_ += std::string("pinning the rig: ") + std::strerror(errno) + "; ";
+  }
+  if (mcu_pid <= 0) return;
+  cpu_set_t mcu;
+  CPU_ZERO(&mcu);
+  CPU_SET(cpus.front(), &mcu);
+  bool pinned = true;
+  bool fifo = mcu_fifo;
+  for (pid_t tid : threads_of(mcu_pid)) {
+    if (::sched_setaffinity(tid, sizeof(mcu), &mcu) != 0) pinned = false;
+    if (mcu_fifo) {
+      sched_param q{};
+      q.sched_priority = std::max(1, p.sched_priority - 1);
+      if (::sched_setscheduler(tid, SCHED_FIFO, &q) != 0) fifo = false;
+    }
+  }
+  if (pinned) {
+    mcu_cpu_ = cpus.front();
+  } else {
+    notes_ += std::string("pinning the MCU process: ") + std::strerror(errno) + "; ";
+  }
+  mcu_fifo_ = fifo;
+  if (mcu_fifo && !fifo) notes_ += "SCHED_FIFO for the MCU process: refused; ";
 }
 
 RealtimeGuard::~RealtimeGuard() {
@@ -89,7 +165,48 @@ RealtimeGuard::~RealtimeGuard() {
     p.sched_priority = old_priority_;
     ::sched_setscheduler(0, old_policy_ < 0 ? SCHED_OTHER : old_policy_, &p);
   }
+  if (restore_mask_ && old_mask_.size() == sizeof(cpu_set_t)) {
+    cpu_set_t m;
+    std::memcpy(&m, old_mask_.data(), sizeof(m));
+    ::sched_setaffinity(0, sizeof(m), &m);
+  }
   if (mlock_) ::munlockall();
+}
+
+nlohmann::json RealtimeGuard::to_json() const {
+  rlimit lim{};
+  nlohmann::json memlock = nullptr;
+  if (::getrlimit(RLIMIT_MEMLOCK, &lim) == 0) {
+    memlock = lim.rlim_cur == RLIM_INFINITY ? nlohmann::json("unlimited") : nlohmann::json(lim.rlim_cur / 1024);
+  }
+  cpu_set_t mask;
+  CPU_ZERO(&mask);
+  int cpus = 0;
+  if (!old_mask_.empty()) {
+    std::memcpy(&mask, old_mask_.data(), std::min(sizeof(mask), old_mask_.size()));
+    cpus = CPU_COUNT(&mask);
+  } else if (::sched_getaffinity(0, sizeof(mask), &mask) == 0) {
+    cpus = CPU_COUNT(&mask);
+  }
+  utsname u{};
+  ::uname(&u);
+  auto num_or_null = [](const std::string& t) {
+    return t.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::atoll(t.c_str()));
+  };
+  return {{"sched_fifo", sched_fifo_},
+          {"mlock", mlock_},
+          {"mlock_future", mlock_future_},
+          {"rig_cpu", rig_cpu_},
+          {"mcu_cpu", mcu_cpu_},
+          {"mcu_sched_fifo", mcu_fifo_},
+          {"notes", notes_},
+          {"machine",
+           {{"cpus", cpus},
+            {"memlock_limit_kb", memlock},
+            {"rt_runtime_us", num_or_null(read_first_line("/proc/sys/kernel/sched_rt_runtime_us"))},
+            {"rt_period_us", num_or_null(read_first_line("/proc/sys/kernel/sched_rt_period_us"))},
+            {"clocksource", read_first_line("/sys/devices/system/clocksource/clocksource0/current_clocksource")},
+            {"kernel", std::string(u.release) + " " + u.version}}}};
 }
 
 // ---------------------------------------------------------------- LatencyAccount
@@ -163,7 +280,7 @@ void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
 // ---------------------------------------------------------------- RealtimeLoop
 
 RealtimeLoop::RealtimeLoop(RealtimeIo io, LatencyAccount& account, const HostClock& clock, int64_t physics_dt_us,
-                           long steps_per_tick, long ticks, bool ping)
+                           long steps_per_tick, long ticks, bool ping, RealtimeTuning tuning)
     : io_(std::move(io)),
       account_(account),
       clock_(clock),
@@ -171,6 +288,7 @@ RealtimeLoop::RealtimeLoop(RealtimeIo io, LatencyAccount& account, const HostClo
       steps_per_tick_(steps_per_tick),
       ticks_(ticks),
       ping_(ping),
+      tuning_(tuning),
       period_us_(physics_dt_us * steps_per_tick) {}
 
 void RealtimeLoop::on_pong(const proto::Pong& p) {
@@ -252,44 +370,71 @@ void RealtimeLoop::on_command(const proto::MotorCommand& mc) {
   io_.record(ce, tt);
 }
 
+void RealtimeLoop::wait_until(int64_t due) {
+  // Sleep in the link's read (it wakes at once for arriving bytes) until spin_us
+  // before the deadline, then poll without blocking: the wake-up latency of the
+  // sleep (docs/performance.md, "wake-up latency") is absorbed by the spin.
+  const int64_t spin_from = due - tuning_.spin_us;
+  for (int64_t now = clock_.now_us(); now < due; now = clock_.now_us()) {
+    maybe_ping(now, due);
+    if (now < spin_from) {
+      int64_t until = spin_from;
+      if (ping_ && next_ping_ > now && next_ping_ < until) until = next_ping_;
+      io_.poll(std::chrono::microseconds(std::max<int64_t>(1, until - now)));
+    } else {
+      io_.poll(std::chrono::microseconds(0));
+    }
+  }
+}
+
+void RealtimeLoop::maybe_ping(int64_t now, int64_t due) {
+  // A Ping goes out when due and nothing is outstanding (it would queue behind a
+  // SensorFrame in the MCU and measure its solve) and far enough from the next
+  // frame; after two periods without such a gap, regardless.
+  if (!ping_ || now < next_ping_) return;
+  const bool quiet = outstanding_.empty() && due - now > period_us_ / 4;
+  if (!quiet && now < next_ping_ + 2 * tuning_.ping_period_us) return;
+  proto::Ping p{};
+  p.ping_id = ping_id_++;
+  p.host_tx_us = static_cast<uint64_t>(clock_.now_us());
+  io_.send_ping(p);
+  ++st_.pings;
+  next_ping_ = now + tuning_.ping_period_us;
+}
+
 RealtimeStats RealtimeLoop::run() {
   const long total_steps = ticks_ * steps_per_tick_;
-  constexpr int64_t kPingPeriodUs = 100000;  // [us] one Ping every 100 ms
   const int64_t t0 = clock_.now_us() + 1000;
-  int64_t next_ping = t0 + period_us_ / 2;
-  uint32_t ping_id = 1000;
+  next_ping_ = t0 + period_us_ / 2;
+  outstanding_.reserve(64);
+  proto::SensorFrame sf{};
   for (long step = 0; step <= total_steps; ++step) {
     sim_us_ = static_cast<int64_t>(step) * dt_us_;
     io_.set_time(sim_us_);
-    const int64_t due = t0 + sim_us_;
-    for (int64_t now = clock_.now_us(); now < due; now = clock_.now_us()) {
-      io_.poll(std::chrono::microseconds(due - now));
+    const bool tick = step % steps_per_tick_ == 0;
+    const long k = step / steps_per_tick_;
+    if (tick && (k == ticks_ || (io_.stop && io_.stop()))) {  // the closing truth
+      io_.begin_tick(k, nullptr);
+      break;
     }
+    // The plant's state at this step is known now: the frame (truth, sensors, their
+    // records) is prepared before its due time and only written when due.
+    if (tick) {
+      sf = proto::SensorFrame{};
+      io_.begin_tick(k, &sf);
+    }
+    const int64_t due = t0 + sim_us_;
+    wait_until(due);
     const int64_t lateness = clock_.now_us() - due;
     st_.max_step_lateness_us = std::max(st_.max_step_lateness_us, lateness);
     if (lateness > dt_us_) ++st_.late_steps;
     // Anything that arrived while we were late is applied before this step.
     io_.poll(std::chrono::microseconds(0));
-
-    if (step % steps_per_tick_ == 0) {
-      const long k = step / steps_per_tick_;
-      if (k == ticks_ || (io_.stop && io_.stop())) {  // the closing truth
-        io_.begin_tick(k, nullptr);
-        break;
-      }
-      proto::SensorFrame sf{};
-      io_.begin_tick(k, &sf);
+    if (tick) {
       outstanding_.push_back({k, clock_.now_us()});
       io_.send_sensor(sf);
       ++st_.frames;
       io_.progress(k, 0);
-    } else if (ping_ && clock_.now_us() >= next_ping) {
-      proto::Ping p{};
-      p.ping_id = ping_id++;
-      p.host_tx_us = static_cast<uint64_t>(clock_.now_us());
-      io_.send_ping(p);
-      ++st_.pings;
-      next_ping += kPingPeriodUs;
     }
     io_.step();
   }

@@ -1,5 +1,10 @@
 #include "nmpcm/rig/recorder.hpp"
 
+#include <pthread.h>
+#include <sched.h>
+#include <unistd.h>
+
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 
@@ -12,6 +17,24 @@ Recorder::Recorder(const std::string& path) : path_(path) {
   if (!log_->good()) throw LogError("recorder: cannot create log file '" + path + "'");
 }
 
+namespace {
+
+// One event in the ring: header, channel name, data.
+struct RingHeader {
+  int64_t utime_us;
+  uint32_t channel_len;
+  uint32_t data_len;
+};
+
+}  // namespace
+
+Recorder::~Recorder() {
+  try {
+    stop_writer_thread();
+  } catch (const std::exception&) {
+  }
+}
+
 void Recorder::write_raw(const char* channel, int64_t utime_us, const void* data, int n) {
   if (!log_) throw LogError("recorder: write after close on " + path_);
   if (holding_) {
@@ -19,6 +42,110 @@ void Recorder::write_raw(const char* channel, int64_t utime_us, const void* data
     held_.push_back(Held{channel, utime_us, std::vector<uint8_t>(b, b + n)});
     return;
   }
+  if (writer_.joinable()) {
+    if (writer_error_) std::rethrow_exception(writer_error_);
+    RingHeader h{utime_us, static_cast<uint32_t>(std::strlen(channel)), static_cast<uint32_t>(n)};
+    const size_t need = sizeof(h) + h.channel_len + h.data_len;
+    if (need > ring_.size()) throw LogError("recorder: event larger than the writer's ring on " + path_);
+    // Wait (rarely: the ring holds seconds of events) until the writer made room.
+    while (ring_.size() - (head_.load(std::memory_order_relaxed) - tail_.load(std::memory_order_acquire)) < need) {
+      ++ring_waits_;
+      wake_.notify_one();
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+      if (writer_error_) std::rethrow_exception(writer_error_);
+    }
+    // The whole event is copied in, then published at once (the writer never sees half).
+    uint64_t at = head_.load(std::memory_order_relaxed);
+    ring_put(at, &h, sizeof(h));
+    ring_put(at + sizeof(h), channel, h.channel_len);
+    ring_put(at + sizeof(h) + h.channel_len, data, h.data_len);
+    head_.store(at + need, std::memory_order_release);
+    return;
+  }
+  write_event(channel, utime_us, data, n);
+}
+
+void Recorder::ring_put(uint64_t pos, const void* data, size_t n) {
+  const size_t at = static_cast<size_t>(pos % ring_.size());
+  const size_t first = std::min(n, ring_.size() - at);
+  const auto* b = static_cast<const uint8_t*>(data);
+  std::memcpy(ring_.data() + at, b, first);
+  std::memcpy(ring_.data(), b + first, n - first);
+}
+
+void Recorder::ring_get(uint64_t pos, void* out, size_t n) const {
+  const size_t at = static_cast<size_t>(pos % ring_.size());
+  const size_t first = std::min(n, ring_.size() - at);
+  auto* b = static_cast<uint8_t*>(out);
+  std::memcpy(b, ring_.data() + at, first);
+  std::memcpy(b + first, ring_.data(), n - first);
+}
+
+void Recorder::start_writer_thread(size_t capacity_bytes) {
+  if (writer_.joinable() || !log_) return;
+  ring_.assign(std::max<size_t>(capacity_bytes, 4096), 0);
+  head_ = 0;
+  tail_ = 0;
+  stop_ = false;
+  writer_error_ = nullptr;
+  writer_ = std::thread([this] { writer_loop(); });
+}
+
+void Recorder::stop_writer_thread() {
+  if (!writer_.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lk(wake_mutex_);
+    stop_ = true;
+  }
+  wake_.notify_one();
+  writer_.join();
+  ring_.clear();
+  ring_.shrink_to_fit();
+  if (writer_error_) {
+    auto e = writer_error_;
+    writer_error_ = nullptr;
+    std::rethrow_exception(e);
+  }
+}
+
+void Recorder::writer_loop() {
+  // The session's thread may be SCHED_FIFO and pinned (RealtimeGuard) and this one
+  // inherited that: back to the normal scheduler, on every CPU.
+  sched_param p{};
+  ::pthread_setschedparam(::pthread_self(), SCHED_OTHER, &p);
+  cpu_set_t all;
+  CPU_ZERO(&all);
+  for (long c = 0, n = ::sysconf(_SC_NPROCESSORS_ONLN); c < n && c < CPU_SETSIZE; ++c) CPU_SET(static_cast<int>(c), &all);
+  ::sched_setaffinity(0, sizeof(all), &all);
+  std::vector<uint8_t> channel, data;
+  try {
+    for (;;) {
+      const uint64_t h = head_.load(std::memory_order_acquire);
+      uint64_t t = tail_.load(std::memory_order_relaxed);
+      while (t < h) {
+        RingHeader hd{};
+        ring_get(t, &hd, sizeof(hd));
+        channel.resize(hd.channel_len + 1);
+        ring_get(t + sizeof(hd), channel.data(), hd.channel_len);
+        channel[hd.channel_len] = 0;
+        data.resize(hd.data_len);
+        ring_get(t + sizeof(hd) + hd.channel_len, data.data(), hd.data_len);
+        t += sizeof(hd) + hd.channel_len + hd.data_len;
+        tail_.store(t, std::memory_order_release);
+        write_event(reinterpret_cast<const char*>(channel.data()), hd.utime_us, data.data(),
+                    static_cast<int>(hd.data_len));
+      }
+      if (stop_.load() && tail_.load() == head_.load(std::memory_order_acquire)) break;
+      std::unique_lock<std::mutex> lk(wake_mutex_);
+      wake_.wait_for(lk, std::chrono::milliseconds(10), [&] { return stop_.load(); });
+    }
+    flush();
+  } catch (...) {
+    writer_error_ = std::current_exception();
+  }
+}
+
+void Recorder::write_event(const char* channel, int64_t utime_us, const void* data, int n) {
   lcm::LogEvent ev{};
   ev.eventnum = events_;
   ev.timestamp = utime_us;
@@ -56,6 +183,7 @@ void Recorder::write_wire(const char* channel, int64_t utime_us, const uint8_t* 
 }
 
 void Recorder::close() {
+  stop_writer_thread();
   if (!held_.empty() && log_) release_held();
   log_.reset();
 }

@@ -347,6 +347,14 @@ void Session::ping_once(uint32_t id) {
 void Session::run_realtime(const sim::Scenario& sc, sim::QuadPlant& plant, sim::SensorSuite& sensors, long ticks,
                            long steps_per_tick, int64_t physics_dt_us) {
   const bool virtual_clock = transport_->has_virtual_clock();
+  // No allocation and no file I/O on the loop's path: the event vectors are sized for
+  // the run, and the log is written by the recorder's writer thread.
+  const auto n_ticks = static_cast<size_t>(ticks) + 2;
+  log_.truth.reserve(n_ticks);
+  log_.sensors.reserve(n_ticks);
+  log_.commands.reserve(n_ticks);
+  log_.timing.reserve(n_ticks);
+  rec_->start_writer_thread();
   sim::PlantTruth truth;
   RealtimeIo io;
   io.set_time = [&](int64_t sim_us) { now_us_ = sim_us; };
@@ -443,7 +451,9 @@ void Session::run_realtime(const sim::Scenario& sc, sim::QuadPlant& plant, sim::
     pr.solve_us_last = log_.timing.empty() ? 0.0 : static_cast<double>(log_.timing.back().solve_us);
     opt_.on_progress(pr);
   };
-  RealtimeLoop loop(io, *account_, host_clock_, physics_dt_us, steps_per_tick, ticks, !virtual_clock);
+  RealtimeTuning tuning;
+  tuning.spin_us = opt_.realtime_spin_us;
+  RealtimeLoop loop(io, *account_, host_clock_, physics_dt_us, steps_per_tick, ticks, !virtual_clock, tuning);
   rt_loop_ = &loop;
   RealtimeStats st;
   try {
@@ -453,6 +463,7 @@ void Session::run_realtime(const sim::Scenario& sc, sim::QuadPlant& plant, sim::
     fail("realtime: link lost at t = " + std::to_string(static_cast<double>(now_us_) * 1e-6) + " s: " + e.what());
   }
   rt_loop_ = nullptr;
+  rec_->stop_writer_thread();
   rt_guard_.reset();  // back to the normal scheduler before the report
   ticks_done_ = static_cast<int>(st.frames);
   timeouts_ += st.missing;
@@ -540,7 +551,9 @@ SessionResult Session::run() {
   wall_start_ = Clock::now();
   host_clock_ = HostClock(wall_start_);
   account_ = std::make_unique<LatencyAccount>(transport_->has_virtual_clock());
-  if (realtime) rt_guard_ = std::make_unique<RealtimeGuard>(opt_.realtime_priority);
+  if (realtime) {
+    rt_guard_ = std::make_unique<RealtimeGuard>(opt_.realtime_priority, transport_->mcu_pid(), opt_.mcu == "pty");
+  }
 
   // Manifest: every parameter of the session; the first event of the log. Written
   // after the HelloAck (firmware fields), or by fail() without them.
@@ -572,9 +585,9 @@ SessionResult Session::run() {
     man["horizon"] = opt_.horizon;
     man["command_timeout_ms"] = opt_.command_timeout.count();
     man["sensor_timeout_ms"] = sensor_timeout_ms;  // 0 = the firmware's default (50 ms)
-    man["rt"] = {{"sched_fifo", rt_guard_ && rt_guard_->sched_fifo()},
-                 {"mlock", rt_guard_ && rt_guard_->mlock()},
-                 {"notes", rt_guard_ ? rt_guard_->notes() : std::string("lockstep: not requested")}};
+    man["rt"] = rt_guard_ ? rt_guard_->to_json()
+                          : nlohmann::json{{"sched_fifo", false}, {"mlock", false}, {"notes", "lockstep: not requested"}};
+    if (realtime) man["rt"]["spin_us"] = opt_.realtime_spin_us;
     man["record_wire"] = opt_.record_wire;
     man["virtual_cycles"] = opt_.virtual_cycles;
     man["fault"] = opt_.fault;

@@ -1,14 +1,20 @@
-// Unit tests of the real-time helpers (host/rig realtime.hpp): the control-rate
-// override of a scenario.
+// Unit tests of the real-time helpers (host/rig realtime.hpp, timing.hpp,
+// recorder.hpp): the control-rate override of a scenario, the wake-up latency
+// histogram and measurement, the recorder's writer thread.
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <iterator>
 #include <stdexcept>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
 #include "nmpcm/rig/realtime.hpp"
+#include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/timing.hpp"
 #include "nmpcm/sim/scenario.hpp"
+#include "rig_test_util.hpp"
 
 using namespace nmpcm::rig;
 
@@ -42,4 +48,92 @@ TEST(ControlRate, RefusesRatesThatAreNotWholePhysicsSteps) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("physics rate"), std::string::npos) << e.what();
   }
+}
+
+TEST(Wakeup, HistogramBinsByUpperEdge) {
+  const auto edges = wakeup_bin_edges_us();
+  const auto counts = wakeup_histogram({0.0, 4.9, 5.0, 5.1, 999.0, 1000.5, 250000.0});
+  ASSERT_EQ(counts.size(), edges.size() + 1);
+  EXPECT_EQ(counts[0], 3u);  // [0, 5]
+  EXPECT_EQ(counts[1], 1u);  // (5, 10]
+  EXPECT_EQ(counts[7], 1u);  // (500, 1000]
+  EXPECT_EQ(counts[8], 1u);  // (1000, 2000]
+  EXPECT_EQ(counts.back(), 1u);
+}
+
+TEST(Wakeup, MeasuresOneLatencyPerIntervalAndReportsThem) {
+  WakeupOptions o;
+  o.interval_us = 2000;
+  o.duration_s = 0.1;
+  o.rt_priority = false;
+  const WakeupResult r = measure_wakeup(o);
+  ASSERT_EQ(r.latency_us.size(), 50u);
+  for (double v : r.latency_us) EXPECT_GE(v, 0.0);
+  const nlohmann::json j = wakeup_json(o, r);
+  EXPECT_EQ(j["samples"].get<size_t>(), 50u);
+  EXPECT_LE(j["latency_us"]["p50"].get<double>(), j["latency_us"]["max"].get<double>());
+  uint64_t total = 0;
+  for (uint64_t c : j["histogram"]["counts"].get<std::vector<uint64_t>>()) total += c;
+  EXPECT_EQ(total, 50u);
+  EXPECT_NE(wakeup_text(j).find("p99"), std::string::npos);
+  // Spinning the last 1.5 ms ends each wait at or after its target, never before.
+  o.spin_us = 1500;
+  const WakeupResult s = measure_wakeup(o);
+  ASSERT_EQ(s.latency_us.size(), 50u);
+  for (double v : s.latency_us) EXPECT_GE(v, 0.0);
+}
+
+namespace {
+
+std::string file_bytes(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
+}
+
+void write_manifest(Recorder& r) {
+  nmpcm_lcm::manifest_t m{};
+  m.json = "{}";
+  r.write(kChManifest, 0, m);
+}
+
+void write_events(Recorder& r, int n) {
+  for (int i = 0; i < n; ++i) {
+    nmpcm_lcm::timing_t t{};
+    t.utime = i * 1000;
+    t.tick = i;
+    t.total_us = 0.5 * i;
+    r.write(kChTiming, t.utime, t);
+    const uint8_t wire[5] = {1, 2, 3, static_cast<uint8_t>(i), 0};
+    r.write_wire(kChWireTx, t.utime, wire, sizeof(wire));
+  }
+}
+
+}  // namespace
+
+TEST(RecorderWriterThread, GivesTheSameLogAsWritingDirectly) {
+  const std::string dir = nmpcm::rig::test::scratch_dir("writer-thread");
+  {
+    Recorder a(dir + "/sync.lcm");
+    write_manifest(a);
+    write_events(a, 3000);
+    a.close();
+  }
+  Recorder b(dir + "/async.lcm");
+  write_manifest(b);
+  b.start_writer_thread(64 * 1024);  // small: the ring wraps and fills many times
+  EXPECT_TRUE(b.writer_thread_running());
+  write_events(b, 3000);
+  b.stop_writer_thread();
+  EXPECT_FALSE(b.writer_thread_running());
+  write_events(b, 10);  // synchronous again after the thread
+  b.close();
+  Recorder c(dir + "/sync2.lcm");
+  write_manifest(c);
+  write_events(c, 3000);
+  write_events(c, 10);
+  c.close();
+  EXPECT_EQ(file_bytes(dir + "/async.lcm"), file_bytes(dir + "/sync2.lcm"));
+  const RunLog log = read_log(dir + "/async.lcm");
+  EXPECT_EQ(log.timing.size(), 3010u);
+  EXPECT_EQ(log.timing[2999].tick, 2999);
 }

@@ -21,6 +21,7 @@ class ProcessTransport : public Transport {
   void write(const uint8_t* data, size_t n) override;
   size_t read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) override;
   std::string describe() const override;
+  int mcu_pid() const override { return static_cast<int>(child_.pid()); }
 
   // The firmware process (pid, running(), stop()).
   ChildProcess& process() { return child_; }

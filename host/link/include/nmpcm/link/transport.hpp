@@ -76,6 +76,10 @@ class Transport {
   // in-process MCU reset. The rig then sees a new Hello. False if this link cannot.
   virtual bool reset_mcu();
 
+  // The firmware's process id when it runs on this machine (pty, qemu), else -1: the
+  // real-time mode pins it to its own CPU (rig RealtimeGuard).
+  virtual int mcu_pid() const { return -1; }
+
   // Byte counters.
   const TransportStats& stats() const { return stats_; }
 

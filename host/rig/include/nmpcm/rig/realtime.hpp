@@ -39,22 +39,42 @@ uint16_t session_sensor_timeout_ms(const std::string& mode, bool virtual_clock);
 std::string scenario_with_control_rate(const std::string& scenario_json, double rate_hz);
 
 // SCHED_FIFO and memory locking for the real-time loop, when permitted (never
-// required). The destructor undoes what the constructor did.
+// required), and with >= 2 CPUs the calling thread and the MCU's process (pty,
+// qemu: every thread of it) pinned to different CPUs, so the firmware's solve
+// never waits behind the rig. The destructor undoes what the constructor did to
+// the calling thread (the MCU process is stopped with the session).
 class RealtimeGuard {
  public:
-  explicit RealtimeGuard(bool want);
+  static constexpr int kNoChild = -1;
+  // mcu_pid: the firmware's process on this machine (kNoChild: in-process or a
+  // board); mcu_fifo: also give it SCHED_FIFO (one priority below the rig), for a
+  // process that blocks on its link between frames (nmpcm-mcu-host; not QEMU, whose
+  // vCPU thread would then hold its CPU).
+  explicit RealtimeGuard(bool want, int mcu_pid = kNoChild, bool mcu_fifo = false);
   ~RealtimeGuard();
   RealtimeGuard(const RealtimeGuard&) = delete;
   RealtimeGuard& operator=(const RealtimeGuard&) = delete;
   bool sched_fifo() const { return sched_fifo_; }
   bool mlock() const { return mlock_; }
   std::string notes() const { return notes_; }  // why one was not in effect
+  int rig_cpu() const { return rig_cpu_; }      // -1: not pinned
+  int mcu_cpu() const { return mcu_cpu_; }      // -1: not pinned
+  // The manifest's / report's `rt`: {sched_fifo, mlock, mlock_future, rig_cpu,
+  // mcu_cpu, mcu_sched_fifo, notes, machine: {cpus, memlock_limit_kb, rt_runtime_us,
+  // rt_period_us, clocksource, kernel}} (what was in effect and what the container allows).
+  nlohmann::json to_json() const;
 
  private:
   bool sched_fifo_ = false;
   bool mlock_ = false;
+  bool mlock_future_ = false;
+  bool mcu_fifo_ = false;
+  int rig_cpu_ = -1;
+  int mcu_cpu_ = -1;
   int old_policy_ = 0;
   int old_priority_ = 0;
+  bool restore_mask_ = false;
+  std::vector<unsigned char> old_mask_;  // cpu_set_t of the calling thread before
   std::string notes_;
 };
 
@@ -157,13 +177,21 @@ struct RealtimeStats {
   uint64_t pings = 0, pongs = 0;
 };
 
+// How the real-time loop waits and pings.
+struct RealtimeTuning {
+  // [us] the last part of every wait before a due time is a busy poll of the link
+  // (non-blocking reads), not a sleep: it absorbs the sleep's wake-up latency.
+  int64_t spin_us = 150;
+  int64_t ping_period_us = 20000;  // [us] one Ping every 20 ms (sent between frames)
+};
+
 // Physics paced by the wall clock at physics_dt_us, a SensorFrame every
 // steps_per_tick steps, each MotorCommand applied (io.apply) before the first
-// physics step after it arrived; Pings every ping_period_us.
+// physics step after it arrived; Pings every tuning.ping_period_us.
 class RealtimeLoop {
  public:
   RealtimeLoop(RealtimeIo io, LatencyAccount& account, const HostClock& clock, int64_t physics_dt_us,
-               long steps_per_tick, long ticks, bool ping);
+               long steps_per_tick, long ticks, bool ping, RealtimeTuning tuning = {});
   // From io.poll(): a MotorCommand or a Pong arrived.
   void on_command(const protocol::MotorCommand& mc);
   void on_pong(const protocol::Pong& p);
@@ -175,6 +203,8 @@ class RealtimeLoop {
     long tick;
     int64_t host_tx_us;
   };
+  void wait_until(int64_t due_us);
+  void maybe_ping(int64_t now_us, int64_t due_us);
   RealtimeIo io_;
   LatencyAccount& account_;
   const HostClock& clock_;
@@ -182,7 +212,10 @@ class RealtimeLoop {
   long steps_per_tick_;
   long ticks_;
   bool ping_;
+  RealtimeTuning tuning_;
   int64_t period_us_;
+  int64_t next_ping_ = 0;
+  uint32_t ping_id_ = 1000;
   int64_t sim_us_ = 0;
   long newest_applied_ = -1;
   double last_rtt_us_ = 0;

@@ -7,9 +7,13 @@
 
 #include <lcm/lcm-cpp.hpp>
 
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <memory>
+#include <mutex>
+#include <thread>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -80,6 +84,21 @@ class Recorder {
   // Flushes and closes; further writes throw.
   void close();
 
+  // Writer thread (the real-time loop): from now on write() only encodes the event
+  // into a preallocated ring buffer (capacity_bytes; no allocation, no file I/O in
+  // the caller), and a thread of normal priority, on any CPU, writes the events in
+  // order and flushes them every kFlushEveryMs. A full ring makes write() wait for
+  // the writer (counted in ring_waits()). stop_writer_thread() (also close() and
+  // the destructor) drains the ring and joins. The log is byte-identical to a
+  // synchronous recording.
+  void start_writer_thread(size_t capacity_bytes = size_t{16} << 20);
+  void stop_writer_thread();
+  bool writer_thread_running() const { return writer_.joinable(); }
+  uint64_t ring_waits() const { return ring_waits_; }
+  ~Recorder();
+  Recorder(const Recorder&) = delete;
+  Recorder& operator=(const Recorder&) = delete;
+
   // Path of the log.
   const std::string& path() const { return path_; }
   // Events written so far.
@@ -87,11 +106,15 @@ class Recorder {
 
  private:
   void write_raw(const char* channel, int64_t utime_us, const void* data, int n);
+  void write_event(const char* channel, int64_t utime_us, const void* data, int n);
+  void ring_put(uint64_t pos, const void* data, size_t n);
+  void ring_get(uint64_t pos, void* out, size_t n) const;
+  void writer_loop();
   std::string path_;
   std::unique_ptr<lcm::LogFile> log_;
   std::vector<uint8_t> buffer_;
   nmpcm_lcm::wire_bytes_t wire_;
-  int64_t events_ = 0;
+  std::atomic<int64_t> events_{0};  // written by the writer thread while it runs
   std::chrono::steady_clock::time_point last_flush_ = std::chrono::steady_clock::now();
   struct Held {
     std::string channel;
@@ -100,6 +123,16 @@ class Recorder {
   };
   bool holding_ = false;
   std::vector<Held> held_;
+  // Writer thread: single producer (the session), single consumer (writer_).
+  std::vector<uint8_t> ring_;
+  std::atomic<uint64_t> head_{0};  // bytes produced (published with release)
+  std::atomic<uint64_t> tail_{0};  // bytes consumed
+  std::atomic<bool> stop_{false};
+  std::thread writer_;
+  std::mutex wake_mutex_;
+  std::condition_variable wake_;
+  std::exception_ptr writer_error_;
+  uint64_t ring_waits_ = 0;
 };
 
 // Everything a log holds, decoded, in file order per channel.

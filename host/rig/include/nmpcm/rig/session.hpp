@@ -61,6 +61,7 @@ struct SessionOptions {
   std::string mcu = "emulated";
   std::string mode = "lockstep";        // lockstep | realtime (docs/rig.md)
   bool realtime_priority = true;        // realtime: try SCHED_FIFO and mlockall (never required)
+  int64_t realtime_spin_us = 150;       // realtime: busy-poll this long before each due time (--spin-us)
   std::optional<uint64_t> seed;         // default: the scenario's seed
   std::string delay = "zero";           // DelayPolicy text
   std::string out_dir;                  // empty: a fresh folder under runs/

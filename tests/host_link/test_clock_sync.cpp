@@ -67,6 +67,24 @@ TEST(ClockSync, RecoversOffsetAndDriftOfADriftingClock) {
   EXPECT_LT(est.samples_used, samples.size());
 }
 
+// QEMU's -icount clock: the firmware's microseconds run at ~0.3x the host's (drift
+// -70 %). 4 s of Pings every 20 ms with jittered (exponential) delays each way.
+TEST(ClockSync, RecoversAnEmulatorClockRunningAtAThirdOfTheHostRate) {
+  const double t0 = 5.0e9;
+  const DriftingClock mcu{-1.0e9 + 777.0, -700000.0};
+  const auto samples = simulate(mcu, 200, t0, 20000.0, 60.0, 200.0, 11);
+  const ClockEstimate est = estimate_clock(samples, 0.25, 4);
+  ASSERT_TRUE(est.valid);
+  EXPECT_NEAR(est.drift_ppm, -700000.0, 50.0);
+  double worst_mcu = 0.0, worst_host = 0.0;
+  for (double h = t0; h <= t0 + 4e6; h += 0.25e6) {
+    worst_mcu = std::max(worst_mcu, std::abs(est.host_to_mcu_us(h) - static_cast<double>(mcu.at(h))));
+    worst_host = std::max(worst_host, std::abs(est.mcu_to_host_us(static_cast<double>(mcu.at(h))) - h));
+  }
+  EXPECT_LT(worst_mcu, 15.0);   // [us, MCU]
+  EXPECT_LT(worst_host, 50.0);  // [us, host]: an MCU microsecond is 3.3 host microseconds
+}
+
 TEST(ClockSync, NegativeDriftAndSymmetricDelaysGiveTheExactOffset) {
   const DriftingClock mcu{5000.0, -120.0};
   // Zero queueing spread would make every sample exact; a tiny one keeps rounding only.

@@ -73,11 +73,17 @@ nlohmann::json latency_report(const RunLog& log, const nlohmann::json& man) {
   std::vector<double> up, queue, solve, down, total, rtt, jitter;
   int misses = 0;
   const nmpcm_lcm::timing_t* prev = nullptr;
+  const nmpcm_lcm::timing_t* last_clock = nullptr;  // the last tick with a clock estimate
+  size_t clock_ticks = 0, ping_samples = 0, clamped = 0;
   for (const auto& t : log.timing) {
     if (t.clock_valid) {
       up.push_back(t.uplink_us);
       down.push_back(t.downlink_us);
+      last_clock = &t;
+      ++clock_ticks;
+      if (t.uplink_us == 0.0 || t.downlink_us == 0.0) ++clamped;
     }
+    if (std::isfinite(t.ping_rtt_us) && t.ping_rtt_us > 0) ++ping_samples;
     if (std::isfinite(t.queue_us)) queue.push_back(t.queue_us);
     if (std::isfinite(t.mcu_solve_us)) solve.push_back(t.mcu_solve_us);
     if (t.host_rx_us > 0 || t.host_tx_us > 0) total.push_back(t.total_us);
@@ -98,6 +104,19 @@ nlohmann::json latency_report(const RunLog& log, const nlohmann::json& man) {
   j["deadline_definition"] = "command later than one control period after its SensorFrame, or solve > period";
   j["rt"] = man.contains("rt") ? man["rt"] : nlohmann::json({{"sched_fifo", false}, {"mlock", false}});
   if (man.contains("clock_sync")) j["clock_sync"] = man["clock_sync"];
+  // The MCU clock as last fitted (Ping/Pong, offset and drift; the in-process MCU's is
+  // known): offset at the last tick's host send time, drift, the Ping round trips
+  // recorded (timing_t.ping_rtt_us: at most one per tick), the ticks split with it
+  // and those where a link delay came out negative and was clamped at 0.
+  if (last_clock) {
+    j["clock"] = {{"offset_us", num(last_clock->clock_offset_us)},
+                  {"drift_ppm", num(last_clock->clock_drift_ppm)},
+                  {"samples", ping_samples},
+                  {"ticks", clock_ticks},
+                  {"clamped", clamped}};
+  } else {
+    j["clock"] = nullptr;
+  }
   j["latency_histograms"] = {{"total", histogram(total)}, {"solve", histogram(solve)}};
   return j;
 }
@@ -123,6 +142,12 @@ std::string latency_markdown(const nlohmann::json& r) {
   row("total (sensor to actuator)", l["total"]);
   row("Ping round trip", tm["rtt_us"]);
   row("period jitter", tm["period_jitter_us"]);
+  if (tm.contains("clock") && tm["clock"].is_object()) {
+    const auto& c = tm["clock"];
+    o << "\nMCU clock (Ping/Pong fit): offset " << fmt(c["offset_us"], "%.1f") << " us, drift "
+      << fmt(c["drift_ppm"], "%.1f") << " ppm, " << fmt(c["samples"], "%.0f") << " Ping round trips, "
+      << fmt(c["clamped"], "%.0f") << " of " << fmt(c["ticks"], "%.0f") << " ticks with a link delay clamped at 0.\n";
+  }
   const auto& rt = tm["rt"];
   o << "\nDeadline misses: " << fmt(tm["deadline_misses"], "%.0f")
     << " (command later than one control period after its frame, or solve > period). SCHED_FIFO: "

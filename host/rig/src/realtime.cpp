@@ -216,12 +216,13 @@ void LatencyAccount::add_pong(const link::PingSample& s) {
   if (s.host_rx_us >= s.host_tx_us && s.mcu_tx_us >= s.mcu_rx_us) {
     rtts_.push_back(static_cast<double>(s.host_rx_us - s.host_tx_us) - static_cast<double>(s.mcu_tx_us - s.mcu_rx_us));
   }
-  if (samples_.size() > window_) samples_.erase(samples_.begin());
+  const size_t window = steady_ ? window_ : std::min(window_, kVirtualClockWindow);
+  while (samples_.size() > window) samples_.erase(samples_.begin());
   est_ = link::estimate_clock(samples_, 0.25, 4);
-  // A drift fitted over less than kMinDriftSpanUs is noise (8 Pings within a
+  // A drift fitted over less than the minimum span is noise (8 Pings within a
   // millisecond give any slope): offset only until the samples span enough time.
   const double span = static_cast<double>(samples_.back().host_tx_us) - static_cast<double>(samples_.front().host_tx_us);
-  if (est_.valid && span < kMinDriftSpanUs) est_.drift_ppm = 0.0;
+  if (est_.valid && span < (steady_ ? kMinDriftSpanUs : kVirtualClockMinSpanUs)) est_.drift_ppm = 0.0;
 }
 
 void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
@@ -247,16 +248,9 @@ void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
     // is the cycle counter's, and the send is no earlier than receive + solve.
     t->mcu_solve_us = static_cast<double>(x.solve_us);
     mcu_tx_host = std::max(mcu_tx_host, mcu_rx_host + t->mcu_solve_us);
-  } else if (est_.valid && (!steady_ || std::fabs(est_.drift_ppm) > kMaxClockDriftPpm)) {
-    // Not a crystal next to ours (QEMU's -icount virtual time runs at a fraction of the
-    // host's rate, with jumps): no uplink/downlink split; total and solve still hold.
-    t->clock_valid = 0;
-    t->clock_offset_us = est_.host_to_mcu_us(tx) - tx;
-    t->clock_drift_ppm = est_.drift_ppm;
-    t->uplink_us = 0;
-    t->downlink_us = 0;
-    return;
   } else if (est_.valid) {
+    // Offset and drift (rate) from the Ping/Pong fit: the MCU times mapped to the host
+    // clock, also for QEMU's virtual time (steady_ = false: a short window).
     t->clock_valid = 1;
     t->clock_offset_us = est_.host_to_mcu_us(tx) - tx;
     t->clock_drift_ppm = est_.drift_ppm;
@@ -272,9 +266,19 @@ void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
   }
   double up = mcu_rx_host - tx;
   double down = rx - mcu_tx_host;
-  if (up < 0 || down < 0) ++clamped_;
-  t->uplink_us = std::max(0.0, up);
-  t->downlink_us = std::max(0.0, down);
+  // The tick is itself a round trip: the true offset puts MCU rx after host tx and MCU
+  // tx before host rx. An estimate outside that interval (its error exceeds one link
+  // delay) is moved to the interval's nearest end, so uplink + MCU time + downlink
+  // still add up to the total.
+  if (up < 0 || down < 0) {
+    ++clamped_;
+    const double residence = std::max(0.0, mcu_tx_host - mcu_rx_host);
+    const double links = std::max(0.0, t->total_us - residence);
+    up = up < 0 ? 0.0 : links;
+    down = links - up;
+  }
+  t->uplink_us = up;
+  t->downlink_us = down;
 }
 
 // ---------------------------------------------------------------- RealtimeLoop

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <thread>
 
 #include "nmpcm/link/transport.hpp"
@@ -117,6 +118,32 @@ class DelayedTransport final : public nmpcm::link::Transport {
   std::vector<std::pair<Clock::time_point, uint8_t>> q_;
 };
 
+// uplink + queueing + solve + downlink = total on every tick with a clock estimate
+// (the MCU's own time between solve end and send aside), with none of them negative;
+// report.json's timing.clock is the last tick's offset and drift. The offset is
+// the Ping/Pong fit's, so few ticks may need their link delays clamped.
+void expect_split_adds_up(const RunLog& log, const nlohmann::json& report) {
+  size_t n = 0, clamped = 0;
+  for (const auto& t : log.timing) {
+    if (!t.clock_valid) continue;
+    ++n;
+    const double mcu_rest = static_cast<double>(t.mcu_tx_us - t.mcu_solve_end_us);
+    EXPECT_GE(t.uplink_us, 0.0);
+    EXPECT_GE(t.downlink_us, 0.0);
+    EXPECT_NEAR(t.uplink_us + t.queue_us + t.mcu_solve_us + mcu_rest + t.downlink_us, t.total_us, 2.0)
+        << "tick " << t.tick;
+    if (t.uplink_us == 0.0 || t.downlink_us == 0.0) ++clamped;
+  }
+  ASSERT_GT(n, 0u);
+  EXPECT_LE(clamped, n / 4) << clamped << " of " << n << " ticks clamped";
+  const auto& c = report.at("timing").at("clock");
+  ASSERT_TRUE(c.is_object());
+  EXPECT_EQ(c["ticks"].get<size_t>(), n);
+  EXPECT_EQ(c["clamped"].get<size_t>(), clamped);
+  EXPECT_LT(std::fabs(c["drift_ppm"].get<double>()), 1000.0);  // the same host clock
+  EXPECT_GE(c["samples"].get<int>(), 1);
+}
+
 SessionOptions realtime_options(const std::string& mcu, const std::string& dir) {
   SessionOptions o;
   o.scenario = "test-hover";
@@ -223,6 +250,24 @@ TEST(RealLinks, LockstepOnPtyAccountsLatency) {
     EXPECT_GE(t.total_us, t.mcu_solve_us);
     EXPECT_GE(t.host_rx_us, t.host_tx_us);
   }
+  expect_split_adds_up(log, r.report);
+}
+
+// Real time at 1 kHz over the pty (--control-rate 1000): paced, counted, and the
+// split adds up on every tick.
+TEST(Realtime, OneKilohertzOnPtyAddsUp) {
+  SessionOptions o = realtime_options("pty", "rt-pty-1khz");
+  o.scenario_json = scenario_with_control_rate(hover_scenario(1.0), 1000.0);
+  const SessionResult r = run_session(o);
+  EXPECT_DOUBLE_EQ(r.manifest.at("control_period_s").get<double>(), 0.001);
+  const auto& rt = r.report.at("realtime");
+  EXPECT_EQ(rt["frames"].get<int>(), 1000);
+  EXPECT_EQ(rt["commands"].get<int>() + rt["missing"].get<int>(), rt["frames"].get<int>());
+  EXPECT_GE(rt["pings"].get<int>(), 10);  // one every 20 ms, between frames
+  EXPECT_GE(rt["pongs"].get<int>(), 5);
+  EXPECT_TRUE(r.report["timing"]["rt"]["machine"].is_object());
+  EXPECT_EQ(r.report["timing"]["rt"]["spin_us"].get<int>(), 150);
+  expect_split_adds_up(read_log(r.log_path), r.report);
 }
 
 // The report's latency figures from synthetic ticks: percentiles, deadline misses

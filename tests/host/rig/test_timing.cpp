@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <cmath>
 #include <iterator>
+#include <random>
 #include <stdexcept>
 #include <string>
 
@@ -136,4 +138,71 @@ TEST(RecorderWriterThread, GivesTheSameLogAsWritingDirectly) {
   const RunLog log = read_log(dir + "/async.lcm");
   EXPECT_EQ(log.timing.size(), 3010u);
   EXPECT_EQ(log.timing[2999].tick, 2999);
+}
+
+namespace {
+
+// An MCU clock: mcu = offset + rate * host [us].
+struct McuClock {
+  double offset_us, rate;
+  uint64_t at(double host_us) const { return static_cast<uint64_t>(std::llround(offset_us + rate * host_us)); }
+};
+
+// Feeds `account` Pings every 20 ms over [t0, t0 + span) with exponential jitter on
+// both directions (base 60 us, mean jitter_us), then derives one tick at t0 + span whose
+// uplink, queueing, solve and downlink are known; returns its timing_t.
+nmpcm_lcm::timing_t split_of_known_tick(LatencyAccount& account, const McuClock& mcu, double t0, double span,
+                                        double up, double queue, double solve, double down,
+                                        double jitter_us = 150.0) {
+  std::mt19937 rng(3);
+  std::exponential_distribution<double> jitter(1.0 / jitter_us);
+  for (double tx = t0; tx < t0 + span; tx += 20000.0) {
+    const double rx_m = tx + 60.0 + jitter(rng);
+    const double tx_m = rx_m + 10.0;
+    const double rx = tx_m + 60.0 + jitter(rng);
+    account.add_pong({static_cast<uint64_t>(std::llround(tx)), mcu.at(rx_m), mcu.at(tx_m),
+                      static_cast<uint64_t>(std::llround(rx))});
+  }
+  const double tx = t0 + span;
+  TickTimes x;
+  x.host_tx_us = std::llround(tx);
+  x.mcu_rx_us = mcu.at(tx + up);
+  x.mcu_solve_start_us = mcu.at(tx + up + queue);
+  x.mcu_solve_end_us = mcu.at(tx + up + queue + solve);
+  x.mcu_tx_us = x.mcu_solve_end_us;
+  x.host_rx_us = std::llround(tx + up + queue + solve + down);
+  nmpcm_lcm::timing_t t{};
+  account.derive(x, &t);
+  return t;
+}
+
+}  // namespace
+
+// The uplink/downlink split of an MCU whose clock drifts like QEMU's (-70 %): the
+// MCU times are mapped to host time with the fitted offset and drift.
+TEST(LatencySplit, QemuLikeClockIsMappedWithItsDrift) {
+  LatencyAccount account(false);
+  account.set_steady_clock(false);
+  const McuClock mcu{1.0e6, 0.3};
+  // The fit keeps the last kVirtualClockWindow exchanges (0.3 s here): less jitter.
+  const auto t = split_of_known_tick(account, mcu, 2.0e6, 3.0e6, 400.0, 30.0, 1500.0, 250.0, 40.0);
+  ASSERT_EQ(t.clock_valid, 1);
+  EXPECT_NEAR(t.clock_drift_ppm, -700000.0, 200.0);
+  EXPECT_NEAR(t.uplink_us, 400.0, 40.0);
+  EXPECT_NEAR(t.downlink_us, 250.0, 40.0);
+  EXPECT_NEAR(t.total_us, 400.0 + 30.0 + 1500.0 + 250.0, 1.0);
+  // Queueing and solve stay in MCU microseconds (0.3 per host microsecond).
+  EXPECT_NEAR(t.mcu_solve_us, 0.3 * 1500.0, 2.0);
+}
+
+// A crystal 40 ppm fast with a 12 s offset: the split within the fit's error.
+TEST(LatencySplit, CrystalClockWithOffsetAndDrift) {
+  LatencyAccount account(false);
+  const McuClock mcu{-1.2e7, 1.0 + 40e-6};
+  const auto t = split_of_known_tick(account, mcu, 3.0e7, 1.2e6, 80.0, 5.0, 300.0, 60.0);
+  ASSERT_EQ(t.clock_valid, 1);
+  EXPECT_NEAR(t.clock_drift_ppm, 40.0, 20.0);
+  EXPECT_NEAR(t.uplink_us, 80.0, 30.0);
+  EXPECT_NEAR(t.downlink_us, 60.0, 30.0);
+  EXPECT_NEAR(t.uplink_us + t.queue_us + t.mcu_solve_us + t.downlink_us, t.total_us, 1.0);
 }

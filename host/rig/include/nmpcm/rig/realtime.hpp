@@ -93,12 +93,14 @@ class HostClock {
   std::chrono::steady_clock::time_point start_;
 };
 
-// A fitted MCU clock drifting more than this against the host's is not a crystal
-// oscillator (they stay within ~100 ppm) but an emulator's virtual time: the
-// uplink/downlink split is then not given (timing_t.clock_valid = 0).
-inline constexpr double kMaxClockDriftPpm = 2000.0;
-// Drift is fitted only once the Ping samples span this long [us, host].
+// Drift is fitted only once the Ping samples span this long [us, host] (before,
+// offset only): a crystal's few ppm need a long baseline.
 inline constexpr double kMinDriftSpanUs = 1.0e6;
+// An emulator's virtual clock (QEMU -icount: the firmware's microseconds ran at
+// ~0.3-0.4x the host's here, its rate changing with the load and with idle time)
+// is fitted over a short window of recent exchanges, with a drift from 0.2 s on.
+inline constexpr size_t kVirtualClockWindow = 16;
+inline constexpr double kVirtualClockMinSpanUs = 2.0e5;
 
 // The times of one control tick and what they give.
 struct TickTimes {
@@ -123,8 +125,8 @@ class LatencyAccount {
   void add_pong(const link::PingSample& s);
   // In-process MCU: MCU time minus host time, as the rig just set it.
   void set_known_offset(double offset_us) { known_offset_us_ = offset_us; }
-  // False for an MCU whose clock is an emulator's virtual time (the qemu board):
-  // no uplink/downlink split, as for a drift beyond kMaxClockDriftPpm.
+  // False for an MCU whose clock is an emulator's virtual time (the qemu board): the
+  // fit then follows its changing rate over the last kVirtualClockWindow exchanges.
   void set_steady_clock(bool steady) { steady_ = steady; }
   const link::ClockEstimate& estimate() const { return est_; }
   size_t pongs() const { return samples_.size(); }

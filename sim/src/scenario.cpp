@@ -196,56 +196,43 @@ void parse_reference(const Reader& top, Scenario* s) {
   r.finish();
 }
 
+// One sensor block: the keys every sensor has (enabled, rate_hz, delay_s), then its own.
+template <class Settings, class Own>
+void parse_sensor(const Reader& parent, const char* name, Settings* s, Own&& own) {
+  if (!parent.has(name)) return;
+  Reader r = parent.child(name);
+  s->enabled = r.boolean("enabled", s->enabled);
+  s->rate_hz = r.positive("rate_hz", s->rate_hz);
+  s->delay_s = r.number("delay_s", s->delay_s, 0, 1);
+  own(r, *s);
+  r.finish();
+}
+
 void parse_sensors(const Reader& top, SensorSettings* ss) {
   if (!top.has("sensors")) return;
   Reader r = top.child("sensors");
-  if (r.has("imu")) {
-    Reader i = r.child("imu");
-    ImuSettings& s = ss->imu;
-    s.enabled = i.boolean("enabled", s.enabled);
-    s.rate_hz = i.positive("rate_hz", s.rate_hz);
-    s.delay_s = i.number("delay_s", s.delay_s, 0, 1);
+  parse_sensor(r, "imu", &ss->imu, [](const Reader& i, ImuSettings& s) {
     s.accel_noise_density = i.number("accel_noise_density", s.accel_noise_density, 0, 10);
     s.gyro_noise_density = i.number("gyro_noise_density", s.gyro_noise_density, 0, 10);
     s.accel_bias_rw = i.number("accel_bias_rw", s.accel_bias_rw, 0, 10);
     s.gyro_bias_rw = i.number("gyro_bias_rw", s.gyro_bias_rw, 0, 10);
     i.vec("accel_bias_init", s.accel_bias_init, 3);
     i.vec("gyro_bias_init", s.gyro_bias_init, 3);
-    i.finish();
-  }
-  if (r.has("flow")) {
-    Reader f = r.child("flow");
-    FlowSettings& s = ss->flow;
-    s.enabled = f.boolean("enabled", s.enabled);
-    s.rate_hz = f.positive("rate_hz", s.rate_hz);
-    s.delay_s = f.number("delay_s", s.delay_s, 0, 1);
+  });
+  parse_sensor(r, "flow", &ss->flow, [](const Reader& f, FlowSettings& s) {
     s.noise_radps = f.number("noise_radps", s.noise_radps, 0, 100);
     s.min_range_m = f.number("min_range_m", s.min_range_m, 0, 1000);
     s.max_range_m = f.number("max_range_m", s.max_range_m, 0, 1000);
     if (s.max_range_m <= s.min_range_m) f.fail(f.key("max_range_m"), "must exceed min_range_m");
-    f.finish();
-  }
-  if (r.has("range")) {
-    Reader g = r.child("range");
-    RangeSettings& s = ss->range;
-    s.enabled = g.boolean("enabled", s.enabled);
-    s.rate_hz = g.positive("rate_hz", s.rate_hz);
-    s.delay_s = g.number("delay_s", s.delay_s, 0, 1);
+  });
+  parse_sensor(r, "range", &ss->range, [](const Reader& g, RangeSettings& s) {
     s.noise_m = g.number("noise_m", s.noise_m, 0, 100);
     s.min_m = g.number("min_m", s.min_m, 0, 1000);
     s.max_m = g.number("max_m", s.max_m, 0, 1000);
     s.max_tilt_rad = g.number("max_tilt_rad", s.max_tilt_rad, 0, 1.5707963);
     if (s.max_m <= s.min_m) g.fail(g.key("max_m"), "must exceed min_m");
-    g.finish();
-  }
-  if (r.has("truth")) {
-    Reader t = r.child("truth");
-    TruthSettings& s = ss->truth;
-    s.enabled = t.boolean("enabled", s.enabled);
-    s.rate_hz = t.positive("rate_hz", s.rate_hz);
-    s.delay_s = t.number("delay_s", s.delay_s, 0, 1);
-    t.finish();
-  }
+  });
+  parse_sensor(r, "truth", &ss->truth, [](const Reader&, TruthSettings&) {});
   r.finish();
 }
 

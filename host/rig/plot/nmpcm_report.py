@@ -61,32 +61,41 @@ class Run:
         return table["utime"] * 1e-6 if "utime" in table else np.array([])
 
 
-def fig_position(runs, path):
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    for k, name in enumerate(["x", "y", "z"]):
+def stacked(rows, height, title, path, draw_row):
+    """A column of plots sharing the time axis: draw_row(ax, k) fills row k and returns its y label."""
+    fig, axes = plt.subplots(rows, 1, figsize=(9, height), sharex=True)
+    for k in range(rows):
         ax = axes[k]
-        for i, r in enumerate(runs):
-            if not r.truth:
-                continue
-            t = r.t(r.truth)
-            (line,) = ax.plot(t, r.truth[name], label=r.label)
-            if i == 0:
-                ax.plot(t, r.truth["ref_pos_W_m_%d" % k], "k--", lw=1, label="reference")
-        ax.set_ylabel("%s [m]" % name)
+        ax.set_ylabel(draw_row(ax, k))
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("t [s]")
-    fig.suptitle("Position and reference")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
 
+def fig_position(runs, path):
+    def row(ax, k):
+        name = "xyz"[k]
+        for i, r in enumerate(runs):
+            if not r.truth:
+                continue
+            t = r.t(r.truth)
+            ax.plot(t, r.truth[name], label=r.label)
+            if i == 0:
+                ax.plot(t, r.truth["ref_pos_W_m_%d" % k], "k--", lw=1, label="reference")
+        return "%s [m]" % name
+
+    stacked(3, 8, "Position and reference", path, row)
+
+
 def fig_attitude(runs, path):
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     names = [("phi", "ref_att_rad_0"), ("theta", "ref_att_rad_1"), ("psi", "ref_yaw_rad")]
-    for k, (name, ref) in enumerate(names):
-        ax = axes[k]
+
+    def row(ax, k):
+        name, ref = names[k]
         for i, r in enumerate(runs):
             if not r.truth:
                 continue
@@ -96,52 +105,34 @@ def fig_attitude(runs, path):
                 att_mode = r.truth.get("ref_mode", np.zeros_like(t)) == 1
                 refv = np.where(att_mode | (k == 2), np.degrees(r.truth[ref]), np.nan)
                 ax.plot(t, refv, "k--", lw=1, label="reference")
-        ax.set_ylabel("%s [deg]" % name)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle("Attitude and its references (roll/pitch references exist in attitude mode)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+        return "%s [deg]" % name
+
+    stacked(3, 8, "Attitude and its references (roll/pitch references exist in attitude mode)", path, row)
 
 
 def fig_inputs(runs, path):
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
     bounds = [(U1_MIN, U1_MAX), (-TORQUE_MAX, TORQUE_MAX), (-TORQUE_MAX, TORQUE_MAX), (-TORQUE_MAX, TORQUE_MAX)]
     units = ["U1 [N]", "U2 [N m]", "U3 [N m]", "U4 [N m]"]
-    for k in range(4):
-        ax = axes[k]
+
+    def row(ax, k):
         for r in runs:
             if r.timing:
                 ax.plot(r.t(r.timing), r.timing["u_%d" % k], label=r.label, lw=1)
         for b in bounds[k]:
             ax.axhline(b, color="r", ls=":", lw=1)
-        ax.set_ylabel(units[k])
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle("Inputs applied to the plant, with their bounds")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+        return units[k]
+
+    stacked(4, 9, "Inputs applied to the plant, with their bounds", path, row)
 
 
 def fig_rotors(runs, path):
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
-    for k in range(4):
-        ax = axes[k]
+    def row(ax, k):
         for r in runs:
             if r.timing:
                 ax.plot(r.t(r.timing), r.timing["rotor_cmd_radps_%d" % k], label=r.label, lw=1)
-        ax.set_ylabel("rotor %d [rad/s]" % k)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle("Rotor speed commands")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+        return "rotor %d [rad/s]" % k
+
+    stacked(4, 9, "Rotor speed commands", path, row)
 
 
 def fig_series_hist(runs, column, ylabel, title, path, scale=1.0):

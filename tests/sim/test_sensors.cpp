@@ -255,41 +255,29 @@ TEST(Sensors, RangeLimitsTiltAndFlow) {
   EXPECT_TRUE(f.valid & protocol::kValidRange);
 }
 
+Fault make_fault(FaultTarget target, FaultKind kind, double start_s, double duration_s = -1,
+                 double value = 0, double probability = 1) {
+  Fault f;
+  f.target = target;
+  f.kind = kind;
+  f.start_s = start_s;
+  f.duration_s = duration_s;
+  f.value = value;
+  f.probability = probability;
+  return f;
+}
+
 TEST(Sensors, FaultHooks) {
   SensorSettings s;
   s.imu.rate_hz = 1000;
   s.truth.rate_hz = 1000;
-  std::vector<Fault> faults;
-  Fault stuck;
-  stuck.target = FaultTarget::kRange;
-  stuck.kind = FaultKind::kStuck;
-  stuck.start_s = 0.1;
-  stuck.duration_s = 0.1;
-  faults.push_back(stuck);
-  Fault drop;
-  drop.target = FaultTarget::kFlow;
-  drop.kind = FaultKind::kDropout;
-  drop.start_s = 0.1;
-  drop.duration_s = 0.05;
-  faults.push_back(drop);
-  Fault bias;
-  bias.target = FaultTarget::kGyro;
-  bias.kind = FaultKind::kBiasStep;
-  bias.start_s = 0.2;
-  bias.value = 0.25;
-  faults.push_back(bias);
-  Fault nan;
-  nan.target = FaultTarget::kTruth;
-  nan.kind = FaultKind::kNan;
-  nan.start_s = 0.3;
-  nan.duration_s = 0.1;
-  nan.probability = 0.5;
-  faults.push_back(nan);
-  Fault inf;
-  inf.target = FaultTarget::kAccel;
-  inf.kind = FaultKind::kInf;
-  inf.start_s = 0.45;
-  faults.push_back(inf);
+  const std::vector<Fault> faults = {
+      make_fault(FaultTarget::kRange, FaultKind::kStuck, 0.1, 0.1),
+      make_fault(FaultTarget::kFlow, FaultKind::kDropout, 0.1, 0.05),
+      make_fault(FaultTarget::kGyro, FaultKind::kBiasStep, 0.2, -1, 0.25),
+      make_fault(FaultTarget::kTruth, FaultKind::kNan, 0.3, 0.1, 0, 0.5),
+      make_fault(FaultTarget::kAccel, FaultKind::kInf, 0.45),
+  };
   SensorSuite suite(s, 9, faults);
   float range_at_fault = -1;
   int nan_frames = 0, truth_frames = 0;

@@ -3,6 +3,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 nmpcm_add_part(protocol)
+nmpcm_add_part(fuzz)
 nmpcm_add_part(core)
 nmpcm_add_part(firmware)
 nmpcm_add_part(sim)

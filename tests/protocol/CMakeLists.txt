@@ -28,7 +28,8 @@ if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
     COMMENT "clang++ libFuzzer target fuzz_protocol_decoder"
     VERBATIM)
   add_custom_target(fuzz_protocol_decoder ALL DEPENDS ${_fuzz_bin})
-  # Bounded run (~30 s) from a corpus generated at test time (fixture) plus the
+  # Bounded run (25 s; with fuzz_app_30s the fuzz label totals 55 s) from a corpus
+  # generated at test time (fixture) plus the
   # committed one; new inputs go to a work dir in the build tree, never into the
   # repo (scripts/fuzz.sh runs long campaigns and merges what they find).
   set(_fuzz_work ${CMAKE_CURRENT_BINARY_DIR}/fuzz-work-decoder)
@@ -37,9 +38,9 @@ if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
     COMMAND sh -c "rm -rf '${_fuzz_gen}' && mkdir -p '${_fuzz_gen}' && exec '$<TARGET_FILE:protocol_gen_corpus>' '${_fuzz_gen}'")
   set_tests_properties(fuzz_protocol_decoder_corpus PROPERTIES
     LABELS "fuzz" FIXTURES_SETUP fuzz_protocol_corpus)
-  add_test(NAME fuzz_protocol_decoder_30s
-    COMMAND sh -c "rm -rf '${_fuzz_work}' && mkdir -p '${_fuzz_work}' && exec '${_fuzz_bin}' -max_total_time=30 -timeout=5 -rss_limit_mb=1024 -print_final_stats=1 -artifact_prefix='${_fuzz_work}/' '${_fuzz_work}' '${_fuzz_gen}' '${CMAKE_CURRENT_SOURCE_DIR}/corpus'")
-  set_tests_properties(fuzz_protocol_decoder_30s PROPERTIES
+  add_test(NAME fuzz_protocol_decoder_25s
+    COMMAND sh -c "rm -rf '${_fuzz_work}' && mkdir -p '${_fuzz_work}' && exec '${_fuzz_bin}' -max_total_time=25 -timeout=5 -rss_limit_mb=1024 -print_final_stats=1 -artifact_prefix='${_fuzz_work}/' '${_fuzz_work}' '${_fuzz_gen}' '${CMAKE_CURRENT_SOURCE_DIR}/corpus'")
+  set_tests_properties(fuzz_protocol_decoder_25s PROPERTIES
     LABELS "fuzz" TIMEOUT 120 FIXTURES_REQUIRED fuzz_protocol_corpus)
 else()
   message(STATUS "clang++ not found (or NMPCM_SANITIZE): no libFuzzer target")

@@ -32,8 +32,11 @@ timeout and OOM reproducers in artifacts/, rerun one with: BIN FILE). Without a 
 inputs that add coverage are merged (-merge=1) into the committed corpus: review and
 commit them.
 
+Ctrl-C stops the campaign: the running segment's executions are counted, the summary is
+printed (marked interrupted), nothing is merged, exit status 130.
+
 Exit status: 0 when no target crashed, 1 when one did (or timed out / ran out of memory),
-2 on a usage error.
+2 on a usage error, 130 when interrupted.
 EOF
 }
 
@@ -85,6 +88,8 @@ stat_of() { sed -n "s/^stat::$2: *\([0-9]*\).*/\1/p" "$1" | tail -1 | grep . || 
 
 status=0
 summary=()
+interrupted=0
+trap 'interrupted=1' INT TERM
 for t in "${TARGETS[@]}"; do
   bin=$BUILD/bin/$(target_bin "$t")
   corpus=$(target_corpus "$t")
@@ -109,6 +114,7 @@ for t in "${TARGETS[@]}"; do
       -artifact_prefix="$work/artifacts/" "$work/new" "$work/gen" "$corpus" >"$log" 2>&1
     rc=$?
     set -e
+    [ "$rc" -eq 72 ] && interrupted=1  # libFuzzer's exit code after SIGINT (stats printed)
     done_runs=$(stat_of "$log" number_of_executed_units)
     total=$((total + done_runs))
     last=$(grep -E '^#[0-9]+' "$log" | tail -1 || true)
@@ -124,6 +130,10 @@ for t in "${TARGETS[@]}"; do
       "$t" "$seg" "$total" $((total / 1000000)) $((total % 1000000 / 10000)) \
       $((RUNS / 1000000)) $((RUNS % 1000000 / 10000)) "$rate" "${cov:-?}" "${ft:-?}" "${corp:-?}" \
       "$elapsed" "$ncrash"
+    if [ "$interrupted" -eq 1 ] && [ "$ncrash" -eq 0 ]; then
+      echo "[$t] interrupted" >&2
+      break
+    fi
     if [ "$rc" -ne 0 ] || [ "$ncrash" -gt 0 ]; then
       crashed=1
       echo "[$t] libFuzzer exit $rc: crash, timeout or OOM; log $log" >&2
@@ -137,14 +147,18 @@ for t in "${TARGETS[@]}"; do
   rate=$((elapsed > 0 ? total / elapsed : total))
   line=$(printf '%s: %d executions in %d s (%d exec/s), cov %s ft %s, corpus %s, peak RSS %d MB, crashes %d%s' \
     "$t" "$total" "$elapsed" "$rate" "${cov:-?}" "${ft:-?}" "${corp:-?}" "$rss" \
-    "$(find "$work/artifacts" -type f | wc -l)" "$([ "$total" -lt "$RUNS" ] && [ "$crashed" -eq 0 ] && echo " (stopped by the time bound before $RUNS)")")
+    "$(find "$work/artifacts" -type f | wc -l)" "$([ "$total" -lt "$RUNS" ] && [ "$crashed" -eq 0 ] && { [ "$interrupted" -eq 1 ] && echo " (interrupted before $RUNS)" || echo " (stopped by the time bound before $RUNS)"; })")
   summary+=("$line")
   echo "[$t] done: $line"
   if [ "$crashed" -ne 0 ]; then
     status=1
+  elif [ "$interrupted" -eq 1 ]; then
+    status=130
+    break
   elif [ "$MERGE" -eq 1 ]; then
     before=$(ls "$corpus" | wc -l)
-    "$bin" -merge=1 "${flags[@]}" "$corpus" "$work/new" "$work/gen" >"$work/merge.log" 2>&1 || true
+    # -use_counters=0: edge coverage only, not hit counts: keeps the committed corpus small.
+    "$bin" -merge=1 -use_counters=0 "${flags[@]}" "$corpus" "$work/new" "$work/gen" >"$work/merge.log" 2>&1 || true
     echo "[$t] merged: $corpus $before -> $(ls "$corpus" | wc -l) inputs (review and commit)"
   fi
 done

@@ -1,7 +1,8 @@
 # nmpcm_rig: recorder (LCM log), report, lockstep session, replay.
 # The recorder and report need only the LCM types; the session needs the
 # simulator, the protocol and a link (host/link, or the in-process host board).
-add_library(nmpcm_rig_log STATIC src/recorder.cpp src/report.cpp src/compare.cpp src/latency_report.cpp)
+add_library(nmpcm_rig_log STATIC src/recorder.cpp src/report.cpp src/compare.cpp src/latency_report.cpp
+  src/reliability_report.cpp)
 target_include_directories(nmpcm_rig_log PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(nmpcm_rig_log PUBLIC nmpcm_lcmtypes nmpcm_metrics nmpcm_protocol)
 target_compile_options(nmpcm_rig_log PRIVATE ${NMPCM_HOST_WARNINGS})

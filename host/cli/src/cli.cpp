@@ -69,6 +69,12 @@ void print_summary(std::ostream& out, const rig::SessionResult& r) {
         << fmt(lt["total"]["p50"], "%.0f") << "/" << fmt(lt["total"]["p99"], "%.0f") << "; deadline misses "
         << j["timing"]["deadline_misses"].dump() << "\n";
   }
+  const auto& mr = j["mcu_resets"];
+  if (mr.is_object() && mr.value("count", 0) > 0) {
+    out << "  MCU resets: " << mr["count"].dump() << " (--on-reset " << mr["policy"].get<std::string>() << "), "
+        << mr["ticks_without_control"].dump() << " ticks / " << fmt(mr["sim_time_without_control_s"], "%.3f")
+        << " s without control\n";
+  }
   out << "report: " << r.out_dir << "/report.md (report.json, run.lcm, manifest.json)\n";
 }
 
@@ -173,6 +179,11 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   run->add_option("--hold", ra.opt.hold_limit,
                   "Timeout policy: then hold the last command up to L ticks in a row, then abort")
       ->capture_default_str();
+  run->add_option("--on-reset", ra.opt.on_reset,
+                  "An MCU reset mid-run (lockstep): continue (re-handshake, re-arm, the gap recorded) or stop "
+                  "(a clean end, exit status 3)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"continue", "stop"}));
   run->add_flag("--virtual-cycles", ra.opt.virtual_cycles,
                 "Emulated MCU: solve times from its virtual clock, so the log is bit-for-bit repeatable");
   run->add_option("--firmware-exe", ra.opt.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
@@ -283,6 +294,11 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
         err << "nmpcm-rig run: interrupted; the log and report.json are complete up to t = "
             << r.report.value("duration_s", 0.0) << " s\n";
         return 128 + rig::interrupt_signal();
+      }
+      if (r.report.contains("mcu_resets") && r.report["mcu_resets"].value("stopped", false)) {
+        err << "nmpcm-rig run: " << r.report.value("error", std::string("stopped on an MCU reset"))
+            << "; the log and report.json are complete up to t = " << r.report.value("duration_s", 0.0) << " s\n";
+        return rig::kExitStoppedOnReset;
       }
       return 0;
     } catch (const std::exception& e) {

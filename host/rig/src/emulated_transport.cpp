@@ -34,6 +34,14 @@ class InProcessMcu final : public link::Transport {
   }
   void set_mcu_time_us(uint64_t t_us) override { mcu_.set_time_us(t_us); }
   bool has_virtual_clock() const override { return true; }
+  // A cold boot of the in-process MCU (the fault layer's mcu-reset-at): a fresh App
+  // (unarmed, counters and estimator state gone, motors at the safe command), the next
+  // boot counter, and the bytes it had not sent yet lost. Its clock is the rig's
+  // simulation time and keeps running.
+  bool reset_mcu() override {
+    mcu_.reset();
+    return true;
+  }
 
  private:
   nmpcm::boards::host::EmulatedMcu mcu_;

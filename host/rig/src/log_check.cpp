@@ -36,6 +36,8 @@ bool decodes_as_channel(const std::string& ch, const uint8_t* d, int n, bool* kn
   if (ch == kChTiming) return decodes<nmpcm_lcm::timing_t>(d, n);
   if (ch == kChWireTx || ch == kChWireRx) return decodes<nmpcm_lcm::wire_bytes_t>(d, n);
   if (ch == kChSessionEnd) return decodes<nmpcm_lcm::session_end_t>(d, n);
+  if (ch == kChReliability) return decodes<nmpcm_lcm::reliability_t>(d, n);
+  if (ch == kChMcuReset) return decodes<nmpcm_lcm::mcu_reset_t>(d, n);
   *known = false;
   return true;
 }

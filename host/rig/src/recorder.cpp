@@ -104,6 +104,11 @@ RunLog read_log(const std::string& path) {
       out.wire_tx.push_back(decode_event<nmpcm_lcm::wire_bytes_t>(*ev, path));
     } else if (ch == kChWireRx) {
       out.wire_rx.push_back(decode_event<nmpcm_lcm::wire_bytes_t>(*ev, path));
+    } else if (ch == kChMcuReset) {
+      out.mcu_resets.push_back(decode_event<nmpcm_lcm::mcu_reset_t>(*ev, path));
+    } else if (ch == kChReliability) {
+      out.reliability = decode_event<nmpcm_lcm::reliability_t>(*ev, path);
+      out.has_reliability = true;
     } else if (ch == kChSessionEnd) {
       out.end = decode_event<nmpcm_lcm::session_end_t>(*ev, path);
       out.has_end = true;

@@ -2,7 +2,6 @@
 
 #include <set>
 
-#include "nmpcm/faults/fault_report.hpp"
 
 namespace nmpcm::rig {
 
@@ -19,50 +18,37 @@ faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport
   return raw;
 }
 
-nlohmann::json faults_report(const faults::FaultLayer* layer, const proto::DecoderStats& st,
-                             uint64_t unexpected_frames, const LockstepCounters& ls,
-                             const nmpcm_lcm::status_t* last_status) {
-  nlohmann::json j;
-  nlohmann::json detected;
-  // Rig side (downlink receiver).
-  detected["rig"] = {{"frames_ok", st.frames_ok},
-                     {"crc_errors", st.dropped_for(proto::DropReason::kBadCrc)},
-                     {"drops", st.dropped_total()},
-                     {"unexpected", unexpected_frames}};
-  for (int r = 0; r < static_cast<int>(proto::DropReason::kCount); ++r) {
-    detected["rig"]["drops_by_reason"].push_back(st.dropped[r]);
-  }
-  detected["timeouts"] = ls.timeouts;
-  detected["resends"] = ls.resends;
-  detected["held_ticks"] = ls.held_ticks;
-  detected["max_held_streak"] = ls.max_held_streak;
-  detected["stale_commands"] = ls.stale_commands;
-  // MCU side (uplink receiver), from its last Status (sent periodically, so it may
-  // lag the end of the run by up to one Status period).
-  if (last_status) {
-    detected["mcu_last_status"] = {{"utime", last_status->utime},
-                                   {"frames_ok", last_status->frames_ok},
-                                   {"crc_errors", last_status->crc_errors},
-                                   {"decode_errors", last_status->decode_errors},
-                                   {"boot_counter", last_status->boot_counter}};
-  } else {
-    detected["mcu_last_status"] = nullptr;
-  }
-  j["detected"] = detected;
-  if (!layer) {
-    j["spec"] = "";
-    j["injected"] = nullptr;
-    return j;
-  }
-  const nlohmann::json inj = faults::fault_report_json(*layer);
-  j["spec"] = inj["spec"];
-  j["seed"] = inj["seed"];
-  j["injected"] = inj;
-  // Downlink: every frame the layer let through unaltered reaches the rig's
-  // decoder intact; every altered one is dropped by it (CRC, COBS or length).
+nmpcm_lcm::reliability_t reliability_record(const faults::FaultLayer* layer, const proto::DecoderStats& st,
+                                            uint64_t unexpected_frames, const LockstepCounters& ls) {
+  nmpcm_lcm::reliability_t r{};
+  r.n_drop_reasons = static_cast<int32_t>(proto::DropReason::kCount);
+  for (int i = 0; i < r.n_drop_reasons; ++i) r.rig_drops_by_reason.push_back(st.dropped[i]);
+  r.rig_frames_ok = st.frames_ok;
+  r.rig_unexpected = static_cast<int64_t>(unexpected_frames);
+  r.timeouts = static_cast<int64_t>(ls.timeouts);
+  r.resends = static_cast<int64_t>(ls.resends);
+  r.held_ticks = static_cast<int64_t>(ls.held_ticks);
+  r.max_held_streak = static_cast<int64_t>(ls.max_held_streak);
+  r.stale_commands = static_cast<int64_t>(ls.stale_commands);
+  if (!layer) return r;
+  r.has_fault_layer = 1;
+  r.fault_spec = layer->spec().text;
+  r.fault_seed = static_cast<int64_t>(layer->spec().seed);
   const faults::FaultCounters& c = layer->counters();
-  const int d = static_cast<int>(faults::Direction::kDown);
-  // Distinct altered frames: a frame both corrupted and hit by a burst counts once.
+  for (int d = 0; d < 2; ++d) {
+    r.frames[d] = static_cast<int64_t>(c.frames[d]);
+    r.dropped[d] = static_cast<int64_t>(c.dropped[d]);
+    r.corrupted[d] = static_cast<int64_t>(c.corrupted[d]);
+    r.duplicated[d] = static_cast<int64_t>(c.duplicated[d]);
+    r.delayed[d] = static_cast<int64_t>(c.delayed[d]);
+    r.bursts[d] = static_cast<int64_t>(c.bursts[d]);
+    r.burst_bytes[d] = static_cast<int64_t>(c.burst_bytes[d]);
+    r.frames_hit_by_burst[d] = static_cast<int64_t>(c.frames_hit_by_burst[d]);
+  }
+  r.disconnects = static_cast<int32_t>(c.disconnects);
+  r.mcu_resets_injected = static_cast<int32_t>(c.mcu_resets);
+  r.mcu_resets_unsupported = static_cast<int32_t>(c.mcu_resets_unsupported);
+  // Distinct altered downlink frames: a frame both corrupted and hit by a burst counts once.
   std::set<uint64_t> altered_frames;
   for (const faults::FaultEvent& e : layer->events()) {
     if (e.direction == faults::Direction::kDown &&
@@ -77,18 +63,9 @@ nlohmann::json faults_report(const faults::FaultLayer* layer, const proto::Decod
       ++altered_dups;
     }
   }
-  const uint64_t altered_down = altered_frames.size();
-  const uint64_t expected_ok = c.frames[d] - c.dropped[d] - altered_down + c.duplicated[d] - altered_dups;
-  j["reconciled"] = {
-      {"down_frames_expected_ok", expected_ok},
-      {"down_frames_ok", st.frames_ok},
-      {"down_altered", altered_down},
-      {"down_detected_drops", st.dropped_total()},
-      // An altered frame the decoder accepted would make frames_ok exceed the
-      // expectation; a bit flip that makes a 0x00 splits a frame into two drops.
-      {"undetected", st.frames_ok > expected_ok ? st.frames_ok - expected_ok : 0},
-      {"ok", st.frames_ok == expected_ok && st.dropped_total() >= altered_down}};
-  return j;
+  r.down_altered_frames = static_cast<int64_t>(altered_frames.size());
+  r.down_altered_dups = static_cast<int64_t>(altered_dups);
+  return r;
 }
 
 }  // namespace nmpcm::rig

@@ -1,6 +1,7 @@
 #include "nmpcm/rig/report.hpp"
 
 #include "nmpcm/rig/latency_report.hpp"
+#include "nmpcm/rig/reliability_report.hpp"
 
 #include <cmath>
 #include <cstdio>
@@ -131,6 +132,13 @@ nlohmann::json compute_report(const RunLog& log) {
                  {"timeouts", log.end.timeouts}};
   } else {
     j["link"] = {{"frames_sent", 0}, {"frames_received", 0}, {"crc_errors", 0}, {"dropped", 0}, {"timeouts", 0}};
+  }
+  // Reliability (log format 2): the fault layer's and the policy's counters, MCU
+  // resets and the interrupt flag, recorded once before the session end.
+  if (log.has_reliability) {
+    j["faults"] = faults_report(log.reliability, log.status.empty() ? nullptr : &log.status.back());
+    j["mcu_resets"] = mcu_resets_report(log.reliability, log.mcu_resets);
+    j["interrupted"] = log.reliability.interrupted != 0;
   }
   return j;
 }

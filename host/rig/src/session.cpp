@@ -18,6 +18,7 @@
 #include "nmpcm/rig/interrupt.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/reliability.hpp"
+#include "nmpcm/rig/reliability_report.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/sim/quad_plant.hpp"
 #include "nmpcm/sim/scenario.hpp"
@@ -180,6 +181,19 @@ class Session {
                     long steps_per_tick, int64_t physics_dt_us);
   void record_status(const proto::Status& s);
   [[noreturn]] void fail(const std::string& what);
+  // Hello -> HelloAck (a fresh nonce each time); `what` names the step in errors.
+  void handshake(const std::string& what);
+  // Config (the session's cfg_, a fresh config_id) -> ConfigAck, accepted.
+  void arm(const std::string& what);
+  // Clock offset of a byte link from a burst of 8 Pings (first id given).
+  void ping_burst(uint32_t first_id);
+  // MCU resets (lockstep): after tick k, acts on what the dispatcher saw.
+  void check_reset(long k);
+  // The reset whose gap is open ends: first armed command at tick first (-1: none
+  // until end_tick, the first tick not run); records the NMPCM_MCU_RESET event.
+  void close_reset_gap(long first, long end_tick);
+  // The NMPCM_RELIABILITY event (before the session end; also when failing).
+  void write_reliability();
 
   SessionOptions opt_;
   std::unique_ptr<link::Transport> transport_;
@@ -219,6 +233,30 @@ class Session {
   nlohmann::json realtime_stats_;   // RealtimeStats of the run (report.json "realtime")
   uint32_t last_pong_id_ = 0;
   double last_rtt_us_ = 0;  // lockstep: last Ping round trip since the previous tick
+
+  // Handshake and arming (sent again after an MCU reset).
+  uint32_t hello_nonce_base_ = 0;  // from the seed
+  uint32_t hellos_ = 0;            // Hellos sent (the nonce of the next one derives from it)
+  proto::Config cfg_{};            // the arming Config (config_id incremented per send)
+  // MCU resets (docs/reliability.md, "MCU reset mid-run").
+  bool armed_expected_ = false;    // armed by the session and no reset since
+  uint32_t boot_counter_ = 0;      // of the last HelloAck
+  bool reset_by_status_ = false;   // a Status with another boot counter, or its uptime went back
+  bool reset_by_command_ = false;  // an unarmed answer without failsafe, or the MCU clock went back
+  bool clock_went_back_ = false;   // the MCU's clock (Status uptime, MotorCommand t_rx) went back
+  bool have_status_uptime_ = false;
+  uint64_t last_status_uptime_us_ = 0;
+  bool have_cmd_rx_ = false;
+  uint64_t last_cmd_rx_us_ = 0;
+  long last_controlled_tick_ = -1;  // last tick answered by an armed MCU
+  bool reset_gap_open_ = false;
+  long reset_gap_start_ = 0;        // first tick of the open gap
+  nmpcm_lcm::mcu_reset_t open_reset_{};
+  int resets_detected_ = 0;
+  bool stopped_on_reset_ = false;
+  std::string stop_message_;
+  int64_t period_us_ = 0;
+  int interrupted_ = 0;  // the signal that stopped the run, or 0
 };
 
 template <class Done>
@@ -255,6 +293,17 @@ void Session::on_frame(const proto::FrameView& f) {
         return;
       }
       if (have_command_ && m.sensor_seq != command_.sensor_seq) ++lockstep_.stale_commands;
+      // An MCU that was armed answering unarmed without a failsafe, or whose clock went
+      // back, has rebooted (a reset loses the arming; only a Config disarms otherwise).
+      if (armed_expected_ && (m.flags & proto::kFlagArmed) == 0 && (m.flags & proto::kFlagFailsafe) == 0) {
+        reset_by_command_ = true;
+      }
+      if (armed_expected_ && have_cmd_rx_ && m.t_rx_us < last_cmd_rx_us_) {
+        reset_by_command_ = true;
+        clock_went_back_ = true;
+      }
+      have_cmd_rx_ = true;
+      last_cmd_rx_us_ = m.t_rx_us;
       command_ = m;
       have_command_ = true;
     } else if constexpr (std::is_same_v<M, proto::Pong>) {
@@ -280,6 +329,14 @@ void Session::on_frame(const proto::FrameView& f) {
 }
 
 void Session::record_status(const proto::Status& s) {
+  // A new boot counter (or an uptime that went back) is a reset of the MCU.
+  if (armed_expected_ && s.boot_counter != boot_counter_) reset_by_status_ = true;
+  if (armed_expected_ && have_status_uptime_ && s.uptime_us < last_status_uptime_us_) {
+    reset_by_status_ = true;
+    clock_went_back_ = true;
+  }
+  have_status_uptime_ = true;
+  last_status_uptime_us_ = s.uptime_us;
   nmpcm_lcm::status_t e;
   e.utime = now_us_;
   e.uptime_us = static_cast<int64_t>(s.uptime_us);
@@ -321,6 +378,7 @@ void Session::fail(const std::string& what) {
     end.ok = 0;
     end.error = what;
     try {
+      if (manifest_written_) write_reliability();
       rec_->write(kChSessionEnd, now_us_, end);
       rec_->close();
     } catch (const std::exception&) {
@@ -340,6 +398,140 @@ void Session::ping_once(uint32_t id) {
   } catch (const link::LinkError& e) {
     fail(std::string("ping: link: ") + e.what());
   }
+}
+
+void Session::ping_burst(uint32_t first_id) {
+  if (transport_->has_virtual_clock()) return;  // the in-process MCU's clock is set by the rig
+  for (uint32_t id = first_id; id < first_id + 8; ++id) ping_once(id);
+}
+
+void Session::handshake(const std::string& what) {
+  proto::Hello hello;
+  hello.protocol_version = proto::kProtocolVersion;
+  hello.schema_hash = proto::kSchemaHash;
+  hello.host_nonce = hello_nonce_base_ + 0x9e3779b9u * hellos_++;
+  have_hello_ack_ = false;
+  try {
+    send(hello);  // a lost Hello/HelloAck is resent (timeout policy's K)
+    if (!await_answer([&] { return have_hello_ack_ && hello_ack_.host_nonce == hello.host_nonce; })) {
+      fail(what + ": no HelloAck from the MCU (" + transport_->describe() + ") within " +
+           std::to_string(opt_.command_timeout.count()) + " ms (" + std::to_string(opt_.resend_limit + 1) +
+           " tries); is the firmware running and speaking protocol v" +
+           std::to_string(int{proto::kProtocolVersion}) + "?");
+    }
+  } catch (const link::LinkError& e) {
+    fail(what + ": link: " + e.what());
+  }
+  if (hello_ack_.schema_hash != proto::kSchemaHash || hello_ack_.protocol_version != proto::kProtocolVersion) {
+    fail(what + ": firmware schema hash " + hex32(hello_ack_.schema_hash) + " (protocol v" +
+         std::to_string(int{hello_ack_.protocol_version}) + ") differs from the rig's " + hex32(proto::kSchemaHash) +
+         " (protocol v" + std::to_string(int{proto::kProtocolVersion}) +
+         "): rebuild the firmware and the rig from the same messages.def");
+  }
+}
+
+void Session::arm(const std::string& what) {
+  ++cfg_.config_id;
+  have_config_ack_ = false;
+  try {
+    send(cfg_);  // a lost Config/ConfigAck is resent (same bytes)
+    if (!await_answer([&] { return have_config_ack_ && config_ack_.config_id == cfg_.config_id; })) {
+      fail(what + ": no ConfigAck from the MCU (" + transport_->describe() + ") within " +
+           std::to_string(opt_.command_timeout.count()) + " ms (" + std::to_string(opt_.resend_limit + 1) +
+           " tries)");
+    }
+  } catch (const link::LinkError& e) {
+    fail(what + ": link: " + e.what());
+  }
+  if (!config_ack_.accepted) {
+    fail(what + ": the firmware refused the configuration (" + refusal_name(config_ack_.reason) +
+         ") for controller " + opt_.controller);
+  }
+  armed_expected_ = true;
+  reset_by_status_ = false;
+  reset_by_command_ = false;
+  clock_went_back_ = false;
+  have_cmd_rx_ = false;
+  have_status_uptime_ = false;
+}
+
+void Session::check_reset(long k) {
+  if (!armed_expected_ || (!reset_by_status_ && !reset_by_command_)) return;
+  const char* by = reset_by_status_ ? "status" : "command";
+  const bool clock_back = clock_went_back_;
+  reset_by_status_ = false;
+  reset_by_command_ = false;
+  clock_went_back_ = false;
+  const uint32_t old_boot = boot_counter_;
+  const double t = static_cast<double>(now_us_) * 1e-6;
+  const auto w0 = Clock::now();
+  // Who is there now? A fresh Hello; a reset shows as a new boot counter.
+  handshake("re-handshake after an MCU reset at tick " + std::to_string(k) + " (t = " + std::to_string(t) + " s)");
+  if (hello_ack_.boot_counter == old_boot && !clock_back) {
+    // Disarmed without a reset (only a Config does that): nothing to re-arm.
+    armed_expected_ = false;
+    firmware_log_.push_back("rig: the MCU answered unarmed at tick " + std::to_string(k) +
+                            " with the same boot counter; not a reset, not re-armed");
+    return;
+  }
+  boot_counter_ = hello_ack_.boot_counter;
+  ++resets_detected_;
+  if (reset_gap_open_) close_reset_gap(-1, k);  // a reset before the last one's gap closed
+  reset_gap_open_ = true;
+  // The gap: from the tick after the last armed answer (held ticks count), at the
+  // earliest from this tick if an earlier gap ended here.
+  reset_gap_start_ = last_controlled_tick_ + 1;
+  open_reset_ = nmpcm_lcm::mcu_reset_t{};
+  open_reset_.utime = now_us_;
+  open_reset_.tick = static_cast<int32_t>(k);
+  open_reset_.detected_by = by;
+  open_reset_.old_boot_counter = static_cast<int32_t>(old_boot);
+  open_reset_.new_boot_counter = static_cast<int32_t>(hello_ack_.boot_counter);
+  open_reset_.last_controlled_tick = static_cast<int32_t>(last_controlled_tick_);
+  if (opt_.on_reset == "stop") {
+    open_reset_.action = "stop";
+    armed_expected_ = false;
+    stopped_on_reset_ = true;
+    stop_message_ = "stopped: MCU reset detected at tick " + std::to_string(k) + " (t = " + std::to_string(t) +
+                    " s, boot counter " + std::to_string(old_boot) + " -> " +
+                    std::to_string(hello_ack_.boot_counter) + ", seen in a " + by + " frame); --on-reset stop";
+    open_reset_.rehandshake_wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
+    return;
+  }
+  open_reset_.action = "continue";
+  arm("re-arming after an MCU reset at tick " + std::to_string(k));
+  // The MCU's clock restarted (byte links): a new offset estimate.
+  account_ = std::make_unique<LatencyAccount>(transport_->has_virtual_clock());
+  account_->set_steady_clock(hello_ack_.board != static_cast<uint8_t>(proto::Board::kQemuM7));
+  ping_burst(1000000u + 1000u * static_cast<uint32_t>(resets_detected_));
+  open_reset_.rehandshake_wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
+}
+
+void Session::close_reset_gap(long first, long end_tick) {
+  if (!reset_gap_open_) return;
+  reset_gap_open_ = false;
+  nmpcm_lcm::mcu_reset_t& e = open_reset_;
+  e.first_controlled_tick = static_cast<int32_t>(first);
+  const long until = first >= 0 ? first : end_tick;
+  e.ticks_without_control = static_cast<int32_t>(std::max(0L, until - reset_gap_start_));
+  e.sim_time_without_control_s =
+      static_cast<double>(e.ticks_without_control) * static_cast<double>(period_us_) * 1e-6;
+  if (rec_) rec_->write(kChMcuReset, e.utime, e);
+  log_.mcu_resets.push_back(e);
+  last_controlled_tick_ = std::max(last_controlled_tick_, until - 1);  // a later gap starts after this one
+}
+
+void Session::write_reliability() {
+  nmpcm_lcm::reliability_t r = reliability_record(fault_layer_, decoder_.stats(), unexpected_, lockstep_);
+  r.utime = now_us_;
+  r.interrupted = interrupted_ != 0 ? 1 : 0;
+  r.interrupt_signal = interrupted_;
+  r.on_reset = opt_.on_reset;
+  r.mcu_resets_detected = resets_detected_;
+  r.stopped_on_reset = stopped_on_reset_ ? 1 : 0;
+  rec_->write(kChReliability, now_us_, r);
+  log_.reliability = r;
+  log_.has_reliability = true;
 }
 
 // --mode realtime: the loop is RealtimeLoop (realtime.cpp); this wires it to the
@@ -517,10 +709,15 @@ SessionResult Session::run() {
   }
   try {
     fault_layer_ = wrap_with_faults(transport_, opt_.fault, seed);
+    // Lockstep: link time is simulation time on every link (mcu-reset-at:T at t = T).
+    if (fault_layer_ && !realtime) fault_layer_->use_rig_time(true);
   } catch (const faults::FaultSpecError& e) {
     throw SessionError(std::string("--fault: ") + e.what());
   }
   if (opt_.resend_limit < 0 || opt_.hold_limit < 0) throw SessionError("--resend/--hold: limits must be >= 0");
+  if (opt_.on_reset != "continue" && opt_.on_reset != "stop") {
+    throw SessionError("--on-reset '" + opt_.on_reset + "': expected continue or stop");
+  }
 
   // Plant and sensors.
   sim::PlantConfig pc = sim::PlantConfig::from_scenario(sc);
@@ -580,6 +777,7 @@ SessionResult Session::run() {
     man["fault"] = opt_.fault;
     man["resend_limit"] = opt_.resend_limit;
     man["hold_limit"] = opt_.hold_limit;
+    man["on_reset"] = opt_.on_reset;
     man["host_controller"] = host_ctl ? nlohmann::json(host_ctl->describe()) : nlohmann::json(nullptr);
     man["protocol_version"] = proto::kProtocolVersion;
     man["schema_hash"] = proto::kSchemaHash;
@@ -629,61 +827,28 @@ SessionResult Session::run() {
   // Handshake: Hello -> HelloAck with our nonce and schema.
   now_us_ = 0;
   transport_->set_mcu_time_us(0);
-  proto::Hello hello;
-  hello.protocol_version = proto::kProtocolVersion;
-  hello.schema_hash = proto::kSchemaHash;
-  hello.host_nonce = static_cast<uint32_t>(seed * 2654435761u + 1u);
-  try {
-    send(hello);  // a lost Hello/HelloAck is resent (timeout policy's K)
-    if (!await_answer([&] { return have_hello_ack_ && hello_ack_.host_nonce == hello.host_nonce; })) {
-      fail("handshake: no HelloAck from the MCU (" + transport_->describe() + ") within " +
-           std::to_string(opt_.command_timeout.count()) + " ms (" + std::to_string(opt_.resend_limit + 1) +
-           " tries); is the firmware running and speaking protocol v" +
-           std::to_string(int{proto::kProtocolVersion}) + "?");
-    }
-  } catch (const link::LinkError& e) {
-    fail(std::string("handshake: link: ") + e.what());
-  }
-  if (hello_ack_.schema_hash != proto::kSchemaHash || hello_ack_.protocol_version != proto::kProtocolVersion) {
-    fail("handshake: firmware schema hash " + hex32(hello_ack_.schema_hash) + " (protocol v" +
-         std::to_string(int{hello_ack_.protocol_version}) + ") differs from the rig's " + hex32(proto::kSchemaHash) +
-         " (protocol v" + std::to_string(int{proto::kProtocolVersion}) +
-         "): rebuild the firmware and the rig from the same messages.def");
-  }
+  period_us_ = period_us;
+  hello_nonce_base_ = static_cast<uint32_t>(seed * 2654435761u + 1u);
+  handshake("handshake");
+  boot_counter_ = hello_ack_.boot_counter;
 
   write_manifest_(true);
   // QEMU's -icount clock is virtual time, not a crystal running beside the host's.
   account_->set_steady_clock(hello_ack_.board != static_cast<uint8_t>(proto::Board::kQemuM7));
 
-  // Arming: controller, horizon, estimator, period.
-  proto::Config cfg;
-  cfg.config_id = 1;
-  cfg.arm = 1;
-  cfg.controller = static_cast<uint8_t>(ctl.mcu_kind);
-  cfg.horizon = static_cast<uint8_t>(opt_.horizon);
-  cfg.estimator = static_cast<uint8_t>(sc.estimator);
-  cfg.sensor_timeout_ms = sensor_timeout_ms;
-  cfg.ts_s = static_cast<float>(sc.control_period_s);
-  cfg.mass_kg = 0.0f;
-  try {
-    send(cfg);  // a lost Config/ConfigAck is resent (same bytes)
-    if (!await_answer([&] { return have_config_ack_ && config_ack_.config_id == cfg.config_id; })) {
-      fail("arming: no ConfigAck from the MCU (" + transport_->describe() + ") within " +
-           std::to_string(opt_.command_timeout.count()) + " ms (" + std::to_string(opt_.resend_limit + 1) +
-           " tries)");
-    }
-  } catch (const link::LinkError& e) {
-    fail(std::string("arming: link: ") + e.what());
-  }
-  if (!config_ack_.accepted) {
-    fail(std::string("arming: the firmware refused the configuration (") + refusal_name(config_ack_.reason) +
-         ") for controller " + ctl.name);
-  }
+  // Arming: controller, horizon, estimator, period (config_id 1; again after a reset).
+  cfg_.config_id = 0;
+  cfg_.arm = 1;
+  cfg_.controller = static_cast<uint8_t>(ctl.mcu_kind);
+  cfg_.horizon = static_cast<uint8_t>(opt_.horizon);
+  cfg_.estimator = static_cast<uint8_t>(sc.estimator);
+  cfg_.sensor_timeout_ms = sensor_timeout_ms;
+  cfg_.ts_s = static_cast<float>(sc.control_period_s);
+  cfg_.mass_kg = 0.0f;
+  arm("arming");
 
   // Clock offset from a burst of Pings (byte links; the in-process MCU's clock is set by the rig).
-  if (!transport_->has_virtual_clock()) {
-    for (uint32_t id = 1; id <= 8; ++id) ping_once(id);
-  }
+  ping_burst(1);
   if (realtime) run_realtime(sc, plant, sensors, ticks, steps_per_tick, physics_dt_us);
 
   // The lockstep loop (not entered in realtime mode).
@@ -694,8 +859,7 @@ SessionResult Session::run() {
   std::deque<Pending> pending;
   sim::PlantTruth truth;
   long long step_index = 0;
-  int interrupted = 0;  // the signal that stopped the run, or 0
-  if (realtime) interrupted = interrupt_signal();  // Ctrl-C ended the real-time loop early
+  if (realtime) interrupted_ = interrupt_signal();  // Ctrl-C ended the real-time loop early
   auto last_progress = wall_start_;
   for (long k = 0; !realtime && k <= ticks; ++k) {
     now_us_ = static_cast<int64_t>(k) * period_us;
@@ -717,9 +881,10 @@ SessionResult Session::run() {
     log_.truth.push_back(te);
     if (k == ticks) break;  // the last truth closes the run; no command after it
     if (interrupt_signal() != 0) {  // Ctrl-C: this truth closes the run, as the last one would
-      interrupted = interrupt_signal();
+      interrupted_ = interrupt_signal();
       break;
     }
+    if (stopped_on_reset_) break;  // --on-reset stop: this truth closes the run
 
     proto::SensorFrame sf{};
     sensors.sample(t, truth, &sf);
@@ -777,6 +942,10 @@ SessionResult Session::run() {
     }
     if (answered) {
       held_streak_ = 0;
+      if ((command_.flags & proto::kFlagArmed) != 0 && !reset_by_command_ && !reset_by_status_) {
+        close_reset_gap(k, k);  // the first armed answer after a reset's re-arming
+        last_controlled_tick_ = k;
+      }
     } else {
       if (!had_command || held_streak_ >= static_cast<uint64_t>(opt_.hold_limit)) {
         fail("lockstep: no MotorCommand answering SensorFrame " + std::to_string(k) + " (t = " +
@@ -897,6 +1066,12 @@ SessionResult Session::run() {
       }
     }
     ticks_done_ = static_cast<int>(k + 1);
+    // An MCU reset seen on the way (Status, this answer): re-handshake before the next tick.
+    try {
+      check_reset(k);
+    } catch (const link::LinkError& e) {
+      fail("lockstep: link lost while re-handshaking after tick " + std::to_string(k) + ": " + e.what());
+    }
 
     if (opt_.on_progress) {
       const auto wall_now = Clock::now();
@@ -928,19 +1103,19 @@ SessionResult Session::run() {
   end.crc_errors = st.dropped_for(proto::DropReason::kBadCrc);
   end.dropped = st.dropped_total() - st.dropped_for(proto::DropReason::kBadCrc) + unexpected_;
   end.timeouts = static_cast<int64_t>(timeouts_);
-  end.ok = interrupted ? 0 : 1;
-  if (interrupted) end.error = "interrupted by signal " + std::to_string(interrupted) + " at t = " +
-                               std::to_string(static_cast<double>(now_us_) * 1e-6) + " s";
+  end.ok = interrupted_ || stopped_on_reset_ ? 0 : 1;
+  if (interrupted_) end.error = "interrupted by signal " + std::to_string(interrupted_) + " at t = " +
+                                std::to_string(static_cast<double>(now_us_) * 1e-6) + " s";
+  if (stopped_on_reset_ && !interrupted_) end.error = stop_message_;
+  close_reset_gap(-1, ticks_done_);  // a gap still open at the end
+  write_reliability();
   rec_->write(kChSessionEnd, now_us_, end);
   rec_->close();
   log_.end = end;
   log_.has_end = true;
 
-  result.report = compute_report(log_);
+  result.report = compute_report(log_);  // faults, mcu_resets, interrupted: from the reliability event
   if (!realtime_stats_.is_null()) result.report["realtime"] = realtime_stats_;
-  result.report["faults"] = faults_report(fault_layer_, decoder_.stats(), unexpected_, lockstep_,
-                                          log_.status.empty() ? nullptr : &log_.status.back());
-  result.report["interrupted"] = interrupted != 0;
   write_report(out, result.report);
   return result;
 }
@@ -970,6 +1145,7 @@ SessionOptions options_from_manifest(const nlohmann::json& man) {
     o.fault = man.value("fault", std::string());
     o.resend_limit = man.value("resend_limit", 3);
     o.hold_limit = man.value("hold_limit", 10);
+    o.on_reset = man.value("on_reset", std::string("continue"));
   } catch (const nlohmann::json::exception& e) {
     throw SessionError(std::string("manifest: missing or malformed key: ") + e.what());
   }

@@ -17,12 +17,16 @@ if(TARGET nmpcm_rig)
     gtest_discover_tests(test_rig_closed_loop PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
 
     # Reliability: sessions under link faults, the timeout policy (docs/reliability.md).
-    add_executable(test_rig_reliability test_reliability.cpp)
+    add_executable(test_rig_reliability test_reliability.cpp test_mcu_reset.cpp)
     target_link_libraries(test_rig_reliability PRIVATE nmpcm_rig GTest::gtest_main)
     if(TARGET nmpcm-rig)  # Ctrl-C, SIGKILL and `check` on the real executable
       target_sources(test_rig_reliability PRIVATE test_reliability_process.cpp)
       target_compile_definitions(test_rig_reliability PRIVATE NMPCM_RIG_EXE="$<TARGET_FILE:nmpcm-rig>")
       add_dependencies(test_rig_reliability nmpcm-rig)
+    endif()
+    if(TARGET nmpcm-mcu-host)  # MCU reset over pty (test_mcu_reset.cpp)
+      target_compile_definitions(test_rig_reliability PRIVATE NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>")
+      add_dependencies(test_rig_reliability nmpcm-mcu-host)
     endif()
     target_compile_options(test_rig_reliability PRIVATE ${NMPCM_HOST_WARNINGS})
     gtest_discover_tests(test_rig_reliability PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)

@@ -4,9 +4,11 @@
 // lockstep log event for event, logs of another schema are refused.
 #include <gtest/gtest.h>
 
+#include <csignal>
 #include <fstream>
 
 #include "nmpcm/protocol/codec.hpp"
+#include "nmpcm/rig/interrupt.hpp"
 #include "nmpcm/rig/replay.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "rig_test_util.hpp"
@@ -34,10 +36,47 @@ TEST(Replay, ReportFromTheLogEqualsTheRunsReport) {
   const SessionResult r = record("rec", "nmpc-pid", 4);
   std::ifstream f(r.out_dir + "/report.json");
   nlohmann::json saved = nlohmann::json::parse(f);
-  // What only the live session knows (the fault layer's counters, the Ctrl-C flag) is not in the log.
-  saved.erase("faults");
-  saved.erase("interrupted");
+  // Everything, the reliability keys too (log format 2: NMPCM_RELIABILITY).
+  ASSERT_TRUE(saved.contains("faults"));
+  ASSERT_TRUE(saved.contains("interrupted"));
+  ASSERT_TRUE(saved.contains("mcu_resets"));
   EXPECT_EQ(compute_report(read_log(r.log_path)), saved);
+}
+
+TEST(Replay, FaultsAndInterruptedAreRecomputedFromTheLog) {
+  // A run under link faults and an MCU reset.
+  SessionOptions o;
+  o.scenario = "rec-faults";
+  o.scenario_json = step_scenario(o.scenario, 1.0, 1.0, 0.5, 1.3);
+  o.seed = 5;
+  o.virtual_cycles = true;
+  o.fault = "drop:0.02,corrupt:0.01,dup:0.01,burst:4@0.001,mcu-reset-at:0.5";
+  o.out_dir = scratch_dir("faults");
+  request_interrupt(0);
+  const SessionResult r = run_session(o);
+  std::ifstream f(r.out_dir + "/report.json");
+  const nlohmann::json saved = nlohmann::json::parse(f);
+  const nlohmann::json again = compute_report(read_log(r.log_path));
+  EXPECT_EQ(again, saved) << nlohmann::json::diff(saved, again).dump(2);
+  const auto& inj = saved["faults"]["injected"];
+  ASSERT_TRUE(inj.is_object());
+  EXPECT_GT(inj["up"]["dropped"].get<int>() + inj["down"]["dropped"].get<int>(), 0);
+  EXPECT_EQ(saved["mcu_resets"]["count"].get<int>(), 1);
+  EXPECT_EQ(again["faults"]["reconciled"], saved["faults"]["reconciled"]);
+
+  // Interrupted (SIGTERM pending: the run ends at its first tick): the flag comes from the log too.
+  SessionOptions b = o;
+  b.out_dir = scratch_dir("interrupted");
+  request_interrupt(SIGTERM);
+  const SessionResult ri = run_session(b);
+  request_interrupt(0);
+  std::ifstream fi(ri.out_dir + "/report.json");
+  const nlohmann::json saved_i = nlohmann::json::parse(fi);
+  EXPECT_TRUE(saved_i["interrupted"].get<bool>());
+  EXPECT_EQ(compute_report(read_log(ri.log_path)), saved_i);
+  const RunLog li = read_log(ri.log_path);
+  ASSERT_TRUE(li.has_reliability);
+  EXPECT_EQ(li.reliability.interrupt_signal, SIGTERM);
 }
 
 TEST(Replay, RedriveOfTheSameFirmwareMatchesEveryCommand) {

@@ -101,8 +101,9 @@ const char* fault_kind_name(FaultEvent::Kind k);
 // The decorator. Owns the inner transport. Frame faults act on complete frames: bytes
 // after the last 0x00 wait in the layer until their delimiter arrives.
 // Link time: the MCU time the rig sets with set_mcu_time_us() when the inner link has a
-// virtual clock (lockstep over "emulated"), otherwise wall-clock time since the layer
-// was created. Delays always use the wall clock.
+// virtual clock (lockstep over "emulated") or the rig asked for it with
+// use_rig_time(true) (lockstep over any link: the simulation time), otherwise
+// wall-clock time since the layer was created. Delays always use the wall clock.
 class FaultLayer : public link::Transport {
  public:
   FaultLayer(std::unique_ptr<link::Transport> inner, const FaultSpec& spec);
@@ -124,6 +125,9 @@ class FaultLayer : public link::Transport {
   link::Transport& inner() { return *inner_; }
   // [s] link time now.
   double link_time_s() const;
+  // Link time = the time set with set_mcu_time_us() whatever the inner link (lockstep
+  // sessions: disconnect-at / mcu-reset-at in simulated seconds on pty and qemu too).
+  void use_rig_time(bool on) { rig_time_ = on; }
   // Writes held back by an uplink delay are sent now if due (read() and write() call it).
   void pump();
 
@@ -155,6 +159,7 @@ class FaultLayer : public link::Transport {
   std::chrono::steady_clock::time_point start_;
   uint64_t mcu_time_us_ = 0;
   bool mcu_time_set_ = false;
+  bool rig_time_ = false;
   bool disconnected_ = false;
   bool disconnect_done_ = false;
   bool reset_done_ = false;

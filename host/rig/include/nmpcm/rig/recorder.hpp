@@ -15,7 +15,9 @@
 #include <vector>
 
 #include "nmpcm_lcm/manifest_t.hpp"
+#include "nmpcm_lcm/mcu_reset_t.hpp"
 #include "nmpcm_lcm/motor_command_t.hpp"
+#include "nmpcm_lcm/reliability_t.hpp"
 #include "nmpcm_lcm/sensor_frame_t.hpp"
 #include "nmpcm_lcm/session_end_t.hpp"
 #include "nmpcm_lcm/status_t.hpp"
@@ -26,7 +28,8 @@
 namespace nmpcm::rig {
 
 // Version of the recording layout (channels + LCM types). Bumped on any change.
-inline constexpr int32_t kLogFormat = 1;
+// 2: NMPCM_RELIABILITY (faults, interrupted, resets) and NMPCM_MCU_RESET.
+inline constexpr int32_t kLogFormat = 2;
 
 // Channel names.
 inline constexpr const char* kChManifest = "NMPCM_MANIFEST";
@@ -38,6 +41,8 @@ inline constexpr const char* kChTiming = "NMPCM_TIMING";
 inline constexpr const char* kChWireTx = "NMPCM_WIRE_TX";  // host -> MCU
 inline constexpr const char* kChWireRx = "NMPCM_WIRE_RX";  // MCU -> host
 inline constexpr const char* kChSessionEnd = "NMPCM_SESSION_END";
+inline constexpr const char* kChReliability = "NMPCM_RELIABILITY";  // once, before the session end
+inline constexpr const char* kChMcuReset = "NMPCM_MCU_RESET";        // one per detected MCU reset
 
 // Thrown when a log cannot be written or read; what() names the file.
 class LogError : public std::runtime_error {
@@ -113,6 +118,9 @@ struct RunLog {
   std::vector<nmpcm_lcm::timing_t> timing;
   std::vector<nmpcm_lcm::wire_bytes_t> wire_tx;
   std::vector<nmpcm_lcm::wire_bytes_t> wire_rx;
+  std::vector<nmpcm_lcm::mcu_reset_t> mcu_resets;
+  bool has_reliability = false;
+  nmpcm_lcm::reliability_t reliability;
   bool has_end = false;
   nmpcm_lcm::session_end_t end;
   int64_t events = 0;          // all events read

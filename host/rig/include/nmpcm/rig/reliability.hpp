@@ -13,7 +13,7 @@
 #include "nmpcm/faults/fault_layer.hpp"
 #include "nmpcm/link/transport.hpp"
 #include "nmpcm/protocol/codec.hpp"
-#include "nmpcm_lcm/status_t.hpp"
+#include "nmpcm_lcm/reliability_t.hpp"
 
 namespace nmpcm::rig {
 
@@ -32,11 +32,11 @@ struct LockstepCounters {
 faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport, const std::string& spec,
                                      uint64_t rig_seed);
 
-// The report's "faults" object: {spec, seed, injected{up, down, ...}, detected{...},
-// reconciled{...}}. layer may be nullptr (no faults: the detected counters only).
-// last_status: the MCU's last Status (its decoder counters), or nullptr.
-nlohmann::json faults_report(const faults::FaultLayer* layer, const protocol::DecoderStats& rig_decoder,
-                             uint64_t unexpected_frames, const LockstepCounters& lockstep,
-                             const nmpcm_lcm::status_t* last_status);
+// The NMPCM_RELIABILITY event: the layer's counters (layer may be nullptr: no
+// faults), the rig decoder's, the policy's. The report's "faults" object is
+// computed from it (reliability_report.hpp: faults_report). The interrupt and
+// reset fields are the caller's to fill.
+nmpcm_lcm::reliability_t reliability_record(const faults::FaultLayer* layer, const protocol::DecoderStats& rig_decoder,
+                                            uint64_t unexpected_frames, const LockstepCounters& lockstep);
 
 }  // namespace nmpcm::rig

@@ -74,11 +74,19 @@ struct SessionOptions {
   std::string fault;        // --fault SPEC: a seeded FaultLayer on the link, both directions ("" = none)
   int resend_limit = 3;     // K: a SensorFrame whose answer times out is resent (same bytes, same seq) up to K times
   int hold_limit = 10;      // L: then the last command is held, up to L ticks in a row; then the session aborts
+  // --on-reset: what a lockstep session does when the MCU resets mid-run (a Status or
+  // HelloAck with a new boot counter, an unarmed answer, its clock going back):
+  // "continue" = re-handshake (Hello, Config, arming) and go on, the gap recorded;
+  // "stop" = end the run cleanly there (report.json mcu_resets.stopped, exit status 3).
+  std::string on_reset = "continue";
   // Tests: use this transport instead of opening options.mcu.
   std::function<std::unique_ptr<link::Transport>()> transport_factory;
   // Called about every 0.25 s of wall time.
   std::function<void(const Progress&)> on_progress;
 };
+
+// Exit status of `nmpcm-rig run` when --on-reset stop ended the run.
+inline constexpr int kExitStoppedOnReset = 3;
 
 struct SessionResult {
   std::string out_dir;      // where report.json, report.md and run.lcm are

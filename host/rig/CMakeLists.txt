@@ -11,7 +11,7 @@ target_compile_definitions(nmpcm_rig_log PRIVATE
 
 if(TARGET nmpcm_sim AND TARGET nmpcm_link AND TARGET nmpcm_faults)
   add_library(nmpcm_rig STATIC src/session.cpp src/realtime.cpp src/emulated_transport.cpp src/host_controller.cpp src/replay.cpp
-    src/reliability.cpp src/interrupt.cpp src/log_check.cpp)
+    src/reliability.cpp src/interrupt.cpp src/log_check.cpp src/failsafe_latency.cpp)
   target_link_libraries(nmpcm_rig PUBLIC nmpcm_rig_log nmpcm_sim nmpcm_link nmpcm_faults)
   target_compile_definitions(nmpcm_rig PRIVATE NMPCM_SOURCE_VERSION="${NMPCM_GIT_DESCRIBE}")
   if(TARGET nmpcm_board_host)

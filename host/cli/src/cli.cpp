@@ -13,6 +13,7 @@
 #include <ostream>
 #include <sstream>
 
+#include "nmpcm/rig/failsafe_latency.hpp"
 #include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/interrupt.hpp"
 #include "nmpcm/rig/log_check.hpp"
@@ -199,6 +200,27 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   ck->add_option("log", ck_log, "The run's log (OUT/run.lcm) or its folder")->required();
   ck->add_flag("--truncate", ck_truncate, "Cut a damaged tail: keep the good prefix (the file is rewritten)");
 
+  // failsafe-latency
+  rig::FailsafeLatencyOptions fl;
+  std::string fl_json;
+  int fl_timeout = 0;
+  CLI::App* fls = app.add_subcommand(
+      "failsafe-latency",
+      "Failsafe latency after link loss, in MCU time: last valid SensorFrame -> safe motor command, over N "
+      "trials; prints min/p50/p99/max (docs/reliability.md)");
+  fls->add_option("--mcu", fl.mcu, "emulated | pty | qemu | serial:PATH")->capture_default_str();
+  fls->add_option("--trials", fl.trials, "Number of trials")->capture_default_str()->check(CLI::Range(1, 100000));
+  fls->add_option("--sensor-timeout-ms", fl_timeout, "Config.sensor_timeout_ms (0 = the firmware's default, 50)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 2000));
+  fls->add_option("--probe-us", fl.probe_us, "Period of the probe frames after the loss [us]")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  fls->add_option("--seed", fl.seed, "Phase of the loss on the emulated MCU's clock grid")->capture_default_str();
+  fls->add_option("--json", fl_json, "Also write the figures (and every trial) to this JSON file");
+  fls->add_option("--firmware-exe", fl.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
+  fls->add_option("--qemu-image", fl.link.qemu_image, "qemu: the Cortex-M7 image (.elf)");
+
   // list-scenarios
   bool list_json = false;
   CLI::App* list = app.add_subcommand("list-scenarios", "List the scenario files (" + sim::scenario_dir() + ")");
@@ -304,6 +326,26 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
     } catch (const std::exception& e) {
       progress.finish();
       err << "nmpcm-rig run: error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+
+  if (*fls) {
+    try {
+      fl.sensor_timeout_ms = static_cast<uint16_t>(fl_timeout);
+      const rig::FailsafeLatencyResult r = rig::measure_failsafe_latency(fl);
+      out << rig::failsafe_latency_text(r);
+      if (!fl_json.empty()) {
+        std::ofstream f(fl_json);
+        f << rig::failsafe_latency_json(r).dump(2) << "\n";
+        if (!f) {
+          err << "nmpcm-rig failsafe-latency: cannot write " << fl_json << "\n";
+          return 1;
+        }
+      }
+      return 0;
+    } catch (const std::exception& e) {
+      err << "nmpcm-rig failsafe-latency: error: " << e.what() << "\n";
       return 1;
     }
   }

@@ -17,7 +17,7 @@ if(TARGET nmpcm_rig)
     gtest_discover_tests(test_rig_closed_loop PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
 
     # Reliability: sessions under link faults, the timeout policy (docs/reliability.md).
-    add_executable(test_rig_reliability test_reliability.cpp test_mcu_reset.cpp)
+    add_executable(test_rig_reliability test_reliability.cpp test_mcu_reset.cpp test_failsafe_latency.cpp)
     target_link_libraries(test_rig_reliability PRIVATE nmpcm_rig GTest::gtest_main)
     if(TARGET nmpcm-rig)  # Ctrl-C, SIGKILL and `check` on the real executable
       target_sources(test_rig_reliability PRIVATE test_reliability_process.cpp)
@@ -42,4 +42,14 @@ if(TARGET nmpcm_rig AND TARGET nmpcm-mcu-host)
   target_compile_definitions(test_rig_realtime PRIVATE NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>")
   add_dependencies(test_rig_realtime nmpcm-mcu-host)
   gtest_discover_tests(test_rig_realtime PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
+endif()
+
+# Soak, bounded: scripts/soak.sh for 20 s (real-time paper-step over pty, RSS and
+# fds of the rig and its MCU child sampled from /proc; fails on fd growth). The
+# 1-hour run is by hand (docs/reliability.md).
+if(TARGET nmpcm-rig AND TARGET nmpcm-mcu-host)
+  add_test(NAME soak_short
+    COMMAND ${PROJECT_SOURCE_DIR}/scripts/soak.sh --duration 20 --interval 1 --out ${CMAKE_BINARY_DIR}/soak/short)
+  set_tests_properties(soak_short PROPERTIES LABELS "closed-loop" TIMEOUT 90
+    ENVIRONMENT "NMPCM_RIG=$<TARGET_FILE:nmpcm-rig>")
 endif()

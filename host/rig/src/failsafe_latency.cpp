@@ -1,0 +1,257 @@
+#include "nmpcm/rig/failsafe_latency.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <thread>
+
+#include "nmpcm/protocol/codec.hpp"
+#include "nmpcm/rig/emulated_transport.hpp"
+#include "nmpcm/rig/session.hpp"
+
+namespace nmpcm::rig {
+
+namespace proto = nmpcm::protocol;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr uint16_t kFirmwareDefaultTimeoutMs = 50;  // app.hpp kDefaultSensorTimeoutMs
+
+// A minimal client: frames out, frames in, wait for one answer.
+class Client {
+ public:
+  Client(link::Transport& t, std::chrono::milliseconds timeout) : t_(t), timeout_(timeout) {}
+
+  template <class Msg>
+  void send(const Msg& m) {
+    const size_t n = proto::encode_frame(m, seq_++, buf_, sizeof(buf_));
+    t_.write(buf_, n);
+  }
+
+  // Reads until pred(frame) is true for a decoded frame; false on timeout.
+  template <class Pred>
+  bool wait(Pred&& pred) {
+    const auto deadline = Clock::now() + timeout_;
+    bool done = false;
+    while (!done) {
+      const auto now = Clock::now();
+      if (now >= deadline) return false;
+      const size_t n =
+          t_.read(rx_, sizeof(rx_), std::chrono::duration_cast<std::chrono::microseconds>(deadline - now));
+      if (n == 0) {
+        if (t_.has_virtual_clock()) return false;  // in-process: nothing now is nothing ever
+        continue;
+      }
+      decoder_.feed(rx_, n, [&](const proto::FrameView& f) {
+        if (!done && pred(f)) done = true;
+      });
+    }
+    return true;
+  }
+
+ private:
+  link::Transport& t_;
+  std::chrono::milliseconds timeout_;
+  proto::Decoder decoder_;
+  uint8_t buf_[proto::kMaxFrameBytes];
+  uint8_t rx_[4096];
+  uint16_t seq_ = 0;
+};
+
+double nearest_rank(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  size_t rank = static_cast<size_t>(std::ceil(p / 100.0 * static_cast<double>(v.size())));
+  rank = std::clamp<size_t>(rank, 1, v.size());
+  return v[rank - 1];
+}
+
+}  // namespace
+
+FailsafeLatencyResult measure_failsafe_latency(const FailsafeLatencyOptions& o) {
+  if (o.trials < 1 || o.valid_frames < 1 || o.probe_us < 1) {
+    throw SessionError("failsafe-latency: trials, valid frames and the probe period must be >= 1");
+  }
+  std::unique_ptr<link::Transport> t;
+  try {
+    t = o.transport_factory ? o.transport_factory() : open_rig_transport(o.mcu, o.link, true);
+  } catch (const link::LinkError& e) {
+    throw SessionError(std::string("failsafe-latency: link: ") + e.what());
+  }
+  FailsafeLatencyResult r;
+  r.mcu = o.mcu;
+  r.describe = t->describe();
+  r.sensor_timeout_ms = o.sensor_timeout_ms == 0 ? kFirmwareDefaultTimeoutMs : o.sensor_timeout_ms;
+  r.probe_us = o.probe_us;
+  r.virtual_clock = t->has_virtual_clock();
+  Client c(*t, o.answer_timeout);
+  std::mt19937_64 rng(o.seed);
+  uint64_t mcu_t = 1'000'000;  // virtual clock [us]
+  uint64_t sim_t = 0;          // SensorFrame sample time [us]
+  uint32_t seq = 0;
+  auto advance = [&](int64_t us) {
+    if (r.virtual_clock) {
+      mcu_t += static_cast<uint64_t>(us);
+      t->set_mcu_time_us(mcu_t);
+    } else {
+      std::this_thread::sleep_for(std::chrono::microseconds(us));
+    }
+  };
+  auto fail = [&](int trial, const std::string& what) {
+    throw SessionError("failsafe-latency: trial " + std::to_string(trial) + " on " + r.describe + ": " + what);
+  };
+  try {
+    t->set_mcu_time_us(mcu_t);
+    proto::Hello h{};
+    h.protocol_version = proto::kProtocolVersion;
+    h.schema_hash = proto::kSchemaHash;
+    h.host_nonce = static_cast<uint32_t>(o.seed * 2654435761u + 7u);
+    proto::HelloAck ack{};
+    for (int tries = 0;; ++tries) {  // the firmware may still be booting
+      c.send(h);
+      if (c.wait([&](const proto::FrameView& f) {
+            return proto::decode_payload(f, &ack) && ack.host_nonce == h.host_nonce;
+          })) {
+        break;
+      }
+      if (tries >= 3) fail(0, "no HelloAck");
+    }
+    if (ack.schema_hash != proto::kSchemaHash) fail(0, "the firmware's schema hash differs from the rig's");
+
+    uint32_t config_id = 100;
+    auto configure = [&](int trial, uint8_t arm) {
+      proto::Config cfg{};
+      cfg.config_id = ++config_id;
+      cfg.arm = arm;
+      cfg.controller = static_cast<uint8_t>(proto::ControllerKind::kPid);
+      cfg.estimator = static_cast<uint8_t>(proto::Estimator::kTruth);
+      cfg.sensor_timeout_ms = o.sensor_timeout_ms;
+      cfg.ts_s = 0.02f;
+      c.send(cfg);
+      proto::ConfigAck ca{};
+      if (!c.wait([&](const proto::FrameView& f) {
+            return proto::decode_payload(f, &ca) && ca.config_id == cfg.config_id;
+          })) {
+        fail(trial, "no ConfigAck");
+      }
+      if (!ca.accepted) fail(trial, "Config (arm = " + std::to_string(arm) + ") refused, reason " + std::to_string(ca.reason));
+    };
+    // One SensorFrame and its answer.
+    auto exchange = [&](int trial, bool valid, proto::MotorCommand* mc) {
+      proto::SensorFrame sf{};
+      sf.sensor_seq = ++seq;
+      sf.sim_time_us = sim_t;
+      sf.ref_mode = static_cast<uint8_t>(proto::RefMode::kPosition);
+      sf.ref_pos_W_m[2] = 1.0f;
+      if (valid) {
+        sf.valid = proto::kValidTruth;
+        sf.truth_state[2] = 1.0f;  // hovering at the setpoint
+        sf.accel_B_mps2[2] = 9.81f;
+      }
+      c.send(sf);
+      if (!c.wait([&](const proto::FrameView& f) {
+            return proto::decode_payload(f, mc) && mc->sensor_seq == sf.sensor_seq;
+          })) {
+        fail(trial, std::string("no MotorCommand answering a ") + (valid ? "valid SensorFrame" : "probe"));
+      }
+    };
+
+    for (int trial = 1, restarts = 0; trial <= o.trials; ++trial) {
+      configure(trial, 0);  // a latched failsafe is cleared only by a disarm, then an arm
+      configure(trial, 1);
+      proto::MotorCommand mc{};
+      bool armed = true;
+      for (int j = 0; j < o.valid_frames && armed; ++j) {
+        // Virtual clock: 20 ms apart, as at 50 Hz; a real link: 1 ms apart (a loaded host
+        // must not stall past the sensor timeout before the loss even starts).
+        advance(r.virtual_clock ? 20'000 : 1'000);
+        sim_t += 20'000;
+        exchange(trial, true, &mc);
+        armed = (mc.flags & proto::kFlagArmed) != 0 && (mc.flags & proto::kFlagFailsafe) == 0;
+      }
+      if (!armed) {
+        // The host stalled between two valid frames (the failsafe did its job): not a trial.
+        if (r.virtual_clock || ++restarts > o.trials) {
+          fail(trial, "the MCU did not answer a valid frame armed (flags " + std::to_string(mc.flags) + ")");
+        }
+        ++r.restarted_trials;
+        --trial;
+        continue;
+      }
+      if (mc.rotor_radps[0] == 0.0f) fail(trial, "rotors at 0 before the loss: nothing to measure");
+      const uint64_t last_valid_us = mc.t_rx_us;
+      // The loss, at a random phase of the emulated MCU's probe grid.
+      if (r.virtual_clock) {
+        std::uniform_int_distribution<int64_t> phase(0, o.probe_us - 1);
+        mcu_t += static_cast<uint64_t>(phase(rng));
+      }
+      double not_yet = 0;
+      for (;;) {
+        advance(o.probe_us);
+        ++r.probes;
+        exchange(trial, false, &mc);
+        const bool safe = (mc.flags & proto::kFlagFailsafe) != 0 && mc.rotor_radps[0] == 0.0f &&
+                          mc.rotor_radps[1] == 0.0f && mc.rotor_radps[2] == 0.0f && mc.rotor_radps[3] == 0.0f;
+        if (mc.t_rx_us < last_valid_us) fail(trial, "the MCU clock went back (reset?)");
+        const double lat = static_cast<double>(mc.t_rx_us - last_valid_us);
+        if (safe) {
+          r.latency_us.push_back(lat);
+          r.not_yet_us.push_back(not_yet);
+          break;
+        }
+        not_yet = lat;
+        if (lat > 2e6) fail(trial, "no failsafe within 2 s of MCU time after the last valid frame");
+      }
+    }
+  } catch (const link::LinkError& e) {
+    throw SessionError(std::string("failsafe-latency: link: ") + e.what());
+  }
+  r.min_us = *std::min_element(r.latency_us.begin(), r.latency_us.end());
+  r.max_us = *std::max_element(r.latency_us.begin(), r.latency_us.end());
+  r.p50_us = nearest_rank(r.latency_us, 50);
+  r.p99_us = nearest_rank(r.latency_us, 99);
+  r.not_yet_p99_us = nearest_rank(r.not_yet_us, 99);
+  r.not_yet_max_us = *std::max_element(r.not_yet_us.begin(), r.not_yet_us.end());
+  return r;
+}
+
+std::string failsafe_latency_text(const FailsafeLatencyResult& r, double bound_ms) {
+  char b[512];
+  std::snprintf(b, sizeof(b),
+                "failsafe latency on %s (%s), %zu trials, sensor timeout %u ms, probe every %lld us%s:\n"
+                "  min %.3f ms, p50 %.3f ms, p99 %.3f ms, max %.3f ms (MCU time, last valid SensorFrame -> safe "
+                "motor command)\n"
+                "  the probe before was still armed at: p99 %.3f ms, max %.3f ms (the latch came after)\n"
+                "  p99 <= %.0f ms: %s%s\n",
+                r.mcu.c_str(), r.describe.c_str(), r.latency_us.size(), unsigned{r.sensor_timeout_ms},
+                static_cast<long long>(r.probe_us), r.virtual_clock ? " of virtual MCU time" : " of wall time",
+                r.min_us / 1000, r.p50_us / 1000, r.p99_us / 1000, r.max_us / 1000, r.not_yet_p99_us / 1000,
+                r.not_yet_max_us / 1000, bound_ms,
+                r.p99_us <= bound_ms * 1000 ? "yes" : "NO",
+                r.restarted_trials ? (" (" + std::to_string(r.restarted_trials) +
+                                      " trials redone: the host stalled past the timeout before the loss)").c_str()
+                                   : "");
+  return b;
+}
+
+nlohmann::json failsafe_latency_json(const FailsafeLatencyResult& r, double bound_ms) {
+  return {{"mcu", r.mcu},
+          {"link", r.describe},
+          {"trials", r.latency_us.size()},
+          {"sensor_timeout_ms", r.sensor_timeout_ms},
+          {"probe_us", r.probe_us},
+          {"virtual_clock", r.virtual_clock},
+          {"latency_ms", {{"min", r.min_us / 1000}, {"p50", r.p50_us / 1000}, {"p99", r.p99_us / 1000},
+                          {"max", r.max_us / 1000}}},
+          {"not_yet_ms", {{"p99", r.not_yet_p99_us / 1000}, {"max", r.not_yet_max_us / 1000}}},
+          {"bound_ms", bound_ms},
+          {"p99_within_bound", r.p99_us <= bound_ms * 1000},
+          {"probes", r.probes},
+          {"restarted_trials", r.restarted_trials},
+          {"latency_us", r.latency_us},
+          {"not_yet_us", r.not_yet_us}};
+}
+
+}  // namespace nmpcm::rig

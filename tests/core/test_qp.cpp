@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include "core_test_util.hpp"
 #include "nmpcm/core/qp.hpp"
@@ -20,6 +21,24 @@ constexpr int kM = 16;
 
 template <typename T>
 using Qp = DenseQp<T, kN, kM>;
+
+// The solver factorises H in place (H() is its J storage), so the tests keep the H they
+// wrote, per solver object, for the KKT checks.
+std::map<const void*, Eigen::MatrixXd>& hessians() {
+  static std::map<const void*, Eigen::MatrixXd> h;
+  return h;
+}
+
+template <typename T>
+void set_hessian(Qp<T>* qp, const Eigen::MatrixXd& H) {
+  const int n = int(H.rows());
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) qp->H()[i * kN + j] = T(H(i, j));
+  Eigen::MatrixXd Ht(n, n);  // the values the solver sees (rounded to T)
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) Ht(i, j) = double(T(H(i, j)));
+  hessians()[qp] = Ht;
+}
 
 struct Kkt {
   double stationarity = 0;  // |H z + g - yb - A'yc|_inf / (1 + |g|_inf)
@@ -36,13 +55,14 @@ Kkt kkt(const Qp<T>& qp) {
   const T* z = qp.solution();
   const T* yb = qp.bound_multipliers();
   const T* yc = qp.constraint_multipliers();
+  const Eigen::MatrixXd& H = hessians().at(&qp);
   Kkt k;
   double gmax = 0;
   for (int i = 0; i < n; ++i) gmax = std::max(gmax, std::fabs(double(qp.g()[i])));
   for (int i = 0; i < n; ++i) {
     double r = double(qp.g()[i]) - double(yb[i]);
-    for (int j = 0; j < n; ++j) r += double(qp.H()[i * kN + j]) * double(z[j]);
-    for (int j = 0; j < m; ++j) r -= double(qp.A()[j * kN + i]) * double(yc[j]);
+    for (int j = 0; j < n; ++j) r += H(i, j) * double(z[j]);
+    for (int j = 0; j < m; ++j) r -= double(qp.row_coefficient(j, i, yc[j] >= 0 ? 1 : -1)) * double(yc[j]);
     k.stationarity = std::max(k.stationarity, std::fabs(r) / (1 + gmax));
   }
   auto side = [&](double v, double lo, double hi, double y, double scale) {
@@ -58,13 +78,19 @@ Kkt kkt(const Qp<T>& qp) {
   };
   for (int i = 0; i < n; ++i) side(double(z[i]), double(qp.lb()[i]), double(qp.ub()[i]), double(yb[i]), 1.0);
   for (int j = 0; j < m; ++j) {
-    double v = 0;
-    double an = 0;
-    for (int i = 0; i < n; ++i) {
-      v += double(qp.A()[j * kN + i]) * double(z[i]);
-      an += double(qp.A()[j * kN + i]) * double(qp.A()[j * kN + i]);
+    // Each side with its own normal (rows with an extra column have two).
+    for (int sd : {1, -1}) {
+      double v = 0;
+      double an = 0;
+      for (int i = 0; i < n; ++i) {
+        const double a = double(qp.row_coefficient(j, i, sd));
+        v += a * double(z[i]);
+        an += a * a;
+      }
+      const double y = sd > 0 ? std::max(0.0, double(yc[j])) : std::min(0.0, double(yc[j]));
+      side(v, sd > 0 ? double(qp.lbA()[j]) : -1e30, sd > 0 ? 1e30 : double(qp.ubA()[j]), y,
+           std::max(1e-12, std::sqrt(an)));
     }
-    side(v, double(qp.lbA()[j]), double(qp.ubA()[j]), double(yc[j]), std::sqrt(an));
   }
   return k;
 }
@@ -96,8 +122,7 @@ void random_problem(Qp<T>* qp, int n, int m, uint64_t seed, double box = 1.0, bo
   } else {
     H += 0.1 * n * Eigen::MatrixXd::Identity(n, n);
   }
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j < n; ++j) qp->H()[i * kN + j] = T(H(i, j));
+  set_hessian(qp, H);
   Eigen::VectorXd zf(n);
   for (int i = 0; i < n; ++i) {
     qp->g()[i] = T(rng.uniform(-10, 10) * (psd ? 1.0 : 1.0 * n));
@@ -133,12 +158,9 @@ TYPED_TEST(QpTest, UnconstrainedMatchesClosedForm) {
       qp.ub()[i] = std::numeric_limits<T>::infinity();
     }
     ASSERT_EQ(qp.solve(100, false), QpStatus::kOptimal);
-    Eigen::MatrixXd H(12, 12);
+    const Eigen::MatrixXd& H = hessians().at(&qp);
     Eigen::VectorXd g(12);
-    for (int i = 0; i < 12; ++i) {
-      g[i] = double(qp.g()[i]);
-      for (int j = 0; j < 12; ++j) H(i, j) = double(qp.H()[i * kN + j]);
-    }
+    for (int i = 0; i < 12; ++i) g[i] = double(qp.g()[i]);
     const Eigen::VectorXd z = H.ldlt().solve(-g);
     for (int i = 0; i < 12; ++i) EXPECT_NEAR(double(qp.solution()[i]), z[i], test::tol<T>() * (1 + z.cwiseAbs().maxCoeff()));
     EXPECT_EQ(qp.iterations(), 0);

@@ -23,6 +23,10 @@ struct Lcg {
 
 constexpr int kN = 12, kM = 8;
 
+// The solver factorises H in place (H() is its J storage): the H of the last random problem,
+// rounded to the solver's scalar, for the KKT check.
+double g_h[kN][kN];
+
 // Fills a random problem: H = B B' + I, g random, |z| <= 1, random rows with
 // two-sided bounds that contain z = 0 (so it is feasible).
 template <typename T>
@@ -37,6 +41,7 @@ void random_problem(DenseQp<T, kN, kM>* qp, uint32_t seed) {
       double h = (i == j) ? 1.0 : 0.0;
       for (int k = 0; k < kN; ++k) h += B[i][k] * B[j][k];
       qp->H()[i * kN + j] = static_cast<T>(h);
+      g_h[i][j] = static_cast<double>(static_cast<T>(h));
     }
     qp->g()[i] = static_cast<T>(8.0 * r.next());
     qp->lb()[i] = T(-1);
@@ -59,7 +64,7 @@ double kkt_residual(const DenseQp<T, kN, kM>& qp) {
   auto upd = [&worst](double v) { worst = std::fabs(v) > worst ? std::fabs(v) : worst; };
   for (int i = 0; i < kN; ++i) {
     double s = static_cast<double>(qp.g()[i]) - static_cast<double>(yb[i]);
-    for (int j = 0; j < kN; ++j) s += static_cast<double>(qp.H()[i * kN + j] * z[j]);
+    for (int j = 0; j < kN; ++j) s += g_h[i][j] * static_cast<double>(z[j]);
     for (int c = 0; c < kM; ++c) s -= static_cast<double>(qp.A()[c * kN + i] * yc[c]);
     upd(s);
     const double zi = static_cast<double>(z[i]);

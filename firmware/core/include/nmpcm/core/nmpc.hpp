@@ -49,9 +49,14 @@ class Nmpc {
   static constexpr int kMaxSoft = 4;        // soft-bounded states
   static constexpr int kMaxRowsPerStage = 2 * kMaxSoft;
   static constexpr int kMaxVars = kMaxHorizon * kNu + kMaxSoft;
-  static constexpr int kMaxCons = kMaxHorizon * kMaxRowsPerStage;
+  // QP rows: one two-sided row per stage and soft bound, lower - s <= x_k[state] <= upper + s
+  // (Gamma du + s >= ..., Gamma du - s <= ...: the prefix Gamma_k[state] stored once). The
+  // state at stage k depends on du_0..du_{k-1} only, so the row of stage k is a prefix of
+  // k * nu coefficients: the row store holds kMaxSoft * nu * N (N + 1) / 2 values.
+  static constexpr int kMaxCons = kMaxHorizon * kMaxSoft;
+  static constexpr int kRowStore = kMaxSoft * kNu * kMaxHorizon * (kMaxHorizon + 1) / 2;
   static_assert(kMaxHorizon >= 1, "horizon");
-  using Qp = DenseQp<T, kMaxVars, kMaxCons>;
+  using Qp = DenseQp<T, kMaxVars, kMaxCons, kRowStore>;
   using Integrator = Rk4<Model, kIntegratorSteps>;
   // Bound value meaning "no bound" for soft bounds.
   static constexpr T kNoBound = T(1e30);
@@ -177,7 +182,8 @@ class Nmpc {
     for (int j = 0; j < nyN_; ++j) QhN_[yNsel_[j]] += T(2) * c.WN[j];
     model_.input_bounds(ulo_, uhi_);
 
-    // Soft rows: one per finite side of each soft bound: sign * x[state] - s_j <= bound.
+    // One-sided soft rows (for violation(), the line search's merit): one per finite side of
+    // each soft bound: sign * x[state] - s_j <= bound. The QP takes them as two-sided rows.
     ns_ = c.num_soft;
     nrows_ = 0;
     for (int j = 0; j < ns_; ++j) {
@@ -185,12 +191,12 @@ class Nmpc {
       if (c.soft[j].lower > -kNoBound) add_row(c.soft[j].state, T(-1), -c.soft[j].lower, j);
     }
     nvars_ = N_ * kNu + ns_;
-    ncons_ = N_ * nrows_;
+    ncons_ = N_ * ns_;
     qp_.resize(nvars_, ncons_);
-    T* A = qp_.A();
-    for (int i = 0; i < ncons_ * kMaxVars; ++i) A[i] = T(0);
     for (int k = 1; k <= N_; ++k) {
-      for (int r = 0; r < nrows_; ++r) A[row_index(k, r) * kMaxVars + N_ * kNu + row_slack_[r]] = T(-1);
+      for (int j = 0; j < ns_; ++j) {
+        qp_.set_row(qp_row(k, j), soft_row_offset(k, j), k * kNu, N_ * kNu + j, T(1), T(-1));
+      }
     }
 
     // Initial guess: hover at the origin, zero references except hover thrust.
@@ -346,7 +352,12 @@ class Nmpc {
 
  private:
   static T clip(T v, T lo, T hi) { return v < lo ? lo : (v > hi ? hi : v); }
-  int row_index(int stage, int r) const { return (stage - 1) * nrows_ + r; }
+  // QP row of soft bound j at stage k (1..N), and where its prefix Gamma_k[state] starts in
+  // the QP's row store (stage by stage, the ns_ prefixes of k * nu values of stage k).
+  int qp_row(int stage, int j) const { return (stage - 1) * ns_ + j; }
+  int soft_row_offset(int stage, int j) const {
+    return ns_ * kNu * (stage - 1) * stage / 2 + j * stage * kNu;
+  }
 
   void add_row(int state, T sign, T bound, int slack) {
     row_state_[nrows_] = state;
@@ -436,7 +447,7 @@ class Nmpc {
     }
     // Forward columns G = Gamma_{k,n} = A_{k-1}..A_{n+1} B_n (only one kept): off-diagonal
     // blocks H_{k-1,n} = BtL_{k-1} G and the soft rows sign * G[state] of stage k.
-    T* Aqp = qp_.A();
+    T* Aqp = qp_.row_store();
     T G[dim(kNx * kNu)];
     T G2[dim(kNx * kNu)];
     for (int n = 0; n < N_; ++n) {
@@ -444,11 +455,10 @@ class Nmpc {
       for (int r = 0; r < kNx; ++r)
         for (int a = 0; a < kNu; ++a) G[r * kNu + a] = ABn[r * kNw + kNx + a];
       for (int k = n + 1; k <= N_; ++k) {
-        for (int r = 0; r < nrows_; ++r) {
-          T* row = Aqp + row_index(k, r) * kMaxVars + n * kNu;
-          const T sg = row_sign_[r];
-          const T* gs = G + row_state_[r] * kNu;
-          for (int a = 0; a < kNu; ++a) row[a] = sg * gs[a];
+        for (int j = 0; j < ns_; ++j) {
+          T* row = Aqp + soft_row_offset(k, j) + n * kNu;
+          const T* gs = G + settings_.soft[j].state * kNu;
+          for (int a = 0; a < kNu; ++a) row[a] = gs[a];
         }
         if (k - 1 > n) {
           const T* btl = BtL_ + (k - 1) * kNu * kNx;
@@ -548,15 +558,17 @@ class Nmpc {
     }
     const int s0 = N_ * kNu;
     for (int j = 0; j < ns_; ++j) g[s0 + j] = settings_.slack_l1;
-    // Soft rows: sign * (xbar + e + Gamma du)[state] - s <= bound.
+    // Soft rows: lower - s <= (xbar + e + Gamma du)[state] <= upper + s, as bounds on Gamma du
+    // (+ s on the lower side, - s on the upper side).
     T* lbA = qp_.lbA();
     T* ubA = qp_.ubA();
     for (int k = 1; k <= N_; ++k) {
-      for (int r = 0; r < nrows_; ++r) {
-        const int st = row_state_[r];
-        const int ri = row_index(k, r);
-        lbA[ri] = -kQpInfinity;
-        ubA[ri] = row_bound_[r] - row_sign_[r] * (xs_[k * kNx + st] + e_[k * kNx + st]);
+      for (int j = 0; j < ns_; ++j) {
+        const SoftBound& sb = settings_.soft[j];
+        const T x = xs_[k * kNx + sb.state] + e_[k * kNx + sb.state];
+        const int ri = qp_row(k, j);
+        lbA[ri] = sb.lower > -kNoBound ? sb.lower - x : -kQpInfinity;
+        ubA[ri] = sb.upper < kNoBound ? sb.upper - x : kQpInfinity;
       }
     }
     const QpStatus qs = qp_.solve(settings_.max_qp_iterations, warm_);

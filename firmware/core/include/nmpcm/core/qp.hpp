@@ -50,39 +50,67 @@ struct QpSettings {
   }
 };
 
-// Dense QP with compile-time maximum sizes. Matrices are row-major with row
-// stride kMaxVars: H(i, j) = H()[i * kMaxVars + j], A(i, j) = A()[i * kMaxVars + j].
-template <typename T, int kMaxVars, int kMaxCons>
+// Dense QP with compile-time maximum sizes.
+//
+// H: written by the caller into H() (row stride kMaxVars, H(i, j) = H()[i * kMaxVars + j]);
+// only the upper triangle (j >= i) is read. The factorisation overwrites that storage (it is
+// the solver's J), so write H again before the next solve() when it changes; a solve() without
+// a new H (no non-const H() call since the last factorisation) reuses the factorisation.
+//
+// General rows: row j is   lbA_j <= a_j' z + c_j z_e <= ubA_j, where a_j is a dense prefix
+// (coefficients of z_0..z_{len_j - 1}) at an offset in the row store (rows may share a prefix),
+// and c_j z_e an optional extra coefficient on one column e_j with its own value on each side:
+// lower side  a_j' z + c_lo_j z_e >= lbA_j,  upper side  a_j' z + c_hi_j z_e <= ubA_j.
+// (The NMPC's soft state bounds are such pairs: Gamma du + s >= lo and Gamma du - s <= hi with the
+// slack s >= 0, one prefix per stage and state.) With c_lo != c_hi the two sides have different
+// normals; they are never active together, which is exact when both cannot be violated at once
+// (true for those soft pairs: a'z - s = hi and a'z + s < lo would need s < 0).
+// After resize() the layout is dense: row j at offset j * kMaxVars, length n, no extra column
+// (A()[j * kMaxVars + i], needs kRowStore >= kMaxVars * kMaxCons); set_row() changes it.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore = kMaxVars * kMaxCons>
 class DenseQp {
   static_assert(kMaxVars > 0, "need at least one variable");
+  static_assert(kMaxVars + kMaxCons < 32767, "constraint ids are int16");
   static_assert(kMaxCons >= 0, "constraint count cannot be negative");
+  static_assert(kRowStore >= 0, "row store size cannot be negative");
   static constexpr int kC = kMaxCons > 0 ? kMaxCons : 1;  // storage size (no zero-length arrays)
+  static constexpr int kRS = kRowStore > 0 ? kRowStore : 1;
   static constexpr size_t kNv = static_cast<size_t>(kMaxVars);  // array extents
   static constexpr size_t kNc = static_cast<size_t>(kC);
+  static constexpr size_t kNr = static_cast<size_t>(kRS);
+  static constexpr size_t kNtri = kNv * (kNv + 1) / 2;  // packed triangle
+  static constexpr bool kDenseDefault = static_cast<long long>(kRowStore) >=
+                                        static_cast<long long>(kMaxVars) * kMaxCons;
 
  public:
   using Scalar = T;
-  static constexpr int kStride = kMaxVars;  // row stride of H() and A()
+  static constexpr int kStride = kMaxVars;  // row stride of H() and of the default A() layout
 
   DenseQp() { resize(kMaxVars, kMaxCons); }
 
   // Set the active sizes (clamped to the maxima); clears the data to an
-  // unconstrained zero problem (H = I, g = 0, bounds +-inf) and the warm start.
+  // unconstrained zero problem (H = I, g = 0, bounds +-inf), the default dense row layout
+  // (when the row store holds it; otherwise every row is empty) and the warm start.
   void resize(int n_vars, int n_cons) {
     n_ = n_vars < 0 ? 0 : (n_vars > kMaxVars ? kMaxVars : n_vars);
     m_ = n_cons < 0 ? 0 : (n_cons > kMaxCons ? kMaxCons : n_cons);
     const T inf = std::numeric_limits<T>::infinity();
-    for (int i = 0; i < kMaxVars * kMaxVars; ++i) H_[i] = T(0);
+    for (size_t i = 0; i < kNv * kNv; ++i) J_[i] = T(0);
     for (int i = 0; i < kMaxVars; ++i) {
-      H_[i * kMaxVars + i] = T(1);
+      J_[i * kMaxVars + i] = T(1);
       g_[i] = T(0);
       lb_[i] = -inf;
       ub_[i] = inf;
       sol_[i] = T(0);
       ybound_[i] = T(0);
     }
-    for (int i = 0; i < kC * kMaxVars; ++i) A_[i] = T(0);
+    for (size_t i = 0; i < kNr; ++i) rows_[i] = T(0);
     for (int j = 0; j < kC; ++j) {
+      row_off_[j] = kDenseDefault ? j * kMaxVars : 0;
+      row_len_[j] = static_cast<int16_t>(kDenseDefault ? n_ : 0);
+      row_col_[j] = -1;
+      row_clo_[j] = T(0);
+      row_chi_[j] = T(0);
       lbA_[j] = -inf;
       ubA_[j] = inf;
       ycons_[j] = T(0);
@@ -90,6 +118,7 @@ class DenseQp {
     q_ = 0;
     have_active_set_ = false;
     prepared_ = false;
+    h_is_input_ = true;
     iterations_ = 0;
   }
 
@@ -97,20 +126,56 @@ class DenseQp {
   int n_cons() const { return m_; }
 
   // Problem data, written by the caller before solve().
-  T* H() { return H_; }      // kMaxVars x kMaxVars, symmetric (the full square is read)
+  T* H() {  // kMaxVars x kMaxVars, upper triangle read; marks H as new
+    h_is_input_ = true;
+    return J_;
+  }
   T* g() { return g_; }      // n
   T* lb() { return lb_; }    // n, -inf allowed
   T* ub() { return ub_; }    // n, +inf allowed
-  T* A() { return A_; }      // kMaxCons x kMaxVars
+  T* A() { return rows_; }   // the row store; in the default layout kMaxCons x kMaxVars
+  T* row_store() { return rows_; }
   T* lbA() { return lbA_; }  // m, -inf allowed
   T* ubA() { return ubA_; }  // m, +inf allowed
-  const T* H() const { return H_; }
+  const T* H() const { return J_; }  // meaningful only before the factorisation
   const T* g() const { return g_; }
   const T* lb() const { return lb_; }
   const T* ub() const { return ub_; }
-  const T* A() const { return A_; }
+  const T* A() const { return rows_; }
+  const T* row_store() const { return rows_; }
   const T* lbA() const { return lbA_; }
   const T* ubA() const { return ubA_; }
+
+  // Layout of row j: prefix of `length` coefficients at `offset` in the row store, and the
+  // extra coefficient on column extra_col (-1: none) with lower_coef / upper_coef on the two
+  // sides. False (nothing changed) when it does not fit.
+  bool set_row(int j, int offset, int length, int extra_col = -1, T lower_coef = T(0),
+               T upper_coef = T(0)) {
+    if (j < 0 || j >= kMaxCons || offset < 0 || length < 0 || length > kMaxVars ||
+        offset + length > kRowStore || extra_col < -1 || extra_col >= kMaxVars) {
+      return false;
+    }
+    row_off_[j] = offset;
+    row_len_[j] = static_cast<int16_t>(length);
+    row_col_[j] = static_cast<int16_t>(extra_col);
+    row_clo_[j] = extra_col >= 0 ? lower_coef : T(0);
+    row_chi_[j] = extra_col >= 0 ? upper_coef : T(0);
+    return true;
+  }
+  // Coefficient of z_i in row j on one side (+1 lower, -1 upper), and a_j'z + c z_e.
+  T row_coefficient(int j, int i, int side) const {
+    T a = i < row_len_[j] ? rows_[row_off_[j] + i] : T(0);
+    if (i == row_col_[j]) a += side > 0 ? row_clo_[j] : row_chi_[j];
+    return a;
+  }
+  T row_value(int j, int side, const T* z) const {
+    const T* a = rows_ + row_off_[j];
+    const int len = row_len_[j];
+    T s = T(0);
+    for (int i = 0; i < len; ++i) s += a[i] * z[i];
+    if (row_col_[j] >= 0) s += (side > 0 ? row_clo_[j] : row_chi_[j]) * z[row_col_[j]];
+    return s;
+  }
 
   // Tolerances; change before solve().
   QpSettings<T>& settings() { return settings_; }
@@ -129,7 +194,7 @@ class DenseQp {
   // prepare_factorization() was called since the last solve.
   QpStatus solve(int max_iterations, bool warm_start);
 
-  // The part of solve() that needs only H, A, lb and ub: factorise H and re-add the
+  // The part of solve() that needs only H, the rows, lb and ub: factorise H and re-add the
   // previous active set (warm_start) to the factorisation. Call it when those are final
   // and before g, lbA, ubA are known (the NMPC's preparation phase); the next solve() then
   // only runs the iterations. kOptimal when ready; kNanDetected if H or A is not finite or
@@ -137,8 +202,9 @@ class DenseQp {
   QpStatus prepare_factorization(bool warm_start);
 
   const T* solution() const { return sol_; }  // n; never NaN
-  // Multipliers with H z + g = y_bound + A' y_cons; y >= 0 where a lower side
-  // is active, y <= 0 where an upper side is active, 0 where inactive.
+  // Multipliers with H z + g = y_bound + sum_j y_j n_j, n_j the normal of the side y_j
+  // belongs to: y >= 0 where a lower side is active, y <= 0 where an upper side is active,
+  // 0 where inactive.
   const T* bound_multipliers() const { return ybound_; }      // n
   const T* constraint_multipliers() const { return ycons_; }  // m
   int iterations() const {
@@ -154,11 +220,12 @@ class DenseQp {
 
  private:
   // Constraint ids: 0..n-1 simple bound on z_i; n..n+m-1 general row j = id - n.
-  // An oriented constraint is (id, side): n'z >= b with n = side * e_i or side * a_j,
+  // An oriented constraint is (id, side): n'z >= b with n = side * e_i or side * (a_j + c e),
   // b = lb (side +1) or -ub (side -1).
 
   T& J(int i, int j) { return J_[i * kMaxVars + j]; }
-  T& R(int i, int j) { return R_[i * kMaxVars + j]; }
+  // R upper triangular, packed by columns: R(i, j), i <= j.
+  T& R(int i, int j) { return R_[j * (j + 1) / 2 + i]; }
 
   T bound_value(int id, int side) const {
     if (id < n_) return side > 0 ? lb_[id] : -ub_[id];
@@ -166,15 +233,8 @@ class DenseQp {
   }
   bool is_equality(int id) const {
     if (id < n_) return ub_[id] - lb_[id] <= settings_.equality_tol;
-    return ubA_[id - n_] - lbA_[id - n_] <= settings_.equality_tol;
-  }
-  // n' z for the oriented constraint.
-  T normal_dot(int id, int side, const T* z) const {
-    if (id < n_) return side > 0 ? z[id] : -z[id];
-    const T* a = A_ + (id - n_) * kMaxVars;
-    T s = T(0);
-    for (int i = 0; i < n_; ++i) s += a[i] * z[i];
-    return side > 0 ? s : -s;
+    const int j = id - n_;
+    return row_clo_[j] == row_chi_[j] && ubA_[j] - lbA_[j] <= settings_.equality_tol;
   }
   // d = J' n.
   void compute_d(int id, int side) {
@@ -187,14 +247,33 @@ class DenseQp {
       }
       return;
     }
-    const T* a = A_ + (id - n_) * kMaxVars;
+    const int r = id - n_;
+    const T* a = rows_ + row_off_[r];
+    const int len = row_len_[r];
     for (int j = 0; j < n_; ++j) d_[j] = T(0);
-    for (int i = 0; i < n_; ++i) {
+    for (int i = 0; i < len; ++i) {
       const T ai = side > 0 ? a[i] : -a[i];
       if (ai == T(0)) continue;
       const T* row = J_ + i * kMaxVars;
       for (int j = 0; j < n_; ++j) d_[j] += ai * row[j];
     }
+    const int e = row_col_[r];
+    if (e >= 0) {
+      const T c = side > 0 ? row_clo_[r] : -row_chi_[r];
+      if (c != T(0)) {
+        const T* row = J_ + e * kMaxVars;
+        for (int j = 0; j < n_; ++j) d_[j] += c * row[j];
+      }
+    }
+  }
+  // |normal| of one side of row j (from |a_j|^2 kept by prepare_factorization).
+  T row_norm(int j, int side) const {
+    const int e = row_col_[j];
+    if (e < 0) return std::sqrt(anorm2_[j]);
+    const T c = side > 0 ? row_clo_[j] : row_chi_[j];
+    const T ae = e < row_len_[j] ? rows_[row_off_[j] + e] : T(0);
+    const T s = anorm2_[j] + T(2) * c * ae + c * c;
+    return s > T(0) ? std::sqrt(s) : T(0);
   }
 
   // Rotation with c a + s b = h, c b - s a = 0. Scaled: in float, a * a + b * b of tiny
@@ -225,29 +304,36 @@ class DenseQp {
   // Problem data.
   int n_ = 0;
   int m_ = 0;
-  T H_[kNv * kNv];  // kMaxVars x kMaxVars
   T g_[kNv];
   T lb_[kNv];
   T ub_[kNv];
-  T A_[kNc * kNv];  // kMaxCons x kMaxVars
+  T rows_[kNr];                // row store
+  int32_t row_off_[kNc];       // offset of row j's prefix in rows_
+  int16_t row_len_[kNc];       // prefix length
+  int16_t row_col_[kNc];       // extra column, -1 none
+  T row_clo_[kNc];             // extra coefficient, lower side
+  T row_chi_[kNc];             // extra coefficient, upper side
   T lbA_[kNc];
   T ubA_[kNc];
   QpSettings<T> settings_ = QpSettings<T>::defaults();
 
   // Factorisation and active set.
-  T J_[kNv * kNv];           // n x n, J = L^-T Q; columns 0..q-1 belong to the active normals
-  T R_[kNv * kNv];           // q x q upper triangular, J' N_active = [R; 0]
+  T J_[kNv * kNv];           // H on input (upper triangle); then J = L^-T Q, n x n, columns
+                             // 0..q-1 belong to the active normals
+  T hdiag_[kNv];             // diag(H), kept for a refactorisation with a shift
+  T R_[kNtri];               // q x q upper triangular (packed), J' N_active = [R; 0]
   int q_ = 0;                // active constraints
-  int act_id_[kNv];          // q, constraint id of each active constraint
-  int act_side_[kNv];        // q, +1 lower side, -1 upper side
+  int16_t act_id_[kNv];      // q, constraint id of each active constraint
+  int8_t act_side_[kNv];     // q, +1 lower side, -1 upper side
   T u_[kNv];                 // q, multipliers (>= 0 for inequalities)
   int8_t state_[kNv + kNc];  // n + m: 0 inactive, +1 / -1 active side
-  int prev_id_[kNv];         // warm-start copy of the active set
-  int prev_side_[kNv];
+  int16_t prev_id_[kNv];     // warm-start copy of the active set
+  int8_t prev_side_[kNv];
   bool have_active_set_ = false;
   bool regularized_ = false;
   bool prepared_ = false;        // prepare_factorization() ran since the last solve()
   bool prepared_warm_ = false;   // ... and re-added a previous active set
+  bool h_is_input_ = true;       // J_ holds H (not a factorisation)
   QpStatus prepare_status_ = QpStatus::kOptimal;
   T prox_eps_ = T(0);
 
@@ -259,7 +345,7 @@ class DenseQp {
   T gw_[kNv];     // effective linear term (g, or g - eps z_prev with proximal)
   T zprev_[kNv];  // proximal centre
   T w_[kNv];      // scratch
-  T anorm_[kNc];  // |a_j|
+  T anorm2_[kNc]; // |a_j|^2 of the prefix
   int iterations_ = 0;
 
   // Outputs.
@@ -271,26 +357,29 @@ class DenseQp {
 // ---------------------------------------------------------------------------
 // Implementation.
 
-template <typename T, int kMaxVars, int kMaxCons>
-bool DenseQp<T, kMaxVars, kMaxCons>::matrices_finite() const {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::matrices_finite() const {
   // x * 0 is 0 for a finite x and NaN for inf or NaN, so the sum is 0 exactly when every
-  // entry of H and A is finite (a branch-free scan).
+  // entry of H (upper triangle) and of the rows is finite (a branch-free scan).
   T bad = T(0);
   for (int i = 0; i < n_; ++i) {
-    const T* h = H_ + i * kMaxVars;
-    for (int j = 0; j < n_; ++j) bad += h[j] * T(0);
     if (std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
+    if (!h_is_input_) continue;  // J_ holds the (finite) factorisation of an unchanged H
+    const T* h = J_ + i * kMaxVars;
+    for (int j = i; j < n_; ++j) bad += h[j] * T(0);
   }
   for (int j = 0; j < m_; ++j) {
-    const T* a = A_ + j * kMaxVars;
-    for (int i = 0; i < n_; ++i) bad += a[i] * T(0);
+    const T* a = rows_ + row_off_[j];
+    const int len = row_len_[j];
+    for (int i = 0; i < len; ++i) bad += a[i] * T(0);
+    bad += row_clo_[j] * T(0) + row_chi_[j] * T(0);
   }
   return bad == T(0);
 }
 
 // NaN (not inf: infinite bounds are allowed) in the vectors.
-template <typename T, int kMaxVars, int kMaxCons>
-bool DenseQp<T, kMaxVars, kMaxCons>::vectors_finite() const {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::vectors_finite() const {
   for (int i = 0; i < n_; ++i) {
     if (!std::isfinite(g_[i]) || std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
   }
@@ -300,21 +389,24 @@ bool DenseQp<T, kMaxVars, kMaxCons>::vectors_finite() const {
   return true;
 }
 
-// Cholesky H + shift I = L L' into J_, then J = L^-T (upper triangular).
+// Cholesky H + shift I = L L' in place: H is read from the upper triangle of J_ (and
+// hdiag_), L written to the lower triangle, so a failed attempt leaves H intact for a retry
+// with a shift. Then J = L^-T (upper triangular), which overwrites H.
 // Returns false if a pivot is below singular_tol * max diag (H singular).
-template <typename T, int kMaxVars, int kMaxCons>
-bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   const int n = n_;
   T max_diag = T(0);
   for (int i = 0; i < n; ++i) {
-    const T h = H_[i * kMaxVars + i];
+    const T h = hdiag_[i];
     if (h > max_diag) max_diag = h;
   }
   const T pivot_min = settings_.singular_tol * (max_diag > T(1) ? max_diag : T(1));
-  // L lower triangular in J_, row-major so the inner products run along rows.
+  // L lower triangular, row-major so the inner products run along rows. H(i, j), i > j, is
+  // H(j, i) of the upper triangle: row j of J_, contiguous in i.
   for (int j = 0; j < n; ++j) {
     T* lj = J_ + j * kMaxVars;
-    T s = H_[j * kMaxVars + j] + shift;
+    T s = hdiag_[j] + shift;
     for (int k = 0; k < j; ++k) s -= lj[k] * lj[k];
     if (!(s > pivot_min)) return false;
     const T ljj = std::sqrt(s);
@@ -322,7 +414,7 @@ bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
     lj[j] = ljj;
     for (int i = j + 1; i < n; ++i) {
       T* li = J_ + i * kMaxVars;
-      T t = H_[i * kMaxVars + j];
+      T t = lj[i];
       for (int k = 0; k < j; ++k) t -= li[k] * lj[k];
       li[j] = t * inv;
     }
@@ -345,7 +437,7 @@ bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
     for (int j = 0; j < i; ++j) li[j] = -w_[j] / lii;
     li[i] = T(1) / lii;
   }
-  // J = Linv' (upper triangular).
+  // J = Linv' (upper triangular); H is gone from here on.
   for (int i = 0; i < n; ++i) {
     for (int j = i + 1; j < n; ++j) {
       J(i, j) = J(j, i);
@@ -358,8 +450,8 @@ bool DenseQp<T, kMaxVars, kMaxCons>::factorize(T shift) {
 // Add the oriented constraint whose d = J'n is in d_. Zeroes d_[q+1..n-1]
 // by Givens rotations applied to the columns of J. False if n depends on
 // the active normals (nothing changed then).
-template <typename T, int kMaxVars, int kMaxCons>
-bool DenseQp<T, kMaxVars, kMaxCons>::add_active(int id, int side, T multiplier) {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_active(int id, int side, T multiplier) {
   const int n = n_;
   const int q = q_;
   if (q >= n) return false;
@@ -389,8 +481,8 @@ bool DenseQp<T, kMaxVars, kMaxCons>::add_active(int id, int side, T multiplier) 
     }
   }
   for (int i = 0; i <= q; ++i) R(i, q) = d_[i];
-  act_id_[q] = id;
-  act_side_[q] = side;
+  act_id_[q] = static_cast<int16_t>(id);
+  act_side_[q] = static_cast<int8_t>(side);
   u_[q] = multiplier;
   state_[id] = static_cast<int8_t>(side);
   q_ = q + 1;
@@ -399,25 +491,27 @@ bool DenseQp<T, kMaxVars, kMaxCons>::add_active(int id, int side, T multiplier) 
 
 // Remove active constraint k: shift R's columns left and restore the
 // triangle with Givens rotations on its rows (and the same on J's columns).
-template <typename T, int kMaxVars, int kMaxCons>
-void DenseQp<T, kMaxVars, kMaxCons>::drop_active(int k) {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k) {
   const int n = n_;
   const int q = q_;
   state_[act_id_[k]] = 0;
+  // Shift R's columns left; the subdiagonal entry each shifted column gains (its old
+  // diagonal) does not fit the packed column and waits in w_[l].
   for (int l = k; l < q - 1; ++l) {
-    for (int i = 0; i <= l + 1; ++i) R(i, l) = R(i, l + 1);
+    for (int i = 0; i <= l; ++i) R(i, l) = R(i, l + 1);
+    w_[l] = R(l + 1, l + 1);
     act_id_[l] = act_id_[l + 1];
     act_side_[l] = act_side_[l + 1];
     u_[l] = u_[l + 1];
   }
   for (int l = k; l < q - 1; ++l) {
     const T a = R(l, l);
-    const T b = R(l + 1, l);
+    const T b = w_[l];
     if (b == T(0)) continue;
     T c, s, h;
     givens(a, b, &c, &s, &h);
     R(l, l) = h;
-    R(l + 1, l) = T(0);
     for (int col = l + 1; col < q - 1; ++col) {
       const T t1 = R(l, col);
       const T t2 = R(l + 1, col);
@@ -437,8 +531,8 @@ void DenseQp<T, kMaxVars, kMaxCons>::drop_active(int k) {
 
 // Minimiser of the equality-constrained problem on the active set, and its
 // multipliers: z = J1 R^-T b - J2 J2' gw, R u = R^-T b + J1' gw.
-template <typename T, int kMaxVars, int kMaxCons>
-void DenseQp<T, kMaxVars, kMaxCons>::solve_eqp(const T* gw) {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_eqp(const T* gw) {
   const int n = n_;
   const int q = q_;
   // w_ = J' gw
@@ -473,8 +567,8 @@ void DenseQp<T, kMaxVars, kMaxCons>::solve_eqp(const T* gw) {
 
 // Make the start dual feasible: drop the most negative inequality multiplier
 // and re-solve until none is negative. False when the iteration limit hits.
-template <typename T, int kMaxVars, int kMaxCons>
-bool DenseQp<T, kMaxVars, kMaxCons>::drop_negative_multipliers(const T* gw, int max_iterations) {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_negative_multipliers(const T* gw, int max_iterations) {
   for (;;) {
     solve_eqp(gw);
     int worst = -1;
@@ -495,8 +589,8 @@ bool DenseQp<T, kMaxVars, kMaxCons>::drop_negative_multipliers(const T* gw, int 
 
 // Goldfarb-Idnani iterations from a dual-feasible start (z_, u_ solve the
 // equality problem of the active set).
-template <typename T, int kMaxVars, int kMaxCons>
-QpStatus DenseQp<T, kMaxVars, kMaxCons>::dual_iterations(int max_iterations) {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::dual_iterations(int max_iterations) {
   const int n = n_;
   const int m = m_;
   const T inf = std::numeric_limits<T>::infinity();
@@ -522,18 +616,27 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::dual_iterations(int max_iterations) {
     }
     for (int j = 0; j < m; ++j) {
       if (state_[n + j] != 0) continue;
-      const T* a = A_ + j * kMaxVars;
+      const T* a = rows_ + row_off_[j];
+      const int len = row_len_[j];
       T v = T(0);
-      for (int i = 0; i < n; ++i) v += a[i] * z_[i];
-      const T an = anorm_[j];
-      const T scale = an > T(0) ? T(1) / an : T(1);
-      const T s_lo = v - lbA_[j];
-      const T s_hi = ubA_[j] - v;
-      if (s_lo < -tol * (an + std::fabs(lbA_[j])) && s_lo * scale < p_viol) {
-        p = n + j, p_side = 1, p_viol = s_lo * scale, p_slack = s_lo;
+      for (int i = 0; i < len; ++i) v += a[i] * z_[i];
+      const int e = row_col_[j];
+      const T ze = e >= 0 ? z_[e] : T(0);
+      const T s_lo = v + row_clo_[j] * ze - lbA_[j];
+      const T s_hi = ubA_[j] - v - row_chi_[j] * ze;
+      if (s_lo < T(0)) {
+        const T an = row_norm(j, 1);
+        const T scale = an > T(0) ? T(1) / an : T(1);
+        if (s_lo < -tol * (an + std::fabs(lbA_[j])) && s_lo * scale < p_viol) {
+          p = n + j, p_side = 1, p_viol = s_lo * scale, p_slack = s_lo;
+        }
       }
-      if (s_hi < -tol * (an + std::fabs(ubA_[j])) && s_hi * scale < p_viol) {
-        p = n + j, p_side = -1, p_viol = s_hi * scale, p_slack = s_hi;
+      if (s_hi < T(0)) {
+        const T an = row_norm(j, -1);
+        const T scale = an > T(0) ? T(1) / an : T(1);
+        if (s_hi < -tol * (an + std::fabs(ubA_[j])) && s_hi * scale < p_viol) {
+          p = n + j, p_side = -1, p_viol = s_hi * scale, p_slack = s_hi;
+        }
       }
     }
     if (p < 0) return QpStatus::kOptimal;
@@ -600,8 +703,8 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::dual_iterations(int max_iterations) {
   }
 }
 
-template <typename T, int kMaxVars, int kMaxCons>
-void DenseQp<T, kMaxVars, kMaxCons>::write_outputs(const T* z) {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::write_outputs(const T* z) {
   for (int i = 0; i < n_; ++i) {
     sol_[i] = z[i];
     ybound_[i] = T(0);
@@ -621,8 +724,8 @@ void DenseQp<T, kMaxVars, kMaxCons>::write_outputs(const T* z) {
   }
 }
 
-template <typename T, int kMaxVars, int kMaxCons>
-QpStatus DenseQp<T, kMaxVars, kMaxCons>::prepare_factorization(bool warm_start) {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool warm_start) {
   const int n = n_;
   const int m = m_;
   // Keep the previous active set for the warm start (a preparation not yet consumed by a
@@ -635,31 +738,38 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::prepare_factorization(bool warm_start) 
   }
   q_ = 0;
   have_active_set_ = false;
-  regularized_ = false;
   prepared_ = true;
   prepared_warm_ = warm;
   for (int i = 0; i < n + m; ++i) state_[i] = 0;
   if (!matrices_finite()) return prepare_status_ = QpStatus::kNanDetected;
   for (int j = 0; j < m; ++j) {
-    const T* a = A_ + j * kMaxVars;
+    const T* a = rows_ + row_off_[j];
+    const int len = row_len_[j];
     T s = T(0);
-    for (int i = 0; i < n; ++i) s += a[i] * a[i];
-    anorm_[j] = std::sqrt(s);
+    for (int i = 0; i < len; ++i) s += a[i] * a[i];
+    anorm2_[j] = s;
   }
 
-  // Factorise; a singular H gets the proximal term eps I.
-  prox_eps_ = T(0);
-  if (!factorize(T(0))) {
-    T max_diag = T(1);
-    for (int i = 0; i < n; ++i) {
-      const T h = H_[i * kMaxVars + i];
-      if (h > max_diag) max_diag = h;
+  // Factorise (unless H is unchanged since the last factorisation: any J with J'HJ = I is a
+  // valid start, so the rotated J of the last solve is reused); a singular H gets the
+  // proximal term eps I.
+  if (h_is_input_) {
+    for (int i = 0; i < n; ++i) hdiag_[i] = J_[i * kMaxVars + i];
+    prox_eps_ = T(0);
+    regularized_ = false;
+    if (!factorize(T(0))) {
+      T max_diag = T(1);
+      for (int i = 0; i < n; ++i) {
+        const T h = hdiag_[i];
+        if (h > max_diag) max_diag = h;
+      }
+      prox_eps_ = settings_.prox_eps_rel * max_diag;
+      regularized_ = true;
+      if (!factorize(prox_eps_)) {
+        return prepare_status_ = QpStatus::kNanDetected;  // H indefinite or not symmetric
+      }
     }
-    prox_eps_ = settings_.prox_eps_rel * max_diag;
-    regularized_ = true;
-    if (!factorize(prox_eps_)) {
-      return prepare_status_ = QpStatus::kNanDetected;  // H indefinite or not symmetric
-    }
+    h_is_input_ = false;
   }
 
   // Equal simple bounds first (never dropped), then the previous active set. The general
@@ -679,8 +789,8 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons>::prepare_factorization(bool warm_start) 
   return prepare_status_ = QpStatus::kOptimal;
 }
 
-template <typename T, int kMaxVars, int kMaxCons>
-QpStatus DenseQp<T, kMaxVars, kMaxCons>::solve(int max_iterations, bool warm_start) {
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve(int max_iterations, bool warm_start) {
   const int n = n_;
   const int m = m_;
   iterations_ = 0;

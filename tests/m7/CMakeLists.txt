@@ -51,7 +51,9 @@ if(TARGET nmpcm_app)
   target_include_directories(test_m7_firmware PRIVATE
     $<TARGET_PROPERTY:nmpcm_core,INTERFACE_INCLUDE_DIRECTORIES>)
   target_compile_options(test_m7_firmware PRIVATE ${NMPCM_HOST_WARNINGS})
+  include(${PROJECT_SOURCE_DIR}/firmware/boards/qemu_m7/budgets.cmake)
   target_compile_definitions(test_m7_firmware PRIVATE
+    NMPCM_M7_FIRMWARE_STACK_BYTES=${NMPCM_M7_FIRMWARE_STACK_BYTES}
     NMPCM_QEMU_ARM="${NMPCM_QEMU_ARM}"
     NMPCM_M7_FIRMWARE="${NMPCM_M7_BIN_DIR}/nmpcm-m7-firmware.elf")
   gtest_discover_tests(test_m7_firmware TEST_PREFIX m7.

@@ -82,13 +82,16 @@ foreach(cfg IN LISTS NMPCM_M7_BENCH_CONFIGS)
 endforeach()
 
 # ---- Full firmware: the App over the qemu_m7 Board, protocol on UART0 ----------
-# NMPC sized by the App (NMPCM_MAX_HORIZON, default 20). Static RAM budget: the
-# 512 kB RAM less the 32 kB main stack (the linker script also asserts the fit).
+# NMPC sized by the App (NMPCM_MAX_HORIZON, default 20). RAM: 96 kB in all, the main
+# stack sized from its measured high-water mark, and a static RAM (.data+.bss) budget of
+# the rest, so the size report fails the build when the image outgrows it (budgets.cmake).
+include(${CMAKE_CURRENT_SOURCE_DIR}/budgets.cmake)
 if(TARGET nmpcm_app)
   nmpcm_qemu_m7_image(nmpcm-m7-firmware
     SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/firmware/main.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/qemu_board.cpp
     LIBS nmpcm_app nmpcm_core
-    RAM_BUDGET 491520 FLASH_BUDGET 1048576)
+    STACK_BYTES ${NMPCM_M7_FIRMWARE_STACK_BYTES}
+    RAM_BUDGET ${NMPCM_M7_FIRMWARE_RAM_BUDGET} FLASH_BUDGET 1048576)
 else()
   message(STATUS "nmpcm_app not available: nmpcm-m7-firmware.elf is not built")
 endif()

@@ -314,9 +314,13 @@ void converse(QemuFirmware::Chardev kind) {
   EXPECT_GE(status->frames_ok, 7u);  // Hello(s), Config, 5 SensorFrames
   EXPECT_EQ(status->crc_errors, 0u);
   EXPECT_EQ(status->decode_errors, 0u);
-  EXPECT_GT(status->stack_free_bytes, 0u);
-  EXPECT_LT(status->stack_free_bytes, 32768u);
-  ::testing::Test::RecordProperty("stack_used_bytes", std::to_string(32768u - status->stack_free_bytes));
+  // The main stack the linker reserves (firmware/boards/qemu_m7/budgets.cmake): some of it used,
+  // and at least 10 % never touched (the margin it is sized with).
+  constexpr uint32_t kStack = NMPCM_M7_FIRMWARE_STACK_BYTES;
+  EXPECT_GT(status->stack_free_bytes, kStack / 10);
+  EXPECT_LT(status->stack_free_bytes, kStack);
+  std::printf("firmware stack: %u of %u B used\n", unsigned(kStack - status->stack_free_bytes), unsigned(kStack));
+  ::testing::Test::RecordProperty("stack_used_bytes", std::to_string(kStack - status->stack_free_bytes));
   EXPECT_EQ(link.decoder().stats().dropped_total(), 0u);
 }
 

@@ -515,7 +515,9 @@ class Nmpc {
 
   // Gradient, constraint bounds and the QP for the initial-state step dx0.
   SolverStatus solve_qp(const T dx0[dim(kNx)]) {
-    // e_k: state deviation with zero input step, e_0 = dx0, e_{k+1} = A_k e_k + gap_k.
+    // e_k: state deviation with zero input step, e_0 = dx0, e_{k+1} = A_k e_k + gap_k. It lives
+    // in dx_ (the state step, which compute_step() writes only after the QP).
+    T* const e_ = dx_;
     for (int i = 0; i < kNx; ++i) e_[i] = dx0[i];
     for (int k = 0; k < N_; ++k) {
       const T* AB = AB_ + k * kNx * kNw;
@@ -805,8 +807,8 @@ class Nmpc {
   T AB_[dim(kMaxHorizon * kNx * kNw)] = {};  // N x (nx x (nx+nu)): [A_k B_k]
   T gap_[dim(kMaxHorizon * kNx)] = {};       // N x nx: phi(x_k,u_k) - x_{k+1}
   T BtL_[dim(kMaxHorizon * kNu * kNx)] = {}; // N x (nu x nx): B_i' L_{i+1}
-  T e_[dim((kMaxHorizon + 1) * kNx)] = {};   // (N+1) x nx: free response to dx0 and the gaps
-  T dx_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx: state step
+  T dx_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx: state step; during solve_qp() the
+                                             // free response e to dx0 and the gaps
   // Line-search trial point (solve_to_convergence only).
   T xt_[dim((kMaxHorizon + 1) * kNx)] = {};
   T ut_[dim(kMaxHorizon * kNu)] = {};

@@ -266,13 +266,18 @@ class DenseQp {
       }
     }
   }
-  // |normal| of one side of row j (from |a_j|^2 kept by prepare_factorization).
+  // |normal| of one side of row j (computed when the row is violated: rarely).
   T row_norm(int j, int side) const {
+    const T* a = rows_ + row_off_[j];
+    const int len = row_len_[j];
+    T s = T(0);
+    for (int i = 0; i < len; ++i) s += a[i] * a[i];
     const int e = row_col_[j];
-    if (e < 0) return std::sqrt(anorm2_[j]);
-    const T c = side > 0 ? row_clo_[j] : row_chi_[j];
-    const T ae = e < row_len_[j] ? rows_[row_off_[j] + e] : T(0);
-    const T s = anorm2_[j] + T(2) * c * ae + c * c;
+    if (e >= 0) {
+      const T c = side > 0 ? row_clo_[j] : row_chi_[j];
+      const T ae = e < len ? a[e] : T(0);
+      s += T(2) * c * ae + c * c;
+    }
     return s > T(0) ? std::sqrt(s) : T(0);
   }
 
@@ -320,8 +325,8 @@ class DenseQp {
   // Factorisation and active set.
   T J_[kNv * kNv];           // H on input (upper triangle); then J = L^-T Q, n x n, columns
                              // 0..q-1 belong to the active normals
-  T hdiag_[kNv];             // diag(H), kept for a refactorisation with a shift
-  T R_[kNtri];               // q x q upper triangular (packed), J' N_active = [R; 0]
+  T R_[kNtri];               // q x q upper triangular (packed), J' N_active = [R; 0]; during
+                             // the factorisation its first n entries keep diag(H)
   int q_ = 0;                // active constraints
   int16_t act_id_[kNv];      // q, constraint id of each active constraint
   int8_t act_side_[kNv];     // q, +1 lower side, -1 upper side
@@ -342,10 +347,8 @@ class DenseQp {
   T zs_[kNv];     // primal step direction
   T d_[kNv];      // J' n of the entering constraint
   T r_[kNv];      // dual step direction, q
-  T gw_[kNv];     // effective linear term (g, or g - eps z_prev with proximal)
   T zprev_[kNv];  // proximal centre
   T w_[kNv];      // scratch
-  T anorm2_[kNc]; // |a_j|^2 of the prefix
   int iterations_ = 0;
 
   // Outputs.
@@ -390,15 +393,16 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::vectors_finite() const {
 }
 
 // Cholesky H + shift I = L L' in place: H is read from the upper triangle of J_ (and
-// hdiag_), L written to the lower triangle, so a failed attempt leaves H intact for a retry
+// diag(H) kept in R_, free until the active set is built), L written to the lower triangle, so a failed attempt leaves H intact for a retry
 // with a shift. Then J = L^-T (upper triangular), which overwrites H.
 // Returns false if a pivot is below singular_tol * max diag (H singular).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   const int n = n_;
+  const T* hdiag = R_;
   T max_diag = T(0);
   for (int i = 0; i < n; ++i) {
-    const T h = hdiag_[i];
+    const T h = hdiag[i];
     if (h > max_diag) max_diag = h;
   }
   const T pivot_min = settings_.singular_tol * (max_diag > T(1) ? max_diag : T(1));
@@ -406,7 +410,7 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   // H(j, i) of the upper triangle: row j of J_, contiguous in i.
   for (int j = 0; j < n; ++j) {
     T* lj = J_ + j * kMaxVars;
-    T s = hdiag_[j] + shift;
+    T s = hdiag[j] + shift;
     for (int k = 0; k < j; ++k) s -= lj[k] * lj[k];
     if (!(s > pivot_min)) return false;
     const T ljj = std::sqrt(s);
@@ -742,25 +746,18 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   prepared_warm_ = warm;
   for (int i = 0; i < n + m; ++i) state_[i] = 0;
   if (!matrices_finite()) return prepare_status_ = QpStatus::kNanDetected;
-  for (int j = 0; j < m; ++j) {
-    const T* a = rows_ + row_off_[j];
-    const int len = row_len_[j];
-    T s = T(0);
-    for (int i = 0; i < len; ++i) s += a[i] * a[i];
-    anorm2_[j] = s;
-  }
-
   // Factorise (unless H is unchanged since the last factorisation: any J with J'HJ = I is a
   // valid start, so the rotated J of the last solve is reused); a singular H gets the
   // proximal term eps I.
   if (h_is_input_) {
-    for (int i = 0; i < n; ++i) hdiag_[i] = J_[i * kMaxVars + i];
+    T* hdiag = R_;  // diag(H), for a retry with a shift
+    for (int i = 0; i < n; ++i) hdiag[i] = J_[i * kMaxVars + i];
     prox_eps_ = T(0);
     regularized_ = false;
     if (!factorize(T(0))) {
       T max_diag = T(1);
       for (int i = 0; i < n; ++i) {
-        const T h = hdiag_[i];
+        const T h = hdiag[i];
         if (h > max_diag) max_diag = h;
       }
       prox_eps_ = settings_.prox_eps_rel * max_diag;
@@ -829,8 +826,7 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve(int max_iterations, bo
 
   QpStatus status = QpStatus::kOptimal;
   if (!regularized_) {
-    for (int i = 0; i < n; ++i) gw_[i] = g_[i];
-    if (!drop_negative_multipliers(gw_, max_iterations)) {
+    if (!drop_negative_multipliers(g_, max_iterations)) {
       status = QpStatus::kMaxIterations;
     } else {
       status = dual_iterations(max_iterations);
@@ -846,8 +842,10 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve(int max_iterations, bo
     const T stat_tol = settings_.primal_tol * (T(1) + gmax);
     int outer = 0;
     for (;;) {
-      for (int i = 0; i < n; ++i) gw_[i] = g_[i] - prox_eps_ * zprev_[i];
-      if (!drop_negative_multipliers(gw_, max_iterations)) {
+      // The effective linear term lives in d_: only drop_negative_multipliers() reads it,
+      // and compute_d() overwrites d_ only in the iterations after it.
+      for (int i = 0; i < n; ++i) d_[i] = g_[i] - prox_eps_ * zprev_[i];
+      if (!drop_negative_multipliers(d_, max_iterations)) {
         status = QpStatus::kMaxIterations;
         break;
       }

@@ -55,7 +55,7 @@ struct UartStats {
 // while it is full, so no byte is lost as long as the ring has room.
 class Uart {
  public:
-  static constexpr size_t kRxRingBytes = 2048;  // > 2 largest frames
+  static constexpr size_t kRxRingBytes = 1024;  // > 7 largest frames (134 B encoded)
 
   // base: register block address; rx_irq: NVIC number of its RX interrupt.
   constexpr Uart(uintptr_t base, int rx_irq) : base_(base), rx_irq_(rx_irq) {}

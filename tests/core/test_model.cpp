@@ -137,21 +137,73 @@ TYPED_TEST(ModelTest, StructuredSensitivityMatchesGeneralOnSensitivityStructure)
   }
 }
 
-// The compact path of Rk4::integrate_sens (closed-form position/velocity columns, the rest
-// integrated) gives the sensitivities of the full 16-column integration.
+// The compact path of Rk4 (closed-form position/velocity columns, the rest integrated) and the
+// second-order path integrate_sens() takes for the quadrotor (q' = v, stage values of the
+// angle and rate rows only) give the states and sensitivities of the full 16-column
+// integration in the textbook RK4 form; integrate_sens() and integrate() give bit-identical
+// states (the shooting gaps of prepare() and of the line search agree).
 TYPED_TEST(ModelTest, CompactSensitivityIntegrationMatchesFull) {
   using T = TypeParam;
+  using I = Rk4<QuadModel<T>, 3>;
+  static_assert(HasSecondOrderSens<QuadModel<T>>::value, "the quadrotor has the second-order hooks");
   const QuadModel<T> m;
   Rng rng(4);
   for (int trial = 0; trial < 5; ++trial) {
     T x[kNx], u[kNu];
     random_point(&rng, x, u);
-    T xn1[kNx], xn2[kNx], AB1[kNx * kNw], AB2[kNx * kNw];
-    Rk4<QuadModel<T>, 3>::integrate_sens(m, x, u, T(0.02), xn1, AB1);
-    Rk4<QuadModel<T>, 3>::integrate_sens_full(m, x, u, T(0.02), xn2, AB2);
-    for (int i = 0; i < kNx; ++i) EXPECT_EQ(xn1[i], xn2[i]);
-    for (int i = 0; i < kNx * kNw; ++i)
+    T xn1[kNx], xn2[kNx], xn3[kNx], xn4[kNx], xn5[kNx];
+    T AB1[kNx * kNw], AB2[kNx * kNw], AB3[kNx * kNw];
+    I::integrate_sens(m, x, u, T(0.02), xn1, AB1);
+    I::integrate_sens_full(m, x, u, T(0.02), xn2, AB2);
+    I::integrate_sens_compact(m, x, u, T(0.02), xn3, AB3);
+    I::integrate(m, x, u, T(0.02), xn4);
+    I::integrate_first_order(m, x, u, T(0.02), xn5);
+    for (int i = 0; i < kNx; ++i) {
+      EXPECT_EQ(xn1[i], xn4[i]) << i;
+      EXPECT_EQ(xn3[i], xn2[i]) << i;
+      EXPECT_EQ(xn5[i], xn2[i]) << i;
+      EXPECT_NEAR(double(xn1[i]), double(xn2[i]), test::tol<T>() * (1 + std::fabs(double(xn2[i])))) << i;
+    }
+    for (int i = 0; i < kNx * kNw; ++i) {
       EXPECT_NEAR(double(AB1[i]), double(AB2[i]), test::tol<T>() * (1 + std::fabs(double(AB2[i])))) << i;
+      EXPECT_NEAR(double(AB3[i]), double(AB2[i]), test::tol<T>() * (1 + std::fabs(double(AB2[i])))) << i;
+    }
+  }
+}
+
+// accel_sens() equals the acceleration rows of f_sens_compact() on a compact S with the
+// sensitivity structure, and accel() the acceleration rows of f().
+TYPED_TEST(ModelTest, AccelSensMatchesCompactSensitivity) {
+  using T = TypeParam;
+  using M = QuadModel<T>;
+  constexpr int nc = M::kSensCols;
+  const M m;
+  Rng rng(11);
+  for (int trial = 0; trial < 5; ++trial) {
+    T x[kNx], u[kNu];
+    random_point(&rng, x, u);
+    T S[kNx * nc];
+    for (int r = 0; r < kNx; ++r) {
+      for (int c = 0; c < nc; ++c) {
+        const bool zero = (r >= kPhiDot && (c < 3 || c == 6)) || (r >= kPhi && r <= kPsi && c == 6);
+        S[r * nc + c] = zero ? T(0) : T(rng.uniform(-1, 1));
+      }
+    }
+    T Sd[M::kAccDeps * nc];
+    for (int d = 0; d < M::kAccDeps; ++d)
+      for (int c = 0; c < nc; ++c) Sd[d * nc + c] = S[M::kAccDep[d] * nc + c];
+    T xd[kNx], dS[kNx * nc], a[6], a2[6], dA[6 * nc];
+    m.f_sens_compact(x, u, S, xd, dS);
+    m.accel_sens(x, u, Sd, a, dA);
+    m.accel(x, u, a2);
+    for (int i = 0; i < 6; ++i) {
+      EXPECT_EQ(a[i], a2[i]) << i;
+      EXPECT_NEAR(double(a[i]), double(xd[6 + i]), test::tol<T>() * (1 + std::fabs(double(xd[6 + i])))) << i;
+    }
+    for (int i = 0; i < 6 * nc; ++i) {
+      const double ref = double(dS[6 * nc + i]);
+      EXPECT_NEAR(double(dA[i]), ref, test::tol<T>() * (1 + std::fabs(ref))) << i;
+    }
   }
 }
 

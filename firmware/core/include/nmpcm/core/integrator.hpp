@@ -20,6 +20,16 @@ class Rk4 {
 
   // x_next = phi(x, u) over dt_s (no sensitivities).
   static void integrate(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s, T x_next[dim(kNx)]) {
+    if constexpr (HasSecondOrderSens<Model>::value) {
+      integrate_second_order(m, x, u, dt_s, x_next);
+    } else {
+      integrate_first_order(m, x, u, dt_s, x_next);
+    }
+  }
+
+  // integrate() in the textbook form x += h/6 (k1 + 2 k2 + 2 k3 + k4) on all kNx states.
+  static void integrate_first_order(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)],
+                                    T dt_s, T x_next[dim(kNx)]) {
     const T h = dt_s / T(kSteps);
     const T h2 = h * T(0.5);
     const T h6 = h / T(6);
@@ -52,7 +62,9 @@ class Rk4 {
   // derivative of the discrete RK4 map (what the OCP and IPOPT use).
   static void integrate_sens(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
                              T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
-    if constexpr (HasCompactSens<Model>::value) {
+    if constexpr (HasSecondOrderSens<Model>::value) {
+      integrate_sens_second_order(m, x, u, dt_s, x_next, AB);
+    } else if constexpr (HasCompactSens<Model>::value) {
       integrate_sens_compact(m, x, u, dt_s, x_next, AB);
     } else {
       integrate_sens_full(m, x, u, dt_s, x_next, AB);
@@ -109,12 +121,175 @@ class Rk4 {
     }
   }
 
- private:
   // integrate_sens() for a model with closed-form sensitivity columns (model.hpp): the same
   // RK4 recursion on the kSensCols integrated columns only, then both parts written to AB.
+  // (Public as a reference for tests; integrate_sens() picks the cheapest path.)
   template <class M = Model>
   static void integrate_sens_compact(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
                                      T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+    integrate_sens_compact_impl(m, x, u, dt_s, x_next, AB);
+  }
+
+ private:
+  // Second-order models (model.hpp): x = [q; v], q' = v. RK4's stages then reduce to
+  //   q_i = q + c_i h v_{i-1},  v_i = v + c_i h a_{i-1}   (c = 1/2, 1/2, 1)
+  //   q+ = q + h v + h^2/6 (a1 + a2 + a3),  v+ = v + h/6 (a1 + 2 a2 + 2 a3 + a4)
+  // (the same map as the textbook form, in exact arithmetic). The sensitivities follow the same
+  // linear recursion; since a reads only the kAccDep rows, only those rows' stage values are
+  // formed, and the RK4 combination touches kNx rows once per step instead of at every stage.
+  template <class M = Model>
+  static void integrate_second_order(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
+                                     T dt_s, T x_next[dim(kNx)]) {
+    constexpr int nq = M::kNq;
+    static_assert(2 * nq == kNx, "second-order model: x = [q; v]");
+    const T h = dt_s / T(kSteps);
+    const T h2 = h * T(0.5);
+    const T h6 = h / T(6);
+    const T hh6 = h * h6;
+    T xs[dim(kNx)];
+    T a[dim(nq)];
+    T asum[dim(nq)];  // a1 + a2 + a3
+    T vsum[dim(nq)];  // a1 + 2 a2 + 2 a3
+    for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
+    for (int s = 0; s < kSteps; ++s) {
+      m.accel(x_next, u, a);
+      for (int i = 0; i < nq; ++i) {
+        asum[i] = a[i];
+        vsum[i] = a[i];
+        xs[i] = x_next[i] + h2 * x_next[nq + i];
+        xs[nq + i] = x_next[nq + i] + h2 * a[i];
+      }
+      m.accel(xs, u, a);
+      for (int i = 0; i < nq; ++i) {
+        asum[i] += a[i];
+        vsum[i] += T(2) * a[i];
+        xs[i] = x_next[i] + h2 * xs[nq + i];
+        xs[nq + i] = x_next[nq + i] + h2 * a[i];
+      }
+      m.accel(xs, u, a);
+      for (int i = 0; i < nq; ++i) {
+        asum[i] += a[i];
+        vsum[i] += T(2) * a[i];
+        xs[i] = x_next[i] + h * xs[nq + i];
+        xs[nq + i] = x_next[nq + i] + h * a[i];
+      }
+      m.accel(xs, u, a);
+      for (int i = 0; i < nq; ++i) {
+        x_next[i] += h * x_next[nq + i] + hh6 * asum[i];
+        x_next[nq + i] += h6 * (vsum[i] + a[i]);
+      }
+    }
+  }
+
+  // For each kAccDep entry d: the kAccDep index of its v row when d is a q row, -1 otherwise.
+  template <class M>
+  struct DepPartner {
+    int idx[dim(M::kAccDeps)];
+    bool complete;
+    constexpr DepPartner() : idx(), complete(true) {
+      for (int d = 0; d < M::kAccDeps; ++d) {
+        idx[d] = -1;
+        if (M::kAccDep[d] < M::kNq) {
+          for (int e = 0; e < M::kAccDeps; ++e)
+            if (M::kAccDep[e] == M::kAccDep[d] + M::kNq) idx[d] = e;
+          if (idx[d] < 0) complete = false;
+        }
+      }
+    }
+  };
+
+  template <class M = Model>
+  static void integrate_sens_second_order(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
+                                          T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+    constexpr int nq = M::kNq;
+    constexpr int nc = M::kSensCols;
+    constexpr int nd = M::kAccDeps;
+    static_assert(2 * nq == kNx, "second-order model: x = [q; v]");
+    constexpr DepPartner<M> partner{};
+    static_assert(partner.complete, "kAccDep: every q row needs its v row");
+    const T h = dt_s / T(kSteps);
+    const T h2 = h * T(0.5);
+    const T h6 = h / T(6);
+    const T hh6 = h * h6;
+    T xs[dim(kNx)];
+    T a[dim(nq)];
+    T asum[dim(nq)];
+    T vsum[dim(nq)];
+    T S[dim(kNx * nc)];     // sensitivity of the compact columns at the step's start
+    T D[2][dim(nd * nc)];   // stage values of the kAccDep rows of S (ping-pong)
+    T dA[dim(nq * nc)];     // stage sensitivity of the acceleration
+    T Asum[dim(nq * nc)];   // dA1 + dA2 + dA3
+    T Vsum[dim(nq * nc)];   // dA1 + 2 dA2 + 2 dA3
+    for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
+    for (int r = 0; r < kNx; ++r)
+      for (int c = 0; c < nc; ++c) S[r * nc + c] = M::kSensCol[c] == r ? T(1) : T(0);
+    // D_i[d] = S[row d] + ch * (q row: D_{i-1}[partner d]; v row: dA_{i-1}[row d - nq]).
+    auto stage_rows = [&](const T* __restrict Dprev, T ch, T* __restrict Dnext) {
+      for (int d = 0; d < nd; ++d) {
+        const int r = M::kAccDep[d];
+        const T* src = r < nq ? Dprev + partner.idx[d] * nc : dA + (r - nq) * nc;
+        const T* s0 = S + r * nc;
+        T* out = Dnext + d * nc;
+        for (int c = 0; c < nc; ++c) out[c] = s0[c] + ch * src[c];
+      }
+    };
+    for (int s = 0; s < kSteps; ++s) {
+      for (int d = 0; d < nd; ++d)
+        for (int c = 0; c < nc; ++c) D[0][d * nc + c] = S[M::kAccDep[d] * nc + c];
+      m.accel_sens(x_next, u, D[0], a, dA);
+      for (int i = 0; i < nq; ++i) {
+        asum[i] = a[i];
+        vsum[i] = a[i];
+        xs[i] = x_next[i] + h2 * x_next[nq + i];
+        xs[nq + i] = x_next[nq + i] + h2 * a[i];
+      }
+      for (int i = 0; i < nq * nc; ++i) {
+        Asum[i] = dA[i];
+        Vsum[i] = dA[i];
+      }
+      stage_rows(D[0], h2, D[1]);
+      m.accel_sens(xs, u, D[1], a, dA);
+      for (int i = 0; i < nq; ++i) {
+        asum[i] += a[i];
+        vsum[i] += T(2) * a[i];
+        xs[i] = x_next[i] + h2 * xs[nq + i];
+        xs[nq + i] = x_next[nq + i] + h2 * a[i];
+      }
+      for (int i = 0; i < nq * nc; ++i) {
+        Asum[i] += dA[i];
+        Vsum[i] += T(2) * dA[i];
+      }
+      stage_rows(D[1], h2, D[0]);
+      m.accel_sens(xs, u, D[0], a, dA);
+      for (int i = 0; i < nq; ++i) {
+        asum[i] += a[i];
+        vsum[i] += T(2) * a[i];
+        xs[i] = x_next[i] + h * xs[nq + i];
+        xs[nq + i] = x_next[nq + i] + h * a[i];
+      }
+      for (int i = 0; i < nq * nc; ++i) {
+        Asum[i] += dA[i];
+        Vsum[i] += T(2) * dA[i];
+      }
+      stage_rows(D[0], h, D[1]);
+      m.accel_sens(xs, u, D[1], a, dA);
+      for (int i = 0; i < nq; ++i) {
+        x_next[i] += h * x_next[nq + i] + hh6 * asum[i];
+        x_next[nq + i] += h6 * (vsum[i] + a[i]);
+      }
+      for (int i = 0; i < nq * nc; ++i) {
+        S[i] += h * S[nq * nc + i] + hh6 * Asum[i];
+        S[nq * nc + i] += h6 * (Vsum[i] + dA[i]);
+      }
+    }
+    m.sens_fixed_columns(dt_s, AB);
+    for (int r = 0; r < kNx; ++r)
+      for (int c = 0; c < nc; ++c) AB[r * kNw + M::kSensCol[c]] = S[r * nc + c];
+  }
+
+  template <class M = Model>
+  static void integrate_sens_compact_impl(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
+                                          T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
     constexpr int nc = M::kSensCols;
     constexpr int kS = kNx * nc;
     const T h = dt_s / T(kSteps);

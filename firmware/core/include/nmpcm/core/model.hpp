@@ -25,6 +25,16 @@
 //       the initial position and velocity) integrates only the other columns kSensCol
 //       (f_sens_compact: f_sens restricted to them) and writes the known ones itself; Rk4
 //       takes this path when all three are present (HasCompactSens below).
+//   Second-order structure, on top of the compact hooks (HasSecondOrderSens below):
+//   static constexpr int kNq;                x = [q (kNq); v (kNx - kNq = kNq)], q' = v exactly
+//   static constexpr int kAccDeps; static constexpr int kAccDep[kAccDeps];
+//       the rows of x the acceleration v' = a(x, u) depends on (for each q row in the list
+//       its v row must be in it too)
+//   void accel(x, u, T a[kNq]) const;        a(x, u)
+//   void accel_sens(x, u, const T Sd[kAccDeps * kSensCols], T a[kNq], T dA[kNq * kSensCols]) const;
+//       a and dA = da/dx S + da/du [0 I] on the compact columns, Sd the kAccDep rows of S.
+//   Rk4 then uses the second-order form of RK4 (q_next = q + h v + h^2/6 (a1 + a2 + a3)) and
+//   carries the stage sensitivities of the kAccDep rows only.
 #pragma once
 
 #include <cstddef>
@@ -87,6 +97,24 @@ struct HasCompactSens<
                        decltype(std::declval<const Model&>().sens_fixed_columns(
                            typename Model::Scalar(0),
                            static_cast<typename Model::Scalar*>(nullptr)))>> : std::true_type {};
+
+// Detection of the second-order hooks.
+template <class Model, class = void>
+struct HasSecondOrderSens : std::false_type {};
+template <class Model>
+struct HasSecondOrderSens<
+    Model, std::void_t<decltype(Model::kNq), decltype(Model::kAccDeps), decltype(Model::kAccDep[0]),
+                       decltype(std::declval<const Model&>().accel(
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::Scalar*>(nullptr))),
+                       decltype(std::declval<const Model&>().accel_sens(
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::Scalar*>(nullptr)))>>
+    : std::bool_constant<HasCompactSens<Model>::value> {};
 
 // The sensitivity right-hand side the integrator uses: the structured one when the model has it.
 template <class Model>

@@ -255,6 +255,75 @@ class QuadModel {
     dS[kPsiDot * nc + 9] += inv_izz_;
   }
 
+  // Second-order structure (model.hpp): x = [q; v] with q = [position, angles] and
+  // v = [velocity, Euler rates] = q'. The accelerations read only the angles and the rates.
+  static constexpr int kNq = 6;
+  static constexpr int kAccDeps = 6;
+  static constexpr int kAccDep[kAccDeps] = {kPhi, kTheta, kPsi, kPhiDot, kThetaDot, kPsiDot};
+
+  // a = v' = [translational acceleration, Euler-rate derivatives].
+  void accel(const T x[kNx], const T u[kNu], T a[kNq]) const {
+    Trig t;
+    t.compute(x);
+    accel_of(t, x, u, a);
+  }
+
+  // a and dA = da/dx S + da/du [0 I] on the compact columns (kSensCol order); Sd: the angle
+  // rows then the rate rows of S (kAccDep order), kAccDeps x kSensCols, with the structure
+  // of f_sens_compact's S (rate rows zero in the angle and U1 columns, angle rows in U1).
+  // The known zeros of the Jacobian (d(vz')/d psi, the rates' diagonal) are not multiplied.
+  // (__restrict: dA never aliases the inputs; it lets the compiler keep Sd in registers.)
+  void accel_sens(const T x[kNx], const T u[kNu], const T* __restrict Sd, T a[kNq],
+                  T* __restrict dA) const {
+    constexpr int nc = kSensCols;
+    Trig t;
+    t.compute(x);
+    accel_of(t, x, u, a);
+    T ja[3][3];
+    T jt[3];
+    trans_jac(t, u[kU1], ja, jt);
+    const T* sphi = Sd;
+    const T* sth = Sd + nc;
+    const T* sps = Sd + 2 * nc;
+    for (int r = 0; r < 2; ++r) {
+      T* out = dA + r * nc;
+      for (int c = 0; c < nc; ++c) out[c] = ja[r][0] * sphi[c] + ja[r][1] * sth[c] + ja[r][2] * sps[c];
+      out[6] = jt[r];  // U1 column (the angle rows are zero there)
+    }
+    {
+      T* out = dA + 2 * nc;
+      for (int c = 0; c < nc; ++c) out[c] = ja[2][0] * sphi[c] + ja[2][1] * sth[c];
+      out[6] = jt[2];
+    }
+    const T p = x[kPhiDot];
+    const T q = x[kThetaDot];
+    const T r = x[kPsiDot];
+    const T* sp = Sd + 3 * nc;
+    const T* sq = Sd + 4 * nc;
+    const T* sr = Sd + 5 * nc;
+    T* o0 = dA + 3 * nc;
+    T* o1 = dA + 4 * nc;
+    T* o2 = dA + 5 * nc;
+    for (int c = 0; c < 3; ++c) o0[c] = o1[c] = o2[c] = T(0);
+    o0[6] = o1[6] = o2[6] = T(0);
+    const T j01 = a_phi_ * r, j02 = a_phi_ * q;
+    const T j10 = a_theta_ * r, j12 = a_theta_ * p;
+    const T j20 = a_psi_ * q, j21 = a_psi_ * p;
+    for (int c = 3; c < 6; ++c) {
+      o0[c] = j01 * sq[c] + j02 * sr[c];
+      o1[c] = j10 * sp[c] + j12 * sr[c];
+      o2[c] = j20 * sp[c] + j21 * sq[c];
+    }
+    for (int c = 7; c < nc; ++c) {
+      o0[c] = j01 * sq[c] + j02 * sr[c];
+      o1[c] = j10 * sp[c] + j12 * sr[c];
+      o2[c] = j20 * sp[c] + j21 * sq[c];
+    }
+    o0[7] += inv_ixx_;
+    o1[8] += inv_iyy_;
+    o2[9] += inv_izz_;
+  }
+
   // The closed-form columns of AB = [d phi/dx | d phi/du] (kNx x kNw) after dt_s: position
   // and velocity columns.
   void sens_fixed_columns(T dt_s, T AB[kNx * kNw]) const {
@@ -278,6 +347,19 @@ class QuadModel {
       cps = std::cos(x[kPsi]);
     }
   };
+
+  void accel_of(const Trig& t, const T x[kNx], const T u[kNu], T a[kNq]) const {
+    const T ua = u[kU1] * inv_m_;
+    a[0] = (t.sps * t.sph + t.cps * t.sth * t.cph) * ua;
+    a[1] = (t.sps * t.sth * t.cph - t.cps * t.sph) * ua;
+    a[2] = t.cth * t.cph * ua - p_.gravity_mps2;
+    const T p = x[kPhiDot];
+    const T q = x[kThetaDot];
+    const T r = x[kPsiDot];
+    a[3] = a_phi_ * q * r + u[kU2] * inv_ixx_;
+    a[4] = a_theta_ * r * p + u[kU3] * inv_iyy_;
+    a[5] = a_psi_ * p * q + u[kU4] * inv_izz_;
+  }
 
   void rot_accel(const T x[kNx], const T u[kNu], T xdot[kNx]) const {
     const T p = x[kPhiDot];

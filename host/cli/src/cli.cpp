@@ -14,6 +14,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "nmpcm/rig/failsafe_latency.hpp"
 #include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/interrupt.hpp"
 #include "nmpcm/rig/log_check.hpp"
@@ -71,6 +72,12 @@ void print_summary(std::ostream& out, const rig::SessionResult& r) {
         << fmt(lt["downlink"]["p50"], "%.0f") << "/" << fmt(lt["downlink"]["p99"], "%.0f") << ", total "
         << fmt(lt["total"]["p50"], "%.0f") << "/" << fmt(lt["total"]["p99"], "%.0f") << "; deadline misses "
         << j["timing"]["deadline_misses"].dump() << "\n";
+  }
+  const auto& mr = j["mcu_resets"];
+  if (mr.is_object() && mr.value("count", 0) > 0) {
+    out << "  MCU resets: " << mr["count"].dump() << " (--on-reset " << mr["policy"].get<std::string>() << "), "
+        << mr["ticks_without_control"].dump() << " ticks / " << fmt(mr["sim_time_without_control_s"], "%.3f")
+        << " s without control\n";
   }
   out << "report: " << r.out_dir << "/report.md (report.json, run.lcm, manifest.json)\n";
 }
@@ -185,6 +192,11 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   run->add_option("--hold", ra.opt.hold_limit,
                   "Timeout policy: then hold the last command up to L ticks in a row, then abort")
       ->capture_default_str();
+  run->add_option("--on-reset", ra.opt.on_reset,
+                  "An MCU reset mid-run (lockstep): continue (re-handshake, re-arm, the gap recorded) or stop "
+                  "(a clean end, exit status 3)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"continue", "stop"}));
   run->add_flag("--virtual-cycles", ra.opt.virtual_cycles,
                 "Emulated MCU: solve times from its virtual clock, so the log is bit-for-bit repeatable");
   run->add_option("--firmware-exe", ra.opt.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
@@ -199,6 +211,27 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
                                              "counters reconcile; reports the first bad byte offset");
   ck->add_option("log", ck_log, "The run's log (OUT/run.lcm) or its folder")->required();
   ck->add_flag("--truncate", ck_truncate, "Cut a damaged tail: keep the good prefix (the file is rewritten)");
+
+  // failsafe-latency
+  rig::FailsafeLatencyOptions fl;
+  std::string fl_json;
+  int fl_timeout = 0;
+  CLI::App* fls = app.add_subcommand(
+      "failsafe-latency",
+      "Failsafe latency after link loss, in MCU time: last valid SensorFrame -> safe motor command, over N "
+      "trials; prints min/p50/p99/max (docs/reliability.md)");
+  fls->add_option("--mcu", fl.mcu, "emulated | pty | qemu | serial:PATH")->capture_default_str();
+  fls->add_option("--trials", fl.trials, "Number of trials")->capture_default_str()->check(CLI::Range(1, 100000));
+  fls->add_option("--sensor-timeout-ms", fl_timeout, "Config.sensor_timeout_ms (0 = the firmware's default, 50)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 2000));
+  fls->add_option("--probe-us", fl.probe_us, "Period of the probe frames after the loss [us]")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  fls->add_option("--seed", fl.seed, "Phase of the loss on the emulated MCU's clock grid")->capture_default_str();
+  fls->add_option("--json", fl_json, "Also write the figures (and every trial) to this JSON file");
+  fls->add_option("--firmware-exe", fl.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
+  fls->add_option("--qemu-image", fl.link.qemu_image, "qemu: the Cortex-M7 image (.elf)");
 
   // list-scenarios
   bool list_json = false;
@@ -342,10 +375,35 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
             << r.report.value("duration_s", 0.0) << " s\n";
         return 128 + rig::interrupt_signal();
       }
+      if (r.report.contains("mcu_resets") && r.report["mcu_resets"].value("stopped", false)) {
+        err << "nmpcm-rig run: " << r.report.value("error", std::string("stopped on an MCU reset"))
+            << "; the log and report.json are complete up to t = " << r.report.value("duration_s", 0.0) << " s\n";
+        return rig::kExitStoppedOnReset;
+      }
       return 0;
     } catch (const std::exception& e) {
       progress.finish();
       err << "nmpcm-rig run: error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+
+  if (*fls) {
+    try {
+      fl.sensor_timeout_ms = static_cast<uint16_t>(fl_timeout);
+      const rig::FailsafeLatencyResult r = rig::measure_failsafe_latency(fl);
+      out << rig::failsafe_latency_text(r);
+      if (!fl_json.empty()) {
+        std::ofstream f(fl_json);
+        f << rig::failsafe_latency_json(r).dump(2) << "\n";
+        if (!f) {
+          err << "nmpcm-rig failsafe-latency: cannot write " << fl_json << "\n";
+          return 1;
+        }
+      }
+      return 0;
+    } catch (const std::exception& e) {
+      err << "nmpcm-rig failsafe-latency: error: " << e.what() << "\n";
       return 1;
     }
   }

@@ -46,9 +46,9 @@ void Recorder::write_raw(const char* channel, int64_t utime_us, const void* data
     if (writer_error_) std::rethrow_exception(writer_error_);
     RingHeader h{utime_us, static_cast<uint32_t>(std::strlen(channel)), static_cast<uint32_t>(n)};
     const size_t need = sizeof(h) + h.channel_len + h.data_len;
-    if (need > ring_.size()) throw LogError("recorder: event larger than the writer's ring on " + path_);
+    if (need > ring_size_) throw LogError("recorder: event larger than the writer's ring on " + path_);
     // Wait (rarely: the ring holds seconds of events) until the writer made room.
-    while (ring_.size() - (head_.load(std::memory_order_relaxed) - tail_.load(std::memory_order_acquire)) < need) {
+    while (ring_size_ - (head_.load(std::memory_order_relaxed) - tail_.load(std::memory_order_acquire)) < need) {
       ++ring_waits_;
       wake_.notify_one();
       std::this_thread::sleep_for(std::chrono::microseconds(200));
@@ -66,24 +66,27 @@ void Recorder::write_raw(const char* channel, int64_t utime_us, const void* data
 }
 
 void Recorder::ring_put(uint64_t pos, const void* data, size_t n) {
-  const size_t at = static_cast<size_t>(pos % ring_.size());
-  const size_t first = std::min(n, ring_.size() - at);
+  const size_t at = static_cast<size_t>(pos % ring_size_);
+  const size_t first = std::min(n, ring_size_ - at);
   const auto* b = static_cast<const uint8_t*>(data);
-  std::memcpy(ring_.data() + at, b, first);
-  std::memcpy(ring_.data(), b + first, n - first);
+  std::memcpy(ring_.get() + at, b, first);
+  std::memcpy(ring_.get(), b + first, n - first);
 }
 
 void Recorder::ring_get(uint64_t pos, void* out, size_t n) const {
-  const size_t at = static_cast<size_t>(pos % ring_.size());
-  const size_t first = std::min(n, ring_.size() - at);
+  const size_t at = static_cast<size_t>(pos % ring_size_);
+  const size_t first = std::min(n, ring_size_ - at);
   auto* b = static_cast<uint8_t*>(out);
-  std::memcpy(b, ring_.data() + at, first);
-  std::memcpy(b + first, ring_.data(), n - first);
+  std::memcpy(b, ring_.get() + at, first);
+  std::memcpy(b + first, ring_.get(), n - first);
 }
 
 void Recorder::start_writer_thread(size_t capacity_bytes) {
   if (writer_.joinable() || !log_) return;
-  ring_.assign(std::max<size_t>(capacity_bytes, 4096), 0);
+  // Not zeroed (a 16 MB memset under load took long enough to trip the firmware's
+  // 50 ms sensor timeout between arming and the first frame); pages fault in as used.
+  ring_size_ = std::max<size_t>(capacity_bytes, 4096);
+  ring_.reset(new uint8_t[ring_size_]);
   head_ = 0;
   tail_ = 0;
   stop_ = false;
@@ -99,8 +102,8 @@ void Recorder::stop_writer_thread() {
   }
   wake_.notify_one();
   writer_.join();
-  ring_.clear();
-  ring_.shrink_to_fit();
+  ring_.reset();
+  ring_size_ = 0;
   if (writer_error_) {
     auto e = writer_error_;
     writer_error_ = nullptr;

@@ -96,7 +96,7 @@ class Recorder {
   // the writer (counted in ring_waits()). stop_writer_thread() (also close() and
   // the destructor) drains the ring and joins. The log is byte-identical to a
   // synchronous recording.
-  void start_writer_thread(size_t capacity_bytes = size_t{16} << 20);
+  void start_writer_thread(size_t capacity_bytes = size_t{4} << 20);
   void stop_writer_thread();
   bool writer_thread_running() const { return writer_.joinable(); }
   uint64_t ring_waits() const { return ring_waits_; }
@@ -129,7 +129,8 @@ class Recorder {
   bool holding_ = false;
   std::vector<Held> held_;
   // Writer thread: single producer (the session), single consumer (writer_).
-  std::vector<uint8_t> ring_;
+  std::unique_ptr<uint8_t[]> ring_;
+  size_t ring_size_ = 0;
   std::atomic<uint64_t> head_{0};  // bytes produced (published with release)
   std::atomic<uint64_t> tail_{0};  // bytes consumed
   std::atomic<bool> stop_{false};

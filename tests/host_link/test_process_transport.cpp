@@ -284,6 +284,7 @@ TEST(PtyTransport, OpensOnlyItsPtyLeaksNothingIntoTheFirmwareOrAfterwards) {
     EXPECT_EQ(read_n(link, 3, 3000ms), (std::vector<uint8_t>{1, 2, 3}));
     for (const auto& [fd, what] : open_fds(::getpid())) {
       if (before.count(fd)) continue;
+      if (what.rfind("/proc/", 0) == 0) continue;  // the scan's own directory (its number moved up)
       EXPECT_TRUE(what.rfind("/dev/pts/", 0) == 0 || what.rfind("anon_inode:", 0) == 0)
           << "fd " << fd << " -> " << what;
       EXPECT_EQ(what.find("socket:"), std::string::npos) << what;

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <linux/serial.h>
+#include <sys/epoll.h>
 #include <sys/ioctl.h>
 #include <sys/stat.h>
 #include <termios.h>
@@ -9,6 +10,7 @@
 
 #include <boost/asio/read.hpp>
 #include <boost/asio/write.hpp>
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <thread>
@@ -68,6 +70,29 @@ SerialTransport::SerialTransport(int fd, const std::string& name, const LinkOpti
 SerialTransport::~SerialTransport() {
   boost::system::error_code ignored;
   port_.close(ignored);
+  if (epoll_fd_ >= 0) ::close(epoll_fd_);
+}
+
+int SerialTransport::wait_readable(int fd, std::chrono::nanoseconds timeout) {
+  if (fd != epoll_watched_fd_) {  // a new port (open, reconnect): register it
+    if (epoll_fd_ < 0) epoll_fd_ = ::epoll_create1(EPOLL_CLOEXEC);
+    if (epoll_fd_ < 0) return -1;
+    epoll_event e{};
+    e.events = EPOLLIN | EPOLLET | EPOLLRDHUP;
+    e.data.fd = fd;
+    if (::epoll_ctl(epoll_fd_, EPOLL_CTL_ADD, fd, &e) != 0 &&
+        (errno != EEXIST || ::epoll_ctl(epoll_fd_, EPOLL_CTL_MOD, fd, &e) != 0)) {
+      return -1;
+    }
+    epoll_watched_fd_ = fd;
+  }
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(timeout.count() / 1000000000);
+  ts.tv_nsec = static_cast<long>(timeout.count() % 1000000000);
+  epoll_event got{};
+  const int n = ::epoll_pwait2(epoll_fd_, &got, 1, &ts, nullptr);
+  if (n < 0) return errno == EINTR ? 0 : -1;
+  return n == 0 ? 0 : static_cast<int>(got.events);
 }
 
 void SerialTransport::open_path() {
@@ -117,6 +142,7 @@ void SerialTransport::configure(int fd) {
   port_.set_option(asio::serial_port_base::flow_control(asio::serial_port_base::flow_control::none),
                    ec);
   disconnected_ = false;
+  epoll_watched_fd_ = -1;  // a new port: registered again at the next wait (a closed fd left the epoll set)
 }
 
 void SerialTransport::fail_disconnected(const std::string& what) {
@@ -160,6 +186,24 @@ void SerialTransport::write(const uint8_t* data, size_t n) {
 size_t SerialTransport::read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) {
   if (disconnected_ || !port_.is_open()) fail_disconnected("read on a closed link");
   if (cap == 0) return 0;
+  // With nothing in the line discipline's buffer yet, read() and poll() on a tty wait
+  // until its kernel worker has moved the pending bytes, which a busy machine schedules
+  // late (docs/link.md, "Pseudo-terminal latency"): the caller would be stuck past its
+  // timeout. So wait for readiness on an edge-triggered epoll (no such wait) and read
+  // only once bytes are decoded; a hang-up or an error is left to the read below.
+  const int fd = port_.native_handle();
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  for (;;) {
+    int avail = 0;
+    if (::ioctl(fd, FIONREAD, &avail) != 0 || avail > 0) break;
+    const auto left = deadline - std::chrono::steady_clock::now();
+    if (left <= std::chrono::steady_clock::duration::zero()) return 0;
+    const int ev = wait_readable(fd, std::chrono::duration_cast<std::chrono::nanoseconds>(left));
+    if (ev < 0) break;                                  // no epoll: the plain read
+    if ((ev & (EPOLLHUP | EPOLLERR | EPOLLRDHUP)) != 0) break;  // report it
+  }
+  timeout = std::max(std::chrono::microseconds(0), std::chrono::duration_cast<std::chrono::microseconds>(
+                                                       deadline - std::chrono::steady_clock::now()));
   boost::system::error_code ec;
   size_t got = 0;
   bool done = false;

@@ -385,6 +385,11 @@ void RealtimeLoop::wait_until(int64_t due) {
       int64_t until = spin_from;
       if (ping_ && next_ping_ > now && next_ping_ < until) until = next_ping_;
       io_.poll(std::chrono::microseconds(std::max<int64_t>(1, until - now)));
+    } else if (!tuning_.spin_reads) {
+      // Busy-wait on the clock alone: a read of a pty can block until a kernel worker
+      // of normal priority has moved the bytes (docs/link.md, "Pseudo-terminal latency").
+      while (clock_.now_us() < due) {
+      }
     } else {
       io_.poll(std::chrono::microseconds(0));
     }
@@ -432,14 +437,14 @@ RealtimeStats RealtimeLoop::run() {
     const int64_t lateness = clock_.now_us() - due;
     st_.max_step_lateness_us = std::max(st_.max_step_lateness_us, lateness);
     if (lateness > dt_us_) ++st_.late_steps;
-    // Anything that arrived while we were late is applied before this step.
-    io_.poll(std::chrono::microseconds(0));
-    if (tick) {
+    if (tick) {  // written at its due time, before anything else
       outstanding_.push_back({k, clock_.now_us()});
       io_.send_sensor(sf);
       ++st_.frames;
-      io_.progress(k, 0);
     }
+    // Anything that arrived meanwhile is applied before this step.
+    io_.poll(std::chrono::microseconds(0));
+    if (tick) io_.progress(k, 0);
     io_.step();
   }
   // Answers still in flight: wait up to two periods, then they are missing.

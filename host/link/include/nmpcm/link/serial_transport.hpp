@@ -41,6 +41,9 @@ class SerialTransport : public Transport {
   void open_path();
   void configure(int fd);
   [[noreturn]] void fail_disconnected(const std::string& what);
+  // Waits up to timeout for fd to become readable (edge-triggered epoll): the events
+  // seen, 0 on timeout, -1 if epoll cannot be used.
+  int wait_readable(int fd, std::chrono::nanoseconds timeout);
 
   boost::asio::io_context io_;
   boost::asio::serial_port port_;
@@ -49,6 +52,8 @@ class SerialTransport : public Transport {
   LinkOptions options_;
   bool disconnected_ = false;
   std::chrono::milliseconds write_timeout_{2000};
+  int epoll_fd_ = -1;
+  int epoll_watched_fd_ = -1;
 };
 
 }  // namespace nmpcm::link

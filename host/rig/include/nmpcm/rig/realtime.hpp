@@ -184,6 +184,9 @@ struct RealtimeTuning {
   // [us] the last part of every wait before a due time is a busy poll of the link
   // (non-blocking reads), not a sleep: it absorbs the sleep's wake-up latency.
   int64_t spin_us = 150;
+  // Read the link while spinning (true) or only watch the clock (false: the frame goes
+  // out on time even when a read would block; what arrived is read right after it).
+  bool spin_reads = false;
   int64_t ping_period_us = 20000;  // [us] one Ping every 20 ms (sent between frames)
 };
 

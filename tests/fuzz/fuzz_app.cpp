@@ -582,6 +582,10 @@ class Harness {
                    static_cast<int>(app_->failsafe()), static_cast<double>(board_.motors[0]),
                    static_cast<double>(board_.motors[1]), static_cast<double>(board_.motors[2]),
                    static_cast<double>(board_.motors[3]));
+      const float* x = app_->state_estimate();
+      std::fprintf(stderr, "  x_est");
+      for (int i = 0; i < 12; ++i) std::fprintf(stderr, " %g", static_cast<double>(x[i]));
+      std::fprintf(stderr, "\n");
     }
 
     protocol::SensorFrame sf{};

@@ -254,6 +254,10 @@ void App::apply(const protocol::Config& m) {
       failsafe_ = FailsafeReason::kNone;
       armed_ = true;
       pid_.reset();
+      // The EKF starts over from the next IMU frame (at rest, as on the ground): nothing a
+      // previous flight or a hostile frame left in it carries into this one.
+      ekf_.reset();
+      have_last_sensor_time_ = false;
       solver_failure_streak_ = 0;
       controller_primed_ = false;
       nmpc_prepared_ = false;

@@ -35,6 +35,11 @@ enum class EkfStatus : uint8_t {
 template <typename T>
 class Ekf {
  public:
+  /// Largest IMU sample predict() accepts per axis (far beyond any MEMS IMU's range:
+  /// +-16 g, +-2000 deg/s); larger ones are kOutOfRange.
+  static constexpr T kMaxAccelMps2 = T(1000);
+  static constexpr T kMaxGyroRadps = T(100);
+
   static constexpr int kN = 12;  // error-state size
   enum Index : int { kPx = 0, kPy, kPz, kVx, kVy, kVz, kPhi, kTheta, kPsi, kBgx, kBgy, kBgz };
 
@@ -90,6 +95,9 @@ class Ekf {
   /// z from the range (if range_valid), zero velocity and bias.
   EkfStatus init(const T accel_B[3], T range_m, bool range_valid) {
     if (!finite3(accel_B)) return EkfStatus::kNonFinite;
+    for (int i = 0; i < 3; ++i) {
+      if (std::fabs(accel_B[i]) > kMaxAccelMps2) return EkfStatus::kOutOfRange;
+    }
     reset();
     const T ax = accel_B[0], ay = accel_B[1], az = accel_B[2];
     const T norm = std::sqrt(ax * ax + ay * ay + az * az);
@@ -119,6 +127,13 @@ class Ekf {
       return EkfStatus::kNonFinite;
     }
     if (dt_s <= T(0) || dt_s > T(0.5)) return EkfStatus::kOutOfRange;
+    // A sample no IMU can produce (fuzz_app: accel = FLT_MAX gave v ~ 1e36 m/s, finite, so
+    // no failsafe, and the controller flew on it): ignored like a bad dt.
+    for (int i = 0; i < 3; ++i) {
+      if (std::fabs(accel_B[i]) > kMaxAccelMps2 || std::fabs(gyro_B[i]) > kMaxGyroRadps) {
+        return EkfStatus::kOutOfRange;
+      }
+    }
     for (int i = 0; i < 3; ++i) gyro_last_[i] = gyro_B[i];
     const T g = T(9.8);
     T R[3][3], dR[3][3][3];

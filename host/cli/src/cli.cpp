@@ -12,14 +12,18 @@
 #include <fstream>
 #include <ostream>
 #include <sstream>
+#include <stdexcept>
 
+#include "nmpcm/rig/failsafe_latency.hpp"
 #include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/interrupt.hpp"
 #include "nmpcm/rig/log_check.hpp"
+#include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/replay.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/rig/session.hpp"
+#include "nmpcm/rig/timing.hpp"
 #include "nmpcm/sim/scenario.hpp"
 #include "render_cmd.hpp"
 
@@ -69,6 +73,12 @@ void print_summary(std::ostream& out, const rig::SessionResult& r) {
         << fmt(lt["total"]["p50"], "%.0f") << "/" << fmt(lt["total"]["p99"], "%.0f") << "; deadline misses "
         << j["timing"]["deadline_misses"].dump() << "\n";
   }
+  const auto& mr = j["mcu_resets"];
+  if (mr.is_object() && mr.value("count", 0) > 0) {
+    out << "  MCU resets: " << mr["count"].dump() << " (--on-reset " << mr["policy"].get<std::string>() << "), "
+        << mr["ticks_without_control"].dump() << " ticks / " << fmt(mr["sim_time_without_control_s"], "%.3f")
+        << " s without control\n";
+  }
   out << "report: " << r.out_dir << "/report.md (report.json, run.lcm, manifest.json)\n";
 }
 
@@ -110,6 +120,7 @@ struct RunArgs {
   int timeout_ms = 2000;
   bool no_wire = false;
   bool quiet = false;
+  double control_rate_hz = 0;  // > 0: --control-rate
 };
 
 struct ExportArgs {
@@ -156,6 +167,14 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   run->add_option("--out", ra.opt.out_dir, "Output folder (default: a fresh folder under runs/)");
   run->add_option("--duration", ra.opt.duration_s, "Simulated seconds (default: the scenario's duration)")
       ->check(CLI::NonNegativeNumber);
+  run->add_option("--control-rate", ra.control_rate_hz,
+                  "Control (sensor frame) rate [Hz], e.g. 1000; IMU and truth sensors at least as fast "
+                  "(default: the scenario's control_period_s)")
+      ->check(CLI::PositiveNumber);
+  run->add_option("--spin-us", ra.opt.realtime_spin_us,
+                  "realtime: busy-poll the link this long before each due time instead of sleeping")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100000));
   run->add_option("--horizon", ra.opt.horizon, "NMPC horizon N (0 = the firmware's default)")
       ->check(CLI::Range(0, 255));
   run->add_option("--timeout-ms", ra.timeout_ms, "Wall time to wait for each answer before failing")
@@ -173,6 +192,11 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   run->add_option("--hold", ra.opt.hold_limit,
                   "Timeout policy: then hold the last command up to L ticks in a row, then abort")
       ->capture_default_str();
+  run->add_option("--on-reset", ra.opt.on_reset,
+                  "An MCU reset mid-run (lockstep): continue (re-handshake, re-arm, the gap recorded) or stop "
+                  "(a clean end, exit status 3)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"continue", "stop"}));
   run->add_flag("--virtual-cycles", ra.opt.virtual_cycles,
                 "Emulated MCU: solve times from its virtual clock, so the log is bit-for-bit repeatable");
   run->add_option("--firmware-exe", ra.opt.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
@@ -187,6 +211,27 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
                                              "counters reconcile; reports the first bad byte offset");
   ck->add_option("log", ck_log, "The run's log (OUT/run.lcm) or its folder")->required();
   ck->add_flag("--truncate", ck_truncate, "Cut a damaged tail: keep the good prefix (the file is rewritten)");
+
+  // failsafe-latency
+  rig::FailsafeLatencyOptions fl;
+  std::string fl_json;
+  int fl_timeout = 0;
+  CLI::App* fls = app.add_subcommand(
+      "failsafe-latency",
+      "Failsafe latency after link loss, in MCU time: last valid SensorFrame -> safe motor command, over N "
+      "trials; prints min/p50/p99/max (docs/reliability.md)");
+  fls->add_option("--mcu", fl.mcu, "emulated | pty | qemu | serial:PATH")->capture_default_str();
+  fls->add_option("--trials", fl.trials, "Number of trials")->capture_default_str()->check(CLI::Range(1, 100000));
+  fls->add_option("--sensor-timeout-ms", fl_timeout, "Config.sensor_timeout_ms (0 = the firmware's default, 50)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 2000));
+  fls->add_option("--probe-us", fl.probe_us, "Period of the probe frames after the loss [us]")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  fls->add_option("--seed", fl.seed, "Phase of the loss on the emulated MCU's clock grid")->capture_default_str();
+  fls->add_option("--json", fl_json, "Also write the figures (and every trial) to this JSON file");
+  fls->add_option("--firmware-exe", fl.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
+  fls->add_option("--qemu-image", fl.link.qemu_image, "qemu: the Cortex-M7 image (.elf)");
 
   // list-scenarios
   bool list_json = false;
@@ -256,6 +301,25 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   RenderArgs rna;
   CLI::App* rnd = add_render_command(app, rna);
 
+  // wakeup
+  rig::WakeupOptions wk;
+  bool wk_no_rt = false;
+  std::string wk_json;
+  CLI::App* wake = app.add_subcommand(
+      "wakeup", "Measure this machine's wake-up latency the way cyclictest does (absolute-time sleeps one "
+                "interval apart; how late each wake-up ran): the stalls behind real-time deadline misses");
+  wake->add_option("--interval-us", wk.interval_us, "Interval between wake-ups [us]")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{50}, int64_t{1000000}));
+  wake->add_option("--duration", wk.duration_s, "Measured wall time [s]")->capture_default_str()->check(CLI::PositiveNumber);
+  wake->add_option("--spin-us", wk.spin_us,
+                   "Sleep until this long before each wake-up time, then busy-wait (run --spin-us)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{0}, int64_t{1000000}));
+  wake->add_option("--cpu", wk.cpu, "Pin the measuring thread to this CPU (default: not pinned)");
+  wake->add_flag("--no-rt-priority", wk_no_rt, "Do not try SCHED_FIFO and mlockall");
+  wake->add_option("--json", wk_json, "Also write the figures and the histogram to this JSON file");
+
   std::vector<std::string> args(args_in.rbegin(), args_in.rend());  // CLI11 parses a reversed vector
   try {
     app.parse(args);
@@ -264,8 +328,35 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   }
 
   if (*rnd) return run_render(rna, out, err);
+  if (*wake) {
+    wk.rt_priority = !wk_no_rt;
+    const rig::WakeupResult r = rig::measure_wakeup(wk);
+    const nlohmann::json j = rig::wakeup_json(wk, r);
+    out << rig::wakeup_text(j);
+    if (!wk_json.empty()) {
+      std::ofstream f(wk_json);
+      f << j.dump(2) << "\n";
+      if (!f) {
+        err << "nmpcm-rig wakeup: error: cannot write " << wk_json << "\n";
+        return 1;
+      }
+    }
+    return 0;
+  }
   if (*run) {
     if (*seed_opt) ra.opt.seed = ra.seed;
+    if (ra.control_rate_hz > 0) {
+      try {
+        ra.opt.scenario_json =
+            rig::scenario_with_control_rate(sim::load_scenario(ra.opt.scenario).source_json, ra.control_rate_hz);
+      } catch (const std::invalid_argument& e) {
+        err << "nmpcm-rig run: " << e.what() << "\n";
+        return 2;
+      } catch (const std::exception& e) {
+        err << "nmpcm-rig run: error: " << e.what() << "\n";
+        return 1;
+      }
+    }
     ra.opt.command_timeout = std::chrono::milliseconds(ra.timeout_ms);
     ra.opt.record_wire = !ra.no_wire;
     ProgressPrinter progress(err, isatty(STDERR_FILENO) != 0 && &err == &std::cerr);
@@ -284,10 +375,35 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
             << r.report.value("duration_s", 0.0) << " s\n";
         return 128 + rig::interrupt_signal();
       }
+      if (r.report.contains("mcu_resets") && r.report["mcu_resets"].value("stopped", false)) {
+        err << "nmpcm-rig run: " << r.report.value("error", std::string("stopped on an MCU reset"))
+            << "; the log and report.json are complete up to t = " << r.report.value("duration_s", 0.0) << " s\n";
+        return rig::kExitStoppedOnReset;
+      }
       return 0;
     } catch (const std::exception& e) {
       progress.finish();
       err << "nmpcm-rig run: error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+
+  if (*fls) {
+    try {
+      fl.sensor_timeout_ms = static_cast<uint16_t>(fl_timeout);
+      const rig::FailsafeLatencyResult r = rig::measure_failsafe_latency(fl);
+      out << rig::failsafe_latency_text(r);
+      if (!fl_json.empty()) {
+        std::ofstream f(fl_json);
+        f << rig::failsafe_latency_json(r).dump(2) << "\n";
+        if (!f) {
+          err << "nmpcm-rig failsafe-latency: cannot write " << fl_json << "\n";
+          return 1;
+        }
+      }
+      return 0;
+    } catch (const std::exception& e) {
+      err << "nmpcm-rig failsafe-latency: error: " << e.what() << "\n";
       return 1;
     }
   }

@@ -75,8 +75,10 @@ void expect_one_reset_and_continue(const SessionResult& r, const SessionResult& 
   EXPECT_EQ(d["timeouts"].get<uint64_t>(), d["resends"].get<uint64_t>() + d["held_ticks"].get<uint64_t>());
   // The MCU's own counters started again: a Status after the reset is the new boot's
   // (Status is 10 Hz of MCU time; a fast pty run may end before the new MCU sent one).
-  ASSERT_TRUE(d["mcu_last_status"].is_object());
-  if (d["mcu_last_status"]["utime"].get<int64_t>() > 2'000'000) {
+  if (r.report["mcu"] == "emulated") {
+    ASSERT_TRUE(d["mcu_last_status"].is_object());
+  }
+  if (d["mcu_last_status"].is_object() && d["mcu_last_status"]["utime"].get<int64_t>() > 2'000'000) {
     EXPECT_EQ(d["mcu_last_status"]["boot_counter"].get<int>(), e["new_boot_counter"].get<int>());
   }
   // The log: one NMPCM_MCU_RESET event, a complete log whose frames reconcile.

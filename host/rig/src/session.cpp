@@ -257,6 +257,8 @@ class Session {
   std::string stop_message_;
   int64_t period_us_ = 0;
   int interrupted_ = 0;  // the signal that stopped the run, or 0
+  std::chrono::milliseconds tick_wait_{2000};  // per try of a tick's SensorFrame
+  static constexpr std::chrono::milliseconds kPingWait{200};
 };
 
 template <class Done>
@@ -394,7 +396,9 @@ void Session::ping_once(uint32_t id) {
   p.host_tx_us = static_cast<uint64_t>(host_clock_.now_us());
   send(p);
   try {
-    if (!pump_until([&] { return last_pong_id_ == id; }, opt_.command_timeout)) ++timeouts_;
+    // A lost Ping is a lost clock sample, nothing more: no long wait (the MCU's sensor
+    // timeout runs meanwhile on a byte link).
+    if (!pump_until([&] { return last_pong_id_ == id; }, std::min(opt_.command_timeout, kPingWait))) ++timeouts_;
   } catch (const link::LinkError& e) {
     fail(std::string("ping: link: ") + e.what());
   }
@@ -744,6 +748,13 @@ SessionResult Session::run() {
   // Lockstep over a byte link: the MCU's wall clock runs while the host computes
   // physics, so the firmware's sensor timeout is raised to its maximum (realtime.hpp).
   const uint16_t sensor_timeout_ms = session_sensor_timeout_ms(opt_.mode, transport_->has_virtual_clock());
+  // Each try of a tick's SensorFrame waits at most a share of the firmware's sensor
+  // timeout (byte links: its clock runs while the rig waits), so that K resends and
+  // the next tick's frame reach the MCU before its failsafe latches.
+  tick_wait_ = opt_.command_timeout;
+  if (!transport_->has_virtual_clock() && sensor_timeout_ms > 0) {
+    tick_wait_ = std::min(tick_wait_, std::chrono::milliseconds(sensor_timeout_ms / (opt_.resend_limit + 2)));
+  }
   rec_->set_holding(true);  // until the manifest is written
   wall_start_ = Clock::now();
   host_clock_ = HostClock(wall_start_);
@@ -781,6 +792,7 @@ SessionResult Session::run() {
     man["control_period_s"] = sc.control_period_s;
     man["horizon"] = opt_.horizon;
     man["command_timeout_ms"] = opt_.command_timeout.count();
+    man["tick_wait_ms"] = tick_wait_.count();
     man["sensor_timeout_ms"] = sensor_timeout_ms;  // 0 = the firmware's default (50 ms)
     man["rt"] = rt_guard_ ? rt_guard_->to_json()
                           : nlohmann::json{{"sched_fifo", false}, {"mlock", false}, {"notes", "lockstep: not requested"}};
@@ -939,8 +951,7 @@ SessionResult Session::run() {
     try {
       send(sf);
       for (int attempt = 0;; ++attempt) {
-        if (pump_until([&] { return have_command_ && command_.sensor_seq == sf.sensor_seq; },
-                       opt_.command_timeout)) {
+        if (pump_until([&] { return have_command_ && command_.sensor_seq == sf.sensor_seq; }, tick_wait_)) {
           answered = true;
           break;
         }
@@ -963,7 +974,7 @@ SessionResult Session::run() {
       if (!had_command || held_streak_ >= static_cast<uint64_t>(opt_.hold_limit)) {
         fail("lockstep: no MotorCommand answering SensorFrame " + std::to_string(k) + " (t = " +
              std::to_string(t) + " s) after " + std::to_string(opt_.resend_limit + 1) + " tries of " +
-             std::to_string(opt_.command_timeout.count()) + " ms from " + transport_->describe() +
+             std::to_string(tick_wait_.count()) + " ms from " + transport_->describe() +
              (had_command ? "; the last command was already held for " + std::to_string(held_streak_) + " ticks"
                           : std::string("; no earlier command to hold")) +
              ": the firmware stopped answering");

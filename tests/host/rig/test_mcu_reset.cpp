@@ -122,6 +122,22 @@ TEST(McuReset, ResetUnderLinkFaultsStillReconciles) {
   expect_one_reset_and_continue(r, clean);
 }
 
+// Over a byte link the MCU's sensor timeout (2 s in lockstep) runs while the rig waits:
+// each try of a tick waits at most a share of it, a lost Ping at most 200 ms, so lost
+// frames are resent before the failsafe latches (before, one 2 s wait tripped it).
+TEST(McuReset, PtyResetUnderLinkFaultsKeepsTheFirmwareOutOfFailsafe) {
+#ifndef NMPCM_MCU_HOST_EXE
+  GTEST_SKIP() << "nmpcm-mcu-host not built";
+#endif
+  const SessionResult clean = run_session(paper_step("clean", "pty", ""));
+  const SessionResult r = run_session(paper_step("reset", "pty", "mcu-reset-at:2,drop:0.01,corrupt:0.001"));
+  expect_one_reset_and_continue(r, clean);
+  EXPECT_GT(r.report["faults"]["detected"]["timeouts"].get<int>(), 0);
+  EXPECT_EQ(r.report["firmware"]["failsafe"].get<int>(), 0) << r.report["firmware"].dump();
+  EXPECT_EQ(r.report["firmware"]["sensor_timeouts"].get<int>(), 0);
+  EXPECT_EQ(r.manifest["tick_wait_ms"].get<int>(), 400);  // 2000 ms / (K + 2), K = 3
+}
+
 TEST(McuReset, StopPolicyEndsTheRunCleanlyAtTheReset) {
   SessionOptions o = paper_step("stop", "emulated", "mcu-reset-at:2");
   o.on_reset = "stop";

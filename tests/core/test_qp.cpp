@@ -346,3 +346,173 @@ TYPED_TEST(QpTest, IterationCapReportedAndIterateInsideBounds) {
 
 }  // namespace
 }  // namespace nmpcm::core
+
+namespace nmpcm::core {
+namespace {
+
+// The NMPC's row layout: soft pairs  lo - s <= a'z <= hi + s  stored once per row as a prefix
+// (a lower block-triangular pattern: row r of "stage" k uses the first 4k variables) with the
+// slack s >= 0 on the extra column (+1 on the lower side, -1 on the upper side). Checked against
+// the KKT conditions (each side with its own normal) and against the same problem written with
+// two dense one-sided rows per pair.
+constexpr int kStages = 5;
+constexpr int kNs = 2;                       // slacks (soft "states")
+constexpr int kVars = 4 * kStages + kNs;     // 22
+constexpr int kPairs = kStages * kNs;        // 10
+constexpr int kStore = kNs * 4 * kStages * (kStages + 1) / 2;
+template <typename T>
+using SoftQp = DenseQp<T, kVars, kPairs, kStore>;
+template <typename T>
+using DenseRowsQp = DenseQp<T, kVars, 2 * kPairs>;
+
+template <typename T>
+void soft_problem(SoftQp<T>* qp, DenseRowsQp<T>* dense, uint64_t seed, Eigen::MatrixXd* Hout) {
+  Rng rng(seed);
+  const int n = kVars;
+  qp->resize(n, kPairs);
+  dense->resize(n, 2 * kPairs);
+  Eigen::MatrixXd M(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) M(i, j) = rng.uniform(-1, 1);
+  Eigen::MatrixXd H = M * M.transpose() + 0.5 * n * Eigen::MatrixXd::Identity(n, n);
+  // Slacks: decoupled, small quadratic weight; linear weight = exact penalty.
+  for (int s = 0; s < kNs; ++s) {
+    const int c = 4 * kStages + s;
+    for (int i = 0; i < n; ++i) H(i, c) = H(c, i) = 0;
+    H(c, c) = 2.0;
+  }
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) {
+      qp->H()[i * kVars + j] = T(H(i, j));
+      dense->H()[i * kVars + j] = T(H(i, j));
+      (*Hout)(i, j) = double(T(H(i, j)));
+    }
+  for (int i = 0; i < n; ++i) {
+    const bool slack = i >= 4 * kStages;
+    const T gi = T(slack ? 50.0 : rng.uniform(-30, 30));
+    qp->g()[i] = dense->g()[i] = gi;
+    qp->lb()[i] = dense->lb()[i] = T(slack ? 0.0 : -1.0);
+    qp->ub()[i] = dense->ub()[i] = slack ? std::numeric_limits<T>::infinity() : T(1.0);
+  }
+  T* store = qp->row_store();
+  int off = 0;
+  for (int k = 1; k <= kStages; ++k) {
+    for (int s = 0; s < kNs; ++s) {
+      const int r = (k - 1) * kNs + s;
+      const int len = 4 * k;
+      ASSERT_TRUE(qp->set_row(r, off, len, 4 * kStages + s, T(1), T(-1)));
+      for (int i = 0; i < len; ++i) store[off + i] = T(rng.uniform(-1, 1));
+      // Tight band (often violated at the unconstrained optimum), one side sometimes open.
+      const double lo = rng.uniform(-0.6, -0.05);
+      const double hi = rng.uniform(0.05, 0.6);
+      qp->lbA()[r] = rng.uniform(0, 1) < 0.2 ? -std::numeric_limits<T>::infinity() : T(lo);
+      qp->ubA()[r] = T(hi);
+      // Dense equivalent: a'z + s >= lo and a'z - s <= hi.
+      T* lo_row = dense->A() + (2 * r) * kVars;
+      T* hi_row = dense->A() + (2 * r + 1) * kVars;
+      for (int i = 0; i < len; ++i) lo_row[i] = hi_row[i] = store[off + i];
+      lo_row[4 * kStages + s] = T(1);
+      hi_row[4 * kStages + s] = T(-1);
+      dense->lbA()[2 * r] = qp->lbA()[r];
+      dense->ubA()[2 * r + 1] = qp->ubA()[r];
+      off += len;
+    }
+  }
+}
+
+// KKT of the structured QP, sides with their own normals.
+template <typename T>
+double soft_kkt(const SoftQp<T>& qp, const Eigen::MatrixXd& H) {
+  const int n = qp.n_vars();
+  const int m = qp.n_cons();
+  const T* z = qp.solution();
+  const T* yb = qp.bound_multipliers();
+  const T* yc = qp.constraint_multipliers();
+  double worst = 0;
+  double gmax = 0;
+  for (int i = 0; i < n; ++i) gmax = std::max(gmax, std::fabs(double(qp.g()[i])));
+  for (int i = 0; i < n; ++i) {
+    double r = double(qp.g()[i]) - double(yb[i]);
+    for (int j = 0; j < n; ++j) r += H(i, j) * double(z[j]);
+    for (int j = 0; j < m; ++j) r -= double(qp.row_coefficient(j, i, yc[j] >= 0 ? 1 : -1)) * double(yc[j]);
+    worst = std::max(worst, std::fabs(r) / (1 + gmax));
+    worst = std::max({worst, double(qp.lb()[i]) - double(z[i]), double(z[i]) - double(qp.ub()[i])});
+  }
+  for (int j = 0; j < m; ++j) {
+    const double vlo = double(qp.row_value(j, 1, z));
+    const double vhi = double(qp.row_value(j, -1, z));
+    worst = std::max({worst, double(qp.lbA()[j]) - vlo, vhi - double(qp.ubA()[j])});
+    if (yc[j] > 0) worst = std::max(worst, double(yc[j]) * std::fabs(vlo - double(qp.lbA()[j])) / (1 + gmax));
+    if (yc[j] < 0) worst = std::max(worst, -double(yc[j]) * std::fabs(double(qp.ubA()[j]) - vhi) / (1 + gmax));
+  }
+  return worst;
+}
+
+template <typename T>
+class SoftRowsTest : public ::testing::Test {};
+TYPED_TEST_SUITE(SoftRowsTest, Scalars);
+
+TYPED_TEST(SoftRowsTest, PrefixRowsWithSlackColumnMeetKktAndMatchDenseRows) {
+  using T = TypeParam;
+  static SoftQp<T> qp;
+  static DenseRowsQp<T> dense;
+  const double tol = sizeof(T) <= 4 ? 2e-3 : 1e-8;
+  Eigen::MatrixXd H(kVars, kVars);
+  int active_rows = 0;
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    SCOPED_TRACE(seed);
+    soft_problem(&qp, &dense, seed, &H);
+    ASSERT_EQ(qp.solve(500, false), QpStatus::kOptimal);
+    ASSERT_EQ(dense.solve(500, false), QpStatus::kOptimal);
+    EXPECT_LT(soft_kkt(qp, H), tol);
+    for (int i = 0; i < kVars; ++i)
+      EXPECT_NEAR(double(qp.solution()[i]), double(dense.solution()[i]), 50 * tol);
+    for (int j = 0; j < kPairs; ++j) active_rows += qp.constraint_multipliers()[j] != T(0);
+    // Warm: the next problem of a sequence (g moved), with the factorisation reused (H unchanged).
+    Rng rng(seed + 7);
+    for (int i = 0; i < 4 * kStages; ++i) qp.g()[i] += T(rng.uniform(-2, 2));
+    const QpStatus st = qp.solve(500, true);
+    ASSERT_EQ(st, QpStatus::kOptimal);
+    EXPECT_LT(soft_kkt(qp, H), tol);
+  }
+  EXPECT_GT(active_rows, 20);  // the rows bind (otherwise this tests nothing)
+}
+
+TYPED_TEST(SoftRowsTest, SetRowRejectsLayoutsOutsideTheStore) {
+  using T = TypeParam;
+  static SoftQp<T> qp;
+  EXPECT_FALSE(qp.set_row(0, kStore - 3, 4));
+  EXPECT_FALSE(qp.set_row(kPairs, 0, 4));
+  EXPECT_FALSE(qp.set_row(0, 0, kVars + 1));
+  EXPECT_FALSE(qp.set_row(0, 0, 4, kVars));
+  EXPECT_TRUE(qp.set_row(0, kStore - 4, 4, kVars - 1, T(1), T(-1)));
+}
+
+// A solve without a new H reuses the factorisation: same result as writing H again.
+TYPED_TEST(QpTest, UnchangedHessianReusesTheFactorisation) {
+  using T = TypeParam;
+  static Qp<T> a;
+  static Qp<T> b;
+  for (uint64_t seed = 1; seed <= 6; ++seed) {
+    random_problem(&a, 18, 8, seed, 0.3);
+    random_problem(&b, 18, 8, seed, 0.3);
+    ASSERT_EQ(a.solve(500, false), QpStatus::kOptimal);
+    ASSERT_EQ(b.solve(500, false), QpStatus::kOptimal);
+    Rng rng(seed + 3);
+    for (int i = 0; i < 18; ++i) {
+      const T dg = T(rng.uniform(-1, 1));
+      a.g()[i] += dg;
+      b.g()[i] += dg;
+    }
+    // b gets its H written again (a fresh factorisation), a reuses its rotated J.
+    set_hessian(&b, hessians().at(&a));
+    ASSERT_EQ(a.solve(500, true), QpStatus::kOptimal);
+    ASSERT_EQ(b.solve(500, true), QpStatus::kOptimal);
+    for (int i = 0; i < 18; ++i)
+      EXPECT_NEAR(double(a.solution()[i]), double(b.solution()[i]), 20 * test::tol<T>());
+    expect_kkt(a);
+  }
+}
+
+}  // namespace
+}  // namespace nmpcm::core

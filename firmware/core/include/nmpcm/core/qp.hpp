@@ -332,8 +332,6 @@ class DenseQp {
   int8_t act_side_[kNv];     // q, +1 lower side, -1 upper side
   T u_[kNv];                 // q, multipliers (>= 0 for inequalities)
   int8_t state_[kNv + kNc];  // n + m: 0 inactive, +1 / -1 active side
-  int16_t prev_id_[kNv];     // warm-start copy of the active set
-  int8_t prev_side_[kNv];
   bool have_active_set_ = false;
   bool regularized_ = false;
   bool prepared_ = false;        // prepare_factorization() ran since the last solve()
@@ -347,7 +345,6 @@ class DenseQp {
   T zs_[kNv];     // primal step direction
   T d_[kNv];      // J' n of the entering constraint
   T r_[kNv];      // dual step direction, q
-  T zprev_[kNv];  // proximal centre
   T w_[kNv];      // scratch
   int iterations_ = 0;
 
@@ -732,14 +729,10 @@ template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool warm_start) {
   const int n = n_;
   const int m = m_;
-  // Keep the previous active set for the warm start (a preparation not yet consumed by a
-  // solve holds it re-added), then clear it.
+  // The previous active set is the warm start (a preparation not yet consumed by a solve
+  // holds it re-added); it stays in act_id_/act_side_ and is re-added in place below.
   const bool warm = warm_start && (have_active_set_ || prepared_);
   const int prev_q = warm ? q_ : 0;
-  for (int k = 0; k < prev_q; ++k) {
-    prev_id_[k] = act_id_[k];
-    prev_side_[k] = act_side_[k];
-  }
   q_ = 0;
   have_active_set_ = false;
   prepared_ = true;
@@ -769,19 +762,21 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
     h_is_input_ = false;
   }
 
-  // Equal simple bounds first (never dropped), then the previous active set. The general
-  // rows' bounds are not known yet: solve() drops a re-added row whose side is now infinite.
-  for (int id = 0; id < n; ++id) {
-    if (!is_equality(id) || !std::isfinite(lb_[id])) continue;
-    compute_d(id, 1);
-    add_active(id, 1, T(0));
-  }
+  // The previous active set, in place (entry k is read before add_active() writes entry
+  // q_ <= k), then the equal simple bounds not in it (never dropped). The general rows'
+  // bounds are not known yet: solve() drops a re-added row whose side is now infinite.
   for (int k = 0; k < prev_q; ++k) {
-    const int id = prev_id_[k];
+    const int id = act_id_[k];
+    const int side = act_side_[k];
     if (id >= n + m || state_[id] != 0) continue;
-    if (id < n && !std::isfinite(bound_value(id, prev_side_[k]))) continue;
-    compute_d(id, prev_side_[k]);
-    add_active(id, prev_side_[k], T(0));
+    if (id < n && !std::isfinite(bound_value(id, side))) continue;
+    compute_d(id, side);
+    add_active(id, side, T(0));
+  }
+  for (int id = 0; id < n; ++id) {
+    if (state_[id] != 0 || !is_equality(id) || !std::isfinite(lb_[id])) continue;
+    compute_d(id, 1);
+    add_active(id, 1, T(0));  // a dependent one is checked as a violated bound later
   }
   return prepare_status_ = QpStatus::kOptimal;
 }
@@ -832,7 +827,9 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve(int max_iterations, bo
       status = dual_iterations(max_iterations);
     }
   } else {
-    // Proximal point: min 0.5 z'(H + eps I)z + (g - eps z_k)'z, z_k -> solution.
+    // Proximal point: min 0.5 z'(H + eps I)z + (g - eps z_k)'z, z_k -> solution. The centre
+    // z_k lives in ybound_ (an output written only at the end).
+    T* const zprev_ = ybound_;
     T gmax = T(0);
     for (int i = 0; i < n; ++i) {
       zprev_[i] = warm ? sol_[i] : T(0);
@@ -867,22 +864,22 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve(int max_iterations, bo
     }
   }
 
-  if (status == QpStatus::kInfeasible || status == QpStatus::kNanDetected) {
-    q_ = 0;
-    return status;
-  }
   // Never hand out NaN: check the iterate before publishing it.
-  for (int i = 0; i < n; ++i) {
-    if (!std::isfinite(z_[i])) {
-      q_ = 0;
-      return QpStatus::kNanDetected;
+  if (status != QpStatus::kInfeasible && status != QpStatus::kNanDetected) {
+    for (int i = 0; i < n; ++i) {
+      if (!std::isfinite(z_[i])) status = QpStatus::kNanDetected;
+    }
+    for (int k = 0; k < q_; ++k) {
+      if (!std::isfinite(u_[k])) status = QpStatus::kNanDetected;
     }
   }
-  for (int k = 0; k < q_; ++k) {
-    if (!std::isfinite(u_[k])) {
-      q_ = 0;
-      return QpStatus::kNanDetected;
-    }
+  if (status == QpStatus::kInfeasible || status == QpStatus::kNanDetected) {
+    // solution() keeps the previous solution; no multipliers (ybound_ may have held the
+    // proximal centre).
+    q_ = 0;
+    for (int i = 0; i < n; ++i) ybound_[i] = T(0);
+    for (int j = 0; j < m; ++j) ycons_[j] = T(0);
+    return status;
   }
   if (status == QpStatus::kMaxIterations) {
     // The iterate meets its active constraints only; keep it inside the bounds.

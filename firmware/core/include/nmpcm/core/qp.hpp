@@ -296,6 +296,20 @@ class DenseQp {
     *h = mx * hn;
   }
 
+  // a'b over len entries, four partial sums (fewer loop instructions, shorter FP chains).
+  static T dot(const T* a, const T* b, int len) {
+    T s0 = T(0), s1 = T(0), s2 = T(0), s3 = T(0);
+    int k = 0;
+    for (; k + 4 <= len; k += 4) {
+      s0 += a[k] * b[k];
+      s1 += a[k + 1] * b[k + 1];
+      s2 += a[k + 2] * b[k + 2];
+      s3 += a[k + 3] * b[k + 3];
+    }
+    for (; k < len; ++k) s0 += a[k] * b[k];
+    return (s0 + s1) + (s2 + s3);
+  }
+
   bool factorize(T shift);
   bool add_active(int id, int side, T multiplier);
   void drop_active(int k);
@@ -407,42 +421,45 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   // H(j, i) of the upper triangle: row j of J_, contiguous in i.
   for (int j = 0; j < n; ++j) {
     T* lj = J_ + j * kMaxVars;
-    T s = hdiag[j] + shift;
-    for (int k = 0; k < j; ++k) s -= lj[k] * lj[k];
+    const T s = hdiag[j] + shift - dot(lj, lj, j);
     if (!(s > pivot_min)) return false;
     const T ljj = std::sqrt(s);
     const T inv = T(1) / ljj;
     lj[j] = ljj;
     for (int i = j + 1; i < n; ++i) {
       T* li = J_ + i * kMaxVars;
-      T t = lj[i];
-      for (int k = 0; k < j; ++k) t -= li[k] * lj[k];
-      li[j] = t * inv;
+      li[j] = (lj[i] - dot(li, lj, j)) * inv;
     }
   }
-  // In-place inverse of L, row by row (rows < i already hold Linv):
-  // Linv(i,j) = -(sum_{k=j}^{i-1} L(i,k) Linv(k,j)) / L(i,i), accumulated over k as rows
-  // (contiguous, and a zero L(i,k) skips its row), in the same order of k for every j.
-  // Fewer instructions than the bottom-up L' J = I rows (M7: -24 k per RTI at N = 10,
-  // -133 k at N = 20; x86 -10 k at N = 10).
-  for (int i = 0; i < n; ++i) {
-    T* li = J_ + i * kMaxVars;
-    for (int j = 0; j < i; ++j) w_[j] = T(0);
-    for (int k = 0; k < i; ++k) {
-      const T l = li[k];
-      if (l == T(0)) continue;
-      const T* lk = J_ + k * kMaxVars;
-      for (int j = 0; j <= k; ++j) w_[j] += l * lk[j];
+  // In-place inverse of L, column by column: column j of Linv solves L x = e_j by forward
+  // substitution, x_i = (delta_ij - L(i, j..i-1) x(j..i-1)) / L(i,i), with x in w_ (contiguous
+  // dot products with the rows of L) and x_i stored over L(i, j), which no later x needs.
+  for (int j = 0; j < n; ++j) {
+    for (int i = j; i < n; ++i) {
+      T* li = J_ + i * kMaxVars;
+      const T num = (i == j ? T(1) : T(0)) - dot(li + j, w_ + j, i - j);
+      const T x = num / li[i];
+      w_[i] = x;
+      li[j] = x;
     }
-    const T lii = li[i];
-    for (int j = 0; j < i; ++j) li[j] = -w_[j] / lii;
-    li[i] = T(1) / lii;
   }
-  // J = Linv' (upper triangular); H is gone from here on.
+  // J = Linv' (upper triangular) with its columns in reverse order: J(v, c) = Linv(n-1-c, v),
+  // nonzero for c <= n-1-v (any column order gives J'HJ = I). Then J'e_v, the d of a bound on
+  // z_v, is zero beyond column n-1-v: bounds added from the last variable down (the NMPC's
+  // slacks, always at their bound 0, then late inputs) need few or no rotations. H is gone
+  // from here on.
   for (int i = 0; i < n; ++i) {
     for (int j = i + 1; j < n; ++j) {
       J(i, j) = J(j, i);
       J(j, i) = T(0);
+    }
+  }
+  for (int i = 0; i < n; ++i) {
+    T* row = J_ + i * kMaxVars;
+    for (int c = 0, e = n - 1; c < e; ++c, --e) {
+      const T t = row[c];
+      row[c] = row[e];
+      row[e] = t;
     }
   }
   return true;
@@ -765,6 +782,21 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   // The previous active set, in place (entry k is read before add_active() writes entry
   // q_ <= k), then the equal simple bounds not in it (never dropped). The general rows'
   // bounds are not known yet: solve() drops a re-added row whose side is now infinite.
+  // Bounds first, from the last variable down (cheap with the factorisation's column order),
+  // then the rows in their previous order (insertion sort: stable, q is small).
+  for (int k = 1; k < prev_q; ++k) {
+    const int16_t id = act_id_[k];
+    const int8_t side = act_side_[k];
+    const int key = id < n ? n - id : n + 1;  // bounds: larger id first; rows after
+    int l = k - 1;
+    while (l >= 0 && (act_id_[l] < n ? n - act_id_[l] : n + 1) > key) {
+      act_id_[l + 1] = act_id_[l];
+      act_side_[l + 1] = act_side_[l];
+      --l;
+    }
+    act_id_[l + 1] = id;
+    act_side_[l + 1] = side;
+  }
   for (int k = 0; k < prev_q; ++k) {
     const int id = act_id_[k];
     const int side = act_side_[k];
@@ -773,7 +805,7 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
     compute_d(id, side);
     add_active(id, side, T(0));
   }
-  for (int id = 0; id < n; ++id) {
+  for (int id = n - 1; id >= 0; --id) {
     if (state_[id] != 0 || !is_equality(id) || !std::isfinite(lb_[id])) continue;
     compute_d(id, 1);
     add_active(id, 1, T(0));  // a dependent one is checked as a violated bound later

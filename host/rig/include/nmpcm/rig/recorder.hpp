@@ -7,15 +7,21 @@
 
 #include <lcm/lcm-cpp.hpp>
 
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <memory>
+#include <mutex>
+#include <thread>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "nmpcm_lcm/manifest_t.hpp"
+#include "nmpcm_lcm/mcu_reset_t.hpp"
 #include "nmpcm_lcm/motor_command_t.hpp"
+#include "nmpcm_lcm/reliability_t.hpp"
 #include "nmpcm_lcm/sensor_frame_t.hpp"
 #include "nmpcm_lcm/session_end_t.hpp"
 #include "nmpcm_lcm/status_t.hpp"
@@ -26,7 +32,8 @@
 namespace nmpcm::rig {
 
 // Version of the recording layout (channels + LCM types). Bumped on any change.
-inline constexpr int32_t kLogFormat = 1;
+// 2: NMPCM_RELIABILITY (faults, interrupted, resets) and NMPCM_MCU_RESET.
+inline constexpr int32_t kLogFormat = 2;
 
 // Channel names.
 inline constexpr const char* kChManifest = "NMPCM_MANIFEST";
@@ -38,6 +45,8 @@ inline constexpr const char* kChTiming = "NMPCM_TIMING";
 inline constexpr const char* kChWireTx = "NMPCM_WIRE_TX";  // host -> MCU
 inline constexpr const char* kChWireRx = "NMPCM_WIRE_RX";  // MCU -> host
 inline constexpr const char* kChSessionEnd = "NMPCM_SESSION_END";
+inline constexpr const char* kChReliability = "NMPCM_RELIABILITY";  // once, before the session end
+inline constexpr const char* kChMcuReset = "NMPCM_MCU_RESET";        // one per detected MCU reset
 
 // Thrown when a log cannot be written or read; what() names the file.
 class LogError : public std::runtime_error {
@@ -80,6 +89,21 @@ class Recorder {
   // Flushes and closes; further writes throw.
   void close();
 
+  // Writer thread (the real-time loop): from now on write() only encodes the event
+  // into a preallocated ring buffer (capacity_bytes; no allocation, no file I/O in
+  // the caller), and a thread of normal priority, on any CPU, writes the events in
+  // order and flushes them every kFlushEveryMs. A full ring makes write() wait for
+  // the writer (counted in ring_waits()). stop_writer_thread() (also close() and
+  // the destructor) drains the ring and joins. The log is byte-identical to a
+  // synchronous recording.
+  void start_writer_thread(size_t capacity_bytes = size_t{16} << 20);
+  void stop_writer_thread();
+  bool writer_thread_running() const { return writer_.joinable(); }
+  uint64_t ring_waits() const { return ring_waits_; }
+  ~Recorder();
+  Recorder(const Recorder&) = delete;
+  Recorder& operator=(const Recorder&) = delete;
+
   // Path of the log.
   const std::string& path() const { return path_; }
   // Events written so far.
@@ -87,11 +111,15 @@ class Recorder {
 
  private:
   void write_raw(const char* channel, int64_t utime_us, const void* data, int n);
+  void write_event(const char* channel, int64_t utime_us, const void* data, int n);
+  void ring_put(uint64_t pos, const void* data, size_t n);
+  void ring_get(uint64_t pos, void* out, size_t n) const;
+  void writer_loop();
   std::string path_;
   std::unique_ptr<lcm::LogFile> log_;
   std::vector<uint8_t> buffer_;
   nmpcm_lcm::wire_bytes_t wire_;
-  int64_t events_ = 0;
+  std::atomic<int64_t> events_{0};  // written by the writer thread while it runs
   std::chrono::steady_clock::time_point last_flush_ = std::chrono::steady_clock::now();
   struct Held {
     std::string channel;
@@ -100,6 +128,16 @@ class Recorder {
   };
   bool holding_ = false;
   std::vector<Held> held_;
+  // Writer thread: single producer (the session), single consumer (writer_).
+  std::vector<uint8_t> ring_;
+  std::atomic<uint64_t> head_{0};  // bytes produced (published with release)
+  std::atomic<uint64_t> tail_{0};  // bytes consumed
+  std::atomic<bool> stop_{false};
+  std::thread writer_;
+  std::mutex wake_mutex_;
+  std::condition_variable wake_;
+  std::exception_ptr writer_error_;
+  uint64_t ring_waits_ = 0;
 };
 
 // Everything a log holds, decoded, in file order per channel.
@@ -113,6 +151,9 @@ struct RunLog {
   std::vector<nmpcm_lcm::timing_t> timing;
   std::vector<nmpcm_lcm::wire_bytes_t> wire_tx;
   std::vector<nmpcm_lcm::wire_bytes_t> wire_rx;
+  std::vector<nmpcm_lcm::mcu_reset_t> mcu_resets;
+  bool has_reliability = false;
+  nmpcm_lcm::reliability_t reliability;
   bool has_end = false;
   nmpcm_lcm::session_end_t end;
   int64_t events = 0;          // all events read

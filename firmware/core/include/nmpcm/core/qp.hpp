@@ -346,6 +346,7 @@ class DenseQp {
   int8_t act_side_[kNv];     // q, +1 lower side, -1 upper side
   T u_[kNv];                 // q, multipliers (>= 0 for inequalities)
   int8_t state_[kNv + kNc];  // n + m: 0 inactive, +1 / -1 active side
+  int16_t first_[kNv];       // envelope of H (factorize())
   bool have_active_set_ = false;
   bool regularized_ = false;
   bool prepared_ = false;        // prepare_factorization() ran since the last solve()
@@ -417,18 +418,33 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
     if (h > max_diag) max_diag = h;
   }
   const T pivot_min = settings_.singular_tol * (max_diag > T(1) ? max_diag : T(1));
+  // Envelope: first_[i] = first k <= i with H(k, i) != 0. L keeps it (L(i, k) = 0 for
+  // k < first_[i]), so the dot products below start there: the NMPC's slacks, decoupled in
+  // H (first_ = i), cost nothing in either triangle.
+  for (int i = 0; i < n; ++i) {
+    int k = 0;
+    while (k < i && J_[k * kMaxVars + i] == T(0)) ++k;
+    first_[i] = static_cast<int16_t>(k);
+  }
   // L lower triangular, row-major so the inner products run along rows. H(i, j), i > j, is
   // H(j, i) of the upper triangle: row j of J_, contiguous in i.
   for (int j = 0; j < n; ++j) {
     T* lj = J_ + j * kMaxVars;
-    const T s = hdiag[j] + shift - dot(lj, lj, j);
+    const int fj = first_[j];
+    const T s = hdiag[j] + shift - dot(lj + fj, lj + fj, j - fj);
     if (!(s > pivot_min)) return false;
     const T ljj = std::sqrt(s);
     const T inv = T(1) / ljj;
     lj[j] = ljj;
     for (int i = j + 1; i < n; ++i) {
       T* li = J_ + i * kMaxVars;
-      li[j] = (lj[i] - dot(li, lj, j)) * inv;
+      const int fi = first_[i];
+      if (j < fi) {
+        li[j] = T(0);
+        continue;
+      }
+      const int f = fi > fj ? fi : fj;
+      li[j] = (lj[i] - dot(li + f, lj + f, j - f)) * inv;
     }
   }
   // In-place inverse of L, column by column: column j of Linv solves L x = e_j by forward
@@ -437,7 +453,8 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   for (int j = 0; j < n; ++j) {
     for (int i = j; i < n; ++i) {
       T* li = J_ + i * kMaxVars;
-      const T num = (i == j ? T(1) : T(0)) - dot(li + j, w_ + j, i - j);
+      const int f = first_[i] > j ? first_[i] : j;  // L(i, k) = 0 for k < first_[i]
+      const T num = (i == j ? T(1) : T(0)) - dot(li + f, w_ + f, i - f);
       const T x = num / li[i];
       w_[i] = x;
       li[j] = x;

@@ -23,10 +23,10 @@ if(NMPCM_SANITIZE AND NOT CMAKE_CROSSCOMPILING)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-# nmpcm_m7_size(target [RAM_BUDGET bytes] [FLASH_BUDGET bytes]): print
+# nmpcm_m7_size(target [RAM_BUDGET bytes] [FLASH_BUDGET bytes] [STACK_BYTES bytes]): print
 # arm-none-eabi-size after each link and fail the build over budget.
 function(nmpcm_m7_size target)
-  cmake_parse_arguments(ARG "" "RAM_BUDGET;FLASH_BUDGET" "" ${ARGN})
+  cmake_parse_arguments(ARG "" "RAM_BUDGET;FLASH_BUDGET;STACK_BYTES" "" ${ARGN})
   if(NOT CMAKE_CROSSCOMPILING)
     return()
   endif()
@@ -36,9 +36,12 @@ function(nmpcm_m7_size target)
   if(NOT ARG_FLASH_BUDGET)
     set(ARG_FLASH_BUDGET 0)
   endif()
+  if(NOT ARG_STACK_BYTES)
+    set(ARG_STACK_BYTES 0)
+  endif()
   add_custom_command(TARGET ${target} POST_BUILD
     COMMAND ${CMAKE_COMMAND} -DSIZE=${CMAKE_SIZE} -DFILE=$<TARGET_FILE:${target}>
-      -DRAM_BUDGET=${ARG_RAM_BUDGET} -DFLASH_BUDGET=${ARG_FLASH_BUDGET}
+      -DRAM_BUDGET=${ARG_RAM_BUDGET} -DFLASH_BUDGET=${ARG_FLASH_BUDGET} -DSTACK_BYTES=${ARG_STACK_BYTES}
       -P ${CMAKE_SOURCE_DIR}/cmake/size_report.cmake
     VERBATIM)
 endfunction()

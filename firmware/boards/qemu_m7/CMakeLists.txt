@@ -27,7 +27,8 @@ function(nmpcm_qemu_m7_image name)
     -Wl,--defsym=__stack_size=${ARG_STACK_BYTES}
     -Wl,-Map=$<TARGET_FILE:${name}>.map -Wl,--print-memory-usage)
   nmpcm_strict(${name})
-  nmpcm_m7_size(${name} RAM_BUDGET ${ARG_RAM_BUDGET} FLASH_BUDGET ${ARG_FLASH_BUDGET})
+  nmpcm_m7_size(${name} RAM_BUDGET ${ARG_RAM_BUDGET} FLASH_BUDGET ${ARG_FLASH_BUDGET}
+    STACK_BYTES ${ARG_STACK_BYTES})
 endfunction()
 
 # ---- Target test runner -----------------------------------------------------

@@ -14,6 +14,7 @@
 //       exploits its sparsity (identity blocks, zero blocks); the integrator stays generic.
 //   void input_bounds(T lo[kNu], T hi[kNu]) const;   hard input bounds
 // and optionally
+//   static constexpr bool state_coupling(int i, int j);   can f_i depend on x_j (df/dx pattern)
 //   void f_sens_structured(x, u, S, xdot, dS) const;
 //       f_sens() for the S the integrator passes (d x / d(x0, u) started from [I 0]), free to
 //       skip the columns that are structurally zero in such an S. Rk4 uses it when present
@@ -115,6 +116,15 @@ struct HasSecondOrderSens<
                            static_cast<typename Model::Scalar*>(nullptr),
                            static_cast<typename Model::Scalar*>(nullptr)))>>
     : std::bool_constant<HasCompactSens<Model>::value> {};
+
+// Detection of Model::state_coupling(i, j): static constexpr, true when f_i can depend on x_j
+// (the structural pattern of df/dx). The NMPC condenses on the states its cost and
+// constraints can see through it.
+template <class Model, class = void>
+struct HasStateCoupling : std::false_type {};
+template <class Model>
+struct HasStateCoupling<Model, std::void_t<decltype(Model::state_coupling(0, 0))>>
+    : std::true_type {};
 
 // The sensitivity right-hand side the integrator uses: the structured one when the model has it.
 template <class Model>

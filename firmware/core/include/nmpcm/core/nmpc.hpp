@@ -176,6 +176,7 @@ class Nmpc {
     }
     for (int j = 0; j < nyN_; ++j) QhN_[yNsel_[j]] += T(2) * c.WN[j];
     model_.input_bounds(ulo_, uhi_);
+    select_relevant_states(c);
 
     // Soft rows: one per finite side of each soft bound: sign * x[state] - s_j <= bound.
     ns_ = c.num_soft;
@@ -356,6 +357,43 @@ class Nmpc {
     ++nrows_;
   }
 
+  // R: the states with a cost weight or a soft bound, closed under the model's coupling (a state
+  // whose derivative depends on state j makes j relevant). A model without the
+  // state_coupling() hook (model.hpp) keeps all states.
+  void select_relevant_states(const Settings& c) {
+    bool rel[dim(kNx)] = {};
+    if constexpr (HasStateCoupling<Model>::value) {
+      for (int i = 0; i < kNx; ++i) rel[i] = Qh_[i] != T(0) || QhN_[i] != T(0);
+      for (int j = 0; j < c.num_soft; ++j) rel[c.soft[j].state] = true;
+      for (bool grown = true; grown;) {
+        grown = false;
+        for (int i = 0; i < kNx; ++i) {
+          if (!rel[i]) continue;
+          for (int j = 0; j < kNx; ++j) {
+            if (!rel[j] && Model::state_coupling(i, j)) rel[j] = grown = true;
+          }
+        }
+      }
+    } else {
+      for (int i = 0; i < kNx; ++i) rel[i] = true;
+    }
+    nrel_ = 0;
+    for (int i = 0; i < kNx; ++i) nrel_ += rel[i] ? 1 : 0;
+    // Pad R to kSmallNr with irrelevant states (linearize_and_condense), or take all states.
+    for (int i = 0; i < kNx && nrel_ < kSmallNr; ++i) {
+      if (!rel[i]) {
+        rel[i] = true;
+        ++nrel_;
+      }
+    }
+    if (nrel_ > kSmallNr) {
+      for (int i = 0; i < kNx; ++i) rel[i] = true;
+    }
+    nrel_ = 0;
+    for (int i = 0; i < kNx; ++i)
+      if (rel[i]) rel_[nrel_++] = i;
+  }
+
   // Previous solution one interval ahead; the last input and state are repeated.
   void shift() {
     for (int k = 0; k < N_; ++k)
@@ -374,8 +412,20 @@ class Nmpc {
     if (!std::isfinite(us_[0])) u0[kU1] = clip(model_.hover_thrust_N(), ulo_[0], uhi_[0]);
   }
 
-  // Integrate all intervals, condense the Hessian and the soft-constraint rows.
+  // Integrate all intervals, condense the Hessian and the soft-constraint rows, on the
+  // relevant states R with their count as a compile-time size (kSmallNr when R fits in it,
+  // padded with irrelevant states: still exact, they only cost work; all kNx states otherwise).
+  static constexpr int kSmallNr = kNx < 8 ? kNx : 8;
   void linearize_and_condense() {
+    if (nrel_ == kSmallNr) {
+      linearize_and_condense_on<kSmallNr>();
+    } else {
+      linearize_and_condense_on<kNx>();
+    }
+  }
+
+  template <int nr>
+  void linearize_and_condense_on() {
     const T ts = settings_.ts_s;
     for (int k = 0; k < N_; ++k) {
       T xn[dim(kNx)];
@@ -383,56 +433,76 @@ class Nmpc {
       for (int i = 0; i < kNx; ++i) gap_[k * kNx + i] = xn[i] - xs_[(k + 1) * kNx + i];
     }
     T* H = qp_.H();
-    // Backward Lyapunov recursion: L_N = QhN, L_i = Qh + A_i' L_{i+1} A_i; with it
-    // BtL_i = B_i' L_{i+1} and the diagonal blocks H_ii = Rh + B_i' L_{i+1} B_i.
+    // Only the relevant states R (configure(): the states the cost and the soft rows read,
+    // closed under the model's coupling) enter the condensed QP: rows R of A_k have nonzeros in
+    // the columns R only, so all products below run over R (8 of 12 states in the paper
+    // layout: z, vz, the angles and the rates). Ar_/Br_ hold the rows/columns R of A_k, B_k.
+    for (int k = 0; k < N_; ++k) {
+      const T* AB = AB_ + k * kNx * kNw;
+      T* Ar = Ar_ + k * kNx * kNx;
+      T* Br = Br_ + k * kNx * kNu;
+      for (int i = 0; i < nr; ++i) {
+        const T* row = AB + rel_[i] * kNw;
+        for (int j = 0; j < nr; ++j) Ar[i * nr + j] = row[rel_[j]];
+        for (int a = 0; a < kNu; ++a) Br[i * kNu + a] = row[kNx + a];
+      }
+    }
+    // Backward Lyapunov recursion on R: L_N = QhN, L_i = Qh + A_i' L_{i+1} A_i (symmetric:
+    // the upper triangle is formed and mirrored); with it BtL_i = B_i' L_{i+1} (nu x nr) and
+    // the diagonal blocks H_ii = Rh + B_i' L_{i+1} B_i.
     T L[dim(kNx * kNx)];
     T LA[dim(kNx * kNx)];
-    for (int i = 0; i < kNx * kNx; ++i) L[i] = T(0);
-    for (int i = 0; i < kNx; ++i) L[i * kNx + i] = QhN_[i];
+    for (int i = 0; i < nr * nr; ++i) L[i] = T(0);
+    for (int i = 0; i < nr; ++i) L[i * nr + i] = QhN_[rel_[i]];
     for (int i = N_ - 1; i >= 0; --i) {
-      const T* AB = AB_ + i * kNx * kNw;
+      const T* Ar = Ar_ + i * kNx * kNx;
+      const T* Br = Br_ + i * kNx * kNu;
       T* btl = BtL_ + i * kNu * kNx;
-      for (int a = 0; a < kNu; ++a) {
-        for (int c = 0; c < kNx; ++c) btl[a * kNx + c] = T(0);
-        for (int r = 0; r < kNx; ++r) {
-          const T b = AB[r * kNw + kNx + a];
+      for (int a = 0; a < kNu * nr; ++a) btl[a] = T(0);
+      for (int r = 0; r < nr; ++r) {
+        const T* lr = L + r * nr;  // L symmetric: B' L row a = sum_r B[r][a] L[r][:]
+        for (int a = 0; a < kNu; ++a) {
+          const T b = Br[r * kNu + a];
           if (b == T(0)) continue;  // structural zeros of B (most of them for the quadrotor)
-          const T* lr = L + r * kNx;  // L symmetric: B' L row a = sum_r B[r][a] L[r][:]
-          for (int c = 0; c < kNx; ++c) btl[a * kNx + c] += b * lr[c];
+          T* out = btl + a * nr;
+          for (int c = 0; c < nr; ++c) out[c] += b * lr[c];
         }
       }
       for (int a = 0; a < kNu; ++a) {
-        for (int b = 0; b < kNu; ++b) {
+        for (int b = a; b < kNu; ++b) {
           T acc = a == b ? Rh_[a] : T(0);
-          for (int r = 0; r < kNx; ++r) acc += btl[a * kNx + r] * AB[r * kNw + kNx + b];
+          for (int r = 0; r < nr; ++r) acc += btl[a * nr + r] * Br[r * kNu + b];
           H[(i * kNu + a) * kMaxVars + i * kNu + b] = acc;
+          H[(i * kNu + b) * kMaxVars + i * kNu + a] = acc;
         }
       }
       if (i == 0) break;
-      // LA = L * A, column by column of A so that A's structural zeros (about half of
-      // A for the quadrotor: identity blocks, decoupled rates) are skipped.
-      for (int r = 0; r < kNx * kNx; ++r) LA[r] = T(0);
-      for (int m = 0; m < kNx; ++m) {
-        const T* arow = AB + m * kNw;
-        for (int c = 0; c < kNx; ++c) {
-          const T a = arow[c];
-          if (a == T(0)) continue;
-          for (int r = 0; r < kNx; ++r) LA[r * kNx + c] += L[r * kNx + m] * a;
+      // LA = L * A by contiguous rows: LA[r][:] = sum_m L[r][m] A[m][:].
+      for (int r = 0; r < nr * nr; ++r) LA[r] = T(0);
+      for (int r = 0; r < nr; ++r) {
+        T* out = LA + r * nr;
+        for (int m = 0; m < nr; ++m) {
+          const T l = L[r * nr + m];
+          const T* arow = Ar + m * nr;
+          for (int c = 0; c < nr; ++c) out[c] += l * arow[c];
         }
       }
-      // L = Qh + A' LA
-      for (int r = 0; r < kNx * kNx; ++r) L[r] = T(0);
-      for (int m = 0; m < kNx; ++m) {
-        const T* arow = AB + m * kNw;
-        const T* larow = LA + m * kNx;
-        for (int r = 0; r < kNx; ++r) {
+      // L = Qh + A' LA, upper triangle, then mirrored.
+      for (int r = 0; r < nr * nr; ++r) L[r] = T(0);
+      for (int m = 0; m < nr; ++m) {
+        const T* arow = Ar + m * nr;
+        const T* larow = LA + m * nr;
+        for (int r = 0; r < nr; ++r) {
           const T a = arow[r];
           if (a == T(0)) continue;
-          T* out = L + r * kNx;
-          for (int c = 0; c < kNx; ++c) out[c] += a * larow[c];
+          T* out = L + r * nr;
+          for (int c = r; c < nr; ++c) out[c] += a * larow[c];
         }
       }
-      for (int r = 0; r < kNx; ++r) L[r * kNx + r] += Qh_[r];
+      for (int r = 0; r < nr; ++r) {
+        L[r * nr + r] += Qh_[rel_[r]];
+        for (int c = r + 1; c < nr; ++c) L[c * nr + r] = L[r * nr + c];
+      }
     }
     // Forward columns G = Gamma_{k,n} = A_{k-1}..A_{n+1} B_n (only one kept): off-diagonal
     // blocks H_{k-1,n} = BtL_{k-1} G and the soft rows sign * G[state] of stage k.
@@ -440,9 +510,10 @@ class Nmpc {
     T G[dim(kNx * kNu)];
     T G2[dim(kNx * kNu)];
     for (int n = 0; n < N_; ++n) {
-      const T* ABn = AB_ + n * kNx * kNw;
-      for (int r = 0; r < kNx; ++r)
-        for (int a = 0; a < kNu; ++a) G[r * kNu + a] = ABn[r * kNw + kNx + a];
+      // G rows are indexed by state; only the rows R are formed (the soft rows read R only).
+      const T* Brn = Br_ + n * kNx * kNu;
+      for (int i = 0; i < nr; ++i)
+        for (int a = 0; a < kNu; ++a) G[rel_[i] * kNu + a] = Brn[i * kNu + a];
       for (int k = n + 1; k <= N_; ++k) {
         for (int r = 0; r < nrows_; ++r) {
           T* row = Aqp + row_index(k, r) * kMaxVars + n * kNu;
@@ -452,27 +523,35 @@ class Nmpc {
         }
         if (k - 1 > n) {
           const T* btl = BtL_ + (k - 1) * kNu * kNx;
+          T hb[dim(kNu * kNu)] = {};
+          for (int i = 0; i < nr; ++i) {
+            const T* gi = G + rel_[i] * kNu;
+            for (int a = 0; a < kNu; ++a) {
+              const T bt = btl[a * nr + i];
+              for (int b = 0; b < kNu; ++b) hb[a * kNu + b] += bt * gi[b];
+            }
+          }
           for (int a = 0; a < kNu; ++a) {
             for (int b = 0; b < kNu; ++b) {
-              T acc = T(0);
-              for (int r = 0; r < kNx; ++r) acc += btl[a * kNx + r] * G[r * kNu + b];
-              H[((k - 1) * kNu + a) * kMaxVars + n * kNu + b] = acc;
-              H[(n * kNu + b) * kMaxVars + (k - 1) * kNu + a] = acc;
+              H[((k - 1) * kNu + a) * kMaxVars + n * kNu + b] = hb[a * kNu + b];
+              H[(n * kNu + b) * kMaxVars + (k - 1) * kNu + a] = hb[a * kNu + b];
             }
           }
         }
         if (k < N_) {
-          const T* ABk = AB_ + k * kNx * kNw;
-          for (int r = 0; r < kNx; ++r) {
+          const T* Ark = Ar_ + k * kNx * kNx;
+          for (int i = 0; i < nr; ++i) {
             T acc[dim(kNu)] = {};
-            for (int m = 0; m < kNx; ++m) {
-              const T a = ABk[r * kNw + m];
+            for (int m = 0; m < nr; ++m) {
+              const T a = Ark[i * nr + m];
               if (a == T(0)) continue;
-              for (int b = 0; b < kNu; ++b) acc[b] += a * G[m * kNu + b];
+              const T* gm = G + rel_[m] * kNu;
+              for (int b = 0; b < kNu; ++b) acc[b] += a * gm[b];
             }
-            for (int b = 0; b < kNu; ++b) G2[r * kNu + b] = acc[b];
+            for (int b = 0; b < kNu; ++b) G2[rel_[i] * kNu + b] = acc[b];
           }
-          for (int i = 0; i < kNx * kNu; ++i) G[i] = G2[i];
+          for (int i = 0; i < nr; ++i)
+            for (int b = 0; b < kNu; ++b) G[rel_[i] * kNu + b] = G2[rel_[i] * kNu + b];
         }
       }
     }
@@ -792,7 +871,11 @@ class Nmpc {
   // Linearisation.
   T AB_[dim(kMaxHorizon * kNx * kNw)] = {};  // N x (nx x (nx+nu)): [A_k B_k]
   T gap_[dim(kMaxHorizon * kNx)] = {};       // N x nx: phi(x_k,u_k) - x_{k+1}
-  T BtL_[dim(kMaxHorizon * kNu * kNx)] = {}; // N x (nu x nx): B_i' L_{i+1}
+  T BtL_[dim(kMaxHorizon * kNu * kNx)] = {}; // N x (nu x nr): B_i' L_{i+1} on R
+  T Ar_[dim(kMaxHorizon * kNx * kNx)] = {};  // N x (nr x nr): rows/columns R of A_k
+  T Br_[dim(kMaxHorizon * kNx * kNu)] = {};  // N x (nr x nu): rows R of B_k
+  int nrel_ = kNx;                           // relevant states R (see linearize_and_condense)
+  int rel_[dim(kNx)] = {};
   T e_[dim((kMaxHorizon + 1) * kNx)] = {};   // (N+1) x nx: free response to dx0 and the gaps
   T dx_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx: state step
   // Line-search trial point (solve_to_convergence only).

@@ -255,6 +255,14 @@ class QuadModel {
     dS[kPsiDot * nc + 9] += inv_izz_;
   }
 
+  // Structural pattern of df/dx (model.hpp): position' = velocity, angles' = rates, the
+  // translational accelerations read the angles, the rotational ones the rates.
+  static constexpr bool state_coupling(int i, int j) {
+    if (i < 6) return j == i + 6;
+    if (i < 9) return j >= kPhi && j <= kPsi;
+    return j >= kPhiDot && j <= kPsiDot;
+  }
+
   // Second-order structure (model.hpp): x = [q; v] with q = [position, angles] and
   // v = [velocity, Euler rates] = q'. The accelerations read only the angles and the rates.
   static constexpr int kNq = 6;

@@ -49,9 +49,14 @@ class Nmpc {
   static constexpr int kMaxSoft = 4;        // soft-bounded states
   static constexpr int kMaxRowsPerStage = 2 * kMaxSoft;
   static constexpr int kMaxVars = kMaxHorizon * kNu + kMaxSoft;
-  static constexpr int kMaxCons = kMaxHorizon * kMaxRowsPerStage;
+  // QP rows: one two-sided row per stage and soft bound, lower - s <= x_k[state] <= upper + s
+  // (Gamma du + s >= ..., Gamma du - s <= ...: the prefix Gamma_k[state] stored once). The
+  // state at stage k depends on du_0..du_{k-1} only, so the row of stage k is a prefix of
+  // k * nu coefficients: the row store holds kMaxSoft * nu * N (N + 1) / 2 values.
+  static constexpr int kMaxCons = kMaxHorizon * kMaxSoft;
+  static constexpr int kRowStore = kMaxSoft * kNu * kMaxHorizon * (kMaxHorizon + 1) / 2;
   static_assert(kMaxHorizon >= 1, "horizon");
-  using Qp = DenseQp<T, kMaxVars, kMaxCons>;
+  using Qp = DenseQp<T, kMaxVars, kMaxCons, kRowStore>;
   using Integrator = Rk4<Model, kIntegratorSteps>;
   // Bound value meaning "no bound" for soft bounds.
   static constexpr T kNoBound = T(1e30);
@@ -178,7 +183,8 @@ class Nmpc {
     model_.input_bounds(ulo_, uhi_);
     select_relevant_states(c);
 
-    // Soft rows: one per finite side of each soft bound: sign * x[state] - s_j <= bound.
+    // One-sided soft rows (for violation(), the line search's merit): one per finite side of
+    // each soft bound: sign * x[state] - s_j <= bound. The QP takes them as two-sided rows.
     ns_ = c.num_soft;
     nrows_ = 0;
     for (int j = 0; j < ns_; ++j) {
@@ -186,12 +192,12 @@ class Nmpc {
       if (c.soft[j].lower > -kNoBound) add_row(c.soft[j].state, T(-1), -c.soft[j].lower, j);
     }
     nvars_ = N_ * kNu + ns_;
-    ncons_ = N_ * nrows_;
+    ncons_ = N_ * ns_;
     qp_.resize(nvars_, ncons_);
-    T* A = qp_.A();
-    for (int i = 0; i < ncons_ * kMaxVars; ++i) A[i] = T(0);
     for (int k = 1; k <= N_; ++k) {
-      for (int r = 0; r < nrows_; ++r) A[row_index(k, r) * kMaxVars + N_ * kNu + row_slack_[r]] = T(-1);
+      for (int j = 0; j < ns_; ++j) {
+        qp_.set_row(qp_row(k, j), soft_row_offset(k, j), k * kNu, N_ * kNu + j, T(1), T(-1));
+      }
     }
 
     // Initial guess: hover at the origin, zero references except hover thrust.
@@ -347,7 +353,12 @@ class Nmpc {
 
  private:
   static T clip(T v, T lo, T hi) { return v < lo ? lo : (v > hi ? hi : v); }
-  int row_index(int stage, int r) const { return (stage - 1) * nrows_ + r; }
+  // QP row of soft bound j at stage k (1..N), and where its prefix Gamma_k[state] starts in
+  // the QP's row store (stage by stage, the ns_ prefixes of k * nu values of stage k).
+  int qp_row(int stage, int j) const { return (stage - 1) * ns_ + j; }
+  int soft_row_offset(int stage, int j) const {
+    return ns_ * kNu * (stage - 1) * stage / 2 + j * stage * kNu;
+  }
 
   void add_row(int state, T sign, T bound, int slack) {
     row_state_[nrows_] = state;
@@ -436,17 +447,7 @@ class Nmpc {
     // Only the relevant states R (configure(): the states the cost and the soft rows read,
     // closed under the model's coupling) enter the condensed QP: rows R of A_k have nonzeros in
     // the columns R only, so all products below run over R (8 of 12 states in the paper
-    // layout: z, vz, the angles and the rates). Ar_/Br_ hold the rows/columns R of A_k, B_k.
-    for (int k = 0; k < N_; ++k) {
-      const T* AB = AB_ + k * kNx * kNw;
-      T* Ar = Ar_ + k * kNx * kNx;
-      T* Br = Br_ + k * kNx * kNu;
-      for (int i = 0; i < nr; ++i) {
-        const T* row = AB + rel_[i] * kNw;
-        for (int j = 0; j < nr; ++j) Ar[i * nr + j] = row[rel_[j]];
-        for (int a = 0; a < kNu; ++a) Br[i * kNu + a] = row[kNx + a];
-      }
-    }
+    // layout: z, vz, the angles and the rates). Ar, Br: rows/columns R of A_i, B_i.
     // Backward Lyapunov recursion on R: L_N = QhN, L_i = Qh + A_i' L_{i+1} A_i (symmetric:
     // the upper triangle is formed and mirrored); with it BtL_i = B_i' L_{i+1} (nu x nr) and
     // the diagonal blocks H_ii = Rh + B_i' L_{i+1} B_i.
@@ -455,8 +456,13 @@ class Nmpc {
     for (int i = 0; i < nr * nr; ++i) L[i] = T(0);
     for (int i = 0; i < nr; ++i) L[i * nr + i] = QhN_[rel_[i]];
     for (int i = N_ - 1; i >= 0; --i) {
-      const T* Ar = Ar_ + i * kNx * kNx;
-      const T* Br = Br_ + i * kNx * kNu;
+      T Ar[dim(nr * nr)];
+      T Br[dim(nr * kNu)];
+      for (int r = 0; r < nr; ++r) {
+        const T* row = AB_ + i * kNx * kNw + rel_[r] * kNw;
+        for (int c = 0; c < nr; ++c) Ar[r * nr + c] = row[rel_[c]];
+        for (int a = 0; a < kNu; ++a) Br[r * kNu + a] = row[kNx + a];
+      }
       T* btl = BtL_ + i * kNu * kNx;
       for (int a = 0; a < kNu * nr; ++a) btl[a] = T(0);
       for (int r = 0; r < nr; ++r) {
@@ -506,20 +512,19 @@ class Nmpc {
     }
     // Forward columns G = Gamma_{k,n} = A_{k-1}..A_{n+1} B_n (only one kept): off-diagonal
     // blocks H_{k-1,n} = BtL_{k-1} G and the soft rows sign * G[state] of stage k.
-    T* Aqp = qp_.A();
+    T* Aqp = qp_.row_store();
     T G[dim(kNx * kNu)];
     T G2[dim(kNx * kNu)];
     for (int n = 0; n < N_; ++n) {
       // G rows are indexed by state; only the rows R are formed (the soft rows read R only).
-      const T* Brn = Br_ + n * kNx * kNu;
+      const T* ABn = AB_ + n * kNx * kNw;
       for (int i = 0; i < nr; ++i)
-        for (int a = 0; a < kNu; ++a) G[rel_[i] * kNu + a] = Brn[i * kNu + a];
+        for (int a = 0; a < kNu; ++a) G[rel_[i] * kNu + a] = ABn[rel_[i] * kNw + kNx + a];
       for (int k = n + 1; k <= N_; ++k) {
-        for (int r = 0; r < nrows_; ++r) {
-          T* row = Aqp + row_index(k, r) * kMaxVars + n * kNu;
-          const T sg = row_sign_[r];
-          const T* gs = G + row_state_[r] * kNu;
-          for (int a = 0; a < kNu; ++a) row[a] = sg * gs[a];
+        for (int j = 0; j < ns_; ++j) {
+          T* row = Aqp + soft_row_offset(k, j) + n * kNu;
+          const T* gs = G + settings_.soft[j].state * kNu;
+          for (int a = 0; a < kNu; ++a) row[a] = gs[a];
         }
         if (k - 1 > n) {
           const T* btl = BtL_ + (k - 1) * kNu * kNx;
@@ -539,11 +544,12 @@ class Nmpc {
           }
         }
         if (k < N_) {
-          const T* Ark = Ar_ + k * kNx * kNx;
+          const T* ABk = AB_ + k * kNx * kNw;
           for (int i = 0; i < nr; ++i) {
             T acc[dim(kNu)] = {};
+            const T* arow = ABk + rel_[i] * kNw;
             for (int m = 0; m < nr; ++m) {
-              const T a = Ark[i * nr + m];
+              const T a = arow[rel_[m]];
               if (a == T(0)) continue;
               const T* gm = G + rel_[m] * kNu;
               for (int b = 0; b < kNu; ++b) acc[b] += a * gm[b];
@@ -584,7 +590,9 @@ class Nmpc {
 
   // Gradient, constraint bounds and the QP for the initial-state step dx0.
   SolverStatus solve_qp(const T dx0[dim(kNx)]) {
-    // e_k: state deviation with zero input step, e_0 = dx0, e_{k+1} = A_k e_k + gap_k.
+    // e_k: state deviation with zero input step, e_0 = dx0, e_{k+1} = A_k e_k + gap_k. It lives
+    // in dx_ (the state step, which compute_step() writes only after the QP).
+    T* const e_ = dx_;
     for (int i = 0; i < kNx; ++i) e_[i] = dx0[i];
     for (int k = 0; k < N_; ++k) {
       const T* AB = AB_ + k * kNx * kNw;
@@ -627,15 +635,17 @@ class Nmpc {
     }
     const int s0 = N_ * kNu;
     for (int j = 0; j < ns_; ++j) g[s0 + j] = settings_.slack_l1;
-    // Soft rows: sign * (xbar + e + Gamma du)[state] - s <= bound.
+    // Soft rows: lower - s <= (xbar + e + Gamma du)[state] <= upper + s, as bounds on Gamma du
+    // (+ s on the lower side, - s on the upper side).
     T* lbA = qp_.lbA();
     T* ubA = qp_.ubA();
     for (int k = 1; k <= N_; ++k) {
-      for (int r = 0; r < nrows_; ++r) {
-        const int st = row_state_[r];
-        const int ri = row_index(k, r);
-        lbA[ri] = -kQpInfinity;
-        ubA[ri] = row_bound_[r] - row_sign_[r] * (xs_[k * kNx + st] + e_[k * kNx + st]);
+      for (int j = 0; j < ns_; ++j) {
+        const SoftBound& sb = settings_.soft[j];
+        const T x = xs_[k * kNx + sb.state] + e_[k * kNx + sb.state];
+        const int ri = qp_row(k, j);
+        lbA[ri] = sb.lower > -kNoBound ? sb.lower - x : -kQpInfinity;
+        ubA[ri] = sb.upper < kNoBound ? sb.upper - x : kQpInfinity;
       }
     }
     const QpStatus qs = qp_.solve(settings_.max_qp_iterations, warm_);
@@ -872,12 +882,10 @@ class Nmpc {
   T AB_[dim(kMaxHorizon * kNx * kNw)] = {};  // N x (nx x (nx+nu)): [A_k B_k]
   T gap_[dim(kMaxHorizon * kNx)] = {};       // N x nx: phi(x_k,u_k) - x_{k+1}
   T BtL_[dim(kMaxHorizon * kNu * kNx)] = {}; // N x (nu x nr): B_i' L_{i+1} on R
-  T Ar_[dim(kMaxHorizon * kNx * kNx)] = {};  // N x (nr x nr): rows/columns R of A_k
-  T Br_[dim(kMaxHorizon * kNx * kNu)] = {};  // N x (nr x nu): rows R of B_k
   int nrel_ = kNx;                           // relevant states R (see linearize_and_condense)
   int rel_[dim(kNx)] = {};
-  T e_[dim((kMaxHorizon + 1) * kNx)] = {};   // (N+1) x nx: free response to dx0 and the gaps
-  T dx_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx: state step
+  T dx_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx: state step; during solve_qp() the
+                                             // free response e to dx0 and the gaps
   // Line-search trial point (solve_to_convergence only).
   T xt_[dim((kMaxHorizon + 1) * kNx)] = {};
   T ut_[dim(kMaxHorizon * kNu)] = {};

@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Repeatable instruction counts of the NMPC's real-time iteration on the host:
 # nmpcm-bench runs exactly K closed-loop RTIs of the paper step under callgrind, which
-# collects only inside rti_once() (prepare + feedback, the firmware's per-tick work).
+# collects only inside bench_prepare() and bench_feedback() (prepare + feedback, the
+# firmware's per-tick work; the bench's timing calls are not counted). nmpcm-bench dumps the
+# counters after each half (CALLGRIND_DUMP_STATS), so every RTI is counted on its own: the
+# script prints the median, p99 and max over the K RTIs, for the whole RTI and per half.
 #
 #   scripts/bench_callgrind.sh [N] [integrator_steps] [K] [float|double] [paper|full]
 #   defaults:                   10  5                  200  float          paper
@@ -18,17 +21,32 @@ command -v valgrind >/dev/null || { echo "valgrind not installed" >&2; exit 1; }
 [ -x "$bench" ] || { echo "no $bench: build the nmpcm-bench target first" >&2; exit 1; }
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-valgrind --tool=callgrind --toggle-collect='*rti_once*' --callgrind-out-file="$out/cg.out" \
+valgrind --tool=callgrind --toggle-collect='*bench_prepare*' --toggle-collect='*bench_feedback*' \
+  --callgrind-out-file="$out/cg.out" \
   "$bench" --horizon "$N" --integrator-steps "$S" --iterations "$K" --precision "$P" --layout "$L" \
   >"$out/stdout" 2>"$out/stderr" || { cat "$out/stderr" >&2; exit 1; }
-total=$(callgrind_annotate "$out/cg.out" 2>/dev/null | awk '/PROGRAM TOTALS/ {gsub(",", "", $1); print $1; exit}')
-[ -n "$total" ] || { echo "could not read callgrind totals" >&2; exit 1; }
-# Split prepare / feedback: inclusive counts of the bench's two non-inlined wrappers.
-incl=$(callgrind_annotate --inclusive=yes "$out/cg.out" 2>/dev/null)
-prep=$(echo "$incl" | awk '/bench_prepare</ {gsub(",", "", $1); print $1; exit}')
-fb=$(echo "$incl" | awk '/bench_feedback</ {gsub(",", "", $1); print $1; exit}')
-echo "N=$N integrator_steps=$S precision=$P layout=$L RTIs=$K"
-echo "instructions per RTI (prepare + feedback): $((total / K))"
-[ -n "$prep" ] && echo "  prepare:  $((prep / K))"
-[ -n "$fb" ] && echo "  feedback: $((fb / K))"
+# One dump per half RTI, in order: cg.out.1 (prepare 1), cg.out.2 (feedback 1), ...; the last
+# file (cg.out, program end) holds nothing collected. Each dump's "totals:" is its count.
+: >"$out/counts"
+for ((i = 1; i <= 2 * K; ++i)); do
+  f="$out/cg.out.$i"
+  [ -f "$f" ] || { echo "missing callgrind dump $f (nmpcm-bench built without valgrind/callgrind.h?)" >&2; exit 1; }
+  desc=$(awk '/^desc: Trigger: Client Request:/ {print $NF; exit}' "$f")
+  tot=$(awk '/^(totals|summary):/ {print $2; exit}' "$f")
+  echo "$desc ${tot:-0}" >>"$out/counts"
+done
+awk -v N="$N" -v S="$S" -v P="$P" -v L="$L" -v K="$K" '
+  function stats(a, n, name,   i, j, t, med, p99) {
+    for (i = 2; i <= n; ++i) { t = a[i]; for (j = i - 1; j >= 1 && a[j] > t; --j) a[j + 1] = a[j]; a[j + 1] = t }
+    med = (n % 2) ? a[(n + 1) / 2] : (a[n / 2] + a[n / 2 + 1]) / 2
+    p99 = a[int(0.99 * n + 0.999999)]
+    printf "  %-9s median %8d  p99 %8d  max %8d\n", name, med, p99, a[n]
+  }
+  $1 == "prepare" { np++; pr[np] = $2 }
+  $1 == "feedback" { nf++; fb[nf] = $2; rt[nf] = pr[nf] + $2 }
+  END {
+    printf "N=%s integrator_steps=%s precision=%s layout=%s RTIs=%s\n", N, S, P, L, K
+    print "instructions per RTI (callgrind, over the closed-loop run):"
+    stats(rt, nf, "RTI"); stats(pr, np, "prepare"); stats(fb, nf, "feedback")
+  }' "$out/counts"
 cat "$out/stdout"

@@ -8,8 +8,8 @@
 //   nmpcm-bench --horizon 10 --integrator-steps 5 --iterations 200 --precision float
 //                                     exactly 200 closed-loop RTIs of one configuration and
 //                                     nothing else (for valgrind --tool=callgrind, see
-//                                     scripts/bench_callgrind.sh: rti_once() is the function
-//                                     to collect)
+//                                     scripts/bench_callgrind.sh: bench_prepare() and
+//                                     bench_feedback() are the functions to collect)
 //
 // Every configuration is Nmpc<T, 20, S> run with horizon N (the loops run over N only);
 // the workspace column is sizeof(Nmpc<T, N, S>), the memory of an image built for that N.
@@ -23,6 +23,13 @@
 #include <string>
 #include <utility>
 #include <vector>
+
+#if __has_include(<valgrind/callgrind.h>)
+#include <valgrind/callgrind.h>
+#define NMPCM_BENCH_DUMP(what) CALLGRIND_DUMP_STATS_AT(what)
+#else
+#define NMPCM_BENCH_DUMP(what) ((void)0)
+#endif
 
 #include "nmpcm/core/integrator.hpp"
 #include "nmpcm/core/nmpc.hpp"
@@ -83,7 +90,10 @@ __attribute__((noinline)) core::SolverStatus bench_feedback(C* c, const typename
   return c->feedback(x, u);
 }
 
-// The measured unit: what the firmware does per tick, one function so callgrind can count it.
+// The measured unit: what the firmware does per tick. Under callgrind (scripts/bench_callgrind.sh
+// collects inside bench_prepare and bench_feedback only) the counters are dumped after each
+// half, so every RTI's prepare and feedback counts land in their own dump (outside valgrind
+// the client requests are a few no-op instructions).
 template <class C>
 __attribute__((noinline)) core::SolverStatus rti_once(C* c, const typename C::Scalar* x,
                                                       typename C::Scalar* u, double* prep_us,
@@ -91,8 +101,10 @@ __attribute__((noinline)) core::SolverStatus rti_once(C* c, const typename C::Sc
   const auto t0 = Clock::now();
   bench_prepare(c);
   const auto t1 = Clock::now();
+  NMPCM_BENCH_DUMP("prepare");
   const core::SolverStatus st = bench_feedback(c, x, u);
   const auto t2 = Clock::now();
+  NMPCM_BENCH_DUMP("feedback");
   *prep_us = std::chrono::duration<double, std::micro>(t1 - t0).count();
   *fb_us = std::chrono::duration<double, std::micro>(t2 - t1).count();
   return st;

@@ -24,7 +24,7 @@
 #include <utility>
 #include <vector>
 
-#if __has_include(<valgrind/callgrind.h>)
+#if !defined(NMPCM_BENCH_NO_DUMP) && __has_include(<valgrind/callgrind.h>)
 #include <valgrind/callgrind.h>
 #define NMPCM_BENCH_DUMP(what) CALLGRIND_DUMP_STATS_AT(what)
 #else

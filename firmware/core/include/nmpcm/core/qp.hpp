@@ -119,6 +119,7 @@ class DenseQp {
     have_active_set_ = false;
     prepared_ = false;
     h_is_input_ = true;
+    factor_bad_ = false;
     iterations_ = 0;
   }
 
@@ -128,6 +129,7 @@ class DenseQp {
   // Problem data, written by the caller before solve().
   T* H() {  // kMaxVars x kMaxVars, upper triangle read; marks H as new
     h_is_input_ = true;
+    factor_bad_ = false;
     return J_;
   }
   T* g() { return g_; }      // n
@@ -311,6 +313,8 @@ class DenseQp {
   }
 
   bool factorize(T shift);
+  bool permute_for_bounds(int prev_q);
+  void unpermute_rows();
   bool add_active(int id, int side, T multiplier);
   void drop_active(int k);
   void solve_eqp(const T* gw);
@@ -347,11 +351,13 @@ class DenseQp {
   T u_[kNv];                 // q, multipliers (>= 0 for inequalities)
   int8_t state_[kNv + kNc];  // n + m: 0 inactive, +1 / -1 active side
   int16_t first_[kNv];       // envelope of H (factorize())
+  int16_t perm_[kNv];        // factorisation order: position i holds variable perm_[i]
   bool have_active_set_ = false;
   bool regularized_ = false;
   bool prepared_ = false;        // prepare_factorization() ran since the last solve()
   bool prepared_warm_ = false;   // ... and re-added a previous active set
   bool h_is_input_ = true;       // J_ holds H (not a factorisation)
+  bool factor_bad_ = false;      // J_ holds neither (a permuted H that did not factorise)
   QpStatus prepare_status_ = QpStatus::kOptimal;
   T prox_eps_ = T(0);
 
@@ -480,6 +486,105 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
     }
   }
   return true;
+}
+
+// Warm-start bounds for free: with J(v, c) = Linv(n-1-c, v), the bound on the variable at
+// factorisation position p has d = J'e_v zero beyond column n-1-p, so if the k-th bound to be
+// re-added sits at position n-1-k it needs no rotation at all. When the natural order would
+// need many rotations (active bounds on early variables: the NMPC's first inputs), H is
+// permuted symmetrically into that order here (the bounds in re-add order from the end, the
+// other variables in natural order before them) and J's rows are permuted back after the
+// factorisation (unpermute_rows). The warm-start set is already sorted (bounds first).
+// Returns whether it permuted.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
+  const int n = n_;
+  // The bounds in re-add order (state_ marks them; cleared again below).
+  int nb = 0;
+  long rotations = 0;  // rotations the natural order would need
+  for (int k = 0; k < prev_q && act_id_[k] < n; ++k) {
+    const int v = act_id_[k];
+    if (state_[v] != 0 || !std::isfinite(bound_value(v, act_side_[k]))) continue;
+    state_[v] = 1;
+    const int r = (n - 1 - v) - nb;
+    if (r > 0) rotations += r;
+    perm_[n - 1 - nb] = static_cast<int16_t>(v);
+    ++nb;
+  }
+  for (int v = n - 1; v >= 0; --v) {
+    if (state_[v] != 0 || !is_equality(v) || !std::isfinite(lb_[v])) continue;
+    state_[v] = 1;
+    const int r = (n - 1 - v) - nb;
+    if (r > 0) rotations += r;
+    perm_[n - 1 - nb] = static_cast<int16_t>(v);
+    ++nb;
+  }
+  // A rotation costs ~n multiply-adds on J, the permutation ~3 n^2 moves.
+  const bool worth = rotations > 3 * static_cast<long>(n);
+  if (worth) {
+    int p = 0;
+    for (int v = 0; v < n; ++v) {
+      if (state_[v] == 0) perm_[p++] = static_cast<int16_t>(v);
+    }
+  }
+  for (int v = 0; v < n; ++v) state_[v] = 0;
+  if (!worth) return false;
+  // Full symmetric square from the upper triangle, then rows and columns into perm_ order:
+  // M(i, j) = H(perm_[i], perm_[j]). Rows by cycles ("pull": position i takes the row at
+  // perm_[i]; state_ marks the done positions), columns through w_.
+  for (int i = 0; i < n; ++i)
+    for (int j = i + 1; j < n; ++j) J(j, i) = J(i, j);
+  for (int i0 = 0; i0 < n; ++i0) {
+    if (state_[i0] != 0 || perm_[i0] == i0) continue;
+    T* r0 = J_ + i0 * kMaxVars;
+    for (int c = 0; c < n; ++c) w_[c] = r0[c];
+    int i = i0;
+    for (;;) {
+      state_[i] = 1;
+      const int src = perm_[i];
+      if (src == i0) break;
+      T* ri = J_ + i * kMaxVars;
+      const T* rs = J_ + src * kMaxVars;
+      for (int c = 0; c < n; ++c) ri[c] = rs[c];
+      i = src;
+    }
+    T* ri = J_ + i * kMaxVars;
+    for (int c = 0; c < n; ++c) ri[c] = w_[c];
+  }
+  for (int v = 0; v < n; ++v) state_[v] = 0;
+  for (int i = 0; i < n; ++i) {
+    T* ri = J_ + i * kMaxVars;
+    for (int c = 0; c < n; ++c) w_[c] = ri[perm_[c]];
+    for (int c = 0; c < n; ++c) ri[c] = w_[c];
+  }
+  return true;
+}
+
+// J's rows back to the variables' order: the row at position i belongs to variable perm_[i]
+// ("push" along the cycles, w_ holding the row in flight).
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::unpermute_rows() {
+  const int n = n_;
+  for (int i0 = 0; i0 < n; ++i0) {
+    if (state_[i0] != 0 || perm_[i0] == i0) continue;
+    const T* r0 = J_ + i0 * kMaxVars;
+    for (int c = 0; c < n; ++c) w_[c] = r0[c];
+    state_[i0] = 1;
+    int j = perm_[i0];
+    while (j != i0) {
+      T* rj = J_ + j * kMaxVars;
+      for (int c = 0; c < n; ++c) {
+        const T t = rj[c];
+        rj[c] = w_[c];
+        w_[c] = t;
+      }
+      state_[j] = 1;
+      j = perm_[j];
+    }
+    T* ri = J_ + i0 * kMaxVars;
+    for (int c = 0; c < n; ++c) ri[c] = w_[c];
+  }
+  for (int v = 0; v < n; ++v) state_[v] = 0;
 }
 
 // Add the oriented constraint whose d = J'n is in d_. Zeroes d_[q+1..n-1]
@@ -773,34 +878,10 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   prepared_warm_ = warm;
   for (int i = 0; i < n + m; ++i) state_[i] = 0;
   if (!matrices_finite()) return prepare_status_ = QpStatus::kNanDetected;
-  // Factorise (unless H is unchanged since the last factorisation: any J with J'HJ = I is a
-  // valid start, so the rotated J of the last solve is reused); a singular H gets the
-  // proximal term eps I.
-  if (h_is_input_) {
-    T* hdiag = R_;  // diag(H), for a retry with a shift
-    for (int i = 0; i < n; ++i) hdiag[i] = J_[i * kMaxVars + i];
-    prox_eps_ = T(0);
-    regularized_ = false;
-    if (!factorize(T(0))) {
-      T max_diag = T(1);
-      for (int i = 0; i < n; ++i) {
-        const T h = hdiag[i];
-        if (h > max_diag) max_diag = h;
-      }
-      prox_eps_ = settings_.prox_eps_rel * max_diag;
-      regularized_ = true;
-      if (!factorize(prox_eps_)) {
-        return prepare_status_ = QpStatus::kNanDetected;  // H indefinite or not symmetric
-      }
-    }
-    h_is_input_ = false;
-  }
-
-  // The previous active set, in place (entry k is read before add_active() writes entry
-  // q_ <= k), then the equal simple bounds not in it (never dropped). The general rows'
-  // bounds are not known yet: solve() drops a re-added row whose side is now infinite.
-  // Bounds first, from the last variable down (cheap with the factorisation's column order),
-  // then the rows in their previous order (insertion sort: stable, q is small).
+  if (!h_is_input_ && factor_bad_) return prepare_status_ = QpStatus::kNanDetected;
+  // Warm-start order: bounds first, from the last variable down (cheap with the
+  // factorisation's column order), then the rows in their previous order (insertion sort:
+  // stable, q is small).
   for (int k = 1; k < prev_q; ++k) {
     const int16_t id = act_id_[k];
     const int8_t side = act_side_[k];
@@ -814,6 +895,43 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
     act_id_[l + 1] = id;
     act_side_[l + 1] = side;
   }
+  // Factorise (unless H is unchanged since the last factorisation: any J with J'HJ = I is a
+  // valid start, so the rotated J of the last solve is reused); a singular H gets the
+  // proximal term eps I.
+  if (h_is_input_) {
+    const bool permuted = permute_for_bounds(prev_q);
+    T* hdiag = R_;  // diag(H), for a retry with a shift
+    for (int i = 0; i < n; ++i) hdiag[i] = J_[i * kMaxVars + i];
+    prox_eps_ = T(0);
+    regularized_ = false;
+    if (!factorize(T(0))) {
+      T max_diag = T(1);
+      for (int i = 0; i < n; ++i) {
+        const T h = hdiag[i];
+        if (h > max_diag) max_diag = h;
+      }
+      prox_eps_ = settings_.prox_eps_rel * max_diag;
+      regularized_ = true;
+      if (!factorize(prox_eps_)) {
+        // H indefinite or not symmetric. A permuted H is not the caller's any more: a solve
+        // without a new H reports the same.
+        if (permuted) {
+          h_is_input_ = false;
+          factor_bad_ = true;
+        }
+        return prepare_status_ = QpStatus::kNanDetected;
+      }
+    }
+    if (permuted) unpermute_rows();
+    h_is_input_ = false;
+    factor_bad_ = false;
+  }
+
+  // The previous active set, in place (entry k is read before add_active() writes entry
+  // q_ <= k), then the equal simple bounds not in it (never dropped). The general rows'
+  // bounds are not known yet: solve() drops a re-added row whose side is now infinite.
+  // Bounds first, from the last variable down (cheap with the factorisation's column order),
+  // then the rows in their previous order (insertion sort: stable, q is small).
   for (int k = 0; k < prev_q; ++k) {
     const int id = act_id_[k];
     const int side = act_side_[k];

@@ -516,3 +516,44 @@ TYPED_TEST(QpTest, UnchangedHessianReusesTheFactorisation) {
 
 }  // namespace
 }  // namespace nmpcm::core
+
+namespace nmpcm::core {
+namespace {
+
+// Warm start with many active bounds on the first variables (the NMPC's saturated first
+// inputs): the factorisation is permuted so that they are re-added without rotations. The
+// warm solve of the same problem needs no iteration and agrees with a cold solve; a nearby
+// problem meets KKT.
+TYPED_TEST(QpTest, WarmStartWithEarlyBoundsActiveAgreesWithColdStart) {
+  using T = TypeParam;
+  static Qp<T> warm;
+  static Qp<T> cold;
+  for (uint64_t seed = 1; seed <= 6; ++seed) {
+    SCOPED_TRACE(seed);
+    random_problem(&warm, kN, 6, seed, 0.3);
+    for (int i = 0; i < kN / 2; ++i) warm.g()[i] = T(i % 2 == 0 ? 400 : -400);
+    ASSERT_EQ(warm.solve(500, false), QpStatus::kOptimal);
+    int early = 0;
+    for (int i = 0; i < kN / 2; ++i) early += warm.bound_multipliers()[i] != T(0);
+    ASSERT_GE(early, kN / 3);
+    // Same problem, H written again (a new factorisation, permuted for the warm-start bounds).
+    set_hessian(&warm, hessians().at(&warm));
+    ASSERT_EQ(warm.solve(500, true), QpStatus::kOptimal);
+    EXPECT_EQ(warm.iterations(), 0);
+    expect_kkt(warm);
+    // A nearby problem, warm, against the same problem solved cold.
+    Rng rng(seed + 11);
+    for (int i = 0; i < kN; ++i) warm.g()[i] += T(rng.uniform(-20, 20));
+    set_hessian(&warm, hessians().at(&warm));
+    ASSERT_EQ(warm.solve(500, true), QpStatus::kOptimal);
+    expect_kkt(warm);
+    random_problem(&cold, kN, 6, seed, 0.3);
+    for (int i = 0; i < kN; ++i) cold.g()[i] = warm.g()[i];
+    ASSERT_EQ(cold.solve(500, false), QpStatus::kOptimal);
+    for (int i = 0; i < kN; ++i)
+      EXPECT_NEAR(double(warm.solution()[i]), double(cold.solution()[i]), 100 * test::tol<T>());
+  }
+}
+
+}  // namespace
+}  // namespace nmpcm::core

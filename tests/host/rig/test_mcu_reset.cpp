@@ -75,8 +75,10 @@ void expect_one_reset_and_continue(const SessionResult& r, const SessionResult& 
   EXPECT_EQ(d["timeouts"].get<uint64_t>(), d["resends"].get<uint64_t>() + d["held_ticks"].get<uint64_t>());
   // The MCU's own counters started again: a Status after the reset is the new boot's
   // (Status is 10 Hz of MCU time; a fast pty run may end before the new MCU sent one).
-  ASSERT_TRUE(d["mcu_last_status"].is_object());
-  if (d["mcu_last_status"]["utime"].get<int64_t>() > 2'000'000) {
+  if (r.report["mcu"] == "emulated") {
+    ASSERT_TRUE(d["mcu_last_status"].is_object());
+  }
+  if (d["mcu_last_status"].is_object() && d["mcu_last_status"]["utime"].get<int64_t>() > 2'000'000) {
     EXPECT_EQ(d["mcu_last_status"]["boot_counter"].get<int>(), e["new_boot_counter"].get<int>());
   }
   // The log: one NMPCM_MCU_RESET event, a complete log whose frames reconcile.
@@ -118,6 +120,22 @@ TEST(McuReset, ResetUnderLinkFaultsStillReconciles) {
   const SessionResult clean = run_session(paper_step("clean", "emulated", ""));
   const SessionResult r = run_session(paper_step("reset", "emulated", "mcu-reset-at:2,drop:0.01,corrupt:0.001"));
   expect_one_reset_and_continue(r, clean);
+}
+
+// Over a byte link the MCU's sensor timeout (2 s in lockstep) runs while the rig waits:
+// each try of a tick waits at most a share of it, a lost Ping at most 200 ms, so lost
+// frames are resent before the failsafe latches (before, one 2 s wait tripped it).
+TEST(McuReset, PtyResetUnderLinkFaultsKeepsTheFirmwareOutOfFailsafe) {
+#ifndef NMPCM_MCU_HOST_EXE
+  GTEST_SKIP() << "nmpcm-mcu-host not built";
+#endif
+  const SessionResult clean = run_session(paper_step("clean", "pty", ""));
+  const SessionResult r = run_session(paper_step("reset", "pty", "mcu-reset-at:2,drop:0.01,corrupt:0.001"));
+  expect_one_reset_and_continue(r, clean);
+  EXPECT_GT(r.report["faults"]["detected"]["timeouts"].get<int>(), 0);
+  EXPECT_EQ(r.report["firmware"]["failsafe"].get<int>(), 0) << r.report["firmware"].dump();
+  EXPECT_EQ(r.report["firmware"]["sensor_timeouts"].get<int>(), 0);
+  EXPECT_EQ(r.manifest["tick_wait_ms"].get<int>(), 400);  // 2000 ms / (K + 2), K = 3
 }
 
 TEST(McuReset, StopPolicyEndsTheRunCleanlyAtTheReset) {

@@ -213,6 +213,38 @@ std::string report_markdown(const nlohmann::json& r) {
       o << "| " << it.key() << " | " << fmt(it.value(), "%.0f") << " |\n";
     }
   }
+  if (r.contains("faults") && r["faults"].is_object()) {
+    const auto& f = r["faults"];
+    const auto& d = f["detected"];
+    o << "\n## Faults and policy (docs/reliability.md)\n\n| | |\n|---|---|\n";
+    o << "| fault spec | " << (f["spec"].get<std::string>().empty() ? "(none)" : f["spec"].get<std::string>())
+      << " |\n";
+    if (f["injected"].is_object()) {
+      for (const char* dir : {"up", "down"}) {
+        const auto& x = f["injected"][dir];
+        o << "| injected " << dir << " (frames / dropped / corrupted / duplicated / altered) | " << fmt(x["frames"], "%.0f")
+          << " / " << fmt(x["dropped"], "%.0f") << " / " << fmt(x["corrupted"], "%.0f") << " / "
+          << fmt(x["duplicated"], "%.0f") << " / " << fmt(x["altered"], "%.0f") << " |\n";
+      }
+      o << "| downlink reconciled (undetected) | " << fmt(f["reconciled"]["ok"]) << " ("
+        << fmt(f["reconciled"]["undetected"], "%.0f") << ") |\n";
+    }
+    o << "| timeouts / resends / held ticks | " << fmt(d["timeouts"], "%.0f") << " / " << fmt(d["resends"], "%.0f")
+      << " / " << fmt(d["held_ticks"], "%.0f") << " |\n";
+  }
+  if (r.contains("mcu_resets") && r["mcu_resets"].is_object()) {
+    const auto& m = r["mcu_resets"];
+    o << "\nMCU resets: " << fmt(m["count"], "%.0f") << " (--on-reset " << m["policy"].get<std::string>()
+      << (m["stopped"].get<bool>() ? ", stopped" : "") << "), " << fmt(m["ticks_without_control"], "%.0f")
+      << " ticks / " << fmt(m["sim_time_without_control_s"], "%.3f") << " s without control\n";
+    for (const auto& e : m["events"]) {
+      o << "- tick " << fmt(e["tick"], "%.0f") << " (t = " << fmt(e["t_s"], "%.3f") << " s), seen in a "
+        << e["detected_by"].get<std::string>() << " frame, boot counter " << fmt(e["old_boot_counter"], "%.0f")
+        << " -> " << fmt(e["new_boot_counter"], "%.0f") << ", " << fmt(e["ticks_without_control"], "%.0f")
+        << " ticks without control, " << e["action"].get<std::string>() << "\n";
+    }
+  }
+  if (r.value("interrupted", false)) o << "\nInterrupted by a signal (the log is complete up to its end).\n";
   return o.str();
 }
 
@@ -364,6 +396,33 @@ std::vector<std::string> export_csv(const RunLog& log, const std::string& dir) {
     Csv c(path(ch));
     c.h("utime").h("size").h("data_hex").end();
     for (const auto& e : v) c.v(e.utime).v(e.size).s(hex(e.data)).end();
+  }
+  if (!log.mcu_resets.empty()) {
+    Csv c(path(kChMcuReset));
+    c.h("utime").h("tick").h("detected_by").h("old_boot_counter").h("new_boot_counter").h("last_controlled_tick")
+        .h("first_controlled_tick").h("ticks_without_control").h("sim_time_without_control_s")
+        .h("rehandshake_wall_s").h("action").end();
+    for (const auto& e : log.mcu_resets)
+      c.v(e.utime).v(e.tick).s(e.detected_by).v(e.old_boot_counter).v(e.new_boot_counter).v(e.last_controlled_tick)
+          .v(e.first_controlled_tick).v(e.ticks_without_control).v(e.sim_time_without_control_s)
+          .v(e.rehandshake_wall_s).s(e.action).end();
+  }
+  if (log.has_reliability) {
+    Csv c(path(kChReliability));
+    const auto& e = log.reliability;
+    c.h("utime").h("interrupted").h("interrupt_signal").h("has_fault_layer").h("fault_spec").h("fault_seed")
+        .h("frames", 2).h("dropped", 2).h("corrupted", 2).h("duplicated", 2).h("delayed", 2).h("bursts", 2)
+        .h("burst_bytes", 2).h("frames_hit_by_burst", 2).h("disconnects").h("mcu_resets_injected")
+        .h("mcu_resets_unsupported").h("down_altered_frames").h("down_altered_dups").h("rig_frames_ok")
+        .h("rig_drops_by_reason", e.n_drop_reasons).h("rig_unexpected").h("timeouts").h("resends").h("held_ticks")
+        .h("max_held_streak").h("stale_commands").h("on_reset").h("mcu_resets_detected").h("stopped_on_reset").end();
+    c.v(e.utime).v(int{e.interrupted}).v(e.interrupt_signal).v(int{e.has_fault_layer}).s(e.fault_spec).v(e.fault_seed)
+        .v(e.frames).v(e.dropped).v(e.corrupted).v(e.duplicated).v(e.delayed).v(e.bursts).v(e.burst_bytes)
+        .v(e.frames_hit_by_burst).v(e.disconnects).v(e.mcu_resets_injected).v(e.mcu_resets_unsupported)
+        .v(e.down_altered_frames).v(e.down_altered_dups).v(e.rig_frames_ok);
+    for (int64_t d : e.rig_drops_by_reason) c.v(d);
+    c.v(e.rig_unexpected).v(e.timeouts).v(e.resends).v(e.held_ticks).v(e.max_held_streak).v(e.stale_commands)
+        .s(e.on_reset).v(e.mcu_resets_detected).v(int{e.stopped_on_reset}).end();
   }
   if (log.has_end) {
     Csv c(path(kChSessionEnd));

@@ -296,6 +296,20 @@ class DenseQp {
     *h = mx * hn;
   }
 
+  // a'b over len entries, four partial sums (fewer loop instructions, shorter FP chains).
+  static T dot(const T* a, const T* b, int len) {
+    T s0 = T(0), s1 = T(0), s2 = T(0), s3 = T(0);
+    int k = 0;
+    for (; k + 4 <= len; k += 4) {
+      s0 += a[k] * b[k];
+      s1 += a[k + 1] * b[k + 1];
+      s2 += a[k + 2] * b[k + 2];
+      s3 += a[k + 3] * b[k + 3];
+    }
+    for (; k < len; ++k) s0 += a[k] * b[k];
+    return (s0 + s1) + (s2 + s3);
+  }
+
   bool factorize(T shift);
   bool add_active(int id, int side, T multiplier);
   void drop_active(int k);
@@ -332,8 +346,7 @@ class DenseQp {
   int8_t act_side_[kNv];     // q, +1 lower side, -1 upper side
   T u_[kNv];                 // q, multipliers (>= 0 for inequalities)
   int8_t state_[kNv + kNc];  // n + m: 0 inactive, +1 / -1 active side
-  int16_t prev_id_[kNv];     // warm-start copy of the active set
-  int8_t prev_side_[kNv];
+  int16_t first_[kNv];       // envelope of H (factorize())
   bool have_active_set_ = false;
   bool regularized_ = false;
   bool prepared_ = false;        // prepare_factorization() ran since the last solve()
@@ -347,7 +360,6 @@ class DenseQp {
   T zs_[kNv];     // primal step direction
   T d_[kNv];      // J' n of the entering constraint
   T r_[kNv];      // dual step direction, q
-  T zprev_[kNv];  // proximal centre
   T w_[kNv];      // scratch
   int iterations_ = 0;
 
@@ -406,46 +418,65 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
     if (h > max_diag) max_diag = h;
   }
   const T pivot_min = settings_.singular_tol * (max_diag > T(1) ? max_diag : T(1));
+  // Envelope: first_[i] = first k <= i with H(k, i) != 0. L keeps it (L(i, k) = 0 for
+  // k < first_[i]), so the dot products below start there: the NMPC's slacks, decoupled in
+  // H (first_ = i), cost nothing in either triangle.
+  for (int i = 0; i < n; ++i) {
+    int k = 0;
+    while (k < i && J_[k * kMaxVars + i] == T(0)) ++k;
+    first_[i] = static_cast<int16_t>(k);
+  }
   // L lower triangular, row-major so the inner products run along rows. H(i, j), i > j, is
   // H(j, i) of the upper triangle: row j of J_, contiguous in i.
   for (int j = 0; j < n; ++j) {
     T* lj = J_ + j * kMaxVars;
-    T s = hdiag[j] + shift;
-    for (int k = 0; k < j; ++k) s -= lj[k] * lj[k];
+    const int fj = first_[j];
+    const T s = hdiag[j] + shift - dot(lj + fj, lj + fj, j - fj);
     if (!(s > pivot_min)) return false;
     const T ljj = std::sqrt(s);
     const T inv = T(1) / ljj;
     lj[j] = ljj;
     for (int i = j + 1; i < n; ++i) {
       T* li = J_ + i * kMaxVars;
-      T t = lj[i];
-      for (int k = 0; k < j; ++k) t -= li[k] * lj[k];
-      li[j] = t * inv;
+      const int fi = first_[i];
+      if (j < fi) {
+        li[j] = T(0);
+        continue;
+      }
+      const int f = fi > fj ? fi : fj;
+      li[j] = (lj[i] - dot(li + f, lj + f, j - f)) * inv;
     }
   }
-  // In-place inverse of L, row by row (rows < i already hold Linv):
-  // Linv(i,j) = -(sum_{k=j}^{i-1} L(i,k) Linv(k,j)) / L(i,i), accumulated over k as rows
-  // (contiguous, and a zero L(i,k) skips its row), in the same order of k for every j.
-  // Fewer instructions than the bottom-up L' J = I rows (M7: -24 k per RTI at N = 10,
-  // -133 k at N = 20; x86 -10 k at N = 10).
-  for (int i = 0; i < n; ++i) {
-    T* li = J_ + i * kMaxVars;
-    for (int j = 0; j < i; ++j) w_[j] = T(0);
-    for (int k = 0; k < i; ++k) {
-      const T l = li[k];
-      if (l == T(0)) continue;
-      const T* lk = J_ + k * kMaxVars;
-      for (int j = 0; j <= k; ++j) w_[j] += l * lk[j];
+  // In-place inverse of L, column by column: column j of Linv solves L x = e_j by forward
+  // substitution, x_i = (delta_ij - L(i, j..i-1) x(j..i-1)) / L(i,i), with x in w_ (contiguous
+  // dot products with the rows of L) and x_i stored over L(i, j), which no later x needs.
+  for (int j = 0; j < n; ++j) {
+    for (int i = j; i < n; ++i) {
+      T* li = J_ + i * kMaxVars;
+      const int f = first_[i] > j ? first_[i] : j;  // L(i, k) = 0 for k < first_[i]
+      const T num = (i == j ? T(1) : T(0)) - dot(li + f, w_ + f, i - f);
+      const T x = num / li[i];
+      w_[i] = x;
+      li[j] = x;
     }
-    const T lii = li[i];
-    for (int j = 0; j < i; ++j) li[j] = -w_[j] / lii;
-    li[i] = T(1) / lii;
   }
-  // J = Linv' (upper triangular); H is gone from here on.
+  // J = Linv' (upper triangular) with its columns in reverse order: J(v, c) = Linv(n-1-c, v),
+  // nonzero for c <= n-1-v (any column order gives J'HJ = I). Then J'e_v, the d of a bound on
+  // z_v, is zero beyond column n-1-v: bounds added from the last variable down (the NMPC's
+  // slacks, always at their bound 0, then late inputs) need few or no rotations. H is gone
+  // from here on.
   for (int i = 0; i < n; ++i) {
     for (int j = i + 1; j < n; ++j) {
       J(i, j) = J(j, i);
       J(j, i) = T(0);
+    }
+  }
+  for (int i = 0; i < n; ++i) {
+    T* row = J_ + i * kMaxVars;
+    for (int c = 0, e = n - 1; c < e; ++c, --e) {
+      const T t = row[c];
+      row[c] = row[e];
+      row[e] = t;
     }
   }
   return true;
@@ -732,14 +763,10 @@ template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool warm_start) {
   const int n = n_;
   const int m = m_;
-  // Keep the previous active set for the warm start (a preparation not yet consumed by a
-  // solve holds it re-added), then clear it.
+  // The previous active set is the warm start (a preparation not yet consumed by a solve
+  // holds it re-added); it stays in act_id_/act_side_ and is re-added in place below.
   const bool warm = warm_start && (have_active_set_ || prepared_);
   const int prev_q = warm ? q_ : 0;
-  for (int k = 0; k < prev_q; ++k) {
-    prev_id_[k] = act_id_[k];
-    prev_side_[k] = act_side_[k];
-  }
   q_ = 0;
   have_active_set_ = false;
   prepared_ = true;
@@ -769,19 +796,36 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
     h_is_input_ = false;
   }
 
-  // Equal simple bounds first (never dropped), then the previous active set. The general
-  // rows' bounds are not known yet: solve() drops a re-added row whose side is now infinite.
-  for (int id = 0; id < n; ++id) {
-    if (!is_equality(id) || !std::isfinite(lb_[id])) continue;
-    compute_d(id, 1);
-    add_active(id, 1, T(0));
+  // The previous active set, in place (entry k is read before add_active() writes entry
+  // q_ <= k), then the equal simple bounds not in it (never dropped). The general rows'
+  // bounds are not known yet: solve() drops a re-added row whose side is now infinite.
+  // Bounds first, from the last variable down (cheap with the factorisation's column order),
+  // then the rows in their previous order (insertion sort: stable, q is small).
+  for (int k = 1; k < prev_q; ++k) {
+    const int16_t id = act_id_[k];
+    const int8_t side = act_side_[k];
+    const int key = id < n ? n - id : n + 1;  // bounds: larger id first; rows after
+    int l = k - 1;
+    while (l >= 0 && (act_id_[l] < n ? n - act_id_[l] : n + 1) > key) {
+      act_id_[l + 1] = act_id_[l];
+      act_side_[l + 1] = act_side_[l];
+      --l;
+    }
+    act_id_[l + 1] = id;
+    act_side_[l + 1] = side;
   }
   for (int k = 0; k < prev_q; ++k) {
-    const int id = prev_id_[k];
+    const int id = act_id_[k];
+    const int side = act_side_[k];
     if (id >= n + m || state_[id] != 0) continue;
-    if (id < n && !std::isfinite(bound_value(id, prev_side_[k]))) continue;
-    compute_d(id, prev_side_[k]);
-    add_active(id, prev_side_[k], T(0));
+    if (id < n && !std::isfinite(bound_value(id, side))) continue;
+    compute_d(id, side);
+    add_active(id, side, T(0));
+  }
+  for (int id = n - 1; id >= 0; --id) {
+    if (state_[id] != 0 || !is_equality(id) || !std::isfinite(lb_[id])) continue;
+    compute_d(id, 1);
+    add_active(id, 1, T(0));  // a dependent one is checked as a violated bound later
   }
   return prepare_status_ = QpStatus::kOptimal;
 }
@@ -832,7 +876,9 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve(int max_iterations, bo
       status = dual_iterations(max_iterations);
     }
   } else {
-    // Proximal point: min 0.5 z'(H + eps I)z + (g - eps z_k)'z, z_k -> solution.
+    // Proximal point: min 0.5 z'(H + eps I)z + (g - eps z_k)'z, z_k -> solution. The centre
+    // z_k lives in ybound_ (an output written only at the end).
+    T* const zprev_ = ybound_;
     T gmax = T(0);
     for (int i = 0; i < n; ++i) {
       zprev_[i] = warm ? sol_[i] : T(0);
@@ -867,22 +913,22 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve(int max_iterations, bo
     }
   }
 
-  if (status == QpStatus::kInfeasible || status == QpStatus::kNanDetected) {
-    q_ = 0;
-    return status;
-  }
   // Never hand out NaN: check the iterate before publishing it.
-  for (int i = 0; i < n; ++i) {
-    if (!std::isfinite(z_[i])) {
-      q_ = 0;
-      return QpStatus::kNanDetected;
+  if (status != QpStatus::kInfeasible && status != QpStatus::kNanDetected) {
+    for (int i = 0; i < n; ++i) {
+      if (!std::isfinite(z_[i])) status = QpStatus::kNanDetected;
+    }
+    for (int k = 0; k < q_; ++k) {
+      if (!std::isfinite(u_[k])) status = QpStatus::kNanDetected;
     }
   }
-  for (int k = 0; k < q_; ++k) {
-    if (!std::isfinite(u_[k])) {
-      q_ = 0;
-      return QpStatus::kNanDetected;
-    }
+  if (status == QpStatus::kInfeasible || status == QpStatus::kNanDetected) {
+    // solution() keeps the previous solution; no multipliers (ybound_ may have held the
+    // proximal centre).
+    q_ = 0;
+    for (int i = 0; i < n; ++i) ybound_[i] = T(0);
+    for (int j = 0; j < m; ++j) ycons_[j] = T(0);
+    return status;
   }
   if (status == QpStatus::kMaxIterations) {
     // The iterate meets its active constraints only; keep it inside the bounds.

@@ -210,7 +210,8 @@ TEST(FirmwareFailsafe, DisarmedAppNeverLatches) {
 }
 
 TEST(FirmwareFailsafe, SolverFailureStreakLatches) {
-  // A finite but absurd state (1e30 m): the NMPC's arithmetic overflows every tick.
+  // A finite but absurd state (1e30 m, m/s, rad/s): the NMPC's arithmetic overflows every
+  // tick (the body rates' products in the rotational dynamics reach 1e60).
   MemoryBoard board;
   app::App a(board);
   a.boot();
@@ -221,6 +222,7 @@ TEST(FirmwareFailsafe, SolverFailureStreakLatches) {
     protocol::SensorFrame s = hover_frame(k, 20000u * k);
     s.truth_state[0] = 1e30f;
     s.truth_state[6] = 1e30f;
+    for (int i = 9; i < 12; ++i) s.truth_state[i] = 1e30f;
     board.time_us = 20000u * k;
     b = encode(s);
     a.on_bytes(b.data(), b.size());

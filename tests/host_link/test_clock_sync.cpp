@@ -78,8 +78,10 @@ TEST(ClockSync, RecoversAnEmulatorClockRunningAtAThirdOfTheHostRate) {
   EXPECT_NEAR(est.drift_ppm, -700000.0, 50.0);
   double worst_mcu = 0.0, worst_host = 0.0;
   for (double h = t0; h <= t0 + 4e6; h += 0.25e6) {
-    worst_mcu = std::max(worst_mcu, std::abs(est.host_to_mcu_us(h) - static_cast<double>(mcu.at(h))));
-    worst_host = std::max(worst_host, std::abs(est.mcu_to_host_us(static_cast<double>(mcu.at(h))) - h));
+    worst_mcu =
+        std::max(worst_mcu, std::abs(est.host_to_mcu_us(h) - static_cast<double>(mcu.at(h))));
+    worst_host =
+        std::max(worst_host, std::abs(est.mcu_to_host_us(static_cast<double>(mcu.at(h))) - h));
   }
   EXPECT_LT(worst_mcu, 15.0);   // [us, MCU]
   EXPECT_LT(worst_host, 50.0);  // [us, host]: an MCU microsecond is 3.3 host microseconds

@@ -35,7 +35,8 @@ double FaultLayer::uniform(Lane& l) {
 }
 
 double FaultLayer::link_time_s() const {
-  if (mcu_time_set_ && (rig_time_ || inner_->has_virtual_clock())) return static_cast<double>(mcu_time_us_) * 1e-6;
+  if (mcu_time_set_ && (rig_time_ || inner_->has_virtual_clock()))
+    return static_cast<double>(mcu_time_us_) * 1e-6;
   return std::chrono::duration<double>(Clock::now() - start_).count();
 }
 

@@ -8,9 +8,9 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <boost/asio/read.hpp>
 #include <boost/asio/write.hpp>
-#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <thread>
@@ -142,7 +142,8 @@ void SerialTransport::configure(int fd) {
   port_.set_option(asio::serial_port_base::flow_control(asio::serial_port_base::flow_control::none),
                    ec);
   disconnected_ = false;
-  epoll_watched_fd_ = -1;  // a new port: registered again at the next wait (a closed fd left the epoll set)
+  epoll_watched_fd_ =
+      -1;  // a new port: registered again at the next wait (a closed fd left the epoll set)
 }
 
 void SerialTransport::fail_disconnected(const std::string& what) {
@@ -199,11 +200,12 @@ size_t SerialTransport::read(uint8_t* out, size_t cap, std::chrono::microseconds
     const auto left = deadline - std::chrono::steady_clock::now();
     if (left <= std::chrono::steady_clock::duration::zero()) return 0;
     const int ev = wait_readable(fd, std::chrono::duration_cast<std::chrono::nanoseconds>(left));
-    if (ev < 0) break;                                  // no epoll: the plain read
+    if (ev < 0) break;                                          // no epoll: the plain read
     if ((ev & (EPOLLHUP | EPOLLERR | EPOLLRDHUP)) != 0) break;  // report it
   }
-  timeout = std::max(std::chrono::microseconds(0), std::chrono::duration_cast<std::chrono::microseconds>(
-                                                       deadline - std::chrono::steady_clock::now()));
+  timeout =
+      std::max(std::chrono::microseconds(0), std::chrono::duration_cast<std::chrono::microseconds>(
+                                                 deadline - std::chrono::steady_clock::now()));
   boost::system::error_code ec;
   size_t got = 0;
   bool done = false;

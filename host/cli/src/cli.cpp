@@ -182,6 +182,7 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       ->check(CLI::Range(1, 600000));
   run->add_flag("--no-wire", ra.no_wire, "Do not record the raw wire bytes");
   bool no_rt = false;
+  double reconnect_timeout_s = 30;  // --reconnect-timeout
   run->add_flag("--no-rt-priority", no_rt, "realtime: do not try SCHED_FIFO and mlockall")
       ->each([&](const std::string&) { ra.opt.realtime_priority = false; });
   run->add_option("--fault", ra.opt.fault,
@@ -202,6 +203,15 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   run->add_option("--firmware-exe", ra.opt.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
   run->add_option("--qemu-image", ra.opt.link.qemu_image, "qemu: the Cortex-M7 image (.elf)");
   run->add_option("--baud", ra.opt.link.baud, "serial: line speed")->capture_default_str();
+  run->add_flag("--reconnect", ra.opt.link.reconnect,
+                "serial (lockstep): when the device disconnects (USB unplugged), wait for it to come back at "
+                "the same path, re-handshake, re-arm and go on (the lost tick is held)");
+  run->add_option("--reconnect-timeout", reconnect_timeout_s, "serial: how long --reconnect waits [s]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber)
+      ->each([&](const std::string&) {
+        ra.opt.link.reconnect_timeout = std::chrono::milliseconds(static_cast<int64_t>(reconnect_timeout_s * 1000));
+      });
   run->add_flag("-q,--quiet", ra.quiet, "No progress line (the summary and the report path are still printed)");
 
   // check

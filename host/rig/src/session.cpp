@@ -189,6 +189,7 @@ class Session {
   void ping_burst(uint32_t first_id);
   // MCU resets (lockstep): after tick k, acts on what the dispatcher saw.
   void check_reset(long k);
+  bool reconnect_after(long k, const link::LinkError& e);
   // The reset whose gap is open ends: first armed command at tick first (-1: none
   // until end_tick, the first tick not run); records the NMPCM_MCU_RESET event.
   void close_reset_gap(long first, long end_tick);
@@ -253,6 +254,7 @@ class Session {
   long reset_gap_start_ = 0;        // first tick of the open gap
   nmpcm_lcm::mcu_reset_t open_reset_{};
   int resets_detected_ = 0;
+  int reconnects_ = 0;  // --reconnect: the link came back after a disconnect
   bool stopped_on_reset_ = false;
   std::string stop_message_;
   int64_t period_us_ = 0;
@@ -509,6 +511,33 @@ void Session::check_reset(long k) {
   account_->set_steady_clock(hello_ack_.board != static_cast<uint8_t>(proto::Board::kQemuM7));
   ping_burst(1000000u + 1000u * static_cast<uint32_t>(resets_detected_));
   open_reset_.rehandshake_wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
+}
+
+// --reconnect: a disconnected device (USB unplugged, EOF/EIO) is waited for; when it is back
+// the rig re-handshakes and re-arms, and the tick whose frame was lost is held (timeout policy).
+bool Session::reconnect_after(long k, const link::LinkError& e) {
+  if (!opt_.link.reconnect || e.kind() != link::LinkErrorKind::kDisconnected) return false;
+  const auto wait = opt_.link.reconnect_timeout;
+  const std::string where = "tick " + std::to_string(k) + " (t = " +
+                            std::to_string(static_cast<double>(now_us_) * 1e-6) + " s)";
+  std::fprintf(stderr, "rig: %s at %s; waiting up to %.1f s for it to come back (--reconnect)\n", e.what(),
+               where.c_str(), static_cast<double>(wait.count()) * 1e-3);
+  bool back = false;
+  try {
+    back = transport_->reconnect(wait);
+  } catch (const link::LinkError& again) {
+    fail("lockstep: link lost at " + where + ": " + e.what() + "; reconnecting failed: " + again.what());
+  }
+  if (!back) {
+    fail("lockstep: link lost at " + where + ": " + e.what() + "; it did not come back within " +
+         std::to_string(wait.count()) + " ms (--reconnect)");
+  }
+  ++reconnects_;
+  std::fprintf(stderr, "rig: link back at %s; re-handshaking\n", where.c_str());
+  handshake("re-handshake after a reconnect at " + where);
+  arm("re-arming after a reconnect at " + where);
+  ping_burst(2000000u + 1000u * static_cast<uint32_t>(reconnects_));
+  return true;
 }
 
 void Session::close_reset_gap(long first, long end_tick) {
@@ -962,7 +991,7 @@ SessionResult Session::run() {
         resend_last();
       }
     } catch (const link::LinkError& e) {
-      fail("lockstep: link lost at SensorFrame " + std::to_string(k) + ": " + e.what());
+      if (!reconnect_after(k, e)) fail("lockstep: link lost at SensorFrame " + std::to_string(k) + ": " + e.what());
     }
     if (answered) {
       held_streak_ = 0;
@@ -1140,6 +1169,7 @@ SessionResult Session::run() {
 
   result.report = compute_report(log_);  // faults, mcu_resets, interrupted: from the reliability event
   if (!realtime_stats_.is_null()) result.report["realtime"] = realtime_stats_;
+  if (opt_.link.reconnect) result.report["link"]["reconnects"] = reconnects_;
   write_report(out, result.report);
   return result;
 }

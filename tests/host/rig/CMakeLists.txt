@@ -17,7 +17,7 @@ if(TARGET nmpcm_rig)
     gtest_discover_tests(test_rig_closed_loop PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
 
     # Reliability: sessions under link faults, the timeout policy (docs/reliability.md).
-    add_executable(test_rig_reliability test_reliability.cpp test_mcu_reset.cpp test_failsafe_latency.cpp)
+    add_executable(test_rig_reliability test_reliability.cpp test_mcu_reset.cpp test_failsafe_latency.cpp test_reconnect.cpp)
     target_link_libraries(test_rig_reliability PRIVATE nmpcm_rig GTest::gtest_main)
     if(TARGET nmpcm-rig)  # Ctrl-C, SIGKILL and `check` on the real executable
       target_sources(test_rig_reliability PRIVATE test_reliability_process.cpp)

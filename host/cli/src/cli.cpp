@@ -121,6 +121,7 @@ struct RunArgs {
   bool no_wire = false;
   bool quiet = false;
   double control_rate_hz = 0;  // > 0: --control-rate
+  double cpi = 0;              // > 0: --cpi
 };
 
 struct ExportArgs {
@@ -162,8 +163,12 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   auto* seed_opt = run->add_option("--seed", ra.seed, "Run seed (sensor noise); default: the scenario's seed");
   run->add_option("--delay", ra.opt.delay,
                   "Control delay before a command reaches the motors: zero | measured (the solve time the "
-                  "firmware reports) | fixed:US")
+                  "firmware reports) | fixed:US | qemu (--mcu qemu: the solve's instructions x --cpi / 600 MHz)")
       ->capture_default_str();
+  run->add_option("--cpi", ra.cpi,
+                  "--delay qemu: cycles per instruction of the Teensy 4.1 (default 2.74, the paper's calibration: "
+                  "1.226 M instructions = 5.6 ms; float code may differ)")
+      ->check(CLI::Range(0.01, 100.0));
   run->add_option("--out", ra.opt.out_dir, "Output folder (default: a fresh folder under runs/)");
   run->add_option("--duration", ra.opt.duration_s, "Simulated seconds (default: the scenario's duration)")
       ->check(CLI::NonNegativeNumber);
@@ -355,6 +360,13 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   }
   if (*run) {
     if (*seed_opt) ra.opt.seed = ra.seed;
+    if (ra.cpi > 0) {
+      if (ra.opt.delay != "qemu") {
+        err << "nmpcm-rig run: --cpi goes with --delay qemu\n";
+        return 2;
+      }
+      ra.opt.delay = "qemu:" + std::to_string(ra.cpi);
+    }
     if (ra.control_rate_hz > 0) {
       try {
         ra.opt.scenario_json =

@@ -50,7 +50,25 @@ DelayPolicy DelayPolicy::parse(const std::string& text) {
       return d;
     }
   }
-  throw SessionError("--delay '" + text + "': expected zero, measured or fixed:US (microseconds >= 0)");
+  if (text == "qemu" || text.rfind("qemu:", 0) == 0) {
+    d.kind = Kind::kQemu;
+    if (text.size() > 4) {
+      const std::string n = text.substr(5);
+      char* end = nullptr;
+      const double cpi = std::strtod(n.c_str(), &end);
+      if (n.empty() || !end || *end != '\0' || !(cpi > 0.0) || !(cpi < 100.0)) {
+        throw SessionError("--delay '" + text + "': the cycles per instruction must be a number in (0, 100)");
+      }
+      d.cpi = cpi;
+    }
+    return d;
+  }
+  throw SessionError("--delay '" + text +
+                     "': expected zero, measured, fixed:US (microseconds >= 0) or qemu[:CPI] (--mcu qemu)");
+}
+
+int64_t DelayPolicy::qemu_delay_us(uint32_t instructions) const {
+  return std::llround(static_cast<double>(instructions) * cpi / kTeensyClockMhz);
 }
 
 std::string DelayPolicy::to_string() const {
@@ -61,6 +79,11 @@ std::string DelayPolicy::to_string() const {
       return "measured";
     case Kind::kFixed:
       return "fixed:" + std::to_string(fixed_us);
+    case Kind::kQemu: {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "qemu:%g", cpi);
+      return buf;
+    }
   }
   return "?";
 }
@@ -709,6 +732,10 @@ SessionResult Session::run() {
   if (realtime && ctl.host_ipopt) {
     throw SessionError("--mode realtime: nmpc-ipopt solves on the host inside the loop; use lockstep");
   }
+  if (delay.kind == DelayPolicy::Kind::kQemu && opt_.mcu != "qemu") {
+    throw SessionError("--delay qemu needs --mcu qemu: only the emulated Cortex-M7 reports instruction counts "
+                       "(its solve_cycles under -icount shift=0)");
+  }
   if (realtime && delay.kind != DelayPolicy::Kind::kZero) {
     throw SessionError("--mode realtime: the delay is the real one; --delay must be zero");
   }
@@ -1041,6 +1068,7 @@ SessionResult Session::run() {
     int64_t delay_us = 0;
     if (delay.kind == DelayPolicy::Kind::kMeasured) delay_us = solve_us;
     if (delay.kind == DelayPolicy::Kind::kFixed) delay_us = delay.fixed_us;
+    if (delay.kind == DelayPolicy::Kind::kQemu) delay_us = delay.qemu_delay_us(mc.solve_cycles);
     // Quantised up to whole physics steps: the plant sees the command at the
     // first physics instant at or after t + delay.
     const long long apply_step =

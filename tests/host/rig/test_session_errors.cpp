@@ -196,6 +196,20 @@ TEST(SessionOptionsParsing, DelayPolicy) {
   EXPECT_THROW(DelayPolicy::parse("fixed:"), SessionError);
   EXPECT_THROW(DelayPolicy::parse("fixed:-1"), SessionError);
   EXPECT_THROW(DelayPolicy::parse("fixed:12ms"), SessionError);
+  // qemu: instructions x cycles per instruction / 600 MHz; the CPI travels in the text (manifest).
+  const DelayPolicy q = DelayPolicy::parse("qemu");
+  EXPECT_EQ(q.kind, DelayPolicy::Kind::kQemu);
+  EXPECT_DOUBLE_EQ(q.cpi, 2.74);
+  EXPECT_EQ(q.qemu_delay_us(1226000), 5599);  // the paper's RTI: 1.226 M instructions ~ 5.6 ms
+  EXPECT_EQ(q.qemu_delay_us(0), 0);
+  const DelayPolicy q2 = DelayPolicy::parse(q.to_string());
+  EXPECT_EQ(q2.kind, DelayPolicy::Kind::kQemu);
+  EXPECT_DOUBLE_EQ(q2.cpi, 2.74);
+  const DelayPolicy q3 = DelayPolicy::parse("qemu:1.5");
+  EXPECT_EQ(q3.qemu_delay_us(600000), 1500);
+  EXPECT_THROW(DelayPolicy::parse("qemu:"), SessionError);
+  EXPECT_THROW(DelayPolicy::parse("qemu:-2"), SessionError);
+  EXPECT_THROW(DelayPolicy::parse("qemu:fast"), SessionError);
 }
 
 TEST(SessionOptionsParsing, ControllerNames) {
@@ -206,4 +220,12 @@ TEST(SessionOptionsParsing, ControllerNames) {
   EXPECT_EQ(ControllerChoice::parse("pid").mcu_kind, proto::ControllerKind::kPid);
   EXPECT_TRUE(ControllerChoice::parse("nmpc-ipopt").host_ipopt);
   EXPECT_THROW(ControllerChoice::parse("NMPC"), SessionError);
+}
+
+TEST(SessionErrors, QemuDelayNeedsTheQemuLink) {
+  SessionOptions o = options(scratch_dir("out"));
+  o.mcu = "emulated";
+  o.delay = "qemu";
+  const std::string what = expect_error(o);
+  EXPECT_NE(what.find("--delay qemu needs --mcu qemu"), std::string::npos) << what;
 }

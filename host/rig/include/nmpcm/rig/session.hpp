@@ -27,10 +27,18 @@ class SessionError : public std::runtime_error {
 
 // How the command of tick k is delayed before it reaches the motor model.
 struct DelayPolicy {
-  enum class Kind : uint8_t { kZero, kMeasured, kFixed };
+  enum class Kind : uint8_t { kZero, kMeasured, kFixed, kQemu };
   Kind kind = Kind::kZero;
   int64_t fixed_us = 0;  // kFixed only
-  // Parses "zero" | "measured" | "fixed:US"; throws SessionError otherwise.
+  // kQemu: the Cortex-M7's instructions per solve (solve_cycles under -icount) x cpi / 600 MHz.
+  // The default 2.74 cycles per instruction is the paper's calibration (its ACADO code: 1.226 M
+  // instructions per RTI at N = 10 against 5.6 ms on the Teensy 4.1, double precision).
+  static constexpr double kDefaultCpi = 2.74;
+  static constexpr double kTeensyClockMhz = 600.0;
+  double cpi = kDefaultCpi;
+  // The delay of a solve of `instructions` under kQemu [us], rounded to the nearest us.
+  int64_t qemu_delay_us(uint32_t instructions) const;
+  // Parses "zero" | "measured" | "fixed:US" | "qemu" | "qemu:CPI"; throws SessionError otherwise.
   static DelayPolicy parse(const std::string& text);
   std::string to_string() const;
 };

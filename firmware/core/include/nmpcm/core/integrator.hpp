@@ -247,30 +247,25 @@ class Rk4 {
         Asum[i] = dA[i];
         Vsum[i] = dA[i];
       }
+      // Stages 2 and 3 weigh 2 in RK4's sums; the next stage's state is x + step * (this stage).
+      const auto inner_stage = [&](T step) {
+        for (int i = 0; i < nq; ++i) {
+          asum[i] += a[i];
+          vsum[i] += T(2) * a[i];
+          xs[i] = x_next[i] + step * xs[nq + i];
+          xs[nq + i] = x_next[nq + i] + step * a[i];
+        }
+        for (int i = 0; i < nq * nc; ++i) {
+          Asum[i] += dA[i];
+          Vsum[i] += T(2) * dA[i];
+        }
+      };
       stage_rows(D[0], h2, D[1]);
       m.accel_sens(xs, u, D[1], a, dA);
-      for (int i = 0; i < nq; ++i) {
-        asum[i] += a[i];
-        vsum[i] += T(2) * a[i];
-        xs[i] = x_next[i] + h2 * xs[nq + i];
-        xs[nq + i] = x_next[nq + i] + h2 * a[i];
-      }
-      for (int i = 0; i < nq * nc; ++i) {
-        Asum[i] += dA[i];
-        Vsum[i] += T(2) * dA[i];
-      }
+      inner_stage(h2);
       stage_rows(D[1], h2, D[0]);
       m.accel_sens(xs, u, D[0], a, dA);
-      for (int i = 0; i < nq; ++i) {
-        asum[i] += a[i];
-        vsum[i] += T(2) * a[i];
-        xs[i] = x_next[i] + h * xs[nq + i];
-        xs[nq + i] = x_next[nq + i] + h * a[i];
-      }
-      for (int i = 0; i < nq * nc; ++i) {
-        Asum[i] += dA[i];
-        Vsum[i] += T(2) * dA[i];
-      }
+      inner_stage(h);
       stage_rows(D[0], h, D[1]);
       m.accel_sens(xs, u, D[1], a, dA);
       for (int i = 0; i < nq; ++i) {

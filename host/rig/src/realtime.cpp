@@ -329,22 +329,7 @@ void RealtimeLoop::on_command(const proto::MotorCommand& mc) {
     newest_applied_ = seq;
   }
 
-  nmpcm_lcm::motor_command_t ce{};
-  ce.utime = sim_us_;
-  ce.sensor_seq = mc.sensor_seq;
-  std::copy(mc.rotor_radps, mc.rotor_radps + 4, ce.rotor_radps);
-  std::copy(mc.u, mc.u + 4, ce.u);
-  ce.t_rx_us = static_cast<int64_t>(mc.t_rx_us);
-  ce.t_solve_start_us = static_cast<int64_t>(mc.t_solve_start_us);
-  ce.t_solve_end_us = static_cast<int64_t>(mc.t_solve_end_us);
-  ce.t_tx_us = static_cast<int64_t>(mc.t_tx_us);
-  ce.solve_cycles = mc.solve_cycles;
-  ce.solve_us = mc.solve_us;
-  ce.qp_iterations = mc.qp_iterations;
-  ce.solver_status = mc.solver_status;
-  ce.controller = mc.controller;
-  ce.flags = mc.flags;
-  ce.apply_utime = stale ? -1 : sim_us_;
+  nmpcm_lcm::motor_command_t ce = motor_command_record(mc, sim_us_, stale ? -1 : sim_us_);
 
   nmpcm_lcm::timing_t tt{};
   tt.utime = static_cast<int64_t>(seq) * period_us_;

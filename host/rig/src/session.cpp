@@ -1074,22 +1074,7 @@ SessionResult Session::run() {
     const long long apply_step =
         static_cast<long long>(k) * steps_per_tick + (delay_us + physics_dt_us - 1) / physics_dt_us;
 
-    nmpcm_lcm::motor_command_t ce;
-    ce.utime = now_us_;
-    ce.sensor_seq = mc.sensor_seq;
-    std::copy(mc.rotor_radps, mc.rotor_radps + 4, ce.rotor_radps);
-    std::copy(mc.u, mc.u + 4, ce.u);
-    ce.t_rx_us = static_cast<int64_t>(mc.t_rx_us);
-    ce.t_solve_start_us = static_cast<int64_t>(mc.t_solve_start_us);
-    ce.t_solve_end_us = static_cast<int64_t>(mc.t_solve_end_us);
-    ce.t_tx_us = static_cast<int64_t>(mc.t_tx_us);
-    ce.solve_cycles = mc.solve_cycles;
-    ce.solve_us = mc.solve_us;
-    ce.qp_iterations = mc.qp_iterations;
-    ce.solver_status = mc.solver_status;
-    ce.controller = mc.controller;
-    ce.flags = mc.flags;
-    ce.apply_utime = apply_step * physics_dt_us;
+    nmpcm_lcm::motor_command_t ce = motor_command_record(mc, now_us_, apply_step * physics_dt_us);
     rec_->write(kChCommand, now_us_, ce);
     log_.commands.push_back(ce);
 

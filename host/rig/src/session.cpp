@@ -33,6 +33,22 @@ namespace nmpcm::rig {
 namespace proto = nmpcm::protocol;
 using Clock = std::chrono::steady_clock;
 
+// The log's record of the plant's truth and the reference at tick k.
+static nmpcm_lcm::truth_t truth_record(const sim::PlantTruth& truth, const sim::ReferenceSample& ref, int64_t utime,
+                                       long k) {
+  nmpcm_lcm::truth_t te{};
+  te.utime = utime;
+  te.tick = static_cast<int32_t>(k);
+  std::copy(truth.x, truth.x + 12, te.state);
+  std::copy(truth.rotor_radps, truth.rotor_radps + 4, te.rotor_radps);
+  te.ref_mode = static_cast<int8_t>(ref.mode);
+  std::copy(ref.pos_W_m, ref.pos_W_m + 3, te.ref_pos_W_m);
+  te.ref_yaw_rad = ref.yaw_rad;
+  te.ref_att_rad[0] = ref.att_rad[0];
+  te.ref_att_rad[1] = ref.att_rad[1];
+  return te;
+}
+
 DelayPolicy DelayPolicy::parse(const std::string& text) {
   DelayPolicy d;
   if (text == "zero") return d;
@@ -610,16 +626,7 @@ void Session::run_realtime(const sim::Scenario& sc, sim::QuadPlant& plant, sim::
     const double t = static_cast<double>(now_us_) * 1e-6;
     plant.truth(&truth);
     const sim::ReferenceSample ref = sc.reference_at(t);
-    nmpcm_lcm::truth_t te{};
-    te.utime = now_us_;
-    te.tick = static_cast<int32_t>(k);
-    std::copy(truth.x, truth.x + 12, te.state);
-    std::copy(truth.rotor_radps, truth.rotor_radps + 4, te.rotor_radps);
-    te.ref_mode = static_cast<int8_t>(ref.mode);
-    std::copy(ref.pos_W_m, ref.pos_W_m + 3, te.ref_pos_W_m);
-    te.ref_yaw_rad = ref.yaw_rad;
-    te.ref_att_rad[0] = ref.att_rad[0];
-    te.ref_att_rad[1] = ref.att_rad[1];
+    const nmpcm_lcm::truth_t te = truth_record(truth, ref, now_us_, k);
     rec_->write(kChTruth, now_us_, te);
     log_.truth.push_back(te);
     if (!sf) return;
@@ -948,16 +955,7 @@ SessionResult Session::run() {
     plant.truth(&truth);
 
     const sim::ReferenceSample ref = sc.reference_at(t);
-    nmpcm_lcm::truth_t te;
-    te.utime = now_us_;
-    te.tick = static_cast<int32_t>(k);
-    std::copy(truth.x, truth.x + 12, te.state);
-    std::copy(truth.rotor_radps, truth.rotor_radps + 4, te.rotor_radps);
-    te.ref_mode = static_cast<int8_t>(ref.mode);
-    std::copy(ref.pos_W_m, ref.pos_W_m + 3, te.ref_pos_W_m);
-    te.ref_yaw_rad = ref.yaw_rad;
-    te.ref_att_rad[0] = ref.att_rad[0];
-    te.ref_att_rad[1] = ref.att_rad[1];
+    const nmpcm_lcm::truth_t te = truth_record(truth, ref, now_us_, k);
     rec_->write(kChTruth, now_us_, te);
     log_.truth.push_back(te);
     if (k == ticks) break;  // the last truth closes the run; no command after it

@@ -159,20 +159,18 @@ class Rk4 {
         xs[i] = x_next[i] + h2 * x_next[nq + i];
         xs[nq + i] = x_next[nq + i] + h2 * a[i];
       }
-      m.accel(xs, u, a);
-      for (int i = 0; i < nq; ++i) {
-        asum[i] += a[i];
-        vsum[i] += T(2) * a[i];
-        xs[i] = x_next[i] + h2 * xs[nq + i];
-        xs[nq + i] = x_next[nq + i] + h2 * a[i];
-      }
-      m.accel(xs, u, a);
-      for (int i = 0; i < nq; ++i) {
-        asum[i] += a[i];
-        vsum[i] += T(2) * a[i];
-        xs[i] = x_next[i] + h * xs[nq + i];
-        xs[nq + i] = x_next[nq + i] + h * a[i];
-      }
+      // Stages 2 and 3 weigh 2 in RK4's sums; the next stage's state is x + step * (this stage).
+      const auto inner_stage = [&](T step) {
+        m.accel(xs, u, a);
+        for (int i = 0; i < nq; ++i) {
+          asum[i] += a[i];
+          vsum[i] += T(2) * a[i];
+          xs[i] = x_next[i] + step * xs[nq + i];
+          xs[nq + i] = x_next[nq + i] + step * a[i];
+        }
+      };
+      inner_stage(h2);
+      inner_stage(h);
       m.accel(xs, u, a);
       for (int i = 0; i < nq; ++i) {
         x_next[i] += h * x_next[nq + i] + hh6 * asum[i];

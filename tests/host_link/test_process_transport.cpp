@@ -174,8 +174,12 @@ TEST(PtyTransport, NoStrayFirmwareAfterTheRigIsKilled) {
   if (rig == 0) {
     ::close(report[0]);
     try {
+      // A firmware that never reads its pty: /bin/cat would see EIO when the killed rig's
+      // master closes and could exit on its own before PDEATHSIG arrives (a race CI hit),
+      // so only PR_SET_PDEATHSIG can end this one.
       LinkOptions opt;
-      opt.firmware_host_exe = "/bin/cat";
+      opt.firmware_host_exe = "/bin/sh";
+      opt.firmware_args = {"-c", "exec sleep 60"};
       auto link = open_transport("pty", opt);
       const pid_t fw = static_cast<PtyTransport*>(link.get())->process().pid();
       if (::write(report[1], &fw, sizeof fw) != sizeof fw) _exit(2);

@@ -10,6 +10,12 @@ target_compile_options(test_firmware_app PRIVATE ${NMPCM_HOST_WARNINGS})
 target_compile_definitions(test_firmware_app PRIVATE
   NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>")
 add_dependencies(test_firmware_app nmpcm-mcu-host)
+# The boards' declared BoardInfo::service_bound_us (constants in their headers; the boards
+# themselves are cross-built) for the failsafe's timing tests.
+target_include_directories(test_firmware_app PRIVATE
+  ${PROJECT_SOURCE_DIR}/firmware/boards/qemu_m7/include
+  ${PROJECT_SOURCE_DIR}/firmware/boards/teensy41/include
+  ${PROJECT_SOURCE_DIR}/firmware/boards/teensy41/teensyduino/src)
 gtest_discover_tests(test_firmware_app PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
 
 # The App flying the core's own model (RK4) through EmulatedMcu: closed loop, no MuJoCo.

@@ -118,9 +118,11 @@ class MemoryBoard : public app::Board {
     app::BoardInfo b{};
     b.cpu_hz = 1000000000u;
     b.boot_counter = 7;
+    b.service_bound_us = service_bound_us;
     return b;
   }
   uint64_t time_us = 0;
+  uint32_t service_bound_us = 0;  // BoardInfo::service_bound_us reported (read at boot())
   std::vector<uint8_t> tx;
   float motors[4] = {};
   int motor_writes = 0;

@@ -54,6 +54,7 @@ void App::boot() {
   failsafe_ = FailsafeReason::kNone;
   const uint64_t now = board_.now_us();
   last_valid_sensor_us_ = now;
+  failsafe_after_us_ = 0;
   next_status_us_ = now + kStatusPeriodUs;
   solver_failure_streak_ = 0;
   have_last_sensor_time_ = false;
@@ -103,10 +104,21 @@ void App::service() {
   }
 }
 
+uint64_t App::next_deadline_us() const {
+  if (!armed()) return UINT64_MAX;
+  // The timeout T is the bound by which the motors must be safe. The board runs service()
+  // at most service_bound_us late (BoardInfo), so the App latches that much before T: at
+  // a pass at or after last + T - bound, which comes no later than last + T. The margin is
+  // capped at T / 2 so that a board's bound can never turn the timeout into nothing.
+  const uint64_t timeout_us = static_cast<uint64_t>(config_.sensor_timeout_ms) * 1000u;
+  uint64_t margin_us = info_.service_bound_us;
+  if (margin_us > timeout_us / 2u) margin_us = timeout_us / 2u;
+  return last_valid_sensor_us_ + (timeout_us - margin_us);
+}
+
 void App::check_sensor_timeout(uint64_t now_us) {
   if (!armed()) return;
-  const uint64_t timeout_us = static_cast<uint64_t>(config_.sensor_timeout_ms) * 1000u;
-  if (now_us >= last_valid_sensor_us_ && now_us - last_valid_sensor_us_ >= timeout_us) {
+  if (now_us >= next_deadline_us()) {
     ++counters_.sensor_timeouts;
     latch_failsafe(FailsafeReason::kSensorTimeout);
   }
@@ -252,6 +264,7 @@ void App::apply(const protocol::Config& m) {
     if (!armed()) {
       // Fresh start: clear a latched failsafe (validate() checked the disarm before it).
       failsafe_ = FailsafeReason::kNone;
+      failsafe_after_us_ = 0;
       armed_ = true;
       pid_.reset();
       // The EKF starts over from the next IMU frame (at rest, as on the ground): nothing a
@@ -298,9 +311,16 @@ void App::reconfigure_controllers() {
 }
 
 void App::latch_failsafe(FailsafeReason why) {
-  if (failsafe_ == FailsafeReason::kNone) failsafe_ = why;
+  const bool first = failsafe_ == FailsafeReason::kNone;
+  if (first) failsafe_ = why;
   disarmed_since_failsafe_ = false;
   safe_motors();
+  // The latch's MCU time, once the motors have the safe command (reported in Status).
+  if (first) {
+    const uint64_t now = board_.now_us();
+    const uint64_t after = now > last_valid_sensor_us_ ? now - last_valid_sensor_us_ : 0u;
+    failsafe_after_us_ = after > UINT32_MAX ? UINT32_MAX : static_cast<uint32_t>(after);
+  }
   board_.set_led(false);
 }
 
@@ -324,6 +344,8 @@ void App::send_status(uint64_t now_us) {
   s.solver_failures = counters_.solver_failures;
   s.sensor_timeouts = counters_.sensor_timeouts;
   s.stack_free_bytes = board_.stack_free_bytes();
+  s.last_sensor_us = last_valid_sensor_us_;
+  s.failsafe_us = failsafe_time_us();
   send(s);
 }
 
@@ -398,7 +420,8 @@ void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
     if (armed()) latch_failsafe(FailsafeReason::kNonFinite);
   } else if (estimate(m, dt_s)) {
     valid = true;
-    last_valid_sensor_us_ = rx_us;
+    // Frozen while a failsafe is latched: Status then reports the frame the latch followed.
+    if (failsafe_ == FailsafeReason::kNone) last_valid_sensor_us_ = rx_us;
     have_last_sensor_time_ = true;
     last_sensor_sim_us_ = m.sim_time_us;
   }

@@ -8,6 +8,7 @@ target_compile_options(nmpcm_board_host PRIVATE ${NMPCM_HOST_WARNINGS})
 find_package(CLI11 CONFIG REQUIRED)
 add_executable(nmpcm-mcu-host src/mcu_host_main.cpp)
 target_link_libraries(nmpcm-mcu-host PRIVATE nmpcm_app CLI11::CLI11)
+target_include_directories(nmpcm-mcu-host PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_options(nmpcm-mcu-host PRIVATE ${NMPCM_HOST_WARNINGS})
 
 # Host figures of the App's tick (prints a table; not a test).

@@ -36,6 +36,7 @@ class MemoryBoard final : public app::Board {
     b.board = protocol::Board::kHost;
     b.cpu_hz = 1000000000u;  // cycles are ns
     b.boot_counter = boot_counter_;
+    b.service_bound_us = kEmulatedServiceBoundUs;
     return b;
   }
 
@@ -64,6 +65,12 @@ EmulatedMcu::EmulatedMcu(uint32_t boot_counter, CycleSource cycles)
 EmulatedMcu::~EmulatedMcu() = default;
 
 void EmulatedMcu::set_time_us(uint64_t t_us) {
+  // A main loop that wakes at the failsafe deadline: latches at it, not at t_us.
+  const uint64_t deadline = impl_->app->next_deadline_us();
+  if (deadline > impl_->board.time_us_ && deadline < t_us) {
+    impl_->board.time_us_ = deadline;
+    impl_->app->service();
+  }
   if (t_us > impl_->board.time_us_) impl_->board.time_us_ = t_us;
   impl_->app->service();
 }

@@ -1,6 +1,8 @@
 // nmpcm-mcu-host: the NMPCM firmware (App) as a host process. It speaks the
 // protocol on stdin/stdout, or on --device PATH (a pty or tty, put in raw mode).
 // MCU clock: the steady clock in us since start; cycle counter: steady ns.
+// Main loop: sleeps until a byte arrives, the App's failsafe deadline or 2 ms, whichever
+// is first (BoardInfo::service_bound_us = kMcuHostServiceBoundUs, docs/reliability.md).
 // Exits 0 on end of input (EOF, or the pty's other side closed) and on SIGTERM/SIGINT.
 #include <fcntl.h>
 #include <poll.h>
@@ -17,6 +19,7 @@
 #include <string>
 
 #include "nmpcm/app/app.hpp"
+#include "nmpcm/boards/host/emulated_mcu.hpp"
 
 namespace {
 
@@ -79,6 +82,7 @@ class FdBoard final : public nmpcm::app::Board {
     b.board = nmpcm::protocol::Board::kHost;
     b.cpu_hz = 1000000000u;
     b.boot_counter = boot_counter_;
+    b.service_bound_us = nmpcm::boards::host::kMcuHostServiceBoundUs;
     return b;
   }
 
@@ -159,8 +163,18 @@ int main(int argc, char** argv) {
                  device.empty() ? "stdin/stdout" : device.c_str(), sizeof(nmpcm::app::App));
   }
   while (!g_stop && !board.done()) {
+    // Wakes at least every 2 ms for the time-driven work, and at the failsafe deadline.
+    uint64_t wait_us = nmpcm::boards::host::kMcuHostLoopPeriodUs;
+    const uint64_t now = board.now_us();
+    const uint64_t deadline = app->next_deadline_us();
+    if (deadline <= now) {
+      wait_us = 0;
+    } else if (deadline - now < wait_us) {
+      wait_us = deadline - now;
+    }
+    const timespec ts{0, static_cast<long>(wait_us * 1000u)};
     pollfd p{in_fd, POLLIN, 0};
-    ::poll(&p, 1, 2);  // wakes at least every 2 ms for the time-driven work
+    ::ppoll(&p, 1, &ts, nullptr);
     app->poll();
   }
   if (verbose) {

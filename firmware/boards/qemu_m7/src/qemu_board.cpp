@@ -43,6 +43,7 @@ app::BoardInfo QemuBoard::info() const {
   b.cpu_hz = kCyclesHz;
   b.boot_counter = 1;  // no persistent storage: every start is the first boot
   b.capabilities = protocol::kCapInstructionCount;
+  b.service_bound_us = kServiceBoundUs;
   return b;
 }
 

@@ -176,6 +176,7 @@ app::BoardInfo TeensyBoard::info() const {
   b.cpu_hz = cpu_hz_;
   b.boot_counter = 1;  // no persistent counter in this glue
   b.capabilities = 0;
+  b.service_bound_us = kServiceBoundUs;
   return b;
 }
 

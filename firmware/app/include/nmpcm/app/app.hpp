@@ -94,11 +94,25 @@ class App {
   void on_bytes(const uint8_t* data, size_t n);
   /// Time-driven work at board.now_us(): sensor-timeout failsafe, periodic Status.
   void service();
+  /// MCU time [us] at which service() must run next for the sensor-timeout failsafe to
+  /// latch on time: last valid SensorFrame + timeout - the board's service bound
+  /// (BoardInfo::service_bound_us, at most half the timeout). UINT64_MAX when not armed.
+  /// A board that can sleep until a time wakes by then; one that polls ignores it.
+  uint64_t next_deadline_us() const;
 
   /// True when armed (and not in failsafe).
   bool armed() const { return armed_ && failsafe_ == protocol::FailsafeReason::kNone; }
   /// Latched failsafe reason (kNone when clear).
   protocol::FailsafeReason failsafe() const { return failsafe_; }
+  /// MCU time [us] the latched failsafe set the motors to the safe command (0: none).
+  uint64_t failsafe_time_us() const {
+    return failsafe_ == protocol::FailsafeReason::kNone
+               ? 0u
+               : last_valid_sensor_us_ + failsafe_after_us_;
+  }
+  /// MCU time [us] the sensor timeout counts from (last valid SensorFrame or arming);
+  /// frozen while a failsafe is latched.
+  uint64_t last_valid_sensor_us() const { return last_valid_sensor_us_; }
   /// Configuration in force.
   const AppConfig& config() const { return config_; }
   /// Counters.
@@ -122,7 +136,8 @@ class App {
   void latch_failsafe(protocol::FailsafeReason why);
   void safe_motors();
   void send_status(uint64_t now_us);
-  // Latches kSensorTimeout when armed and no valid SensorFrame came for the timeout.
+  // Latches kSensorTimeout when armed and now_us >= next_deadline_us(): no valid
+  // SensorFrame for the timeout less the board's service bound.
   void check_sensor_timeout(uint64_t now_us);
   // True if every field of m the App uses (the groups marked valid, the references) is finite.
   bool sensor_finite(const protocol::SensorFrame& m) const;
@@ -144,20 +159,23 @@ class App {
 
   AppConfig config_{};
   AppCounters counters_{};
+  // The small members side by side (no padding between them: the M7 image's RAM is tight).
   bool armed_ = false;
   bool disarmed_since_failsafe_ = true;
   protocol::FailsafeReason failsafe_ = protocol::FailsafeReason::kNone;
-  uint64_t last_valid_sensor_us_ = 0;
-  uint64_t next_status_us_ = 0;
-  int solver_failure_streak_ = 0;
   bool have_last_sensor_time_ = false;
-  uint64_t last_sensor_sim_us_ = 0;
   bool controller_primed_ = false;  // NMPC trajectory initialised (reset on arm / reconfigure)
   bool nmpc_prepared_ = false;      // prepare() ran after the last command was sent
+  int solver_failure_streak_ = 0;
   uint32_t unexpected_frames_ = 0;  // valid frames of a host-bound type (counted as decode errors)
-  float u_last_[4]{};
-  float tick_dt_s_ = 0.0f;  // [s] sample time since the previous valid SensorFrame               //
-                            // [N, N m] U of the last command applied
+  // [us] the latch's MCU time - last_valid_sensor_us_ (both frozen while latched): 32 bits
+  // where a time would take 64 (the timeout latches within 2 s of the last valid frame).
+  uint32_t failsafe_after_us_ = 0;
+  uint64_t last_valid_sensor_us_ = 0;  // [us, MCU] the sensor timeout counts from here
+  uint64_t next_status_us_ = 0;
+  uint64_t last_sensor_sim_us_ = 0;
+  float u_last_[4]{};       // [N, N m] U of the last command applied
+  float tick_dt_s_ = 0.0f;  // [s] sample time since the previous valid SensorFrame
 
   float x_est_[12]{};
   float rotor_radps_[4]{};

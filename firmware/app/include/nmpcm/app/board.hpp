@@ -17,6 +17,13 @@ struct BoardInfo {
   uint32_t cpu_hz = 0;                             // [Hz] rate of cycles() (host: 1e9, cycles = ns)
   uint32_t boot_counter = 1;  // increments on every MCU reset (kept by the board)
   uint32_t capabilities = 0;  // extra protocol::Capability bits (e.g. kCapInstructionCount)
+  // [us] How late the board's main loop may run the App's time-driven work: the longest
+  // gap between two App::poll()/service() passes while no valid SensorFrame arrives, or,
+  // for a board that sleeps until App::next_deadline_us(), how late after it it may wake.
+  // The sensor-timeout failsafe latches this much before the timeout (at most half of it),
+  // so that the motors are safe no later than the timeout after the last valid frame
+  // (docs/reliability.md, "Failsafe latency").
+  uint32_t service_bound_us = 0;
 };
 
 /// What the App calls on the board. Implementations must not block in write() for

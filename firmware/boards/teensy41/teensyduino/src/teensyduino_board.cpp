@@ -78,6 +78,7 @@ app::BoardInfo TeensyduinoBoard::info() const {
   b.cpu_hz = F_CPU_ACTUAL;
   b.boot_counter = 1;
   b.capabilities = 0;
+  b.service_bound_us = kServiceBoundUs;
   return b;
 }
 

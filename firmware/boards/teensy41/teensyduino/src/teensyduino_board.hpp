@@ -23,6 +23,11 @@ struct EscConfig {
 
 class TeensyduinoBoard final : public app::Board {
  public:
+  // BoardInfo::service_bound_us: Arduino's main calls loop() (App::poll()) again as soon
+  // as it returns, with only the core's yield() (USB serial events) in between; 1000 us
+  // bounds that with room (not measured: no board here).
+  static constexpr uint32_t kServiceBoundUs = 1000;
+
   explicit TeensyduinoBoard(const EscConfig& esc = EscConfig{}) : esc_(esc) {}
 
   // Pins, PWM, the cycle counter; ESCs to the stop pulse. Call from setup().

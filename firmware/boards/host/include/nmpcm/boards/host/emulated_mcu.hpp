@@ -9,6 +9,15 @@
 
 namespace nmpcm::boards::host {
 
+/// BoardInfo::service_bound_us of the host boards (docs/reliability.md, "Failsafe latency").
+/// EmulatedMcu: 0, set_time_us() runs the App at its failsafe deadline exactly (an ideal
+/// board that wakes on time). nmpcm-mcu-host: its loop sleeps until the App's deadline
+/// (at most 2 ms, kMcuHostLoopPeriodUs) and may wake this late on an idle Linux host
+/// (timer slack 50 us + scheduling); a host that stalls the process longer is late.
+inline constexpr uint32_t kEmulatedServiceBoundUs = 0;
+inline constexpr uint32_t kMcuHostServiceBoundUs = 1000;
+inline constexpr uint32_t kMcuHostLoopPeriodUs = 2000;
+
 /// Where solve_cycles come from.
 enum class CycleSource : uint8_t {
   kRealClock,  // steady clock in ns (cpu_hz = 1e9): real solve times (default)
@@ -26,7 +35,9 @@ class EmulatedMcu {
   EmulatedMcu& operator=(const EmulatedMcu&) = delete;
 
   /// Sets the MCU clock [us] (must not go backwards; earlier values are ignored)
-  /// and runs the App's time-driven work (failsafe timeout, Status).
+  /// and runs the App's time-driven work (failsafe timeout, Status). If the App's
+  /// failsafe deadline (App::next_deadline_us()) falls before t_us, the work runs at the
+  /// deadline first, as on a board whose main loop wakes on time.
   void set_time_us(uint64_t t_us);
   /// Host -> MCU bytes; the App handles them synchronously (a SensorFrame is answered
   /// before this returns).

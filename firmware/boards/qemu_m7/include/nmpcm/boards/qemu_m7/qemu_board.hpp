@@ -17,6 +17,12 @@ class QemuBoard final : public app::Board {
  public:
   // Instructions per second of virtual time under -icount shift=0.
   static constexpr uint32_t kCyclesHz = 1'000'000'000u;
+  // BoardInfo::service_bound_us: the main loop (firmware/main.cpp) runs App::poll() after
+  // every interrupt and the 1 kHz SysTick is one, so two passes are at most one SysTick
+  // period (1000 us) plus one pass's work apart; 500 us covers that work without a solve
+  // (a valid SensorFrame restarts the timeout): a Status, the probe frames one 64 x 64 B
+  // read can hold, or a Config's controller reconfiguration (docs/reliability.md).
+  static constexpr uint32_t kServiceBoundUs = 1500;
 
   // Starts UART0 (interrupt-driven receive).
   void init();

@@ -25,6 +25,9 @@ inline constexpr uint32_t kBaud = 1'000'000;  // LPUART6 [bit/s]
 class TeensyBoard final : public app::Board {
  public:
   static constexpr size_t kRxRingBytes = 2048;
+  // BoardInfo::service_bound_us: the same loop as qemu_m7 (App::poll() after every
+  // interrupt, SysTick at 1 kHz among them): 1000 us + 500 us of one pass's work.
+  static constexpr uint32_t kServiceBoundUs = 1500;
 
   // Clocks, pins, LPUART6, GPT1, DWT, SysTick; measures the core clock.
   void init();

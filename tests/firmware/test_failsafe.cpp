@@ -271,10 +271,10 @@ TEST(FirmwareFailsafe, SolverFailureStreakLatches) {
 // next_deadline_us()) returns, with no more frames. Returns the latch, as the App
 // reports it (failsafe_time_us() - last_valid_sensor_us(), and the Status that follows).
 struct LoopTrial {
-  uint64_t latch_after_us = 0;           // the latch's MCU time - t0
-  uint64_t last_pass_unlatched_us = 0;   // the pass before it - t0
-  uint64_t status_last_sensor_us = 0;    // Status.last_sensor_us - t0
-  uint64_t status_failsafe_after = 0;    // Status.failsafe_us - Status.last_sensor_us
+  uint64_t latch_after_us = 0;          // the latch's MCU time - t0
+  uint64_t last_pass_unlatched_us = 0;  // the pass before it - t0
+  uint64_t status_last_sensor_us = 0;   // Status.last_sensor_us - t0
+  uint64_t status_failsafe_after = 0;   // Status.failsafe_us - Status.last_sensor_us
   bool motors_safe_at_latch = false;
 };
 
@@ -347,8 +347,7 @@ std::vector<BoardLoop> board_loops() {
                  std::uniform_int_distribution<uint64_t> late(0, bound - 1);
                  return NextPass([&g, late](uint64_t prev, uint64_t deadline) mutable {
                    const uint64_t period = boards::host::kMcuHostLoopPeriodUs;
-                   const uint64_t wake = deadline > prev ? std::min(prev + period, deadline)
-                                                         : prev;
+                   const uint64_t wake = deadline > prev ? std::min(prev + period, deadline) : prev;
                    return std::max(wake + late(g), prev + 1);
                  });
                }});
@@ -370,14 +369,12 @@ std::vector<BoardLoop> board_loops() {
   v.push_back({"teensy41", boards::teensy41::TeensyBoard::kServiceBoundUs,
                systick(boards::teensy41::TeensyBoard::kServiceBoundUs)});
   // The Teensyduino glue: loop() again and again, each gap up to the bound.
-  v.push_back({"teensyduino", boards::teensy41::TeensyduinoBoard::kServiceBoundUs,
-               [](std::mt19937_64& g) {
-                 std::uniform_int_distribution<uint64_t> gap(
-                     1, boards::teensy41::TeensyduinoBoard::kServiceBoundUs);
-                 return NextPass([&g, gap](uint64_t prev, uint64_t) mutable {
-                   return prev + gap(g);
-                 });
-               }});
+  v.push_back(
+      {"teensyduino", boards::teensy41::TeensyduinoBoard::kServiceBoundUs, [](std::mt19937_64& g) {
+         std::uniform_int_distribution<uint64_t> gap(
+             1, boards::teensy41::TeensyduinoBoard::kServiceBoundUs);
+         return NextPass([&g, gap](uint64_t prev, uint64_t) mutable { return prev + gap(g); });
+       }});
   return v;
 }
 

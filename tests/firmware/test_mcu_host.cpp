@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -114,13 +115,22 @@ TEST(McuHost, AnswersHelloAndTicksOverAPipeAndExitsOnEof) {
     EXPECT_GT(cmds[i].solve_cycles, 0u) << "real clock: a solve takes time";
   }
   // Frames stop: the executable's own clock trips the sensor timeout (50 ms) without any
-  // input, and the next Status (10 Hz) reports it.
+  // input, and the next Status (10 Hz) reports it, with the MCU times of the last valid
+  // frame and of the latch: never earlier than the board's margin before the timeout (the
+  // upper side depends on this host's scheduling: asserted with a fake clock in
+  // test_failsafe.cpp, measured by nmpcm-rig failsafe-latency).
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
   bool reported = false;
   while (!reported && std::chrono::steady_clock::now() < deadline) {
     for (const auto& st : read_until<protocol::Status>(from_child[0], sink, 1, 500)) {
-      reported =
-          reported || st.failsafe == static_cast<uint8_t>(protocol::FailsafeReason::kSensorTimeout);
+      if (reported || st.failsafe != static_cast<uint8_t>(protocol::FailsafeReason::kSensorTimeout))
+        continue;
+      reported = true;
+      EXPECT_EQ(st.last_sensor_us, cmds.back().t_rx_us);
+      EXPECT_GE(st.failsafe_us, st.last_sensor_us + 50000u - boards::host::kMcuHostServiceBoundUs);
+      EXPECT_LE(st.failsafe_us, st.uptime_us);
+      std::printf("nmpcm-mcu-host: failsafe %.3f ms after the last valid frame (MCU time)\n",
+                  (st.failsafe_us - st.last_sensor_us) / 1000.0);
     }
   }
   EXPECT_TRUE(reported);

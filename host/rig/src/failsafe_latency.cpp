@@ -187,7 +187,7 @@ FailsafeLatencyResult measure_failsafe_latency(const FailsafeLatencyOptions& o) 
         std::uniform_int_distribution<int64_t> phase(0, o.probe_us - 1);
         mcu_t += static_cast<uint64_t>(phase(rng));
       }
-      double not_yet = 0;
+      uint64_t not_yet_rx = last_valid_us;  // the last probe answered armed (none yet)
       for (;;) {
         advance(o.probe_us);
         ++r.probes;
@@ -195,15 +195,36 @@ FailsafeLatencyResult measure_failsafe_latency(const FailsafeLatencyOptions& o) 
         const bool safe = (mc.flags & proto::kFlagFailsafe) != 0 && mc.rotor_radps[0] == 0.0f &&
                           mc.rotor_radps[1] == 0.0f && mc.rotor_radps[2] == 0.0f && mc.rotor_radps[3] == 0.0f;
         if (mc.t_rx_us < last_valid_us) fail(trial, "the MCU clock went back (reset?)");
-        const double lat = static_cast<double>(mc.t_rx_us - last_valid_us);
-        if (safe) {
-          r.latency_us.push_back(lat);
-          r.not_yet_us.push_back(not_yet);
-          break;
+        if (safe) break;
+        not_yet_rx = mc.t_rx_us;
+        if (mc.t_rx_us - last_valid_us > 2'000'000) {
+          fail(trial, "no failsafe within 2 s of MCU time after the last valid frame");
         }
-        not_yet = lat;
-        if (lat > 2e6) fail(trial, "no failsafe within 2 s of MCU time after the last valid frame");
       }
+      const uint64_t safe_tx = mc.t_tx_us;
+      // The firmware's own figures: the next Status (10 Hz of MCU time).
+      proto::Status st{};
+      bool got = false;
+      for (int k = 0; !got && k < (r.virtual_clock ? 400 : 1); ++k) {
+        if (r.virtual_clock) advance(1000);
+        got = c.wait([&](const proto::FrameView& f) { return proto::decode_payload(f, &st) && st.failsafe != 0; });
+      }
+      if (!got) fail(trial, "no Status reporting the latched failsafe");
+      if (st.failsafe != static_cast<uint8_t>(proto::FailsafeReason::kSensorTimeout)) {
+        fail(trial, "the failsafe latched for another reason (" + std::to_string(st.failsafe) + ")");
+      }
+      if (st.last_sensor_us != last_valid_us) {
+        fail(trial, "Status.last_sensor_us " + std::to_string(st.last_sensor_us) +
+                        " is not the last valid frame's receive time " + std::to_string(last_valid_us));
+      }
+      // The probes bracket the latch on the MCU's clock: a check of the reported time.
+      if (st.failsafe_us <= not_yet_rx || st.failsafe_us > safe_tx) {
+        fail(trial, "Status.failsafe_us " + std::to_string(st.failsafe_us) + " outside the probes' bracket (" +
+                        std::to_string(not_yet_rx) + ", " + std::to_string(safe_tx) + "]");
+      }
+      r.latency_us.push_back(static_cast<double>(st.failsafe_us - st.last_sensor_us));
+      r.probe_safe_us.push_back(static_cast<double>(safe_tx - last_valid_us));
+      r.not_yet_us.push_back(static_cast<double>(not_yet_rx - last_valid_us));
     }
   } catch (const link::LinkError& e) {
     throw SessionError(std::string("failsafe-latency: link: ") + e.what());
@@ -212,23 +233,28 @@ FailsafeLatencyResult measure_failsafe_latency(const FailsafeLatencyOptions& o) 
   r.max_us = *std::max_element(r.latency_us.begin(), r.latency_us.end());
   r.p50_us = nearest_rank(r.latency_us, 50);
   r.p99_us = nearest_rank(r.latency_us, 99);
+  r.probe_safe_p50_us = nearest_rank(r.probe_safe_us, 50);
+  r.probe_safe_p99_us = nearest_rank(r.probe_safe_us, 99);
+  r.probe_safe_max_us = *std::max_element(r.probe_safe_us.begin(), r.probe_safe_us.end());
   r.not_yet_p99_us = nearest_rank(r.not_yet_us, 99);
   r.not_yet_max_us = *std::max_element(r.not_yet_us.begin(), r.not_yet_us.end());
   return r;
 }
 
 std::string failsafe_latency_text(const FailsafeLatencyResult& r, double bound_ms) {
-  char b[512];
+  char b[768];
   std::snprintf(b, sizeof(b),
                 "failsafe latency on %s (%s), %zu trials, sensor timeout %u ms, probe every %lld us%s:\n"
-                "  min %.3f ms, p50 %.3f ms, p99 %.3f ms, max %.3f ms (MCU time, last valid SensorFrame -> safe "
-                "motor command)\n"
-                "  the probe before was still armed at: p99 %.3f ms, max %.3f ms (the latch came after)\n"
+                "  min %.3f ms, p50 %.3f ms, p99 %.3f ms, max %.3f ms (measured by the MCU: Status.failsafe_us - "
+                "last_sensor_us)\n"
+                "  probes (MCU clock): the last still armed at p99 %.3f / max %.3f ms, the first safe sent at p50 "
+                "%.3f / p99 %.3f / max %.3f ms\n"
                 "  p99 <= %.0f ms: %s%s\n",
                 r.mcu.c_str(), r.describe.c_str(), r.latency_us.size(), unsigned{r.sensor_timeout_ms},
                 static_cast<long long>(r.probe_us), r.virtual_clock ? " of virtual MCU time" : " of wall time",
                 r.min_us / 1000, r.p50_us / 1000, r.p99_us / 1000, r.max_us / 1000, r.not_yet_p99_us / 1000,
-                r.not_yet_max_us / 1000, bound_ms,
+                r.not_yet_max_us / 1000, r.probe_safe_p50_us / 1000, r.probe_safe_p99_us / 1000,
+                r.probe_safe_max_us / 1000, bound_ms,
                 r.p99_us <= bound_ms * 1000 ? "yes" : "NO",
                 r.restarted_trials ? (" (" + std::to_string(r.restarted_trials) +
                                       " trials redone: the host stalled past the timeout before the loss)").c_str()
@@ -246,11 +272,14 @@ nlohmann::json failsafe_latency_json(const FailsafeLatencyResult& r, double boun
           {"latency_ms", {{"min", r.min_us / 1000}, {"p50", r.p50_us / 1000}, {"p99", r.p99_us / 1000},
                           {"max", r.max_us / 1000}}},
           {"not_yet_ms", {{"p99", r.not_yet_p99_us / 1000}, {"max", r.not_yet_max_us / 1000}}},
+          {"probe_safe_ms",
+           {{"p50", r.probe_safe_p50_us / 1000}, {"p99", r.probe_safe_p99_us / 1000}, {"max", r.probe_safe_max_us / 1000}}},
           {"bound_ms", bound_ms},
           {"p99_within_bound", r.p99_us <= bound_ms * 1000},
           {"probes", r.probes},
           {"restarted_trials", r.restarted_trials},
           {"latency_us", r.latency_us},
+          {"probe_safe_us", r.probe_safe_us},
           {"not_yet_us", r.not_yet_us}};
 }
 

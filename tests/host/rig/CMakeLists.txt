@@ -19,6 +19,8 @@ if(TARGET nmpcm_rig)
     # Reliability: sessions under link faults, the timeout policy (docs/reliability.md).
     add_executable(test_rig_reliability test_reliability.cpp test_mcu_reset.cpp test_failsafe_latency.cpp test_reconnect.cpp)
     target_link_libraries(test_rig_reliability PRIVATE nmpcm_rig GTest::gtest_main)
+    # The host boards' failsafe margins (emulated_mcu.hpp constants) for test_failsafe_latency.cpp.
+    target_include_directories(test_rig_reliability PRIVATE ${PROJECT_SOURCE_DIR}/firmware/boards/host/include)
     if(TARGET nmpcm-rig)  # Ctrl-C, SIGKILL and `check` on the real executable
       target_sources(test_rig_reliability PRIVATE test_reliability_process.cpp)
       target_compile_definitions(test_rig_reliability PRIVATE NMPCM_RIG_EXE="$<TARGET_FILE:nmpcm-rig>")

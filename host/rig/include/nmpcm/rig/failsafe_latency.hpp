@@ -6,15 +6,16 @@
 // One trial: disarm, arm (Config: pid, truth estimator, the sensor timeout asked for),
 // a few valid SensorFrames (each answered armed, rotors spinning), then the link
 // loses the sensor data: from then on only probe SensorFrames with no valid data
-// (valid = 0), one every probe period. A probe does not feed the sensor timeout but
-// is answered with the MCU's state: the first answer flagged failsafe with every
-// rotor at 0 gives the latency = its t_rx_us - the last valid frame's t_rx_us, both
-// on the MCU's clock. The firmware's own time-driven check (service()) may latch
-// earlier, between two probes: the figure is an upper bound, at most one probe
-// period (plus the link's turnaround) late. On the emulated MCU the clock is
-// virtual: the rig advances it by the probe period before each probe (the MCU's
-// main loop runs at that period), and the last valid frame falls at a random
-// phase of that grid, so the figures are exact and repeatable for a seed.
+// (valid = 0), one every probe period, until one is answered flagged failsafe with
+// every rotor at 0; then the rig waits for the next Status. The latency is what the
+// firmware measured and reports there: Status.failsafe_us (the MCU time it set the
+// motors to the safe command) - Status.last_sensor_us (the MCU time of the last valid
+// SensorFrame, checked against the last valid frame's MotorCommand.t_rx_us). The
+// probes bracket the latch on the same clock, a consistency check of those figures:
+// the probe before the safe one was received before the latch, the safe one was sent
+// after it. On the emulated MCU the clock is virtual: the rig advances it by the probe
+// period before each probe and the last valid frame falls at a random phase of that
+// grid (seeded); EmulatedMcu runs the App at its deadline, so the figures are exact.
 #pragma once
 
 #include <chrono>
@@ -49,9 +50,11 @@ struct FailsafeLatencyResult {
   uint16_t sensor_timeout_ms = 0;      // the one in effect (50 when the default was kept)
   int64_t probe_us = 0;
   bool virtual_clock = false;          // emulated: exact MCU-time figures
-  std::vector<double> latency_us;      // [us, MCU] one per trial: the first probe answered safe
-  std::vector<double> not_yet_us;      // [us, MCU] the probe before it (still armed): the latch came after
+  std::vector<double> latency_us;      // [us, MCU] one per trial: Status.failsafe_us - Status.last_sensor_us
+  std::vector<double> probe_safe_us;   // [us, MCU] the first probe answered safe: its t_tx_us - the last valid t_rx_us
+  std::vector<double> not_yet_us;      // [us, MCU] the probe before it (still armed): its t_rx_us - the same
   double min_us = 0, p50_us = 0, p99_us = 0, max_us = 0;  // nearest-rank percentiles of latency_us
+  double probe_safe_p50_us = 0, probe_safe_p99_us = 0, probe_safe_max_us = 0;  // of probe_safe_us
   double not_yet_p99_us = 0, not_yet_max_us = 0;           // the same of not_yet_us (lower bounds)
   uint64_t probes = 0;                 // probe frames sent in all
   uint64_t restarted_trials = 0;       // real links: trials redone because the host stalled before the loss

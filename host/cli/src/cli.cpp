@@ -247,6 +247,8 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
   fls->add_option("--json", fl_json, "Also write the figures (and every trial) to this JSON file");
   fls->add_option("--firmware-exe", fl.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
   fls->add_option("--qemu-image", fl.link.qemu_image, "qemu: the Cortex-M7 image (.elf)");
+  fls->add_flag("--rt-priority", fl.rt_priority,
+                "Real links: try SCHED_FIFO, mlockall and CPU pinning for the rig (and nmpcm-mcu-host on pty)");
 
   // list-scenarios
   bool list_json = false;

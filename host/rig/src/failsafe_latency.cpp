@@ -8,6 +8,7 @@
 
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/rig/emulated_transport.hpp"
+#include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/session.hpp"
 
 namespace nmpcm::rig {
@@ -86,6 +87,11 @@ FailsafeLatencyResult measure_failsafe_latency(const FailsafeLatencyOptions& o) 
   r.sensor_timeout_ms = o.sensor_timeout_ms == 0 ? kFirmwareDefaultTimeoutMs : o.sensor_timeout_ms;
   r.probe_us = o.probe_us;
   r.virtual_clock = t->has_virtual_clock();
+  std::unique_ptr<RealtimeGuard> rt;
+  if (o.rt_priority && !r.virtual_clock) {
+    rt = std::make_unique<RealtimeGuard>(true, t->mcu_pid(), o.mcu == "pty");
+    r.rt = rt->to_json();
+  }
   Client c(*t, o.answer_timeout);
   std::mt19937_64 rng(o.seed);
   uint64_t mcu_t = 1'000'000;  // virtual clock [us]
@@ -249,13 +255,17 @@ std::string failsafe_latency_text(const FailsafeLatencyResult& r, double bound_m
                 "last_sensor_us)\n"
                 "  probes (MCU clock): the last still armed at p99 %.3f / max %.3f ms, the first safe sent at p50 "
                 "%.3f / p99 %.3f / max %.3f ms\n"
-                "  p99 <= %.0f ms: %s%s\n",
+                "  p99 <= %.0f ms: %s%s%s\n",
                 r.mcu.c_str(), r.describe.c_str(), r.latency_us.size(), unsigned{r.sensor_timeout_ms},
                 static_cast<long long>(r.probe_us), r.virtual_clock ? " of virtual MCU time" : " of wall time",
                 r.min_us / 1000, r.p50_us / 1000, r.p99_us / 1000, r.max_us / 1000, r.not_yet_p99_us / 1000,
                 r.not_yet_max_us / 1000, r.probe_safe_p50_us / 1000, r.probe_safe_p99_us / 1000,
                 r.probe_safe_max_us / 1000, bound_ms,
                 r.p99_us <= bound_ms * 1000 ? "yes" : "NO",
+                r.rt.is_null() ? ""
+                               : (std::string(" (SCHED_FIFO: rig ") + (r.rt.value("sched_fifo", false) ? "yes" : "no") +
+                                  ", MCU " + (r.rt.value("mcu_sched_fifo", false) ? "yes" : "no") + ")")
+                                     .c_str(),
                 r.restarted_trials ? (" (" + std::to_string(r.restarted_trials) +
                                       " trials redone: the host stalled past the timeout before the loss)").c_str()
                                    : "");
@@ -278,6 +288,7 @@ nlohmann::json failsafe_latency_json(const FailsafeLatencyResult& r, double boun
           {"p99_within_bound", r.p99_us <= bound_ms * 1000},
           {"probes", r.probes},
           {"restarted_trials", r.restarted_trials},
+          {"rt", r.rt},
           {"latency_us", r.latency_us},
           {"probe_safe_us", r.probe_safe_us},
           {"not_yet_us", r.not_yet_us}};

@@ -40,6 +40,10 @@ struct FailsafeLatencyOptions {
   int valid_frames = 3;              // valid SensorFrames before each loss
   uint64_t seed = 1;                 // phase of the loss on the emulated MCU's grid
   std::chrono::milliseconds answer_timeout{2000};  // wall time to wait for each answer
+  // Real links: SCHED_FIFO + mlockall + CPU pinning for the rig and, on pty, SCHED_FIFO for
+  // nmpcm-mcu-host too (RealtimeGuard, realtime.hpp; never required, what was in effect is
+  // reported). Off by default: the figure then includes this host's scheduling.
+  bool rt_priority = false;
   // Tests: use this transport instead of opening mcu.
   std::function<std::unique_ptr<link::Transport>()> transport_factory;
 };
@@ -58,6 +62,7 @@ struct FailsafeLatencyResult {
   double not_yet_p99_us = 0, not_yet_max_us = 0;           // the same of not_yet_us (lower bounds)
   uint64_t probes = 0;                 // probe frames sent in all
   uint64_t restarted_trials = 0;       // real links: trials redone because the host stalled before the loss
+  nlohmann::json rt;                   // RealtimeGuard::to_json() when rt_priority was asked for, else null
 };
 
 // Runs the trials. Throws SessionError (session.hpp) naming the trial and what failed.

@@ -407,6 +407,7 @@ RealtimeStats RealtimeLoop::run() {
     io_.set_time(sim_us_);
     const bool tick = step % steps_per_tick_ == 0;
     const long k = step / steps_per_tick_;
+    if (tick && k < ticks_ && io_.before_tick) io_.before_tick(k);
     if (tick && (k == ticks_ || (io_.stop && io_.stop()))) {  // the closing truth
       io_.begin_tick(k, nullptr);
       break;

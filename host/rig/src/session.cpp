@@ -331,11 +331,6 @@ void Session::on_frame(const proto::FrameView& f) {
       config_ack_ = m;
       have_config_ack_ = true;
     } else if constexpr (std::is_same_v<M, proto::MotorCommand>) {
-      if (rt_loop_) {
-        rt_loop_->on_command(m);
-        return;
-      }
-      if (have_command_ && m.sensor_seq != command_.sensor_seq) ++lockstep_.stale_commands;
       // An MCU that was armed answering unarmed without a failsafe, or whose clock went
       // back, has rebooted (a reset loses the arming; only a Config disarms otherwise).
       if (armed_expected_ && (m.flags & proto::kFlagArmed) == 0 && (m.flags & proto::kFlagFailsafe) == 0) {
@@ -347,6 +342,17 @@ void Session::on_frame(const proto::FrameView& f) {
       }
       have_cmd_rx_ = true;
       last_cmd_rx_us_ = m.t_rx_us;
+      if (rt_loop_) {
+        // Real time: an armed answer to a frame sent after the re-arming closes the gap.
+        const long seq = static_cast<long>(m.sensor_seq);
+        if ((m.flags & proto::kFlagArmed) != 0 && !reset_by_command_ && !reset_by_status_) {
+          if (reset_gap_open_ && seq >= open_reset_.tick) close_reset_gap(seq, seq);
+          last_controlled_tick_ = std::max(last_controlled_tick_, seq);
+        }
+        rt_loop_->on_command(m);
+        return;
+      }
+      if (have_command_ && m.sensor_seq != command_.sensor_seq) ++lockstep_.stale_commands;
       command_ = m;
       have_command_ = true;
     } else if constexpr (std::is_same_v<M, proto::Pong>) {
@@ -545,10 +551,15 @@ void Session::check_reset(long k) {
   }
   open_reset_.action = "continue";
   arm("re-arming after an MCU reset at tick " + std::to_string(k));
-  // The MCU's clock restarted (byte links): a new offset estimate.
-  account_ = std::make_unique<LatencyAccount>(transport_->has_virtual_clock());
-  account_->set_steady_clock(hello_ack_.board != static_cast<uint8_t>(proto::Board::kQemuM7));
-  ping_burst(1000000u + 1000u * static_cast<uint32_t>(resets_detected_));
+  // The MCU's clock restarted (byte links): a new offset estimate. In real time the loop
+  // holds the account and pings every 20 ms itself: the samples start over.
+  if (rt_loop_) {
+    account_->restart_clock();
+  } else {
+    account_ = std::make_unique<LatencyAccount>(transport_->has_virtual_clock());
+    account_->set_steady_clock(hello_ack_.board != static_cast<uint8_t>(proto::Board::kQemuM7));
+    ping_burst(1000000u + 1000u * static_cast<uint32_t>(resets_detected_));
+  }
   open_reset_.rehandshake_wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
 }
 
@@ -679,7 +690,12 @@ void Session::run_realtime(const sim::Scenario& sc, sim::QuadPlant& plant, sim::
     decoder_.feed(rx_buf_, n, [this](const proto::FrameView& f) { on_frame(f); });
   };
   io.apply = [&](const double rotor[4]) { plant.set_rotor_commands(rotor); };
-  io.stop = [] { return interrupt_signal() != 0; };
+  io.stop = [this] { return interrupt_signal() != 0 || stopped_on_reset_; };
+  // MCU resets (docs/reliability.md): what the answers and Status showed is acted on at
+  // the next tick, before its frame: re-handshake, then re-arm or stop (--on-reset).
+  io.before_tick = [this](long k) {
+    if (!stopped_on_reset_) check_reset(k);
+  };
   io.step = [&] {
     plant.step();
     plant.truth(&truth);

@@ -161,6 +161,93 @@ TEST(McuReset, StopPolicyEndsTheRunCleanlyAtTheReset) {
   EXPECT_EQ(compute_report(log), saved_report(r));
 }
 
+// --mode realtime: the same detection, re-handshake and re-arming between two ticks of
+// the wall-clock loop (the physics catches up after it), the gap recorded.
+void expect_realtime_reset(const SessionResult& r, const std::string& policy) {
+  const auto& j = r.report;
+  const auto& m = j["mcu_resets"];
+  ASSERT_TRUE(m.is_object()) << j.dump(2);
+  EXPECT_EQ(m["policy"], policy);
+  ASSERT_EQ(m["count"].get<int>(), 1) << m.dump(2);
+  ASSERT_EQ(m["events"].size(), 1u);
+  const auto& e = m["events"][0];
+  // mcu-reset-at:1 is link time = 1 s of wall time here (emulated: the MCU clock = the
+  // host clock; pty: since the link opened, before the handshake): near tick 50 of 50 Hz.
+  EXPECT_GE(e["tick"].get<int>(), 25);
+  EXPECT_LE(e["tick"].get<int>(), 60);
+  const RunLog log = read_log(r.log_path);
+  ASSERT_EQ(log.mcu_resets.size(), 1u);
+  EXPECT_EQ(log.mcu_resets[0].tick, e["tick"].get<int>());
+  EXPECT_GE(log.mcu_resets[0].rehandshake_wall_s, 0.0);
+  const LogCheckResult c = check_log_file(r.log_path, false);
+  EXPECT_TRUE(c.ok) << (c.problems.empty() ? std::string() : c.problems[0]);
+  EXPECT_EQ(compute_report(log)["mcu_resets"], saved_report(r)["mcu_resets"]);
+  EXPECT_EQ(j["faults"]["injected"]["mcu_resets"].get<int>(), 1);
+}
+
+SessionOptions realtime_reset(const std::string& tag, const std::string& mcu) {
+  SessionOptions o = paper_step(tag, mcu, "mcu-reset-at:1", 2.0);
+  o.mode = "realtime";
+  o.controller = "pid";
+  o.virtual_cycles = false;
+  o.realtime_priority = false;
+  return o;
+}
+
+void expect_realtime_continue(const SessionResult& r) {
+  const auto& j = r.report;
+  ASSERT_TRUE(j["ok"].get<bool>()) << j.dump(2);
+  expect_realtime_reset(r, "continue");
+  const auto& e = j["mcu_resets"]["events"][0];
+  EXPECT_EQ(e["action"], "continue");
+  EXPECT_EQ(e["new_boot_counter"].get<int>(), e["old_boot_counter"].get<int>() + 1);
+  // Control came back: an armed answer after the re-arming closed the gap.
+  const int gap = e["ticks_without_control"].get<int>();
+  EXPECT_GE(gap, 1);
+  EXPECT_LE(gap, 10);
+  EXPECT_GT(e["first_controlled_tick"].get<int>(), e["tick"].get<int>() - 1);
+  EXPECT_EQ(e["first_controlled_tick"].get<int>() - e["last_controlled_tick"].get<int>() - 1, gap);
+  const RunLog log = read_log(r.log_path);
+  int armed_after = 0;
+  for (const auto& cmd : log.commands) {
+    if (static_cast<int>(cmd.sensor_seq) > e["first_controlled_tick"].get<int>() &&
+        (cmd.flags & nmpcm::protocol::kFlagArmed) != 0) {
+      ++armed_after;
+    }
+  }
+  EXPECT_GE(armed_after, 30) << "the re-armed MCU flies the rest of the run";
+  std::printf("%s realtime: reset at tick %d, %d ticks without control, re-handshake %.1f ms\n",
+              j["mcu"].get<std::string>().c_str(), e["tick"].get<int>(), gap,
+              1e3 * log.mcu_resets[0].rehandshake_wall_s);
+}
+
+TEST(McuReset, RealtimeEmulatedResetIsDetectedReArmedAndTheGapRecorded) {
+  expect_realtime_continue(run_session(realtime_reset("rt-reset", "emulated")));
+}
+
+TEST(McuReset, RealtimePtyResetRestartsTheFirmwareAndTheSessionContinues) {
+#ifndef NMPCM_MCU_HOST_EXE
+  GTEST_SKIP() << "nmpcm-mcu-host not built";
+#endif
+  expect_realtime_continue(run_session(realtime_reset("rt-reset-pty", "pty")));
+}
+
+TEST(McuReset, RealtimeStopPolicyEndsTheRunAtTheReset) {
+  SessionOptions o = realtime_reset("rt-stop", "emulated");
+  o.on_reset = "stop";
+  const SessionResult r = run_session(o);
+  const auto& j = r.report;
+  EXPECT_FALSE(j["ok"].get<bool>());
+  EXPECT_NE(j["error"].get<std::string>().find("MCU reset detected at tick"), std::string::npos) << j["error"];
+  EXPECT_TRUE(j["mcu_resets"]["stopped"].get<bool>());
+  expect_realtime_reset(r, "stop");
+  EXPECT_EQ(j["mcu_resets"]["events"][0]["action"], "stop");
+  EXPECT_LE(j["timing"]["ticks"].get<int>(), 62);  // ended at the reset, not at 100
+  const RunLog log = read_log(r.log_path);
+  ASSERT_TRUE(log.has_end);
+  EXPECT_EQ(log.end.ok, 0);
+}
+
 TEST(McuReset, NoResetNoEvents) {
   const SessionResult r = run_session(paper_step("none", "emulated", "", 1.0));
   EXPECT_EQ(r.report["mcu_resets"]["count"].get<int>(), 0);

@@ -148,6 +148,12 @@ class LatencyAccount {
   explicit LatencyAccount(bool virtual_clock, size_t window = 64) : virtual_(virtual_clock), window_(window) {}
 
   void add_pong(const link::PingSample& s);
+  // The MCU's clock restarted (an MCU reset on a byte link): the samples and the
+  // estimate are dropped, the next Pongs fit anew (the round trips are kept).
+  void restart_clock() {
+    samples_.clear();
+    est_ = link::ClockEstimate{};
+  }
   // In-process MCU: MCU time minus host time, as the rig just set it.
   void set_known_offset(double offset_us) { known_offset_us_ = offset_us; }
   // False for an MCU whose clock is an emulator's virtual time (the qemu board): the
@@ -189,6 +195,9 @@ struct RealtimeIo {
   std::function<void(const nmpcm_lcm::motor_command_t&, const nmpcm_lcm::timing_t&)> record;
   std::function<void(long k, double solve_us)> progress;  // after each tick's frame
   std::function<bool()> stop;  // optional: true ends the run at the next tick (Ctrl-C)
+  // Optional: at the start of tick k, before its frame is prepared (the session's MCU
+  // reset handling: re-handshake and re-arm, blocking; the physics then catches up).
+  std::function<void(long k)> before_tick;
 };
 
 // Counters of a real-time run (also in the manifest's realtime section).

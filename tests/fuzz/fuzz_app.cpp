@@ -193,9 +193,17 @@ class FuzzBoard final : public app::Board {
         ++resp.pong;
         FUZZ_CHECK(protocol::decode_payload(f, &resp.last_pong));
         break;
-      case protocol::MsgType::kStatus:
+      case protocol::MsgType::kStatus: {
         ++resp.status;
+        protocol::Status st{};
+        FUZZ_CHECK(protocol::decode_payload(f, &st));
+        // The failsafe's MCU times: none before a latch, the latch after the frame it
+        // follows, both in the past.
+        if (st.failsafe == 0) FUZZ_CHECK(st.failsafe_us == 0);
+        if (st.failsafe != 0) FUZZ_CHECK(st.failsafe_us >= st.last_sensor_us);
+        FUZZ_CHECK(st.failsafe_us <= st.uptime_us && st.last_sensor_us <= st.uptime_us);
         break;
+      }
       default:
         ++resp.other;
         break;

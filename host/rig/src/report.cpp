@@ -125,6 +125,11 @@ nlohmann::json compute_report(const RunLog& log) {
                      {"solver_failures", st.solver_failures}, {"sensor_timeouts", st.sensor_timeouts},
                      {"stack_free_bytes", st.stack_free_bytes}, {"failsafe", st.failsafe},
                      {"boot_counter", st.boot_counter}};
+    // A latched failsafe: how long after the last valid frame the firmware made the motors
+    // safe, on its own clock (docs/reliability.md, "Failsafe latency").
+    if (st.failsafe != 0) {
+      j["firmware"]["failsafe_latency_ms"] = static_cast<double>(st.failsafe_us - st.last_sensor_us) * 1e-3;
+    }
   }
   if (log.has_end) {
     j["link"] = {{"frames_sent", log.end.frames_sent}, {"frames_received", log.end.frames_received},

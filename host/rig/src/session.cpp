@@ -400,6 +400,8 @@ void Session::record_status(const proto::Status& s) {
   e.solver_failures = s.solver_failures;
   e.sensor_timeouts = s.sensor_timeouts;
   e.stack_free_bytes = s.stack_free_bytes;
+  e.last_sensor_us = static_cast<int64_t>(s.last_sensor_us);
+  e.failsafe_us = static_cast<int64_t>(s.failsafe_us);
   if (rec_) rec_->write(kChStatus, now_us_, e);
   log_.status.push_back(e);
 }

@@ -26,7 +26,9 @@ namespace {
 struct SyntheticRun {
   static constexpr int kTicks = 250;
   std::string path;
-  explicit SyntheticRun(const std::string& dir) : path(dir + "/run.lcm") {
+  // latched_status: one Status at the end reporting a sensor-timeout failsafe latched
+  // 50 ms after the last valid frame (MCU times 4.000 s and 4.050 s).
+  explicit SyntheticRun(const std::string& dir, bool latched_status = false) : path(dir + "/run.lcm") {
     Recorder rec(path);
     nmpcm_lcm::manifest_t m{};
     m.log_format = kLogFormat;
@@ -71,6 +73,17 @@ struct SyntheticRun {
       const uint8_t bytes[3] = {1, 2, 0};
       rec.write_wire(kChWireTx, t_us, bytes, 3);
     }
+    if (latched_status) {
+      nmpcm_lcm::status_t st{};
+      st.utime = int64_t{kTicks} * 20000;
+      st.uptime_us = 4'100'000;
+      st.boot_counter = 1;
+      st.failsafe = 1;
+      st.sensor_timeouts = 1;
+      st.last_sensor_us = 4'000'000;
+      st.failsafe_us = 4'050'000;
+      rec.write(kChStatus, st.utime, st);
+    }
     nmpcm_lcm::session_end_t e{};
     e.utime = int64_t{kTicks} * 20000;
     e.ticks = kTicks;
@@ -107,6 +120,22 @@ TEST(Recorder, EventsComeBackInOrder) {
   EXPECT_EQ(log.events, 1 + (SyntheticRun::kTicks + 1) + 3 * SyntheticRun::kTicks + 1);
   EXPECT_TRUE(log.has_end);
   EXPECT_EQ(check_log_compatible(log), "");
+}
+
+TEST(Report, FirmwareFailsafeLatencyFromTheLastStatus) {
+  SyntheticRun latched(scratch_dir("log-failsafe"), true);
+  const RunLog log = read_log(latched.path);
+  ASSERT_EQ(log.status.size(), 1u);
+  EXPECT_EQ(log.status[0].last_sensor_us, 4'000'000);  // the new status_t fields round-trip
+  EXPECT_EQ(log.status[0].failsafe_us, 4'050'000);
+  const nlohmann::json r = compute_report(log);
+  EXPECT_DOUBLE_EQ(r["firmware"]["failsafe_latency_ms"].get<double>(), 50.0);
+  EXPECT_EQ(r["firmware"]["failsafe"].get<int>(), 1);
+  // No failsafe latched: no latency reported.
+  RunLog clear = log;
+  clear.status[0].failsafe = 0;
+  clear.status[0].failsafe_us = 0;
+  EXPECT_FALSE(compute_report(clear)["firmware"].contains("failsafe_latency_ms"));
 }
 
 TEST(Recorder, MissingOrForeignLogsAreRefusedWithTheirName) {

@@ -33,7 +33,7 @@ namespace nmpcm::rig {
 
 // Version of the recording layout (channels + LCM types). Bumped on any change.
 // 2: NMPCM_RELIABILITY (faults, interrupted, resets) and NMPCM_MCU_RESET.
-inline constexpr int32_t kLogFormat = 2;
+inline constexpr int32_t kLogFormat = 3;
 
 // Channel names.
 inline constexpr const char* kChManifest = "NMPCM_MANIFEST";

@@ -194,10 +194,13 @@ void expect_sane_timing(const SessionResult& r, bool pings) {
   bool failsafe = false;
   for (const auto& c : log.commands) failsafe = failsafe || (c.flags & proto::kFlagFailsafe) != 0;
   if (failsafe) {
-    // A stalled host shows in the frame intervals, a stalled MCU in a late answer.
-    const double stall = std::max(tm["period_jitter_us"]["max"].get<double>(),
-                                  tm["latency_us"]["total"]["max"].get<double>() - 20000.0);
-    EXPECT_GE(stall, 29000.0) << "failsafe without a stall";
+    // The firmware latches after 49 ms (50 ms less the host board's 1 ms service bound)
+    // between two frames as it received them. That gap is at most one frame interval
+    // (20 ms + jitter: a stalled host) plus the later frame's delay before the MCU took it
+    // (at most its total latency: a stalled MCU answers late), so the two must add up.
+    const double stall = tm["period_jitter_us"]["max"].get<double>() +
+                         tm["latency_us"]["total"]["max"].get<double>();
+    EXPECT_GE(stall, 49000.0 - 20000.0 - 1000.0) << "failsafe without a stall";
   } else {
     EXPECT_NEAR(log.truth.back().state[2], 1.0, 0.15);
   }

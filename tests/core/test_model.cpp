@@ -207,6 +207,53 @@ TYPED_TEST(ModelTest, AccelSensMatchesCompactSensitivity) {
   }
 }
 
+// The reduced path (z, the angles, vz and the rates: the closed subsystem the paper layout's
+// cost and soft bounds read) gives those rows of integrate_sens() bit for bit, the same
+// states, and the other rows untouched outside the closed-form columns; accel_sens_reduced()
+// gives accel_sens()'s rows of vz' and the rate derivatives.
+TYPED_TEST(ModelTest, ReducedSensitivityRowsEqualFullRows) {
+  using T = TypeParam;
+  using M = QuadModel<T>;
+  using I = Rk4<M, 5>;
+  static_assert(HasReducedSens<M>::value, "the quadrotor has the reduced hooks");
+  constexpr int nc = M::kSensCols;
+  const M m;
+  Rng rng(21);
+  bool red[kNx] = {};
+  for (int r = 0; r < 2 * M::kRedQ; ++r) red[I::reduced_row(r)] = true;
+  EXPECT_EQ(I::reduced_row(0), kZ);
+  EXPECT_EQ(I::reduced_row(7), kPsiDot);
+  for (int trial = 0; trial < 5; ++trial) {
+    T x[kNx], u[kNu];
+    random_point(&rng, x, u);
+    T xn1[kNx], xn2[kNx], AB1[kNx * kNw], AB2[kNx * kNw];
+    const T sentinel = T(1234.5);
+    for (int i = 0; i < kNx * kNw; ++i) AB2[i] = sentinel;
+    I::integrate_sens(m, x, u, T(0.02), xn1, AB1);
+    I::integrate_sens_reduced(m, x, u, T(0.02), xn2, AB2);
+    for (int i = 0; i < kNx; ++i) EXPECT_EQ(xn1[i], xn2[i]) << i;
+    for (int r = 0; r < kNx; ++r) {
+      for (int c = 0; c < kNw; ++c) {
+        const bool fixed_col = c < kNx && (c <= kZ || (c >= kVx && c <= kVz));
+        if (red[r] || fixed_col) {
+          EXPECT_EQ(AB1[r * kNw + c], AB2[r * kNw + c]) << r << "," << c;
+        } else {
+          EXPECT_EQ(AB2[r * kNw + c], sentinel) << r << "," << c;
+        }
+      }
+    }
+    T Sd[M::kAccDeps * nc];
+    for (int i = 0; i < M::kAccDeps * nc; ++i) Sd[i] = T(rng.uniform(-1, 1));
+    T a1[6], a2[6], dA[6 * nc], dAr[M::kRedQ * nc];
+    m.accel_sens(x, u, Sd, a1, dA);
+    m.accel_sens_reduced(x, u, Sd, a2, dAr);
+    for (int i = 0; i < 6; ++i) EXPECT_EQ(a1[i], a2[i]) << i;
+    for (int i = 0; i < M::kRedQ; ++i)
+      for (int c = 0; c < nc; ++c)
+        EXPECT_EQ(dAr[i * nc + c], dA[(M::kRedQRow[i]) * nc + c]) << i << "," << c;
+  }
+}
+
 TYPED_TEST(ModelTest, HoverIsAnEquilibrium) {
   using T = TypeParam;
   const QuadModel<T> m;

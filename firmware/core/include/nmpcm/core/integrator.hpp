@@ -71,6 +71,101 @@ class Rk4 {
     }
   }
 
+  // Rows of integrate_sens_reduced()'s sensitivity (a model with HasReducedSens): the q rows
+  // kRedQRow, then their v rows.
+  template <class M = Model>
+  static constexpr int reduced_row(int i) {
+    return i < M::kRedQ ? M::kRedQRow[i] : M::kRedQRow[i - M::kRedQ] + M::kNq;
+  }
+
+  // integrate_sens() with only the 2 kRedQ rows reduced_row(i) of AB formed (model.hpp,
+  // HasReducedSens): the same second-order recursion on those rows, bit-identical to the
+  // corresponding rows of integrate_sens(). x_next is complete; the other rows of AB are
+  // left as they were, except in the closed-form columns (sens_fixed_columns).
+  template <class M = Model>
+  static void integrate_sens_reduced(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
+                                     T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+    constexpr int nq = M::kNq;
+    constexpr int nc = M::kSensCols;
+    constexpr int nd = M::kAccDeps;
+    constexpr int rq = M::kRedQ;
+    static_assert(2 * nq == kNx, "second-order model: x = [q; v]");
+    constexpr DepPartner<M> partner{};
+    static_assert(partner.complete, "kAccDep: every q row needs its v row");
+    constexpr RedMap<M> red{};
+    static_assert(red.complete, "kAccDep rows must be reduced rows");
+    const T h = dt_s / T(kSteps);
+    const T h2 = h * T(0.5);
+    const T h6 = h / T(6);
+    const T hh6 = h * h6;
+    T xs[dim(kNx)];
+    T a[dim(nq)];
+    T asum[dim(nq)];
+    T vsum[dim(nq)];
+    T S[dim(2 * rq * nc)];  // reduced rows: q rows kRedQRow, then their v rows
+    T D[2][dim(nd * nc)];
+    T dA[dim(rq * nc)];     // stage sensitivity of the accelerations kRedQRow
+    T Asum[dim(rq * nc)];
+    T Vsum[dim(rq * nc)];
+    for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
+    for (int r = 0; r < 2 * rq; ++r)
+      for (int c = 0; c < nc; ++c) S[r * nc + c] = M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
+    auto stage_rows = [&](const T* __restrict Dprev, T ch, T* __restrict Dnext) {
+      for (int d = 0; d < nd; ++d) {
+        const T* src = red.acc[d] < 0 ? Dprev + partner.idx[d] * nc : dA + red.acc[d] * nc;
+        const T* s0 = S + red.row[d] * nc;
+        T* out = Dnext + d * nc;
+        for (int c = 0; c < nc; ++c) out[c] = s0[c] + ch * src[c];
+      }
+    };
+    for (int s = 0; s < kSteps; ++s) {
+      for (int d = 0; d < nd; ++d)
+        for (int c = 0; c < nc; ++c) D[0][d * nc + c] = S[red.row[d] * nc + c];
+      m.accel_sens_reduced(x_next, u, D[0], a, dA);
+      for (int i = 0; i < nq; ++i) {
+        asum[i] = a[i];
+        vsum[i] = a[i];
+        xs[i] = x_next[i] + h2 * x_next[nq + i];
+        xs[nq + i] = x_next[nq + i] + h2 * a[i];
+      }
+      for (int i = 0; i < rq * nc; ++i) {
+        Asum[i] = dA[i];
+        Vsum[i] = dA[i];
+      }
+      const auto inner_stage = [&](T step) {
+        for (int i = 0; i < nq; ++i) {
+          asum[i] += a[i];
+          vsum[i] += T(2) * a[i];
+          xs[i] = x_next[i] + step * xs[nq + i];
+          xs[nq + i] = x_next[nq + i] + step * a[i];
+        }
+        for (int i = 0; i < rq * nc; ++i) {
+          Asum[i] += dA[i];
+          Vsum[i] += T(2) * dA[i];
+        }
+      };
+      stage_rows(D[0], h2, D[1]);
+      m.accel_sens_reduced(xs, u, D[1], a, dA);
+      inner_stage(h2);
+      stage_rows(D[1], h2, D[0]);
+      m.accel_sens_reduced(xs, u, D[0], a, dA);
+      inner_stage(h);
+      stage_rows(D[0], h, D[1]);
+      m.accel_sens_reduced(xs, u, D[1], a, dA);
+      for (int i = 0; i < nq; ++i) {
+        x_next[i] += h * x_next[nq + i] + hh6 * asum[i];
+        x_next[nq + i] += h6 * (vsum[i] + a[i]);
+      }
+      for (int i = 0; i < rq * nc; ++i) {
+        S[i] += h * S[rq * nc + i] + hh6 * Asum[i];
+        S[rq * nc + i] += h6 * (Vsum[i] + dA[i]);
+      }
+    }
+    m.sens_fixed_columns(dt_s, AB);
+    for (int r = 0; r < 2 * rq; ++r)
+      for (int c = 0; c < nc; ++c) AB[reduced_row<M>(r) * kNw + M::kSensCol[c]] = S[r * nc + c];
+  }
+
   // integrate_sens() on all kNw columns of the sensitivity.
   static void integrate_sens_full(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)],
                                   T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
@@ -192,6 +287,25 @@ class Rk4 {
             if (M::kAccDep[e] == M::kAccDep[d] + M::kNq) idx[d] = e;
           if (idx[d] < 0) complete = false;
         }
+      }
+    }
+  };
+
+  // For each kAccDep entry d of a reduced model: row[d], its index among the reduced rows;
+  // acc[d], for a v row, the index in kRedQRow of its acceleration (-1 for a q row).
+  template <class M>
+  struct RedMap {
+    int row[dim(M::kAccDeps)];
+    int acc[dim(M::kAccDeps)];
+    bool complete;
+    constexpr RedMap() : row(), acc(), complete(true) {
+      for (int d = 0; d < M::kAccDeps; ++d) {
+        row[d] = -1;
+        acc[d] = -1;
+        for (int i = 0; i < 2 * M::kRedQ; ++i)
+          if (reduced_row<M>(i) == M::kAccDep[d]) row[d] = i;
+        if (row[d] < 0) complete = false;
+        if (M::kAccDep[d] >= M::kNq) acc[d] = row[d] - M::kRedQ;
       }
     }
   };

@@ -117,6 +117,28 @@ struct HasSecondOrderSens<
                            static_cast<typename Model::Scalar*>(nullptr)))>>
     : std::bool_constant<HasCompactSens<Model>::value> {};
 
+// Detection of the reduced-sensitivity hooks (on top of the second-order ones):
+//   static constexpr int kRedQ; static constexpr int kRedQRow[kRedQ];
+//       q rows whose sensitivities, with those of their v rows, form a closed subsystem: the
+//       accelerations of kRedQRow depend only on these 2 kRedQ states (and u), and every
+//       kAccDep row is one of them. (For the quadrotor: z, the angles, vz and the rates.)
+//   void accel_sens_reduced(x, u, Sd, T a[kNq], T dAr[kRedQ * kSensCols]) const;
+//       accel_sens() with only the rows kRedQRow of dA (a in full).
+// Rk4::integrate_sens_reduced() then forms only those 2 kRedQ rows of the sensitivity; the NMPC
+// uses it when its cost and soft bounds read only these states.
+template <class Model, class = void>
+struct HasReducedSens : std::false_type {};
+template <class Model>
+struct HasReducedSens<
+    Model, std::void_t<decltype(Model::kRedQ), decltype(Model::kRedQRow[0]),
+                       decltype(std::declval<const Model&>().accel_sens_reduced(
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::Scalar*>(nullptr)))>>
+    : std::bool_constant<HasSecondOrderSens<Model>::value> {};
+
 // Detection of Model::state_coupling(i, j): static constexpr, true when f_i can depend on x_j
 // (the structural pattern of df/dx). The NMPC condenses on the states its cost and
 // constraints can see through it.

@@ -35,6 +35,16 @@ enum class CostLayout : uint8_t {
   kFullState,  // y = [x(12) u(4)], yN = [x(12)]
 };
 
+// Whether a model's reduced sensitivity rows (model.hpp, HasReducedSens) are nr states.
+template <class Model>
+constexpr bool reduced_sens_fits(int nr) {
+  if constexpr (HasReducedSens<Model>::value) {
+    return 2 * Model::kRedQ == nr;
+  } else {
+    return false;
+  }
+}
+
 template <typename T, int kMaxHorizon, int kIntegratorSteps, class Model = QuadModel<T>>
 class Nmpc {
  public:
@@ -251,7 +261,7 @@ class Nmpc {
   // solution, integration with sensitivities, condensed Hessian and constraint matrix.
   void prepare() {
     if (pending_shift_) shift();
-    linearize_and_condense();
+    linearize_and_condense(red_ok_);
   }
 
   // The latency-critical half: x0 (12 values) in, u0 (4 values) out. u0 is never NaN: on a QP
@@ -301,7 +311,7 @@ class Nmpc {
     const T dx0[dim(kNx)] = {};
     int total_qp = 0;
     for (int it = 0; it < max_sqp_iterations; ++it) {
-      linearize_and_condense();
+      linearize_and_condense(false);  // all rows: the line search's merit reads every gap
       const SolverStatus qs = solve_qp(dx0);
       total_qp += qp_iterations_;
       ++sqp_iterations_;
@@ -388,6 +398,22 @@ class Nmpc {
     } else {
       for (int i = 0; i < kNx; ++i) rel[i] = true;
     }
+    red_ok_ = false;
+    if constexpr (kReducedPossible) {
+      // R inside the model's closed reduced set: R is that set, and prepare() integrates
+      // only its sensitivity rows (Rk4::integrate_sens_reduced).
+      bool inside = true;
+      for (int i = 0; i < kNx; ++i) {
+        bool in_red = false;
+        for (int r = 0; r < kSmallNr; ++r) in_red = in_red || Integrator::reduced_row(r) == i;
+        if (rel[i] && !in_red) inside = false;
+      }
+      if (inside) {
+        red_ok_ = true;
+        for (int i = 0; i < kNx; ++i) rel[i] = false;
+        for (int r = 0; r < kSmallNr; ++r) rel[Integrator::reduced_row(r)] = true;
+      }
+    }
     nrel_ = 0;
     for (int i = 0; i < kNx; ++i) nrel_ += rel[i] ? 1 : 0;
     // Pad R to kSmallNr with irrelevant states (linearize_and_condense), or take all states.
@@ -427,21 +453,54 @@ class Nmpc {
   // relevant states R with their count as a compile-time size (kSmallNr when R fits in it,
   // padded with irrelevant states: still exact, they only cost work; all kNx states otherwise).
   static constexpr int kSmallNr = kNx < 8 ? kNx : 8;
-  void linearize_and_condense() {
+  // The model's reduced sensitivity rows (model.hpp, HasReducedSens) as R: when they are
+  // kSmallNr states (the quadrotor: z, the angles, vz, the rates).
+  static constexpr bool kReducedPossible = reduced_sens_fits<Model>(kSmallNr);
+  // reduced: R is the model's reduced set (red_ok_) and only its rows of the sensitivities are
+  // formed; the other states are simulated (their gaps closed, see linearize_and_condense_on).
+  void linearize_and_condense(bool reduced) {
     if (nrel_ == kSmallNr) {
-      linearize_and_condense_on<kSmallNr>();
+      linearize_and_condense_on<kSmallNr>(reduced);
     } else {
-      linearize_and_condense_on<kNx>();
+      linearize_and_condense_on<kNx>(false);
     }
   }
 
   template <int nr>
-  void linearize_and_condense_on() {
+  void linearize_and_condense_on(bool reduced) {
     const T ts = settings_.ts_s;
-    for (int k = 0; k < N_; ++k) {
-      T xn[dim(kNx)];
-      Integrator::integrate_sens(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn, AB_ + k * kNx * kNw);
-      for (int i = 0; i < kNx; ++i) gap_[k * kNx + i] = xn[i] - xs_[(k + 1) * kNx + i];
+    ab_reduced_ = false;
+    if constexpr (kReducedPossible && nr == kSmallNr) {
+      if (reduced) {
+        // Only the rows R of [A_k B_k]. The states outside R affect neither the cost, the soft
+        // rows nor the dynamics of R: they follow a simulation of the iterate (x_{k+1} =
+        // phi(x_k, u_k) on them, gaps zero, no step: compute_step()), so states() stays a
+        // consistent trajectory without their sensitivities.
+        ab_reduced_ = true;
+        bool in_r[dim(kNx)] = {};
+        for (int i = 0; i < nr; ++i) in_r[rel_[i]] = true;
+        for (int k = 0; k < N_; ++k) {
+          T xn[dim(kNx)];
+          Integrator::integrate_sens_reduced(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn,
+                                             AB_ + k * kNx * kNw);
+          T* xk1 = xs_ + (k + 1) * kNx;
+          for (int i = 0; i < kNx; ++i) {
+            if (in_r[i]) {
+              gap_[k * kNx + i] = xn[i] - xk1[i];
+            } else {
+              xk1[i] = xn[i];
+              gap_[k * kNx + i] = T(0);
+            }
+          }
+        }
+      }
+    }
+    if (!ab_reduced_) {
+      for (int k = 0; k < N_; ++k) {
+        T xn[dim(kNx)];
+        Integrator::integrate_sens(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn, AB_ + k * kNx * kNw);
+        for (int i = 0; i < kNx; ++i) gap_[k * kNx + i] = xn[i] - xs_[(k + 1) * kNx + i];
+      }
     }
     T* H = qp_.H();
     // Only the relevant states R (configure(): the states the cost and the soft rows read,
@@ -590,29 +649,43 @@ class Nmpc {
 
   // Gradient, constraint bounds and the QP for the initial-state step dx0.
   SolverStatus solve_qp(const T dx0[dim(kNx)]) {
+    if (nrel_ == kSmallNr) return solve_qp_on<kSmallNr>(dx0);
+    return solve_qp_on<kNx>(dx0);
+  }
+
+  // The recursions run over the relevant states R only: the rows R of A_k are zero outside
+  // the columns R, the cost and the soft rows read only R, so the adjoint is zero outside R
+  // (dropping those terms drops exact zeros: the same sums in the same order). Entries of
+  // e outside R are not formed.
+  template <int nr>
+  SolverStatus solve_qp_on(const T dx0[dim(kNx)]) {
     // e_k: state deviation with zero input step, e_0 = dx0, e_{k+1} = A_k e_k + gap_k. It lives
     // in dx_ (the state step, which compute_step() writes only after the QP).
     T* const e_ = dx_;
+    int rel[dim(nr)];
+    for (int i = 0; i < nr; ++i) rel[i] = rel_[i];
     for (int i = 0; i < kNx; ++i) e_[i] = dx0[i];
     for (int k = 0; k < N_; ++k) {
       const T* AB = AB_ + k * kNx * kNw;
       const T* ek = e_ + k * kNx;
       T* en = e_ + (k + 1) * kNx;
-      for (int r = 0; r < kNx; ++r) {
+      for (int i = 0; i < nr; ++i) {
+        const int r = rel[i];
         T acc = gap_[k * kNx + r];
-        for (int m = 0; m < kNx; ++m) acc += AB[r * kNw + m] * ek[m];
+        for (int j = 0; j < nr; ++j) acc += AB[r * kNw + rel[j]] * ek[rel[j]];
         en[r] = acc;
       }
     }
     // Backward adjoint: lam_N = QhN e_N + gN, lam_k = Qh e_k + g_k + A_k' lam_{k+1};
     // gradient of the input step g_n = gu_n + B_n' lam_{n+1}.
+    // lam (and lam2) hold the adjoint on R, index i for state rel[i].
     T* g = qp_.g();
-    T lam[dim(kNx)];
-    T lam2[dim(kNx)];
+    T lam[dim(nr)];
+    T lam2[dim(nr)];
     {
       T gx[dim(kNx)];
       terminal_gradient(gx);
-      for (int i = 0; i < kNx; ++i) lam[i] = QhN_[i] * e_[N_ * kNx + i] + gx[i];
+      for (int i = 0; i < nr; ++i) lam[i] = QhN_[rel[i]] * e_[N_ * kNx + rel[i]] + gx[rel[i]];
     }
     for (int n = N_ - 1; n >= 0; --n) {
       const T* AB = AB_ + n * kNx * kNw;
@@ -621,17 +694,17 @@ class Nmpc {
       stage_gradient(n, gx, gu);
       for (int a = 0; a < kNu; ++a) {
         T acc = gu[a];
-        for (int r = 0; r < kNx; ++r) acc += AB[r * kNw + kNx + a] * lam[r];
+        for (int i = 0; i < nr; ++i) acc += AB[rel[i] * kNw + kNx + a] * lam[i];
         g[n * kNu + a] = acc;
       }
       if (n == 0) break;
-      for (int c = 0; c < kNx; ++c) lam2[c] = Qh_[c] * e_[n * kNx + c] + gx[c];
-      for (int r = 0; r < kNx; ++r) {
-        const T l = lam[r];
-        const T* arow = AB + r * kNw;
-        for (int c = 0; c < kNx; ++c) lam2[c] += arow[c] * l;
+      for (int j = 0; j < nr; ++j) lam2[j] = Qh_[rel[j]] * e_[n * kNx + rel[j]] + gx[rel[j]];
+      for (int i = 0; i < nr; ++i) {
+        const T l = lam[i];
+        const T* arow = AB + rel[i] * kNw;
+        for (int j = 0; j < nr; ++j) lam2[j] += arow[rel[j]] * l;
       }
-      for (int c = 0; c < kNx; ++c) lam[c] = lam2[c];
+      for (int j = 0; j < nr; ++j) lam[j] = lam2[j];
     }
     const int s0 = N_ * kNu;
     for (int j = 0; j < ns_; ++j) g[s0 + j] = settings_.slack_l1;
@@ -703,6 +776,28 @@ class Nmpc {
   void compute_step(const T dx0[dim(kNx)]) {
     const T* z = qp_.solution();
     for (int i = 0; i < kNx; ++i) dx_[i] = dx0[i];
+    if constexpr (kReducedPossible) {
+      if (ab_reduced_) {
+        // Rows R from their rows of [A_k B_k] (zero outside the columns R); the other states
+        // keep their simulated trajectory (no step after the first node).
+        int rel[dim(kSmallNr)];
+        for (int i = 0; i < kSmallNr; ++i) rel[i] = rel_[i];
+        for (int k = 0; k < N_; ++k) {
+          const T* AB = AB_ + k * kNx * kNw;
+          const T* du = z + k * kNu;
+          T* dn = dx_ + (k + 1) * kNx;
+          for (int i = 0; i < kNx; ++i) dn[i] = T(0);
+          for (int i = 0; i < kSmallNr; ++i) {
+            const int r = rel[i];
+            T acc = gap_[k * kNx + r];
+            for (int j = 0; j < kSmallNr; ++j) acc += AB[r * kNw + rel[j]] * dx_[k * kNx + rel[j]];
+            for (int a = 0; a < kNu; ++a) acc += AB[r * kNw + kNx + a] * du[a];
+            dn[r] = acc;
+          }
+        }
+        return;
+      }
+    }
     for (int k = 0; k < N_; ++k) {
       const T* AB = AB_ + k * kNx * kNw;
       const T* du = z + k * kNu;
@@ -896,10 +991,12 @@ class Nmpc {
   bool pending_shift_ = false;
   bool warm_ = false;
   bool step_ready_ = false;
+  bool red_ok_ = false;      // R is the model's reduced set (configure())
+  bool ab_reduced_ = false;  // AB_ holds only the rows R of the sensitivities (prepare())
+  SolverStatus status_ = SolverStatus::kOptimal;  // (beside the flags: no padding)
   int qp_iterations_ = 0;
   int sqp_iterations_ = 0;
   T merit_mu_ = T(0);  // l1 merit weight of the running solve_to_convergence()
-  SolverStatus status_ = SolverStatus::kOptimal;
 };
 
 }  // namespace nmpcm::core

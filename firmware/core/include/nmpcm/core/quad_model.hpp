@@ -303,33 +303,38 @@ class QuadModel {
       for (int c = 0; c < nc; ++c) out[c] = ja[2][0] * sphi[c] + ja[2][1] * sth[c];
       out[6] = jt[2];
     }
-    const T p = x[kPhiDot];
-    const T q = x[kThetaDot];
-    const T r = x[kPsiDot];
-    const T* sp = Sd + 3 * nc;
-    const T* sq = Sd + 4 * nc;
-    const T* sr = Sd + 5 * nc;
-    T* o0 = dA + 3 * nc;
-    T* o1 = dA + 4 * nc;
-    T* o2 = dA + 5 * nc;
-    for (int c = 0; c < 3; ++c) o0[c] = o1[c] = o2[c] = T(0);
-    o0[6] = o1[6] = o2[6] = T(0);
-    const T j01 = a_phi_ * r, j02 = a_phi_ * q;
-    const T j10 = a_theta_ * r, j12 = a_theta_ * p;
-    const T j20 = a_psi_ * q, j21 = a_psi_ * p;
-    for (int c = 3; c < 6; ++c) {
-      o0[c] = j01 * sq[c] + j02 * sr[c];
-      o1[c] = j10 * sp[c] + j12 * sr[c];
-      o2[c] = j20 * sp[c] + j21 * sq[c];
+    rate_sens(x, Sd, dA + 3 * nc);
+  }
+
+  // Reduced sensitivities (optional model hook, model.hpp): z, the angles and their rates
+  // (with vz) form a closed subsystem: their derivatives depend on neither x, y nor vx, vy
+  // (translation invariance in the plane). A cost and soft bounds on these states only (the
+  // paper's NMPC-PID layout) need the sensitivity rows of these 8 states: q rows kRedQRow and
+  // their v rows.
+  static constexpr int kRedQ = 4;
+  static constexpr int kRedQRow[kRedQ] = {kZ, kPhi, kTheta, kPsi};
+
+  // accel_sens() with the sensitivity rows of the kRedQRow accelerations only (vz', the rate
+  // derivatives): a all kNq values (the states are integrated in full), dAr kRedQ x kSensCols
+  // (kRedQRow order). Same values as the corresponding rows of accel_sens().
+  void accel_sens_reduced(const T x[kNx], const T u[kNu], const T* __restrict Sd, T a[kNq],
+                          T* __restrict dAr) const {
+    constexpr int nc = kSensCols;
+    Trig t;
+    t.compute(x);
+    accel_of(t, x, u, a);
+    const T ua = u[kU1] * inv_m_;
+    const T j20 = -t.cth * t.sph * ua;  // trans_jac's ja[2][0], ja[2][1], jt[2]
+    const T j21 = -t.sth * t.cph * ua;
+    const T jt2 = t.cth * t.cph * inv_m_;
+    const T* sphi = Sd;
+    const T* sth = Sd + nc;
+    {
+      T* out = dAr;
+      for (int c = 0; c < nc; ++c) out[c] = j20 * sphi[c] + j21 * sth[c];
+      out[6] = jt2;
     }
-    for (int c = 7; c < nc; ++c) {
-      o0[c] = j01 * sq[c] + j02 * sr[c];
-      o1[c] = j10 * sp[c] + j12 * sr[c];
-      o2[c] = j20 * sp[c] + j21 * sq[c];
-    }
-    o0[7] += inv_ixx_;
-    o1[8] += inv_iyy_;
-    o2[9] += inv_izz_;
+    rate_sens(x, Sd, dAr + nc);
   }
 
   // The closed-form columns of AB = [d phi/dx | d phi/du] (kNx x kNw) after dt_s: position
@@ -355,6 +360,39 @@ class QuadModel {
       cps = std::cos(x[kPsi]);
     }
   };
+
+  // The rate rows of accel_sens() (dR: 3 x kSensCols): d(rate')/d(rates) S + d(rate')/du on
+  // the compact columns; Sd as in accel_sens() (its rows 3..5 are the rates).
+  void rate_sens(const T x[kNx], const T* __restrict Sd, T* __restrict dR) const {
+    constexpr int nc = kSensCols;
+    const T p = x[kPhiDot];
+    const T q = x[kThetaDot];
+    const T r = x[kPsiDot];
+    const T* sp = Sd + 3 * nc;
+    const T* sq = Sd + 4 * nc;
+    const T* sr = Sd + 5 * nc;
+    T* o0 = dR;
+    T* o1 = dR + nc;
+    T* o2 = dR + 2 * nc;
+    for (int c = 0; c < 3; ++c) o0[c] = o1[c] = o2[c] = T(0);
+    o0[6] = o1[6] = o2[6] = T(0);
+    const T j01 = a_phi_ * r, j02 = a_phi_ * q;
+    const T j10 = a_theta_ * r, j12 = a_theta_ * p;
+    const T j20 = a_psi_ * q, j21 = a_psi_ * p;
+    for (int c = 3; c < 6; ++c) {
+      o0[c] = j01 * sq[c] + j02 * sr[c];
+      o1[c] = j10 * sp[c] + j12 * sr[c];
+      o2[c] = j20 * sp[c] + j21 * sq[c];
+    }
+    for (int c = 7; c < nc; ++c) {
+      o0[c] = j01 * sq[c] + j02 * sr[c];
+      o1[c] = j10 * sp[c] + j12 * sr[c];
+      o2[c] = j20 * sp[c] + j21 * sq[c];
+    }
+    o0[7] += inv_ixx_;
+    o1[8] += inv_iyy_;
+    o2[9] += inv_izz_;
+  }
 
   void accel_of(const Trig& t, const T x[kNx], const T u[kNu], T a[kNq]) const {
     const T ua = u[kU1] * inv_m_;

@@ -18,7 +18,9 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <limits>
+#include <type_traits>
 
 namespace nmpcm::core {
 
@@ -299,7 +301,43 @@ class DenseQp {
   }
 
   // a'b over len entries, four partial sums (fewer loop instructions, shorter FP chains).
+  // On x86-64 (SSE2 is its baseline) in float the four sums are the lanes of one vector: the
+  // same operations in the same order, so the same result as the scalar form, in a quarter
+  // of the instructions.
   static T dot(const T* a, const T* b, int len) {
+#if defined(__SSE2__)
+    if constexpr (std::is_same_v<T, float>) {
+      typedef float V4 __attribute__((vector_size(16)));
+      V4 acc = {0.0f, 0.0f, 0.0f, 0.0f};
+      int k = 0;
+      for (; k + 4 <= len; k += 4) {
+        V4 va, vb;
+        std::memcpy(&va, a + k, sizeof va);
+        std::memcpy(&vb, b + k, sizeof vb);
+        acc += va * vb;
+      }
+      float s0 = acc[0];
+      for (; k < len; ++k) s0 += a[k] * b[k];
+      return (s0 + acc[1]) + (acc[2] + acc[3]);
+    } else if constexpr (std::is_same_v<T, double>) {
+      typedef double V2 __attribute__((vector_size(16)));
+      V2 acc01 = {0.0, 0.0};
+      V2 acc23 = {0.0, 0.0};
+      int k = 0;
+      for (; k + 4 <= len; k += 4) {
+        V2 va, vb, vc, vd;
+        std::memcpy(&va, a + k, sizeof va);
+        std::memcpy(&vb, b + k, sizeof vb);
+        std::memcpy(&vc, a + k + 2, sizeof vc);
+        std::memcpy(&vd, b + k + 2, sizeof vd);
+        acc01 += va * vb;
+        acc23 += vc * vd;
+      }
+      double s0 = acc01[0];
+      for (; k < len; ++k) s0 += a[k] * b[k];
+      return (s0 + acc01[1]) + (acc23[0] + acc23[1]);
+    }
+#endif
     T s0 = T(0), s1 = T(0), s2 = T(0), s3 = T(0);
     int k = 0;
     for (; k + 4 <= len; k += 4) {

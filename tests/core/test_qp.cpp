@@ -478,6 +478,67 @@ TYPED_TEST(SoftRowsTest, PrefixRowsWithSlackColumnMeetKktAndMatchDenseRows) {
   EXPECT_GT(active_rows, 20);  // the rows bind (otherwise this tests nothing)
 }
 
+// The NMPC's usual tick: a new H, and a warm start whose active set is the slacks' bounds
+// (variables decoupled in H). The solver then forms no J = L^-T: two triangular solves give the
+// solution when nothing else binds (no iteration; checked against the closed form), and when a
+// row is violated it falls back to the full method (same solution as a cold start).
+TYPED_TEST(SoftRowsTest, WarmStartOnDecoupledBoundsWithoutTheInverse) {
+  using T = TypeParam;
+  static SoftQp<T> qp;
+  static DenseRowsQp<T> dense;
+  const double tol = sizeof(T) <= 4 ? 2e-3 : 1e-8;
+  constexpr int nu = 4 * kStages;
+  Eigen::MatrixXd H(kVars, kVars);
+  const auto write_h = [&]() {
+    for (int i = 0; i < kVars; ++i)
+      for (int j = 0; j < kVars; ++j) qp.H()[i * kVars + j] = T(H(i, j));
+  };
+  for (uint64_t seed = 1; seed <= 10; ++seed) {
+    SCOPED_TRACE(seed);
+    soft_problem(&qp, &dense, seed, &H);
+    for (int i = 0; i < nu; ++i) {
+      qp.lb()[i] = T(-100);
+      qp.ub()[i] = T(100);
+    }
+    for (int j = 0; j < kPairs; ++j) {
+      qp.lbA()[j] = T(-1e4);
+      qp.ubA()[j] = T(1e4);
+    }
+    ASSERT_EQ(qp.solve(500, false), QpStatus::kOptimal);
+    EXPECT_EQ(qp.active_set_size(), kNs);  // the slacks at 0
+    Rng rng(seed + 3);
+    write_h();
+    for (int i = 0; i < nu; ++i) qp.g()[i] += T(rng.uniform(-1, 1));
+    ASSERT_EQ(qp.solve(500, true), QpStatus::kOptimal);
+    EXPECT_EQ(qp.iterations(), 0);
+    EXPECT_EQ(qp.active_set_size(), kNs);
+    EXPECT_LT(soft_kkt(qp, H), tol);
+    Eigen::VectorXd g(nu);
+    for (int i = 0; i < nu; ++i) g[i] = double(qp.g()[i]);
+    const Eigen::VectorXd z = -H.topLeftCorner(nu, nu).ldlt().solve(g);
+    for (int i = 0; i < nu; ++i) EXPECT_NEAR(double(qp.solution()[i]), z[i], tol * (1 + std::fabs(z[i])));
+    for (int s = 0; s < kNs; ++s) {
+      EXPECT_EQ(qp.solution()[nu + s], T(0));
+      EXPECT_NEAR(double(qp.bound_multipliers()[nu + s]), double(qp.g()[nu + s]), tol * 50);
+    }
+    // A row now binds: the warm start on the slacks is not the solution any more.
+    write_h();
+    const int r = kPairs - 1;
+    const T v = qp.row_value(r, -1, qp.solution());
+    qp.ubA()[r] = v - T(0.5);
+    qp.lbA()[r] = v - T(2);
+    ASSERT_EQ(qp.solve(500, true), QpStatus::kOptimal);
+    EXPECT_GT(qp.iterations(), 0);
+    EXPECT_LT(soft_kkt(qp, H), tol);
+    T warm_z[kVars];
+    for (int i = 0; i < kVars; ++i) warm_z[i] = qp.solution()[i];
+    write_h();
+    qp.reset_warm_start();
+    ASSERT_EQ(qp.solve(500, false), QpStatus::kOptimal);
+    for (int i = 0; i < kVars; ++i) EXPECT_NEAR(double(warm_z[i]), double(qp.solution()[i]), 50 * tol);
+  }
+}
+
 TYPED_TEST(SoftRowsTest, SetRowRejectsLayoutsOutsideTheStore) {
   using T = TypeParam;
   static SoftQp<T> qp;

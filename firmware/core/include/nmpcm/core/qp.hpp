@@ -122,6 +122,7 @@ class DenseQp {
     prepared_ = false;
     h_is_input_ = true;
     factor_bad_ = false;
+    j_is_l_ = false;
     iterations_ = 0;
   }
 
@@ -351,6 +352,11 @@ class DenseQp {
   }
 
   bool factorize(T shift);
+  void form_j();
+  bool collect_pending(int prev_q);
+  void add_pending();
+  bool solve_pending();
+  int most_violated(int* side, T* slack) const;
   bool permute_for_bounds(int prev_q);
   void unpermute_rows();
   bool add_active(int id, int side, T multiplier);
@@ -396,6 +402,10 @@ class DenseQp {
   bool prepared_warm_ = false;   // ... and re-added a previous active set
   bool h_is_input_ = true;       // J_ holds H (not a factorisation)
   bool factor_bad_ = false;      // J_ holds neither (a permuted H that did not factorise)
+  bool j_is_l_ = false;          // J_ holds the Cholesky factor L (lower triangle), J = L^-T
+                                 // not formed yet, R_ holds diag(H), and the first q_ entries
+                                 // of act_id_ are bounds on variables decoupled in H that are
+                                 // in no factorisation yet (see collect_pending)
   QpStatus prepare_status_ = QpStatus::kOptimal;
   T prox_eps_ = T(0);
 
@@ -450,7 +460,7 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::vectors_finite() const {
 
 // Cholesky H + shift I = L L' in place: H is read from the upper triangle of J_ (and
 // diag(H) kept in R_, free until the active set is built), L written to the lower triangle, so a failed attempt leaves H intact for a retry
-// with a shift. Then J = L^-T (upper triangular), which overwrites H.
+// with a shift. (form_j() then makes J = L^-T, which overwrites H.)
 // Returns false if a pivot is below singular_tol * max diag (H singular).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
@@ -491,6 +501,13 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
       li[j] = (lj[i] - dot(li + f, lj + f, j - f)) * inv;
     }
   }
+  return true;
+}
+
+// J = L^-T from the Cholesky factor in J_'s lower triangle (factorize()).
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::form_j() {
+  const int n = n_;
   // In-place inverse of L, column by column: column j of Linv solves L x = e_j by forward
   // substitution, x_i = (delta_ij - L(i, j..i-1) x(j..i-1)) / L(i,i), with x in w_ (contiguous
   // dot products with the rows of L) and x_i stored over L(i, j), which no later x needs.
@@ -523,7 +540,173 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
       row[e] = t;
     }
   }
+  j_is_l_ = false;
+}
+
+// The most violated inactive constraint at z_ (violation scaled by |n|), -1 if none: its id,
+// side and slack n'z - b.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+int DenseQp<T, kMaxVars, kMaxCons, kRowStore>::most_violated(int* p_side, T* p_slack) const {
+  const int n = n_;
+  const int m = m_;
+  const T tol = settings_.primal_tol;
+  // Most violated constraint, violation scaled by |n|.
+  int p = -1;
+  T p_viol = T(0);  // most negative scaled slack
+  for (int i = 0; i < n; ++i) {
+    if (state_[i] != 0) continue;
+    const T zi = z_[i];
+    const T s_lo = zi - lb_[i];
+    const T s_hi = ub_[i] - zi;
+    if (s_lo < -tol * (T(1) + std::fabs(lb_[i])) && s_lo < p_viol) {
+      p = i, *p_side = 1, p_viol = s_lo, *p_slack = s_lo;
+    }
+    if (s_hi < -tol * (T(1) + std::fabs(ub_[i])) && s_hi < p_viol) {
+      p = i, *p_side = -1, p_viol = s_hi, *p_slack = s_hi;
+    }
+  }
+  for (int j = 0; j < m; ++j) {
+    if (state_[n + j] != 0) continue;
+    const T* a = rows_ + row_off_[j];
+    const int len = row_len_[j];
+    T v = T(0);
+    for (int i = 0; i < len; ++i) v += a[i] * z_[i];
+    const int e = row_col_[j];
+    const T ze = e >= 0 ? z_[e] : T(0);
+    const T s_lo = v + row_clo_[j] * ze - lbA_[j];
+    const T s_hi = ubA_[j] - v - row_chi_[j] * ze;
+    if (s_lo < T(0)) {
+      const T an = row_norm(j, 1);
+      const T scale = an > T(0) ? T(1) / an : T(1);
+      if (s_lo < -tol * (an + std::fabs(lbA_[j])) && s_lo * scale < p_viol) {
+        p = n + j, *p_side = 1, p_viol = s_lo * scale, *p_slack = s_lo;
+      }
+    }
+    if (s_hi < T(0)) {
+      const T an = row_norm(j, -1);
+      const T scale = an > T(0) ? T(1) / an : T(1);
+      if (s_hi < -tol * (an + std::fabs(ubA_[j])) && s_hi * scale < p_viol) {
+        p = n + j, *p_side = -1, p_viol = s_hi * scale, *p_slack = s_hi;
+      }
+    }
+  }
+  return p;
+}
+
+// Lazy warm start (prepare_factorization, J_ holding L): when every constraint to re-add (the
+// previous active set, then the equal bounds) is a bound on a variable decoupled in H (zero
+// row and column of H off the diagonal: for the NMPC its slacks), they become the first q_
+// entries of act_id_ without J; true then. False (nothing changed) when one is not.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::collect_pending(int prev_q) {
+  const int n = n_;
+  const int m = m_;
+  // Variable v is decoupled when H(k, v) = 0 for k < v (first_[v] == v) and H(v, j) = 0 for
+  // j > v (first_[j] > v for all j > v: perm_, free without a permutation, holds the suffix
+  // minima of first_).
+  int16_t minf = static_cast<int16_t>(n);
+  for (int v = n - 1; v >= 0; --v) {
+    perm_[v] = minf;
+    if (first_[v] < minf) minf = first_[v];
+  }
+  const auto decoupled = [&](int v) { return first_[v] == v && perm_[v] > v; };
+  bool ok = true;
+  for (int k = 0; k < prev_q && ok; ++k) {
+    const int id = act_id_[k];
+    if (id >= n + m) continue;
+    if (id >= n) {
+      ok = false;
+    } else if (std::isfinite(bound_value(id, act_side_[k]))) {
+      if (decoupled(id)) {
+        state_[id] = act_side_[k];
+      } else {
+        ok = false;
+      }
+    }
+  }
+  for (int v = n - 1; v >= 0 && ok; --v) {
+    if (state_[v] != 0 || !is_equality(v) || !std::isfinite(lb_[v])) continue;
+    if (decoupled(v)) {
+      state_[v] = 2;  // an equal bound to add (marked apart from the previous set)
+    } else {
+      ok = false;
+    }
+  }
+  for (int v = 0; v < n; ++v) perm_[v] = static_cast<int16_t>(v);
+  if (!ok) {
+    for (int v = 0; v < n; ++v) state_[v] = 0;
+    return false;
+  }
+  // In place, in the order the eager path adds them (entry k is read before entry q <= k is
+  // written). The active set of one solve has distinct ids.
+  int q = 0;
+  for (int k = 0; k < prev_q; ++k) {
+    const int id = act_id_[k];
+    const int side = act_side_[k];
+    if (id >= n || !std::isfinite(bound_value(id, side))) continue;
+    act_id_[q] = static_cast<int16_t>(id);
+    act_side_[q] = static_cast<int8_t>(side);
+    u_[q] = T(0);
+    ++q;
+  }
+  for (int v = n - 1; v >= 0; --v) {
+    if (state_[v] != 2) continue;
+    state_[v] = 1;
+    act_id_[q] = static_cast<int16_t>(v);
+    act_side_[q] = 1;
+    u_[q] = T(0);
+    ++q;
+  }
+  q_ = q;
   return true;
+}
+
+// The pending set of collect_pending() into the factorisation (J formed by form_j()), in its
+// order, as the eager path adds it.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_pending() {
+  const int pq = q_;
+  for (int k = 0; k < pq; ++k) state_[act_id_[k]] = 0;
+  q_ = 0;
+  for (int k = 0; k < pq; ++k) {
+    const int id = act_id_[k];
+    const int side = act_side_[k];
+    compute_d(id, side);
+    add_active(id, side, T(0));
+  }
+}
+
+// With J_ holding L and the pending bounds (all on decoupled variables): z = -H^-1 g by
+// L y = -g, L' z = y, then the bounded entries at their bounds (decoupled: no other entry
+// changes), their multipliers u = side (H_vv z_v + g_v). True when that is the solution:
+// no inequality multiplier negative, no inactive constraint violated (dual_iterations'
+// test). Then z_, u_ and the active set are final.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_pending() {
+  const int n = n_;
+  const T* hdiag = R_;
+  for (int i = 0; i < n; ++i) {
+    const T* li = J_ + i * kMaxVars;
+    const int f = first_[i];
+    z_[i] = (-g_[i] - dot(li + f, z_ + f, i - f)) / li[i];
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    const T* li = J_ + i * kMaxVars;
+    const T x = z_[i] / li[i];
+    z_[i] = x;
+    for (int k = first_[i]; k < i; ++k) z_[k] -= li[k] * x;
+  }
+  for (int k = 0; k < q_; ++k) {
+    const int v = act_id_[k];
+    const int side = act_side_[k];
+    const T zv = side > 0 ? lb_[v] : ub_[v];
+    z_[v] = zv;
+    u_[k] = (side > 0 ? T(1) : T(-1)) * (hdiag[v] * zv + g_[v]);
+    if (!is_equality(v) && u_[k] < T(0)) return false;
+  }
+  int side = 0;
+  T slack = T(0);
+  return most_violated(&side, &slack) < 0;
 }
 
 // Warm-start bounds for free: with J(v, c) = Linv(n-1-c, v), the bound on the variable at
@@ -770,53 +953,12 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_negative_multipliers(const 
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::dual_iterations(int max_iterations) {
   const int n = n_;
-  const int m = m_;
   const T inf = std::numeric_limits<T>::infinity();
-  const T tol = settings_.primal_tol;
   const T dep2 = settings_.dependency_tol * settings_.dependency_tol;
   for (;;) {
-    // Most violated constraint, violation scaled by |n|.
-    int p = -1;
     int p_side = 0;
-    T p_viol = T(0);  // most negative scaled slack
     T p_slack = T(0);
-    for (int i = 0; i < n; ++i) {
-      if (state_[i] != 0) continue;
-      const T zi = z_[i];
-      const T s_lo = zi - lb_[i];
-      const T s_hi = ub_[i] - zi;
-      if (s_lo < -tol * (T(1) + std::fabs(lb_[i])) && s_lo < p_viol) {
-        p = i, p_side = 1, p_viol = s_lo, p_slack = s_lo;
-      }
-      if (s_hi < -tol * (T(1) + std::fabs(ub_[i])) && s_hi < p_viol) {
-        p = i, p_side = -1, p_viol = s_hi, p_slack = s_hi;
-      }
-    }
-    for (int j = 0; j < m; ++j) {
-      if (state_[n + j] != 0) continue;
-      const T* a = rows_ + row_off_[j];
-      const int len = row_len_[j];
-      T v = T(0);
-      for (int i = 0; i < len; ++i) v += a[i] * z_[i];
-      const int e = row_col_[j];
-      const T ze = e >= 0 ? z_[e] : T(0);
-      const T s_lo = v + row_clo_[j] * ze - lbA_[j];
-      const T s_hi = ubA_[j] - v - row_chi_[j] * ze;
-      if (s_lo < T(0)) {
-        const T an = row_norm(j, 1);
-        const T scale = an > T(0) ? T(1) / an : T(1);
-        if (s_lo < -tol * (an + std::fabs(lbA_[j])) && s_lo * scale < p_viol) {
-          p = n + j, p_side = 1, p_viol = s_lo * scale, p_slack = s_lo;
-        }
-      }
-      if (s_hi < T(0)) {
-        const T an = row_norm(j, -1);
-        const T scale = an > T(0) ? T(1) / an : T(1);
-        if (s_hi < -tol * (an + std::fabs(ubA_[j])) && s_hi * scale < p_viol) {
-          p = n + j, p_side = -1, p_viol = s_hi * scale, p_slack = s_hi;
-        }
-      }
-    }
+    const int p = most_violated(&p_side, &p_slack);
     if (p < 0) return QpStatus::kOptimal;
 
     T u_p = T(0);  // multiplier of the entering constraint
@@ -937,6 +1079,7 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   // valid start, so the rotated J of the last solve is reused); a singular H gets the
   // proximal term eps I.
   if (h_is_input_) {
+    j_is_l_ = false;
     const bool permuted = permute_for_bounds(prev_q);
     T* hdiag = R_;  // diag(H), for a retry with a shift
     for (int i = 0; i < n; ++i) hdiag[i] = J_[i * kMaxVars + i];
@@ -960,9 +1103,19 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
         return prepare_status_ = QpStatus::kNanDetected;
       }
     }
-    if (permuted) unpermute_rows();
+    j_is_l_ = true;
+    if (permuted) {
+      form_j();
+      unpermute_rows();
+    }
     h_is_input_ = false;
     factor_bad_ = false;
+  }
+  // J = L^-T only when needed: not while every constraint to re-add is a bound on a variable
+  // decoupled in H (the NMPC's slacks at their bound 0: its usual tick), see solve_pending().
+  if (j_is_l_) {
+    if (!regularized_ && collect_pending(prev_q)) return prepare_status_ = QpStatus::kOptimal;
+    form_j();
   }
 
   // The previous active set, in place (entry k is read before add_active() writes entry
@@ -1014,18 +1167,37 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve(int max_iterations, bo
       return QpStatus::kInfeasible;
     }
   }
+  QpStatus status = QpStatus::kOptimal;
+  bool solved = false;
+  if (j_is_l_) {
+    // Without J: the solution on the active set of bounds on decoupled variables by two
+    // triangular solves; J is formed and the set added only when that is not the solution.
+    bool simple = true;
+    for (int k = 0; k < q_; ++k) {
+      if (!std::isfinite(bound_value(act_id_[k], act_side_[k]))) simple = false;
+    }
+    for (int id = n; id < n + m && simple; ++id) {
+      if (state_[id] == 0 && is_equality(id) && std::isfinite(bound_value(id, 1))) simple = false;
+    }
+    solved = simple && solve_pending();
+    if (!solved) {
+      form_j();
+      add_pending();
+    }
+  }
   // Re-added rows whose side has no bound now leave; equal general rows join.
-  for (int k = q_ - 1; k >= 0; --k) {
+  for (int k = q_ - 1; k >= 0 && !solved; --k) {
     if (!std::isfinite(bound_value(act_id_[k], act_side_[k]))) drop_active(k);
   }
-  for (int id = n; id < n + m; ++id) {
+  for (int id = n; id < n + m && !solved; ++id) {
     if (state_[id] != 0 || !is_equality(id) || !std::isfinite(bound_value(id, 1))) continue;
     compute_d(id, 1);
     add_active(id, 1, T(0));  // a dependent equality is checked as a violated row later
   }
 
-  QpStatus status = QpStatus::kOptimal;
-  if (!regularized_) {
+  if (solved) {
+    // z_, u_ and the active set are final.
+  } else if (!regularized_) {
     if (!drop_negative_multipliers(g_, max_iterations)) {
       status = QpStatus::kMaxIterations;
     } else {

@@ -242,11 +242,20 @@ TYPED_TEST(ModelTest, ReducedSensitivityRowsEqualFullRows) {
         }
       }
     }
+    // Sr: the reduced rows (z, angles, vz, rates); Sd: the accelerations' rows (angles, rates).
+    T Sr[2 * M::kRedQ * nc];
+    for (int i = 0; i < 2 * M::kRedQ * nc; ++i) Sr[i] = T(rng.uniform(-1, 1));
     T Sd[M::kAccDeps * nc];
-    for (int i = 0; i < M::kAccDeps * nc; ++i) Sd[i] = T(rng.uniform(-1, 1));
+    for (int d = 0; d < M::kAccDeps; ++d) {
+      int r = -1;
+      for (int i = 0; i < 2 * M::kRedQ; ++i)
+        if (I::reduced_row(i) == M::kAccDep[d]) r = i;
+      ASSERT_GE(r, 0);
+      for (int c = 0; c < nc; ++c) Sd[d * nc + c] = Sr[r * nc + c];
+    }
     T a1[6], a2[6], dA[6 * nc], dAr[M::kRedQ * nc];
     m.accel_sens(x, u, Sd, a1, dA);
-    m.accel_sens_reduced(x, u, Sd, a2, dAr);
+    m.accel_sens_reduced(x, u, Sr, a2, dAr);
     for (int i = 0; i < 6; ++i) EXPECT_EQ(a1[i], a2[i]) << i;
     for (int i = 0; i < M::kRedQ; ++i)
       for (int c = 0; c < nc; ++c)

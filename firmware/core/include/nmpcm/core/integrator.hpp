@@ -80,20 +80,19 @@ class Rk4 {
 
   // integrate_sens() with only the 2 kRedQ rows reduced_row(i) of AB formed (model.hpp,
   // HasReducedSens): the same second-order recursion on those rows, bit-identical to the
-  // corresponding rows of integrate_sens(). x_next is complete; the other rows of AB are
-  // left as they were, except in the closed-form columns (sens_fixed_columns).
+  // corresponding rows of integrate_sens(). The stage values are formed for all 2 kRedQ rows
+  // in their storage order (q rows, then v rows: contiguous blocks, no row map; the model
+  // reads the rows it depends on), the first stage's are S itself. x_next is complete; the
+  // other rows of AB are left as they were, except in the closed-form columns
+  // (sens_fixed_columns).
   template <class M = Model>
   static void integrate_sens_reduced(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
                                      T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
     constexpr int nq = M::kNq;
     constexpr int nc = M::kSensCols;
-    constexpr int nd = M::kAccDeps;
     constexpr int rq = M::kRedQ;
+    constexpr int nb = rq * nc;  // one block: the q rows or the v rows
     static_assert(2 * nq == kNx, "second-order model: x = [q; v]");
-    constexpr DepPartner<M> partner{};
-    static_assert(partner.complete, "kAccDep: every q row needs its v row");
-    constexpr RedMap<M> red{};
-    static_assert(red.complete, "kAccDep rows must be reduced rows");
     const T h = dt_s / T(kSteps);
     const T h2 = h * T(0.5);
     const T h6 = h / T(6);
@@ -102,33 +101,28 @@ class Rk4 {
     T a[dim(nq)];
     T asum[dim(nq)];
     T vsum[dim(nq)];
-    T S[dim(2 * rq * nc)];  // reduced rows: q rows kRedQRow, then their v rows
-    T D[2][dim(nd * nc)];
-    T dA[dim(rq * nc)];     // stage sensitivity of the accelerations kRedQRow
-    T Asum[dim(rq * nc)];
-    T Vsum[dim(rq * nc)];
+    T S[dim(2 * nb)];     // reduced rows: q rows kRedQRow, then their v rows
+    T D[2][dim(2 * nb)];  // stage values of S (ping-pong)
+    T dA[dim(nb)];        // stage sensitivity of the accelerations kRedQRow
+    T Asum[dim(nb)];
+    T Vsum[dim(nb)];
     for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
     for (int r = 0; r < 2 * rq; ++r)
       for (int c = 0; c < nc; ++c) S[r * nc + c] = M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
+    // Next stage: q rows S_q + ch * (previous stage's v rows), v rows S_v + ch * dA.
     auto stage_rows = [&](const T* __restrict Dprev, T ch, T* __restrict Dnext) {
-      for (int d = 0; d < nd; ++d) {
-        const T* src = red.acc[d] < 0 ? Dprev + partner.idx[d] * nc : dA + red.acc[d] * nc;
-        const T* s0 = S + red.row[d] * nc;
-        T* out = Dnext + d * nc;
-        for (int c = 0; c < nc; ++c) out[c] = s0[c] + ch * src[c];
-      }
+      for (int i = 0; i < nb; ++i) Dnext[i] = S[i] + ch * Dprev[nb + i];
+      for (int i = 0; i < nb; ++i) Dnext[nb + i] = S[nb + i] + ch * dA[i];
     };
     for (int s = 0; s < kSteps; ++s) {
-      for (int d = 0; d < nd; ++d)
-        for (int c = 0; c < nc; ++c) D[0][d * nc + c] = S[red.row[d] * nc + c];
-      m.accel_sens_reduced(x_next, u, D[0], a, dA);
+      m.accel_sens_reduced(x_next, u, S, a, dA);
       for (int i = 0; i < nq; ++i) {
         asum[i] = a[i];
         vsum[i] = a[i];
         xs[i] = x_next[i] + h2 * x_next[nq + i];
         xs[nq + i] = x_next[nq + i] + h2 * a[i];
       }
-      for (int i = 0; i < rq * nc; ++i) {
+      for (int i = 0; i < nb; ++i) {
         Asum[i] = dA[i];
         Vsum[i] = dA[i];
       }
@@ -139,26 +133,26 @@ class Rk4 {
           xs[i] = x_next[i] + step * xs[nq + i];
           xs[nq + i] = x_next[nq + i] + step * a[i];
         }
-        for (int i = 0; i < rq * nc; ++i) {
+        for (int i = 0; i < nb; ++i) {
           Asum[i] += dA[i];
           Vsum[i] += T(2) * dA[i];
         }
       };
+      stage_rows(S, h2, D[0]);
+      m.accel_sens_reduced(xs, u, D[0], a, dA);
+      inner_stage(h2);
       stage_rows(D[0], h2, D[1]);
       m.accel_sens_reduced(xs, u, D[1], a, dA);
-      inner_stage(h2);
-      stage_rows(D[1], h2, D[0]);
-      m.accel_sens_reduced(xs, u, D[0], a, dA);
       inner_stage(h);
-      stage_rows(D[0], h, D[1]);
-      m.accel_sens_reduced(xs, u, D[1], a, dA);
+      stage_rows(D[1], h, D[0]);
+      m.accel_sens_reduced(xs, u, D[0], a, dA);
       for (int i = 0; i < nq; ++i) {
         x_next[i] += h * x_next[nq + i] + hh6 * asum[i];
         x_next[nq + i] += h6 * (vsum[i] + a[i]);
       }
-      for (int i = 0; i < rq * nc; ++i) {
-        S[i] += h * S[rq * nc + i] + hh6 * Asum[i];
-        S[rq * nc + i] += h6 * (Vsum[i] + dA[i]);
+      for (int i = 0; i < nb; ++i) {
+        S[i] += h * S[nb + i] + hh6 * Asum[i];
+        S[nb + i] += h6 * (Vsum[i] + dA[i]);
       }
     }
     m.sens_fixed_columns(dt_s, AB);
@@ -287,25 +281,6 @@ class Rk4 {
             if (M::kAccDep[e] == M::kAccDep[d] + M::kNq) idx[d] = e;
           if (idx[d] < 0) complete = false;
         }
-      }
-    }
-  };
-
-  // For each kAccDep entry d of a reduced model: row[d], its index among the reduced rows;
-  // acc[d], for a v row, the index in kRedQRow of its acceleration (-1 for a q row).
-  template <class M>
-  struct RedMap {
-    int row[dim(M::kAccDeps)];
-    int acc[dim(M::kAccDeps)];
-    bool complete;
-    constexpr RedMap() : row(), acc(), complete(true) {
-      for (int d = 0; d < M::kAccDeps; ++d) {
-        row[d] = -1;
-        acc[d] = -1;
-        for (int i = 0; i < 2 * M::kRedQ; ++i)
-          if (reduced_row<M>(i) == M::kAccDep[d]) row[d] = i;
-        if (row[d] < 0) complete = false;
-        if (M::kAccDep[d] >= M::kNq) acc[d] = row[d] - M::kRedQ;
       }
     }
   };

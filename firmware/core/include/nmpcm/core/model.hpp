@@ -120,10 +120,11 @@ struct HasSecondOrderSens<
 // Detection of the reduced-sensitivity hooks (on top of the second-order ones):
 //   static constexpr int kRedQ; static constexpr int kRedQRow[kRedQ];
 //       q rows whose sensitivities, with those of their v rows, form a closed subsystem: the
-//       accelerations of kRedQRow depend only on these 2 kRedQ states (and u), and every
-//       kAccDep row is one of them. (For the quadrotor: z, the angles, vz and the rates.)
-//   void accel_sens_reduced(x, u, Sd, T a[kNq], T dAr[kRedQ * kSensCols]) const;
-//       accel_sens() with only the rows kRedQRow of dA (a in full).
+//       accelerations of kRedQRow depend only on these 2 kRedQ states (and u). (For the
+//       quadrotor: z, the angles, vz and the rates.)
+//   void accel_sens_reduced(x, u, Sr, T a[kNq], T dAr[kRedQ * kSensCols]) const;
+//       accel_sens() with only the rows kRedQRow of dA (a in full); Sr holds the 2 kRedQ
+//       reduced rows of S (kRedQRow, then their v rows; kSensCols columns).
 // Rk4::integrate_sens_reduced() then forms only those 2 kRedQ rows of the sensitivity; the NMPC
 // uses it when its cost and soft bounds read only these states.
 template <class Model, class = void>

@@ -303,7 +303,7 @@ class QuadModel {
       for (int c = 0; c < nc; ++c) out[c] = ja[2][0] * sphi[c] + ja[2][1] * sth[c];
       out[6] = jt[2];
     }
-    rate_sens(x, Sd, dA + 3 * nc);
+    rate_sens(x, Sd + 3 * nc, dA + 3 * nc);
   }
 
   // Reduced sensitivities (optional model hook, model.hpp): z, the angles and their rates
@@ -312,12 +312,14 @@ class QuadModel {
   // paper's NMPC-PID layout) need the sensitivity rows of these 8 states: q rows kRedQRow and
   // their v rows.
   static constexpr int kRedQ = 4;
-  static constexpr int kRedQRow[kRedQ] = {kZ, kPhi, kTheta, kPsi};
+  static constexpr int kRedQRow[kRedQ] = {kZ, kPhi, kTheta, kPsi};  // accel_sens_reduced's layout
 
   // accel_sens() with the sensitivity rows of the kRedQRow accelerations only (vz', the rate
   // derivatives): a all kNq values (the states are integrated in full), dAr kRedQ x kSensCols
-  // (kRedQRow order). Same values as the corresponding rows of accel_sens().
-  void accel_sens_reduced(const T x[kNx], const T u[kNu], const T* __restrict Sd, T a[kNq],
+  // (kRedQRow order). Sr: the reduced rows of S, 2 kRedQ x kSensCols, in the order of
+  // Rk4::integrate_sens_reduced (z, phi, theta, psi, vz, p, q, r); vz' reads phi and theta,
+  // the rates' derivatives the rates. Same values as the corresponding rows of accel_sens().
+  void accel_sens_reduced(const T x[kNx], const T u[kNu], const T* __restrict Sr, T a[kNq],
                           T* __restrict dAr) const {
     constexpr int nc = kSensCols;
     Trig t;
@@ -327,14 +329,14 @@ class QuadModel {
     const T j20 = -t.cth * t.sph * ua;  // trans_jac's ja[2][0], ja[2][1], jt[2]
     const T j21 = -t.sth * t.cph * ua;
     const T jt2 = t.cth * t.cph * inv_m_;
-    const T* sphi = Sd;
-    const T* sth = Sd + nc;
+    const T* sphi = Sr + 1 * nc;
+    const T* sth = Sr + 2 * nc;
     {
       T* out = dAr;
       for (int c = 0; c < nc; ++c) out[c] = j20 * sphi[c] + j21 * sth[c];
       out[6] = jt2;
     }
-    rate_sens(x, Sd, dAr + nc);
+    rate_sens(x, Sr + 5 * nc, dAr + nc);
   }
 
   // The closed-form columns of AB = [d phi/dx | d phi/du] (kNx x kNw) after dt_s: position
@@ -362,15 +364,15 @@ class QuadModel {
   };
 
   // The rate rows of accel_sens() (dR: 3 x kSensCols): d(rate')/d(rates) S + d(rate')/du on
-  // the compact columns; Sd as in accel_sens() (its rows 3..5 are the rates).
-  void rate_sens(const T x[kNx], const T* __restrict Sd, T* __restrict dR) const {
+  // the compact columns; Srate: the rate rows of S (p, q, r), 3 x kSensCols.
+  void rate_sens(const T x[kNx], const T* __restrict Srate, T* __restrict dR) const {
     constexpr int nc = kSensCols;
     const T p = x[kPhiDot];
     const T q = x[kThetaDot];
     const T r = x[kPsiDot];
-    const T* sp = Sd + 3 * nc;
-    const T* sq = Sd + 4 * nc;
-    const T* sr = Sd + 5 * nc;
+    const T* sp = Srate;
+    const T* sq = Srate + nc;
+    const T* sr = Srate + 2 * nc;
     T* o0 = dR;
     T* o1 = dR + nc;
     T* o2 = dR + 2 * nc;

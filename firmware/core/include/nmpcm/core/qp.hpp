@@ -351,6 +351,48 @@ class DenseQp {
     return (s0 + s1) + (s2 + s3);
   }
 
+  // dot(a_r, b, len) for the four rows a_r (b loaded once per chunk), each with dot()'s
+  // arithmetic: the same results.
+  static void dot4(const T* a0, const T* a1, const T* a2, const T* a3, const T* b, int len,
+                   T out[4]) {
+#if defined(__SSE2__)
+    if constexpr (std::is_same_v<T, float>) {
+      typedef float V4 __attribute__((vector_size(16)));
+      V4 c0 = {0.0f, 0.0f, 0.0f, 0.0f};
+      V4 c1 = c0, c2 = c0, c3 = c0;
+      int k = 0;
+      for (; k + 4 <= len; k += 4) {
+        V4 vb, v0, v1, v2, v3;
+        std::memcpy(&vb, b + k, sizeof vb);
+        std::memcpy(&v0, a0 + k, sizeof v0);
+        std::memcpy(&v1, a1 + k, sizeof v1);
+        std::memcpy(&v2, a2 + k, sizeof v2);
+        std::memcpy(&v3, a3 + k, sizeof v3);
+        c0 += v0 * vb;
+        c1 += v1 * vb;
+        c2 += v2 * vb;
+        c3 += v3 * vb;
+      }
+      float s0 = c0[0], s1 = c1[0], s2 = c2[0], s3 = c3[0];
+      for (; k < len; ++k) {
+        s0 += a0[k] * b[k];
+        s1 += a1[k] * b[k];
+        s2 += a2[k] * b[k];
+        s3 += a3[k] * b[k];
+      }
+      out[0] = (s0 + c0[1]) + (c0[2] + c0[3]);
+      out[1] = (s1 + c1[1]) + (c1[2] + c1[3]);
+      out[2] = (s2 + c2[1]) + (c2[2] + c2[3]);
+      out[3] = (s3 + c3[1]) + (c3[2] + c3[3]);
+      return;
+    }
+#endif
+    out[0] = dot(a0, b, len);
+    out[1] = dot(a1, b, len);
+    out[2] = dot(a2, b, len);
+    out[3] = dot(a3, b, len);
+  }
+
   bool factorize(T shift);
   void form_j();
   bool collect_pending(int prev_q);
@@ -495,6 +537,21 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
       const int fi = first_[i];
       if (j < fi) {
         li[j] = T(0);
+        continue;
+      }
+      if (fi <= fj && i + 3 < n && first_[i + 1] <= fj && first_[i + 2] <= fj &&
+          first_[i + 3] <= fj) {
+        // Four rows over the same range [fj, j) (the dense input block): lj read once.
+        T* l1 = li + kMaxVars;
+        T* l2 = l1 + kMaxVars;
+        T* l3 = l2 + kMaxVars;
+        T d[4];
+        dot4(li + fj, l1 + fj, l2 + fj, l3 + fj, lj + fj, j - fj, d);
+        li[j] = (lj[i] - d[0]) * inv;
+        l1[j] = (lj[i + 1] - d[1]) * inv;
+        l2[j] = (lj[i + 2] - d[2]) * inv;
+        l3[j] = (lj[i + 3] - d[3]) * inv;
+        i += 3;
         continue;
       }
       const int f = fi > fj ? fi : fj;

@@ -387,10 +387,39 @@ class DenseQp {
       return;
     }
 #endif
-    out[0] = dot(a0, b, len);
-    out[1] = dot(a1, b, len);
-    out[2] = dot(a2, b, len);
-    out[3] = dot(a3, b, len);
+    // Scalar (the Cortex-M7): each b[k] loaded once for the four rows.
+    T s0[4] = {}, s1[4] = {}, s2[4] = {}, s3[4] = {};  // partial sums of row 0..3
+    int k = 0;
+    for (; k + 4 <= len; k += 4) {
+      const T b0 = b[k], b1 = b[k + 1], b2 = b[k + 2], b3 = b[k + 3];
+      s0[0] += a0[k] * b0;
+      s0[1] += a0[k + 1] * b1;
+      s0[2] += a0[k + 2] * b2;
+      s0[3] += a0[k + 3] * b3;
+      s1[0] += a1[k] * b0;
+      s1[1] += a1[k + 1] * b1;
+      s1[2] += a1[k + 2] * b2;
+      s1[3] += a1[k + 3] * b3;
+      s2[0] += a2[k] * b0;
+      s2[1] += a2[k + 1] * b1;
+      s2[2] += a2[k + 2] * b2;
+      s2[3] += a2[k + 3] * b3;
+      s3[0] += a3[k] * b0;
+      s3[1] += a3[k + 1] * b1;
+      s3[2] += a3[k + 2] * b2;
+      s3[3] += a3[k + 3] * b3;
+    }
+    for (; k < len; ++k) {
+      const T bk = b[k];
+      s0[0] += a0[k] * bk;
+      s1[0] += a1[k] * bk;
+      s2[0] += a2[k] * bk;
+      s3[0] += a3[k] * bk;
+    }
+    out[0] = (s0[0] + s0[1]) + (s0[2] + s0[3]);
+    out[1] = (s1[0] + s1[1]) + (s1[2] + s1[3]);
+    out[2] = (s2[0] + s2[1]) + (s2[2] + s2[3]);
+    out[3] = (s3[0] + s3[1]) + (s3[2] + s3[3]);
   }
 
   bool factorize(T shift);

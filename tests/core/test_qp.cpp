@@ -516,7 +516,8 @@ TYPED_TEST(SoftRowsTest, WarmStartOnDecoupledBoundsWithoutTheInverse) {
     Eigen::VectorXd g(nu);
     for (int i = 0; i < nu; ++i) g[i] = double(qp.g()[i]);
     const Eigen::VectorXd z = -H.topLeftCorner(nu, nu).ldlt().solve(g);
-    for (int i = 0; i < nu; ++i) EXPECT_NEAR(double(qp.solution()[i]), z[i], tol * (1 + std::fabs(z[i])));
+    for (int i = 0; i < nu; ++i)
+      EXPECT_NEAR(double(qp.solution()[i]), z[i], tol * (1 + std::fabs(z[i])));
     for (int s = 0; s < kNs; ++s) {
       EXPECT_EQ(qp.solution()[nu + s], T(0));
       EXPECT_NEAR(double(qp.bound_multipliers()[nu + s]), double(qp.g()[nu + s]), tol * 50);
@@ -535,7 +536,8 @@ TYPED_TEST(SoftRowsTest, WarmStartOnDecoupledBoundsWithoutTheInverse) {
     write_h();
     qp.reset_warm_start();
     ASSERT_EQ(qp.solve(500, false), QpStatus::kOptimal);
-    for (int i = 0; i < kVars; ++i) EXPECT_NEAR(double(warm_z[i]), double(qp.solution()[i]), 50 * tol);
+    for (int i = 0; i < kVars; ++i)
+      EXPECT_NEAR(double(warm_z[i]), double(qp.solution()[i]), 50 * tol);
   }
 }
 

@@ -86,8 +86,8 @@ class Rk4 {
   // other rows of AB are left as they were, except in the closed-form columns
   // (sens_fixed_columns).
   template <class M = Model>
-  static void integrate_sens_reduced(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
-                                     T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+  static void integrate_sens_reduced(const M& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
+                                     T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
     constexpr int nq = M::kNq;
     constexpr int nc = M::kSensCols;
     constexpr int rq = M::kRedQ;
@@ -108,7 +108,8 @@ class Rk4 {
     T Vsum[dim(nb)];
     for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
     for (int r = 0; r < 2 * rq; ++r)
-      for (int c = 0; c < nc; ++c) S[r * nc + c] = M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
+      for (int c = 0; c < nc; ++c)
+        S[r * nc + c] = M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
     // Next stage: q rows S_q + ch * (previous stage's v rows), v rows S_v + ch * dA.
     auto stage_rows = [&](const T* __restrict Dprev, T ch, T* __restrict Dnext) {
       for (int i = 0; i < nb; ++i) Dnext[i] = S[i] + ch * Dprev[nb + i];

@@ -130,14 +130,13 @@ struct HasSecondOrderSens<
 template <class Model, class = void>
 struct HasReducedSens : std::false_type {};
 template <class Model>
-struct HasReducedSens<
-    Model, std::void_t<decltype(Model::kRedQ), decltype(Model::kRedQRow[0]),
-                       decltype(std::declval<const Model&>().accel_sens_reduced(
-                           static_cast<const typename Model::Scalar*>(nullptr),
-                           static_cast<const typename Model::Scalar*>(nullptr),
-                           static_cast<const typename Model::Scalar*>(nullptr),
-                           static_cast<typename Model::Scalar*>(nullptr),
-                           static_cast<typename Model::Scalar*>(nullptr)))>>
+struct HasReducedSens<Model, std::void_t<decltype(Model::kRedQ), decltype(Model::kRedQRow[0]),
+                                         decltype(std::declval<const Model&>().accel_sens_reduced(
+                                             static_cast<const typename Model::Scalar*>(nullptr),
+                                             static_cast<const typename Model::Scalar*>(nullptr),
+                                             static_cast<const typename Model::Scalar*>(nullptr),
+                                             static_cast<typename Model::Scalar*>(nullptr),
+                                             static_cast<typename Model::Scalar*>(nullptr)))>>
     : std::bool_constant<HasSecondOrderSens<Model>::value> {};
 
 // Detection of Model::state_coupling(i, j): static constexpr, true when f_i can depend on x_j

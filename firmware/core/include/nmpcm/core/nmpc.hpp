@@ -498,7 +498,8 @@ class Nmpc {
     if (!ab_reduced_) {
       for (int k = 0; k < N_; ++k) {
         T xn[dim(kNx)];
-        Integrator::integrate_sens(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn, AB_ + k * kNx * kNw);
+        Integrator::integrate_sens(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn,
+                                   AB_ + k * kNx * kNw);
         for (int i = 0; i < kNx; ++i) gap_[k * kNx + i] = xn[i] - xs_[(k + 1) * kNx + i];
       }
     }

@@ -530,9 +530,9 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::vectors_finite() const {
 }
 
 // Cholesky H + shift I = L L' in place: H is read from the upper triangle of J_ (and
-// diag(H) kept in R_, free until the active set is built), L written to the lower triangle, so a failed attempt leaves H intact for a retry
-// with a shift. (form_j() then makes J = L^-T, which overwrites H.)
-// Returns false if a pivot is below singular_tol * max diag (H singular).
+// diag(H) kept in R_, free until the active set is built), L written to the lower triangle, so a
+// failed attempt leaves H intact for a retry with a shift. (form_j() then makes J = L^-T, which
+// overwrites H.) Returns false if a pivot is below singular_tol * max diag (H singular).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   const int n = n_;

@@ -538,8 +538,7 @@ class Nmpc {
         for (int b = a; b < kNu; ++b) {
           T acc = a == b ? Rh_[a] : T(0);
           for (int r = 0; r < nr; ++r) acc += btl[a * nr + r] * Br[r * kNu + b];
-          H[(i * kNu + a) * kMaxVars + i * kNu + b] = acc;
-          H[(i * kNu + b) * kMaxVars + i * kNu + a] = acc;
+          H[(i * kNu + a) * kMaxVars + i * kNu + b] = acc;  // the QP reads the upper triangle
         }
       }
       if (i == 0) break;
@@ -598,8 +597,7 @@ class Nmpc {
           }
           for (int a = 0; a < kNu; ++a) {
             for (int b = 0; b < kNu; ++b) {
-              H[((k - 1) * kNu + a) * kMaxVars + n * kNu + b] = hb[a * kNu + b];
-              H[(n * kNu + b) * kMaxVars + (k - 1) * kNu + a] = hb[a * kNu + b];
+              H[(n * kNu + b) * kMaxVars + (k - 1) * kNu + a] = hb[a * kNu + b];  // upper
             }
           }
         }
@@ -625,7 +623,7 @@ class Nmpc {
     const int s0 = N_ * kNu;
     for (int j = 0; j < ns_; ++j) {
       T* hr = H + (s0 + j) * kMaxVars;
-      for (int c = 0; c < nvars_; ++c) hr[c] = T(0);
+      for (int c = s0 + j; c < nvars_; ++c) hr[c] = T(0);  // upper triangle only
       for (int r = 0; r < s0; ++r) H[r * kMaxVars + s0 + j] = T(0);
       hr[s0 + j] = T(2) * settings_.slack_l2;
     }

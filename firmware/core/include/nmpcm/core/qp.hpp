@@ -9,7 +9,10 @@
 // upper-triangular R of that QR, and updates both with Givens rotations when a
 // constraint enters or leaves the active set, so one iteration costs O(n^2)
 // (O(n) extra for a simple bound, O(n m) to evaluate the general rows). Warm
-// start re-adds the previous active set to the new factorisation. A singular
+// start re-adds the previous active set to the new factorisation; while that set holds only
+// bounds on variables decoupled in H (the NMPC's slacks), J is not formed: the solution on it
+// comes from two triangular solves with L, and J only when that is not optimal
+// (collect_pending / solve_pending). A singular
 // (positive semi-definite) H is handled by proximal-point outer iterations on
 // H + eps I (see docs/controller.md). No heap, no exceptions; all storage is inside
 // the object (see workspace_bytes()).

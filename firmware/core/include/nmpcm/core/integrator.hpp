@@ -71,6 +71,96 @@ class Rk4 {
     }
   }
 
+  // Rows of integrate_sens_reduced()'s sensitivity (a model with HasReducedSens): the q rows
+  // kRedQRow, then their v rows.
+  template <class M = Model>
+  static constexpr int reduced_row(int i) {
+    return i < M::kRedQ ? M::kRedQRow[i] : M::kRedQRow[i - M::kRedQ] + M::kNq;
+  }
+
+  // integrate_sens() with only the 2 kRedQ rows reduced_row(i) of AB formed (model.hpp,
+  // HasReducedSens): the same second-order recursion on those rows, bit-identical to the
+  // corresponding rows of integrate_sens(). The stage values are formed for all 2 kRedQ rows
+  // in their storage order (q rows, then v rows: contiguous blocks, no row map; the model
+  // reads the rows it depends on), the first stage's are S itself. x_next is complete; the
+  // other rows of AB are left as they were, except in the closed-form columns
+  // (sens_fixed_columns).
+  template <class M = Model>
+  static void integrate_sens_reduced(const M& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
+                                     T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+    constexpr int nq = M::kNq;
+    constexpr int nc = M::kSensCols;
+    constexpr int rq = M::kRedQ;
+    constexpr int nb = rq * nc;  // one block: the q rows or the v rows
+    static_assert(2 * nq == kNx, "second-order model: x = [q; v]");
+    const T h = dt_s / T(kSteps);
+    const T h2 = h * T(0.5);
+    const T h6 = h / T(6);
+    const T hh6 = h * h6;
+    T xs[dim(kNx)];
+    T a[dim(nq)];
+    T asum[dim(nq)];
+    T vsum[dim(nq)];
+    T S[dim(2 * nb)];     // reduced rows: q rows kRedQRow, then their v rows
+    T D[2][dim(2 * nb)];  // stage values of S (ping-pong)
+    T dA[dim(nb)];        // stage sensitivity of the accelerations kRedQRow
+    T Asum[dim(nb)];
+    T Vsum[dim(nb)];
+    for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
+    for (int r = 0; r < 2 * rq; ++r)
+      for (int c = 0; c < nc; ++c)
+        S[r * nc + c] = M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
+    // Next stage: q rows S_q + ch * (previous stage's v rows), v rows S_v + ch * dA.
+    auto stage_rows = [&](const T* __restrict Dprev, T ch, T* __restrict Dnext) {
+      for (int i = 0; i < nb; ++i) Dnext[i] = S[i] + ch * Dprev[nb + i];
+      for (int i = 0; i < nb; ++i) Dnext[nb + i] = S[nb + i] + ch * dA[i];
+    };
+    for (int s = 0; s < kSteps; ++s) {
+      m.accel_sens_reduced(x_next, u, S, a, dA);
+      for (int i = 0; i < nq; ++i) {
+        asum[i] = a[i];
+        vsum[i] = a[i];
+        xs[i] = x_next[i] + h2 * x_next[nq + i];
+        xs[nq + i] = x_next[nq + i] + h2 * a[i];
+      }
+      for (int i = 0; i < nb; ++i) {
+        Asum[i] = dA[i];
+        Vsum[i] = dA[i];
+      }
+      const auto inner_stage = [&](T step) {
+        for (int i = 0; i < nq; ++i) {
+          asum[i] += a[i];
+          vsum[i] += T(2) * a[i];
+          xs[i] = x_next[i] + step * xs[nq + i];
+          xs[nq + i] = x_next[nq + i] + step * a[i];
+        }
+        for (int i = 0; i < nb; ++i) {
+          Asum[i] += dA[i];
+          Vsum[i] += T(2) * dA[i];
+        }
+      };
+      stage_rows(S, h2, D[0]);
+      m.accel_sens_reduced(xs, u, D[0], a, dA);
+      inner_stage(h2);
+      stage_rows(D[0], h2, D[1]);
+      m.accel_sens_reduced(xs, u, D[1], a, dA);
+      inner_stage(h);
+      stage_rows(D[1], h, D[0]);
+      m.accel_sens_reduced(xs, u, D[0], a, dA);
+      for (int i = 0; i < nq; ++i) {
+        x_next[i] += h * x_next[nq + i] + hh6 * asum[i];
+        x_next[nq + i] += h6 * (vsum[i] + a[i]);
+      }
+      for (int i = 0; i < nb; ++i) {
+        S[i] += h * S[nb + i] + hh6 * Asum[i];
+        S[nb + i] += h6 * (Vsum[i] + dA[i]);
+      }
+    }
+    m.sens_fixed_columns(dt_s, AB);
+    for (int r = 0; r < 2 * rq; ++r)
+      for (int c = 0; c < nc; ++c) AB[reduced_row<M>(r) * kNw + M::kSensCol[c]] = S[r * nc + c];
+  }
+
   // integrate_sens() on all kNw columns of the sensitivity.
   static void integrate_sens_full(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)],
                                   T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {

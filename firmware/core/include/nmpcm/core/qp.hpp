@@ -9,7 +9,10 @@
 // upper-triangular R of that QR, and updates both with Givens rotations when a
 // constraint enters or leaves the active set, so one iteration costs O(n^2)
 // (O(n) extra for a simple bound, O(n m) to evaluate the general rows). Warm
-// start re-adds the previous active set to the new factorisation. A singular
+// start re-adds the previous active set to the new factorisation; while that set holds only
+// bounds on variables decoupled in H (the NMPC's slacks), J is not formed: the solution on it
+// comes from two triangular solves with L, and J only when that is not optimal
+// (collect_pending / solve_pending). A singular
 // (positive semi-definite) H is handled by proximal-point outer iterations on
 // H + eps I (see docs/controller.md). No heap, no exceptions; all storage is inside
 // the object (see workspace_bytes()).
@@ -18,7 +21,9 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <limits>
+#include <type_traits>
 
 namespace nmpcm::core {
 
@@ -120,6 +125,7 @@ class DenseQp {
     prepared_ = false;
     h_is_input_ = true;
     factor_bad_ = false;
+    j_is_l_ = false;
     iterations_ = 0;
   }
 
@@ -299,7 +305,43 @@ class DenseQp {
   }
 
   // a'b over len entries, four partial sums (fewer loop instructions, shorter FP chains).
+  // On x86-64 (SSE2 is its baseline) in float the four sums are the lanes of one vector: the
+  // same operations in the same order, so the same result as the scalar form, in a quarter
+  // of the instructions.
   static T dot(const T* a, const T* b, int len) {
+#if defined(__SSE2__)
+    if constexpr (std::is_same_v<T, float>) {
+      typedef float V4 __attribute__((vector_size(16)));
+      V4 acc = {0.0f, 0.0f, 0.0f, 0.0f};
+      int k = 0;
+      for (; k + 4 <= len; k += 4) {
+        V4 va, vb;
+        std::memcpy(&va, a + k, sizeof va);
+        std::memcpy(&vb, b + k, sizeof vb);
+        acc += va * vb;
+      }
+      float s0 = acc[0];
+      for (; k < len; ++k) s0 += a[k] * b[k];
+      return (s0 + acc[1]) + (acc[2] + acc[3]);
+    } else if constexpr (std::is_same_v<T, double>) {
+      typedef double V2 __attribute__((vector_size(16)));
+      V2 acc01 = {0.0, 0.0};
+      V2 acc23 = {0.0, 0.0};
+      int k = 0;
+      for (; k + 4 <= len; k += 4) {
+        V2 va, vb, vc, vd;
+        std::memcpy(&va, a + k, sizeof va);
+        std::memcpy(&vb, b + k, sizeof vb);
+        std::memcpy(&vc, a + k + 2, sizeof vc);
+        std::memcpy(&vd, b + k + 2, sizeof vd);
+        acc01 += va * vb;
+        acc23 += vc * vd;
+      }
+      double s0 = acc01[0];
+      for (; k < len; ++k) s0 += a[k] * b[k];
+      return (s0 + acc01[1]) + (acc23[0] + acc23[1]);
+    }
+#endif
     T s0 = T(0), s1 = T(0), s2 = T(0), s3 = T(0);
     int k = 0;
     for (; k + 4 <= len; k += 4) {
@@ -312,7 +354,83 @@ class DenseQp {
     return (s0 + s1) + (s2 + s3);
   }
 
+  // dot(a_r, b, len) for the four rows a_r (b loaded once per chunk), each with dot()'s
+  // arithmetic: the same results.
+  static void dot4(const T* a0, const T* a1, const T* a2, const T* a3, const T* b, int len,
+                   T out[4]) {
+#if defined(__SSE2__)
+    if constexpr (std::is_same_v<T, float>) {
+      typedef float V4 __attribute__((vector_size(16)));
+      V4 c0 = {0.0f, 0.0f, 0.0f, 0.0f};
+      V4 c1 = c0, c2 = c0, c3 = c0;
+      int k = 0;
+      for (; k + 4 <= len; k += 4) {
+        V4 vb, v0, v1, v2, v3;
+        std::memcpy(&vb, b + k, sizeof vb);
+        std::memcpy(&v0, a0 + k, sizeof v0);
+        std::memcpy(&v1, a1 + k, sizeof v1);
+        std::memcpy(&v2, a2 + k, sizeof v2);
+        std::memcpy(&v3, a3 + k, sizeof v3);
+        c0 += v0 * vb;
+        c1 += v1 * vb;
+        c2 += v2 * vb;
+        c3 += v3 * vb;
+      }
+      float s0 = c0[0], s1 = c1[0], s2 = c2[0], s3 = c3[0];
+      for (; k < len; ++k) {
+        s0 += a0[k] * b[k];
+        s1 += a1[k] * b[k];
+        s2 += a2[k] * b[k];
+        s3 += a3[k] * b[k];
+      }
+      out[0] = (s0 + c0[1]) + (c0[2] + c0[3]);
+      out[1] = (s1 + c1[1]) + (c1[2] + c1[3]);
+      out[2] = (s2 + c2[1]) + (c2[2] + c2[3]);
+      out[3] = (s3 + c3[1]) + (c3[2] + c3[3]);
+      return;
+    }
+#endif
+    // Scalar (the Cortex-M7): each b[k] loaded once for the four rows.
+    T s0[4] = {}, s1[4] = {}, s2[4] = {}, s3[4] = {};  // partial sums of row 0..3
+    int k = 0;
+    for (; k + 4 <= len; k += 4) {
+      const T b0 = b[k], b1 = b[k + 1], b2 = b[k + 2], b3 = b[k + 3];
+      s0[0] += a0[k] * b0;
+      s0[1] += a0[k + 1] * b1;
+      s0[2] += a0[k + 2] * b2;
+      s0[3] += a0[k + 3] * b3;
+      s1[0] += a1[k] * b0;
+      s1[1] += a1[k + 1] * b1;
+      s1[2] += a1[k + 2] * b2;
+      s1[3] += a1[k + 3] * b3;
+      s2[0] += a2[k] * b0;
+      s2[1] += a2[k + 1] * b1;
+      s2[2] += a2[k + 2] * b2;
+      s2[3] += a2[k + 3] * b3;
+      s3[0] += a3[k] * b0;
+      s3[1] += a3[k + 1] * b1;
+      s3[2] += a3[k + 2] * b2;
+      s3[3] += a3[k + 3] * b3;
+    }
+    for (; k < len; ++k) {
+      const T bk = b[k];
+      s0[0] += a0[k] * bk;
+      s1[0] += a1[k] * bk;
+      s2[0] += a2[k] * bk;
+      s3[0] += a3[k] * bk;
+    }
+    out[0] = (s0[0] + s0[1]) + (s0[2] + s0[3]);
+    out[1] = (s1[0] + s1[1]) + (s1[2] + s1[3]);
+    out[2] = (s2[0] + s2[1]) + (s2[2] + s2[3]);
+    out[3] = (s3[0] + s3[1]) + (s3[2] + s3[3]);
+  }
+
   bool factorize(T shift);
+  void form_j();
+  bool collect_pending(int prev_q);
+  void add_pending();
+  bool solve_pending();
+  int most_violated(int* side, T* slack) const;
   bool permute_for_bounds(int prev_q);
   void unpermute_rows();
   bool add_active(int id, int side, T multiplier);
@@ -358,6 +476,10 @@ class DenseQp {
   bool prepared_warm_ = false;   // ... and re-added a previous active set
   bool h_is_input_ = true;       // J_ holds H (not a factorisation)
   bool factor_bad_ = false;      // J_ holds neither (a permuted H that did not factorise)
+  bool j_is_l_ = false;          // J_ holds the Cholesky factor L (lower triangle), J = L^-T
+                                 // not formed yet, R_ holds diag(H), and the first q_ entries
+                                 // of act_id_ are bounds on variables decoupled in H that are
+                                 // in no factorisation yet (see collect_pending)
   QpStatus prepare_status_ = QpStatus::kOptimal;
   T prox_eps_ = T(0);
 
@@ -411,9 +533,9 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::vectors_finite() const {
 }
 
 // Cholesky H + shift I = L L' in place: H is read from the upper triangle of J_ (and
-// diag(H) kept in R_, free until the active set is built), L written to the lower triangle, so a failed attempt leaves H intact for a retry
-// with a shift. Then J = L^-T (upper triangular), which overwrites H.
-// Returns false if a pivot is below singular_tol * max diag (H singular).
+// diag(H) kept in R_, free until the active set is built), L written to the lower triangle, so a
+// failed attempt leaves H intact for a retry with a shift. (form_j() then makes J = L^-T, which
+// overwrites H.) Returns false if a pivot is below singular_tol * max diag (H singular).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   const int n = n_;
@@ -449,10 +571,32 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
         li[j] = T(0);
         continue;
       }
+      if (fi <= fj && i + 3 < n && first_[i + 1] <= fj && first_[i + 2] <= fj &&
+          first_[i + 3] <= fj) {
+        // Four rows over the same range [fj, j) (the dense input block): lj read once.
+        T* l1 = li + kMaxVars;
+        T* l2 = l1 + kMaxVars;
+        T* l3 = l2 + kMaxVars;
+        T d[4];
+        dot4(li + fj, l1 + fj, l2 + fj, l3 + fj, lj + fj, j - fj, d);
+        li[j] = (lj[i] - d[0]) * inv;
+        l1[j] = (lj[i + 1] - d[1]) * inv;
+        l2[j] = (lj[i + 2] - d[2]) * inv;
+        l3[j] = (lj[i + 3] - d[3]) * inv;
+        i += 3;
+        continue;
+      }
       const int f = fi > fj ? fi : fj;
       li[j] = (lj[i] - dot(li + f, lj + f, j - f)) * inv;
     }
   }
+  return true;
+}
+
+// J = L^-T from the Cholesky factor in J_'s lower triangle (factorize()).
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::form_j() {
+  const int n = n_;
   // In-place inverse of L, column by column: column j of Linv solves L x = e_j by forward
   // substitution, x_i = (delta_ij - L(i, j..i-1) x(j..i-1)) / L(i,i), with x in w_ (contiguous
   // dot products with the rows of L) and x_i stored over L(i, j), which no later x needs.
@@ -485,7 +629,173 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
       row[e] = t;
     }
   }
+  j_is_l_ = false;
+}
+
+// The most violated inactive constraint at z_ (violation scaled by |n|), -1 if none: its id,
+// side and slack n'z - b.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+int DenseQp<T, kMaxVars, kMaxCons, kRowStore>::most_violated(int* p_side, T* p_slack) const {
+  const int n = n_;
+  const int m = m_;
+  const T tol = settings_.primal_tol;
+  // Most violated constraint, violation scaled by |n|.
+  int p = -1;
+  T p_viol = T(0);  // most negative scaled slack
+  for (int i = 0; i < n; ++i) {
+    if (state_[i] != 0) continue;
+    const T zi = z_[i];
+    const T s_lo = zi - lb_[i];
+    const T s_hi = ub_[i] - zi;
+    if (s_lo < -tol * (T(1) + std::fabs(lb_[i])) && s_lo < p_viol) {
+      p = i, *p_side = 1, p_viol = s_lo, *p_slack = s_lo;
+    }
+    if (s_hi < -tol * (T(1) + std::fabs(ub_[i])) && s_hi < p_viol) {
+      p = i, *p_side = -1, p_viol = s_hi, *p_slack = s_hi;
+    }
+  }
+  for (int j = 0; j < m; ++j) {
+    if (state_[n + j] != 0) continue;
+    const T* a = rows_ + row_off_[j];
+    const int len = row_len_[j];
+    T v = T(0);
+    for (int i = 0; i < len; ++i) v += a[i] * z_[i];
+    const int e = row_col_[j];
+    const T ze = e >= 0 ? z_[e] : T(0);
+    const T s_lo = v + row_clo_[j] * ze - lbA_[j];
+    const T s_hi = ubA_[j] - v - row_chi_[j] * ze;
+    if (s_lo < T(0)) {
+      const T an = row_norm(j, 1);
+      const T scale = an > T(0) ? T(1) / an : T(1);
+      if (s_lo < -tol * (an + std::fabs(lbA_[j])) && s_lo * scale < p_viol) {
+        p = n + j, *p_side = 1, p_viol = s_lo * scale, *p_slack = s_lo;
+      }
+    }
+    if (s_hi < T(0)) {
+      const T an = row_norm(j, -1);
+      const T scale = an > T(0) ? T(1) / an : T(1);
+      if (s_hi < -tol * (an + std::fabs(ubA_[j])) && s_hi * scale < p_viol) {
+        p = n + j, *p_side = -1, p_viol = s_hi * scale, *p_slack = s_hi;
+      }
+    }
+  }
+  return p;
+}
+
+// Lazy warm start (prepare_factorization, J_ holding L): when every constraint to re-add (the
+// previous active set, then the equal bounds) is a bound on a variable decoupled in H (zero
+// row and column of H off the diagonal: for the NMPC its slacks), they become the first q_
+// entries of act_id_ without J; true then. False (nothing changed) when one is not.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::collect_pending(int prev_q) {
+  const int n = n_;
+  const int m = m_;
+  // Variable v is decoupled when H(k, v) = 0 for k < v (first_[v] == v) and H(v, j) = 0 for
+  // j > v (first_[j] > v for all j > v: perm_, free without a permutation, holds the suffix
+  // minima of first_).
+  int16_t minf = static_cast<int16_t>(n);
+  for (int v = n - 1; v >= 0; --v) {
+    perm_[v] = minf;
+    if (first_[v] < minf) minf = first_[v];
+  }
+  const auto decoupled = [&](int v) { return first_[v] == v && perm_[v] > v; };
+  bool ok = true;
+  for (int k = 0; k < prev_q && ok; ++k) {
+    const int id = act_id_[k];
+    if (id >= n + m) continue;
+    if (id >= n) {
+      ok = false;
+    } else if (std::isfinite(bound_value(id, act_side_[k]))) {
+      if (decoupled(id)) {
+        state_[id] = act_side_[k];
+      } else {
+        ok = false;
+      }
+    }
+  }
+  for (int v = n - 1; v >= 0 && ok; --v) {
+    if (state_[v] != 0 || !is_equality(v) || !std::isfinite(lb_[v])) continue;
+    if (decoupled(v)) {
+      state_[v] = 2;  // an equal bound to add (marked apart from the previous set)
+    } else {
+      ok = false;
+    }
+  }
+  for (int v = 0; v < n; ++v) perm_[v] = static_cast<int16_t>(v);
+  if (!ok) {
+    for (int v = 0; v < n; ++v) state_[v] = 0;
+    return false;
+  }
+  // In place, in the order the eager path adds them (entry k is read before entry q <= k is
+  // written). The active set of one solve has distinct ids.
+  int q = 0;
+  for (int k = 0; k < prev_q; ++k) {
+    const int id = act_id_[k];
+    const int side = act_side_[k];
+    if (id >= n || !std::isfinite(bound_value(id, side))) continue;
+    act_id_[q] = static_cast<int16_t>(id);
+    act_side_[q] = static_cast<int8_t>(side);
+    u_[q] = T(0);
+    ++q;
+  }
+  for (int v = n - 1; v >= 0; --v) {
+    if (state_[v] != 2) continue;
+    state_[v] = 1;
+    act_id_[q] = static_cast<int16_t>(v);
+    act_side_[q] = 1;
+    u_[q] = T(0);
+    ++q;
+  }
+  q_ = q;
   return true;
+}
+
+// The pending set of collect_pending() into the factorisation (J formed by form_j()), in its
+// order, as the eager path adds it.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_pending() {
+  const int pq = q_;
+  for (int k = 0; k < pq; ++k) state_[act_id_[k]] = 0;
+  q_ = 0;
+  for (int k = 0; k < pq; ++k) {
+    const int id = act_id_[k];
+    const int side = act_side_[k];
+    compute_d(id, side);
+    add_active(id, side, T(0));
+  }
+}
+
+// With J_ holding L and the pending bounds (all on decoupled variables): z = -H^-1 g by
+// L y = -g, L' z = y, then the bounded entries at their bounds (decoupled: no other entry
+// changes), their multipliers u = side (H_vv z_v + g_v). True when that is the solution:
+// no inequality multiplier negative, no inactive constraint violated (dual_iterations'
+// test). Then z_, u_ and the active set are final.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_pending() {
+  const int n = n_;
+  const T* hdiag = R_;
+  for (int i = 0; i < n; ++i) {
+    const T* li = J_ + i * kMaxVars;
+    const int f = first_[i];
+    z_[i] = (-g_[i] - dot(li + f, z_ + f, i - f)) / li[i];
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    const T* li = J_ + i * kMaxVars;
+    const T x = z_[i] / li[i];
+    z_[i] = x;
+    for (int k = first_[i]; k < i; ++k) z_[k] -= li[k] * x;
+  }
+  for (int k = 0; k < q_; ++k) {
+    const int v = act_id_[k];
+    const int side = act_side_[k];
+    const T zv = side > 0 ? lb_[v] : ub_[v];
+    z_[v] = zv;
+    u_[k] = (side > 0 ? T(1) : T(-1)) * (hdiag[v] * zv + g_[v]);
+    if (!is_equality(v) && u_[k] < T(0)) return false;
+  }
+  int side = 0;
+  T slack = T(0);
+  return most_violated(&side, &slack) < 0;
 }
 
 // Warm-start bounds for free: with J(v, c) = Linv(n-1-c, v), the bound on the variable at
@@ -732,53 +1042,12 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_negative_multipliers(const 
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::dual_iterations(int max_iterations) {
   const int n = n_;
-  const int m = m_;
   const T inf = std::numeric_limits<T>::infinity();
-  const T tol = settings_.primal_tol;
   const T dep2 = settings_.dependency_tol * settings_.dependency_tol;
   for (;;) {
-    // Most violated constraint, violation scaled by |n|.
-    int p = -1;
     int p_side = 0;
-    T p_viol = T(0);  // most negative scaled slack
     T p_slack = T(0);
-    for (int i = 0; i < n; ++i) {
-      if (state_[i] != 0) continue;
-      const T zi = z_[i];
-      const T s_lo = zi - lb_[i];
-      const T s_hi = ub_[i] - zi;
-      if (s_lo < -tol * (T(1) + std::fabs(lb_[i])) && s_lo < p_viol) {
-        p = i, p_side = 1, p_viol = s_lo, p_slack = s_lo;
-      }
-      if (s_hi < -tol * (T(1) + std::fabs(ub_[i])) && s_hi < p_viol) {
-        p = i, p_side = -1, p_viol = s_hi, p_slack = s_hi;
-      }
-    }
-    for (int j = 0; j < m; ++j) {
-      if (state_[n + j] != 0) continue;
-      const T* a = rows_ + row_off_[j];
-      const int len = row_len_[j];
-      T v = T(0);
-      for (int i = 0; i < len; ++i) v += a[i] * z_[i];
-      const int e = row_col_[j];
-      const T ze = e >= 0 ? z_[e] : T(0);
-      const T s_lo = v + row_clo_[j] * ze - lbA_[j];
-      const T s_hi = ubA_[j] - v - row_chi_[j] * ze;
-      if (s_lo < T(0)) {
-        const T an = row_norm(j, 1);
-        const T scale = an > T(0) ? T(1) / an : T(1);
-        if (s_lo < -tol * (an + std::fabs(lbA_[j])) && s_lo * scale < p_viol) {
-          p = n + j, p_side = 1, p_viol = s_lo * scale, p_slack = s_lo;
-        }
-      }
-      if (s_hi < T(0)) {
-        const T an = row_norm(j, -1);
-        const T scale = an > T(0) ? T(1) / an : T(1);
-        if (s_hi < -tol * (an + std::fabs(ubA_[j])) && s_hi * scale < p_viol) {
-          p = n + j, p_side = -1, p_viol = s_hi * scale, p_slack = s_hi;
-        }
-      }
-    }
+    const int p = most_violated(&p_side, &p_slack);
     if (p < 0) return QpStatus::kOptimal;
 
     T u_p = T(0);  // multiplier of the entering constraint
@@ -899,6 +1168,7 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   // valid start, so the rotated J of the last solve is reused); a singular H gets the
   // proximal term eps I.
   if (h_is_input_) {
+    j_is_l_ = false;
     const bool permuted = permute_for_bounds(prev_q);
     T* hdiag = R_;  // diag(H), for a retry with a shift
     for (int i = 0; i < n; ++i) hdiag[i] = J_[i * kMaxVars + i];
@@ -922,9 +1192,19 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
         return prepare_status_ = QpStatus::kNanDetected;
       }
     }
-    if (permuted) unpermute_rows();
+    j_is_l_ = true;
+    if (permuted) {
+      form_j();
+      unpermute_rows();
+    }
     h_is_input_ = false;
     factor_bad_ = false;
+  }
+  // J = L^-T only when needed: not while every constraint to re-add is a bound on a variable
+  // decoupled in H (the NMPC's slacks at their bound 0: its usual tick), see solve_pending().
+  if (j_is_l_) {
+    if (!regularized_ && collect_pending(prev_q)) return prepare_status_ = QpStatus::kOptimal;
+    form_j();
   }
 
   // The previous active set, in place (entry k is read before add_active() writes entry
@@ -976,18 +1256,37 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve(int max_iterations, bo
       return QpStatus::kInfeasible;
     }
   }
+  QpStatus status = QpStatus::kOptimal;
+  bool solved = false;
+  if (j_is_l_) {
+    // Without J: the solution on the active set of bounds on decoupled variables by two
+    // triangular solves; J is formed and the set added only when that is not the solution.
+    bool simple = true;
+    for (int k = 0; k < q_; ++k) {
+      if (!std::isfinite(bound_value(act_id_[k], act_side_[k]))) simple = false;
+    }
+    for (int id = n; id < n + m && simple; ++id) {
+      if (state_[id] == 0 && is_equality(id) && std::isfinite(bound_value(id, 1))) simple = false;
+    }
+    solved = simple && solve_pending();
+    if (!solved) {
+      form_j();
+      add_pending();
+    }
+  }
   // Re-added rows whose side has no bound now leave; equal general rows join.
-  for (int k = q_ - 1; k >= 0; --k) {
+  for (int k = q_ - 1; k >= 0 && !solved; --k) {
     if (!std::isfinite(bound_value(act_id_[k], act_side_[k]))) drop_active(k);
   }
-  for (int id = n; id < n + m; ++id) {
+  for (int id = n; id < n + m && !solved; ++id) {
     if (state_[id] != 0 || !is_equality(id) || !std::isfinite(bound_value(id, 1))) continue;
     compute_d(id, 1);
     add_active(id, 1, T(0));  // a dependent equality is checked as a violated row later
   }
 
-  QpStatus status = QpStatus::kOptimal;
-  if (!regularized_) {
+  if (solved) {
+    // z_, u_ and the active set are final.
+  } else if (!regularized_) {
     if (!drop_negative_multipliers(g_, max_iterations)) {
       status = QpStatus::kMaxIterations;
     } else {

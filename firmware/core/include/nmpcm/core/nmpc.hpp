@@ -570,26 +570,33 @@ class Nmpc {
       }
     }
     // Forward columns G = Gamma_{k,n} = A_{k-1}..A_{n+1} B_n (only one kept): off-diagonal
-    // blocks H_{k-1,n} = BtL_{k-1} G and the soft rows sign * G[state] of stage k.
+    // blocks H_{k-1,n} = BtL_{k-1} G and the soft rows sign * G[state] of stage k. G holds the
+    // rows R only, compactly (row i for state rel_[i], the soft states are in R), so the
+    // products below run over contiguous rows with compile-time lengths.
     T* Aqp = qp_.row_store();
-    T G[dim(kNx * kNu)];
-    T G2[dim(kNx * kNu)];
+    T G[dim(nr * kNu)];
+    T G2[dim(nr * kNu)];
+    int soft_pos[dim(kMaxSoft)];
+    for (int j = 0; j < ns_; ++j) {
+      soft_pos[j] = 0;
+      for (int i = 0; i < nr; ++i)
+        if (rel_[i] == settings_.soft[j].state) soft_pos[j] = i;
+    }
     for (int n = 0; n < N_; ++n) {
-      // G rows are indexed by state; only the rows R are formed (the soft rows read R only).
       const T* ABn = AB_ + n * kNx * kNw;
       for (int i = 0; i < nr; ++i)
-        for (int a = 0; a < kNu; ++a) G[rel_[i] * kNu + a] = ABn[rel_[i] * kNw + kNx + a];
+        for (int a = 0; a < kNu; ++a) G[i * kNu + a] = ABn[rel_[i] * kNw + kNx + a];
       for (int k = n + 1; k <= N_; ++k) {
         for (int j = 0; j < ns_; ++j) {
           T* row = Aqp + soft_row_offset(k, j) + n * kNu;
-          const T* gs = G + settings_.soft[j].state * kNu;
+          const T* gs = G + soft_pos[j] * kNu;
           for (int a = 0; a < kNu; ++a) row[a] = gs[a];
         }
         if (k - 1 > n) {
           const T* btl = BtL_ + (k - 1) * kNu * kNx;
           T hb[dim(kNu * kNu)] = {};
           for (int i = 0; i < nr; ++i) {
-            const T* gi = G + rel_[i] * kNu;
+            const T* gi = G + i * kNu;
             for (int a = 0; a < kNu; ++a) {
               const T bt = btl[a * nr + i];
               for (int b = 0; b < kNu; ++b) hb[a * kNu + b] += bt * gi[b];
@@ -609,13 +616,12 @@ class Nmpc {
             for (int m = 0; m < nr; ++m) {
               const T a = arow[rel_[m]];
               if (a == T(0)) continue;
-              const T* gm = G + rel_[m] * kNu;
+              const T* gm = G + m * kNu;
               for (int b = 0; b < kNu; ++b) acc[b] += a * gm[b];
             }
-            for (int b = 0; b < kNu; ++b) G2[rel_[i] * kNu + b] = acc[b];
+            for (int b = 0; b < kNu; ++b) G2[i * kNu + b] = acc[b];
           }
-          for (int i = 0; i < nr; ++i)
-            for (int b = 0; b < kNu; ++b) G[rel_[i] * kNu + b] = G2[rel_[i] * kNu + b];
+          for (int i = 0; i < nr * kNu; ++i) G[i] = G2[i];
         }
       }
     }

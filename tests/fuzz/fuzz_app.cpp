@@ -132,12 +132,11 @@ class FuzzBoard final : public app::Board {
     size_t n = pending();
     if (n > capacity) n = capacity;
     if (n > chunk_) n = chunk_;
-    for (size_t i = 0; i < n; ++i) {
-      if (rx_[rx_head_ + i] == 0x00) {
-        n = i + 1;
-        gate_ = false;
-        break;
-      }
+    // memchr, not a byte loop: the loop's per-byte comparisons were traced by libFuzzer
+    // (harness work, no coverage of the App); same result.
+    if (const void* z = std::memchr(rx_ + rx_head_, 0x00, n)) {
+      n = static_cast<size_t>(static_cast<const uint8_t*>(z) - (rx_ + rx_head_)) + 1u;
+      gate_ = false;
     }
     std::memcpy(out, rx_ + rx_head_, n);
     shadow_.feed(rx_ + rx_head_, n, [this](const protocol::FrameView& f) {

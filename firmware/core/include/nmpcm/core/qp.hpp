@@ -25,6 +25,16 @@
 #include <limits>
 #include <type_traits>
 
+// Cortex-M7 (ARMv7E-M with an FPU, float): dot() and dot4() load 4-float chunks with one vldmia
+// (inline asm; GCC emits one vldr per float). Same arithmetic as the portable loops.
+#if !defined(NMPCM_QP_M7_VLDM)
+#if defined(__ARM_ARCH_7EM__) && defined(__ARM_FP) && (__ARM_FP & 4) && defined(__GNUC__)
+#define NMPCM_QP_M7_VLDM 1
+#else
+#define NMPCM_QP_M7_VLDM 0
+#endif
+#endif
+
 namespace nmpcm::core {
 
 // Outcome of DenseQp::solve(). Same order as nmpc's SolverStatus.
@@ -344,6 +354,37 @@ class DenseQp {
 #endif
     T s0 = T(0), s1 = T(0), s2 = T(0), s3 = T(0);
     int k = 0;
+#if NMPCM_QP_M7_VLDM
+    if constexpr (std::is_same_v<T, float>) {
+      // The loop below with one vldmia per 4-float chunk of a and of b (same vfma chains).
+      int blocks = len >> 2;
+      if (blocks > 0) {
+        float acc[4];
+        const float* pa = a;
+        const float* pb = b;
+        const int zero = 0;
+        __asm__ volatile(
+            "vmov s8, s9, %[z], %[z]\n\t"
+            "vmov s10, s11, %[z], %[z]\n\t"
+            "1:\n\t"
+            "vldmia %[pa]!, {s0-s3}\n\t"
+            "vldmia %[pb]!, {s4-s7}\n\t"
+            "vfma.f32 s8, s0, s4\n\t"
+            "vfma.f32 s9, s1, s5\n\t"
+            "vfma.f32 s10, s2, s6\n\t"
+            "vfma.f32 s11, s3, s7\n\t"
+            "subs %[n], %[n], #1\n\t"
+            "bne 1b\n\t"
+            "vstmia %[acc], {s8-s11}\n\t"
+            : [pa] "+r"(pa), [pb] "+r"(pb), [n] "+r"(blocks)
+            : [acc] "r"(acc), [z] "r"(zero)
+            : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7", "s8", "s9", "s10",
+              "s11");
+        s0 = acc[0], s1 = acc[1], s2 = acc[2], s3 = acc[3];
+        k = (len >> 2) << 2;
+      }
+    }
+#endif
     for (; k + 4 <= len; k += 4) {
       s0 += a[k] * b[k];
       s1 += a[k + 1] * b[k + 1];
@@ -393,6 +434,69 @@ class DenseQp {
     // Scalar (the Cortex-M7): each b[k] loaded once for the four rows.
     T s0[4] = {}, s1[4] = {}, s2[4] = {}, s3[4] = {};  // partial sums of row 0..3
     int k = 0;
+#if NMPCM_QP_M7_VLDM
+    if constexpr (std::is_same_v<T, float>) {
+      // The same vfma chains as the loop below (so the same sums), but each 4-float chunk of b
+      // and of the rows comes in with one vldmia: 23 instructions per chunk instead of ~43.
+      int blocks = len >> 2;
+      if (blocks > 0) {
+        float acc[16];
+        const float* pb = b;
+        const float* p0 = a0;
+        const float* p1 = a1;
+        const float* p2 = a2;
+        const float* p3 = a3;
+        const int zero = 0;
+        __asm__ volatile(
+            "vmov s16, s17, %[z], %[z]\n\t"
+            "vmov s18, s19, %[z], %[z]\n\t"
+            "vmov s20, s21, %[z], %[z]\n\t"
+            "vmov s22, s23, %[z], %[z]\n\t"
+            "vmov s24, s25, %[z], %[z]\n\t"
+            "vmov s26, s27, %[z], %[z]\n\t"
+            "vmov s28, s29, %[z], %[z]\n\t"
+            "vmov s30, s31, %[z], %[z]\n\t"
+            "1:\n\t"
+            "vldmia %[pb]!, {s0-s3}\n\t"
+            "vldmia %[p0]!, {s4-s7}\n\t"
+            "vldmia %[p1]!, {s8-s11}\n\t"
+            "vfma.f32 s16, s4, s0\n\t"
+            "vfma.f32 s17, s5, s1\n\t"
+            "vfma.f32 s18, s6, s2\n\t"
+            "vfma.f32 s19, s7, s3\n\t"
+            "vldmia %[p2]!, {s12-s15}\n\t"
+            "vfma.f32 s20, s8, s0\n\t"
+            "vfma.f32 s21, s9, s1\n\t"
+            "vfma.f32 s22, s10, s2\n\t"
+            "vfma.f32 s23, s11, s3\n\t"
+            "vldmia %[p3]!, {s4-s7}\n\t"
+            "vfma.f32 s24, s12, s0\n\t"
+            "vfma.f32 s25, s13, s1\n\t"
+            "vfma.f32 s26, s14, s2\n\t"
+            "vfma.f32 s27, s15, s3\n\t"
+            "vfma.f32 s28, s4, s0\n\t"
+            "vfma.f32 s29, s5, s1\n\t"
+            "vfma.f32 s30, s6, s2\n\t"
+            "vfma.f32 s31, s7, s3\n\t"
+            "subs %[n], %[n], #1\n\t"
+            "bne 1b\n\t"
+            "vstmia %[acc], {s16-s31}\n\t"
+            : [pb] "+r"(pb), [p0] "+r"(p0), [p1] "+r"(p1), [p2] "+r"(p2), [p3] "+r"(p3),
+              [n] "+r"(blocks)
+            : [acc] "r"(acc), [z] "r"(zero)
+            : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7", "s8", "s9", "s10",
+              "s11", "s12", "s13", "s14", "s15", "s16", "s17", "s18", "s19", "s20", "s21", "s22",
+              "s23", "s24", "s25", "s26", "s27", "s28", "s29", "s30", "s31");
+        for (int q = 0; q < 4; ++q) {
+          s0[q] = acc[q];
+          s1[q] = acc[4 + q];
+          s2[q] = acc[8 + q];
+          s3[q] = acc[12 + q];
+        }
+        k = (len >> 2) << 2;
+      }
+    }
+#endif
     for (; k + 4 <= len; k += 4) {
       const T b0 = b[k], b1 = b[k + 1], b2 = b[k + 2], b3 = b[k + 3];
       s0[0] += a0[k] * b0;

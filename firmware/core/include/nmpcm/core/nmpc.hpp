@@ -21,6 +21,7 @@
 #include <cstdint>
 
 #include "nmpcm/core/integrator.hpp"
+#include "nmpcm/core/pack.hpp"
 #include "nmpcm/core/qp.hpp"
 #include "nmpcm/core/quad_model.hpp"
 
@@ -509,8 +510,12 @@ class Nmpc {
     // the columns R only, so all products below run over R (8 of 12 states in the paper
     // layout: z, vz, the angles and the rates). Ar, Br: rows/columns R of A_i, B_i.
     // Backward Lyapunov recursion on R: L_N = QhN, L_i = Qh + A_i' L_{i+1} A_i (symmetric:
-    // the upper triangle is formed and mirrored); with it BtL_i = B_i' L_{i+1} (nu x nr) and
-    // the diagonal blocks H_ii = Rh + B_i' L_{i+1} B_i.
+    // the upper triangle is formed and mirrored); with it LtB_i = L_{i+1} B_i (nr x nu, the
+    // transpose of B_i' L_{i+1}) and the diagonal blocks H_ii = Rh + B_i' L_{i+1} B_i.
+    // The products run on rows of nu (or nr) values as one Pack (pack4.hpp): one SSE
+    // register per 4 floats on x86, scalars on the Cortex-M7, the same sums either way.
+    using PU = Pack<T, kNu>;
+    using PR = Pack<T, nr>;
     T L[dim(kNx * kNx)];
     T LA[dim(kNx * kNx)];
     for (int i = 0; i < nr * nr; ++i) L[i] = T(0);
@@ -523,56 +528,47 @@ class Nmpc {
         for (int c = 0; c < nr; ++c) Ar[r * nr + c] = row[rel_[c]];
         for (int a = 0; a < kNu; ++a) Br[r * kNu + a] = row[kNx + a];
       }
-      T* btl = BtL_ + i * kNu * kNx;
-      for (int a = 0; a < kNu * nr; ++a) btl[a] = T(0);
-      for (int r = 0; r < nr; ++r) {
-        const T* lr = L + r * nr;  // L symmetric: B' L row a = sum_r B[r][a] L[r][:]
-        for (int a = 0; a < kNu; ++a) {
-          const T b = Br[r * kNu + a];
-          if (b == T(0)) continue;  // structural zeros of B (most of them for the quadrotor)
-          T* out = btl + a * nr;
-          for (int c = 0; c < nr; ++c) out[c] += b * lr[c];
-        }
+      T* ltb = LtB_ + i * kNu * kNx;
+      for (int c = 0; c < nr; ++c) {
+        PU acc = PU::zero();
+        const T* lc = L + c * nr;  // L symmetric: (L B)[c][:] = sum_r L[c][r] B[r][:]
+        for (int r = 0; r < nr; ++r) acc.fma(lc[r], Br + r * kNu);
+        acc.store(ltb + c * kNu);
       }
       for (int a = 0; a < kNu; ++a) {
-        for (int b = a; b < kNu; ++b) {
-          T acc = a == b ? Rh_[a] : T(0);
-          for (int r = 0; r < nr; ++r) acc += btl[a * nr + r] * Br[r * kNu + b];
-          H[(i * kNu + a) * kMaxVars + i * kNu + b] = acc;  // the QP reads the upper triangle
-        }
+        T init[dim(kNu)] = {};
+        init[a] = Rh_[a];
+        PU acc = PU::load(init);
+        for (int r = 0; r < nr; ++r) acc.fma(ltb[r * kNu + a], Br + r * kNu);
+        T* hrow = H + (i * kNu + a) * kMaxVars + i * kNu;
+        hrow[a] = acc[a];
+        for (int b = a + 1; b < kNu; ++b) hrow[b] = acc[b];  // the QP reads the upper triangle
       }
       if (i == 0) break;
       // LA = L * A by contiguous rows: LA[r][:] = sum_m L[r][m] A[m][:].
-      for (int r = 0; r < nr * nr; ++r) LA[r] = T(0);
       for (int r = 0; r < nr; ++r) {
-        T* out = LA + r * nr;
+        PR acc = PR::zero();
+        const T* lr = L + r * nr;
+        for (int m = 0; m < nr; ++m) acc.fma(lr[m], Ar + m * nr);
+        acc.store(LA + r * nr);
+      }
+      // L = Qh + A' LA: row r = sum_m A[m][r] LA[m][:], upper triangle (columns >= r; a
+      // vector pack forms the whole row), then mirrored.
+      for (int r = 0; r < nr; ++r) {
+        PR acc = PR::zero();
         for (int m = 0; m < nr; ++m) {
-          const T l = L[r * nr + m];
-          const T* arow = Ar + m * nr;
-          for (int c = 0; c < nr; ++c) out[c] += l * arow[c];
+          const T a = Ar[m * nr + r];
+          if (a == T(0)) continue;  // structural zeros of A (about half for the quadrotor)
+          acc.fma_from(r, a, LA + m * nr);
         }
-      }
-      // L = Qh + A' LA, upper triangle, then mirrored.
-      for (int r = 0; r < nr * nr; ++r) L[r] = T(0);
-      for (int m = 0; m < nr; ++m) {
-        const T* arow = Ar + m * nr;
-        const T* larow = LA + m * nr;
-        for (int r = 0; r < nr; ++r) {
-          const T a = arow[r];
-          if (a == T(0)) continue;
-          T* out = L + r * nr;
-          for (int c = r; c < nr; ++c) out[c] += a * larow[c];
-        }
-      }
-      for (int r = 0; r < nr; ++r) {
-        L[r * nr + r] += Qh_[rel_[r]];
-        for (int c = r + 1; c < nr; ++c) L[c * nr + r] = L[r * nr + c];
+        T* lr = L + r * nr;
+        lr[r] = acc[r] + Qh_[rel_[r]];
+        for (int c = r + 1; c < nr; ++c) lr[c] = L[c * nr + r] = acc[c];
       }
     }
     // Forward columns G = Gamma_{k,n} = A_{k-1}..A_{n+1} B_n (only one kept): off-diagonal
-    // blocks H_{k-1,n} = BtL_{k-1} G and the soft rows sign * G[state] of stage k. G holds the
-    // rows R only, compactly (row i for state rel_[i], the soft states are in R), so the
-    // products below run over contiguous rows with compile-time lengths.
+    // blocks H_{k-1,n} = B_{k-1}' L_k G and the soft rows sign * G[state] of stage k. G holds
+    // the rows R only, compactly (row i for state rel_[i], the soft states are in R).
     T* Aqp = qp_.row_store();
     T G[dim(nr * kNu)];
     T G2[dim(nr * kNu)];
@@ -593,33 +589,28 @@ class Nmpc {
           for (int a = 0; a < kNu; ++a) row[a] = gs[a];
         }
         if (k - 1 > n) {
-          const T* btl = BtL_ + (k - 1) * kNu * kNx;
-          T hb[dim(kNu * kNu)] = {};
+          // Row b of the block (row n nu + b of H, upper triangle): sum_i G[i][b] LtB[i][:].
+          const T* ltb = LtB_ + (k - 1) * kNu * kNx;
+          PU hb[dim(kNu)];
+          for (int b = 0; b < kNu; ++b) hb[b] = PU::zero();
           for (int i = 0; i < nr; ++i) {
+            const PU li = PU::load(ltb + i * kNu);
             const T* gi = G + i * kNu;
-            for (int a = 0; a < kNu; ++a) {
-              const T bt = btl[a * nr + i];
-              for (int b = 0; b < kNu; ++b) hb[a * kNu + b] += bt * gi[b];
-            }
+            for (int b = 0; b < kNu; ++b) hb[b].fma(gi[b], li);
           }
-          for (int a = 0; a < kNu; ++a) {
-            for (int b = 0; b < kNu; ++b) {
-              H[(n * kNu + b) * kMaxVars + (k - 1) * kNu + a] = hb[a * kNu + b];  // upper
-            }
-          }
+          for (int b = 0; b < kNu; ++b) hb[b].store(H + (n * kNu + b) * kMaxVars + (k - 1) * kNu);
         }
         if (k < N_) {
           const T* ABk = AB_ + k * kNx * kNw;
           for (int i = 0; i < nr; ++i) {
-            T acc[dim(kNu)] = {};
+            PU acc = PU::zero();
             const T* arow = ABk + rel_[i] * kNw;
             for (int m = 0; m < nr; ++m) {
               const T a = arow[rel_[m]];
               if (a == T(0)) continue;
-              const T* gm = G + m * kNu;
-              for (int b = 0; b < kNu; ++b) acc[b] += a * gm[b];
+              acc.fma(a, G + m * kNu);
             }
-            for (int b = 0; b < kNu; ++b) G2[i * kNu + b] = acc[b];
+            acc.store(G2 + i * kNu);
           }
           for (int i = 0; i < nr * kNu; ++i) G[i] = G2[i];
         }
@@ -981,7 +972,7 @@ class Nmpc {
   // Linearisation.
   T AB_[dim(kMaxHorizon * kNx * kNw)] = {};  // N x (nx x (nx+nu)): [A_k B_k]
   T gap_[dim(kMaxHorizon * kNx)] = {};       // N x nx: phi(x_k,u_k) - x_{k+1}
-  T BtL_[dim(kMaxHorizon * kNu * kNx)] = {}; // N x (nu x nr): B_i' L_{i+1} on R
+  T LtB_[dim(kMaxHorizon * kNx * kNu)] = {}; // N x (nr x nu): L_{i+1} B_i on R
   int nrel_ = kNx;                           // relevant states R (see linearize_and_condense)
   int rel_[dim(kNx)] = {};
   T dx_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx: state step; during solve_qp() the

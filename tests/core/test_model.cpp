@@ -242,24 +242,33 @@ TYPED_TEST(ModelTest, ReducedSensitivityRowsEqualFullRows) {
         }
       }
     }
-    // Sr: the reduced rows (z, angles, vz, rates); Sd: the accelerations' rows (angles, rates).
-    T Sr[2 * M::kRedQ * nc];
-    for (int i = 0; i < 2 * M::kRedQ * nc; ++i) Sr[i] = T(rng.uniform(-1, 1));
+    // Sr: the reduced rows (z, angles, vz, rates), row stride kRedLd, random but with the
+    // structure accel_sens() assumes (the rate rows zero in the angle and U1 columns, the
+    // padding columns zero); Sd: the accelerations' rows (angles, rates).
+    constexpr int ld = M::kRedLd;
+    T Sr[2 * M::kRedQ * ld];
+    for (int r = 0; r < 2 * M::kRedQ; ++r) {
+      const bool rate_row = r >= M::kRedQ + 1;
+      for (int c = 0; c < ld; ++c) {
+        const bool zero = c >= nc || (rate_row && (c < 3 || c == 6));
+        Sr[r * ld + c] = zero ? T(0) : T(rng.uniform(-1, 1));
+      }
+    }
     T Sd[M::kAccDeps * nc];
     for (int d = 0; d < M::kAccDeps; ++d) {
       int r = -1;
       for (int i = 0; i < 2 * M::kRedQ; ++i)
         if (I::reduced_row(i) == M::kAccDep[d]) r = i;
       ASSERT_GE(r, 0);
-      for (int c = 0; c < nc; ++c) Sd[d * nc + c] = Sr[r * nc + c];
+      for (int c = 0; c < nc; ++c) Sd[d * nc + c] = Sr[r * ld + c];
     }
-    T a1[6], a2[6], dA[6 * nc], dAr[M::kRedQ * nc];
+    T a1[6], a2[6], dA[6 * nc], dAr[M::kRedQ * ld];
     m.accel_sens(x, u, Sd, a1, dA);
     m.accel_sens_reduced(x, u, Sr, a2, dAr);
     for (int i = 0; i < 6; ++i) EXPECT_EQ(a1[i], a2[i]) << i;
     for (int i = 0; i < M::kRedQ; ++i)
       for (int c = 0; c < nc; ++c)
-        EXPECT_EQ(dAr[i * nc + c], dA[(M::kRedQRow[i]) * nc + c]) << i << "," << c;
+        EXPECT_EQ(dAr[i * ld + c], dA[(M::kRedQRow[i]) * nc + c]) << i << "," << c;
   }
 }
 

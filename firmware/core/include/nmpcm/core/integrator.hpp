@@ -90,8 +90,9 @@ class Rk4 {
                                      T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
     constexpr int nq = M::kNq;
     constexpr int nc = M::kSensCols;
+    constexpr int ld = M::kRedLd;  // row stride (nc, or padded with zero columns)
     constexpr int rq = M::kRedQ;
-    constexpr int nb = rq * nc;  // one block: the q rows or the v rows
+    constexpr int nb = rq * ld;  // one block: the q rows or the v rows
     static_assert(2 * nq == kNx, "second-order model: x = [q; v]");
     const T h = dt_s / T(kSteps);
     const T h2 = h * T(0.5);
@@ -108,8 +109,8 @@ class Rk4 {
     T Vsum[dim(nb)];
     for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
     for (int r = 0; r < 2 * rq; ++r)
-      for (int c = 0; c < nc; ++c)
-        S[r * nc + c] = M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
+      for (int c = 0; c < ld; ++c)
+        S[r * ld + c] = c < nc && M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
     // Next stage: q rows S_q + ch * (previous stage's v rows), v rows S_v + ch * dA.
     auto stage_rows = [&](const T* __restrict Dprev, T ch, T* __restrict Dnext) {
       for (int i = 0; i < nb; ++i) Dnext[i] = S[i] + ch * Dprev[nb + i];
@@ -158,7 +159,7 @@ class Rk4 {
     }
     m.sens_fixed_columns(dt_s, AB);
     for (int r = 0; r < 2 * rq; ++r)
-      for (int c = 0; c < nc; ++c) AB[reduced_row<M>(r) * kNw + M::kSensCol[c]] = S[r * nc + c];
+      for (int c = 0; c < nc; ++c) AB[reduced_row<M>(r) * kNw + M::kSensCol[c]] = S[r * ld + c];
   }
 
   // integrate_sens() on all kNw columns of the sensitivity.

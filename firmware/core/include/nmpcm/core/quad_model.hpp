@@ -6,6 +6,7 @@
 
 #include <cmath>
 
+#include "nmpcm/core/pack.hpp"
 #include "nmpcm/core/quad_params.hpp"
 
 namespace nmpcm::core {
@@ -313,15 +314,21 @@ class QuadModel {
   // their v rows.
   static constexpr int kRedQ = 4;
   static constexpr int kRedQRow[kRedQ] = {kZ, kPhi, kTheta, kPsi};  // accel_sens_reduced's layout
+  // Row stride of the reduced rows (Sr, dAr, the integrator's stage values): kSensCols, padded
+  // to 12 where a Pack of 12 is vectorised (x86 float: three SSE registers per row; the two
+  // padding columns stay zero).
+  static constexpr bool kRedPacked = Pack<T, 12>::kVectorized;
+  static constexpr int kRedLd = kRedPacked ? 12 : kSensCols;
 
   // accel_sens() with the sensitivity rows of the kRedQRow accelerations only (vz', the rate
   // derivatives): a all kNq values (the states are integrated in full), dAr kRedQ x kSensCols
-  // (kRedQRow order). Sr: the reduced rows of S, 2 kRedQ x kSensCols, in the order of
-  // Rk4::integrate_sens_reduced (z, phi, theta, psi, vz, p, q, r); vz' reads phi and theta,
-  // the rates' derivatives the rates. Same values as the corresponding rows of accel_sens().
+  // (kRedQRow order, row stride kRedLd). Sr: the reduced rows of S, 2 kRedQ x kSensCols (stride
+  // kRedLd), in the order of Rk4::integrate_sens_reduced (z, phi, theta, psi, vz, p, q, r),
+  // with the structure of f_sens_compact's S; vz' reads phi and theta, the rate derivatives
+  // the rates. Same values as the corresponding rows of accel_sens().
   void accel_sens_reduced(const T x[kNx], const T u[kNu], const T* __restrict Sr, T a[kNq],
                           T* __restrict dAr) const {
-    constexpr int nc = kSensCols;
+    constexpr int ld = kRedLd;
     Trig t;
     t.compute(x);
     accel_of(t, x, u, a);
@@ -329,14 +336,18 @@ class QuadModel {
     const T j20 = -t.cth * t.sph * ua;  // trans_jac's ja[2][0], ja[2][1], jt[2]
     const T j21 = -t.sth * t.cph * ua;
     const T jt2 = t.cth * t.cph * inv_m_;
-    const T* sphi = Sr + 1 * nc;
-    const T* sth = Sr + 2 * nc;
-    {
-      T* out = dAr;
-      for (int c = 0; c < nc; ++c) out[c] = j20 * sphi[c] + j21 * sth[c];
-      out[6] = jt2;
+    const T* sphi = Sr + 1 * ld;
+    const T* sth = Sr + 2 * ld;
+    if constexpr (kRedPacked) {
+      Pack<T, ld> o = Pack<T, ld>::zero();
+      o.fma(j20, sphi);
+      o.fma(j21, sth);
+      o.store(dAr);
+    } else {
+      for (int c = 0; c < kSensCols; ++c) dAr[c] = j20 * sphi[c] + j21 * sth[c];
     }
-    rate_sens(x, Sr + 5 * nc, dAr + nc);
+    dAr[6] = jt2;
+    rate_sens<ld>(x, Sr + 5 * ld, dAr + ld);
   }
 
   // The closed-form columns of AB = [d phi/dx | d phi/du] (kNx x kNw) after dt_s: position
@@ -363,33 +374,50 @@ class QuadModel {
     }
   };
 
-  // The rate rows of accel_sens() (dR: 3 x kSensCols): d(rate')/d(rates) S + d(rate')/du on
-  // the compact columns; Srate: the rate rows of S (p, q, r), 3 x kSensCols.
+  // The rate rows of accel_sens() (dR: 3 x kSensCols, row stride ld): d(rate')/d(rates) S +
+  // d(rate')/du on the compact columns; Srate: the rate rows of S (p, q, r), 3 x kSensCols.
+  // S's rate rows are zero in the angle and U1 columns (f_sens_compact's structure), so their
+  // outputs are zero: the scalar form writes them, the packed form (kRedPacked, ld 12) forms
+  // every column (the same zeros) in three SSE registers per row.
+  template <int ld = kSensCols>
   void rate_sens(const T x[kNx], const T* __restrict Srate, T* __restrict dR) const {
-    constexpr int nc = kSensCols;
     const T p = x[kPhiDot];
     const T q = x[kThetaDot];
     const T r = x[kPsiDot];
     const T* sp = Srate;
-    const T* sq = Srate + nc;
-    const T* sr = Srate + 2 * nc;
+    const T* sq = Srate + ld;
+    const T* sr = Srate + 2 * ld;
     T* o0 = dR;
-    T* o1 = dR + nc;
-    T* o2 = dR + 2 * nc;
-    for (int c = 0; c < 3; ++c) o0[c] = o1[c] = o2[c] = T(0);
-    o0[6] = o1[6] = o2[6] = T(0);
+    T* o1 = dR + ld;
+    T* o2 = dR + 2 * ld;
     const T j01 = a_phi_ * r, j02 = a_phi_ * q;
     const T j10 = a_theta_ * r, j12 = a_theta_ * p;
     const T j20 = a_psi_ * q, j21 = a_psi_ * p;
-    for (int c = 3; c < 6; ++c) {
-      o0[c] = j01 * sq[c] + j02 * sr[c];
-      o1[c] = j10 * sp[c] + j12 * sr[c];
-      o2[c] = j20 * sp[c] + j21 * sq[c];
-    }
-    for (int c = 7; c < nc; ++c) {
-      o0[c] = j01 * sq[c] + j02 * sr[c];
-      o1[c] = j10 * sp[c] + j12 * sr[c];
-      o2[c] = j20 * sp[c] + j21 * sq[c];
+    if constexpr (kRedPacked && ld == 12) {
+      using P = Pack<T, ld>;
+      P a0 = P::zero(), a1 = P::zero(), a2 = P::zero();
+      a0.fma(j01, sq);
+      a0.fma(j02, sr);
+      a1.fma(j10, sp);
+      a1.fma(j12, sr);
+      a2.fma(j20, sp);
+      a2.fma(j21, sq);
+      a0.store(o0);
+      a1.store(o1);
+      a2.store(o2);
+    } else {
+      for (int c = 0; c < 3; ++c) o0[c] = o1[c] = o2[c] = T(0);
+      o0[6] = o1[6] = o2[6] = T(0);
+      for (int c = 3; c < 6; ++c) {
+        o0[c] = j01 * sq[c] + j02 * sr[c];
+        o1[c] = j10 * sp[c] + j12 * sr[c];
+        o2[c] = j20 * sp[c] + j21 * sq[c];
+      }
+      for (int c = 7; c < kSensCols; ++c) {
+        o0[c] = j01 * sq[c] + j02 * sr[c];
+        o1[c] = j10 * sp[c] + j12 * sr[c];
+        o2[c] = j20 * sp[c] + j21 * sq[c];
+      }
     }
     o0[7] += inv_ixx_;
     o1[8] += inv_iyy_;

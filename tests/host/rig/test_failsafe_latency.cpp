@@ -83,7 +83,7 @@ TEST(FailsafeLatency, PtyFailsafeNeverBeforeTheMarginAndReportedConsistently) {
   std::printf("%s", failsafe_latency_text(r).c_str());
   ASSERT_EQ(r.latency_us.size(), 5u);
   EXPECT_FALSE(r.virtual_clock);
-  // nmpcm-mcu-host latches up to its 1 ms margin before the timeout (the upper side
+  // nmpcm-mcu-host latches up to its margin (4 ms) before the timeout (the upper side
   // depends on the host's scheduling: the fake-clock tests in tests/firmware assert it).
   expect_consistent(r, nmpcm::boards::host::kMcuHostServiceBoundUs);
 }

@@ -12,10 +12,13 @@ namespace nmpcm::boards::host {
 /// BoardInfo::service_bound_us of the host boards (docs/reliability.md, "Failsafe latency").
 /// EmulatedMcu: 0, set_time_us() runs the App at its failsafe deadline exactly (an ideal
 /// board that wakes on time). nmpcm-mcu-host: its loop sleeps until the App's deadline
-/// (at most 2 ms, kMcuHostLoopPeriodUs) and may wake this late on an idle Linux host
-/// (timer slack 50 us + scheduling); a host that stalls the process longer is late.
+/// (at most 2 ms, kMcuHostLoopPeriodUs) and a Linux process wakes up to a few ms late: on
+/// the 2-vCPU VM we develop on, `nmpcm-rig wakeup --interval-us 2000 --duration 20` gave
+/// p99 213 us, p99.9 1.37 ms, max 3.37 ms even under SCHED_FIFO (load 2), and 1 ms (the
+/// first choice) left 2-3 of 100 failsafe trials late. A host that stalls the process
+/// longer than 4 ms is late, and the failsafe-latency figure shows it.
 inline constexpr uint32_t kEmulatedServiceBoundUs = 0;
-inline constexpr uint32_t kMcuHostServiceBoundUs = 1000;
+inline constexpr uint32_t kMcuHostServiceBoundUs = 4000;
 inline constexpr uint32_t kMcuHostLoopPeriodUs = 2000;
 
 /// Where solve_cycles come from.

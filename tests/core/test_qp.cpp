@@ -167,6 +167,61 @@ TYPED_TEST(QpTest, UnconstrainedMatchesClosedForm) {
   }
 }
 
+// Hessians with structure in their envelope (factorize() skips the zeros before each
+// column's first nonzero and works in 4 x 4 blocks): banded, an arrow (last rows dense),
+// decoupled variables anywhere (not only last), at every size 1..kN so that blocks start
+// and end inside the structure. Unconstrained: the closed form; with bounds and rows: KKT.
+TYPED_TEST(QpTest, StructuredEnvelopesMatchClosedFormAndMeetKkt) {
+  using T = TypeParam;
+  static Qp<T> qp;
+  Rng rng(99);
+  int checked = 0;
+  for (int kind = 0; kind < 4; ++kind) {
+    for (int n = 1; n <= kN; ++n) {
+      Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n, n);
+      for (int i = 0; i < n; ++i) {
+        for (int j = 0; j < n; ++j) {
+          bool nz = false;
+          if (kind == 0) nz = std::abs(i - j) <= 2;                  // band
+          if (kind == 1) nz = std::abs(i - j) <= 1 || j >= n - 3;    // arrow
+          if (kind == 2) nz = (i % 5 != 2 && j % 5 != 2) || i == j;  // decoupled 2, 7, 12, ..
+          if (kind == 3) nz = (i / 6 == j / 6) || i == j;            // 6 x 6 diagonal blocks
+          if (nz) M(i, j) = rng.uniform(-1, 1);
+        }
+      }
+      Eigen::MatrixXd H = M * M.transpose() + 0.5 * Eigen::MatrixXd::Identity(n, n);
+      for (int bounded = 0; bounded < 2; ++bounded) {
+        const int m = bounded ? n / 3 : 0;
+        qp.resize(n, m);
+        set_hessian(&qp, H);
+        for (int i = 0; i < n; ++i) {
+          qp.g()[i] = T(rng.uniform(-5, 5));
+          qp.lb()[i] = bounded ? T(-0.3) : -std::numeric_limits<T>::infinity();
+          qp.ub()[i] = bounded ? T(0.4) : std::numeric_limits<T>::infinity();
+        }
+        for (int j = 0; j < m; ++j) {
+          for (int i = 0; i < n; ++i) qp.A()[j * kN + i] = T(rng.uniform(-1, 1));
+          qp.lbA()[j] = T(-0.5);
+          qp.ubA()[j] = T(0.5);
+        }
+        SCOPED_TRACE(::testing::Message() << "kind " << kind << " n " << n << " bounded " << bounded);
+        ASSERT_EQ(qp.solve(500, false), QpStatus::kOptimal);
+        expect_kkt(qp);
+        if (!bounded) {
+          const Eigen::MatrixXd& Ht = hessians().at(&qp);
+          Eigen::VectorXd g(n);
+          for (int i = 0; i < n; ++i) g[i] = double(qp.g()[i]);
+          const Eigen::VectorXd z = Ht.ldlt().solve(-g);
+          for (int i = 0; i < n; ++i)
+            EXPECT_NEAR(double(qp.solution()[i]), z[i], test::tol<T>() * (1 + z.cwiseAbs().maxCoeff()));
+        }
+        ++checked;
+      }
+    }
+  }
+  EXPECT_EQ(checked, 4 * kN * 2);
+}
+
 TYPED_TEST(QpTest, RandomBoundedProblemsMeetKkt) {
   using T = TypeParam;
   static Qp<T> qp;

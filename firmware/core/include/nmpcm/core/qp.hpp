@@ -25,8 +25,8 @@
 #include <limits>
 #include <type_traits>
 
-// Cortex-M7 (ARMv7E-M with an FPU, float): dot() and dot4() load 4-float chunks with one vldmia
-// (inline asm; GCC emits one vldr per float). Same arithmetic as the portable loops.
+// Cortex-M7 (ARMv7E-M with an FPU, float): dot(), dot4() and dot4x4() load 4-float chunks with
+// one vldmia (inline asm; GCC emits one vldr per float). Same arithmetic as the portable loops.
 #if !defined(NMPCM_QP_M7_VLDM)
 #if defined(__ARM_ARCH_7EM__) && defined(__ARM_FP) && (__ARM_FP & 4) && defined(__GNUC__)
 #define NMPCM_QP_M7_VLDM 1
@@ -529,6 +529,160 @@ class DenseQp {
     out[3] = (s3[0] + s3[1]) + (s3[2] + s3[3]);
   }
 
+  // d[c][r] = a_r' b_c over len entries (0 when len <= 0) for the four rows
+  // a_r = a + r * kMaxVars and the four rows b_c = b + c * kMaxVars: the Cholesky's 4 x 4
+  // blocks (factorize()). Two passes of four rows against two, each row chunk loaded once
+  // per pass; one sum per entry on the M7 and in the portable form, four lanes summed as
+  // (l0 + l2) + (l1 + l3) with SSE.
+  static void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
+    const T* a0 = a;
+    const T* a1 = a + kMaxVars;
+    const T* a2 = a1 + kMaxVars;
+    const T* a3 = a2 + kMaxVars;
+#if defined(__SSE2__)
+    if constexpr (std::is_same_v<T, float>) {
+      typedef float V4 __attribute__((vector_size(16)));
+      typedef int I4 __attribute__((vector_size(16)));
+      for (int c = 0; c < 4; c += 2) {
+        const float* b0 = b + c * kMaxVars;
+        const float* b1 = b0 + kMaxVars;
+        const V4 zero = {0.0f, 0.0f, 0.0f, 0.0f};
+        V4 x0 = zero, x1 = zero, x2 = zero, x3 = zero;  // rows 0..3 against b0
+        V4 y0 = zero, y1 = zero, y2 = zero, y3 = zero;  // rows 0..3 against b1
+        int k = 0;
+        for (; k + 4 <= len; k += 4) {
+          V4 vb0, vb1, v;
+          std::memcpy(&vb0, b0 + k, sizeof vb0);
+          std::memcpy(&vb1, b1 + k, sizeof vb1);
+          std::memcpy(&v, a0 + k, sizeof v);
+          x0 += v * vb0;
+          y0 += v * vb1;
+          std::memcpy(&v, a1 + k, sizeof v);
+          x1 += v * vb0;
+          y1 += v * vb1;
+          std::memcpy(&v, a2 + k, sizeof v);
+          x2 += v * vb0;
+          y2 += v * vb1;
+          std::memcpy(&v, a3 + k, sizeof v);
+          x3 += v * vb0;
+          y3 += v * vb1;
+        }
+        // Lane sums of four vectors into one (a 4 x 4 transpose folded into the adds).
+        const auto hsum4 = [](V4 p0, V4 p1, V4 p2, V4 p3) {
+          const V4 u = __builtin_shuffle(p0, p1, I4{0, 4, 1, 5}) +
+                       __builtin_shuffle(p0, p1, I4{2, 6, 3, 7});
+          const V4 w = __builtin_shuffle(p2, p3, I4{0, 4, 1, 5}) +
+                       __builtin_shuffle(p2, p3, I4{2, 6, 3, 7});
+          return __builtin_shuffle(u, w, I4{0, 1, 4, 5}) + __builtin_shuffle(u, w, I4{2, 3, 6, 7});
+        };
+        V4 sx = hsum4(x0, x1, x2, x3);
+        V4 sy = hsum4(y0, y1, y2, y3);
+        for (; k < len; ++k) {
+          const V4 ak = {a0[k], a1[k], a2[k], a3[k]};
+          sx += ak * b0[k];
+          sy += ak * b1[k];
+        }
+        std::memcpy(d[c], &sx, sizeof sx);
+        std::memcpy(d[c + 1], &sy, sizeof sy);
+      }
+      return;
+    }
+#endif
+    for (int c = 0; c < 4; c += 2) {
+      const T* b0 = b + c * kMaxVars;
+      const T* b1 = b0 + kMaxVars;
+      T x0 = T(0), x1 = T(0), x2 = T(0), x3 = T(0);
+      T y0 = T(0), y1 = T(0), y2 = T(0), y3 = T(0);
+      int k = 0;
+#if NMPCM_QP_M7_VLDM
+      if constexpr (std::is_same_v<T, float>) {
+        // Per 4-float chunk: one vldmia for each of b0, b1 and the four rows, 32 vfma (one
+        // chain per entry, in k order as the loop below).
+        int blocks = len >> 2;
+        if (blocks > 0) {
+          float acc[8];
+          const float* pb0 = b0;
+          const float* pb1 = b1;
+          const float* p0 = a0;
+          const float* p1 = a1;
+          const float* p2 = a2;
+          const float* p3 = a3;
+          const int zero = 0;
+          __asm__ volatile(
+              "vmov s16, s17, %[z], %[z]\n\t"
+              "vmov s18, s19, %[z], %[z]\n\t"
+              "vmov s20, s21, %[z], %[z]\n\t"
+              "vmov s22, s23, %[z], %[z]\n\t"
+              "1:\n\t"
+              "vldmia %[pb0]!, {s0-s3}\n\t"
+              "vldmia %[pb1]!, {s4-s7}\n\t"
+              "vldmia %[p0]!, {s8-s11}\n\t"
+              "vldmia %[p1]!, {s12-s15}\n\t"
+              "vfma.f32 s16, s8, s0\n\t"
+              "vfma.f32 s20, s8, s4\n\t"
+              "vfma.f32 s16, s9, s1\n\t"
+              "vfma.f32 s20, s9, s5\n\t"
+              "vfma.f32 s16, s10, s2\n\t"
+              "vfma.f32 s20, s10, s6\n\t"
+              "vfma.f32 s16, s11, s3\n\t"
+              "vfma.f32 s20, s11, s7\n\t"
+              "vldmia %[p2]!, {s8-s11}\n\t"
+              "vfma.f32 s17, s12, s0\n\t"
+              "vfma.f32 s21, s12, s4\n\t"
+              "vfma.f32 s17, s13, s1\n\t"
+              "vfma.f32 s21, s13, s5\n\t"
+              "vfma.f32 s17, s14, s2\n\t"
+              "vfma.f32 s21, s14, s6\n\t"
+              "vfma.f32 s17, s15, s3\n\t"
+              "vfma.f32 s21, s15, s7\n\t"
+              "vldmia %[p3]!, {s12-s15}\n\t"
+              "vfma.f32 s18, s8, s0\n\t"
+              "vfma.f32 s22, s8, s4\n\t"
+              "vfma.f32 s18, s9, s1\n\t"
+              "vfma.f32 s22, s9, s5\n\t"
+              "vfma.f32 s18, s10, s2\n\t"
+              "vfma.f32 s22, s10, s6\n\t"
+              "vfma.f32 s18, s11, s3\n\t"
+              "vfma.f32 s22, s11, s7\n\t"
+              "vfma.f32 s19, s12, s0\n\t"
+              "vfma.f32 s23, s12, s4\n\t"
+              "vfma.f32 s19, s13, s1\n\t"
+              "vfma.f32 s23, s13, s5\n\t"
+              "vfma.f32 s19, s14, s2\n\t"
+              "vfma.f32 s23, s14, s6\n\t"
+              "vfma.f32 s19, s15, s3\n\t"
+              "vfma.f32 s23, s15, s7\n\t"
+              "subs %[n], %[n], #1\n\t"
+              "bne 1b\n\t"
+              "vstmia %[acc], {s16-s23}\n\t"
+              : [pb0] "+r"(pb0), [pb1] "+r"(pb1), [p0] "+r"(p0), [p1] "+r"(p1), [p2] "+r"(p2),
+                [p3] "+r"(p3), [n] "+r"(blocks)
+              : [acc] "r"(acc), [z] "r"(zero)
+              : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7", "s8", "s9", "s10",
+                "s11", "s12", "s13", "s14", "s15", "s16", "s17", "s18", "s19", "s20", "s21",
+                "s22", "s23");
+          x0 = acc[0], x1 = acc[1], x2 = acc[2], x3 = acc[3];
+          y0 = acc[4], y1 = acc[5], y2 = acc[6], y3 = acc[7];
+          k = (len >> 2) << 2;
+        }
+      }
+#endif
+      for (; k < len; ++k) {
+        const T u = b0[k], v = b1[k];
+        x0 += a0[k] * u;
+        y0 += a0[k] * v;
+        x1 += a1[k] * u;
+        y1 += a1[k] * v;
+        x2 += a2[k] * u;
+        y2 += a2[k] * v;
+        x3 += a3[k] * u;
+        y3 += a3[k] * v;
+      }
+      d[c][0] = x0, d[c][1] = x1, d[c][2] = x2, d[c][3] = x3;
+      d[c + 1][0] = y0, d[c + 1][1] = y1, d[c + 1][2] = y2, d[c + 1][3] = y3;
+    }
+  }
+
   bool factorize(T shift);
   void form_j();
   bool collect_pending(int prev_q);
@@ -659,8 +813,84 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
     first_[i] = static_cast<int16_t>(k);
   }
   // L lower triangular, row-major so the inner products run along rows. H(i, j), i > j, is
-  // H(j, i) of the upper triangle: row j of J_, contiguous in i.
-  for (int j = 0; j < n; ++j) {
+  // H(j, i) of the upper triangle: row j of J_, contiguous in i. Outside the envelope L is
+  // written as 0, so a sum over k may start below a row's first_ (the extra terms are 0).
+  //
+  // Four columns j0..j0+3 at a time (left-looking, blocked): their 4 x 4 diagonal block, then
+  // each group of four rows below, take the sums over the columns before j0 from dot4x4 (over
+  // a multiple of four entries for the NMPC's dense inputs: no tail, no per-row reductions),
+  // then the terms within the block by forward substitution with the diagonal block.
+  int j0 = 0;
+  for (; j0 + 4 <= n; j0 += 4) {
+    T* p0 = J_ + j0 * kMaxVars;  // pivot rows j0..j0+3
+    T* p1 = p0 + kMaxVars;
+    T* p2 = p1 + kMaxVars;
+    T* p3 = p2 + kMaxVars;
+    int fp = first_[j0];
+    for (int c = 1; c < 4; ++c) fp = first_[j0 + c] < fp ? first_[j0 + c] : fp;
+    T d[4][4];
+    dot4x4(p0 + fp, p0 + fp, j0 - fp, d);
+    T inv[4];
+    for (int c = 0; c < 4; ++c) {
+      T* lc = p0 + c * kMaxVars;
+      T s = hdiag[j0 + c] + shift - d[c][c];
+      for (int q = 0; q < c; ++q) s -= lc[j0 + q] * lc[j0 + q];
+      if (!(s > pivot_min)) return false;
+      const T l = std::sqrt(s);
+      inv[c] = T(1) / l;
+      lc[j0 + c] = l;
+      for (int r = c + 1; r < 4; ++r) {
+        T* lr = p0 + r * kMaxVars;
+        T x = lc[j0 + r] - d[c][r];
+        for (int q = 0; q < c; ++q) x -= lr[j0 + q] * lc[j0 + q];
+        lr[j0 + c] = x * inv[c];
+      }
+    }
+    const T b10 = p1[j0], b20 = p2[j0], b21 = p2[j0 + 1];
+    const T b30 = p3[j0], b31 = p3[j0 + 1], b32 = p3[j0 + 2];
+    int i = j0 + 4;
+    for (; i + 4 <= n; i += 4) {
+      T* a0 = J_ + i * kMaxVars;
+      int fa = first_[i];
+      for (int r = 1; r < 4; ++r) fa = first_[i + r] < fa ? first_[i + r] : fa;
+      if (fa >= j0 + 4) {  // the four rows start after this block (the NMPC's slacks)
+        for (int r = 0; r < 4; ++r) {
+          T* lr = a0 + r * kMaxVars;
+          lr[j0] = lr[j0 + 1] = lr[j0 + 2] = lr[j0 + 3] = T(0);
+        }
+        continue;
+      }
+      const int f = fa > fp ? fa : fp;  // below f all four rows or all pivot rows are 0
+      dot4x4(a0 + f, p0 + f, j0 - f, d);
+      for (int r = 0; r < 4; ++r) {
+        T* lr = a0 + r * kMaxVars;
+        const T x0 = (p0[i + r] - d[0][r]) * inv[0];
+        const T x1 = (p1[i + r] - d[1][r] - x0 * b10) * inv[1];
+        const T x2 = (p2[i + r] - d[2][r] - x0 * b20 - x1 * b21) * inv[2];
+        const T x3 = (p3[i + r] - d[3][r] - x0 * b30 - x1 * b31 - x2 * b32) * inv[3];
+        lr[j0] = x0;
+        lr[j0 + 1] = x1;
+        lr[j0 + 2] = x2;
+        lr[j0 + 3] = x3;
+      }
+    }
+    for (; i < n; ++i) {  // fewer than four rows left: one at a time
+      T* li = J_ + i * kMaxVars;
+      const int fi = first_[i];
+      for (int c = 0; c < 4; ++c) {
+        const int j = j0 + c;
+        if (j < fi) {
+          li[j] = T(0);
+          continue;
+        }
+        const T* lj = p0 + c * kMaxVars;
+        const int f = fi > first_[j] ? fi : first_[j];
+        li[j] = (lj[i] - dot(li + f, lj + f, j - f)) * inv[c];
+      }
+    }
+  }
+  // The last n % 4 columns one at a time (rows four at a time where they share the range).
+  for (int j = j0; j < n; ++j) {
     T* lj = J_ + j * kMaxVars;
     const int fj = first_[j];
     const T s = hdiag[j] + shift - dot(lj + fj, lj + fj, j - fj);

@@ -683,6 +683,31 @@ class DenseQp {
     }
   }
 
+  static constexpr T kZeros[kNv] = {};  // zero_sum() (read-only data, not RAM)
+
+  // The sum of a[k] * 0 over len entries: 0 when all are finite, NaN otherwise (entries may be
+  // counted more than once). With SSE the tail is one more 4-float chunk ending at a + len
+  // (overlapping the last full one) instead of a scalar loop.
+  static T zero_sum(const T* a, int len) {
+#if defined(__SSE2__)
+    if constexpr (std::is_same_v<T, float>) {
+      typedef float V4 __attribute__((vector_size(16)));
+      if (len >= 4) {
+        const V4 zero = {0.0f, 0.0f, 0.0f, 0.0f};
+        V4 v;
+        std::memcpy(&v, a + len - 4, sizeof v);
+        V4 acc = v * zero;
+        for (int k = 0; k + 4 <= len; k += 4) {
+          std::memcpy(&v, a + k, sizeof v);
+          acc += v * zero;
+        }
+        return (acc[0] + acc[1]) + (acc[2] + acc[3]);
+      }
+    }
+#endif
+    return dot(a, kZeros, len);
+  }
+
   bool factorize(T shift);
   void form_j();
   bool collect_pending(int prev_q);
@@ -761,18 +786,17 @@ class DenseQp {
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::matrices_finite() const {
   // x * 0 is 0 for a finite x and NaN for inf or NaN, so the sum is 0 exactly when every
-  // entry of H (upper triangle) and of the rows is finite (a branch-free scan).
+  // entry of H (upper triangle) and of the rows is finite (a branch-free scan): zero_sum()
+  // over contiguous runs (SSE lanes on x86, dot() with zeros in vldmia chunks on the M7).
+  bool nan_bound = false;
+  for (int i = 0; i < n_; ++i) nan_bound |= (lb_[i] != lb_[i]) | (ub_[i] != ub_[i]);
+  if (nan_bound) return false;
   T bad = T(0);
-  for (int i = 0; i < n_; ++i) {
-    if (std::isnan(lb_[i]) || std::isnan(ub_[i])) return false;
-    if (!h_is_input_) continue;  // J_ holds the (finite) factorisation of an unchanged H
-    const T* h = J_ + i * kMaxVars;
-    for (int j = i; j < n_; ++j) bad += h[j] * T(0);
+  if (h_is_input_) {  // else J_ holds the (finite) factorisation of an unchanged H
+    for (int i = 0; i < n_; ++i) bad += zero_sum(J_ + i * kMaxVars + i, n_ - i);
   }
   for (int j = 0; j < m_; ++j) {
-    const T* a = rows_ + row_off_[j];
-    const int len = row_len_[j];
-    for (int i = 0; i < len; ++i) bad += a[i] * T(0);
+    bad += zero_sum(rows_ + row_off_[j], row_len_[j]);
     bad += row_clo_[j] * T(0) + row_chi_[j] * T(0);
   }
   return bad == T(0);

@@ -600,7 +600,7 @@ class DenseQp {
         // chain per entry, in k order as the loop below).
         int blocks = len >> 2;
         if (blocks > 0) {
-          float acc[8];
+          float* acc = d[c];  // d[c][0..3] then d[c + 1][0..3]
           const float* pb0 = b0;
           const float* pb1 = b1;
           const float* p0 = a0;
@@ -661,9 +661,10 @@ class DenseQp {
               : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7", "s8", "s9", "s10",
                 "s11", "s12", "s13", "s14", "s15", "s16", "s17", "s18", "s19", "s20", "s21",
                 "s22", "s23");
+          k = (len >> 2) << 2;
+          if (k == len) continue;
           x0 = acc[0], x1 = acc[1], x2 = acc[2], x3 = acc[3];
           y0 = acc[4], y1 = acc[5], y2 = acc[6], y3 = acc[7];
-          k = (len >> 2) << 2;
         }
       }
 #endif
@@ -886,6 +887,40 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
       }
       const int f = fa > fp ? fa : fp;  // below f all four rows or all pivot rows are 0
       dot4x4(a0 + f, p0 + f, j0 - f, d);
+#if defined(__SSE2__)
+      if constexpr (std::is_same_v<T, float>) {
+        // The substitution below with the four rows as the lanes (the same operations per
+        // entry), then transposed into the rows.
+        typedef float V4 __attribute__((vector_size(16)));
+        typedef int I4 __attribute__((vector_size(16)));
+        V4 h0, h1, h2, h3, e0, e1, e2, e3;
+        std::memcpy(&h0, p0 + i, sizeof h0);
+        std::memcpy(&h1, p1 + i, sizeof h1);
+        std::memcpy(&h2, p2 + i, sizeof h2);
+        std::memcpy(&h3, p3 + i, sizeof h3);
+        std::memcpy(&e0, d[0], sizeof e0);
+        std::memcpy(&e1, d[1], sizeof e1);
+        std::memcpy(&e2, d[2], sizeof e2);
+        std::memcpy(&e3, d[3], sizeof e3);
+        const V4 x0 = (h0 - e0) * inv[0];
+        const V4 x1 = (h1 - e1 - x0 * b10) * inv[1];
+        const V4 x2 = (h2 - e2 - x0 * b20 - x1 * b21) * inv[2];
+        const V4 x3 = (h3 - e3 - x0 * b30 - x1 * b31 - x2 * b32) * inv[3];
+        const V4 t0 = __builtin_shuffle(x0, x1, I4{0, 4, 1, 5});
+        const V4 t1 = __builtin_shuffle(x0, x1, I4{2, 6, 3, 7});
+        const V4 t2 = __builtin_shuffle(x2, x3, I4{0, 4, 1, 5});
+        const V4 t3 = __builtin_shuffle(x2, x3, I4{2, 6, 3, 7});
+        const V4 r0 = __builtin_shuffle(t0, t2, I4{0, 1, 4, 5});
+        const V4 r1 = __builtin_shuffle(t0, t2, I4{2, 3, 6, 7});
+        const V4 r2 = __builtin_shuffle(t1, t3, I4{0, 1, 4, 5});
+        const V4 r3 = __builtin_shuffle(t1, t3, I4{2, 3, 6, 7});
+        std::memcpy(a0 + j0, &r0, sizeof r0);
+        std::memcpy(a0 + kMaxVars + j0, &r1, sizeof r1);
+        std::memcpy(a0 + 2 * kMaxVars + j0, &r2, sizeof r2);
+        std::memcpy(a0 + 3 * kMaxVars + j0, &r3, sizeof r3);
+        continue;
+      }
+#endif
       for (int r = 0; r < 4; ++r) {
         T* lr = a0 + r * kMaxVars;
         const T x0 = (p0[i + r] - d[0][r]) * inv[0];
@@ -901,6 +936,10 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
     for (; i < n; ++i) {  // fewer than four rows left: one at a time
       T* li = J_ + i * kMaxVars;
       const int fi = first_[i];
+      if (fi >= j0 + 4) {
+        li[j0] = li[j0 + 1] = li[j0 + 2] = li[j0 + 3] = T(0);
+        continue;
+      }
       for (int c = 0; c < 4; ++c) {
         const int j = j0 + c;
         if (j < fi) {

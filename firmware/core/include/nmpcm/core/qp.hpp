@@ -25,6 +25,18 @@
 #include <limits>
 #include <type_traits>
 
+// Lane shuffle of two 4-float vectors with constant indices (0..3: a's lanes, 4..7: b's):
+// GCC's __builtin_shuffle, clang's __builtin_shufflevector (clang builds the fuzz targets).
+#if defined(__clang__)
+#define NMPCM_QP_SHUFFLE(a, b, i0, i1, i2, i3) __builtin_shufflevector(a, b, i0, i1, i2, i3)
+#else
+#define NMPCM_QP_SHUFFLE(a, b, i0, i1, i2, i3) \
+  __builtin_shuffle(a, b, nmpcm::core::detail::ShuffleMask{i0, i1, i2, i3})
+namespace nmpcm::core::detail {
+typedef int ShuffleMask __attribute__((vector_size(16)));
+}  // namespace nmpcm::core::detail
+#endif
+
 // Cortex-M7 (ARMv7E-M with an FPU, float): dot(), dot4() and dot4x4() load 4-float chunks with
 // one vldmia (inline asm; GCC emits one vldr per float). Same arithmetic as the portable loops.
 #if !defined(NMPCM_QP_M7_VLDM)
@@ -542,7 +554,6 @@ class DenseQp {
 #if defined(__SSE2__)
     if constexpr (std::is_same_v<T, float>) {
       typedef float V4 __attribute__((vector_size(16)));
-      typedef int I4 __attribute__((vector_size(16)));
       for (int c = 0; c < 4; c += 2) {
         const float* b0 = b + c * kMaxVars;
         const float* b1 = b0 + kMaxVars;
@@ -569,11 +580,11 @@ class DenseQp {
         }
         // Lane sums of four vectors into one (a 4 x 4 transpose folded into the adds).
         const auto hsum4 = [](V4 p0, V4 p1, V4 p2, V4 p3) {
-          const V4 u = __builtin_shuffle(p0, p1, I4{0, 4, 1, 5}) +
-                       __builtin_shuffle(p0, p1, I4{2, 6, 3, 7});
-          const V4 w = __builtin_shuffle(p2, p3, I4{0, 4, 1, 5}) +
-                       __builtin_shuffle(p2, p3, I4{2, 6, 3, 7});
-          return __builtin_shuffle(u, w, I4{0, 1, 4, 5}) + __builtin_shuffle(u, w, I4{2, 3, 6, 7});
+          const V4 u = NMPCM_QP_SHUFFLE(p0, p1, 0, 4, 1, 5) +
+                       NMPCM_QP_SHUFFLE(p0, p1, 2, 6, 3, 7);
+          const V4 w = NMPCM_QP_SHUFFLE(p2, p3, 0, 4, 1, 5) +
+                       NMPCM_QP_SHUFFLE(p2, p3, 2, 6, 3, 7);
+          return NMPCM_QP_SHUFFLE(u, w, 0, 1, 4, 5) + NMPCM_QP_SHUFFLE(u, w, 2, 3, 6, 7);
         };
         V4 sx = hsum4(x0, x1, x2, x3);
         V4 sy = hsum4(y0, y1, y2, y3);
@@ -970,8 +981,7 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
         // The substitution below with the four rows as the lanes (the same operations per
         // entry), then transposed into the rows.
         typedef float V4 __attribute__((vector_size(16)));
-        typedef int I4 __attribute__((vector_size(16)));
-        V4 h0, h1, h2, h3, e0, e1, e2, e3;
+          V4 h0, h1, h2, h3, e0, e1, e2, e3;
         std::memcpy(&h0, p0 + i, sizeof h0);
         std::memcpy(&h1, p1 + i, sizeof h1);
         std::memcpy(&h2, p2 + i, sizeof h2);
@@ -984,14 +994,14 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
         const V4 x1 = (h1 - e1 - x0 * b10) * inv[1];
         const V4 x2 = (h2 - e2 - x0 * b20 - x1 * b21) * inv[2];
         const V4 x3 = (h3 - e3 - x0 * b30 - x1 * b31 - x2 * b32) * inv[3];
-        const V4 t0 = __builtin_shuffle(x0, x1, I4{0, 4, 1, 5});
-        const V4 t1 = __builtin_shuffle(x0, x1, I4{2, 6, 3, 7});
-        const V4 t2 = __builtin_shuffle(x2, x3, I4{0, 4, 1, 5});
-        const V4 t3 = __builtin_shuffle(x2, x3, I4{2, 6, 3, 7});
-        const V4 r0 = __builtin_shuffle(t0, t2, I4{0, 1, 4, 5});
-        const V4 r1 = __builtin_shuffle(t0, t2, I4{2, 3, 6, 7});
-        const V4 r2 = __builtin_shuffle(t1, t3, I4{0, 1, 4, 5});
-        const V4 r3 = __builtin_shuffle(t1, t3, I4{2, 3, 6, 7});
+        const V4 t0 = NMPCM_QP_SHUFFLE(x0, x1, 0, 4, 1, 5);
+        const V4 t1 = NMPCM_QP_SHUFFLE(x0, x1, 2, 6, 3, 7);
+        const V4 t2 = NMPCM_QP_SHUFFLE(x2, x3, 0, 4, 1, 5);
+        const V4 t3 = NMPCM_QP_SHUFFLE(x2, x3, 2, 6, 3, 7);
+        const V4 r0 = NMPCM_QP_SHUFFLE(t0, t2, 0, 1, 4, 5);
+        const V4 r1 = NMPCM_QP_SHUFFLE(t0, t2, 2, 3, 6, 7);
+        const V4 r2 = NMPCM_QP_SHUFFLE(t1, t3, 0, 1, 4, 5);
+        const V4 r3 = NMPCM_QP_SHUFFLE(t1, t3, 2, 3, 6, 7);
         std::memcpy(a0 + j0, &r0, sizeof r0);
         std::memcpy(a0 + kMaxVars + j0, &r1, sizeof r1);
         std::memcpy(a0 + 2 * kMaxVars + j0, &r2, sizeof r2);

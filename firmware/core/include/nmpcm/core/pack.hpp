@@ -10,7 +10,6 @@
 #include <cstring>
 #include <type_traits>
 
-
 namespace nmpcm::core {
 
 #if defined(__SSE2__) && defined(__GNUC__)
@@ -79,8 +78,8 @@ struct Pack<float, n, true> {
   void fma_from(int, float a, const float* x) { fma(a, x); }
   float operator[](int i) const {
     float f;  // lane i of the vectors' bytes
-    std::memcpy(&f, reinterpret_cast<const unsigned char*>(v) + sizeof f * static_cast<std::size_t>(i),
-                sizeof f);
+    const unsigned char* bytes = reinterpret_cast<const unsigned char*>(v);
+    std::memcpy(&f, bytes + sizeof f * static_cast<std::size_t>(i), sizeof f);
     return f;
   }
 };

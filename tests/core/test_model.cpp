@@ -209,8 +209,8 @@ TYPED_TEST(ModelTest, AccelSensMatchesCompactSensitivity) {
 
 // The reduced path (z, the angles, vz and the rates: the closed subsystem the paper layout's
 // cost and soft bounds read) gives those rows of integrate_sens() bit for bit, the same
-// states, and the other rows untouched outside the closed-form columns; accel_sens_reduced()
-// gives accel_sens()'s rows of vz' and the rate derivatives.
+// states, and the other rows untouched outside the closed-form columns; red_sens() (with
+// red_input()) gives accel_sens()'s rows of vz' and the rate derivatives.
 TYPED_TEST(ModelTest, ReducedSensitivityRowsEqualFullRows) {
   using T = TypeParam;
   using M = QuadModel<T>;
@@ -242,33 +242,45 @@ TYPED_TEST(ModelTest, ReducedSensitivityRowsEqualFullRows) {
         }
       }
     }
-    // Sr: the reduced rows (z, angles, vz, rates), row stride kRedLd, random but with the
-    // structure accel_sens() assumes (the rate rows zero in the angle and U1 columns, the
-    // padding columns zero); Sd: the accelerations' rows (angles, rates).
-    constexpr int ld = M::kRedLd;
-    T Sr[2 * M::kRedQ * ld];
+    // One column at a time: random stage values of the reduced rows with the structure
+    // accel_sens() assumes (the rate rows zero in the angle and U1 columns, the angle rows in
+    // the U1 column); red_sens() plus
+    // the input term give accel_sens()'s rows of vz' and the rate derivatives.
+    T Sd[M::kAccDeps * nc];
+    T Sr[2 * M::kRedQ][nc];
     for (int r = 0; r < 2 * M::kRedQ; ++r) {
       const bool rate_row = r >= M::kRedQ + 1;
-      for (int c = 0; c < ld; ++c) {
-        const bool zero = c >= nc || (rate_row && (c < 3 || c == 6));
-        Sr[r * ld + c] = zero ? T(0) : T(rng.uniform(-1, 1));
+      const bool angle_row = r >= 1 && r < M::kRedQ;
+      for (int c = 0; c < nc; ++c) {
+        const bool zero = (rate_row && (c < 3 || c == 6)) || (angle_row && c == 6);
+        Sr[r][c] = zero ? T(0) : T(rng.uniform(-1, 1));
       }
     }
-    T Sd[M::kAccDeps * nc];
     for (int d = 0; d < M::kAccDeps; ++d) {
       int r = -1;
       for (int i = 0; i < 2 * M::kRedQ; ++i)
         if (I::reduced_row(i) == M::kAccDep[d]) r = i;
       ASSERT_GE(r, 0);
-      for (int c = 0; c < nc; ++c) Sd[d * nc + c] = Sr[r * ld + c];
+      for (int c = 0; c < nc; ++c) Sd[d * nc + c] = Sr[r][c];
     }
-    T a1[6], a2[6], dA[6 * nc], dAr[M::kRedQ * ld];
+    T a1[6], a2[6], dA[6 * nc];
+    typename M::RedJac jac;
     m.accel_sens(x, u, Sd, a1, dA);
-    m.accel_sens_reduced(x, u, Sr, a2, dAr);
+    m.accel_red(x, u, a2, &jac);
     for (int i = 0; i < 6; ++i) EXPECT_EQ(a1[i], a2[i]) << i;
-    for (int i = 0; i < M::kRedQ; ++i)
-      for (int c = 0; c < nc; ++c)
-        EXPECT_EQ(dAr[i * ld + c], dA[(M::kRedQRow[i]) * nc + c]) << i << "," << c;
+    for (int c = 0; c < nc; ++c) {
+      T q[M::kRedQ], v[M::kRedQ], dAr[M::kRedQ];
+      for (int i = 0; i < M::kRedQ; ++i) {
+        q[i] = Sr[i][c];
+        v[i] = Sr[M::kRedQ + i][c];
+      }
+      M::red_sens(jac, q, v, dAr);
+      int j = -1;
+      for (int k = 0; k < M::kRedCols; ++k)
+        if (M::kRedCol[k] == c) j = k;
+      if (j >= 0 && M::red_input_row(j) >= 0) dAr[M::red_input_row(j)] += m.red_input(jac, M::red_input_row(j));
+      for (int i = 0; i < M::kRedQ; ++i) EXPECT_EQ(dAr[i], dA[(M::kRedQRow[i]) * nc + c]) << i << "," << c;
+    }
   }
 }
 

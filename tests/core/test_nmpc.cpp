@@ -263,7 +263,7 @@ TYPED_TEST(NmpcTest, PrepareFeedbackSplitEqualsOneShot) {
 // NMPC then integrates all rows of the sensitivities.
 template <typename T>
 struct QuadWithoutReducedSens : QuadModel<T> {
-  void accel_sens_reduced() const = delete;
+  void accel_red() const = delete;
 };
 
 // In the paper layout prepare() forms only the sensitivity rows of z, the angles, vz and the

@@ -3,7 +3,10 @@
 // supplies the structure-exploiting Jacobian products.
 #pragma once
 
+#include <utility>
+
 #include "nmpcm/core/model.hpp"
+#include "nmpcm/core/pack.hpp"
 
 namespace nmpcm::core {
 
@@ -80,86 +83,68 @@ class Rk4 {
 
   // integrate_sens() with only the 2 kRedQ rows reduced_row(i) of AB formed (model.hpp,
   // HasReducedSens): the same second-order recursion on those rows, bit-identical to the
-  // corresponding rows of integrate_sens(). The stage values are formed for all 2 kRedQ rows
-  // in their storage order (q rows, then v rows: contiguous blocks, no row map; the model
-  // reads the rows it depends on), the first stage's are S itself. x_next is complete; the
-  // other rows of AB are left as they were, except in the closed-form columns
-  // (sens_fixed_columns).
+  // corresponding rows of integrate_sens(). x_next is complete; the other rows of AB are left
+  // as they were, except in the closed-form columns (sens_fixed_columns).
+  //
+  // Two passes. The states first, with the model's reduced Jacobian at each of the 4 kSteps
+  // stages (they do not depend on the sensitivities). Then the sensitivity column by column:
+  // each column is an independent linear recursion whose 2 kRedQ entries stay in registers
+  // over the whole interval (no stage matrices in memory), kW columns at a time in the lanes
+  // of a vector where there is one (x86-64, float). Rows that do not vary in a column
+  // (red_varies) keep the identity's values and cost nothing; of the stage values only those
+  // the model reads survive the compiler's dead-code elimination.
   template <class M = Model>
   static void integrate_sens_reduced(const M& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
                                      T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
     constexpr int nq = M::kNq;
-    constexpr int nc = M::kSensCols;
-    constexpr int ld = M::kRedLd;  // row stride (nc, or padded with zero columns)
-    constexpr int rq = M::kRedQ;
-    constexpr int nb = rq * ld;  // one block: the q rows or the v rows
     static_assert(2 * nq == kNx, "second-order model: x = [q; v]");
     const T h = dt_s / T(kSteps);
     const T h2 = h * T(0.5);
     const T h6 = h / T(6);
     const T hh6 = h * h6;
+    typename M::RedJac jac[dim(4 * kSteps)];
     T xs[dim(kNx)];
     T a[dim(nq)];
     T asum[dim(nq)];
     T vsum[dim(nq)];
-    T S[dim(2 * nb)];     // reduced rows: q rows kRedQRow, then their v rows
-    T D[2][dim(2 * nb)];  // stage values of S (ping-pong)
-    T dA[dim(nb)];        // stage sensitivity of the accelerations kRedQRow
-    T Asum[dim(nb)];
-    T Vsum[dim(nb)];
     for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
-    for (int r = 0; r < 2 * rq; ++r)
-      for (int c = 0; c < ld; ++c)
-        S[r * ld + c] = c < nc && M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
-    // Next stage: q rows S_q + ch * (previous stage's v rows), v rows S_v + ch * dA.
-    auto stage_rows = [&](const T* __restrict Dprev, T ch, T* __restrict Dnext) {
-      for (int i = 0; i < nb; ++i) Dnext[i] = S[i] + ch * Dprev[nb + i];
-      for (int i = 0; i < nb; ++i) Dnext[nb + i] = S[nb + i] + ch * dA[i];
-    };
     for (int s = 0; s < kSteps; ++s) {
-      m.accel_sens_reduced(x_next, u, S, a, dA);
+      typename M::RedJac* js = jac + 4 * s;
+      m.accel_red(x_next, u, a, &js[0]);
       for (int i = 0; i < nq; ++i) {
         asum[i] = a[i];
         vsum[i] = a[i];
         xs[i] = x_next[i] + h2 * x_next[nq + i];
         xs[nq + i] = x_next[nq + i] + h2 * a[i];
       }
-      for (int i = 0; i < nb; ++i) {
-        Asum[i] = dA[i];
-        Vsum[i] = dA[i];
-      }
-      const auto inner_stage = [&](T step) {
+      const auto inner_stage = [&](T step, typename M::RedJac* j) {
+        m.accel_red(xs, u, a, j);
         for (int i = 0; i < nq; ++i) {
           asum[i] += a[i];
           vsum[i] += T(2) * a[i];
           xs[i] = x_next[i] + step * xs[nq + i];
           xs[nq + i] = x_next[nq + i] + step * a[i];
         }
-        for (int i = 0; i < nb; ++i) {
-          Asum[i] += dA[i];
-          Vsum[i] += T(2) * dA[i];
-        }
       };
-      stage_rows(S, h2, D[0]);
-      m.accel_sens_reduced(xs, u, D[0], a, dA);
-      inner_stage(h2);
-      stage_rows(D[0], h2, D[1]);
-      m.accel_sens_reduced(xs, u, D[1], a, dA);
-      inner_stage(h);
-      stage_rows(D[1], h, D[0]);
-      m.accel_sens_reduced(xs, u, D[0], a, dA);
+      inner_stage(h2, &js[1]);
+      inner_stage(h, &js[2]);
+      m.accel_red(xs, u, a, &js[3]);
       for (int i = 0; i < nq; ++i) {
         x_next[i] += h * x_next[nq + i] + hh6 * asum[i];
         x_next[nq + i] += h6 * (vsum[i] + a[i]);
       }
-      for (int i = 0; i < nb; ++i) {
-        S[i] += h * S[nb + i] + hh6 * Asum[i];
-        S[nb + i] += h6 * (Vsum[i] + dA[i]);
-      }
     }
     m.sens_fixed_columns(dt_s, AB);
-    for (int r = 0; r < 2 * rq; ++r)
-      for (int c = 0; c < nc; ++c) AB[reduced_row<M>(r) * kNw + M::kSensCol[c]] = S[r * ld + c];
+    // The compact columns that are not integrated: the identity's.
+    for (int c = 0; c < M::kSensCols; ++c) {
+      bool integrated = false;
+      for (int j = 0; j < M::kRedCols; ++j) integrated = integrated || M::kRedCol[j] == c;
+      if (integrated) continue;
+      for (int r = 0; r < 2 * M::kRedQ; ++r)
+        AB[reduced_row<M>(r) * kNw + M::kSensCol[c]] = M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
+    }
+    const RedStep st{h, h2, h6, hh6};
+    red_groups<M>(m, jac, st, AB, std::make_integer_sequence<int, red_group_count<M>()>{});
   }
 
   // integrate_sens() on all kNw columns of the sensitivity.
@@ -369,6 +354,126 @@ class Rk4 {
     m.sens_fixed_columns(dt_s, AB);
     for (int r = 0; r < kNx; ++r)
       for (int c = 0; c < nc; ++c) AB[r * kNw + M::kSensCol[c]] = S[r * nc + c];
+  }
+
+  // integrate_sens_reduced()'s column groups: the kRedCols integrated columns, kW lanes per
+  // group; the columns that vary in every row (j < kRedColsRot) and the others in separate
+  // groups, so a group's rows either all vary or are the identity's.
+  using RedLanes = Lanes<T>;
+  static constexpr int kW = RedLanes::kW;
+  struct RedStep {
+    T h, h2, h6, hh6;
+  };
+  template <class M>
+  static constexpr int red_group_count() {
+    return (M::kRedColsRot + kW - 1) / kW + (M::kRedCols - M::kRedColsRot + kW - 1) / kW;
+  }
+  // Column (kRedCol index) of lane l of group g, or -1 (padding lane).
+  template <class M>
+  static constexpr int red_group_col(int g, int l) {
+    constexpr int g_rot = (M::kRedColsRot + kW - 1) / kW;
+    const int j = g < g_rot ? g * kW + l : M::kRedColsRot + (g - g_rot) * kW + l;
+    const int end = g < g_rot ? M::kRedColsRot : M::kRedCols;
+    return j < end ? j : -1;
+  }
+  // What group g's lanes hold, at compile time: initial values (the identity's), per
+  // acceleration row whether it varies in some lane and whether some lane has a direct input
+  // term on it, and the lanes with that input term.
+  template <class M, int g>
+  struct RedGroupInfo {
+    T init[dim(2 * M::kRedQ)][dim(kW)];
+    T in_mask[dim(M::kRedQ)][dim(kW)];
+    bool varies[dim(M::kRedQ)];
+    bool input[dim(M::kRedQ)];
+    constexpr RedGroupInfo() : init(), in_mask(), varies(), input() {
+      for (int l = 0; l < kW; ++l) {
+        const int j = red_group_col<M>(g, l);
+        const int c = j >= 0 ? M::kSensCol[M::kRedCol[j]] : -1;
+        for (int r = 0; r < 2 * M::kRedQ; ++r) init[r][l] = c == reduced_row<M>(r) ? T(1) : T(0);
+        for (int r = 0; r < M::kRedQ; ++r) {
+          const bool in = j >= 0 && M::red_input_row(j) == r;
+          in_mask[r][l] = in ? T(1) : T(0);
+          input[r] = input[r] || in;
+          varies[r] = varies[r] || (j >= 0 && M::red_varies(r, j));
+        }
+      }
+    }
+  };
+
+  template <class M, int... G>
+  static void red_groups(const M& m, const typename M::RedJac* jac, const RedStep& st,
+                         T AB[dim(kNx * kNw)], std::integer_sequence<int, G...>) {
+    (red_group<M, G>(m, jac, st, AB), ...);
+  }
+
+  // The RK4 recursion of integrate_sens_second_order() on the reduced rows of the columns of
+  // group g, entry for entry the same operations.
+  template <class M, int g>
+  static void red_group(const M& m, const typename M::RedJac* jac, const RedStep& st,
+                        T AB[dim(kNx * kNw)]) {
+    using V = typename RedLanes::V;
+    constexpr int rq = M::kRedQ;
+    static constexpr RedGroupInfo<M, g> info{};
+    V S[dim(2 * rq)];
+    V mask[dim(rq)];
+    for (int r = 0; r < 2 * rq; ++r) S[r] = RedLanes::load(info.init[r]);
+    for (int r = 0; r < rq; ++r) mask[r] = RedLanes::load(info.in_mask[r]);
+    V* Sq = S;
+    V* Sv = S + rq;
+    const auto rhs = [&](const typename M::RedJac& j, const V* q, const V* v, V* dA) {
+      M::red_sens(j, q, v, dA);
+#pragma GCC unroll 8
+      for (int r = 0; r < rq; ++r) {
+        if (!info.input[r]) continue;
+        if constexpr (kW == 1) {
+          dA[r] += m.red_input(j, r);
+        } else {
+          dA[r] += m.red_input(j, r) * mask[r];
+        }
+      }
+    };
+    for (int s = 0; s < kSteps; ++s) {
+      const typename M::RedJac* js = jac + 4 * s;
+      V dA[dim(rq)], Asum[dim(rq)], Vsum[dim(rq)], Dq[dim(rq)], Dv[dim(rq)];
+      rhs(js[0], Sq, Sv, dA);
+#pragma GCC unroll 8
+      for (int r = 0; r < rq; ++r) {
+        Asum[r] = dA[r];
+        Vsum[r] = dA[r];
+        const bool var = info.varies[r];
+        Dq[r] = var ? Sq[r] + st.h2 * Sv[r] : Sq[r];
+        Dv[r] = var ? Sv[r] + st.h2 * dA[r] : Sv[r];
+      }
+      const auto inner = [&](const typename M::RedJac& j, T step) {
+        rhs(j, Dq, Dv, dA);
+#pragma GCC unroll 8
+        for (int r = 0; r < rq; ++r) {
+          Asum[r] += dA[r];
+          Vsum[r] += T(2) * dA[r];
+          if (info.varies[r]) {
+            Dq[r] = Sq[r] + step * Dv[r];
+            Dv[r] = Sv[r] + step * dA[r];
+          }
+        }
+      };
+      inner(js[1], st.h2);
+      inner(js[2], st.h);
+      rhs(js[3], Dq, Dv, dA);
+#pragma GCC unroll 8
+      for (int r = 0; r < rq; ++r) {
+        if (!info.varies[r]) continue;
+        Sq[r] += st.h * Sv[r] + st.hh6 * Asum[r];
+        Sv[r] += st.h6 * (Vsum[r] + dA[r]);
+      }
+    }
+    for (int r = 0; r < 2 * rq; ++r) {
+      T out[dim(kW)];
+      RedLanes::store(S[r], out);
+      for (int l = 0; l < kW; ++l) {
+        const int j = red_group_col<M>(g, l);
+        if (j >= 0) AB[reduced_row<M>(r) * kNw + M::kSensCol[M::kRedCol[j]]] = out[l];
+      }
+    }
   }
 
   template <class M = Model>

@@ -122,21 +122,40 @@ struct HasSecondOrderSens<
 //       q rows whose sensitivities, with those of their v rows, form a closed subsystem: the
 //       accelerations of kRedQRow depend only on these 2 kRedQ states (and u). (For the
 //       quadrotor: z, the angles, vz and the rates.)
-//   void accel_sens_reduced(x, u, Sr, T a[kNq], T dAr[kRedQ * kSensCols]) const;
-//       accel_sens() with only the rows kRedQRow of dA (a in full); Sr holds the 2 kRedQ
-//       reduced rows of S (kRedQRow, then their v rows; kSensCols columns).
-// Rk4::integrate_sens_reduced() then forms only those 2 kRedQ rows of the sensitivity; the NMPC
-// uses it when its cost and soft bounds read only these states.
+//   static constexpr int kRedCols, kRedCol[kRedCols];  the integrated columns (kSensCol
+//       indices); the other compact columns are the identity's on the reduced rows;
+//   static constexpr bool red_varies(r, j);  whether acceleration row r (kRedQRow order)
+//       varies in column kRedCol[j] (where it does not, the rows keep the identity's values);
+//   static constexpr int red_input_row(j);  the acceleration row with a direct input term in
+//       column j, or -1;
+//   struct RedJac;  void accel_red(x, u, T a[kNq], RedJac*) const;  a in full and the
+//       reduced rows' Jacobian at (x, u);
+//   template <class V> static void red_sens(const RedJac&, const V q[kRedQ],
+//       const V v[kRedQ], V dA[kRedQ]);  the accelerations' sensitivities in one column (or
+//       lanes of columns) from the q and v rows' stage values, without the input terms;
+//   T red_input(const RedJac&, int r) const;  the input term of acceleration row r.
+// Rk4::integrate_sens_reduced() then forms only those 2 kRedQ rows of the sensitivity, column
+// by column; the NMPC uses it when its cost and soft bounds read only these states.
 template <class Model, class = void>
 struct HasReducedSens : std::false_type {};
 template <class Model>
-struct HasReducedSens<Model, std::void_t<decltype(Model::kRedQ), decltype(Model::kRedQRow[0]),
-                                         decltype(std::declval<const Model&>().accel_sens_reduced(
-                                             static_cast<const typename Model::Scalar*>(nullptr),
-                                             static_cast<const typename Model::Scalar*>(nullptr),
-                                             static_cast<const typename Model::Scalar*>(nullptr),
-                                             static_cast<typename Model::Scalar*>(nullptr),
-                                             static_cast<typename Model::Scalar*>(nullptr)))>>
+struct HasReducedSens<
+    Model,
+    std::void_t<decltype(Model::kRedQ), decltype(Model::kRedQRow[0]), decltype(Model::kRedCols),
+                decltype(Model::kRedCol[0]), decltype(Model::red_varies(0, 0)),
+                decltype(Model::red_input_row(0)),
+                decltype(std::declval<const Model&>().accel_red(
+                    static_cast<const typename Model::Scalar*>(nullptr),
+                    static_cast<const typename Model::Scalar*>(nullptr),
+                    static_cast<typename Model::Scalar*>(nullptr),
+                    static_cast<typename Model::RedJac*>(nullptr))),
+                decltype(Model::template red_sens<typename Model::Scalar>(
+                    std::declval<const typename Model::RedJac&>(),
+                    static_cast<const typename Model::Scalar*>(nullptr),
+                    static_cast<const typename Model::Scalar*>(nullptr),
+                    static_cast<typename Model::Scalar*>(nullptr))),
+                decltype(std::declval<const Model&>().red_input(
+                    std::declval<const typename Model::RedJac&>(), 0))>>
     : std::bool_constant<HasSecondOrderSens<Model>::value> {};
 
 // Detection of Model::state_coupling(i, j): static constexpr, true when f_i can depend on x_j

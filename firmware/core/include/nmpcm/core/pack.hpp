@@ -85,4 +85,29 @@ struct Pack<float, n, true> {
 };
 #endif
 
+// One value per lane for kW independent problems at once (the integrator's sensitivity
+// columns): a vector of 4 floats on x86-64 in float, one scalar elsewhere. V supports +, * and
+// scalar * V, lane by lane, rounded as the scalar operations.
+template <typename T, bool kVector = NMPCM_PACK_SSE && std::is_same_v<T, float>>
+struct Lanes {
+  static constexpr int kW = 1;
+  using V = T;
+  static V load(const T* x) { return x[0]; }
+  static void store(V v, T* x) { x[0] = v; }
+};
+
+#if NMPCM_PACK_SSE
+template <>
+struct Lanes<float, true> {
+  static constexpr int kW = 4;
+  typedef float V __attribute__((vector_size(16)));
+  static V load(const float* x) {
+    V v;
+    std::memcpy(&v, x, sizeof v);
+    return v;
+  }
+  static void store(V v, float* x) { std::memcpy(x, &v, sizeof v); }
+};
+#endif
+
 }  // namespace nmpcm::core

@@ -311,43 +311,67 @@ class QuadModel {
   // (with vz) form a closed subsystem: their derivatives depend on neither x, y nor vx, vy
   // (translation invariance in the plane). A cost and soft bounds on these states only (the
   // paper's NMPC-PID layout) need the sensitivity rows of these 8 states: q rows kRedQRow and
-  // their v rows.
+  // their v rows, in the order z, phi, theta, psi, vz, p, q, r.
   static constexpr int kRedQ = 4;
-  static constexpr int kRedQRow[kRedQ] = {kZ, kPhi, kTheta, kPsi};  // accel_sens_reduced's layout
-  // Row stride of the reduced rows (Sr, dAr, the integrator's stage values): kSensCols, padded
-  // to 12 where a Pack of 12 is vectorised (x86 float: three SSE registers per row; the two
-  // padding columns stay zero).
-  static constexpr bool kRedPacked = Pack<T, 12>::kVectorized;
-  static constexpr int kRedLd = kRedPacked ? 12 : kSensCols;
+  static constexpr int kRedQRow[kRedQ] = {kZ, kPhi, kTheta, kPsi};
+  // On those rows the sensitivity is sparser still, column by column (kSensCol indices):
+  // the rotational subsystem (angles, rates) reads neither the angles nor U1, and vz' not psi.
+  // So the psi column is the identity's (d x_r / d psi0 = 1 for psi, 0 else) and is not
+  // integrated; the kRedCols others are, the first kRedColsRot of them (initial rates and
+  // torques) in every reduced row, the last three (initial phi, theta and U1) only in z and vz
+  // (the angle and rate rows keep the identity's values there).
+  static constexpr int kRedCols = 9;
+  static constexpr int kRedColsRot = 6;
+  static constexpr int kRedCol[kRedCols] = {3, 4, 5, 7, 8, 9, 0, 1, 6};
+  // Whether acceleration row r (0: vz', 1..3: the rate derivatives) of the reduced rows varies
+  // in integrated column j (kRedCol index); q row r varies where v row r does.
+  static constexpr bool red_varies(int r, int j) { return j < kRedColsRot || r == 0; }
+  // The input whose column j is: its acceleration row (U1: vz', U2..U4: the rates), or -1.
+  static constexpr int red_input_row(int j) { return kRedCol[j] >= 6 ? kRedCol[j] - 6 : -1; }
+  static_assert(kSensCol[6] == kNx + kU1, "kSensCol 6..9: U1..U4");
 
-  // accel_sens() with the sensitivity rows of the kRedQRow accelerations only (vz', the rate
-  // derivatives): a all kNq values (the states are integrated in full), dAr kRedQ x kSensCols
-  // (kRedQRow order, row stride kRedLd). Sr: the reduced rows of S, 2 kRedQ x kSensCols (stride
-  // kRedLd), in the order of Rk4::integrate_sens_reduced (z, phi, theta, psi, vz, p, q, r),
-  // with the structure of f_sens_compact's S; vz' reads phi and theta, the rate derivatives
-  // the rates. Same values as the corresponding rows of accel_sens().
-  void accel_sens_reduced(const T x[kNx], const T u[kNu], const T* __restrict Sr, T a[kNq],
-                          T* __restrict dAr) const {
-    constexpr int ld = kRedLd;
+  // The reduced rows' Jacobian at one point: d(vz')/d(phi, theta, U1) and
+  // d(rate')/d(rates) (the other entries are zero or the constant 1/I of the torques).
+  struct RedJac {
+    T vz_phi, vz_theta, vz_u1;
+    T p_q, p_r, q_p, q_r, r_p, r_q;
+  };
+
+  // a = v' (all kNq, the states are integrated in full) and the reduced Jacobian at x, u:
+  // the entries trans_jac() and rot_jac() give, by the same expressions.
+  void accel_red(const T x[kNx], const T u[kNu], T a[kNq], RedJac* j) const {
     Trig t;
     t.compute(x);
     accel_of(t, x, u, a);
     const T ua = u[kU1] * inv_m_;
-    const T j20 = -t.cth * t.sph * ua;  // trans_jac's ja[2][0], ja[2][1], jt[2]
-    const T j21 = -t.sth * t.cph * ua;
-    const T jt2 = t.cth * t.cph * inv_m_;
-    const T* sphi = Sr + 1 * ld;
-    const T* sth = Sr + 2 * ld;
-    if constexpr (kRedPacked) {
-      Pack<T, ld> o = Pack<T, ld>::zero();
-      o.fma(j20, sphi);
-      o.fma(j21, sth);
-      o.store(dAr);
-    } else {
-      for (int c = 0; c < kSensCols; ++c) dAr[c] = j20 * sphi[c] + j21 * sth[c];
-    }
-    dAr[6] = jt2;
-    rate_sens<ld>(x, Sr + 5 * ld, dAr + ld);
+    j->vz_phi = -t.cth * t.sph * ua;
+    j->vz_theta = -t.sth * t.cph * ua;
+    j->vz_u1 = t.cth * t.cph * inv_m_;
+    const T p = x[kPhiDot];
+    const T q = x[kThetaDot];
+    const T r = x[kPsiDot];
+    j->p_q = a_phi_ * r;
+    j->p_r = a_phi_ * q;
+    j->q_p = a_theta_ * r;
+    j->q_r = a_theta_ * p;
+    j->r_p = a_psi_ * q;
+    j->r_q = a_psi_ * p;
+  }
+
+  // dA = d(vz', rate')/d(column) from the stage values of the reduced q rows (z, angles) and v
+  // rows (vz, rates) of one column, or of several lanes of columns (V: T, or a vector of T),
+  // without the input terms (red_input()). Same arithmetic as accel_sens()'s rows.
+  template <class V>
+  static void red_sens(const RedJac& j, const V q[kRedQ], const V v[kRedQ], V dA[kRedQ]) {
+    dA[0] = j.vz_phi * q[1] + j.vz_theta * q[2];
+    dA[1] = j.p_q * v[2] + j.p_r * v[3];
+    dA[2] = j.q_p * v[1] + j.q_r * v[3];
+    dA[3] = j.r_p * v[1] + j.r_q * v[2];
+  }
+
+  // The input term d(acceleration row r)/d(its input) (red_input_row()).
+  T red_input(const RedJac& j, int r) const {
+    return r == 0 ? j.vz_u1 : (r == 1 ? inv_ixx_ : (r == 2 ? inv_iyy_ : inv_izz_));
   }
 
   // The closed-form columns of AB = [d phi/dx | d phi/du] (kNx x kNw) after dt_s: position
@@ -374,13 +398,11 @@ class QuadModel {
     }
   };
 
-  // The rate rows of accel_sens() (dR: 3 x kSensCols, row stride ld): d(rate')/d(rates) S +
-  // d(rate')/du on the compact columns; Srate: the rate rows of S (p, q, r), 3 x kSensCols.
-  // S's rate rows are zero in the angle and U1 columns (f_sens_compact's structure), so their
-  // outputs are zero: the scalar form writes them, the packed form (kRedPacked, ld 12) forms
-  // every column (the same zeros) in three SSE registers per row.
-  template <int ld = kSensCols>
+  // The rate rows of accel_sens() (dR: 3 x kSensCols): d(rate')/d(rates) S + d(rate')/du on
+  // the compact columns; Srate: the rate rows of S (p, q, r), 3 x kSensCols. S's rate rows are
+  // zero in the angle and U1 columns (f_sens_compact's structure), so are the outputs there.
   void rate_sens(const T x[kNx], const T* __restrict Srate, T* __restrict dR) const {
+    constexpr int ld = kSensCols;
     const T p = x[kPhiDot];
     const T q = x[kThetaDot];
     const T r = x[kPsiDot];
@@ -393,31 +415,17 @@ class QuadModel {
     const T j01 = a_phi_ * r, j02 = a_phi_ * q;
     const T j10 = a_theta_ * r, j12 = a_theta_ * p;
     const T j20 = a_psi_ * q, j21 = a_psi_ * p;
-    if constexpr (kRedPacked && ld == 12) {
-      using P = Pack<T, ld>;
-      P a0 = P::zero(), a1 = P::zero(), a2 = P::zero();
-      a0.fma(j01, sq);
-      a0.fma(j02, sr);
-      a1.fma(j10, sp);
-      a1.fma(j12, sr);
-      a2.fma(j20, sp);
-      a2.fma(j21, sq);
-      a0.store(o0);
-      a1.store(o1);
-      a2.store(o2);
-    } else {
-      for (int c = 0; c < 3; ++c) o0[c] = o1[c] = o2[c] = T(0);
-      o0[6] = o1[6] = o2[6] = T(0);
-      for (int c = 3; c < 6; ++c) {
-        o0[c] = j01 * sq[c] + j02 * sr[c];
-        o1[c] = j10 * sp[c] + j12 * sr[c];
-        o2[c] = j20 * sp[c] + j21 * sq[c];
-      }
-      for (int c = 7; c < kSensCols; ++c) {
-        o0[c] = j01 * sq[c] + j02 * sr[c];
-        o1[c] = j10 * sp[c] + j12 * sr[c];
-        o2[c] = j20 * sp[c] + j21 * sq[c];
-      }
+    for (int c = 0; c < 3; ++c) o0[c] = o1[c] = o2[c] = T(0);
+    o0[6] = o1[6] = o2[6] = T(0);
+    for (int c = 3; c < 6; ++c) {
+      o0[c] = j01 * sq[c] + j02 * sr[c];
+      o1[c] = j10 * sp[c] + j12 * sr[c];
+      o2[c] = j20 * sp[c] + j21 * sq[c];
+    }
+    for (int c = 7; c < kSensCols; ++c) {
+      o0[c] = j01 * sq[c] + j02 * sr[c];
+      o1[c] = j10 * sp[c] + j12 * sr[c];
+      o2[c] = j20 * sp[c] + j21 * sq[c];
     }
     o0[7] += inv_ixx_;
     o1[8] += inv_iyy_;

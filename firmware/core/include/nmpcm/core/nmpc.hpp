@@ -467,6 +467,54 @@ class Nmpc {
     }
   }
 
+  // The structural pattern of A on the reduced rows R (R = Integrator::reduced_row order, what
+  // configure() sets when red_ok_): A(i, j) can be nonzero only for i == j or when x_i reads
+  // x_j through a chain of the model's state_coupling (over one interval, every chain is
+  // taken); dense without state_coupling.
+  struct ReducedAPattern {
+    bool nz[dim(kSmallNr)][dim(kSmallNr)];
+    constexpr ReducedAPattern() : nz() {
+      bool reach[dim(kNx)][dim(kNx)] = {};  // reach[i][j]: x_i depends on x_j
+      for (int i = 0; i < kNx; ++i) {
+        for (int j = 0; j < kNx; ++j) {
+          if constexpr (HasStateCoupling<Model>::value) {
+            reach[i][j] = i == j || Model::state_coupling(i, j);
+          } else {
+            reach[i][j] = true;
+          }
+        }
+      }
+      for (int m = 0; m < kNx; ++m)  // transitive closure (Warshall)
+        for (int i = 0; i < kNx; ++i)
+          for (int j = 0; j < kNx; ++j) reach[i][j] = reach[i][j] || (reach[i][m] && reach[m][j]);
+      if constexpr (kReducedPossible) {
+        for (int i = 0; i < kSmallNr; ++i)
+          for (int j = 0; j < kSmallNr; ++j)
+            nz[i][j] = reach[Integrator::reduced_row(i)][Integrator::reduced_row(j)];
+      }
+    }
+  };
+
+  // G2 = A_k G on the reduced rows with the pattern and the row map known at compile time
+  // (linearize_and_condense_on's forward products when ab_reduced_): the same sums in the same
+  // order as the general loop (which skips the entries that are zero at run time; the
+  // structural zeros skipped here are among them, the others add exact zeros).
+  static void forward_reduced(const T* ABk, const T* G, T* G2) {
+    static constexpr ReducedAPattern pat{};
+    using PU = Pack<T, kNu>;
+#pragma GCC unroll 8
+    for (int i = 0; i < kSmallNr; ++i) {
+      PU acc = PU::zero();
+      const T* arow = ABk + Integrator::reduced_row(i) * kNw;
+#pragma GCC unroll 8
+      for (int m = 0; m < kSmallNr; ++m) {
+        if (!pat.nz[i][m]) continue;
+        acc.fma(arow[Integrator::reduced_row(m)], G + m * kNu);
+      }
+      acc.store(G2 + i * kNu);
+    }
+  }
+
   template <int nr>
   void linearize_and_condense_on(bool reduced) {
     const T ts = settings_.ts_s;
@@ -602,15 +650,24 @@ class Nmpc {
         }
         if (k < N_) {
           const T* ABk = AB_ + k * kNx * kNw;
-          for (int i = 0; i < nr; ++i) {
-            PU acc = PU::zero();
-            const T* arow = ABk + rel_[i] * kNw;
-            for (int m = 0; m < nr; ++m) {
-              const T a = arow[rel_[m]];
-              if (a == T(0)) continue;
-              acc.fma(a, G + m * kNu);
+          bool done = false;
+          if constexpr (kReducedPossible && nr == kSmallNr) {
+            if (ab_reduced_) {
+              forward_reduced(ABk, G, G2);
+              done = true;
             }
-            acc.store(G2 + i * kNu);
+          }
+          if (!done) {
+            for (int i = 0; i < nr; ++i) {
+              PU acc = PU::zero();
+              const T* arow = ABk + rel_[i] * kNw;
+              for (int m = 0; m < nr; ++m) {
+                const T a = arow[rel_[m]];
+                if (a == T(0)) continue;
+                acc.fma(a, G + m * kNu);
+              }
+              acc.store(G2 + i * kNu);
+            }
           }
           for (int i = 0; i < nr * kNu; ++i) G[i] = G2[i];
         }

@@ -495,6 +495,49 @@ class Nmpc {
     }
   };
 
+  // One step of the backward Lyapunov recursion on the reduced rows, L <- Qh + A' L A (Ar: A
+  // on R, LA: workspace), with A's structural pattern at compile time: the same sums in the
+  // same order as the general loops of linearize_and_condense_on (structural zeros skipped,
+  // the other zero entries add exact zeros). Where a Pack of kSmallNr is scalars (the
+  // Cortex-M7) L A is formed entry by entry over A's pattern too; with SSE by whole rows.
+  void lyapunov_reduced(const T* Ar, T* L, T* LA) const {
+    constexpr int nr = kSmallNr;
+    static constexpr ReducedAPattern pat{};
+    using PR = Pack<T, nr>;
+    if constexpr (PR::kVectorized) {
+      for (int r = 0; r < nr; ++r) {
+        PR acc = PR::zero();
+        const T* lr = L + r * nr;
+        for (int m = 0; m < nr; ++m) acc.fma(lr[m], Ar + m * nr);
+        acc.store(LA + r * nr);
+      }
+    } else {
+      for (int r = 0; r < nr; ++r) {
+        const T* lr = L + r * nr;
+#pragma GCC unroll 8
+        for (int c = 0; c < nr; ++c) {
+          T acc = T(0);
+#pragma GCC unroll 8
+          for (int m = 0; m < nr; ++m) {
+            if (pat.nz[m][c]) acc += lr[m] * Ar[m * nr + c];
+          }
+          LA[r * nr + c] = acc;
+        }
+      }
+    }
+#pragma GCC unroll 8
+    for (int r = 0; r < nr; ++r) {
+      PR acc = PR::zero();
+#pragma GCC unroll 8
+      for (int m = 0; m < nr; ++m) {
+        if (pat.nz[m][r]) acc.fma_from(r, Ar[m * nr + r], LA + m * nr);
+      }
+      T* lr = L + r * nr;
+      lr[r] = acc[r] + Qh_[Integrator::reduced_row(r)];
+      for (int c = r + 1; c < nr; ++c) lr[c] = L[c * nr + r] = acc[c];
+    }
+  }
+
   // G2 = A_k G on the reduced rows with the pattern and the row map known at compile time
   // (linearize_and_condense_on's forward products when ab_reduced_): the same sums in the same
   // order as the general loop (which skips the entries that are zero at run time; the
@@ -593,6 +636,12 @@ class Nmpc {
         for (int b = a + 1; b < kNu; ++b) hrow[b] = acc[b];  // the QP reads the upper triangle
       }
       if (i == 0) break;
+      if constexpr (kReducedPossible && nr == kSmallNr) {
+        if (ab_reduced_) {
+          lyapunov_reduced(Ar, L, LA);
+          continue;
+        }
+      }
       // LA = L * A by contiguous rows: LA[r][:] = sum_m L[r][m] A[m][:].
       for (int r = 0; r < nr; ++r) {
         PR acc = PR::zero();

@@ -470,10 +470,12 @@ class Nmpc {
   // The structural pattern of A on the reduced rows R (R = Integrator::reduced_row order, what
   // configure() sets when red_ok_): A(i, j) can be nonzero only for i == j or when x_i reads
   // x_j through a chain of the model's state_coupling (over one interval, every chain is
-  // taken); dense without state_coupling.
+  // taken); dense without state_coupling. An input column a of B on R is nonzero where the
+  // model's red_varies says so (an input with no kRedCol column: dense).
   struct ReducedAPattern {
     bool nz[dim(kSmallNr)][dim(kSmallNr)];
-    constexpr ReducedAPattern() : nz() {
+    bool gz[dim(kSmallNr)][dim(kNu)];  // pattern of G = Gamma_{k,n} on R (and of B)
+    constexpr ReducedAPattern() : nz(), gz() {
       bool reach[dim(kNx)][dim(kNx)] = {};  // reach[i][j]: x_i depends on x_j
       for (int i = 0; i < kNx; ++i) {
         for (int j = 0; j < kNx; ++j) {
@@ -491,6 +493,17 @@ class Nmpc {
         for (int i = 0; i < kSmallNr; ++i)
           for (int j = 0; j < kSmallNr; ++j)
             nz[i][j] = reach[Integrator::reduced_row(i)][Integrator::reduced_row(j)];
+        // B on R: row i (q or v row of acceleration row i % kRedQ) in input a's column where
+        // the model says that row varies (red_varies); G = A..A B: B's pattern through A's.
+        bool bz[dim(kSmallNr)][dim(kNu)] = {};
+        for (int j = 0; j < Model::kRedCols; ++j) {
+          const int a = Model::kSensCol[Model::kRedCol[j]] - kNx;
+          if (a < 0) continue;
+          for (int i = 0; i < kSmallNr; ++i) bz[i][a] = Model::red_varies(i % Model::kRedQ, j);
+        }
+        for (int i = 0; i < kSmallNr; ++i)
+          for (int a = 0; a < kNu; ++a)
+            for (int m = 0; m < kSmallNr; ++m) gz[i][a] = gz[i][a] || (nz[i][m] && bz[m][a]);
       }
     }
   };
@@ -545,17 +558,51 @@ class Nmpc {
   static void forward_reduced(const T* ABk, const T* G, T* G2) {
     static constexpr ReducedAPattern pat{};
     using PU = Pack<T, kNu>;
+    if constexpr (PU::kVectorized) {
+#pragma GCC unroll 8
+      for (int i = 0; i < kSmallNr; ++i) {
+        PU acc = PU::zero();
+        const T* arow = ABk + Integrator::reduced_row(i) * kNw;
+#pragma GCC unroll 8
+        for (int m = 0; m < kSmallNr; ++m) {
+          if (!pat.nz[i][m]) continue;
+          acc.fma(arow[Integrator::reduced_row(m)], G + m * kNu);
+        }
+        acc.store(G2 + i * kNu);
+      }
+    } else {  // scalar lanes: G's structural zeros skipped too
+#pragma GCC unroll 8
+      for (int i = 0; i < kSmallNr; ++i) {
+        const T* arow = ABk + Integrator::reduced_row(i) * kNw;
+#pragma GCC unroll 4
+        for (int a = 0; a < kNu; ++a) {
+          T acc = T(0);
+#pragma GCC unroll 8
+          for (int m = 0; m < kSmallNr; ++m) {
+            if (pat.nz[i][m] && pat.gz[m][a]) acc += arow[Integrator::reduced_row(m)] * G[m * kNu + a];
+          }
+          G2[i * kNu + a] = acc;
+        }
+      }
+    }
+  }
+
+  // The block H_{n,k-1} = G' LtB_{k-1} (rows n nu + b, b < nu; hblk: its first entry in H)
+  // with G's structural zeros skipped: the same sums in the same order as the general loop.
+  static void block_reduced(const T* G, const T* ltb, T* hblk) {
+    static constexpr ReducedAPattern pat{};
+    using PU = Pack<T, kNu>;
+    PU hb[dim(kNu)];
+    for (int b = 0; b < kNu; ++b) hb[b] = PU::zero();
 #pragma GCC unroll 8
     for (int i = 0; i < kSmallNr; ++i) {
-      PU acc = PU::zero();
-      const T* arow = ABk + Integrator::reduced_row(i) * kNw;
-#pragma GCC unroll 8
-      for (int m = 0; m < kSmallNr; ++m) {
-        if (!pat.nz[i][m]) continue;
-        acc.fma(arow[Integrator::reduced_row(m)], G + m * kNu);
+      const PU li = PU::load(ltb + i * kNu);
+#pragma GCC unroll 4
+      for (int b = 0; b < kNu; ++b) {
+        if (pat.gz[i][b]) hb[b].fma(G[i * kNu + b], li);
       }
-      acc.store(G2 + i * kNu);
     }
+    for (int b = 0; b < kNu; ++b) hb[b].store(hblk + b * kMaxVars);
   }
 
   template <int nr>
@@ -688,14 +735,24 @@ class Nmpc {
         if (k - 1 > n) {
           // Row b of the block (row n nu + b of H, upper triangle): sum_i G[i][b] LtB[i][:].
           const T* ltb = LtB_ + (k - 1) * kNu * kNx;
-          PU hb[dim(kNu)];
-          for (int b = 0; b < kNu; ++b) hb[b] = PU::zero();
-          for (int i = 0; i < nr; ++i) {
-            const PU li = PU::load(ltb + i * kNu);
-            const T* gi = G + i * kNu;
-            for (int b = 0; b < kNu; ++b) hb[b].fma(gi[b], li);
+          T* hblk = H + n * kNu * kMaxVars + (k - 1) * kNu;
+          bool done = false;
+          if constexpr (kReducedPossible && nr == kSmallNr) {
+            if (ab_reduced_) {
+              block_reduced(G, ltb, hblk);
+              done = true;
+            }
           }
-          for (int b = 0; b < kNu; ++b) hb[b].store(H + (n * kNu + b) * kMaxVars + (k - 1) * kNu);
+          if (!done) {
+            PU hb[dim(kNu)];
+            for (int b = 0; b < kNu; ++b) hb[b] = PU::zero();
+            for (int i = 0; i < nr; ++i) {
+              const PU li = PU::load(ltb + i * kNu);
+              const T* gi = G + i * kNu;
+              for (int b = 0; b < kNu; ++b) hb[b].fma(gi[b], li);
+            }
+            for (int b = 0; b < kNu; ++b) hb[b].store(hblk + b * kMaxVars);
+          }
         }
         if (k < N_) {
           const T* ABk = AB_ + k * kNx * kNw;

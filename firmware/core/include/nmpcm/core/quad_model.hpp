@@ -5,11 +5,26 @@
 #pragma once
 
 #include <cmath>
+#include <math.h>  // sincosf / sincos (GNU extension; _GNU_SOURCE on newlib)
 
 #include "nmpcm/core/pack.hpp"
 #include "nmpcm/core/quad_params.hpp"
 
 namespace nmpcm::core {
+
+// sin and cos of one angle with one range reduction where the C library has sincos (glibc;
+// newlib with _GNU_SOURCE: the cross builds define it); std::sin and std::cos otherwise.
+// (GCC forms the same call on glibc from a sin/cos pair by itself; newlib builds do not.)
+#if defined(__GLIBC__) || (defined(__NEWLIB__) && defined(_GNU_SOURCE))
+inline void sin_cos(float x, float* s, float* c) { ::sincosf(x, s, c); }
+inline void sin_cos(double x, double* s, double* c) { ::sincos(x, s, c); }
+#else
+template <typename T>
+inline void sin_cos(T x, T* s, T* c) {
+  *s = std::sin(x);
+  *c = std::cos(x);
+}
+#endif
 
 template <typename T>
 class QuadModel {
@@ -389,12 +404,9 @@ class QuadModel {
   struct Trig {
     T sph, cph, sth, cth, sps, cps;
     void compute(const T x[kNx]) {
-      sph = std::sin(x[kPhi]);
-      cph = std::cos(x[kPhi]);
-      sth = std::sin(x[kTheta]);
-      cth = std::cos(x[kTheta]);
-      sps = std::sin(x[kPsi]);
-      cps = std::cos(x[kPsi]);
+      sin_cos(x[kPhi], &sph, &cph);
+      sin_cos(x[kTheta], &sth, &cth);
+      sin_cos(x[kPsi], &sps, &cps);
     }
   };
 

@@ -278,8 +278,10 @@ TYPED_TEST(ModelTest, ReducedSensitivityRowsEqualFullRows) {
       int j = -1;
       for (int k = 0; k < M::kRedCols; ++k)
         if (M::kRedCol[k] == c) j = k;
-      if (j >= 0 && M::red_input_row(j) >= 0) dAr[M::red_input_row(j)] += m.red_input(jac, M::red_input_row(j));
-      for (int i = 0; i < M::kRedQ; ++i) EXPECT_EQ(dAr[i], dA[(M::kRedQRow[i]) * nc + c]) << i << "," << c;
+      if (j >= 0 && M::red_input_row(j) >= 0)
+        dAr[M::red_input_row(j)] += m.red_input(jac, M::red_input_row(j));
+      for (int i = 0; i < M::kRedQ; ++i)
+        EXPECT_EQ(dAr[i], dA[(M::kRedQRow[i]) * nc + c]) << i << "," << c;
     }
   }
 }

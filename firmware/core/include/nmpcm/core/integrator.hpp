@@ -141,7 +141,8 @@ class Rk4 {
       for (int j = 0; j < M::kRedCols; ++j) integrated = integrated || M::kRedCol[j] == c;
       if (integrated) continue;
       for (int r = 0; r < 2 * M::kRedQ; ++r)
-        AB[reduced_row<M>(r) * kNw + M::kSensCol[c]] = M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
+        AB[reduced_row<M>(r) * kNw + M::kSensCol[c]] =
+            M::kSensCol[c] == reduced_row<M>(r) ? T(1) : T(0);
     }
     const RedStep st{h, h2, h6, hh6};
     red_groups<M>(m, jac, st, AB, std::make_integer_sequence<int, red_group_count<M>()>{});

@@ -579,7 +579,8 @@ class Nmpc {
           T acc = T(0);
 #pragma GCC unroll 8
           for (int m = 0; m < kSmallNr; ++m) {
-            if (pat.nz[i][m] && pat.gz[m][a]) acc += arow[Integrator::reduced_row(m)] * G[m * kNu + a];
+            if (pat.nz[i][m] && pat.gz[m][a])
+              acc += arow[Integrator::reduced_row(m)] * G[m * kNu + a];
           }
           G2[i * kNu + a] = acc;
         }

@@ -588,6 +588,35 @@ class Nmpc {
     }
   }
 
+  // The feedback's recursions on the reduced rows with A's pattern at compile time (see
+  // forward_reduced): e_{k+1} = A_k e_k + gap_k on R, and lam2 += A_k' lam; the same sums in the
+  // same order as the general loops of solve_qp_on, the structural zeros' terms left out.
+  static void propagate_reduced(const T* AB, const T* gap, const T* ek, T* en) {
+    static constexpr ReducedAPattern pat{};
+#pragma GCC unroll 8
+    for (int i = 0; i < kSmallNr; ++i) {
+      const int r = Integrator::reduced_row(i);
+      T acc = gap[r];
+#pragma GCC unroll 8
+      for (int j = 0; j < kSmallNr; ++j) {
+        if (pat.nz[i][j]) acc += AB[r * kNw + Integrator::reduced_row(j)] * ek[Integrator::reduced_row(j)];
+      }
+      en[r] = acc;
+    }
+  }
+  static void adjoint_reduced(const T* AB, const T* lam, T* lam2) {
+    static constexpr ReducedAPattern pat{};
+#pragma GCC unroll 8
+    for (int i = 0; i < kSmallNr; ++i) {
+      const T l = lam[i];
+      const T* arow = AB + Integrator::reduced_row(i) * kNw;
+#pragma GCC unroll 8
+      for (int j = 0; j < kSmallNr; ++j) {
+        if (pat.nz[i][j]) lam2[j] += arow[Integrator::reduced_row(j)] * l;
+      }
+    }
+  }
+
   // The block H_{n,k-1} = G' LtB_{k-1} (rows n nu + b, b < nu; hblk: its first entry in H)
   // with G's structural zeros skipped: the same sums in the same order as the general loop.
   static void block_reduced(const T* G, const T* ltb, T* hblk) {
@@ -829,6 +858,12 @@ class Nmpc {
       const T* AB = AB_ + k * kNx * kNw;
       const T* ek = e_ + k * kNx;
       T* en = e_ + (k + 1) * kNx;
+      if constexpr (kReducedPossible && nr == kSmallNr) {
+        if (ab_reduced_) {
+          propagate_reduced(AB, gap_ + k * kNx, ek, en);
+          continue;
+        }
+      }
       for (int i = 0; i < nr; ++i) {
         const int r = rel[i];
         T acc = gap_[k * kNx + r];
@@ -859,10 +894,19 @@ class Nmpc {
       }
       if (n == 0) break;
       for (int j = 0; j < nr; ++j) lam2[j] = Qh_[rel[j]] * e_[n * kNx + rel[j]] + gx[rel[j]];
-      for (int i = 0; i < nr; ++i) {
-        const T l = lam[i];
-        const T* arow = AB + rel[i] * kNw;
-        for (int j = 0; j < nr; ++j) lam2[j] += arow[rel[j]] * l;
+      bool done = false;
+      if constexpr (kReducedPossible && nr == kSmallNr) {
+        if (ab_reduced_) {
+          adjoint_reduced(AB, lam, lam2);
+          done = true;
+        }
+      }
+      if (!done) {
+        for (int i = 0; i < nr; ++i) {
+          const T l = lam[i];
+          const T* arow = AB + rel[i] * kNw;
+          for (int j = 0; j < nr; ++j) lam2[j] += arow[rel[j]] * l;
+        }
       }
       for (int j = 0; j < nr; ++j) lam[j] = lam2[j];
     }

@@ -471,11 +471,13 @@ class Nmpc {
   // configure() sets when red_ok_): A(i, j) can be nonzero only for i == j or when x_i reads
   // x_j through a chain of the model's state_coupling (over one interval, every chain is
   // taken); dense without state_coupling. An input column a of B on R is nonzero where the
-  // model's red_varies says so (an input with no kRedCol column: dense).
+  // model's red_varies says so (an input with no kRedCol column has the identity's column in
+  // integrate_sens_reduced: zero).
   struct ReducedAPattern {
     bool nz[dim(kSmallNr)][dim(kSmallNr)];
-    bool gz[dim(kSmallNr)][dim(kNu)];  // pattern of G = Gamma_{k,n} on R (and of B)
-    constexpr ReducedAPattern() : nz(), gz() {
+    bool bz[dim(kSmallNr)][dim(kNu)];  // pattern of B on R
+    bool gz[dim(kSmallNr)][dim(kNu)];  // pattern of G = Gamma_{k,n} on R
+    constexpr ReducedAPattern() : nz(), bz(), gz() {
       bool reach[dim(kNx)][dim(kNx)] = {};  // reach[i][j]: x_i depends on x_j
       for (int i = 0; i < kNx; ++i) {
         for (int j = 0; j < kNx; ++j) {
@@ -495,7 +497,6 @@ class Nmpc {
             nz[i][j] = reach[Integrator::reduced_row(i)][Integrator::reduced_row(j)];
         // B on R: row i (q or v row of acceleration row i % kRedQ) in input a's column where
         // the model says that row varies (red_varies); G = A..A B: B's pattern through A's.
-        bool bz[dim(kSmallNr)][dim(kNu)] = {};
         for (int j = 0; j < Model::kRedCols; ++j) {
           const int a = Model::kSensCol[Model::kRedCol[j]] - kNx;
           if (a < 0) continue;
@@ -513,7 +514,9 @@ class Nmpc {
   // same order as the general loops of linearize_and_condense_on (structural zeros skipped,
   // the other zero entries add exact zeros). Where a Pack of kSmallNr is scalars (the
   // Cortex-M7) L A is formed entry by entry over A's pattern too; with SSE by whole rows.
-  void lyapunov_reduced(const T* Ar, T* L, T* LA) const {
+  // A(m, c): entry (m, c) of A on R.
+  template <class AOf>
+  __attribute__((always_inline)) void lyapunov_reduced(const AOf& A, T* L, T* LA) const {
     constexpr int nr = kSmallNr;
     static constexpr ReducedAPattern pat{};
     using PR = Pack<T, nr>;
@@ -521,7 +524,7 @@ class Nmpc {
       for (int r = 0; r < nr; ++r) {
         PR acc = PR::zero();
         const T* lr = L + r * nr;
-        for (int m = 0; m < nr; ++m) acc.fma(lr[m], Ar + m * nr);
+        for (int m = 0; m < nr; ++m) acc.fma(lr[m], A.row(m));
         acc.store(LA + r * nr);
       }
     } else {
@@ -532,7 +535,7 @@ class Nmpc {
           T acc = T(0);
 #pragma GCC unroll 8
           for (int m = 0; m < nr; ++m) {
-            if (pat.nz[m][c]) acc += lr[m] * Ar[m * nr + c];
+            if (pat.nz[m][c]) acc += lr[m] * A(m, c);
           }
           LA[r * nr + c] = acc;
         }
@@ -543,11 +546,61 @@ class Nmpc {
       PR acc = PR::zero();
 #pragma GCC unroll 8
       for (int m = 0; m < nr; ++m) {
-        if (pat.nz[m][r]) acc.fma_from(r, Ar[m * nr + r], LA + m * nr);
+        if (pat.nz[m][r]) acc.fma_from(r, A(m, r), LA + m * nr);
       }
       T* lr = L + r * nr;
       lr[r] = acc[r] + Qh_[Integrator::reduced_row(r)];
       for (int c = r + 1; c < nr; ++c) lr[c] = L[c * nr + r] = acc[c];
+    }
+  }
+
+  // A and B on R: gathered (Ar, Br: rows of nr and nu, what Packs of rows read), or read in
+  // place from stage i's [A B] with the reduced rows' map at compile time.
+  struct GatheredAB {
+    const T* Ar;
+    const T* Br;
+    T operator()(int m, int c) const { return Ar[m * kSmallNr + c]; }
+    const T* row(int m) const { return Ar + m * kSmallNr; }
+    T b(int r, int a) const { return Br[r * kNu + a]; }
+  };
+  struct InPlaceAB {
+    const T* AB;
+    T operator()(int m, int c) const {
+      return AB[Integrator::reduced_row(m) * kNw + Integrator::reduced_row(c)];
+    }
+    T b(int r, int a) const { return AB[Integrator::reduced_row(r) * kNw + kNx + a]; }
+  };
+
+  // L B (into ltb, transposed: nr x nu) and the diagonal block Rh + B' L B (upper triangle
+  // into hdiag, rows kMaxVars apart) on the reduced rows with scalar lanes (Pack<T, nu> not
+  // vectorised): B's structural zeros and the lower triangle left out; the same sums in the
+  // same order as the general loops.
+  void diag_block_reduced(const InPlaceAB& A, const T* L, T* ltb, T* hdiag) const {
+    constexpr int nr = kSmallNr;
+    static constexpr ReducedAPattern pat{};
+    for (int c = 0; c < nr; ++c) {
+      const T* lc = L + c * nr;
+#pragma GCC unroll 4
+      for (int a = 0; a < kNu; ++a) {
+        T acc = T(0);
+#pragma GCC unroll 8
+        for (int r = 0; r < nr; ++r) {
+          if (pat.bz[r][a]) acc += lc[r] * A.b(r, a);
+        }
+        ltb[c * kNu + a] = acc;
+      }
+    }
+#pragma GCC unroll 4
+    for (int a = 0; a < kNu; ++a) {
+#pragma GCC unroll 4
+      for (int b = a; b < kNu; ++b) {
+        T acc = a == b ? Rh_[a] : T(0);
+#pragma GCC unroll 8
+        for (int r = 0; r < nr; ++r) {
+          if (pat.bz[r][b]) acc += ltb[r * kNu + a] * A.b(r, b);
+        }
+        hdiag[a * kMaxVars + b] = acc;
+      }
     }
   }
 
@@ -689,6 +742,15 @@ class Nmpc {
     for (int i = 0; i < nr * nr; ++i) L[i] = T(0);
     for (int i = 0; i < nr; ++i) L[i * nr + i] = QhN_[rel_[i]];
     for (int i = N_ - 1; i >= 0; --i) {
+      if constexpr (kReducedPossible && nr == kSmallNr && !PU::kVectorized) {
+        if (ab_reduced_) {  // scalar lanes: everything in place, over the patterns
+          const InPlaceAB A{AB_ + i * kNx * kNw};
+          diag_block_reduced(A, L, LtB_ + i * kNu * kNx, H + i * kNu * kMaxVars + i * kNu);
+          if (i == 0) break;
+          lyapunov_reduced(A, L, LA);
+          continue;
+        }
+      }
       T Ar[dim(nr * nr)];
       T Br[dim(nr * kNu)];
       for (int r = 0; r < nr; ++r) {
@@ -715,7 +777,7 @@ class Nmpc {
       if (i == 0) break;
       if constexpr (kReducedPossible && nr == kSmallNr) {
         if (ab_reduced_) {
-          lyapunov_reduced(Ar, L, LA);
+          lyapunov_reduced(GatheredAB{Ar, Br}, L, LA);
           continue;
         }
       }
@@ -744,8 +806,10 @@ class Nmpc {
     // blocks H_{k-1,n} = B_{k-1}' L_k G and the soft rows sign * G[state] of stage k. G holds
     // the rows R only, compactly (row i for state rel_[i], the soft states are in R).
     T* Aqp = qp_.row_store();
-    T G[dim(nr * kNu)];
-    T G2[dim(nr * kNu)];
+    T Ga[dim(nr * kNu)];
+    T Gb[dim(nr * kNu)];
+    T* G = Ga;  // this stage's G; G2 receives the next (the two swap)
+    T* G2 = Gb;
     int soft_pos[dim(kMaxSoft)];
     for (int j = 0; j < ns_; ++j) {
       soft_pos[j] = 0;
@@ -805,7 +869,9 @@ class Nmpc {
               acc.store(G2 + i * kNu);
             }
           }
-          for (int i = 0; i < nr * kNu; ++i) G[i] = G2[i];
+          T* const t = G;
+          G = G2;
+          G2 = t;
         }
       }
     }

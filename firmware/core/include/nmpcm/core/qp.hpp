@@ -1078,40 +1078,53 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   return true;
 }
 
-// J = L^-T from the Cholesky factor in J_'s lower triangle (factorize()).
+// J = L^-T from the Cholesky factor in J_'s lower triangle (factorize()), with J's columns in
+// reverse order: J(v, c) = Linv(n-1-c, v), nonzero for c <= n-1-v (any column order gives
+// J'HJ = I). Then J'e_v, the d of a bound on z_v, is zero beyond column n-1-v: bounds added
+// from the last variable down (the NMPC's slacks, always at their bound 0, then late inputs)
+// need few or no rotations. H is gone from here on.
+//
+// Column v of Linv solves L x = e_v by forward substitution, x_i = (delta_iv - L(i, v..i-1)
+// x(v..i-1)) / L(i,i); it is row v of J (reversed). Four columns v0..v0+3 at a time, in the
+// scratch vectors w_, zs_, r_, d_: each row of L is read once for the four (dot4) and the
+// rows v0..v0+3 of L, which no later column needs, then take rows v0..v0+3 of J.
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::form_j() {
   const int n = n_;
-  // In-place inverse of L, column by column: column j of Linv solves L x = e_j by forward
-  // substitution, x_i = (delta_ij - L(i, j..i-1) x(j..i-1)) / L(i,i), with x in w_ (contiguous
-  // dot products with the rows of L) and x_i stored over L(i, j), which no later x needs.
-  for (int j = 0; j < n; ++j) {
-    for (int i = j; i < n; ++i) {
-      T* li = J_ + i * kMaxVars;
-      const int f = first_[i] > j ? first_[i] : j;  // L(i, k) = 0 for k < first_[i]
-      const T num = (i == j ? T(1) : T(0)) - dot(li + f, w_ + f, i - f);
-      const T x = num / li[i];
-      w_[i] = x;
-      li[j] = x;
+  T* const x[4] = {w_, zs_, r_, d_};
+  for (int v0 = 0; v0 < n; v0 += 4) {
+    const int b = n - v0 < 4 ? n - v0 : 4;  // columns in this block
+    // The block's own rows: x_c(i) = 0 for i < v0 + c.
+    for (int r = 0; r < b; ++r) {
+      const int i = v0 + r;
+      const T* li = J_ + i * kMaxVars;
+      for (int c = 0; c < 4; ++c) {
+        T s = c == r ? T(1) : T(0);
+        for (int k = v0 + c; k < i; ++k) s -= li[k] * x[c][k];
+        x[c][i] = c <= r ? s / li[i] : T(0);
+      }
     }
-  }
-  // J = Linv' (upper triangular) with its columns in reverse order: J(v, c) = Linv(n-1-c, v),
-  // nonzero for c <= n-1-v (any column order gives J'HJ = I). Then J'e_v, the d of a bound on
-  // z_v, is zero beyond column n-1-v: bounds added from the last variable down (the NMPC's
-  // slacks, always at their bound 0, then late inputs) need few or no rotations. H is gone
-  // from here on.
-  for (int i = 0; i < n; ++i) {
-    for (int j = i + 1; j < n; ++j) {
-      J(i, j) = J(j, i);
-      J(j, i) = T(0);
+    for (int i = v0 + b; i < n; ++i) {
+      const T* li = J_ + i * kMaxVars;
+      const int f = first_[i] > v0 ? first_[i] : v0;  // L(i, k) = 0 for k < first_[i]
+      if (f >= i) {  // nothing of the block's columns reaches row i (the NMPC's slacks)
+        x[0][i] = x[1][i] = x[2][i] = x[3][i] = T(0);
+        continue;
+      }
+      T dd[4];
+      dot4(x[0] + f, x[1] + f, x[2] + f, x[3] + f, li + f, i - f, dd);
+      const T lii = li[i];
+      x[0][i] = -dd[0] / lii;
+      x[1][i] = -dd[1] / lii;
+      x[2][i] = -dd[2] / lii;
+      x[3][i] = -dd[3] / lii;
     }
-  }
-  for (int i = 0; i < n; ++i) {
-    T* row = J_ + i * kMaxVars;
-    for (int c = 0, e = n - 1; c < e; ++c, --e) {
-      const T t = row[c];
-      row[c] = row[e];
-      row[e] = t;
+    for (int c = 0; c < b; ++c) {
+      const int v = v0 + c;
+      T* row = J_ + v * kMaxVars;
+      const T* xc = x[c];
+      for (int i = v; i < n; ++i) row[n - 1 - i] = xc[i];
+      for (int col = n - v; col < n; ++col) row[col] = T(0);
     }
   }
   j_is_l_ = false;

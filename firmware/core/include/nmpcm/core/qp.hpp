@@ -1337,33 +1337,27 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
   }
   for (int v = 0; v < n; ++v) state_[v] = 0;
   if (!worth) return false;
-  // Full symmetric square from the upper triangle, then rows and columns into perm_ order:
-  // M(i, j) = H(perm_[i], perm_[j]). Rows by cycles ("pull": position i takes the row at
-  // perm_[i]; state_ marks the done positions), columns through w_.
-  for (int i = 0; i < n; ++i)
-    for (int j = i + 1; j < n; ++j) J(j, i) = J(i, j);
-  for (int i0 = 0; i0 < n; ++i0) {
-    if (state_[i0] != 0 || perm_[i0] == i0) continue;
-    T* r0 = J_ + i0 * kMaxVars;
-    for (int c = 0; c < n; ++c) w_[c] = r0[c];
-    int i = i0;
-    for (;;) {
-      state_[i] = 1;
-      const int src = perm_[i];
-      if (src == i0) break;
-      T* ri = J_ + i * kMaxVars;
-      const T* rs = J_ + src * kMaxVars;
-      for (int c = 0; c < n; ++c) ri[c] = rs[c];
-      i = src;
+  // The upper triangle of M(i, j) = H(perm_[i], perm_[j]), all factorize() reads: H's upper
+  // triangle (diagonal included) packed by rows into R_ (free until the active set is built),
+  // first_[v] (free until factorize()) = where row v starts in it minus v, so H(a, b), a <= b,
+  // is R_[first_[a] + b]; then each entry of M gathered from there.
+  {
+    int off = 0;
+    for (int v = 0; v < n; ++v) {
+      first_[v] = static_cast<int16_t>(off - v);
+      const T* hv = J_ + v * kMaxVars;
+      for (int c = v; c < n; ++c) R_[off + c - v] = hv[c];
+      off += n - v;
     }
-    T* ri = J_ + i * kMaxVars;
-    for (int c = 0; c < n; ++c) ri[c] = w_[c];
   }
-  for (int v = 0; v < n; ++v) state_[v] = 0;
   for (int i = 0; i < n; ++i) {
-    T* ri = J_ + i * kMaxVars;
-    for (int c = 0; c < n; ++c) w_[c] = ri[perm_[c]];
-    for (int c = 0; c < n; ++c) ri[c] = w_[c];
+    T* mi = J_ + i * kMaxVars;
+    const int a = perm_[i];
+    const T* pa = R_ + first_[a];
+    for (int j = i; j < n; ++j) {
+      const int b = perm_[j];
+      mi[j] = b >= a ? pa[b] : R_[first_[b] + a];
+    }
   }
   return true;
 }

@@ -1477,28 +1477,39 @@ template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_eqp(const T* gw) {
   const int n = n_;
   const int q = q_;
-  // w_ = J' gw
+  // w_ = J' gw, four rows of J per pass over w_
   for (int j = 0; j < n; ++j) w_[j] = T(0);
-  for (int i = 0; i < n; ++i) {
-    const T gi = gw[i];
+  int i0 = 0;
+  for (; i0 + 4 <= n; i0 += 4) {
+    const T g0 = gw[i0], g1 = gw[i0 + 1], g2 = gw[i0 + 2], g3 = gw[i0 + 3];
+    if (g0 == T(0) && g1 == T(0) && g2 == T(0) && g3 == T(0)) continue;
+    const T* r0 = J_ + i0 * kMaxVars;
+    const T* r1 = r0 + kMaxVars;
+    const T* r2 = r1 + kMaxVars;
+    const T* r3 = r2 + kMaxVars;
+    for (int j = 0; j < n; ++j) w_[j] += (g0 * r0[j] + g1 * r1[j]) + (g2 * r2[j] + g3 * r3[j]);
+  }
+  for (; i0 < n; ++i0) {
+    const T gi = gw[i0];
     if (gi == T(0)) continue;
-    const T* row = J_ + i * kMaxVars;
+    const T* row = J_ + i0 * kMaxVars;
     for (int j = 0; j < n; ++j) w_[j] += gi * row[j];
   }
-  // v = R^-T b (forward substitution) into r_
+  // v = R^-T b (forward substitution; R's columns are contiguous) into r_
   for (int i = 0; i < q; ++i) {
-    T s = bound_value(act_id_[i], act_side_[i]);
-    for (int k = 0; k < i; ++k) s -= R(k, i) * r_[k];
+    const T s = bound_value(act_id_[i], act_side_[i]) - dot(R_ + i * (i + 1) / 2, r_, i);
     r_[i] = s / R(i, i);
   }
-  // z = J [v; -J2' gw]
-  for (int i = 0; i < n; ++i) {
-    const T* row = J_ + i * kMaxVars;
-    T s = T(0);
-    for (int j = 0; j < q; ++j) s += row[j] * r_[j];
-    for (int j = q; j < n; ++j) s -= row[j] * w_[j];
-    z_[i] = s;
+  // z = J y, y = [v; -J2' gw] (in zs_), four rows at a time
+  T* const y = zs_;
+  for (int j = 0; j < q; ++j) y[j] = r_[j];
+  for (int j = q; j < n; ++j) y[j] = -w_[j];
+  int iz = 0;
+  for (; iz + 4 <= n; iz += 4) {
+    const T* row = J_ + iz * kMaxVars;
+    dot4(row, row + kMaxVars, row + 2 * kMaxVars, row + 3 * kMaxVars, y, n, z_ + iz);
   }
+  for (; iz < n; ++iz) z_[iz] = dot(J_ + iz * kMaxVars, y, n);
   // u = R^-1 (v + J1' gw)
   for (int i = q - 1; i >= 0; --i) {
     T s = r_[i] + w_[i];

@@ -271,7 +271,7 @@ class DenseQp {
     if (id < n_) {
       const T* row = J_ + id * kMaxVars;
       if (side > 0) {
-        for (int j = 0; j < n_; ++j) d_[j] = row[j];
+        copy(d_, row, n_);
       } else {
         for (int j = 0; j < n_; ++j) d_[j] = -row[j];
       }
@@ -771,6 +771,32 @@ class DenseQp {
       d[c][0] = x0, d[c][1] = x1, d[c][2] = x2, d[c][3] = x3;
       d[c + 1][0] = y0, d[c + 1][1] = y1, d[c + 1][2] = y2, d[c + 1][3] = y3;
     }
+  }
+
+  // dst[0..len) = src[0..len) (no overlap). On the M7 (float) 8 floats per vldmia/vstmia pair:
+  // GCC copies one float per vldmia/vstmia.
+  static void copy(T* dst, const T* src, int len) {
+    int k = 0;
+#if NMPCM_QP_M7_VLDM
+    if constexpr (std::is_same_v<T, float>) {
+      int blocks = len >> 3;
+      if (blocks > 0) {
+        float* pd = dst;
+        const float* ps = src;
+        __asm__ volatile(
+            "1:\n\t"
+            "vldmia %[ps]!, {s0-s7}\n\t"
+            "vstmia %[pd]!, {s0-s7}\n\t"
+            "subs %[n], %[n], #1\n\t"
+            "bne 1b\n\t"
+            : [pd] "+r"(pd), [ps] "+r"(ps), [n] "+r"(blocks)
+            :
+            : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7");
+        k = (len >> 3) << 3;
+      }
+    }
+#endif
+    for (; k < len; ++k) dst[k] = src[k];
   }
 
   static constexpr T kZeros[kNv] = {};  // zero_sum() (read-only data, not RAM)
@@ -1345,8 +1371,7 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
     int off = 0;
     for (int v = 0; v < n; ++v) {
       first_[v] = static_cast<int16_t>(off - v);
-      const T* hv = J_ + v * kMaxVars;
-      for (int c = v; c < n; ++c) R_[off + c - v] = hv[c];
+      copy(R_ + off, J_ + v * kMaxVars + v, n - v);
       off += n - v;
     }
   }
@@ -1362,29 +1387,29 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
   return true;
 }
 
-// J's rows back to the variables' order: the row at position i belongs to variable perm_[i]
-// ("push" along the cycles, w_ holding the row in flight).
+// J's rows back to the variables' order: the row at position i belongs to variable perm_[i].
+// "Pull" along the cycles (each row copied once, w_ holding a cycle's first row) with the
+// inverse permutation in first_ (the envelope is not needed once J is formed).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::unpermute_rows() {
   const int n = n_;
-  for (int i0 = 0; i0 < n; ++i0) {
-    if (state_[i0] != 0 || perm_[i0] == i0) continue;
-    const T* r0 = J_ + i0 * kMaxVars;
-    for (int c = 0; c < n; ++c) w_[c] = r0[c];
-    state_[i0] = 1;
-    int j = perm_[i0];
-    while (j != i0) {
-      T* rj = J_ + j * kMaxVars;
-      for (int c = 0; c < n; ++c) {
-        const T t = rj[c];
-        rj[c] = w_[c];
-        w_[c] = t;
+  int16_t* const pos = first_;  // pos[v]: the position holding variable v's row
+  for (int i = 0; i < n; ++i) pos[perm_[i]] = static_cast<int16_t>(i);
+  for (int v0 = 0; v0 < n; ++v0) {
+    if (state_[v0] != 0 || pos[v0] == v0) continue;
+    copy(w_, J_ + v0 * kMaxVars, n);
+    int v = v0;
+    for (;;) {
+      state_[v] = 1;
+      const int src = pos[v];
+      T* const rv = J_ + v * kMaxVars;
+      if (src == v0) {
+        copy(rv, w_, n);
+        break;
       }
-      state_[j] = 1;
-      j = perm_[j];
+      copy(rv, J_ + src * kMaxVars, n);
+      v = src;
     }
-    T* ri = J_ + i0 * kMaxVars;
-    for (int c = 0; c < n; ++c) ri[c] = w_[c];
   }
   for (int v = 0; v < n; ++v) state_[v] = 0;
 }
@@ -1397,16 +1422,17 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_active(int id, int side, T m
   const int n = n_;
   const int q = q_;
   if (q >= n) return false;
+  // d_[jl + 1..n-1] = 0 (a bound re-added at its factorisation position: jl = q, no rotation).
+  int jl = n - 1;
+  while (jl > q && d_[jl] == T(0)) --jl;
+  T d1 = T(0);
+  for (int j = 0; j < q; ++j) d1 += d_[j] * d_[j];
   T d2 = T(0);
-  T dall = T(0);
-  for (int j = 0; j < n; ++j) {
-    const T dj2 = d_[j] * d_[j];
-    dall += dj2;
-    if (j >= q) d2 += dj2;
-  }
+  for (int j = q; j <= jl; ++j) d2 += d_[j] * d_[j];
+  const T dall = d1 + d2;
   const T dep = settings_.dependency_tol;
   if (!(d2 > dep * dep * dall)) return false;
-  for (int j = n - 1; j > q; --j) {
+  for (int j = jl; j > q; --j) {
     const T b = d_[j];
     if (b == T(0)) continue;
     const T a = d_[j - 1];

@@ -547,6 +547,11 @@ class DenseQp {
   // per pass; one sum per entry on the M7 and in the portable form, four lanes summed as
   // (l0 + l2) + (l1 + l3) with SSE.
   static void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
+    dot4x4p(a, b, b + kMaxVars, b + 2 * kMaxVars, b + 3 * kMaxVars, len, d);
+  }
+  // The same with the four b_c anywhere.
+  static void dot4x4p(const T* a, const T* bc0, const T* bc1, const T* bc2, const T* bc3, int len,
+                      T d[4][4]) {
     const T* a0 = a;
     const T* a1 = a + kMaxVars;
     const T* a2 = a1 + kMaxVars;
@@ -555,8 +560,8 @@ class DenseQp {
     if constexpr (std::is_same_v<T, float>) {
       typedef float V4 __attribute__((vector_size(16)));
       for (int c = 0; c < 4; c += 2) {
-        const float* b0 = b + c * kMaxVars;
-        const float* b1 = b0 + kMaxVars;
+        const float* b0 = c == 0 ? bc0 : bc2;
+        const float* b1 = c == 0 ? bc1 : bc3;
         const V4 zero = {0.0f, 0.0f, 0.0f, 0.0f};
         V4 x0 = zero, x1 = zero, x2 = zero, x3 = zero;  // rows 0..3 against b0
         V4 y0 = zero, y1 = zero, y2 = zero, y3 = zero;  // rows 0..3 against b1
@@ -600,8 +605,8 @@ class DenseQp {
     }
 #endif
     for (int c = 0; c < 4; c += 2) {
-      const T* b0 = b + c * kMaxVars;
-      const T* b1 = b0 + kMaxVars;
+      const T* b0 = c == 0 ? bc0 : bc2;
+      const T* b1 = c == 0 ? bc1 : bc3;
       T x0 = T(0), x1 = T(0), x2 = T(0), x3 = T(0);
       T y0 = T(0), y1 = T(0), y2 = T(0), y3 = T(0);
       int k = 0;
@@ -1130,7 +1135,35 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::form_j() {
         x[c][i] = c <= r ? s / li[i] : T(0);
       }
     }
-    for (int i = v0 + b; i < n; ++i) {
+    int i = v0 + b;
+    // Four rows i..i+3 at a time: the sums over [f, i) for the 4 x 4 (row, column) pairs from
+    // dot4x4p, then the terms within the four rows by forward substitution.
+    for (; i + 4 <= n; i += 4) {
+      const T* l0 = J_ + i * kMaxVars;
+      int f = first_[i];
+      for (int r = 1; r < 4; ++r) f = first_[i + r] < f ? first_[i + r] : f;
+      f = f > v0 ? f : v0;  // L(i + r, k) = 0 for k < f
+      T dd[4][4];  // dd[c][r]: L(i + r, f..i-1) x_c(f..i-1)
+      dot4x4p(l0 + f, x[0] + f, x[1] + f, x[2] + f, x[3] + f, i - f, dd);
+      const T* l1 = l0 + kMaxVars;
+      const T* l2 = l1 + kMaxVars;
+      const T* l3 = l2 + kMaxVars;
+      const T a00 = l0[i], a11 = l1[i + 1], a22 = l2[i + 2], a33 = l3[i + 3];
+      const T a10 = l1[i], a20 = l2[i], a21 = l2[i + 1];
+      const T a30 = l3[i], a31 = l3[i + 1], a32 = l3[i + 2];
+      for (int c = 0; c < 4; ++c) {
+        T* xc = x[c] + i;
+        const T y0 = -dd[c][0] / a00;
+        const T y1 = -(dd[c][1] + a10 * y0) / a11;
+        const T y2 = -(dd[c][2] + a20 * y0 + a21 * y1) / a22;
+        const T y3 = -(dd[c][3] + a30 * y0 + a31 * y1 + a32 * y2) / a33;
+        xc[0] = y0;
+        xc[1] = y1;
+        xc[2] = y2;
+        xc[3] = y3;
+      }
+    }
+    for (; i < n; ++i) {
       const T* li = J_ + i * kMaxVars;
       const int f = first_[i] > v0 ? first_[i] : v0;  // L(i, k) = 0 for k < first_[i]
       if (f >= i) {  // nothing of the block's columns reaches row i (the NMPC's slacks)
@@ -1149,7 +1182,7 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::form_j() {
       const int v = v0 + c;
       T* row = J_ + v * kMaxVars;
       const T* xc = x[c];
-      for (int i = v; i < n; ++i) row[n - 1 - i] = xc[i];
+      for (int k = v; k < n; ++k) row[n - 1 - k] = xc[k];
       for (int col = n - v; col < n; ++col) row[col] = T(0);
     }
   }
@@ -1353,8 +1386,10 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
     perm_[n - 1 - nb] = static_cast<int16_t>(v);
     ++nb;
   }
-  // A rotation costs ~n multiply-adds on J, the permutation ~3 n^2 moves.
-  const bool worth = rotations > 3 * static_cast<long>(n);
+  // A rotation costs ~n multiply-adds on J (~12 instructions per row on the M7); the
+  // permutation and moving J's rows back ~20 k instructions at n = 43 (measured on the M7):
+  // about as much as n / 2 rotations.
+  const bool worth = rotations > static_cast<long>(n / 2);
   if (worth) {
     int p = 0;
     for (int v = 0; v < n; ++v) {

@@ -838,8 +838,10 @@ class DenseQp {
   bool permute_for_bounds(int prev_q);
   void unpermute_rows();
   bool add_active(int id, int side, T multiplier);
-  void drop_active(int k);
-  void solve_eqp(const T* gw);
+  void drop_active(int k, bool rotate_w = false);
+  void eqp_gradient(const T* gw);
+  void eqp_multipliers();
+  void eqp_primal();
   bool drop_negative_multipliers(const T* gw, int max_iterations);
   QpStatus dual_iterations(int max_iterations);
   bool matrices_finite() const;
@@ -1493,28 +1495,36 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_active(int id, int side, T m
 }
 
 // Remove active constraint k: shift R's columns left and restore the
-// triangle with Givens rotations on its rows (and the same on J's columns).
+// triangle with Givens rotations on its rows (and the same on J's columns, and with
+// rotate_w on w_ = J' g of eqp_gradient()).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
-void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k) {
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k, bool rotate_w) {
   const int n = n_;
   const int q = q_;
   state_[act_id_[k]] = 0;
   // Shift R's columns left; the subdiagonal entry each shifted column gains (its old
-  // diagonal) does not fit the packed column and waits in w_[l].
+  // diagonal) does not fit the packed column and waits in zs_[l].
+  T* const sub = zs_;
   for (int l = k; l < q - 1; ++l) {
     for (int i = 0; i <= l; ++i) R(i, l) = R(i, l + 1);
-    w_[l] = R(l + 1, l + 1);
+    sub[l] = R(l + 1, l + 1);
     act_id_[l] = act_id_[l + 1];
     act_side_[l] = act_side_[l + 1];
     u_[l] = u_[l + 1];
   }
   for (int l = k; l < q - 1; ++l) {
     const T a = R(l, l);
-    const T b = w_[l];
+    const T b = sub[l];
     if (b == T(0)) continue;
     T c, s, h;
     givens(a, b, &c, &s, &h);
     R(l, l) = h;
+    if (rotate_w) {
+      const T t1 = w_[l];
+      const T t2 = w_[l + 1];
+      w_[l] = c * t1 + s * t2;
+      w_[l + 1] = c * t2 - s * t1;
+    }
     for (int col = l + 1; col < q - 1; ++col) {
       const T t1 = R(l, col);
       const T t2 = R(l + 1, col);
@@ -1532,12 +1542,13 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k) {
   q_ = q - 1;
 }
 
-// Minimiser of the equality-constrained problem on the active set, and its
-// multipliers: z = J1 R^-T b - J2 J2' gw, R u = R^-T b + J1' gw.
+// Minimiser of the equality-constrained problem on the active set and its multipliers,
+//   z = J1 R^-T b - J2 J2' gw,  R u = R^-T b + J1' gw,
+// in three parts: w_ = J' gw (eqp_gradient; drop_active(k, true) keeps it), v = R^-T b
+// and u (eqp_multipliers, O(q^2)), z (eqp_primal).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
-void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_eqp(const T* gw) {
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_gradient(const T* gw) {
   const int n = n_;
-  const int q = q_;
   // w_ = J' gw, four rows of J per pass over w_
   for (int j = 0; j < n; ++j) w_[j] = T(0);
   int i0 = 0;
@@ -1556,21 +1567,16 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_eqp(const T* gw) {
     const T* row = J_ + i0 * kMaxVars;
     for (int j = 0; j < n; ++j) w_[j] += gi * row[j];
   }
+}
+
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_multipliers() {
+  const int q = q_;
   // v = R^-T b (forward substitution; R's columns are contiguous) into r_
   for (int i = 0; i < q; ++i) {
     const T s = bound_value(act_id_[i], act_side_[i]) - dot(R_ + i * (i + 1) / 2, r_, i);
     r_[i] = s / R(i, i);
   }
-  // z = J y, y = [v; -J2' gw] (in zs_), four rows at a time
-  T* const y = zs_;
-  for (int j = 0; j < q; ++j) y[j] = r_[j];
-  for (int j = q; j < n; ++j) y[j] = -w_[j];
-  int iz = 0;
-  for (; iz + 4 <= n; iz += 4) {
-    const T* row = J_ + iz * kMaxVars;
-    dot4(row, row + kMaxVars, row + 2 * kMaxVars, row + 3 * kMaxVars, y, n, z_ + iz);
-  }
-  for (; iz < n; ++iz) z_[iz] = dot(J_ + iz * kMaxVars, y, n);
   // u = R^-1 (v + J1' gw)
   for (int i = q - 1; i >= 0; --i) {
     T s = r_[i] + w_[i];
@@ -1583,8 +1589,11 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_eqp(const T* gw) {
 // and re-solve until none is negative. False when the iteration limit hits.
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_negative_multipliers(const T* gw, int max_iterations) {
+  // J' gw once: a drop rotates it with J's columns, so each re-solve is O(q^2) (z only at
+  // the end).
+  eqp_gradient(gw);
   for (;;) {
-    solve_eqp(gw);
+    eqp_multipliers();
     int worst = -1;
     T worst_u = T(0);
     for (int k = 0; k < q_; ++k) {
@@ -1594,11 +1603,29 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_negative_multipliers(const 
         worst = k;
       }
     }
-    if (worst < 0) return true;
-    if (iterations_ >= max_iterations) return false;
-    drop_active(worst);
+    if (worst < 0 || iterations_ >= max_iterations) {
+      eqp_primal();
+      return worst < 0;
+    }
+    drop_active(worst, true);
     ++iterations_;
   }
+}
+
+// z = J y, y = [v; -J2' gw] (v in r_ from eqp_multipliers(), y in zs_), four rows at a time.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_primal() {
+  const int n = n_;
+  const int q = q_;
+  T* const y = zs_;
+  for (int j = 0; j < q; ++j) y[j] = r_[j];
+  for (int j = q; j < n; ++j) y[j] = -w_[j];
+  int iz = 0;
+  for (; iz + 4 <= n; iz += 4) {
+    const T* row = J_ + iz * kMaxVars;
+    dot4(row, row + kMaxVars, row + 2 * kMaxVars, row + 3 * kMaxVars, y, n, z_ + iz);
+  }
+  for (; iz < n; ++iz) z_[iz] = dot(J_ + iz * kMaxVars, y, n);
 }
 
 // Goldfarb-Idnani iterations from a dual-feasible start (z_, u_ solve the

@@ -1140,29 +1140,32 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::form_j() {
     int i = v0 + b;
     // Four rows i..i+3 at a time: the sums over [f, i) for the 4 x 4 (row, column) pairs from
     // dot4x4p, then the terms within the four rows by forward substitution.
-    for (; i + 4 <= n; i += 4) {
-      const T* l0 = J_ + i * kMaxVars;
-      int f = first_[i];
-      for (int r = 1; r < 4; ++r) f = first_[i + r] < f ? first_[i + r] : f;
-      f = f > v0 ? f : v0;  // L(i + r, k) = 0 for k < f
-      T dd[4][4];  // dd[c][r]: L(i + r, f..i-1) x_c(f..i-1)
-      dot4x4p(l0 + f, x[0] + f, x[1] + f, x[2] + f, x[3] + f, i - f, dd);
-      const T* l1 = l0 + kMaxVars;
-      const T* l2 = l1 + kMaxVars;
-      const T* l3 = l2 + kMaxVars;
-      const T a00 = l0[i], a11 = l1[i + 1], a22 = l2[i + 2], a33 = l3[i + 3];
-      const T a10 = l1[i], a20 = l2[i], a21 = l2[i + 1];
-      const T a30 = l3[i], a31 = l3[i + 1], a32 = l3[i + 2];
-      for (int c = 0; c < 4; ++c) {
-        T* xc = x[c] + i;
-        const T y0 = -dd[c][0] / a00;
-        const T y1 = -(dd[c][1] + a10 * y0) / a11;
-        const T y2 = -(dd[c][2] + a20 * y0 + a21 * y1) / a22;
-        const T y3 = -(dd[c][3] + a30 * y0 + a31 * y1 + a32 * y2) / a33;
-        xc[0] = y0;
-        xc[1] = y1;
-        xc[2] = y2;
-        xc[3] = y3;
+    // (Only with four rows below a full block: kMaxVars >= 8.)
+    if constexpr (kMaxVars >= 8) {
+      for (; i + 4 <= n; i += 4) {
+        const T* l0 = J_ + i * kMaxVars;
+        int f = first_[i];
+        for (int r = 1; r < 4; ++r) f = first_[i + r] < f ? first_[i + r] : f;
+        f = f > v0 ? f : v0;  // L(i + r, k) = 0 for k < f
+        T dd[4][4];  // dd[c][r]: L(i + r, f..i-1) x_c(f..i-1)
+        dot4x4p(l0 + f, x[0] + f, x[1] + f, x[2] + f, x[3] + f, i - f, dd);
+        const T* l1 = l0 + kMaxVars;
+        const T* l2 = l1 + kMaxVars;
+        const T* l3 = l2 + kMaxVars;
+        const T a00 = l0[i], a11 = l1[i + 1], a22 = l2[i + 2], a33 = l3[i + 3];
+        const T a10 = l1[i], a20 = l2[i], a21 = l2[i + 1];
+        const T a30 = l3[i], a31 = l3[i + 1], a32 = l3[i + 2];
+        for (int c = 0; c < 4; ++c) {
+          T* xc = x[c] + i;
+          const T y0 = -dd[c][0] / a00;
+          const T y1 = -(dd[c][1] + a10 * y0) / a11;
+          const T y2 = -(dd[c][2] + a20 * y0 + a21 * y1) / a22;
+          const T y3 = -(dd[c][3] + a30 * y0 + a31 * y1 + a32 * y2) / a33;
+          xc[0] = y0;
+          xc[1] = y1;
+          xc[2] = y2;
+          xc[3] = y3;
+        }
       }
     }
     for (; i < n; ++i) {

@@ -838,6 +838,7 @@ class DenseQp {
   bool permute_for_bounds(int prev_q);
   void unpermute_rows();
   bool add_active(int id, int side, T multiplier);
+  bool add_tail_bound(int id, int side);
   void drop_active(int k, bool rotate_w = false);
   void eqp_gradient(const T* gw);
   void eqp_multipliers();
@@ -1419,9 +1420,17 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
     T* mi = J_ + i * kMaxVars;
     const int a = perm_[i];
     const T* pa = R_ + first_[a];
-    for (int j = i; j < n; ++j) {
-      const int b = perm_[j];
-      mi[j] = b >= a ? pa[b] : R_[first_[b] + a];
+    int j = i;
+    while (j < n) {  // runs of b >= a (row a of H's upper triangle) and b < a (column a)
+      for (int b = perm_[j]; b >= a; b = perm_[j]) {
+        mi[j] = pa[b];
+        if (++j == n) break;
+      }
+      if (j == n) break;
+      for (int b = perm_[j]; b < a; b = perm_[j]) {
+        mi[j] = R_[first_[b] + a];
+        if (++j == n) break;
+      }
     }
   }
   return true;
@@ -1492,6 +1501,32 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_active(int id, int side, T m
   act_id_[q] = static_cast<int16_t>(id);
   act_side_[q] = static_cast<int8_t>(side);
   u_[q] = multiplier;
+  state_[id] = static_cast<int8_t>(side);
+  q_ = q + 1;
+  return true;
+}
+
+// add_active(id, side, 0) for a bound whose d = side J'e_id is zero beyond column q_ (J as
+// form_j() left it, the bound's variable at factorisation position n-1-q_): no rotation, so
+// only d's first q_ + 1 entries are read, straight from J's row.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_tail_bound(int id, int side) {
+  const int q = q_;
+  if (q >= n_) return false;
+  const T* row = J_ + id * kMaxVars;
+  const T d1 = dot(row, row, q);
+  const T d2 = row[q] * row[q];
+  const T dep = settings_.dependency_tol;
+  if (!(d2 > dep * dep * (d1 + d2))) return false;
+  T* const rq = R_ + q * (q + 1) / 2;  // R(0..q, q)
+  if (side > 0) {
+    copy(rq, row, q + 1);
+  } else {
+    for (int i = 0; i <= q; ++i) rq[i] = -row[i];
+  }
+  act_id_[q] = static_cast<int16_t>(id);
+  act_side_[q] = static_cast<int8_t>(side);
+  u_[q] = T(0);
   state_[id] = static_cast<int8_t>(side);
   q_ = q + 1;
   return true;
@@ -1761,9 +1796,11 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   // Factorise (unless H is unchanged since the last factorisation: any J with J'HJ = I is a
   // valid start, so the rotated J of the last solve is reused); a singular H gets the
   // proximal term eps I.
+  bool permuted = false;  // J's rows were permuted back: first_[v] is v's position
+  bool fresh_j = false;   // J as form_j() left it (no rotation yet)
   if (h_is_input_) {
     j_is_l_ = false;
-    const bool permuted = permute_for_bounds(prev_q);
+    permuted = permute_for_bounds(prev_q);
     T* hdiag = R_;  // diag(H), for a retry with a shift
     for (int i = 0; i < n; ++i) hdiag[i] = J_[i * kMaxVars + i];
     prox_eps_ = T(0);
@@ -1790,6 +1827,7 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
     if (permuted) {
       form_j();
       unpermute_rows();
+      fresh_j = true;
     }
     h_is_input_ = false;
     factor_bad_ = false;
@@ -1799,6 +1837,7 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   if (j_is_l_) {
     if (!regularized_ && collect_pending(prev_q)) return prepare_status_ = QpStatus::kOptimal;
     form_j();
+    fresh_j = true;
   }
 
   // The previous active set, in place (entry k is read before add_active() writes entry
@@ -1806,16 +1845,32 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   // bounds are not known yet: solve() drops a re-added row whose side is now infinite.
   // Bounds first, from the last variable down (cheap with the factorisation's column order),
   // then the rows in their previous order (insertion sort: stable, q is small).
+  // While every add so far was a bound at factorisation position n-1-q_ (the order
+  // permute_for_bounds() set up; without a permutation the last variables, the NMPC's
+  // slacks) J has not been rotated and the next such bound needs no rotation either.
+  bool tail = fresh_j;
+  const auto at_tail = [&](int id) {
+    if (!tail || id >= n) return tail = false;
+    return tail = (permuted ? first_[id] : id) == n - 1 - q_;
+  };
   for (int k = 0; k < prev_q; ++k) {
     const int id = act_id_[k];
     const int side = act_side_[k];
     if (id >= n + m || state_[id] != 0) continue;
     if (id < n && !std::isfinite(bound_value(id, side))) continue;
+    if (at_tail(id)) {
+      add_tail_bound(id, side);
+      continue;
+    }
     compute_d(id, side);
     add_active(id, side, T(0));
   }
   for (int id = n - 1; id >= 0; --id) {
     if (state_[id] != 0 || !is_equality(id) || !std::isfinite(lb_[id])) continue;
+    if (at_tail(id)) {
+      add_tail_bound(id, 1);
+      continue;
+    }
     compute_d(id, 1);
     add_active(id, 1, T(0));  // a dependent one is checked as a violated bound later
   }

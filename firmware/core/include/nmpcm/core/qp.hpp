@@ -804,6 +804,67 @@ class DenseQp {
     for (; k < len; ++k) dst[k] = src[k];
   }
 
+  // w[k] += g[0] r0[k] + g[1] r1[k] + g[2] r2[k] + g[3] r3[k] for k < len, accumulated in that
+  // order (one fma chain per entry). On the M7 (float) 4-float chunks with one vldmia per row
+  // and one vldmia/vstmia of w: 24 instructions per 16 multiply-adds.
+  static void axpy4(T* w, const T* r0, const T* r1, const T* r2, const T* r3, const T g[4],
+                    int len) {
+    int k = 0;
+#if NMPCM_QP_M7_VLDM
+    if constexpr (std::is_same_v<T, float>) {
+      int blocks = len >> 2;
+      if (blocks > 0) {
+        float* pw = w;
+        const float* p0 = r0;
+        const float* p1 = r1;
+        const float* p2 = r2;
+        const float* p3 = r3;
+        __asm__ volatile(
+            "vldmia %[g], {s24-s27}\n\t"
+            "1:\n\t"
+            "vldmia %[pw], {s4-s7}\n\t"
+            "vldmia %[p0]!, {s8-s11}\n\t"
+            "vldmia %[p1]!, {s12-s15}\n\t"
+            "vfma.f32 s4, s8, s24\n\t"
+            "vfma.f32 s5, s9, s24\n\t"
+            "vfma.f32 s6, s10, s24\n\t"
+            "vfma.f32 s7, s11, s24\n\t"
+            "vldmia %[p2]!, {s16-s19}\n\t"
+            "vfma.f32 s4, s12, s25\n\t"
+            "vfma.f32 s5, s13, s25\n\t"
+            "vfma.f32 s6, s14, s25\n\t"
+            "vfma.f32 s7, s15, s25\n\t"
+            "vldmia %[p3]!, {s8-s11}\n\t"
+            "vfma.f32 s4, s16, s26\n\t"
+            "vfma.f32 s5, s17, s26\n\t"
+            "vfma.f32 s6, s18, s26\n\t"
+            "vfma.f32 s7, s19, s26\n\t"
+            "vfma.f32 s4, s8, s27\n\t"
+            "vfma.f32 s5, s9, s27\n\t"
+            "vfma.f32 s6, s10, s27\n\t"
+            "vfma.f32 s7, s11, s27\n\t"
+            "vstmia %[pw]!, {s4-s7}\n\t"
+            "subs %[n], %[n], #1\n\t"
+            "bne 1b\n\t"
+            : [pw] "+r"(pw), [p0] "+r"(p0), [p1] "+r"(p1), [p2] "+r"(p2), [p3] "+r"(p3),
+              [n] "+r"(blocks)
+            : [g] "r"(g)
+            : "cc", "memory", "s4", "s5", "s6", "s7", "s8", "s9", "s10", "s11", "s12", "s13",
+              "s14", "s15", "s16", "s17", "s18", "s19", "s24", "s25", "s26", "s27");
+        k = (len >> 2) << 2;
+      }
+    }
+#endif
+    for (; k < len; ++k) {
+      T a = w[k];
+      a += g[0] * r0[k];
+      a += g[1] * r1[k];
+      a += g[2] * r2[k];
+      a += g[3] * r3[k];
+      w[k] = a;
+    }
+  }
+
   static constexpr T kZeros[kNv] = {};  // zero_sum() (read-only data, not RAM)
 
   // The sum of a[k] * 0 over len entries: 0 when all are finite, NaN otherwise (entries may be
@@ -1591,13 +1652,10 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_gradient(const T* gw) {
   for (int j = 0; j < n; ++j) w_[j] = T(0);
   int i0 = 0;
   for (; i0 + 4 <= n; i0 += 4) {
-    const T g0 = gw[i0], g1 = gw[i0 + 1], g2 = gw[i0 + 2], g3 = gw[i0 + 3];
-    if (g0 == T(0) && g1 == T(0) && g2 == T(0) && g3 == T(0)) continue;
+    const T* g4 = gw + i0;
+    if (g4[0] == T(0) && g4[1] == T(0) && g4[2] == T(0) && g4[3] == T(0)) continue;
     const T* r0 = J_ + i0 * kMaxVars;
-    const T* r1 = r0 + kMaxVars;
-    const T* r2 = r1 + kMaxVars;
-    const T* r3 = r2 + kMaxVars;
-    for (int j = 0; j < n; ++j) w_[j] += (g0 * r0[j] + g1 * r1[j]) + (g2 * r2[j] + g3 * r3[j]);
+    axpy4(w_, r0, r0 + kMaxVars, r0 + 2 * kMaxVars, r0 + 3 * kMaxVars, g4, n);
   }
   for (; i0 < n; ++i0) {
     const T gi = gw[i0];

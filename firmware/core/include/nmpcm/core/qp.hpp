@@ -1280,10 +1280,7 @@ int DenseQp<T, kMaxVars, kMaxCons, kRowStore>::most_violated(int* p_side, T* p_s
   }
   for (int j = 0; j < m; ++j) {
     if (state_[n + j] != 0) continue;
-    const T* a = rows_ + row_off_[j];
-    const int len = row_len_[j];
-    T v = T(0);
-    for (int i = 0; i < len; ++i) v += a[i] * z_[i];
+    const T v = dot(rows_ + row_off_[j], z_, row_len_[j]);
     const int e = row_col_[j];
     const T ze = e >= 0 ? z_[e] : T(0);
     const T s_lo = v + row_clo_[j] * ze - lbA_[j];

@@ -1395,12 +1395,58 @@ template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_pending() {
   const int n = n_;
   const T* hdiag = R_;
-  for (int i = 0; i < n; ++i) {
+  // L y = -g, four rows at a time: their sums over [f, i) from dot4 (L is stored as 0 outside
+  // the envelope), then the terms within the four rows.
+  int i = 0;
+  if constexpr (kMaxVars >= 4) {  // (four rows need n >= 4)
+    for (; i + 4 <= n; i += 4) {
+      const T* l0 = J_ + i * kMaxVars;
+      const T* l1 = l0 + kMaxVars;
+      const T* l2 = l1 + kMaxVars;
+      const T* l3 = l2 + kMaxVars;
+      int f = first_[i];
+      for (int r = 1; r < 4; ++r) f = first_[i + r] < f ? first_[i + r] : f;
+      T dd[4];
+      dot4(l0 + f, l1 + f, l2 + f, l3 + f, z_ + f, i - f, dd);
+      const T y0 = (-g_[i] - dd[0]) / l0[i];
+      const T y1 = (-g_[i + 1] - dd[1] - l1[i] * y0) / l1[i + 1];
+      const T y2 = (-g_[i + 2] - dd[2] - l2[i] * y0 - l2[i + 1] * y1) / l2[i + 2];
+      const T y3 = (-g_[i + 3] - dd[3] - l3[i] * y0 - l3[i + 1] * y1 - l3[i + 2] * y2) / l3[i + 3];
+      z_[i] = y0;
+      z_[i + 1] = y1;
+      z_[i + 2] = y2;
+      z_[i + 3] = y3;
+    }
+  }
+  for (; i < n; ++i) {
     const T* li = J_ + i * kMaxVars;
     const int f = first_[i];
     z_[i] = (-g_[i] - dot(li + f, z_ + f, i - f)) / li[i];
   }
-  for (int i = n - 1; i >= 0; --i) {
+  // L' z = y from the last row up, four rows at a time: the four unknowns, then their
+  // columns' terms subtracted from the entries before them in one axpy4 pass.
+  i = n - 1;
+  if constexpr (kMaxVars >= 4) {
+    for (; i >= 3; i -= 4) {
+      const T* l3 = J_ + i * kMaxVars;
+      const T* l2 = l3 - kMaxVars;
+      const T* l1 = l2 - kMaxVars;
+      const T* l0 = l1 - kMaxVars;
+      const T x3 = z_[i] / l3[i];
+      const T x2 = (z_[i - 1] - l3[i - 1] * x3) / l2[i - 1];
+      const T x1 = (z_[i - 2] - l3[i - 2] * x3 - l2[i - 2] * x2) / l1[i - 2];
+      const T x0 = (z_[i - 3] - l3[i - 3] * x3 - l2[i - 3] * x2 - l1[i - 3] * x1) / l0[i - 3];
+      z_[i] = x3;
+      z_[i - 1] = x2;
+      z_[i - 2] = x1;
+      z_[i - 3] = x0;
+      int f = first_[i];
+      for (int r = 1; r < 4; ++r) f = first_[i - r] < f ? first_[i - r] : f;
+      const T neg[4] = {-x3, -x2, -x1, -x0};
+      if (f < i - 3) axpy4(z_ + f, l3 + f, l2 + f, l1 + f, l0 + f, neg, i - 3 - f);
+    }
+  }
+  for (; i >= 0; --i) {
     const T* li = J_ + i * kMaxVars;
     const T x = z_[i] / li[i];
     z_[i] = x;

@@ -1711,15 +1711,60 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_gradient(const T* gw) {
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_multipliers() {
   const int q = q_;
-  // v = R^-T b (forward substitution; R's columns are contiguous) into r_
-  for (int i = 0; i < q; ++i) {
+  // v = R^-T b (forward substitution; R's columns are contiguous) into r_, four columns at a
+  // time: their sums over the entries before them from dot4, then the terms among the four.
+  int i = 0;
+  if constexpr (kMaxVars >= 4) {
+    for (; i + 4 <= q; i += 4) {
+      const T* c0 = R_ + i * (i + 1) / 2;  // R(0..i, i)
+      const T* c1 = c0 + i + 1;
+      const T* c2 = c1 + i + 2;
+      const T* c3 = c2 + i + 3;
+      T dd[4];
+      dot4(c0, c1, c2, c3, r_, i, dd);
+      const T v0 = (bound_value(act_id_[i], act_side_[i]) - dd[0]) / c0[i];
+      const T v1 = (bound_value(act_id_[i + 1], act_side_[i + 1]) - dd[1] - c1[i] * v0) /
+                   c1[i + 1];
+      const T v2 = (bound_value(act_id_[i + 2], act_side_[i + 2]) - dd[2] - c2[i] * v0 -
+                    c2[i + 1] * v1) / c2[i + 2];
+      const T v3 = (bound_value(act_id_[i + 3], act_side_[i + 3]) - dd[3] - c3[i] * v0 -
+                    c3[i + 1] * v1 - c3[i + 2] * v2) / c3[i + 3];
+      r_[i] = v0;
+      r_[i + 1] = v1;
+      r_[i + 2] = v2;
+      r_[i + 3] = v3;
+    }
+  }
+  for (; i < q; ++i) {
     const T s = bound_value(act_id_[i], act_side_[i]) - dot(R_ + i * (i + 1) / 2, r_, i);
     r_[i] = s / R(i, i);
   }
-  // u = R^-1 (v + J1' gw)
-  for (int i = q - 1; i >= 0; --i) {
-    T s = r_[i] + w_[i];
-    for (int k = i + 1; k < q; ++k) s -= R(i, k) * u_[k];
+  // u = R^-1 (v + J1' gw) from the last entry up, by columns: four unknowns, then their
+  // columns' terms subtracted from the entries before them in one axpy4 pass.
+  for (int k = 0; k < q; ++k) u_[k] = r_[k] + w_[k];
+  i = q - 1;
+  if constexpr (kMaxVars >= 4) {
+    for (; i >= 3; i -= 4) {
+      const T* c3 = R_ + i * (i + 1) / 2;  // R(0..i, i)
+      const T* c2 = c3 - i;
+      const T* c1 = c2 - (i - 1);
+      const T* c0 = c1 - (i - 2);
+      const T x3 = u_[i] / c3[i];
+      const T x2 = (u_[i - 1] - c3[i - 1] * x3) / c2[i - 1];
+      const T x1 = (u_[i - 2] - c3[i - 2] * x3 - c2[i - 2] * x2) / c1[i - 2];
+      const T x0 = (u_[i - 3] - c3[i - 3] * x3 - c2[i - 3] * x2 - c1[i - 3] * x1) / c0[i - 3];
+      u_[i] = x3;
+      u_[i - 1] = x2;
+      u_[i - 2] = x1;
+      u_[i - 3] = x0;
+      const T neg[4] = {-x3, -x2, -x1, -x0};
+      if (i > 3) axpy4(u_, c3, c2, c1, c0, neg, i - 3);
+    }
+  }
+  const int top = i;  // columns above top are subtracted already
+  for (; i >= 0; --i) {
+    T s = u_[i];
+    for (int k = i + 1; k <= top; ++k) s -= R(i, k) * u_[k];
     u_[i] = s / R(i, i);
   }
 }

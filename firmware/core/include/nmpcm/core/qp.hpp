@@ -1654,24 +1654,12 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k, bool rotate_w
     act_side_[l] = act_side_[l + 1];
     u_[l] = u_[l + 1];
   }
-  // The rotations (c, s) in r_ and d_ (free here: both are formed again before their next
-  // use), J's columns rotated after R in one pass per row (the same rotations in the same
-  // order on each row; a skipped one is the identity c = 1, s = 0).
-  T* const cr = r_;
-  T* const sr = d_;
-  int lo = q, hi = -1;  // first and last rotation done
   for (int l = k; l < q - 1; ++l) {
     const T a = R(l, l);
     const T b = sub[l];
-    cr[l] = T(1);
-    sr[l] = T(0);
     if (b == T(0)) continue;
     T c, s, h;
     givens(a, b, &c, &s, &h);
-    cr[l] = c;
-    sr[l] = s;
-    lo = l < lo ? l : lo;
-    hi = l;
     R(l, l) = h;
     if (rotate_w) {
       const T t1 = w_[l];
@@ -1685,17 +1673,12 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k, bool rotate_w
       R(l, col) = c * t1 + s * t2;
       R(l + 1, col) = c * t2 - s * t1;
     }
-  }
-  if (hi >= 0) {
     for (int i = 0; i < n; ++i) {
       T* row = J_ + i * kMaxVars;
-      T t1 = row[lo];
-      for (int l = lo; l <= hi; ++l) {
-        const T t2 = row[l + 1];
-        row[l] = cr[l] * t1 + sr[l] * t2;
-        t1 = cr[l] * t2 - sr[l] * t1;
-      }
-      row[hi + 1] = t1;
+      const T t1 = row[l];
+      const T t2 = row[l + 1];
+      row[l] = c * t1 + s * t2;
+      row[l + 1] = c * t2 - s * t1;
     }
   }
   q_ = q - 1;

@@ -855,12 +855,13 @@ class DenseQp {
       }
     }
 #endif
+    const T g0 = g[0], g1 = g[1], g2 = g[2], g3 = g[3];  // (w may alias g for the compiler)
     for (; k < len; ++k) {
       T a = w[k];
-      a += g[0] * r0[k];
-      a += g[1] * r1[k];
-      a += g[2] * r2[k];
-      a += g[3] * r3[k];
+      a += g0 * r0[k];
+      a += g1 * r1[k];
+      a += g2 * r2[k];
+      a += g3 * r3[k];
       w[k] = a;
     }
   }

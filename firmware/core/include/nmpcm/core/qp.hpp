@@ -271,7 +271,7 @@ class DenseQp {
     if (id < n_) {
       const T* row = J_ + id * kMaxVars;
       if (side > 0) {
-        for (int j = 0; j < n_; ++j) d_[j] = row[j];
+        copy(d_, row, n_);
       } else {
         for (int j = 0; j < n_; ++j) d_[j] = -row[j];
       }
@@ -547,6 +547,11 @@ class DenseQp {
   // per pass; one sum per entry on the M7 and in the portable form, four lanes summed as
   // (l0 + l2) + (l1 + l3) with SSE.
   static void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
+    dot4x4p(a, b, b + kMaxVars, b + 2 * kMaxVars, b + 3 * kMaxVars, len, d);
+  }
+  // The same with the four b_c anywhere.
+  static void dot4x4p(const T* a, const T* bc0, const T* bc1, const T* bc2, const T* bc3, int len,
+                      T d[4][4]) {
     const T* a0 = a;
     const T* a1 = a + kMaxVars;
     const T* a2 = a1 + kMaxVars;
@@ -555,8 +560,8 @@ class DenseQp {
     if constexpr (std::is_same_v<T, float>) {
       typedef float V4 __attribute__((vector_size(16)));
       for (int c = 0; c < 4; c += 2) {
-        const float* b0 = b + c * kMaxVars;
-        const float* b1 = b0 + kMaxVars;
+        const float* b0 = c == 0 ? bc0 : bc2;
+        const float* b1 = c == 0 ? bc1 : bc3;
         const V4 zero = {0.0f, 0.0f, 0.0f, 0.0f};
         V4 x0 = zero, x1 = zero, x2 = zero, x3 = zero;  // rows 0..3 against b0
         V4 y0 = zero, y1 = zero, y2 = zero, y3 = zero;  // rows 0..3 against b1
@@ -600,8 +605,8 @@ class DenseQp {
     }
 #endif
     for (int c = 0; c < 4; c += 2) {
-      const T* b0 = b + c * kMaxVars;
-      const T* b1 = b0 + kMaxVars;
+      const T* b0 = c == 0 ? bc0 : bc2;
+      const T* b1 = c == 0 ? bc1 : bc3;
       T x0 = T(0), x1 = T(0), x2 = T(0), x3 = T(0);
       T y0 = T(0), y1 = T(0), y2 = T(0), y3 = T(0);
       int k = 0;
@@ -773,6 +778,94 @@ class DenseQp {
     }
   }
 
+  // dst[0..len) = src[0..len) (no overlap). On the M7 (float) 8 floats per vldmia/vstmia pair:
+  // GCC copies one float per vldmia/vstmia.
+  static void copy(T* dst, const T* src, int len) {
+    int k = 0;
+#if NMPCM_QP_M7_VLDM
+    if constexpr (std::is_same_v<T, float>) {
+      int blocks = len >> 3;
+      if (blocks > 0) {
+        float* pd = dst;
+        const float* ps = src;
+        __asm__ volatile(
+            "1:\n\t"
+            "vldmia %[ps]!, {s0-s7}\n\t"
+            "vstmia %[pd]!, {s0-s7}\n\t"
+            "subs %[n], %[n], #1\n\t"
+            "bne 1b\n\t"
+            : [pd] "+r"(pd), [ps] "+r"(ps), [n] "+r"(blocks)
+            :
+            : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7");
+        k = (len >> 3) << 3;
+      }
+    }
+#endif
+    for (; k < len; ++k) dst[k] = src[k];
+  }
+
+  // w[k] += g[0] r0[k] + g[1] r1[k] + g[2] r2[k] + g[3] r3[k] for k < len, accumulated in that
+  // order (one fma chain per entry). On the M7 (float) 4-float chunks with one vldmia per row
+  // and one vldmia/vstmia of w: 24 instructions per 16 multiply-adds.
+  static void axpy4(T* w, const T* r0, const T* r1, const T* r2, const T* r3, const T g[4],
+                    int len) {
+    int k = 0;
+#if NMPCM_QP_M7_VLDM
+    if constexpr (std::is_same_v<T, float>) {
+      int blocks = len >> 2;
+      if (blocks > 0) {
+        float* pw = w;
+        const float* p0 = r0;
+        const float* p1 = r1;
+        const float* p2 = r2;
+        const float* p3 = r3;
+        __asm__ volatile(
+            "vldmia %[g], {s24-s27}\n\t"
+            "1:\n\t"
+            "vldmia %[pw], {s4-s7}\n\t"
+            "vldmia %[p0]!, {s8-s11}\n\t"
+            "vldmia %[p1]!, {s12-s15}\n\t"
+            "vfma.f32 s4, s8, s24\n\t"
+            "vfma.f32 s5, s9, s24\n\t"
+            "vfma.f32 s6, s10, s24\n\t"
+            "vfma.f32 s7, s11, s24\n\t"
+            "vldmia %[p2]!, {s16-s19}\n\t"
+            "vfma.f32 s4, s12, s25\n\t"
+            "vfma.f32 s5, s13, s25\n\t"
+            "vfma.f32 s6, s14, s25\n\t"
+            "vfma.f32 s7, s15, s25\n\t"
+            "vldmia %[p3]!, {s8-s11}\n\t"
+            "vfma.f32 s4, s16, s26\n\t"
+            "vfma.f32 s5, s17, s26\n\t"
+            "vfma.f32 s6, s18, s26\n\t"
+            "vfma.f32 s7, s19, s26\n\t"
+            "vfma.f32 s4, s8, s27\n\t"
+            "vfma.f32 s5, s9, s27\n\t"
+            "vfma.f32 s6, s10, s27\n\t"
+            "vfma.f32 s7, s11, s27\n\t"
+            "vstmia %[pw]!, {s4-s7}\n\t"
+            "subs %[n], %[n], #1\n\t"
+            "bne 1b\n\t"
+            : [pw] "+r"(pw), [p0] "+r"(p0), [p1] "+r"(p1), [p2] "+r"(p2), [p3] "+r"(p3),
+              [n] "+r"(blocks)
+            : [g] "r"(g)
+            : "cc", "memory", "s4", "s5", "s6", "s7", "s8", "s9", "s10", "s11", "s12", "s13",
+              "s14", "s15", "s16", "s17", "s18", "s19", "s24", "s25", "s26", "s27");
+        k = (len >> 2) << 2;
+      }
+    }
+#endif
+    const T g0 = g[0], g1 = g[1], g2 = g[2], g3 = g[3];  // (w may alias g for the compiler)
+    for (; k < len; ++k) {
+      T a = w[k];
+      a += g0 * r0[k];
+      a += g1 * r1[k];
+      a += g2 * r2[k];
+      a += g3 * r3[k];
+      w[k] = a;
+    }
+  }
+
   static constexpr T kZeros[kNv] = {};  // zero_sum() (read-only data, not RAM)
 
   // The sum of a[k] * 0 over len entries: 0 when all are finite, NaN otherwise (entries may be
@@ -807,8 +900,11 @@ class DenseQp {
   bool permute_for_bounds(int prev_q);
   void unpermute_rows();
   bool add_active(int id, int side, T multiplier);
-  void drop_active(int k);
-  void solve_eqp(const T* gw);
+  bool add_tail_bound(int id, int side);
+  void drop_active(int k, bool rotate_w = false);
+  void eqp_gradient(const T* gw);
+  void eqp_multipliers();
+  void eqp_primal();
   bool drop_negative_multipliers(const T* gw, int max_iterations);
   QpStatus dual_iterations(int max_iterations);
   bool matrices_finite() const;
@@ -1078,40 +1174,84 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   return true;
 }
 
-// J = L^-T from the Cholesky factor in J_'s lower triangle (factorize()).
+// J = L^-T from the Cholesky factor in J_'s lower triangle (factorize()), with J's columns in
+// reverse order: J(v, c) = Linv(n-1-c, v), nonzero for c <= n-1-v (any column order gives
+// J'HJ = I). Then J'e_v, the d of a bound on z_v, is zero beyond column n-1-v: bounds added
+// from the last variable down (the NMPC's slacks, always at their bound 0, then late inputs)
+// need few or no rotations. H is gone from here on.
+//
+// Column v of Linv solves L x = e_v by forward substitution, x_i = (delta_iv - L(i, v..i-1)
+// x(v..i-1)) / L(i,i); it is row v of J (reversed). Four columns v0..v0+3 at a time, in the
+// scratch vectors w_, zs_, r_, d_: each row of L is read once for the four (dot4) and the
+// rows v0..v0+3 of L, which no later column needs, then take rows v0..v0+3 of J.
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::form_j() {
   const int n = n_;
-  // In-place inverse of L, column by column: column j of Linv solves L x = e_j by forward
-  // substitution, x_i = (delta_ij - L(i, j..i-1) x(j..i-1)) / L(i,i), with x in w_ (contiguous
-  // dot products with the rows of L) and x_i stored over L(i, j), which no later x needs.
-  for (int j = 0; j < n; ++j) {
-    for (int i = j; i < n; ++i) {
-      T* li = J_ + i * kMaxVars;
-      const int f = first_[i] > j ? first_[i] : j;  // L(i, k) = 0 for k < first_[i]
-      const T num = (i == j ? T(1) : T(0)) - dot(li + f, w_ + f, i - f);
-      const T x = num / li[i];
-      w_[i] = x;
-      li[j] = x;
+  T* const x[4] = {w_, zs_, r_, d_};
+  for (int v0 = 0; v0 < n; v0 += 4) {
+    const int b = n - v0 < 4 ? n - v0 : 4;  // columns in this block
+    // The block's own rows: x_c(i) = 0 for i < v0 + c.
+    for (int r = 0; r < b; ++r) {
+      const int i = v0 + r;
+      const T* li = J_ + i * kMaxVars;
+      for (int c = 0; c < 4; ++c) {
+        T s = c == r ? T(1) : T(0);
+        for (int k = v0 + c; k < i; ++k) s -= li[k] * x[c][k];
+        x[c][i] = c <= r ? s / li[i] : T(0);
+      }
     }
-  }
-  // J = Linv' (upper triangular) with its columns in reverse order: J(v, c) = Linv(n-1-c, v),
-  // nonzero for c <= n-1-v (any column order gives J'HJ = I). Then J'e_v, the d of a bound on
-  // z_v, is zero beyond column n-1-v: bounds added from the last variable down (the NMPC's
-  // slacks, always at their bound 0, then late inputs) need few or no rotations. H is gone
-  // from here on.
-  for (int i = 0; i < n; ++i) {
-    for (int j = i + 1; j < n; ++j) {
-      J(i, j) = J(j, i);
-      J(j, i) = T(0);
+    int i = v0 + b;
+    // Four rows i..i+3 at a time: the sums over [f, i) for the 4 x 4 (row, column) pairs from
+    // dot4x4p, then the terms within the four rows by forward substitution.
+    // (Only with four rows below a full block: kMaxVars >= 8.)
+    if constexpr (kMaxVars >= 8) {
+      for (; i + 4 <= n; i += 4) {
+        const T* l0 = J_ + i * kMaxVars;
+        int f = first_[i];
+        for (int r = 1; r < 4; ++r) f = first_[i + r] < f ? first_[i + r] : f;
+        f = f > v0 ? f : v0;  // L(i + r, k) = 0 for k < f
+        T dd[4][4];  // dd[c][r]: L(i + r, f..i-1) x_c(f..i-1)
+        dot4x4p(l0 + f, x[0] + f, x[1] + f, x[2] + f, x[3] + f, i - f, dd);
+        const T* l1 = l0 + kMaxVars;
+        const T* l2 = l1 + kMaxVars;
+        const T* l3 = l2 + kMaxVars;
+        const T a00 = l0[i], a11 = l1[i + 1], a22 = l2[i + 2], a33 = l3[i + 3];
+        const T a10 = l1[i], a20 = l2[i], a21 = l2[i + 1];
+        const T a30 = l3[i], a31 = l3[i + 1], a32 = l3[i + 2];
+        for (int c = 0; c < 4; ++c) {
+          T* xc = x[c] + i;
+          const T y0 = -dd[c][0] / a00;
+          const T y1 = -(dd[c][1] + a10 * y0) / a11;
+          const T y2 = -(dd[c][2] + a20 * y0 + a21 * y1) / a22;
+          const T y3 = -(dd[c][3] + a30 * y0 + a31 * y1 + a32 * y2) / a33;
+          xc[0] = y0;
+          xc[1] = y1;
+          xc[2] = y2;
+          xc[3] = y3;
+        }
+      }
     }
-  }
-  for (int i = 0; i < n; ++i) {
-    T* row = J_ + i * kMaxVars;
-    for (int c = 0, e = n - 1; c < e; ++c, --e) {
-      const T t = row[c];
-      row[c] = row[e];
-      row[e] = t;
+    for (; i < n; ++i) {
+      const T* li = J_ + i * kMaxVars;
+      const int f = first_[i] > v0 ? first_[i] : v0;  // L(i, k) = 0 for k < first_[i]
+      if (f >= i) {  // nothing of the block's columns reaches row i (the NMPC's slacks)
+        x[0][i] = x[1][i] = x[2][i] = x[3][i] = T(0);
+        continue;
+      }
+      T dd[4];
+      dot4(x[0] + f, x[1] + f, x[2] + f, x[3] + f, li + f, i - f, dd);
+      const T lii = li[i];
+      x[0][i] = -dd[0] / lii;
+      x[1][i] = -dd[1] / lii;
+      x[2][i] = -dd[2] / lii;
+      x[3][i] = -dd[3] / lii;
+    }
+    for (int c = 0; c < b; ++c) {
+      const int v = v0 + c;
+      T* row = J_ + v * kMaxVars;
+      const T* xc = x[c];
+      for (int k = v; k < n; ++k) row[n - 1 - k] = xc[k];
+      for (int col = n - v; col < n; ++col) row[col] = T(0);
     }
   }
   j_is_l_ = false;
@@ -1141,10 +1281,7 @@ int DenseQp<T, kMaxVars, kMaxCons, kRowStore>::most_violated(int* p_side, T* p_s
   }
   for (int j = 0; j < m; ++j) {
     if (state_[n + j] != 0) continue;
-    const T* a = rows_ + row_off_[j];
-    const int len = row_len_[j];
-    T v = T(0);
-    for (int i = 0; i < len; ++i) v += a[i] * z_[i];
+    const T v = dot(rows_ + row_off_[j], z_, row_len_[j]);
     const int e = row_col_[j];
     const T ze = e >= 0 ? z_[e] : T(0);
     const T s_lo = v + row_clo_[j] * ze - lbA_[j];
@@ -1259,12 +1396,58 @@ template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_pending() {
   const int n = n_;
   const T* hdiag = R_;
-  for (int i = 0; i < n; ++i) {
+  // L y = -g, four rows at a time: their sums over [f, i) from dot4 (L is stored as 0 outside
+  // the envelope), then the terms within the four rows.
+  int i = 0;
+  if constexpr (kMaxVars >= 4) {  // (four rows need n >= 4)
+    for (; i + 4 <= n; i += 4) {
+      const T* l0 = J_ + i * kMaxVars;
+      const T* l1 = l0 + kMaxVars;
+      const T* l2 = l1 + kMaxVars;
+      const T* l3 = l2 + kMaxVars;
+      int f = first_[i];
+      for (int r = 1; r < 4; ++r) f = first_[i + r] < f ? first_[i + r] : f;
+      T dd[4];
+      dot4(l0 + f, l1 + f, l2 + f, l3 + f, z_ + f, i - f, dd);
+      const T y0 = (-g_[i] - dd[0]) / l0[i];
+      const T y1 = (-g_[i + 1] - dd[1] - l1[i] * y0) / l1[i + 1];
+      const T y2 = (-g_[i + 2] - dd[2] - l2[i] * y0 - l2[i + 1] * y1) / l2[i + 2];
+      const T y3 = (-g_[i + 3] - dd[3] - l3[i] * y0 - l3[i + 1] * y1 - l3[i + 2] * y2) / l3[i + 3];
+      z_[i] = y0;
+      z_[i + 1] = y1;
+      z_[i + 2] = y2;
+      z_[i + 3] = y3;
+    }
+  }
+  for (; i < n; ++i) {
     const T* li = J_ + i * kMaxVars;
     const int f = first_[i];
     z_[i] = (-g_[i] - dot(li + f, z_ + f, i - f)) / li[i];
   }
-  for (int i = n - 1; i >= 0; --i) {
+  // L' z = y from the last row up, four rows at a time: the four unknowns, then their
+  // columns' terms subtracted from the entries before them in one axpy4 pass.
+  i = n - 1;
+  if constexpr (kMaxVars >= 4) {
+    for (; i >= 3; i -= 4) {
+      const T* l3 = J_ + i * kMaxVars;
+      const T* l2 = l3 - kMaxVars;
+      const T* l1 = l2 - kMaxVars;
+      const T* l0 = l1 - kMaxVars;
+      const T x3 = z_[i] / l3[i];
+      const T x2 = (z_[i - 1] - l3[i - 1] * x3) / l2[i - 1];
+      const T x1 = (z_[i - 2] - l3[i - 2] * x3 - l2[i - 2] * x2) / l1[i - 2];
+      const T x0 = (z_[i - 3] - l3[i - 3] * x3 - l2[i - 3] * x2 - l1[i - 3] * x1) / l0[i - 3];
+      z_[i] = x3;
+      z_[i - 1] = x2;
+      z_[i - 2] = x1;
+      z_[i - 3] = x0;
+      int f = first_[i];
+      for (int r = 1; r < 4; ++r) f = first_[i - r] < f ? first_[i - r] : f;
+      const T neg[4] = {-x3, -x2, -x1, -x0};
+      if (f < i - 3) axpy4(z_ + f, l3 + f, l2 + f, l1 + f, l0 + f, neg, i - 3 - f);
+    }
+  }
+  for (; i >= 0; --i) {
     const T* li = J_ + i * kMaxVars;
     const T x = z_[i] / li[i];
     z_[i] = x;
@@ -1314,8 +1497,10 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
     perm_[n - 1 - nb] = static_cast<int16_t>(v);
     ++nb;
   }
-  // A rotation costs ~n multiply-adds on J, the permutation ~3 n^2 moves.
-  const bool worth = rotations > 3 * static_cast<long>(n);
+  // A rotation costs ~n multiply-adds on J (~12 instructions per row on the M7); the
+  // permutation and moving J's rows back ~20 k instructions at n = 43 (measured on the M7):
+  // about as much as n / 2 rotations.
+  const bool worth = rotations > static_cast<long>(n / 2);
   if (worth) {
     int p = 0;
     for (int v = 0; v < n; ++v) {
@@ -1324,60 +1509,61 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
   }
   for (int v = 0; v < n; ++v) state_[v] = 0;
   if (!worth) return false;
-  // Full symmetric square from the upper triangle, then rows and columns into perm_ order:
-  // M(i, j) = H(perm_[i], perm_[j]). Rows by cycles ("pull": position i takes the row at
-  // perm_[i]; state_ marks the done positions), columns through w_.
-  for (int i = 0; i < n; ++i)
-    for (int j = i + 1; j < n; ++j) J(j, i) = J(i, j);
-  for (int i0 = 0; i0 < n; ++i0) {
-    if (state_[i0] != 0 || perm_[i0] == i0) continue;
-    T* r0 = J_ + i0 * kMaxVars;
-    for (int c = 0; c < n; ++c) w_[c] = r0[c];
-    int i = i0;
-    for (;;) {
-      state_[i] = 1;
-      const int src = perm_[i];
-      if (src == i0) break;
-      T* ri = J_ + i * kMaxVars;
-      const T* rs = J_ + src * kMaxVars;
-      for (int c = 0; c < n; ++c) ri[c] = rs[c];
-      i = src;
+  // The upper triangle of M(i, j) = H(perm_[i], perm_[j]), all factorize() reads: H's upper
+  // triangle (diagonal included) packed by rows into R_ (free until the active set is built),
+  // first_[v] (free until factorize()) = where row v starts in it minus v, so H(a, b), a <= b,
+  // is R_[first_[a] + b]; then each entry of M gathered from there.
+  {
+    int off = 0;
+    for (int v = 0; v < n; ++v) {
+      first_[v] = static_cast<int16_t>(off - v);
+      copy(R_ + off, J_ + v * kMaxVars + v, n - v);
+      off += n - v;
     }
-    T* ri = J_ + i * kMaxVars;
-    for (int c = 0; c < n; ++c) ri[c] = w_[c];
   }
-  for (int v = 0; v < n; ++v) state_[v] = 0;
   for (int i = 0; i < n; ++i) {
-    T* ri = J_ + i * kMaxVars;
-    for (int c = 0; c < n; ++c) w_[c] = ri[perm_[c]];
-    for (int c = 0; c < n; ++c) ri[c] = w_[c];
+    T* mi = J_ + i * kMaxVars;
+    const int a = perm_[i];
+    const T* pa = R_ + first_[a];
+    int j = i;
+    while (j < n) {  // runs of b >= a (row a of H's upper triangle) and b < a (column a)
+      for (int b = perm_[j]; b >= a; b = perm_[j]) {
+        mi[j] = pa[b];
+        if (++j == n) break;
+      }
+      if (j == n) break;
+      for (int b = perm_[j]; b < a; b = perm_[j]) {
+        mi[j] = R_[first_[b] + a];
+        if (++j == n) break;
+      }
+    }
   }
   return true;
 }
 
-// J's rows back to the variables' order: the row at position i belongs to variable perm_[i]
-// ("push" along the cycles, w_ holding the row in flight).
+// J's rows back to the variables' order: the row at position i belongs to variable perm_[i].
+// "Pull" along the cycles (each row copied once, w_ holding a cycle's first row) with the
+// inverse permutation in first_ (the envelope is not needed once J is formed).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::unpermute_rows() {
   const int n = n_;
-  for (int i0 = 0; i0 < n; ++i0) {
-    if (state_[i0] != 0 || perm_[i0] == i0) continue;
-    const T* r0 = J_ + i0 * kMaxVars;
-    for (int c = 0; c < n; ++c) w_[c] = r0[c];
-    state_[i0] = 1;
-    int j = perm_[i0];
-    while (j != i0) {
-      T* rj = J_ + j * kMaxVars;
-      for (int c = 0; c < n; ++c) {
-        const T t = rj[c];
-        rj[c] = w_[c];
-        w_[c] = t;
+  int16_t* const pos = first_;  // pos[v]: the position holding variable v's row
+  for (int i = 0; i < n; ++i) pos[perm_[i]] = static_cast<int16_t>(i);
+  for (int v0 = 0; v0 < n; ++v0) {
+    if (state_[v0] != 0 || pos[v0] == v0) continue;
+    copy(w_, J_ + v0 * kMaxVars, n);
+    int v = v0;
+    for (;;) {
+      state_[v] = 1;
+      const int src = pos[v];
+      T* const rv = J_ + v * kMaxVars;
+      if (src == v0) {
+        copy(rv, w_, n);
+        break;
       }
-      state_[j] = 1;
-      j = perm_[j];
+      copy(rv, J_ + src * kMaxVars, n);
+      v = src;
     }
-    T* ri = J_ + i0 * kMaxVars;
-    for (int c = 0; c < n; ++c) ri[c] = w_[c];
   }
   for (int v = 0; v < n; ++v) state_[v] = 0;
 }
@@ -1390,16 +1576,17 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_active(int id, int side, T m
   const int n = n_;
   const int q = q_;
   if (q >= n) return false;
+  // d_[jl + 1..n-1] = 0 (a bound re-added at its factorisation position: jl = q, no rotation).
+  int jl = n - 1;
+  while (jl > q && d_[jl] == T(0)) --jl;
+  T d1 = T(0);
+  for (int j = 0; j < q; ++j) d1 += d_[j] * d_[j];
   T d2 = T(0);
-  T dall = T(0);
-  for (int j = 0; j < n; ++j) {
-    const T dj2 = d_[j] * d_[j];
-    dall += dj2;
-    if (j >= q) d2 += dj2;
-  }
+  for (int j = q; j <= jl; ++j) d2 += d_[j] * d_[j];
+  const T dall = d1 + d2;
   const T dep = settings_.dependency_tol;
   if (!(d2 > dep * dep * dall)) return false;
-  for (int j = n - 1; j > q; --j) {
+  for (int j = jl; j > q; --j) {
     const T b = d_[j];
     if (b == T(0)) continue;
     const T a = d_[j - 1];
@@ -1424,29 +1611,63 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_active(int id, int side, T m
   return true;
 }
 
-// Remove active constraint k: shift R's columns left and restore the
-// triangle with Givens rotations on its rows (and the same on J's columns).
+// add_active(id, side, 0) for a bound whose d = side J'e_id is zero beyond column q_ (J as
+// form_j() left it, the bound's variable at factorisation position n-1-q_): no rotation, so
+// only d's first q_ + 1 entries are read, straight from J's row.
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
-void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k) {
+bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_tail_bound(int id, int side) {
+  const int q = q_;
+  if (q >= n_) return false;
+  const T* row = J_ + id * kMaxVars;
+  const T d1 = dot(row, row, q);
+  const T d2 = row[q] * row[q];
+  const T dep = settings_.dependency_tol;
+  if (!(d2 > dep * dep * (d1 + d2))) return false;
+  T* const rq = R_ + q * (q + 1) / 2;  // R(0..q, q)
+  if (side > 0) {
+    copy(rq, row, q + 1);
+  } else {
+    for (int i = 0; i <= q; ++i) rq[i] = -row[i];
+  }
+  act_id_[q] = static_cast<int16_t>(id);
+  act_side_[q] = static_cast<int8_t>(side);
+  u_[q] = T(0);
+  state_[id] = static_cast<int8_t>(side);
+  q_ = q + 1;
+  return true;
+}
+
+// Remove active constraint k: shift R's columns left and restore the
+// triangle with Givens rotations on its rows (and the same on J's columns, and with
+// rotate_w on w_ = J' g of eqp_gradient()).
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k, bool rotate_w) {
   const int n = n_;
   const int q = q_;
   state_[act_id_[k]] = 0;
   // Shift R's columns left; the subdiagonal entry each shifted column gains (its old
-  // diagonal) does not fit the packed column and waits in w_[l].
+  // diagonal) does not fit the packed column and waits in zs_[l].
+  T* const sub = zs_;
   for (int l = k; l < q - 1; ++l) {
     for (int i = 0; i <= l; ++i) R(i, l) = R(i, l + 1);
-    w_[l] = R(l + 1, l + 1);
+    sub[l] = R(l + 1, l + 1);
     act_id_[l] = act_id_[l + 1];
     act_side_[l] = act_side_[l + 1];
     u_[l] = u_[l + 1];
   }
   for (int l = k; l < q - 1; ++l) {
     const T a = R(l, l);
-    const T b = w_[l];
+    const T b = sub[l];
     if (b == T(0)) continue;
     T c, s, h;
     givens(a, b, &c, &s, &h);
     R(l, l) = h;
+    if (rotate_w) {
+      const T t1 = w_[l];
+      const T t2 = w_[l + 1];
+      w_[l] = c * t1 + s * t2;
+      w_[l + 1] = c * t2 - s * t1;
+    }
     for (int col = l + 1; col < q - 1; ++col) {
       const T t1 = R(l, col);
       const T t2 = R(l + 1, col);
@@ -1464,38 +1685,87 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k) {
   q_ = q - 1;
 }
 
-// Minimiser of the equality-constrained problem on the active set, and its
-// multipliers: z = J1 R^-T b - J2 J2' gw, R u = R^-T b + J1' gw.
+// Minimiser of the equality-constrained problem on the active set and its multipliers,
+//   z = J1 R^-T b - J2 J2' gw,  R u = R^-T b + J1' gw,
+// in three parts: w_ = J' gw (eqp_gradient; drop_active(k, true) keeps it), v = R^-T b
+// and u (eqp_multipliers, O(q^2)), z (eqp_primal).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
-void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_eqp(const T* gw) {
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_gradient(const T* gw) {
   const int n = n_;
-  const int q = q_;
-  // w_ = J' gw
+  // w_ = J' gw, four rows of J per pass over w_
   for (int j = 0; j < n; ++j) w_[j] = T(0);
-  for (int i = 0; i < n; ++i) {
-    const T gi = gw[i];
+  int i0 = 0;
+  for (; i0 + 4 <= n; i0 += 4) {
+    const T* g4 = gw + i0;
+    if (g4[0] == T(0) && g4[1] == T(0) && g4[2] == T(0) && g4[3] == T(0)) continue;
+    const T* r0 = J_ + i0 * kMaxVars;
+    axpy4(w_, r0, r0 + kMaxVars, r0 + 2 * kMaxVars, r0 + 3 * kMaxVars, g4, n);
+  }
+  for (; i0 < n; ++i0) {
+    const T gi = gw[i0];
     if (gi == T(0)) continue;
-    const T* row = J_ + i * kMaxVars;
+    const T* row = J_ + i0 * kMaxVars;
     for (int j = 0; j < n; ++j) w_[j] += gi * row[j];
   }
-  // v = R^-T b (forward substitution) into r_
-  for (int i = 0; i < q; ++i) {
-    T s = bound_value(act_id_[i], act_side_[i]);
-    for (int k = 0; k < i; ++k) s -= R(k, i) * r_[k];
+}
+
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_multipliers() {
+  const int q = q_;
+  // v = R^-T b (forward substitution; R's columns are contiguous) into r_, four columns at a
+  // time: their sums over the entries before them from dot4, then the terms among the four.
+  int i = 0;
+  if constexpr (kMaxVars >= 4) {
+    for (; i + 4 <= q; i += 4) {
+      const T* c0 = R_ + i * (i + 1) / 2;  // R(0..i, i)
+      const T* c1 = c0 + i + 1;
+      const T* c2 = c1 + i + 2;
+      const T* c3 = c2 + i + 3;
+      T dd[4];
+      dot4(c0, c1, c2, c3, r_, i, dd);
+      const T v0 = (bound_value(act_id_[i], act_side_[i]) - dd[0]) / c0[i];
+      const T v1 = (bound_value(act_id_[i + 1], act_side_[i + 1]) - dd[1] - c1[i] * v0) /
+                   c1[i + 1];
+      const T v2 = (bound_value(act_id_[i + 2], act_side_[i + 2]) - dd[2] - c2[i] * v0 -
+                    c2[i + 1] * v1) / c2[i + 2];
+      const T v3 = (bound_value(act_id_[i + 3], act_side_[i + 3]) - dd[3] - c3[i] * v0 -
+                    c3[i + 1] * v1 - c3[i + 2] * v2) / c3[i + 3];
+      r_[i] = v0;
+      r_[i + 1] = v1;
+      r_[i + 2] = v2;
+      r_[i + 3] = v3;
+    }
+  }
+  for (; i < q; ++i) {
+    const T s = bound_value(act_id_[i], act_side_[i]) - dot(R_ + i * (i + 1) / 2, r_, i);
     r_[i] = s / R(i, i);
   }
-  // z = J [v; -J2' gw]
-  for (int i = 0; i < n; ++i) {
-    const T* row = J_ + i * kMaxVars;
-    T s = T(0);
-    for (int j = 0; j < q; ++j) s += row[j] * r_[j];
-    for (int j = q; j < n; ++j) s -= row[j] * w_[j];
-    z_[i] = s;
+  // u = R^-1 (v + J1' gw) from the last entry up, by columns: four unknowns, then their
+  // columns' terms subtracted from the entries before them in one axpy4 pass.
+  for (int k = 0; k < q; ++k) u_[k] = r_[k] + w_[k];
+  i = q - 1;
+  if constexpr (kMaxVars >= 4) {
+    for (; i >= 3; i -= 4) {
+      const T* c3 = R_ + i * (i + 1) / 2;  // R(0..i, i)
+      const T* c2 = c3 - i;
+      const T* c1 = c2 - (i - 1);
+      const T* c0 = c1 - (i - 2);
+      const T x3 = u_[i] / c3[i];
+      const T x2 = (u_[i - 1] - c3[i - 1] * x3) / c2[i - 1];
+      const T x1 = (u_[i - 2] - c3[i - 2] * x3 - c2[i - 2] * x2) / c1[i - 2];
+      const T x0 = (u_[i - 3] - c3[i - 3] * x3 - c2[i - 3] * x2 - c1[i - 3] * x1) / c0[i - 3];
+      u_[i] = x3;
+      u_[i - 1] = x2;
+      u_[i - 2] = x1;
+      u_[i - 3] = x0;
+      const T neg[4] = {-x3, -x2, -x1, -x0};
+      if (i > 3) axpy4(u_, c3, c2, c1, c0, neg, i - 3);
+    }
   }
-  // u = R^-1 (v + J1' gw)
-  for (int i = q - 1; i >= 0; --i) {
-    T s = r_[i] + w_[i];
-    for (int k = i + 1; k < q; ++k) s -= R(i, k) * u_[k];
+  const int top = i;  // columns above top are subtracted already
+  for (; i >= 0; --i) {
+    T s = u_[i];
+    for (int k = i + 1; k <= top; ++k) s -= R(i, k) * u_[k];
     u_[i] = s / R(i, i);
   }
 }
@@ -1504,8 +1774,11 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_eqp(const T* gw) {
 // and re-solve until none is negative. False when the iteration limit hits.
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_negative_multipliers(const T* gw, int max_iterations) {
+  // J' gw once: a drop rotates it with J's columns, so each re-solve is O(q^2) (z only at
+  // the end).
+  eqp_gradient(gw);
   for (;;) {
-    solve_eqp(gw);
+    eqp_multipliers();
     int worst = -1;
     T worst_u = T(0);
     for (int k = 0; k < q_; ++k) {
@@ -1515,11 +1788,29 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_negative_multipliers(const 
         worst = k;
       }
     }
-    if (worst < 0) return true;
-    if (iterations_ >= max_iterations) return false;
-    drop_active(worst);
+    if (worst < 0 || iterations_ >= max_iterations) {
+      eqp_primal();
+      return worst < 0;
+    }
+    drop_active(worst, true);
     ++iterations_;
   }
+}
+
+// z = J y, y = [v; -J2' gw] (v in r_ from eqp_multipliers(), y in zs_), four rows at a time.
+template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
+void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_primal() {
+  const int n = n_;
+  const int q = q_;
+  T* const y = zs_;
+  for (int j = 0; j < q; ++j) y[j] = r_[j];
+  for (int j = q; j < n; ++j) y[j] = -w_[j];
+  int iz = 0;
+  for (; iz + 4 <= n; iz += 4) {
+    const T* row = J_ + iz * kMaxVars;
+    dot4(row, row + kMaxVars, row + 2 * kMaxVars, row + 3 * kMaxVars, y, n, z_ + iz);
+  }
+  for (; iz < n; ++iz) z_[iz] = dot(J_ + iz * kMaxVars, y, n);
 }
 
 // Goldfarb-Idnani iterations from a dual-feasible start (z_, u_ solve the
@@ -1652,9 +1943,11 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   // Factorise (unless H is unchanged since the last factorisation: any J with J'HJ = I is a
   // valid start, so the rotated J of the last solve is reused); a singular H gets the
   // proximal term eps I.
+  bool permuted = false;  // J's rows were permuted back: first_[v] is v's position
+  bool fresh_j = false;   // J as form_j() left it (no rotation yet)
   if (h_is_input_) {
     j_is_l_ = false;
-    const bool permuted = permute_for_bounds(prev_q);
+    permuted = permute_for_bounds(prev_q);
     T* hdiag = R_;  // diag(H), for a retry with a shift
     for (int i = 0; i < n; ++i) hdiag[i] = J_[i * kMaxVars + i];
     prox_eps_ = T(0);
@@ -1681,6 +1974,7 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
     if (permuted) {
       form_j();
       unpermute_rows();
+      fresh_j = true;
     }
     h_is_input_ = false;
     factor_bad_ = false;
@@ -1690,6 +1984,7 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   if (j_is_l_) {
     if (!regularized_ && collect_pending(prev_q)) return prepare_status_ = QpStatus::kOptimal;
     form_j();
+    fresh_j = true;
   }
 
   // The previous active set, in place (entry k is read before add_active() writes entry
@@ -1697,16 +1992,32 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::prepare_factorization(bool w
   // bounds are not known yet: solve() drops a re-added row whose side is now infinite.
   // Bounds first, from the last variable down (cheap with the factorisation's column order),
   // then the rows in their previous order (insertion sort: stable, q is small).
+  // While every add so far was a bound at factorisation position n-1-q_ (the order
+  // permute_for_bounds() set up; without a permutation the last variables, the NMPC's
+  // slacks) J has not been rotated and the next such bound needs no rotation either.
+  bool tail = fresh_j;
+  const auto at_tail = [&](int id) {
+    if (!tail || id >= n) return tail = false;
+    return tail = (permuted ? first_[id] : id) == n - 1 - q_;
+  };
   for (int k = 0; k < prev_q; ++k) {
     const int id = act_id_[k];
     const int side = act_side_[k];
     if (id >= n + m || state_[id] != 0) continue;
     if (id < n && !std::isfinite(bound_value(id, side))) continue;
+    if (at_tail(id)) {
+      add_tail_bound(id, side);
+      continue;
+    }
     compute_d(id, side);
     add_active(id, side, T(0));
   }
   for (int id = n - 1; id >= 0; --id) {
     if (state_[id] != 0 || !is_equality(id) || !std::isfinite(lb_[id])) continue;
+    if (at_tail(id)) {
+      add_tail_bound(id, 1);
+      continue;
+    }
     compute_d(id, 1);
     add_active(id, 1, T(0));  // a dependent one is checked as a violated bound later
   }

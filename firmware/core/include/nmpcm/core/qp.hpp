@@ -871,6 +871,24 @@ class DenseQp {
   // The sum of a[k] * 0 over len entries: 0 when all are finite, NaN otherwise (entries may be
   // counted more than once). With SSE the tail is one more 4-float chunk ending at a + len
   // (overlapping the last full one) instead of a scalar loop.
+  // The last four unknowns i-3..i of an upper-triangular solve, in place in v: c_k[j] is the
+  // coefficient of unknown i-3+k in equation j (c3 the column of unknown i). neg: the four
+  // solutions negated, unknown i first (for the axpy4 that subtracts their columns).
+  static void back4(T* v, int i, const T* c3, const T* c2, const T* c1, const T* c0, T neg[4]) {
+    const T x3 = v[i] / c3[i];
+    const T x2 = (v[i - 1] - c3[i - 1] * x3) / c2[i - 1];
+    const T x1 = (v[i - 2] - c3[i - 2] * x3 - c2[i - 2] * x2) / c1[i - 2];
+    const T x0 = (v[i - 3] - c3[i - 3] * x3 - c2[i - 3] * x2 - c1[i - 3] * x1) / c0[i - 3];
+    v[i] = x3;
+    v[i - 1] = x2;
+    v[i - 2] = x1;
+    v[i - 3] = x0;
+    neg[0] = -x3;
+    neg[1] = -x2;
+    neg[2] = -x1;
+    neg[3] = -x0;
+  }
+
   static T zero_sum(const T* a, int len) {
 #if defined(__SSE2__)
     if constexpr (std::is_same_v<T, float>) {
@@ -1433,17 +1451,10 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::solve_pending() {
       const T* l2 = l3 - kMaxVars;
       const T* l1 = l2 - kMaxVars;
       const T* l0 = l1 - kMaxVars;
-      const T x3 = z_[i] / l3[i];
-      const T x2 = (z_[i - 1] - l3[i - 1] * x3) / l2[i - 1];
-      const T x1 = (z_[i - 2] - l3[i - 2] * x3 - l2[i - 2] * x2) / l1[i - 2];
-      const T x0 = (z_[i - 3] - l3[i - 3] * x3 - l2[i - 3] * x2 - l1[i - 3] * x1) / l0[i - 3];
-      z_[i] = x3;
-      z_[i - 1] = x2;
-      z_[i - 2] = x1;
-      z_[i - 3] = x0;
+      T neg[4];
+      back4(z_, i, l3, l2, l1, l0, neg);
       int f = first_[i];
       for (int r = 1; r < 4; ++r) f = first_[i - r] < f ? first_[i - r] : f;
-      const T neg[4] = {-x3, -x2, -x1, -x0};
       if (f < i - 3) axpy4(z_ + f, l3 + f, l2 + f, l1 + f, l0 + f, neg, i - 3 - f);
     }
   }
@@ -1750,15 +1761,8 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_multipliers() {
       const T* c2 = c3 - i;
       const T* c1 = c2 - (i - 1);
       const T* c0 = c1 - (i - 2);
-      const T x3 = u_[i] / c3[i];
-      const T x2 = (u_[i - 1] - c3[i - 1] * x3) / c2[i - 1];
-      const T x1 = (u_[i - 2] - c3[i - 2] * x3 - c2[i - 2] * x2) / c1[i - 2];
-      const T x0 = (u_[i - 3] - c3[i - 3] * x3 - c2[i - 3] * x2 - c1[i - 3] * x1) / c0[i - 3];
-      u_[i] = x3;
-      u_[i - 1] = x2;
-      u_[i - 2] = x1;
-      u_[i - 3] = x0;
-      const T neg[4] = {-x3, -x2, -x1, -x0};
+      T neg[4];
+      back4(u_, i, c3, c2, c1, c0, neg);
       if (i > 3) axpy4(u_, c3, c2, c1, c0, neg, i - 3);
     }
   }

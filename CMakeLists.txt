@@ -28,28 +28,23 @@ if(NOT NMPCM_GIT_DESCRIBE)
   set(NMPCM_GIT_DESCRIBE "unknown")
 endif()
 
-# NMPCM_SKIP_PARTS: directories (relative to the source root) to leave out,
-# e.g. -DNMPCM_SKIP_PARTS="sim;host" to build only the firmware side.
-set(NMPCM_SKIP_PARTS "" CACHE STRING "Source directories to leave out of the build")
-macro(nmpcm_add_part dir)
-  file(RELATIVE_PATH _nmpcm_rel ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt AND NOT _nmpcm_rel IN_LIST NMPCM_SKIP_PARTS)
-    add_subdirectory(${dir})
-  endif()
-endmacro()
-
 if(CMAKE_CROSSCOMPILING)
-  nmpcm_add_part(protocol)
-  nmpcm_add_part(firmware)
+  add_subdirectory(protocol)
+  add_subdirectory(firmware)
   return()
 endif()
 
 enable_testing()
-nmpcm_add_part(protocol)
-nmpcm_add_part(firmware)
-nmpcm_add_part(sim)
-nmpcm_add_part(host)
-nmpcm_add_part(tests)
+include(NmpcmTesting)  # nmpcm_add_test(), nmpcm_add_command_test(), per-label build targets
+add_subdirectory(protocol)
+add_subdirectory(firmware)
+add_subdirectory(sim)
+add_subdirectory(host)
+
+# Benchmarks no test runs are built on demand (their scripts build them): `cmake --build build
+# --target benchmarks` builds every one.
+add_custom_target(benchmarks)
+add_dependencies(benchmarks nmpcm-bench nmpcm-app-bench bench_sim)
 
 if(NMPCM_BUILD_M7)
   include(ExternalProject)
@@ -63,6 +58,9 @@ if(NMPCM_BUILD_M7)
     INSTALL_COMMAND ""
     BUILD_ALWAYS ON
     USES_TERMINAL_BUILD ON)
-  # Where the host tests find the Cortex-M7 images.
-  set(NMPCM_M7_BIN_DIR ${CMAKE_BINARY_DIR}/m7/bin CACHE INTERNAL "Cortex-M7 images")
 endif()
+# Where the host tests find the Cortex-M7 images (the cross build above, or one made by hand).
+set(NMPCM_M7_BIN_DIR ${CMAKE_BINARY_DIR}/m7/bin)
+
+add_subdirectory(tests)
+nmpcm_add_test_label_targets()

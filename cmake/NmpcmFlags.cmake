@@ -4,15 +4,15 @@ set(NMPCM_STRICT_WARNINGS
   -Wall -Wextra -Werror -Wshadow -Wdouble-promotion -Wconversion -Wsign-conversion
   -Wcast-align -Wnull-dereference -Wformat=2 -Wundef -Wold-style-cast -Wno-psabi)
 
+# PRIVATE to the compiled target: the flags never leak to the code that links it.
 function(nmpcm_strict target)
   get_target_property(type ${target} TYPE)
   if(type STREQUAL "INTERFACE_LIBRARY")
-    target_compile_options(${target} INTERFACE $<$<COMPILE_LANGUAGE:CXX>:${NMPCM_STRICT_WARNINGS}>)
-    target_compile_options(${target} INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
-  else()
-    target_compile_options(${target} PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${NMPCM_STRICT_WARNINGS}>)
-    target_compile_options(${target} PRIVATE $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
+    message(FATAL_ERROR "nmpcm_strict(${target}): header-only targets carry no flags; "
+      "apply it to the compiled targets that use them")
   endif()
+  target_compile_options(${target} PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${NMPCM_STRICT_WARNINGS}>)
+  target_compile_options(${target} PRIVATE $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
 endfunction()
 
 # Host code: warnings on, not fatal (third-party headers are noisy).
@@ -43,5 +43,14 @@ function(nmpcm_m7_size target)
     COMMAND ${CMAKE_COMMAND} -DSIZE=${CMAKE_SIZE} -DFILE=$<TARGET_FILE:${target}>
       -DRAM_BUDGET=${ARG_RAM_BUDGET} -DFLASH_BUDGET=${ARG_FLASH_BUDGET} -DSTACK_BYTES=${ARG_STACK_BYTES}
       -P ${CMAKE_SOURCE_DIR}/cmake/size_report.cmake
+    VERBATIM)
+endfunction()
+
+# nmpcm_no_heap(target): after each link (or archive), fail the build when the target defines
+# or references an allocator (cmake/no_heap_check.cmake says which symbols).
+function(nmpcm_no_heap target)
+  add_custom_command(TARGET ${target} POST_BUILD
+    COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM} -DFILE=$<TARGET_FILE:${target}>
+      -P ${PROJECT_SOURCE_DIR}/cmake/no_heap_check.cmake
     VERBATIM)
 endfunction()

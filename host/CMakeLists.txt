@@ -6,11 +6,11 @@
 #   bench    : solver benchmarks
 #   rig      : lockstep sessions, recorder, reports, replay
 #   cli      : nmpcm-rig executable
-nmpcm_add_part(lcmtypes)
-nmpcm_add_part(metrics)
-nmpcm_add_part(link)
-nmpcm_add_part(faults)
-nmpcm_add_part(ipopt)
-nmpcm_add_part(bench)
-nmpcm_add_part(rig)
-nmpcm_add_part(cli)
+add_subdirectory(lcmtypes)
+add_subdirectory(metrics)
+add_subdirectory(link)
+add_subdirectory(faults)
+add_subdirectory(ipopt)
+add_subdirectory(bench)
+add_subdirectory(rig)
+add_subdirectory(cli)

@@ -8,7 +8,8 @@
 #
 #   scripts/bench_callgrind.sh [N] [integrator_steps] [K] [float|double] [paper|full]
 #   defaults:                   10  5                  200  float          paper
-# Env: NMPCM_BENCH (path of nmpcm-bench; default build/bin/nmpcm-bench).
+# Env: NMPCM_BENCH (path of nmpcm-bench; default build/bin/nmpcm-bench, built here on demand:
+# no test needs it, so the default build leaves it out).
 set -euo pipefail
 N=${1:-10}
 S=${2:-5}
@@ -18,6 +19,10 @@ L=${5:-paper}
 here=$(cd "$(dirname "$0")/.." && pwd)
 bench=${NMPCM_BENCH:-$here/build/bin/nmpcm-bench}
 command -v valgrind >/dev/null || { echo "valgrind not installed" >&2; exit 1; }
+if [ -z "${NMPCM_BENCH:-}" ]; then
+  [ -f "$here/build/build.ninja" ] || { echo "no build/ yet: run ./scripts/test.sh or ./scripts/run.sh first" >&2; exit 1; }
+  cmake --build "$here/build" --target nmpcm-bench >&2
+fi
 [ -x "$bench" ] || { echo "no $bench: build the nmpcm-bench target first" >&2; exit 1; }
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT

@@ -17,8 +17,8 @@
 #
 # Usage: scripts/bench_m7.sh [--build-dir DIR] [--horizon N] [--integrator-steps S]
 #          [--precision float|double] [--layout paper|full] [--cpi X] [--mhz F] [--json]
-# Images are built by the cross build (cmake --build build --target firmware_m7);
-# the set is NMPCM_M7_BENCH_CONFIGS in firmware/boards/qemu_m7/CMakeLists.txt.
+# The selected images are built here on demand in the cross build (build/m7, configured by
+# the host build); the set is NMPCM_M7_BENCH_CONFIGS in firmware/boards/qemu_m7/CMakeLists.txt.
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -42,28 +42,36 @@ while [ $# -gt 0 ]; do
 done
 
 bin="$build/m7/bin"
-if [ ! -d "$bin" ]; then
-  echo "bench_m7.sh: no $bin; build first: cmake --build $build --target firmware_m7" >&2
+list="$build/m7/bench-images.txt"
+if [ ! -f "$list" ]; then
+  echo "bench_m7.sh: no $list; configure and build first: ./scripts/test.sh, or" \
+       "cmake --build $build --target firmware_m7" >&2
   exit 2
 fi
 
 # Images matching the filters, in sweep order: float before double, NMPC-PID
 # before full state, the horizon sweep at 5 steps, then the step sweep.
-mapfile -t images < <(
-  for f in "$bin"/nmpcm-m7-bench-N*-S*-*.elf; do
-    [ -e "$f" ] || continue
-    name="$(basename "$f" .elf)"
-    if [[ "$name" =~ ^nmpcm-m7-bench-N([0-9]+)-S([0-9]+)-(float|double)(-full)?$ ]]; then
-      n="${BASH_REMATCH[1]}" s="${BASH_REMATCH[2]}" p="${BASH_REMATCH[3]}"
-      l="paper"; [ -n "${BASH_REMATCH[4]}" ] && l="full"
-      [ -n "$horizon" ] && [ "$horizon" != "$n" ] && continue
-      [ -n "$steps" ] && [ "$steps" != "$s" ] && continue
-      [ -n "$precision" ] && [ "$precision" != "$p" ] && continue
-      [ -n "$layout" ] && [ "$layout" != "$l" ] && continue
-      grp=1; [ "$s" = 5 ] && grp=0
-      printf '%s %s %d %02d %02d %s\n' "$p" "$l" "$grp" "$s" "$n" "$f"
-    fi
-  done | sort -k1,1r -k2,2r -k3,3n -k4,4n -k5,5n | awk '{print $6}')
+mapfile -t names < <(
+  while read -r name n s p l; do
+    [ -n "$name" ] || continue
+    [ -n "$horizon" ] && [ "$horizon" != "$n" ] && continue
+    [ -n "$steps" ] && [ "$steps" != "$s" ] && continue
+    [ -n "$precision" ] && [ "$precision" != "$p" ] && continue
+    [ -n "$layout" ] && [ "$layout" != "$l" ] && continue
+    grp=1; [ "$s" = 5 ] && grp=0
+    printf '%s %s %d %02d %02d %s\n' "$p" "$l" "$grp" "$s" "$n" "$name"
+  done <"$list" | sort -k1,1r -k2,2r -k3,3n -k4,4n -k5,5n | awk '{print $6}')
+images=()
+if [ ${#names[@]} -gt 0 ]; then
+  # Only the images the tests run are part of the default build: build the others now
+  # (incremental; quiet unless it fails).
+  if ! blog="$(cmake --build "$build/m7" --target "${names[@]}" 2>&1)"; then
+    echo "$blog" >&2
+    echo "bench_m7.sh: building ${names[*]} failed" >&2
+    exit 1
+  fi
+  for name in "${names[@]}"; do images+=("$bin/$name.elf"); done
+fi
 if [ ${#images[@]} -eq 0 ]; then
   echo "bench_m7.sh: no benchmark image matches; add the configuration to" \
        "NMPCM_M7_BENCH_CONFIGS (firmware/boards/qemu_m7/CMakeLists.txt) and rebuild" >&2

@@ -3,11 +3,11 @@
 # board: host (EmulatedMcu, nmpcm-mcu-host), qemu_m7 and teensy41.
 configure_file(src/build_id.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp @ONLY)
 add_library(nmpcm_app STATIC src/app.cpp ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp)
-# The core is linked PRIVATE (its INTERFACE carries the strict MCU flags, which must not
-# reach host code that links nmpcm_app); its headers are still public through app.hpp.
-target_include_directories(nmpcm_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
-  $<TARGET_PROPERTY:nmpcm_core,INTERFACE_INCLUDE_DIRECTORIES>)
-target_link_libraries(nmpcm_app PUBLIC nmpcm_protocol PRIVATE nmpcm_core)
+add_library(nmpcm::app ALIAS nmpcm_app)
+# app.hpp includes the core's and the protocol's headers: both are public. The strict MCU
+# flags are nmpcm_app's own (PRIVATE, below) and do not reach the code that links it.
+target_include_directories(nmpcm_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(nmpcm_app PUBLIC nmpcm::protocol nmpcm::core)
 # nmpc.hpp exists in the core: the NMPC controllers are compiled in. PUBLIC, so
 # every translation unit that includes app.hpp sees the same App layout.
 if(EXISTS ${PROJECT_SOURCE_DIR}/firmware/core/include/nmpcm/core/nmpc.hpp)
@@ -20,3 +20,4 @@ set(NMPCM_INTEGRATOR_STEPS 5 CACHE STRING "RK4 steps per shooting interval of th
 target_compile_definitions(nmpcm_app PUBLIC NMPCM_MAX_HORIZON=${NMPCM_MAX_HORIZON}
   NMPCM_INTEGRATOR_STEPS=${NMPCM_INTEGRATOR_STEPS})
 nmpcm_strict(nmpcm_app)
+nmpcm_no_heap(nmpcm_app)

@@ -8,6 +8,7 @@ add_library(nmpcm_link STATIC
   src/process_transport.cpp
   src/child_process.cpp
   src/clock_sync.cpp)
+add_library(nmpcm::link ALIAS nmpcm_link)
 target_include_directories(nmpcm_link PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(nmpcm_link PUBLIC Boost::headers Threads::Threads)
 target_compile_options(nmpcm_link PRIVATE ${NMPCM_HOST_WARNINGS})

@@ -29,29 +29,30 @@ function(nmpcm_qemu_m7_image name)
   nmpcm_strict(${name})
   nmpcm_m7_size(${name} RAM_BUDGET ${ARG_RAM_BUDGET} FLASH_BUDGET ${ARG_FLASH_BUDGET}
     STACK_BYTES ${ARG_STACK_BYTES})
+  nmpcm_no_heap(${name})
 endfunction()
 
 # ---- Target test runner -----------------------------------------------------
 set(_tt ${PROJECT_SOURCE_DIR}/tests/m7/target)
 file(GLOB _tt_sources CONFIGURE_DEPENDS ${_tt}/test_*.cpp)
-set(_tt_libs nmpcm_core)
-if(TARGET nmpcm_protocol)
-  list(APPEND _tt_libs nmpcm_protocol)
-endif()
 nmpcm_qemu_m7_image(nmpcm-m7-tests
   SOURCES ${_tt}/runner.cpp ${_tt}/calibration_loop.S ${_tt_sources}
-  LIBS ${_tt_libs}
+  LIBS nmpcm::core nmpcm::protocol
   RAM_BUDGET 262144 FLASH_BUDGET 1048576)
 target_include_directories(nmpcm-m7-tests PRIVATE ${_tt})
 
 # ---- Closed-loop RTI benchmark images -----------------------------------------
 # One image per "N:steps:precision[:layout]" entry (layout: paper = NMPC-PID, the
 # default; full = full-state NMPC): bin/nmpcm-m7-bench-N<N>-S<steps>-<precision>[-full].elf.
-# scripts/bench_m7.sh runs them; the default set is a horizon sweep at 5 RK4 steps
-# (the paper's), a step sweep at N = 10, and double precision at a few horizons.
+# scripts/bench_m7.sh runs them and builds the ones it selects on demand (it reads the list
+# bench-images.txt written here); the set is a horizon sweep at 5 RK4 steps (the paper's), a
+# step sweep at N = 10, double precision at a few horizons, and the full-state layout.
+# Only the images the tests run (NMPCM_M7_BENCH_TESTED) are part of `all`.
 set(NMPCM_M7_BENCH_CONFIGS
   "4:5:float;6:5:float;8:5:float;10:5:float;12:5:float;14:5:float;16:5:float;18:5:float;20:5:float;10:1:float;10:3:float;10:7:float;10:9:float;4:5:double;10:5:double;16:5:double;20:5:double;10:5:float:full;20:5:float:full"
   CACHE STRING "Benchmark images: N:steps:precision[:layout] entries")
+set(NMPCM_M7_BENCH_TESTED "10:5:float;4:5:float")
+set(_bench_list "")
 foreach(cfg IN LISTS NMPCM_M7_BENCH_CONFIGS)
   string(REPLACE ":" ";" parts "${cfg}")
   list(LENGTH parts nparts)
@@ -68,8 +69,11 @@ foreach(cfg IN LISTS NMPCM_M7_BENCH_CONFIGS)
   endif()
   nmpcm_qemu_m7_image(${bname}
     SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_rti.cpp
-    LIBS nmpcm_core
+    LIBS nmpcm::core
     RAM_BUDGET 524288 FLASH_BUDGET 1048576)
+  if(NOT cfg IN_LIST NMPCM_M7_BENCH_TESTED)
+    set_target_properties(${bname} PROPERTIES EXCLUDE_FROM_ALL ON)
+  endif()
   set(_dbl 0)
   if(bp STREQUAL "double")
     set(_dbl 1)
@@ -80,19 +84,17 @@ foreach(cfg IN LISTS NMPCM_M7_BENCH_CONFIGS)
   endif()
   target_compile_definitions(${bname} PRIVATE NMPCM_BENCH_HORIZON=${bn} NMPCM_BENCH_STEPS=${bs}
     NMPCM_BENCH_DOUBLE=${_dbl} NMPCM_BENCH_FULL=${_full})
+  string(APPEND _bench_list "${bname} ${bn} ${bs} ${bp} ${bl}\n")
 endforeach()
+file(WRITE ${CMAKE_BINARY_DIR}/bench-images.txt "${_bench_list}")
 
 # ---- Full firmware: the App over the qemu_m7 Board, protocol on UART0 ----------
 # NMPC sized by the App (NMPCM_MAX_HORIZON, default 20). RAM: 96 kB in all, the main
 # stack sized from its measured high-water mark, and a static RAM (.data+.bss) budget of
 # the rest, so the size report fails the build when the image outgrows it (budgets.cmake).
 include(${CMAKE_CURRENT_SOURCE_DIR}/budgets.cmake)
-if(TARGET nmpcm_app)
-  nmpcm_qemu_m7_image(nmpcm-m7-firmware
-    SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/firmware/main.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/qemu_board.cpp
-    LIBS nmpcm_app nmpcm_core
-    STACK_BYTES ${NMPCM_M7_FIRMWARE_STACK_BYTES}
-    RAM_BUDGET ${NMPCM_M7_FIRMWARE_RAM_BUDGET} FLASH_BUDGET 1048576)
-else()
-  message(STATUS "nmpcm_app not available: nmpcm-m7-firmware.elf is not built")
-endif()
+nmpcm_qemu_m7_image(nmpcm-m7-firmware
+  SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/firmware/main.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/qemu_board.cpp
+  LIBS nmpcm::app
+  STACK_BYTES ${NMPCM_M7_FIRMWARE_STACK_BYTES}
+  RAM_BUDGET ${NMPCM_M7_FIRMWARE_RAM_BUDGET} FLASH_BUDGET 1048576)

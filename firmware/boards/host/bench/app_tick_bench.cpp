@@ -2,7 +2,7 @@
 // paper's step (0, 0, 0.15) -> (5, 5, 5) m on the core's model (RK4, double) through an
 // EmulatedMcu with real-clock cycles and prints the MotorCommand's solve_us (controller +
 // mixer) and QP iterations: p50 / p99 / max. Host figures only (x86-64, float); the
-// Cortex-M7 figures come from scripts/bench-m7.sh.
+// Cortex-M7 figures come from scripts/bench_m7.sh.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cmath>

@@ -1,1 +1,0 @@
-bench_m7.sh

@@ -15,7 +15,7 @@ NMPCM_PACKAGES=(
   coinor-libipopt-dev valgrind
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib binutils-arm-none-eabi
   qemu-system-arm
-  clang libclang-rt-14-dev
+  clang libclang-rt-14-dev clang-format
   python3 python3-matplotlib ffmpeg
   libegl-dev libegl1 libgl-dev libgles-dev libegl-mesa0 libgl1-mesa-dri
 )
@@ -38,15 +38,26 @@ nmpcm_install_packages() {
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
 }
 
-# nmpcm_build DIR [cmake args...]: configure once, then build incrementally.
-nmpcm_build() {
+# nmpcm_configure DIR [cmake args...]: configure DIR once (Ninja, Release unless overridden).
+nmpcm_configure() {
   local dir="$1"; shift
-  local jobs
-  jobs="${NMPCM_JOBS:-$(nproc)}"
   if [ ! -f "$dir/build.ninja" ]; then
     echo "[bootstrap] configuring $dir"
     cmake -S "$NMPCM_ROOT" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=Release "$@"
   fi
-  echo "[bootstrap] building $dir"
-  cmake --build "$dir" -j "$jobs"
+}
+
+# nmpcm_build DIR [TARGET...]: build incrementally (default: all), with the wall time.
+nmpcm_build() {
+  local dir="$1"; shift
+  local jobs t0
+  jobs="${NMPCM_JOBS:-$(nproc)}"
+  t0=$(date +%s)
+  echo "[bootstrap] building $dir${*:+ (targets: $*)}"
+  if [ $# -gt 0 ]; then
+    cmake --build "$dir" -j "$jobs" --target "$@"
+  else
+    cmake --build "$dir" -j "$jobs"
+  fi
+  echo "[bootstrap] built $dir in $(( $(date +%s) - t0 )) s"
 }

@@ -1,13 +1,16 @@
-# Tests mirror the source tree. Labels: unit (fast, also run under ASan+UBSan),
-# closed-loop (simulation), qemu (Cortex-M7 under QEMU), fuzz (bounded runs).
+# Tests mirror the source tree: tests/<part>/... tests <part>/... (tests/core: firmware/core,
+# tests/firmware: firmware/app and the boards, tests/m7: the Cortex-M7 images under QEMU).
+# Every test is registered through nmpcm_add_test() / nmpcm_add_command_test()
+# (cmake/NmpcmTesting.cmake), which labels it; the labels are listed there.
 find_package(GTest REQUIRED)
-include(GoogleTest)
-nmpcm_add_part(protocol)
-nmpcm_add_part(fuzz)
-nmpcm_add_part(core)
-nmpcm_add_part(firmware)
-nmpcm_add_part(sim)
-nmpcm_add_part(host)
-nmpcm_add_part(host_link)
-nmpcm_add_part(host_faults)
-nmpcm_add_part(m7)
+add_subdirectory(protocol)
+add_subdirectory(fuzz)
+add_subdirectory(core)
+add_subdirectory(firmware)
+add_subdirectory(sim)
+add_subdirectory(host)
+add_subdirectory(m7)
+
+# The tree's C++ sources are clang-formatted (.clang-format at the top).
+nmpcm_add_command_test(format_check LABEL unit
+  COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_format.sh)

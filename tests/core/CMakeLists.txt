@@ -1,6 +1,24 @@
-# Tests of firmware/core. Each part keeps its own list.
-foreach(part qp nmpc pid)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}.cmake)
-    include(${CMAKE_CURRENT_SOURCE_DIR}/${part}.cmake)
-  endif()
-endforeach()
+# Tests of firmware/core: the QP, the model and integrators, the NMPC, the PID and mixer.
+# They link nmpcm::core (its include path and FP flags, not the firmware's strict warnings:
+# gtest macros are not -Wconversion clean); test_core_strict compiles every core header with
+# the firmware's flags.
+find_package(Eigen3 REQUIRED NO_MODULE)
+nmpcm_add_test(test_core_qp LABEL unit
+  SOURCES test_qp.cpp
+  LIBS nmpcm::core Eigen3::Eigen)
+nmpcm_add_test(test_core_model LABEL unit
+  SOURCES test_model.cpp
+  LIBS nmpcm::core)
+nmpcm_add_test(test_core_nmpc LABEL unit
+  SOURCES test_nmpc.cpp
+  LIBS nmpcm::core)
+nmpcm_add_test(test_core_pid LABEL unit
+  SOURCES test_pid.cpp
+  LIBS nmpcm::core)
+
+# Every core template instantiated for float and double under nmpcm_strict (the flags of
+# the firmware), plus a run where malloc/new abort: the core never touches the heap.
+add_executable(test_core_strict test_core_strict.cpp)
+target_link_libraries(test_core_strict PRIVATE nmpcm::core)
+nmpcm_strict(test_core_strict)
+nmpcm_add_command_test(core.strict_no_heap LABEL unit COMMAND test_core_strict DEPENDS test_core_strict)

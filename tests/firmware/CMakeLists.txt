@@ -1,25 +1,29 @@
 # Tests of firmware/app and firmware/boards/host: the App through the real codec
 # (EmulatedMcu and a memory board), the EKF, and the nmpcm-mcu-host executable.
-if(NOT TARGET nmpcm_board_host)
-  return()
-endif()
-
-add_executable(test_firmware_app test_app.cpp test_failsafe.cpp test_ekf.cpp test_mcu_host.cpp)
-target_link_libraries(test_firmware_app PRIVATE nmpcm_board_host nmpcm_app GTest::gtest_main util)
-target_compile_options(test_firmware_app PRIVATE ${NMPCM_HOST_WARNINGS})
-target_compile_definitions(test_firmware_app PRIVATE
-  NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>")
-add_dependencies(test_firmware_app nmpcm-mcu-host)
 # The boards' declared BoardInfo::service_bound_us (constants in their headers; the boards
 # themselves are cross-built) for the failsafe's timing tests.
-target_include_directories(test_firmware_app PRIVATE
-  ${PROJECT_SOURCE_DIR}/firmware/boards/qemu_m7/include
-  ${PROJECT_SOURCE_DIR}/firmware/boards/teensy41/include
-  ${PROJECT_SOURCE_DIR}/firmware/boards/teensy41/teensyduino/src)
-gtest_discover_tests(test_firmware_app PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
+nmpcm_add_test(test_firmware_app LABEL unit
+  SOURCES test_app.cpp test_failsafe.cpp test_ekf.cpp test_mcu_host.cpp
+  LIBS nmpcm::board_host nmpcm::app util
+  INCLUDES
+    ${PROJECT_SOURCE_DIR}/firmware/boards/qemu_m7/include
+    ${PROJECT_SOURCE_DIR}/firmware/boards/teensy41/include
+    ${PROJECT_SOURCE_DIR}/firmware/boards/teensy41/teensyduino/src
+  DEFINITIONS NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>"
+  DEPENDS nmpcm-mcu-host)
 
 # The App flying the core's own model (RK4) through EmulatedMcu: closed loop, no MuJoCo.
-add_executable(test_firmware_closed_loop test_closed_loop.cpp)
-target_link_libraries(test_firmware_closed_loop PRIVATE nmpcm_board_host nmpcm_app GTest::gtest_main)
-target_compile_options(test_firmware_closed_loop PRIVATE ${NMPCM_HOST_WARNINGS})
-gtest_discover_tests(test_firmware_closed_loop PROPERTIES LABELS "closed-loop" DISCOVERY_TIMEOUT 30)
+nmpcm_add_test(test_firmware_closed_loop LABEL closed-loop
+  SOURCES test_closed_loop.cpp
+  LIBS nmpcm::board_host nmpcm::app)
+
+# The no-heap check that every link of the App and of the Cortex-M7 images runs
+# (nmpcm_no_heap()): the App passes it, and a library that calls malloc and new fails it.
+add_library(nmpcm_heap_probe STATIC heap_probe.cpp)
+nmpcm_add_command_test(no_heap.app LABEL unit DEPENDS nmpcm_app
+  COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM} -DFILE=$<TARGET_FILE:nmpcm_app>
+    -P ${PROJECT_SOURCE_DIR}/cmake/no_heap_check.cmake)
+nmpcm_add_expected_failure_test(no_heap.check_rejects_allocators LABEL unit
+  EXPECT "uses the heap:.* U malloc" DEPENDS nmpcm_heap_probe
+  COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM} -DFILE=$<TARGET_FILE:nmpcm_heap_probe>
+    -P ${PROJECT_SOURCE_DIR}/cmake/no_heap_check.cmake)

@@ -5,21 +5,18 @@
 # Seed generator (input format: app_input.hpp); tests/fuzz/corpus/app/ holds its output
 # merged with what campaigns found (scripts/fuzz.sh app).
 add_executable(fuzz_app_gen_corpus gen_app_corpus.cpp)
-target_link_libraries(fuzz_app_gen_corpus PRIVATE nmpcm_protocol)
+target_link_libraries(fuzz_app_gen_corpus PRIVATE nmpcm::protocol)
 target_compile_options(fuzz_app_gen_corpus PRIVATE ${NMPCM_HOST_WARNINGS})
 
 # The same harness built by g++ against the real nmpcm_app: every committed corpus input
 # and every regression input (a crash the fuzzer found, kept after the fix) replayed with
 # all invariants checked. Runs in the ASan+UBSan build too (label unit).
-add_executable(test_fuzz_app_corpus test_fuzz_app_corpus.cpp fuzz_app.cpp)
-target_link_libraries(test_fuzz_app_corpus PRIVATE nmpcm_app nmpcm_protocol GTest::gtest_main)
-target_include_directories(test_fuzz_app_corpus PRIVATE
-  $<TARGET_PROPERTY:nmpcm_core,INTERFACE_INCLUDE_DIRECTORIES>)
-target_compile_options(test_fuzz_app_corpus PRIVATE ${NMPCM_HOST_WARNINGS})
-target_compile_definitions(test_fuzz_app_corpus PRIVATE
-  NMPCM_FUZZ_APP_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus/app"
-  NMPCM_FUZZ_APP_REGRESSION_DIR="${CMAKE_CURRENT_SOURCE_DIR}/regressions/app")
-gtest_discover_tests(test_fuzz_app_corpus PROPERTIES LABELS "unit")
+nmpcm_add_test(test_fuzz_app_corpus LABEL unit
+  SOURCES test_fuzz_app_corpus.cpp fuzz_app.cpp
+  LIBS nmpcm::app nmpcm::protocol nmpcm::core
+  DEFINITIONS
+    NMPCM_FUZZ_APP_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus/app"
+    NMPCM_FUZZ_APP_REGRESSION_DIR="${CMAKE_CURRENT_SOURCE_DIR}/regressions/app")
 
 # libFuzzer target: clang++ builds harness + App in one custom command (the project
 # compiler is g++), with the App's compile definitions, so it has the same layout and
@@ -52,13 +49,12 @@ if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
   # generated seeds plus the committed corpus; new inputs stay in the build tree.
   set(_work ${CMAKE_CURRENT_BINARY_DIR}/fuzz-work-app)
   set(_gen ${CMAKE_CURRENT_BINARY_DIR}/fuzz-corpus-app-generated)
-  add_test(NAME fuzz_app_corpus
+  nmpcm_add_command_test(fuzz_app_corpus LABEL fuzz DEPENDS fuzz_app_gen_corpus
     COMMAND sh -c "rm -rf '${_gen}' && mkdir -p '${_gen}' && exec '$<TARGET_FILE:fuzz_app_gen_corpus>' '${_gen}'")
-  set_tests_properties(fuzz_app_corpus PROPERTIES LABELS "fuzz" FIXTURES_SETUP fuzz_app_seeds)
-  add_test(NAME fuzz_app_30s
+  set_tests_properties(fuzz_app_corpus PROPERTIES FIXTURES_SETUP fuzz_app_seeds)
+  nmpcm_add_command_test(fuzz_app_30s LABEL fuzz DEPENDS fuzz_app
     COMMAND sh -c "rm -rf '${_work}' && mkdir -p '${_work}' && exec '${_bin}' -max_total_time=30 -max_len=4096 -timeout=10 -rss_limit_mb=1024 -print_final_stats=1 -artifact_prefix='${_work}/' '${_work}' '${_gen}' '${CMAKE_CURRENT_SOURCE_DIR}/corpus/app'")
-  set_tests_properties(fuzz_app_30s PROPERTIES
-    LABELS "fuzz" TIMEOUT 120 FIXTURES_REQUIRED fuzz_app_seeds)
+  set_tests_properties(fuzz_app_30s PROPERTIES FIXTURES_REQUIRED fuzz_app_seeds)
 else()
   message(STATUS "clang++ not found (or NMPCM_SANITIZE): no fuzz_app libFuzzer target")
 endif()

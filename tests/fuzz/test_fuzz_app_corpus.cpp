@@ -18,10 +18,13 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Runs every file of dir; returns how many.
+// Runs every file of dir; returns how many (a missing directory is a failure, not 0 inputs).
 int replay_dir(const std::string& dir) {
   int n = 0;
-  if (!fs::is_directory(dir)) return 0;
+  if (!fs::is_directory(dir)) {
+    ADD_FAILURE() << "no corpus directory " << dir;
+    return 0;
+  }
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(dir))
     if (e.is_regular_file()) files.push_back(e.path());
@@ -42,7 +45,9 @@ TEST(FuzzAppCorpus, EveryCommittedInputHoldsTheInvariants) {
 }
 
 TEST(FuzzAppCorpus, EveryRegressionInputHoldsTheInvariants) {
-  replay_dir(NMPCM_FUZZ_APP_REGRESSION_DIR);
+  // Two inputs are committed (the crashes of FuzzAppRegression below); none replayed is a
+  // lost directory, not a pass.
+  EXPECT_GE(replay_dir(NMPCM_FUZZ_APP_REGRESSION_DIR), 2);
 }
 
 }  // namespace

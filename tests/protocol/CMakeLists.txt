@@ -1,16 +1,15 @@
-# Tests of protocol/: codec and decoder units, the libFuzzer target on the
-# decoder with its seed corpus, and the clang-format check of owned paths.
-add_executable(test_protocol test_codec.cpp test_decoder.cpp)
-target_link_libraries(test_protocol PRIVATE nmpcm_protocol GTest::gtest_main)
-target_compile_options(test_protocol PRIVATE ${NMPCM_HOST_WARNINGS})
-target_compile_definitions(test_protocol PRIVATE
-  NMPCM_MESSAGES_DEF_PATH="${PROJECT_SOURCE_DIR}/protocol/include/nmpcm/protocol/messages.def")
-gtest_discover_tests(test_protocol PROPERTIES LABELS "unit")
+# Tests of protocol/: codec and decoder units, and the libFuzzer target on the
+# decoder with its seed corpus.
+nmpcm_add_test(test_protocol LABEL unit
+  SOURCES test_codec.cpp test_decoder.cpp
+  LIBS nmpcm::protocol
+  DEFINITIONS
+    NMPCM_MESSAGES_DEF_PATH="${PROJECT_SOURCE_DIR}/protocol/include/nmpcm/protocol/messages.def")
 
 # Seed-corpus generator (tests/protocol/corpus/ is its committed output:
 # `build/bin/protocol_gen_corpus tests/protocol/corpus`).
 add_executable(protocol_gen_corpus gen_corpus.cpp)
-target_link_libraries(protocol_gen_corpus PRIVATE nmpcm_protocol)
+target_link_libraries(protocol_gen_corpus PRIVATE nmpcm::protocol)
 
 # libFuzzer target on the Decoder. The project compiler is g++, so clang++
 # builds it directly (a custom command, no second configure); not in the
@@ -34,23 +33,12 @@ if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
   # repo (scripts/fuzz.sh runs long campaigns and merges what they find).
   set(_fuzz_work ${CMAKE_CURRENT_BINARY_DIR}/fuzz-work-decoder)
   set(_fuzz_gen ${CMAKE_CURRENT_BINARY_DIR}/fuzz-corpus-generated)
-  add_test(NAME fuzz_protocol_decoder_corpus
+  nmpcm_add_command_test(fuzz_protocol_decoder_corpus LABEL fuzz DEPENDS protocol_gen_corpus
     COMMAND sh -c "rm -rf '${_fuzz_gen}' && mkdir -p '${_fuzz_gen}' && exec '$<TARGET_FILE:protocol_gen_corpus>' '${_fuzz_gen}'")
-  set_tests_properties(fuzz_protocol_decoder_corpus PROPERTIES
-    LABELS "fuzz" FIXTURES_SETUP fuzz_protocol_corpus)
-  add_test(NAME fuzz_protocol_decoder_25s
+  set_tests_properties(fuzz_protocol_decoder_corpus PROPERTIES FIXTURES_SETUP fuzz_protocol_corpus)
+  nmpcm_add_command_test(fuzz_protocol_decoder_25s LABEL fuzz DEPENDS fuzz_protocol_decoder
     COMMAND sh -c "rm -rf '${_fuzz_work}' && mkdir -p '${_fuzz_work}' && exec '${_fuzz_bin}' -max_total_time=25 -timeout=5 -rss_limit_mb=1024 -print_final_stats=1 -artifact_prefix='${_fuzz_work}/' '${_fuzz_work}' '${_fuzz_gen}' '${CMAKE_CURRENT_SOURCE_DIR}/corpus'")
-  set_tests_properties(fuzz_protocol_decoder_25s PROPERTIES
-    LABELS "fuzz" TIMEOUT 120 FIXTURES_REQUIRED fuzz_protocol_corpus)
+  set_tests_properties(fuzz_protocol_decoder_25s PROPERTIES FIXTURES_REQUIRED fuzz_protocol_corpus)
 else()
   message(STATUS "clang++ not found (or NMPCM_SANITIZE): no libFuzzer target")
-endif()
-
-# clang-format check of the link/faults/protocol paths (.clang-format at the top).
-find_program(NMPCM_CLANG_FORMAT NAMES clang-format-14 clang-format)
-if(NMPCM_CLANG_FORMAT)
-  add_test(NAME format_protocol_link
-    COMMAND sh -c "find protocol host/link host/faults tests/protocol tests/host_link tests/host_faults \\( -name '*.cpp' -o -name '*.hpp' \\) 2>/dev/null | xargs '${NMPCM_CLANG_FORMAT}' --dry-run --Werror"
-    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-  set_tests_properties(format_protocol_link PROPERTIES LABELS "unit")
 endif()

@@ -1,24 +1,19 @@
 # nmpcm-rig's command line, run in-process through run_cli().
-if(TARGET nmpcm_cli)
-  add_executable(test_cli_unit test_cli.cpp)
-  target_link_libraries(test_cli_unit PRIVATE nmpcm_cli GTest::gtest_main)
-  target_include_directories(test_cli_unit PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../rig)
-  target_compile_options(test_cli_unit PRIVATE ${NMPCM_HOST_WARNINGS})
-  gtest_discover_tests(test_cli_unit PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
-  if(TARGET nmpcm_board_host)
-    add_executable(test_cli_run test_cli_run.cpp)
-    target_link_libraries(test_cli_run PRIVATE nmpcm_cli GTest::gtest_main)
-    target_include_directories(test_cli_run PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../rig)
-    target_compile_options(test_cli_run PRIVATE ${NMPCM_HOST_WARNINGS})
-    gtest_discover_tests(test_cli_run PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
-    # `nmpcm-rig render` through the executable (EGL surfaceless + ffmpeg); skipped where EGL cannot start.
-    add_executable(test_cli_render test_cli_render.cpp)
-    target_link_libraries(test_cli_render PRIVATE nmpcm_cli GTest::gtest_main)
-    target_include_directories(test_cli_render PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../rig)
-    target_compile_options(test_cli_render PRIVATE ${NMPCM_HOST_WARNINGS})
-    target_compile_definitions(test_cli_render PRIVATE NMPCM_RIG_EXE="$<TARGET_FILE:nmpcm-rig>")
-    add_dependencies(test_cli_render nmpcm-rig)
-    gtest_discover_tests(test_cli_render PROPERTIES LABELS "render" TIMEOUT 120 DISCOVERY_TIMEOUT 30
-      ENVIRONMENT "EGL_PLATFORM=surfaceless")
-  endif()
-endif()
+nmpcm_add_test(test_cli_unit LABEL unit
+  SOURCES test_cli.cpp
+  LIBS nmpcm_cli
+  INCLUDES ${CMAKE_CURRENT_SOURCE_DIR}/../rig)
+
+nmpcm_add_test(test_cli_run LABEL closed-loop
+  SOURCES test_cli_run.cpp
+  LIBS nmpcm_cli
+  INCLUDES ${CMAKE_CURRENT_SOURCE_DIR}/../rig)
+
+# `nmpcm-rig render` through the executable (EGL surfaceless + ffmpeg); skipped where EGL cannot start.
+nmpcm_add_test(test_cli_render LABEL render
+  SOURCES test_cli_render.cpp
+  LIBS nmpcm_cli
+  INCLUDES ${CMAKE_CURRENT_SOURCE_DIR}/../rig
+  DEFINITIONS NMPCM_RIG_EXE="$<TARGET_FILE:nmpcm-rig>"
+  DEPENDS nmpcm-rig
+  ENVIRONMENT "EGL_PLATFORM=surfaceless")

@@ -1,7 +1,5 @@
-if(TARGET nmpcm_ipopt)
-  add_executable(test_ipopt_nmpc test_ipopt_nmpc.cpp)
-  target_include_directories(test_ipopt_nmpc PRIVATE ${PROJECT_SOURCE_DIR}/tests/core)
-  target_link_libraries(test_ipopt_nmpc PRIVATE nmpcm_ipopt GTest::gtest_main)
-  target_compile_options(test_ipopt_nmpc PRIVATE ${NMPCM_HOST_WARNINGS})
-  gtest_discover_tests(test_ipopt_nmpc PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
-endif()
+# The IPOPT baseline against the core's OCP (closed_loop_util.hpp from tests/core).
+nmpcm_add_test(test_ipopt_nmpc LABEL unit
+  SOURCES test_ipopt_nmpc.cpp
+  LIBS nmpcm::ipopt
+  INCLUDES ${PROJECT_SOURCE_DIR}/tests/core)

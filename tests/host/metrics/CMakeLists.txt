@@ -1,5 +1,3 @@
-if(TARGET nmpcm_metrics)
-  add_executable(test_metrics test_metrics.cpp)
-  target_link_libraries(test_metrics PRIVATE nmpcm_metrics GTest::gtest_main)
-  gtest_discover_tests(test_metrics PROPERTIES LABELS "unit")
-endif()
+nmpcm_add_test(test_metrics LABEL unit
+  SOURCES test_metrics.cpp
+  LIBS nmpcm::metrics)

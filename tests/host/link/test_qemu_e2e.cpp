@@ -47,7 +47,11 @@ std::optional<Msg> await(Transport& t, proto::Decoder& dec, std::chrono::millise
 
 TEST(QemuFirmwareE2E, HelloAckAndPongFromTheCortexM7Image) {
   const std::string image = image_path();
-  if (::access(image.c_str(), R_OK) != 0) GTEST_SKIP() << "no firmware image at " << image;
+  if (::access(image.c_str(), R_OK) != 0) {
+    // A build that makes the image (NMPCM_BUILD_M7) must have it; elsewhere this is a skip.
+    if (NMPCM_M7_IMAGE_REQUIRED) FAIL() << "no firmware image at " << image;
+    GTEST_SKIP() << "no firmware image at " << image;
+  }
   LinkOptions opt;
   opt.qemu_image = image;
   auto link = open_transport("qemu", opt);

@@ -8,11 +8,6 @@ add_library(nmpcm_app STATIC src/app.cpp ${CMAKE_CURRENT_BINARY_DIR}/build_id.cp
 target_include_directories(nmpcm_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   $<TARGET_PROPERTY:nmpcm_core,INTERFACE_INCLUDE_DIRECTORIES>)
 target_link_libraries(nmpcm_app PUBLIC nmpcm_protocol PRIVATE nmpcm_core)
-# nmpc.hpp exists in the core: the NMPC controllers are compiled in. PUBLIC, so
-# every translation unit that includes app.hpp sees the same App layout.
-if(EXISTS ${PROJECT_SOURCE_DIR}/firmware/core/include/nmpcm/core/nmpc.hpp)
-  target_compile_definitions(nmpcm_app PUBLIC NMPCM_APP_WITH_NMPC=1)
-endif()
 # Compile-time NMPC sizes: PUBLIC, so every translation unit that includes app.hpp sees the
 # same App layout (a board must never be built with other values than nmpcm_app).
 set(NMPCM_MAX_HORIZON 20 CACHE STRING "Largest NMPC horizon the App accepts (sizes the NMPC workspace)")

@@ -172,8 +172,8 @@ void App::handle_hello(const protocol::Hello& m) {
   a.integrator_steps = static_cast<uint8_t>(kIntegratorSteps);
   a.scalar_bytes = static_cast<uint8_t>(sizeof(float));
   a.ts_s = config_.ts_s;
-  const uint32_t nmpc_cap = has_nmpc() ? static_cast<uint32_t>(protocol::kCapNmpc) : 0u;
-  a.capabilities = info_.capabilities | static_cast<uint32_t>(protocol::kCapEkf) | nmpc_cap;
+  a.capabilities = info_.capabilities | static_cast<uint32_t>(protocol::kCapEkf) |
+                   static_cast<uint32_t>(protocol::kCapNmpc);
   a.cpu_hz = info_.cpu_hz;
   send(a);
 }
@@ -190,9 +190,6 @@ void App::handle_ping(const protocol::Ping& m, uint64_t rx_us) {
 ConfigRefusal App::validate(const protocol::Config& m) const {
   const uint8_t kind = m.controller;
   if (kind > static_cast<uint8_t>(ControllerKind::kHold)) return ConfigRefusal::kBadController;
-  if (!has_nmpc() && is_nmpc(static_cast<ControllerKind>(kind))) {
-    return ConfigRefusal::kBadController;
-  }
   // No code of its own for the estimator: an unknown one is a bad controller setup.
   if (m.estimator > static_cast<uint8_t>(Estimator::kEkf)) return ConfigRefusal::kBadController;
   if (m.arm > 1) return ConfigRefusal::kBadController;
@@ -289,7 +286,6 @@ void App::reconfigure_controllers() {
   core::QuadParams qp{};
   qp.mass_kg = static_cast<double>(config_.mass_kg);
   pid_.set_gains(core::CascadedPid<float>::default_gains(qp));
-#if NMPCM_APP_WITH_NMPC
   const core::CostLayout layout = config_.controller == ControllerKind::kNmpcPid
                                       ? core::CostLayout::kPaper
                                       : core::CostLayout::kFullState;
@@ -305,7 +301,6 @@ void App::reconfigure_controllers() {
   // validate() keeps every field inside what configure() accepts; if it still refused,
   // the previous configuration stays and the controller runs on it.
   (void)nmpc_.configure(s);
-#endif
   controller_primed_ = false;
   nmpc_prepared_ = false;
 }
@@ -485,14 +480,12 @@ void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
   cmd.t_tx_us = board_.now_us();
   send(cmd);
 
-#if NMPCM_APP_WITH_NMPC
   // RTI preparation for the next tick, after the command left: only feedback() sits
   // between a SensorFrame and its MotorCommand.
   if (armed() && is_nmpc(config_.controller) && controller_primed_) {
     nmpc_.prepare();
     nmpc_prepared_ = true;
   }
-#endif
 }
 
 SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
@@ -511,7 +504,6 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   for (int i = 0; i < 4; ++i) u[i] = pid.u[i];
   if (config_.controller == ControllerKind::kPid) return SolverStatus::kNotRun;
 
-#if NMPCM_APP_WITH_NMPC
   // Yaw reference unwrapped next to the current yaw, so the NMPC never turns the long way.
   const float psi_ref = x[core::kPsi] + wrap_pi(m.ref_yaw_rad - x[core::kPsi]);
   float y[Nmpc::kMaxNy] = {};
@@ -563,10 +555,6 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   solver_failure_streak_ = 0;
   for (int i = 0; i < 4; ++i) u[i] = u_nmpc[i];
   return st;
-#else
-  (void)wrap_pi;
-  return SolverStatus::kNotRun;
-#endif
 }
 
 }  // namespace nmpcm::app

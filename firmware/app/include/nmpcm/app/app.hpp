@@ -16,6 +16,7 @@
 #include "nmpcm/app/board.hpp"
 #include "nmpcm/app/ekf.hpp"
 #include "nmpcm/core/mixer.hpp"
+#include "nmpcm/core/nmpc.hpp"
 #include "nmpcm/core/pid.hpp"
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/protocol/messages.hpp"
@@ -25,14 +26,6 @@
 #endif
 #ifndef NMPCM_INTEGRATOR_STEPS
 #define NMPCM_INTEGRATOR_STEPS 5
-#endif
-// NMPCM_APP_WITH_NMPC (0/1) is set by firmware/app/CMakeLists.txt when the core's
-// nmpc.hpp is available; without it the NMPC controllers are refused in Config.
-#ifndef NMPCM_APP_WITH_NMPC
-#define NMPCM_APP_WITH_NMPC 0
-#endif
-#if NMPCM_APP_WITH_NMPC
-#include "nmpcm/core/nmpc.hpp"
 #endif
 
 namespace nmpcm::app {
@@ -121,8 +114,6 @@ class App {
   const float* state_estimate() const { return x_est_; }
   /// The last rotor command applied to the board [rad/s].
   const float* last_rotor_radps() const { return rotor_radps_; }
-  /// Whether the NMPC controllers are compiled in.
-  static constexpr bool has_nmpc() { return NMPCM_APP_WITH_NMPC != 0; }
 
  private:
   void handle_frame(const protocol::FrameView& f);
@@ -182,10 +173,8 @@ class App {
   core::CascadedPid<float> pid_{};
   core::Mixer<float> mixer_{};
   Ekf<float> ekf_{};
-#if NMPCM_APP_WITH_NMPC
   using Nmpc = core::Nmpc<float, kMaxHorizon, kIntegratorSteps>;
   Nmpc nmpc_{};
-#endif
 };
 
 /// The firmware's build id (git describe), NUL-terminated; defined in build_id.cpp.

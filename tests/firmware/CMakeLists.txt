@@ -1,5 +1,6 @@
 # Tests of firmware/app and firmware/boards/host: the App through the real codec
 # (EmulatedMcu and a memory board), the EKF, and the nmpcm-mcu-host executable.
+
 if(NOT TARGET nmpcm_board_host)
   return()
 endif()
@@ -23,3 +24,5 @@ add_executable(test_firmware_closed_loop test_closed_loop.cpp)
 target_link_libraries(test_firmware_closed_loop PRIVATE nmpcm_board_host nmpcm_app GTest::gtest_main)
 target_compile_options(test_firmware_closed_loop PRIVATE ${NMPCM_HOST_WARNINGS})
 gtest_discover_tests(test_firmware_closed_loop PROPERTIES LABELS "closed-loop" DISCOVERY_TIMEOUT 30)
+
+add_subdirectory(teensyduino)

@@ -22,23 +22,56 @@ void TeensyduinoBoard::begin() {
     analogWriteFrequency(pin, esc_.frequency_hz);
     analogWrite(pin, static_cast<int>(duty_for(0.0f)));
   }
+  // Last: the core's begin() waits up to 2 s for the host to open the port, and the
+  // ESCs must see the stop pulse during that wait.
   Serial.begin(115200);  // USB CDC: the rate is ignored
+  Serial.setTimeout(0);  // readBytes() returns what is there, never waits
 }
 
 size_t TeensyduinoBoard::read(uint8_t* out, size_t capacity) {
-  size_t n = 0;
-  while (n < capacity && Serial.available() > 0) {
-    const int b = Serial.read();
-    if (b < 0) break;
-    out[n++] = static_cast<uint8_t>(b);
-  }
-  return n;
+  pump_tx();
+  const int pending = Serial.available();
+  if (pending <= 0 || capacity == 0) return 0;
+  const size_t want = static_cast<size_t>(pending) < capacity ? static_cast<size_t>(pending)
+                                                              : capacity;
+  return Serial.readBytes(reinterpret_cast<char*>(out), want);
 }
 
 size_t TeensyduinoBoard::write(const uint8_t* data, size_t n) {
-  const size_t sent = Serial.write(data, n);
-  Serial.send_now();  // a frame is a unit: do not wait for the USB packet timer
-  return sent;
+  // All or nothing: a frame cut short would only cost the host a CRC error.
+  if (n > kTxQueueBytes - tx_count_) {
+    pump_tx();
+    if (n > kTxQueueBytes - tx_count_) return 0;
+  }
+  size_t tail = (tx_head_ + tx_count_) % kTxQueueBytes;
+  for (size_t i = 0; i < n; ++i) {
+    tx_queue_[tail] = data[i];
+    tail = tail + 1 == kTxQueueBytes ? 0 : tail + 1;
+  }
+  tx_count_ += n;
+  pump_tx();
+  return n;
+}
+
+void TeensyduinoBoard::pump_tx() {
+  if (tx_count_ == 0) return;
+  const int free_bytes = Serial.availableForWrite();
+  size_t room = free_bytes > 0 ? static_cast<size_t>(free_bytes) : 0;
+  bool sent_any = false;
+  while (tx_count_ > 0 && room > 0) {
+    size_t chunk = kTxQueueBytes - tx_head_;  // contiguous run from the oldest byte
+    if (chunk > tx_count_) chunk = tx_count_;
+    if (chunk > room) chunk = room;
+    const size_t sent = Serial.write(tx_queue_ + tx_head_, chunk);
+    if (sent == 0) break;  // not configured (no host): keep the bytes
+    sent_any = true;
+    tx_head_ = (tx_head_ + sent) % kTxQueueBytes;
+    tx_count_ -= sent;
+    room -= sent;
+    if (sent < chunk) break;
+  }
+  // A frame is a unit: do not wait for the core's USB packet timer.
+  if (sent_any) Serial.send_now();
 }
 
 uint64_t TeensyduinoBoard::now_us() {

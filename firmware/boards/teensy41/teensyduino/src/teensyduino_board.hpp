@@ -1,8 +1,18 @@
-// The App's Board over the Teensyduino core (the user's toolchain, which is not
-// installed here): USB serial (`Serial`, USB CDC, the baud rate is ignored),
-// micros(), ARM_DWT_CYCCNT at F_CPU_ACTUAL (600 MHz by default), ESC PWM on four
-// pins, the LED on pin 13. Compile-checked here against compile_check/Arduino.h,
-// which declares only what this file calls; never built against the real core.
+// The App's Board over the Teensyduino core: USB serial (`Serial`, USB CDC, the
+// baud rate is ignored), micros(), ARM_DWT_CYCCNT at F_CPU_ACTUAL (600 MHz by
+// default), ESC PWM on four pins, the LED on pin 13.
+//
+// The USB port never blocks the loop: the core's Serial.write() waits (up to
+// 120 ms) when its transmit buffers are full, so this glue hands it only what
+// Serial.availableForWrite() reports free and keeps the rest in a bounded queue
+// of its own; a frame that does not fit in that queue is refused whole (the App
+// counts it in tx_shortfalls), so the host only ever sees whole frames. Reads
+// take every pending byte in one Serial.readBytes() (timeout 0).
+//
+// Built against the real core by scripts/check_teensy_core.sh; compile-checked
+// in the cross build against compile_check/Arduino.h (declarations of exactly
+// what this glue calls) and tested on the host over a fake of those calls
+// (tests/firmware/teensyduino).
 #pragma once
 
 #include <cstddef>
@@ -27,6 +37,9 @@ class TeensyduinoBoard final : public app::Board {
   // as it returns, with only the core's yield() (USB serial events) in between; 1000 us
   // bounds that with room (not measured: no board here).
   static constexpr uint32_t kServiceBoundUs = 1000;
+  // [bytes] The glue's transmit queue, in front of the core's 4 x 2 kB USB buffers:
+  // about a dozen of the largest frames, 20 ms of 1 kHz MotorCommands.
+  static constexpr size_t kTxQueueBytes = 2048;
 
   explicit TeensyduinoBoard(const EscConfig& esc = EscConfig{}) : esc_(esc) {}
 
@@ -42,9 +55,17 @@ class TeensyduinoBoard final : public app::Board {
 
   // PWM compare value for a rotor speed (12-bit resolution).
   uint32_t duty_for(float rotor_radps) const;
+  // Hands queued bytes to the core, at most Serial.availableForWrite() of them (never a
+  // write that could wait); then Serial.send_now(). read() and write() call it.
+  void pump_tx();
+  // Bytes waiting in the glue's transmit queue.
+  size_t tx_queued() const { return tx_count_; }
 
  private:
   EscConfig esc_;
+  uint8_t tx_queue_[kTxQueueBytes] = {};
+  size_t tx_head_ = 0;   // index of the oldest queued byte
+  size_t tx_count_ = 0;  // queued bytes
   uint32_t last_micros_ = 0;
   uint32_t micros_wraps_ = 0;
 };

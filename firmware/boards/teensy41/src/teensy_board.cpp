@@ -32,10 +32,15 @@ constexpr uint32_t kPadRx = kPadTx | (1u << 13) | (3u << 14);
 // LPUART6.
 constexpr uintptr_t kLpuart6 = 0x40198000u;
 constexpr uintptr_t kBaudReg = kLpuart6 + 0x10, kStat = kLpuart6 + 0x14, kCtrl = kLpuart6 + 0x18,
-                    kData = kLpuart6 + 0x1C;
+                    kData = kLpuart6 + 0x1C, kFifo = kLpuart6 + 0x28, kWater = kLpuart6 + 0x2C;
 constexpr uint32_t kStatRdrf = 1u << 21, kStatTdre = 1u << 23;
 constexpr uint32_t kStatErrors = (1u << 19) | (1u << 18) | (1u << 17) | (1u << 16);  // OR NF FE PF
-constexpr uint32_t kCtrlRe = 1u << 18, kCtrlTe = 1u << 19, kCtrlRie = 1u << 21;
+constexpr uint32_t kCtrlRe = 1u << 18, kCtrlTe = 1u << 19, kCtrlRie = 1u << 21,
+                   kCtrlTie = 1u << 23;
+// FIFO: TXFE enables the transmit FIFO (only while TE = 0); TXFIFOSIZE (6:4) its depth,
+// 2^(n+1) words for n >= 1. WATER: TXWATER (1:0) = 0, so TDRE means an empty FIFO;
+// TXCOUNT (10:8) the words in it.
+constexpr uint32_t kFifoTxfe = 1u << 7;
 constexpr uint32_t kUartClockHz = 24'000'000u;
 constexpr uint32_t kLpuart6Irq = 25;
 // GPT1: free-running up-counter from the 24 MHz oscillator, /12 then /2 = 1 MHz.
@@ -93,6 +98,11 @@ void TeensyBoard::init() {
   reg(kBaudReg) = (kOsr << 24) | kSbr;
   reg(kStat) = kStatErrors;  // clear sticky errors (write 1)
   head_ = tail_ = 0;
+  tx_head_ = tx_tail_ = 0;
+  reg(kFifo) |= kFifoTxfe;
+  reg(kWater) = 0;
+  const uint32_t fifo_size_code = (reg(kFifo) >> 4) & 7u;
+  tx_fifo_words_ = fifo_size_code == 0 ? 1u : (1u << (fifo_size_code + 1u));
   reg(kCtrl) = kCtrlRe | kCtrlTe | kCtrlRie;
   reg(kNvicIser0) = 1u << kLpuart6Irq;
   // GPT1 at 1 MHz.
@@ -136,11 +146,21 @@ size_t TeensyBoard::read(uint8_t* out, size_t capacity) {
 }
 
 size_t TeensyBoard::write(const uint8_t* data, size_t n) {
+  // One slot stays empty (head == tail means empty). All or nothing: a frame cut short
+  // would only cost the host a CRC error.
+  size_t head = tx_head_;
+  const size_t used = (head + kTxRingBytes - tx_tail_) % kTxRingBytes;
+  if (n > kTxRingBytes - 1 - used) return 0;
   for (size_t i = 0; i < n; ++i) {
-    while ((reg(kStat) & kStatTdre) == 0) {
-    }
-    reg(kData) = data[i];
+    tx_ring_[head] = data[i];
+    head = head + 1 == kTxRingBytes ? 0 : head + 1;
   }
+  __asm volatile("dmb" ::: "memory");  // the bytes before the index the ISR reads
+  tx_head_ = head;
+  // The ISR clears TIE when the ring runs empty: set it under PRIMASK (CTRL is shared).
+  const uint32_t primask = irq_save();
+  reg(kCtrl) |= kCtrlTie;
+  irq_restore(primask);
   return n;
 }
 
@@ -186,8 +206,19 @@ void TeensyBoard::wait_for_work() {
   __asm volatile("cpsie i\n isb" ::: "memory");
 }
 
-void TeensyBoard::on_rx_irq() {
+void TeensyBoard::on_irq() {
   reg(kStat) = kStatErrors;
+  // Transmit: top the FIFO up from the ring; no more transmit interrupts once it is empty.
+  if ((reg(kCtrl) & kCtrlTie) != 0) {
+    size_t tail = tx_tail_;
+    const size_t head = tx_head_;
+    while (tail != head && ((reg(kWater) >> 8) & 7u) < tx_fifo_words_) {
+      reg(kData) = tx_ring_[tail];
+      tail = tail + 1 == kTxRingBytes ? 0 : tail + 1;
+    }
+    tx_tail_ = tail;
+    if (tail == head) reg(kCtrl) &= ~kCtrlTie;
+  }
   while (reg(kStat) & kStatRdrf) {
     const uint8_t byte = static_cast<uint8_t>(reg(kData));
     const size_t head = head_;
@@ -204,7 +235,7 @@ void TeensyBoard::on_rx_irq() {
 }  // namespace nmpcm::boards::teensy41
 
 extern "C" void nmpcm_t41_lpuart6_handler() {
-  nmpcm::boards::teensy41::board().on_rx_irq();
+  nmpcm::boards::teensy41::board().on_irq();
 }
 
 extern "C" void nmpcm_t41_systick_handler() {

@@ -1,6 +1,14 @@
 # Tests of firmware/app and firmware/boards/host: the App through the real codec
 # (EmulatedMcu and a memory board), the EKF, and the nmpcm-mcu-host executable.
 
+# The Teensyduino variant built against a real Teensy 4 core with the arm-none-eabi
+# toolchain (scripts/check_teensy_core.sh): runs when NMPCM_TEENSY_CORES names a
+# checkout of PaulStoffregen/cores (or its teensy4/) at test time, skipped otherwise.
+add_test(NAME firmware.teensy_core_build
+  COMMAND bash -c "if [ -z \"\${NMPCM_TEENSY_CORES:-}\" ]; then echo 'NMPCM_TEENSY_CORES not set: skipped'; exit 77; fi; exec \"$0\" \"\$NMPCM_TEENSY_CORES\""
+    ${PROJECT_SOURCE_DIR}/scripts/check_teensy_core.sh)
+set_tests_properties(firmware.teensy_core_build PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200
+  LABELS "teensy-core")
 if(NOT TARGET nmpcm_board_host)
   return()
 endif()

@@ -1,8 +1,10 @@
 # Teensy 4.1 (i.MX RT1062). Cross build only; nothing here can run in this
 # environment (no board).
 #  - teensyduino/: glue over the user's Teensyduino core (USB serial), built by
-#    PlatformIO or the Arduino IDE elsewhere; here only compile-checked against
-#    teensyduino/compile_check/Arduino.h (declarations only, never linked).
+#    PlatformIO or the Arduino IDE; here compile-checked with the strict flags
+#    against teensyduino/compile_check/Arduino.h (declarations only), tested on
+#    the host over a fake of those declarations (tests/firmware/teensyduino), and
+#    built against a real core by scripts/check_teensy_core.sh.
 #  - the bare-metal image below (boot headers, LPUART6), built and size-checked.
 #  - nmpcm-teensy41-firmware.elf / .hex: the App over TeensyBoard, protocol on
 #    LPUART6 (pins 0/1). Flash: teensy_loader_cli --mcu=TEENSY41 -w -v <hex>.

@@ -182,7 +182,7 @@ for route in ide cli pio; do
   grep -A8 '^Memory region' "$dir/build.log" | sed 's/^/  /'
   elf="$dir/nmpcm_teensy41.elf"
   arm-none-eabi-objcopy -O ihex -R .eeprom "$elf" "$dir/nmpcm_teensy41.hex"
-  echo "  hex: $(wc -c < "$dir/nmpcm_teensy41.hex") bytes ($dir/nmpcm_teensy41.hex)"
+  echo "  hex: $(wc -c < "$dir/nmpcm_teensy41.hex") bytes${keep:+ ($dir/nmpcm_teensy41.hex)}"
   if ! python3 - "$elf" "$dir" "$route" <<'PY'; then
 import re, subprocess, sys
 elf, d, route = sys.argv[1], sys.argv[2], sys.argv[3]

@@ -38,7 +38,7 @@ class TeensyduinoBoard final : public app::Board {
   // bounds that with room (not measured: no board here).
   static constexpr uint32_t kServiceBoundUs = 1000;
   // [bytes] The glue's transmit queue, in front of the core's 4 x 2 kB USB buffers:
-  // about a dozen of the largest frames, 20 ms of 1 kHz MotorCommands.
+  // 15 of the largest frames (134 B), 21 ms of MotorCommands (94 B) at 1 kHz.
   static constexpr size_t kTxQueueBytes = 2048;
 
   explicit TeensyduinoBoard(const EscConfig& esc = EscConfig{}) : esc_(esc) {}

@@ -27,7 +27,7 @@ inline constexpr uint32_t kBaud = 1'000'000;  // LPUART6 [bit/s]
 class TeensyBoard final : public app::Board {
  public:
   static constexpr size_t kRxRingBytes = 2048;
-  // [bytes] 20 ms of the link at kBaud (100 kB/s): a dozen of the largest frames.
+  // [bytes] 20 ms of the link at kBaud (100 kB/s), 15 of the largest frames (134 B).
   static constexpr size_t kTxRingBytes = 2048;
   // BoardInfo::service_bound_us: the same loop as qemu_m7 (App::poll() after every
   // interrupt, SysTick at 1 kHz among them): 1000 us + 500 us of one pass's work.

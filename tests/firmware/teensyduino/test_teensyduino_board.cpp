@@ -45,7 +45,7 @@ TEST_F(TeensyduinoGlue, EscsAtStopPulseBeforeSerialBeginWaits) {
   EXPECT_EQ(f.timeout_ms, 0u);  // readBytes() never waits afterwards
 }
 
-TEST_F(TeensyduinoGlue, ReadTakesEveryPendingByteInOneCallWithoutWaiting) {
+TEST_F(TeensyduinoGlue, ReadTakesPendingBytesUpToCapacityInOneCallWithoutWaiting) {
   TeensyduinoBoard board;
   board.begin();
   uint8_t buf[64];

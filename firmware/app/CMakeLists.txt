@@ -8,11 +8,6 @@ add_library(nmpcm::app ALIAS nmpcm_app)
 # flags are nmpcm_app's own (PRIVATE, below) and do not reach the code that links it.
 target_include_directories(nmpcm_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(nmpcm_app PUBLIC nmpcm::protocol nmpcm::core)
-# nmpc.hpp exists in the core: the NMPC controllers are compiled in. PUBLIC, so
-# every translation unit that includes app.hpp sees the same App layout.
-if(EXISTS ${PROJECT_SOURCE_DIR}/firmware/core/include/nmpcm/core/nmpc.hpp)
-  target_compile_definitions(nmpcm_app PUBLIC NMPCM_APP_WITH_NMPC=1)
-endif()
 # Compile-time NMPC sizes: PUBLIC, so every translation unit that includes app.hpp sees the
 # same App layout (a board must never be built with other values than nmpcm_app).
 set(NMPCM_MAX_HORIZON 20 CACHE STRING "Largest NMPC horizon the App accepts (sizes the NMPC workspace)")

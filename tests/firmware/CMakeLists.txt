@@ -27,3 +27,12 @@ nmpcm_add_expected_failure_test(no_heap.check_rejects_allocators LABEL unit
   EXPECT "uses the heap:.* U malloc" DEPENDS nmpcm_heap_probe
   COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM} -DFILE=$<TARGET_FILE:nmpcm_heap_probe>
     -P ${PROJECT_SOURCE_DIR}/cmake/no_heap_check.cmake)
+
+# The Teensyduino glue on the host, over a fake of the core calls it makes.
+add_subdirectory(teensyduino)
+
+# The Teensyduino variant built against a real Teensy 4 core with the arm-none-eabi
+# toolchain (scripts/check_teensy_core.sh): runs when NMPCM_TEENSY_CORES names a
+# checkout of PaulStoffregen/cores (or its teensy4/) at test time, skipped otherwise.
+nmpcm_add_command_test(firmware.teensy_core_build LABEL board TIMEOUT 1200 SKIP_RETURN_CODE 77
+  COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_teensy_core.sh --from-env)

@@ -5,6 +5,10 @@
 
 namespace nmpcm::metrics {
 
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+}  // namespace
+
 StepMetrics step_response(const double* t_s, const double* err, const double* along, size_t n,
                           double step_size, double t_step_s, double band_fraction) {
   StepMetrics m;
@@ -142,6 +146,128 @@ Tracking compute_tracking(const std::vector<TrackSample>& s, const InputBounds& 
         step_response(t.data(), err.data(), along.data(), n, step_j, tr.t_step_s);
   }
   return tr;
+}
+
+const char* metric_set_name(MetricSet set) {
+  switch (set) {
+    case MetricSet::kStep: return "step";
+    case MetricSet::kTrajectory: return "trajectory";
+    case MetricSet::kAttitude: return "attitude";
+  }
+  return "?";
+}
+
+namespace {
+
+bool same_reference(const TrackSample& a, const TrackSample& b) {
+  return a.attitude_ref == b.attitude_ref && a.ref_pos_W_m[0] == b.ref_pos_W_m[0] &&
+         a.ref_pos_W_m[1] == b.ref_pos_W_m[1] && a.ref_pos_W_m[2] == b.ref_pos_W_m[2] &&
+         a.ref_yaw_rad == b.ref_yaw_rad && a.ref_att_rad[0] == b.ref_att_rad[0] &&
+         a.ref_att_rad[1] == b.ref_att_rad[1];
+}
+
+// Float time stamps (utime * 1e-6) against window bounds given in seconds.
+constexpr double kTimeSlack_s = 1e-9;
+
+}  // namespace
+
+MetricSet classify_reference(const std::vector<TrackSample>& s) {
+  int changes = 0;
+  for (size_t i = 0; i < s.size(); ++i) {
+    if (s[i].attitude_ref) return MetricSet::kAttitude;
+    if (i > 0 && !same_reference(s[i - 1], s[i])) ++changes;
+  }
+  return changes <= 1 ? MetricSet::kStep : MetricSet::kTrajectory;
+}
+
+double first_reference_change_s(const std::vector<TrackSample>& s) {
+  for (size_t i = 1; i < s.size(); ++i)
+    if (!same_reference(s[i - 1], s[i])) return s[i].t_s;
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+double wrap_pi(double a) {
+  // remainder(a, 2 pi) lies in [-pi, pi], exact in floating point.
+  return std::remainder(a, 2.0 * kPi);
+}
+
+ErrorStats error_stats(const std::vector<double>& e) {
+  ErrorStats st;
+  if (e.empty()) return st;
+  double sum2 = 0.0, mx = 0.0;
+  std::vector<double> mag(e.size());
+  for (size_t i = 0; i < e.size(); ++i) {
+    mag[i] = std::fabs(e[i]);
+    sum2 += mag[i] * mag[i];
+    mx = std::max(mx, mag[i]);
+  }
+  st.rmse = std::sqrt(sum2 / static_cast<double>(e.size()));
+  st.max = mx;
+  st.final = mag.back();
+  st.p95 = percentile(std::move(mag), 95);
+  return st;
+}
+
+Scoring compute_scoring(const std::vector<TrackSample>& s, const WindowRequest& w, const InputModel& model) {
+  Scoring sc;
+  sc.set = classify_reference(s);
+  if (std::isfinite(w.start_s)) {
+    sc.start_s = w.start_s;
+    sc.start_source = "scenario";
+  } else if (const double t = first_reference_change_s(s); std::isfinite(t)) {
+    sc.start_s = t;
+    sc.start_source = "first reference change";
+  } else {
+    sc.start_s = kDefaultScoringStart_s;
+    sc.start_source = "default";
+  }
+  sc.end_s = std::isfinite(w.end_s) ? w.end_s : (s.empty() ? 0.0 : s.back().t_s);
+
+  const bool att = sc.set == MetricSet::kAttitude;
+  sc.axis_scored = {!att, !att, true};
+  std::vector<double> norm, axes[3], yaw, angles[3];
+  for (const auto& x : s) {
+    if (x.t_s < sc.start_s - kTimeSlack_s || x.t_s > sc.end_s + kTimeSlack_s) continue;
+    double e2 = 0.0;
+    for (int j = 0; j < 3; ++j) {
+      const double e = x.pos_W_m[j] - x.ref_pos_W_m[j];
+      if (!sc.axis_scored[static_cast<size_t>(j)]) continue;
+      axes[j].push_back(e);
+      e2 += e * e;
+    }
+    norm.push_back(std::sqrt(e2));
+    const double e_yaw = wrap_pi(x.euler_rad[2] - x.ref_yaw_rad);
+    yaw.push_back(e_yaw);
+    if (att) {
+      angles[0].push_back(x.euler_rad[0] - x.ref_att_rad[0]);
+      angles[1].push_back(x.euler_rad[1] - x.ref_att_rad[1]);
+      angles[2].push_back(e_yaw);
+    }
+  }
+  sc.samples = norm.size();
+  sc.norm = error_stats(norm);
+  for (size_t j = 0; j < 3; ++j) sc.axes[j] = error_stats(axes[j]);
+  sc.yaw = error_stats(yaw);
+  if (att)
+    for (size_t j = 0; j < 3; ++j) sc.attitude[j] = error_stats(angles[j]);
+
+  // Inputs: every armed tick, held until the next one.
+  const double tol = model.bounds.tolerance;
+  for (size_t i = 0; i < s.size(); ++i) {
+    if (!s[i].armed) continue;
+    double dt = 0.0;
+    if (i + 1 < s.size())
+      dt = s[i + 1].t_s - s[i].t_s;
+    else if (i > 0)
+      dt = s[i].t_s - s[i - 1].t_s;
+    for (size_t k = 0; k < 4; ++k) sc.effort[k] += std::fabs(s[i].u[k] - model.hover[k]) * dt;
+    const double* u = s[i].u;
+    if (u[0] <= model.bounds.u1_min_N + tol || u[0] >= model.bounds.u1_max_N - tol) ++sc.bound_ticks[0];
+    for (size_t k = 1; k < 4; ++k)
+      if (std::fabs(u[k]) >= model.bounds.torque_max_Nm - tol) ++sc.bound_ticks[k];
+  }
+  sc.effort_total = sc.effort[0] + sc.effort[1] + sc.effort[2] + sc.effort[3];
+  return sc;
 }
 
 double percentile(std::vector<double> v, double p) {

@@ -164,3 +164,189 @@ TEST(Percentile, NearestRank) {
   EXPECT_DOUBLE_EQ(nm::percentile({7.0}, 99), 7.0);
   EXPECT_TRUE(std::isnan(nm::percentile({}, 50)));
 }
+
+// ---- Scoring: figures for every reference -------------------------------------
+
+namespace {
+
+// n ticks at the control period dt from t = 0, times as the report builds them
+// (integer microseconds * 1e-6), armed, at hover, on the reference (0, 0, 1).
+std::vector<nm::TrackSample> ticks(int n, double dt = 0.02) {
+  std::vector<nm::TrackSample> s(static_cast<size_t>(n));
+  const long long dt_us = std::llround(dt * 1e6);
+  for (int k = 0; k < n; ++k) {
+    auto& x = s[static_cast<size_t>(k)];
+    x.t_s = static_cast<double>(k * dt_us) * 1e-6;
+    x.ref_pos_W_m[2] = 1.0;
+    x.pos_W_m[2] = 1.0;
+    x.u[0] = nm::InputModel{}.hover[0];
+    x.armed = true;
+  }
+  return s;
+}
+
+}  // namespace
+
+TEST(Scoring, ConstantOffsetGivesItsNormOnEveryStatistic) {
+  auto s = ticks(200);
+  for (auto& x : s) {
+    x.pos_W_m[0] = x.ref_pos_W_m[0] + 0.3;
+    x.pos_W_m[1] = x.ref_pos_W_m[1] - 0.4;
+  }
+  const auto sc = nm::compute_scoring(s);
+  EXPECT_EQ(sc.set, nm::MetricSet::kStep);  // the reference never changes: a hold
+  // No reference change: the window starts at 1 s and runs to the last tick (3.98 s).
+  EXPECT_STREQ(sc.start_source, "default");
+  EXPECT_DOUBLE_EQ(sc.start_s, 1.0);
+  EXPECT_DOUBLE_EQ(sc.end_s, 3.98);
+  EXPECT_EQ(sc.samples, 150u);  // ticks 50..199
+  for (double v : {sc.norm.rmse, sc.norm.p95, sc.norm.max, sc.norm.final}) EXPECT_NEAR(v, 0.5, 1e-15);
+  EXPECT_NEAR(sc.axes[0].rmse, 0.3, 1e-15);
+  EXPECT_NEAR(sc.axes[1].max, 0.4, 1e-15);
+  EXPECT_DOUBLE_EQ(sc.axes[2].rmse, 0.0);
+  EXPECT_TRUE(sc.axis_scored[0] && sc.axis_scored[1] && sc.axis_scored[2]);
+  // At hover every tick: no effort, nothing at a bound.
+  EXPECT_DOUBLE_EQ(sc.effort_total, 0.0);
+  for (int b : sc.bound_ticks) EXPECT_EQ(b, 0);
+}
+
+TEST(Scoring, SineAroundAMovingReferenceHasRmseAOverRoot2) {
+  // One full period, 100 ticks: x_ref = t (moves every tick), x = x_ref + A sin(2 pi k / 100).
+  // sum_k sin^2(2 pi k / N) = N / 2, so RMSE = A / sqrt(2); the peak k = 25 gives max = A.
+  const double A = 0.2;
+  const int N = 100;
+  auto s = ticks(N + 1);  // tick 0 before the first change
+  for (int k = 0; k <= N; ++k) {
+    auto& x = s[static_cast<size_t>(k)];
+    x.ref_pos_W_m[0] = x.t_s;
+    x.pos_W_m[0] = x.ref_pos_W_m[0] + A * std::sin(2 * M_PI * (k - 1) / N);
+  }
+  const auto sc = nm::compute_scoring(s);
+  EXPECT_EQ(sc.set, nm::MetricSet::kTrajectory);
+  EXPECT_STREQ(sc.start_source, "first reference change");
+  EXPECT_DOUBLE_EQ(sc.start_s, 0.02);  // tick 1
+  ASSERT_EQ(sc.samples, static_cast<size_t>(N));
+  EXPECT_NEAR(sc.norm.rmse, A / std::sqrt(2.0), 1e-14);
+  EXPECT_NEAR(sc.axes[0].rmse, A / std::sqrt(2.0), 1e-14);
+  EXPECT_NEAR(sc.norm.max, A, 1e-15);
+  EXPECT_NEAR(sc.norm.final, A * std::fabs(std::sin(2 * M_PI * (N - 1) / N)), 1e-15);
+}
+
+TEST(Scoring, P95IsTheNearestRankOfTheErrorNorm) {
+  // Errors 0, 0.01, ..., 1.00 m (101 values, shuffled): the 96th smallest is 0.95.
+  auto s = ticks(151);
+  for (size_t k = 51; k < s.size(); ++k) s[k].pos_W_m[1] = 0.01 * static_cast<double>((k * 37) % 100 + 1);
+  const auto sc = nm::compute_scoring(s);
+  ASSERT_EQ(sc.samples, 101u);  // t = 1.00 s (tick 50, error 0) .. 3.00 s
+  EXPECT_NEAR(sc.norm.p95, 0.95, 1e-12);  // rank ceil(0.95 * 101) = 96 of {0, 0.01, ..., 1}
+  EXPECT_NEAR(sc.norm.max, 1.0, 1e-12);
+}
+
+TEST(Scoring, YawErrorIsTakenOnTheCircle) {
+  EXPECT_NEAR(nm::wrap_pi(1.5 * M_PI), -0.5 * M_PI, 1e-15);
+  EXPECT_NEAR(nm::wrap_pi(-1.5 * M_PI), 0.5 * M_PI, 1e-15);
+  EXPECT_NEAR(nm::wrap_pi(2 * M_PI + 0.1), 0.1, 1e-15);
+  EXPECT_NEAR(nm::wrap_pi(-0.3), -0.3, 0.0);
+  // The reference sweeps across +pi (3.0 -> 3.4 rad, unwrapped); the vehicle is
+  // 0.05 rad ahead and reports its yaw in [-pi, pi]: the error is 0.05 rad, not ~2 pi.
+  auto s = ticks(101);
+  for (size_t k = 0; k < s.size(); ++k) {
+    s[k].ref_yaw_rad = 3.0 + 0.004 * static_cast<double>(k);
+    s[k].euler_rad[2] = nm::wrap_pi(s[k].ref_yaw_rad + 0.05);
+  }
+  ASSERT_LT(s.back().euler_rad[2], 0.0);  // it did cross
+  const auto sc = nm::compute_scoring(s);
+  EXPECT_NEAR(sc.yaw.rmse, 0.05, 1e-12);
+  EXPECT_NEAR(sc.yaw.max, 0.05, 1e-12);
+  EXPECT_TRUE(std::isnan(sc.attitude[2].rmse));  // not an attitude reference
+}
+
+TEST(Scoring, InputAtItsBoundForKTicks) {
+  const nm::InputModel m;
+  auto s = ticks(50);
+  for (int k = 10; k < 17; ++k) s[static_cast<size_t>(k)].u[0] = m.bounds.u1_max_N;  // 7 ticks at U1 max
+  s[20].u[0] = m.bounds.u1_min_N;                                                     // 1 at U1 min
+  s[21].u[0] = m.bounds.u1_max_N - 0.01;                                              // near, not at
+  for (int k = 30; k < 33; ++k) s[static_cast<size_t>(k)].u[2] = -m.bounds.torque_max_Nm;  // 3 at -U3 max
+  s[40].u[3] = static_cast<double>(0.1f);  // the bound after float on the wire: still at it
+  s[41].armed = false;                     // disarmed: rotors off, not the controller's input
+  s[41].u[0] = 0.0;
+  const auto sc = nm::compute_scoring(s, nm::WindowRequest{}, m);
+  EXPECT_EQ(sc.bound_ticks[0], 8);
+  EXPECT_EQ(sc.bound_ticks[1], 0);
+  EXPECT_EQ(sc.bound_ticks[2], 3);
+  EXPECT_EQ(sc.bound_ticks[3], 1);
+  // Effort: each tick's |u - u_hover| held for one 20 ms period.
+  const double dt = 0.02, h = m.hover[0];
+  const double e1 = (7 * (25.0 - h) + (h - 17.5) + (25.0 - 0.01 - h)) * dt;
+  const double e3 = 3 * 0.1 * dt, e4 = static_cast<double>(0.1f) * dt;
+  EXPECT_NEAR(sc.effort[0], e1, 1e-12);
+  EXPECT_DOUBLE_EQ(sc.effort[1], 0.0);
+  EXPECT_NEAR(sc.effort[2], e3, 1e-15);
+  EXPECT_NEAR(sc.effort[3], e4, 1e-15);
+  EXPECT_NEAR(sc.effort_total, e1 + e3 + e4, 1e-12);
+}
+
+TEST(Scoring, TheLastTickHoldsItsInputForThePreviousInterval) {
+  auto s = ticks(3);
+  for (auto& x : s) x.u[0] += 1.0;
+  const auto sc = nm::compute_scoring(s);
+  EXPECT_NEAR(sc.effort[0], 3 * 1.0 * 0.02, 1e-15);
+}
+
+TEST(Scoring, AWindowCutsTheSignal) {
+  // Error 1 m before 2 s, 3 m on [2, 4] s, 10 m after: the window [2, 4] sees only 3.
+  auto s = ticks(300);
+  for (auto& x : s) x.pos_W_m[2] = x.ref_pos_W_m[2] + (x.t_s < 2.0 - 1e-9 ? 1.0 : x.t_s <= 4.0 + 1e-9 ? 3.0 : 10.0);
+  nm::WindowRequest w;
+  w.start_s = 2.0;
+  w.end_s = 4.0;
+  const auto sc = nm::compute_scoring(s, w);
+  EXPECT_STREQ(sc.start_source, "scenario");
+  EXPECT_EQ(sc.samples, 101u);  // 2.00, 2.02, ..., 4.00 (both ends counted)
+  for (double v : {sc.norm.rmse, sc.norm.p95, sc.norm.max, sc.norm.final}) EXPECT_NEAR(v, 3.0, 1e-15);
+  // Input figures are over the whole run, not the window.
+  s[5].u[1] = 0.05;
+  EXPECT_NEAR(nm::compute_scoring(s, w).effort[1], 0.05 * 0.02, 1e-15);
+  // A window past the end holds no sample: no figure.
+  w.start_s = 10.0;
+  w.end_s = 11.0;
+  const auto empty = nm::compute_scoring(s, w);
+  EXPECT_EQ(empty.samples, 0u);
+  EXPECT_TRUE(std::isnan(empty.norm.rmse));
+  EXPECT_TRUE(std::isnan(empty.yaw.max));
+}
+
+TEST(Scoring, StepStartsAtTheChangeAndAttitudeScoresAngles) {
+  // A step at 0.5 s: one change, a step; the window starts there.
+  auto st = ticks(100);
+  for (size_t k = 25; k < st.size(); ++k) st[k].ref_pos_W_m[0] = 1.0;
+  const auto ss = nm::compute_scoring(st);
+  EXPECT_EQ(ss.set, nm::MetricSet::kStep);
+  EXPECT_DOUBLE_EQ(ss.start_s, 0.5);
+  EXPECT_NEAR(ss.norm.rmse, 1.0, 1e-15);  // the vehicle never moved
+  // Two holds (waypoints): a trajectory.
+  for (size_t k = 60; k < st.size(); ++k) st[k].ref_pos_W_m[1] = 1.0;
+  EXPECT_EQ(nm::classify_reference(st), nm::MetricSet::kTrajectory);
+
+  // Attitude references: roll 0.1 rad asked, 0.07 flown; pitch asked 0, flown -0.02;
+  // x, y are not referenced (the vehicle drifts 2 m), altitude 0.1 m low.
+  auto a = ticks(100);
+  for (auto& x : a) {
+    x.attitude_ref = true;
+    x.ref_att_rad[0] = 0.1;
+    x.euler_rad[0] = 0.07;
+    x.euler_rad[1] = -0.02;
+    x.pos_W_m[0] = 2.0;
+    x.pos_W_m[2] = 0.9;
+  }
+  const auto sa = nm::compute_scoring(a);
+  EXPECT_EQ(sa.set, nm::MetricSet::kAttitude);
+  EXPECT_NEAR(sa.attitude[0].rmse, 0.03, 1e-15);
+  EXPECT_NEAR(sa.attitude[1].max, 0.02, 1e-15);
+  EXPECT_DOUBLE_EQ(sa.attitude[2].rmse, 0.0);
+  EXPECT_FALSE(sa.axis_scored[0] || sa.axis_scored[1]);
+  EXPECT_TRUE(std::isnan(sa.axes[0].rmse));
+  EXPECT_NEAR(sa.norm.rmse, 0.1, 1e-15);  // |z - z_ref| alone
+  EXPECT_STREQ(nm::metric_set_name(sa.set), "attitude");
+}

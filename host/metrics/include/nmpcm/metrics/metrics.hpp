@@ -44,7 +44,11 @@ StepMetrics step_response(const double* t_s, const double* err, const double* al
 struct TrackSample {
   double t_s = 0.0;            // [s] simulation time
   double pos_W_m[3] = {};      // [m] true position
-  double ref_pos_W_m[3] = {};  // [m] position reference in effect at t_s
+  double ref_pos_W_m[3] = {};  // [m] position reference in effect at t_s (attitude: z = altitude)
+  double euler_rad[3] = {};    // [rad] true roll, pitch, yaw
+  double ref_yaw_rad = 0.0;    // [rad] yaw reference in effect at t_s
+  double ref_att_rad[2] = {};  // [rad] roll, pitch references (attitude references only)
+  bool attitude_ref = false;   // the reference of this tick is an attitude reference (RefMode::kAttitude)
   double u[4] = {};            // [N, N m x3] commanded inputs (MotorCommand.u)
   bool armed = false;          // the command was produced armed (counts for u_max and violations)
 };
@@ -75,6 +79,75 @@ Tracking compute_tracking(const std::vector<TrackSample>& samples,
 
 // True if u violates the bounds (beyond the tolerance).
 bool violates(const double u[4], const InputBounds& bounds);
+
+// ---- Scoring: figures for every reference ------------------------------------
+
+// Which figures describe a run (report.json "metric_set"), from its reference alone:
+//  kAttitude   any tick carries an attitude reference;
+//  kStep       the reference (position, yaw) changes at most once (a step or a hold);
+//  kTrajectory it changes more than once (figure eight, waypoints, any moving reference).
+enum class MetricSet { kStep, kTrajectory, kAttitude };
+const char* metric_set_name(MetricSet set);  // "step", "trajectory", "attitude"
+MetricSet classify_reference(const std::vector<TrackSample>& samples);
+
+// Time of the first tick whose reference (position, yaw, roll, pitch or mode)
+// differs from the tick before; NaN if it never changes.
+double first_reference_change_s(const std::vector<TrackSample>& samples);
+
+// The angle wrapped to [-pi, pi] (an angle error taken on the circle).
+double wrap_pi(double angle_rad);
+
+// The scoring window as a scenario asks for it; NaN = the default.
+struct WindowRequest {
+  double start_s = std::numeric_limits<double>::quiet_NaN();
+  double end_s = std::numeric_limits<double>::quiet_NaN();
+};
+
+// Default start of the scoring window when the reference never changes [s].
+inline constexpr double kDefaultScoringStart_s = 1.0;
+
+// Statistics of an error magnitude |e| over the samples of the window.
+// NaN when the window holds no sample.
+struct ErrorStats {
+  double rmse = std::numeric_limits<double>::quiet_NaN();   // sqrt(mean e^2) over the samples
+  double p95 = std::numeric_limits<double>::quiet_NaN();    // nearest-rank 95th percentile of |e|
+  double max = std::numeric_limits<double>::quiet_NaN();    // max |e|
+  double final = std::numeric_limits<double>::quiet_NaN();  // |e| at the window's last sample
+};
+
+// The hover input and the bounds the input figures refer to.
+struct InputModel {
+  double hover[4] = {20.678, 0, 0, 0};  // [N, N m x3] u_hover = (m g, 0, 0, 0)
+  InputBounds bounds;
+};
+
+// The figures of one run on every kind of reference.
+struct Scoring {
+  MetricSet set = MetricSet::kStep;
+  double start_s = 0.0;                // [s] resolved window: first sample time counted
+  double end_s = 0.0;                  // [s] last time counted (inclusive)
+  const char* start_source = "";       // "scenario", "first reference change", "default"
+  size_t samples = 0;                  // ticks in the window
+  ErrorStats norm;                     // [m] position error norm (attitude set: |z - z_ref| only)
+  std::array<ErrorStats, 3> axes;      // [m] |p_i - r_i|, x y z
+  std::array<bool, 3> axis_scored{};   // false: the reference does not set that axis (attitude: x, y)
+  ErrorStats yaw;                      // [rad] wrap_pi(psi - psi_ref) (rmse, max, p95, final)
+  std::array<ErrorStats, 3> attitude;  // [rad] roll, pitch, yaw errors (attitude set; NaN otherwise)
+  std::array<double, 4> effort{};      // [N s, N m s x3] int |u_i - u_hover_i| dt over armed ticks
+  double effort_total = 0.0;           // sum of the four (mixed units; a scalar for ranking)
+  std::array<int, 4> bound_ticks{};    // armed ticks with u_i at or beyond a bound (within tolerance)
+};
+
+// Scoring of a run. Error figures: over the samples with start_s <= t <= end_s,
+// start_s = the request's, else the first reference change, else
+// kDefaultScoringStart_s; end_s = the request's, else the last sample. Input figures
+// (effort, bound ticks): over every armed tick of the run, each tick's input held
+// until the next tick (zero-order hold; the last tick for the previous interval).
+Scoring compute_scoring(const std::vector<TrackSample>& samples, const WindowRequest& window = WindowRequest{},
+                        const InputModel& model = InputModel{});
+
+// Statistics of the magnitudes |e_i| (i = 0..n-1): RMSE, p95, max, final. NaN for n = 0.
+ErrorStats error_stats(const std::vector<double>& e);
 
 // Nearest-rank percentile (p in [0, 100]) of the values; NaN for an empty set.
 double percentile(std::vector<double> values, double p);

@@ -312,6 +312,25 @@ void parse_faults(const Reader& top, std::vector<Fault>* faults) {
   }
 }
 
+// The scoring window: inside the run, end after start. The report reads the
+// same keys back from the manifest's copy of the scenario.
+void parse_scoring(const Reader& top, Scenario* s) {
+  if (!top.has("scoring")) return;
+  Reader r = top.child("scoring");
+  ScoringWindow& w = s->scoring;
+  if (r.has("start_s")) {
+    w.start_s = r.number("start_s", 0, 0, s->duration_s);
+    if (!(w.start_s < s->duration_s)) r.fail(r.key("start_s"), "must be < duration_s");
+  }
+  if (r.has("end_s")) {
+    w.end_s = r.number("end_s", 0, 0, s->duration_s);
+    const double start = std::isfinite(w.start_s) ? w.start_s : 0.0;
+    if (!(w.end_s > start))
+      r.fail(r.key("end_s"), std::isfinite(w.start_s) ? "must be > start_s" : "must be > 0");
+  }
+  r.finish();
+}
+
 // Piecewise reference from sorted points.
 void points_at(const Reference& ref, double t, ReferencePoint* out) {
   const auto& p = ref.points;
@@ -432,6 +451,7 @@ Scenario parse_scenario(const std::string& json_text, const std::string& origin)
   }
   parse_disturbances(top, &s.disturbances);
   parse_faults(top, &s.faults);
+  parse_scoring(top, &s);
   top.finish();
   return s;
 }

@@ -109,6 +109,19 @@ TEST(Scenario, DefaultsAndBothPhysicsKeys) {
       std::string::npos);
 }
 
+TEST(Scenario, ScoringWindowIsOptionalAndRead) {
+  const Scenario d = parse_scenario(kMinimal, "min.json");
+  EXPECT_TRUE(std::isnan(d.scoring.start_s));
+  EXPECT_TRUE(std::isnan(d.scoring.end_s));
+  const Scenario s = parse_scenario(
+      R"({"name": "m", "duration_s": 5, "scoring": {"start_s": 2, "end_s": 4.5}})", "s.json");
+  EXPECT_DOUBLE_EQ(s.scoring.start_s, 2.0);
+  EXPECT_DOUBLE_EQ(s.scoring.end_s, 4.5);
+  const Scenario e = parse_scenario(R"({"name": "m", "duration_s": 5, "scoring": {"end_s": 5}})", "e.json");
+  EXPECT_TRUE(std::isnan(e.scoring.start_s));
+  EXPECT_DOUBLE_EQ(e.scoring.end_s, 5.0);
+}
+
 TEST(Scenario, BadFilesNameTheField) {
   struct Case {
     const char* json;
@@ -146,6 +159,14 @@ TEST(Scenario, BadFilesNameTheField) {
        "'initial_state.position'"},
       {R"({"name": "m", "duration_s": 5, "motor": {"min_radps": 500, "max_radps": 400}})",
        "'motor.max_radps'"},
+      {R"({"name": "m", "duration_s": 5, "scoring": {"start": 1}})", "'scoring.start'"},
+      {R"({"name": "m", "duration_s": 5, "scoring": {"start_s": "late"}})", "'scoring.start_s'"},
+      {R"({"name": "m", "duration_s": 5, "scoring": {"start_s": -1}})", "'scoring.start_s'"},
+      {R"({"name": "m", "duration_s": 5, "scoring": {"start_s": 5}})", "'scoring.start_s'"},
+      {R"({"name": "m", "duration_s": 5, "scoring": {"end_s": 6}})", "'scoring.end_s'"},
+      {R"({"name": "m", "duration_s": 5, "scoring": {"start_s": 2, "end_s": 2}})", "'scoring.end_s'"},
+      {R"({"name": "m", "duration_s": 5, "scoring": {"end_s": 0}})", "'scoring.end_s'"},
+      {R"({"name": "m", "duration_s": 5, "scoring": [1, 2]})", "'scoring'"},
   };
   for (const Case& c : cases) {
     const std::string err = error_of(c.json);

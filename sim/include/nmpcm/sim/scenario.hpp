@@ -4,6 +4,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -155,6 +156,13 @@ struct Fault {
   }
 };
 
+// The time window the report's error figures are taken over (docs/rig.md,
+// "Metrics"); NaN = the default (from the first reference change, or 1 s, to the end).
+struct ScoringWindow {
+  double start_s = std::numeric_limits<double>::quiet_NaN();  // [s] in [0, duration_s)
+  double end_s = std::numeric_limits<double>::quiet_NaN();    // [s] in (start_s, duration_s]
+};
+
 // One complete run description.
 struct Scenario {
   std::string name;
@@ -172,6 +180,7 @@ struct Scenario {
   MotorSettings motor;
   Disturbances disturbances;
   std::vector<Fault> faults;
+  ScoringWindow scoring;
   uint64_t seed = 1;  // default run seed (the rig's --seed overrides)
 
   // The reference at time t_s (what goes into SensorFrame.ref_*).

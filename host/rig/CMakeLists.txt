@@ -6,6 +6,9 @@ add_library(nmpcm_rig_log STATIC src/recorder.cpp src/report.cpp src/compare.cpp
 target_include_directories(nmpcm_rig_log PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(nmpcm_rig_log PUBLIC nmpcm_lcmtypes nmpcm_metrics nmpcm_protocol)
 target_compile_options(nmpcm_rig_log PRIVATE ${NMPCM_HOST_WARNINGS})
+# report.cpp: the controller model's mass, g and input bounds (core/quad_params.hpp, a plain
+# struct); the include path only, not nmpcm_core's core FP flags.
+target_include_directories(nmpcm_rig_log PRIVATE $<TARGET_PROPERTY:nmpcm_core,INTERFACE_INCLUDE_DIRECTORIES>)
 target_compile_definitions(nmpcm_rig_log PRIVATE
   NMPCM_REPORT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot/nmpcm_report.py")
 

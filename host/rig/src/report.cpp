@@ -10,6 +10,7 @@
 #include <map>
 #include <sstream>
 
+#include "nmpcm/core/quad_params.hpp"
 #include "nmpcm/metrics/metrics.hpp"
 #include "nmpcm/protocol/messages.hpp"
 
@@ -34,6 +35,49 @@ nlohmann::json step_json(const metrics::StepMetrics& m) {
           {"itae", m.itae},
           {"itse", m.itse},
           {"final_error_m", m.final_error}};
+}
+
+// The step figures of a run that is not a step: none of them exists.
+nlohmann::json no_step_json() {
+  nlohmann::json j = step_json(metrics::StepMetrics{});
+  for (auto it = j.begin(); it != j.end(); ++it) it.value() = nullptr;
+  return j;
+}
+
+// Adds the scoring-window statistics of a length error [m] under `*_m` keys.
+void add_error_stats(nlohmann::json& j, const metrics::ErrorStats& e, bool scored) {
+  j["rmse_m"] = scored ? num(e.rmse) : nlohmann::json(nullptr);
+  j["p95_m"] = scored ? num(e.p95) : nlohmann::json(nullptr);
+  j["max_m"] = scored ? num(e.max) : nlohmann::json(nullptr);
+  j["final_m"] = scored ? num(e.final) : nlohmann::json(nullptr);
+}
+
+nlohmann::json angle_json(const metrics::ErrorStats& e) {
+  return {{"rmse_rad", num(e.rmse)}, {"p95_rad", num(e.p95)}, {"max_rad", num(e.max)}, {"final_rad", num(e.final)}};
+}
+
+// The scenario's scoring window (scenario key `scoring`, validated by
+// sim/src/scenario.cpp when the run was made), from the manifest's copy of the scenario.
+metrics::WindowRequest scoring_request(const nlohmann::json& man) {
+  metrics::WindowRequest w;
+  if (!man.contains("scenario_json") || !man["scenario_json"].is_string()) return w;
+  const nlohmann::json sc = nlohmann::json::parse(man["scenario_json"].get<std::string>(), nullptr, false);
+  if (sc.is_discarded() || !sc.is_object() || !sc.contains("scoring") || !sc["scoring"].is_object()) return w;
+  const auto& s = sc["scoring"];
+  if (s.contains("start_s") && s["start_s"].is_number()) w.start_s = s["start_s"].get<double>();
+  if (s.contains("end_s") && s["end_s"].is_number()) w.end_s = s["end_s"].get<double>();
+  return w;
+}
+
+// The controller's model (core::QuadParams; the rig sends Config.mass_kg = 0, the default).
+metrics::InputModel input_model() {
+  const core::QuadParams q;
+  metrics::InputModel m;
+  m.hover[0] = q.mass_kg * q.gravity_mps2;
+  m.bounds.u1_min_N = q.u1_min_N;
+  m.bounds.u1_max_N = q.u1_max_N;
+  m.bounds.torque_max_Nm = q.torque_max_Nm;
+  return m;
 }
 
 }  // namespace
@@ -74,7 +118,12 @@ nlohmann::json compute_report(const RunLog& log) {
     for (int i = 0; i < 3; ++i) {
       s.pos_W_m[i] = tr.state[i];
       s.ref_pos_W_m[i] = tr.ref_pos_W_m[i];
+      s.euler_rad[i] = tr.state[3 + i];
     }
+    s.ref_yaw_rad = tr.ref_yaw_rad;
+    s.ref_att_rad[0] = tr.ref_att_rad[0];
+    s.ref_att_rad[1] = tr.ref_att_rad[1];
+    s.attitude_ref = tr.ref_mode == static_cast<int8_t>(protocol::RefMode::kAttitude);
     auto it = by_tick.find(tr.tick);
     if (it != by_tick.end()) {
       for (int i = 0; i < 4; ++i) s.u[i] = it->second->u[i];
@@ -82,13 +131,52 @@ nlohmann::json compute_report(const RunLog& log) {
     }
     samples.push_back(s);
   }
-  const metrics::Tracking tr = metrics::compute_tracking(samples);
-  nlohmann::json tracking = step_json(tr.norm);
+  const metrics::InputModel model = input_model();
+  const metrics::Tracking tr = metrics::compute_tracking(samples, model.bounds);
+  const metrics::Scoring sc = metrics::compute_scoring(samples, scoring_request(man), model);
+  // The step figures only where they mean something: a step (or hold) reference.
+  const bool step = sc.set == metrics::MetricSet::kStep;
+  j["metric_set"] = metrics::metric_set_name(sc.set);
+  j["scoring"] = {{"start_s", sc.start_s},
+                  {"end_s", sc.end_s},
+                  {"start_source", sc.start_source},
+                  {"samples", sc.samples}};
+  nlohmann::json tracking = step ? step_json(tr.norm) : no_step_json();
   tracking["u_max"] = {tr.u_max[0], tr.u_max[1], tr.u_max[2], tr.u_max[3]};
-  tracking["t_step_s"] = tr.t_step_s;
-  tracking["axes"] = {{"x", step_json(tr.axes[0])}, {"y", step_json(tr.axes[1])}, {"z", step_json(tr.axes[2])}};
+  tracking["t_step_s"] = step ? nlohmann::json(tr.t_step_s) : nlohmann::json(nullptr);
+  add_error_stats(tracking, sc.norm, true);
+  nlohmann::json axes;
+  const char* names[3] = {"x", "y", "z"};
+  for (size_t a = 0; a < 3; ++a) {
+    nlohmann::json ax = step ? step_json(tr.axes[a]) : no_step_json();
+    add_error_stats(ax, sc.axes[a], sc.axis_scored[a]);
+    axes[names[a]] = ax;
+  }
+  tracking["axes"] = axes;
   j["tracking"] = tracking;
+  j["yaw"] = angle_json(sc.yaw);
+  if (sc.set == metrics::MetricSet::kAttitude) {
+    j["attitude"] = {{"roll", angle_json(sc.attitude[0])},
+                     {"pitch", angle_json(sc.attitude[1])},
+                     {"yaw", angle_json(sc.attitude[2])}};
+  } else {
+    j["attitude"] = nullptr;
+  }
+  j["effort"] = {{"u1", sc.effort[0]},
+                 {"u2", sc.effort[1]},
+                 {"u3", sc.effort[2]},
+                 {"u4", sc.effort[3]},
+                 {"total", sc.effort_total},
+                 {"u_hover", {model.hover[0], model.hover[1], model.hover[2], model.hover[3]}}};
+  j["input_bound_ticks"] = {{"u1", sc.bound_ticks[0]},
+                            {"u2", sc.bound_ticks[1]},
+                            {"u3", sc.bound_ticks[2]},
+                            {"u4", sc.bound_ticks[3]}};
   j["constraints"] = {{"input_violations", tr.input_violations}};
+  // Flat aliases for a campaign's pass criteria (`ok` is above).
+  j["rmse_m"] = num(sc.norm.rmse);
+  j["max_error_m"] = num(sc.norm.max);
+  j["input_violations"] = tr.input_violations;
 
   // Timing: every tick that got an answer.
   std::vector<double> solve, qp, rtt;
@@ -178,19 +266,55 @@ std::string report_markdown(const nlohmann::json& r) {
   if (r.contains("error")) o << "| error | " << fmt(r["error"]) << " |\n";
 
   const auto& t = r["tracking"];
-  o << "\n## Tracking (step to the final reference, 5 % band)\n\n";
-  o << "| signal | step [m] | rise 10-90 % [s] | settling [s] | overshoot [%] | IAE | ISE | ITAE | ITSE | final error [m] |\n";
-  o << "|---|---|---|---|---|---|---|---|---|---|\n";
-  auto row = [&](const std::string& name, const nlohmann::json& m) {
-    o << "| " << name << " | " << fmt(m["step_size_m"]) << " | " << fmt(m["rise_time_s"]) << " | "
-      << fmt(m["settling_time_s"]) << " | "
-      << fmt(m["overshoot_pct"]) << " | " << fmt(m["iae"]) << " | " << fmt(m["ise"]) << " | " << fmt(m["itae"]) << " | "
-      << fmt(m["itse"]) << " | " << fmt(m["final_error_m"]) << " |\n";
+  const std::string set = r.value("metric_set", std::string("step"));
+  const auto& w = r["scoring"];
+  o << "\n## Tracking (metric set: " << set << ")\n\n";
+  o << "Scoring window " << fmt(w["start_s"], "%.3f") << " s (" << fmt(w["start_source"]) << ") to "
+    << fmt(w["end_s"], "%.3f") << " s, " << fmt(w["samples"], "%.0f") << " ticks"
+    << (set == "attitude" ? "; position: the altitude alone (x, y are not referenced)" : "") << ".\n\n";
+  o << "| signal | RMSE [m] | p95 [m] | max [m] | final [m] |\n|---|---|---|---|---|\n";
+  auto srow = [&](const std::string& name, const nlohmann::json& m) {
+    o << "| " << name << " | " << fmt(m["rmse_m"]) << " | " << fmt(m["p95_m"]) << " | " << fmt(m["max_m"]) << " | "
+      << fmt(m["final_m"]) << " |\n";
   };
-  row("norm", t);
-  for (const char* a : {"x", "y", "z"}) row(a, t["axes"][a]);
-  o << "\nU max: U1 " << fmt(t["u_max"][0]) << " N, U2 " << fmt(t["u_max"][1]) << " N m, U3 " << fmt(t["u_max"][2])
-    << " N m, U4 " << fmt(t["u_max"][3]) << " N m; input-bound violations: "
+  srow("norm", t);
+  for (const char* a : {"x", "y", "z"}) srow(a, t["axes"][a]);
+  o << "\n| angle error | RMSE [rad] | p95 [rad] | max [rad] | final [rad] |\n|---|---|---|---|---|\n";
+  auto arow = [&](const std::string& name, const nlohmann::json& m) {
+    o << "| " << name << " | " << fmt(m["rmse_rad"]) << " | " << fmt(m["p95_rad"]) << " | " << fmt(m["max_rad"])
+      << " | " << fmt(m["final_rad"]) << " |\n";
+  };
+  if (r["attitude"].is_object()) {
+    for (const char* a : {"roll", "pitch", "yaw"}) arow(a, r["attitude"][a]);
+  } else {
+    arow("yaw (on the circle)", r["yaw"]);
+  }
+  if (set == "step") {
+    o << "\n### Step response (step to the final reference, 5 % band)\n\n";
+    o << "| signal | step [m] | rise 10-90 % [s] | settling [s] | overshoot [%] | IAE | ISE | ITAE | ITSE | final error [m] |\n";
+    o << "|---|---|---|---|---|---|---|---|---|---|\n";
+    auto row = [&](const std::string& name, const nlohmann::json& m) {
+      o << "| " << name << " | " << fmt(m["step_size_m"]) << " | " << fmt(m["rise_time_s"]) << " | "
+        << fmt(m["settling_time_s"]) << " | "
+        << fmt(m["overshoot_pct"]) << " | " << fmt(m["iae"]) << " | " << fmt(m["ise"]) << " | " << fmt(m["itae"]) << " | "
+        << fmt(m["itse"]) << " | " << fmt(m["final_error_m"]) << " |\n";
+    };
+    row("norm", t);
+    for (const char* a : {"x", "y", "z"}) row(a, t["axes"][a]);
+  } else {
+    o << "\nNo step-response figures: the reference is not a single step.\n";
+  }
+  const auto& e = r["effort"];
+  const auto& b = r["input_bound_ticks"];
+  o << "\n### Inputs (every armed tick)\n\n| | U1 [N] | U2 [N m] | U3 [N m] | U4 [N m] | total |\n"
+       "|---|---|---|---|---|---|\n";
+  o << "| max abs U | " << fmt(t["u_max"][0]) << " | " << fmt(t["u_max"][1]) << " | " << fmt(t["u_max"][2]) << " | "
+    << fmt(t["u_max"][3]) << " | |\n";
+  o << "| effort int abs(U - U_hover) dt [N s, N m s] | " << fmt(e["u1"]) << " | " << fmt(e["u2"]) << " | "
+    << fmt(e["u3"]) << " | " << fmt(e["u4"]) << " | " << fmt(e["total"]) << " |\n";
+  o << "| ticks at a bound | " << fmt(b["u1"], "%.0f") << " | " << fmt(b["u2"], "%.0f") << " | "
+    << fmt(b["u3"], "%.0f") << " | " << fmt(b["u4"], "%.0f") << " | |\n";
+  o << "\nU_hover = " << fmt(e["u_hover"][0]) << " N (m g); input-bound violations (outside the bounds): "
     << fmt(r["constraints"]["input_violations"], "%.0f") << "\n";
 
   const auto& tm = r["timing"];

@@ -11,7 +11,8 @@ if(TARGET nmpcm_rig)
   gtest_discover_tests(test_rig_unit PROPERTIES LABELS "unit" DISCOVERY_TIMEOUT 30)
 
   if(TARGET nmpcm_board_host)
-    add_executable(test_rig_closed_loop test_closed_loop.cpp test_replay.cpp test_report_plots.cpp)
+    add_executable(test_rig_closed_loop test_closed_loop.cpp test_replay.cpp test_report_plots.cpp
+      test_trajectory_metrics.cpp)
     target_link_libraries(test_rig_closed_loop PRIVATE nmpcm_rig GTest::gtest_main)
     target_compile_options(test_rig_closed_loop PRIVATE ${NMPCM_HOST_WARNINGS})
     gtest_discover_tests(test_rig_closed_loop PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)

@@ -226,6 +226,24 @@ def metrics_table(runs):
         ("scenario", lambda r: r.report.get("scenario")),
         ("seed", lambda r: r.report.get("seed")),
         ("delay", lambda r: r.report.get("delay")),
+        ("metric set", lambda r: r.report.get("metric_set")),
+        ("scoring window [s]", lambda r: "%.3f - %.3f (%s)" % (
+            r.report["scoring"]["start_s"], r.report["scoring"]["end_s"], r.report["scoring"]["start_source"])),
+        ("position error RMSE [m]", lambda r: r.report["tracking"].get("rmse_m")),
+        ("position error p95 [m]", lambda r: r.report["tracking"].get("p95_m")),
+        ("position error max [m]", lambda r: r.report["tracking"].get("max_m")),
+        ("position error final [m]", lambda r: r.report["tracking"].get("final_m")),
+        ("RMSE x / y / z [m]", lambda r: " / ".join(
+            fmt(r.report["tracking"]["axes"][a].get("rmse_m")) for a in "xyz")),
+        ("yaw error RMSE / max [rad]", lambda r: "%s / %s" % (
+            fmt(r.report["yaw"].get("rmse_rad")), fmt(r.report["yaw"].get("max_rad")))),
+        ("roll / pitch error RMSE [rad]", lambda r: "%s / %s" % (
+            fmt(r.report["attitude"]["roll"]["rmse_rad"]), fmt(r.report["attitude"]["pitch"]["rmse_rad"]))),
+        ("effort U1 [N s]", lambda r: r.report["effort"]["u1"]),
+        ("effort U2/U3/U4 [N m s]", lambda r: "%.4g / %.4g / %.4g" % tuple(
+            r.report["effort"][k] for k in ("u2", "u3", "u4"))),
+        ("ticks at a bound U1/U2/U3/U4", lambda r: " / ".join(
+            str(r.report["input_bound_ticks"][k]) for k in ("u1", "u2", "u3", "u4"))),
         ("settling time 5 % [s]", lambda r: r.report["tracking"].get("settling_time_s")),
         ("overshoot [%]", lambda r: r.report["tracking"].get("overshoot_pct")),
         ("rise time [s]", lambda r: r.report["tracking"].get("rise_time_s")),

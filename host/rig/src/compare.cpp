@@ -74,6 +74,31 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
   o << "\nThe paper's rows are from arXiv 2507.21259 (Table II and the text); its integrals may be taken on "
        "another error signal than our norm, so compare ratios between controllers rather than absolute values.\n";
 
+  // Figures for every reference, over each run's scoring window (docs/rig.md, "Metrics").
+  o << "\n## Every reference: the scoring window\n\nPosition error norm over the scoring window, yaw error on the "
+       "circle (roll and pitch too for attitude references); control effort int |U - U_hover| dt and ticks at an "
+       "input bound over every armed tick (U_hover = m g).\n\n";
+  o << "| controller | metric set | window [s] | RMSE [m] | p95 [m] | max [m] | final [m] | RMSE x / y / z [m] | "
+       "RMSE roll / pitch / yaw [rad] | yaw max [rad] | effort U1 [N s] | effort U2 / U3 / U4 [N m s] | "
+       "ticks at a bound U1 / U2 / U3 / U4 |\n";
+  o << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& r : rs) {
+    const auto& t = r["tracking"];
+    const auto& a = t["axes"];
+    const auto& e = r["effort"];
+    const auto& b = r["input_bound_ticks"];
+    const nlohmann::json& att = r["attitude"];
+    auto att_rmse = [&](const char* k) { return att.is_object() ? f(att[k]["rmse_rad"], "%.4f") : std::string("-"); };
+    o << "| " << r.value("controller", std::string("?")) << " | " << r.value("metric_set", std::string("?")) << " | "
+      << f(r["scoring"]["start_s"], "%.2f") << " - " << f(r["scoring"]["end_s"], "%.2f") << " | "
+      << f(t["rmse_m"], "%.4f") << " | " << f(t["p95_m"], "%.4f") << " | " << f(t["max_m"], "%.4f") << " | "
+      << f(t["final_m"], "%.4f") << " | " << f(a["x"]["rmse_m"], "%.4f") << " / " << f(a["y"]["rmse_m"], "%.4f")
+      << " / " << f(a["z"]["rmse_m"], "%.4f") << " | " << att_rmse("roll") << " / " << att_rmse("pitch") << " / "
+      << f(r["yaw"]["rmse_rad"], "%.4f") << " | " << f(r["yaw"]["max_rad"], "%.4f") << " | " << f(e["u1"], "%.2f")
+      << " | " << f(e["u2"], "%.4f") << " / " << f(e["u3"], "%.4f") << " / " << f(e["u4"], "%.4f") << " | "
+      << b["u1"].dump() << " / " << b["u2"].dump() << " / " << b["u3"].dump() << " / " << b["u4"].dump() << " |\n";
+  }
+
   // The goals of the rig issue, checked.
   o << "\n## Goals (lockstep, zero delay)\n\n| goal | ours | met |\n|---|---|---|\n";
   auto row = [&](const std::string& goal, const std::string& ours, bool have, bool met) {
@@ -82,7 +107,25 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
   const nlohmann::json* pid = find(rs, "pid");
   const nlohmann::json* npid = find(rs, "nmpc-pid");
   const nlohmann::json* full = find(rs, "nmpc-full");
-  if (full) {
+  bool step = !rs.empty();
+  for (const auto& r : rs) step = step && r.value("metric_set", std::string()) == "step";
+  if (scenario == "figure8") {
+    // The trajectory issue's figures (RMSE of the position error norm over the scoring window).
+    struct Goal {
+      const nlohmann::json* run;
+      const char* text;
+      double max_rmse_m;
+    };
+    for (const Goal& g : {Goal{full, "nmpc-full RMSE <= 5 cm on figure8", 0.05},
+                          Goal{pid, "pid RMSE <= 10 cm on figure8", 0.10},
+                          Goal{npid, "nmpc-pid RMSE <= 10 cm on figure8", 0.10}}) {
+      const double rmse = g.run ? num((*g.run)["rmse_m"]) : NAN;
+      row(g.text, g.run ? f((*g.run)["rmse_m"], "%.3f m") : "-", g.run != nullptr, rmse <= g.max_rmse_m);
+    }
+  }
+  if (!step) {
+    // Settling, overshoot and ISE are figures of a step.
+  } else if (full) {
     const double st = num((*full)["tracking"]["settling_time_s"]);
     row("nmpc-full settling <= 5 s", f((*full)["tracking"]["settling_time_s"], "%.2f s"), true, st <= 5.0);
     const double os = num((*full)["tracking"]["overshoot_pct"]);
@@ -90,13 +133,13 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
   } else {
     row("nmpc-full settling <= 5 s", "-", false, false);
   }
-  if (full && pid) {
+  if (step && full && pid) {
     const double ratio = num((*full)["tracking"]["ise"]) / num((*pid)["tracking"]["ise"]);
     char b[64];
     std::snprintf(b, sizeof(b), "ISE ratio %.2f", ratio);
     row("nmpc-full ISE <= 0.5 x our PID's", b, true, ratio <= 0.5);
   }
-  if (npid && pid) {
+  if (step && npid && pid) {
     const double ratio = num((*npid)["tracking"]["ise"]) / num((*pid)["tracking"]["ise"]);
     char b[64];
     std::snprintf(b, sizeof(b), "ISE ratio %.2f", ratio);

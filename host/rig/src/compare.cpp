@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <initializer_list>
 #include <map>
 #include <thread>
 #include <cstdio>
@@ -32,6 +33,16 @@ const nlohmann::json* find(const std::vector<nlohmann::json>& rs, const std::str
 
 double num(const nlohmann::json& v) { return v.is_number() ? v.get<double>() : NAN; }
 
+// A markdown table's header row and separator.
+void header(std::ostringstream& o, std::initializer_list<const char*> columns) {
+  std::string sep = "|";
+  for (const char* c : columns) {
+    o << "| " << c << " ";
+    sep += "---|";
+  }
+  o << "|\n" << sep << "\n";
+}
+
 }  // namespace
 
 std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std::string& command) {
@@ -53,10 +64,9 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
        "depend on the host and its load (this one: "
     << std::thread::hardware_concurrency() << " hardware threads).\n\n";
 
-  o << "| controller | settling 5 % [s] | overshoot [%] | U1 max [N] | U2 max [N m] | U3 max [N m] | U4 max [N m] | "
-       "ITAE | IAE | ISE | ITSE | final error [m] | solve p50 / p99 / max [us] | QP it. max | bound violations | "
-       "x real time |\n";
-  o << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  header(o, {"controller", "settling 5 % [s]", "overshoot [%]", "U1 max [N]", "U2 max [N m]", "U3 max [N m]",
+             "U4 max [N m]", "ITAE", "IAE", "ISE", "ITSE", "final error [m]", "solve p50 / p99 / max [us]",
+             "QP it. max", "bound violations", "x real time"});
   for (const auto& r : rs) {
     const auto& t = r["tracking"];
     const auto& s = r["timing"]["solve_us"];
@@ -78,10 +88,9 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
   o << "\n## Every reference: the scoring window\n\nPosition error norm over the scoring window, yaw error on the "
        "circle (roll and pitch too for attitude references); control effort int |U - U_hover| dt and ticks at an "
        "input bound over every armed tick (U_hover = m g).\n\n";
-  o << "| controller | metric set | window [s] | RMSE [m] | p95 [m] | max [m] | final [m] | RMSE x / y / z [m] | "
-       "RMSE roll / pitch / yaw [rad] | yaw max [rad] | effort U1 [N s] | effort U2 / U3 / U4 [N m s] | "
-       "ticks at a bound U1 / U2 / U3 / U4 |\n";
-  o << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  header(o, {"controller", "metric set", "window [s]", "RMSE [m]", "p95 [m]", "max [m]", "final [m]",
+             "RMSE x / y / z [m]", "RMSE roll / pitch / yaw [rad]", "yaw max [rad]", "effort U1 [N s]",
+             "effort U2 / U3 / U4 [N m s]", "ticks at a bound U1 / U2 / U3 / U4"});
   for (const auto& r : rs) {
     const auto& t = r["tracking"];
     const auto& a = t["axes"];
@@ -89,8 +98,8 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
     const auto& b = r["input_bound_ticks"];
     const nlohmann::json& att = r["attitude"];
     auto att_rmse = [&](const char* k) { return att.is_object() ? f(att[k]["rmse_rad"], "%.4f") : std::string("-"); };
-    o << "| " << r.value("controller", std::string("?")) << " | " << r.value("metric_set", std::string("?")) << " | "
-      << f(r["scoring"]["start_s"], "%.2f") << " - " << f(r["scoring"]["end_s"], "%.2f") << " | "
+    o << "| " << r.value("controller", std::string("?")) << " | " << r.value("metric_set", std::string("?"))
+      << " | " << f(r["scoring"]["start_s"], "%.2f") << " - " << f(r["scoring"]["end_s"], "%.2f") << " | "
       << f(t["rmse_m"], "%.4f") << " | " << f(t["p95_m"], "%.4f") << " | " << f(t["max_m"], "%.4f") << " | "
       << f(t["final_m"], "%.4f") << " | " << f(a["x"]["rmse_m"], "%.4f") << " / " << f(a["y"]["rmse_m"], "%.4f")
       << " / " << f(a["z"]["rmse_m"], "%.4f") << " | " << att_rmse("roll") << " / " << att_rmse("pitch") << " / "

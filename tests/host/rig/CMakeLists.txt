@@ -15,6 +15,10 @@ if(TARGET nmpcm_rig)
       test_trajectory_metrics.cpp)
     target_link_libraries(test_rig_closed_loop PRIVATE nmpcm_rig GTest::gtest_main)
     target_compile_options(test_rig_closed_loop PRIVATE ${NMPCM_HOST_WARNINGS})
+    if(TARGET nmpcm-rig)  # `nmpcm-rig replay --report` on a figure8 run (test_trajectory_metrics.cpp)
+      target_compile_definitions(test_rig_closed_loop PRIVATE NMPCM_RIG_EXE="$<TARGET_FILE:nmpcm-rig>")
+      add_dependencies(test_rig_closed_loop nmpcm-rig)
+    endif()
     gtest_discover_tests(test_rig_closed_loop PROPERTIES LABELS "closed-loop" TIMEOUT 120 DISCOVERY_TIMEOUT 30)
 
     # Reliability: sessions under link faults, the timeout policy (docs/reliability.md).

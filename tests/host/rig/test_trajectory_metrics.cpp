@@ -6,7 +6,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
+#include <sstream>
 
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/rig/session.hpp"
@@ -104,6 +106,18 @@ TEST(TrajectoryMetrics, Figure8RunHasAPlausibleRmseThatReplayReproduces) {
   EXPECT_EQ(saved, j);
   const nlohmann::json again = compute_report(log);
   EXPECT_EQ(again, saved) << nlohmann::json::diff(saved, again).dump(2);
+#ifdef NMPCM_RIG_EXE
+  // The command itself: exit status 0 and its own verdict, written to a fresh folder too.
+  const std::string out = scratch_dir("replayed"), txt = out + "/stdout.txt";
+  const std::string cmd = std::string(NMPCM_RIG_EXE) + " replay '" + r.out_dir + "' --report --out '" + out +
+                          "' > '" + txt + "' 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::stringstream printed;
+  printed << std::ifstream(txt).rdbuf();
+  EXPECT_NE(printed.str().find("every figure equals"), std::string::npos) << printed.str();
+  std::ifstream rf(out + "/report.json");
+  EXPECT_EQ(nlohmann::json::parse(rf)["tracking"]["rmse_m"], saved["tracking"]["rmse_m"]);
+#endif
 }
 
 TEST(TrajectoryMetrics, TheScenariosScoringWindowIsUsed) {

@@ -115,7 +115,8 @@ struct ErrorStats {
   double final = std::numeric_limits<double>::quiet_NaN();  // |e| at the window's last sample
 };
 
-// The hover input and the bounds the input figures refer to.
+// The hover input and the bounds the input figures refer to. Defaults: the paper's
+// quadrotor (2.11 kg x 9.8 m/s^2); the rig's report sets both from core::QuadParams.
 struct InputModel {
   double hover[4] = {20.678, 0, 0, 0};  // [N, N m x3] u_hover = (m g, 0, 0, 0)
   InputBounds bounds;
@@ -124,8 +125,8 @@ struct InputModel {
 // The figures of one run on every kind of reference.
 struct Scoring {
   MetricSet set = MetricSet::kStep;
-  double start_s = 0.0;                // [s] resolved window: first sample time counted
-  double end_s = 0.0;                  // [s] last time counted (inclusive)
+  double start_s = 0.0;                // [s] the window's start (inclusive)
+  double end_s = 0.0;                  // [s] the window's end (inclusive)
   const char* start_source = "";       // "scenario", "first reference change", "default"
   size_t samples = 0;                  // ticks in the window
   ErrorStats norm;                     // [m] position error norm (attitude set: |z - z_ref| only)

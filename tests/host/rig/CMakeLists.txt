@@ -7,8 +7,11 @@ nmpcm_add_test(test_rig_unit LABEL unit
   DEFINITIONS NMPCM_LCM_LOGPLAYER="${NMPCM_LCM_LOGPLAYER}")
 
 nmpcm_add_test(test_rig_closed_loop LABEL closed-loop
-  SOURCES test_closed_loop.cpp test_replay.cpp test_report_plots.cpp
-  LIBS nmpcm_rig)
+  SOURCES test_closed_loop.cpp test_replay.cpp test_report_plots.cpp test_trajectory_metrics.cpp
+  LIBS nmpcm_rig
+  # `nmpcm-rig replay --report` on a figure8 run (test_trajectory_metrics.cpp)
+  DEFINITIONS NMPCM_RIG_EXE="$<TARGET_FILE:nmpcm-rig>"
+  DEPENDS nmpcm-rig)
 
 # Reliability: sessions under link faults, the timeout policy (docs/reliability.md); Ctrl-C,
 # SIGKILL and `check` on the real executable; MCU reset over pty. The host boards' failsafe

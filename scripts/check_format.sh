@@ -31,10 +31,9 @@ if [ "$fix" -eq 1 ]; then
   echo "check_format.sh: formatted ${#files[@]} files"
   exit 0
 fi
-bad=()
-for f in "${files[@]}"; do
-  "$fmt" --dry-run --Werror "$f" >/dev/null 2>&1 || bad+=("$f")
-done
+# One clang-format process for all files; its diagnostics name the files that differ.
+mapfile -t bad < <("$fmt" --dry-run --Werror "${files[@]}" 2>&1 |
+  sed -n 's/^\([^:]*\):[0-9]*:[0-9]*: error: code should be clang-formatted.*/\1/p' | sort -u)
 if [ ${#bad[@]} -gt 0 ]; then
   printf 'not clang-formatted: %s\n' "${bad[@]}"
   echo "check_format.sh: ${#bad[@]} of ${#files[@]} files need formatting (scripts/check_format.sh --fix)"

@@ -24,7 +24,7 @@ nmpcm_add_command_test(no_heap.app LABEL unit DEPENDS nmpcm_app
   COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM} -DFILE=$<TARGET_FILE:nmpcm_app>
     -P ${PROJECT_SOURCE_DIR}/cmake/no_heap_check.cmake)
 nmpcm_add_expected_failure_test(no_heap.check_rejects_allocators LABEL unit
-  EXPECT "uses the heap:.* U malloc" DEPENDS nmpcm_heap_probe
+  EXPECT "heap_probe[^ ]*: +U malloc$" DEPENDS nmpcm_heap_probe
   COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM} -DFILE=$<TARGET_FILE:nmpcm_heap_probe>
     -P ${PROJECT_SOURCE_DIR}/cmake/no_heap_check.cmake)
 

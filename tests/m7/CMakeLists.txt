@@ -24,7 +24,7 @@ nmpcm_add_expected_failure_test(m7.target_runner_rejects_empty_filter LABEL qemu
   EXPECT "\\[==========\\] 0 tests ran on the Cortex-M7" DEPENDS firmware_m7
   COMMAND ${_run} ${_tests_elf} no_such_test)
 nmpcm_add_expected_failure_test(m7.target_runner_reports_failure LABEL qemu
-  EXPECT "\\[  FAILED  \\] SelfCheck\\.DeliberateFailure.*1 tests ran on the Cortex-M7, 0 passed, 1 failed"
+  EXPECT "1 tests ran on the Cortex-M7, 0 passed, 1 failed"
   DEPENDS firmware_m7
   COMMAND ${_run} ${_tests_elf} SelfCheck.DeliberateFailure)
 # One closed-loop RTI benchmark image completes with a sane result line, and

@@ -1,0 +1,403 @@
+// The condensing's and the feedback's products on the relevant states R of the NMPC
+// (Nmpc in nmpc.hpp): each structure-exploiting fast path for the model's reduced rows
+// (Rk4::integrate_sens_reduced: rows R = Integrator::reduced_row(0..kSmallNr), A's and B's
+// structural pattern known at compile time, Pattern) beside its reference twin, the plain
+// general form over any R given at run time (rel). A fast path does the same sums in the same
+// order as its twin, with the terms of structural zeros left out (the twin adds them as exact
+// zeros or skips them at run time), so both give the same bits on the reduced rows.
+//   fast path             twin                what
+//   diag_block_reduced    diag_block_general  L B and the diagonal block Rh + B' L B
+//   lyapunov_reduced      lyapunov_general    L <- Qh + A' L A
+//   forward_reduced       forward_general     G <- A G (the forward columns Gamma)
+//   block_reduced         block_general       an off-diagonal block G' L B
+//   propagate_reduced     propagate_general   e_{k+1} = A e_k + gap_k (feedback)
+//   adjoint_reduced       adjoint_general     lam_k += A' lam_{k+1} (feedback)
+// Not for direct use outside the core: Nmpc is the interface.
+#pragma once
+
+#include "nmpcm/core/integrator.hpp"
+#include "nmpcm/core/model.hpp"
+#include "nmpcm/core/pack.hpp"
+
+namespace nmpcm::core {
+
+// Whether a model's reduced sensitivity rows (model.hpp, HasReducedSens) are nr states.
+template <class Model>
+constexpr bool reduced_sens_fits(int nr) {
+  if constexpr (HasReducedSens<Model>::value) {
+    return 2 * Model::kRedQ == nr;
+  } else {
+    return false;
+  }
+}
+
+namespace detail {
+
+// T: scalar; Model, kSteps: the NMPC's model and integrator; kHStride: the row stride of the
+// condensed Hessian (Nmpc::kMaxVars).
+template <typename T, class Model, int kSteps, int kHStride>
+struct ReducedRows {
+  using Integrator = Rk4<Model, kSteps>;
+  static constexpr int kNx = Model::kNx;
+  static constexpr int kNu = Model::kNu;
+  static constexpr int kNw = kNx + kNu;
+  // The relevant states R with their count as a compile-time size: kSmallNr when R fits in it
+  // (padded with irrelevant states: still exact, they only cost work), all kNx otherwise.
+  static constexpr int kSmallNr = kNx < 8 ? kNx : 8;
+  // The model's reduced sensitivity rows as R: when they are kSmallNr states (the quadrotor: z,
+  // the angles, vz, the rates).
+  static constexpr bool kReducedPossible = reduced_sens_fits<Model>(kSmallNr);
+
+  // ---- The fast paths on the reduced rows ----
+
+  // The structural pattern of A on the reduced rows R (R = Integrator::reduced_row order, what
+  // Nmpc::configure() sets when R is the reduced set): A(i, j) can be nonzero only for i == j or
+  // when x_i reads x_j through a chain of the model's state_coupling (over one interval, every
+  // chain is taken); dense without state_coupling. An input column a of B on R is nonzero where the
+  // model's red_varies says so (an input with no kRedCol column has the identity's column in
+  // integrate_sens_reduced: zero).
+  struct Pattern {
+    bool nz[dim(kSmallNr)][dim(kSmallNr)];
+    bool bz[dim(kSmallNr)][dim(kNu)];  // pattern of B on R
+    bool gz[dim(kSmallNr)][dim(kNu)];  // pattern of G = Gamma_{k,n} on R
+    constexpr Pattern() : nz(), bz(), gz() {
+      bool reach[dim(kNx)][dim(kNx)] = {};  // reach[i][j]: x_i depends on x_j
+      for (int i = 0; i < kNx; ++i) {
+        for (int j = 0; j < kNx; ++j) {
+          if constexpr (HasStateCoupling<Model>::value) {
+            reach[i][j] = i == j || Model::state_coupling(i, j);
+          } else {
+            reach[i][j] = true;
+          }
+        }
+      }
+      for (int m = 0; m < kNx; ++m)  // transitive closure (Warshall)
+        for (int i = 0; i < kNx; ++i)
+          for (int j = 0; j < kNx; ++j) reach[i][j] = reach[i][j] || (reach[i][m] && reach[m][j]);
+      if constexpr (kReducedPossible) {
+        for (int i = 0; i < kSmallNr; ++i)
+          for (int j = 0; j < kSmallNr; ++j)
+            nz[i][j] = reach[Integrator::reduced_row(i)][Integrator::reduced_row(j)];
+        // B on R: row i (q or v row of acceleration row i % kRedQ) in input a's column where
+        // the model says that row varies (red_varies); G = A..A B: B's pattern through A's.
+        for (int j = 0; j < Model::kRedCols; ++j) {
+          const int a = Model::kSensCol[Model::kRedCol[j]] - kNx;
+          if (a < 0) continue;
+          for (int i = 0; i < kSmallNr; ++i) bz[i][a] = Model::red_varies(i % Model::kRedQ, j);
+        }
+        for (int i = 0; i < kSmallNr; ++i)
+          for (int a = 0; a < kNu; ++a)
+            for (int m = 0; m < kSmallNr; ++m) gz[i][a] = gz[i][a] || (nz[i][m] && bz[m][a]);
+      }
+    }
+  };
+
+  // One step of the backward Lyapunov recursion on the reduced rows, L <- Qh + A' L A (Ar: A
+  // on R, LA: workspace), with A's structural pattern at compile time: the same sums in the
+  // same order as lyapunov_general (structural zeros
+  // skipped, the other zero entries add exact zeros). Where a Pack of kSmallNr is scalars (the
+  // Cortex-M7) L A is formed entry by entry over A's pattern too; with SSE by whole rows.
+  // A(m, c): entry (m, c) of A on R.
+  template <class AOf>
+  __attribute__((always_inline)) static void lyapunov_reduced(const AOf& A, const T* Qh, T* L,
+                                                              T* LA) {
+    constexpr int nr = kSmallNr;
+    static constexpr Pattern pat{};
+    using PR = Pack<T, nr>;
+    if constexpr (PR::kVectorized) {
+      for (int r = 0; r < nr; ++r) {
+        PR acc = PR::zero();
+        const T* lr = L + r * nr;
+        for (int m = 0; m < nr; ++m) acc.fma(lr[m], A.row(m));
+        acc.store(LA + r * nr);
+      }
+    } else {
+      for (int r = 0; r < nr; ++r) {
+        const T* lr = L + r * nr;
+#pragma GCC unroll 8
+        for (int c = 0; c < nr; ++c) {
+          T acc = T(0);
+#pragma GCC unroll 8
+          for (int m = 0; m < nr; ++m) {
+            if (pat.nz[m][c]) acc += lr[m] * A(m, c);
+          }
+          LA[r * nr + c] = acc;
+        }
+      }
+    }
+#pragma GCC unroll 8
+    for (int r = 0; r < nr; ++r) {
+      PR acc = PR::zero();
+#pragma GCC unroll 8
+      for (int m = 0; m < nr; ++m) {
+        if (pat.nz[m][r]) acc.fma_from(r, A(m, r), LA + m * nr);
+      }
+      T* lr = L + r * nr;
+      lr[r] = acc[r] + Qh[Integrator::reduced_row(r)];
+      for (int c = r + 1; c < nr; ++c) lr[c] = L[c * nr + r] = acc[c];
+    }
+  }
+
+  // A and B on R: gathered (Ar, Br: rows of nr and nu, what Packs of rows read), or read in
+  // place from stage i's [A B] with the reduced rows' map at compile time.
+  struct GatheredAB {
+    const T* Ar;
+    const T* Br;
+    T operator()(int m, int c) const { return Ar[m * kSmallNr + c]; }
+    const T* row(int m) const { return Ar + m * kSmallNr; }
+    T b(int r, int a) const { return Br[r * kNu + a]; }
+  };
+  struct InPlaceAB {
+    const T* AB;
+    T operator()(int m, int c) const {
+      return AB[Integrator::reduced_row(m) * kNw + Integrator::reduced_row(c)];
+    }
+    T b(int r, int a) const { return AB[Integrator::reduced_row(r) * kNw + kNx + a]; }
+  };
+
+  // L B (into ltb, transposed: nr x nu) and the diagonal block Rh + B' L B (upper triangle
+  // into hdiag, rows kHStride apart) on the reduced rows with scalar lanes (Pack<T, nu> not
+  // vectorised): B's structural zeros and the lower triangle left out; the same sums in the
+  // same order as diag_block_general.
+  static void diag_block_reduced(const InPlaceAB& A, const T* L, const T* Rh, T* ltb, T* hdiag) {
+    constexpr int nr = kSmallNr;
+    static constexpr Pattern pat{};
+    for (int c = 0; c < nr; ++c) {
+      const T* lc = L + c * nr;
+#pragma GCC unroll 4
+      for (int a = 0; a < kNu; ++a) {
+        T acc = T(0);
+#pragma GCC unroll 8
+        for (int r = 0; r < nr; ++r) {
+          if (pat.bz[r][a]) acc += lc[r] * A.b(r, a);
+        }
+        ltb[c * kNu + a] = acc;
+      }
+    }
+#pragma GCC unroll 4
+    for (int a = 0; a < kNu; ++a) {
+#pragma GCC unroll 4
+      for (int b = a; b < kNu; ++b) {
+        T acc = a == b ? Rh[a] : T(0);
+#pragma GCC unroll 8
+        for (int r = 0; r < nr; ++r) {
+          if (pat.bz[r][b]) acc += ltb[r * kNu + a] * A.b(r, b);
+        }
+        hdiag[a * kHStride + b] = acc;
+      }
+    }
+  }
+
+  // G2 = A_k G on the reduced rows with the pattern and the row map known at compile time
+  // (the condensing's forward products when AB holds the reduced rows only): the same sums in the
+  // same order as forward_general (which skips the entries that are zero at run time; the
+  // structural zeros skipped here are among them, the others add exact zeros).
+  static void forward_reduced(const T* ABk, const T* G, T* G2) {
+    static constexpr Pattern pat{};
+    using PU = Pack<T, kNu>;
+    if constexpr (PU::kVectorized) {
+#pragma GCC unroll 8
+      for (int i = 0; i < kSmallNr; ++i) {
+        PU acc = PU::zero();
+        const T* arow = ABk + Integrator::reduced_row(i) * kNw;
+#pragma GCC unroll 8
+        for (int m = 0; m < kSmallNr; ++m) {
+          if (!pat.nz[i][m]) continue;
+          acc.fma(arow[Integrator::reduced_row(m)], G + m * kNu);
+        }
+        acc.store(G2 + i * kNu);
+      }
+    } else {  // scalar lanes: G's structural zeros skipped too
+#pragma GCC unroll 8
+      for (int i = 0; i < kSmallNr; ++i) {
+        const T* arow = ABk + Integrator::reduced_row(i) * kNw;
+#pragma GCC unroll 4
+        for (int a = 0; a < kNu; ++a) {
+          T acc = T(0);
+#pragma GCC unroll 8
+          for (int m = 0; m < kSmallNr; ++m) {
+            if (pat.nz[i][m] && pat.gz[m][a])
+              acc += arow[Integrator::reduced_row(m)] * G[m * kNu + a];
+          }
+          G2[i * kNu + a] = acc;
+        }
+      }
+    }
+  }
+
+  // The feedback's recursions on the reduced rows with A's pattern at compile time (see
+  // forward_reduced): e_{k+1} = A_k e_k + gap_k on R, and lam2 += A_k' lam; the same sums in the
+  // same order as propagate_general and adjoint_general, the structural zeros' terms left out.
+  static void propagate_reduced(const T* AB, const T* gap, const T* ek, T* en) {
+    static constexpr Pattern pat{};
+#pragma GCC unroll 8
+    for (int i = 0; i < kSmallNr; ++i) {
+      const int r = Integrator::reduced_row(i);
+      T acc = gap[r];
+#pragma GCC unroll 8
+      for (int j = 0; j < kSmallNr; ++j) {
+        if (pat.nz[i][j])
+          acc += AB[r * kNw + Integrator::reduced_row(j)] * ek[Integrator::reduced_row(j)];
+      }
+      en[r] = acc;
+    }
+  }
+  static void adjoint_reduced(const T* AB, const T* lam, T* lam2) {
+    static constexpr Pattern pat{};
+#pragma GCC unroll 8
+    for (int i = 0; i < kSmallNr; ++i) {
+      const T l = lam[i];
+      const T* arow = AB + Integrator::reduced_row(i) * kNw;
+#pragma GCC unroll 8
+      for (int j = 0; j < kSmallNr; ++j) {
+        if (pat.nz[i][j]) lam2[j] += arow[Integrator::reduced_row(j)] * l;
+      }
+    }
+  }
+
+  // The block H_{n,k-1} = G' LtB_{k-1} (rows n nu + b, b < nu; hblk: its first entry in H)
+  // with G's structural zeros skipped: the same sums in the same order as block_general.
+  static void block_reduced(const T* G, const T* ltb, T* hblk) {
+    static constexpr Pattern pat{};
+    using PU = Pack<T, kNu>;
+    PU hb[dim(kNu)];
+    for (int b = 0; b < kNu; ++b) hb[b] = PU::zero();
+#pragma GCC unroll 8
+    for (int i = 0; i < kSmallNr; ++i) {
+      const PU li = PU::load(ltb + i * kNu);
+#pragma GCC unroll 4
+      for (int b = 0; b < kNu; ++b) {
+        if (pat.gz[i][b]) hb[b].fma(G[i * kNu + b], li);
+      }
+    }
+    for (int b = 0; b < kNu; ++b) hb[b].store(hblk + b * kHStride);
+  }
+
+  // ---- The reference twins: the plain general forms over the relevant states rel[0..nr) ----
+  // (Nmpc's condensing and feedback run them for every R that is not the reduced set, and for
+  // the reduced set where a Pack of nu is a vector; tests/core/test_reduced_rows.cpp compares
+  // every fast path above with its twin bit for bit.) In all of them: ABk is stage k's
+  // [A_k B_k] (kNx x kNw, row-major); Ar, Br are A_k, B_k on R, gathered (nr x nr, nr x kNu).
+
+  // Ar, Br: rows and columns rel of A_k, rows rel of B_k.
+  template <int nr>
+  __attribute__((always_inline)) static void gather_general(const T* ABk, const int* rel, T* Ar,
+                                                            T* Br) {
+    for (int r = 0; r < nr; ++r) {
+      const T* row = ABk + rel[r] * kNw;
+      for (int c = 0; c < nr; ++c) Ar[r * nr + c] = row[rel[c]];
+      for (int a = 0; a < kNu; ++a) Br[r * kNu + a] = row[kNx + a];
+    }
+  }
+
+  // L B (into ltb, nr x nu) and the diagonal block Rh + B' L B (upper triangle into hdiag,
+  // rows kHStride apart): the twin of diag_block_reduced.
+  template <int nr>
+  __attribute__((always_inline)) static void diag_block_general(const T* Br, const T* L,
+                                                                const T* Rh, T* ltb, T* hdiag) {
+    using PU = Pack<T, kNu>;
+    for (int c = 0; c < nr; ++c) {
+      PU acc = PU::zero();
+      const T* lc = L + c * nr;  // L symmetric: (L B)[c][:] = sum_r L[c][r] B[r][:]
+      for (int r = 0; r < nr; ++r) acc.fma(lc[r], Br + r * kNu);
+      acc.store(ltb + c * kNu);
+    }
+    for (int a = 0; a < kNu; ++a) {
+      T init[dim(kNu)] = {};
+      init[a] = Rh[a];
+      PU acc = PU::load(init);
+      for (int r = 0; r < nr; ++r) acc.fma(ltb[r * kNu + a], Br + r * kNu);
+      T* hrow = hdiag + a * kHStride;
+      hrow[a] = acc[a];
+      for (int b = a + 1; b < kNu; ++b) hrow[b] = acc[b];  // the QP reads the upper triangle
+    }
+  }
+
+  // L <- Qh + A' L A on R (Qh indexed by state, rel[r] for row r; LA: workspace): the twin of
+  // lyapunov_reduced.
+  template <int nr>
+  __attribute__((always_inline)) static void lyapunov_general(const T* Ar, const T* Qh,
+                                                              const int* rel, T* L, T* LA) {
+    using PR = Pack<T, nr>;
+    // LA = L * A by contiguous rows: LA[r][:] = sum_m L[r][m] A[m][:].
+    for (int r = 0; r < nr; ++r) {
+      PR acc = PR::zero();
+      const T* lr = L + r * nr;
+      for (int m = 0; m < nr; ++m) acc.fma(lr[m], Ar + m * nr);
+      acc.store(LA + r * nr);
+    }
+    // L = Qh + A' LA: row r = sum_m A[m][r] LA[m][:], upper triangle (columns >= r; a
+    // vector pack forms the whole row), then mirrored.
+    for (int r = 0; r < nr; ++r) {
+      PR acc = PR::zero();
+      for (int m = 0; m < nr; ++m) {
+        const T a = Ar[m * nr + r];
+        if (a == T(0)) continue;  // structural zeros of A (about half for the quadrotor)
+        acc.fma_from(r, a, LA + m * nr);
+      }
+      T* lr = L + r * nr;
+      lr[r] = acc[r] + Qh[rel[r]];
+      for (int c = r + 1; c < nr; ++c) lr[c] = L[c * nr + r] = acc[c];
+    }
+  }
+
+  // G2 = A_k G on R (G, G2: nr x nu), the entries of A that are zero at run time skipped: the
+  // twin of forward_reduced.
+  template <int nr>
+  __attribute__((always_inline)) static void forward_general(const T* ABk, const int* rel,
+                                                             const T* G, T* G2) {
+    using PU = Pack<T, kNu>;
+    for (int i = 0; i < nr; ++i) {
+      PU acc = PU::zero();
+      const T* arow = ABk + rel[i] * kNw;
+      for (int m = 0; m < nr; ++m) {
+        const T a = arow[rel[m]];
+        if (a == T(0)) continue;
+        acc.fma(a, G + m * kNu);
+      }
+      acc.store(G2 + i * kNu);
+    }
+  }
+
+  // The block G' LtB (rows kHStride apart from hblk): the twin of block_reduced.
+  template <int nr>
+  __attribute__((always_inline)) static void block_general(const T* G, const T* ltb, T* hblk) {
+    using PU = Pack<T, kNu>;
+    PU hb[dim(kNu)];
+    for (int b = 0; b < kNu; ++b) hb[b] = PU::zero();
+    for (int i = 0; i < nr; ++i) {
+      const PU li = PU::load(ltb + i * kNu);
+      const T* gi = G + i * kNu;
+      for (int b = 0; b < kNu; ++b) hb[b].fma(gi[b], li);
+    }
+    for (int b = 0; b < kNu; ++b) hb[b].store(hblk + b * kHStride);
+  }
+
+  // en = A_k ek + gap on R (ek, en, gap: kNx values, indexed by state): the twin of
+  // propagate_reduced.
+  template <int nr>
+  __attribute__((always_inline)) static void propagate_general(const T* ABk, const int* rel,
+                                                               const T* gap, const T* ek, T* en) {
+    for (int i = 0; i < nr; ++i) {
+      const int r = rel[i];
+      T acc = gap[r];
+      for (int j = 0; j < nr; ++j) acc += ABk[r * kNw + rel[j]] * ek[rel[j]];
+      en[r] = acc;
+    }
+  }
+
+  // lam2 += A_k' lam on R (lam, lam2: nr values, index i for state rel[i]): the twin of
+  // adjoint_reduced.
+  template <int nr>
+  __attribute__((always_inline)) static void adjoint_general(const T* ABk, const int* rel,
+                                                             const T* lam, T* lam2) {
+    for (int i = 0; i < nr; ++i) {
+      const T l = lam[i];
+      const T* arow = ABk + rel[i] * kNw;
+      for (int j = 0; j < nr; ++j) lam2[j] += arow[rel[j]] * l;
+    }
+  }
+};
+
+}  // namespace detail
+}  // namespace nmpcm::core

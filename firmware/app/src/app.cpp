@@ -16,6 +16,22 @@ using protocol::Estimator;
 using protocol::FailsafeReason;
 using protocol::SolverStatus;
 
+// The core's solver status goes on the wire as protocol::SolverStatus, value for value
+// (nmpc_step's cast); the protocol's extra kNotRun comes after the core's values.
+template <core::SolverStatus kCore, SolverStatus kWire>
+constexpr bool same_status() {
+  return static_cast<uint8_t>(kCore) == static_cast<uint8_t>(kWire);
+}
+static_assert(same_status<core::SolverStatus::kOptimal, SolverStatus::kOptimal>(), "status");
+static_assert(same_status<core::SolverStatus::kMaxIterations, SolverStatus::kMaxIterations>(),
+              "status");
+static_assert(same_status<core::SolverStatus::kInfeasible, SolverStatus::kInfeasible>(), "status");
+static_assert(same_status<core::SolverStatus::kNanDetected, SolverStatus::kNanDetected>(),
+              "status");
+static_assert(static_cast<uint8_t>(SolverStatus::kNotRun) >
+                  static_cast<uint8_t>(core::SolverStatus::kNanDetected),
+              "kNotRun is the protocol's own value, after every core status");
+
 // Accepted controller model mass [kg] (Config.mass_kg, 0 = keep).
 constexpr float kMinMassKg = 0.5f;
 constexpr float kMaxMassKg = 5.0f;

@@ -55,17 +55,12 @@ class OcpTnlp : public Ipopt::TNLP {
     model_.set_params(s.model);
     model_.input_bounds(ulo_, uhi_);
     N_ = s.horizon;
-    const bool paper = s.layout == core::CostLayout::kPaper;
-    ny_ = paper ? 8 : kNw;
-    nyN_ = paper ? 4 : kNx;
-    if (paper) {
-      const int sel[8] = {core::kZ, core::kPhi, core::kTheta, core::kPsi, kNx + 0, kNx + 1, kNx + 2, kNx + 3};
-      ysel_.assign(sel, sel + 8);
-      yNsel_.assign(sel, sel + 4);
-    } else {
-      for (int i = 0; i < kNw; ++i) ysel_.push_back(i);
-      for (int i = 0; i < kNx; ++i) yNsel_.push_back(i);
-    }
+    // The outputs h, hN of the layout: the core's definition (Nmpc::output_index).
+    using CoreOcp = core::Nmpc<double, 1, 1>;
+    ny_ = CoreOcp::ny(s.layout);
+    nyN_ = CoreOcp::nyN(s.layout);
+    for (int j = 0; j < ny_; ++j) ysel_.push_back(CoreOcp::output_index(s.layout, j));
+    for (int j = 0; j < nyN_; ++j) yNsel_.push_back(CoreOcp::output_index(s.layout, j));
     ns_ = s.num_soft;
     for (int j = 0; j < ns_; ++j) {
       if (s.soft[j].upper < kNoBound) rows_.push_back(Row{s.soft[j].state, 1.0, s.soft[j].upper, j});

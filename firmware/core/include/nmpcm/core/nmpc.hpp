@@ -36,7 +36,8 @@
 
 namespace nmpcm::core {
 
-// Outcome of an NMPC step; same order as protocol::SolverStatus.
+// Outcome of an NMPC step; the same values as protocol::SolverStatus (the App carries it on
+// the wire; static_asserts in firmware/app/src/app.cpp).
 enum class SolverStatus : uint8_t { kOptimal, kMaxIterations, kInfeasible, kNanDetected };
 
 // Which outputs the least-squares cost tracks.
@@ -96,6 +97,13 @@ class Nmpc {
   // Stage / terminal output counts of a layout.
   static constexpr int ny(CostLayout l) { return l == CostLayout::kPaper ? 8 : kNx + kNu; }
   static constexpr int nyN(CostLayout l) { return l == CostLayout::kPaper ? 4 : kNx; }
+  // What output j of a stage reads in layout l: its index in w = [x; u] (h and hN select; the
+  // terminal outputs are the first nyN(l)). The OCP's one definition of h, hN: host/ipopt's
+  // IpoptNmpc takes it from here.
+  static constexpr int output_index(CostLayout l, int j) {
+    constexpr int kPaperSel[8] = {kZ, kPhi, kTheta, kPsi, kNx + kU1, kNx + kU2, kNx + kU3, kNx + kU4};
+    return l == CostLayout::kPaper ? kPaperSel[j] : j;
+  }
 
   // Defaults: Ts = 0.02 s, N = min(10, kMaxHorizon); kPaper: the paper's weights;
   // kFullState: the weights tuned at N = 10 for the references of full_state_reference.hpp
@@ -171,14 +179,8 @@ class Nmpc {
     N_ = c.horizon;
     ny_ = n_y;
     nyN_ = n_yN;
-    if (c.layout == CostLayout::kPaper) {
-      const int sel[8] = {kZ, kPhi, kTheta, kPsi, kNx + kU1, kNx + kU2, kNx + kU3, kNx + kU4};
-      for (int i = 0; i < 8; ++i) ysel_[i] = sel[i];
-      for (int i = 0; i < 4; ++i) yNsel_[i] = sel[i];
-    } else {
-      for (int i = 0; i < kNw; ++i) ysel_[i] = i;
-      for (int i = 0; i < kNx; ++i) yNsel_[i] = i;
-    }
+    for (int j = 0; j < ny_; ++j) ysel_[j] = output_index(c.layout, j);
+    for (int j = 0; j < nyN_; ++j) yNsel_[j] = output_index(c.layout, j);
     // Diagonal Gauss-Newton Hessian blocks (factor 2: the cost has no 1/2).
     for (int i = 0; i < kNx; ++i) Qh_[i] = QhN_[i] = T(0);
     for (int i = 0; i < kNu; ++i) Rh_[i] = T(0);

@@ -7,7 +7,8 @@
 //   s.t. x_0 = x0,  x_{k+1} = phi(x_k, u_k)  (the core's RK4 with integrator_steps steps over ts_s),
 //        u_lo <= u_k <= u_hi,  s >= 0,
 //        lower_j - s_j <= x_k[state_j] <= upper_j + s_j,  k = 1..N   (one slack per soft bound)
-// with the same layouts (h, hN), weights and bounds. IPOPT sees every x_k, u_k and s_j as a
+// with the core's layouts (h, hN: Nmpc::output_index), weights and bounds (from_nmpc), and
+// the objectives of both compared by tests/host/ipopt. IPOPT sees every x_k, u_k and s_j as a
 // variable (multiple shooting, sparse), the dynamics Jacobian from the core's forward
 // sensitivities, and the exact Hessian of the Lagrangian: the cost part analytically, the
 // dynamics part by central differences of the sensitivities (the solution does not depend on

@@ -6,7 +6,15 @@ target_link_libraries(test_core_model PRIVATE GTest::gtest_main)
 target_compile_options(test_core_model PRIVATE ${NMPCM_HOST_WARNINGS})
 gtest_discover_tests(test_core_model PROPERTIES LABELS "unit")
 
-add_executable(test_core_nmpc ${CMAKE_CURRENT_LIST_DIR}/test_nmpc.cpp)
+# One translation unit per group (they compile in parallel); the typed fixture NmpcTest is
+# shared through nmpc_test_util.hpp.
+add_executable(test_core_nmpc
+  ${CMAKE_CURRENT_LIST_DIR}/test_nmpc_rti.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/test_nmpc_closed_loop.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/test_nmpc_cost.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/test_nmpc_reduced.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/test_nmpc_sqp.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/test_reduced_rows.cpp)
 target_include_directories(test_core_nmpc PRIVATE ${NMPCM_CORE_INCLUDE})
 target_link_libraries(test_core_nmpc PRIVATE GTest::gtest_main)
 target_compile_options(test_core_nmpc PRIVATE ${NMPCM_HOST_WARNINGS})

@@ -1,0 +1,79 @@
+// Nmpc on the reduced sensitivity rows: the RTI equals the one on all rows, bit for bit.
+#include <gtest/gtest.h>
+
+#include "closed_loop_util.hpp"
+#include "nmpc_test_util.hpp"
+
+namespace nmpcm::core {
+namespace {
+
+using test::Nmpc10;
+using test::NmpcTest;
+
+TYPED_TEST_SUITE(NmpcTest, test::Scalars);
+
+// The quadrotor without the reduced-sensitivity hook (the deleted overload hides it): the
+// NMPC then integrates all rows of the sensitivities.
+template <typename T>
+struct QuadWithoutReducedSens : QuadModel<T> {
+  void accel_red() const = delete;
+};
+
+// In the paper layout prepare() forms only the sensitivity rows of z, the angles, vz and the
+// rates and simulates x, y, vx, vy: the inputs and the trajectory of those 8 states are bit for
+// bit those of the NMPC that integrates all rows, and the other states follow the simulation.
+TYPED_TEST(NmpcTest, ReducedSensitivitiesGiveTheSameRti) {
+  using T = TypeParam;
+  using Full = Nmpc<T, 10, 5, QuadWithoutReducedSens<T>>;
+  static_assert(!HasReducedSens<QuadWithoutReducedSens<T>>::value, "hook hidden");
+  static Nmpc10<T> a;
+  static Full b;
+  ASSERT_TRUE(a.configure(Nmpc10<T>::default_settings(CostLayout::kPaper)));
+  ASSERT_TRUE(b.configure(Full::default_settings(CostLayout::kPaper)));
+  using Plant = Rk4<QuadModel<double>, 5>;
+  const QuadModel<double> plant;
+  CascadedPid<T> pid;
+  double x[12] = {};
+  x[kZ] = 0.15;
+  const bool red[12] = {false, false, true, true, true, true, false, false, true, true, true, true};
+  for (int k = 0; k < 60; ++k) {
+    T xt[12];
+    for (int i = 0; i < 12; ++i) xt[i] = T(x[i]);
+    T y[8], yN[4];
+    test::paper_references(&pid, xt, T(0.02), y, yN);
+    a.set_reference_constant(y, yN);
+    b.set_reference_constant(y, yN);
+    T ua[4], ub[4];
+    a.prepare();
+    b.prepare();
+    ASSERT_EQ(a.feedback(xt, ua), b.feedback(xt, ub));
+    for (int i = 0; i < 4; ++i) ASSERT_EQ(ua[i], ub[i]) << "step " << k;
+    EXPECT_EQ(a.qp_iterations(), b.qp_iterations());
+    for (int n = 0; n <= 10; ++n) {
+      for (int i = 0; i < 12; ++i) {
+        if (red[i]) {
+          ASSERT_EQ(a.states()[n * 12 + i], b.states()[n * 12 + i]) << k << " " << n << " " << i;
+        }
+      }
+    }
+    double ud[4];
+    for (int i = 0; i < 4; ++i) ud[i] = double(ua[i]);
+    double xn[12];
+    Plant::integrate(plant, x, ud, 0.02, xn);
+    for (int i = 0; i < 12; ++i) x[i] = xn[i];
+  }
+  // x, y, vx, vy of the plan: the simulation of the iterate after the last preparation.
+  a.prepare();
+  const T* xs = a.states();
+  for (int n = 0; n < 10; ++n) {
+    T xn[12];
+    Rk4<QuadModel<T>, 5>::integrate(a.model(), xs + n * 12, a.inputs() + n * 4, T(0.02), xn);
+    for (int i = 0; i < 12; ++i) {
+      if (!red[i]) {
+        EXPECT_EQ(xs[(n + 1) * 12 + i], xn[i]) << n << " " << i;
+      }
+    }
+  }
+}
+}  // namespace
+}  // namespace nmpcm::core

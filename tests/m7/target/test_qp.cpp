@@ -137,20 +137,29 @@ NMPCM_TEST(Qp, RandomProblemsMeetKktInFloat) { check_random_problems<float>(2e-3
 
 NMPCM_TEST(Qp, RandomProblemsMeetKktInDouble) { check_random_problems<double>(1e-8); }
 
-// A warm start from the previous active set reaches the same optimum in no
-// more iterations on a slightly perturbed problem.
+// A warm start from the previous problem's active set (not from this problem's optimum)
+// reaches the cold start's optimum of a perturbed problem in no more iterations.
 NMPCM_TEST(Qp, WarmStartAgreesWithColdStart) {
   static DenseQp<float, kN, kM> qp;
+  static DenseQp<float, kN, kM> cold;
   random_problem(&qp, 7);
-  NMPCM_ASSERT_TRUE(qp.solve(100, false) == QpStatus::kOptimal);
-  const int cold_iterations = qp.iterations();
-  float cold[kN];
-  for (int i = 0; i < kN; ++i) qp.g()[i] += 0.01f;
-  NMPCM_ASSERT_TRUE(qp.solve(100, false) == QpStatus::kOptimal);
-  for (int i = 0; i < kN; ++i) cold[i] = qp.solution()[i];
+  NMPCM_ASSERT_TRUE(qp.solve(100, false) == QpStatus::kOptimal);  // the previous problem
+  float previous[kN];
+  for (int i = 0; i < kN; ++i) previous[i] = qp.solution()[i];
+  random_problem(&cold, 7);
+  for (int i = 0; i < kN; ++i) {
+    qp.g()[i] += 0.3f;
+    cold.g()[i] += 0.3f;
+  }
+  NMPCM_ASSERT_TRUE(cold.solve(100, false) == QpStatus::kOptimal);
   NMPCM_ASSERT_TRUE(qp.solve(100, true) == QpStatus::kOptimal);
-  for (int i = 0; i < kN; ++i) NMPCM_EXPECT_NEAR(qp.solution()[i], cold[i], 1e-4f);
-  NMPCM_EXPECT_TRUE(qp.iterations() <= cold_iterations);
+  float moved = 0.0f;  // the warm start begins away from the new optimum
+  for (int i = 0; i < kN; ++i) {
+    NMPCM_EXPECT_NEAR(qp.solution()[i], cold.solution()[i], 1e-4f);
+    moved = std::fmax(moved, std::fabs(cold.solution()[i] - previous[i]));
+  }
+  NMPCM_EXPECT_TRUE(moved > 1e-2f);
+  NMPCM_EXPECT_TRUE(qp.iterations() <= cold.iterations());
 }
 
 // NaN in the data is reported, and the solution never becomes NaN.

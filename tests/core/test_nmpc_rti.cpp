@@ -72,12 +72,19 @@ TYPED_TEST(NmpcTest, InputBoundsHoldFromRandomStates) {
   }
 }
 
+// c configured with the full-state defaults, its references hover at target.
+template <class C>
+bool configure_full_state_hover(C* c, const double target[3]) {
+  if (!c->configure(C::default_settings(CostLayout::kFullState))) return false;
+  set_hover_reference(c, c->settings(), target);
+  return true;
+}
+
 TYPED_TEST(NmpcTest, SoftStateBoundsKeepQpFeasibleFromViolatingState) {
   using T = TypeParam;
   static Nmpc10<T> c;
-  ASSERT_TRUE(c.configure(Nmpc10<T>::default_settings(CostLayout::kFullState)));
   const double target[3] = {0, 0, 1};
-  set_hover_reference(&c, c.settings(), target);
+  ASSERT_TRUE(configure_full_state_hover(&c, target));
   // Below the ground, tilted beyond the 0.5 rad soft limits and rotating further out.
   T x[12] = {};
   x[kZ] = T(-0.3);
@@ -109,9 +116,8 @@ TYPED_TEST(NmpcTest, SoftStateBoundsKeepQpFeasibleFromViolatingState) {
 TYPED_TEST(NmpcTest, NanStateGivesStatusAndFiniteFallback) {
   using T = TypeParam;
   static Nmpc10<T> c;
-  ASSERT_TRUE(c.configure(Nmpc10<T>::default_settings(CostLayout::kFullState)));
   const double target[3] = {0, 0, 1};
-  set_hover_reference(&c, c.settings(), target);
+  ASSERT_TRUE(configure_full_state_hover(&c, target));
   T x[12] = {};
   x[kZ] = T(1);
   T u[4];

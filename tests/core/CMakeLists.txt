@@ -9,9 +9,21 @@ nmpcm_add_test(test_core_qp LABEL unit
 nmpcm_add_test(test_core_model LABEL unit
   SOURCES test_model.cpp
   LIBS nmpcm::core)
+# The NMPC's tests in one file per group (the typed fixture NmpcTest is shared through
+# nmpc_test_util.hpp), compiled as one unity translation unit: each file instantiates
+# Nmpc<T, 10, 5> again, so on two cores six units cost twice the CPU of one.
 nmpcm_add_test(test_core_nmpc LABEL unit
-  SOURCES test_nmpc.cpp
+  SOURCES test_nmpc_rti.cpp test_nmpc_closed_loop.cpp test_nmpc_cost.cpp test_nmpc_reduced.cpp
+    test_nmpc_sqp.cpp test_reduced_rows.cpp
   LIBS nmpcm::core)
+set_target_properties(test_core_nmpc PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
+
+# Golden closed-loop trajectories (every tick's u bit for bit, tests/core/golden/);
+# NMPCM_REGENERATE_GOLDEN=1 rewrites them (see the test's header).
+nmpcm_add_test(test_core_golden LABEL unit
+  SOURCES test_golden.cpp
+  LIBS nmpcm::core
+  DEFINITIONS NMPCM_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
 nmpcm_add_test(test_core_pid LABEL unit
   SOURCES test_pid.cpp
   LIBS nmpcm::core)

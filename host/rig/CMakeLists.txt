@@ -10,7 +10,8 @@ target_compile_definitions(nmpcm_rig_log PRIVATE
   NMPCM_REPORT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot/nmpcm_report.py")
 
 if(TARGET nmpcm_sim AND TARGET nmpcm_link AND TARGET nmpcm_faults)
-  add_library(nmpcm_rig STATIC src/session.cpp src/realtime.cpp src/timing.cpp src/emulated_transport.cpp src/host_controller.cpp src/replay.cpp
+  add_library(nmpcm_rig STATIC src/session.cpp src/session_options.cpp src/session_log.cpp src/link_supervisor.cpp
+    src/realtime.cpp src/timing.cpp src/emulated_transport.cpp src/host_controller.cpp src/replay.cpp
     src/reliability.cpp src/interrupt.cpp src/log_check.cpp src/failsafe_latency.cpp)
   target_link_libraries(nmpcm_rig PUBLIC nmpcm_rig_log nmpcm_sim nmpcm_link nmpcm_faults)
   target_compile_definitions(nmpcm_rig PRIVATE NMPCM_SOURCE_VERSION="${NMPCM_GIT_DESCRIBE}")

@@ -7,10 +7,8 @@ namespace nmpcm::rig {
 
 namespace proto = nmpcm::protocol;
 
-faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport, const std::string& spec_text,
+faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport, faults::FaultSpec spec,
                                      uint64_t rig_seed) {
-  if (spec_text.empty()) return nullptr;
-  faults::FaultSpec spec = faults::parse_fault_spec(spec_text);
   if (!spec.seed_given) spec.seed = rig_seed;
   auto layer = std::make_unique<faults::FaultLayer>(std::move(transport), spec);
   faults::FaultLayer* raw = layer.get();

@@ -21,7 +21,7 @@ SessionOptions options(const std::string& name, const std::string& scenario_json
   SessionOptions o;
   o.scenario = name;
   o.scenario_json = scenario_json;
-  o.controller = controller;
+  o.controller = nmpcm::rig::ControllerChoice::parse(controller);
   o.mcu = "emulated";
   o.out_dir = scratch_dir(name + "-" + controller);
   return o;
@@ -62,7 +62,7 @@ TEST(ClosedLoop, HoverStaysPutWithNMPCPID) {
 SessionOptions paper_step(const std::string& controller) {
   SessionOptions o;
   o.scenario = "paper-step";
-  o.controller = controller;
+  o.controller = nmpcm::rig::ControllerChoice::parse(controller);
   o.out_dir = scratch_dir("paper-step-" + controller);
   return o;
 }
@@ -135,7 +135,7 @@ TEST(ClosedLoop, LockstepRunIsBitForBitRepeatableForASeed) {
 
 TEST(ClosedLoop, FixedDelayIsAppliedToThePlant) {
   SessionOptions o = options("delay", step_scenario("test-step", 1.0, 1, 0, 1), "nmpc-pid");
-  o.delay = "fixed:4500";
+  o.delay = nmpcm::rig::DelayPolicy::parse("fixed:4500");
   const SessionResult r = run_session(o);
   const RunLog log = read_log(r.log_path);
   ASSERT_FALSE(log.commands.empty());
@@ -149,7 +149,7 @@ TEST(ClosedLoop, FixedDelayIsAppliedToThePlant) {
 TEST(ClosedLoop, IpoptBaselineAppliesItsRealSolveTimeAsTheDelay) {
   if (!have_ipopt_controller()) GTEST_SKIP() << "this build has no host/ipopt";
   SessionOptions o = options("ipopt", step_scenario("test-step", 0.4, 0.5, 0, 1.2), "nmpc-ipopt");
-  o.delay = "measured";
+  o.delay = nmpcm::rig::DelayPolicy::parse("measured");
   const SessionResult r = run_session(o);
   const RunLog log = read_log(r.log_path);
   ASSERT_EQ(log.timing.size(), 20u);

@@ -24,11 +24,11 @@ SessionOptions paper_step(const std::string& tag, const std::string& mcu, const 
                           double duration_s = 6.0) {
   SessionOptions o;
   o.scenario = "paper-step";
-  o.controller = "nmpc-pid";
+  o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-pid");
   o.mcu = mcu;
   o.duration_s = duration_s;
   o.seed = 11;
-  o.fault = fault;
+  o.fault = nmpcm::rig::parse_fault_option(fault);
   o.virtual_cycles = true;
   o.command_timeout = std::chrono::milliseconds(1000);
   o.out_dir = scratch_dir(tag);
@@ -140,7 +140,7 @@ TEST(McuReset, PtyResetUnderLinkFaultsKeepsTheFirmwareOutOfFailsafe) {
 
 TEST(McuReset, StopPolicyEndsTheRunCleanlyAtTheReset) {
   SessionOptions o = paper_step("stop", "emulated", "mcu-reset-at:2");
-  o.on_reset = "stop";
+  o.on_reset = nmpcm::rig::OnReset::kStop;
   const SessionResult r = run_session(o);  // a clean end, not a SessionError
   const auto& j = r.report;
   EXPECT_FALSE(j["ok"].get<bool>());
@@ -187,8 +187,8 @@ void expect_realtime_reset(const SessionResult& r, const std::string& policy) {
 
 SessionOptions realtime_reset(const std::string& tag, const std::string& mcu) {
   SessionOptions o = paper_step(tag, mcu, "mcu-reset-at:1", 2.0);
-  o.mode = "realtime";
-  o.controller = "pid";
+  o.mode = nmpcm::rig::SessionMode::kRealtime;
+  o.controller = nmpcm::rig::ControllerChoice::parse("pid");
   o.virtual_cycles = false;
   o.realtime_priority = false;
   return o;
@@ -234,7 +234,7 @@ TEST(McuReset, RealtimePtyResetRestartsTheFirmwareAndTheSessionContinues) {
 
 TEST(McuReset, RealtimeStopPolicyEndsTheRunAtTheReset) {
   SessionOptions o = realtime_reset("rt-stop", "emulated");
-  o.on_reset = "stop";
+  o.on_reset = nmpcm::rig::OnReset::kStop;
   const SessionResult r = run_session(o);
   const auto& j = r.report;
   EXPECT_FALSE(j["ok"].get<bool>());
@@ -256,10 +256,9 @@ TEST(McuReset, NoResetNoEvents) {
 }
 
 TEST(McuReset, BadOnResetIsASessionError) {
-  SessionOptions o = paper_step("bad", "emulated", "", 1.0);
-  o.on_reset = "reboot";
+  // --on-reset is parsed once, by the command line, into OnReset.
   try {
-    run_session(o);
+    nmpcm::rig::parse_on_reset("reboot");
     FAIL() << "expected a SessionError";
   } catch (const SessionError& e) {
     EXPECT_NE(std::string(e.what()).find("--on-reset 'reboot'"), std::string::npos) << e.what();

@@ -62,7 +62,7 @@ TEST(RealLinks, LockstepHoverOnPtyOutlivesASlowHost) {
   SessionOptions o;
   o.scenario = "test-hover";
   o.scenario_json = hover_scenario(2.0);
-  o.controller = "nmpc-pid";
+  o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-pid");
   o.mcu = "pty";
   o.out_dir = scratch_dir("pty-hover");
   o.transport_factory = [] {
@@ -150,9 +150,9 @@ SessionOptions realtime_options(const std::string& mcu, const std::string& dir) 
   SessionOptions o;
   o.scenario = "test-hover";
   o.scenario_json = hover_scenario(2.0);
-  o.controller = "nmpc-pid";
+  o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-pid");
   o.mcu = mcu;
-  o.mode = "realtime";
+  o.mode = nmpcm::rig::SessionMode::kRealtime;
   o.link = pty_options();
   o.out_dir = scratch_dir(dir);
   return o;
@@ -240,7 +240,7 @@ TEST(RealLinks, LockstepOnPtyAccountsLatency) {
   SessionOptions o;
   o.scenario = "test-hover";
   o.scenario_json = hover_scenario(1.0);
-  o.controller = "nmpc-pid";
+  o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-pid");
   o.mcu = "pty";
   o.link = pty_options();
   o.out_dir = scratch_dir("pty-latency");
@@ -323,7 +323,7 @@ TEST(RealLinks, LockstepTrackingIsIdenticalOverEmulatedAndPty) {
     SessionOptions o;
     o.scenario = "test-step";
     o.scenario_json = step_scenario("test-step", 2.0, 1.0, 0.5, 1.5);
-    o.controller = "nmpc-pid";
+    o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-pid");
     o.mcu = mcu;
     o.seed = 11;
     if (mcu == "pty") o.link = pty_options();

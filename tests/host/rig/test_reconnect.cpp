@@ -120,7 +120,7 @@ pid_t start_firmware(const std::string& device) {
 SessionOptions serial_run(const std::string& tag, const std::string& path, bool reconnect) {
   SessionOptions o;
   o.scenario = "paper-step";
-  o.controller = "pid";
+  o.controller = nmpcm::rig::ControllerChoice::parse("pid");
   o.mcu = "serial:" + path;
   o.duration_s = 4.0;
   o.seed = 3;

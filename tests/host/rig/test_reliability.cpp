@@ -18,10 +18,10 @@ namespace {
 SessionOptions paper_step(const std::string& tag, const std::string& fault, double duration_s = 6.0) {
   SessionOptions o;
   o.scenario = "paper-step";
-  o.controller = "nmpc-pid";
+  o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-pid");
   o.duration_s = duration_s;
   o.seed = 11;
-  o.fault = fault;
+  o.fault = nmpcm::rig::parse_fault_option(fault);
   o.virtual_cycles = true;
   o.out_dir = scratch_dir(tag);
   return o;
@@ -124,6 +124,6 @@ TEST(RigFaults, ResendRecoversLostSensorFrames) {
 }
 
 TEST(RigFaults, BadFaultSpecIsASessionError) {
-  SessionOptions o = paper_step("badspec", "drop:lots", 1.0);
-  EXPECT_THROW(run_session(o), SessionError);
+  // --fault is parsed once, by the command line, into a FaultSpec.
+  EXPECT_THROW(paper_step("badspec", "drop:lots", 1.0), SessionError);
 }

@@ -23,7 +23,7 @@ SessionResult record(const std::string& name, const std::string& controller, uin
   o.scenario = name;
   o.scenario_json = step_scenario(name, 2.0, 1.0, 0.5, 1.3, 0.15,
                                   R"(, "sensors": {"imu": {"accel_noise_density": 0.002}})");
-  o.controller = controller;
+  o.controller = nmpcm::rig::ControllerChoice::parse(controller);
   o.seed = seed;
   o.virtual_cycles = true;
   o.out_dir = scratch_dir(name);
@@ -50,7 +50,7 @@ TEST(Replay, FaultsAndInterruptedAreRecomputedFromTheLog) {
   o.scenario_json = step_scenario(o.scenario, 1.0, 1.0, 0.5, 1.3);
   o.seed = 5;
   o.virtual_cycles = true;
-  o.fault = "drop:0.02,corrupt:0.01,dup:0.01,burst:4@0.001,mcu-reset-at:0.5";
+  o.fault = nmpcm::rig::parse_fault_option("drop:0.02,corrupt:0.01,dup:0.01,burst:4@0.001,mcu-reset-at:0.5");
   o.out_dir = scratch_dir("faults");
   request_interrupt(0);
   const SessionResult r = run_session(o);

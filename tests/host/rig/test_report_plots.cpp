@@ -21,7 +21,7 @@ TEST(ReportPlots, TwoRunsOverlaidDecodeAndAreNotBlank) {
     SessionOptions o;
     o.scenario = "plot-step";
     o.scenario_json = step_scenario("plot-step", 2.0, 1, 0, 1.2);
-    o.controller = c;
+    o.controller = nmpcm::rig::ControllerChoice::parse(c);
     o.out_dir = scratch_dir(c);
     runs.push_back(run_session(o).out_dir);
   }

@@ -92,7 +92,7 @@ SessionOptions options(const std::string& out) {
   SessionOptions o;
   o.scenario = "test-step";
   o.scenario_json = step_scenario("test-step", 1.0, 1, 0, 1);
-  o.controller = "pid";
+  o.controller = nmpcm::rig::ControllerChoice::parse("pid");
   o.out_dir = out;
   o.command_timeout = std::chrono::milliseconds(150);
   return o;
@@ -177,11 +177,27 @@ TEST(SessionErrors, BadScenarioAndOptionsAreRejectedBeforeTheLinkOpens) {
   o.scenario_json = R"({"name": "x", "duration_s": 1, "no_such_key": 1})";
   EXPECT_NE(expect_error(o).find("no_such_key"), std::string::npos);
   o.scenario_json = step_scenario("test-step", 1.0, 1, 0, 1);
-  o.delay = "later";
-  EXPECT_NE(expect_error(o).find("--delay"), std::string::npos);
-  o.delay = "zero";
-  o.controller = "lqr";
-  EXPECT_NE(expect_error(o).find("--controller"), std::string::npos);
+  // Option text is rejected by its parser (the command line's, before any session) ...
+  auto parse_error = [](auto parse) {
+    try {
+      parse();
+    } catch (const SessionError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(parse_error([] { nmpcm::rig::DelayPolicy::parse("later"); }).find("--delay"), std::string::npos);
+  EXPECT_NE(parse_error([] { nmpcm::rig::ControllerChoice::parse("lqr"); }).find("--controller"), std::string::npos);
+  EXPECT_NE(parse_error([] { nmpcm::rig::parse_session_mode("fast"); }).find("--mode 'fast'"), std::string::npos);
+  EXPECT_NE(parse_error([] { nmpcm::rig::parse_fault_option("drop:often"); }).find("--fault"), std::string::npos);
+  // ... and typed options that do not go together by the session, before the link opens.
+  o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-ipopt");
+  o.mode = nmpcm::rig::SessionMode::kRealtime;
+  EXPECT_NE(expect_error(o).find("--mode realtime"), std::string::npos);
+  o.controller = nmpcm::rig::ControllerChoice::parse("pid");
+  o.mode = nmpcm::rig::SessionMode::kLockstep;
+  o.resend_limit = -1;
+  EXPECT_NE(expect_error(o).find("--resend/--hold"), std::string::npos);
   EXPECT_FALSE(opened);
 }
 
@@ -225,7 +241,7 @@ TEST(SessionOptionsParsing, ControllerNames) {
 TEST(SessionErrors, QemuDelayNeedsTheQemuLink) {
   SessionOptions o = options(scratch_dir("out"));
   o.mcu = "emulated";
-  o.delay = "qemu";
+  o.delay = nmpcm::rig::DelayPolicy::parse("qemu");
   const std::string what = expect_error(o);
   EXPECT_NE(what.find("--delay qemu needs --mcu qemu"), std::string::npos) << what;
 }

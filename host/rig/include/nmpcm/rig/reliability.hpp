@@ -27,9 +27,8 @@ struct LockstepCounters {
 };
 
 // Wraps transport in a FaultLayer for spec (seeded with rig_seed unless the spec
-// has "seed:N"). Returns the layer (owned by the returned transport), or nullptr
-// when spec is empty. Throws faults::FaultSpecError.
-faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport, const std::string& spec,
+// has "seed:N"). Returns the layer (owned by the returned transport).
+faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport, faults::FaultSpec spec,
                                      uint64_t rig_seed);
 
 // The NMPCM_RELIABILITY event: the layer's counters (layer may be nullptr: no

@@ -3,96 +3,17 @@
 // frame recorded, the report written at the end.
 #pragma once
 
-#include <chrono>
 #include <cstdint>
-#include <functional>
-#include <memory>
-#include <optional>
-#include <stdexcept>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
-#include "nmpcm/link/transport.hpp"
-#include "nmpcm/protocol/messages.hpp"
+#include "nmpcm/rig/session_options.hpp"
 
 namespace nmpcm::rig {
 
-// A session that could not run (handshake refused, command timeout, link
-// gone, bad option). what() says what happened and what to check.
-class SessionError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-// How the command of tick k is delayed before it reaches the motor model.
-struct DelayPolicy {
-  enum class Kind : uint8_t { kZero, kMeasured, kFixed, kQemu };
-  Kind kind = Kind::kZero;
-  int64_t fixed_us = 0;  // kFixed only
-  // kQemu: the Cortex-M7's instructions per solve (solve_cycles under -icount) x cpi / 600 MHz.
-  // The default 2.74 cycles per instruction is the paper's calibration (its ACADO code: 1.226 M
-  // instructions per RTI at N = 10 against 5.6 ms on the Teensy 4.1, double precision).
-  static constexpr double kDefaultCpi = 2.74;
-  static constexpr double kTeensyClockMhz = 600.0;
-  double cpi = kDefaultCpi;
-  // The delay of a solve of `instructions` under kQemu [us], rounded to the nearest us.
-  int64_t qemu_delay_us(uint32_t instructions) const;
-  // Parses "zero" | "measured" | "fixed:US" | "qemu" | "qemu:CPI"; throws SessionError otherwise.
-  static DelayPolicy parse(const std::string& text);
-  std::string to_string() const;
-};
-
-// A controller name of --controller.
-struct ControllerChoice {
-  std::string name;                     // canonical: pid, nmpc-pid, nmpc-full, nmpc-ipopt
-  protocol::ControllerKind mcu_kind{};  // what the MCU runs
-  bool host_ipopt = false;              // the host computes u with IpoptNmpc
-  // Parses pid | nmpc | nmpc-pid | nmpc-full | nmpc-ipopt ("nmpc" = nmpc-pid); throws SessionError.
-  static ControllerChoice parse(const std::string& text);
-};
-
-// One progress report (about every 0.25 s of wall time).
-struct Progress {
-  double sim_time_s = 0;
-  double duration_s = 0;
-  double wall_s = 0;
-  double realtime_factor = 0;
-  double solve_us_last = 0;       // [us] last tick's solve time
-  double position_error_m = 0;    // [m] |p - p_ref| now
-};
-
-struct SessionOptions {
-  std::string scenario = "paper-step";  // name or path (sim::load_scenario)
-  std::string scenario_json;            // non-empty: use this scenario text instead (rerun)
-  std::string controller = "nmpc-pid";
-  std::string mcu = "emulated";
-  std::string mode = "lockstep";        // lockstep | realtime (docs/rig.md)
-  bool realtime_priority = true;        // realtime: try SCHED_FIFO and mlockall (never required)
-  int64_t realtime_spin_us = 150;       // realtime: busy-poll this long before each due time (--spin-us)
-  std::optional<uint64_t> seed;         // default: the scenario's seed
-  std::string delay = "zero";           // DelayPolicy text
-  std::string out_dir;                  // empty: a fresh folder under runs/
-  double duration_s = 0;                // > 0: override the scenario's duration
-  int horizon = 0;                      // NMPC horizon N; 0 = firmware default
-  std::chrono::milliseconds command_timeout{2000};  // wall time to wait for each answer
-  bool record_wire = true;              // raw wire bytes in the log
-  bool virtual_cycles = false;          // emulated MCU: solve times from its virtual clock (repeatable)
-  link::LinkOptions link;
-  // Reliability (docs/reliability.md, "Rig behaviour under faults").
-  std::string fault;        // --fault SPEC: a seeded FaultLayer on the link, both directions ("" = none)
-  int resend_limit = 3;     // K: a SensorFrame whose answer times out is resent (same bytes, same seq) up to K times
-  int hold_limit = 10;      // L: then the last command is held, up to L ticks in a row; then the session aborts
-  // --on-reset: what a lockstep session does when the MCU resets mid-run (a Status or
-  // HelloAck with a new boot counter, an unarmed answer, its clock going back):
-  // "continue" = re-handshake (Hello, Config, arming) and go on, the gap recorded;
-  // "stop" = end the run cleanly there (report.json mcu_resets.stopped, exit status 3).
-  std::string on_reset = "continue";
-  // Tests: use this transport instead of opening options.mcu.
-  std::function<std::unique_ptr<link::Transport>()> transport_factory;
-  // Called about every 0.25 s of wall time.
-  std::function<void(const Progress&)> on_progress;
-};
+// The typed options of a session are in session_options.hpp: the command line
+// parses its text once into SessionOptions; the session only checks how they combine.
 
 // Exit status of `nmpcm-rig run` when --on-reset stop ended the run.
 inline constexpr int kExitStoppedOnReset = 3;
@@ -110,10 +31,7 @@ struct SessionResult {
 SessionResult run_session(const SessionOptions& options);
 
 // Options to run the session of a recorded manifest again (replay --rerun).
+// Throws SessionError when a key is missing or a value does not parse.
 SessionOptions options_from_manifest(const nlohmann::json& manifest);
-
-// A fresh directory name under base: base/YYYYmmdd-HHMMSS-<scenario>-<controller>-s<seed>[-n].
-std::string fresh_run_dir(const std::string& base, const std::string& scenario,
-                          const std::string& controller, uint64_t seed);
 
 }  // namespace nmpcm::rig

@@ -1,4 +1,6 @@
-#include "render_cmd.hpp"
+// `nmpcm-rig render LOG`: a video (MP4) or PNG frames of a recorded run, drawn
+// offscreen by MuJoCo (sim::render_trajectory) with the reference path.
+#include "commands.hpp"
 
 #include <unistd.h>
 
@@ -25,6 +27,18 @@ namespace nmpcm::cli {
 namespace {
 
 namespace fs = std::filesystem;
+
+struct RenderArgs {
+  std::string log;         // the run's run.lcm or its folder
+  std::string out;         // MP4 (default: <log folder>/run.mp4)
+  std::string frames_dir;  // non-empty: PNG frames here instead of a video
+  int width = 640;
+  int height = 480;
+  double fps = 30;
+  std::string camera = "track";
+  int max_frames = 0;
+  bool quiet = false;
+};
 
 // The reference path to draw: the manifest's scenario sampled over the recorded
 // span; if the manifest has no usable scenario, the position references the log
@@ -89,9 +103,8 @@ class FrameProgress {
   bool drawn_ = false;
 };
 
-}  // namespace
 
-CLI::App* add_render_command(CLI::App& app, RenderArgs& a) {
+CLI::App* add_render_options(CLI::App& app, RenderArgs& a) {
   CLI::App* c = app.add_subcommand("render",
                                    "Video of a recorded run: MuJoCo offscreen (EGL surfaceless) "
                                    "with the reference path, encoded "
@@ -205,5 +218,18 @@ int run_render(const RenderArgs& a, std::ostream& out, std::ostream& err) {
     return 1;
   }
 }
+
+class RenderCommand final : public Command {
+ public:
+  explicit RenderCommand(CLI::App& app) { sub = add_render_options(app, args_); }
+  int run(std::ostream& out, std::ostream& err) override { return run_render(args_, out, err); }
+
+ private:
+  RenderArgs args_;
+};
+
+}  // namespace
+
+std::unique_ptr<Command> add_render_command(CLI::App& app) { return std::make_unique<RenderCommand>(app); }
 
 }  // namespace nmpcm::cli

@@ -1,0 +1,132 @@
+#include "session_log.hpp"
+
+#include <algorithm>
+
+#include "nmpcm/rig/session_options.hpp"
+#include "nmpcm/sim/quad_plant.hpp"
+#include "nmpcm/sim/scenario.hpp"
+
+namespace nmpcm::rig {
+
+namespace proto = nmpcm::protocol;
+
+nmpcm_lcm::truth_t truth_record(const sim::PlantTruth& truth, const sim::ReferenceSample& ref, int64_t utime,
+                                long k) {
+  nmpcm_lcm::truth_t te{};
+  te.utime = utime;
+  te.tick = static_cast<int32_t>(k);
+  std::copy(truth.x, truth.x + 12, te.state);
+  std::copy(truth.rotor_radps, truth.rotor_radps + 4, te.rotor_radps);
+  te.ref_mode = static_cast<int8_t>(ref.mode);
+  std::copy(ref.pos_W_m, ref.pos_W_m + 3, te.ref_pos_W_m);
+  te.ref_yaw_rad = ref.yaw_rad;
+  te.ref_att_rad[0] = ref.att_rad[0];
+  te.ref_att_rad[1] = ref.att_rad[1];
+  return te;
+}
+
+nmpcm_lcm::sensor_frame_t sensor_frame_record(const proto::SensorFrame& sf, int64_t utime) {
+  nmpcm_lcm::sensor_frame_t se{};
+  se.utime = utime;
+  se.sensor_seq = sf.sensor_seq;
+  se.sim_time_us = static_cast<int64_t>(sf.sim_time_us);
+  se.valid = sf.valid;
+  std::copy(sf.accel_B_mps2, sf.accel_B_mps2 + 3, se.accel_B_mps2);
+  std::copy(sf.gyro_B_radps, sf.gyro_B_radps + 3, se.gyro_B_radps);
+  std::copy(sf.flow_B_radps, sf.flow_B_radps + 2, se.flow_B_radps);
+  se.range_m = sf.range_m;
+  std::copy(sf.truth_state, sf.truth_state + 12, se.truth_state);
+  se.ref_mode = sf.ref_mode;
+  std::copy(sf.ref_pos_W_m, sf.ref_pos_W_m + 3, se.ref_pos_W_m);
+  se.ref_yaw_rad = sf.ref_yaw_rad;
+  std::copy(sf.ref_att_rad, sf.ref_att_rad + 2, se.ref_att_rad);
+  return se;
+}
+
+void SessionLog::open(const std::string& path, bool record_wire) {
+  try {
+    rec_ = std::make_unique<Recorder>(path);
+  } catch (const LogError& e) {
+    throw SessionError(e.what());
+  }
+  record_wire_ = record_wire;
+  rec_->set_holding(true);  // until the manifest is written
+}
+
+void SessionLog::reserve_ticks(size_t ticks) {
+  log_.truth.reserve(ticks);
+  log_.sensors.reserve(ticks);
+  log_.commands.reserve(ticks);
+  log_.timing.reserve(ticks);
+}
+
+void SessionLog::wire(const char* channel, const uint8_t* data, size_t n) {
+  if (rec_ && record_wire_) rec_->write_wire(channel, now_us, data, n);
+}
+
+void SessionLog::manifest(const nmpcm_lcm::manifest_t& m) {
+  rec_->set_holding(false);
+  rec_->write(kChManifest, 0, m);
+  rec_->release_held();
+  log_.manifest = m;
+  log_.has_manifest = true;
+}
+
+void SessionLog::truth(const nmpcm_lcm::truth_t& t) {
+  rec_->write(kChTruth, now_us, t);
+  log_.truth.push_back(t);
+}
+
+void SessionLog::sensor(const proto::SensorFrame& sf) {
+  const nmpcm_lcm::sensor_frame_t se = sensor_frame_record(sf, now_us);
+  rec_->write(kChSensor, now_us, se);
+  log_.sensors.push_back(se);
+}
+
+void SessionLog::command(const nmpcm_lcm::motor_command_t& ce, const nmpcm_lcm::timing_t& tt) {
+  rec_->write(kChCommand, now_us, ce);
+  log_.commands.push_back(ce);
+  rec_->write(kChTiming, now_us, tt);
+  log_.timing.push_back(tt);
+}
+
+void SessionLog::status(const proto::Status& s) {
+  nmpcm_lcm::status_t e;
+  e.utime = now_us;
+  e.uptime_us = static_cast<int64_t>(s.uptime_us);
+  e.boot_counter = s.boot_counter;
+  e.armed = s.armed;
+  e.failsafe = s.failsafe;
+  e.controller = s.controller;
+  e.frames_ok = s.frames_ok;
+  e.crc_errors = s.crc_errors;
+  e.decode_errors = s.decode_errors;
+  e.loop_overruns = s.loop_overruns;
+  e.solver_failures = s.solver_failures;
+  e.sensor_timeouts = s.sensor_timeouts;
+  e.stack_free_bytes = s.stack_free_bytes;
+  e.last_sensor_us = static_cast<int64_t>(s.last_sensor_us);
+  e.failsafe_us = static_cast<int64_t>(s.failsafe_us);
+  if (rec_) rec_->write(kChStatus, now_us, e);
+  log_.status.push_back(e);
+}
+
+void SessionLog::mcu_reset(const nmpcm_lcm::mcu_reset_t& e) {
+  if (rec_) rec_->write(kChMcuReset, e.utime, e);
+  log_.mcu_resets.push_back(e);
+}
+
+void SessionLog::reliability(const nmpcm_lcm::reliability_t& r) {
+  rec_->write(kChReliability, now_us, r);
+  log_.reliability = r;
+  log_.has_reliability = true;
+}
+
+void SessionLog::end(const nmpcm_lcm::session_end_t& e) {
+  rec_->write(kChSessionEnd, now_us, e);
+  rec_->close();
+  log_.end = e;
+  log_.has_end = true;
+}
+
+}  // namespace nmpcm::rig

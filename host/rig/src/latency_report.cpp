@@ -67,6 +67,19 @@ void clear_wall_clock_fields(nmpcm_lcm::timing_t* t) {
   t->deadline_miss = 0;
 }
 
+RawLinkSplit raw_link_split(const nmpcm_lcm::timing_t& t) {
+  // mcu = host + offset + drift * (host - host_tx): offset and drift as recorded at host tx.
+  const double d = t.clock_drift_ppm * 1e-6;
+  const double tx = static_cast<double>(t.host_tx_us);
+  const auto to_host = [&](double mcu_us) { return (mcu_us - t.clock_offset_us + d * tx) / (1.0 + d); };
+  const double mcu_rx_host = to_host(static_cast<double>(t.mcu_rx_us));
+  const double mcu_tx_host = std::max(to_host(static_cast<double>(t.mcu_tx_us)), mcu_rx_host + t.mcu_solve_us);
+  RawLinkSplit r;
+  r.uplink_us = mcu_rx_host - tx;
+  r.downlink_us = static_cast<double>(t.host_rx_us) - mcu_tx_host;
+  return r;
+}
+
 nlohmann::json latency_report(const RunLog& log, const nlohmann::json& man) {
   const double period_us = man.value("control_period_s", 0.0) * 1e6;
   const bool realtime = man.value("mode", std::string()) == "realtime";
@@ -75,13 +88,17 @@ nlohmann::json latency_report(const RunLog& log, const nlohmann::json& man) {
   const nmpcm_lcm::timing_t* prev = nullptr;
   const nmpcm_lcm::timing_t* last_clock = nullptr;  // the last tick with a clock estimate
   size_t clock_ticks = 0, ping_samples = 0, clamped = 0;
+  double raw_up_min = 0, raw_down_min = 0;
   for (const auto& t : log.timing) {
     if (t.clock_valid) {
       up.push_back(t.uplink_us);
       down.push_back(t.downlink_us);
       last_clock = &t;
       ++clock_ticks;
-      if (t.uplink_us == 0.0 || t.downlink_us == 0.0) ++clamped;
+      const RawLinkSplit raw = raw_link_split(t);
+      if (raw.clamped()) ++clamped;
+      raw_up_min = clock_ticks == 1 ? raw.uplink_us : std::min(raw_up_min, raw.uplink_us);
+      raw_down_min = clock_ticks == 1 ? raw.downlink_us : std::min(raw_down_min, raw.downlink_us);
     }
     if (std::isfinite(t.ping_rtt_us) && t.ping_rtt_us > 0) ++ping_samples;
     if (std::isfinite(t.queue_us)) queue.push_back(t.queue_us);
@@ -113,7 +130,8 @@ nlohmann::json latency_report(const RunLog& log, const nlohmann::json& man) {
                   {"drift_ppm", num(last_clock->clock_drift_ppm)},
                   {"samples", ping_samples},
                   {"ticks", clock_ticks},
-                  {"clamped", clamped}};
+                  {"clamped", clamped},
+                  {"raw_min_us", {{"uplink", num(raw_up_min)}, {"downlink", num(raw_down_min)}}}};
   } else {
     j["clock"] = nullptr;
   }

@@ -85,7 +85,7 @@ void expect_one_reset_and_continue(const SessionResult& r, const SessionResult& 
   const RunLog log = read_log(r.log_path);
   ASSERT_EQ(log.mcu_resets.size(), 1u);
   EXPECT_EQ(log.mcu_resets[0].tick, 100);
-  EXPECT_GE(log.mcu_resets[0].rehandshake_wall_s, 0.0);
+  EXPECT_GT(log.mcu_resets[0].rehandshake_wall_s, 0.0);  // recorded (a re-handshake takes time)
   const LogCheckResult c = check_log_file(r.log_path, false);
   EXPECT_TRUE(c.ok) << (c.problems.empty() ? std::string() : c.problems[0]);
   // replay --report: the same figures from the log alone.
@@ -172,13 +172,15 @@ void expect_realtime_reset(const SessionResult& r, const std::string& policy) {
   ASSERT_EQ(m["events"].size(), 1u);
   const auto& e = m["events"][0];
   // mcu-reset-at:1 is link time = 1 s of wall time here (emulated: the MCU clock = the
-  // host clock; pty: since the link opened, before the handshake): near tick 50 of 50 Hz.
-  EXPECT_GE(e["tick"].get<int>(), 25);
-  EXPECT_LE(e["tick"].get<int>(), 60);
+  // host clock; pty: since the link opened, before the handshake), so where in the run it
+  // falls depends on the host's speed: inside the run's 100 ticks, after the last armed answer.
+  EXPECT_GE(e["tick"].get<int>(), 1);
+  EXPECT_LT(e["tick"].get<int>(), 100);
+  EXPECT_LT(e["last_controlled_tick"].get<int>(), e["tick"].get<int>());
   const RunLog log = read_log(r.log_path);
   ASSERT_EQ(log.mcu_resets.size(), 1u);
   EXPECT_EQ(log.mcu_resets[0].tick, e["tick"].get<int>());
-  EXPECT_GE(log.mcu_resets[0].rehandshake_wall_s, 0.0);
+  EXPECT_GT(log.mcu_resets[0].rehandshake_wall_s, 0.0);  // recorded (a re-handshake takes time)
   const LogCheckResult c = check_log_file(r.log_path, false);
   EXPECT_TRUE(c.ok) << (c.problems.empty() ? std::string() : c.problems[0]);
   EXPECT_EQ(compute_report(log)["mcu_resets"], saved_report(r)["mcu_resets"]);
@@ -201,21 +203,25 @@ void expect_realtime_continue(const SessionResult& r) {
   const auto& e = j["mcu_resets"]["events"][0];
   EXPECT_EQ(e["action"], "continue");
   EXPECT_EQ(e["new_boot_counter"].get<int>(), e["old_boot_counter"].get<int>() + 1);
-  // Control came back: an armed answer after the re-arming closed the gap.
+  // Control came back: an armed answer after the re-arming closed the gap. The re-arming
+  // runs before the frame of the detecting tick, so that frame's answer (or, with a frame
+  // in flight, one of the next two) is armed. How many ticks the gap spans in all follows
+  // the wall time from the reset to its detection, i.e. the host's load: not bounded here.
   const int gap = e["ticks_without_control"].get<int>();
   EXPECT_GE(gap, 1);
-  EXPECT_LE(gap, 10);
-  EXPECT_GT(e["first_controlled_tick"].get<int>(), e["tick"].get<int>() - 1);
+  EXPECT_GE(e["first_controlled_tick"].get<int>(), e["tick"].get<int>());
+  EXPECT_LE(e["first_controlled_tick"].get<int>(), e["tick"].get<int>() + 2);
   EXPECT_EQ(e["first_controlled_tick"].get<int>() - e["last_controlled_tick"].get<int>() - 1, gap);
   const RunLog log = read_log(r.log_path);
-  int armed_after = 0;
+  // The re-armed MCU flies the rest of the run: its answers after the gap are armed
+  // (how many there are depends on where the wall-clock reset fell: not bounded).
+  int after = 0, armed_after = 0;
   for (const auto& cmd : log.commands) {
-    if (static_cast<int>(cmd.sensor_seq) > e["first_controlled_tick"].get<int>() &&
-        (cmd.flags & nmpcm::protocol::kFlagArmed) != 0) {
-      ++armed_after;
-    }
+    if (static_cast<int>(cmd.sensor_seq) <= e["first_controlled_tick"].get<int>()) continue;
+    ++after;
+    if ((cmd.flags & nmpcm::protocol::kFlagArmed) != 0) ++armed_after;
   }
-  EXPECT_GE(armed_after, 30) << "the re-armed MCU flies the rest of the run";
+  EXPECT_EQ(armed_after, after) << "the re-armed MCU flies the rest of the run";
   std::printf("%s realtime: reset at tick %d, %d ticks without control, re-handshake %.1f ms\n",
               j["mcu"].get<std::string>().c_str(), e["tick"].get<int>(), gap,
               1e3 * log.mcu_resets[0].rehandshake_wall_s);

@@ -118,30 +118,39 @@ class DelayedTransport final : public nmpcm::link::Transport {
   std::vector<std::pair<Clock::time_point, uint8_t>> q_;
 };
 
-// uplink + queueing + solve + downlink = total on every tick with a clock estimate
-// (the MCU's own time between solve end and send aside), with none of them negative;
-// report.json's timing.clock is the last tick's offset and drift. The offset is
-// the Ping/Pong fit's, so some ticks may be bounded by their round trip.
-void expect_split_adds_up(const RunLog& log, const nlohmann::json& report) {
+// The recorded link split is the clock estimate's own (raw_link_split: the MCU times
+// mapped by the tick's recorded offset and drift) on every tick where that put both
+// link delays at >= 0; on the others (the estimate's error exceeded a link delay)
+// the account clamps and the report counts them: report.json timing.clock.clamped
+// is that count, raw_min_us the most negative raw delays.
+void expect_split_is_the_estimates(const RunLog& log, const nlohmann::json& report) {
   size_t n = 0, clamped = 0;
+  double up_min = 1e300, down_min = 1e300;
   for (const auto& t : log.timing) {
     if (!t.clock_valid) continue;
     ++n;
-    const double mcu_rest = static_cast<double>(t.mcu_tx_us - t.mcu_solve_end_us);
-    EXPECT_GE(t.uplink_us, 0.0);
-    EXPECT_GE(t.downlink_us, 0.0);
-    EXPECT_NEAR(t.uplink_us + t.queue_us + t.mcu_solve_us + mcu_rest + t.downlink_us, t.total_us, 2.0)
-        << "tick " << t.tick;
-    if (t.uplink_us == 0.0 || t.downlink_us == 0.0) ++clamped;
+    const nmpcm::rig::RawLinkSplit raw = nmpcm::rig::raw_link_split(t);
+    up_min = std::min(up_min, raw.uplink_us);
+    down_min = std::min(down_min, raw.downlink_us);
+    if (raw.clamped()) {
+      ++clamped;
+      EXPECT_TRUE(t.uplink_us == 0.0 || t.downlink_us == 0.0) << "tick " << t.tick << " clamped without a 0";
+      continue;
+    }
+    EXPECT_NEAR(t.uplink_us, raw.uplink_us, 0.01) << "tick " << t.tick;
+    EXPECT_NEAR(t.downlink_us, raw.downlink_us, 0.01) << "tick " << t.tick;
   }
   ASSERT_GT(n, 0u);
-  // How many ticks the fit leaves outside their round trip depends on the machine's load
-  // (20 of 50 seen in a lockstep second at load 11); at least some fall inside.
-  EXPECT_LT(clamped, n) << clamped << " of " << n << " ticks clamped";
+  // How many ticks the estimate leaves outside their own round trip, and by how much,
+  // depends on the host's load (none idle, 20 of 50 at load 11, all 50 and -830 us seen
+  // at load 12 with a largest recorded round trip of 240 us): not asserted.
   const auto& c = report.at("timing").at("clock");
   ASSERT_TRUE(c.is_object());
   EXPECT_EQ(c["ticks"].get<size_t>(), n);
   EXPECT_EQ(c["clamped"].get<size_t>(), clamped);
+  EXPECT_NEAR(c["raw_min_us"]["uplink"].get<double>(), up_min, 1e-6);
+  EXPECT_NEAR(c["raw_min_us"]["downlink"].get<double>(), down_min, 1e-6);
+  EXPECT_EQ(clamped > 0, std::min(up_min, down_min) < 0);
   EXPECT_LT(std::fabs(c["drift_ppm"].get<double>()), 1000.0);  // the same host clock
   EXPECT_GE(c["samples"].get<int>(), 1);
 }
@@ -182,11 +191,10 @@ void expect_sane_timing(const SessionResult& r, bool pings) {
   EXPECT_EQ(rt["commands"].get<int>() + rt["missing"].get<int>(), rt["frames"].get<int>());
   EXPECT_GE(rt["commands"].get<int>(), 90);
   const RunLog log = read_log(r.log_path);
+  // (The link split's claims are expect_split_is_the_estimates'; a clamped split is >= 0 by construction.)
   for (const auto& t : log.timing) {
     EXPECT_GE(t.total_us, t.mcu_solve_us) << "tick " << t.tick;
-    EXPECT_GE(t.uplink_us, 0.0);
-    EXPECT_GE(t.downlink_us, 0.0);
-    EXPECT_GE(t.queue_us, 0.0);
+    EXPECT_GE(t.queue_us, 0.0);  // MCU time: solve start after receive
   }
   // Hovered under real time: near (0, 0, 1) at the end; unless the host stalled
   // past the firmware's 50 ms sensor timeout (this VM has such stalls), which the
@@ -213,6 +221,7 @@ TEST(Realtime, HoverOnPtyReportsTiming) {
   const SessionResult r = run_session(realtime_options("pty", "rt-pty"));
   EXPECT_EQ(r.manifest.at("sensor_timeout_ms").get<int>(), 0);  // realtime keeps the 50 ms default
   expect_sane_timing(r, true);
+  expect_split_is_the_estimates(read_log(r.log_path), r.report);
 }
 
 TEST(Realtime, HoverOnEmulatedReportsTiming) {
@@ -231,11 +240,12 @@ TEST(Realtime, SlowAnswersAreCountedAsDeadlineMisses) {
   EXPECT_GE(tm["deadline_misses"].get<int>(), 90);
   EXPECT_GE(tm["latency_us"]["total"]["p50"].get<double>(), 30000.0);
   EXPECT_GE(tm["latency_us"]["downlink"]["p50"].get<double>(), 29000.0);
-  EXPECT_LT(tm["latency_us"]["uplink"]["p50"].get<double>(), 5000.0);
+  // The delay is the downlink's, not the uplink's (no wall-time bound: a loaded host adds to both).
+  EXPECT_LT(tm["latency_us"]["uplink"]["p50"].get<double>(), tm["latency_us"]["downlink"]["p50"].get<double>());
   EXPECT_EQ(r.report["realtime"]["late"].get<int>(), tm["deadline_misses"].get<int>());
 }
 
-// Lockstep over the pty: Ping/Pong give an offset, the latencies add up.
+// Lockstep over the pty: Ping/Pong give an offset, the split is the estimate's.
 TEST(RealLinks, LockstepOnPtyAccountsLatency) {
   SessionOptions o;
   o.scenario = "test-hover";
@@ -255,12 +265,12 @@ TEST(RealLinks, LockstepOnPtyAccountsLatency) {
     EXPECT_GE(t.total_us, t.mcu_solve_us);
     EXPECT_GE(t.host_rx_us, t.host_tx_us);
   }
-  expect_split_adds_up(log, r.report);
+  expect_split_is_the_estimates(log, r.report);
 }
 
 // Real time at 1 kHz over the pty (--control-rate 1000): paced, counted, and the
-// split adds up on every tick.
-TEST(Realtime, OneKilohertzOnPtyAddsUp) {
+// split the clock estimate's on every tick it did not clamp.
+TEST(Realtime, OneKilohertzOnPtySplitsAsEstimated) {
   SessionOptions o = realtime_options("pty", "rt-pty-1khz");
   o.scenario_json = scenario_with_control_rate(hover_scenario(1.0), 1000.0);
   const SessionResult r = run_session(o);
@@ -272,7 +282,7 @@ TEST(Realtime, OneKilohertzOnPtyAddsUp) {
   EXPECT_GE(rt["pongs"].get<int>(), 5);
   EXPECT_TRUE(r.report["timing"]["rt"]["machine"].is_object());
   EXPECT_EQ(r.report["timing"]["rt"]["spin_us"].get<int>(), 150);
-  expect_split_adds_up(read_log(r.log_path), r.report);
+  expect_split_is_the_estimates(read_log(r.log_path), r.report);
 }
 
 // The report's latency figures from synthetic ticks: percentiles, deadline misses

@@ -1,6 +1,7 @@
 // nmpcm-rig as a child process: SIGINT ends a long run cleanly (exit 130, a
 // complete log, report.json "interrupted": true); after SIGKILL the log is
-// readable up to its last flush and `check --truncate` repairs the tail; `check`
+// readable up to its last flush (both signals sent once the log holds some
+// events, not after a fixed wall time) and `check --truncate` repairs the tail; `check`
 // finds the first bad byte offset of a log cut in the middle of an event.
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -54,6 +55,23 @@ int wait_status(pid_t pid) {
   return status;
 }
 
+// Waits until the log at path holds at least min_events good events on disk (the
+// recorder flushes every 256 events and every 100 ms), at most 60 s; returns how
+// many it saw (0: never got there). Signals sent after this do not depend on how
+// fast this host runs the session.
+int64_t wait_for_events(const std::string& path, int64_t min_events) {
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (std::chrono::steady_clock::now() < give_up) {
+    if (std::filesystem::exists(path)) {
+      const int64_t n = check_log_file(path, false).events;
+      if (n >= min_events) return n;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ADD_FAILURE() << path << ": fewer than " << min_events << " events after 60 s";
+  return 0;
+}
+
 int run_check(const std::string& log, bool truncate, std::string* out_text) {
   const std::string dir = std::filesystem::path(log).parent_path().string();
   std::vector<std::string> args = {"check", log};
@@ -70,7 +88,7 @@ TEST(RigProcess, SigintEndsTheRunWithACompleteLogAndAnInterruptedReport) {
   const std::string dir = scratch_dir("sigint");
   const std::string out = dir + "/run";
   const pid_t pid = spawn_rig(long_run(out), dir);
-  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  wait_for_events(out + "/run.lcm", 200);  // some 30 ticks recorded
   ASSERT_EQ(kill(pid, SIGINT), 0);
   const int st = wait_status(pid);
   ASSERT_TRUE(WIFEXITED(st)) << "killed by signal " << (WIFSIGNALED(st) ? WTERMSIG(st) : 0);
@@ -96,16 +114,16 @@ TEST(RigProcess, AfterSigkillTheLogReadsUpToItsLastFlushAndCheckTruncates) {
   const std::string dir = scratch_dir("sigkill");
   const std::string out = dir + "/run";
   const pid_t pid = spawn_rig(long_run(out), dir);
-  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  const std::string path = out + "/run.lcm";
+  const int64_t flushed = wait_for_events(path, 200);  // some 30 ticks on disk
   ASSERT_EQ(kill(pid, SIGKILL), 0);
   const int st = wait_status(pid);
   ASSERT_TRUE(WIFSIGNALED(st));
-  const std::string path = out + "/run.lcm";
-  // Flushed at least every 100 ms of wall time: after ~1 s there is plenty on disk.
+  // What was flushed before the kill stays readable.
   const LogCheckResult c = check_log_file(path, false);
   EXPECT_FALSE(c.ok);
   EXPECT_FALSE(c.has_end);
-  EXPECT_GT(c.events, 100);
+  EXPECT_GE(c.events, flushed);
   std::string text;
   EXPECT_NE(run_check(path, true, &text), 0) << text;  // no session_end: still not OK
   const LogCheckResult after = check_log_file(path, false);

@@ -17,8 +17,23 @@ namespace nmpcm::rig {
 // deadline_misses: ticks whose command arrived more than one control period after
 // its SensorFrame was written (after the next frame was due) or whose solve took
 // longer than the period; rt {sched_fifo, mlock} from the manifest; histograms of
-// total and solve latency (bin width and counts) for report.md.
+// total and solve latency (bin width and counts) for report.md; clock {offset_us,
+// drift_ppm, samples, ticks, clamped: ticks whose raw split (raw_link_split) had a
+// negative link delay, raw_min_us {uplink, downlink}: the most negative raw delays}.
 nlohmann::json latency_report(const RunLog& log, const nlohmann::json& manifest);
+
+// The link delays of a tick as the clock estimate gives them, before the latency
+// account clamps a negative one at 0 (LatencyAccount::derive): the MCU's receive
+// and send times mapped to the host clock by the tick's recorded offset and drift
+// (the send no earlier than receive + solve, as derive() has it). A negative part
+// means the estimate's error exceeded that link delay on this tick.
+struct RawLinkSplit {
+  double uplink_us = 0;    // [us] MCU rx (host clock) - host tx
+  double downlink_us = 0;  // [us] host rx - MCU tx (host clock)
+  bool clamped() const { return uplink_us < 0 || downlink_us < 0; }
+};
+// Only for ticks with clock_valid.
+RawLinkSplit raw_link_split(const nmpcm_lcm::timing_t& t);
 
 // report.md section for the keys above: a table and text histograms.
 std::string latency_markdown(const nlohmann::json& report);

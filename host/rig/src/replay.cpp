@@ -13,6 +13,7 @@
 
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/rig/emulated_transport.hpp"
+#include "nmpcm/rig/wire_records.hpp"
 #include "nmpcm/sim/scenario.hpp"
 
 namespace nmpcm::rig {
@@ -84,18 +85,7 @@ class McuClient {
 
 proto::SensorFrame to_frame(const nmpcm_lcm::sensor_frame_t& s) {
   proto::SensorFrame f{};
-  f.sensor_seq = static_cast<uint32_t>(s.sensor_seq);
-  f.sim_time_us = static_cast<uint64_t>(s.sim_time_us);
-  f.valid = static_cast<uint8_t>(s.valid);
-  std::memcpy(f.accel_B_mps2, s.accel_B_mps2, sizeof(f.accel_B_mps2));
-  std::memcpy(f.gyro_B_radps, s.gyro_B_radps, sizeof(f.gyro_B_radps));
-  std::memcpy(f.flow_B_radps, s.flow_B_radps, sizeof(f.flow_B_radps));
-  f.range_m = s.range_m;
-  std::memcpy(f.truth_state, s.truth_state, sizeof(f.truth_state));
-  f.ref_mode = static_cast<uint8_t>(s.ref_mode);
-  std::memcpy(f.ref_pos_W_m, s.ref_pos_W_m, sizeof(f.ref_pos_W_m));
-  f.ref_yaw_rad = s.ref_yaw_rad;
-  std::memcpy(f.ref_att_rad, s.ref_att_rad, sizeof(f.ref_att_rad));
+  from_record(s, &f);
   return f;
 }
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "nmpcm/rig/session_options.hpp"
+#include "nmpcm/rig/wire_records.hpp"
 #include "nmpcm/sim/quad_plant.hpp"
 #include "nmpcm/sim/scenario.hpp"
 
@@ -28,18 +29,7 @@ nmpcm_lcm::truth_t truth_record(const sim::PlantTruth& truth, const sim::Referen
 nmpcm_lcm::sensor_frame_t sensor_frame_record(const proto::SensorFrame& sf, int64_t utime) {
   nmpcm_lcm::sensor_frame_t se{};
   se.utime = utime;
-  se.sensor_seq = sf.sensor_seq;
-  se.sim_time_us = static_cast<int64_t>(sf.sim_time_us);
-  se.valid = sf.valid;
-  std::copy(sf.accel_B_mps2, sf.accel_B_mps2 + 3, se.accel_B_mps2);
-  std::copy(sf.gyro_B_radps, sf.gyro_B_radps + 3, se.gyro_B_radps);
-  std::copy(sf.flow_B_radps, sf.flow_B_radps + 2, se.flow_B_radps);
-  se.range_m = sf.range_m;
-  std::copy(sf.truth_state, sf.truth_state + 12, se.truth_state);
-  se.ref_mode = sf.ref_mode;
-  std::copy(sf.ref_pos_W_m, sf.ref_pos_W_m + 3, se.ref_pos_W_m);
-  se.ref_yaw_rad = sf.ref_yaw_rad;
-  std::copy(sf.ref_att_rad, sf.ref_att_rad + 2, se.ref_att_rad);
+  to_record(sf, &se);
   return se;
 }
 
@@ -91,22 +81,9 @@ void SessionLog::command(const nmpcm_lcm::motor_command_t& ce, const nmpcm_lcm::
 }
 
 void SessionLog::status(const proto::Status& s) {
-  nmpcm_lcm::status_t e;
+  nmpcm_lcm::status_t e{};
   e.utime = now_us;
-  e.uptime_us = static_cast<int64_t>(s.uptime_us);
-  e.boot_counter = s.boot_counter;
-  e.armed = s.armed;
-  e.failsafe = s.failsafe;
-  e.controller = s.controller;
-  e.frames_ok = s.frames_ok;
-  e.crc_errors = s.crc_errors;
-  e.decode_errors = s.decode_errors;
-  e.loop_overruns = s.loop_overruns;
-  e.solver_failures = s.solver_failures;
-  e.sensor_timeouts = s.sensor_timeouts;
-  e.stack_free_bytes = s.stack_free_bytes;
-  e.last_sensor_us = static_cast<int64_t>(s.last_sensor_us);
-  e.failsafe_us = static_cast<int64_t>(s.failsafe_us);
+  to_record(s, &e);
   if (rec_) rec_->write(kChStatus, now_us, e);
   log_.status.push_back(e);
 }

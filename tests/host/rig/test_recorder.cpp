@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -14,6 +15,7 @@
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/report.hpp"
+#include "nmpcm/rig/wire_records.hpp"
 #include "rig_test_util.hpp"
 
 using namespace nmpcm::rig;
@@ -243,3 +245,59 @@ TEST(Recorder, LcmLogplayerReadsOurLogs) {
   EXPECT_EQ(b.manifest.json, a.manifest.json);
 }
 #endif
+
+// The records of wire messages are generated from messages.def (wire_lcm_gen.cpp):
+// their LCM fingerprints are those of log format 3's hand-written types, so the logs
+// written before still decode.
+TEST(Recorder, WireRecordsKeepTheFingerprintsOfLogFormat3) {
+  EXPECT_EQ(static_cast<uint64_t>(nmpcm_lcm::sensor_frame_t::getHash()), 0xcaf7294ad54929a1ull);
+  EXPECT_EQ(static_cast<uint64_t>(nmpcm_lcm::motor_command_t::getHash()), 0x528b5078fdf983b2ull);
+  EXPECT_EQ(static_cast<uint64_t>(nmpcm_lcm::status_t::getHash()), 0xf0a6483eaf845a14ull);
+}
+
+// Every field of a wire message survives its record and back, bit for bit, at the
+// extremes of its type (the records widen unsigned fields to signed LCM types).
+TEST(Recorder, WireRecordsHoldEveryFieldOfTheirMessage) {
+  nmpcm::protocol::SensorFrame sf{};
+  sf.sensor_seq = 0xffffffffu;
+  sf.sim_time_us = 0x7fffffffffffffffull;
+  sf.valid = 0xff;
+  for (int i = 0; i < 12; ++i) sf.truth_state[i] = 0.5f + static_cast<float>(i);
+  sf.accel_B_mps2[2] = -9.81f;
+  sf.range_m = 3.25f;
+  sf.ref_mode = 1;
+  sf.ref_att_rad[1] = -0.125f;
+  nmpcm_lcm::sensor_frame_t rec{};
+  nmpcm::rig::to_record(sf, &rec);
+  EXPECT_EQ(rec.sensor_seq, 0xffffffffll);
+  EXPECT_EQ(rec.valid, 255);
+  nmpcm::protocol::SensorFrame back{};
+  nmpcm::rig::from_record(rec, &back);
+  uint8_t a[nmpcm::protocol::kMaxFrameBytes], b[nmpcm::protocol::kMaxFrameBytes];
+  const size_t na = nmpcm::protocol::encode_frame(sf, 1, a, sizeof(a));
+  const size_t nb = nmpcm::protocol::encode_frame(back, 1, b, sizeof(b));
+  ASSERT_EQ(na, nb);
+  EXPECT_EQ(std::memcmp(a, b, na), 0);
+
+  nmpcm::protocol::MotorCommand mc{};
+  mc.flags = 0xffff;
+  mc.qp_iterations = 0xffff;
+  mc.solve_cycles = 0xfffffffeu;
+  mc.t_tx_us = 123456789012ull;
+  mc.u[3] = -0.0625f;
+  nmpcm_lcm::motor_command_t cr{};
+  nmpcm::rig::to_record(mc, &cr);
+  EXPECT_EQ(cr.flags, 0xffff);
+  EXPECT_EQ(cr.qp_iterations, 0xffff);
+  EXPECT_EQ(cr.solve_cycles, 0xfffffffell);
+  EXPECT_EQ(cr.t_tx_us, 123456789012ll);
+  EXPECT_EQ(cr.u[3], -0.0625f);
+
+  nmpcm::protocol::Status st{};
+  st.boot_counter = 0xffffffffu;
+  st.failsafe_us = 42;
+  nmpcm_lcm::status_t sr{};
+  nmpcm::rig::to_record(st, &sr);
+  EXPECT_EQ(sr.boot_counter, 0xffffffffll);
+  EXPECT_EQ(sr.failsafe_us, 42);
+}

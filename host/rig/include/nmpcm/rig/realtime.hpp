@@ -18,6 +18,7 @@
 #include "nmpcm/link/clock_sync.hpp"
 #include "nmpcm/protocol/messages.hpp"
 #include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/wire_records.hpp"
 
 namespace nmpcm::rig {
 
@@ -27,21 +28,7 @@ inline nmpcm_lcm::motor_command_t motor_command_record(const protocol::MotorComm
                                                        int64_t apply_utime) {
   nmpcm_lcm::motor_command_t ce{};
   ce.utime = utime;
-  ce.sensor_seq = mc.sensor_seq;
-  for (int i = 0; i < 4; ++i) {
-    ce.rotor_radps[i] = mc.rotor_radps[i];
-    ce.u[i] = mc.u[i];
-  }
-  ce.t_rx_us = static_cast<int64_t>(mc.t_rx_us);
-  ce.t_solve_start_us = static_cast<int64_t>(mc.t_solve_start_us);
-  ce.t_solve_end_us = static_cast<int64_t>(mc.t_solve_end_us);
-  ce.t_tx_us = static_cast<int64_t>(mc.t_tx_us);
-  ce.solve_cycles = mc.solve_cycles;
-  ce.solve_us = mc.solve_us;
-  ce.qp_iterations = mc.qp_iterations;
-  ce.solver_status = mc.solver_status;
-  ce.controller = mc.controller;
-  ce.flags = mc.flags;
+  to_record(mc, &ce);
   ce.apply_utime = apply_utime;
   return ce;
 }

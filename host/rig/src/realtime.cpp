@@ -281,6 +281,21 @@ void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
   t->downlink_us = down;
 }
 
+void LatencyAccount::account_tick(const proto::MotorCommand& mc, int64_t host_tx_us, int64_t host_rx_us,
+                                  double ping_rtt_us, int64_t period_us, nmpcm_lcm::timing_t* t) {
+  TickTimes times;
+  times.host_tx_us = host_tx_us;
+  times.host_rx_us = host_rx_us;
+  times.mcu_rx_us = mc.t_rx_us;
+  times.mcu_solve_start_us = mc.t_solve_start_us;
+  times.mcu_solve_end_us = mc.t_solve_end_us;
+  times.mcu_tx_us = mc.t_tx_us;
+  times.solve_us = mc.solve_us;
+  derive(times, t);
+  t->ping_rtt_us = ping_rtt_us;
+  t->deadline_miss = t->total_us > static_cast<double>(period_us) ? 1 : 0;
+}
+
 // ---------------------------------------------------------------- RealtimeLoop
 
 RealtimeLoop::RealtimeLoop(RealtimeIo io, LatencyAccount& account, const HostClock& clock, int64_t physics_dt_us,
@@ -343,18 +358,8 @@ void RealtimeLoop::on_command(const proto::MotorCommand& mc) {
     tt.u[i] = mc.u[i];
     tt.rotor_cmd_radps[i] = mc.rotor_radps[i];
   }
-  TickTimes times;
-  times.host_tx_us = o.host_tx_us;
-  times.host_rx_us = host_rx;
-  times.mcu_rx_us = mc.t_rx_us;
-  times.mcu_solve_start_us = mc.t_solve_start_us;
-  times.mcu_solve_end_us = mc.t_solve_end_us;
-  times.mcu_tx_us = mc.t_tx_us;
-  times.solve_us = mc.solve_us;
-  account_.derive(times, &tt);
-  tt.ping_rtt_us = last_rtt_us_;
+  account_.account_tick(mc, o.host_tx_us, host_rx, last_rtt_us_, period_us_, &tt);
   last_rtt_us_ = 0;
-  tt.deadline_miss = tt.total_us > static_cast<double>(period_us_) ? 1 : 0;
   if (tt.deadline_miss) ++st_.late;
   io_.record(ce, tt);
 }

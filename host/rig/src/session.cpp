@@ -317,7 +317,6 @@ PlantCommand Session::plant_command(const proto::MotorCommand& mc, double t, con
 }
 
 nmpcm_lcm::timing_t Session::lockstep_timing(long k, const TickAnswer& a, const PlantCommand& pc, int64_t delay_us) {
-  const proto::MotorCommand& mc = a.command;
   nmpcm_lcm::timing_t tt{};
   tt.utime = log_.now_us;
   tt.tick = static_cast<int32_t>(k);
@@ -329,17 +328,11 @@ nmpcm_lcm::timing_t Session::lockstep_timing(long k, const TickAnswer& a, const 
   tt.armed = pc.armed ? 1 : 0;
   std::copy(pc.u, pc.u + 4, tt.u);
   std::copy(pc.rotor, pc.rotor + 4, tt.rotor_cmd_radps);
-  TickTimes times;
-  times.host_tx_us = std::chrono::duration_cast<std::chrono::microseconds>(a.t_sent - wall_start_).count();
-  times.host_rx_us = std::chrono::duration_cast<std::chrono::microseconds>(a.t_rx - wall_start_).count();
-  times.mcu_rx_us = mc.t_rx_us;
-  times.mcu_solve_start_us = mc.t_solve_start_us;
-  times.mcu_solve_end_us = mc.t_solve_end_us;
-  times.mcu_tx_us = mc.t_tx_us;
-  times.solve_us = mc.solve_us;
-  link_.account().derive(times, &tt);
-  tt.ping_rtt_us = link_.take_ping_rtt_us();
-  tt.deadline_miss = tt.total_us > static_cast<double>(period_us_) ? 1 : 0;
+  using std::chrono::duration_cast;
+  using us = std::chrono::microseconds;
+  link_.account().account_tick(a.command, duration_cast<us>(a.t_sent - wall_start_).count(),
+                               duration_cast<us>(a.t_rx - wall_start_).count(), link_.take_ping_rtt_us(), period_us_,
+                               &tt);
   if (!a.answered) {  // held: the MCU times are the old command's; no split, and late
     tt.clock_valid = 0;
     tt.uplink_us = 0;

@@ -152,6 +152,11 @@ class LatencyAccount {
 
   // Fills the latency fields of t (offset, drift, host/MCU times, derived delays).
   void derive(const TickTimes& times, nmpcm_lcm::timing_t* t);
+  // A tick of either loop answered by mc (its frame sent at host_tx_us, the answer
+  // decoded at host_rx_us, host clock): derive() on its times, the Ping round trip
+  // since the previous tick, a deadline miss when the total exceeds period_us.
+  void account_tick(const protocol::MotorCommand& mc, int64_t host_tx_us, int64_t host_rx_us, double ping_rtt_us,
+                    int64_t period_us, nmpcm_lcm::timing_t* t);
   uint64_t clamped() const { return clamped_; }
 
  private:

@@ -1,10 +1,11 @@
 // Real-time mode and latency accounting of the rig (docs/rig.md, "Real-time mode
-// and latency"). The session (session.cpp) does the handshake and arming for both
-// modes; lockstep then runs its own loop, --mode realtime runs run_realtime_loop()
-// below: physics paced by the wall clock, sensor frames at the control rate,
-// each MotorCommand applied at the first physics step after it arrived, nothing
-// waiting on the MCU. Both modes account for where the time of each tick went
-// (LatencyAccount) and record it in timing_t.
+// and latency"). The session's link supervisor (src/link_supervisor.cpp) does the
+// handshake and arming for both modes; lockstep then runs its own loop
+// (session.cpp), --mode realtime runs RealtimeLoop below through the same per-tick
+// step: physics paced by the wall clock, sensor frames at the control rate, each
+// MotorCommand applied at the first physics step after it arrived, nothing waiting
+// on the MCU. Both modes account for where the time of each tick went
+// (LatencyAccount::account_tick) and record it in timing_t.
 #pragma once
 
 #include <chrono>

@@ -2,6 +2,7 @@
 
 #include "nmpcm/rig/latency_report.hpp"
 #include "nmpcm/rig/reliability_report.hpp"
+#include "nmpcm/rig/wire_records.hpp"
 
 #include <cmath>
 #include <cstdio>
@@ -352,35 +353,25 @@ std::vector<std::string> export_csv(const RunLog& log, const std::string& dir) {
       c.v(e.utime).v(e.tick).v(e.state).v(e.rotor_radps).v(int{e.ref_mode}).v(e.ref_pos_W_m).v(e.ref_yaw_rad)
           .v(e.ref_att_rad).end();
   }
-  {
-    Csv c(path(kChSensor));
-    c.h("utime").h("sensor_seq").h("sim_time_us").h("valid").h("accel_B_mps2", 3).h("gyro_B_radps", 3)
-        .h("flow_B_radps", 2).h("range_m").h("truth_state", 12).h("ref_mode").h("ref_pos_W_m", 3).h("ref_yaw_rad")
-        .h("ref_att_rad", 2).end();
-    for (const auto& e : log.sensors)
-      c.v(e.utime).v(e.sensor_seq).v(e.sim_time_us).v(e.valid).v(e.accel_B_mps2).v(e.gyro_B_radps).v(e.flow_B_radps)
-          .v(e.range_m).v(e.truth_state).v(e.ref_mode).v(e.ref_pos_W_m).v(e.ref_yaw_rad).v(e.ref_att_rad).end();
-  }
-  {
-    Csv c(path(kChCommand));
-    c.h("utime").h("sensor_seq").h("rotor_radps", 4).h("u", 4).h("t_rx_us").h("t_solve_start_us")
-        .h("t_solve_end_us").h("t_tx_us").h("solve_cycles").h("solve_us").h("qp_iterations").h("solver_status")
-        .h("controller").h("flags").h("apply_utime").end();
-    for (const auto& e : log.commands)
-      c.v(e.utime).v(e.sensor_seq).v(e.rotor_radps).v(e.u).v(e.t_rx_us).v(e.t_solve_start_us).v(e.t_solve_end_us)
-          .v(e.t_tx_us).v(e.solve_cycles).v(e.solve_us).v(e.qp_iterations).v(e.solver_status).v(e.controller)
-          .v(e.flags).v(e.apply_utime).end();
-  }
-  {
-    Csv c(path(kChStatus));
-    c.h("utime").h("uptime_us").h("boot_counter").h("armed").h("failsafe").h("controller").h("frames_ok")
-        .h("crc_errors").h("decode_errors").h("loop_overruns").h("solver_failures").h("sensor_timeouts")
-        .h("stack_free_bytes").end();
-    for (const auto& e : log.status)
-      c.v(e.utime).v(e.uptime_us).v(e.boot_counter).v(e.armed).v(e.failsafe).v(e.controller).v(e.frames_ok)
-          .v(e.crc_errors).v(e.decode_errors).v(e.loop_overruns).v(e.solver_failures).v(e.sensor_timeouts)
-          .v(e.stack_free_bytes).end();
-  }
+  // The records of wire messages: utime, every wire field (messages.def order), the record's own.
+  const auto wire_csv = [&](const char* channel, const auto& events, auto message) {
+    using Msg = decltype(message);
+    Csv c(path(channel));
+    using Record = typename std::decay_t<decltype(events)>::value_type;
+    c.h("utime");
+    visit_wire_fields<Msg>(Record{}, [&](const char* name, const auto&, int count) { c.h(name, count); });
+    if constexpr (std::is_same_v<Msg, protocol::MotorCommand>) c.h("apply_utime");
+    c.end();
+    for (const auto& e : events) {
+      c.v(e.utime);
+      visit_wire_fields<Msg>(e, [&](const char*, const auto& x, int) { c.v(x); });
+      if constexpr (std::is_same_v<Msg, protocol::MotorCommand>) c.v(e.apply_utime);
+      c.end();
+    }
+  };
+  wire_csv(kChSensor, log.sensors, protocol::SensorFrame{});
+  wire_csv(kChCommand, log.commands, protocol::MotorCommand{});
+  wire_csv(kChStatus, log.status, protocol::Status{});
   {
     Csv c(path(kChTiming));
     c.h("utime").h("tick").h("round_trip_wall_ns").h("host_solve_wall_ns").h("delay_us").h("solve_us")

@@ -227,6 +227,19 @@ TEST(Export, OneCsvPerChannelWithHeaderAndOneRowPerEvent) {
   EXPECT_EQ(wire[1], "0,3,\"010200\"");
   std::ifstream man(dir + "/csv/NMPCM_MANIFEST.json");
   EXPECT_TRUE(man.good());
+  // The wire records' columns are messages.def's fields in its order (the log's
+  // utime first): Status's last two came with log format 3.
+  const auto status = lines_of(dir + "/csv/NMPCM_STATUS.csv");
+  ASSERT_GE(status.size(), 1u);
+  EXPECT_EQ(status[0],
+            "utime,uptime_us,boot_counter,armed,failsafe,controller,frames_ok,crc_errors,decode_errors,"
+            "loop_overruns,solver_failures,sensor_timeouts,stack_free_bytes,last_sensor_us,failsafe_us");
+  const auto command = lines_of(dir + "/csv/NMPCM_COMMAND.csv");
+  ASSERT_GE(command.size(), 1u);
+  EXPECT_EQ(command[0],
+            "utime,sensor_seq,rotor_radps_0,rotor_radps_1,rotor_radps_2,rotor_radps_3,u_0,u_1,u_2,u_3,t_rx_us,"
+            "t_solve_start_us,t_solve_end_us,t_tx_us,solve_cycles,solve_us,qp_iterations,solver_status,"
+            "controller,flags,apply_utime");
 }
 
 #ifdef NMPCM_LCM_LOGPLAYER

@@ -5,6 +5,8 @@
 // added there is recorded and replayed without an edit here.
 #pragma once
 
+#include <type_traits>
+
 #include "nmpcm/protocol/messages.hpp"
 
 namespace nmpcm::rig {
@@ -31,6 +33,20 @@ namespace nmpcm::rig {
 #define NMPCM_FIELD(Name, ctype, field) out->field = static_cast<ctype>(in.field);
 #define NMPCM_ARRAY(Name, ctype, field, count) \
   for (int i = 0; i < (count); ++i) out->field[i] = static_cast<ctype>(in.field[i]);
+#define NMPCM_MESSAGE_END(Name) }
+#include "nmpcm/protocol/messages.def"
+#undef NMPCM_MESSAGE
+#undef NMPCM_FIELD
+#undef NMPCM_ARRAY
+#undef NMPCM_MESSAGE_END
+
+// visit_wire_fields<Message>(record, f): f(name, record.field, count) for every wire
+// field of the record, in messages.def order (count 1 for a scalar); CSV export.
+#define NMPCM_MESSAGE(Name, id)                                     \
+  template <class Msg, class Record, class F>                       \
+  std::enable_if_t<std::is_same_v<Msg, protocol::Name>> visit_wire_fields(const Record& rec, F&& f) {
+#define NMPCM_FIELD(Name, ctype, field) f(#field, rec.field, 1);
+#define NMPCM_ARRAY(Name, ctype, field, count) f(#field, rec.field, count);
 #define NMPCM_MESSAGE_END(Name) }
 #include "nmpcm/protocol/messages.def"
 #undef NMPCM_MESSAGE

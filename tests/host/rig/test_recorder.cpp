@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -14,6 +15,7 @@
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/report.hpp"
+#include "nmpcm/rig/wire_records.hpp"
 #include "rig_test_util.hpp"
 
 using namespace nmpcm::rig;
@@ -225,6 +227,19 @@ TEST(Export, OneCsvPerChannelWithHeaderAndOneRowPerEvent) {
   EXPECT_EQ(wire[1], "0,3,\"010200\"");
   std::ifstream man(dir + "/csv/NMPCM_MANIFEST.json");
   EXPECT_TRUE(man.good());
+  // The wire records' columns are messages.def's fields in its order (the log's
+  // utime first): Status's last two came with log format 3.
+  const auto status = lines_of(dir + "/csv/NMPCM_STATUS.csv");
+  ASSERT_GE(status.size(), 1u);
+  EXPECT_EQ(status[0],
+            "utime,uptime_us,boot_counter,armed,failsafe,controller,frames_ok,crc_errors,decode_errors,"
+            "loop_overruns,solver_failures,sensor_timeouts,stack_free_bytes,last_sensor_us,failsafe_us");
+  const auto command = lines_of(dir + "/csv/NMPCM_COMMAND.csv");
+  ASSERT_GE(command.size(), 1u);
+  EXPECT_EQ(command[0],
+            "utime,sensor_seq,rotor_radps_0,rotor_radps_1,rotor_radps_2,rotor_radps_3,u_0,u_1,u_2,u_3,t_rx_us,"
+            "t_solve_start_us,t_solve_end_us,t_tx_us,solve_cycles,solve_us,qp_iterations,solver_status,"
+            "controller,flags,apply_utime");
 }
 
 #ifdef NMPCM_LCM_LOGPLAYER
@@ -243,3 +258,59 @@ TEST(Recorder, LcmLogplayerReadsOurLogs) {
   EXPECT_EQ(b.manifest.json, a.manifest.json);
 }
 #endif
+
+// The records of wire messages are generated from messages.def (wire_lcm_gen.cpp):
+// their LCM fingerprints are those of log format 3's hand-written types, so the logs
+// written before still decode.
+TEST(Recorder, WireRecordsKeepTheFingerprintsOfLogFormat3) {
+  EXPECT_EQ(static_cast<uint64_t>(nmpcm_lcm::sensor_frame_t::getHash()), 0xcaf7294ad54929a1ull);
+  EXPECT_EQ(static_cast<uint64_t>(nmpcm_lcm::motor_command_t::getHash()), 0x528b5078fdf983b2ull);
+  EXPECT_EQ(static_cast<uint64_t>(nmpcm_lcm::status_t::getHash()), 0xf0a6483eaf845a14ull);
+}
+
+// Every field of a wire message survives its record and back, bit for bit, at the
+// extremes of its type (the records widen unsigned fields to signed LCM types).
+TEST(Recorder, WireRecordsHoldEveryFieldOfTheirMessage) {
+  nmpcm::protocol::SensorFrame sf{};
+  sf.sensor_seq = 0xffffffffu;
+  sf.sim_time_us = 0x7fffffffffffffffull;
+  sf.valid = 0xff;
+  for (int i = 0; i < 12; ++i) sf.truth_state[i] = 0.5f + static_cast<float>(i);
+  sf.accel_B_mps2[2] = -9.81f;
+  sf.range_m = 3.25f;
+  sf.ref_mode = 1;
+  sf.ref_att_rad[1] = -0.125f;
+  nmpcm_lcm::sensor_frame_t rec{};
+  nmpcm::rig::to_record(sf, &rec);
+  EXPECT_EQ(rec.sensor_seq, 0xffffffffll);
+  EXPECT_EQ(rec.valid, 255);
+  nmpcm::protocol::SensorFrame back{};
+  nmpcm::rig::from_record(rec, &back);
+  uint8_t a[nmpcm::protocol::kMaxFrameBytes], b[nmpcm::protocol::kMaxFrameBytes];
+  const size_t na = nmpcm::protocol::encode_frame(sf, 1, a, sizeof(a));
+  const size_t nb = nmpcm::protocol::encode_frame(back, 1, b, sizeof(b));
+  ASSERT_EQ(na, nb);
+  EXPECT_EQ(std::memcmp(a, b, na), 0);
+
+  nmpcm::protocol::MotorCommand mc{};
+  mc.flags = 0xffff;
+  mc.qp_iterations = 0xffff;
+  mc.solve_cycles = 0xfffffffeu;
+  mc.t_tx_us = 123456789012ull;
+  mc.u[3] = -0.0625f;
+  nmpcm_lcm::motor_command_t cr{};
+  nmpcm::rig::to_record(mc, &cr);
+  EXPECT_EQ(cr.flags, 0xffff);
+  EXPECT_EQ(cr.qp_iterations, 0xffff);
+  EXPECT_EQ(cr.solve_cycles, 0xfffffffell);
+  EXPECT_EQ(cr.t_tx_us, 123456789012ll);
+  EXPECT_EQ(cr.u[3], -0.0625f);
+
+  nmpcm::protocol::Status st{};
+  st.boot_counter = 0xffffffffu;
+  st.failsafe_us = 42;
+  nmpcm_lcm::status_t sr{};
+  nmpcm::rig::to_record(st, &sr);
+  EXPECT_EQ(sr.boot_counter, 0xffffffffll);
+  EXPECT_EQ(sr.failsafe_us, 42);
+}

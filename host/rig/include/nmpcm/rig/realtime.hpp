@@ -1,10 +1,11 @@
 // Real-time mode and latency accounting of the rig (docs/rig.md, "Real-time mode
-// and latency"). The session (session.cpp) does the handshake and arming for both
-// modes; lockstep then runs its own loop, --mode realtime runs run_realtime_loop()
-// below: physics paced by the wall clock, sensor frames at the control rate,
-// each MotorCommand applied at the first physics step after it arrived, nothing
-// waiting on the MCU. Both modes account for where the time of each tick went
-// (LatencyAccount) and record it in timing_t.
+// and latency"). The session's link supervisor (src/link_supervisor.cpp) does the
+// handshake and arming for both modes; lockstep then runs its own loop
+// (session.cpp), --mode realtime runs RealtimeLoop below through the same per-tick
+// step: physics paced by the wall clock, sensor frames at the control rate, each
+// MotorCommand applied at the first physics step after it arrived, nothing waiting
+// on the MCU. Both modes account for where the time of each tick went
+// (LatencyAccount::account_tick) and record it in timing_t.
 #pragma once
 
 #include <chrono>
@@ -18,6 +19,7 @@
 #include "nmpcm/link/clock_sync.hpp"
 #include "nmpcm/protocol/messages.hpp"
 #include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/wire_records.hpp"
 
 namespace nmpcm::rig {
 
@@ -27,21 +29,7 @@ inline nmpcm_lcm::motor_command_t motor_command_record(const protocol::MotorComm
                                                        int64_t apply_utime) {
   nmpcm_lcm::motor_command_t ce{};
   ce.utime = utime;
-  ce.sensor_seq = mc.sensor_seq;
-  for (int i = 0; i < 4; ++i) {
-    ce.rotor_radps[i] = mc.rotor_radps[i];
-    ce.u[i] = mc.u[i];
-  }
-  ce.t_rx_us = static_cast<int64_t>(mc.t_rx_us);
-  ce.t_solve_start_us = static_cast<int64_t>(mc.t_solve_start_us);
-  ce.t_solve_end_us = static_cast<int64_t>(mc.t_solve_end_us);
-  ce.t_tx_us = static_cast<int64_t>(mc.t_tx_us);
-  ce.solve_cycles = mc.solve_cycles;
-  ce.solve_us = mc.solve_us;
-  ce.qp_iterations = mc.qp_iterations;
-  ce.solver_status = mc.solver_status;
-  ce.controller = mc.controller;
-  ce.flags = mc.flags;
+  to_record(mc, &ce);
   ce.apply_utime = apply_utime;
   return ce;
 }
@@ -165,6 +153,11 @@ class LatencyAccount {
 
   // Fills the latency fields of t (offset, drift, host/MCU times, derived delays).
   void derive(const TickTimes& times, nmpcm_lcm::timing_t* t);
+  // A tick of either loop answered by mc (its frame sent at host_tx_us, the answer
+  // decoded at host_rx_us, host clock): derive() on its times, the Ping round trip
+  // since the previous tick, a deadline miss when the total exceeds period_us.
+  void account_tick(const protocol::MotorCommand& mc, int64_t host_tx_us, int64_t host_rx_us, double ping_rtt_us,
+                    int64_t period_us, nmpcm_lcm::timing_t* t);
   uint64_t clamped() const { return clamped_; }
 
  private:

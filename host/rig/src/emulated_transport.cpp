@@ -2,15 +2,12 @@
 
 #include <vector>
 
-#if NMPCM_RIG_HAVE_BOARD_HOST
 #include "nmpcm/boards/host/emulated_mcu.hpp"
-#endif
 
 namespace nmpcm::rig {
 
 namespace {
 
-#if NMPCM_RIG_HAVE_BOARD_HOST
 // Bytes go straight into the emulated MCU, which runs the app synchronously
 // on receive(); whatever it produced is there to read at once.
 class InProcessMcu final : public link::Transport {
@@ -47,19 +44,11 @@ class InProcessMcu final : public link::Transport {
   nmpcm::boards::host::EmulatedMcu mcu_;
   bool virtual_cycles_;
 };
-#endif
 
 }  // namespace
 
 std::unique_ptr<link::Transport> make_in_process_mcu(uint32_t boot_counter, bool virtual_cycles) {
-#if NMPCM_RIG_HAVE_BOARD_HOST
   return std::make_unique<InProcessMcu>(boot_counter, virtual_cycles);
-#else
-  (void)boot_counter;
-  (void)virtual_cycles;
-  throw link::LinkError(link::LinkErrorKind::kNotImplemented,
-                        "emulated MCU: this build has no firmware host board (firmware/boards/host)");
-#endif
 }
 
 std::unique_ptr<link::Transport> open_rig_transport(const std::string& spec, const link::LinkOptions& options,

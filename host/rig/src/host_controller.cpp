@@ -6,16 +6,13 @@
 
 #include "nmpcm/rig/session.hpp"
 
-#if NMPCM_RIG_HAVE_IPOPT
 #include "nmpcm/core/full_state_reference.hpp"
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/nmpc.hpp"
 #include "nmpcm/ipopt/ipopt_nmpc.hpp"
-#endif
 
 namespace nmpcm::rig {
 
-#if NMPCM_RIG_HAVE_IPOPT
 namespace {
 
 // The firmware's compile-time NMPC shape (firmware/app/app.hpp defaults): the
@@ -88,14 +85,5 @@ std::unique_ptr<HostController> make_ipopt_controller(const sim::Scenario& scena
   }
 }
 
-#else
-
-bool have_ipopt_controller() { return false; }
-
-std::unique_ptr<HostController> make_ipopt_controller(const sim::Scenario&, int) {
-  throw SessionError("--controller nmpc-ipopt: this build has no host/ipopt (IpoptNmpc; needs coinor-libipopt-dev)");
-}
-
-#endif
 
 }  // namespace nmpcm::rig

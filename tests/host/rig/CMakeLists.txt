@@ -3,12 +3,12 @@
 find_program(NMPCM_LCM_LOGPLAYER lcm-logplayer REQUIRED)
 nmpcm_add_test(test_rig_unit LABEL unit
   SOURCES test_recorder.cpp test_session_errors.cpp test_timing.cpp
-  LIBS nmpcm_rig
+  LIBS nmpcm::rig
   DEFINITIONS NMPCM_LCM_LOGPLAYER="${NMPCM_LCM_LOGPLAYER}")
 
 nmpcm_add_test(test_rig_closed_loop LABEL closed-loop
   SOURCES test_closed_loop.cpp test_replay.cpp test_report_plots.cpp test_trajectory_metrics.cpp
-  LIBS nmpcm_rig
+  LIBS nmpcm::rig
   # `nmpcm-rig replay --report` on a figure8 run (test_trajectory_metrics.cpp)
   DEFINITIONS NMPCM_RIG_EXE="$<TARGET_FILE:nmpcm-rig>"
   DEPENDS nmpcm-rig)
@@ -19,7 +19,7 @@ nmpcm_add_test(test_rig_closed_loop LABEL closed-loop
 nmpcm_add_test(test_rig_reliability LABEL closed-loop
   SOURCES test_reliability.cpp test_mcu_reset.cpp test_failsafe_latency.cpp test_reconnect.cpp
     test_reliability_process.cpp
-  LIBS nmpcm_rig
+  LIBS nmpcm::rig
   INCLUDES ${PROJECT_SOURCE_DIR}/firmware/boards/host/include
   DEFINITIONS NMPCM_RIG_EXE="$<TARGET_FILE:nmpcm-rig>"
     NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>"
@@ -29,7 +29,7 @@ nmpcm_add_test(test_rig_reliability LABEL closed-loop
 # with a slow host, realtime mode and the latency accounting.
 nmpcm_add_test(test_rig_realtime LABEL closed-loop
   SOURCES test_realtime.cpp
-  LIBS nmpcm_rig
+  LIBS nmpcm::rig
   DEFINITIONS NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>"
   DEPENDS nmpcm-mcu-host)
 

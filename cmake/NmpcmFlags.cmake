@@ -19,6 +19,9 @@ endfunction()
 set(NMPCM_HOST_WARNINGS -Wall -Wextra)
 
 if(NMPCM_SANITIZE AND NOT CMAKE_CROSSCOMPILING)
+  # -O1 -g1 after the build type's flags: what the sanitizers need (line tables for their
+  # stack traces, the optimisation ASan recommends) at a fraction of -O2 -g's compile time.
+  add_compile_options(-O1 -g1)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()

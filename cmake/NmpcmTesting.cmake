@@ -46,6 +46,9 @@ function(nmpcm_add_test target)
     set(ARG_TIMEOUT 120)
   endif()
   add_executable(${target} ${ARG_SOURCES})
+  # A test executable's files compile as one unity unit: they share their heavy headers
+  # (gtest, the rig's, JSON, Asio), which otherwise dominate the test build on two cores.
+  set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
   target_link_libraries(${target} PRIVATE ${ARG_LIBS} GTest::gtest_main)
   if(ARG_INCLUDES)
     target_include_directories(${target} PRIVATE ${ARG_INCLUDES})

@@ -10,13 +10,12 @@ nmpcm_add_test(test_core_model LABEL unit
   SOURCES test_model.cpp
   LIBS nmpcm::core)
 # The NMPC's tests in one file per group (the typed fixture NmpcTest is shared through
-# nmpc_test_util.hpp), compiled as one unity translation unit: each file instantiates
-# Nmpc<T, 10, 5> again, so on two cores six units cost twice the CPU of one.
+# nmpc_test_util.hpp); nmpcm_add_test() compiles them as one unity unit (each file alone
+# would instantiate Nmpc<T, 10, 5> again: twice the CPU of one unit).
 nmpcm_add_test(test_core_nmpc LABEL unit
   SOURCES test_nmpc_rti.cpp test_nmpc_closed_loop.cpp test_nmpc_cost.cpp test_nmpc_reduced.cpp
     test_nmpc_sqp.cpp test_reduced_rows.cpp
   LIBS nmpcm::core)
-set_target_properties(test_core_nmpc PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
 
 # Golden closed-loop trajectories (every tick's u bit for bit, tests/core/golden/);
 # NMPCM_REGENERATE_GOLDEN=1 rewrites them (see the test's header).

@@ -1,0 +1,40 @@
+// Which instruction-set forms of the vector kernels this build compiles (kernels.hpp), and the
+// vector helpers they share. Nothing here does arithmetic.
+#pragma once
+
+// x86-64 (SSE2 is its baseline): kernels/sse.hpp, 4-float (or 2-double) vectors of GCC/clang.
+#if defined(__SSE2__)
+#define NMPCM_KERNELS_SSE 1
+#else
+#define NMPCM_KERNELS_SSE 0
+#endif
+
+// Cortex-M7 (ARMv7E-M with an FPU, float): kernels/m7.hpp, chunks of 4 or 8 floats loaded with
+// one vldmia each (inline asm; GCC emits one vldr per float). Define it to 0 to build the
+// portable forms there.
+#if !defined(NMPCM_KERNELS_M7_VLDM)
+#if defined(__ARM_ARCH_7EM__) && defined(__ARM_FP) && (__ARM_FP & 4) && defined(__GNUC__)
+#define NMPCM_KERNELS_M7_VLDM 1
+#else
+#define NMPCM_KERNELS_M7_VLDM 0
+#endif
+#endif
+
+#if NMPCM_KERNELS_SSE
+// Lane shuffle of two 4-float vectors with constant indices (0..3: a's lanes, 4..7: b's):
+// GCC's __builtin_shuffle, clang's __builtin_shufflevector (clang builds the fuzz targets).
+#if defined(__clang__)
+#define NMPCM_KERNELS_SHUFFLE(a, b, i0, i1, i2, i3) __builtin_shufflevector(a, b, i0, i1, i2, i3)
+#else
+#define NMPCM_KERNELS_SHUFFLE(a, b, i0, i1, i2, i3) \
+  __builtin_shuffle(a, b, ::nmpcm::core::kernels::sse::ShuffleMask{i0, i1, i2, i3})
+#endif
+
+namespace nmpcm::core::kernels::sse {
+typedef float V4 __attribute__((vector_size(16)));   // four float lanes
+typedef double V2 __attribute__((vector_size(16)));  // two double lanes
+#if !defined(__clang__)
+typedef int ShuffleMask __attribute__((vector_size(16)));
+#endif
+}  // namespace nmpcm::core::kernels::sse
+#endif

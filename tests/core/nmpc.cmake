@@ -18,3 +18,12 @@ add_executable(test_core_strict ${CMAKE_CURRENT_LIST_DIR}/test_core_strict.cpp)
 target_link_libraries(test_core_strict PRIVATE nmpcm_core)
 add_test(NAME core.strict_no_heap COMMAND test_core_strict)
 set_tests_properties(core.strict_no_heap PROPERTIES LABELS "unit")
+
+# Golden closed-loop trajectories (every tick's u bit for bit, tests/core/golden/);
+# NMPCM_REGENERATE_GOLDEN=1 rewrites them (see the test's header).
+add_executable(test_core_golden ${CMAKE_CURRENT_LIST_DIR}/test_golden.cpp)
+target_include_directories(test_core_golden PRIVATE ${NMPCM_CORE_INCLUDE})
+target_link_libraries(test_core_golden PRIVATE GTest::gtest_main)
+target_compile_options(test_core_golden PRIVATE ${NMPCM_HOST_WARNINGS})
+target_compile_definitions(test_core_golden PRIVATE NMPCM_GOLDEN_DIR="${CMAKE_CURRENT_LIST_DIR}/golden")
+gtest_discover_tests(test_core_golden PROPERTIES LABELS "unit")

@@ -32,7 +32,7 @@
 #include "nmpcm/core/kernels.hpp"
 
 // The steps that factorize(), prepare_factorization() and solve() are split into for reading
-// (factor_block4, ..., publish) are always inlined: the compiled code is the one function's,
+// (sort_warm_start, ..., publish) are always inlined: the compiled code is the one function's,
 // so the split costs no instructions.
 #if defined(__GNUC__)
 #define NMPCM_QP_STEP __attribute__((always_inline)) inline
@@ -331,8 +331,6 @@ class DenseQp {
   bool matrices_finite() const;
   bool vectors_finite() const;
   bool factorize(T shift);
-  NMPCM_QP_STEP bool factor_block4(int j0, T shift, T pivot_min);
-  NMPCM_QP_STEP bool factor_column(int j, T shift, T pivot_min);
   void form_j();
   bool permute_for_bounds(int prev_q);
   void unpermute_rows();

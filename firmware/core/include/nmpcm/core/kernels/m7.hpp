@@ -270,8 +270,19 @@ inline void dot4x4p(const float* a, const float* bc0, const float* bc1, const fl
       x0 = acc[0], x1 = acc[1], x2 = acc[2], x3 = acc[3];
       y0 = acc[4], y1 = acc[5], y2 = acc[6], y3 = acc[7];
     }
-    ref::detail::dot4x2_from(a0, a1, a2, a3, b0, b1, len, k, x0, x1, x2, x3, y0, y1, y2, y3, d[c],
-                             d[c + 1]);
+    for (; k < len; ++k) {  // ref::detail::dot4x2_from's loop (here: fewer instructions)
+      const float u = b0[k], v = b1[k];
+      x0 += a0[k] * u;
+      y0 += a0[k] * v;
+      x1 += a1[k] * u;
+      y1 += a1[k] * v;
+      x2 += a2[k] * u;
+      y2 += a2[k] * v;
+      x3 += a3[k] * u;
+      y3 += a3[k] * v;
+    }
+    d[c][0] = x0, d[c][1] = x1, d[c][2] = x2, d[c][3] = x3;
+    d[c + 1][0] = y0, d[c + 1][1] = y1, d[c + 1][2] = y2, d[c + 1][3] = y3;
   }
 }
 

@@ -49,7 +49,6 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::vectors_finite() const {
 // L lower triangular, row-major so the inner products run along rows. H(i, j), i > j, is
 // H(j, i) of the upper triangle: row j of J_, contiguous in i. Outside the envelope L is
 // written as 0, so a sum over k may start below a row's first_ (the extra terms are 0).
-// Four columns at a time (factor_block4), then the last n % 4 one at a time (factor_column).
 template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
 bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
   const int n = n_;
@@ -68,130 +67,115 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
     while (k < i && J_[k * kMaxVars + i] == T(0)) ++k;
     first_[i] = static_cast<int16_t>(k);
   }
+  // Four columns j0..j0+3 at a time (left-looking, blocked): their 4 x 4 diagonal block, then
+  // each group of four rows below, take the sums over the columns before j0 from dot4x4 (over
+  // a multiple of four entries for the NMPC's dense inputs: no tail, no per-row reductions),
+  // then the terms within the block by forward substitution with the diagonal block
+  // (forward4x4). (One function: split into steps, GCC allocates its registers worse, about
+  // 200 instructions more per RTI on the M7.)
   int j0 = 0;
   for (; j0 + 4 <= n; j0 += 4) {
-    if (!factor_block4(j0, shift, pivot_min)) return false;
-  }
-  for (int j = j0; j < n; ++j) {
-    if (!factor_column(j, shift, pivot_min)) return false;
-  }
-  return true;
-}
-
-// Columns j0..j0+3 of L (left-looking, blocked): their 4 x 4 diagonal block, then each group
-// of four rows below, take the sums over the columns before j0 from dot4x4 (over a multiple of
-// four entries for the NMPC's dense inputs: no tail, no per-row reductions), then the terms
-// within the block by forward substitution with the diagonal block (forward4x4).
-template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
-bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factor_block4(int j0, T shift, T pivot_min) {
-  const int n = n_;
-  const T* hdiag = R_;
-  T* p0 = J_ + j0 * kMaxVars;  // pivot rows j0..j0+3
-  T* p1 = p0 + kMaxVars;
-  T* p2 = p1 + kMaxVars;
-  T* p3 = p2 + kMaxVars;
-  int fp = first_[j0];
-  for (int c = 1; c < 4; ++c) fp = first_[j0 + c] < fp ? first_[j0 + c] : fp;
-  T d[4][4];
-  kernels::dot4x4<kMaxVars>(p0 + fp, p0 + fp, j0 - fp, d);
-  T inv[4];
-  for (int c = 0; c < 4; ++c) {
-    T* lc = p0 + c * kMaxVars;
-    T s = hdiag[j0 + c] + shift - d[c][c];
-    for (int q = 0; q < c; ++q) s -= lc[j0 + q] * lc[j0 + q];
-    if (!(s > pivot_min)) return false;
-    const T l = std::sqrt(s);
-    inv[c] = T(1) / l;
-    lc[j0 + c] = l;
-    for (int r = c + 1; r < 4; ++r) {
-      T* lr = p0 + r * kMaxVars;
-      T x = lc[j0 + r] - d[c][r];
-      for (int q = 0; q < c; ++q) x -= lr[j0 + q] * lc[j0 + q];
-      lr[j0 + c] = x * inv[c];
-    }
-  }
-  if constexpr (kMaxVars > 4) {  // the rows below the block (none with four variables)
-    // The diagonal block's entries below its diagonal: L(j0 + c, j0 + q), q < c.
-    const T b10 = p1[j0], b20 = p2[j0], b21 = p2[j0 + 1];
-    const T b30 = p3[j0], b31 = p3[j0 + 1], b32 = p3[j0 + 2];
-    int i = j0 + 4;
-    for (; i + 4 <= n; i += 4) {
-      T* a0 = J_ + i * kMaxVars;
-      int fa = first_[i];
-      for (int r = 1; r < 4; ++r) fa = first_[i + r] < fa ? first_[i + r] : fa;
-      if (fa >= j0 + 4) {  // the four rows start after this block (the NMPC's slacks)
-        for (int r = 0; r < 4; ++r) {
-          T* lr = a0 + r * kMaxVars;
-          lr[j0] = lr[j0 + 1] = lr[j0 + 2] = lr[j0 + 3] = T(0);
-        }
-        continue;
+    T* p0 = J_ + j0 * kMaxVars;  // pivot rows j0..j0+3
+    T* p1 = p0 + kMaxVars;
+    T* p2 = p1 + kMaxVars;
+    T* p3 = p2 + kMaxVars;
+    int fp = first_[j0];
+    for (int c = 1; c < 4; ++c) fp = first_[j0 + c] < fp ? first_[j0 + c] : fp;
+    T d[4][4];
+    kernels::dot4x4<kMaxVars>(p0 + fp, p0 + fp, j0 - fp, d);
+    T inv[4];
+    for (int c = 0; c < 4; ++c) {
+      T* lc = p0 + c * kMaxVars;
+      T s = hdiag[j0 + c] + shift - d[c][c];
+      for (int q = 0; q < c; ++q) s -= lc[j0 + q] * lc[j0 + q];
+      if (!(s > pivot_min)) return false;
+      const T l = std::sqrt(s);
+      inv[c] = T(1) / l;
+      lc[j0 + c] = l;
+      for (int r = c + 1; r < 4; ++r) {
+        T* lr = p0 + r * kMaxVars;
+        T x = lc[j0 + r] - d[c][r];
+        for (int q = 0; q < c; ++q) x -= lr[j0 + q] * lc[j0 + q];
+        lr[j0 + c] = x * inv[c];
       }
-      const int f = fa > fp ? fa : fp;  // below f all four rows or all pivot rows are 0
-      kernels::dot4x4<kMaxVars>(a0 + f, p0 + f, j0 - f, d);
-      kernels::forward4x4<kMaxVars>(a0 + j0, p0 + i, p1 + i, p2 + i, p3 + i, d, inv, b10, b20, b21,
-                                    b30, b31, b32);
     }
-    for (; i < n; ++i) {  // fewer than four rows left: one at a time
-      T* li = J_ + i * kMaxVars;
-      const int fi = first_[i];
-      if (fi >= j0 + 4) {
-        li[j0] = li[j0 + 1] = li[j0 + 2] = li[j0 + 3] = T(0);
-        continue;
-      }
-      for (int c = 0; c < 4; ++c) {
-        const int j = j0 + c;
-        if (j < fi) {
-          li[j] = T(0);
+    if constexpr (kMaxVars > 4) {  // the rows below the block (none with four variables)
+      // The diagonal block's entries below its diagonal: L(j0 + c, j0 + q), q < c.
+      const T b10 = p1[j0], b20 = p2[j0], b21 = p2[j0 + 1];
+      const T b30 = p3[j0], b31 = p3[j0 + 1], b32 = p3[j0 + 2];
+      int i = j0 + 4;
+      for (; i + 4 <= n; i += 4) {
+        T* a0 = J_ + i * kMaxVars;
+        int fa = first_[i];
+        for (int r = 1; r < 4; ++r) fa = first_[i + r] < fa ? first_[i + r] : fa;
+        if (fa >= j0 + 4) {  // the four rows start after this block (the NMPC's slacks)
+          for (int r = 0; r < 4; ++r) {
+            T* lr = a0 + r * kMaxVars;
+            lr[j0] = lr[j0 + 1] = lr[j0 + 2] = lr[j0 + 3] = T(0);
+          }
           continue;
         }
-        const T* lj = p0 + c * kMaxVars;
-        const int f = fi > first_[j] ? fi : first_[j];
-        li[j] = (lj[i] - kernels::dot(li + f, lj + f, j - f)) * inv[c];
+        const int f = fa > fp ? fa : fp;  // below f all four rows or all pivot rows are 0
+        kernels::dot4x4<kMaxVars>(a0 + f, p0 + f, j0 - f, d);
+        kernels::forward4x4<kMaxVars>(a0 + j0, p0 + i, p1 + i, p2 + i, p3 + i, d, inv, b10, b20,
+                                      b21, b30, b31, b32);
+      }
+      for (; i < n; ++i) {  // fewer than four rows left: one at a time
+        T* li = J_ + i * kMaxVars;
+        const int fi = first_[i];
+        if (fi >= j0 + 4) {
+          li[j0] = li[j0 + 1] = li[j0 + 2] = li[j0 + 3] = T(0);
+          continue;
+        }
+        for (int c = 0; c < 4; ++c) {
+          const int j = j0 + c;
+          if (j < fi) {
+            li[j] = T(0);
+            continue;
+          }
+          const T* lj = p0 + c * kMaxVars;
+          const int f = fi > first_[j] ? fi : first_[j];
+          li[j] = (lj[i] - kernels::dot(li + f, lj + f, j - f)) * inv[c];
+        }
       }
     }
   }
-  return true;
-}
-
-// Column j of L on its own (the last n % 4 columns), rows four at a time where they share the
-// range.
-template <typename T, int kMaxVars, int kMaxCons, int kRowStore>
-bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factor_column(int j, T shift, T pivot_min) {
-  const int n = n_;
-  const T* hdiag = R_;
-  T* lj = J_ + j * kMaxVars;
-  const int fj = first_[j];
-  const T s = hdiag[j] + shift - kernels::dot(lj + fj, lj + fj, j - fj);
-  if (!(s > pivot_min)) return false;
-  const T ljj = std::sqrt(s);
-  const T inv = T(1) / ljj;
-  lj[j] = ljj;
-  for (int i = j + 1; i < n; ++i) {
-    T* li = J_ + i * kMaxVars;
-    const int fi = first_[i];
-    if (j < fi) {
-      li[j] = T(0);
-      continue;
+  // The last n % 4 columns one at a time (rows four at a time where they share the range).
+  for (int j = j0; j < n; ++j) {
+    T* lj = J_ + j * kMaxVars;
+    const int fj = first_[j];
+    const T s = hdiag[j] + shift - kernels::dot(lj + fj, lj + fj, j - fj);
+    if (!(s > pivot_min)) return false;
+    const T ljj = std::sqrt(s);
+    const T inv = T(1) / ljj;
+    lj[j] = ljj;
+    for (int i = j + 1; i < n; ++i) {
+      T* li = J_ + i * kMaxVars;
+      const int fi = first_[i];
+      if (j < fi) {
+        li[j] = T(0);
+        continue;
+      }
+      // (Four rows below column j need kMaxVars > 4; the constant keeps GCC from warning about
+      // the group's indices in the smaller instances, where it cannot happen.)
+      if (kMaxVars > 4 && fi <= fj && i + 3 < n && first_[i + 1] <= fj && first_[i + 2] <= fj &&
+          first_[i + 3] <= fj) {
+        // Four rows over the same range [fj, j) (the dense input block): lj read once.
+        T* l1 = li + kMaxVars;
+        T* l2 = l1 + kMaxVars;
+        T* l3 = l2 + kMaxVars;
+        T d[4];
+        kernels::dot4(li + fj, l1 + fj, l2 + fj, l3 + fj, lj + fj, j - fj, d);
+        li[j] = (lj[i] - d[0]) * inv;
+        l1[j] = (lj[i + 1] - d[1]) * inv;
+        l2[j] = (lj[i + 2] - d[2]) * inv;
+        l3[j] = (lj[i + 3] - d[3]) * inv;
+        i += 3;
+        continue;
+      }
+      const int f = fi > fj ? fi : fj;
+      li[j] = (lj[i] - kernels::dot(li + f, lj + f, j - f)) * inv;
     }
-    // (Four rows below column j need kMaxVars > 4; the constant keeps GCC from warning about
-    // the group's indices in the smaller instances, where it cannot happen.)
-    if (kMaxVars > 4 && fi <= fj && i + 3 < n && first_[i + 1] <= fj && first_[i + 2] <= fj &&
-        first_[i + 3] <= fj) {
-      // Four rows over the same range [fj, j) (the dense input block): lj read once.
-      T* l1 = li + kMaxVars;
-      T* l2 = l1 + kMaxVars;
-      T* l3 = l2 + kMaxVars;
-      T d[4];
-      kernels::dot4(li + fj, l1 + fj, l2 + fj, l3 + fj, lj + fj, j - fj, d);
-      li[j] = (lj[i] - d[0]) * inv;
-      l1[j] = (lj[i + 1] - d[1]) * inv;
-      l2[j] = (lj[i + 2] - d[2]) * inv;
-      l3[j] = (lj[i + 3] - d[3]) * inv;
-      i += 3;
-      continue;
-    }
-    const int f = fi > fj ? fi : fj;
-    li[j] = (lj[i] - kernels::dot(li + f, lj + f, j - f)) * inv;
   }
   return true;
 }

@@ -8,6 +8,7 @@
 #include <new>
 
 #include "nmpcm/core/integrator.hpp"
+#include "nmpcm/core/kernels.hpp"
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/model.hpp"
 #include "nmpcm/core/nmpc.hpp"
@@ -29,6 +30,22 @@ template class CascadedPid<float>;
 template class CascadedPid<double>;
 template class Mixer<float>;
 template class Mixer<double>;
+// The kernels' reference forms (the QP instantiates the dispatching ones).
+#define NMPCM_STRICT_KERNELS(T)                                                               \
+  template T kernels::ref::dot<T>(const T*, const T*, int);                                  \
+  template void kernels::ref::dot4<T>(const T*, const T*, const T*, const T*, const T*, int, \
+                                      T*);                                                   \
+  template void kernels::ref::dot4x4p<7, T>(const T*, const T*, const T*, const T*, const T*, \
+                                            int, T (*)[4]);                                  \
+  template void kernels::ref::dot4x4p_lanes<7, T>(const T*, const T*, const T*, const T*,    \
+                                                  const T*, int, T (*)[4]);                  \
+  template void kernels::ref::axpy4<T>(T*, const T*, const T*, const T*, const T*, const T*, \
+                                       int, int);                                            \
+  template void kernels::ref::forward4x4<7, T>(T*, const T*, const T*, const T*, const T*,   \
+                                               const T (*)[4], const T*, T, T, T, T, T, T);
+NMPCM_STRICT_KERNELS(float)
+NMPCM_STRICT_KERNELS(double)
+#undef NMPCM_STRICT_KERNELS
 }  // namespace nmpcm::core
 
 namespace {

@@ -6,13 +6,15 @@
 // and gives the same bits as the reference form named in its comment (kernels::ref::...), which
 // tests/core/test_kernels.cpp (host) and tests/m7/target/test_kernels.cpp (Cortex-M7) check
 // for every compiled form. Rows of a matrix are kStride entries apart (a template argument,
-// so the address arithmetic is constant). Header-only, no heap, no state.
+// so the address arithmetic is constant). Header-only, no heap, no state. The condensing's and
+// the integrator's fixed-length vectors (Pack<T, n>, Lanes<T>) are in kernels/pack.hpp.
 #pragma once
 
 #include <type_traits>
 
 #include "nmpcm/core/kernels/isa.hpp"
 #include "nmpcm/core/kernels/m7.hpp"
+#include "nmpcm/core/kernels/pack.hpp"
 #include "nmpcm/core/kernels/ref.hpp"
 #include "nmpcm/core/kernels/sse.hpp"
 

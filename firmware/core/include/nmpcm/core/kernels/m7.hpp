@@ -40,8 +40,7 @@ inline float dot(const float* a, const float* b, int len) {
     s0 = acc[0], s1 = acc[1], s2 = acc[2], s3 = acc[3];
     k = (len >> 2) << 2;
   }
-  for (; k < len; ++k) s0 += a[k] * b[k];  // ref::detail::dot_from's tail (the asm did the chunks)
-  return (s0 + s1) + (s2 + s3);
+  return ref::detail::dot_tail(a, b, len, k, s0, s1, s2, s3);  // the asm did the chunks
 }
 
 // ref::dot4: each 4-float chunk of b and of the rows comes in with one vldmia, 23
@@ -107,17 +106,7 @@ inline void dot4(const float* a0, const float* a1, const float* a2, const float*
     }
     k = (len >> 2) << 2;
   }
-  for (; k < len; ++k) {  // ref::detail::dot4_from's tail loop (the asm did the chunks)
-    const float bk = b[k];
-    s0[0] += a0[k] * bk;
-    s1[0] += a1[k] * bk;
-    s2[0] += a2[k] * bk;
-    s3[0] += a3[k] * bk;
-  }
-  out[0] = (s0[0] + s0[1]) + (s0[2] + s0[3]);
-  out[1] = (s1[0] + s1[1]) + (s1[2] + s1[3]);
-  out[2] = (s2[0] + s2[1]) + (s2[2] + s2[3]);
-  out[3] = (s3[0] + s3[1]) + (s3[2] + s3[3]);
+  ref::detail::dot4_tail(a0, a1, a2, a3, b, len, k, s0, s1, s2, s3, out);  // the asm did the chunks
 }
 
 // ref::dot4x4p. Per pass an odd 4-float chunk, then 8-float chunks: per chunk one vldmia for

@@ -10,6 +10,13 @@ namespace nmpcm::core::kernels::ref {
 
 namespace detail {
 
+// dot's tail entries k..len-1 (added to s0) and its final sum.
+template <typename T>
+inline T dot_tail(const T* a, const T* b, int len, int k, T s0, T s1, T s2, T s3) {
+  for (; k < len; ++k) s0 += a[k] * b[k];
+  return (s0 + s1) + (s2 + s3);
+}
+
 template <typename T>
 inline T dot_from(const T* a, const T* b, int len, int k, T s0, T s1, T s2, T s3) {
   for (; k + 4 <= len; k += 4) {
@@ -18,11 +25,26 @@ inline T dot_from(const T* a, const T* b, int len, int k, T s0, T s1, T s2, T s3
     s2 += a[k + 2] * b[k + 2];
     s3 += a[k + 3] * b[k + 3];
   }
-  for (; k < len; ++k) s0 += a[k] * b[k];
-  return (s0 + s1) + (s2 + s3);
+  return dot_tail(a, b, len, k, s0, s1, s2, s3);
 }
 
-// s<r>[0..3]: the four partial sums of row r.
+// dot4's tail entries k..len-1 and its final sums; s<r>[0..3]: the partial sums of row r.
+template <typename T>
+inline void dot4_tail(const T* a0, const T* a1, const T* a2, const T* a3, const T* b, int len,
+                      int k, T s0[4], T s1[4], T s2[4], T s3[4], T out[4]) {
+  for (; k < len; ++k) {
+    const T bk = b[k];
+    s0[0] += a0[k] * bk;
+    s1[0] += a1[k] * bk;
+    s2[0] += a2[k] * bk;
+    s3[0] += a3[k] * bk;
+  }
+  out[0] = (s0[0] + s0[1]) + (s0[2] + s0[3]);
+  out[1] = (s1[0] + s1[1]) + (s1[2] + s1[3]);
+  out[2] = (s2[0] + s2[1]) + (s2[2] + s2[3]);
+  out[3] = (s3[0] + s3[1]) + (s3[2] + s3[3]);
+}
+
 template <typename T>
 inline void dot4_from(const T* a0, const T* a1, const T* a2, const T* a3, const T* b, int len,
                       int k, T s0[4], T s1[4], T s2[4], T s3[4], T out[4]) {
@@ -45,17 +67,7 @@ inline void dot4_from(const T* a0, const T* a1, const T* a2, const T* a3, const 
     s3[2] += a3[k + 2] * b2;
     s3[3] += a3[k + 3] * b3;
   }
-  for (; k < len; ++k) {
-    const T bk = b[k];
-    s0[0] += a0[k] * bk;
-    s1[0] += a1[k] * bk;
-    s2[0] += a2[k] * bk;
-    s3[0] += a3[k] * bk;
-  }
-  out[0] = (s0[0] + s0[1]) + (s0[2] + s0[3]);
-  out[1] = (s1[0] + s1[1]) + (s1[2] + s1[3]);
-  out[2] = (s2[0] + s2[1]) + (s2[2] + s2[3]);
-  out[3] = (s3[0] + s3[1]) + (s3[2] + s3[3]);
+  dot4_tail(a0, a1, a2, a3, b, len, k, s0, s1, s2, s3, out);
 }
 
 // One pass of dot4x4p: rows a0..a3 against b0 (sums x) and b1 (sums y), one chain per entry.

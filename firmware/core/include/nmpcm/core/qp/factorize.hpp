@@ -99,44 +99,42 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
         lr[j0 + c] = x * inv[c];
       }
     }
-    if constexpr (kMaxVars > 4) {  // the rows below the block (none with four variables)
-      // The diagonal block's entries below its diagonal: L(j0 + c, j0 + q), q < c.
-      const T b10 = p1[j0], b20 = p2[j0], b21 = p2[j0 + 1];
-      const T b30 = p3[j0], b31 = p3[j0 + 1], b32 = p3[j0 + 2];
-      int i = j0 + 4;
-      for (; i + 4 <= n; i += 4) {
-        T* a0 = J_ + i * kMaxVars;
-        int fa = first_[i];
-        for (int r = 1; r < 4; ++r) fa = first_[i + r] < fa ? first_[i + r] : fa;
-        if (fa >= j0 + 4) {  // the four rows start after this block (the NMPC's slacks)
-          for (int r = 0; r < 4; ++r) {
-            T* lr = a0 + r * kMaxVars;
-            lr[j0] = lr[j0 + 1] = lr[j0 + 2] = lr[j0 + 3] = T(0);
-          }
-          continue;
+    // The diagonal block's entries below its diagonal: L(j0 + c, j0 + q), q < c.
+    const T b10 = p1[j0], b20 = p2[j0], b21 = p2[j0 + 1];
+    const T b30 = p3[j0], b31 = p3[j0 + 1], b32 = p3[j0 + 2];
+    int i = j0 + 4;
+    for (; i + 4 <= n; i += 4) {
+      T* a0 = J_ + i * kMaxVars;
+      int fa = first_[i];
+      for (int r = 1; r < 4; ++r) fa = first_[i + r] < fa ? first_[i + r] : fa;
+      if (fa >= j0 + 4) {  // the four rows start after this block (the NMPC's slacks)
+        for (int r = 0; r < 4; ++r) {
+          T* lr = a0 + r * kMaxVars;
+          lr[j0] = lr[j0 + 1] = lr[j0 + 2] = lr[j0 + 3] = T(0);
         }
-        const int f = fa > fp ? fa : fp;  // below f all four rows or all pivot rows are 0
-        kernels::dot4x4<kMaxVars>(a0 + f, p0 + f, j0 - f, d);
-        kernels::forward4x4<kMaxVars>(a0 + j0, p0 + i, p1 + i, p2 + i, p3 + i, d, inv, b10, b20,
-                                      b21, b30, b31, b32);
+        continue;
       }
-      for (; i < n; ++i) {  // fewer than four rows left: one at a time
-        T* li = J_ + i * kMaxVars;
-        const int fi = first_[i];
-        if (fi >= j0 + 4) {
-          li[j0] = li[j0 + 1] = li[j0 + 2] = li[j0 + 3] = T(0);
+      const int f = fa > fp ? fa : fp;  // below f all four rows or all pivot rows are 0
+      kernels::dot4x4<kMaxVars>(a0 + f, p0 + f, j0 - f, d);
+      kernels::forward4x4<kMaxVars>(a0 + j0, p0 + i, p1 + i, p2 + i, p3 + i, d, inv, b10, b20, b21,
+                                    b30, b31, b32);
+    }
+    for (; i < n; ++i) {  // fewer than four rows left: one at a time
+      T* li = J_ + i * kMaxVars;
+      const int fi = first_[i];
+      if (fi >= j0 + 4) {
+        li[j0] = li[j0 + 1] = li[j0 + 2] = li[j0 + 3] = T(0);
+        continue;
+      }
+      for (int c = 0; c < 4; ++c) {
+        const int j = j0 + c;
+        if (j < fi) {
+          li[j] = T(0);
           continue;
         }
-        for (int c = 0; c < 4; ++c) {
-          const int j = j0 + c;
-          if (j < fi) {
-            li[j] = T(0);
-            continue;
-          }
-          const T* lj = p0 + c * kMaxVars;
-          const int f = fi > first_[j] ? fi : first_[j];
-          li[j] = (lj[i] - kernels::dot(li + f, lj + f, j - f)) * inv[c];
-        }
+        const T* lj = p0 + c * kMaxVars;
+        const int f = fi > first_[j] ? fi : first_[j];
+        li[j] = (lj[i] - kernels::dot(li + f, lj + f, j - f)) * inv[c];
       }
     }
   }
@@ -156,9 +154,7 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
         li[j] = T(0);
         continue;
       }
-      // (Four rows below column j need kMaxVars > 4; the constant keeps GCC from warning about
-      // the group's indices in the smaller instances, where it cannot happen.)
-      if (kMaxVars > 4 && fi <= fj && i + 3 < n && first_[i + 1] <= fj && first_[i + 2] <= fj &&
+      if (fi <= fj && i + 3 < n && first_[i + 1] <= fj && first_[i + 2] <= fj &&
           first_[i + 3] <= fj) {
         // Four rows over the same range [fj, j) (the dense input block): lj read once.
         T* l1 = li + kMaxVars;

@@ -6,6 +6,10 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 nmpcm_add_test(test_core_qp LABEL unit
   SOURCES test_qp.cpp
   LIBS nmpcm::core Eigen3::Eigen)
+# The vector kernels' compiled forms against their portable reference forms, bit for bit.
+nmpcm_add_test(test_core_kernels LABEL unit
+  SOURCES test_kernels.cpp
+  LIBS nmpcm::core)
 nmpcm_add_test(test_core_model LABEL unit
   SOURCES test_model.cpp
   LIBS nmpcm::core)

@@ -6,7 +6,7 @@
 #include <utility>
 
 #include "nmpcm/core/model.hpp"
-#include "nmpcm/core/pack.hpp"
+#include "nmpcm/core/kernels/pack.hpp"
 
 namespace nmpcm::core {
 

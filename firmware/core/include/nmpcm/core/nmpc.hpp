@@ -30,7 +30,7 @@
 
 #include "nmpcm/core/detail/reduced_rows.hpp"
 #include "nmpcm/core/integrator.hpp"
-#include "nmpcm/core/pack.hpp"
+#include "nmpcm/core/kernels/pack.hpp"
 #include "nmpcm/core/qp.hpp"
 #include "nmpcm/core/quad_model.hpp"
 

@@ -7,7 +7,7 @@
 #include <cmath>
 #include <math.h>  // sincosf / sincos (GNU extension; _GNU_SOURCE on newlib)
 
-#include "nmpcm/core/pack.hpp"
+#include "nmpcm/core/kernels/pack.hpp"
 #include "nmpcm/core/quad_params.hpp"
 
 namespace nmpcm::core {

@@ -192,7 +192,7 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::linearize_intervals(bool reduced)
 // Backward Lyapunov recursion on R: L_N = QhN, L_i = Qh + A_i' L_{i+1} A_i (symmetric:
 // the upper triangle is formed and mirrored); with it LtB_i = L_{i+1} B_i (nr x nu, the
 // transpose of B_i' L_{i+1}) and the diagonal blocks H_ii = Rh + B_i' L_{i+1} B_i.
-// The products run on rows of nu (or nr) values as one Pack (pack.hpp): one SSE
+// The products run on rows of nu (or nr) values as one Pack (kernels/pack.hpp): one SSE
 // register per 4 floats on x86, scalars on the Cortex-M7, the same sums either way.
 template <typename T, int kMaxHorizon, int kIntegratorSteps, class Model>
 template <int nr>

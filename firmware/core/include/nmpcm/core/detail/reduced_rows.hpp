@@ -17,7 +17,7 @@
 
 #include "nmpcm/core/integrator.hpp"
 #include "nmpcm/core/model.hpp"
-#include "nmpcm/core/pack.hpp"
+#include "nmpcm/core/kernels/pack.hpp"
 
 namespace nmpcm::core {
 

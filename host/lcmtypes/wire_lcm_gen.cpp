@@ -27,8 +27,8 @@ const char* lcm_type() {
 struct Record {
   const char* message;  // messages.def name
   const char* lcm_name;
-  const char* about;    // the comment above the struct
-  const char* suffix;   // fields after the wire's ("" = none)
+  const char* about;   // the comment above the struct
+  const char* suffix;  // fields after the wire's ("" = none)
 };
 
 constexpr Record kRecords[] = {
@@ -40,7 +40,8 @@ constexpr Record kRecords[] = {
      "Channel NMPCM_COMMAND: the MotorCommand the rig received, plus when the rig\n"
      "// applied it to the motor model. Event timestamp = simulation time [us] at which\n"
      "// the command was received (lockstep: the tick's time).",
-     "  int64_t apply_utime;  // [us] simulation time the rig applied it (after the delay policy)\n"},
+     "  int64_t apply_utime;  // [us] simulation time the rig applied it (after the delay "
+     "policy)\n"},
     {"Status", "status_t",
      "Channel NMPCM_STATUS: the Status heartbeat of the firmware.\n"
      "// Event timestamp = simulation time [us] of reception.",
@@ -51,11 +52,11 @@ std::string fields_of(const std::string& message) {
   std::string out;
   char line[160];
 #define NMPCM_MESSAGE(Name, id) if (message == #Name) {
-#define NMPCM_FIELD(Name, ctype, field)                                                  \
-  std::snprintf(line, sizeof line, "  %s %s;\n", lcm_type<ctype>(), #field);             \
+#define NMPCM_FIELD(Name, ctype, field)                                      \
+  std::snprintf(line, sizeof line, "  %s %s;\n", lcm_type<ctype>(), #field); \
   out += line;
-#define NMPCM_ARRAY(Name, ctype, field, count)                                           \
-  std::snprintf(line, sizeof line, "  %s %s[%d];\n", lcm_type<ctype>(), #field, count);  \
+#define NMPCM_ARRAY(Name, ctype, field, count)                                          \
+  std::snprintf(line, sizeof line, "  %s %s[%d];\n", lcm_type<ctype>(), #field, count); \
   out += line;
 #define NMPCM_MESSAGE_END(Name) }
 #include "nmpcm/protocol/messages.def"

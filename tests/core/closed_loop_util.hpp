@@ -74,7 +74,8 @@ LoopResult run_step(Controller* nmpc, double duration_s, bool converged = false)
   }
   LoopResult r;
   double step_norm = 0;
-  for (int i = 0; i < 3; ++i) step_norm += (kStepTarget[i] - kStepStart[i]) * (kStepTarget[i] - kStepStart[i]);
+  for (int i = 0; i < 3; ++i)
+    step_norm += (kStepTarget[i] - kStepStart[i]) * (kStepTarget[i] - kStepStart[i]);
   step_norm = std::sqrt(step_norm);
   double peak[3];
   for (int i = 0; i < 3; ++i) peak[i] = x[i];
@@ -108,13 +109,15 @@ LoopResult run_step(Controller* nmpc, double duration_s, bool converged = false)
     for (int j = 0; j < nmpc->horizon(); ++j) {
       for (int i = 0; i < 4; ++i) {
         const double v = double(nmpc->inputs()[j * 4 + i]);
-        r.max_input_violation = std::max({r.max_input_violation, double(lo[i]) - v, v - double(hi[i])});
+        r.max_input_violation =
+            std::max({r.max_input_violation, double(lo[i]) - v, v - double(hi[i])});
       }
     }
     double ud[4];
     for (int i = 0; i < 4; ++i) {
       ud[i] = double(u[i]);
-      r.max_input_violation = std::max({r.max_input_violation, double(lo[i]) - ud[i], ud[i] - double(hi[i])});
+      r.max_input_violation =
+          std::max({r.max_input_violation, double(lo[i]) - ud[i], ud[i] - double(hi[i])});
       r.max_abs_u[i] = std::max(r.max_abs_u[i], std::fabs(ud[i]));
     }
     // Stage cost of the closed loop.

@@ -31,18 +31,17 @@ template class CascadedPid<double>;
 template class Mixer<float>;
 template class Mixer<double>;
 // The kernels' reference forms (the QP instantiates the dispatching ones).
-#define NMPCM_STRICT_KERNELS(T)                                                               \
-  template T kernels::ref::dot<T>(const T*, const T*, int);                                  \
-  template void kernels::ref::dot4<T>(const T*, const T*, const T*, const T*, const T*, int, \
-                                      T*);                                                   \
-  template void kernels::ref::dot4x4p<7, T>(const T*, const T*, const T*, const T*, const T*, \
-                                            int, T (*)[4]);                                  \
-  template void kernels::ref::dot4x4p_lanes<7, T>(const T*, const T*, const T*, const T*,    \
-                                                  const T*, int, T (*)[4]);                  \
-  template void kernels::ref::axpy4<T>(T*, const T*, const T*, const T*, const T*, const T*, \
-                                       int, int);                                            \
-  template void kernels::ref::forward4x4<7, T>(T*, const T*, const T*, const T*, const T*,   \
-                                               const T (*)[4], const T*, T, T, T, T, T, T);
+#define NMPCM_STRICT_KERNELS(T)                                                                    \
+  template T kernels::ref::dot<T>(const T*, const T*, int);                                        \
+  template void kernels::ref::dot4<T>(const T*, const T*, const T*, const T*, const T*, int, T*);  \
+  template void kernels::ref::dot4x4p<7, T>(const T*, const T*, const T*, const T*, const T*, int, \
+                                            T(*)[4]);                                              \
+  template void kernels::ref::dot4x4p_lanes<7, T>(const T*, const T*, const T*, const T*,          \
+                                                  const T*, int, T(*)[4]);                         \
+  template void kernels::ref::axpy4<T>(T*, const T*, const T*, const T*, const T*, const T*, int,  \
+                                       int);                                                       \
+  template void kernels::ref::forward4x4<7, T>(T*, const T*, const T*, const T*, const T*,         \
+                                               const T(*)[4], const T*, T, T, T, T, T, T);
 NMPCM_STRICT_KERNELS(float)
 NMPCM_STRICT_KERNELS(double)
 #undef NMPCM_STRICT_KERNELS
@@ -62,11 +61,21 @@ void* operator new(std::size_t n) {
   if (p == nullptr) std::abort();
   return p;
 }
-void* operator new[](std::size_t n) { return operator new(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void* operator new[](std::size_t n) {
+  return operator new(n);
+}
+void operator delete(void* p) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t) noexcept {
+  std::free(p);
+}
 
 #if !defined(__SANITIZE_ADDRESS__) && defined(__GLIBC__)
 // glibc lets a program replace malloc; forward to its own implementation when not armed.
@@ -87,7 +96,9 @@ void* realloc(void* p, std::size_t n) noexcept {
   if (g_heap_armed) heap_violation();
   return __libc_realloc(p, n);
 }
-void free(void* p) noexcept { __libc_free(p); }
+void free(void* p) noexcept {
+  __libc_free(p);
+}
 }
 #endif
 

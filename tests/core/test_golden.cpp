@@ -98,8 +98,8 @@ std::string format(const std::vector<Tick>& ticks) {
   char line[96];
   for (size_t k = 0; k < ticks.size(); ++k) {
     const Tick& t = ticks[k];
-    std::snprintf(line, sizeof line, "%zu %d %08x %08x %08x %08x\n", k, t.status,
-                  unsigned(t.u[0]), unsigned(t.u[1]), unsigned(t.u[2]), unsigned(t.u[3]));
+    std::snprintf(line, sizeof line, "%zu %d %08x %08x %08x %08x\n", k, t.status, unsigned(t.u[0]),
+                  unsigned(t.u[1]), unsigned(t.u[2]), unsigned(t.u[3]));
     os << line;
   }
   return os.str();
@@ -156,10 +156,9 @@ void check_against_golden(CostLayout layout, const char* file) {
     for (int i = 0; i < 4; ++i) {
       if (now[k].u[i] != golden[k].u[i]) {
         if (++mismatches <= 8) {
-          ADD_FAILURE() << "tick " << k << " u[" << i << "]: " << from_bits(now[k].u[i])
-                        << " (0x" << std::hex << now[k].u[i] << "), golden "
-                        << from_bits(golden[k].u[i]) << " (0x" << golden[k].u[i] << std::dec
-                        << ")";
+          ADD_FAILURE() << "tick " << k << " u[" << i << "]: " << from_bits(now[k].u[i]) << " (0x"
+                        << std::hex << now[k].u[i] << "), golden " << from_bits(golden[k].u[i])
+                        << " (0x" << golden[k].u[i] << std::dec << ")";
         }
       }
     }

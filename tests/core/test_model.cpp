@@ -145,7 +145,8 @@ TYPED_TEST(ModelTest, StructuredSensitivityMatchesGeneralOnSensitivityStructure)
 TYPED_TEST(ModelTest, CompactSensitivityIntegrationMatchesFull) {
   using T = TypeParam;
   using I = Rk4<QuadModel<T>, 3>;
-  static_assert(HasSecondOrderSens<QuadModel<T>>::value, "the quadrotor has the second-order hooks");
+  static_assert(HasSecondOrderSens<QuadModel<T>>::value,
+                "the quadrotor has the second-order hooks");
   const QuadModel<T> m;
   Rng rng(4);
   for (int trial = 0; trial < 5; ++trial) {
@@ -162,11 +163,14 @@ TYPED_TEST(ModelTest, CompactSensitivityIntegrationMatchesFull) {
       EXPECT_EQ(xn1[i], xn4[i]) << i;
       EXPECT_EQ(xn3[i], xn2[i]) << i;
       EXPECT_EQ(xn5[i], xn2[i]) << i;
-      EXPECT_NEAR(double(xn1[i]), double(xn2[i]), test::tol<T>() * (1 + std::fabs(double(xn2[i])))) << i;
+      EXPECT_NEAR(double(xn1[i]), double(xn2[i]), test::tol<T>() * (1 + std::fabs(double(xn2[i]))))
+          << i;
     }
     for (int i = 0; i < kNx * kNw; ++i) {
-      EXPECT_NEAR(double(AB1[i]), double(AB2[i]), test::tol<T>() * (1 + std::fabs(double(AB2[i])))) << i;
-      EXPECT_NEAR(double(AB3[i]), double(AB2[i]), test::tol<T>() * (1 + std::fabs(double(AB2[i])))) << i;
+      EXPECT_NEAR(double(AB1[i]), double(AB2[i]), test::tol<T>() * (1 + std::fabs(double(AB2[i]))))
+          << i;
+      EXPECT_NEAR(double(AB3[i]), double(AB2[i]), test::tol<T>() * (1 + std::fabs(double(AB2[i]))))
+          << i;
     }
   }
 }
@@ -198,7 +202,9 @@ TYPED_TEST(ModelTest, AccelSensMatchesCompactSensitivity) {
     m.accel(x, u, a2);
     for (int i = 0; i < 6; ++i) {
       EXPECT_EQ(a[i], a2[i]) << i;
-      EXPECT_NEAR(double(a[i]), double(xd[6 + i]), test::tol<T>() * (1 + std::fabs(double(xd[6 + i])))) << i;
+      EXPECT_NEAR(double(a[i]), double(xd[6 + i]),
+                  test::tol<T>() * (1 + std::fabs(double(xd[6 + i]))))
+          << i;
     }
     for (int i = 0; i < 6 * nc; ++i) {
       const double ref = double(dS[6 * nc + i]);
@@ -311,7 +317,8 @@ void check_rk4_sensitivities() {
     T xn[kNx], xn2[kNx], AB[kNx * kNw];
     I::integrate_sens(m, x, u, dt, xn, AB);
     I::integrate(m, x, u, dt, xn2);
-    for (int i = 0; i < kNx; ++i) EXPECT_NEAR(double(xn[i]), double(xn2[i]), 1e-6 * (1 + std::fabs(double(xn2[i]))));
+    for (int i = 0; i < kNx; ++i)
+      EXPECT_NEAR(double(xn[i]), double(xn2[i]), 1e-6 * (1 + std::fabs(double(xn2[i]))));
     const T h = fd_step<T>();
     for (int c = 0; c < kNw; ++c) {
       T xp[kNx], xm[kNx], up[kNu], um[kNu];
@@ -333,7 +340,8 @@ void check_rk4_sensitivities() {
         const double fd = (double(fp[r]) - double(fm[r])) / (2.0 * double(h));
         // Float differences of values near |x| ~ 5 lose about eps * 5 / h.
         const double t = sizeof(T) <= 4 ? 3e-3 * (1 + std::fabs(double(x[r]))) : 1e-7;
-        EXPECT_NEAR(double(AB[r * kNw + c]), fd, t * (1 + std::fabs(fd))) << "row " << r << " col " << c;
+        EXPECT_NEAR(double(AB[r * kNw + c]), fd, t * (1 + std::fabs(fd)))
+            << "row " << r << " col " << c;
       }
     }
   }
@@ -346,7 +354,8 @@ TYPED_TEST(ModelTest, Rk4SensitivitiesMatchCentralDifferences) {
 }
 
 TEST(ModelTest, Rk4IsFourthOrder) {
-  // Halving the step cuts the one-interval error ~16x (reference: 9 steps of 0.1 s / 9 vs 1..2 steps).
+  // Halving the step cuts the one-interval error ~16x (reference: 9 steps of 0.1 s / 9 vs 1..2
+  // steps).
   const QuadModel<double> m;
   Rng rng(7);
   double x[kNx], u[kNu];

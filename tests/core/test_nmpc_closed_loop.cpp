@@ -19,9 +19,11 @@ TEST(NmpcClosedLoop, FullStateRtiStepConvergesWithBoundedInputs) {
   ASSERT_EQ(s.horizon, 10);
   ASSERT_TRUE(c.configure(s));
   const auto r = test::run_step(&c, 20.0);
-  std::printf("full-state RTI float N=10: settling %.2f s, overshoot %.1f/%.1f/%.1f %%, final %.4f m, max QP it %d\n",
-              r.settling_s, r.overshoot_pct[0], r.overshoot_pct[1], r.overshoot_pct[2], r.final_err_m,
-              r.max_qp_iterations);
+  std::printf(
+      "full-state RTI float N=10: settling %.2f s, overshoot %.1f/%.1f/%.1f %%, final %.4f m, max "
+      "QP it %d\n",
+      r.settling_s, r.overshoot_pct[0], r.overshoot_pct[1], r.overshoot_pct[2], r.final_err_m,
+      r.max_qp_iterations);
   EXPECT_EQ(r.failures, 0);
   // The paper's NMPCM: 8.6 s, 23.5 %; the rig's goal: <= 5 s, <= 5 %.
   EXPECT_LT(r.final_err_m, 0.01);
@@ -34,8 +36,9 @@ TEST(NmpcClosedLoop, PaperLayoutRtiWithPidReferencesConverges) {
   static Nmpc10<float> c;
   ASSERT_TRUE(c.configure(Nmpc10<float>::default_settings(CostLayout::kPaper)));
   const auto r = test::run_step(&c, 25.0);
-  std::printf("paper-layout RTI float N=10: settling %.2f s, overshoot %.1f/%.1f/%.1f %%, final %.4f m\n",
-              r.settling_s, r.overshoot_pct[0], r.overshoot_pct[1], r.overshoot_pct[2], r.final_err_m);
+  std::printf(
+      "paper-layout RTI float N=10: settling %.2f s, overshoot %.1f/%.1f/%.1f %%, final %.4f m\n",
+      r.settling_s, r.overshoot_pct[0], r.overshoot_pct[1], r.overshoot_pct[2], r.final_err_m);
   EXPECT_EQ(r.failures, 0);
   EXPECT_LT(r.final_err_m, 0.05);
   EXPECT_LT(r.settling_s, 20.0);

@@ -20,7 +20,8 @@ TEST(NmpcClosedLoop, RtiCostWithinFewPercentOfConvergedNmpc) {
   ASSERT_TRUE(conv.configure(s));
   const auto a = test::run_step(&rti, 10.0, false);
   const auto b = test::run_step(&conv, 10.0, true);
-  std::printf("closed-loop cost RTI %.4f converged %.4f (ratio %.4f)\n", a.cost, b.cost, a.cost / b.cost);
+  std::printf("closed-loop cost RTI %.4f converged %.4f (ratio %.4f)\n", a.cost, b.cost,
+              a.cost / b.cost);
   EXPECT_EQ(a.failures, 0);
   EXPECT_EQ(b.failures, 0);
   EXPECT_LT(std::fabs(a.cost / b.cost - 1.0), 0.05);

@@ -235,8 +235,10 @@ TEST(NmpcTest, ConfigureRejectsInvalidSettings) {
 // All the solver's memory is the object (no heap, test_core_strict), and the largest image's
 // controller (N = 20, float) fits the Teensy 4.1's 512 kB RAM1 with room for the firmware.
 TEST(NmpcTest, WorkspaceFitsTheTeensyRam) {
-  std::printf("sizeof(Nmpc<float,10,5>) = %zu, sizeof(Nmpc<float,20,5>) = %zu, sizeof(Nmpc<double,20,5>) = %zu\n",
-              sizeof(Nmpc<float, 10, 5>), sizeof(Nmpc<float, 20, 5>), sizeof(Nmpc<double, 20, 5>));
+  std::printf(
+      "sizeof(Nmpc<float,10,5>) = %zu, sizeof(Nmpc<float,20,5>) = %zu, sizeof(Nmpc<double,20,5>) = "
+      "%zu\n",
+      sizeof(Nmpc<float, 10, 5>), sizeof(Nmpc<float, 20, 5>), sizeof(Nmpc<double, 20, 5>));
   EXPECT_LT(Nmpc20<float>::workspace_bytes(), 200u * 1024u);
 }
 

@@ -28,7 +28,8 @@ double ocp_objective(const C& c, const double x0[12], const double* u, const dou
   double J = 0;
   for (int k = 0; k < c.horizon(); ++k) {
     for (int j = 0; j < 12; ++j) J += s.W[j] * (x[j] - y[j]) * (x[j] - y[j]);
-    for (int j = 0; j < 4; ++j) J += s.W[12 + j] * (u[k * 4 + j] - y[12 + j]) * (u[k * 4 + j] - y[12 + j]);
+    for (int j = 0; j < 4; ++j)
+      J += s.W[12 + j] * (u[k * 4 + j] - y[12 + j]) * (u[k * 4 + j] - y[12 + j]);
     double xn[12];
     Sim::integrate(c.model(), x, u + k * 4, s.ts_s, xn);
     for (int i = 0; i < 12; ++i) x[i] = xn[i];
@@ -59,8 +60,8 @@ void ocp_gradient(const C& c, const double x0[12], const double* u, const double
 // Lagrangian g - mu_lo + mu_hi = 0 with the bound multipliers taken from the gradient on the
 // active bounds (mu = 0 elsewhere), their dual feasibility (mu >= 0), complementarity
 // mu * (distance to the bound) and primal feasibility (bound violation).
-double kkt_residual(const double* g, const double* u, const double lo[4], const double hi[4],
-                    int n, int* active) {
+double kkt_residual(const double* g, const double* u, const double lo[4], const double hi[4], int n,
+                    int* active) {
   double r = 0;
   *active = 0;
   for (int i = 0; i < n; ++i) {
@@ -68,10 +69,10 @@ double kkt_residual(const double* g, const double* u, const double lo[4], const 
     const bool at_lo = u[i] - l < 1e-9, at_hi = h - u[i] < 1e-9;
     const double mu_lo = at_lo ? g[i] : 0.0, mu_hi = at_hi ? -g[i] : 0.0;
     *active += (at_lo || at_hi) ? 1 : 0;
-    r = std::max(r, std::fabs(g[i] - mu_lo + mu_hi));                    // stationarity
-    r = std::max({r, -mu_lo, -mu_hi});                                  // dual feasibility
+    r = std::max(r, std::fabs(g[i] - mu_lo + mu_hi));  // stationarity
+    r = std::max({r, -mu_lo, -mu_hi});                 // dual feasibility
     r = std::max({r, std::fabs(mu_lo * (u[i] - l)), std::fabs(mu_hi * (h - u[i]))});
-    r = std::max({r, l - u[i], u[i] - h});                              // primal feasibility
+    r = std::max({r, l - u[i], u[i] - h});  // primal feasibility
   }
   return r;
 }
@@ -115,8 +116,9 @@ TEST(NmpcSqp, SolveToConvergenceMeetsTheKktConditionsOfTheOcp) {
   ocp_gradient(c, x, c.inputs(), y, yN, g);
   const double r = kkt_residual(g, c.inputs(), lo, hi, n, &active);
   const double J = ocp_objective(c, x, c.inputs(), y, yN);
-  std::printf("KKT residual: hover guess %.3e, converged %.3e (%d of %d inputs on a bound), J %.6f\n",
-              r0, r, active, n, J);
+  std::printf(
+      "KKT residual: hover guess %.3e, converged %.3e (%d of %d inputs on a bound), J %.6f\n", r0,
+      r, active, n, J);
   EXPECT_GT(r0, 1e-2);
   EXPECT_LT(r, 1e-6);
   EXPECT_NEAR(c.objective(), J, 1e-9 * J);

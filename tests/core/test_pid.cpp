@@ -71,8 +71,8 @@ TEST(PidClosedLoop, PaperStepConvergesWithinBounds) {
     }
     if (std::sqrt(e) > 0.05 * std::sqrt(75.0 + 4.85 * 4.85 - 25.0)) last_out = (k + 1) * 0.02;
   }
-  std::printf("PID alone: settling %.2f s, overshoot %.1f/%.1f/%.1f %%\n", last_out, 100 * (peak[0] - 5) / 5,
-              100 * (peak[1] - 5) / 5, 100 * (peak[2] - 5) / 4.85);
+  std::printf("PID alone: settling %.2f s, overshoot %.1f/%.1f/%.1f %%\n", last_out,
+              100 * (peak[0] - 5) / 5, 100 * (peak[1] - 5) / 5, 100 * (peak[2] - 5) / 4.85);
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(x[i], 5.0, 0.02);
   EXPECT_LT(last_out, 20.0);
   for (int i = 0; i < 3; ++i) EXPECT_LT(peak[i] - 5.0, 0.3 * 5.0);
@@ -106,7 +106,8 @@ TYPED_TEST(PidTest, NanStateGivesHoverFallback) {
 
 TYPED_TEST(PidTest, WrapPi) {
   using T = TypeParam;
-  EXPECT_NEAR(double(CascadedPid<T>::wrap_pi(T(3 * 3.14159265358979 / 2))), -3.14159265358979 / 2, 1e-5);
+  EXPECT_NEAR(double(CascadedPid<T>::wrap_pi(T(3 * 3.14159265358979 / 2))), -3.14159265358979 / 2,
+              1e-5);
   EXPECT_NEAR(double(CascadedPid<T>::wrap_pi(T(-7))), -7 + 2 * 3.14159265358979, 1e-5);
 }
 
@@ -123,7 +124,9 @@ TYPED_TEST(PidTest, MixerRoundTrip) {
     EXPECT_EQ(mask, 0);
     T back[4];
     mixer.unmix(w, back);
-    for (int i = 0; i < 4; ++i) EXPECT_NEAR(double(back[i]), double(u[i]), test::tol<T>() * 1e-2 * (1 + std::fabs(double(u[i]))));
+    for (int i = 0; i < 4; ++i)
+      EXPECT_NEAR(double(back[i]), double(u[i]),
+                  test::tol<T>() * 1e-2 * (1 + std::fabs(double(u[i]))));
   }
   // Hover: four equal rotor speeds sqrt(m g / (4 kt)).
   const T hover[4] = {T(2.11 * 9.8), T(0), T(0), T(0)};

@@ -41,9 +41,9 @@ void set_hessian(Qp<T>* qp, const Eigen::MatrixXd& H) {
 }
 
 struct Kkt {
-  double stationarity = 0;  // |H z + g - yb - A'yc|_inf / (1 + |g|_inf)
-  double primal = 0;        // largest bound / row violation
-  double dual = 0;          // largest multiplier of the wrong sign
+  double stationarity = 0;     // |H z + g - yb - A'yc|_inf / (1 + |g|_inf)
+  double primal = 0;           // largest bound / row violation
+  double dual = 0;             // largest multiplier of the wrong sign
   double complementarity = 0;  // largest |y| * slack of its active side
 };
 
@@ -62,7 +62,8 @@ Kkt kkt(const Qp<T>& qp) {
   for (int i = 0; i < n; ++i) {
     double r = double(qp.g()[i]) - double(yb[i]);
     for (int j = 0; j < n; ++j) r += H(i, j) * double(z[j]);
-    for (int j = 0; j < m; ++j) r -= double(qp.row_coefficient(j, i, yc[j] >= 0 ? 1 : -1)) * double(yc[j]);
+    for (int j = 0; j < m; ++j)
+      r -= double(qp.row_coefficient(j, i, yc[j] >= 0 ? 1 : -1)) * double(yc[j]);
     k.stationarity = std::max(k.stationarity, std::fabs(r) / (1 + gmax));
   }
   auto side = [&](double v, double lo, double hi, double y, double scale) {
@@ -76,7 +77,8 @@ Kkt kkt(const Qp<T>& qp) {
     if (y > 0 && !(lo > -1e29)) k.dual = std::max(k.dual, y);
     if (y < 0 && !(hi < 1e29)) k.dual = std::max(k.dual, -y);
   };
-  for (int i = 0; i < n; ++i) side(double(z[i]), double(qp.lb()[i]), double(qp.ub()[i]), double(yb[i]), 1.0);
+  for (int i = 0; i < n; ++i)
+    side(double(z[i]), double(qp.lb()[i]), double(qp.ub()[i]), double(yb[i]), 1.0);
   for (int j = 0; j < m; ++j) {
     // Each side with its own normal (rows with an extra column have two).
     for (int sd : {1, -1}) {
@@ -162,7 +164,8 @@ TYPED_TEST(QpTest, UnconstrainedMatchesClosedForm) {
     Eigen::VectorXd g(12);
     for (int i = 0; i < 12; ++i) g[i] = double(qp.g()[i]);
     const Eigen::VectorXd z = H.ldlt().solve(-g);
-    for (int i = 0; i < 12; ++i) EXPECT_NEAR(double(qp.solution()[i]), z[i], test::tol<T>() * (1 + z.cwiseAbs().maxCoeff()));
+    for (int i = 0; i < 12; ++i)
+      EXPECT_NEAR(double(qp.solution()[i]), z[i], test::tol<T>() * (1 + z.cwiseAbs().maxCoeff()));
     EXPECT_EQ(qp.iterations(), 0);
   }
 }
@@ -204,7 +207,8 @@ TYPED_TEST(QpTest, StructuredEnvelopesMatchClosedFormAndMeetKkt) {
           qp.lbA()[j] = T(-0.5);
           qp.ubA()[j] = T(0.5);
         }
-        SCOPED_TRACE(::testing::Message() << "kind " << kind << " n " << n << " bounded " << bounded);
+        SCOPED_TRACE(::testing::Message()
+                     << "kind " << kind << " n " << n << " bounded " << bounded);
         ASSERT_EQ(qp.solve(500, false), QpStatus::kOptimal);
         expect_kkt(qp);
         if (!bounded) {
@@ -213,7 +217,8 @@ TYPED_TEST(QpTest, StructuredEnvelopesMatchClosedFormAndMeetKkt) {
           for (int i = 0; i < n; ++i) g[i] = double(qp.g()[i]);
           const Eigen::VectorXd z = Ht.ldlt().solve(-g);
           for (int i = 0; i < n; ++i)
-            EXPECT_NEAR(double(qp.solution()[i]), z[i], test::tol<T>() * (1 + z.cwiseAbs().maxCoeff()));
+            EXPECT_NEAR(double(qp.solution()[i]), z[i],
+                        test::tol<T>() * (1 + z.cwiseAbs().maxCoeff()));
         }
         ++checked;
       }
@@ -411,9 +416,9 @@ namespace {
 // the KKT conditions (each side with its own normal) and against the same problem written with
 // two dense one-sided rows per pair.
 constexpr int kStages = 5;
-constexpr int kNs = 2;                       // slacks (soft "states")
-constexpr int kVars = 4 * kStages + kNs;     // 22
-constexpr int kPairs = kStages * kNs;        // 10
+constexpr int kNs = 2;                    // slacks (soft "states")
+constexpr int kVars = 4 * kStages + kNs;  // 22
+constexpr int kPairs = kStages * kNs;     // 10
 constexpr int kStore = kNs * 4 * kStages * (kStages + 1) / 2;
 template <typename T>
 using SoftQp = DenseQp<T, kVars, kPairs, kStore>;
@@ -489,7 +494,8 @@ double soft_kkt(const SoftQp<T>& qp, const Eigen::MatrixXd& H) {
   for (int i = 0; i < n; ++i) {
     double r = double(qp.g()[i]) - double(yb[i]);
     for (int j = 0; j < n; ++j) r += H(i, j) * double(z[j]);
-    for (int j = 0; j < m; ++j) r -= double(qp.row_coefficient(j, i, yc[j] >= 0 ? 1 : -1)) * double(yc[j]);
+    for (int j = 0; j < m; ++j)
+      r -= double(qp.row_coefficient(j, i, yc[j] >= 0 ? 1 : -1)) * double(yc[j]);
     worst = std::max(worst, std::fabs(r) / (1 + gmax));
     worst = std::max({worst, double(qp.lb()[i]) - double(z[i]), double(z[i]) - double(qp.ub()[i])});
   }
@@ -497,8 +503,10 @@ double soft_kkt(const SoftQp<T>& qp, const Eigen::MatrixXd& H) {
     const double vlo = double(qp.row_value(j, 1, z));
     const double vhi = double(qp.row_value(j, -1, z));
     worst = std::max({worst, double(qp.lbA()[j]) - vlo, vhi - double(qp.ubA()[j])});
-    if (yc[j] > 0) worst = std::max(worst, double(yc[j]) * std::fabs(vlo - double(qp.lbA()[j])) / (1 + gmax));
-    if (yc[j] < 0) worst = std::max(worst, -double(yc[j]) * std::fabs(double(qp.ubA()[j]) - vhi) / (1 + gmax));
+    if (yc[j] > 0)
+      worst = std::max(worst, double(yc[j]) * std::fabs(vlo - double(qp.lbA()[j])) / (1 + gmax));
+    if (yc[j] < 0)
+      worst = std::max(worst, -double(yc[j]) * std::fabs(double(qp.ubA()[j]) - vhi) / (1 + gmax));
   }
   return worst;
 }

@@ -78,7 +78,8 @@ TYPED_TEST(ReducedRowsTest, DiagBlockEqualsItsTwin) {
     T h1[C::nu * kStride] = {}, h2[C::nu * kStride] = {};
     Rows::diag_block_reduced(typename Rows::InPlaceAB{c.AB}, c.L, c.Rh, ltb1, h1);
     Rows::template diag_block_general<C::nr>(c.Br, c.L, c.Rh, ltb2, h2);
-    for (int i = 0; i < C::nr * C::nu; ++i) ASSERT_TRUE(same_bits(ltb1[i], ltb2[i])) << seed << " " << i;
+    for (int i = 0; i < C::nr * C::nu; ++i)
+      ASSERT_TRUE(same_bits(ltb1[i], ltb2[i])) << seed << " " << i;
     for (int a = 0; a < C::nu; ++a)
       for (int b = a; b < C::nu; ++b)
         ASSERT_TRUE(same_bits(h1[a * kStride + b], h2[a * kStride + b])) << seed << " " << a << b;
@@ -120,14 +121,16 @@ TYPED_TEST(ReducedRowsTest, ForwardAndBlockEqualTheirTwins) {
     T G1[C::nr * C::nu], G2[C::nr * C::nu];
     Rows::forward_reduced(c.AB, c.G, G1);
     Rows::template forward_general<C::nr>(c.AB, c.rel, c.G, G2);
-    for (int i = 0; i < C::nr * C::nu; ++i) ASSERT_TRUE(same_bits(G1[i], G2[i])) << seed << " " << i;
+    for (int i = 0; i < C::nr * C::nu; ++i)
+      ASSERT_TRUE(same_bits(G1[i], G2[i])) << seed << " " << i;
     T ltb[C::nr * C::nu];
     test::Rng rng(seed + 100);
     for (T& v : ltb) v = T(rng.uniform(-1, 1));
     T h1[C::nu * kStride] = {}, h2[C::nu * kStride] = {};
     Rows::block_reduced(c.G, ltb, h1);
     Rows::template block_general<C::nr>(c.G, ltb, h2);
-    for (int i = 0; i < C::nu * kStride; ++i) ASSERT_TRUE(same_bits(h1[i], h2[i])) << seed << " " << i;
+    for (int i = 0; i < C::nu * kStride; ++i)
+      ASSERT_TRUE(same_bits(h1[i], h2[i])) << seed << " " << i;
   }
 }
 

@@ -4,5 +4,9 @@
 #include <cstdlib>
 #include <new>
 
-int* nmpcm_heap_probe_new() { return new int(1); }
-void* nmpcm_heap_probe_malloc() { return std::malloc(8); }
+int* nmpcm_heap_probe_new() {
+  return new int(1);
+}
+void* nmpcm_heap_probe_malloc() {
+  return std::malloc(8);
+}

@@ -117,7 +117,8 @@ TEST(Scenario, ScoringWindowIsOptionalAndRead) {
       R"({"name": "m", "duration_s": 5, "scoring": {"start_s": 2, "end_s": 4.5}})", "s.json");
   EXPECT_DOUBLE_EQ(s.scoring.start_s, 2.0);
   EXPECT_DOUBLE_EQ(s.scoring.end_s, 4.5);
-  const Scenario e = parse_scenario(R"({"name": "m", "duration_s": 5, "scoring": {"end_s": 5}})", "e.json");
+  const Scenario e =
+      parse_scenario(R"({"name": "m", "duration_s": 5, "scoring": {"end_s": 5}})", "e.json");
   EXPECT_TRUE(std::isnan(e.scoring.start_s));
   EXPECT_DOUBLE_EQ(e.scoring.end_s, 5.0);
 }
@@ -164,7 +165,8 @@ TEST(Scenario, BadFilesNameTheField) {
       {R"({"name": "m", "duration_s": 5, "scoring": {"start_s": -1}})", "'scoring.start_s'"},
       {R"({"name": "m", "duration_s": 5, "scoring": {"start_s": 5}})", "'scoring.start_s'"},
       {R"({"name": "m", "duration_s": 5, "scoring": {"end_s": 6}})", "'scoring.end_s'"},
-      {R"({"name": "m", "duration_s": 5, "scoring": {"start_s": 2, "end_s": 2}})", "'scoring.end_s'"},
+      {R"({"name": "m", "duration_s": 5, "scoring": {"start_s": 2, "end_s": 2}})",
+       "'scoring.end_s'"},
       {R"({"name": "m", "duration_s": 5, "scoring": {"end_s": 0}})", "'scoring.end_s'"},
       {R"({"name": "m", "duration_s": 5, "scoring": [1, 2]})", "'scoring'"},
   };

@@ -538,8 +538,8 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     // the setpoint (carrot position, velocity toward it), hover thrust (attitude mode: x/y
     // held where they are, roll/pitch from the sticks).
     core::full_state_reference(x, m.ref_pos_W_m, psi_ref, hover,
-                               core::full_state_guidance_defaults<float>(), attitude,
-                               m.ref_att_rad, y, yN);
+                               core::full_state_guidance_defaults<float>(), attitude, m.ref_att_rad,
+                               y, yN);
   }
   if (!controller_primed_) {
     float u0[4] = {hover, 0.0f, 0.0f, 0.0f};

@@ -75,7 +75,8 @@ template <class V>
 double pct(V v, double p) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, size_t(std::ceil(p / 100.0 * double(v.size()))) - (p > 0 ? 1 : 0));
+  const size_t i =
+      std::min(v.size() - 1, size_t(std::ceil(p / 100.0 * double(v.size()))) - (p > 0 ? 1 : 0));
   return double(v[i]);
 }
 
@@ -118,7 +119,8 @@ void references(CostLayout layout, core::CascadedPid<T>* pid, const core::QuadMo
   for (int i = 0; i < 12; ++i) yN[i] = T(0);
   if (layout == CostLayout::kPaper) {
     const auto out = pid->update_position(x, target, T(0), ts);
-    const T yy[8] = {target[2], out.phi_ref_rad, out.theta_ref_rad, T(0), out.u[0], out.u[1], out.u[2], out.u[3]};
+    const T yy[8] = {target[2], out.phi_ref_rad, out.theta_ref_rad, T(0),
+                     out.u[0],  out.u[1],        out.u[2],          out.u[3]};
     for (int i = 0; i < 8; ++i) y[i] = yy[i];
     for (int i = 0; i < 4; ++i) yN[i] = yy[i];
   } else {
@@ -177,7 +179,8 @@ Result run(const Options& o, int N, CostLayout layout, bool with_ipopt) {
     Plant::integrate(plant, x, ud, double(s.ts_s), xn);
     std::copy(xn, xn + 12, x);
   }
-  r.final_err_m = std::sqrt((x[0] - 5) * (x[0] - 5) + (x[1] - 5) * (x[1] - 5) + (x[2] - 5) * (x[2] - 5));
+  r.final_err_m =
+      std::sqrt((x[0] - 5) * (x[0] - 5) + (x[1] - 5) * (x[1] - 5) + (x[2] - 5) * (x[2] - 5));
   if (with_ipopt && o.ipopt_steps > 0) {
     // IPOPT-converged NMPC, same OCP, on the first ipopt_steps ticks of the same step.
     ipopt::IpoptNmpc ip(ipopt::IpoptNmpcSettings::from_nmpc(c.settings(), S));
@@ -222,7 +225,9 @@ Result dispatch(const Options& o, int N, int S, CostLayout layout, bool with_ipo
                 std::integer_sequence<int, Ss...>) {
   Result r;
   ((S == Ss ? (void)(r = run<T, Ss>(o, N, layout, with_ipopt),
-                     r.workspace = workspace_of<T, Ss>(N, std::integer_sequence<int, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20>{}))
+                     r.workspace = workspace_of<T, Ss>(
+                         N, std::integer_sequence<int, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13,
+                                                  14, 15, 16, 17, 18, 19, 20>{}))
             : (void)0),
    ...);
   return r;
@@ -235,18 +240,23 @@ void print(const Result& r, bool json, bool with_ipopt) {
   if (json) {
     std::printf(
         "{\"precision\":\"%s\",\"horizon\":%d,\"integrator_steps\":%d,\"iterations\":%zu,"
-        "\"prepare_mean_us\":%.3f,\"prepare_p99_us\":%.3f,\"feedback_mean_us\":%.3f,\"feedback_p99_us\":%.3f,"
+        "\"prepare_mean_us\":%.3f,\"prepare_p99_us\":%.3f,\"feedback_mean_us\":%.3f,\"feedback_p99_"
+        "us\":%.3f,"
         "\"rti_p50_us\":%.3f,\"rti_p99_us\":%.3f,\"rti_max_us\":%.3f,\"qp_iterations_p50\":%.0f,"
         "\"qp_iterations_max\":%.0f,\"workspace_bytes\":%zu,\"failures\":%d,\"final_error_m\":%.4f",
-        r.precision.c_str(), r.N, r.steps, r.prep_us.size(), pm, pct(r.prep_us, 99), fm, pct(r.fb_us, 99),
-        pct(tot, 50), pct(tot, 99), pct(tot, 100), pct(r.qp_it, 50), pct(r.qp_it, 100), r.workspace, r.failures,
-        r.final_err_m);
-    if (with_ipopt) std::printf(",\"ipopt_mean_us\":%.1f,\"ipopt_ratio\":%.1f", r.ipopt_mean_us, r.ipopt_mean_us / (pm + fm));
+        r.precision.c_str(), r.N, r.steps, r.prep_us.size(), pm, pct(r.prep_us, 99), fm,
+        pct(r.fb_us, 99), pct(tot, 50), pct(tot, 99), pct(tot, 100), pct(r.qp_it, 50),
+        pct(r.qp_it, 100), r.workspace, r.failures, r.final_err_m);
+    if (with_ipopt)
+      std::printf(",\"ipopt_mean_us\":%.1f,\"ipopt_ratio\":%.1f", r.ipopt_mean_us,
+                  r.ipopt_mean_us / (pm + fm));
     std::printf("}\n");
   } else {
-    std::printf("%-6s %3d %2d | %8.1f %8.1f | %8.1f %8.1f | %8.1f %8.1f %8.1f | %3.0f %3.0f | %8zu | %2d",
-                r.precision.c_str(), r.N, r.steps, pm, pct(r.prep_us, 99), fm, pct(r.fb_us, 99), pct(tot, 50),
-                pct(tot, 99), pct(tot, 100), pct(r.qp_it, 50), pct(r.qp_it, 100), r.workspace, r.failures);
+    std::printf(
+        "%-6s %3d %2d | %8.1f %8.1f | %8.1f %8.1f | %8.1f %8.1f %8.1f | %3.0f %3.0f | %8zu | %2d",
+        r.precision.c_str(), r.N, r.steps, pm, pct(r.prep_us, 99), fm, pct(r.fb_us, 99),
+        pct(tot, 50), pct(tot, 99), pct(tot, 100), pct(r.qp_it, 50), pct(r.qp_it, 100), r.workspace,
+        r.failures);
     if (with_ipopt) std::printf(" | %9.1f %6.1f", r.ipopt_mean_us, r.ipopt_mean_us / (pm + fm));
     std::printf("\n");
   }
@@ -260,13 +270,17 @@ int main(int argc, char** argv) {
   bool no_ipopt = false;
   CLI::App app{"nmpcm-bench: NMPC solve times on the host (closed-loop paper step)"};
   app.add_option("--horizon", o.horizon, "only this horizon N (2..20)");
-  app.add_option("--integrator-steps", o.steps, "only this number of RK4 steps per interval (1..9)");
+  app.add_option("--integrator-steps", o.steps,
+                 "only this number of RK4 steps per interval (1..9)");
   app.add_option("--iterations", o.iterations, "closed-loop RTIs per configuration");
-  app.add_option("--precision", o.precision, "float, double or both")->check(CLI::IsMember({"float", "double", "both"}));
-  app.add_option("--layout", o.layout, "cost layout: paper (NMPC-PID) or full")->check(CLI::IsMember({"paper", "full"}));
+  app.add_option("--precision", o.precision, "float, double or both")
+      ->check(CLI::IsMember({"float", "double", "both"}));
+  app.add_option("--layout", o.layout, "cost layout: paper (NMPC-PID) or full")
+      ->check(CLI::IsMember({"paper", "full"}));
   app.add_flag("--full-sweep", o.full_sweep, "N in {4,...,20} x steps in {1..9}");
   app.add_flag("--json", o.json, "one JSON object per line");
-  app.add_option("--ipopt-steps", o.ipopt_steps, "IPOPT solves per configuration for the ratio (0: none)");
+  app.add_option("--ipopt-steps", o.ipopt_steps,
+                 "IPOPT solves per configuration for the ratio (0: none)");
   app.add_flag("--no-ipopt", no_ipopt, "skip the IPOPT baseline");
   CLI11_PARSE(app, argc, argv);
   const CostLayout layout = o.layout == "paper" ? CostLayout::kPaper : CostLayout::kFullState;
@@ -304,11 +318,13 @@ int main(int argc, char** argv) {
   if (o.precision != "double") precs.push_back("float");
   if (o.precision != "float") precs.push_back("double");
   if (!o.json && !single) {
-    std::printf("layout %s, %d closed-loop RTIs of the paper step per configuration, times in us%s\n",
-                o.layout.c_str(), o.iterations, with_ipopt ? "; IPOPT: mean of the first solves of the same step" : "");
-    std::printf("%-6s %3s %2s | %8s %8s | %8s %8s | %8s %8s %8s | %3s %3s | %8s | %2s%s\n", "prec", "N", "S",
-                "prep", "prep99", "fb", "fb99", "rti50", "rti99", "rtimax", "qp", "qpM", "bytes", "F",
-                with_ipopt ? " |  ipopt_us  ratio" : "");
+    std::printf(
+        "layout %s, %d closed-loop RTIs of the paper step per configuration, times in us%s\n",
+        o.layout.c_str(), o.iterations,
+        with_ipopt ? "; IPOPT: mean of the first solves of the same step" : "");
+    std::printf("%-6s %3s %2s | %8s %8s | %8s %8s | %8s %8s %8s | %3s %3s | %8s | %2s%s\n", "prec",
+                "N", "S", "prep", "prep99", "fb", "fb99", "rti50", "rti99", "rtimax", "qp", "qpM",
+                "bytes", "F", with_ipopt ? " |  ipopt_us  ratio" : "");
   }
   const auto seq = std::integer_sequence<int, 1, 2, 3, 4, 5, 6, 7, 8, 9>{};
   for (const std::string& p : precs) {
@@ -318,8 +334,11 @@ int main(int argc, char** argv) {
         const bool ip = with_ipopt && (p == "double" || o.precision == "float");
         const Result r = p == "float" ? dispatch<float>(o, n, s, layout, ip, seq)
                                       : dispatch<double>(o, n, s, layout, ip, seq);
-        if (!single) print(r, o.json, ip);
-        else if (!o.json) std::printf("%d RTIs done, %d failures, final error %.4f m\n", o.iterations, r.failures, r.final_err_m);
+        if (!single)
+          print(r, o.json, ip);
+        else if (!o.json)
+          std::printf("%d RTIs done, %d failures, final error %.4f m\n", o.iterations, r.failures,
+                      r.final_err_m);
       }
     }
   }

@@ -15,19 +15,22 @@ namespace {
 class CheckCommand final : public Command {
  public:
   explicit CheckCommand(CLI::App& app) {
-    sub = app.add_subcommand("check", "Validate a run log: every event decodes, manifest first, the frame "
-                                      "counters reconcile; reports the first bad byte offset");
+    sub = app.add_subcommand("check",
+                             "Validate a run log: every event decodes, manifest first, the frame "
+                             "counters reconcile; reports the first bad byte offset");
     sub->add_option("log", log_, "The run's log (OUT/run.lcm) or its folder")->required();
-    sub->add_flag("--truncate", truncate_, "Cut a damaged tail: keep the good prefix (the file is rewritten)");
+    sub->add_flag("--truncate", truncate_,
+                  "Cut a damaged tail: keep the good prefix (the file is rewritten)");
   }
 
   int run(std::ostream& out, std::ostream& err) override {
     const std::string log = log_path_of(log_);
     const rig::LogCheckResult c = rig::check_log_file(log, truncate_);
-    out << log << ": " << c.events << " good events, " << c.good_bytes << " of " << c.file_bytes << " bytes"
-        << (c.truncated ? " (truncated)" : "") << "\n";
+    out << log << ": " << c.events << " good events, " << c.good_bytes << " of " << c.file_bytes
+        << " bytes" << (c.truncated ? " (truncated)" : "") << "\n";
     for (const auto& n : c.notes) out << "  " << n << "\n";
-    if (c.bad_offset >= 0 && !c.truncated) out << "first bad event at byte offset " << c.bad_offset << "\n";
+    if (c.bad_offset >= 0 && !c.truncated)
+      out << "first bad event at byte offset " << c.bad_offset << "\n";
     for (const auto& p : c.problems) err << "nmpcm-rig check: " << p << "\n";
     out << (c.ok ? "OK" : (c.readable ? "READABLE (incomplete)" : "BAD")) << "\n";
     return c.ok ? 0 : 1;
@@ -40,6 +43,8 @@ class CheckCommand final : public Command {
 
 }  // namespace
 
-std::unique_ptr<Command> add_check_command(CLI::App& app) { return std::make_unique<CheckCommand>(app); }
+std::unique_ptr<Command> add_check_command(CLI::App& app) {
+  return std::make_unique<CheckCommand>(app);
+}
 
 }  // namespace nmpcm::cli

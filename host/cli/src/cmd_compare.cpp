@@ -34,12 +34,14 @@ class CompareCommand final : public Command {
 
 CompareCommand::CompareCommand(CLI::App& app) {
   sub = app.add_subcommand(
-      "compare", "Run one scenario with every controller and write the comparison table (docs/results.md)");
+      "compare",
+      "Run one scenario with every controller and write the comparison table (docs/results.md)");
   sub->add_option("--scenario", scenario_, "Scenario name or path")->capture_default_str();
   sub->add_option("--controllers", controllers_,
                   "Controllers to run (default: pid nmpc-pid nmpc-full, and nmpc-ipopt when built)")
       ->check(CLI::IsMember(controller_names()));
-  sub->add_option("--out", out_, "Folder for the runs, one subfolder per controller (default: runs/compare-...)");
+  sub->add_option("--out", out_,
+                  "Folder for the runs, one subfolder per controller (default: runs/compare-...)");
   sub->add_option("--results", results_, "Where to write the table (default: OUT/results.md)");
   sub->add_option("--delay", delay_, "zero | measured | fixed:US")->capture_default_str();
   seed_opt_ = sub->add_option("--seed", seed_, "Run seed (default: the scenario's)");
@@ -107,6 +109,8 @@ int CompareCommand::run(std::ostream& out, std::ostream& err) {
 
 }  // namespace
 
-std::unique_ptr<Command> add_compare_command(CLI::App& app) { return std::make_unique<CompareCommand>(app); }
+std::unique_ptr<Command> add_compare_command(CLI::App& app) {
+  return std::make_unique<CompareCommand>(app);
+}
 
 }  // namespace nmpcm::cli

@@ -18,7 +18,8 @@ class ExportCommand final : public Command {
   explicit ExportCommand(CLI::App& app) {
     sub = app.add_subcommand("export", "Export a run log to one CSV file per channel");
     sub->add_option("log", log_, "The run's log (OUT/run.lcm) or its folder")->required();
-    sub->add_flag("--csv", csv_, "CSV per channel (the only format; the flag is accepted for clarity)");
+    sub->add_flag("--csv", csv_,
+                  "CSV per channel (the only format; the flag is accepted for clarity)");
     sub->add_option("--out", out_, "Folder for the CSV files (default: <log folder>/csv)");
   }
 
@@ -49,6 +50,8 @@ class ExportCommand final : public Command {
 
 }  // namespace
 
-std::unique_ptr<Command> add_export_command(CLI::App& app) { return std::make_unique<ExportCommand>(app); }
+std::unique_ptr<Command> add_export_command(CLI::App& app) {
+  return std::make_unique<ExportCommand>(app);
+}
 
 }  // namespace nmpcm::cli

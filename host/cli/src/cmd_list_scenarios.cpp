@@ -16,7 +16,8 @@ namespace {
 class ListScenariosCommand final : public Command {
  public:
   explicit ListScenariosCommand(CLI::App& app) {
-    sub = app.add_subcommand("list-scenarios", "List the scenario files (" + sim::scenario_dir() + ")");
+    sub = app.add_subcommand("list-scenarios",
+                             "List the scenario files (" + sim::scenario_dir() + ")");
     sub->add_flag("--json", json_, "One JSON object per scenario instead of a table");
   }
 

@@ -103,7 +103,6 @@ class FrameProgress {
   bool drawn_ = false;
 };
 
-
 CLI::App* add_render_options(CLI::App& app, RenderArgs& a) {
   CLI::App* c = app.add_subcommand("render",
                                    "Video of a recorded run: MuJoCo offscreen (EGL surfaceless) "
@@ -230,6 +229,8 @@ class RenderCommand final : public Command {
 
 }  // namespace
 
-std::unique_ptr<Command> add_render_command(CLI::App& app) { return std::make_unique<RenderCommand>(app); }
+std::unique_ptr<Command> add_render_command(CLI::App& app) {
+  return std::make_unique<RenderCommand>(app);
+}
 
 }  // namespace nmpcm::cli

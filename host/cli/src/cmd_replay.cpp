@@ -25,7 +25,8 @@ class ReplayCommand final : public Command {
  private:
   int report(const rig::RunLog& log, const std::string& log_path, std::ostream& out) const;
   int redrive(const rig::RunLog& log, std::ostream& out) const;
-  int rerun(const rig::RunLog& log, const std::string& log_path, std::ostream& out, std::ostream& err) const;
+  int rerun(const rig::RunLog& log, const std::string& log_path, std::ostream& out,
+            std::ostream& err) const;
 
   std::string log_, out_;
   rig::RedriveOptions redrive_;
@@ -36,32 +37,41 @@ class ReplayCommand final : public Command {
 ReplayCommand::ReplayCommand(CLI::App& app) {
   redrive_.mcu = "emulated";
   redrive_.tolerance = 1e-4;
-  sub = app.add_subcommand("replay", "Learn from a recorded run: recompute its report, re-drive a "
-                                     "controller with its sensor frames, or run it again");
+  sub = app.add_subcommand("replay",
+                           "Learn from a recorded run: recompute its report, re-drive a "
+                           "controller with its sensor frames, or run it again");
   CLI::App* rp = sub;
   rp->add_option("log", log_, "The run's log (OUT/run.lcm) or its folder")->required();
   rp->add_flag("--report", report_,
                "Recompute every figure from the log alone (default when no other mode is given); "
                "checked against the run's report.json when it is next to the log");
-  rp->add_flag("--redrive", redrive_mode_,
-               "Feed the recorded sensor frames, open loop and in lockstep, to the controller on --mcu and "
-               "compare each command with the recorded one; exit status 1 when a channel exceeds --tolerance");
+  rp->add_flag(
+      "--redrive", redrive_mode_,
+      "Feed the recorded sensor frames, open loop and in lockstep, to the controller on --mcu and "
+      "compare each command with the recorded one; exit status 1 when a channel exceeds "
+      "--tolerance");
   rp->add_flag("--rerun", rerun_,
-               "Run the manifest's session again (same scenario, controller, seeds, parameters) and compare the "
+               "Run the manifest's session again (same scenario, controller, seeds, parameters) "
+               "and compare the "
                "new log with the old one event for event");
-  rp->add_option("--mcu", redrive_.mcu, "--redrive: emulated | pty | qemu | serial:PATH")->capture_default_str();
-  rp->add_option("--tolerance", redrive_.tolerance, "--redrive: per-channel absolute tolerance [rad/s, N, N m]")
+  rp->add_option("--mcu", redrive_.mcu, "--redrive: emulated | pty | qemu | serial:PATH")
+      ->capture_default_str();
+  rp->add_option("--tolerance", redrive_.tolerance,
+                 "--redrive: per-channel absolute tolerance [rad/s, N, N m]")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   rp->add_option("--timeout-ms", timeout_ms_, "--redrive: wall time to wait for each answer")
       ->capture_default_str()
       ->check(CLI::Range(1, 600000));
-  rp->add_flag("--virtual-cycles", redrive_.virtual_cycles, "--redrive on the emulated MCU: virtual cycle counter");
-  rp->add_option("--out", out_, "--report: write report.json/report.md here; --rerun: the new run's folder");
+  rp->add_flag("--virtual-cycles", redrive_.virtual_cycles,
+               "--redrive on the emulated MCU: virtual cycle counter");
+  rp->add_option("--out", out_,
+                 "--report: write report.json/report.md here; --rerun: the new run's folder");
   rp->add_flag("-q,--quiet", quiet_, "--rerun: no progress line");
 }
 
-int ReplayCommand::report(const rig::RunLog& log, const std::string& log_path, std::ostream& out) const {
+int ReplayCommand::report(const rig::RunLog& log, const std::string& log_path,
+                          std::ostream& out) const {
   const nlohmann::json report = rig::compute_report(log);
   if (!out_.empty()) rig::write_report(out_, report);
   out << rig::report_markdown(report);
@@ -104,7 +114,8 @@ int ReplayCommand::rerun(const rig::RunLog& log, const std::string& log_path, st
   }
   out << "replay --rerun: the new log differs from " << log_path << ": " << diff << "\n";
   if (o.virtual_cycles) return 1;
-  out << "  (the run was recorded without --virtual-cycles: reported solve times come from the host "
+  out << "  (the run was recorded without --virtual-cycles: reported solve times come from the "
+         "host "
          "clock and may differ)\n";
   return 0;
 }
@@ -132,6 +143,8 @@ int ReplayCommand::run(std::ostream& out, std::ostream& err) {
 
 }  // namespace
 
-std::unique_ptr<Command> add_replay_command(CLI::App& app) { return std::make_unique<ReplayCommand>(app); }
+std::unique_ptr<Command> add_replay_command(CLI::App& app) {
+  return std::make_unique<ReplayCommand>(app);
+}
 
 }  // namespace nmpcm::cli

@@ -15,11 +15,13 @@ namespace {
 class ReportCommand final : public Command {
  public:
   explicit ReportCommand(CLI::App& app) {
-    sub = app.add_subcommand("report",
-                             "PNG plots, report.md and a self-contained report.html of one or more runs (overlaid)");
+    sub = app.add_subcommand(
+        "report",
+        "PNG plots, report.md and a self-contained report.html of one or more runs (overlaid)");
     sub->add_option("runs", runs_, "Run folders (or their run.lcm)")->required();
-    sub->add_option("--out", out_,
-                    "Output folder (default: the run's folder/report for one run, else runs/report-...)");
+    sub->add_option(
+        "--out", out_,
+        "Output folder (default: the run's folder/report for one run, else runs/report-...)");
   }
 
   int run(std::ostream& out, std::ostream& err) override {
@@ -46,6 +48,8 @@ class ReportCommand final : public Command {
 
 }  // namespace
 
-std::unique_ptr<Command> add_report_command(CLI::App& app) { return std::make_unique<ReportCommand>(app); }
+std::unique_ptr<Command> add_report_command(CLI::App& app) {
+  return std::make_unique<ReportCommand>(app);
+}
 
 }  // namespace nmpcm::cli

@@ -44,36 +44,47 @@ class RunCommand final : public Command {
 };
 
 RunCommand::RunCommand(CLI::App& app) {
-  sub = app.add_subcommand("run", "Run one session: handshake, arming, the scenario in lockstep; "
-                                  "writes OUT/{run.lcm, report.json, report.md, manifest.json}");
+  sub = app.add_subcommand("run",
+                           "Run one session: handshake, arming, the scenario in lockstep; "
+                           "writes OUT/{run.lcm, report.json, report.md, manifest.json}");
   CLI::App* run = sub;
-  run->add_option("--scenario", opt_.scenario, "Scenario name (see list-scenarios) or path to a .json file")
+  run->add_option("--scenario", opt_.scenario,
+                  "Scenario name (see list-scenarios) or path to a .json file")
       ->capture_default_str();
-  run->add_option("--controller", controller_,
-                  "pid | nmpc | nmpc-pid | nmpc-full | nmpc-ipopt (nmpc = nmpc-pid, the paper's NMPCM)")
+  run->add_option(
+         "--controller", controller_,
+         "pid | nmpc | nmpc-pid | nmpc-full | nmpc-ipopt (nmpc = nmpc-pid, the paper's NMPCM)")
       ->capture_default_str()
       ->check(CLI::IsMember(controller_names()));
-  run->add_option("--mcu", opt_.mcu, "Link to the MCU: emulated | pty | qemu | serial:PATH")->capture_default_str();
+  run->add_option("--mcu", opt_.mcu, "Link to the MCU: emulated | pty | qemu | serial:PATH")
+      ->capture_default_str();
   run->add_option("--mode", mode_,
-                  "Session mode: lockstep (the physics waits for each command) | realtime (physics paced by the "
+                  "Session mode: lockstep (the physics waits for each command) | realtime (physics "
+                  "paced by the "
                   "wall clock, each command applied when it arrives)")
       ->capture_default_str()
       ->check(CLI::IsMember({"lockstep", "realtime"}));
-  seed_opt_ = run->add_option("--seed", seed_, "Run seed (sensor noise); default: the scenario's seed");
-  run->add_option("--delay", delay_,
-                  "Control delay before a command reaches the motors: zero | measured (the solve time the "
-                  "firmware reports) | fixed:US | qemu (--mcu qemu: the solve's instructions x --cpi / 600 MHz)")
+  seed_opt_ =
+      run->add_option("--seed", seed_, "Run seed (sensor noise); default: the scenario's seed");
+  run->add_option(
+         "--delay", delay_,
+         "Control delay before a command reaches the motors: zero | measured (the solve time the "
+         "firmware reports) | fixed:US | qemu (--mcu qemu: the solve's instructions x --cpi / 600 "
+         "MHz)")
       ->capture_default_str();
   run->add_option("--cpi", cpi_,
-                  "--delay qemu: cycles per instruction of the Teensy 4.1 (default 2.74, the paper's calibration: "
+                  "--delay qemu: cycles per instruction of the Teensy 4.1 (default 2.74, the "
+                  "paper's calibration: "
                   "1.226 M instructions = 5.6 ms; float code may differ)")
       ->check(CLI::Range(0.01, 100.0));
   run->add_option("--out", opt_.out_dir, "Output folder (default: a fresh folder under runs/)");
-  run->add_option("--duration", opt_.duration_s, "Simulated seconds (default: the scenario's duration)")
+  run->add_option("--duration", opt_.duration_s,
+                  "Simulated seconds (default: the scenario's duration)")
       ->check(CLI::NonNegativeNumber);
-  run->add_option("--control-rate", control_rate_hz_,
-                  "Control (sensor frame) rate [Hz], e.g. 1000; IMU and truth sensors at least as fast "
-                  "(default: the scenario's control_period_s)")
+  run->add_option(
+         "--control-rate", control_rate_hz_,
+         "Control (sensor frame) rate [Hz], e.g. 1000; IMU and truth sensors at least as fast "
+         "(default: the scenario's control_period_s)")
       ->check(CLI::PositiveNumber);
   run->add_option("--spin-us", opt_.realtime_spin_us,
                   "realtime: busy-poll the link this long before each due time instead of sleeping")
@@ -89,28 +100,35 @@ RunCommand::RunCommand(CLI::App& app) {
   run->add_option("--fault", fault_,
                   "Seeded fault injection on the link, both directions (docs/reliability.md), e.g. "
                   "drop:0.01,corrupt:0.001,dup:0.001,delay:2000±500,burst:8@0.001");
-  run->add_option("--resend", opt_.resend_limit, "Timeout policy: resend an unanswered SensorFrame up to K times")
+  run->add_option("--resend", opt_.resend_limit,
+                  "Timeout policy: resend an unanswered SensorFrame up to K times")
       ->capture_default_str();
   run->add_option("--hold", opt_.hold_limit,
                   "Timeout policy: then hold the last command up to L ticks in a row, then abort")
       ->capture_default_str();
   run->add_option("--on-reset", on_reset_,
-                  "An MCU reset mid-run (lockstep): continue (re-handshake, re-arm, the gap recorded) or stop "
+                  "An MCU reset mid-run (lockstep): continue (re-handshake, re-arm, the gap "
+                  "recorded) or stop "
                   "(a clean end, exit status 3)")
       ->capture_default_str()
       ->check(CLI::IsMember({"continue", "stop"}));
-  run->add_flag("--virtual-cycles", opt_.virtual_cycles,
-                "Emulated MCU: solve times from its virtual clock, so the log is bit-for-bit repeatable");
-  run->add_option("--firmware-exe", opt_.link.firmware_host_exe, "pty: the nmpcm-mcu-host executable");
+  run->add_flag(
+      "--virtual-cycles", opt_.virtual_cycles,
+      "Emulated MCU: solve times from its virtual clock, so the log is bit-for-bit repeatable");
+  run->add_option("--firmware-exe", opt_.link.firmware_host_exe,
+                  "pty: the nmpcm-mcu-host executable");
   run->add_option("--qemu-image", opt_.link.qemu_image, "qemu: the Cortex-M7 image (.elf)");
   run->add_option("--baud", opt_.link.baud, "serial: line speed")->capture_default_str();
-  run->add_flag("--reconnect", opt_.link.reconnect,
-                "serial (lockstep): when the device disconnects (USB unplugged), wait for it to come back at "
-                "the same path, re-handshake, re-arm and go on (the lost tick is held)");
-  run->add_option("--reconnect-timeout", reconnect_timeout_s_, "serial: how long --reconnect waits [s]")
+  run->add_flag(
+      "--reconnect", opt_.link.reconnect,
+      "serial (lockstep): when the device disconnects (USB unplugged), wait for it to come back at "
+      "the same path, re-handshake, re-arm and go on (the lost tick is held)");
+  run->add_option("--reconnect-timeout", reconnect_timeout_s_,
+                  "serial: how long --reconnect waits [s]")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  run->add_flag("-q,--quiet", quiet_, "No progress line (the summary and the report path are still printed)");
+  run->add_flag("-q,--quiet", quiet_,
+                "No progress line (the summary and the report path are still printed)");
 }
 
 void RunCommand::type_options() {
@@ -132,8 +150,8 @@ int RunCommand::run(std::ostream& out, std::ostream& err) {
   }
   if (control_rate_hz_ > 0) {
     try {
-      opt_.scenario_json =
-          rig::scenario_with_control_rate(sim::load_scenario(opt_.scenario).source_json, control_rate_hz_);
+      opt_.scenario_json = rig::scenario_with_control_rate(
+          sim::load_scenario(opt_.scenario).source_json, control_rate_hz_);
     } catch (const std::invalid_argument& e) {
       err << "nmpcm-rig run: " << e.what() << "\n";
       return 2;
@@ -145,13 +163,14 @@ int RunCommand::run(std::ostream& out, std::ostream& err) {
   opt_.command_timeout = std::chrono::milliseconds(timeout_ms_);
   opt_.record_wire = !no_wire_;
   if (no_rt_) opt_.realtime_priority = false;
-  opt_.link.reconnect_timeout = std::chrono::milliseconds(static_cast<int64_t>(reconnect_timeout_s_ * 1000));
+  opt_.link.reconnect_timeout =
+      std::chrono::milliseconds(static_cast<int64_t>(reconnect_timeout_s_ * 1000));
   ProgressPrinter progress(err);
   if (!quiet_) opt_.on_progress = [&](const rig::Progress& p) { progress(p); };
   try {
     if (!quiet_) {
-      err << "nmpcm-rig run: " << opt_.scenario << " / " << controller_ << " on " << opt_.mcu << " (" << mode_
-          << ", delay " << delay_ << ")\n";
+      err << "nmpcm-rig run: " << opt_.scenario << " / " << controller_ << " on " << opt_.mcu
+          << " (" << mode_ << ", delay " << delay_ << ")\n";
     }
     type_options();
     rig::install_interrupt_handlers();  // Ctrl-C: a clean end, report marked interrupted
@@ -165,7 +184,8 @@ int RunCommand::run(std::ostream& out, std::ostream& err) {
     }
     if (r.report.contains("mcu_resets") && r.report["mcu_resets"].value("stopped", false)) {
       err << "nmpcm-rig run: " << r.report.value("error", std::string("stopped on an MCU reset"))
-          << "; the log and report.json are complete up to t = " << r.report.value("duration_s", 0.0) << " s\n";
+          << "; the log and report.json are complete up to t = "
+          << r.report.value("duration_s", 0.0) << " s\n";
       return rig::kExitStoppedOnReset;
     }
     return 0;
@@ -178,6 +198,8 @@ int RunCommand::run(std::ostream& out, std::ostream& err) {
 
 }  // namespace
 
-std::unique_ptr<Command> add_run_command(CLI::App& app) { return std::make_unique<RunCommand>(app); }
+std::unique_ptr<Command> add_run_command(CLI::App& app) {
+  return std::make_unique<RunCommand>(app);
+}
 
 }  // namespace nmpcm::cli

@@ -15,16 +15,18 @@ class WakeupCommand final : public Command {
  public:
   explicit WakeupCommand(CLI::App& app) {
     sub = app.add_subcommand(
-        "wakeup", "Measure this machine's wake-up latency the way cyclictest does (absolute-time sleeps one "
-                  "interval apart; how late each wake-up ran): the stalls behind real-time deadline misses");
+        "wakeup",
+        "Measure this machine's wake-up latency the way cyclictest does (absolute-time sleeps one "
+        "interval apart; how late each wake-up ran): the stalls behind real-time deadline misses");
     sub->add_option("--interval-us", wk_.interval_us, "Interval between wake-ups [us]")
         ->capture_default_str()
         ->check(CLI::Range(int64_t{50}, int64_t{1000000}));
     sub->add_option("--duration", wk_.duration_s, "Measured wall time [s]")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
-    sub->add_option("--spin-us", wk_.spin_us,
-                    "Sleep until this long before each wake-up time, then busy-wait (run --spin-us)")
+    sub->add_option(
+           "--spin-us", wk_.spin_us,
+           "Sleep until this long before each wake-up time, then busy-wait (run --spin-us)")
         ->capture_default_str()
         ->check(CLI::Range(int64_t{0}, int64_t{1000000}));
     sub->add_option("--cpu", wk_.cpu, "Pin the measuring thread to this CPU (default: not pinned)");
@@ -55,6 +57,8 @@ class WakeupCommand final : public Command {
 
 }  // namespace
 
-std::unique_ptr<Command> add_wakeup_command(CLI::App& app) { return std::make_unique<WakeupCommand>(app); }
+std::unique_ptr<Command> add_wakeup_command(CLI::App& app) {
+  return std::make_unique<WakeupCommand>(app);
+}
 
 }  // namespace nmpcm::cli

@@ -32,16 +32,26 @@ void sens_impl(const Model& m, const double* x, const double* u, double dt, doub
 
 SensFn sens_for(int steps) {
   switch (steps) {
-    case 1: return &sens_impl<1>;
-    case 2: return &sens_impl<2>;
-    case 3: return &sens_impl<3>;
-    case 4: return &sens_impl<4>;
-    case 5: return &sens_impl<5>;
-    case 6: return &sens_impl<6>;
-    case 7: return &sens_impl<7>;
-    case 8: return &sens_impl<8>;
-    case 9: return &sens_impl<9>;
-    default: return nullptr;
+    case 1:
+      return &sens_impl<1>;
+    case 2:
+      return &sens_impl<2>;
+    case 3:
+      return &sens_impl<3>;
+    case 4:
+      return &sens_impl<4>;
+    case 5:
+      return &sens_impl<5>;
+    case 6:
+      return &sens_impl<6>;
+    case 7:
+      return &sens_impl<7>;
+    case 8:
+      return &sens_impl<8>;
+    case 9:
+      return &sens_impl<9>;
+    default:
+      return nullptr;
   }
 }
 
@@ -63,8 +73,10 @@ class OcpTnlp : public Ipopt::TNLP {
     for (int j = 0; j < nyN_; ++j) yNsel_.push_back(CoreOcp::output_index(s.layout, j));
     ns_ = s.num_soft;
     for (int j = 0; j < ns_; ++j) {
-      if (s.soft[j].upper < kNoBound) rows_.push_back(Row{s.soft[j].state, 1.0, s.soft[j].upper, j});
-      if (s.soft[j].lower > -kNoBound) rows_.push_back(Row{s.soft[j].state, -1.0, -s.soft[j].lower, j});
+      if (s.soft[j].upper < kNoBound)
+        rows_.push_back(Row{s.soft[j].state, 1.0, s.soft[j].upper, j});
+      if (s.soft[j].lower > -kNoBound)
+        rows_.push_back(Row{s.soft[j].state, -1.0, -s.soft[j].lower, j});
     }
     n_ = N_ * kNw + kNx + ns_;
     m_ = N_ * kNx + N_ * static_cast<int>(rows_.size());
@@ -180,7 +192,8 @@ class OcpTnlp : public Ipopt::TNLP {
     }
     int r = N_ * kNx;
     for (int k = 1; k <= N_; ++k) {
-      for (const Row& row : rows_) g[r++] = row.sign * x[x_index(k) + row.state] - x[s_index(row.slack)];
+      for (const Row& row : rows_)
+        g[r++] = row.sign * x[x_index(k) + row.state] - x[s_index(row.slack)];
     }
     return true;
   }
@@ -374,11 +387,21 @@ IpoptNmpc::IpoptNmpc(const IpoptNmpcSettings& s) : impl_(std::make_unique<Impl>(
 
 IpoptNmpc::~IpoptNmpc() = default;
 
-void IpoptNmpc::reset() { impl_->have_solution = false; }
-const IpoptNmpcSettings& IpoptNmpc::settings() const { return impl_->s; }
-const double* IpoptNmpc::states() const { return impl_->xs.data(); }
-const double* IpoptNmpc::inputs() const { return impl_->us.data(); }
-const double* IpoptNmpc::slacks() const { return impl_->sl.data(); }
+void IpoptNmpc::reset() {
+  impl_->have_solution = false;
+}
+const IpoptNmpcSettings& IpoptNmpc::settings() const {
+  return impl_->s;
+}
+const double* IpoptNmpc::states() const {
+  return impl_->xs.data();
+}
+const double* IpoptNmpc::inputs() const {
+  return impl_->us.data();
+}
+const double* IpoptNmpc::slacks() const {
+  return impl_->sl.data();
+}
 
 bool IpoptNmpc::solve(const double x0[12], const double* yref, const double* yN, double u0[4],
                       IpoptNmpcStats* stats) {
@@ -394,11 +417,15 @@ bool IpoptNmpc::solve(const double x0[12], const double* yref, const double* yN,
   if (m.s.warm_start && m.have_solution) {
     for (int k = 0; k < N; ++k) {
       const int src = std::min(k + 1, N - 1);
-      for (int i = 0; i < kNx; ++i) w[static_cast<size_t>(nlp.x_index(k) + i)] = m.xs[static_cast<size_t>((k + 1) * kNx + i)];
-      for (int a = 0; a < kNu; ++a) w[static_cast<size_t>(nlp.u_index(k) + a)] = m.us[static_cast<size_t>(src * kNu + a)];
+      for (int i = 0; i < kNx; ++i)
+        w[static_cast<size_t>(nlp.x_index(k) + i)] = m.xs[static_cast<size_t>((k + 1) * kNx + i)];
+      for (int a = 0; a < kNu; ++a)
+        w[static_cast<size_t>(nlp.u_index(k) + a)] = m.us[static_cast<size_t>(src * kNu + a)];
     }
-    for (int i = 0; i < kNx; ++i) w[static_cast<size_t>(nlp.x_index(N) + i)] = m.xs[static_cast<size_t>(N * kNx + i)];
-    for (int j = 0; j < m.s.num_soft; ++j) w[static_cast<size_t>(nlp.s_index(j))] = m.sl[static_cast<size_t>(j)];
+    for (int i = 0; i < kNx; ++i)
+      w[static_cast<size_t>(nlp.x_index(N) + i)] = m.xs[static_cast<size_t>(N * kNx + i)];
+    for (int j = 0; j < m.s.num_soft; ++j)
+      w[static_cast<size_t>(nlp.s_index(j))] = m.sl[static_cast<size_t>(j)];
   } else {
     for (int k = 0; k <= N; ++k)
       for (int i = 0; i < kNx; ++i) w[static_cast<size_t>(nlp.x_index(k) + i)] = x0[i];
@@ -420,16 +447,20 @@ bool IpoptNmpc::solve(const double x0[12], const double* yref, const double* yN,
   for (double v : sol) finite = finite && std::isfinite(v);
   if (ok && finite) {
     for (int k = 0; k <= N; ++k)
-      for (int i = 0; i < kNx; ++i) m.xs[static_cast<size_t>(k * kNx + i)] = sol[static_cast<size_t>(nlp.x_index(k) + i)];
+      for (int i = 0; i < kNx; ++i)
+        m.xs[static_cast<size_t>(k * kNx + i)] = sol[static_cast<size_t>(nlp.x_index(k) + i)];
     for (int k = 0; k < N; ++k)
-      for (int a = 0; a < kNu; ++a) m.us[static_cast<size_t>(k * kNu + a)] = sol[static_cast<size_t>(nlp.u_index(k) + a)];
-    for (int j = 0; j < m.s.num_soft; ++j) m.sl[static_cast<size_t>(j)] = sol[static_cast<size_t>(nlp.s_index(j))];
+      for (int a = 0; a < kNu; ++a)
+        m.us[static_cast<size_t>(k * kNu + a)] = sol[static_cast<size_t>(nlp.u_index(k) + a)];
+    for (int j = 0; j < m.s.num_soft; ++j)
+      m.sl[static_cast<size_t>(j)] = sol[static_cast<size_t>(nlp.s_index(j))];
     m.have_solution = true;
     for (int a = 0; a < kNu; ++a) u0[a] = std::clamp(m.us[static_cast<size_t>(a)], lo[a], hi[a]);
   } else {
     m.have_solution = false;
     for (int a = 0; a < kNu; ++a) {
-      const double v = finite ? sol[static_cast<size_t>(nlp.u_index(0) + a)] : (a == 0 ? model.hover_thrust_N() : 0.0);
+      const double v = finite ? sol[static_cast<size_t>(nlp.u_index(0) + a)]
+                              : (a == 0 ? model.hover_thrust_N() : 0.0);
       u0[a] = std::clamp(std::isfinite(v) ? v : 0.0, lo[a], hi[a]);
     }
   }

@@ -150,9 +150,12 @@ Tracking compute_tracking(const std::vector<TrackSample>& s, const InputBounds& 
 
 const char* metric_set_name(MetricSet set) {
   switch (set) {
-    case MetricSet::kStep: return "step";
-    case MetricSet::kTrajectory: return "trajectory";
-    case MetricSet::kAttitude: return "attitude";
+    case MetricSet::kStep:
+      return "step";
+    case MetricSet::kTrajectory:
+      return "trajectory";
+    case MetricSet::kAttitude:
+      return "attitude";
   }
   return "?";
 }
@@ -208,7 +211,8 @@ ErrorStats error_stats(const std::vector<double>& e) {
   return st;
 }
 
-Scoring compute_scoring(const std::vector<TrackSample>& s, const WindowRequest& w, const InputModel& model) {
+Scoring compute_scoring(const std::vector<TrackSample>& s, const WindowRequest& w,
+                        const InputModel& model) {
   Scoring sc;
   sc.set = classify_reference(s);
   if (std::isfinite(w.start_s)) {
@@ -262,7 +266,8 @@ Scoring compute_scoring(const std::vector<TrackSample>& s, const WindowRequest& 
       dt = s[i].t_s - s[i - 1].t_s;
     for (size_t k = 0; k < 4; ++k) sc.effort[k] += std::fabs(s[i].u[k] - model.hover[k]) * dt;
     const double* u = s[i].u;
-    if (u[0] <= model.bounds.u1_min_N + tol || u[0] >= model.bounds.u1_max_N - tol) ++sc.bound_ticks[0];
+    if (u[0] <= model.bounds.u1_min_N + tol || u[0] >= model.bounds.u1_max_N - tol)
+      ++sc.bound_ticks[0];
     for (size_t k = 1; k < 4; ++k)
       if (std::fabs(u[k]) >= model.bounds.torque_max_Nm - tol) ++sc.bound_ticks[k];
   }

@@ -3,14 +3,14 @@
 #include <sys/wait.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <initializer_list>
 #include <map>
-#include <thread>
-#include <cstdio>
 #include <sstream>
+#include <thread>
 
 #include "nmpcm/rig/report.hpp"
 
@@ -31,7 +31,9 @@ const nlohmann::json* find(const std::vector<nlohmann::json>& rs, const std::str
   return nullptr;
 }
 
-double num(const nlohmann::json& v) { return v.is_number() ? v.get<double>() : NAN; }
+double num(const nlohmann::json& v) {
+  return v.is_number() ? v.get<double>() : NAN;
+}
 
 // A markdown table's header row and separator.
 void header(std::ostringstream& o, std::initializer_list<const char*> columns) {
@@ -54,64 +56,82 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
     const auto& r0 = rs.front();
     o << "Lockstep on the " << r0.value("mcu", std::string("?")) << " MCU, delay "
       << r0.value("delay", std::string("?")) << ", seed " << r0["seed"].dump() << ", source "
-      << r0.value("source_version", std::string("?")) << ", firmware " << r0.value("firmware_build_id", std::string("?"))
-      << ".\n";
+      << r0.value("source_version", std::string("?")) << ", firmware "
+      << r0.value("firmware_build_id", std::string("?")) << ".\n";
   }
   o << "\nTracking figures are on the position error norm |p - p_ref| of the step "
-       "(definitions: host/metrics/include/nmpcm/metrics/metrics.hpp and docs/rig.md); settling in the 5 % band. "
-       "Solve time: what the MCU reports from its cycle counter (emulated MCU: the host's steady clock), "
-       "or the host's wall time for nmpc-ipopt. Wall-clock figures (emulated solve times, x real time) "
+       "(definitions: host/metrics/include/nmpcm/metrics/metrics.hpp and docs/rig.md); settling in "
+       "the 5 % band. "
+       "Solve time: what the MCU reports from its cycle counter (emulated MCU: the host's steady "
+       "clock), "
+       "or the host's wall time for nmpc-ipopt. Wall-clock figures (emulated solve times, x real "
+       "time) "
        "depend on the host and its load (this one: "
     << std::thread::hardware_concurrency() << " hardware threads).\n\n";
 
-  header(o, {"controller", "settling 5 % [s]", "overshoot [%]", "U1 max [N]", "U2 max [N m]", "U3 max [N m]",
-             "U4 max [N m]", "ITAE", "IAE", "ISE", "ITSE", "final error [m]", "solve p50 / p99 / max [us]",
-             "QP it. max", "bound violations", "x real time"});
+  header(o, {"controller", "settling 5 % [s]", "overshoot [%]", "U1 max [N]", "U2 max [N m]",
+             "U3 max [N m]", "U4 max [N m]", "ITAE", "IAE", "ISE", "ITSE", "final error [m]",
+             "solve p50 / p99 / max [us]", "QP it. max", "bound violations", "x real time"});
   for (const auto& r : rs) {
     const auto& t = r["tracking"];
     const auto& s = r["timing"]["solve_us"];
-    o << "| " << r.value("controller", std::string("?")) << " (ours) | " << f(t["settling_time_s"], "%.2f") << " | "
-      << f(t["overshoot_pct"], "%.1f") << " | " << f(t["u_max"][0], "%.2f") << " | " << f(t["u_max"][1], "%.3f")
-      << " | " << f(t["u_max"][2], "%.3f") << " | " << f(t["u_max"][3], "%.4f") << " | " << f(t["itae"], "%.1f")
-      << " | " << f(t["iae"], "%.2f") << " | " << f(t["ise"], "%.1f") << " | " << f(t["itse"], "%.1f") << " | "
-      << f(t["final_error_m"], "%.3f") << " | " << f(s["p50"], "%.0f") << " / " << f(s["p99"], "%.0f") << " / "
-      << f(s["max"], "%.0f") << " | " << f(r["timing"]["qp_iterations"]["max"], "%.0f") << " | "
-      << r["constraints"]["input_violations"].dump() << " | " << f(r["realtime_factor"], "%.1f") << " |\n";
+    o << "| " << r.value("controller", std::string("?")) << " (ours) | "
+      << f(t["settling_time_s"], "%.2f") << " | " << f(t["overshoot_pct"], "%.1f") << " | "
+      << f(t["u_max"][0], "%.2f") << " | " << f(t["u_max"][1], "%.3f") << " | "
+      << f(t["u_max"][2], "%.3f") << " | " << f(t["u_max"][3], "%.4f") << " | "
+      << f(t["itae"], "%.1f") << " | " << f(t["iae"], "%.2f") << " | " << f(t["ise"], "%.1f")
+      << " | " << f(t["itse"], "%.1f") << " | " << f(t["final_error_m"], "%.3f") << " | "
+      << f(s["p50"], "%.0f") << " / " << f(s["p99"], "%.0f") << " / " << f(s["max"], "%.0f")
+      << " | " << f(r["timing"]["qp_iterations"]["max"], "%.0f") << " | "
+      << r["constraints"]["input_violations"].dump() << " | " << f(r["realtime_factor"], "%.1f")
+      << " |\n";
   }
-  o << "| NMPCM = nmpc-pid (paper) | 8.6 | 23.5 | | | | | 14.7 | 9.45 | 29.6 | 26.4 | | 5600 (N = 10, Teensy 4.1) | | | |\n";
+  o << "| NMPCM = nmpc-pid (paper) | 8.6 | 23.5 | | | | | 14.7 | 9.45 | 29.6 | 26.4 | | 5600 (N = "
+       "10, Teensy 4.1) | | | |\n";
   o << "| cascaded PID (paper) | 14.1 | 25.2 | | | | | | | 75.4 | | | | | | |\n";
-  o << "| CasADi/IPOPT NMPC (paper) | 16.6 | 90.6 | | | | | | | | | | ~33000 (about 30 Hz) | | | |\n";
-  o << "\nThe paper's rows are from arXiv 2507.21259 (Table II and the text); its integrals may be taken on "
-       "another error signal than our norm, so compare ratios between controllers rather than absolute values.\n";
+  o << "| CasADi/IPOPT NMPC (paper) | 16.6 | 90.6 | | | | | | | | | | ~33000 (about 30 Hz) | | | "
+       "|\n";
+  o << "\nThe paper's rows are from arXiv 2507.21259 (Table II and the text); its integrals may be "
+       "taken on "
+       "another error signal than our norm, so compare ratios between controllers rather than "
+       "absolute values.\n";
 
   // Figures for every reference, over each run's scoring window (docs/rig.md, "Metrics").
-  o << "\n## Every reference: the scoring window\n\nPosition error norm over the scoring window, yaw error on the "
-       "circle (roll and pitch too for attitude references); control effort int |U - U_hover| dt and ticks at an "
+  o << "\n## Every reference: the scoring window\n\nPosition error norm over the scoring window, "
+       "yaw error on the "
+       "circle (roll and pitch too for attitude references); control effort int |U - U_hover| dt "
+       "and ticks at an "
        "input bound over every armed tick (U_hover = m g).\n\n";
-  header(o, {"controller", "metric set", "window [s]", "RMSE [m]", "p95 [m]", "max [m]", "final [m]",
-             "RMSE x / y / z [m]", "RMSE roll / pitch / yaw [rad]", "yaw max [rad]", "effort U1 [N s]",
-             "effort U2 / U3 / U4 [N m s]", "ticks at a bound U1 / U2 / U3 / U4"});
+  header(o,
+         {"controller", "metric set", "window [s]", "RMSE [m]", "p95 [m]", "max [m]", "final [m]",
+          "RMSE x / y / z [m]", "RMSE roll / pitch / yaw [rad]", "yaw max [rad]", "effort U1 [N s]",
+          "effort U2 / U3 / U4 [N m s]", "ticks at a bound U1 / U2 / U3 / U4"});
   for (const auto& r : rs) {
     const auto& t = r["tracking"];
     const auto& a = t["axes"];
     const auto& e = r["effort"];
     const auto& b = r["input_bound_ticks"];
     const nlohmann::json& att = r["attitude"];
-    auto att_rmse = [&](const char* k) { return att.is_object() ? f(att[k]["rmse_rad"], "%.4f") : std::string("-"); };
-    o << "| " << r.value("controller", std::string("?")) << " | " << r.value("metric_set", std::string("?"))
-      << " | " << f(r["scoring"]["start_s"], "%.2f") << " - " << f(r["scoring"]["end_s"], "%.2f") << " | "
-      << f(t["rmse_m"], "%.4f") << " | " << f(t["p95_m"], "%.4f") << " | " << f(t["max_m"], "%.4f") << " | "
-      << f(t["final_m"], "%.4f") << " | " << f(a["x"]["rmse_m"], "%.4f") << " / " << f(a["y"]["rmse_m"], "%.4f")
-      << " / " << f(a["z"]["rmse_m"], "%.4f") << " | " << att_rmse("roll") << " / " << att_rmse("pitch") << " / "
-      << f(r["yaw"]["rmse_rad"], "%.4f") << " | " << f(r["yaw"]["max_rad"], "%.4f") << " | " << f(e["u1"], "%.2f")
-      << " | " << f(e["u2"], "%.4f") << " / " << f(e["u3"], "%.4f") << " / " << f(e["u4"], "%.4f") << " | "
-      << b["u1"].dump() << " / " << b["u2"].dump() << " / " << b["u3"].dump() << " / " << b["u4"].dump() << " |\n";
+    auto att_rmse = [&](const char* k) {
+      return att.is_object() ? f(att[k]["rmse_rad"], "%.4f") : std::string("-");
+    };
+    o << "| " << r.value("controller", std::string("?")) << " | "
+      << r.value("metric_set", std::string("?")) << " | " << f(r["scoring"]["start_s"], "%.2f")
+      << " - " << f(r["scoring"]["end_s"], "%.2f") << " | " << f(t["rmse_m"], "%.4f") << " | "
+      << f(t["p95_m"], "%.4f") << " | " << f(t["max_m"], "%.4f") << " | " << f(t["final_m"], "%.4f")
+      << " | " << f(a["x"]["rmse_m"], "%.4f") << " / " << f(a["y"]["rmse_m"], "%.4f") << " / "
+      << f(a["z"]["rmse_m"], "%.4f") << " | " << att_rmse("roll") << " / " << att_rmse("pitch")
+      << " / " << f(r["yaw"]["rmse_rad"], "%.4f") << " | " << f(r["yaw"]["max_rad"], "%.4f")
+      << " | " << f(e["u1"], "%.2f") << " | " << f(e["u2"], "%.4f") << " / " << f(e["u3"], "%.4f")
+      << " / " << f(e["u4"], "%.4f") << " | " << b["u1"].dump() << " / " << b["u2"].dump() << " / "
+      << b["u3"].dump() << " / " << b["u4"].dump() << " |\n";
   }
 
   // The goals of the rig issue, checked.
   o << "\n## Goals (lockstep, zero delay)\n\n| goal | ours | met |\n|---|---|---|\n";
   auto row = [&](const std::string& goal, const std::string& ours, bool have, bool met) {
-    o << "| " << goal << " | " << ours << " | " << (have ? (met ? "yes" : "**no**") : "not run") << " |\n";
+    o << "| " << goal << " | " << ours << " | " << (have ? (met ? "yes" : "**no**") : "not run")
+      << " |\n";
   };
   const nlohmann::json* pid = find(rs, "pid");
   const nlohmann::json* npid = find(rs, "nmpc-pid");
@@ -129,16 +149,19 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
                           Goal{pid, "pid RMSE <= 10 cm on figure8", 0.10},
                           Goal{npid, "nmpc-pid RMSE <= 10 cm on figure8", 0.10}}) {
       const double rmse = g.run ? num((*g.run)["rmse_m"]) : NAN;
-      row(g.text, g.run ? f((*g.run)["rmse_m"], "%.3f m") : "-", g.run != nullptr, rmse <= g.max_rmse_m);
+      row(g.text, g.run ? f((*g.run)["rmse_m"], "%.3f m") : "-", g.run != nullptr,
+          rmse <= g.max_rmse_m);
     }
   }
   if (!step) {
     // Settling, overshoot and ISE are figures of a step.
   } else if (full) {
     const double st = num((*full)["tracking"]["settling_time_s"]);
-    row("nmpc-full settling <= 5 s", f((*full)["tracking"]["settling_time_s"], "%.2f s"), true, st <= 5.0);
+    row("nmpc-full settling <= 5 s", f((*full)["tracking"]["settling_time_s"], "%.2f s"), true,
+        st <= 5.0);
     const double os = num((*full)["tracking"]["overshoot_pct"]);
-    row("nmpc-full overshoot <= 5 %", f((*full)["tracking"]["overshoot_pct"], "%.1f %%"), true, os <= 5.0);
+    row("nmpc-full overshoot <= 5 %", f((*full)["tracking"]["overshoot_pct"], "%.1f %%"), true,
+        os <= 5.0);
   } else {
     row("nmpc-full settling <= 5 s", "-", false, false);
   }
@@ -152,14 +175,17 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
     const double ratio = num((*npid)["tracking"]["ise"]) / num((*pid)["tracking"]["ise"]);
     char b[64];
     std::snprintf(b, sizeof(b), "ISE ratio %.2f", ratio);
-    row("nmpc-pid ISE / PID ISE <= 29.6 / 75.4 = 0.39 (the paper's NMPCM vs its PID)", b, true, ratio <= 29.6 / 75.4);
+    row("nmpc-pid ISE / PID ISE <= 29.6 / 75.4 = 0.39 (the paper's NMPCM vs its PID)", b, true,
+        ratio <= 29.6 / 75.4);
   }
   int violations = 0;
   for (const auto& r : rs) violations += r["constraints"]["input_violations"].get<int>();
-  row("no input-bound violations", std::to_string(violations) + " violating ticks", !rs.empty(), violations == 0);
+  row("no input-bound violations", std::to_string(violations) + " violating ticks", !rs.empty(),
+      violations == 0);
   if (npid) {
     const double rt = num((*npid)["realtime_factor"]);
-    row("lockstep >= 20x real time (nmpc-pid, N = 10)", f((*npid)["realtime_factor"], "%.1fx"), true, rt >= 20.0);
+    row("lockstep >= 20x real time (nmpc-pid, N = 10)", f((*npid)["realtime_factor"], "%.1fx"),
+        true, rt >= 20.0);
   }
   if (pid && scenario == "paper-step") {
     // The least ISE of the paper step under the input bounds (nominal model), from
@@ -167,10 +193,12 @@ std::string comparison_markdown(const std::vector<nlohmann::json>& rs, const std
     constexpr double kLeastIse = 98.7;
     char r[32];
     std::snprintf(r, sizeof(r), "%.2f", kLeastIse / num((*pid)["tracking"]["ise"]));
-    o << "\nThe two ISE goals are below what any controller can reach on this step: the least ISE under the "
+    o << "\nThe two ISE goals are below what any controller can reach on this step: the least ISE "
+         "under the "
          "input bounds is "
       << kLeastIse << " on the nominal model (" << r
-      << " x our PID's; `IpoptNmpcTest.MinimumIseOfThePaperStepBoundsTheFullStateNmpc`, docs/controller.md, "
+      << " x our PID's; `IpoptNmpcTest.MinimumIseOfThePaperStepBoundsTheFullStateNmpc`, "
+         "docs/controller.md, "
          "\"Full-state weights\").\n";
   }
   return o.str();
@@ -194,11 +222,14 @@ std::string shell_quote(const std::string& s) {
 }
 
 // The figures the script draws, in order (file, title).
-const char* const kFigures[][2] = {
-    {"position.png", "Position and reference per axis"}, {"attitude.png", "Attitude and references"},
-    {"inputs.png", "Inputs with their bounds"},          {"rotors.png", "Rotor commands"},
-    {"solve_time.png", "Solve time"},                    {"qp_iterations.png", "QP iterations"},
-    {"latency.png", "Latency"},                          {"link.png", "Link counters"}};
+const char* const kFigures[][2] = {{"position.png", "Position and reference per axis"},
+                                   {"attitude.png", "Attitude and references"},
+                                   {"inputs.png", "Inputs with their bounds"},
+                                   {"rotors.png", "Rotor commands"},
+                                   {"solve_time.png", "Solve time"},
+                                   {"qp_iterations.png", "QP iterations"},
+                                   {"latency.png", "Latency"},
+                                   {"link.png", "Link counters"}};
 
 }  // namespace
 
@@ -227,17 +258,20 @@ std::vector<std::string> make_report(const std::vector<std::string>& runs, const
   }
   const char* env = std::getenv("NMPCM_REPORT_SCRIPT");
   const std::string script = env && *env ? env : NMPCM_REPORT_SCRIPT;
-  if (!fs::exists(script)) throw LogError("report: plot script " + script + " not found (set NMPCM_REPORT_SCRIPT)");
-  if (!fs::exists("/usr/bin/python3")) throw LogError("report: /usr/bin/python3 not found (apt-get install python3-matplotlib)");
-  const std::string cmd = "/usr/bin/python3 " + shell_quote(script) + " --out " + shell_quote(out) + args +
-                          " > " + shell_quote(out + "/plot.log") + " 2>&1";
+  if (!fs::exists(script))
+    throw LogError("report: plot script " + script + " not found (set NMPCM_REPORT_SCRIPT)");
+  if (!fs::exists("/usr/bin/python3"))
+    throw LogError("report: /usr/bin/python3 not found (apt-get install python3-matplotlib)");
+  const std::string cmd = "/usr/bin/python3 " + shell_quote(script) + " --out " + shell_quote(out) +
+                          args + " > " + shell_quote(out + "/plot.log") + " 2>&1";
   const int rc = std::system(cmd.c_str());
   if (rc != 0) {
     std::ifstream lf(out + "/plot.log");
     std::string tail, line;
     while (std::getline(lf, line)) tail = line;
-    throw LogError("report: the plot script failed (exit " + std::to_string(WIFEXITED(rc) ? WEXITSTATUS(rc) : rc) +
-                   "): " + tail + " (full output in " + out + "/plot.log; needs python3-matplotlib)");
+    throw LogError("report: the plot script failed (exit " +
+                   std::to_string(WIFEXITED(rc) ? WEXITSTATUS(rc) : rc) + "): " + tail +
+                   " (full output in " + out + "/plot.log; needs python3-matplotlib)");
   }
   for (const auto& f : kFigures) files.push_back(out + "/" + f[0]);
   files.push_back(out + "/report.html");
@@ -252,7 +286,8 @@ std::vector<std::string> make_report(const std::vector<std::string>& runs, const
     // One level down: each run is a section of this page.
     std::string demoted;
     std::istringstream in(section);
-    for (std::string line; std::getline(in, line);) demoted += (line.rfind("#", 0) == 0 ? "#" : "") + line + "\n";
+    for (std::string line; std::getline(in, line);)
+      demoted += (line.rfind("#", 0) == 0 ? "#" : "") + line + "\n";
     md << demoted << "\n";
   }
   std::ofstream f(out + "/report.md");

@@ -26,8 +26,8 @@ class InProcessMcu final : public link::Transport {
     return n;
   }
   std::string describe() const override {
-    return std::string("emulated (in-process EmulatedMcu, ") + (virtual_cycles_ ? "virtual" : "steady-clock") +
-           " solve timing)";
+    return std::string("emulated (in-process EmulatedMcu, ") +
+           (virtual_cycles_ ? "virtual" : "steady-clock") + " solve timing)";
   }
   void set_mcu_time_us(uint64_t t_us) override { mcu_.set_time_us(t_us); }
   bool has_virtual_clock() const override { return true; }
@@ -51,7 +51,8 @@ std::unique_ptr<link::Transport> make_in_process_mcu(uint32_t boot_counter, bool
   return std::make_unique<InProcessMcu>(boot_counter, virtual_cycles);
 }
 
-std::unique_ptr<link::Transport> open_rig_transport(const std::string& spec, const link::LinkOptions& options,
+std::unique_ptr<link::Transport> open_rig_transport(const std::string& spec,
+                                                    const link::LinkOptions& options,
                                                     bool virtual_cycles) {
   // The rig's own adapter for "emulated": it owns the choice of cycle source.
   if (spec == "emulated") return make_in_process_mcu(options.boot_counter, virtual_cycles);

@@ -39,8 +39,8 @@ class Client {
     while (!done) {
       const auto now = Clock::now();
       if (now >= deadline) return false;
-      const size_t n =
-          t_.read(rx_, sizeof(rx_), std::chrono::duration_cast<std::chrono::microseconds>(deadline - now));
+      const size_t n = t_.read(
+          rx_, sizeof(rx_), std::chrono::duration_cast<std::chrono::microseconds>(deadline - now));
       if (n == 0) {
         if (t_.has_virtual_clock()) return false;  // in-process: nothing now is nothing ever
         continue;
@@ -82,7 +82,8 @@ class FailsafeTrials {
 
  private:
   [[noreturn]] void fail(int trial, const std::string& what) const {
-    throw SessionError("failsafe-latency: trial " + std::to_string(trial) + " on " + r_.describe + ": " + what);
+    throw SessionError("failsafe-latency: trial " + std::to_string(trial) + " on " + r_.describe +
+                       ": " + what);
   }
   void advance(int64_t us);
   void configure(int trial, uint8_t arm);
@@ -130,7 +131,8 @@ void FailsafeTrials::handshake() {
     }
     if (tries >= 3) fail(0, "no HelloAck");
   }
-  if (ack.schema_hash != proto::kSchemaHash) fail(0, "the firmware's schema hash differs from the rig's");
+  if (ack.schema_hash != proto::kSchemaHash)
+    fail(0, "the firmware's schema hash differs from the rig's");
 }
 
 void FailsafeTrials::configure(int trial, uint8_t arm) {
@@ -148,7 +150,9 @@ void FailsafeTrials::configure(int trial, uint8_t arm) {
       })) {
     fail(trial, "no ConfigAck");
   }
-  if (!ca.accepted) fail(trial, "Config (arm = " + std::to_string(arm) + ") refused, reason " + std::to_string(ca.reason));
+  if (!ca.accepted)
+    fail(trial,
+         "Config (arm = " + std::to_string(arm) + ") refused, reason " + std::to_string(ca.reason));
 }
 
 void FailsafeTrials::exchange(int trial, bool valid, proto::MotorCommand* mc) {
@@ -166,18 +170,21 @@ void FailsafeTrials::exchange(int trial, bool valid, proto::MotorCommand* mc) {
   if (!c_.wait([&](const proto::FrameView& f) {
         return proto::decode_payload(f, mc) && mc->sensor_seq == sf.sensor_seq;
       })) {
-    fail(trial, std::string("no MotorCommand answering a ") + (valid ? "valid SensorFrame" : "probe"));
+    fail(trial,
+         std::string("no MotorCommand answering a ") + (valid ? "valid SensorFrame" : "probe"));
   }
 }
 
-uint64_t FailsafeTrials::probe_until_safe(int trial, uint64_t last_valid_us, proto::MotorCommand* mc) {
+uint64_t FailsafeTrials::probe_until_safe(int trial, uint64_t last_valid_us,
+                                          proto::MotorCommand* mc) {
   uint64_t not_yet_rx = last_valid_us;  // the last probe answered armed (none yet)
   for (;;) {
     advance(o_.probe_us);
     ++r_.probes;
     exchange(trial, false, mc);
     const bool safe = (mc->flags & proto::kFlagFailsafe) != 0 && mc->rotor_radps[0] == 0.0f &&
-                      mc->rotor_radps[1] == 0.0f && mc->rotor_radps[2] == 0.0f && mc->rotor_radps[3] == 0.0f;
+                      mc->rotor_radps[1] == 0.0f && mc->rotor_radps[2] == 0.0f &&
+                      mc->rotor_radps[3] == 0.0f;
     if (mc->t_rx_us < last_valid_us) fail(trial, "the MCU clock went back (reset?)");
     if (safe) return not_yet_rx;
     not_yet_rx = mc->t_rx_us;
@@ -187,13 +194,16 @@ uint64_t FailsafeTrials::probe_until_safe(int trial, uint64_t last_valid_us, pro
   }
 }
 
-void FailsafeTrials::record_status(int trial, uint64_t last_valid_us, uint64_t not_yet_rx, uint64_t safe_tx) {
+void FailsafeTrials::record_status(int trial, uint64_t last_valid_us, uint64_t not_yet_rx,
+                                   uint64_t safe_tx) {
   // The firmware's own figures: the next Status (10 Hz of MCU time).
   proto::Status st{};
   bool got = false;
   for (int k = 0; !got && k < (r_.virtual_clock ? 400 : 1); ++k) {
     if (r_.virtual_clock) advance(1000);
-    got = c_.wait([&](const proto::FrameView& f) { return proto::decode_payload(f, &st) && st.failsafe != 0; });
+    got = c_.wait([&](const proto::FrameView& f) {
+      return proto::decode_payload(f, &st) && st.failsafe != 0;
+    });
   }
   if (!got) fail(trial, "no Status reporting the latched failsafe");
   if (st.failsafe != static_cast<uint8_t>(proto::FailsafeReason::kSensorTimeout)) {
@@ -205,8 +215,9 @@ void FailsafeTrials::record_status(int trial, uint64_t last_valid_us, uint64_t n
   }
   // The probes bracket the latch on the MCU's clock: a check of the reported time.
   if (st.failsafe_us <= not_yet_rx || st.failsafe_us > safe_tx) {
-    fail(trial, "Status.failsafe_us " + std::to_string(st.failsafe_us) + " outside the probes' bracket (" +
-                    std::to_string(not_yet_rx) + ", " + std::to_string(safe_tx) + "]");
+    fail(trial, "Status.failsafe_us " + std::to_string(st.failsafe_us) +
+                    " outside the probes' bracket (" + std::to_string(not_yet_rx) + ", " +
+                    std::to_string(safe_tx) + "]");
   }
   r_.latency_us.push_back(static_cast<double>(st.failsafe_us - st.last_sensor_us));
   r_.probe_safe_us.push_back(static_cast<double>(safe_tx - last_valid_us));
@@ -229,7 +240,8 @@ bool FailsafeTrials::run_trial(int trial) {
   if (!armed) {
     // The host stalled between two valid frames (the failsafe did its job): not a trial.
     if (r_.virtual_clock || r_.restarted_trials >= static_cast<uint64_t>(o_.trials)) {
-      fail(trial, "the MCU did not answer a valid frame armed (flags " + std::to_string(mc.flags) + ")");
+      fail(trial,
+           "the MCU did not answer a valid frame armed (flags " + std::to_string(mc.flags) + ")");
     }
     return false;
   }
@@ -295,26 +307,31 @@ FailsafeLatencyResult measure_failsafe_latency(const FailsafeLatencyOptions& o) 
 
 std::string failsafe_latency_text(const FailsafeLatencyResult& r, double bound_ms) {
   char b[768];
-  std::snprintf(b, sizeof(b),
-                "failsafe latency on %s (%s), %zu trials, sensor timeout %u ms, probe every %lld us%s:\n"
-                "  min %.3f ms, p50 %.3f ms, p99 %.3f ms, max %.3f ms (measured by the MCU: Status.failsafe_us - "
-                "last_sensor_us)\n"
-                "  probes (MCU clock): the last still armed at p99 %.3f / max %.3f ms, the first safe sent at p50 "
-                "%.3f / p99 %.3f / max %.3f ms\n"
-                "  p99 <= %.0f ms: %s%s%s\n",
-                r.mcu.c_str(), r.describe.c_str(), r.latency_us.size(), unsigned{r.sensor_timeout_ms},
-                static_cast<long long>(r.probe_us), r.virtual_clock ? " of virtual MCU time" : " of wall time",
-                r.min_us / 1000, r.p50_us / 1000, r.p99_us / 1000, r.max_us / 1000, r.not_yet_p99_us / 1000,
-                r.not_yet_max_us / 1000, r.probe_safe_p50_us / 1000, r.probe_safe_p99_us / 1000,
-                r.probe_safe_max_us / 1000, bound_ms,
-                r.p99_us <= bound_ms * 1000 ? "yes" : "NO",
-                r.rt.is_null() ? ""
-                               : (std::string(" (SCHED_FIFO: rig ") + (r.rt.value("sched_fifo", false) ? "yes" : "no") +
-                                  ", MCU " + (r.rt.value("mcu_sched_fifo", false) ? "yes" : "no") + ")")
-                                     .c_str(),
-                r.restarted_trials ? (" (" + std::to_string(r.restarted_trials) +
-                                      " trials redone: the host stalled past the timeout before the loss)").c_str()
-                                   : "");
+  std::snprintf(
+      b, sizeof(b),
+      "failsafe latency on %s (%s), %zu trials, sensor timeout %u ms, probe every %lld us%s:\n"
+      "  min %.3f ms, p50 %.3f ms, p99 %.3f ms, max %.3f ms (measured by the MCU: "
+      "Status.failsafe_us - "
+      "last_sensor_us)\n"
+      "  probes (MCU clock): the last still armed at p99 %.3f / max %.3f ms, the first safe sent "
+      "at p50 "
+      "%.3f / p99 %.3f / max %.3f ms\n"
+      "  p99 <= %.0f ms: %s%s%s\n",
+      r.mcu.c_str(), r.describe.c_str(), r.latency_us.size(), unsigned{r.sensor_timeout_ms},
+      static_cast<long long>(r.probe_us),
+      r.virtual_clock ? " of virtual MCU time" : " of wall time", r.min_us / 1000, r.p50_us / 1000,
+      r.p99_us / 1000, r.max_us / 1000, r.not_yet_p99_us / 1000, r.not_yet_max_us / 1000,
+      r.probe_safe_p50_us / 1000, r.probe_safe_p99_us / 1000, r.probe_safe_max_us / 1000, bound_ms,
+      r.p99_us <= bound_ms * 1000 ? "yes" : "NO",
+      r.rt.is_null()
+          ? ""
+          : (std::string(" (SCHED_FIFO: rig ") + (r.rt.value("sched_fifo", false) ? "yes" : "no") +
+             ", MCU " + (r.rt.value("mcu_sched_fifo", false) ? "yes" : "no") + ")")
+                .c_str(),
+      r.restarted_trials ? (" (" + std::to_string(r.restarted_trials) +
+                            " trials redone: the host stalled past the timeout before the loss)")
+                               .c_str()
+                         : "");
   return b;
 }
 
@@ -325,11 +342,16 @@ nlohmann::json failsafe_latency_json(const FailsafeLatencyResult& r, double boun
           {"sensor_timeout_ms", r.sensor_timeout_ms},
           {"probe_us", r.probe_us},
           {"virtual_clock", r.virtual_clock},
-          {"latency_ms", {{"min", r.min_us / 1000}, {"p50", r.p50_us / 1000}, {"p99", r.p99_us / 1000},
-                          {"max", r.max_us / 1000}}},
+          {"latency_ms",
+           {{"min", r.min_us / 1000},
+            {"p50", r.p50_us / 1000},
+            {"p99", r.p99_us / 1000},
+            {"max", r.max_us / 1000}}},
           {"not_yet_ms", {{"p99", r.not_yet_p99_us / 1000}, {"max", r.not_yet_max_us / 1000}}},
           {"probe_safe_ms",
-           {{"p50", r.probe_safe_p50_us / 1000}, {"p99", r.probe_safe_p99_us / 1000}, {"max", r.probe_safe_max_us / 1000}}},
+           {{"p50", r.probe_safe_p50_us / 1000},
+            {"p99", r.probe_safe_p99_us / 1000},
+            {"max", r.probe_safe_max_us / 1000}}},
           {"bound_ms", bound_ms},
           {"p99_within_bound", r.p99_us <= bound_ms * 1000},
           {"probes", r.probes},

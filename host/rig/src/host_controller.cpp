@@ -55,9 +55,9 @@ class IpoptController final : public HostController {
   }
 
   std::string describe() const override {
-    return "IpoptNmpc full-state, N = " + std::to_string(settings_.horizon) + ", ts = " +
-           std::to_string(settings_.ts_s) + " s, RK4 x" + std::to_string(settings_.integrator_steps) +
-           ", tol " + std::to_string(settings_.tol);
+    return "IpoptNmpc full-state, N = " + std::to_string(settings_.horizon) +
+           ", ts = " + std::to_string(settings_.ts_s) + " s, RK4 x" +
+           std::to_string(settings_.integrator_steps) + ", tol " + std::to_string(settings_.tol);
   }
 
  private:
@@ -69,7 +69,9 @@ class IpoptController final : public HostController {
 
 }  // namespace
 
-bool have_ipopt_controller() { return true; }
+bool have_ipopt_controller() {
+  return true;
+}
 
 std::unique_ptr<HostController> make_ipopt_controller(const sim::Scenario& scenario, int horizon) {
   using Nmpc = core::Nmpc<double, 40, kIntegratorSteps>;
@@ -84,6 +86,5 @@ std::unique_ptr<HostController> make_ipopt_controller(const sim::Scenario& scena
     throw SessionError(std::string("--controller nmpc-ipopt: ") + e.what());
   }
 }
-
 
 }  // namespace nmpcm::rig

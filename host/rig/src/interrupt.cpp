@@ -26,8 +26,12 @@ void install_interrupt_handlers() {
   sigaction(SIGTERM, &sa, nullptr);
 }
 
-int interrupt_signal() { return static_cast<int>(g_signal); }
+int interrupt_signal() {
+  return static_cast<int>(g_signal);
+}
 
-void request_interrupt(int sig) { g_signal = sig; }
+void request_interrupt(int sig) {
+  g_signal = sig;
+}
 
 }  // namespace nmpcm::rig

@@ -39,7 +39,8 @@ nlohmann::json histogram(const std::vector<double>& v) {
     }
   }
   std::vector<int> counts(static_cast<size_t>(std::floor(hi / w)) + 1, 0);
-  for (double x : v) ++counts[std::min(counts.size() - 1, static_cast<size_t>(std::max(0.0, x) / w))];
+  for (double x : v)
+    ++counts[std::min(counts.size() - 1, static_cast<size_t>(std::max(0.0, x) / w))];
   return {{"bin_us", w}, {"counts", counts}};
 }
 
@@ -71,9 +72,12 @@ RawLinkSplit raw_link_split(const nmpcm_lcm::timing_t& t) {
   // mcu = host + offset + drift * (host - host_tx): offset and drift as recorded at host tx.
   const double d = t.clock_drift_ppm * 1e-6;
   const double tx = static_cast<double>(t.host_tx_us);
-  const auto to_host = [&](double mcu_us) { return (mcu_us - t.clock_offset_us + d * tx) / (1.0 + d); };
+  const auto to_host = [&](double mcu_us) {
+    return (mcu_us - t.clock_offset_us + d * tx) / (1.0 + d);
+  };
   const double mcu_rx_host = to_host(static_cast<double>(t.mcu_rx_us));
-  const double mcu_tx_host = std::max(to_host(static_cast<double>(t.mcu_tx_us)), mcu_rx_host + t.mcu_solve_us);
+  const double mcu_tx_host =
+      std::max(to_host(static_cast<double>(t.mcu_tx_us)), mcu_rx_host + t.mcu_solve_us);
   RawLinkSplit r;
   r.uplink_us = mcu_rx_host - tx;
   r.downlink_us = static_cast<double>(t.host_rx_us) - mcu_tx_host;
@@ -114,12 +118,17 @@ nlohmann::json latency_report(const RunLog& log, const nlohmann::json& man) {
   }
   nlohmann::json j;
   j["rtt_us"] = pct(rtt);
-  j["latency_us"] = {{"uplink", pct(up)}, {"queue", pct(queue)}, {"solve", pct(solve)},
-                     {"downlink", pct(down)}, {"total", pct(total)}};
+  j["latency_us"] = {{"uplink", pct(up)},
+                     {"queue", pct(queue)},
+                     {"solve", pct(solve)},
+                     {"downlink", pct(down)},
+                     {"total", pct(total)}};
   j["period_jitter_us"] = realtime ? pct(jitter) : nlohmann::json(nullptr);
   j["deadline_misses"] = misses;
-  j["deadline_definition"] = "command later than one control period after its SensorFrame, or solve > period";
-  j["rt"] = man.contains("rt") ? man["rt"] : nlohmann::json({{"sched_fifo", false}, {"mlock", false}});
+  j["deadline_definition"] =
+      "command later than one control period after its SensorFrame, or solve > period";
+  j["rt"] =
+      man.contains("rt") ? man["rt"] : nlohmann::json({{"sched_fifo", false}, {"mlock", false}});
   if (man.contains("clock_sync")) j["clock_sync"] = man["clock_sync"];
   // The MCU clock as last fitted (Ping/Pong, offset and drift; the in-process MCU's is
   // known): offset at the last tick's host send time, drift, the Ping round trips
@@ -150,7 +159,8 @@ std::string latency_markdown(const nlohmann::json& r) {
       o << "| " << name << " | - | - | - |\n";
       return;
     }
-    o << "| " << name << " | " << fmt(v["p50"]) << " | " << fmt(v["p99"]) << " | " << fmt(v["max"]) << " |\n";
+    o << "| " << name << " | " << fmt(v["p50"]) << " | " << fmt(v["p99"]) << " | " << fmt(v["max"])
+      << " |\n";
   };
   const auto& l = tm["latency_us"];
   row("uplink", l["uplink"]);
@@ -163,14 +173,15 @@ std::string latency_markdown(const nlohmann::json& r) {
   if (tm.contains("clock") && tm["clock"].is_object()) {
     const auto& c = tm["clock"];
     o << "\nMCU clock (Ping/Pong fit): offset " << fmt(c["offset_us"], "%.1f") << " us, drift "
-      << fmt(c["drift_ppm"], "%.1f") << " ppm, " << fmt(c["samples"], "%.0f") << " Ping round trips, "
-      << fmt(c["clamped"], "%.0f") << " of " << fmt(c["ticks"], "%.0f") << " ticks with a link delay clamped at 0.\n";
+      << fmt(c["drift_ppm"], "%.1f") << " ppm, " << fmt(c["samples"], "%.0f")
+      << " Ping round trips, " << fmt(c["clamped"], "%.0f") << " of " << fmt(c["ticks"], "%.0f")
+      << " ticks with a link delay clamped at 0.\n";
   }
   const auto& rt = tm["rt"];
   o << "\nDeadline misses: " << fmt(tm["deadline_misses"], "%.0f")
     << " (command later than one control period after its frame, or solve > period). SCHED_FIFO: "
-    << (rt.value("sched_fifo", false) ? "yes" : "no") << ", mlockall: " << (rt.value("mlock", false) ? "yes" : "no")
-    << ".\n";
+    << (rt.value("sched_fifo", false) ? "yes" : "no")
+    << ", mlockall: " << (rt.value("mlock", false) ? "yes" : "no") << ".\n";
   for (const char* h : {"total", "solve"}) {
     const auto& hist = tm["latency_histograms"][h];
     if (!hist.is_object()) continue;
@@ -180,8 +191,8 @@ std::string latency_markdown(const nlohmann::json& r) {
     o << "\nHistogram of " << h << " latency [us] (bin " << fmt(hist["bin_us"]) << " us):\n\n```\n";
     for (size_t i = 0; i < counts.size(); ++i) {
       char b[64];
-      std::snprintf(b, sizeof(b), "%8.0f-%-8.0f %6d ", static_cast<double>(i) * w, static_cast<double>(i + 1) * w,
-                    counts[i]);
+      std::snprintf(b, sizeof(b), "%8.0f-%-8.0f %6d ", static_cast<double>(i) * w,
+                    static_cast<double>(i + 1) * w, counts[i]);
       o << b << std::string(static_cast<size_t>(counts[i] * 50 / top), '#') << "\n";
     }
     o << "```\n";

@@ -57,7 +57,8 @@ void ResetWatch::on_status(const proto::Status& s) {
 void ResetWatch::on_command(const proto::MotorCommand& m) {
   // An MCU that was armed answering unarmed without a failsafe, or whose clock went
   // back, has rebooted (a reset loses the arming; only a Config disarms otherwise).
-  if (armed_expected && (m.flags & proto::kFlagArmed) == 0 && (m.flags & proto::kFlagFailsafe) == 0) {
+  if (armed_expected && (m.flags & proto::kFlagArmed) == 0 &&
+      (m.flags & proto::kFlagFailsafe) == 0) {
     by_command = true;
   }
   if (armed_expected && have_cmd_rx && m.t_rx_us < last_cmd_rx_us) {
@@ -79,8 +80,9 @@ void ResetWatch::armed() {
 
 void LinkSupervisor::open(uint64_t seed, bool realtime) {
   try {
-    transport_ = opt_.transport_factory ? opt_.transport_factory()
-                                        : open_rig_transport(opt_.mcu, opt_.link, opt_.virtual_cycles);
+    transport_ = opt_.transport_factory
+                     ? opt_.transport_factory()
+                     : open_rig_transport(opt_.mcu, opt_.link, opt_.virtual_cycles);
   } catch (const link::LinkError& e) {
     throw SessionError(std::string("link: ") + e.what());
   }
@@ -92,11 +94,13 @@ void LinkSupervisor::open(uint64_t seed, bool realtime) {
   hello_nonce_base_ = static_cast<uint32_t>(seed * 2654435761u + 1u);
 }
 
-void LinkSupervisor::start(Clock::time_point wall_start, uint16_t sensor_timeout_ms, int64_t period_us) {
+void LinkSupervisor::start(Clock::time_point wall_start, uint16_t sensor_timeout_ms,
+                           int64_t period_us) {
   period_us_ = period_us;
   tick_wait_ = opt_.command_timeout;
   if (!virtual_clock() && sensor_timeout_ms > 0) {
-    tick_wait_ = std::min(tick_wait_, std::chrono::milliseconds(sensor_timeout_ms / (opt_.resend_limit + 2)));
+    tick_wait_ = std::min(tick_wait_,
+                          std::chrono::milliseconds(sensor_timeout_ms / (opt_.resend_limit + 2)));
   }
   host_clock_ = HostClock(wall_start);
   account_ = std::make_unique<LatencyAccount>(virtual_clock());
@@ -208,7 +212,8 @@ void LinkSupervisor::on_pong(const proto::Pong& m) {
     rt_loop_->on_pong(m);
     return;
   }
-  link::PingSample ps{m.host_tx_us, m.mcu_rx_us, m.mcu_tx_us, static_cast<uint64_t>(host_clock_.now_us())};
+  link::PingSample ps{m.host_tx_us, m.mcu_rx_us, m.mcu_tx_us,
+                      static_cast<uint64_t>(host_clock_.now_us())};
   if (account_) {
     account_->add_pong(ps);
     if (!account_->rtts_us().empty()) last_rtt_us_ = account_->rtts_us().back();
@@ -224,7 +229,8 @@ void LinkSupervisor::ping_once(uint32_t id) {
   try {
     // A lost Ping is a lost clock sample, nothing more: no long wait (the MCU's sensor
     // timeout runs meanwhile on a byte link).
-    if (!pump_until([&] { return last_pong_id_ == id; }, std::min(opt_.command_timeout, kPingWait))) ++timeouts_;
+    if (!pump_until([&] { return last_pong_id_ == id; }, std::min(opt_.command_timeout, kPingWait)))
+      ++timeouts_;
   } catch (const link::LinkError& e) {
     throw SessionError(std::string("ping: link: ") + e.what());
   }
@@ -251,18 +257,22 @@ void LinkSupervisor::handshake(const std::string& what) {
     send(hello);  // a lost Hello/HelloAck is resent (timeout policy's K)
     if (!await_answer([&] { return have_hello_ack_ && hello_ack_.host_nonce == hello.host_nonce; },
                       opt_.command_timeout)) {
-      throw SessionError(what + ": no HelloAck from the MCU (" + transport_->describe() + ") within " +
-                         std::to_string(opt_.command_timeout.count()) + " ms (" +
-                         std::to_string(opt_.resend_limit + 1) + " tries); is the firmware running and speaking "
-                         "protocol v" + std::to_string(int{proto::kProtocolVersion}) + "?");
+      throw SessionError(what + ": no HelloAck from the MCU (" + transport_->describe() +
+                         ") within " + std::to_string(opt_.command_timeout.count()) + " ms (" +
+                         std::to_string(opt_.resend_limit + 1) +
+                         " tries); is the firmware running and speaking "
+                         "protocol v" +
+                         std::to_string(int{proto::kProtocolVersion}) + "?");
     }
   } catch (const link::LinkError& e) {
     throw SessionError(what + ": link: " + e.what());
   }
-  if (hello_ack_.schema_hash != proto::kSchemaHash || hello_ack_.protocol_version != proto::kProtocolVersion) {
-    throw SessionError(what + ": firmware schema hash " + hex32(hello_ack_.schema_hash) + " (protocol v" +
-                       std::to_string(int{hello_ack_.protocol_version}) + ") differs from the rig's " +
-                       hex32(proto::kSchemaHash) + " (protocol v" + std::to_string(int{proto::kProtocolVersion}) +
+  if (hello_ack_.schema_hash != proto::kSchemaHash ||
+      hello_ack_.protocol_version != proto::kProtocolVersion) {
+    throw SessionError(what + ": firmware schema hash " + hex32(hello_ack_.schema_hash) +
+                       " (protocol v" + std::to_string(int{hello_ack_.protocol_version}) +
+                       ") differs from the rig's " + hex32(proto::kSchemaHash) + " (protocol v" +
+                       std::to_string(int{proto::kProtocolVersion}) +
                        "): rebuild the firmware and the rig from the same messages.def");
   }
 }
@@ -284,16 +294,17 @@ void LinkSupervisor::rearm(const std::string& what) {
     send(cfg_);  // a lost Config/ConfigAck is resent (same bytes)
     if (!await_answer([&] { return have_config_ack_ && config_ack_.config_id == cfg_.config_id; },
                       opt_.command_timeout)) {
-      throw SessionError(what + ": no ConfigAck from the MCU (" + transport_->describe() + ") within " +
-                         std::to_string(opt_.command_timeout.count()) + " ms (" +
+      throw SessionError(what + ": no ConfigAck from the MCU (" + transport_->describe() +
+                         ") within " + std::to_string(opt_.command_timeout.count()) + " ms (" +
                          std::to_string(opt_.resend_limit + 1) + " tries)");
     }
   } catch (const link::LinkError& e) {
     throw SessionError(what + ": link: " + e.what());
   }
   if (!config_ack_.accepted) {
-    throw SessionError(what + ": the firmware refused the configuration (" + refusal_name(config_ack_.reason) +
-                       ") for controller " + opt_.controller.name);
+    throw SessionError(what + ": the firmware refused the configuration (" +
+                       refusal_name(config_ack_.reason) + ") for controller " +
+                       opt_.controller.name);
   }
   reset_.armed();
 }
@@ -311,10 +322,12 @@ TickAnswer LinkSupervisor::exchange(const proto::SensorFrame& sf, long k) {
   // command up to L ticks in a row, then abort (docs/reliability.md).
   try {
     send(sf);
-    a.answered = await_answer([&] { return have_command_ && command_.sensor_seq == sf.sensor_seq; }, tick_wait_);
+    a.answered = await_answer([&] { return have_command_ && command_.sensor_seq == sf.sensor_seq; },
+                              tick_wait_);
   } catch (const link::LinkError& e) {
     if (!reconnect_after(k, e)) {
-      throw SessionError("lockstep: link lost at SensorFrame " + std::to_string(k) + ": " + e.what());
+      throw SessionError("lockstep: link lost at SensorFrame " + std::to_string(k) + ": " +
+                         e.what());
     }
   }
   if (a.answered) {
@@ -326,13 +339,14 @@ TickAnswer LinkSupervisor::exchange(const proto::SensorFrame& sf, long k) {
   } else {
     if (!had_command || held_streak_ >= static_cast<uint64_t>(opt_.hold_limit)) {
       const double t = static_cast<double>(now_us) * 1e-6;
-      throw SessionError(
-          "lockstep: no MotorCommand answering SensorFrame " + std::to_string(k) + " (t = " + std::to_string(t) +
-          " s) after " + std::to_string(opt_.resend_limit + 1) + " tries of " + std::to_string(tick_wait_.count()) +
-          " ms from " + transport_->describe() +
-          (had_command ? "; the last command was already held for " + std::to_string(held_streak_) + " ticks"
-                       : std::string("; no earlier command to hold")) +
-          ": the firmware stopped answering");
+      throw SessionError("lockstep: no MotorCommand answering SensorFrame " + std::to_string(k) +
+                         " (t = " + std::to_string(t) + " s) after " +
+                         std::to_string(opt_.resend_limit + 1) + " tries of " +
+                         std::to_string(tick_wait_.count()) + " ms from " + transport_->describe() +
+                         (had_command ? "; the last command was already held for " +
+                                            std::to_string(held_streak_) + " ticks"
+                                      : std::string("; no earlier command to hold")) +
+                         ": the firmware stopped answering");
     }
     ++held_streak_;
     ++lockstep_.held_ticks;
@@ -349,7 +363,8 @@ void LinkSupervisor::after_tick(long k) {
   try {
     check_reset(k);
   } catch (const link::LinkError& e) {
-    throw SessionError("lockstep: link lost while re-handshaking after tick " + std::to_string(k) + ": " + e.what());
+    throw SessionError("lockstep: link lost while re-handshaking after tick " + std::to_string(k) +
+                       ": " + e.what());
   }
 }
 
@@ -376,7 +391,8 @@ void LinkSupervisor::check_reset(long k) {
   const double t = static_cast<double>(log_.now_us) * 1e-6;
   const auto w0 = Clock::now();
   // Who is there now? A fresh Hello; a reset shows as a new boot counter.
-  handshake("re-handshake after an MCU reset at tick " + std::to_string(k) + " (t = " + std::to_string(t) + " s)");
+  handshake("re-handshake after an MCU reset at tick " + std::to_string(k) +
+            " (t = " + std::to_string(t) + " s)");
   if (hello_ack_.boot_counter == old_boot && !clock_back) {
     // Disarmed without a reset (only a Config does that): nothing to re-arm.
     reset_.armed_expected = false;
@@ -403,9 +419,10 @@ void LinkSupervisor::check_reset(long k) {
     e.action = "stop";
     reset_.armed_expected = false;
     stopped_on_reset_ = true;
-    stop_message_ = "stopped: MCU reset detected at tick " + std::to_string(k) + " (t = " + std::to_string(t) +
-                    " s, boot counter " + std::to_string(old_boot) + " -> " +
-                    std::to_string(hello_ack_.boot_counter) + ", seen in a " + by + " frame); --on-reset stop";
+    stop_message_ = "stopped: MCU reset detected at tick " + std::to_string(k) +
+                    " (t = " + std::to_string(t) + " s, boot counter " + std::to_string(old_boot) +
+                    " -> " + std::to_string(hello_ack_.boot_counter) + ", seen in a " + by +
+                    " frame); --on-reset stop";
     e.rehandshake_wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
     return;
   }
@@ -420,19 +437,22 @@ void LinkSupervisor::check_reset(long k) {
 bool LinkSupervisor::reconnect_after(long k, const link::LinkError& e) {
   if (!opt_.link.reconnect || e.kind() != link::LinkErrorKind::kDisconnected) return false;
   const auto wait = opt_.link.reconnect_timeout;
-  const std::string where =
-      "tick " + std::to_string(k) + " (t = " + std::to_string(static_cast<double>(log_.now_us) * 1e-6) + " s)";
-  std::fprintf(stderr, "rig: %s at %s; waiting up to %.1f s for it to come back (--reconnect)\n", e.what(),
-               where.c_str(), static_cast<double>(wait.count()) * 1e-3);
+  const std::string where = "tick " + std::to_string(k) +
+                            " (t = " + std::to_string(static_cast<double>(log_.now_us) * 1e-6) +
+                            " s)";
+  std::fprintf(stderr, "rig: %s at %s; waiting up to %.1f s for it to come back (--reconnect)\n",
+               e.what(), where.c_str(), static_cast<double>(wait.count()) * 1e-3);
   bool back = false;
   try {
     back = transport_->reconnect(wait);
   } catch (const link::LinkError& again) {
-    throw SessionError("lockstep: link lost at " + where + ": " + e.what() + "; reconnecting failed: " + again.what());
+    throw SessionError("lockstep: link lost at " + where + ": " + e.what() +
+                       "; reconnecting failed: " + again.what());
   }
   if (!back) {
-    throw SessionError("lockstep: link lost at " + where + ": " + e.what() + "; it did not come back within " +
-                       std::to_string(wait.count()) + " ms (--reconnect)");
+    throw SessionError("lockstep: link lost at " + where + ": " + e.what() +
+                       "; it did not come back within " + std::to_string(wait.count()) +
+                       " ms (--reconnect)");
   }
   ++reconnects_;
   std::fprintf(stderr, "rig: link back at %s; re-handshaking\n", where.c_str());
@@ -449,7 +469,8 @@ void LinkSupervisor::close_reset_gap(long first, long end_tick) {
   e.first_controlled_tick = static_cast<int32_t>(first);
   const long until = first >= 0 ? first : end_tick;
   e.ticks_without_control = static_cast<int32_t>(std::max(0L, until - reset_.gap_start));
-  e.sim_time_without_control_s = static_cast<double>(e.ticks_without_control) * static_cast<double>(period_us_) * 1e-6;
+  e.sim_time_without_control_s =
+      static_cast<double>(e.ticks_without_control) * static_cast<double>(period_us_) * 1e-6;
   log_.mcu_reset(e);
   // A later gap starts after this one.
   reset_.last_controlled_tick = std::max(reset_.last_controlled_tick, until - 1);
@@ -465,7 +486,8 @@ void LinkSupervisor::fill_end(nmpcm_lcm::session_end_t* end) const {
 }
 
 nmpcm_lcm::reliability_t LinkSupervisor::reliability() const {
-  nmpcm_lcm::reliability_t r = reliability_record(fault_layer_, decoder_.stats(), unexpected_, lockstep_);
+  nmpcm_lcm::reliability_t r =
+      reliability_record(fault_layer_, decoder_.stats(), unexpected_, lockstep_);
   r.on_reset = to_string(opt_.on_reset);
   r.mcu_resets_detected = reset_.detected;
   r.stopped_on_reset = stopped_on_reset_ ? 1 : 0;

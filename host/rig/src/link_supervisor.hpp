@@ -27,20 +27,20 @@ namespace nmpcm::rig {
 // MCU-reset detection (docs/reliability.md, "MCU reset mid-run"): what the
 // answers and Status frames since the last arming showed, and the open gap.
 struct ResetWatch {
-  bool armed_expected = false;    // armed by the session and no reset since
-  uint32_t boot_counter = 0;      // of the last HelloAck
-  bool by_status = false;         // a Status with another boot counter, or its uptime went back
-  bool by_command = false;        // an unarmed answer without failsafe, or the MCU clock went back
-  bool clock_went_back = false;   // the MCU's clock (Status uptime, MotorCommand t_rx) went back
+  bool armed_expected = false;   // armed by the session and no reset since
+  uint32_t boot_counter = 0;     // of the last HelloAck
+  bool by_status = false;        // a Status with another boot counter, or its uptime went back
+  bool by_command = false;       // an unarmed answer without failsafe, or the MCU clock went back
+  bool clock_went_back = false;  // the MCU's clock (Status uptime, MotorCommand t_rx) went back
   bool have_status_uptime = false;
   uint64_t last_status_uptime_us = 0;
   bool have_cmd_rx = false;
   uint64_t last_cmd_rx_us = 0;
   long last_controlled_tick = -1;  // last tick answered by an armed MCU
   bool gap_open = false;
-  long gap_start = 0;              // first tick of the open gap
-  nmpcm_lcm::mcu_reset_t open{};   // the open gap's event
-  int detected = 0;                // resets detected
+  long gap_start = 0;             // first tick of the open gap
+  nmpcm_lcm::mcu_reset_t open{};  // the open gap's event
+  int detected = 0;               // resets detected
 
   void on_status(const protocol::Status& s);
   void on_command(const protocol::MotorCommand& m);
@@ -178,9 +178,9 @@ class LinkSupervisor {
 
   // Handshake and arming (sent again after an MCU reset or a reconnect).
   uint32_t hello_nonce_base_ = 0;
-  uint32_t hellos_ = 0;        // Hellos sent (the nonce of the next one derives from it)
-  protocol::Config cfg_{};     // the arming Config (config_id incremented per send)
-  uint64_t held_streak_ = 0;   // lockstep ticks held in a row
+  uint32_t hellos_ = 0;       // Hellos sent (the nonce of the next one derives from it)
+  protocol::Config cfg_{};    // the arming Config (config_id incremented per send)
+  uint64_t held_streak_ = 0;  // lockstep ticks held in a row
 
   // Clock offset and latency accounting.
   HostClock host_clock_;

@@ -55,12 +55,12 @@ LogCheckResult check_bytes(const std::vector<uint8_t>& b) {
   while (off < b.size()) {
     const auto bad = [&](const std::string& why) {
       r.bad_offset = static_cast<int64_t>(off);
-      r.problems.push_back("event " + std::to_string(r.events) + " at byte offset " + std::to_string(off) + ": " +
-                           why);
+      r.problems.push_back("event " + std::to_string(r.events) + " at byte offset " +
+                           std::to_string(off) + ": " + why);
     };
     if (b.size() - off < kHeader) {
-      bad("truncated event header (" + std::to_string(b.size() - off) + " of " + std::to_string(kHeader) +
-          " bytes)");
+      bad("truncated event header (" + std::to_string(b.size() - off) + " of " +
+          std::to_string(kHeader) + " bytes)");
       break;
     }
     const uint8_t* p = b.data() + off;
@@ -114,17 +114,20 @@ LogCheckResult check_bytes(const std::vector<uint8_t>& b) {
   }
   r.readable = r.bad_offset < 0 && manifest_first;
   if (r.events == 0 && r.bad_offset < 0) r.problems.push_back("empty log");
-  if (!r.has_end) r.problems.push_back("no " + std::string(kChSessionEnd) + " event (the run did not end cleanly)");
+  if (!r.has_end)
+    r.problems.push_back("no " + std::string(kChSessionEnd) +
+                         " event (the run did not end cleanly)");
   bool counters_ok = true;
   if (r.has_end && record_wire) {
     const auto& st = rx.stats();
     const auto check = [&](const char* what, int64_t recorded, int64_t counted) {
-      r.notes.push_back(std::string(what) + ": session_end " + std::to_string(counted) + ", recorded " +
-                        std::to_string(recorded));
+      r.notes.push_back(std::string(what) + ": session_end " + std::to_string(counted) +
+                        ", recorded " + std::to_string(recorded));
       if (recorded != counted) {
         counters_ok = false;
-        r.problems.push_back(std::string(what) + " do not reconcile: session_end says " + std::to_string(counted) +
-                             ", the recorded wire bytes give " + std::to_string(recorded));
+        r.problems.push_back(std::string(what) + " do not reconcile: session_end says " +
+                             std::to_string(counted) + ", the recorded wire bytes give " +
+                             std::to_string(recorded));
       }
     };
     check("frames sent", static_cast<int64_t>(wire_tx_events), end.frames_sent);
@@ -146,7 +149,8 @@ LogCheckResult check_log_file(const std::string& path, bool truncate) {
     r.problems.push_back("cannot open '" + path + "'");
     return r;
   }
-  const std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(f)),
+                                   std::istreambuf_iterator<char>());
   f.close();
   LogCheckResult r = check_bytes(bytes);
   if (truncate && r.bad_offset >= 0 && r.events > 0) {
@@ -160,7 +164,8 @@ LogCheckResult check_log_file(const std::string& path, bool truncate) {
     const int64_t was = r.file_bytes;
     r = check_bytes(std::vector<uint8_t>(bytes.begin(), bytes.begin() + cut_at));
     r.truncated = true;
-    r.notes.push_back("truncated from " + std::to_string(was) + " to " + std::to_string(cut_at) + " bytes");
+    r.notes.push_back("truncated from " + std::to_string(was) + " to " + std::to_string(cut_at) +
+                      " bytes");
   }
   return r;
 }

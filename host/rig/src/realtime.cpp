@@ -40,10 +40,12 @@ std::string scenario_with_control_rate(const std::string& scenario_json, double 
   nlohmann::json j = nlohmann::json::parse(scenario_json);
   const double physics_hz = j.value("physics_rate_hz", 1000.0);
   const double steps = physics_hz / rate_hz;
-  if (!(rate_hz > 0) || !std::isfinite(rate_hz) || steps < 1.0 || std::fabs(steps - std::round(steps)) > 1e-9) {
+  if (!(rate_hz > 0) || !std::isfinite(rate_hz) || steps < 1.0 ||
+      std::fabs(steps - std::round(steps)) > 1e-9) {
     char b[160];
-    std::snprintf(b, sizeof(b), "--control-rate %g Hz: must divide the physics rate (%g Hz) into whole steps", rate_hz,
-                  physics_hz);
+    std::snprintf(b, sizeof(b),
+                  "--control-rate %g Hz: must divide the physics rate (%g Hz) into whole steps",
+                  rate_hz, physics_hz);
     throw std::invalid_argument(b);
   }
   j["control_period_s"] = std::round(steps) / physics_hz;
@@ -72,7 +74,8 @@ std::vector<pid_t> threads_of(int pid) {
   DIR* d = ::opendir(("/proc/" + std::to_string(pid) + "/task").c_str());
   if (!d) return {static_cast<pid_t>(pid)};
   while (dirent* e = ::readdir(d)) {
-    if (e->d_name[0] >= '0' && e->d_name[0] <= '9') tids.push_back(static_cast<pid_t>(std::atoi(e->d_name)));
+    if (e->d_name[0] >= '0' && e->d_name[0] <= '9')
+      tids.push_back(static_cast<pid_t>(std::atoi(e->d_name)));
   }
   ::closedir(d);
   if (tids.empty()) tids.push_back(static_cast<pid_t>(pid));
@@ -126,7 +129,8 @@ RealtimeGuard::RealtimeGuard(bool want, int mcu_pid, bool mcu_fifo) {
     notes_ += "one CPU: nothing pinned; ";
     return;
   }
-  old_mask_.assign(reinterpret_cast<const unsigned char*>(&mask), reinterpret_cast<const unsigned char*>(&mask) + sizeof(mask));
+  old_mask_.assign(reinterpret_cast<const unsigned char*>(&mask),
+                   reinterpret_cast<const unsigned char*>(&mask) + sizeof(mask));
   cpu_set_t rig;
   CPU_ZERO(&rig);
   CPU_SET(cpus.back(), &rig);
@@ -177,7 +181,8 @@ nlohmann::json RealtimeGuard::to_json() const {
   rlimit lim{};
   nlohmann::json memlock = nullptr;
   if (::getrlimit(RLIMIT_MEMLOCK, &lim) == 0) {
-    memlock = lim.rlim_cur == RLIM_INFINITY ? nlohmann::json("unlimited") : nlohmann::json(lim.rlim_cur / 1024);
+    memlock = lim.rlim_cur == RLIM_INFINITY ? nlohmann::json("unlimited")
+                                            : nlohmann::json(lim.rlim_cur / 1024);
   }
   cpu_set_t mask;
   CPU_ZERO(&mask);
@@ -205,7 +210,8 @@ nlohmann::json RealtimeGuard::to_json() const {
             {"memlock_limit_kb", memlock},
             {"rt_runtime_us", num_or_null(read_first_line("/proc/sys/kernel/sched_rt_runtime_us"))},
             {"rt_period_us", num_or_null(read_first_line("/proc/sys/kernel/sched_rt_period_us"))},
-            {"clocksource", read_first_line("/sys/devices/system/clocksource/clocksource0/current_clocksource")},
+            {"clocksource",
+             read_first_line("/sys/devices/system/clocksource/clocksource0/current_clocksource")},
             {"kernel", std::string(u.release) + " " + u.version}}}};
 }
 
@@ -214,15 +220,18 @@ nlohmann::json RealtimeGuard::to_json() const {
 void LatencyAccount::add_pong(const link::PingSample& s) {
   samples_.push_back(s);
   if (s.host_rx_us >= s.host_tx_us && s.mcu_tx_us >= s.mcu_rx_us) {
-    rtts_.push_back(static_cast<double>(s.host_rx_us - s.host_tx_us) - static_cast<double>(s.mcu_tx_us - s.mcu_rx_us));
+    rtts_.push_back(static_cast<double>(s.host_rx_us - s.host_tx_us) -
+                    static_cast<double>(s.mcu_tx_us - s.mcu_rx_us));
   }
   const size_t window = steady_ ? window_ : std::min(window_, kVirtualClockWindow);
   while (samples_.size() > window) samples_.erase(samples_.begin());
   est_ = link::estimate_clock(samples_, 0.25, 4);
   // A drift fitted over less than the minimum span is noise (8 Pings within a
   // millisecond give any slope): offset only until the samples span enough time.
-  const double span = static_cast<double>(samples_.back().host_tx_us) - static_cast<double>(samples_.front().host_tx_us);
-  if (est_.valid && span < (steady_ ? kMinDriftSpanUs : kVirtualClockMinSpanUs)) est_.drift_ppm = 0.0;
+  const double span = static_cast<double>(samples_.back().host_tx_us) -
+                      static_cast<double>(samples_.front().host_tx_us);
+  if (est_.valid && span < (steady_ ? kMinDriftSpanUs : kVirtualClockMinSpanUs))
+    est_.drift_ppm = 0.0;
 }
 
 void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
@@ -281,8 +290,9 @@ void LatencyAccount::derive(const TickTimes& x, nmpcm_lcm::timing_t* t) {
   t->downlink_us = down;
 }
 
-void LatencyAccount::account_tick(const proto::MotorCommand& mc, int64_t host_tx_us, int64_t host_rx_us,
-                                  double ping_rtt_us, int64_t period_us, nmpcm_lcm::timing_t* t) {
+void LatencyAccount::account_tick(const proto::MotorCommand& mc, int64_t host_tx_us,
+                                  int64_t host_rx_us, double ping_rtt_us, int64_t period_us,
+                                  nmpcm_lcm::timing_t* t) {
   TickTimes times;
   times.host_tx_us = host_tx_us;
   times.host_rx_us = host_rx_us;
@@ -298,8 +308,9 @@ void LatencyAccount::account_tick(const proto::MotorCommand& mc, int64_t host_tx
 
 // ---------------------------------------------------------------- RealtimeLoop
 
-RealtimeLoop::RealtimeLoop(RealtimeIo io, LatencyAccount& account, const HostClock& clock, int64_t physics_dt_us,
-                           long steps_per_tick, long ticks, bool ping, RealtimeTuning tuning)
+RealtimeLoop::RealtimeLoop(RealtimeIo io, LatencyAccount& account, const HostClock& clock,
+                           int64_t physics_dt_us, long steps_per_tick, long ticks, bool ping,
+                           RealtimeTuning tuning)
     : io_(std::move(io)),
       account_(account),
       clock_(clock),
@@ -324,7 +335,8 @@ void RealtimeLoop::on_pong(const proto::Pong& p) {
 void RealtimeLoop::on_command(const proto::MotorCommand& mc) {
   const int64_t host_rx = clock_.now_us();
   const long seq = static_cast<long>(mc.sensor_seq);
-  auto it = std::find_if(outstanding_.begin(), outstanding_.end(), [&](const Outstanding& o) { return o.tick == seq; });
+  auto it = std::find_if(outstanding_.begin(), outstanding_.end(),
+                         [&](const Outstanding& o) { return o.tick == seq; });
   if (it == outstanding_.end()) {
     ++st_.unmatched;
     return;
@@ -440,7 +452,8 @@ RealtimeStats RealtimeLoop::run() {
   }
   // Answers still in flight: wait up to two periods, then they are missing.
   const int64_t drain_end = clock_.now_us() + 2 * period_us_;
-  for (int64_t now = clock_.now_us(); !outstanding_.empty() && now < drain_end; now = clock_.now_us()) {
+  for (int64_t now = clock_.now_us(); !outstanding_.empty() && now < drain_end;
+       now = clock_.now_us()) {
     io_.poll(std::chrono::microseconds(drain_end - now));
   }
   st_.missing = outstanding_.size();

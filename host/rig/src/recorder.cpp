@@ -46,9 +46,12 @@ void Recorder::write_raw(const char* channel, int64_t utime_us, const void* data
     if (writer_error_) std::rethrow_exception(writer_error_);
     RingHeader h{utime_us, static_cast<uint32_t>(std::strlen(channel)), static_cast<uint32_t>(n)};
     const size_t need = sizeof(h) + h.channel_len + h.data_len;
-    if (need > ring_size_) throw LogError("recorder: event larger than the writer's ring on " + path_);
+    if (need > ring_size_)
+      throw LogError("recorder: event larger than the writer's ring on " + path_);
     // Wait (rarely: the ring holds seconds of events) until the writer made room.
-    while (ring_size_ - (head_.load(std::memory_order_relaxed) - tail_.load(std::memory_order_acquire)) < need) {
+    while (ring_size_ -
+               (head_.load(std::memory_order_relaxed) - tail_.load(std::memory_order_acquire)) <
+           need) {
       ++ring_waits_;
       wake_.notify_one();
       std::this_thread::sleep_for(std::chrono::microseconds(200));
@@ -118,7 +121,8 @@ void Recorder::writer_loop() {
   ::pthread_setschedparam(::pthread_self(), SCHED_OTHER, &p);
   cpu_set_t all;
   CPU_ZERO(&all);
-  for (long c = 0, n = ::sysconf(_SC_NPROCESSORS_ONLN); c < n && c < CPU_SETSIZE; ++c) CPU_SET(static_cast<int>(c), &all);
+  for (long c = 0, n = ::sysconf(_SC_NPROCESSORS_ONLN); c < n && c < CPU_SETSIZE; ++c)
+    CPU_SET(static_cast<int>(c), &all);
   ::sched_setaffinity(0, sizeof(all), &all);
   std::vector<uint8_t> channel, data;
   try {
@@ -161,7 +165,8 @@ void Recorder::write_event(const char* channel, int64_t utime_us, const void* da
   // fraction of a second of simulated time, and the log stays readable.
   if (events_ % kFlushEvery == 0) {
     flush();
-  } else if (std::chrono::steady_clock::now() - last_flush_ >= std::chrono::milliseconds(kFlushEveryMs)) {
+  } else if (std::chrono::steady_clock::now() - last_flush_ >=
+             std::chrono::milliseconds(kFlushEveryMs)) {
     flush();
   }
 }
@@ -170,7 +175,8 @@ void Recorder::release_held() {
   holding_ = false;
   std::vector<Held> held;
   held.swap(held_);
-  for (const Held& h : held) write_raw(h.channel.c_str(), h.utime_us, h.data.data(), static_cast<int>(h.data.size()));
+  for (const Held& h : held)
+    write_raw(h.channel.c_str(), h.utime_us, h.data.data(), static_cast<int>(h.data.size()));
 }
 
 void Recorder::flush() {
@@ -197,8 +203,8 @@ template <class Msg>
 Msg decode_event(const lcm::LogEvent& ev, const std::string& path) {
   Msg m;
   if (m.decode(ev.data, 0, ev.datalen) < 0) {
-    throw LogError("log '" + path + "': event " + std::to_string(ev.eventnum) + " on " + ev.channel +
-                   " does not decode as " + Msg::getTypeName() +
+    throw LogError("log '" + path + "': event " + std::to_string(ev.eventnum) + " on " +
+                   ev.channel + " does not decode as " + Msg::getTypeName() +
                    " (written by another recording format?)");
   }
   return m;
@@ -247,7 +253,9 @@ RunLog read_log(const std::string& path) {
       ++out.unknown_events;
     }
   }
-  if (!out.has_manifest) throw LogError("log '" + path + "': no " + std::string(kChManifest) + " event (not an nmpcm-rig log?)");
+  if (!out.has_manifest)
+    throw LogError("log '" + path + "': no " + std::string(kChManifest) +
+                   " event (not an nmpcm-rig log?)");
   return out;
 }
 
@@ -256,15 +264,16 @@ std::string check_log_compatible(const RunLog& log) {
   const auto ours = static_cast<uint32_t>(protocol::kSchemaHash);
   const auto theirs = static_cast<uint32_t>(log.manifest.schema_hash);
   if (theirs != ours) {
-    std::snprintf(buf, sizeof(buf),
-                  "log schema hash 0x%08x (protocol v%d) differs from this rig's schema hash 0x%08x "
-                  "(protocol v%d): the log was recorded with another messages.def",
-                  theirs, log.manifest.protocol_version, ours, int{protocol::kProtocolVersion});
+    std::snprintf(
+        buf, sizeof(buf),
+        "log schema hash 0x%08x (protocol v%d) differs from this rig's schema hash 0x%08x "
+        "(protocol v%d): the log was recorded with another messages.def",
+        theirs, log.manifest.protocol_version, ours, int{protocol::kProtocolVersion});
     return buf;
   }
   if (log.manifest.log_format != kLogFormat) {
-    std::snprintf(buf, sizeof(buf), "log format %d differs from this rig's log format %d", log.manifest.log_format,
-                  kLogFormat);
+    std::snprintf(buf, sizeof(buf), "log format %d differs from this rig's log format %d",
+                  log.manifest.log_format, kLogFormat);
     return buf;
   }
   return {};

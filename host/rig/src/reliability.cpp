@@ -2,13 +2,12 @@
 
 #include <set>
 
-
 namespace nmpcm::rig {
 
 namespace proto = nmpcm::protocol;
 
-faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport, faults::FaultSpec spec,
-                                     uint64_t rig_seed) {
+faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport,
+                                     faults::FaultSpec spec, uint64_t rig_seed) {
   if (!spec.seed_given) spec.seed = rig_seed;
   auto layer = std::make_unique<faults::FaultLayer>(std::move(transport), spec);
   faults::FaultLayer* raw = layer.get();
@@ -16,8 +15,10 @@ faults::FaultLayer* wrap_with_faults(std::unique_ptr<link::Transport>& transport
   return raw;
 }
 
-nmpcm_lcm::reliability_t reliability_record(const faults::FaultLayer* layer, const proto::DecoderStats& st,
-                                            uint64_t unexpected_frames, const LockstepCounters& ls) {
+nmpcm_lcm::reliability_t reliability_record(const faults::FaultLayer* layer,
+                                            const proto::DecoderStats& st,
+                                            uint64_t unexpected_frames,
+                                            const LockstepCounters& ls) {
   nmpcm_lcm::reliability_t r{};
   r.n_drop_reasons = static_cast<int32_t>(proto::DropReason::kCount);
   for (int i = 0; i < r.n_drop_reasons; ++i) r.rig_drops_by_reason.push_back(st.dropped[i]);
@@ -49,8 +50,8 @@ nmpcm_lcm::reliability_t reliability_record(const faults::FaultLayer* layer, con
   // Distinct altered downlink frames: a frame both corrupted and hit by a burst counts once.
   std::set<uint64_t> altered_frames;
   for (const faults::FaultEvent& e : layer->events()) {
-    if (e.direction == faults::Direction::kDown &&
-        (e.kind == faults::FaultEvent::Kind::kCorrupt || e.kind == faults::FaultEvent::Kind::kBurst)) {
+    if (e.direction == faults::Direction::kDown && (e.kind == faults::FaultEvent::Kind::kCorrupt ||
+                                                    e.kind == faults::FaultEvent::Kind::kBurst)) {
       altered_frames.insert(e.frame_index);
     }
   }

@@ -8,14 +8,18 @@ const char* kDirNames[2] = {"up", "down"};
 
 }  // namespace
 
-nlohmann::json faults_report(const nmpcm_lcm::reliability_t& r, const nmpcm_lcm::status_t* last_status) {
+nlohmann::json faults_report(const nmpcm_lcm::reliability_t& r,
+                             const nmpcm_lcm::status_t* last_status) {
   nlohmann::json j;
   nlohmann::json detected;
   // Rig side (downlink receiver).
   int64_t drops = 0;
   for (int64_t d : r.rig_drops_by_reason) drops += d;
-  const int64_t crc = r.rig_drops_by_reason.empty() ? 0 : r.rig_drops_by_reason[0];  // DropReason::kBadCrc
-  detected["rig"] = {{"frames_ok", r.rig_frames_ok}, {"crc_errors", crc}, {"drops", drops},
+  const int64_t crc =
+      r.rig_drops_by_reason.empty() ? 0 : r.rig_drops_by_reason[0];  // DropReason::kBadCrc
+  detected["rig"] = {{"frames_ok", r.rig_frames_ok},
+                     {"crc_errors", crc},
+                     {"drops", drops},
                      {"unexpected", r.rig_unexpected}};
   detected["rig"]["drops_by_reason"] = r.rig_drops_by_reason;
   detected["timeouts"] = r.timeouts;
@@ -63,7 +67,8 @@ nlohmann::json faults_report(const nmpcm_lcm::reliability_t& r, const nmpcm_lcm:
   j["injected"] = inj;
   // Downlink: every frame the layer let through unaltered reaches the rig's
   // decoder intact; every altered one is dropped by it (CRC, COBS or length).
-  const int64_t expected_ok = r.frames[1] - r.dropped[1] - r.down_altered_frames + r.duplicated[1] - r.down_altered_dups;
+  const int64_t expected_ok =
+      r.frames[1] - r.dropped[1] - r.down_altered_frames + r.duplicated[1] - r.down_altered_dups;
   j["reconciled"] = {
       {"down_frames_expected_ok", expected_ok},
       {"down_frames_ok", r.rig_frames_ok},

@@ -42,8 +42,8 @@ class McuClient {
     while (!done()) {
       const auto now = Clock::now();
       if (now >= deadline) return false;
-      const size_t n =
-          t_->read(rx_, sizeof(rx_), std::chrono::duration_cast<std::chrono::microseconds>(deadline - now));
+      const size_t n = t_->read(
+          rx_, sizeof(rx_), std::chrono::duration_cast<std::chrono::microseconds>(deadline - now));
       if (n == 0) {
         if (t_->has_virtual_clock()) return done();
         continue;
@@ -99,7 +99,8 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
     throw SessionError("redrive: the log's manifest has no controller configuration");
   sim::Scenario sc;
   try {
-    sc = sim::parse_scenario(man.value("scenario_json", std::string()), "manifest of " + log.manifest.scenario);
+    sc = sim::parse_scenario(man.value("scenario_json", std::string()),
+                             "manifest of " + log.manifest.scenario);
   } catch (const std::exception& e) {
     throw SessionError(std::string("redrive: manifest scenario: ") + e.what());
   }
@@ -107,7 +108,8 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
 
   std::unique_ptr<link::Transport> t;
   try {
-    t = opt.transport_factory ? opt.transport_factory() : open_rig_transport(opt.mcu, opt.link, opt.virtual_cycles);
+    t = opt.transport_factory ? opt.transport_factory()
+                              : open_rig_transport(opt.mcu, opt.link, opt.virtual_cycles);
   } catch (const link::LinkError& e) {
     throw SessionError(std::string("redrive: link: ") + e.what());
   }
@@ -123,7 +125,8 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
     if (!c.wait([&] { return c.have_hello_ack && c.hello_ack.host_nonce == hello.host_nonce; }))
       throw SessionError("redrive: no HelloAck from " + who);
     if (c.hello_ack.schema_hash != proto::kSchemaHash)
-      throw SessionError("redrive: the firmware's schema hash differs from the rig's; rebuild both");
+      throw SessionError(
+          "redrive: the firmware's schema hash differs from the rig's; rebuild both");
     proto::Config cfg{};
     cfg.config_id = 1;
     cfg.arm = 1;
@@ -134,7 +137,8 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
     c.send(cfg);
     if (!c.wait([&] { return c.have_config_ack && c.config_ack.config_id == cfg.config_id; }))
       throw SessionError("redrive: no ConfigAck from " + who);
-    if (!c.config_ack.accepted) throw SessionError("redrive: the firmware refused the recorded configuration");
+    if (!c.config_ack.accepted)
+      throw SessionError("redrive: the firmware refused the recorded configuration");
   } catch (const link::LinkError& e) {
     throw SessionError(std::string("redrive: link: ") + e.what());
   }
@@ -161,8 +165,9 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
       c.have_command = false;
       c.send(f);
       if (!c.wait([&] { return c.have_command && c.command.sensor_seq == f.sensor_seq; }))
-        throw SessionError("redrive: no MotorCommand answering SensorFrame " + std::to_string(f.sensor_seq) +
-                           " within " + std::to_string(opt.command_timeout.count()) + " ms from " + who);
+        throw SessionError("redrive: no MotorCommand answering SensorFrame " +
+                           std::to_string(f.sensor_seq) + " within " +
+                           std::to_string(opt.command_timeout.count()) + " ms from " + who);
     } catch (const link::LinkError& e) {
       throw SessionError(std::string("redrive: link lost: ") + e.what());
     }
@@ -175,8 +180,10 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
       // NaN differences count as exceeding.
       if (!(d <= ch.max_abs)) ch.max_abs = std::isnan(d) ? INFINITY : d;
       sum2[static_cast<size_t>(i)] += std::isnan(d) ? INFINITY : d * d;
-      if (!(d <= opt.tolerance) && ch.first_exceed < 0) ch.first_exceed = static_cast<long>(f.sensor_seq);
-      if (!(d <= opt.tolerance) && r.first_exceed < 0) r.first_exceed = static_cast<long>(f.sensor_seq);
+      if (!(d <= opt.tolerance) && ch.first_exceed < 0)
+        ch.first_exceed = static_cast<long>(f.sensor_seq);
+      if (!(d <= opt.tolerance) && r.first_exceed < 0)
+        r.first_exceed = static_cast<long>(f.sensor_seq);
     }
     ++r.ticks;
   }
@@ -188,10 +195,11 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
 
 std::string redrive_text(const RedriveResult& r, double tolerance) {
   std::ostringstream o;
-  o << "redrive: " << r.ticks << " frames against firmware " << r.firmware_build_id << ", tolerance " << tolerance
-    << "\n";
+  o << "redrive: " << r.ticks << " frames against firmware " << r.firmware_build_id
+    << ", tolerance " << tolerance << "\n";
   char b[200];
-  std::snprintf(b, sizeof(b), "  %-14s %14s %14s %12s\n", "channel", "max |diff|", "rms", "first over");
+  std::snprintf(b, sizeof(b), "  %-14s %14s %14s %12s\n", "channel", "max |diff|", "rms",
+                "first over");
   o << b;
   for (const auto& c : r.channels) {
     std::snprintf(b, sizeof(b), "  %-14s %14.6g %14.6g %12s\n", c.name.c_str(), c.max_abs, c.rms,
@@ -273,12 +281,13 @@ std::string compare_logs(const std::string& a_path, const std::string& b_path) {
   const size_t n = std::min(a.size(), b.size());
   for (size_t i = 0; i < n; ++i) {
     if (a[i].channel != b[i].channel || a[i].timestamp != b[i].timestamp) {
-      return "event " + std::to_string(i) + ": " + a[i].channel + " at " + std::to_string(a[i].timestamp) +
-             " us vs " + b[i].channel + " at " + std::to_string(b[i].timestamp) + " us";
+      return "event " + std::to_string(i) + ": " + a[i].channel + " at " +
+             std::to_string(a[i].timestamp) + " us vs " + b[i].channel + " at " +
+             std::to_string(b[i].timestamp) + " us";
     }
     if (normalised(a[i]) != normalised(b[i])) {
-      return "event " + std::to_string(i) + " (" + a[i].channel + " at " + std::to_string(a[i].timestamp) +
-             " us): contents differ";
+      return "event " + std::to_string(i) + " (" + a[i].channel + " at " +
+             std::to_string(a[i].timestamp) + " us): contents differ";
     }
   }
   if (a.size() != b.size()) {

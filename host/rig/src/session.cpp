@@ -65,10 +65,13 @@ class Session {
   void make_frame(long k, const sim::ReferenceSample& ref, proto::SensorFrame* sf);
 
   void run_lockstep();
-  void lockstep_tick(long k, const sim::ReferenceSample& ref, std::deque<std::pair<long long, PlantCommand>>* pending,
+  void lockstep_tick(long k, const sim::ReferenceSample& ref,
+                     std::deque<std::pair<long long, PlantCommand>>* pending,
                      long long* step_index);
-  PlantCommand plant_command(const proto::MotorCommand& mc, double t, const sim::ReferenceSample& ref);
-  nmpcm_lcm::timing_t lockstep_timing(long k, const TickAnswer& a, const PlantCommand& pc, int64_t delay_us);
+  PlantCommand plant_command(const proto::MotorCommand& mc, double t,
+                             const sim::ReferenceSample& ref);
+  nmpcm_lcm::timing_t lockstep_timing(long k, const TickAnswer& a, const PlantCommand& pc,
+                                      int64_t delay_us);
   void run_realtime();
   RealtimeIo realtime_io();
   void progress(double sim_time_s, double solve_us, double position_error_m);
@@ -98,16 +101,19 @@ class Session {
   Clock::time_point wall_start_;
   Clock::time_point last_progress_;
   int ticks_done_ = 0;
-  int interrupted_ = 0;           // the signal that stopped the run, or 0
+  int interrupted_ = 0;            // the signal that stopped the run, or 0
   nlohmann::json realtime_stats_;  // RealtimeStats of the run (report.json "realtime")
 };
 
-bool realtime_mode(const SessionOptions& o) { return o.mode == SessionMode::kRealtime; }
+bool realtime_mode(const SessionOptions& o) {
+  return o.mode == SessionMode::kRealtime;
+}
 
 void Session::prepare() {
   try {
-    sc_ = opt_.scenario_json.empty() ? sim::load_scenario(opt_.scenario)
-                                     : sim::parse_scenario(opt_.scenario_json, "manifest of " + opt_.scenario);
+    sc_ = opt_.scenario_json.empty()
+              ? sim::load_scenario(opt_.scenario)
+              : sim::parse_scenario(opt_.scenario_json, "manifest of " + opt_.scenario);
   } catch (const std::exception& e) {
     throw SessionError(std::string("scenario: ") + e.what());
   }
@@ -115,16 +121,20 @@ void Session::prepare() {
   seed_ = opt_.seed ? *opt_.seed : sc_.seed;
   const double dt = sc_.physics_dt_s;
   steps_per_tick_ = std::lround(sc_.control_period_s / dt);
-  if (steps_per_tick_ < 1 || std::fabs(static_cast<double>(steps_per_tick_) * dt - sc_.control_period_s) > 1e-9) {
-    throw SessionError("scenario '" + sc_.name + "': control_period_s must be a whole number of physics steps");
+  if (steps_per_tick_ < 1 ||
+      std::fabs(static_cast<double>(steps_per_tick_) * dt - sc_.control_period_s) > 1e-9) {
+    throw SessionError("scenario '" + sc_.name +
+                       "': control_period_s must be a whole number of physics steps");
   }
   ticks_ = std::lround(sc_.duration_s / sc_.control_period_s);
   physics_dt_us_ = std::llround(dt * 1e6);
   period_us_ = static_cast<int64_t>(steps_per_tick_) * physics_dt_us_;
-  if (opt_.controller.host_ipopt) host_ctl_ = make_ipopt_controller(sc_, opt_.horizon);  // SessionError if not built
+  if (opt_.controller.host_ipopt)
+    host_ctl_ = make_ipopt_controller(sc_, opt_.horizon);  // SessionError if not built
 
-  const std::string out =
-      opt_.out_dir.empty() ? fresh_run_dir("runs", sc_.name, opt_.controller.name, seed_) : opt_.out_dir;
+  const std::string out = opt_.out_dir.empty()
+                              ? fresh_run_dir("runs", sc_.name, opt_.controller.name, seed_)
+                              : opt_.out_dir;
   std::filesystem::create_directories(out);
   result_.out_dir = out;
   result_.log_path = out + "/run.lcm";
@@ -141,8 +151,8 @@ void Session::prepare() {
   last_progress_ = wall_start_;
   link_.start(wall_start_, sensor_timeout_ms_, period_us_);
   if (realtime_mode(opt_)) {
-    rt_guard_ =
-        std::make_unique<RealtimeGuard>(opt_.realtime_priority, link_.transport().mcu_pid(), opt_.mcu == "pty");
+    rt_guard_ = std::make_unique<RealtimeGuard>(opt_.realtime_priority, link_.transport().mcu_pid(),
+                                                opt_.mcu == "pty");
   }
 }
 
@@ -163,8 +173,9 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
   man["mcu_describe"] = link_.transport().describe();
   man["mode"] = to_string(opt_.mode);
   man["seed"] = seed_;
-  man["sensor_seeds"] = {sim::derive_seed(seed_, 0), sim::derive_seed(seed_, 1), sim::derive_seed(seed_, 2),
-                         sim::derive_seed(seed_, 3), sim::derive_seed(seed_, 4)};
+  man["sensor_seeds"] = {sim::derive_seed(seed_, 0), sim::derive_seed(seed_, 1),
+                         sim::derive_seed(seed_, 2), sim::derive_seed(seed_, 3),
+                         sim::derive_seed(seed_, 4)};
   man["delay"] = opt_.delay.to_string();
   man["duration_s"] = sc_.duration_s;
   man["duration_override_s"] = opt_.duration_s;
@@ -175,7 +186,9 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
   man["tick_wait_ms"] = link_.tick_wait().count();
   man["sensor_timeout_ms"] = sensor_timeout_ms_;  // 0 = the firmware's default (50 ms)
   man["rt"] = rt_guard_ ? rt_guard_->to_json()
-                        : nlohmann::json{{"sched_fifo", false}, {"mlock", false}, {"notes", "lockstep: not requested"}};
+                        : nlohmann::json{{"sched_fifo", false},
+                                         {"mlock", false},
+                                         {"notes", "lockstep: not requested"}};
   if (realtime_mode(opt_)) man["rt"]["spin_us"] = opt_.realtime_spin_us;
   man["record_wire"] = opt_.record_wire;
   man["virtual_cycles"] = opt_.virtual_cycles;
@@ -183,7 +196,8 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
   man["resend_limit"] = opt_.resend_limit;
   man["hold_limit"] = opt_.hold_limit;
   man["on_reset"] = to_string(opt_.on_reset);
-  man["host_controller"] = host_ctl_ ? nlohmann::json(host_ctl_->describe()) : nlohmann::json(nullptr);
+  man["host_controller"] =
+      host_ctl_ ? nlohmann::json(host_ctl_->describe()) : nlohmann::json(nullptr);
   man["protocol_version"] = proto::kProtocolVersion;
   man["schema_hash"] = proto::kSchemaHash;
   if (!have_firmware) {
@@ -218,7 +232,8 @@ void Session::write_manifest(bool have_firmware) {
   m.utime = 0;
   m.log_format = kLogFormat;
   m.source_version = NMPCM_SOURCE_VERSION;
-  m.firmware_build_id = man["firmware"].is_null() ? std::string() : man["firmware"]["build_id"].get<std::string>();
+  m.firmware_build_id =
+      man["firmware"].is_null() ? std::string() : man["firmware"]["build_id"].get<std::string>();
   m.schema_hash = proto::kSchemaHash;
   m.mcu_schema_hash = have_firmware ? link_.hello_ack().schema_hash : 0;
   m.protocol_version = proto::kProtocolVersion;
@@ -293,7 +308,8 @@ void Session::progress(double sim_time_s, double solve_us, double position_error
   opt_.on_progress(pr);
 }
 
-PlantCommand Session::plant_command(const proto::MotorCommand& mc, double t, const sim::ReferenceSample& ref) {
+PlantCommand Session::plant_command(const proto::MotorCommand& mc, double t,
+                                    const sim::ReferenceSample& ref) {
   PlantCommand pc;
   pc.solve_us = mc.solve_us;
   pc.qp_iterations = mc.qp_iterations;
@@ -307,7 +323,8 @@ PlantCommand Session::plant_command(const proto::MotorCommand& mc, double t, con
   }
   const auto h0 = Clock::now();
   const HostCommand hc = host_ctl_->compute(t, truth_.x, ref);
-  pc.host_solve_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - h0).count();
+  pc.host_solve_ns =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - h0).count();
   std::copy(hc.rotor_radps, hc.rotor_radps + 4, pc.rotor);
   std::copy(hc.u, hc.u + 4, pc.u);
   pc.solve_us = pc.host_solve_ns / 1000;
@@ -316,11 +333,13 @@ PlantCommand Session::plant_command(const proto::MotorCommand& mc, double t, con
   return pc;
 }
 
-nmpcm_lcm::timing_t Session::lockstep_timing(long k, const TickAnswer& a, const PlantCommand& pc, int64_t delay_us) {
+nmpcm_lcm::timing_t Session::lockstep_timing(long k, const TickAnswer& a, const PlantCommand& pc,
+                                             int64_t delay_us) {
   nmpcm_lcm::timing_t tt{};
   tt.utime = log_.now_us;
   tt.tick = static_cast<int32_t>(k);
-  tt.round_trip_wall_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(a.t_rx - a.t_sent).count();
+  tt.round_trip_wall_ns =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(a.t_rx - a.t_sent).count();
   tt.host_solve_wall_ns = pc.host_solve_ns;
   tt.delay_us = delay_us;
   tt.solve_us = static_cast<int32_t>(pc.solve_us);
@@ -331,8 +350,8 @@ nmpcm_lcm::timing_t Session::lockstep_timing(long k, const TickAnswer& a, const 
   using std::chrono::duration_cast;
   using us = std::chrono::microseconds;
   link_.account().account_tick(a.command, duration_cast<us>(a.t_sent - wall_start_).count(),
-                               duration_cast<us>(a.t_rx - wall_start_).count(), link_.take_ping_rtt_us(), period_us_,
-                               &tt);
+                               duration_cast<us>(a.t_rx - wall_start_).count(),
+                               link_.take_ping_rtt_us(), period_us_, &tt);
   if (!a.answered) {  // held: the MCU times are the old command's; no split, and late
     tt.clock_valid = 0;
     tt.uplink_us = 0;
@@ -345,7 +364,8 @@ nmpcm_lcm::timing_t Session::lockstep_timing(long k, const TickAnswer& a, const 
 // One lockstep tick after its truth: frame out, answer (or held), command and
 // timing recorded, the physics to the next tick with each command at its step.
 void Session::lockstep_tick(long k, const sim::ReferenceSample& ref,
-                            std::deque<std::pair<long long, PlantCommand>>* pending, long long* step_index) {
+                            std::deque<std::pair<long long, PlantCommand>>* pending,
+                            long long* step_index) {
   const double t = static_cast<double>(log_.now_us) * 1e-6;
   proto::SensorFrame sf{};
   make_frame(k, ref, &sf);
@@ -354,11 +374,12 @@ void Session::lockstep_tick(long k, const sim::ReferenceSample& ref,
   int64_t delay_us = 0;
   if (opt_.delay.kind == DelayPolicy::Kind::kMeasured) delay_us = pc.solve_us;
   if (opt_.delay.kind == DelayPolicy::Kind::kFixed) delay_us = opt_.delay.fixed_us;
-  if (opt_.delay.kind == DelayPolicy::Kind::kQemu) delay_us = opt_.delay.qemu_delay_us(a.command.solve_cycles);
+  if (opt_.delay.kind == DelayPolicy::Kind::kQemu)
+    delay_us = opt_.delay.qemu_delay_us(a.command.solve_cycles);
   // Quantised up to whole physics steps: the plant sees the command at the
   // first physics instant at or after t + delay.
-  const long long apply_step =
-      static_cast<long long>(k) * steps_per_tick_ + (delay_us + physics_dt_us_ - 1) / physics_dt_us_;
+  const long long apply_step = static_cast<long long>(k) * steps_per_tick_ +
+                               (delay_us + physics_dt_us_ - 1) / physics_dt_us_;
   log_.command(motor_command_record(a.command, log_.now_us, apply_step * physics_dt_us_),
                lockstep_timing(k, a, pc, delay_us));
   pending->emplace_back(apply_step, pc);
@@ -382,7 +403,8 @@ void Session::lockstep_tick(long k, const sim::ReferenceSample& ref,
   link_.after_tick(k);  // an MCU reset seen on the way (Status, this answer): re-handshake now
   double e2 = 0;
   for (int i = 0; i < 3; ++i) e2 += (truth_.x[i] - ref.pos_W_m[i]) * (truth_.x[i] - ref.pos_W_m[i]);
-  progress(static_cast<double>(end_step) * sc_.physics_dt_s, static_cast<double>(pc.solve_us), std::sqrt(e2));
+  progress(static_cast<double>(end_step) * sc_.physics_dt_s, static_cast<double>(pc.solve_us),
+           std::sqrt(e2));
 }
 
 void Session::run_lockstep() {
@@ -391,7 +413,7 @@ void Session::run_lockstep() {
   for (long k = 0; k <= ticks_; ++k) {
     log_.now_us = static_cast<int64_t>(k) * period_us_;
     const sim::ReferenceSample ref = record_truth(k);
-    if (k == ticks_) break;  // the last truth closes the run; no command after it
+    if (k == ticks_) break;         // the last truth closes the run; no command after it
     if (interrupt_signal() != 0) {  // Ctrl-C: this truth closes the run, as the last one would
       interrupted_ = interrupt_signal();
       break;
@@ -429,12 +451,14 @@ RealtimeIo Session::realtime_io() {
     plant_->truth(&truth_);
     sensors_->observe(truth_);
   };
-  io.record = [this](const nmpcm_lcm::motor_command_t& ce, const nmpcm_lcm::timing_t& tt) { log_.command(ce, tt); };
+  io.record = [this](const nmpcm_lcm::motor_command_t& ce, const nmpcm_lcm::timing_t& tt) {
+    log_.command(ce, tt);
+  };
   io.progress = [this](long k, double) {
     ticks_done_ = static_cast<int>(k);
     const auto& timing = log_.run_log().timing;
-    progress(static_cast<double>(log_.now_us) * 1e-6, timing.empty() ? 0.0 : static_cast<double>(timing.back().solve_us),
-             0.0);
+    progress(static_cast<double>(log_.now_us) * 1e-6,
+             timing.empty() ? 0.0 : static_cast<double>(timing.back().solve_us), 0.0);
   };
   return io;
 }
@@ -447,16 +471,16 @@ void Session::run_realtime() {
   RealtimeTuning tuning;
   tuning.spin_us = opt_.realtime_spin_us;
   const bool virtual_clock = link_.virtual_clock();
-  RealtimeLoop loop(realtime_io(), link_.account(), link_.host_clock(), physics_dt_us_, steps_per_tick_, ticks_,
-                    !virtual_clock, tuning);
+  RealtimeLoop loop(realtime_io(), link_.account(), link_.host_clock(), physics_dt_us_,
+                    steps_per_tick_, ticks_, !virtual_clock, tuning);
   link_.attach_realtime(&loop);
   RealtimeStats st;
   try {
     st = loop.run();
   } catch (const link::LinkError& e) {
     link_.attach_realtime(nullptr);
-    throw SessionError("realtime: link lost at t = " + std::to_string(static_cast<double>(log_.now_us) * 1e-6) +
-                       " s: " + e.what());
+    throw SessionError("realtime: link lost at t = " +
+                       std::to_string(static_cast<double>(log_.now_us) * 1e-6) + " s: " + e.what());
   }
   link_.attach_realtime(nullptr);
   log_.recorder().stop_writer_thread();
@@ -464,11 +488,12 @@ void Session::run_realtime() {
   ticks_done_ = static_cast<int>(st.frames);
   link_.add_timeouts(st.missing);
   interrupted_ = interrupt_signal();  // Ctrl-C ended the real-time loop early
-  realtime_stats_ = {{"frames", st.frames},         {"commands", st.commands},
-                     {"missing", st.missing},       {"late", st.late},
-                     {"stale", st.stale},           {"unmatched", st.unmatched},
-                     {"late_steps", st.late_steps}, {"max_step_lateness_us", st.max_step_lateness_us},
-                     {"pings", st.pings},           {"pongs", st.pongs}};
+  realtime_stats_ = {
+      {"frames", st.frames},         {"commands", st.commands},
+      {"missing", st.missing},       {"late", st.late},
+      {"stale", st.stale},           {"unmatched", st.unmatched},
+      {"late_steps", st.late_steps}, {"max_step_lateness_us", st.max_step_lateness_us},
+      {"pings", st.pings},           {"pongs", st.pongs}};
 }
 
 void Session::write_end(bool ok, const std::string& error) {
@@ -520,15 +545,16 @@ SessionResult Session::run() {
   // The end: counters, then the report from what was recorded.
   std::string error;
   if (interrupted_) {
-    error = "interrupted by signal " + std::to_string(interrupted_) + " at t = " +
-            std::to_string(static_cast<double>(log_.now_us) * 1e-6) + " s";
+    error = "interrupted by signal " + std::to_string(interrupted_) +
+            " at t = " + std::to_string(static_cast<double>(log_.now_us) * 1e-6) + " s";
   } else if (link_.stopped_on_reset()) {
     error = link_.stop_message();
   }
   link_.close_open_gap(ticks_done_);
   write_end(!interrupted_ && !link_.stopped_on_reset(), error);
 
-  result_.report = compute_report(log_.run_log());  // faults, mcu_resets, interrupted: from the reliability event
+  result_.report = compute_report(
+      log_.run_log());  // faults, mcu_resets, interrupted: from the reliability event
   if (!realtime_stats_.is_null()) result_.report["realtime"] = realtime_stats_;
   if (opt_.link.reconnect) result_.report["link"]["reconnects"] = link_.reconnects();
   write_report(result_.out_dir, result_.report);

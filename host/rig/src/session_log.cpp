@@ -11,8 +11,8 @@ namespace nmpcm::rig {
 
 namespace proto = nmpcm::protocol;
 
-nmpcm_lcm::truth_t truth_record(const sim::PlantTruth& truth, const sim::ReferenceSample& ref, int64_t utime,
-                                long k) {
+nmpcm_lcm::truth_t truth_record(const sim::PlantTruth& truth, const sim::ReferenceSample& ref,
+                                int64_t utime, long k) {
   nmpcm_lcm::truth_t te{};
   te.utime = utime;
   te.tick = static_cast<int32_t>(k);

@@ -31,7 +31,7 @@ class SessionLog {
   int64_t now_us = 0;  // [us] simulation time: every event's timestamp
 
   void wire(const char* channel, const uint8_t* data, size_t n);  // if recording wire bytes
-  void manifest(const nmpcm_lcm::manifest_t& m);                   // the first event; releases the held ones
+  void manifest(const nmpcm_lcm::manifest_t& m);  // the first event; releases the held ones
   void truth(const nmpcm_lcm::truth_t& t);
   void sensor(const protocol::SensorFrame& sf);
   void command(const nmpcm_lcm::motor_command_t& ce, const nmpcm_lcm::timing_t& tt);
@@ -48,7 +48,8 @@ class SessionLog {
 };
 
 // The log's record of the plant's truth and the reference at tick k.
-nmpcm_lcm::truth_t truth_record(const sim::PlantTruth& truth, const sim::ReferenceSample& ref, int64_t utime, long k);
+nmpcm_lcm::truth_t truth_record(const sim::PlantTruth& truth, const sim::ReferenceSample& ref,
+                                int64_t utime, long k);
 // The log's record of a SensorFrame sent at utime: every wire field, as sent.
 nmpcm_lcm::sensor_frame_t sensor_frame_record(const protocol::SensorFrame& sf, int64_t utime);
 

@@ -36,14 +36,16 @@ DelayPolicy DelayPolicy::parse(const std::string& text) {
       char* end = nullptr;
       const double cpi = std::strtod(n.c_str(), &end);
       if (n.empty() || !end || *end != '\0' || !(cpi > 0.0) || !(cpi < 100.0)) {
-        throw SessionError("--delay '" + text + "': the cycles per instruction must be a number in (0, 100)");
+        throw SessionError("--delay '" + text +
+                           "': the cycles per instruction must be a number in (0, 100)");
       }
       d.cpi = cpi;
     }
     return d;
   }
-  throw SessionError("--delay '" + text +
-                     "': expected zero, measured, fixed:US (microseconds >= 0) or qemu[:CPI] (--mcu qemu)");
+  throw SessionError(
+      "--delay '" + text +
+      "': expected zero, measured, fixed:US (microseconds >= 0) or qemu[:CPI] (--mcu qemu)");
 }
 
 int64_t DelayPolicy::qemu_delay_us(uint32_t instructions) const {
@@ -83,7 +85,8 @@ ControllerChoice ControllerChoice::parse(const std::string& t) {
     c.mcu_kind = proto::ControllerKind::kHold;
     c.host_ipopt = true;
   } else {
-    throw SessionError("--controller '" + t + "': expected pid, nmpc, nmpc-pid, nmpc-full or nmpc-ipopt");
+    throw SessionError("--controller '" + t +
+                       "': expected pid, nmpc, nmpc-pid, nmpc-full or nmpc-ipopt");
   }
   return c;
 }
@@ -94,7 +97,9 @@ SessionMode parse_session_mode(const std::string& text) {
   throw SessionError("--mode '" + text + "': expected lockstep or realtime");
 }
 
-const char* to_string(SessionMode mode) { return mode == SessionMode::kRealtime ? "realtime" : "lockstep"; }
+const char* to_string(SessionMode mode) {
+  return mode == SessionMode::kRealtime ? "realtime" : "lockstep";
+}
 
 OnReset parse_on_reset(const std::string& text) {
   if (text == "continue") return OnReset::kContinue;
@@ -102,7 +107,9 @@ OnReset parse_on_reset(const std::string& text) {
   throw SessionError("--on-reset '" + text + "': expected continue or stop");
 }
 
-const char* to_string(OnReset policy) { return policy == OnReset::kStop ? "stop" : "continue"; }
+const char* to_string(OnReset policy) {
+  return policy == OnReset::kStop ? "stop" : "continue";
+}
 
 std::optional<faults::FaultSpec> parse_fault_option(const std::string& text) {
   if (text.empty()) return std::nullopt;
@@ -116,30 +123,35 @@ std::optional<faults::FaultSpec> parse_fault_option(const std::string& text) {
 void check_session_options(const SessionOptions& o) {
   const bool realtime = o.mode == SessionMode::kRealtime;
   if (realtime && o.controller.host_ipopt) {
-    throw SessionError("--mode realtime: nmpc-ipopt solves on the host inside the loop; use lockstep");
+    throw SessionError(
+        "--mode realtime: nmpc-ipopt solves on the host inside the loop; use lockstep");
   }
   if (o.delay.kind == DelayPolicy::Kind::kQemu && o.mcu != "qemu") {
-    throw SessionError("--delay qemu needs --mcu qemu: only the emulated Cortex-M7 reports instruction counts "
-                       "(its solve_cycles under -icount shift=0)");
+    throw SessionError(
+        "--delay qemu needs --mcu qemu: only the emulated Cortex-M7 reports instruction counts "
+        "(its solve_cycles under -icount shift=0)");
   }
   if (realtime && o.delay.kind != DelayPolicy::Kind::kZero) {
     throw SessionError("--mode realtime: the delay is the real one; --delay must be zero");
   }
-  if (o.resend_limit < 0 || o.hold_limit < 0) throw SessionError("--resend/--hold: limits must be >= 0");
+  if (o.resend_limit < 0 || o.hold_limit < 0)
+    throw SessionError("--resend/--hold: limits must be >= 0");
 }
 
-std::string fresh_run_dir(const std::string& base, const std::string& scenario, const std::string& controller,
-                          uint64_t seed) {
+std::string fresh_run_dir(const std::string& base, const std::string& scenario,
+                          const std::string& controller, uint64_t seed) {
   std::time_t now = std::time(nullptr);
   std::tm tm{};
   gmtime_r(&now, &tm);
   char stamp[32];
   std::strftime(stamp, sizeof(stamp), "%Y%m%d-%H%M%S", &tm);
-  std::string name = std::string(stamp) + "-" + scenario + "-" + controller + "-s" + std::to_string(seed);
+  std::string name =
+      std::string(stamp) + "-" + scenario + "-" + controller + "-s" + std::to_string(seed);
   for (char& c : name)
     if (c == '/' || c == ' ') c = '_';
   std::string dir = base + "/" + name;
-  for (int n = 2; std::filesystem::exists(dir); ++n) dir = base + "/" + name + "-" + std::to_string(n);
+  for (int n = 2; std::filesystem::exists(dir); ++n)
+    dir = base + "/" + name + "-" + std::to_string(n);
   return dir;
 }
 

@@ -55,7 +55,8 @@ WakeupResult measure_wakeup(const WakeupOptions& o) {
   WakeupResult r;
   read_loadavg(r.load_before);
   const int64_t interval_ns = std::max<int64_t>(1, o.interval_us) * 1000;
-  const auto n = static_cast<size_t>(std::max(1.0, o.duration_s * 1e6 / static_cast<double>(o.interval_us)));
+  const auto n =
+      static_cast<size_t>(std::max(1.0, o.duration_s * 1e6 / static_cast<double>(o.interval_us)));
   r.latency_us.reserve(n);
   cpu_set_t old_mask;
   const bool have_mask = ::sched_getaffinity(0, sizeof(old_mask), &old_mask) == 0;
@@ -63,7 +64,8 @@ WakeupResult measure_wakeup(const WakeupOptions& o) {
     cpu_set_t m;
     CPU_ZERO(&m);
     CPU_SET(o.cpu, &m);
-    if (::sched_setaffinity(0, sizeof(m), &m) != 0) r.notes += "pinning to CPU " + std::to_string(o.cpu) + " failed; ";
+    if (::sched_setaffinity(0, sizeof(m), &m) != 0)
+      r.notes += "pinning to CPU " + std::to_string(o.cpu) + " failed; ";
   }
   {
     RealtimeGuard guard(o.rt_priority, RealtimeGuard::kNoChild);
@@ -108,16 +110,18 @@ nlohmann::json wakeup_json(const WakeupOptions& o, const WakeupResult& r) {
     double mean = 0;
     for (double x : v) mean += x;
     mean /= static_cast<double>(v.size());
-    j["latency_us"] = {{"p50", metrics::percentile(v, 50)},   {"p90", metrics::percentile(v, 90)},
-                       {"p99", metrics::percentile(v, 99)},   {"p999", metrics::percentile(v, 99.9)},
+    j["latency_us"] = {{"p50", metrics::percentile(v, 50)},  {"p90", metrics::percentile(v, 90)},
+                       {"p99", metrics::percentile(v, 99)},  {"p999", metrics::percentile(v, 99.9)},
                        {"max", metrics::percentile(v, 100)}, {"mean", mean}};
   }
   const double interval = static_cast<double>(o.interval_us);
   const auto over = [&](double lim) {
-    return static_cast<uint64_t>(std::count_if(v.begin(), v.end(), [&](double x) { return x > lim; }));
+    return static_cast<uint64_t>(
+        std::count_if(v.begin(), v.end(), [&](double x) { return x > lim; }));
   };
   const double n = std::max<double>(1.0, static_cast<double>(v.size()));
-  j["over_interval"] = {{"count", over(interval)}, {"pct", 100.0 * static_cast<double>(over(interval)) / n}};
+  j["over_interval"] = {{"count", over(interval)},
+                        {"pct", 100.0 * static_cast<double>(over(interval)) / n}};
   j["over_half_interval"] = {{"count", over(0.5 * interval)},
                              {"pct", 100.0 * static_cast<double>(over(0.5 * interval)) / n}};
   j["histogram"] = {{"edges_us", wakeup_bin_edges_us()}, {"counts", wakeup_histogram(v)}};
@@ -127,23 +131,27 @@ nlohmann::json wakeup_json(const WakeupOptions& o, const WakeupResult& r) {
 std::string wakeup_text(const nlohmann::json& j) {
   std::ostringstream o;
   char b[256];
-  std::snprintf(b, sizeof(b),
-                "wake-up latency: %zu wake-ups every %lld us (spin %lld us), SCHED_FIFO %s, mlockall %s, "
-                "load %.2f -> %.2f\n",
-                j["samples"].get<size_t>(), static_cast<long long>(j["interval_us"].get<int64_t>()),
-                static_cast<long long>(j["spin_us"].get<int64_t>()), j["sched_fifo"].get<bool>() ? "yes" : "no",
-                j["mlock"].get<bool>() ? "yes" : "no", j["loadavg_before"][0].get<double>(),
-                j["loadavg_after"][0].get<double>());
+  std::snprintf(
+      b, sizeof(b),
+      "wake-up latency: %zu wake-ups every %lld us (spin %lld us), SCHED_FIFO %s, mlockall %s, "
+      "load %.2f -> %.2f\n",
+      j["samples"].get<size_t>(), static_cast<long long>(j["interval_us"].get<int64_t>()),
+      static_cast<long long>(j["spin_us"].get<int64_t>()),
+      j["sched_fifo"].get<bool>() ? "yes" : "no", j["mlock"].get<bool>() ? "yes" : "no",
+      j["loadavg_before"][0].get<double>(), j["loadavg_after"][0].get<double>());
   o << b;
-  if (!j["notes"].get<std::string>().empty()) o << "  notes: " << j["notes"].get<std::string>() << "\n";
+  if (!j["notes"].get<std::string>().empty())
+    o << "  notes: " << j["notes"].get<std::string>() << "\n";
   if (j["latency_us"].is_object()) {
     const auto& l = j["latency_us"];
-    std::snprintf(b, sizeof(b), "  latency [us]: p50 %.1f, p90 %.1f, p99 %.1f, p99.9 %.1f, max %.1f, mean %.1f\n",
-                  l["p50"].get<double>(), l["p90"].get<double>(), l["p99"].get<double>(), l["p999"].get<double>(),
-                  l["max"].get<double>(), l["mean"].get<double>());
+    std::snprintf(b, sizeof(b),
+                  "  latency [us]: p50 %.1f, p90 %.1f, p99 %.1f, p99.9 %.1f, max %.1f, mean %.1f\n",
+                  l["p50"].get<double>(), l["p90"].get<double>(), l["p99"].get<double>(),
+                  l["p999"].get<double>(), l["max"].get<double>(), l["mean"].get<double>());
     o << b;
   }
-  std::snprintf(b, sizeof(b), "  later than one interval: %llu (%.3f %%), than half: %llu (%.3f %%)\n",
+  std::snprintf(b, sizeof(b),
+                "  later than one interval: %llu (%.3f %%), than half: %llu (%.3f %%)\n",
                 static_cast<unsigned long long>(j["over_interval"]["count"].get<uint64_t>()),
                 j["over_interval"]["pct"].get<double>(),
                 static_cast<unsigned long long>(j["over_half_interval"]["count"].get<uint64_t>()),
@@ -161,10 +169,12 @@ std::string wakeup_text(const nlohmann::json& j) {
       std::snprintf(range, sizeof(range), "%8.0f - inf     ", lo);
     }
     // Bars on a log scale so a handful of stalls is still visible next to the bulk.
-    const int bar = counts[i] == 0 ? 0
-                                   : 1 + static_cast<int>(39.0 * std::log10(static_cast<double>(counts[i])) /
-                                                          std::max(1.0, std::log10(static_cast<double>(top))));
-    std::snprintf(b, sizeof(b), "  %s %9llu %s\n", range, static_cast<unsigned long long>(counts[i]),
+    const int bar = counts[i] == 0
+                        ? 0
+                        : 1 + static_cast<int>(39.0 * std::log10(static_cast<double>(counts[i])) /
+                                               std::max(1.0, std::log10(static_cast<double>(top))));
+    std::snprintf(b, sizeof(b), "  %s %9llu %s\n", range,
+                  static_cast<unsigned long long>(counts[i]),
                   std::string(static_cast<size_t>(bar), '#').c_str());
     o << b;
   }

@@ -8,11 +8,17 @@
 namespace fake_arduino {
 namespace {
 Fake g_fake;
-void cost() { g_fake.now_us += kCallCostUs; }
+void cost() {
+  g_fake.now_us += kCallCostUs;
+}
 }  // namespace
 
-Fake& fake() { return g_fake; }
-void reset() { g_fake = Fake{}; }
+Fake& fake() {
+  return g_fake;
+}
+void reset() {
+  g_fake = Fake{};
+}
 
 }  // namespace fake_arduino
 
@@ -24,7 +30,9 @@ volatile uint32_t stand_in_arm_dwt_ctrl = 0;
 volatile uint32_t stand_in_arm_dwt_cyccnt = 0;
 usb_serial_class Serial;
 
-void pinMode(uint8_t, uint8_t) { fake_arduino::cost(); }
+void pinMode(uint8_t, uint8_t) {
+  fake_arduino::cost();
+}
 void digitalWrite(uint8_t pin, uint8_t val) {
   fake_arduino::cost();
   fake().digital[pin] = val;

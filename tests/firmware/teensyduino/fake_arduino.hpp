@@ -16,14 +16,14 @@
 
 namespace fake_arduino {
 
-inline constexpr uint64_t kCallCostUs = 1;          // [us] any call into the core
-inline constexpr uint64_t kBeginWaitUs = 2000000;   // [us] Serial.begin() with no host
-inline constexpr uint64_t kTxTimeoutUs = 120000;    // [us] a write that does not fit
-inline constexpr size_t kUsbTxBytes = 3 * 2048;     // the core's free transmit buffers
+inline constexpr uint64_t kCallCostUs = 1;         // [us] any call into the core
+inline constexpr uint64_t kBeginWaitUs = 2000000;  // [us] Serial.begin() with no host
+inline constexpr uint64_t kTxTimeoutUs = 120000;   // [us] a write that does not fit
+inline constexpr size_t kUsbTxBytes = 3 * 2048;    // the core's free transmit buffers
 
 struct PinState {
-  int analog = -1;           // last analogWrite() value (-1: never written)
-  float frequency_hz = 0.0f; // last analogWriteFrequency()
+  int analog = -1;            // last analogWrite() value (-1: never written)
+  float frequency_hz = 0.0f;  // last analogWriteFrequency()
   int analog_writes = 0;
 };
 
@@ -37,8 +37,8 @@ struct Fake {
   unsigned long timeout_ms = 1000;  // Stream's default
   int begin_calls = 0;
   int write_calls = 0;
-  int blocking_writes = 0;          // writes of more than availableForWrite()
-  int read_waits = 0;               // readBytes() of more than available()
+  int blocking_writes = 0;  // writes of more than availableForWrite()
+  int read_waits = 0;       // readBytes() of more than available()
   int readbytes_calls = 0;
   int send_now_calls = 0;
   // Pins and PWM.

@@ -78,8 +78,7 @@ TEST_F(TeensyduinoGlue, FrameThatDoesNotFitIsRefusedWholeAndTheRestArrivesIntact
   }
   EXPECT_EQ(fake().blocking_writes, 0);
   EXPECT_GT(refused, 0u);
-  EXPECT_EQ(accepted * frame.size(),
-            fake().usb_tx.size() + board.tx_queued());
+  EXPECT_EQ(accepted * frame.size(), fake().usb_tx.size() + board.tx_queued());
   EXPECT_LE(board.tx_queued(), TeensyduinoBoard::kTxQueueBytes);
   // The host reads again: the queue drains on the next read() and only whole frames arrive.
   uint8_t buf[64];

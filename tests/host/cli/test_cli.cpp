@@ -29,10 +29,12 @@ Result cli(const std::vector<std::string>& args) {
 TEST(Cli, HelpOnEverySubcommand) {
   const Result top = cli({"--help"});
   EXPECT_EQ(top.status, 0);
-  for (const char* sub : {"run", "list-scenarios", "export", "replay", "compare"}) EXPECT_NE(top.out.find(sub), std::string::npos) << sub;
+  for (const char* sub : {"run", "list-scenarios", "export", "replay", "compare"})
+    EXPECT_NE(top.out.find(sub), std::string::npos) << sub;
   const Result run = cli({"run", "--help"});
   EXPECT_EQ(run.status, 0);
-  for (const char* opt : {"--scenario", "--controller", "--mcu", "--mode", "--seed", "--delay", "--out", "--quiet"})
+  for (const char* opt :
+       {"--scenario", "--controller", "--mcu", "--mode", "--seed", "--delay", "--out", "--quiet"})
     EXPECT_NE(run.out.find(opt), std::string::npos) << opt;
   EXPECT_EQ(cli({"list-scenarios", "--help"}).status, 0);
   const Result rp = cli({"replay", "--help"});
@@ -109,9 +111,12 @@ TEST(Cli, ExportWritesOneCsvPerChannel) {
   std::string header, row;
   std::getline(f, header);
   EXPECT_EQ(header,
-            "utime,tick,round_trip_wall_ns,host_solve_wall_ns,delay_us,solve_us,qp_iterations,armed,u_0,u_1,u_2,u_3,"
-            "rotor_cmd_radps_0,rotor_cmd_radps_1,rotor_cmd_radps_2,rotor_cmd_radps_3,host_tx_us,host_rx_us,"
-            "mcu_rx_us,mcu_solve_start_us,mcu_solve_end_us,mcu_tx_us,clock_valid,clock_offset_us,clock_drift_ppm,"
+            "utime,tick,round_trip_wall_ns,host_solve_wall_ns,delay_us,solve_us,qp_iterations,"
+            "armed,u_0,u_1,u_2,u_3,"
+            "rotor_cmd_radps_0,rotor_cmd_radps_1,rotor_cmd_radps_2,rotor_cmd_radps_3,host_tx_us,"
+            "host_rx_us,"
+            "mcu_rx_us,mcu_solve_start_us,mcu_solve_end_us,mcu_tx_us,clock_valid,clock_offset_us,"
+            "clock_drift_ppm,"
             "uplink_us,queue_us,mcu_solve_us,downlink_us,total_us,ping_rtt_us,deadline_miss");
   int rows = 0;
   while (std::getline(f, row)) ++rows;

@@ -93,17 +93,20 @@ TEST_P(IpoptAgreement, ConvergedNmpcMatchesIpopt) {
     IpoptNmpcStats st;
     ip.reset();
     ASSERT_TRUE(ip.solve(x, r.y.data(), r.yN.data(), u_ip, &st)) << "IPOPT status " << st.status;
-    std::printf("trial %d: J core %.10g ipopt %.10g, SQP it %d, IPOPT it %d, u0 %.6f %.6f %.6f %.6f\n", trial,
-                c.objective(), st.objective, c.sqp_iterations(), st.iterations, u_core[0], u_core[1], u_core[2],
-                u_core[3]);
+    std::printf(
+        "trial %d: J core %.10g ipopt %.10g, SQP it %d, IPOPT it %d, u0 %.6f %.6f %.6f %.6f\n",
+        trial, c.objective(), st.objective, c.sqp_iterations(), st.iterations, u_core[0], u_core[1],
+        u_core[2], u_core[3]);
     EXPECT_NEAR(c.objective(), st.objective, 1e-6 * std::fabs(st.objective)) << trial;
     // First input: 1e-6 relative to the input range of each channel.
     const double range[4] = {7.5, 0.2, 0.2, 0.2};
-    for (int a = 0; a < 4; ++a) EXPECT_NEAR(u_core[a], u_ip[a], 1e-6 * range[a]) << "trial " << trial << " input " << a;
+    for (int a = 0; a < 4; ++a)
+      EXPECT_NEAR(u_core[a], u_ip[a], 1e-6 * range[a]) << "trial " << trial << " input " << a;
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Layouts, IpoptAgreement, ::testing::Values(CostLayout::kFullState, CostLayout::kPaper));
+INSTANTIATE_TEST_SUITE_P(Layouts, IpoptAgreement,
+                         ::testing::Values(CostLayout::kFullState, CostLayout::kPaper));
 
 TEST(IpoptNmpcTest, SoftBoundsActiveStillAgree) {
   // A state beyond the soft tilt bound: the slacks are active in both solvers.
@@ -158,7 +161,8 @@ TEST(IpoptNmpcTest, FloatRtiCloseToIpoptAfterAFewSteps) {
     ip.reset();
     ASSERT_TRUE(ip.solve(x, r.y.data(), r.yN.data(), u_ip, nullptr));
     const double range[4] = {7.5, 0.2, 0.2, 0.2};
-    for (int a = 0; a < 4; ++a) EXPECT_NEAR(double(u[a]), u_ip[a], 0.02 * range[a]) << "trial " << trial << " input " << a;
+    for (int a = 0; a < 4; ++a)
+      EXPECT_NEAR(double(u[a]), u_ip[a], 0.02 * range[a]) << "trial " << trial << " input " << a;
   }
 }
 
@@ -183,7 +187,6 @@ TEST(IpoptNmpcTest, WarmStartedSolvesAndInvalidSettings) {
   EXPECT_THROW(IpoptNmpc{bad}, std::invalid_argument);
 }
 
-
 // The least ISE of |p - p_ref| any controller can reach on the paper step under the input
 // bounds and the soft tilt bound (nominal model, zero-order hold at 0.02 s): one OCP over 5 s
 // with only the position weighted, solved by IPOPT. The tuned full-state RTI closed loop
@@ -191,7 +194,8 @@ TEST(IpoptNmpcTest, WarmStartedSolvesAndInvalidSettings) {
 TEST(IpoptNmpcTest, MinimumIseOfThePaperStepBoundsTheFullStateNmpc) {
   constexpr int kN = 250;
   constexpr double kTs = 0.02;
-  IpoptNmpcSettings is = IpoptNmpcSettings::from_nmpc(NmpcD::default_settings(CostLayout::kFullState), 5);
+  IpoptNmpcSettings is =
+      IpoptNmpcSettings::from_nmpc(NmpcD::default_settings(CostLayout::kFullState), 5);
   is.horizon = kN;
   is.ts_s = kTs;
   for (double& w : is.W) w = 1e-9;
@@ -206,16 +210,19 @@ TEST(IpoptNmpcTest, MinimumIseOfThePaperStepBoundsTheFullStateNmpc) {
     for (int i = 0; i < 3; ++i) y[static_cast<size_t>(k * 16 + i)] = core::test::kStepTarget[i];
     y[static_cast<size_t>(k * 16 + 12)] = 2.11 * 9.8;
   }
-  const double yN[12] = {core::test::kStepTarget[0], core::test::kStepTarget[1], core::test::kStepTarget[2]};
+  const double yN[12] = {core::test::kStepTarget[0], core::test::kStepTarget[1],
+                         core::test::kStepTarget[2]};
   double u0[4];
   ASSERT_TRUE(ip.solve(x0, y.data(), yN, u0, nullptr));
   auto e2 = [](const double* p) {
     double s = 0;
-    for (int i = 0; i < 3; ++i) s += (p[i] - core::test::kStepTarget[i]) * (p[i] - core::test::kStepTarget[i]);
+    for (int i = 0; i < 3; ++i)
+      s += (p[i] - core::test::kStepTarget[i]) * (p[i] - core::test::kStepTarget[i]);
     return s;
   };
   double ise_min = 0;  // trapezoid, as the closed loop below
-  for (int k = 0; k < kN; ++k) ise_min += 0.5 * kTs * (e2(ip.states() + k * 12) + e2(ip.states() + (k + 1) * 12));
+  for (int k = 0; k < kN; ++k)
+    ise_min += 0.5 * kTs * (e2(ip.states() + k * 12) + e2(ip.states() + (k + 1) * 12));
 
   static NmpcF rti;
   ASSERT_TRUE(rti.configure(NmpcF::default_settings(CostLayout::kFullState)));
@@ -227,8 +234,8 @@ TEST(IpoptNmpcTest, MinimumIseOfThePaperStepBoundsTheFullStateNmpc) {
     ise += 0.5 * kTs * (e_prev * e_prev + e * e);
     e_prev = e;
   }
-  std::printf("paper step ISE: least possible %.2f, full-state RTI N=%d %.2f (ratio %.3f)\n", ise_min,
-              rti.horizon(), ise, ise / ise_min);
+  std::printf("paper step ISE: least possible %.2f, full-state RTI N=%d %.2f (ratio %.3f)\n",
+              ise_min, rti.horizon(), ise, ise / ise_min);
   EXPECT_GE(ise, ise_min);
   EXPECT_LT(ise, 1.2 * ise_min);
 }

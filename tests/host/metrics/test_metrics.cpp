@@ -200,7 +200,8 @@ TEST(Scoring, ConstantOffsetGivesItsNormOnEveryStatistic) {
   EXPECT_DOUBLE_EQ(sc.start_s, 1.0);
   EXPECT_DOUBLE_EQ(sc.end_s, 3.98);
   EXPECT_EQ(sc.samples, 150u);  // ticks 50..199
-  for (double v : {sc.norm.rmse, sc.norm.p95, sc.norm.max, sc.norm.final}) EXPECT_NEAR(v, 0.5, 1e-15);
+  for (double v : {sc.norm.rmse, sc.norm.p95, sc.norm.max, sc.norm.final})
+    EXPECT_NEAR(v, 0.5, 1e-15);
   EXPECT_NEAR(sc.axes[0].rmse, 0.3, 1e-15);
   EXPECT_NEAR(sc.axes[1].max, 0.4, 1e-15);
   EXPECT_DOUBLE_EQ(sc.axes[2].rmse, 0.0);
@@ -235,9 +236,10 @@ TEST(Scoring, SineAroundAMovingReferenceHasRmseAOverRoot2) {
 TEST(Scoring, P95IsTheNearestRankOfTheErrorNorm) {
   // Errors 0, 0.01, ..., 1.00 m (101 values, shuffled): the 96th smallest is 0.95.
   auto s = ticks(151);
-  for (size_t k = 51; k < s.size(); ++k) s[k].pos_W_m[1] = 0.01 * static_cast<double>((k * 37) % 100 + 1);
+  for (size_t k = 51; k < s.size(); ++k)
+    s[k].pos_W_m[1] = 0.01 * static_cast<double>((k * 37) % 100 + 1);
   const auto sc = nm::compute_scoring(s);
-  ASSERT_EQ(sc.samples, 101u);  // t = 1.00 s (tick 50, error 0) .. 3.00 s
+  ASSERT_EQ(sc.samples, 101u);            // t = 1.00 s (tick 50, error 0) .. 3.00 s
   EXPECT_NEAR(sc.norm.p95, 0.95, 1e-12);  // rank ceil(0.95 * 101) = 96 of {0, 0.01, ..., 1}
   EXPECT_NEAR(sc.norm.max, 1.0, 1e-12);
 }
@@ -264,10 +266,12 @@ TEST(Scoring, YawErrorIsTakenOnTheCircle) {
 TEST(Scoring, InputAtItsBoundForKTicks) {
   const nm::InputModel m;
   auto s = ticks(50);
-  for (int k = 10; k < 17; ++k) s[static_cast<size_t>(k)].u[0] = m.bounds.u1_max_N;  // 7 ticks at U1 max
-  s[20].u[0] = m.bounds.u1_min_N;                                                     // 1 at U1 min
-  s[21].u[0] = m.bounds.u1_max_N - 0.01;                                              // near, not at
-  for (int k = 30; k < 33; ++k) s[static_cast<size_t>(k)].u[2] = -m.bounds.torque_max_Nm;  // 3 at -U3 max
+  for (int k = 10; k < 17; ++k)
+    s[static_cast<size_t>(k)].u[0] = m.bounds.u1_max_N;  // 7 ticks at U1 max
+  s[20].u[0] = m.bounds.u1_min_N;                        // 1 at U1 min
+  s[21].u[0] = m.bounds.u1_max_N - 0.01;                 // near, not at
+  for (int k = 30; k < 33; ++k)
+    s[static_cast<size_t>(k)].u[2] = -m.bounds.torque_max_Nm;  // 3 at -U3 max
   s[40].u[3] = static_cast<double>(0.1f);  // the bound after float on the wire: still at it
   s[41].armed = false;                     // disarmed: rotors off, not the controller's input
   s[41].u[0] = 0.0;
@@ -297,14 +301,16 @@ TEST(Scoring, TheLastTickHoldsItsInputForThePreviousInterval) {
 TEST(Scoring, AWindowCutsTheSignal) {
   // Error 1 m before 2 s, 3 m on [2, 4] s, 10 m after: the window [2, 4] sees only 3.
   auto s = ticks(300);
-  for (auto& x : s) x.pos_W_m[2] = x.ref_pos_W_m[2] + (x.t_s < 2.0 - 1e-9 ? 1.0 : x.t_s <= 4.0 + 1e-9 ? 3.0 : 10.0);
+  for (auto& x : s)
+    x.pos_W_m[2] = x.ref_pos_W_m[2] + (x.t_s < 2.0 - 1e-9 ? 1.0 : x.t_s <= 4.0 + 1e-9 ? 3.0 : 10.0);
   nm::WindowRequest w;
   w.start_s = 2.0;
   w.end_s = 4.0;
   const auto sc = nm::compute_scoring(s, w);
   EXPECT_STREQ(sc.start_source, "scenario");
   EXPECT_EQ(sc.samples, 101u);  // 2.00, 2.02, ..., 4.00 (both ends counted)
-  for (double v : {sc.norm.rmse, sc.norm.p95, sc.norm.max, sc.norm.final}) EXPECT_NEAR(v, 3.0, 1e-15);
+  for (double v : {sc.norm.rmse, sc.norm.p95, sc.norm.max, sc.norm.final})
+    EXPECT_NEAR(v, 3.0, 1e-15);
   // Input figures are over the whole run, not the window.
   s[5].u[1] = 0.05;
   EXPECT_NEAR(nm::compute_scoring(s, w).effort[1], 0.05 * 0.02, 1e-15);

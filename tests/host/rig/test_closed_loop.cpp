@@ -17,7 +17,8 @@ using namespace nmpcm::rig::test;
 
 namespace {
 
-SessionOptions options(const std::string& name, const std::string& scenario_json, const std::string& controller) {
+SessionOptions options(const std::string& name, const std::string& scenario_json,
+                       const std::string& controller) {
   SessionOptions o;
   o.scenario = name;
   o.scenario_json = scenario_json;
@@ -110,26 +111,32 @@ TEST(ClosedLoop, LockstepRunIsBitForBitRepeatableForASeed) {
   };
   const RunLog za = zero_wall(la), zb = zero_wall(lb);
   for (size_t k = 0; k < za.truth.size(); ++k) {
-    ASSERT_EQ(std::memcmp(za.truth[k].state, zb.truth[k].state, sizeof(za.truth[k].state)), 0) << "tick " << k;
+    ASSERT_EQ(std::memcmp(za.truth[k].state, zb.truth[k].state, sizeof(za.truth[k].state)), 0)
+        << "tick " << k;
   }
   ASSERT_EQ(za.sensors.size(), zb.sensors.size());
   for (size_t k = 0; k < za.sensors.size(); ++k) {
-    ASSERT_EQ(std::memcmp(za.sensors[k].accel_B_mps2, zb.sensors[k].accel_B_mps2, sizeof(float) * 3), 0);
+    ASSERT_EQ(
+        std::memcmp(za.sensors[k].accel_B_mps2, zb.sensors[k].accel_B_mps2, sizeof(float) * 3), 0);
   }
   ASSERT_EQ(za.commands.size(), zb.commands.size());
   for (size_t k = 0; k < za.commands.size(); ++k) {
-    ASSERT_EQ(std::memcmp(za.commands[k].rotor_radps, zb.commands[k].rotor_radps, sizeof(float) * 4), 0);
+    ASSERT_EQ(
+        std::memcmp(za.commands[k].rotor_radps, zb.commands[k].rotor_radps, sizeof(float) * 4), 0);
     ASSERT_EQ(za.commands[k].solve_us, zb.commands[k].solve_us);
   }
   // The raw bytes of both directions are identical too.
   ASSERT_EQ(za.wire_tx.size(), zb.wire_tx.size());
   ASSERT_EQ(za.wire_rx.size(), zb.wire_rx.size());
-  for (size_t k = 0; k < za.wire_tx.size(); ++k) ASSERT_EQ(za.wire_tx[k].data, zb.wire_tx[k].data) << k;
-  for (size_t k = 0; k < za.wire_rx.size(); ++k) ASSERT_EQ(za.wire_rx[k].data, zb.wire_rx[k].data) << k;
+  for (size_t k = 0; k < za.wire_tx.size(); ++k)
+    ASSERT_EQ(za.wire_tx[k].data, zb.wire_tx[k].data) << k;
+  for (size_t k = 0; k < za.wire_rx.size(); ++k)
+    ASSERT_EQ(za.wire_rx[k].data, zb.wire_rx[k].data) << k;
   // Another seed gives other sensor noise.
   bool differs = false;
   for (size_t k = 0; k < lc.sensors.size() && k < la.sensors.size(); ++k)
-    differs = differs || std::memcmp(lc.sensors[k].accel_B_mps2, la.sensors[k].accel_B_mps2, sizeof(float) * 3) != 0;
+    differs = differs || std::memcmp(lc.sensors[k].accel_B_mps2, la.sensors[k].accel_B_mps2,
+                                     sizeof(float) * 3) != 0;
   EXPECT_TRUE(differs);
 }
 
@@ -160,7 +167,8 @@ TEST(ClosedLoop, IpoptBaselineAppliesItsRealSolveTimeAsTheDelay) {
     EXPECT_GT(t.qp_iterations, 0);  // IPOPT iterations
     EXPECT_EQ(t.delay_us, t.solve_us);
     // Rounded up to whole 1 ms physics steps.
-    EXPECT_EQ(log.commands[k].apply_utime - log.commands[k].utime, (t.delay_us + 999) / 1000 * 1000);
+    EXPECT_EQ(log.commands[k].apply_utime - log.commands[k].utime,
+              (t.delay_us + 999) / 1000 * 1000);
     // The plant got the host's command, not the MCU's (which holds).
     EXPECT_GT(t.u[0], 17.5 - 1e-6);
   }

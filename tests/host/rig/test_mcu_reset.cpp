@@ -72,13 +72,15 @@ void expect_one_reset_and_continue(const SessionResult& r, const SessionResult& 
   EXPECT_TRUE(f["reconciled"]["ok"].get<bool>()) << f.dump(2);
   EXPECT_EQ(f["reconciled"]["undetected"].get<int>(), 0);
   const auto& d = f["detected"];
-  EXPECT_EQ(d["timeouts"].get<uint64_t>(), d["resends"].get<uint64_t>() + d["held_ticks"].get<uint64_t>());
+  EXPECT_EQ(d["timeouts"].get<uint64_t>(),
+            d["resends"].get<uint64_t>() + d["held_ticks"].get<uint64_t>());
   // The MCU's own counters started again: a Status after the reset is the new boot's
   // (Status is 10 Hz of MCU time; a fast pty run may end before the new MCU sent one).
   if (r.report["mcu"] == "emulated") {
     ASSERT_TRUE(d["mcu_last_status"].is_object());
   }
-  if (d["mcu_last_status"].is_object() && d["mcu_last_status"]["utime"].get<int64_t>() > 2'000'000) {
+  if (d["mcu_last_status"].is_object() &&
+      d["mcu_last_status"]["utime"].get<int64_t>() > 2'000'000) {
     EXPECT_EQ(d["mcu_last_status"]["boot_counter"].get<int>(), e["new_boot_counter"].get<int>());
   }
   // The log: one NMPCM_MCU_RESET event, a complete log whose frames reconcile.
@@ -91,9 +93,11 @@ void expect_one_reset_and_continue(const SessionResult& r, const SessionResult& 
   // replay --report: the same figures from the log alone.
   EXPECT_EQ(compute_report(log), saved_report(r));
   // A 20 ms drop of thrust does not spoil the step.
-  const double e0 = clean.report["tracking"]["ise"].get<double>(), e1 = j["tracking"]["ise"].get<double>();
+  const double e0 = clean.report["tracking"]["ise"].get<double>(),
+               e1 = j["tracking"]["ise"].get<double>();
   std::printf("%s: reset at tick %d, %d ticks without control, ISE %.4f (clean %.4f, %+.2f %%)\n",
-              j["mcu"].get<std::string>().c_str(), e["tick"].get<int>(), gap, e1, e0, 100 * (e1 - e0) / e0);
+              j["mcu"].get<std::string>().c_str(), e["tick"].get<int>(), gap, e1, e0,
+              100 * (e1 - e0) / e0);
   EXPECT_NEAR(e1, e0, 0.10 * e0);
 }
 
@@ -118,7 +122,8 @@ TEST(McuReset, PtyResetMidRunRestartsTheFirmwareAndTheSessionContinues) {
 
 TEST(McuReset, ResetUnderLinkFaultsStillReconciles) {
   const SessionResult clean = run_session(paper_step("clean", "emulated", ""));
-  const SessionResult r = run_session(paper_step("reset", "emulated", "mcu-reset-at:2,drop:0.01,corrupt:0.001"));
+  const SessionResult r =
+      run_session(paper_step("reset", "emulated", "mcu-reset-at:2,drop:0.01,corrupt:0.001"));
   expect_one_reset_and_continue(r, clean);
 }
 
@@ -130,7 +135,8 @@ TEST(McuReset, PtyResetUnderLinkFaultsKeepsTheFirmwareOutOfFailsafe) {
   GTEST_SKIP() << "nmpcm-mcu-host not built";
 #endif
   const SessionResult clean = run_session(paper_step("clean", "pty", ""));
-  const SessionResult r = run_session(paper_step("reset", "pty", "mcu-reset-at:2,drop:0.01,corrupt:0.001"));
+  const SessionResult r =
+      run_session(paper_step("reset", "pty", "mcu-reset-at:2,drop:0.01,corrupt:0.001"));
   expect_one_reset_and_continue(r, clean);
   EXPECT_GT(r.report["faults"]["detected"]["timeouts"].get<int>(), 0);
   EXPECT_EQ(r.report["firmware"]["failsafe"].get<int>(), 0) << r.report["firmware"].dump();
@@ -144,7 +150,8 @@ TEST(McuReset, StopPolicyEndsTheRunCleanlyAtTheReset) {
   const SessionResult r = run_session(o);  // a clean end, not a SessionError
   const auto& j = r.report;
   EXPECT_FALSE(j["ok"].get<bool>());
-  EXPECT_NE(j["error"].get<std::string>().find("MCU reset detected at tick 100"), std::string::npos) << j["error"];
+  EXPECT_NE(j["error"].get<std::string>().find("MCU reset detected at tick 100"), std::string::npos)
+      << j["error"];
   EXPECT_NE(j["error"].get<std::string>().find("--on-reset stop"), std::string::npos);
   const auto& m = j["mcu_resets"];
   EXPECT_TRUE(m["stopped"].get<bool>());
@@ -244,7 +251,8 @@ TEST(McuReset, RealtimeStopPolicyEndsTheRunAtTheReset) {
   const SessionResult r = run_session(o);
   const auto& j = r.report;
   EXPECT_FALSE(j["ok"].get<bool>());
-  EXPECT_NE(j["error"].get<std::string>().find("MCU reset detected at tick"), std::string::npos) << j["error"];
+  EXPECT_NE(j["error"].get<std::string>().find("MCU reset detected at tick"), std::string::npos)
+      << j["error"];
   EXPECT_TRUE(j["mcu_resets"]["stopped"].get<bool>());
   expect_realtime_reset(r, "stop");
   EXPECT_EQ(j["mcu_resets"]["events"][0]["action"], "stop");

@@ -32,13 +32,16 @@ nmpcm::link::LinkOptions pty_options() {
 // physics step or a descheduled rig), then passes the bytes on.
 class StallingTransport final : public nmpcm::link::Transport {
  public:
-  StallingTransport(std::unique_ptr<nmpcm::link::Transport> inner, int every, std::chrono::milliseconds stall)
+  StallingTransport(std::unique_ptr<nmpcm::link::Transport> inner, int every,
+                    std::chrono::milliseconds stall)
       : inner_(std::move(inner)), every_(every), stall_(stall) {}
   void write(const uint8_t* d, size_t n) override {
     if (++writes_ % every_ == 0) std::this_thread::sleep_for(stall_);
     inner_->write(d, n);
   }
-  size_t read(uint8_t* out, size_t cap, std::chrono::microseconds t) override { return inner_->read(out, cap, t); }
+  size_t read(uint8_t* out, size_t cap, std::chrono::microseconds t) override {
+    return inner_->read(out, cap, t);
+  }
   std::string describe() const override { return "stalling " + inner_->describe(); }
 
  private:
@@ -66,8 +69,8 @@ TEST(RealLinks, LockstepHoverOnPtyOutlivesASlowHost) {
   o.mcu = "pty";
   o.out_dir = scratch_dir("pty-hover");
   o.transport_factory = [] {
-    return std::make_unique<StallingTransport>(nmpcm::link::open_transport("pty", pty_options()), 30,
-                                               std::chrono::milliseconds(120));
+    return std::make_unique<StallingTransport>(nmpcm::link::open_transport("pty", pty_options()),
+                                               30, std::chrono::milliseconds(120));
   };
   const SessionResult r = run_session(o);
   EXPECT_EQ(r.manifest.at("sensor_timeout_ms").get<int>(), kLockstepSensorTimeoutMs);
@@ -134,7 +137,8 @@ void expect_split_is_the_estimates(const RunLog& log, const nlohmann::json& repo
     down_min = std::min(down_min, raw.downlink_us);
     if (raw.clamped()) {
       ++clamped;
-      EXPECT_TRUE(t.uplink_us == 0.0 || t.downlink_us == 0.0) << "tick " << t.tick << " clamped without a 0";
+      EXPECT_TRUE(t.uplink_us == 0.0 || t.downlink_us == 0.0)
+          << "tick " << t.tick << " clamped without a 0";
       continue;
     }
     EXPECT_NEAR(t.uplink_us, raw.uplink_us, 0.01) << "tick " << t.tick;
@@ -174,8 +178,10 @@ void expect_sane_timing(const SessionResult& r, bool pings) {
     ASSERT_TRUE(tm["latency_us"][k]["p50"].is_number()) << k;
     EXPECT_GE(tm["latency_us"][k]["p50"].get<double>(), 0.0) << k;
   }
-  EXPECT_GE(tm["latency_us"]["total"]["p50"].get<double>(), tm["latency_us"]["solve"]["p50"].get<double>());
-  EXPECT_GE(tm["latency_us"]["total"]["max"].get<double>(), tm["latency_us"]["solve"]["max"].get<double>());
+  EXPECT_GE(tm["latency_us"]["total"]["p50"].get<double>(),
+            tm["latency_us"]["solve"]["p50"].get<double>());
+  EXPECT_GE(tm["latency_us"]["total"]["max"].get<double>(),
+            tm["latency_us"]["solve"]["max"].get<double>());
   ASSERT_TRUE(tm["period_jitter_us"]["p50"].is_number());
   EXPECT_GE(tm["period_jitter_us"]["p50"].get<double>(), 0.0);
   EXPECT_TRUE(tm["rt"]["sched_fifo"].is_boolean());
@@ -191,7 +197,8 @@ void expect_sane_timing(const SessionResult& r, bool pings) {
   EXPECT_EQ(rt["commands"].get<int>() + rt["missing"].get<int>(), rt["frames"].get<int>());
   EXPECT_GE(rt["commands"].get<int>(), 90);
   const RunLog log = read_log(r.log_path);
-  // (The link split's claims are expect_split_is_the_estimates'; a clamped split is >= 0 by construction.)
+  // (The link split's claims are expect_split_is_the_estimates'; a clamped split is >= 0 by
+  // construction.)
   for (const auto& t : log.timing) {
     EXPECT_GE(t.total_us, t.mcu_solve_us) << "tick " << t.tick;
     EXPECT_GE(t.queue_us, 0.0);  // MCU time: solve start after receive
@@ -233,7 +240,8 @@ TEST(Realtime, HoverOnEmulatedReportsTiming) {
 TEST(Realtime, SlowAnswersAreCountedAsDeadlineMisses) {
   SessionOptions o = realtime_options("emulated", "rt-slow");
   o.transport_factory = [] {
-    return std::make_unique<DelayedTransport>(make_in_process_mcu(1), std::chrono::milliseconds(30));
+    return std::make_unique<DelayedTransport>(make_in_process_mcu(1),
+                                              std::chrono::milliseconds(30));
   };
   const SessionResult r = run_session(o);
   const auto& tm = r.report.at("timing");
@@ -241,7 +249,8 @@ TEST(Realtime, SlowAnswersAreCountedAsDeadlineMisses) {
   EXPECT_GE(tm["latency_us"]["total"]["p50"].get<double>(), 30000.0);
   EXPECT_GE(tm["latency_us"]["downlink"]["p50"].get<double>(), 29000.0);
   // The delay is the downlink's, not the uplink's (no wall-time bound: a loaded host adds to both).
-  EXPECT_LT(tm["latency_us"]["uplink"]["p50"].get<double>(), tm["latency_us"]["downlink"]["p50"].get<double>());
+  EXPECT_LT(tm["latency_us"]["uplink"]["p50"].get<double>(),
+            tm["latency_us"]["downlink"]["p50"].get<double>());
   EXPECT_EQ(r.report["realtime"]["late"].get<int>(), tm["deadline_misses"].get<int>());
 }
 
@@ -256,7 +265,7 @@ TEST(RealLinks, LockstepOnPtyAccountsLatency) {
   o.out_dir = scratch_dir("pty-latency");
   const SessionResult r = run_session(o);
   const auto& tm = r.report.at("timing");
-  EXPECT_GE(tm["rtt_us"]["n"].get<int>(), 9);  // one Ping every 5 ticks
+  EXPECT_GE(tm["rtt_us"]["n"].get<int>(), 9);     // one Ping every 5 ticks
   EXPECT_TRUE(tm["period_jitter_us"].is_null());  // nothing is paced in lockstep
   const RunLog log = read_log(r.log_path);
   ASSERT_EQ(log.timing.size(), 50u);
@@ -292,9 +301,9 @@ TEST(LatencyReport, FiguresFromTimingEvents) {
   for (int k = 0; k < 100; ++k) {
     nmpcm_lcm::timing_t t{};
     t.tick = k;
-    t.solve_us = k == 50 ? 25000 : 100;  // one solve longer than the 20 ms period
+    t.solve_us = k == 50 ? 25000 : 100;                   // one solve longer than the 20 ms period
     t.host_tx_us = 20000LL * k + (k % 2 == 0 ? 0 : 300);  // frames alternately 300 us late
-    t.total_us = k < 10 ? 30000.0 : 1000.0;                // the first 10 answers late
+    t.total_us = k < 10 ? 30000.0 : 1000.0;               // the first 10 answers late
     t.host_rx_us = t.host_tx_us + static_cast<int64_t>(t.total_us);
     t.clock_valid = 1;
     t.uplink_us = 200;
@@ -305,7 +314,8 @@ TEST(LatencyReport, FiguresFromTimingEvents) {
     t.deadline_miss = t.total_us > 20000 ? 1 : 0;
     log.timing.push_back(t);
   }
-  nlohmann::json man = {{"control_period_s", 0.02}, {"mode", "realtime"},
+  nlohmann::json man = {{"control_period_s", 0.02},
+                        {"mode", "realtime"},
                         {"rt", {{"sched_fifo", true}, {"mlock", false}}}};
   const nlohmann::json j = latency_report(log, man);
   EXPECT_EQ(j["deadline_misses"].get<int>(), 11);

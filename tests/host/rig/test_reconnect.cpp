@@ -93,7 +93,8 @@ class Relay {
         ::unlink(link_path_.c_str());
         ++unplugs_;
         std::this_thread::sleep_for(std::chrono::milliseconds(200));
-        if (!rig_.open() || ::symlink(rig_.path.c_str(), link_path_.c_str()) != 0) return;  // plugged in again
+        if (!rig_.open() || ::symlink(rig_.path.c_str(), link_path_.c_str()) != 0)
+          return;  // plugged in again
       }
     }
   }
@@ -111,7 +112,8 @@ class Relay {
 pid_t start_firmware(const std::string& device) {
   const pid_t pid = ::fork();
   if (pid == 0) {
-    ::execl(NMPCM_MCU_HOST_EXE, NMPCM_MCU_HOST_EXE, "--device", device.c_str(), static_cast<char*>(nullptr));
+    ::execl(NMPCM_MCU_HOST_EXE, NMPCM_MCU_HOST_EXE, "--device", device.c_str(),
+            static_cast<char*>(nullptr));
     ::_exit(127);
   }
   return pid;

@@ -30,7 +30,8 @@ struct SyntheticRun {
   std::string path;
   // latched_status: one Status at the end reporting a sensor-timeout failsafe latched
   // 50 ms after the last valid frame (MCU times 4.000 s and 4.050 s).
-  explicit SyntheticRun(const std::string& dir, bool latched_status = false) : path(dir + "/run.lcm") {
+  explicit SyntheticRun(const std::string& dir, bool latched_status = false)
+      : path(dir + "/run.lcm") {
     Recorder rec(path);
     nmpcm_lcm::manifest_t m{};
     m.log_format = kLogFormat;
@@ -118,7 +119,8 @@ TEST(Recorder, EventsComeBackInOrder) {
   EXPECT_EQ(log.commands.size(), size_t{SyntheticRun::kTicks});
   ASSERT_EQ(log.wire_tx.size(), size_t{SyntheticRun::kTicks});
   EXPECT_EQ(log.wire_tx[7].data, (std::vector<uint8_t>{1, 2, 0}));
-  for (size_t k = 0; k < log.truth.size(); ++k) ASSERT_EQ(log.truth[k].tick, static_cast<int32_t>(k));
+  for (size_t k = 0; k < log.truth.size(); ++k)
+    ASSERT_EQ(log.truth[k].tick, static_cast<int32_t>(k));
   EXPECT_EQ(log.events, 1 + (SyntheticRun::kTicks + 1) + 3 * SyntheticRun::kTicks + 1);
   EXPECT_TRUE(log.has_end);
   EXPECT_EQ(check_log_compatible(log), "");
@@ -191,8 +193,8 @@ TEST(Report, MatchesTheMetricFunctionsOnTheSameSamples) {
   EXPECT_EQ(r["timing"]["ticks"].get<int>(), SyntheticRun::kTicks);
   EXPECT_DOUBLE_EQ(r["realtime_factor"].get<double>(), 20.0);
   EXPECT_EQ(r["delay"], "fixed:100");
-  for (const char* k : {"scenario", "controller", "mcu", "mode", "seed", "duration_s", "wall_s", "realtime_factor",
-                        "tracking", "constraints", "timing", "link"})
+  for (const char* k : {"scenario", "controller", "mcu", "mode", "seed", "duration_s", "wall_s",
+                        "realtime_factor", "tracking", "constraints", "timing", "link"})
     EXPECT_TRUE(r.contains(k)) << k;
   for (const char* k : {"frames_sent", "frames_received", "crc_errors", "dropped", "timeouts"})
     EXPECT_TRUE(r["link"].contains(k)) << k;
@@ -231,15 +233,18 @@ TEST(Export, OneCsvPerChannelWithHeaderAndOneRowPerEvent) {
   // utime first): Status's last two came with log format 3.
   const auto status = lines_of(dir + "/csv/NMPCM_STATUS.csv");
   ASSERT_GE(status.size(), 1u);
-  EXPECT_EQ(status[0],
-            "utime,uptime_us,boot_counter,armed,failsafe,controller,frames_ok,crc_errors,decode_errors,"
-            "loop_overruns,solver_failures,sensor_timeouts,stack_free_bytes,last_sensor_us,failsafe_us");
+  EXPECT_EQ(
+      status[0],
+      "utime,uptime_us,boot_counter,armed,failsafe,controller,frames_ok,crc_errors,decode_errors,"
+      "loop_overruns,solver_failures,sensor_timeouts,stack_free_bytes,last_sensor_us,failsafe_us");
   const auto command = lines_of(dir + "/csv/NMPCM_COMMAND.csv");
   ASSERT_GE(command.size(), 1u);
-  EXPECT_EQ(command[0],
-            "utime,sensor_seq,rotor_radps_0,rotor_radps_1,rotor_radps_2,rotor_radps_3,u_0,u_1,u_2,u_3,t_rx_us,"
-            "t_solve_start_us,t_solve_end_us,t_tx_us,solve_cycles,solve_us,qp_iterations,solver_status,"
-            "controller,flags,apply_utime");
+  EXPECT_EQ(
+      command[0],
+      "utime,sensor_seq,rotor_radps_0,rotor_radps_1,rotor_radps_2,rotor_radps_3,u_0,u_1,u_2,u_3,t_"
+      "rx_us,"
+      "t_solve_start_us,t_solve_end_us,t_tx_us,solve_cycles,solve_us,qp_iterations,solver_status,"
+      "controller,flags,apply_utime");
 }
 
 #ifdef NMPCM_LCM_LOGPLAYER
@@ -248,8 +253,8 @@ TEST(Recorder, LcmLogplayerReadsOurLogs) {
   const std::string dir = scratch_dir("log");
   SyntheticRun run(dir);
   const std::string copy = dir + "/copy.lcm";
-  const std::string cmd = std::string(NMPCM_LCM_LOGPLAYER) + " -s 1000 -l 'file://" + copy + "?mode=w' " +
-                          run.path + " >/dev/null 2>&1";
+  const std::string cmd = std::string(NMPCM_LCM_LOGPLAYER) + " -s 1000 -l 'file://" + copy +
+                          "?mode=w' " + run.path + " >/dev/null 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
   const RunLog a = read_log(run.path), b = read_log(copy);
   EXPECT_EQ(b.events, a.events);

@@ -15,7 +15,8 @@ using namespace nmpcm::rig::test;
 
 namespace {
 
-SessionOptions paper_step(const std::string& tag, const std::string& fault, double duration_s = 6.0) {
+SessionOptions paper_step(const std::string& tag, const std::string& fault,
+                          double duration_s = 6.0) {
   SessionOptions o;
   o.scenario = "paper-step";
   o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-pid");
@@ -27,7 +28,9 @@ SessionOptions paper_step(const std::string& tag, const std::string& fault, doub
   return o;
 }
 
-double ise(const nlohmann::json& report) { return report["tracking"]["ise"].get<double>(); }
+double ise(const nlohmann::json& report) {
+  return report["tracking"]["ise"].get<double>();
+}
 
 }  // namespace
 
@@ -41,17 +44,22 @@ TEST(RigFaults, PaperStepUnderDropAndCorruptCompletesAndReconciles) {
   EXPECT_EQ(f["spec"].get<std::string>(), "drop:0.01,corrupt:0.001");
   EXPECT_EQ(f["seed"].get<uint64_t>(), 11u);  // the run's seed
   // Faults were injected in both directions (seeded: the same every run).
-  const uint64_t dropped = f["injected"]["up"]["dropped"].get<uint64_t>() + f["injected"]["down"]["dropped"].get<uint64_t>();
+  const uint64_t dropped = f["injected"]["up"]["dropped"].get<uint64_t>() +
+                           f["injected"]["down"]["dropped"].get<uint64_t>();
   EXPECT_GT(dropped, 0u) << f.dump(2);
   // Downlink: nothing undetected; every altered frame dropped by the rig's decoder.
   EXPECT_TRUE(f["reconciled"]["ok"].get<bool>()) << f.dump(2);
   EXPECT_EQ(f["reconciled"]["undetected"].get<uint64_t>(), 0u);
-  EXPECT_EQ(f["reconciled"]["down_frames_ok"].get<uint64_t>(), f["reconciled"]["down_frames_expected_ok"].get<uint64_t>());
-  EXPECT_GE(f["detected"]["rig"]["drops"].get<uint64_t>(), f["reconciled"]["down_altered"].get<uint64_t>());
+  EXPECT_EQ(f["reconciled"]["down_frames_ok"].get<uint64_t>(),
+            f["reconciled"]["down_frames_expected_ok"].get<uint64_t>());
+  EXPECT_GE(f["detected"]["rig"]["drops"].get<uint64_t>(),
+            f["reconciled"]["down_altered"].get<uint64_t>());
   // Policy accounting: every timeout ended in a resend or a held tick.
   const auto& d = f["detected"];
-  EXPECT_EQ(d["timeouts"].get<uint64_t>(), d["resends"].get<uint64_t>() + d["held_ticks"].get<uint64_t>());
-  EXPECT_GE(d["resends"].get<uint64_t>(), f["injected"]["up"]["dropped"].get<uint64_t>() > 0 ? 1u : 0u);
+  EXPECT_EQ(d["timeouts"].get<uint64_t>(),
+            d["resends"].get<uint64_t>() + d["held_ticks"].get<uint64_t>());
+  EXPECT_GE(d["resends"].get<uint64_t>(),
+            f["injected"]["up"]["dropped"].get<uint64_t>() > 0 ? 1u : 0u);
   EXPECT_EQ(faulty.report["link"]["timeouts"].get<uint64_t>(), d["timeouts"].get<uint64_t>());
   // The same session: ISE within 10 % of the clean run.
   const double e0 = ise(clean.report), e1 = ise(faulty.report);
@@ -71,9 +79,11 @@ TEST(RigFaults, EveryCorruptedFrameIsDetectedUnderHeavyCorruption) {
   ASSERT_GT(altered_up, 5u) << f.dump(2);
   EXPECT_EQ(f["reconciled"]["undetected"].get<uint64_t>(), 0u) << f.dump(2);
   EXPECT_TRUE(f["reconciled"]["ok"].get<bool>()) << f.dump(2);
-  EXPECT_GE(f["detected"]["rig"]["drops"].get<uint64_t>(), f["reconciled"]["down_altered"].get<uint64_t>());
+  EXPECT_GE(f["detected"]["rig"]["drops"].get<uint64_t>(),
+            f["reconciled"]["down_altered"].get<uint64_t>());
   // The report's link counters are the rig decoder's.
-  EXPECT_EQ(r.report["link"]["crc_errors"].get<uint64_t>(), f["detected"]["rig"]["crc_errors"].get<uint64_t>());
+  EXPECT_EQ(r.report["link"]["crc_errors"].get<uint64_t>(),
+            f["detected"]["rig"]["crc_errors"].get<uint64_t>());
   // Uplink: the MCU's decoder saw the altered frames (its last Status may lag the end).
   ASSERT_TRUE(f["detected"]["mcu_last_status"].is_object());
   EXPECT_GT(f["detected"]["mcu_last_status"]["crc_errors"].get<uint64_t>() +
@@ -81,7 +91,8 @@ TEST(RigFaults, EveryCorruptedFrameIsDetectedUnderHeavyCorruption) {
             0u);
   EXPECT_LE(f["detected"]["mcu_last_status"]["crc_errors"].get<uint64_t>(), altered_up);
   const auto& d = f["detected"];
-  EXPECT_EQ(d["timeouts"].get<uint64_t>(), d["resends"].get<uint64_t>() + d["held_ticks"].get<uint64_t>());
+  EXPECT_EQ(d["timeouts"].get<uint64_t>(),
+            d["resends"].get<uint64_t>() + d["held_ticks"].get<uint64_t>());
 }
 
 TEST(RigFaults, LostCommandsAreHeldThenTheSessionAborts) {
@@ -120,7 +131,8 @@ TEST(RigFaults, ResendRecoversLostSensorFrames) {
   EXPECT_TRUE(r.report["ok"].get<bool>());
   EXPECT_GT(f["detected"]["resends"].get<uint64_t>(), 0u);
   EXPECT_EQ(f["detected"]["held_ticks"].get<uint64_t>(), 0u);
-  EXPECT_EQ(f["detected"]["resends"].get<uint64_t>(), f["injected"]["up"]["dropped"].get<uint64_t>());
+  EXPECT_EQ(f["detected"]["resends"].get<uint64_t>(),
+            f["injected"]["up"]["dropped"].get<uint64_t>());
 }
 
 TEST(RigFaults, BadFaultSpecIsASessionError) {

@@ -46,7 +46,8 @@ pid_t spawn_rig(const std::vector<std::string>& args, const std::string& dir) {
 
 // A long paper-step run (10 simulated minutes: many seconds of wall time).
 std::vector<std::string> long_run(const std::string& out) {
-  return {"run", "--scenario", "paper-step", "--duration", "600", "--virtual-cycles", "-q", "--out", out};
+  return {"run", "--scenario", "paper-step", "--duration", "600", "--virtual-cycles",
+          "-q",  "--out",      out};
 }
 
 int wait_status(pid_t pid) {
@@ -168,7 +169,6 @@ TEST(RigProcess, CheckFindsACutEventAndTruncateRepairsIt) {
   EXPECT_EQ(fixed.bad_offset, -1);
   EXPECT_EQ(fixed.events, bad.events);
   EXPECT_NO_THROW(read_log(path));
-
 }
 
 TEST(RigProcess, CountersThatDoNotReconcileAreReported) {

@@ -50,7 +50,8 @@ TEST(Replay, FaultsAndInterruptedAreRecomputedFromTheLog) {
   o.scenario_json = step_scenario(o.scenario, 1.0, 1.0, 0.5, 1.3);
   o.seed = 5;
   o.virtual_cycles = true;
-  o.fault = nmpcm::rig::parse_fault_option("drop:0.02,corrupt:0.01,dup:0.01,burst:4@0.001,mcu-reset-at:0.5");
+  o.fault = nmpcm::rig::parse_fault_option(
+      "drop:0.02,corrupt:0.01,dup:0.01,burst:4@0.001,mcu-reset-at:0.5");
   o.out_dir = scratch_dir("faults");
   request_interrupt(0);
   const SessionResult r = run_session(o);
@@ -105,7 +106,8 @@ TEST(Replay, RedriveFlagsTheFirstTickOverTheTolerance) {
   EXPECT_NEAR(d.channels[2].max_abs, 1.0, 1e-3);
   EXPECT_NEAR(d.channels[2].rms, std::sqrt(70.0 / 100.0), 1e-3);
   EXPECT_EQ(d.channels[0].first_exceed, -1);
-  EXPECT_NE(redrive_text(d, o.tolerance).find("FAIL: first difference over 0.5 at tick 30"), std::string::npos);
+  EXPECT_NE(redrive_text(d, o.tolerance).find("FAIL: first difference over 0.5 at tick 30"),
+            std::string::npos);
 }
 
 TEST(Replay, RerunReproducesALockstepLogEventForEvent) {
@@ -129,7 +131,8 @@ TEST(Replay, LogsOfAnotherSchemaAreRefusedNamingBothVersions) {
   } catch (const SessionError& e) {
     const std::string what = e.what();
     char ours[16];
-    std::snprintf(ours, sizeof(ours), "0x%08x", static_cast<unsigned>(nmpcm::protocol::kSchemaHash));
+    std::snprintf(ours, sizeof(ours), "0x%08x",
+                  static_cast<unsigned>(nmpcm::protocol::kSchemaHash));
     EXPECT_NE(what.find("0x0badf00d"), std::string::npos) << what;
     EXPECT_NE(what.find(ours), std::string::npos) << what;
   }

@@ -67,5 +67,7 @@ TEST(ReportPlots, TwoRunsOverlaidDecodeAndAreNotBlank) {
   std::stringstream mds;
   mds << md.rdbuf();
   for (const auto& p : pngs)
-    EXPECT_NE(mds.str().find("(" + std::filesystem::path(p).filename().string() + ")"), std::string::npos) << p;
+    EXPECT_NE(mds.str().find("(" + std::filesystem::path(p).filename().string() + ")"),
+              std::string::npos)
+        << p;
 }

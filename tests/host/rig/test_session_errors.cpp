@@ -27,7 +27,8 @@ class SilentTransport final : public nmpcm::link::Transport {
  public:
   void write(const uint8_t*, size_t n) override { stats_.bytes_written += n; }
   size_t read(uint8_t*, size_t, std::chrono::microseconds timeout) override {
-    std::this_thread::sleep_for(std::min<std::chrono::microseconds>(timeout, std::chrono::milliseconds(5)));
+    std::this_thread::sleep_for(
+        std::min<std::chrono::microseconds>(timeout, std::chrono::milliseconds(5)));
     return 0;
   }
   std::string describe() const override { return "silent test link"; }
@@ -64,7 +65,8 @@ class ScriptedMcu final : public nmpcm::link::Transport {
   }
   size_t read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) override {
     if (rx_.empty()) {
-      std::this_thread::sleep_for(std::min<std::chrono::microseconds>(timeout, std::chrono::milliseconds(5)));
+      std::this_thread::sleep_for(
+          std::min<std::chrono::microseconds>(timeout, std::chrono::milliseconds(5)));
       return 0;
     }
     size_t n = 0;
@@ -117,7 +119,8 @@ TEST(SessionErrors, SilentMcuTimesOutWithAClearErrorAndTheLogSaysWhy) {
   o.transport_factory = [] { return std::make_unique<SilentTransport>(); };
   const auto t0 = std::chrono::steady_clock::now();
   const std::string what = expect_error(o);
-  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_NE(what.find("no HelloAck"), std::string::npos) << what;
   EXPECT_NE(what.find("silent test link"), std::string::npos) << what;
   EXPECT_NE(what.find("150 ms"), std::string::npos) << what;
@@ -126,14 +129,17 @@ TEST(SessionErrors, SilentMcuTimesOutWithAClearErrorAndTheLogSaysWhy) {
   const auto log = nmpcm::rig::read_log(out + "/run.lcm");
   ASSERT_TRUE(log.has_end);
   EXPECT_EQ(log.end.ok, 0);
-  EXPECT_EQ(log.end.timeouts, 1 + o.resend_limit);  // the Hello is resent K times (docs/reliability.md)
+  EXPECT_EQ(log.end.timeouts,
+            1 + o.resend_limit);  // the Hello is resent K times (docs/reliability.md)
   EXPECT_EQ(log.end.error, what);
   EXPECT_FALSE(std::filesystem::exists(out + "/report.json"));
 }
 
 TEST(SessionErrors, SensorFrameWithoutAnswerTimesOutNamingTheTick) {
   SessionOptions o = options(scratch_dir("out"));
-  o.transport_factory = [] { return std::make_unique<ScriptedMcu>(); };  // never answers SensorFrame
+  o.transport_factory = [] {
+    return std::make_unique<ScriptedMcu>();
+  };  // never answers SensorFrame
   const std::string what = expect_error(o);
   EXPECT_NE(what.find("no MotorCommand answering SensorFrame 0"), std::string::npos) << what;
 }
@@ -186,10 +192,14 @@ TEST(SessionErrors, BadScenarioAndOptionsAreRejectedBeforeTheLinkOpens) {
     }
     return std::string();
   };
-  EXPECT_NE(parse_error([] { nmpcm::rig::DelayPolicy::parse("later"); }).find("--delay"), std::string::npos);
-  EXPECT_NE(parse_error([] { nmpcm::rig::ControllerChoice::parse("lqr"); }).find("--controller"), std::string::npos);
-  EXPECT_NE(parse_error([] { nmpcm::rig::parse_session_mode("fast"); }).find("--mode 'fast'"), std::string::npos);
-  EXPECT_NE(parse_error([] { nmpcm::rig::parse_fault_option("drop:often"); }).find("--fault"), std::string::npos);
+  EXPECT_NE(parse_error([] { nmpcm::rig::DelayPolicy::parse("later"); }).find("--delay"),
+            std::string::npos);
+  EXPECT_NE(parse_error([] { nmpcm::rig::ControllerChoice::parse("lqr"); }).find("--controller"),
+            std::string::npos);
+  EXPECT_NE(parse_error([] { nmpcm::rig::parse_session_mode("fast"); }).find("--mode 'fast'"),
+            std::string::npos);
+  EXPECT_NE(parse_error([] { nmpcm::rig::parse_fault_option("drop:often"); }).find("--fault"),
+            std::string::npos);
   // ... and typed options that do not go together by the session, before the link opens.
   o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-ipopt");
   o.mode = nmpcm::rig::SessionMode::kRealtime;

@@ -5,8 +5,8 @@
 
 #include <algorithm>
 
-#include <fstream>
 #include <cmath>
+#include <fstream>
 #include <iterator>
 #include <random>
 #include <stdexcept>
@@ -45,7 +45,8 @@ TEST(ControlRate, SetsThePeriodAndRaisesTheFastSensorsOnly) {
 TEST(ControlRate, RefusesRatesThatAreNotWholePhysicsSteps) {
   const std::string src = nmpcm::sim::load_scenario("hover").source_json;
   EXPECT_THROW(scenario_with_control_rate(src, 0.0), std::invalid_argument);
-  EXPECT_THROW(scenario_with_control_rate(src, 2000.0), std::invalid_argument);  // faster than the physics
+  EXPECT_THROW(scenario_with_control_rate(src, 2000.0),
+               std::invalid_argument);  // faster than the physics
   try {
     scenario_with_control_rate(src, 300.0);  // 1000 / 300 steps
     FAIL() << "300 Hz accepted";
@@ -74,8 +75,9 @@ TEST(Wakeup, MeasuresOneLatencyPerIntervalAndReportsThem) {
   ASSERT_EQ(r.latency_us.size(), 50u);
   // (Each latency is >= 0 by construction: the wait ends with a spin to the target.)
   // Overruns are the wake-ups later than a whole interval.
-  EXPECT_EQ(r.overruns, std::count_if(r.latency_us.begin(), r.latency_us.end(),
-                                      [&](double v) { return v > static_cast<double>(o.interval_us); }));
+  EXPECT_EQ(r.overruns, std::count_if(r.latency_us.begin(), r.latency_us.end(), [&](double v) {
+              return v > static_cast<double>(o.interval_us);
+            }));
   const nlohmann::json j = wakeup_json(o, r);
   EXPECT_EQ(j["samples"].get<size_t>(), 50u);
   EXPECT_LE(j["latency_us"]["p50"].get<double>(), j["latency_us"]["max"].get<double>());
@@ -150,15 +152,17 @@ namespace {
 // An MCU clock: mcu = offset + rate * host [us].
 struct McuClock {
   double offset_us, rate;
-  uint64_t at(double host_us) const { return static_cast<uint64_t>(std::llround(offset_us + rate * host_us)); }
+  uint64_t at(double host_us) const {
+    return static_cast<uint64_t>(std::llround(offset_us + rate * host_us));
+  }
 };
 
 // Feeds `account` Pings every 20 ms over [t0, t0 + span) with exponential jitter on
 // both directions (base 60 us, mean jitter_us), then derives one tick at t0 + span whose
 // uplink, queueing, solve and downlink are known; returns its timing_t.
-nmpcm_lcm::timing_t split_of_known_tick(LatencyAccount& account, const McuClock& mcu, double t0, double span,
-                                        double up, double queue, double solve, double down,
-                                        double jitter_us = 150.0) {
+nmpcm_lcm::timing_t split_of_known_tick(LatencyAccount& account, const McuClock& mcu, double t0,
+                                        double span, double up, double queue, double solve,
+                                        double down, double jitter_us = 150.0) {
   std::mt19937 rng(3);
   std::exponential_distribution<double> jitter(1.0 / jitter_us);
   for (double tx = t0; tx < t0 + span; tx += 20000.0) {

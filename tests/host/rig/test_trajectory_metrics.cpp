@@ -32,7 +32,8 @@ double rmse_from_log(const RunLog& log, double start_s, double end_s, size_t* co
     const double t = static_cast<double>(tr.utime) * 1e-6;
     if (t < start_s - 1e-9 || t > end_s + 1e-9) continue;
     double e2 = 0.0;
-    for (int i = 0; i < 3; ++i) e2 += (tr.state[i] - tr.ref_pos_W_m[i]) * (tr.state[i] - tr.ref_pos_W_m[i]);
+    for (int i = 0; i < 3; ++i)
+      e2 += (tr.state[i] - tr.ref_pos_W_m[i]) * (tr.state[i] - tr.ref_pos_W_m[i]);
     sum2 += e2;
     ++n;
   }
@@ -109,8 +110,8 @@ TEST(TrajectoryMetrics, Figure8RunHasAPlausibleRmseThatReplayReproduces) {
 #ifdef NMPCM_RIG_EXE
   // The command itself: exit status 0 and its own verdict, written to a fresh folder too.
   const std::string out = scratch_dir("replayed"), txt = out + "/stdout.txt";
-  const std::string cmd = std::string(NMPCM_RIG_EXE) + " replay '" + r.out_dir + "' --report --out '" + out +
-                          "' > '" + txt + "' 2>&1";
+  const std::string cmd = std::string(NMPCM_RIG_EXE) + " replay '" + r.out_dir +
+                          "' --report --out '" + out + "' > '" + txt + "' 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
   std::stringstream printed;
   printed << std::ifstream(txt).rdbuf();

@@ -48,12 +48,22 @@ class QemuFirmware {
     if (dir == nullptr) return;
     dir_ = dir;
     socket_path_ = dir_ + "/uart0.sock";
-    std::vector<std::string> args = {NMPCM_QEMU_ARM, "-M", "mps2-an500", "-cpu", "cortex-m7",
-                                     "-nographic", "-monitor", "none", "-icount", "shift=0",
-                                     "-semihosting-config", "enable=on,target=native"};
+    std::vector<std::string> args = {NMPCM_QEMU_ARM,
+                                     "-M",
+                                     "mps2-an500",
+                                     "-cpu",
+                                     "cortex-m7",
+                                     "-nographic",
+                                     "-monitor",
+                                     "none",
+                                     "-icount",
+                                     "shift=0",
+                                     "-semihosting-config",
+                                     "enable=on,target=native"};
     if (kind == Chardev::kUnixSocket) {
-      args.insert(args.end(), {"-chardev", "socket,id=uart0,path=" + socket_path_ + ",server=on,wait=on",
-                               "-serial", "chardev:uart0"});
+      args.insert(args.end(),
+                  {"-chardev", "socket,id=uart0,path=" + socket_path_ + ",server=on,wait=on",
+                   "-serial", "chardev:uart0"});
     } else {
       args.insert(args.end(), {"-serial", "pty"});
     }
@@ -170,7 +180,8 @@ class HostLink {
           return m;
         }
       }
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
+      const auto left =
+          std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
       if (left.count() <= 0) return std::nullopt;
       pollfd p{fd_, POLLIN, 0};
       if (poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
@@ -319,8 +330,10 @@ void converse(QemuFirmware::Chardev kind) {
   constexpr uint32_t kStack = NMPCM_M7_FIRMWARE_STACK_BYTES;
   EXPECT_GT(status->stack_free_bytes, kStack / 10);
   EXPECT_LT(status->stack_free_bytes, kStack);
-  std::printf("firmware stack: %u of %u B used\n", unsigned(kStack - status->stack_free_bytes), unsigned(kStack));
-  ::testing::Test::RecordProperty("stack_used_bytes", std::to_string(kStack - status->stack_free_bytes));
+  std::printf("firmware stack: %u of %u B used\n", unsigned(kStack - status->stack_free_bytes),
+              unsigned(kStack));
+  ::testing::Test::RecordProperty("stack_used_bytes",
+                                  std::to_string(kStack - status->stack_free_bytes));
   EXPECT_EQ(link.decoder().stats().dropped_total(), 0u);
 }
 
@@ -365,8 +378,10 @@ TEST(QemuFirmware, ClosesThePaperStepOverItsUart) {
     Plant::integrate(plant, x, u, 0.02, xn);
     for (int i = 0; i < 12; ++i) x[i] = xn[i];
   }
-  ::testing::Test::RecordProperty("final_error_mm", std::to_string(static_cast<int>(error() * 1000)));
-  ::testing::Test::RecordProperty("max_solve_cycles", std::to_string(static_cast<long>(max_solve_cycles)));
+  ::testing::Test::RecordProperty("final_error_mm",
+                                  std::to_string(static_cast<int>(error() * 1000)));
+  ::testing::Test::RecordProperty("max_solve_cycles",
+                                  std::to_string(static_cast<long>(max_solve_cycles)));
   EXPECT_GT(initial_error, 8.0);
   EXPECT_LT(error(), 0.5) << "the quadrotor did not reach the setpoint";
   EXPECT_EQ(link.decoder().stats().dropped_total(), 0u);

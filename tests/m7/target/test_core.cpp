@@ -18,8 +18,8 @@ namespace {
 
 // A non-trivial state and input (tilted, rotating, moving, thrust above hover).
 void sample_point(double x[core::kStateSize], double u[core::kInputSize]) {
-  const double xs[core::kStateSize] = {0.3, -0.2, 1.5, 0.12, -0.08, 0.4,
-                                       0.5, 0.1,  -0.3, 0.2, -0.1,  0.05};
+  const double xs[core::kStateSize] = {0.3, -0.2, 1.5,  0.12, -0.08, 0.4,
+                                       0.5, 0.1,  -0.3, 0.2,  -0.1,  0.05};
   const double us[core::kInputSize] = {21.5, 0.02, -0.03, 0.01};
   for (int i = 0; i < core::kStateSize; ++i) x[i] = xs[i];
   for (int i = 0; i < core::kInputSize; ++i) u[i] = us[i];

@@ -133,9 +133,13 @@ NMPCM_TEST(Qp, KnownOptimumOnABound) {
   NMPCM_EXPECT_NEAR(qp.bound_multipliers()[0], -2.0f, 1e-5f);
 }
 
-NMPCM_TEST(Qp, RandomProblemsMeetKktInFloat) { check_random_problems<float>(2e-3); }
+NMPCM_TEST(Qp, RandomProblemsMeetKktInFloat) {
+  check_random_problems<float>(2e-3);
+}
 
-NMPCM_TEST(Qp, RandomProblemsMeetKktInDouble) { check_random_problems<double>(1e-8); }
+NMPCM_TEST(Qp, RandomProblemsMeetKktInDouble) {
+  check_random_problems<double>(1e-8);
+}
 
 // A warm start from the previous problem's active set (not from this problem's optimum)
 // reaches the cold start's optimum of a perturbed problem in no more iterations.

@@ -55,9 +55,9 @@ constexpr const char* kPrecision = "float";
 constexpr int kHorizon = NMPCM_BENCH_HORIZON;
 constexpr int kSteps = NMPCM_BENCH_STEPS;
 constexpr bool kFullState = NMPCM_BENCH_FULL != 0;
-constexpr int kTicks = 500;              // 10 s of the paper's step at Ts = 0.02 s
-constexpr double kTs = 0.02;             // [s] control period = shooting interval
-constexpr int kPlantSteps = 8;           // RK4 steps of the plant per control period
+constexpr int kTicks = 500;     // 10 s of the paper's step at Ts = 0.02 s
+constexpr double kTs = 0.02;    // [s] control period = shooting interval
+constexpr int kPlantSteps = 8;  // RK4 steps of the plant per control period
 
 using Controller = core::Nmpc<Scalar, kHorizon, kSteps>;
 using PlantModel = core::QuadModel<double>;
@@ -110,8 +110,8 @@ void print_summary(const char* name, const Summary& s) {
 
 int main() {
   // Controller configuration (the paper's step, Ts = 0.02 s).
-  Controller::Settings settings =
-      Controller::default_settings(kFullState ? core::CostLayout::kFullState : core::CostLayout::kPaper);
+  Controller::Settings settings = Controller::default_settings(
+      kFullState ? core::CostLayout::kFullState : core::CostLayout::kPaper);
   settings.horizon = kHorizon;
   settings.ts_s = static_cast<Scalar>(kTs);
   if (!g_nmpc.configure(settings)) {
@@ -129,7 +129,8 @@ int main() {
   {
     Scalar x0[core::kStateSize];
     for (int i = 0; i < core::kStateSize; ++i) x0[i] = static_cast<Scalar>(x[i]);
-    Scalar u0[core::kInputSize] = {g_nmpc.model().hover_thrust_N(), Scalar(0), Scalar(0), Scalar(0)};
+    Scalar u0[core::kInputSize] = {g_nmpc.model().hover_thrust_N(), Scalar(0), Scalar(0),
+                                   Scalar(0)};
     g_nmpc.reset_trajectory(x0, u0);
     g_nmpc.prepare();
   }
@@ -207,8 +208,7 @@ int main() {
   bsp::semihost_write(t.c_str());
   t.clear();
   t.str(" final_error_m=").f(err_final, 4).str(" max_u1_N=").f(max_abs_u[0], 3);
-  t.str(" max_torque_Nm=")
-      .f(std::fmax(max_abs_u[1], std::fmax(max_abs_u[2], max_abs_u[3])), 4);
+  t.str(" max_torque_Nm=").f(std::fmax(max_abs_u[1], std::fmax(max_abs_u[2], max_abs_u[3])), 4);
   t.str(" finite=").i64(finite ? 1 : 0).str("\n");
   bsp::semihost_write(t.c_str());
   return finite ? 0 : 1;

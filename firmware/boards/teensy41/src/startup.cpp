@@ -61,7 +61,8 @@ volatile uint32_t* reg(uintptr_t a) {
 const void* nmpcm_t41_vector_table();
 
 void nmpcm_t41_reset_c() {
-  *reg(0xE000ED08u) = static_cast<uint32_t>(reinterpret_cast<uintptr_t>(nmpcm_t41_vector_table()));  // VTOR
+  *reg(0xE000ED08u) =
+      static_cast<uint32_t>(reinterpret_cast<uintptr_t>(nmpcm_t41_vector_table()));  // VTOR
   uint32_t* sp;
   __asm volatile("mov %0, sp" : "=r"(sp));
   for (uint32_t* p = __stack_limit; p < sp - 16; ++p) *p = kStackPaint;

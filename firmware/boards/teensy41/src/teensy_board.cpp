@@ -35,8 +35,7 @@ constexpr uintptr_t kBaudReg = kLpuart6 + 0x10, kStat = kLpuart6 + 0x14, kCtrl =
                     kData = kLpuart6 + 0x1C, kFifo = kLpuart6 + 0x28, kWater = kLpuart6 + 0x2C;
 constexpr uint32_t kStatRdrf = 1u << 21, kStatTdre = 1u << 23;
 constexpr uint32_t kStatErrors = (1u << 19) | (1u << 18) | (1u << 17) | (1u << 16);  // OR NF FE PF
-constexpr uint32_t kCtrlRe = 1u << 18, kCtrlTe = 1u << 19, kCtrlRie = 1u << 21,
-                   kCtrlTie = 1u << 23;
+constexpr uint32_t kCtrlRe = 1u << 18, kCtrlTe = 1u << 19, kCtrlRie = 1u << 21, kCtrlTie = 1u << 23;
 // FIFO: TXFE enables the transmit FIFO (only while TE = 0); TXFIFOSIZE (6:4) its depth,
 // 2^(n+1) words for n >= 1. WATER: TXWATER (1:0) = 0, so TDRE means an empty FIFO;
 // TXCOUNT (10:8) the words in it.

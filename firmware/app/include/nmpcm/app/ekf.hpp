@@ -45,17 +45,17 @@ class Ekf {
 
   /// Noise densities and initial uncertainties (1 sigma).
   struct Noise {
-    T accel_mps2;        // [m/s^2] accelerometer white noise per sample interval
-    T gyro_radps;        // [rad/s] gyro white noise
-    T gyro_bias_rw;      // [rad/s/sqrt(s)] gyro bias random walk
-    T flow_radps;        // [rad/s] optical flow noise
-    T flow_vel_mps;      // [m/s] extra velocity noise of flow (texture, vibration)
-    T range_m;           // [m] range noise
-    T init_pos_m;        // [m]
-    T init_vel_mps;      // [m/s]
-    T init_att_rad;      // [rad]
-    T init_bias_radps;   // [rad/s]
-    T gate_sigma;        // innovation gate in standard deviations
+    T accel_mps2;       // [m/s^2] accelerometer white noise per sample interval
+    T gyro_radps;       // [rad/s] gyro white noise
+    T gyro_bias_rw;     // [rad/s/sqrt(s)] gyro bias random walk
+    T flow_radps;       // [rad/s] optical flow noise
+    T flow_vel_mps;     // [m/s] extra velocity noise of flow (texture, vibration)
+    T range_m;          // [m] range noise
+    T init_pos_m;       // [m]
+    T init_vel_mps;     // [m/s]
+    T init_att_rad;     // [rad]
+    T init_bias_radps;  // [rad/s]
+    T gate_sigma;       // innovation gate in standard deviations
   };
 
   /// Defaults matching the rig's sensor models at about their noise levels.
@@ -167,8 +167,8 @@ class Ekf {
 
     // State propagation (explicit Euler: the IMU rate is well above the dynamics).
     T f_W[3];
-    for (int i = 0; i < 3; ++i) f_W[i] = R[i][0] * accel_B[0] + R[i][1] * accel_B[1] +
-                                         R[i][2] * accel_B[2];
+    for (int i = 0; i < 3; ++i)
+      f_W[i] = R[i][0] * accel_B[0] + R[i][1] * accel_B[1] + R[i][2] * accel_B[2];
     f_W[2] -= g;
     T eul_dot[3];
     for (int i = 0; i < 3; ++i) eul_dot[i] = E[i][0] * w[0] + E[i][1] * w[1] + E[i][2] * w[2];
@@ -308,7 +308,8 @@ class Ekf {
   }
   static void mul3(const T a[3][3], const T b[3][3], T out[3][3]) {
     for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j) out[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
+      for (int j = 0; j < 3; ++j)
+        out[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
   }
   // Body rates -> ZYX Euler rates.
   static void euler_rate_matrix(T phi, T theta, T E[3][3]) {

@@ -32,8 +32,8 @@ size_t TeensyduinoBoard::read(uint8_t* out, size_t capacity) {
   pump_tx();
   const int pending = Serial.available();
   if (pending <= 0 || capacity == 0) return 0;
-  const size_t want = static_cast<size_t>(pending) < capacity ? static_cast<size_t>(pending)
-                                                              : capacity;
+  const size_t want =
+      static_cast<size_t>(pending) < capacity ? static_cast<size_t>(pending) : capacity;
   return Serial.readBytes(reinterpret_cast<char*>(out), want);
 }
 

@@ -39,8 +39,8 @@ constexpr FullStateGuidance<T> full_state_guidance_defaults() {
 /// roll/pitch references from att_ref (2) instead of 0.
 template <typename T>
 void full_state_reference(const T x[12], const T p_set[3], T psi_ref, T hover_thrust_N,
-                          const FullStateGuidance<T>& g, bool attitude, const T* att_ref,
-                          T y[16], T yN[12]) {
+                          const FullStateGuidance<T>& g, bool attitude, const T* att_ref, T y[16],
+                          T yN[12]) {
   T e[3];
   for (int i = 0; i < 3; ++i) e[i] = p_set[i] - x[i];
   if (attitude) e[kX] = e[kY] = T(0);

@@ -5,8 +5,8 @@
 
 #include <utility>
 
-#include "nmpcm/core/model.hpp"
 #include "nmpcm/core/kernels/pack.hpp"
+#include "nmpcm/core/model.hpp"
 
 namespace nmpcm::core {
 
@@ -22,7 +22,8 @@ class Rk4 {
   static constexpr int kStepCount = kSteps;
 
   // x_next = phi(x, u) over dt_s (no sensitivities).
-  static void integrate(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s, T x_next[dim(kNx)]) {
+  static void integrate(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
+                        T x_next[dim(kNx)]) {
     if constexpr (HasSecondOrderSens<Model>::value) {
       integrate_second_order(m, x, u, dt_s, x_next);
     } else {
@@ -149,8 +150,8 @@ class Rk4 {
   }
 
   // integrate_sens() on all kNw columns of the sensitivity.
-  static void integrate_sens_full(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)],
-                                  T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+  static void integrate_sens_full(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
+                                  T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
     constexpr int kS = kNx * kNw;
     const T h = dt_s / T(kSteps);
     const T h2 = h * T(0.5);
@@ -202,8 +203,8 @@ class Rk4 {
   // RK4 recursion on the kSensCols integrated columns only, then both parts written to AB.
   // (Public as a reference for tests; integrate_sens() picks the cheapest path.)
   template <class M = Model>
-  static void integrate_sens_compact(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
-                                     T dt_s, T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+  static void integrate_sens_compact(const M& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
+                                     T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
     integrate_sens_compact_impl(m, x, u, dt_s, x_next, AB);
   }
 
@@ -215,8 +216,8 @@ class Rk4 {
   // linear recursion; since a reads only the kAccDep rows, only those rows' stage values are
   // formed, and the RK4 combination touches kNx rows once per step instead of at every stage.
   template <class M = Model>
-  static void integrate_second_order(const M& m, const T x[dim(kNx)], const T u[dim(kNu)],
-                                     T dt_s, T x_next[dim(kNx)]) {
+  static void integrate_second_order(const M& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
+                                     T x_next[dim(kNx)]) {
     constexpr int nq = M::kNq;
     static_assert(2 * nq == kNx, "second-order model: x = [q; v]");
     const T h = dt_s / T(kSteps);
@@ -290,11 +291,11 @@ class Rk4 {
     T a[dim(nq)];
     T asum[dim(nq)];
     T vsum[dim(nq)];
-    T S[dim(kNx * nc)];     // sensitivity of the compact columns at the step's start
-    T D[2][dim(nd * nc)];   // stage values of the kAccDep rows of S (ping-pong)
-    T dA[dim(nq * nc)];     // stage sensitivity of the acceleration
-    T Asum[dim(nq * nc)];   // dA1 + dA2 + dA3
-    T Vsum[dim(nq * nc)];   // dA1 + 2 dA2 + 2 dA3
+    T S[dim(kNx * nc)];    // sensitivity of the compact columns at the step's start
+    T D[2][dim(nd * nc)];  // stage values of the kAccDep rows of S (ping-pong)
+    T dA[dim(nq * nc)];    // stage sensitivity of the acceleration
+    T Asum[dim(nq * nc)];  // dA1 + dA2 + dA3
+    T Vsum[dim(nq * nc)];  // dA1 + 2 dA2 + 2 dA3
     for (int i = 0; i < kNx; ++i) x_next[i] = x[i];
     for (int r = 0; r < kNx; ++r)
       for (int c = 0; c < nc; ++c) S[r * nc + c] = M::kSensCol[c] == r ? T(1) : T(0);

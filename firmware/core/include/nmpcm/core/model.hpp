@@ -46,7 +46,9 @@ namespace nmpcm::core {
 
 // Array extent from an int size. Sizes are int (they mix with int loop indices); an extent
 // that depends on a template parameter would otherwise be an implicit sign conversion.
-constexpr size_t dim(int n) { return static_cast<size_t>(n); }
+constexpr size_t dim(int n) {
+  return static_cast<size_t>(n);
+}
 
 // Generic f_sens from the dense Jacobians, for models that do not hand-code the product.
 // dS (nx x nw) = A (nx x nx) * S (nx x nw) + [0 | B] with nw = nx + nu.
@@ -75,29 +77,29 @@ void dense_f_sens(const Model& model, const typename Model::Scalar* x,
 template <class Model, class = void>
 struct HasStructuredSens : std::false_type {};
 template <class Model>
-struct HasStructuredSens<
-    Model, std::void_t<decltype(std::declval<const Model&>().f_sens_structured(
-               static_cast<const typename Model::Scalar*>(nullptr),
-               static_cast<const typename Model::Scalar*>(nullptr),
-               static_cast<const typename Model::Scalar*>(nullptr),
-               static_cast<typename Model::Scalar*>(nullptr),
-               static_cast<typename Model::Scalar*>(nullptr)))>> : std::true_type {};
+struct HasStructuredSens<Model, std::void_t<decltype(std::declval<const Model&>().f_sens_structured(
+                                    static_cast<const typename Model::Scalar*>(nullptr),
+                                    static_cast<const typename Model::Scalar*>(nullptr),
+                                    static_cast<const typename Model::Scalar*>(nullptr),
+                                    static_cast<typename Model::Scalar*>(nullptr),
+                                    static_cast<typename Model::Scalar*>(nullptr)))>>
+    : std::true_type {};
 
 // Detection of the compact-sensitivity hooks.
 template <class Model, class = void>
 struct HasCompactSens : std::false_type {};
 template <class Model>
-struct HasCompactSens<
-    Model, std::void_t<decltype(Model::kSensCols), decltype(Model::kSensCol[0]),
-                       decltype(std::declval<const Model&>().f_sens_compact(
-                           static_cast<const typename Model::Scalar*>(nullptr),
-                           static_cast<const typename Model::Scalar*>(nullptr),
-                           static_cast<const typename Model::Scalar*>(nullptr),
-                           static_cast<typename Model::Scalar*>(nullptr),
-                           static_cast<typename Model::Scalar*>(nullptr))),
-                       decltype(std::declval<const Model&>().sens_fixed_columns(
-                           typename Model::Scalar(0),
-                           static_cast<typename Model::Scalar*>(nullptr)))>> : std::true_type {};
+struct HasCompactSens<Model, std::void_t<decltype(Model::kSensCols), decltype(Model::kSensCol[0]),
+                                         decltype(std::declval<const Model&>().f_sens_compact(
+                                             static_cast<const typename Model::Scalar*>(nullptr),
+                                             static_cast<const typename Model::Scalar*>(nullptr),
+                                             static_cast<const typename Model::Scalar*>(nullptr),
+                                             static_cast<typename Model::Scalar*>(nullptr),
+                                             static_cast<typename Model::Scalar*>(nullptr))),
+                                         decltype(std::declval<const Model&>().sens_fixed_columns(
+                                             typename Model::Scalar(0),
+                                             static_cast<typename Model::Scalar*>(nullptr)))>>
+    : std::true_type {};
 
 // Detection of the second-order hooks.
 template <class Model, class = void>
@@ -140,22 +142,21 @@ template <class Model, class = void>
 struct HasReducedSens : std::false_type {};
 template <class Model>
 struct HasReducedSens<
-    Model,
-    std::void_t<decltype(Model::kRedQ), decltype(Model::kRedQRow[0]), decltype(Model::kRedCols),
-                decltype(Model::kRedCol[0]), decltype(Model::red_varies(0, 0)),
-                decltype(Model::red_input_row(0)),
-                decltype(std::declval<const Model&>().accel_red(
-                    static_cast<const typename Model::Scalar*>(nullptr),
-                    static_cast<const typename Model::Scalar*>(nullptr),
-                    static_cast<typename Model::Scalar*>(nullptr),
-                    static_cast<typename Model::RedJac*>(nullptr))),
-                decltype(Model::template red_sens<typename Model::Scalar>(
-                    std::declval<const typename Model::RedJac&>(),
-                    static_cast<const typename Model::Scalar*>(nullptr),
-                    static_cast<const typename Model::Scalar*>(nullptr),
-                    static_cast<typename Model::Scalar*>(nullptr))),
-                decltype(std::declval<const Model&>().red_input(
-                    std::declval<const typename Model::RedJac&>(), 0))>>
+    Model, std::void_t<decltype(Model::kRedQ), decltype(Model::kRedQRow[0]),
+                       decltype(Model::kRedCols), decltype(Model::kRedCol[0]),
+                       decltype(Model::red_varies(0, 0)), decltype(Model::red_input_row(0)),
+                       decltype(std::declval<const Model&>().accel_red(
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::RedJac*>(nullptr))),
+                       decltype(Model::template red_sens<typename Model::Scalar>(
+                           std::declval<const typename Model::RedJac&>(),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<const typename Model::Scalar*>(nullptr),
+                           static_cast<typename Model::Scalar*>(nullptr))),
+                       decltype(std::declval<const Model&>().red_input(
+                           std::declval<const typename Model::RedJac&>(), 0))>>
     : std::bool_constant<HasSecondOrderSens<Model>::value> {};
 
 // Detection of Model::state_coupling(i, j): static constexpr, true when f_i can depend on x_j

@@ -80,18 +80,18 @@ class Nmpc {
 
   // Everything configure() takes. Start from default_settings(layout).
   struct Settings {
-    int horizon;            // N, 1..kMaxHorizon
-    T ts_s;                 // shooting interval [s]
-    CostLayout layout;      // which outputs are tracked
-    int max_qp_iterations;  // active-set iteration cap per QP (bounded worst case)
+    int horizon;                   // N, 1..kMaxHorizon
+    T ts_s;                        // shooting interval [s]
+    CostLayout layout;             // which outputs are tracked
+    int max_qp_iterations;         // active-set iteration cap per QP (bounded worst case)
     typename Model::Params model;  // model parameters (mass_kg etc.) and input bounds
-    T W[dim(kMaxNy)];            // diagonal of W, first ny(layout) used
-    T WN[dim(kMaxNyN)];          // diagonal of WN, first nyN(layout) used
-    bool use_custom_weights;  // false: configure() takes the layout's default W, WN
-    int num_soft;           // soft-bounded states used
+    T W[dim(kMaxNy)];              // diagonal of W, first ny(layout) used
+    T WN[dim(kMaxNyN)];            // diagonal of WN, first nyN(layout) used
+    bool use_custom_weights;       // false: configure() takes the layout's default W, WN
+    int num_soft;                  // soft-bounded states used
     SoftBound soft[dim(kMaxSoft)];
-    T slack_l1;             // exact-penalty weight per unit of violation
-    T slack_l2;             // small quadratic slack weight (keeps the QP Hessian definite)
+    T slack_l1;  // exact-penalty weight per unit of violation
+    T slack_l2;  // small quadratic slack weight (keeps the QP Hessian definite)
   };
 
   // Stage / terminal output counts of a layout.
@@ -101,7 +101,8 @@ class Nmpc {
   // terminal outputs are the first nyN(l)). The OCP's one definition of h, hN: host/ipopt's
   // IpoptNmpc takes it from here.
   static constexpr int output_index(CostLayout l, int j) {
-    constexpr int kPaperSel[8] = {kZ, kPhi, kTheta, kPsi, kNx + kU1, kNx + kU2, kNx + kU3, kNx + kU4};
+    constexpr int kPaperSel[8] = {kZ,        kPhi,      kTheta,    kPsi,
+                                  kNx + kU1, kNx + kU2, kNx + kU3, kNx + kU4};
     return l == CostLayout::kPaper ? kPaperSel[j] : j;
   }
 
@@ -141,8 +142,8 @@ class Nmpc {
       // full_state_reference.hpp (docs/controller.md, "Full-state weights"): position,
       // attitude, velocity, rates, U1, torques. The stage cost tracks the velocity reference;
       // the terminal weights on attitude and rates make the 0.2 s horizon end level and at rest.
-      const T w[16] = {T(0.2),  T(0.2),  T(0.2),  T(0.4),   T(0.4),   T(0.4),   T(7),     T(7),
-                       T(7),    T(0.03), T(0.03), T(0.03),  T(0.008), T(0.025), T(0.025), T(0.025)};
+      const T w[16] = {T(0.2), T(0.2),  T(0.2),  T(0.4),  T(0.4),   T(0.4),   T(7),     T(7),
+                       T(7),   T(0.03), T(0.03), T(0.03), T(0.008), T(0.025), T(0.025), T(0.025)};
       for (int i = 0; i < 16; ++i) W[i] = w[i];
       const T wn[12] = {T(6.5), T(6.5), T(6.5), T(350), T(350), T(350),
                         T(60),  T(60),  T(60),  T(800), T(800), T(800)};
@@ -154,9 +155,8 @@ class Nmpc {
 
   // Apply settings. False (nothing changed) if invalid. Resets trajectory and warm start.
   bool configure(const Settings& s) {
-    if (s.horizon < 1 || s.horizon > kMaxHorizon || !(s.ts_s > T(0)) ||
-        s.max_qp_iterations < 1 || s.num_soft < 0 || s.num_soft > kMaxSoft ||
-        !(s.slack_l1 >= T(0)) || !(s.slack_l2 > T(0))) {
+    if (s.horizon < 1 || s.horizon > kMaxHorizon || !(s.ts_s > T(0)) || s.max_qp_iterations < 1 ||
+        s.num_soft < 0 || s.num_soft > kMaxSoft || !(s.slack_l1 >= T(0)) || !(s.slack_l2 > T(0))) {
       return false;
     }
     for (int j = 0; j < s.num_soft; ++j) {
@@ -292,13 +292,11 @@ class Nmpc {
     return status_;
   }
 
-
   // Full SQP from the current trajectory (x_0 fixed to x0) until the step and the shooting gaps
   // are below tolerance, with a backtracking line search on an l1 merit function. u0 as in
   // feedback(). Leaves the solution in states()/inputs(); a following prepare() shifts it.
   SolverStatus solve_to_convergence(const T x0[dim(kNx)], int max_sqp_iterations, T tolerance,
                                     T u0[dim(kNu)]);
-
 
   // QP iterations of the last feedback (sum over SQP iterations after solve_to_convergence).
   int qp_iterations() const { return qp_iterations_; }
@@ -340,7 +338,7 @@ class Nmpc {
   }
 
   using Rows = detail::ReducedRows<T, Model, kIntegratorSteps, kMaxVars>;
-  static constexpr int kSmallNr = Rows::kSmallNr;            // R's compile-time size
+  static constexpr int kSmallNr = Rows::kSmallNr;  // R's compile-time size
   static constexpr bool kReducedPossible = Rows::kReducedPossible;
 
   // prepare() (detail/nmpc_condensing.hpp).
@@ -388,15 +386,15 @@ class Nmpc {
   int N_ = 0;
   int ny_ = 0;
   int nyN_ = 0;
-  int ysel_[dim(kMaxNy)] = {};   // output j of a stage: state index, or kNx + input index
+  int ysel_[dim(kMaxNy)] = {};  // output j of a stage: state index, or kNx + input index
   int yNsel_[dim(kMaxNyN)] = {};
-  T Qh_[dim(kNx)] = {};          // 2 * stage state weights (diagonal)
-  T Rh_[dim(kNu)] = {};          // 2 * stage input weights
-  T QhN_[dim(kNx)] = {};         // 2 * terminal weights
+  T Qh_[dim(kNx)] = {};   // 2 * stage state weights (diagonal)
+  T Rh_[dim(kNu)] = {};   // 2 * stage input weights
+  T QhN_[dim(kNx)] = {};  // 2 * terminal weights
   T ulo_[dim(kNu)] = {};
   T uhi_[dim(kNu)] = {};
-  int ns_ = 0;              // slacks
-  int nrows_ = 0;           // soft rows per stage
+  int ns_ = 0;     // slacks
+  int nrows_ = 0;  // soft rows per stage
   int row_state_[dim(kMaxRowsPerStage)] = {};
   T row_sign_[dim(kMaxRowsPerStage)] = {};
   T row_bound_[dim(kMaxRowsPerStage)] = {};
@@ -411,10 +409,10 @@ class Nmpc {
   T us_[dim(kMaxHorizon * kNu)] = {};        // N x nu
   T slack_[dim(kMaxSoft)] = {};
   // Linearisation.
-  T AB_[dim(kMaxHorizon * kNx * kNw)] = {};  // N x (nx x (nx+nu)): [A_k B_k]
-  T gap_[dim(kMaxHorizon * kNx)] = {};       // N x nx: phi(x_k,u_k) - x_{k+1}
-  T LtB_[dim(kMaxHorizon * kNx * kNu)] = {}; // N x (nr x nu): L_{i+1} B_i on R
-  int nrel_ = kNx;                           // relevant states R (see linearize_and_condense)
+  T AB_[dim(kMaxHorizon * kNx * kNw)] = {};   // N x (nx x (nx+nu)): [A_k B_k]
+  T gap_[dim(kMaxHorizon * kNx)] = {};        // N x nx: phi(x_k,u_k) - x_{k+1}
+  T LtB_[dim(kMaxHorizon * kNx * kNu)] = {};  // N x (nr x nu): L_{i+1} B_i on R
+  int nrel_ = kNx;                            // relevant states R (see linearize_and_condense)
   int rel_[dim(kNx)] = {};
   T dx_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx: state step; during solve_qp() the
                                              // free response e to dx0 and the gaps

@@ -4,8 +4,8 @@
 // (total thrust [N], roll/pitch/yaw torques [N m]).
 #pragma once
 
-#include <cmath>
 #include <math.h>  // sincosf / sincos (GNU extension; _GNU_SOURCE on newlib)
+#include <cmath>
 
 #include "nmpcm/core/kernels/pack.hpp"
 #include "nmpcm/core/quad_params.hpp"
@@ -16,8 +16,12 @@ namespace nmpcm::core {
 // newlib with _GNU_SOURCE: the cross builds define it); std::sin and std::cos otherwise.
 // (GCC forms the same call on glibc from a sin/cos pair by itself; newlib builds do not.)
 #if defined(__GLIBC__) || (defined(__NEWLIB__) && defined(_GNU_SOURCE))
-inline void sin_cos(float x, float* s, float* c) { ::sincosf(x, s, c); }
-inline void sin_cos(double x, double* s, double* c) { ::sincos(x, s, c); }
+inline void sin_cos(float x, float* s, float* c) {
+  ::sincosf(x, s, c);
+}
+inline void sin_cos(double x, double* s, double* c) {
+  ::sincos(x, s, c);
+}
 #else
 template <typename T>
 inline void sin_cos(T x, T* s, T* c) {
@@ -41,7 +45,7 @@ class QuadModel {
     T ixx_kgm2;
     T iyy_kgm2;
     T izz_kgm2;
-    T u1_min_N;      // hard bounds on the inputs
+    T u1_min_N;  // hard bounds on the inputs
     T u1_max_N;
     T torque_max_Nm;  // |U2..U4|
   };
@@ -57,12 +61,11 @@ class QuadModel {
 
   // False (and nothing changed) if a parameter is not finite/positive or the bounds are empty.
   bool set_params(const Params& p) {
-    const bool ok = p.mass_kg > T(0) && p.gravity_mps2 >= T(0) && p.ixx_kgm2 > T(0) &&
-                    p.iyy_kgm2 > T(0) && p.izz_kgm2 > T(0) && p.u1_min_N <= p.u1_max_N &&
-                    p.torque_max_Nm >= T(0) && std::isfinite(p.mass_kg) &&
-                    std::isfinite(p.ixx_kgm2) && std::isfinite(p.iyy_kgm2) &&
-                    std::isfinite(p.izz_kgm2) && std::isfinite(p.u1_max_N) &&
-                    std::isfinite(p.torque_max_Nm);
+    const bool ok =
+        p.mass_kg > T(0) && p.gravity_mps2 >= T(0) && p.ixx_kgm2 > T(0) && p.iyy_kgm2 > T(0) &&
+        p.izz_kgm2 > T(0) && p.u1_min_N <= p.u1_max_N && p.torque_max_Nm >= T(0) &&
+        std::isfinite(p.mass_kg) && std::isfinite(p.ixx_kgm2) && std::isfinite(p.iyy_kgm2) &&
+        std::isfinite(p.izz_kgm2) && std::isfinite(p.u1_max_N) && std::isfinite(p.torque_max_Nm);
     if (!ok) return false;
     p_ = p;
     inv_m_ = T(1) / p.mass_kg;
@@ -189,8 +192,8 @@ class QuadModel {
     T jt[3];
     trans_jac(t, u[kU1], ja, jt);
     // Columns where the angle rows of S can be nonzero: angles, rates, torques.
-    constexpr int kAngCols[9] = {kPhi,         kTheta,       kPsi,         kPhiDot,     kThetaDot,
-                                 kPsiDot,      kNx + kU2,    kNx + kU3,    kNx + kU4};
+    constexpr int kAngCols[9] = {kPhi,    kTheta,    kPsi,      kPhiDot,  kThetaDot,
+                                 kPsiDot, kNx + kU2, kNx + kU3, kNx + kU4};
     const T* s_ang = S + kPhi * kNw;
     for (int r = 0; r < 3; ++r) {
       T* out = dS + (kVx + r) * kNw;
@@ -224,8 +227,8 @@ class QuadModel {
   // this model (accelerations do not depend on position or velocity): d x / d p0 = [I; 0; 0; 0]
   // and d x / d v0 = [t I; 0; I; 0]. Only the other kSensCols columns are integrated.
   static constexpr int kSensCols = 10;
-  static constexpr int kSensCol[kSensCols] = {kPhi,      kTheta,    kPsi,      kPhiDot,  kThetaDot,
-                                             kPsiDot,   kNx + kU1, kNx + kU2, kNx + kU3, kNx + kU4};
+  static constexpr int kSensCol[kSensCols] = {kPhi,    kTheta,    kPsi,      kPhiDot,   kThetaDot,
+                                              kPsiDot, kNx + kU1, kNx + kU2, kNx + kU3, kNx + kU4};
 
   // f_sens() on the integrated columns only: S and dS are kNx x kSensCols (row-major, columns
   // in kSensCol order), S has the structure of a sensitivity started from [I 0] (the rate rows
@@ -311,7 +314,8 @@ class QuadModel {
     const T* sps = Sd + 2 * nc;
     for (int r = 0; r < 2; ++r) {
       T* out = dA + r * nc;
-      for (int c = 0; c < nc; ++c) out[c] = ja[r][0] * sphi[c] + ja[r][1] * sth[c] + ja[r][2] * sps[c];
+      for (int c = 0; c < nc; ++c)
+        out[c] = ja[r][0] * sphi[c] + ja[r][1] * sth[c] + ja[r][2] * sps[c];
       out[6] = jt[r];  // U1 column (the angle rows are zero there)
     }
     {

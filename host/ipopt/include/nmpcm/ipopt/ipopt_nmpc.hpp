@@ -4,7 +4,8 @@
 //
 // The OCP is the SAME discretised problem as nmpcm::core::Nmpc (nmpc.hpp):
 //   min  sum_{k<N} ||h(x_k,u_k) - y_k||^2_W + ||hN(x_N) - yN||^2_WN + sum_j (l1 s_j + l2 s_j^2)
-//   s.t. x_0 = x0,  x_{k+1} = phi(x_k, u_k)  (the core's RK4 with integrator_steps steps over ts_s),
+//   s.t. x_0 = x0,  x_{k+1} = phi(x_k, u_k)  (the core's RK4 with integrator_steps steps over
+//   ts_s),
 //        u_lo <= u_k <= u_hi,  s >= 0,
 //        lower_j - s_j <= x_k[state_j] <= upper_j + s_j,  k = 1..N   (one slack per soft bound)
 // with the core's layouts (h, hN: Nmpc::output_index), weights and bounds (from_nmpc), and
@@ -41,12 +42,12 @@ struct IpoptNmpcSettings {
   int integrator_steps = 5;  // RK4 steps per interval, 1..9
   core::CostLayout layout = core::CostLayout::kFullState;
   core::QuadModel<double>::Params model = core::QuadModel<double>::default_params();
-  double W[kMaxNy] = {};     // stage weights (diagonal), first ny(layout) used
-  double WN[kNx] = {};       // terminal weights (diagonal), first nyN(layout) used
+  double W[kMaxNy] = {};  // stage weights (diagonal), first ny(layout) used
+  double WN[kNx] = {};    // terminal weights (diagonal), first nyN(layout) used
   int num_soft = 0;
   SoftBound soft[kMaxSoft] = {};
-  double slack_l1 = 1000;    // exact-penalty weight
-  double slack_l2 = 10;      // quadratic slack weight
+  double slack_l1 = 1000;  // exact-penalty weight
+  double slack_l2 = 10;    // quadratic slack weight
   // IPOPT.
   double tol = 1e-10;        // IPOPT "tol" (scaled KKT error)
   int max_iterations = 500;  // IPOPT "max_iter"
@@ -86,11 +87,11 @@ struct IpoptNmpcSettings {
 
 // What one solve did.
 struct IpoptNmpcStats {
-  int status = 0;          // Ipopt::ApplicationReturnStatus (0 Solve_Succeeded, 1 acceptable)
-  int iterations = 0;      // IPOPT iterations
-  double objective = 0;    // OCP objective at the solution
+  int status = 0;            // Ipopt::ApplicationReturnStatus (0 Solve_Succeeded, 1 acceptable)
+  int iterations = 0;        // IPOPT iterations
+  double objective = 0;      // OCP objective at the solution
   double solve_time_us = 0;  // wall time of the solve
-  bool converged = false;  // status is Solve_Succeeded or Solved_To_Acceptable_Level
+  bool converged = false;    // status is Solve_Succeeded or Solved_To_Acceptable_Level
 };
 
 class IpoptNmpc {

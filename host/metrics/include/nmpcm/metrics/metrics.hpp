@@ -17,13 +17,13 @@ struct StepMetrics {
       std::numeric_limits<double>::quiet_NaN();  // [s] from t_step; NaN = never settled
   bool settled = false;                          // the error is inside the band at the last sample
   double overshoot_pct = 0.0;                    // [%] max(0, max_t along(t)) / step_size * 100
-  double rise_time_s =
-      std::numeric_limits<double>::quiet_NaN();  // [s] 10 % -> 90 % of the step; NaN = never reached 90 %
-  double iae = 0.0;                              // [m s]     int |e| dt
-  double ise = 0.0;                              // [m^2 s]   int e^2 dt
-  double itae = 0.0;                             // [m s^2]   int (t - t_step) |e| dt
-  double itse = 0.0;                             // [m^2 s^2] int (t - t_step) e^2 dt
-  double final_error = 0.0;                      // [m] |e| at the last sample
+  double rise_time_s = std::numeric_limits<double>::quiet_NaN();  // [s] 10 % -> 90 % of the step;
+                                                                  // NaN = never reached 90 %
+  double iae = 0.0;                                               // [m s]     int |e| dt
+  double ise = 0.0;                                               // [m^2 s]   int e^2 dt
+  double itae = 0.0;         // [m s^2]   int (t - t_step) |e| dt
+  double itse = 0.0;         // [m^2 s^2] int (t - t_step) e^2 dt
+  double final_error = 0.0;  // [m] |e| at the last sample
 };
 
 // Step response of the samples (t_s[i], err[i], along[i]), i = 0..n-1, t_s increasing:
@@ -48,9 +48,10 @@ struct TrackSample {
   double euler_rad[3] = {};    // [rad] true roll, pitch, yaw
   double ref_yaw_rad = 0.0;    // [rad] yaw reference in effect at t_s
   double ref_att_rad[2] = {};  // [rad] roll, pitch references (attitude references only)
-  bool attitude_ref = false;   // the reference of this tick is an attitude reference (RefMode::kAttitude)
-  double u[4] = {};            // [N, N m x3] commanded inputs (MotorCommand.u)
-  bool armed = false;          // the command was produced armed (counts for u_max and violations)
+  bool attitude_ref =
+      false;           // the reference of this tick is an attitude reference (RefMode::kAttitude)
+  double u[4] = {};    // [N, N m x3] commanded inputs (MotorCommand.u)
+  bool armed = false;  // the command was produced armed (counts for u_max and violations)
 };
 
 // Input bounds used by the constraint check (QuadParams defaults).
@@ -125,18 +126,20 @@ struct InputModel {
 // The figures of one run on every kind of reference.
 struct Scoring {
   MetricSet set = MetricSet::kStep;
-  double start_s = 0.0;                // [s] the window's start (inclusive)
-  double end_s = 0.0;                  // [s] the window's end (inclusive)
-  const char* start_source = "";       // "scenario", "first reference change", "default"
-  size_t samples = 0;                  // ticks in the window
-  ErrorStats norm;                     // [m] position error norm (attitude set: |z - z_ref| only)
-  std::array<ErrorStats, 3> axes;      // [m] |p_i - r_i|, x y z
-  std::array<bool, 3> axis_scored{};   // false: the reference does not set that axis (attitude: x, y)
-  ErrorStats yaw;                      // [rad] wrap_pi(psi - psi_ref) (rmse, max, p95, final)
-  std::array<ErrorStats, 3> attitude;  // [rad] roll, pitch, yaw errors (attitude set; NaN otherwise)
-  std::array<double, 4> effort{};      // [N s, N m s x3] int |u_i - u_hover_i| dt over armed ticks
-  double effort_total = 0.0;           // sum of the four (mixed units; a scalar for ranking)
-  std::array<int, 4> bound_ticks{};    // armed ticks with u_i at or beyond a bound (within tolerance)
+  double start_s = 0.0;            // [s] the window's start (inclusive)
+  double end_s = 0.0;              // [s] the window's end (inclusive)
+  const char* start_source = "";   // "scenario", "first reference change", "default"
+  size_t samples = 0;              // ticks in the window
+  ErrorStats norm;                 // [m] position error norm (attitude set: |z - z_ref| only)
+  std::array<ErrorStats, 3> axes;  // [m] |p_i - r_i|, x y z
+  std::array<bool, 3>
+      axis_scored{};  // false: the reference does not set that axis (attitude: x, y)
+  ErrorStats yaw;     // [rad] wrap_pi(psi - psi_ref) (rmse, max, p95, final)
+  std::array<ErrorStats, 3>
+      attitude;                      // [rad] roll, pitch, yaw errors (attitude set; NaN otherwise)
+  std::array<double, 4> effort{};    // [N s, N m s x3] int |u_i - u_hover_i| dt over armed ticks
+  double effort_total = 0.0;         // sum of the four (mixed units; a scalar for ranking)
+  std::array<int, 4> bound_ticks{};  // armed ticks with u_i at or beyond a bound (within tolerance)
 };
 
 // Scoring of a run. Error figures: over the samples with start_s <= t <= end_s,
@@ -144,7 +147,8 @@ struct Scoring {
 // kDefaultScoringStart_s; end_s = the request's, else the last sample. Input figures
 // (effort, bound ticks): over every armed tick of the run, each tick's input held
 // until the next tick (zero-order hold; the last tick for the previous interval).
-Scoring compute_scoring(const std::vector<TrackSample>& samples, const WindowRequest& window = WindowRequest{},
+Scoring compute_scoring(const std::vector<TrackSample>& samples,
+                        const WindowRequest& window = WindowRequest{},
                         const InputModel& model = InputModel{});
 
 // Statistics of the magnitudes |e_i| (i = 0..n-1): RMSE, p95, max, final. NaN for n = 0.

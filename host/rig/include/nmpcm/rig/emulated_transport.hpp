@@ -14,11 +14,13 @@ namespace nmpcm::rig {
 // Opens the link named by mcu_spec. virtual_cycles: the emulated MCU reports
 // solve times from its virtual clock (bit-exact repeatable logs) instead of the
 // host's steady clock. Throws link::LinkError.
-std::unique_ptr<link::Transport> open_rig_transport(const std::string& mcu_spec, const link::LinkOptions& options,
+std::unique_ptr<link::Transport> open_rig_transport(const std::string& mcu_spec,
+                                                    const link::LinkOptions& options,
                                                     bool virtual_cycles = false);
 
 // The in-process MCU as a Transport (virtual clock driven by set_mcu_time_us).
 // Throws link::LinkError(kNotImplemented) if this build has no host board.
-std::unique_ptr<link::Transport> make_in_process_mcu(uint32_t boot_counter, bool virtual_cycles = false);
+std::unique_ptr<link::Transport> make_in_process_mcu(uint32_t boot_counter,
+                                                     bool virtual_cycles = false);
 
 }  // namespace nmpcm::rig

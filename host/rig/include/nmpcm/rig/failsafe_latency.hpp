@@ -32,13 +32,14 @@
 namespace nmpcm::rig {
 
 struct FailsafeLatencyOptions {
-  std::string mcu = "emulated";      // emulated | pty | qemu | serial:PATH
+  std::string mcu = "emulated";  // emulated | pty | qemu | serial:PATH
   link::LinkOptions link;
   int trials = 100;
-  uint16_t sensor_timeout_ms = 0;    // Config.sensor_timeout_ms (0 = the firmware's default, 50 ms)
-  int64_t probe_us = 250;            // [us] between probes after the loss (MCU time on emulated, wall otherwise)
-  int valid_frames = 3;              // valid SensorFrames before each loss
-  uint64_t seed = 1;                 // phase of the loss on the emulated MCU's grid
+  uint16_t sensor_timeout_ms = 0;  // Config.sensor_timeout_ms (0 = the firmware's default, 50 ms)
+  int64_t probe_us =
+      250;  // [us] between probes after the loss (MCU time on emulated, wall otherwise)
+  int valid_frames = 3;                            // valid SensorFrames before each loss
+  uint64_t seed = 1;                               // phase of the loss on the emulated MCU's grid
   std::chrono::milliseconds answer_timeout{2000};  // wall time to wait for each answer
   // Real links: SCHED_FIFO + mlockall + CPU pinning for the rig and, on pty, SCHED_FIFO for
   // nmpcm-mcu-host too (RealtimeGuard, realtime.hpp; never required, what was in effect is
@@ -50,19 +51,23 @@ struct FailsafeLatencyOptions {
 
 struct FailsafeLatencyResult {
   std::string mcu;
-  std::string describe;                // the link
-  uint16_t sensor_timeout_ms = 0;      // the one in effect (50 when the default was kept)
+  std::string describe;            // the link
+  uint16_t sensor_timeout_ms = 0;  // the one in effect (50 when the default was kept)
   int64_t probe_us = 0;
-  bool virtual_clock = false;          // emulated: exact MCU-time figures
-  std::vector<double> latency_us;      // [us, MCU] one per trial: Status.failsafe_us - Status.last_sensor_us
-  std::vector<double> probe_safe_us;   // [us, MCU] the first probe answered safe: its t_tx_us - the last valid t_rx_us
-  std::vector<double> not_yet_us;      // [us, MCU] the probe before it (still armed): its t_rx_us - the same
+  bool virtual_clock = false;  // emulated: exact MCU-time figures
+  std::vector<double>
+      latency_us;  // [us, MCU] one per trial: Status.failsafe_us - Status.last_sensor_us
+  std::vector<double> probe_safe_us;  // [us, MCU] the first probe answered safe: its t_tx_us - the
+                                      // last valid t_rx_us
+  std::vector<double>
+      not_yet_us;  // [us, MCU] the probe before it (still armed): its t_rx_us - the same
   double min_us = 0, p50_us = 0, p99_us = 0, max_us = 0;  // nearest-rank percentiles of latency_us
   double probe_safe_p50_us = 0, probe_safe_p99_us = 0, probe_safe_max_us = 0;  // of probe_safe_us
-  double not_yet_p99_us = 0, not_yet_max_us = 0;           // the same of not_yet_us (lower bounds)
-  uint64_t probes = 0;                 // probe frames sent in all
-  uint64_t restarted_trials = 0;       // real links: trials redone because the host stalled before the loss
-  nlohmann::json rt;                   // RealtimeGuard::to_json() when rt_priority was asked for, else null
+  double not_yet_p99_us = 0, not_yet_max_us = 0;  // the same of not_yet_us (lower bounds)
+  uint64_t probes = 0;                            // probe frames sent in all
+  uint64_t restarted_trials =
+      0;              // real links: trials redone because the host stalled before the loss
+  nlohmann::json rt;  // RealtimeGuard::to_json() when rt_priority was asked for, else null
 };
 
 // Runs the trials. Throws SessionError (session.hpp) naming the trial and what failed.

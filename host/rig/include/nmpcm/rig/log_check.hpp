@@ -13,14 +13,14 @@
 namespace nmpcm::rig {
 
 struct LogCheckResult {
-  bool ok = false;             // every event decodes, manifest first, counters reconcile
-  bool readable = false;       // no framing or decode error (a missing session_end is allowed)
-  int64_t events = 0;          // [-] good events
-  int64_t good_bytes = 0;      // [B] length of the good prefix
-  int64_t file_bytes = 0;      // [B] file size
-  int64_t bad_offset = -1;     // [B] offset of the first bad event, -1 if none
-  bool has_end = false;        // a session_end event was found
-  bool truncated = false;      // the file was cut to good_bytes
+  bool ok = false;          // every event decodes, manifest first, counters reconcile
+  bool readable = false;    // no framing or decode error (a missing session_end is allowed)
+  int64_t events = 0;       // [-] good events
+  int64_t good_bytes = 0;   // [B] length of the good prefix
+  int64_t file_bytes = 0;   // [B] file size
+  int64_t bad_offset = -1;  // [B] offset of the first bad event, -1 if none
+  bool has_end = false;     // a session_end event was found
+  bool truncated = false;   // the file was cut to good_bytes
   std::vector<std::string> problems;  // human-readable, first one first
   std::vector<std::string> notes;     // counters checked
 };

@@ -25,8 +25,8 @@ namespace nmpcm::rig {
 
 // The log's record of a MotorCommand received at utime and applied to the motors at
 // apply_utime (-1: never applied); both sessions write it.
-inline nmpcm_lcm::motor_command_t motor_command_record(const protocol::MotorCommand& mc, int64_t utime,
-                                                       int64_t apply_utime) {
+inline nmpcm_lcm::motor_command_t motor_command_record(const protocol::MotorCommand& mc,
+                                                       int64_t utime, int64_t apply_utime) {
   nmpcm_lcm::motor_command_t ce{};
   ce.utime = utime;
   to_record(mc, &ce);
@@ -97,7 +97,8 @@ class HostClock {
   HostClock() : start_(std::chrono::steady_clock::now()) {}
   explicit HostClock(std::chrono::steady_clock::time_point start) : start_(start) {}
   int64_t now_us() const {
-    return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - start_)
+    return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() -
+                                                                 start_)
         .count();
   }
   std::chrono::steady_clock::time_point start() const { return start_; }
@@ -133,7 +134,8 @@ class LatencyAccount {
  public:
   // virtual_clock: the in-process MCU, whose clock the rig sets before each write
   // (known offset, no Ping/Pong needed): set_known_offset() per tick.
-  explicit LatencyAccount(bool virtual_clock, size_t window = 64) : virtual_(virtual_clock), window_(window) {}
+  explicit LatencyAccount(bool virtual_clock, size_t window = 64)
+      : virtual_(virtual_clock), window_(window) {}
 
   void add_pong(const link::PingSample& s);
   // The MCU's clock restarted (an MCU reset on a byte link): the samples and the
@@ -156,8 +158,8 @@ class LatencyAccount {
   // A tick of either loop answered by mc (its frame sent at host_tx_us, the answer
   // decoded at host_rx_us, host clock): derive() on its times, the Ping round trip
   // since the previous tick, a deadline miss when the total exceeds period_us.
-  void account_tick(const protocol::MotorCommand& mc, int64_t host_tx_us, int64_t host_rx_us, double ping_rtt_us,
-                    int64_t period_us, nmpcm_lcm::timing_t* t);
+  void account_tick(const protocol::MotorCommand& mc, int64_t host_tx_us, int64_t host_rx_us,
+                    double ping_rtt_us, int64_t period_us, nmpcm_lcm::timing_t* t);
   uint64_t clamped() const { return clamped_; }
 
  private:
@@ -184,7 +186,7 @@ struct RealtimeIo {
   // calls RealtimeLoop::on_command / on_pong for MotorCommand / Pong).
   std::function<void(std::chrono::microseconds)> poll;
   std::function<void(const double rotor[4])> apply;  // rotor command to the motor model
-  std::function<void()> step;                         // one physics step (plus sensor observation)
+  std::function<void()> step;                        // one physics step (plus sensor observation)
   std::function<void(const nmpcm_lcm::motor_command_t&, const nmpcm_lcm::timing_t&)> record;
   std::function<void(long k, double solve_us)> progress;  // after each tick's frame
   std::function<bool()> stop;  // optional: true ends the run at the next tick (Ctrl-C)
@@ -195,13 +197,13 @@ struct RealtimeIo {
 
 // Counters of a real-time run (also in the manifest's realtime section).
 struct RealtimeStats {
-  uint64_t frames = 0;            // SensorFrames written
-  uint64_t commands = 0;          // MotorCommands answering one of them
-  uint64_t missing = 0;           // frames never answered (timed out at the end)
-  uint64_t late = 0;              // answers more than one control period after their frame
-  uint64_t stale = 0;             // answers older than one already applied (not applied)
-  uint64_t unmatched = 0;         // MotorCommands for no outstanding frame
-  uint64_t late_steps = 0;        // physics steps started more than one step late
+  uint64_t frames = 0;               // SensorFrames written
+  uint64_t commands = 0;             // MotorCommands answering one of them
+  uint64_t missing = 0;              // frames never answered (timed out at the end)
+  uint64_t late = 0;                 // answers more than one control period after their frame
+  uint64_t stale = 0;                // answers older than one already applied (not applied)
+  uint64_t unmatched = 0;            // MotorCommands for no outstanding frame
+  uint64_t late_steps = 0;           // physics steps started more than one step late
   int64_t max_step_lateness_us = 0;  // [us] worst lateness of a physics step
   uint64_t pings = 0, pongs = 0;
 };
@@ -222,8 +224,9 @@ struct RealtimeTuning {
 // physics step after it arrived; Pings every tuning.ping_period_us.
 class RealtimeLoop {
  public:
-  RealtimeLoop(RealtimeIo io, LatencyAccount& account, const HostClock& clock, int64_t physics_dt_us,
-               long steps_per_tick, long ticks, bool ping, RealtimeTuning tuning = {});
+  RealtimeLoop(RealtimeIo io, LatencyAccount& account, const HostClock& clock,
+               int64_t physics_dt_us, long steps_per_tick, long ticks, bool ping,
+               RealtimeTuning tuning = {});
   // From io.poll(): a MotorCommand or a Pong arrived.
   void on_command(const protocol::MotorCommand& mc);
   void on_pong(const protocol::Pong& p);

@@ -13,9 +13,9 @@
 #include <cstdint>
 #include <memory>
 #include <mutex>
-#include <thread>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "nmpcm_lcm/manifest_t.hpp"
@@ -46,7 +46,7 @@ inline constexpr const char* kChWireTx = "NMPCM_WIRE_TX";  // host -> MCU
 inline constexpr const char* kChWireRx = "NMPCM_WIRE_RX";  // MCU -> host
 inline constexpr const char* kChSessionEnd = "NMPCM_SESSION_END";
 inline constexpr const char* kChReliability = "NMPCM_RELIABILITY";  // once, before the session end
-inline constexpr const char* kChMcuReset = "NMPCM_MCU_RESET";        // one per detected MCU reset
+inline constexpr const char* kChMcuReset = "NMPCM_MCU_RESET";       // one per detected MCU reset
 
 // Thrown when a log cannot be written or read; what() names the file.
 class LogError : public std::runtime_error {
@@ -65,7 +65,8 @@ class Recorder {
   void write(const char* channel, int64_t utime_us, const LcmMsg& msg) {
     const int n = msg.getEncodedSize();
     buffer_.resize(static_cast<size_t>(n));
-    if (msg.encode(buffer_.data(), 0, n) != n) throw LogError("recorder: LCM encode failed on " + std::string(channel));
+    if (msg.encode(buffer_.data(), 0, n) != n)
+      throw LogError("recorder: LCM encode failed on " + std::string(channel));
     write_raw(channel, utime_us, buffer_.data(), n);
   }
 

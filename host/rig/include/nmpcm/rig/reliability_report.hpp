@@ -19,7 +19,8 @@ namespace nmpcm::rig {
 // detected{rig, timeouts, resends, held_ticks, max_held_streak, stale_commands,
 // mcu_last_status}, reconciled{...}} (only with a fault layer).
 // last_status: the MCU's last Status, or nullptr.
-nlohmann::json faults_report(const nmpcm_lcm::reliability_t& rec, const nmpcm_lcm::status_t* last_status);
+nlohmann::json faults_report(const nmpcm_lcm::reliability_t& rec,
+                             const nmpcm_lcm::status_t* last_status);
 
 // report.json "mcu_resets": {policy, count, stopped, ticks_without_control,
 // sim_time_without_control_s, events: [{tick, t_s, detected_by, old_boot_counter,

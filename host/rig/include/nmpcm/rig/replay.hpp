@@ -24,19 +24,19 @@ namespace nmpcm::rig {
 struct RedriveOptions {
   std::string mcu = "emulated";  // emulated | pty | qemu | serial:PATH
   link::LinkOptions link;
-  double tolerance = 1e-4;       // [rad/s for rotors, N / N m for u] per channel, absolute
+  double tolerance = 1e-4;  // [rad/s for rotors, N / N m for u] per channel, absolute
   std::chrono::milliseconds command_timeout{2000};
-  bool virtual_cycles = false;   // emulated MCU's cycle source (commands never depend on it)
+  bool virtual_cycles = false;  // emulated MCU's cycle source (commands never depend on it)
   // Tests: use this transport instead of opening mcu.
   std::function<std::unique_ptr<link::Transport>()> transport_factory;
 };
 
 // Difference of one command channel over the redrive.
 struct ChannelDiff {
-  std::string name;          // rotor_radps_0..3, u_0..3
-  double max_abs = 0;        // max |new - recorded|
-  double rms = 0;            // sqrt(mean (new - recorded)^2)
-  long first_exceed = -1;    // first tick (sensor_seq) where |diff| > tolerance; -1 never
+  std::string name;        // rotor_radps_0..3, u_0..3
+  double max_abs = 0;      // max |new - recorded|
+  double rms = 0;          // sqrt(mean (new - recorded)^2)
+  long first_exceed = -1;  // first tick (sensor_seq) where |diff| > tolerance; -1 never
 };
 
 struct RedriveResult {
@@ -44,7 +44,7 @@ struct RedriveResult {
   long ticks = 0;                     // frames redriven
   long first_exceed = -1;             // first tick over the tolerance on any channel
   bool pass = false;
-  std::string firmware_build_id;      // of the controller redriven
+  std::string firmware_build_id;  // of the controller redriven
 };
 
 // Redrives the log's sensor frames; throws SessionError (handshake, timeout, link).

@@ -32,7 +32,8 @@ namespace nmpcm::rig {
 // report.json each, in the order given), the paper's published rows beside
 // them, and the goals of the rig issue checked against our numbers.
 // `command` is the command line that produced the runs (quoted in the page).
-std::string comparison_markdown(const std::vector<nlohmann::json>& reports, const std::string& command);
+std::string comparison_markdown(const std::vector<nlohmann::json>& reports,
+                                const std::string& command);
 
 }  // namespace nmpcm::rig
 

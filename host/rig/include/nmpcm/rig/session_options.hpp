@@ -44,9 +44,9 @@ struct DelayPolicy {
 
 // A controller name of --controller.
 struct ControllerChoice {
-  std::string name = "nmpc-pid";        // canonical: pid, nmpc-pid, nmpc-full, nmpc-ipopt
+  std::string name = "nmpc-pid";  // canonical: pid, nmpc-pid, nmpc-full, nmpc-ipopt
   protocol::ControllerKind mcu_kind = protocol::ControllerKind::kNmpcPid;  // what the MCU runs
-  bool host_ipopt = false;              // the host computes u with IpoptNmpc
+  bool host_ipopt = false;  // the host computes u with IpoptNmpc
   // Parses pid | nmpc | nmpc-pid | nmpc-full | nmpc-ipopt ("nmpc" = nmpc-pid); throws SessionError.
   static ControllerChoice parse(const std::string& text);
 };
@@ -76,8 +76,8 @@ struct Progress {
   double duration_s = 0;
   double wall_s = 0;
   double realtime_factor = 0;
-  double solve_us_last = 0;       // [us] last tick's solve time
-  double position_error_m = 0;    // [m] |p - p_ref| now
+  double solve_us_last = 0;     // [us] last tick's solve time
+  double position_error_m = 0;  // [m] |p - p_ref| now
 };
 
 struct SessionOptions {
@@ -86,21 +86,24 @@ struct SessionOptions {
   ControllerChoice controller;          // default nmpc-pid
   std::string mcu = "emulated";         // link spec: emulated | pty | qemu | serial:PATH
   SessionMode mode = SessionMode::kLockstep;
-  bool realtime_priority = true;        // realtime: try SCHED_FIFO and mlockall (never required)
-  int64_t realtime_spin_us = 150;       // realtime: busy-poll this long before each due time (--spin-us)
-  std::optional<uint64_t> seed;         // default: the scenario's seed
-  DelayPolicy delay;                    // default zero
-  std::string out_dir;                  // empty: a fresh folder under runs/
-  double duration_s = 0;                // > 0: override the scenario's duration
-  int horizon = 0;                      // NMPC horizon N; 0 = firmware default
+  bool realtime_priority = true;   // realtime: try SCHED_FIFO and mlockall (never required)
+  int64_t realtime_spin_us = 150;  // realtime: busy-poll this long before each due time (--spin-us)
+  std::optional<uint64_t> seed;    // default: the scenario's seed
+  DelayPolicy delay;               // default zero
+  std::string out_dir;             // empty: a fresh folder under runs/
+  double duration_s = 0;           // > 0: override the scenario's duration
+  int horizon = 0;                 // NMPC horizon N; 0 = firmware default
   std::chrono::milliseconds command_timeout{2000};  // wall time to wait for each answer
-  bool record_wire = true;              // raw wire bytes in the log
-  bool virtual_cycles = false;          // emulated MCU: solve times from its virtual clock (repeatable)
+  bool record_wire = true;                          // raw wire bytes in the log
+  bool virtual_cycles = false;  // emulated MCU: solve times from its virtual clock (repeatable)
   link::LinkOptions link;
   // Reliability (docs/reliability.md, "Rig behaviour under faults").
-  std::optional<faults::FaultSpec> fault;  // --fault: a seeded FaultLayer on the link, both directions
-  int resend_limit = 3;     // K: a SensorFrame whose answer times out is resent (same bytes, same seq) up to K times
-  int hold_limit = 10;      // L: then the last command is held, up to L ticks in a row; then the session aborts
+  std::optional<faults::FaultSpec>
+      fault;  // --fault: a seeded FaultLayer on the link, both directions
+  int resend_limit =
+      3;  // K: a SensorFrame whose answer times out is resent (same bytes, same seq) up to K times
+  int hold_limit =
+      10;  // L: then the last command is held, up to L ticks in a row; then the session aborts
   OnReset on_reset = OnReset::kContinue;  // --on-reset (lockstep)
   // Tests: use this transport instead of opening options.mcu.
   std::function<std::unique_ptr<link::Transport>()> transport_factory;

@@ -34,7 +34,7 @@ struct WakeupResult {
   int64_t overruns = 0;            // wake-ups later than one whole interval (the next one was due)
   bool sched_fifo = false;
   bool mlock = false;
-  std::string notes;               // why SCHED_FIFO / mlockall were not in effect
+  std::string notes;  // why SCHED_FIFO / mlockall were not in effect
   double load_before[3] = {0, 0, 0}, load_after[3] = {0, 0, 0};  // /proc/loadavg
 };
 

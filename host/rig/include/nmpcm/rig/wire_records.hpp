@@ -13,8 +13,8 @@ namespace nmpcm::rig {
 
 // to_record(message, &record): every wire field into the record (the record's own
 // fields, utime and the like, are the caller's).
-#define NMPCM_MESSAGE(Name, id)                                \
-  template <class Record>                                      \
+#define NMPCM_MESSAGE(Name, id) \
+  template <class Record>       \
   void to_record(const protocol::Name& in, Record* out) {
 #define NMPCM_FIELD(Name, ctype, field) out->field = in.field;
 #define NMPCM_ARRAY(Name, ctype, field, count) \
@@ -27,8 +27,8 @@ namespace nmpcm::rig {
 #undef NMPCM_MESSAGE_END
 
 // from_record(record, &message): the wire fields back (replay --redrive).
-#define NMPCM_MESSAGE(Name, id)                                \
-  template <class Record>                                      \
+#define NMPCM_MESSAGE(Name, id) \
+  template <class Record>       \
   void from_record(const Record& in, protocol::Name* out) {
 #define NMPCM_FIELD(Name, ctype, field) out->field = static_cast<ctype>(in.field);
 #define NMPCM_ARRAY(Name, ctype, field, count) \
@@ -42,9 +42,10 @@ namespace nmpcm::rig {
 
 // visit_wire_fields<Message>(record, f): f(name, record.field, count) for every wire
 // field of the record, in messages.def order (count 1 for a scalar); CSV export.
-#define NMPCM_MESSAGE(Name, id)                                     \
-  template <class Msg, class Record, class F>                       \
-  std::enable_if_t<std::is_same_v<Msg, protocol::Name>> visit_wire_fields(const Record& rec, F&& f) {
+#define NMPCM_MESSAGE(Name, id)                                                              \
+  template <class Msg, class Record, class F>                                                \
+  std::enable_if_t<std::is_same_v<Msg, protocol::Name>> visit_wire_fields(const Record& rec, \
+                                                                          F&& f) {
 #define NMPCM_FIELD(Name, ctype, field) f(#field, rec.field, 1);
 #define NMPCM_ARRAY(Name, ctype, field, count) f(#field, rec.field, count);
 #define NMPCM_MESSAGE_END(Name) }

@@ -16,8 +16,8 @@
 #pragma once
 
 #include "nmpcm/core/integrator.hpp"
-#include "nmpcm/core/model.hpp"
 #include "nmpcm/core/kernels/pack.hpp"
+#include "nmpcm/core/model.hpp"
 
 namespace nmpcm::core {
 

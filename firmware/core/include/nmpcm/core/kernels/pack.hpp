@@ -18,8 +18,7 @@ namespace nmpcm::core {
 #define NMPCM_PACK_SSE 0
 #endif
 
-template <typename T, int n,
-          bool kVector = NMPCM_PACK_SSE && std::is_same_v<T, float> && n % 4 == 0>
+template <typename T, int n, bool kVector = NMPCM_PACK_SSE&& std::is_same_v<T, float>&& n % 4 == 0>
 struct Pack {
   static constexpr bool kVectorized = false;
   T v[static_cast<std::size_t>(n)];
@@ -88,7 +87,7 @@ struct Pack<float, n, true> {
 // One value per lane for kW independent problems at once (the integrator's sensitivity
 // columns): a vector of 4 floats on x86-64 in float, one scalar elsewhere. V supports +, * and
 // scalar * V, lane by lane, rounded as the scalar operations.
-template <typename T, bool kVector = NMPCM_PACK_SSE && std::is_same_v<T, float>>
+template <typename T, bool kVector = NMPCM_PACK_SSE&& std::is_same_v<T, float>>
 struct Lanes {
   static constexpr int kW = 1;
   using V = T;

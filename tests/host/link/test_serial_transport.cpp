@@ -17,16 +17,7 @@ namespace {
 using namespace std::chrono_literals;
 using testing::FakeMcuPty;
 
-std::vector<uint8_t> read_n(Transport& t, size_t want, std::chrono::milliseconds timeout) {
-  std::vector<uint8_t> got;
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  while (got.size() < want && std::chrono::steady_clock::now() < deadline) {
-    uint8_t buf[256];
-    const size_t n = t.read(buf, sizeof buf, 20ms);
-    got.insert(got.end(), buf, buf + n);
-  }
-  return got;
-}
+using testing::read_n;
 
 // Every byte value crosses unchanged in both directions: raw mode, no CR/LF mapping, no
 // XON/XOFF, no VINTR/VEOF handling. A cooked tty would eat or translate some of these.

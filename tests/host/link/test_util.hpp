@@ -12,7 +12,21 @@
 #include <string>
 #include <vector>
 
+#include "nmpcm/link/transport.hpp"
+
 namespace nmpcm::link::testing {
+
+// Reads from t until want bytes arrived or timeout passed; returns what arrived.
+inline std::vector<uint8_t> read_n(Transport& t, size_t want, std::chrono::milliseconds timeout) {
+  std::vector<uint8_t> got;
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (got.size() < want && std::chrono::steady_clock::now() < deadline) {
+    uint8_t buf[256];
+    const size_t n = t.read(buf, sizeof buf, std::chrono::milliseconds(20));
+    got.insert(got.end(), buf, buf + n);
+  }
+  return got;
+}
 
 // One openpty pair: the test holds the master (the "MCU"), the code under test opens
 // slave_path() like a USB device.

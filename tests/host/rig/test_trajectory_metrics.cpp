@@ -60,7 +60,7 @@ TEST(TrajectoryMetrics, Figure8RunHasAPlausibleRmseThatReplayReproduces) {
   SessionOptions o;
   o.scenario = "figure8";  // the shipped scenario, cut to 4 s
   o.duration_s = 4.0;
-  o.controller = "nmpc-pid";
+  o.controller = ControllerChoice::parse("nmpc-pid");
   o.virtual_cycles = true;
   o.out_dir = scratch_dir("figure8");
   const SessionResult r = run_session(o);
@@ -126,7 +126,7 @@ TEST(TrajectoryMetrics, TheScenariosScoringWindowIsUsed) {
   o.scenario = "scored-step";
   o.scenario_json = step_scenario(o.scenario, 3.0, 1.0, 0.0, 1.0, 1.0,
                                   R"(, "scoring": {"start_s": 1.0, "end_s": 2.5})");
-  o.controller = "pid";
+  o.controller = ControllerChoice::parse("pid");
   o.virtual_cycles = true;
   o.out_dir = scratch_dir("scored");
   const SessionResult r = run_session(o);
@@ -148,7 +148,7 @@ TEST(TrajectoryMetrics, AttitudeReferencesAreScoredOnTheirAngles) {
   SessionOptions o;
   o.scenario = "attitude-steps";  // roll 0.1 rad from 2 s
   o.duration_s = 3.0;
-  o.controller = "nmpc-pid";
+  o.controller = ControllerChoice::parse("nmpc-pid");
   o.virtual_cycles = true;
   o.out_dir = scratch_dir("attitude");
   const nlohmann::json j = run_session(o).report;

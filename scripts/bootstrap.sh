@@ -18,6 +18,7 @@ NMPCM_PACKAGES=(
   clang libclang-rt-14-dev
   python3 python3-matplotlib ffmpeg
   libegl-dev libegl1 libgl-dev libgles-dev libegl-mesa0 libgl1-mesa-dri
+  slurm-wlm munge
 )
 
 nmpcm_install_packages() {

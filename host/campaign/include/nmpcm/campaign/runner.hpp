@@ -1,0 +1,68 @@
+// Executes planned runs as `nmpcm-rig run` child processes, several at a time,
+// each into its own run folder; and the campaign folder's files (plan, results).
+//
+// Campaign folder layout (the same on every backend):
+//   DIR/plan.json              the spec and the planned runs (written by `campaign SPEC`)
+//   DIR/runs/<id>/scenario.json  the run's scenario (the base with the parameters set)
+//   DIR/runs/<id>/{run.lcm, manifest.json, report.json, report.md}  the ordinary run folder
+//   DIR/runs/<id>/rig.out, check.out   the rig's output, `nmpcm-rig check`'s output
+//   DIR/runs/<id>/result.json  written last (atomically): the run's exit, wall time, max RSS,
+//                              log check; a run without it is not done
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <functional>
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "nmpcm/campaign/spec.hpp"
+
+namespace nmpcm::campaign {
+
+struct ExecOptions {
+  std::string rig;          // the nmpcm-rig executable
+  int jobs = 1;             // runs at a time
+  double timeout_s = 600;   // wall limit per run (and per log check): killed and failed past it
+  bool check_logs = true;   // `nmpcm-rig check runs/<id>/run.lcm` after each run
+  std::string backend = "local";  // recorded in result.json
+  std::ostream* progress = nullptr;  // progress lines (done / failed / remaining, ETA)
+  bool progress_tty = false;         // redraw one line in place
+  // Judges a finished run (its result.json written) for the progress line's "failed".
+  std::function<bool(const PlannedRun&)> passed;
+};
+
+struct ExecStats {
+  size_t completed = 0;   // runs that got a result.json in this call
+  size_t failed = 0;      // of those, judged failed
+  size_t remaining = 0;   // not run (interrupted)
+  bool interrupted = false;  // SIGINT / SIGTERM: the running children were killed, their runs stay not done
+  int signal = 0;
+};
+
+// Runs `todo` (indices into runs) in folder dir. SIGINT and SIGTERM are held
+// while it runs and stop it cleanly. Each child is in its own process group.
+ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& runs, const std::vector<size_t>& todo,
+                       const ExecOptions& opt);
+
+// True when runs/<id>/result.json is there with the run's key and, for a run
+// that produced a report, report.json exists and manifest.json matches the
+// run's parameters (scenario, controller, MCU, seed, fault, delay).
+bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why_not = nullptr);
+
+// plan.json: the spec (text and origin), the rig used, and every run.
+void write_plan(const std::string& dir, const CampaignSpec& spec, const std::vector<PlannedRun>& runs);
+// Reads plan.json back: the spec (parsed without loading its scenarios) and the runs.
+void read_plan(const std::string& dir, CampaignSpec& spec, std::vector<PlannedRun>& runs);
+
+// The exact shell command of a run (cd into the campaign folder, then the rig).
+std::string run_command(const std::string& rig, const std::string& dir, const PlannedRun& run);
+
+// Quotes one word for a POSIX shell.
+std::string shell_quote(const std::string& s);
+
+// Writes text to path through a temporary file and a rename (never half-written).
+void write_file_atomic(const std::string& path, const std::string& text);
+
+}  // namespace nmpcm::campaign

@@ -1,0 +1,52 @@
+// Judging a campaign's runs and writing its summary: campaign.json,
+// campaign.md, JUnit XML, and (through plot/nmpcm_campaign.py) the PNG plots
+// and campaign.html.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <string>
+#include <vector>
+
+#include "nmpcm/campaign/spec.hpp"
+
+namespace nmpcm::campaign {
+
+// One run as judged.
+struct RunOutcome {
+  std::string status;    // "finished", "timeout" (killed as a hang), "error" (no report), "missing" (not run)
+  bool passed = false;
+  std::string reason;    // why it failed; for a pass, the figures the criteria read
+  nlohmann::json figures = nlohmann::json::object();  // report.json plus the campaign's own figures
+  nlohmann::json result = nlohmann::json::object();   // result.json
+};
+
+// The figures a criterion can read besides report.json's:
+//   log_ok (`nmpcm-rig check` passed; null when not checked), exit_code, timed_out,
+//   run_wall_s, max_rss_kb (the rig process's peak resident memory).
+// Criteria: a run passes when its status is "finished" and the criteria hold; a name
+// that does not resolve (or a null figure) fails the criterion for that run, the
+// reason naming it.
+RunOutcome judge_run(const CampaignSpec& spec, const std::string& dir, const PlannedRun& run);
+
+// The campaign summary (campaign.json's content): totals, gates, per controller
+// and per (controller, cell) pass rates and metric percentiles, the worst runs
+// with their commands, resources. `rig` names the executable in the commands.
+nlohmann::json summarize(const CampaignSpec& spec, const std::string& dir, const std::vector<PlannedRun>& runs,
+                         const std::string& rig);
+
+// Gate figures: runs, passed, failed, pass_rate, timeouts (= hangs), errors,
+// missing, log_failures; aggregates over finished runs: min, max, mean, p50,
+// p90, p95, p99, count (FN(report.path)).
+// The summary's "ok" is true only when every gate holds.
+
+// Markdown of a summary.
+std::string summary_markdown(const nlohmann::json& summary);
+// JUnit XML: one testsuite, one testcase per run (a failure with the reason; a hang or an error as <error>).
+std::string junit_xml(const nlohmann::json& summary);
+
+// Writes campaign.json and campaign.md into dir, then runs the plot script
+// (PNG plots and campaign.html); returns "" or a warning when plotting failed.
+std::string write_summary(const std::string& dir, const nlohmann::json& summary);
+
+}  // namespace nmpcm::campaign

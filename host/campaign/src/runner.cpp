@@ -1,0 +1,377 @@
+#include "nmpcm/campaign/runner.hpp"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <ostream>
+#include <sstream>
+
+namespace nmpcm::campaign {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+std::string read_text(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+bool read_json(const fs::path& p, json& out) {
+  std::ifstream f(p);
+  if (!f) return false;
+  try {
+    out = json::parse(f);
+    return true;
+  } catch (const json::exception&) {
+    return false;
+  }
+}
+
+std::string hostname() {
+  char b[256] = {0};
+  if (gethostname(b, sizeof(b) - 1) != 0) return "";
+  return b;
+}
+
+// fork + exec argv in dir, stdout and stderr to out_path, in a process group of its own
+// (a terminal's Ctrl-C reaches the campaign only; it kills the children itself).
+pid_t spawn(const std::string& dir, const std::vector<std::string>& argv, const std::string& out_path,
+            const sigset_t& old_mask) {
+  std::vector<char*> cargv;
+  for (const auto& a : argv) cargv.push_back(const_cast<char*>(a.c_str()));
+  cargv.push_back(nullptr);
+  const pid_t pid = fork();
+  if (pid < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
+  if (pid == 0) {
+    setpgid(0, 0);
+    sigprocmask(SIG_SETMASK, &old_mask, nullptr);
+    signal(SIGINT, SIG_DFL);
+    signal(SIGTERM, SIG_DFL);
+    if (chdir(dir.c_str()) != 0) _exit(126);
+    const int fd = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) {
+      dup2(fd, 1);
+      dup2(fd, 2);
+      close(fd);
+    }
+    const int devnull = open("/dev/null", O_RDONLY);
+    if (devnull >= 0) {
+      dup2(devnull, 0);
+      close(devnull);
+    }
+    execv(cargv[0], cargv.data());
+    std::fprintf(stderr, "exec %s: %s\n", cargv[0], std::strerror(errno));
+    _exit(127);
+  }
+  setpgid(pid, pid);  // both sides, so the group exists before either goes on
+  return pid;
+}
+
+std::string fmt_duration(double s) {
+  char b[32];
+  if (!std::isfinite(s) || s < 0) return "?";
+  if (s < 60) {
+    std::snprintf(b, sizeof(b), "%.0f s", s);
+  } else if (s < 3600) {
+    std::snprintf(b, sizeof(b), "%dm%02ds", static_cast<int>(s) / 60, static_cast<int>(s) % 60);
+  } else {
+    std::snprintf(b, sizeof(b), "%dh%02dm", static_cast<int>(s) / 3600, (static_cast<int>(s) % 3600) / 60);
+  }
+  return b;
+}
+
+}  // namespace
+
+std::string shell_quote(const std::string& s) {
+  if (!s.empty() && s.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_./=:,+@%") ==
+                        std::string::npos) {
+    return s;
+  }
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+void write_file_atomic(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp." + std::to_string(getpid());
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    f << text;
+    f.flush();
+    if (!f) throw std::runtime_error("cannot write " + tmp);
+  }
+  fs::rename(tmp, path);
+}
+
+std::string run_command(const std::string& rig, const std::string& dir, const PlannedRun& run) {
+  std::string c = "cd " + shell_quote(fs::absolute(dir).lexically_normal().string()) + " && " + shell_quote(rig);
+  for (const auto& a : run.rig_args) c += " " + shell_quote(a);
+  return c;
+}
+
+bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why_not) {
+  const fs::path rd = fs::path(dir) / "runs" / run.id;
+  const auto no = [&](const std::string& why) {
+    if (why_not) *why_not = why;
+    return false;
+  };
+  json res;
+  if (!read_json(rd / "result.json", res)) return no("no result.json");
+  if (res.value("key", "") != run.key) return no("result.json is of other parameters (the spec changed)");
+  if (res.value("status", "") != "finished") return true;  // a timeout or an error is a result too
+  json rep, man;
+  if (!read_json(rd / "report.json", rep)) return no("no report.json");
+  if (!read_json(rd / "manifest.json", man)) return no("no manifest.json");
+  if (man.value("controller", "") != run.controller) return no("manifest: other controller");
+  if (man.value("mcu", "") != run.mcu) return no("manifest: other MCU");
+  if (man.value("fault", "") != run.fault) return no("manifest: other fault spec");
+  if (!run.delay.empty() && man.value("delay", "") != run.delay) return no("manifest: other delay");
+  if (run.seed && (!man.contains("seed") || man["seed"] != json(*run.seed))) return no("manifest: other seed");
+  try {
+    if (json::parse(man.value("scenario_json", "{}")) != run.scenario_json) return no("manifest: other scenario");
+  } catch (const json::exception&) {
+    return no("manifest: unreadable scenario_json");
+  }
+  return true;
+}
+
+void write_plan(const std::string& dir, const CampaignSpec& spec, const std::vector<PlannedRun>& runs) {
+  json p;
+  p["format"] = 1;
+  p["spec_origin"] = fs::absolute(spec.origin).lexically_normal().string();
+  p["spec"] = spec.source;
+  p["runs"] = json::array();
+  for (const auto& r : runs) {
+    p["runs"].push_back({{"id", r.id},
+                         {"scenario", r.scenario},
+                         {"controller", r.controller},
+                         {"mcu", r.mcu},
+                         {"values", r.values},
+                         {"cell", r.cell},
+                         {"seed", r.seed ? json(*r.seed) : json(nullptr)},
+                         {"fault", r.fault},
+                         {"delay", r.delay},
+                         {"rig_args", r.rig_args},
+                         {"key", r.key},
+                         {"scenario_json", r.scenario_json}});
+  }
+  fs::create_directories(dir);
+  write_file_atomic((fs::path(dir) / "plan.json").string(), p.dump(1) + "\n");
+}
+
+void read_plan(const std::string& dir, CampaignSpec& spec, std::vector<PlannedRun>& runs) {
+  json p;
+  const fs::path path = fs::path(dir) / "plan.json";
+  if (!read_json(path, p)) throw std::runtime_error(path.string() + ": missing or not JSON (is this a campaign folder?)");
+  spec = parse_spec(p.at("spec").dump(), p.value("spec_origin", path.string()), false);
+  runs.clear();
+  for (const auto& j : p.at("runs")) {
+    PlannedRun r;
+    r.index = runs.size();
+    r.id = j.at("id").get<std::string>();
+    r.scenario = j.at("scenario").get<std::string>();
+    r.controller = j.at("controller").get<std::string>();
+    r.mcu = j.at("mcu").get<std::string>();
+    r.values = j.at("values");
+    r.cell = j.at("cell").get<std::string>();
+    if (!j.at("seed").is_null()) r.seed = j.at("seed").get<uint64_t>();
+    r.fault = j.at("fault").get<std::string>();
+    r.delay = j.at("delay").get<std::string>();
+    r.rig_args = j.at("rig_args").get<std::vector<std::string>>();
+    r.key = j.at("key").get<std::string>();
+    r.scenario_json = j.at("scenario_json");
+    runs.push_back(std::move(r));
+  }
+}
+
+ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& runs, const std::vector<size_t>& todo,
+                       const ExecOptions& opt) {
+  ExecStats st;
+  if (access(opt.rig.c_str(), X_OK) != 0) throw std::runtime_error("the rig '" + opt.rig + "' is not an executable");
+  const int jobs = std::max(1, opt.jobs);
+
+  struct Slot {
+    size_t run = 0;
+    pid_t pid = 0;
+    bool checking = false;  // the log check stage
+    Clock::time_point started;
+    json result;            // filled by the run stage
+  };
+  std::vector<Slot> active;
+
+  // SIGCHLD, SIGINT and SIGTERM are taken synchronously (sigtimedwait) while the runs go.
+  sigset_t mask, old_mask;
+  sigemptyset(&mask);
+  sigaddset(&mask, SIGCHLD);
+  sigaddset(&mask, SIGINT);
+  sigaddset(&mask, SIGTERM);
+  sigprocmask(SIG_BLOCK, &mask, &old_mask);
+
+  const auto t0 = Clock::now();
+  size_t next = 0;
+  double last_print = -1e9;
+  const auto print = [&](bool force) {
+    if (!opt.progress) return;
+    const double el = std::chrono::duration<double>(Clock::now() - t0).count();
+    if (!force && !opt.progress_tty && el - last_print < 5.0) return;
+    last_print = el;
+    const size_t remaining = todo.size() - st.completed;
+    const double eta = st.completed ? el / static_cast<double>(st.completed) * static_cast<double>(remaining) : NAN;
+    char b[256];
+    std::snprintf(b, sizeof(b), "campaign: %zu/%zu done, %zu failed, %zu remaining (%zu running), %s elapsed, ETA %s",
+                  st.completed, todo.size(), st.failed, remaining, active.size(), fmt_duration(el).c_str(),
+                  st.completed ? fmt_duration(eta).c_str() : "?");
+    if (opt.progress_tty) {
+      *opt.progress << "\r" << b << "\033[K" << std::flush;
+    } else {
+      *opt.progress << b << "\n" << std::flush;
+    }
+  };
+
+  const auto start_run = [&](size_t ri) {
+    const PlannedRun& r = runs[ri];
+    const fs::path rd = fs::path(dir) / "runs" / r.id;
+    fs::remove_all(rd);  // nothing of an earlier, other or unfinished attempt survives
+    fs::create_directories(rd);
+    write_file_atomic((rd / "scenario.json").string(), r.scenario_json.dump(2) + "\n");
+    std::vector<std::string> argv{opt.rig};
+    argv.insert(argv.end(), r.rig_args.begin(), r.rig_args.end());
+    Slot s;
+    s.run = ri;
+    s.started = Clock::now();
+    s.pid = spawn(dir, argv, fs::absolute(rd / "rig.out").string(), old_mask);
+    active.push_back(std::move(s));
+  };
+
+  const auto finish = [&](Slot& s) {
+    const PlannedRun& r = runs[s.run];
+    const fs::path rd = fs::path(dir) / "runs" / r.id;
+    s.result["id"] = r.id;
+    s.result["key"] = r.key;
+    s.result["backend"] = opt.backend;
+    s.result["host"] = hostname();
+    write_file_atomic((rd / "result.json").string(), s.result.dump(2) + "\n");
+    ++st.completed;
+    if (opt.passed && !opt.passed(r)) ++st.failed;
+  };
+
+  const auto on_exit = [&](Slot& s, int status, const struct rusage& ru) -> bool {  // true: slot is free
+    const PlannedRun& r = runs[s.run];
+    const fs::path rd = fs::path(dir) / "runs" / r.id;
+    const double wall = std::chrono::duration<double>(Clock::now() - s.started).count();
+    const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    const int sig = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
+    if (!s.checking) {
+      s.result["exit_code"] = code;
+      s.result["signal"] = sig;
+      s.result["wall_s"] = wall;
+      s.result["max_rss_kb"] = static_cast<int64_t>(ru.ru_maxrss);
+      s.result["user_s"] = static_cast<double>(ru.ru_utime.tv_sec) + 1e-6 * static_cast<double>(ru.ru_utime.tv_usec);
+      if (s.result.value("status", "") == "timeout") {
+        s.result["log_ok"] = nullptr;
+        finish(s);
+        return true;
+      }
+      const bool have_report = fs::exists(rd / "report.json");
+      s.result["status"] = have_report ? "finished" : "error";
+      if (!have_report) {
+        std::string tail = read_text(rd / "rig.out");
+        if (tail.size() > 600) tail = tail.substr(tail.size() - 600);
+        s.result["error"] = tail;
+      }
+      if (have_report && opt.check_logs) {
+        s.checking = true;
+        s.started = Clock::now();
+        s.pid = spawn(dir, {opt.rig, "check", "runs/" + r.id + "/run.lcm"}, fs::absolute(rd / "check.out").string(), old_mask);
+        return false;
+      }
+      s.result["log_ok"] = nullptr;
+      finish(s);
+      return true;
+    }
+    s.result["log_ok"] = code == 0 && s.result.value("check_status", "") != "timeout";
+    s.result["check_exit_code"] = code;
+    finish(s);
+    return true;
+  };
+
+  try {
+    while (true) {
+      while (!st.interrupted && next < todo.size() && static_cast<int>(active.size()) < jobs) start_run(todo[next++]);
+      print(false);
+      if (active.empty()) break;
+
+      struct timespec ts{0, 100 * 1000 * 1000};
+      siginfo_t info;
+      const int sig = sigtimedwait(&mask, &info, &ts);
+      if (sig == SIGINT || sig == SIGTERM) {
+        st.interrupted = true;
+        st.signal = sig;
+        for (auto& s : active) kill(-s.pid, SIGKILL);
+        for (auto& s : active) waitpid(s.pid, nullptr, 0);
+        active.clear();
+        break;
+      }
+      // Reap whatever ended (signals coalesce: poll every child).
+      for (size_t i = 0; i < active.size();) {
+        int status = 0;
+        struct rusage ru;
+        std::memset(&ru, 0, sizeof(ru));
+        const pid_t p = wait4(active[i].pid, &status, WNOHANG, &ru);
+        if (p == active[i].pid) {
+          kill(-p, SIGKILL);  // anything the child left in its group (a pty firmware, QEMU)
+          if (on_exit(active[i], status, ru)) {
+            active.erase(active.begin() + static_cast<long>(i));
+            print(false);
+            continue;
+          }
+        }
+        ++i;
+      }
+      // Timeouts: kill the group; the run is failed as a hang.
+      for (auto& s : active) {
+        const double el = std::chrono::duration<double>(Clock::now() - s.started).count();
+        if (el > opt.timeout_s) {
+          if (!s.checking) {
+            s.result["status"] = "timeout";
+          } else {
+            s.result["check_status"] = "timeout";
+          }
+          s.result["timeout_s"] = opt.timeout_s;
+          kill(-s.pid, SIGKILL);
+        }
+      }
+    }
+  } catch (...) {
+    for (auto& s : active) kill(-s.pid, SIGKILL);
+    for (auto& s : active) waitpid(s.pid, nullptr, 0);
+    sigprocmask(SIG_SETMASK, &old_mask, nullptr);
+    throw;
+  }
+  // Discard pending SIGCHLDs before unblocking (their default action is to ignore them anyway).
+  sigprocmask(SIG_SETMASK, &old_mask, nullptr);
+  st.remaining = todo.size() - st.completed;
+  if (opt.progress) {
+    print(true);
+    if (opt.progress_tty) *opt.progress << "\n";
+  }
+  return st;
+}
+
+}  // namespace nmpcm::campaign

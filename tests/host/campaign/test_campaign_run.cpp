@@ -1,0 +1,192 @@
+// Campaigns end to end on the emulated MCU: real `nmpcm-rig run` children,
+// the criteria and gates deciding the exit status, JUnit, resume after a
+// change of gates and after Ctrl-C, and the per-run timeout.
+#include <gtest/gtest.h>
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <sstream>
+#include <thread>
+
+#include "campaign_test_util.hpp"
+#include "nmpcm/campaign/cli.hpp"
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+namespace t = nmpcm::campaign::test;
+
+namespace {
+
+// Runs `nmpcm-campaign args...` in-process.
+int campaign(std::vector<std::string> args, std::string* out_text = nullptr, std::string* err_text = nullptr) {
+  args.insert(args.begin(), "nmpcm-campaign");
+  args.insert(args.end(), {"--rig", NMPCM_RIG_EXE});
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  std::ostringstream out, err;
+  const int rc = nmpcm::campaign::run_campaign_cli(static_cast<int>(argv.size()), argv.data(), out, err);
+  if (out_text) *out_text = out.str();
+  if (err_text) *err_text = err.str();
+  return rc;
+}
+
+// The hover scenario, 1 s, the plant's mass nominal and 30 % heavier, two controllers.
+json mass_spec() {
+  return {{"name", "mass"},
+          {"scenarios", {"hover"}},
+          {"controllers", {"pid", "nmpc-pid"}},
+          {"duration_s", 1},
+          {"parameters", {{{"key", "disturbances.mass_scale"}, {"values", {1.0, 1.3}}}}},
+          {"criteria", "ok and log_ok and tracking.final_error_m <= 0.1"},
+          {"gates", {"pass_rate >= 0.5"}},
+          {"metrics", {"tracking.final_error_m", "tracking.ise"}},
+          {"heatmaps", {{{"x", "disturbances.mass_scale"}, {"y", "disturbances.mass_scale"}}}}};
+}
+
+size_t count_results(const std::string& dir) {
+  size_t n = 0;
+  if (!fs::exists(dir + "/runs")) return 0;
+  for (const auto& e : fs::directory_iterator(dir + "/runs")) n += fs::exists(e.path() / "result.json") ? 1 : 0;
+  return n;
+}
+
+}  // namespace
+
+TEST(CampaignRun, AHeavierPlantFailsTheCriterionAndTheGatesSetTheExitStatus) {
+  const std::string dir = t::scratch_dir("m");
+  t::write_json(dir + "/spec.json", mass_spec());
+  std::string out, err;
+  ASSERT_EQ(campaign({dir + "/spec.json", "--out", dir + "/c", "--jobs", "2", "--junit", dir + "/junit.xml"}, &out, &err), 0)
+      << out << err;
+  const json s = t::read_json(dir + "/c/campaign.json");
+  EXPECT_EQ(s["totals"]["runs"], 4);
+  EXPECT_EQ(s["totals"]["passed"], 2);
+  for (const auto& r : s["runs"]) {
+    const bool heavy = r["values"]["disturbances.mass_scale"].get<double>() > 1.1;
+    EXPECT_EQ(r["passed"].get<bool>(), !heavy) << r.dump();
+    EXPECT_EQ(r["log_ok"], true) << "every log passes nmpcm-rig check";
+    EXPECT_GT(r["max_rss_kb"].get<int64_t>(), 1000);
+    for (const char* f : {"run.lcm", "manifest.json", "report.json", "report.md", "scenario.json", "result.json"}) {
+      EXPECT_TRUE(fs::exists(r["dir"].get<std::string>() + "/" + f)) << f;
+    }
+  }
+  for (const auto& c : s["controllers"]) EXPECT_DOUBLE_EQ(c["pass_rate"].get<double>(), 0.5) << c.dump();
+  ASSERT_EQ(s["cells"].size(), 4u);
+  EXPECT_EQ(s["cells"][1]["metrics"]["tracking.final_error_m"]["n"], 1);
+  for (const char* f : {"campaign.md", "campaign.html", "plan.json", "envelope-0-pid.png", "dist-0-tracking.final_error_m.png"}) {
+    EXPECT_TRUE(fs::exists(dir + "/c/" + f)) << f;
+  }
+  const std::string x = t::read_text(dir + "/junit.xml");
+  EXPECT_NE(x.find("tests=\"4\" failures=\"2\" errors=\"0\""), std::string::npos) << x;
+
+  // The worst run's command runs it again into the same folder: the same figures.
+  const json& w = s["worst"][0];
+  EXPECT_EQ(w["passed"], false);
+  const std::string rep_before = t::read_text(dir + "/c/runs/" + w["id"].get<std::string>() + "/report.json");
+  ASSERT_EQ(std::system((w["command"].get<std::string>() + " > /dev/null 2>&1").c_str()), 0) << w["command"];
+  const json again = t::read_json(dir + "/c/runs/" + w["id"].get<std::string>() + "/report.json");
+  EXPECT_EQ(again["tracking"]["final_error_m"], json::parse(rep_before)["tracking"]["final_error_m"]);
+
+  // Stricter gates, same runs: nothing is run again and the exit status says the gate fails.
+  json strict = mass_spec();
+  strict["gates"] = {"pass_rate >= 0.75"};
+  t::write_json(dir + "/spec.json", strict);
+  ASSERT_EQ(campaign({dir + "/spec.json", "--out", dir + "/c"}, &out, &err), 1) << out << err;
+  EXPECT_NE(err.find("4 runs, 4 done already, 0 to run"), std::string::npos) << err;
+  EXPECT_NE(out.find("gate pass_rate >= 0.75: FAILS"), std::string::npos) << out;
+}
+
+TEST(CampaignRun, CtrlCKillsTheRunningChildAndASecondInvocationResumes) {
+  const std::string dir = t::scratch_dir("i");
+  json spec = mass_spec();
+  spec["controllers"] = {"pid"};
+  spec["duration_s"] = 2;
+  spec["parameters"] = {{{"key", "disturbances.mass_scale"}, {"values", {0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.25}}}};
+  spec.erase("heatmaps");
+  spec["gates"] = {"pass_rate >= 0"};
+  t::write_json(dir + "/spec.json", spec);
+
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string log = dir + "/first.log";
+    freopen(log.c_str(), "w", stderr);
+    freopen("/dev/null", "w", stdout);
+    execl(NMPCM_CAMPAIGN_EXE, NMPCM_CAMPAIGN_EXE, (dir + "/spec.json").c_str(), "--out", (dir + "/c").c_str(), "--jobs",
+          "1", "--rig", NMPCM_RIG_EXE, static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  while (count_results(dir + "/c") < 2 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  kill(pid, SIGINT);
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 128 + SIGINT) << t::read_text(dir + "/first.log");
+  const size_t done_first = count_results(dir + "/c");
+  ASSERT_GE(done_first, 2u);
+  ASSERT_LT(done_first, 8u) << "the campaign ended before the interrupt; nothing to resume";
+  EXPECT_NE(t::read_text(dir + "/first.log").find("the same command resumes"), std::string::npos);
+  EXPECT_FALSE(fs::exists(dir + "/c/campaign.json")) << "no summary of an interrupted campaign";
+  std::vector<std::string> first_results;
+  for (size_t i = 0; i < 8; ++i) {
+    char id[8];
+    std::snprintf(id, sizeof(id), "%04zu", i);
+    const std::string rd = dir + "/c/runs/" + id;
+    first_results.push_back(fs::exists(rd + "/result.json") ? t::read_text(rd + "/result.json") : "");
+    if (!first_results.back().empty()) {
+      EXPECT_TRUE(fs::exists(rd + "/report.json")) << id;
+    }
+  }
+
+  std::string out, err;
+  ASSERT_EQ(campaign({dir + "/spec.json", "--out", dir + "/c", "--jobs", "2"}, &out, &err), 0) << out << err;
+  EXPECT_NE(err.find("8 runs, " + std::to_string(done_first) + " done already, " + std::to_string(8 - done_first) +
+                     " to run"),
+            std::string::npos)
+      << err;
+  EXPECT_EQ(count_results(dir + "/c"), 8u);
+  for (size_t i = 0; i < 8; ++i) {
+    char id[8];
+    std::snprintf(id, sizeof(id), "%04zu", i);
+    if (!first_results[i].empty()) {
+      EXPECT_EQ(t::read_text(dir + "/c/runs/" + id + "/result.json"), first_results[i]) << id << " was not redone";
+    }
+  }
+  const json s = t::read_json(dir + "/c/campaign.json");
+  EXPECT_EQ(s["totals"]["missing"], 0);
+  EXPECT_EQ(s["totals"]["errors"], 0);
+}
+
+TEST(CampaignRun, ARunPastItsTimeoutIsKilledAndCountedAsAHang) {
+  const std::string dir = t::scratch_dir("h");
+  // Real-time mode: 5 s of wall time, far beyond the 1 s timeout.
+  const json spec = {{"name", "hang"},
+                     {"scenarios", "hover"},
+                     {"controllers", "pid"},
+                     {"duration_s", 5},
+                     {"rig_args", {"--mode", "realtime", "--no-rt-priority"}},
+                     {"timeout_s", 1},
+                     {"criteria", "ok and log_ok"},
+                     {"gates", {"hangs == 0"}}};
+  t::write_json(dir + "/spec.json", spec);
+  std::string out, err;
+  EXPECT_EQ(campaign({dir + "/spec.json", "--out", dir + "/c", "--junit", dir + "/j.xml"}, &out, &err), 1)
+      << out << err;
+  const json s = t::read_json(dir + "/c/campaign.json");
+  EXPECT_EQ(s["totals"]["timeouts"], 1);
+  EXPECT_EQ(s["runs"][0]["status"], "timeout");
+  EXPECT_EQ(s["gates"][0]["pass"], false);
+  EXPECT_NE(t::read_text(dir + "/j.xml").find("<error type=\"timeout\""), std::string::npos);
+  const json res = t::read_json(dir + "/c/runs/0000/result.json");
+  EXPECT_EQ(res["signal"], SIGKILL);
+  // Killed at the timeout, not after the 5 s the real-time run would have taken.
+  EXPECT_GE(res["wall_s"].get<double>(), 1.0);
+  EXPECT_LT(res["wall_s"].get<double>(), 4.5);
+}

@@ -49,8 +49,11 @@ std::string hostname() {
   return b;
 }
 
-// fork + exec argv in dir, stdout and stderr to out_path, in a process group of its own
-// (a terminal's Ctrl-C reaches the campaign only; it kills the children itself).
+// fork + exec argv in dir, stdout and stderr to out_path, in a session (and process group) of
+// its own: a terminal's Ctrl-C or hangup reaches the campaign only, which kills the children
+// itself; and with the kernel's autogroup scheduling (sched_autogroup_enabled) each run is
+// scheduled as its own group, as if started from its own terminal; in one session all --jobs
+// children would share one group's CPU share on a loaded machine.
 pid_t spawn(const std::string& dir, const std::vector<std::string>& argv, const std::string& out_path,
             const sigset_t& old_mask) {
   std::vector<char*> cargv;
@@ -59,7 +62,7 @@ pid_t spawn(const std::string& dir, const std::vector<std::string>& argv, const 
   const pid_t pid = fork();
   if (pid < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
   if (pid == 0) {
-    setpgid(0, 0);
+    setsid();
     sigprocmask(SIG_SETMASK, &old_mask, nullptr);
     signal(SIGINT, SIG_DFL);
     signal(SIGTERM, SIG_DFL);
@@ -79,8 +82,13 @@ pid_t spawn(const std::string& dir, const std::vector<std::string>& argv, const 
     std::fprintf(stderr, "exec %s: %s\n", cargv[0], std::strerror(errno));
     _exit(127);
   }
-  setpgid(pid, pid);  // both sides, so the group exists before either goes on
   return pid;
+}
+
+// SIGKILL to the child's group, and to the child itself in case it has not yet called setsid().
+void kill_group(pid_t pid) {
+  kill(-pid, SIGKILL);
+  kill(pid, SIGKILL);
 }
 
 std::string fmt_duration(double s) {
@@ -323,7 +331,7 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
       if (sig == SIGINT || sig == SIGTERM) {
         st.interrupted = true;
         st.signal = sig;
-        for (auto& s : active) kill(-s.pid, SIGKILL);
+        for (auto& s : active) kill_group(s.pid);
         for (auto& s : active) waitpid(s.pid, nullptr, 0);
         active.clear();
         break;
@@ -354,12 +362,12 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
             s.result["check_status"] = "timeout";
           }
           s.result["timeout_s"] = opt.timeout_s;
-          kill(-s.pid, SIGKILL);
+          kill_group(s.pid);
         }
       }
     }
   } catch (...) {
-    for (auto& s : active) kill(-s.pid, SIGKILL);
+    for (auto& s : active) kill_group(s.pid);
     for (auto& s : active) waitpid(s.pid, nullptr, 0);
     sigprocmask(SIG_SETMASK, &old_mask, nullptr);
     throw;

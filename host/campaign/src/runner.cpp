@@ -32,17 +32,6 @@ std::string read_text(const fs::path& p) {
   return ss.str();
 }
 
-bool read_json(const fs::path& p, json& out) {
-  std::ifstream f(p);
-  if (!f) return false;
-  try {
-    out = json::parse(f);
-    return true;
-  } catch (const json::exception&) {
-    return false;
-  }
-}
-
 std::string hostname() {
   char b[256] = {0};
   if (gethostname(b, sizeof(b) - 1) != 0) return "";
@@ -106,6 +95,17 @@ std::string fmt_duration(double s) {
 
 }  // namespace
 
+bool read_json_file(const std::string& path, json& out) {
+  std::ifstream f(path);
+  if (!f) return false;
+  try {
+    out = json::parse(f);
+    return true;
+  } catch (const json::exception&) {
+    return false;
+  }
+}
+
 std::string shell_quote(const std::string& s) {
   if (!s.empty() && s.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_./=:,+@%") ==
                         std::string::npos) {
@@ -140,12 +140,13 @@ bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why
     return false;
   };
   json res;
-  if (!read_json(rd / "result.json", res)) return no("no result.json");
+  if (!read_json_file((rd / "result.json").string(), res)) return no("no result.json");
   if (res.value("key", "") != run.key) return no("result.json is of other parameters (the spec changed)");
-  if (res.value("status", "") != "finished") return true;  // a timeout or an error is a result too
+  const std::string status = res.value("status", "");
+  if (status != "finished") return no("the last attempt ended in " + (status.empty() ? std::string("?") : status));
   json rep, man;
-  if (!read_json(rd / "report.json", rep)) return no("no report.json");
-  if (!read_json(rd / "manifest.json", man)) return no("no manifest.json");
+  if (!read_json_file((rd / "report.json").string(), rep)) return no("no report.json");
+  if (!read_json_file((rd / "manifest.json").string(), man)) return no("no manifest.json");
   if (man.value("controller", "") != run.controller) return no("manifest: other controller");
   if (man.value("mcu", "") != run.mcu) return no("manifest: other MCU");
   if (man.value("fault", "") != run.fault) return no("manifest: other fault spec");
@@ -186,7 +187,7 @@ void write_plan(const std::string& dir, const CampaignSpec& spec, const std::vec
 void read_plan(const std::string& dir, CampaignSpec& spec, std::vector<PlannedRun>& runs) {
   json p;
   const fs::path path = fs::path(dir) / "plan.json";
-  if (!read_json(path, p)) throw std::runtime_error(path.string() + ": missing or not JSON (is this a campaign folder?)");
+  if (!read_json_file(path.string(), p)) throw std::runtime_error(path.string() + ": missing or not JSON (is this a campaign folder?)");
   spec = parse_spec(p.at("spec").dump(), p.value("spec_origin", path.string()), false);
   runs.clear();
   for (const auto& j : p.at("runs")) {
@@ -315,6 +316,12 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
     }
     s.result["log_ok"] = code == 0 && s.result.value("check_status", "") != "timeout";
     s.result["check_exit_code"] = code;
+    if (code == 126 || code == 127) {
+      // The check could not even start (exec failed): no verdict on the log, the run is not done.
+      s.result["status"] = "error";
+      s.result["log_ok"] = nullptr;
+      s.result["error"] = "nmpcm-rig check could not run: " + read_text(rd / "check.out");
+    }
     finish(s);
     return true;
   };

@@ -24,17 +24,6 @@ using nlohmann::json;
 
 namespace {
 
-bool read_json(const fs::path& p, json& out) {
-  std::ifstream f(p);
-  if (!f) return false;
-  try {
-    out = json::parse(f);
-    return true;
-  } catch (const json::exception&) {
-    return false;
-  }
-}
-
 // A run's figures: the campaign's own first, then report.json's by path.
 class RunContext : public ExprContext {
  public:
@@ -167,15 +156,18 @@ RunOutcome judge_run(const CampaignSpec& spec, const std::string& dir, const Pla
   RunOutcome o;
   const fs::path rd = fs::path(dir) / "runs" / run.id;
   std::string why;
-  if (!run_is_done(dir, run, &why)) {
+  // A hang or an error is a result (reported as such, and run again by the next invocation);
+  // a finished run counts only with its report and a manifest that matches the run.
+  if (!read_json_file((rd / "result.json").string(), o.result) || o.result.value("key", "") != run.key ||
+      (o.result.value("status", "") == "finished" && !run_is_done(dir, run, &why))) {
     o.status = "missing";
-    o.reason = "not run (" + why + ")";
+    o.result = json::object();
+    o.reason = "not run (" + (why.empty() ? std::string("no result.json of these parameters") : why) + ")";
     return o;
   }
-  read_json(rd / "result.json", o.result);
   o.status = o.result.value("status", "error");
   json report;
-  if (o.status == "finished" && read_json(rd / "report.json", report) && report.is_object()) o.figures = report;
+  if (o.status == "finished" && read_json_file((rd / "report.json").string(), report) && report.is_object()) o.figures = report;
   o.figures["log_ok"] = o.result.contains("log_ok") ? o.result["log_ok"] : json(nullptr);
   o.figures["exit_code"] = o.result.value("exit_code", -1);
   o.figures["timed_out"] = o.status == "timeout";

@@ -1,4 +1,4 @@
-// Helpers of the campaign tests: a scratch folder per test, spec files, JSON files.
+// Helpers of the campaign tests: a scratch folder per test, JSON files.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -10,17 +10,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include "rig_test_util.hpp"
+
 namespace nmpcm::campaign::test {
 
-// A fresh folder named after the running test.
-inline std::string scratch_dir(const std::string& name) {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  std::filesystem::path p = std::filesystem::temp_directory_path() /
-                            ("nmpcm_campaign_" + std::string(info->test_suite_name()) + "_" + info->name() + "_" + name);
-  std::filesystem::remove_all(p);
-  std::filesystem::create_directories(p);
-  return p.string();
-}
+// A fresh folder named after the running test (the rig tests' helper).
+using nmpcm::rig::test::scratch_dir;
 
 inline void write_json(const std::string& path, const nlohmann::json& j) { std::ofstream(path) << j.dump(2) << "\n"; }
 

@@ -189,4 +189,7 @@ TEST(CampaignRun, ARunPastItsTimeoutIsKilledAndCountedAsAHang) {
   // Killed at the timeout, not after the 5 s the real-time run would have taken.
   EXPECT_GE(res["wall_s"].get<double>(), 1.0);
   EXPECT_LT(res["wall_s"].get<double>(), 4.5);
+  // Not done: the next invocation tries it again.
+  EXPECT_EQ(campaign({dir + "/spec.json", "--out", dir + "/c"}, &out, &err), 1) << out << err;
+  EXPECT_NE(err.find("1 runs, 0 done already, 1 to run"), std::string::npos) << err;
 }

@@ -369,4 +369,9 @@ TEST(CampaignResume, ARunIsDoneOnlyWithItsResultAndAMatchingManifest) {
   std::filesystem::remove(dir + "/runs/0000/report.json");
   EXPECT_FALSE(nc::run_is_done(dir, runs[0], &why));
   EXPECT_EQ(why, "no report.json");
+  // A hang is a result for the summary, but the next invocation runs it again.
+  fake_run(dir, runs[1], "timeout", {});
+  EXPECT_FALSE(nc::run_is_done(dir, runs[1], &why));
+  EXPECT_EQ(why, "the last attempt ended in timeout");
+  EXPECT_EQ(nc::judge_run(spec, dir, runs[1]).status, "timeout");
 }

@@ -46,9 +46,10 @@ struct ExecStats {
 ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& runs, const std::vector<size_t>& todo,
                        const ExecOptions& opt);
 
-// True when runs/<id>/result.json is there with the run's key and, for a run
-// that produced a report, report.json exists and manifest.json matches the
-// run's parameters (scenario, controller, MCU, seed, fault, delay).
+// True when runs/<id>/result.json is there with the run's key and status
+// "finished", report.json exists and manifest.json matches the run's
+// parameters (scenario, controller, MCU, seed, fault, delay). A run that hung
+// or ended without a report is not done: the next invocation runs it again.
 bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why_not = nullptr);
 
 // plan.json: the spec (text and origin), the rig used, and every run.
@@ -61,6 +62,9 @@ std::string run_command(const std::string& rig, const std::string& dir, const Pl
 
 // Quotes one word for a POSIX shell.
 std::string shell_quote(const std::string& s);
+
+// Reads a JSON file; false when missing or not JSON.
+bool read_json_file(const std::string& path, nlohmann::json& out);
 
 // Writes text to path through a temporary file and a rename (never half-written).
 void write_file_atomic(const std::string& path, const std::string& text);

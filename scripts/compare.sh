@@ -32,5 +32,13 @@ cat >>docs/results.md <<'MD'
 
 All plots of these runs: `build/bin/nmpcm-rig report runs/compare/*/` (written by `./scripts/compare.sh`
 into `runs/compare/report/`, with `report.html`).
+
+## The flight envelope: campaigns
+
+Many runs over gusts, model mismatch, sensor noise and link faults, each judged by pass criteria
+(docs/campaigns.md, specs in sim/campaigns/): [link faults](campaigns/link-faults/campaign.md),
+[EKF sensor noise and delays](campaigns/ekf-sensors/campaign.md),
+[model mismatch](campaigns/model-mismatch/campaign.md), [gust envelope](campaigns/gust-envelope/campaign.md);
+what they found: docs/campaigns.md, "Results of the shipped campaigns".
 MD
 echo "[compare] docs/results.md, docs/results-position.png"

@@ -477,7 +477,11 @@ std::string summary_markdown(const json& s) {
     << " kB, max " << g(rs["max_rss_kb"].value("max", json(nullptr)), "%.0f") << " kB; wall time p50 "
     << g(rs["run_wall_s"].value("p50", json(nullptr)), "%.3f") << " s, max "
     << g(rs["run_wall_s"].value("max", json(nullptr)), "%.3f") << " s.\n";
-  m << "\nPlots and the full tables: campaign.html; every run: campaign.json.\n";
+  if (s.contains("plots") && !s["plots"].empty()) {
+    m << "\n## Plots\n\n";
+    for (const auto& p : s["plots"]) m << "![" << p.get<std::string>() << "](" << p.get<std::string>() << ")\n\n";
+  }
+  m << "\nEvery run with its figures: campaign.json; the same summary with the plots embedded: campaign.html.\n";
   return m.str();
 }
 
@@ -516,19 +520,38 @@ std::string junit_xml(const json& s) {
   return x.str();
 }
 
-std::string write_summary(const std::string& dir, const json& summary) {
+std::string write_summary(const std::string& dir, const json& summary_in) {
   const fs::path d(dir);
+  json summary = summary_in;
+  // Plots of an earlier summary go; the script draws them again from campaign.json.
+  for (const auto& e : fs::directory_iterator(d)) {
+    const std::string n = e.path().filename().string();
+    if ((n.rfind("envelope-", 0) == 0 || n.rfind("dist-", 0) == 0) && e.path().extension() == ".png") fs::remove(e.path());
+  }
   write_file_atomic((d / "campaign.json").string(), summary.dump(1) + "\n");
-  write_file_atomic((d / "campaign.md").string(), summary_markdown(summary));
+  std::string warning;
   const char* env_script = std::getenv("NMPCM_CAMPAIGN_PLOT");
   const std::string script = env_script && *env_script ? env_script : NMPCM_CAMPAIGN_PLOT_SCRIPT;
-  if (!fs::exists("/usr/bin/python3")) return "no /usr/bin/python3: no plots and no campaign.html";
-  if (!fs::exists(script)) return "plot script " + script + " not found: no plots and no campaign.html";
-  const std::string cmd = "/usr/bin/python3 " + shell_quote(script) + " " + shell_quote(dir) + " > " +
-                          shell_quote((d / "plot.log").string()) + " 2>&1";
-  const int rc = std::system(cmd.c_str());
-  if (rc != 0) return "the plot script failed (see " + (d / "plot.log").string() + "; needs python3-matplotlib)";
-  return "";
+  if (!fs::exists("/usr/bin/python3")) {
+    warning = "no /usr/bin/python3: no plots and no campaign.html";
+  } else if (!fs::exists(script)) {
+    warning = "plot script " + script + " not found: no plots and no campaign.html";
+  } else {
+    const std::string cmd = "/usr/bin/python3 " + shell_quote(script) + " " + shell_quote(dir) + " > " +
+                            shell_quote((d / "plot.log").string()) + " 2>&1";
+    if (std::system(cmd.c_str()) != 0) {
+      warning = "the plot script failed (see " + (d / "plot.log").string() + "; needs python3-matplotlib)";
+    }
+  }
+  std::vector<std::string> plots;
+  for (const auto& e : fs::directory_iterator(d)) {
+    const std::string n = e.path().filename().string();
+    if ((n.rfind("envelope-", 0) == 0 || n.rfind("dist-", 0) == 0) && e.path().extension() == ".png") plots.push_back(n);
+  }
+  std::sort(plots.begin(), plots.end());
+  summary["plots"] = plots;
+  write_file_atomic((d / "campaign.md").string(), summary_markdown(summary));
+  return warning;
 }
 
 }  // namespace nmpcm::campaign

@@ -83,6 +83,13 @@ TEST(CampaignRun, AHeavierPlantFailsTheCriterionAndTheGatesSetTheExitStatus) {
   const std::string x = t::read_text(dir + "/junit.xml");
   EXPECT_NE(x.find("tests=\"4\" failures=\"2\" errors=\"0\""), std::string::npos) << x;
 
+  // A campaign's run folder is an ordinary run folder: replay recomputes its report from the log alone.
+  const std::string replay = std::string(NMPCM_RIG_EXE) + " replay " + dir + "/c/runs/0001 --report --out " + dir +
+                             "/replayed > /dev/null 2>&1";
+  ASSERT_EQ(std::system(replay.c_str()), 0) << replay;
+  EXPECT_EQ(t::read_json(dir + "/replayed/report.json")["tracking"]["final_error_m"],
+            t::read_json(dir + "/c/runs/0001/report.json")["tracking"]["final_error_m"]);
+
   // The worst run's command runs it again into the same folder: the same figures.
   const json& w = s["worst"][0];
   EXPECT_EQ(w["passed"], false);

@@ -9,6 +9,7 @@
 #include <set>
 
 #include "campaign_test_util.hpp"
+#include "nmpcm/campaign/cli.hpp"
 #include "nmpcm/campaign/expr.hpp"
 #include "nmpcm/campaign/json_path.hpp"
 #include "nmpcm/campaign/runner.hpp"
@@ -374,4 +375,30 @@ TEST(CampaignResume, ARunIsDoneOnlyWithItsResultAndAMatchingManifest) {
   EXPECT_FALSE(nc::run_is_done(dir, runs[1], &why));
   EXPECT_EQ(why, "the last attempt ended in timeout");
   EXPECT_EQ(nc::judge_run(spec, dir, runs[1]).status, "timeout");
+}
+
+TEST(CampaignCli, DryRunWithLimitListsTheFirstRunsAndWritesNothing) {
+  const std::string dir = t::scratch_dir("d");
+  t::write_json(dir + "/spec.json", base_spec());
+  std::vector<std::string> args = {"nmpcm-campaign", dir + "/spec.json", "--out", dir + "/c", "--limit", "3", "--dry-run",
+                                   "--rig", "/opt/nmpcm/bin/nmpcm-rig"};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  std::ostringstream out, err;
+  ASSERT_EQ(nmpcm::campaign::run_campaign_cli(static_cast<int>(argv.size()), argv.data(), out, err), 0) << err.str();
+  const std::string o = out.str();
+  EXPECT_NE(o.find("campaign unit: 3 runs"), std::string::npos) << o;
+  for (const char* id : {"0000  hover  pid", "0001  hover  pid", "0002  hover  pid"}) EXPECT_NE(o.find(id), std::string::npos) << o;
+  EXPECT_EQ(o.find("0003"), std::string::npos) << o;
+  EXPECT_NE(o.find("/opt/nmpcm/bin/nmpcm-rig run --scenario runs/0002/scenario.json --controller pid"), std::string::npos)
+      << o;
+  EXPECT_FALSE(std::filesystem::exists(dir + "/c"));
+
+  // A bad spec: exit status 2, the key named.
+  json bad = base_spec();
+  bad["controllers"] = {"lqr"};
+  t::write_json(dir + "/spec.json", bad);
+  std::ostringstream out2, err2;
+  EXPECT_EQ(nmpcm::campaign::run_campaign_cli(static_cast<int>(argv.size()), argv.data(), out2, err2), 2);
+  EXPECT_NE(err2.str().find("key 'controllers'"), std::string::npos) << err2.str();
 }

@@ -45,6 +45,16 @@ std::string resolve_rig(const std::string& given) {
   return NMPCM_RIG_EXE;
 }
 
+// Parses argv into app: -1 to go on, else the exit status (0 after --help, 2 for bad usage).
+int parse_args(CLI::App& app, int argc, char** argv, std::ostream& out, std::ostream& err) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e, out, err) == 0 ? 0 : 2;
+  }
+  return -1;
+}
+
 int default_jobs() {
   const long n = sysconf(_SC_NPROCESSORS_ONLN);
   return n > 0 ? static_cast<int>(n) : 1;
@@ -79,11 +89,7 @@ int collect_cli(int argc, char** argv, std::ostream& out, std::ostream& err) {
   app.add_option("dir", dir, "The campaign folder (--out of the campaign)")->required();
   app.add_option("--junit", junit, "Also write the runs as JUnit XML test cases to FILE");
   app.add_option("--rig", rig, "nmpcm-rig in the commands shown (default: beside this program)");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e, out, err) == 0 ? 0 : 2;
-  }
+  if (const int rc = parse_args(app, argc, argv, out, err); rc >= 0) return rc;
   try {
     CampaignSpec spec;
     std::vector<PlannedRun> runs;
@@ -106,11 +112,7 @@ int task_cli(int argc, char** argv, std::ostream& out, std::ostream& err) {
   app.add_option("--tasks", tasks, "The array's tasks file (slurm/tasks-*.json)")->required();
   app.add_option("--index", index, "The array task (default: $SLURM_ARRAY_TASK_ID)");
   app.add_option("--rig", rig, "nmpcm-rig");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e, out, err) == 0 ? 0 : 2;
-  }
+  if (const int rc = parse_args(app, argc, argv, out, err); rc >= 0) return rc;
   if (index < 0) {
     const char* env = std::getenv("SLURM_ARRAY_TASK_ID");
     if (!env || !*env) {
@@ -165,11 +167,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
   app.add_option("--chunk", chunk, "slurm: runs per array task")->capture_default_str()->check(CLI::Range(1, 100000));
   app.add_flag("--no-wait", no_wait, "slurm: return once submitted (then `campaign collect DIR`)");
   app.add_option("--poll", poll_s, "slurm: seconds between squeue polls")->capture_default_str()->check(CLI::Range(0.05, 600.0));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e, out, err) == 0 ? 0 : 2;
-  }
+  if (const int rc = parse_args(app, argc, argv, out, err); rc >= 0) return rc;
   if (jobs <= 0) jobs = default_jobs();
 
   CampaignSpec spec;

@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
+#include <initializer_list>
 
 namespace nmpcm::campaign {
 
@@ -133,29 +134,28 @@ class Parser {
     return n;
   }
 
-  NodeP parse_or() {
-    NodeP l = parse_and();
-    while (is_word("or")) {
+  // A left-associative chain of the operators ops over the next level down.
+  NodeP chain(std::initializer_list<const char*> ops, NodeP (Parser::*next_level)()) {
+    NodeP l = (this->*next_level)();
+    while (true) {
+      const char* op = nullptr;
+      for (const char* o : ops) {
+        if (is_word(o)) op = o;
+      }
+      if (!op) return l;
       next();
-      l = make(ExprNode::Kind::kBinary, "or", {l, parse_and()});
+      l = make(ExprNode::Kind::kBinary, op, {l, (this->*next_level)()});
     }
-    return l;
   }
-  NodeP parse_and() {
-    NodeP l = parse_not();
-    while (is_word("and")) {
-      next();
-      l = make(ExprNode::Kind::kBinary, "and", {l, parse_not()});
-    }
-    return l;
+  NodeP parse_or() { return chain({"or"}, &Parser::parse_and); }
+  NodeP parse_and() { return chain({"and"}, &Parser::parse_not); }
+  // A prefix operator (repeatable) over the next level down.
+  NodeP prefix(const char* op, NodeP (Parser::*self)(), NodeP (Parser::*next_level)()) {
+    if (!is_word(op)) return (this->*next_level)();
+    next();
+    return make(ExprNode::Kind::kUnary, op, {(this->*self)()});
   }
-  NodeP parse_not() {
-    if (is_word("not")) {
-      next();
-      return make(ExprNode::Kind::kUnary, "not", {parse_not()});
-    }
-    return parse_cmp();
-  }
+  NodeP parse_not() { return prefix("not", &Parser::parse_not, &Parser::parse_cmp); }
   NodeP parse_cmp() {
     NodeP l = parse_sum();
     for (const char* op : {"<=", ">=", "==", "!=", "<", ">"}) {
@@ -170,29 +170,9 @@ class Parser {
     }
     return l;
   }
-  NodeP parse_sum() {
-    NodeP l = parse_prod();
-    while (is_op("+") || is_op("-")) {
-      const std::string op = next().text;
-      l = make(ExprNode::Kind::kBinary, op, {l, parse_prod()});
-    }
-    return l;
-  }
-  NodeP parse_prod() {
-    NodeP l = parse_unary();
-    while (is_op("*") || is_op("/")) {
-      const std::string op = next().text;
-      l = make(ExprNode::Kind::kBinary, op, {l, parse_unary()});
-    }
-    return l;
-  }
-  NodeP parse_unary() {
-    if (is_op("-")) {
-      next();
-      return make(ExprNode::Kind::kUnary, "-", {parse_unary()});
-    }
-    return parse_atom();
-  }
+  NodeP parse_sum() { return chain({"+", "-"}, &Parser::parse_prod); }
+  NodeP parse_prod() { return chain({"*", "/"}, &Parser::parse_unary); }
+  NodeP parse_unary() { return prefix("-", &Parser::parse_unary, &Parser::parse_atom); }
   NodeP parse_atom() {
     const Token& t = peek();
     if (t.kind == Token::Kind::kNumber) {

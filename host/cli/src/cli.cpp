@@ -32,6 +32,7 @@ int run_cli(const std::vector<std::string>& args_in, std::ostream& out, std::ost
       add_compare_command(app),
       add_render_command(app),
       add_wakeup_command(app),
+      add_campaign_command(app),
   };
 
   std::vector<std::string> args(args_in.rbegin(),

@@ -32,5 +32,6 @@ std::unique_ptr<Command> add_report_command(CLI::App& app);
 std::unique_ptr<Command> add_compare_command(CLI::App& app);
 std::unique_ptr<Command> add_render_command(CLI::App& app);
 std::unique_ptr<Command> add_wakeup_command(CLI::App& app);
+std::unique_ptr<Command> add_campaign_command(CLI::App& app);
 
 }  // namespace nmpcm::cli

@@ -1,0 +1,45 @@
+// `nmpcm-rig campaign SPEC.json --out DIR ...` and `nmpcm-rig campaign collect DIR`: many runs
+// from a spec (host/campaign, docs/campaigns.md). The campaign parses its own options, so this
+// subcommand passes everything after `campaign` through unparsed.
+#include <CLI/CLI.hpp>
+
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "nmpcm/campaign/cli.hpp"
+
+namespace nmpcm::cli {
+
+namespace {
+
+class CampaignCommand final : public Command {
+ public:
+  explicit CampaignCommand(CLI::App& app) {
+    sub = app.add_subcommand(
+        "campaign",
+        "Sweep the flight envelope: many runs from a spec, in parallel or as a Slurm job "
+        "array, judged by pass criteria and gates (`campaign --help`, docs/campaigns.md)");
+    sub->set_help_flag();  // --help goes to the campaign's own parser
+    sub->allow_extras();
+    sub->prefix_command();
+  }
+
+  int run(std::ostream& out, std::ostream& err) override {
+    std::vector<std::string> args = sub->remaining();
+    args.insert(args.begin(), "campaign");
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    return campaign::run_campaign_cli(static_cast<int>(args.size()), argv.data(), out, err);
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<Command> add_campaign_command(CLI::App& app) {
+  return std::make_unique<CampaignCommand>(app);
+}
+
+}  // namespace nmpcm::cli

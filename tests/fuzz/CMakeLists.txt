@@ -23,8 +23,8 @@ nmpcm_add_test(test_fuzz_app_corpus LABEL unit
 # NMPC sizes as the firmware. Not in the sanitizer build (it carries its own ASan + UBSan).
 # The controller core gets no coverage instrumentation (coverage_ignorelist.txt): its
 # numeric loops cost 5x the run time and are not the input path; ASan/UBSan still cover it.
-find_program(NMPCM_CLANGXX NAMES clang++-14 clang++)
-if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
+if(NOT NMPCM_SANITIZE)
+  find_program(NMPCM_CLANGXX NAMES clang++-14 clang++ REQUIRED)
   set(_bin ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/fuzz_app)
   file(GLOB _deps
     ${PROJECT_SOURCE_DIR}/protocol/include/nmpcm/protocol/*
@@ -56,5 +56,5 @@ if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
     COMMAND sh -c "rm -rf '${_work}' && mkdir -p '${_work}' && exec '${_bin}' -max_total_time=30 -max_len=4096 -timeout=10 -rss_limit_mb=1024 -print_final_stats=1 -artifact_prefix='${_work}/' '${_work}' '${_gen}' '${CMAKE_CURRENT_SOURCE_DIR}/corpus/app'")
   set_tests_properties(fuzz_app_30s PROPERTIES FIXTURES_REQUIRED fuzz_app_seeds)
 else()
-  message(STATUS "clang++ not found (or NMPCM_SANITIZE): no fuzz_app libFuzzer target")
+  message(STATUS "sanitizer build: no fuzz_app libFuzzer target (it carries its own ASan + UBSan)")
 endif()

@@ -14,8 +14,8 @@ target_link_libraries(protocol_gen_corpus PRIVATE nmpcm::protocol)
 # libFuzzer target on the Decoder. The project compiler is g++, so clang++
 # builds it directly (a custom command, no second configure); not in the
 # sanitizer build (it carries its own ASan + UBSan).
-find_program(NMPCM_CLANGXX NAMES clang++-14 clang++)
-if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
+if(NOT NMPCM_SANITIZE)
+  find_program(NMPCM_CLANGXX NAMES clang++-14 clang++ REQUIRED)
   set(_fuzz_bin ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/fuzz_protocol_decoder)
   file(GLOB _protocol_headers ${PROJECT_SOURCE_DIR}/protocol/include/nmpcm/protocol/*)
   add_custom_command(OUTPUT ${_fuzz_bin}
@@ -40,5 +40,5 @@ if(NMPCM_CLANGXX AND NOT NMPCM_SANITIZE)
     COMMAND sh -c "rm -rf '${_fuzz_work}' && mkdir -p '${_fuzz_work}' && exec '${_fuzz_bin}' -max_total_time=25 -timeout=5 -rss_limit_mb=1024 -print_final_stats=1 -artifact_prefix='${_fuzz_work}/' '${_fuzz_work}' '${_fuzz_gen}' '${CMAKE_CURRENT_SOURCE_DIR}/corpus'")
   set_tests_properties(fuzz_protocol_decoder_25s PROPERTIES FIXTURES_REQUIRED fuzz_protocol_corpus)
 else()
-  message(STATUS "clang++ not found (or NMPCM_SANITIZE): no libFuzzer target")
+  message(STATUS "sanitizer build: no libFuzzer target (it carries its own ASan + UBSan)")
 endif()

@@ -7,6 +7,7 @@
 
 #include <optional>
 
+#include "frame_util.hpp"
 #include "nmpcm/faults/fault_layer.hpp"
 #include "nmpcm/link/process_transport.hpp"
 #include "nmpcm/protocol/codec.hpp"
@@ -17,29 +18,8 @@ namespace {
 using namespace std::chrono_literals;
 namespace proto = nmpcm::protocol;
 
-template <class Msg>
-void send(Transport& t, const Msg& m, uint16_t seq) {
-  uint8_t buf[proto::kMaxFrameBytes];
-  const size_t n = proto::encode_frame(m, seq, buf, sizeof buf);
-  ASSERT_GT(n, 0u);
-  t.write(buf, n);
-}
-
-// Reads until a Msg arrives (other frames are skipped) or timeout.
-template <class Msg>
-std::optional<Msg> await(Transport& t, proto::Decoder& dec, std::chrono::milliseconds timeout) {
-  std::optional<Msg> got;
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  while (!got && std::chrono::steady_clock::now() < deadline) {
-    uint8_t buf[256];
-    const size_t n = t.read(buf, sizeof buf, 20ms);
-    dec.feed(buf, n, [&](const proto::FrameView& f) {
-      Msg m;
-      if (!got && proto::decode_payload(f, &m)) got = m;
-    });
-  }
-  return got;
-}
+using testing::await;
+using testing::send;
 
 proto::Hello hello(uint32_t nonce) {
   proto::Hello h;

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <optional>
 
+#include "frame_util.hpp"
 #include "nmpcm/link/process_transport.hpp"
 #include "nmpcm/protocol/codec.hpp"
 
@@ -23,27 +24,8 @@ std::string image_path() {
   return env != nullptr && *env != '\0' ? std::string(env) : std::string(NMPCM_M7_FIRMWARE_IMAGE);
 }
 
-template <class Msg>
-void send(Transport& t, const Msg& m, uint16_t seq) {
-  uint8_t buf[proto::kMaxFrameBytes];
-  const size_t n = proto::encode_frame(m, seq, buf, sizeof buf);
-  t.write(buf, n);
-}
-
-template <class Msg>
-std::optional<Msg> await(Transport& t, proto::Decoder& dec, std::chrono::milliseconds timeout) {
-  std::optional<Msg> got;
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  while (!got && std::chrono::steady_clock::now() < deadline) {
-    uint8_t buf[256];
-    const size_t n = t.read(buf, sizeof buf, 20ms);
-    dec.feed(buf, n, [&](const proto::FrameView& f) {
-      Msg m;
-      if (!got && proto::decode_payload(f, &m)) got = m;
-    });
-  }
-  return got;
-}
+using testing::await;
+using testing::send;
 
 TEST(QemuFirmwareE2E, HelloAckAndPongFromTheCortexM7Image) {
   const std::string image = image_path();

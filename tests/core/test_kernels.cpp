@@ -203,14 +203,15 @@ TYPED_TEST(KernelsTest, Forward4x4MatchesReferenceBitForBit) {
     const T* hc[4] = {h.at(off), h.at(off + kStride), h.at(off + 2 * kStride + 1),
                       h.at(off + 3 * kStride + 2)};
     std::vector<T> got = out_data.buf, want = out_data.buf;
-    kernels::forward4x4<kStride>(got.data() + off, hc[0], hc[1], hc[2], hc[3], d, inv, b10, b20,
-                                 b21, b30, b31, b32);
+    kernels::forward4x4<kStride>(got.data(), off, hc[0], hc[1], hc[2], hc[3], d, inv, b10, b20, b21,
+                                 b30, b31, b32);
     ref::forward4x4<kStride>(want.data() + off, hc[0], hc[1], hc[2], hc[3], d, inv, b10, b20, b21,
                              b30, b31, b32);
     EXPECT_EQ(std::memcmp(got.data(), want.data(), got.size() * sizeof(T)), 0) << "off " << off;
 #if NMPCM_KERNELS_SSE
     if constexpr (std::is_same_v<T, float>) {
-      kernels::sse::forward4x4<kStride>(got.data() + off, hc[0], hc[1], hc[2], hc[3], d, inv, b10,
+      got = out_data.buf;
+      kernels::sse::forward4x4<kStride>(got.data(), off, hc[0], hc[1], hc[2], hc[3], d, inv, b10,
                                         b20, b21, b30, b31, b32);
       EXPECT_EQ(std::memcmp(got.data(), want.data(), got.size() * sizeof(T)), 0);
     }

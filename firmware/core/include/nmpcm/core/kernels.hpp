@@ -115,16 +115,18 @@ inline T zero_sum(const T* a, int len) {
 }
 
 // Four rows of a 4-column block of a lower-triangular factor by forward substitution (the
-// Cholesky's rows below a diagonal block). ref::forward4x4.
+// Cholesky's rows below a diagonal block), written to columns col..col+3 of the four rows at
+// rows. ref::forward4x4 with out = rows + col.
 template <int kStride, typename T>
-inline void forward4x4(T* out, const T* h0, const T* h1, const T* h2, const T* h3, const T d[4][4],
-                       const T inv[4], T b10, T b20, T b21, T b30, T b31, T b32) {
+inline void forward4x4(T* rows, int col, const T* h0, const T* h1, const T* h2, const T* h3,
+                       const T d[4][4], const T inv[4], T b10, T b20, T b21, T b30, T b31, T b32) {
 #if NMPCM_KERNELS_SSE
   if constexpr (std::is_same_v<T, float>) {
-    return sse::forward4x4<kStride>(out, h0, h1, h2, h3, d, inv, b10, b20, b21, b30, b31, b32);
+    return sse::forward4x4<kStride>(rows, col, h0, h1, h2, h3, d, inv, b10, b20, b21, b30, b31,
+                                    b32);
   }
 #endif
-  ref::forward4x4<kStride>(out, h0, h1, h2, h3, d, inv, b10, b20, b21, b30, b31, b32);
+  ref::forward4x4<kStride>(rows + col, h0, h1, h2, h3, d, inv, b10, b20, b21, b30, b31, b32);
 }
 
 // The last four unknowns i-3..i of an upper-triangular solve, in place in v: c_k[j] is the

@@ -149,10 +149,13 @@ inline float zero_sum(const float* a, const float* zeros, int len) {
   return dot(a, zeros, len);
 }
 
-// ref::forward4x4 with the four rows as the lanes (the same operations per entry), then
-// transposed into the rows.
+// ref::forward4x4 with out = rows + col, the four rows as the lanes (the same operations per
+// entry), then transposed into the rows. The stores address rows + r * kStride + col, as
+// factorize()'s row pointers do: from one pointer rows + col GCC picks other induction
+// variables there and spills around its dot4x4 loop (about 6 400 instructions more per
+// 84-variable factorisation, 1 300 per RTI of scripts/bench_callgrind.sh 10 5 200 float).
 template <int kStride>
-inline void forward4x4(float* out, const float* h0p, const float* h1p, const float* h2p,
+inline void forward4x4(float* rows, int col, const float* h0p, const float* h1p, const float* h2p,
                        const float* h3p, const float d[4][4], const float inv[4], float b10,
                        float b20, float b21, float b30, float b31, float b32) {
   V4 h0, h1, h2, h3, e0, e1, e2, e3;
@@ -176,10 +179,10 @@ inline void forward4x4(float* out, const float* h0p, const float* h1p, const flo
   const V4 r1 = NMPCM_KERNELS_SHUFFLE(t0, t2, 2, 3, 6, 7);
   const V4 r2 = NMPCM_KERNELS_SHUFFLE(t1, t3, 0, 1, 4, 5);
   const V4 r3 = NMPCM_KERNELS_SHUFFLE(t1, t3, 2, 3, 6, 7);
-  std::memcpy(out, &r0, sizeof r0);
-  std::memcpy(out + kStride, &r1, sizeof r1);
-  std::memcpy(out + 2 * kStride, &r2, sizeof r2);
-  std::memcpy(out + 3 * kStride, &r3, sizeof r3);
+  std::memcpy(rows + col, &r0, sizeof r0);
+  std::memcpy(rows + kStride + col, &r1, sizeof r1);
+  std::memcpy(rows + 2 * kStride + col, &r2, sizeof r2);
+  std::memcpy(rows + 3 * kStride + col, &r3, sizeof r3);
 }
 
 }  // namespace nmpcm::core::kernels::sse

@@ -116,7 +116,7 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
       }
       const int f = fa > fp ? fa : fp;  // below f all four rows or all pivot rows are 0
       kernels::dot4x4<kMaxVars>(a0 + f, p0 + f, j0 - f, d);
-      kernels::forward4x4<kMaxVars>(a0 + j0, p0 + i, p1 + i, p2 + i, p3 + i, d, inv, b10, b20, b21,
+      kernels::forward4x4<kMaxVars>(a0, j0, p0 + i, p1 + i, p2 + i, p3 + i, d, inv, b10, b20, b21,
                                     b30, b31, b32);
     }
     for (; i < n; ++i) {  // fewer than four rows left: one at a time

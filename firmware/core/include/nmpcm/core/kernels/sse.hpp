@@ -179,10 +179,10 @@ inline void forward4x4(float* rows, int col, const float* h0p, const float* h1p,
   const V4 r1 = NMPCM_KERNELS_SHUFFLE(t0, t2, 2, 3, 6, 7);
   const V4 r2 = NMPCM_KERNELS_SHUFFLE(t1, t3, 0, 1, 4, 5);
   const V4 r3 = NMPCM_KERNELS_SHUFFLE(t1, t3, 2, 3, 6, 7);
-  std::memcpy(rows + col, &r0, sizeof r0);
-  std::memcpy(rows + kStride + col, &r1, sizeof r1);
-  std::memcpy(rows + 2 * kStride + col, &r2, sizeof r2);
   std::memcpy(rows + 3 * kStride + col, &r3, sizeof r3);
+  std::memcpy(rows + 2 * kStride + col, &r2, sizeof r2);
+  std::memcpy(rows + kStride + col, &r1, sizeof r1);
+  std::memcpy(rows + col, &r0, sizeof r0);
 }
 
 }  // namespace nmpcm::core::kernels::sse

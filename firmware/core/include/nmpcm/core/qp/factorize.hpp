@@ -123,7 +123,8 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
       T* li = J_ + i * kMaxVars;
       const int fi = first_[i];
       if (fi >= j0 + 4) {
-        li[j0] = li[j0 + 1] = li[j0 + 2] = li[j0 + 3] = T(0);
+        T* const lz = li + j0;  // from one pointer GCC stores the four as one SSE vector
+        lz[0] = lz[1] = lz[2] = lz[3] = T(0);
         continue;
       }
       for (int c = 0; c < 4; ++c) {

@@ -116,14 +116,15 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::factorize(T shift) {
       }
       const int f = fa > fp ? fa : fp;  // below f all four rows or all pivot rows are 0
       kernels::dot4x4<kMaxVars>(a0 + f, p0 + f, j0 - f, d);
-      kernels::forward4x4<kMaxVars>(a0 + j0, p0 + i, p1 + i, p2 + i, p3 + i, d, inv, b10, b20, b21,
+      kernels::forward4x4<kMaxVars>(a0, j0, p0 + i, p1 + i, p2 + i, p3 + i, d, inv, b10, b20, b21,
                                     b30, b31, b32);
     }
     for (; i < n; ++i) {  // fewer than four rows left: one at a time
       T* li = J_ + i * kMaxVars;
       const int fi = first_[i];
       if (fi >= j0 + 4) {
-        li[j0] = li[j0 + 1] = li[j0 + 2] = li[j0 + 3] = T(0);
+        T* const lz = li + j0;  // from one pointer GCC stores the four as one SSE vector
+        lz[0] = lz[1] = lz[2] = lz[3] = T(0);
         continue;
       }
       for (int c = 0; c < 4; ++c) {

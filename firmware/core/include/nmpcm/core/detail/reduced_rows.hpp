@@ -108,6 +108,7 @@ struct ReducedRows {
       for (int r = 0; r < nr; ++r) {
         PR acc = PR::zero();
         const T* lr = L + r * nr;
+#pragma GCC unroll 8
         for (int m = 0; m < nr; ++m) acc.fma(lr[m], A.row(m));
         acc.store(LA + r * nr);
       }

@@ -106,18 +106,12 @@ endfunction()
 #   A test of a check itself: passes only when the command exits non-zero AND its output
 #   matches <regex> (the failure it names), so a missing file or any other error fails it.
 function(nmpcm_add_expected_failure_test name)
-  cmake_parse_arguments(ARG "" "LABEL;EXPECT;TIMEOUT" "COMMAND;DEPENDS" ${ARGN})
+  cmake_parse_arguments(ARG "" "EXPECT" "COMMAND" ${ARGN})
   if(NOT ARG_EXPECT)
     message(FATAL_ERROR "nmpcm_add_expected_failure_test(${name}): EXPECT is required")
   endif()
-  set(_fwd)
-  if(ARG_TIMEOUT)
-    list(APPEND _fwd TIMEOUT ${ARG_TIMEOUT})
-  endif()
-  if(ARG_DEPENDS)
-    list(APPEND _fwd DEPENDS ${ARG_DEPENDS})
-  endif()
-  nmpcm_add_command_test(${name} LABEL ${ARG_LABEL} ${_fwd}
+  # Everything else (LABEL, TIMEOUT, DEPENDS, ...) is nmpcm_add_command_test()'s.
+  nmpcm_add_command_test(${name} ${ARG_UNPARSED_ARGUMENTS}
     COMMAND ${PROJECT_SOURCE_DIR}/tests/expect_failure.sh "${ARG_EXPECT}" ${ARG_COMMAND})
 endfunction()
 

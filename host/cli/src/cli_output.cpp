@@ -1,5 +1,7 @@
 #include "cli_output.hpp"
 
+#include "nmpcm/rig/latency_report.hpp"
+
 #include <unistd.h>
 
 #include <cstdio>
@@ -57,6 +59,8 @@ void print_summary(std::ostream& out, const rig::SessionResult& r) {
         << "/" << fmt(lt["downlink"]["p99"], "%.0f") << ", total "
         << fmt(lt["total"]["p50"], "%.0f") << "/" << fmt(lt["total"]["p99"], "%.0f")
         << "; deadline misses " << j["timing"]["deadline_misses"].dump() << "\n";
+    const std::string cause = rig::miss_cause_line(j["timing"]);
+    if (!cause.empty()) out << "  " << cause << "\n";
   }
   const auto& mr = j["mcu_resets"];
   if (mr.is_object() && mr.value("count", 0) > 0) {

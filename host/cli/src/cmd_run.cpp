@@ -32,6 +32,7 @@ class RunCommand final : public Command {
   std::string delay_ = "zero";
   std::string fault_;
   std::string on_reset_ = "continue";
+  std::string poll_ = "auto";
   CLI::Option* seed_opt_ = nullptr;
   uint64_t seed_ = 0;
   int timeout_ms_ = 2000;
@@ -90,6 +91,17 @@ RunCommand::RunCommand(CLI::App& app) {
                   "realtime: busy-poll the link this long before each due time instead of sleeping")
       ->capture_default_str()
       ->check(CLI::Range(0, 100000));
+  run->add_option("--poll", poll_,
+                  "realtime: how the rig and nmpcm-mcu-host wait for bytes: busy (spin on "
+                  "non-blocking reads while a tick is due) | sleep (block in the read) | auto "
+                  "(busy with >= 2 CPUs, else sleep); docs/link.md")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "busy", "sleep"}));
+  run->add_option("--wakeup-sample", opt_.wakeup_sample_s,
+                  "realtime: seconds of wake-up latency sampled at the start (report.json "
+                  "timing.rt.wakeup; 0 = none)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 60.0));
   run->add_option("--horizon", opt_.horizon, "NMPC horizon N (0 = the firmware's default)")
       ->check(CLI::Range(0, 255));
   run->add_option("--timeout-ms", timeout_ms_, "Wall time to wait for each answer before failing")
@@ -137,6 +149,7 @@ void RunCommand::type_options() {
   opt_.delay = rig::DelayPolicy::parse(delay_);
   opt_.fault = rig::parse_fault_option(fault_);
   opt_.on_reset = rig::parse_on_reset(on_reset_);
+  opt_.poll = rig::parse_poll_mode(poll_);
 }
 
 int RunCommand::run(std::ostream& out, std::ostream& err) {

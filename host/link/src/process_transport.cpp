@@ -98,6 +98,10 @@ void PtyTransport::start() {
                   "nmpcm-mcu-host") == 0) {
     argv.push_back("--boot-counter");
     argv.push_back(std::to_string(boot_counter_));
+    if (!options.mcu_poll.empty()) {
+      argv.push_back("--poll");
+      argv.push_back(options.mcu_poll);
+    }
   }
   try {
     if (end == ChildEnd::kStdioMaster) {

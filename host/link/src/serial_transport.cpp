@@ -128,6 +128,9 @@ void SerialTransport::configure(int fd) {
   // Stale bytes from before this session (an old run, a boot banner) would be decoded
   // as garbage frames; drop them.
   ::tcflush(fd, TCIOFLUSH);
+  // Non-blocking (a pty master from openpty is not): the zero-timeout read never waits
+  // for bytes.
+  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) | O_NONBLOCK);
   boost::system::error_code ec;
   port_.assign(fd, ec);
   if (ec) {
@@ -193,6 +196,23 @@ size_t SerialTransport::read(uint8_t* out, size_t cap, std::chrono::microseconds
   // timeout. So wait for readiness on an edge-triggered epoll (no such wait) and read
   // only once bytes are decoded; a hang-up or an error is left to the read below.
   const int fd = port_.native_handle();
+  if (timeout.count() <= 0) {
+    // The busy poll's read (docs/link.md, "Poll modes"): a plain non-blocking read().
+    // With nothing decoded but bytes pending in the pty's flip buffer, the kernel waits
+    // in it for its worker to move them (the CPU is then free for that worker, which
+    // a spin on FIONREAD would keep from running); otherwise it returns at once.
+    const ssize_t n = ::read(fd, out, cap);
+    if (n > 0) {
+      stats_.bytes_read += static_cast<size_t>(n);
+      return static_cast<size_t>(n);
+    }
+    if (n < 0 && (errno == EAGAIN || errno == EINTR)) return 0;
+    const int err = n == 0 ? 0 : errno;
+    if (n == 0 || err == EIO || err == ENXIO || err == ENODEV)
+      fail_disconnected(n == 0 ? "end of file (hang-up)" : std::strerror(err));
+    throw LinkError(LinkErrorKind::kIo,
+                    "link: read from " + name_ + " failed: " + std::strerror(err));
+  }
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   for (;;) {
     int avail = 0;

@@ -53,6 +53,65 @@ std::string fmt(const nlohmann::json& v, const char* f = "%.4g") {
 
 }  // namespace
 
+MissCause miss_cause(const nmpcm_lcm::timing_t& t, double period_us) {
+  if (t.host_rx_us <= 0 && t.host_tx_us <= 0) return MissCause::kUnanswered;
+  const double solve = std::max(std::isfinite(t.mcu_solve_us) ? t.mcu_solve_us : 0.0,
+                                static_cast<double>(t.solve_us));
+  return solve >= 0.5 * period_us ? MissCause::kMcu : MissCause::kHost;
+}
+
+nlohmann::json miss_attribution(const RunLog& log, double period_us) {
+  uint64_t host = 0, mcu = 0, unanswered = 0;
+  std::vector<double> up, queue, solve, down, total;
+  for (const auto& t : log.timing) {
+    if (!(t.deadline_miss || (period_us > 0 && t.solve_us > period_us))) continue;
+    switch (miss_cause(t, period_us)) {
+      case MissCause::kHost:
+        ++host;
+        break;
+      case MissCause::kMcu:
+        ++mcu;
+        break;
+      case MissCause::kUnanswered:
+        ++unanswered;
+        continue;
+    }
+    if (t.clock_valid) {
+      up.push_back(t.uplink_us);
+      down.push_back(t.downlink_us);
+    }
+    queue.push_back(t.queue_us);
+    solve.push_back(std::max(t.mcu_solve_us, static_cast<double>(t.solve_us)));
+    total.push_back(t.total_us);
+  }
+  const uint64_t split = host + mcu;
+  std::string verdict = "none";
+  if (split == 0 && unanswered > 0) {
+    verdict = "unanswered";
+  } else if (split > 0) {
+    const double host_share = static_cast<double>(host) / static_cast<double>(split);
+    verdict = host_share >= kMissVerdictShare         ? "host"
+              : 1.0 - host_share >= kMissVerdictShare ? "mcu"
+                                                      : "mixed";
+  }
+  const auto p50 = [](const std::vector<double>& v) {
+    return v.empty() ? nlohmann::json(nullptr) : num(metrics::percentile(v, 50));
+  };
+  return {{"host", host},
+          {"mcu", mcu},
+          {"unanswered", unanswered},
+          {"verdict", verdict},
+          {"rule",
+           "a miss is the MCU's when its solve took >= half the control period, else the "
+           "host's (uplink + queueing + downlink took the rest: wake-ups, the link)"},
+          {"missed_p50_us",
+           {{"uplink", p50(up)},
+            {"queue", p50(queue)},
+            {"solve", p50(solve)},
+            {"downlink", p50(down)},
+            {"total", p50(total)}}}};
+}
+
 void clear_wall_clock_fields(nmpcm_lcm::timing_t* t) {
   t->round_trip_wall_ns = 0;
   t->host_solve_wall_ns = 0;
@@ -127,6 +186,7 @@ nlohmann::json latency_report(const RunLog& log, const nlohmann::json& man) {
   j["deadline_misses"] = misses;
   j["deadline_definition"] =
       "command later than one control period after its SensorFrame, or solve > period";
+  j["deadline_miss_cause"] = miss_attribution(log, period_us);
   j["rt"] =
       man.contains("rt") ? man["rt"] : nlohmann::json({{"sched_fifo", false}, {"mlock", false}});
   if (man.contains("clock_sync")) j["clock_sync"] = man["clock_sync"];
@@ -146,6 +206,36 @@ nlohmann::json latency_report(const RunLog& log, const nlohmann::json& man) {
   }
   j["latency_histograms"] = {{"total", histogram(total)}, {"solve", histogram(solve)}};
   return j;
+}
+
+std::string miss_cause_line(const nlohmann::json& tm) {
+  if (!tm.contains("deadline_miss_cause") || !tm["deadline_miss_cause"].is_object()) return {};
+  const auto& c = tm["deadline_miss_cause"];
+  const std::string verdict = c.value("verdict", std::string("none"));
+  if (verdict == "none") return {};
+  std::ostringstream o;
+  o << "Cause of the deadline misses: " << fmt(c["host"], "%.0f") << " the host's (solve < half "
+    << "the period; the link and wake-ups took the rest), " << fmt(c["mcu"], "%.0f")
+    << " the MCU's (solve >= half the period), " << fmt(c["unanswered"], "%.0f") << " unanswered. ";
+  if (verdict == "host") {
+    o << "**These misses measure this host, not the MCU**";
+    const auto& rt = tm.contains("rt") ? tm["rt"] : nlohmann::json();
+    if (rt.contains("wakeup") && rt["wakeup"].is_object() &&
+        rt["wakeup"]["latency_us"].is_object()) {
+      const auto& w = rt["wakeup"];
+      o << " (its wake-up sample at the start: p99 " << fmt(w["latency_us"]["p99"], "%.0f")
+        << " us, " << fmt(w["over_interval"]["pct"], "%.2f") << " % of wake-ups later than "
+        << fmt(w["interval_us"], "%.0f") << " us)";
+    }
+    o << "; see docs/link.md, \"How misses are attributed\".";
+  } else if (verdict == "mcu") {
+    o << "The MCU's solve time is the cause.";
+  } else if (verdict == "mixed") {
+    o << "Both the host and the MCU's solve time contribute.";
+  } else {
+    o << "The misses are unanswered frames (no split).";
+  }
+  return o.str();
 }
 
 std::string latency_markdown(const nlohmann::json& r) {
@@ -181,7 +271,12 @@ std::string latency_markdown(const nlohmann::json& r) {
   o << "\nDeadline misses: " << fmt(tm["deadline_misses"], "%.0f")
     << " (command later than one control period after its frame, or solve > period). SCHED_FIFO: "
     << (rt.value("sched_fifo", false) ? "yes" : "no")
-    << ", mlockall: " << (rt.value("mlock", false) ? "yes" : "no") << ".\n";
+    << ", mlockall: " << (rt.value("mlock", false) ? "yes" : "no");
+  if (rt.contains("poll") && rt["poll"].is_object())
+    o << ", poll: " << rt["poll"].value("mode", std::string("?"));
+  o << ".\n";
+  const std::string cause = miss_cause_line(tm);
+  if (!cause.empty()) o << "\n" << cause << "\n";
   for (const char* h : {"total", "solve"}) {
     const auto& hist = tm["latency_histograms"][h];
     if (!hist.is_object()) continue;

@@ -1,10 +1,12 @@
 #include "nmpcm/rig/realtime.hpp"
 
 #include <dirent.h>
+#include <pthread.h>
 #include <sched.h>
 #include <sys/mman.h>
 #include <sys/resource.h>
 #include <sys/utsname.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -14,6 +16,8 @@
 #include <cstring>
 #include <fstream>
 #include <stdexcept>
+
+#include "nmpcm/boards/host/busy_poll.hpp"
 
 namespace nmpcm::rig {
 
@@ -55,6 +59,87 @@ std::string scenario_with_control_rate(const std::string& scenario_json, double 
     if (sensor.value("rate_hz", 0.0) < rate_hz) sensor["rate_hz"] = rate_hz;
   }
   return j.dump();
+}
+
+// ---------------------------------------------------------------- poll mode
+
+int allowed_cpus() {
+  cpu_set_t mask;
+  CPU_ZERO(&mask);
+  if (::sched_getaffinity(0, sizeof(mask), &mask) != 0) return 1;
+  return std::max(1, CPU_COUNT(&mask));
+}
+
+PollDecision resolve_poll_mode(PollMode requested, int cpus) {
+  PollDecision d;
+  d.requested = requested;
+  d.cpus = cpus;
+  if (requested == PollMode::kBusy || requested == PollMode::kSleep) {
+    d.mode = requested;
+    d.why = std::string("--poll ") + to_string(requested);
+  } else if (cpus >= kBusyPollMinCpus) {
+    d.mode = PollMode::kBusy;
+    d.why = "auto: " + std::to_string(cpus) +
+            " CPUs allowed (>= " + std::to_string(kBusyPollMinCpus) +
+            "): the rig and the MCU spin on CPUs of their own";
+  } else {
+    d.mode = PollMode::kSleep;
+    d.why = "auto: " + std::to_string(cpus) + " CPU allowed (< " +
+            std::to_string(kBusyPollMinCpus) + "): two spinners would share it";
+  }
+  return d;
+}
+
+int IdleKeepers::start() {
+  stop();
+  stop_ = false;
+  running_ = 0;
+  // Every online CPU (the caller may be pinned already). Each keeper is created
+  // SCHED_OTHER and pinned by its attributes (never inheriting a real-time creator's
+  // policy, which on the creator's CPU would never yield it), then makes itself
+  // SCHED_IDLE before it spins; nobody waits for it.
+  const long online = ::sysconf(_SC_NPROCESSORS_ONLN);
+  for (int c = 0; c < online && c < CPU_SETSIZE; ++c) {
+    pthread_attr_t attr;
+    if (::pthread_attr_init(&attr) != 0) break;
+    cpu_set_t one;
+    CPU_ZERO(&one);
+    CPU_SET(c, &one);
+    sched_param normal{};
+    const bool attr_ok = ::pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED) == 0 &&
+                         ::pthread_attr_setschedpolicy(&attr, SCHED_OTHER) == 0 &&
+                         ::pthread_attr_setschedparam(&attr, &normal) == 0 &&
+                         ::pthread_attr_setaffinity_np(&attr, sizeof(one), &one) == 0;
+    pthread_t t{};
+    if (attr_ok && ::pthread_create(&t, &attr, &IdleKeepers::spin, this) == 0)
+      threads_.push_back(t);
+    ::pthread_attr_destroy(&attr);
+  }
+  return static_cast<int>(threads_.size());
+}
+
+void* IdleKeepers::spin(void* self) {
+  auto* k = static_cast<IdleKeepers*>(self);
+  sched_param idle{};
+  if (::sched_setscheduler(0, SCHED_IDLE, &idle) != 0) return nullptr;
+  k->running_.fetch_add(1);
+  while (!k->stop_.load(std::memory_order_relaxed)) boards::host::cpu_relax();
+  return nullptr;
+}
+
+void IdleKeepers::stop() {
+  stop_ = true;
+  // Back to SCHED_OTHER first: on a busy CPU a SCHED_IDLE thread may wait long for the
+  // time slice in which it sees the flag.
+  sched_param p{};
+  for (pthread_t t : threads_) ::pthread_setschedparam(t, SCHED_OTHER, &p);
+  for (pthread_t t : threads_) ::pthread_join(t, nullptr);
+  threads_.clear();
+}
+
+nlohmann::json PollDecision::to_json() const {
+  return {
+      {"requested", to_string(requested)}, {"mode", to_string(mode)}, {"cpus", cpus}, {"why", why}};
 }
 
 // ---------------------------------------------------------------- RealtimeGuard
@@ -376,14 +461,26 @@ void RealtimeLoop::on_command(const proto::MotorCommand& mc) {
   io_.record(ce, tt);
 }
 
+bool RealtimeLoop::awaiting_answer(int64_t now) const {
+  for (const Outstanding& o : outstanding_) {
+    if (now - o.host_tx_us < busy_await_us(period_us_)) return true;
+  }
+  return false;
+}
+
 void RealtimeLoop::wait_until(int64_t due) {
   // Sleep in the link's read (it wakes at once for arriving bytes) until spin_us
   // before the deadline, then poll without blocking: the wake-up latency of the
-  // sleep (docs/performance.md, "wake-up latency") is absorbed by the spin.
+  // sleep (docs/performance.md, "wake-up latency") is absorbed by the spin. Busy mode
+  // also spins while an answer is awaited: its arrival then needs no wake-up either.
   const int64_t spin_from = due - tuning_.spin_us;
   for (int64_t now = clock_.now_us(); now < due; now = clock_.now_us()) {
     maybe_ping(now, due);
-    if (now < spin_from) {
+    if (tuning_.busy && (now >= spin_from || awaiting_answer(now))) {
+      io_.poll(std::chrono::microseconds(0));
+      ++st_.busy_polls;
+      boards::host::cpu_relax();
+    } else if (now < spin_from) {
       int64_t until = spin_from;
       if (ping_ && next_ping_ > now && next_ping_ < until) until = next_ping_;
       io_.poll(std::chrono::microseconds(std::max<int64_t>(1, until - now)));

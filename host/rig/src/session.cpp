@@ -16,6 +16,7 @@
 #include "nmpcm/rig/interrupt.hpp"
 #include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/report.hpp"
+#include "nmpcm/rig/timing.hpp"
 #include "nmpcm/sim/quad_plant.hpp"
 #include "nmpcm/sim/scenario.hpp"
 #include "nmpcm/sim/sensors.hpp"
@@ -103,6 +104,9 @@ class Session {
   int ticks_done_ = 0;
   int interrupted_ = 0;            // the signal that stopped the run, or 0
   nlohmann::json realtime_stats_;  // RealtimeStats of the run (report.json "realtime")
+  PollDecision poll_;              // realtime: the poll mode in effect
+  nlohmann::json wakeup_;          // realtime: the wake-up sample at the start (or null)
+  IdleKeepers keepers_;            // realtime, busy: one SCHED_IDLE spinner per CPU
 };
 
 bool realtime_mode(const SessionOptions& o) {
@@ -139,6 +143,21 @@ void Session::prepare() {
   result_.out_dir = out;
   result_.log_path = out + "/run.lcm";
 
+  if (realtime_mode(opt_)) {
+    poll_ = resolve_poll_mode(opt_.poll, allowed_cpus());
+    // nmpcm-mcu-host spins too (its --poll), so neither side of the tick sleeps.
+    opt_.link.mcu_poll = to_string(poll_.mode);
+    if (opt_.wakeup_sample_s > 0) {
+      // The machine's wake-up latency now (before the firmware runs): what a sleeping
+      // process on this host pays, the yardstick of the misses' attribution.
+      WakeupOptions w;
+      w.interval_us = 1000;
+      w.duration_s = opt_.wakeup_sample_s;
+      w.rt_priority = opt_.realtime_priority;
+      wakeup_ = wakeup_json(w, measure_wakeup(w));
+      wakeup_.erase("histogram");
+    }
+  }
   link_.open(seed_, realtime_mode(opt_));
   plant_ = std::make_unique<sim::QuadPlant>(sim::PlantConfig::from_scenario(sc_));
   plant_->reset(sc_.initial_state, true);
@@ -151,6 +170,9 @@ void Session::prepare() {
   last_progress_ = wall_start_;
   link_.start(wall_start_, sensor_timeout_ms_, period_us_);
   if (realtime_mode(opt_)) {
+    // Started before the guard raises this thread's priority and pins it: the keepers
+    // begin as normal threads (one at SCHED_FIFO on the rig's CPU would never yield it).
+    if (poll_.mode == PollMode::kBusy) keepers_.start();
     rt_guard_ = std::make_unique<RealtimeGuard>(opt_.realtime_priority, link_.transport().mcu_pid(),
                                                 opt_.mcu == "pty");
   }
@@ -189,7 +211,11 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
                         : nlohmann::json{{"sched_fifo", false},
                                          {"mlock", false},
                                          {"notes", "lockstep: not requested"}};
-  if (realtime_mode(opt_)) man["rt"]["spin_us"] = opt_.realtime_spin_us;
+  if (realtime_mode(opt_)) {
+    man["rt"]["spin_us"] = opt_.realtime_spin_us;
+    man["rt"]["poll"] = poll_.to_json();
+    man["rt"]["wakeup"] = wakeup_;  // null: not sampled (--wakeup-sample 0)
+  }
   man["record_wire"] = opt_.record_wire;
   man["virtual_cycles"] = opt_.virtual_cycles;
   man["fault"] = opt_.fault ? opt_.fault->text : std::string();
@@ -470,11 +496,13 @@ void Session::run_realtime() {
   log_.recorder().start_writer_thread();
   RealtimeTuning tuning;
   tuning.spin_us = opt_.realtime_spin_us;
+  tuning.busy = poll_.mode == PollMode::kBusy;
   const bool virtual_clock = link_.virtual_clock();
   RealtimeLoop loop(realtime_io(), link_.account(), link_.host_clock(), physics_dt_us_,
                     steps_per_tick_, ticks_, !virtual_clock, tuning);
   link_.attach_realtime(&loop);
   RealtimeStats st;
+  const int idle_keepers = keepers_.running();
   try {
     st = loop.run();
   } catch (const link::LinkError& e) {
@@ -483,6 +511,7 @@ void Session::run_realtime() {
                        std::to_string(static_cast<double>(log_.now_us) * 1e-6) + " s: " + e.what());
   }
   link_.attach_realtime(nullptr);
+  keepers_.stop();
   log_.recorder().stop_writer_thread();
   rt_guard_.reset();  // back to the normal scheduler before the report
   ticks_done_ = static_cast<int>(st.frames);
@@ -493,7 +522,8 @@ void Session::run_realtime() {
       {"missing", st.missing},       {"late", st.late},
       {"stale", st.stale},           {"unmatched", st.unmatched},
       {"late_steps", st.late_steps}, {"max_step_lateness_us", st.max_step_lateness_us},
-      {"pings", st.pings},           {"pongs", st.pongs}};
+      {"pings", st.pings},           {"pongs", st.pongs},
+      {"busy_polls", st.busy_polls}, {"idle_keepers", idle_keepers}};
 }
 
 void Session::write_end(bool ok, const std::string& error) {

@@ -101,6 +101,24 @@ const char* to_string(SessionMode mode) {
   return mode == SessionMode::kRealtime ? "realtime" : "lockstep";
 }
 
+PollMode parse_poll_mode(const std::string& text) {
+  if (text == "auto") return PollMode::kAuto;
+  if (text == "busy") return PollMode::kBusy;
+  if (text == "sleep") return PollMode::kSleep;
+  throw SessionError("--poll '" + text + "': expected auto, busy or sleep");
+}
+
+const char* to_string(PollMode mode) {
+  switch (mode) {
+    case PollMode::kBusy:
+      return "busy";
+    case PollMode::kSleep:
+      return "sleep";
+    default:
+      return "auto";
+  }
+}
+
 OnReset parse_on_reset(const std::string& text) {
   if (text == "continue") return OnReset::kContinue;
   if (text == "stop") return OnReset::kStop;
@@ -174,6 +192,9 @@ SessionOptions options_from_manifest(const nlohmann::json& man) {
     o.resend_limit = man.value("resend_limit", 3);
     o.hold_limit = man.value("hold_limit", 10);
     o.on_reset = parse_on_reset(man.value("on_reset", std::string("continue")));
+    // A rerun asks for the poll mode the run asked for (auto decides anew on this machine).
+    if (man.contains("rt") && man["rt"].contains("poll") && man["rt"]["poll"].is_object())
+      o.poll = parse_poll_mode(man["rt"]["poll"].value("requested", std::string("auto")));
   } catch (const nlohmann::json::exception& e) {
     throw SessionError(std::string("manifest: missing or malformed key: ") + e.what());
   }

@@ -4,6 +4,7 @@ find_program(NMPCM_LCM_LOGPLAYER lcm-logplayer REQUIRED)
 nmpcm_add_test(test_rig_unit LABEL unit
   SOURCES test_recorder.cpp test_session_errors.cpp test_timing.cpp
   LIBS nmpcm::rig
+  INCLUDES ${PROJECT_SOURCE_DIR}/firmware/boards/host/include
   DEFINITIONS NMPCM_LCM_LOGPLAYER="${NMPCM_LCM_LOGPLAYER}")
 
 nmpcm_add_test(test_rig_closed_loop LABEL closed-loop

@@ -168,6 +168,7 @@ SessionOptions realtime_options(const std::string& mcu, const std::string& dir) 
   o.mode = nmpcm::rig::SessionMode::kRealtime;
   o.link = pty_options();
   o.out_dir = scratch_dir(dir);
+  o.wakeup_sample_s = 0;  // the sample is Realtime.BusyPollOnPty...'s
   return o;
 }
 
@@ -252,6 +253,42 @@ TEST(Realtime, SlowAnswersAreCountedAsDeadlineMisses) {
   EXPECT_LT(tm["latency_us"]["uplink"]["p50"].get<double>(),
             tm["latency_us"]["downlink"]["p50"].get<double>());
   EXPECT_EQ(r.report["realtime"]["late"].get<int>(), tm["deadline_misses"].get<int>());
+}
+
+// --poll busy over the pty (the rig spins while an answer is awaited, nmpcm-mcu-host
+// around each due frame, one SCHED_IDLE keeper per CPU): every frame answered or
+// counted missing, the mode and the wake-up sample in report.json. Counts only: how
+// many answers are late depends on the machine's load.
+TEST(Realtime, BusyPollOnPtyAnswersTheFramesAndReportsTheMode) {
+  SessionOptions o = realtime_options("pty", "rt-pty-busy");
+  o.scenario_json = hover_scenario(1.0);
+  o.poll = PollMode::kBusy;
+  o.wakeup_sample_s = 0.1;
+  const SessionResult r = run_session(o);
+  const auto& rt = r.report.at("realtime");
+  EXPECT_EQ(rt["frames"].get<int>(), 50);
+  EXPECT_EQ(rt["commands"].get<int>() + rt["missing"].get<int>(), 50);
+  EXPECT_GT(rt["commands"].get<int>(), 0);
+  EXPECT_GT(rt["busy_polls"].get<int>(), 0);
+  EXPECT_GE(rt["idle_keepers"].get<int>(), 1);
+  const auto& trt = r.report.at("timing").at("rt");
+  EXPECT_EQ(trt["poll"]["mode"], "busy");
+  EXPECT_EQ(trt["poll"]["requested"], "busy");
+  EXPECT_EQ(trt["wakeup"]["samples"].get<int>(), 100);  // 0.1 s at 1 ms
+  EXPECT_TRUE(trt["wakeup"]["latency_us"]["p99"].is_number());
+  const auto& cause = r.report["timing"]["deadline_miss_cause"];
+  EXPECT_EQ(cause["host"].get<int>() + cause["mcu"].get<int>() + cause["unanswered"].get<int>(),
+            r.report["timing"]["deadline_misses"].get<int>());
+  // Sleep mode: no busy polls, no keepers; the same frames.
+  SessionOptions s = realtime_options("pty", "rt-pty-sleep");
+  s.scenario_json = hover_scenario(1.0);
+  s.poll = PollMode::kSleep;
+  const SessionResult q = run_session(s);
+  EXPECT_EQ(q.report["realtime"]["busy_polls"].get<int>(), 0);
+  EXPECT_EQ(q.report["realtime"]["idle_keepers"].get<int>(), 0);
+  EXPECT_EQ(q.report["timing"]["rt"]["poll"]["mode"], "sleep");
+  EXPECT_TRUE(q.report["timing"]["rt"]["wakeup"].is_null());
+  EXPECT_EQ(q.report["realtime"]["frames"].get<int>(), 50);
 }
 
 // Lockstep over the pty: Ping/Pong give an offset, the split is the estimate's.

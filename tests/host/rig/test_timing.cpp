@@ -1,6 +1,7 @@
 // Unit tests of the real-time helpers (host/rig realtime.hpp, timing.hpp,
-// recorder.hpp): the control-rate override of a scenario, the wake-up latency
-// histogram and measurement, the recorder's writer thread.
+// recorder.hpp, latency_report.hpp): the control-rate override of a scenario, the
+// wake-up latency histogram and measurement, the recorder's writer thread, the poll
+// mode's choice and plan, the attribution of deadline misses.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -14,6 +15,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "nmpcm/boards/host/busy_poll.hpp"
+#include "nmpcm/rig/latency_report.hpp"
 #include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/timing.hpp"
@@ -214,4 +217,110 @@ TEST(LatencySplit, CrystalClockWithOffsetAndDrift) {
   EXPECT_NEAR(t.uplink_us, 80.0, 30.0);
   EXPECT_NEAR(t.downlink_us, 60.0, 30.0);
   EXPECT_NEAR(t.uplink_us + t.queue_us + t.mcu_solve_us + t.downlink_us, t.total_us, 1.0);
+}
+
+// --poll: what auto chooses from the CPU count, explicit modes kept, names parsed.
+TEST(PollMode, AutoIsBusyWithTwoCpusAndSleepWithOne) {
+  EXPECT_EQ(resolve_poll_mode(PollMode::kAuto, 2).mode, PollMode::kBusy);
+  EXPECT_EQ(resolve_poll_mode(PollMode::kAuto, 8).mode, PollMode::kBusy);
+  EXPECT_EQ(resolve_poll_mode(PollMode::kAuto, 1).mode, PollMode::kSleep);
+  EXPECT_EQ(resolve_poll_mode(PollMode::kSleep, 8).mode, PollMode::kSleep);
+  EXPECT_EQ(resolve_poll_mode(PollMode::kBusy, 1).mode, PollMode::kBusy);
+  const nlohmann::json j = resolve_poll_mode(PollMode::kAuto, 1).to_json();
+  EXPECT_EQ(j["requested"], "auto");
+  EXPECT_EQ(j["mode"], "sleep");
+  EXPECT_EQ(j["cpus"], 1);
+  EXPECT_EQ(parse_poll_mode("busy"), PollMode::kBusy);
+  EXPECT_EQ(parse_poll_mode("sleep"), PollMode::kSleep);
+  EXPECT_EQ(parse_poll_mode("auto"), PollMode::kAuto);
+  EXPECT_THROW(parse_poll_mode("spin"), SessionError);
+}
+
+// nmpcm-mcu-host's busy plan at a 1 ms period, last frame at 10 000 us: the next is due
+// at 11 000; spin from 250 us before it to 500 us after it, sleep otherwise.
+TEST(PollMode, McuHostSpinsOnlyAroundTheNextFrame) {
+  namespace h = nmpcm::boards::host;
+  const auto plan = [](uint64_t now, bool armed) {
+    return h::busy_poll_plan(now, armed, 10000, 1000, 2000);
+  };
+  EXPECT_FALSE(plan(10100, true).spin);
+  EXPECT_EQ(plan(10100, true).until_us, 10750u);
+  EXPECT_TRUE(plan(10750, true).spin);
+  EXPECT_EQ(plan(10750, true).until_us, 11500u);
+  EXPECT_TRUE(plan(11499, true).spin);
+  EXPECT_FALSE(plan(11500, true).spin);  // past the bound: the rig stalled
+  EXPECT_EQ(plan(11500, true).until_us, 13500u);
+  EXPECT_FALSE(plan(10800, false).spin);  // not armed: sleep mode's loop
+  EXPECT_EQ(plan(10800, false).until_us, 12800u);
+  // 50 Hz: the lead and the bound are capped (250 us, 1 ms).
+  EXPECT_EQ(h::busy_poll_plan(0, true, 0, 20000, 2000).until_us, 19750u);
+  EXPECT_EQ(h::busy_poll_plan(19750, true, 0, 20000, 2000).until_us, 21000u);
+}
+
+namespace {
+
+// A tick of a 1 ms period: frame sent at k ms, the split given, answered at tx + total.
+nmpcm_lcm::timing_t synthetic_tick(int k, double up, double queue, double solve, double down) {
+  nmpcm_lcm::timing_t t{};
+  t.tick = k;
+  t.host_tx_us = 1000LL * k + 100;
+  t.clock_valid = 1;
+  t.uplink_us = up;
+  t.queue_us = queue;
+  t.mcu_solve_us = solve;
+  t.solve_us = static_cast<int32_t>(solve);
+  t.downlink_us = down;
+  t.total_us = up + queue + solve + down;
+  t.host_rx_us = t.host_tx_us + static_cast<int64_t>(t.total_us);
+  t.deadline_miss = t.total_us > 1000.0 ? 1 : 0;
+  return t;
+}
+
+}  // namespace
+
+// Misses attributed by hand: with a 1 ms period a miss is the MCU's when its solve took
+// >= 500 us, else the host's. Run A: 6 misses from a slow link (solve 20 us, uplink
+// 900 us), 2 from slow solves (800 us), 1 unanswered: 6 of 8 = 75 % the host's: "host".
+// Run B: the reverse (2 host, 6 MCU): "mcu". Run C: 4 and 4: "mixed".
+TEST(MissAttribution, HostAndMcuMissesFromSyntheticTicks) {
+  const auto run = [](int host_misses, int mcu_misses) {
+    RunLog log;
+    int k = 0;
+    for (int i = 0; i < 20; ++i) log.timing.push_back(synthetic_tick(k++, 60, 0, 20, 60));
+    for (int i = 0; i < host_misses; ++i)
+      log.timing.push_back(synthetic_tick(k++, 900, 1, 20, 300));
+    for (int i = 0; i < mcu_misses; ++i)
+      log.timing.push_back(synthetic_tick(k++, 100, 0, 800, 150));
+    nmpcm_lcm::timing_t held{};  // held in lockstep: a miss without an answer
+    held.tick = k++;
+    held.deadline_miss = 1;
+    log.timing.push_back(held);
+    return log;
+  };
+  const nlohmann::json man = {{"control_period_s", 0.001}, {"mode", "realtime"}};
+  const nlohmann::json a = latency_report(run(6, 2), man);
+  EXPECT_EQ(a["deadline_misses"].get<int>(), 9);
+  const auto& ca = a["deadline_miss_cause"];
+  EXPECT_EQ(ca["host"].get<int>(), 6);
+  EXPECT_EQ(ca["mcu"].get<int>(), 2);
+  EXPECT_EQ(ca["unanswered"].get<int>(), 1);
+  EXPECT_EQ(ca["verdict"], "host");
+  EXPECT_DOUBLE_EQ(ca["missed_p50_us"]["uplink"].get<double>(), 900.0);  // 6 of 8 at 900
+  EXPECT_DOUBLE_EQ(ca["missed_p50_us"]["solve"].get<double>(), 20.0);
+  const std::string line = miss_cause_line(a);
+  EXPECT_NE(line.find("6 the host's"), std::string::npos) << line;
+  EXPECT_NE(line.find("measure this host, not the MCU"), std::string::npos) << line;
+
+  const nlohmann::json b = latency_report(run(2, 6), man);
+  const auto& cb = b["deadline_miss_cause"];
+  EXPECT_EQ(cb["host"].get<int>(), 2);
+  EXPECT_EQ(cb["mcu"].get<int>(), 6);
+  EXPECT_EQ(cb["verdict"], "mcu");
+  EXPECT_EQ(latency_report(run(4, 4), man)["deadline_miss_cause"]["verdict"], "mixed");
+  const nlohmann::json none = latency_report(run(0, 0), man);
+  EXPECT_EQ(none["deadline_miss_cause"]["verdict"], "unanswered");
+  // The per-tick rule at its edge: 499 us of solve is the host's, 500 us the MCU's.
+  EXPECT_EQ(miss_cause(synthetic_tick(0, 700, 0, 499, 100), 1000.0), MissCause::kHost);
+  EXPECT_EQ(miss_cause(synthetic_tick(0, 400, 0, 500, 200), 1000.0), MissCause::kMcu);
+  EXPECT_EQ(miss_cause(nmpcm_lcm::timing_t{}, 1000.0), MissCause::kUnanswered);
 }

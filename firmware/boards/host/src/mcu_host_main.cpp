@@ -1,16 +1,21 @@
 // nmpcm-mcu-host: the NMPCM firmware (App) as a host process. It speaks the
 // protocol on stdin/stdout, or on --device PATH (a pty or tty, put in raw mode).
 // MCU clock: the steady clock in us since start; cycle counter: steady ns.
-// Main loop: sleeps until a byte arrives, the App's failsafe deadline or 2 ms, whichever
-// is first (BoardInfo::service_bound_us = kMcuHostServiceBoundUs, docs/reliability.md).
+// Main loop (--poll sleep, the default): sleeps until a byte arrives, the App's failsafe
+// deadline or 2 ms, whichever is first (BoardInfo::service_bound_us =
+// kMcuHostServiceBoundUs, docs/reliability.md). --poll busy (the rig passes it in
+// real-time mode, docs/link.md "Poll modes"): while armed and a frame is due, spins on
+// non-blocking reads (FIONREAD, no system call that waits) instead of sleeping.
 // Exits 0 on end of input (EOF, or the pty's other side closed) and on SIGTERM/SIGINT.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/ioctl.h>
 #include <termios.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
@@ -19,6 +24,7 @@
 #include <string>
 
 #include "nmpcm/app/app.hpp"
+#include "nmpcm/boards/host/busy_poll.hpp"
 #include "nmpcm/boards/host/emulated_mcu.hpp"
 
 namespace {
@@ -133,7 +139,14 @@ int main(int argc, char** argv) {
   std::string device;
   uint32_t boot_counter = 1;
   bool verbose = false;
+  std::string poll_mode = "sleep";
   cli.add_option("--device", device, "pty/tty to speak on (raw mode) instead of stdin/stdout");
+  cli.add_option("--poll", poll_mode,
+                 "sleep: wait for bytes in ppoll; busy: while armed and a frame is due, spin on "
+                 "non-blocking reads (real-time mode, docs/link.md)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"sleep", "busy"}));
+
   cli.add_option("--boot-counter", boot_counter, "boot counter reported in HelloAck/Status")
       ->check(CLI::PositiveNumber);
   cli.add_flag("--verbose,-v", verbose, "one line on stderr at start and at exit");
@@ -162,26 +175,52 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "nmpcm-mcu-host %s: on %s, App %zu B\n", nmpcm::app::kBuildId,
                  device.empty() ? "stdin/stdout" : device.c_str(), sizeof(nmpcm::app::App));
   }
+  const bool busy = poll_mode == "busy";
+  uint64_t spins = 0;  // busy mode: spin phases that ended with bytes to read
   while (!g_stop && !board.done()) {
     // Wakes at least every 2 ms for the time-driven work, and at the failsafe deadline.
-    uint64_t wait_us = nmpcm::boards::host::kMcuHostLoopPeriodUs;
     const uint64_t now = board.now_us();
     const uint64_t deadline = app->next_deadline_us();
-    if (deadline <= now) {
-      wait_us = 0;
-    } else if (deadline - now < wait_us) {
-      wait_us = deadline - now;
+    uint64_t until = now + nmpcm::boards::host::kMcuHostLoopPeriodUs;
+    if (busy) {
+      const auto period_us = static_cast<uint64_t>(app->config().ts_s * 1e6f);
+      const nmpcm::boards::host::BusyPollPlan plan =
+          nmpcm::boards::host::busy_poll_plan(now, app->armed(), app->last_valid_sensor_us(),
+                                              period_us, nmpcm::boards::host::kMcuHostLoopPeriodUs);
+      until = plan.until_us;
+      if (plan.spin) {
+        // Non-blocking reads (the board's read: poll with a zero timeout, then read): with
+        // bytes pending in the pty's flip buffer the kernel waits in them for its worker to
+        // move them, so the worker gets this CPU (docs/link.md, "Pseudo-terminal latency").
+        const uint32_t frames = app->counters().frames_ok;
+        for (uint64_t t = now; !g_stop && !board.done() && t < until && t < deadline;
+             t = board.now_us()) {
+          app->poll();
+          if (app->counters().frames_ok != frames) {
+            ++spins;
+            break;
+          }
+          nmpcm::boards::host::cpu_relax();
+        }
+        continue;
+      }
     }
-    const timespec ts{0, static_cast<long>(wait_us * 1000u)};
+    until = std::min({until, deadline, now + nmpcm::boards::host::kMcuHostLoopPeriodUs});
+    const uint64_t wait_us = until > now ? until - now : 0;
+    const timespec ts{static_cast<time_t>(wait_us / 1000000u),
+                      static_cast<long>((wait_us % 1000000u) * 1000u)};
     pollfd p{in_fd, POLLIN, 0};
     ::ppoll(&p, 1, &ts, nullptr);
     app->poll();
   }
   if (verbose) {
     const auto& c = app->counters();
-    std::fprintf(stderr, "nmpcm-mcu-host: exit (%s), %u frames, %u ticks, %u crc errors\n",
+    std::fprintf(stderr,
+                 "nmpcm-mcu-host: exit (%s), %u frames, %u ticks, %u crc errors, poll %s (%llu "
+                 "spins ended by bytes)\n",
                  g_stop ? "signal" : (board.eof() ? "end of input" : "write failed"), c.frames_ok,
-                 c.control_ticks, c.crc_errors);
+                 c.control_ticks, c.crc_errors, poll_mode.c_str(),
+                 static_cast<unsigned long long>(spins));
   }
   if (!device.empty()) ::close(in_fd);
   return 0;

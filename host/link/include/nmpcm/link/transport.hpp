@@ -55,7 +55,8 @@ class Transport {
 
   // Reads up to cap bytes; waits at most timeout for the first byte, then returns what
   // is available without waiting further. Returns 0 on timeout. Throws LinkError
-  // (kind kDisconnected) when the peer is gone.
+  // (kind kDisconnected) when the peer is gone. A zero timeout never waits (the busy
+  // poll of real-time mode calls it in a spin).
   virtual size_t read(uint8_t* out, size_t cap, std::chrono::microseconds timeout) = 0;
 
   // Human-readable description, e.g. "pty /dev/pts/7 -> nmpcm-mcu-host (pid 1234)".
@@ -93,6 +94,9 @@ struct LinkOptions {
   // then build/bin/nmpcm-mcu-host).
   std::string firmware_host_exe;
   std::vector<std::string> firmware_args;  // extra arguments for it
+  // pty: an executable named nmpcm-mcu-host also gets `--poll MODE` ("sleep" | "busy",
+  // docs/link.md "Poll modes"); empty: not passed (its default, sleep).
+  std::string mcu_poll;
   // qemu: the Cortex-M7 image (.elf), the QEMU binary, machine and CPU.
   std::string qemu_image;
   std::string qemu_binary = "qemu-system-arm";

@@ -2,6 +2,7 @@
 // latency"), computed from a log's timing_t events and manifest only.
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -34,6 +35,21 @@ struct RawLinkSplit {
 };
 // Only for ticks with clock_valid.
 RawLinkSplit raw_link_split(const nmpcm_lcm::timing_t& t);
+
+// Who a deadline miss comes from (docs/link.md, "How misses are attributed"): the MCU
+// when its solve (max of the MCU clock's and the cycle counter's) took at least half the
+// control period, else the host (uplink, queueing and downlink, i.e. wake-ups and the
+// link, took more than half); kUnanswered: no answer (held, or never came).
+enum class MissCause : uint8_t { kHost, kMcu, kUnanswered };
+MissCause miss_cause(const nmpcm_lcm::timing_t& t, double period_us);
+// The share of the classified misses one cause needs to be the verdict.
+inline constexpr double kMissVerdictShare = 0.75;
+// report.json timing.deadline_miss_cause: {host, mcu, unanswered, verdict ("none" |
+// "host" | "mcu" | "mixed" | "unanswered"), rule, missed_p50_us {uplink, queue, solve,
+// downlink, total} over the missed ticks}, counting the ticks latency_report counts.
+nlohmann::json miss_attribution(const RunLog& log, double period_us);
+// The report's line on it ("" without misses), from report.json "timing".
+std::string miss_cause_line(const nlohmann::json& timing);
 
 // report.md section for the keys above: a table and text histograms.
 std::string latency_markdown(const nlohmann::json& report);

@@ -8,6 +8,9 @@
 // (LatencyAccount::account_tick) and record it in timing_t.
 #pragma once
 
+#include <pthread.h>
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -19,6 +22,7 @@
 #include "nmpcm/link/clock_sync.hpp"
 #include "nmpcm/protocol/messages.hpp"
 #include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/session_options.hpp"
 #include "nmpcm/rig/wire_records.hpp"
 
 namespace nmpcm::rig {
@@ -50,6 +54,51 @@ uint16_t session_sensor_timeout_ms(const std::string& mode, bool virtual_clock);
 // Throws std::invalid_argument for a rate <= 0 or not a whole divisor of the physics
 // rate, naming both.
 std::string scenario_with_control_rate(const std::string& scenario_json, double rate_hz);
+
+// The CPUs the calling thread may run on (sched_getaffinity; 1 if it cannot tell).
+int allowed_cpus();
+
+// The poll mode a real-time session runs in (docs/link.md, "Poll modes"): busy and
+// sleep as asked; auto is busy when the rig may run on at least kBusyPollMinCpus CPUs
+// (the rig's thread and the MCU's process each spin on a CPU of their own, pinned by
+// RealtimeGuard), else sleep (one CPU: two spinners would take turns by the
+// scheduler's time slice). `why` says which rule decided.
+inline constexpr int kBusyPollMinCpus = 2;
+struct PollDecision {
+  PollMode requested = PollMode::kAuto;
+  PollMode mode = PollMode::kSleep;  // kBusy or kSleep
+  int cpus = 1;
+  std::string why;
+  // The manifest's / report's timing.rt.poll: {requested, mode, cpus, why}.
+  nlohmann::json to_json() const;
+};
+PollDecision resolve_poll_mode(PollMode requested, int cpus);
+
+// Busy mode's keepers (docs/link.md, "Poll modes"): one SCHED_IDLE thread per allowed
+// CPU that spins (cpu_relax) while the real-time loop runs, so no CPU of the machine
+// ever enters its idle state: a wake-up on it (the kernel worker that moves a pty's
+// bytes, the process it wakes) then never waits for an idle virtual CPU or a core in
+// a deep C-state to come back. SCHED_IDLE yields at once to every other thread
+// (SCHED_OTHER compilers too, which get ~99.7 % of a shared CPU), and the scheduler
+// places a wake-up on a CPU that runs only SCHED_IDLE threads as on an idle one.
+class IdleKeepers {
+ public:
+  IdleKeepers() = default;
+  ~IdleKeepers() { stop(); }
+  IdleKeepers(const IdleKeepers&) = delete;
+  IdleKeepers& operator=(const IdleKeepers&) = delete;
+  // Starts one keeper per online CPU (pinned to it); returns how many were started.
+  int start();
+  void stop();
+  // Keepers that made themselves SCHED_IDLE and spin (one that could not has exited).
+  int running() const { return running_.load(); }
+
+ private:
+  static void* spin(void* self);
+  std::atomic<bool> stop_{false};
+  std::atomic<int> running_{0};
+  std::vector<pthread_t> threads_;
+};
 
 // SCHED_FIFO and memory locking for the real-time loop, when permitted (never
 // required), and with >= 2 CPUs the calling thread and the MCU's process (pty,
@@ -206,6 +255,7 @@ struct RealtimeStats {
   uint64_t late_steps = 0;           // physics steps started more than one step late
   int64_t max_step_lateness_us = 0;  // [us] worst lateness of a physics step
   uint64_t pings = 0, pongs = 0;
+  uint64_t busy_polls = 0;  // busy mode: zero-timeout reads while an answer was awaited
 };
 
 // How the real-time loop waits and pings.
@@ -217,7 +267,19 @@ struct RealtimeTuning {
   // out on time even when a read would block; what arrived is read right after it).
   bool spin_reads = false;
   int64_t ping_period_us = 20000;  // [us] one Ping every 20 ms (sent between frames)
+  // --poll busy (docs/link.md, "Poll modes"): while an answer is awaited (a frame sent
+  // less than busy_await_us() ago and not answered), and spin_us before each due time,
+  // the wait spins on zero-timeout reads (cpu_relax between them) instead of sleeping
+  // in the read; the rest of the period it sleeps as in sleep mode.
+  bool busy = false;
 };
+
+// How long a busy wait spins for an unanswered frame [us]: half the control period, at
+// most 1 ms (an answer later than that is late anyway, and the CPU is then left to the
+// pty's kernel worker and everything else; the rig sleeps until the answer arrives).
+inline int64_t busy_await_us(int64_t period_us) {
+  return std::min<int64_t>(period_us / 2, 1000);
+}
 
 // Physics paced by the wall clock at physics_dt_us, a SensorFrame every
 // steps_per_tick steps, each MotorCommand applied (io.apply) before the first
@@ -240,6 +302,8 @@ class RealtimeLoop {
   };
   void wait_until(int64_t due_us);
   void maybe_ping(int64_t now_us, int64_t due_us);
+  // Busy mode: a frame sent less than busy_await_us() before now_us is unanswered.
+  bool awaiting_answer(int64_t now_us) const;
   RealtimeIo io_;
   LatencyAccount& account_;
   const HostClock& clock_;

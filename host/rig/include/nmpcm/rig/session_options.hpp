@@ -57,6 +57,16 @@ enum class SessionMode : uint8_t { kLockstep, kRealtime };
 SessionMode parse_session_mode(const std::string& text);
 const char* to_string(SessionMode mode);
 
+// --poll: how the processes on a real-time tick's path wait for their link's bytes
+// (docs/link.md, "Poll modes"): kSleep = block in the read until bytes arrive (woken by
+// the kernel); kBusy = spin on non-blocking reads while a tick is due (the rig's read of
+// the command, nmpcm-mcu-host's read of the frame); kAuto = kBusy when the rig may run
+// on >= 2 CPUs (resolve_poll_mode, realtime.hpp), else kSleep. Lockstep always sleeps.
+enum class PollMode : uint8_t { kAuto, kBusy, kSleep };
+// Parses auto | busy | sleep; throws SessionError.
+PollMode parse_poll_mode(const std::string& text);
+const char* to_string(PollMode mode);
+
 // --on-reset: what a lockstep session does when the MCU resets mid-run (a Status or
 // HelloAck with a new boot counter, an unarmed answer, its clock going back):
 // kContinue = re-handshake (Hello, Config, arming) and go on, the gap recorded;
@@ -88,11 +98,15 @@ struct SessionOptions {
   SessionMode mode = SessionMode::kLockstep;
   bool realtime_priority = true;   // realtime: try SCHED_FIFO and mlockall (never required)
   int64_t realtime_spin_us = 150;  // realtime: busy-poll this long before each due time (--spin-us)
-  std::optional<uint64_t> seed;    // default: the scenario's seed
-  DelayPolicy delay;               // default zero
-  std::string out_dir;             // empty: a fresh folder under runs/
-  double duration_s = 0;           // > 0: override the scenario's duration
-  int horizon = 0;                 // NMPC horizon N; 0 = firmware default
+  PollMode poll = PollMode::kAuto;  // realtime: --poll (docs/link.md, "Poll modes")
+  // realtime: [s] the machine's wake-up latency sampled at the session's start
+  // (measure_wakeup, 1 ms interval) into report.json timing.rt.wakeup; 0 = not sampled.
+  double wakeup_sample_s = 0.5;
+  std::optional<uint64_t> seed;                     // default: the scenario's seed
+  DelayPolicy delay;                                // default zero
+  std::string out_dir;                              // empty: a fresh folder under runs/
+  double duration_s = 0;                            // > 0: override the scenario's duration
+  int horizon = 0;                                  // NMPC horizon N; 0 = firmware default
   std::chrono::milliseconds command_timeout{2000};  // wall time to wait for each answer
   bool record_wire = true;                          // raw wire bytes in the log
   bool virtual_cycles = false;  // emulated MCU: solve times from its virtual clock (repeatable)

@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <new>
 
+#include "nmpcm/core/disturbance.hpp"
 #include "nmpcm/core/integrator.hpp"
 #include "nmpcm/core/kernels.hpp"
 #include "nmpcm/core/mixer.hpp"
@@ -30,6 +31,11 @@ template class CascadedPid<float>;
 template class CascadedPid<double>;
 template class Mixer<float>;
 template class Mixer<double>;
+template class DisturbanceObserver<float>;
+template class DisturbanceObserver<double>;
+template void thrust_attitude<float>(const float*, float, float, float, float*, float*, float*);
+template void offset_free_full_state_reference<float>(const float*, const float*, float, float,
+                                                      bool, float*, float*);
 // The kernels' reference forms (the QP instantiates the dispatching ones).
 #define NMPCM_STRICT_KERNELS(T)                                                                    \
   template T kernels::ref::dot<T>(const T*, const T*, int);                                        \

@@ -192,5 +192,57 @@ TEST(FirmwareEkf, RejectsNonFiniteAndOutOfRangeMeasurements) {
   for (int i = 0; i < 12; ++i) EXPECT_TRUE(std::isfinite(ekf.state()[i]));
 }
 
+// The disturbance states: hover tilted against a constant external force F = m d. At rest
+// thrust + F balance the weight, so the accelerometer reads f_B = R^T g e_z while the thrust
+// alone gives U1 / m e_z: the filter's measurement R (f_B - U1 / m e_z) is d. Noise 0.35 m/s^2
+// (the filter's accelerometer noise) at 50 Hz.
+TEST(FirmwareEkfDisturbance, ConvergesToAConstantForceHeldWhenNotObservableBounded) {
+  app::Ekf<float> ekf;
+  const double m = 2.11;
+  const double d[3] = {0.6, -0.4, 0.25};  // [m/s^2]
+  const double t[3] = {-d[0], -d[1], kG - d[2]};
+  const double tn = std::sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]);
+  const double phi = std::asin(-t[1] / tn), theta = std::atan2(t[0], t[2]);
+  const double fB[3] = {-kG * std::sin(theta), kG * std::cos(theta) * std::sin(phi),
+                        kG * std::cos(theta) * std::cos(phi)};
+  const float f0[3] = {float(fB[0]), float(fB[1]), float(fB[2])};
+  ASSERT_EQ(ekf.init(f0, 1.0f, true), app::EkfStatus::kOk);
+  const float u1 = float(m * tn);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> n(0.0, 0.35);
+  // 10 s; the estimate's mean over the last 7 s (a single sample carries about 0.08 m/s^2 of
+  // noise at the filter's 0.2 s time constant).
+  double mean[3] = {};
+  for (int k = 0; k < 500; ++k) {
+    const float f[3] = {float(fB[0] + n(rng)), float(fB[1] + n(rng)), float(fB[2] + n(rng))};
+    EXPECT_EQ(ekf.update_disturbance(f, u1, float(m), 0.02f, true), app::EkfStatus::kOk);
+    for (int i = 0; k >= 150 && i < 3; ++i) mean[i] += ekf.disturbance_accel()[i] / 350.0;
+  }
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(mean[i], d[i], 0.05) << i;
+  // Not observable (on the ground, thrust off): held, whatever the accelerometer reads, and
+  // the variance grows to its bound.
+  float held[3];
+  for (int i = 0; i < 3; ++i) held[i] = ekf.disturbance_accel()[i];
+  const float var0 = ekf.disturbance_variance()[0];
+  const float ground[3] = {0.0f, 0.0f, float(kG)};
+  for (int k = 0; k < 5000; ++k) {
+    EXPECT_EQ(ekf.update_disturbance(ground, 0.0f, float(m), 0.02f, false),
+              app::EkfStatus::kOutOfRange);
+  }
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(ekf.disturbance_accel()[i], held[i]);
+  EXPECT_GT(ekf.disturbance_variance()[0], var0);
+  EXPECT_LE(ekf.disturbance_variance()[0], 25.0f);
+  // An accelerometer far beyond any force (50 m/s^2 sideways): the estimate stays bounded.
+  const float wild[3] = {50.0f, -50.0f, 60.0f};
+  for (int k = 0; k < 500; ++k) (void)ekf.update_disturbance(wild, u1, float(m), 0.02f, true);
+  for (int i = 0; i < 3; ++i) EXPECT_LE(std::fabs(ekf.disturbance_accel()[i]), 5.0f);
+  // Non-finite inputs change nothing.
+  float before[3];
+  for (int i = 0; i < 3; ++i) before[i] = ekf.disturbance_accel()[i];
+  const float bad[3] = {NAN, 0.0f, 9.8f};
+  EXPECT_EQ(ekf.update_disturbance(bad, u1, float(m), 0.02f, true), app::EkfStatus::kNonFinite);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(ekf.disturbance_accel()[i], before[i]);
+}
+
 }  // namespace
 }  // namespace nmpcm::test

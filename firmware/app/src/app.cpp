@@ -82,6 +82,7 @@ void App::boot() {
   for (float& v : u_last_) v = 0.0f;
   pid_.reset();
   ekf_.reset();
+  reset_disturbance();
   reconfigure_controllers();
   safe_motors();
   board_.set_led(false);
@@ -260,6 +261,7 @@ void App::apply(const protocol::Config& m) {
   const Estimator est = static_cast<Estimator>(m.estimator);
   if (est != config_.estimator) {
     ekf_.reset();
+    reset_disturbance();
     have_last_sensor_time_ = false;
   }
   config_.controller = kind;
@@ -283,6 +285,7 @@ void App::apply(const protocol::Config& m) {
       // The EKF starts over from the next IMU frame (at rest, as on the ground): nothing a
       // previous flight or a hostile frame left in it carries into this one.
       ekf_.reset();
+      reset_disturbance();
       have_last_sensor_time_ = false;
       solver_failure_streak_ = 0;
       controller_primed_ = false;
@@ -431,6 +434,7 @@ void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
     if (armed()) latch_failsafe(FailsafeReason::kNonFinite);
   } else if (estimate(m, dt_s)) {
     valid = true;
+    update_disturbance(m, tick_dt_s_);
     // Frozen while a failsafe is latched: Status then reports the frame the latch followed.
     if (failsafe_ == FailsafeReason::kNone) last_valid_sensor_us_ = rx_us;
     have_last_sensor_time_ = true;
@@ -457,7 +461,8 @@ void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
       ++counters_.nonfinite_inputs;
       latch_failsafe(FailsafeReason::kNonFinite);
     } else if (armed()) {  // run_controller() may have latched the solver-failure failsafe
-      if (ms == core::MixStatus::kSaturated) {
+      if (ms == core::MixStatus::kSaturated ||
+          command_saturated(u, pid_tilt_ref_[0], pid_tilt_ref_[1])) {
         flags = static_cast<uint16_t>(flags | protocol::kFlagSaturated);
       }
       for (int i = 0; i < 4; ++i) {
@@ -513,11 +518,14 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   // The PID runs on every tick: it is the kPid command, the NMPC-PID's reference source
   // and the fallback when a solve fails.
   const float dt = tick_dt_s_;
+  feed_disturbance();
   const core::CascadedPid<float>::Output pid =
       attitude ? pid_.update_attitude(x, m.ref_pos_W_m[2], m.ref_att_rad[0], m.ref_att_rad[1],
                                       m.ref_yaw_rad, dt)
                : pid_.update_position(x, m.ref_pos_W_m, m.ref_yaw_rad, dt);
   for (int i = 0; i < 4; ++i) u[i] = pid.u[i];
+  pid_tilt_ref_[0] = pid.phi_ref_rad;
+  pid_tilt_ref_[1] = pid.theta_ref_rad;
   if (config_.controller == ControllerKind::kPid) return SolverStatus::kNotRun;
 
   // Yaw reference unwrapped next to the current yaw, so the NMPC never turns the long way.
@@ -540,6 +548,10 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     core::full_state_reference(x, m.ref_pos_W_m, psi_ref, hover,
                                core::full_state_guidance_defaults<float>(), attitude, m.ref_att_rad,
                                y, yN);
+    // Offset-free: the attitude and thrust that hold the reference against the disturbance.
+    const float no_accel_ref[3] = {0.0f, 0.0f, 0.0f};
+    core::offset_free_full_state_reference(no_accel_ref, dist_accel_W_, 9.8f, config_.mass_kg,
+                                           attitude, y, yN);
   }
   if (!controller_primed_) {
     float u0[4] = {hover, 0.0f, 0.0f, 0.0f};
@@ -571,6 +583,51 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   solver_failure_streak_ = 0;
   for (int i = 0; i < 4; ++i) u[i] = u_nmpc[i];
   return st;
+}
+
+// Offset-free control: the disturbance estimate (docs/controller.md, "Disturbance estimate").
+
+void App::reset_disturbance() {
+  dist_obs_.reset();
+  for (float& d : dist_accel_W_) d = 0.0f;
+}
+
+void App::update_disturbance(const protocol::SensorFrame& m, float dt_s) {
+  // Held (not observable) while disarmed or with the thrust off: the ground's reaction or
+  // the idle rotors would read as a force. Below 5 cm, on the ground, likewise.
+  const float u1 = u_last_[0];
+  const bool flying = armed() && u1 > 0.5f * config_.mass_kg * 9.8f;
+  if (config_.estimator == Estimator::kEkf) {
+    const bool range_ok = (m.valid & protocol::kValidRange) != 0 && m.range_m > 0.05f;
+    const bool imu_ok = (m.valid & protocol::kValidImu) != 0;
+    const bool observable = flying && imu_ok && range_ok && x_est_[core::kZ] > 0.05f;
+    (void)ekf_.update_disturbance(m.accel_B_mps2, u1, config_.mass_kg, dt_s, observable);
+    for (int i = 0; i < 3; ++i) dist_accel_W_[i] = ekf_.disturbance_accel()[i];
+    return;
+  }
+  // Truth: the observer differentiates the velocity (it holds itself on the ground, at low
+  // thrust and on a bad dt); it sees every sample so the next difference is over one tick.
+  (void)dist_obs_.update(x_est_, dt_s, flying ? u1 : 0.0f, config_.mass_kg, 9.8f);
+  for (int i = 0; i < 3; ++i) dist_accel_W_[i] = dist_obs_.accel()[i];
+}
+
+void App::feed_disturbance() {
+  pid_.set_disturbance_accel(dist_accel_W_);
+  nmpc_.set_disturbance_accel(dist_accel_W_);
+}
+
+bool App::command_saturated(const float u[4], float phi_ref_rad, float theta_ref_rad) const {
+  const core::QuadModel<float>::Params& p = nmpc_.model().params();
+  if (u[0] <= p.u1_min_N || u[0] >= p.u1_max_N) return true;
+  for (int i = 1; i < 4; ++i) {
+    if (std::fabs(u[i]) >= p.torque_max_Nm) return true;
+  }
+  if (config_.controller != ControllerKind::kNmpcFull) {
+    // The PID's position loop at its tilt clamp (the PID alone and the NMPC-PID's references).
+    const float tilt = pid_.gains().max_tilt_rad;
+    if (std::fabs(phi_ref_rad) >= tilt || std::fabs(theta_ref_rad) >= tilt) return true;
+  }
+  return false;
 }
 
 }  // namespace nmpcm::app

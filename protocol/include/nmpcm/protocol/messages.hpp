@@ -76,7 +76,7 @@ enum class SolverStatus : uint8_t {
 enum CommandFlag : uint16_t {
   kFlagArmed = 1u << 0,
   kFlagFailsafe = 1u << 1,
-  kFlagSaturated = 1u << 2,  // the mixer clipped at least one rotor
+  kFlagSaturated = 1u << 2,  // a rotor clipped by the mixer, an input or tilt bound hit
   kFlagFallback = 1u << 3,   // solver failed: command from the PID / shifted input
   kFlagEstimatorEkf = 1u << 4,
 };

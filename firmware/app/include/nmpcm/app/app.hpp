@@ -15,6 +15,7 @@
 
 #include "nmpcm/app/board.hpp"
 #include "nmpcm/app/ekf.hpp"
+#include "nmpcm/core/disturbance.hpp"
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/nmpc.hpp"
 #include "nmpcm/core/pid.hpp"
@@ -112,6 +113,9 @@ class App {
   const AppCounters& counters() const { return counters_; }
   /// The last state estimate used by the controller (12, state layout).
   const float* state_estimate() const { return x_est_; }
+  /// The disturbance estimate the controllers cancel, d = F_ext / m [m/s^2, world] (3): the
+  /// EKF's disturbance states or, in the truth mode, the observer of core/disturbance.hpp.
+  const float* disturbance_accel() const { return dist_accel_W_; }
   /// The last rotor command applied to the board [rad/s].
   const float* last_rotor_radps() const { return rotor_radps_; }
 
@@ -134,6 +138,17 @@ class App {
   bool sensor_finite(const protocol::SensorFrame& m) const;
   // Updates x_est_ from m (truth copy or EKF); false if m lacks what the estimator needs.
   bool estimate(const protocol::SensorFrame& m, float dt_s);
+  // Offset-free control (docs/controller.md, "Disturbance estimate"): updates
+  // dist_accel_W_ after estimate() from the EKF's disturbance states or the truth mode's
+  // observer; held while not observable (disarmed, on the ground, thrust off).
+  void update_disturbance(const protocol::SensorFrame& m, float dt_s);
+  // Hands dist_accel_W_ to the PID's feed-forward and the NMPC's prediction model.
+  void feed_disturbance();
+  // Clears the estimate and the observer (arming, estimator change).
+  void reset_disturbance();
+  // True if u (4) sits at an input bound, or the PID's tilt references at their clamp:
+  // reported as kFlagSaturated with the mixer's clipping.
+  bool command_saturated(const float u[4], float phi_ref_rad, float theta_ref_rad) const;
   // Refreshes the counters mirrored from the decoder's statistics.
   void sync_decoder_counters();
   template <class Msg>
@@ -169,10 +184,13 @@ class App {
   float tick_dt_s_ = 0.0f;  // [s] sample time since the previous valid SensorFrame
 
   float x_est_[12]{};
+  float dist_accel_W_[3]{};  // [m/s^2, world] disturbance estimate (update_disturbance())
+  float pid_tilt_ref_[2]{};  // [rad] the PID's roll/pitch references of this tick
   float rotor_radps_[4]{};
   core::CascadedPid<float> pid_{};
   core::Mixer<float> mixer_{};
   Ekf<float> ekf_{};
+  core::DisturbanceObserver<float> dist_obs_{};  // the truth mode's disturbance estimate
   using Nmpc = core::Nmpc<float, kMaxHorizon, kIntegratorSteps>;
   Nmpc nmpc_{};
 };

@@ -14,6 +14,15 @@
 // predicted velocity that flow corrects) and the roll/pitch gyro biases. x/y come only
 // from integrating velocity (they drift) and yaw only from the gyro (it drifts; there
 // is no magnetometer). Accelerometer bias is not estimated.
+// Disturbance states (3, offset-free control): d_W = F_ext / m [m/s^2, world], a random walk
+// (Noise::dist_rw_mps2), measured by what the accelerometer feels beyond the applied thrust:
+//   z_W = R(euler) (f_B - U1 / m e_z)  =  d_W + accelerometer noise
+// (update_disturbance(), once per control tick with the thrust applied over it). The
+// pseudo-measurement reads only d, and d does not enter the propagation (the IMU already
+// carries the external force into v), so d's covariance block stays decoupled from the 12
+// others: it is kept as its own diagonal (3 variances), which is the same filter at a
+// fraction of a 15 x 15 update. Not observable (on the ground, thrust off, no IMU): held, its
+// variance growing to a bound; the estimate is clamped to +-Noise::dist_limit_mps2 per axis.
 // Fixed size, no heap; float on the MCU (double in some tests).
 #pragma once
 
@@ -56,6 +65,9 @@ class Ekf {
     T init_att_rad;     // [rad]
     T init_bias_radps;  // [rad/s]
     T gate_sigma;       // innovation gate in standard deviations
+    T dist_rw_mps2;     // [m/s^2/sqrt(s)] random walk of the disturbance acceleration
+    T init_dist_mps2;   // [m/s^2] initial uncertainty of the disturbance
+    T dist_limit_mps2;  // [m/s^2] bound of |d| per axis
   };
 
   /// Defaults matching the rig's sensor models at about their noise levels.
@@ -72,6 +84,11 @@ class Ekf {
     n.init_att_rad = T(0.1);
     n.init_bias_radps = T(0.02);
     n.gate_sigma = T(5);
+    // 0.25 m/s^2/sqrt(s) against the 0.35 m/s^2 accelerometer noise at 50 Hz: a time
+    // constant of about 0.2 s, as the truth mode's observer (core/disturbance.hpp).
+    n.dist_rw_mps2 = T(0.25);
+    n.init_dist_mps2 = T(1);
+    n.dist_limit_mps2 = T(5);
     return n;
   }
 
@@ -85,6 +102,10 @@ class Ekf {
     rejected_ = 0;
     for (int i = 0; i < kN; ++i) s_[i] = T(0);
     for (int i = 0; i < 3; ++i) gyro_last_[i] = T(0);
+    for (int i = 0; i < 3; ++i) {
+      d_[i] = T(0);
+      Pd_[i] = T(0);
+    }
   }
   /// True after init().
   bool initialized() const { return initialized_; }
@@ -115,6 +136,7 @@ class Ekf {
       P_[kVx + i][kVx + i] = sq(noise_.init_vel_mps);
       P_[kPhi + i][kPhi + i] = sq(noise_.init_att_rad);
       P_[kBgx + i][kBgx + i] = sq(noise_.init_bias_radps);
+      Pd_[i] = sq(noise_.init_dist_mps2);
     }
     initialized_ = true;
     return EkfStatus::kOk;
@@ -261,6 +283,47 @@ class Ekf {
     return result;
   }
 
+  /// The disturbance states over dt_s (a control tick): accel_B the tick's accelerometer
+  /// sample, u1_applied_N the thrust applied over the tick, mass_kg the model's mass;
+  /// observable false (on the ground, thrust off): the estimate is held (variance grows).
+  EkfStatus update_disturbance(const T accel_B[3], T u1_applied_N, T mass_kg, T dt_s,
+                               bool observable) {
+    if (!initialized_) return EkfStatus::kNotInitialized;
+    if (!std::isfinite(dt_s) || dt_s <= T(0) || dt_s > T(0.5)) return EkfStatus::kOutOfRange;
+    const T var_max = sq(noise_.dist_limit_mps2);
+    for (int i = 0; i < 3; ++i) {
+      Pd_[i] += sq(noise_.dist_rw_mps2) * dt_s;
+      if (Pd_[i] > var_max) Pd_[i] = var_max;
+    }
+    if (!observable) return EkfStatus::kOutOfRange;
+    if (!finite3(accel_B) || !std::isfinite(u1_applied_N) || !std::isfinite(mass_kg)) {
+      return EkfStatus::kNonFinite;
+    }
+    if (!(mass_kg > T(0))) return EkfStatus::kOutOfRange;
+    T R[3][3], dR[3][3][3];
+    rotation(s_[kPhi], s_[kTheta], s_[kPsi], R, dR);
+    const T excess_B[3] = {accel_B[0], accel_B[1], accel_B[2] - u1_applied_N / mass_kg};
+    const T r = sq(noise_.accel_mps2);
+    for (int i = 0; i < 3; ++i) {
+      const T z = R[i][0] * excess_B[0] + R[i][1] * excess_B[1] + R[i][2] * excess_B[2];
+      const T innovation = z - d_[i];
+      // No innovation gate: a gust is a step the estimate must follow, not an outlier
+      // (predict() already refuses accelerometer samples no IMU can produce).
+      const T S = Pd_[i] + r;
+      const T K = Pd_[i] / S;
+      d_[i] += K * innovation;
+      Pd_[i] -= K * Pd_[i];
+      if (Pd_[i] < T(1e-9)) Pd_[i] = T(1e-9);
+      const T lim = noise_.dist_limit_mps2;
+      d_[i] = d_[i] > lim ? lim : (d_[i] < -lim ? -lim : d_[i]);
+    }
+    return EkfStatus::kOk;
+  }
+
+  /// The disturbance estimate d_W = F_ext / m [m/s^2, world] (3) and its variances (3).
+  const T* disturbance_accel() const { return d_; }
+  const T* disturbance_variance() const { return Pd_; }
+
   /// The controllers' 12-state: [x y z phi theta psi vx vy vz phid thetad psid]; Euler
   /// rates from the last gyro sample minus the bias estimate.
   void state12(T x[12]) const {
@@ -380,6 +443,8 @@ class Ekf {
   T s_[kN] = {};         // filter state, Index order
   T P_[kN][kN] = {};     // covariance
   T gyro_last_[3] = {};  // [rad/s] last gyro sample (for the Euler-rate output)
+  T d_[3] = {};          // [m/s^2, world] disturbance acceleration estimate
+  T Pd_[3] = {};         // [(m/s^2)^2] its variances (decoupled block, see the top)
 };
 
 }  // namespace nmpcm::app

@@ -229,6 +229,12 @@ class Nmpc {
   const Model& model() const { return model_; }
   // Active horizon N.
   int horizon() const { return N_; }
+  // Offset-free MPC: the estimated external acceleration [m/s^2, world] (disturbance force /
+  // mass) the prediction model adds to its velocity equations from the next linearisation on
+  // (QuadModel::set_disturbance_accel; held constant over the horizon). configure() clears it.
+  void set_disturbance_accel(const T accel_W_mps2[3]) {
+    model_.set_disturbance_accel(accel_W_mps2);
+  }
 
   // Initial guess: every node at x, every input at u (clipped). Clears the warm start.
   void reset_trajectory(const T x[dim(kNx)], const T u[dim(kNu)]) {

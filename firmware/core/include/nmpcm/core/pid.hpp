@@ -109,6 +109,14 @@ class CascadedPid {
   /// Current gains.
   const Gains& gains() const { return gains_; }
 
+  /// Offset-free feed-forward: the estimated external acceleration [m/s^2, world] (disturbance
+  /// force / mass) the loops cancel: subtracted from the commanded world acceleration (after
+  /// the position loop's clamp, before the tilt clamp) and from the altitude loop's. Kept by
+  /// reset(); zero by default.
+  void set_disturbance_accel(const T accel_W_mps2[3]) {
+    for (int i = 0; i < 3; ++i) disturbance_accel_W_[i] = accel_W_mps2[i];
+  }
+
   /// Clears every integrator.
   void reset() {
     int_z_ = T(0);
@@ -135,6 +143,8 @@ class CascadedPid {
     ay = clamp(ay, -g.max_accel_xy, g.max_accel_xy);
     integrate(&int_x_, ex, dt, sat_x && (ex * ax > T(0)), g.xy_int_limit);
     integrate(&int_y_, ey, dt, sat_y && (ey * ay > T(0)), g.xy_int_limit);
+    ax -= disturbance_accel_W_[0];
+    ay -= disturbance_accel_W_[1];
     // Small-angle inversion of m xdd = (s_psi s_phi + c_psi s_theta c_phi) U1 and
     // m ydd = (s_psi s_theta c_phi - c_psi s_phi) U1 with U1 ~ m g.
     const T cpsi = std::cos(x[kPsi]);
@@ -157,7 +167,7 @@ class CascadedPid {
 
     // Altitude -> thrust with hover feed-forward and tilt compensation.
     const T ez = z_ref_m - x[kZ];
-    const T az = g.kp_z * ez + g.ki_z * int_z_ - g.kd_z * x[kVz];
+    const T az = g.kp_z * ez + g.ki_z * int_z_ - g.kd_z * x[kVz] - disturbance_accel_W_[2];
     T tilt = std::cos(x[kPhi]) * std::cos(x[kTheta]);
     tilt = clamp(tilt, T(0.5), T(1));  // beyond 60 deg of tilt thrust cannot hold altitude
     const T u1_raw = g.mass_kg * (g.gravity_mps2 + az) / tilt;
@@ -221,6 +231,7 @@ class CascadedPid {
   Gains gains_;
   T int_z_{0}, int_x_{0}, int_y_{0};          // [m s]
   T int_phi_{0}, int_theta_{0}, int_psi_{0};  // [rad s]
+  T disturbance_accel_W_[3] = {};             // [m/s^2, world] set_disturbance_accel()
 };
 
 }  // namespace nmpcm::core

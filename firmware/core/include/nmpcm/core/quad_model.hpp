@@ -84,6 +84,15 @@ class QuadModel {
   // Hover thrust m g [N].
   T hover_thrust_N() const { return p_.mass_kg * p_.gravity_mps2; }
 
+  // Offset-free MPC: a constant external acceleration [m/s^2, world] added to the velocity
+  // equations (an estimated disturbance force / mass; zero by default). It is constant in x and
+  // u, so no Jacobian or sensitivity changes: only the dynamics' values read it
+  // (add_disturbance() in f, f_sens, f_sens_structured, f_sens_compact and accel_of).
+  void set_disturbance_accel(const T accel_W_mps2[3]) {
+    for (int i = 0; i < 3; ++i) disturbance_accel_W_[i] = accel_W_mps2[i];
+  }
+  const T* disturbance_accel() const { return disturbance_accel_W_; }
+
   // Hard input bounds lo <= u <= hi.
   void input_bounds(T lo[kNu], T hi[kNu]) const {
     lo[kU1] = p_.u1_min_N;
@@ -103,6 +112,7 @@ class QuadModel {
     xdot[kVx] = (t.sps * t.sph + t.cps * t.sth * t.cph) * a;
     xdot[kVy] = (t.sps * t.sth * t.cph - t.cps * t.sph) * a;
     xdot[kVz] = t.cth * t.cph * a - p_.gravity_mps2;
+    add_disturbance(xdot + kVx);
     rot_accel(x, u, xdot);
   }
 
@@ -142,6 +152,7 @@ class QuadModel {
     xdot[kVx] = (t.sps * t.sph + t.cps * t.sth * t.cph) * a;
     xdot[kVy] = (t.sps * t.sth * t.cph - t.cps * t.sph) * a;
     xdot[kVz] = t.cth * t.cph * a - p_.gravity_mps2;
+    add_disturbance(xdot + kVx);
     rot_accel(x, u, xdot);
 
     for (int i = 0; i < 6 * kNw; ++i) dS[i] = S[6 * kNw + i];
@@ -185,6 +196,7 @@ class QuadModel {
     xdot[kVx] = (t.sps * t.sph + t.cps * t.sth * t.cph) * a;
     xdot[kVy] = (t.sps * t.sth * t.cph - t.cps * t.sph) * a;
     xdot[kVz] = t.cth * t.cph * a - p_.gravity_mps2;
+    add_disturbance(xdot + kVx);
     rot_accel(x, u, xdot);
 
     for (int i = 0; i < 6 * kNw; ++i) dS[i] = S[6 * kNw + i];
@@ -243,6 +255,7 @@ class QuadModel {
     xdot[kVx] = (t.sps * t.sph + t.cps * t.sth * t.cph) * a;
     xdot[kVy] = (t.sps * t.sth * t.cph - t.cps * t.sph) * a;
     xdot[kVz] = t.cth * t.cph * a - p_.gravity_mps2;
+    add_disturbance(xdot + kVx);
     rot_accel(x, u, xdot);
 
     for (int i = 0; i < 6 * nc; ++i) dS[i] = S[6 * nc + i];
@@ -453,12 +466,20 @@ class QuadModel {
     a[0] = (t.sps * t.sph + t.cps * t.sth * t.cph) * ua;
     a[1] = (t.sps * t.sth * t.cph - t.cps * t.sph) * ua;
     a[2] = t.cth * t.cph * ua - p_.gravity_mps2;
+    add_disturbance(a);
     const T p = x[kPhiDot];
     const T q = x[kThetaDot];
     const T r = x[kPsiDot];
     a[3] = a_phi_ * q * r + u[kU2] * inv_ixx_;
     a[4] = a_theta_ * r * p + u[kU3] * inv_iyy_;
     a[5] = a_psi_ * p * q + u[kU4] * inv_izz_;
+  }
+
+  // The disturbance term of the velocity equations (set_disturbance_accel()).
+  void add_disturbance(T accel_W[3]) const {
+    accel_W[0] += disturbance_accel_W_[0];
+    accel_W[1] += disturbance_accel_W_[1];
+    accel_W[2] += disturbance_accel_W_[2];
   }
 
   void rot_accel(const T x[kNx], const T u[kNu], T xdot[kNx]) const {
@@ -506,6 +527,7 @@ class QuadModel {
   Params p_{};
   T inv_m_{}, inv_ixx_{}, inv_iyy_{}, inv_izz_{};
   T a_phi_{}, a_theta_{}, a_psi_{};  // (Iyy - Izz)/Ixx etc.
+  T disturbance_accel_W_[3] = {};    // [m/s^2, world] set_disturbance_accel()
 };
 
 }  // namespace nmpcm::core

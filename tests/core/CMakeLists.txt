@@ -11,14 +11,14 @@ nmpcm_add_test(test_core_kernels LABEL unit
   SOURCES test_kernels.cpp
   LIBS nmpcm::core)
 nmpcm_add_test(test_core_model LABEL unit
-  SOURCES test_model.cpp test_disturbance.cpp
-  LIBS nmpcm::core)
+  SOURCES test_model.cpp test_disturbance.cpp test_riccati.cpp
+  LIBS nmpcm::core Eigen3::Eigen)
 # The NMPC's tests in one file per group (the typed fixture NmpcTest is shared through
 # nmpc_test_util.hpp); nmpcm_add_test() compiles them as one unity unit (each file alone
 # would instantiate Nmpc<T, 10, 5> again: twice the CPU of one unit).
 nmpcm_add_test(test_core_nmpc LABEL unit
   SOURCES test_nmpc_rti.cpp test_nmpc_closed_loop.cpp test_nmpc_cost.cpp test_nmpc_reduced.cpp
-    test_nmpc_sqp.cpp test_reduced_rows.cpp
+    test_nmpc_sqp.cpp test_reduced_rows.cpp test_nmpc_recovery.cpp
   LIBS nmpcm::core)
 
 # Golden closed-loop trajectories (every tick's u bit for bit, tests/core/golden/);

@@ -311,6 +311,9 @@ void App::reconfigure_controllers() {
   Nmpc::Settings s = Nmpc::default_settings(layout);
   s.horizon = config_.horizon;
   s.ts_s = config_.ts_s;
+  if (layout == core::CostLayout::kFullState) {
+    s.ts_s = config_.ts_s * static_cast<float>(core::kFullStateIntervalPeriods);  // 1 s horizon
+  }
   s.model.mass_kg = config_.mass_kg;
   if (config_.weights_valid) {
     Nmpc::default_weights(layout, s.W, s.WN);  // WN stays the layout's

@@ -77,7 +77,7 @@ std::unique_ptr<HostController> make_ipopt_controller(const sim::Scenario& scena
   using Nmpc = core::Nmpc<double, 40, kIntegratorSteps>;
   Nmpc::Settings s = Nmpc::default_settings(core::CostLayout::kFullState);
   s.horizon = horizon > 0 ? horizon : kFirmwareDefaultHorizon;
-  s.ts_s = scenario.control_period_s;
+  s.ts_s = scenario.control_period_s * core::kFullStateIntervalPeriods;  // as the firmware's
   ipopt::IpoptNmpcSettings is = ipopt::IpoptNmpcSettings::from_nmpc(s, kIntegratorSteps);
   is.tol = 1e-8;
   try {

@@ -27,13 +27,17 @@ struct Flight {
   int failsafe_ticks = 0;
   int fallback_ticks = 0;
   int nonfinite = 0;
+  int saturated_ticks = 0;    // commands flagged kFlagSaturated
+  double max_err_late_m = 0;  // largest |p - ref| over the second half of the flight
 };
 
 // Sensors of the plant state x under input u (specific force, body rates, flow, range).
-protocol::SensorFrame raw_sensors(const double x[12], const double u[4], const Plant& plant) {
+// dist_W (3, optional): the external acceleration [m/s^2, world] the plant is pushed by.
+protocol::SensorFrame raw_sensors(const double x[12], const double u[4], const Plant& plant,
+                                  const double* dist_W = nullptr) {
   protocol::SensorFrame f{};
   const double phi = x[core::kPhi], th = x[core::kTheta], psi = x[core::kPsi];
-  // Thrust along body z is the only specific force of this model.
+  // Thrust along body z (and the external force, below) is the specific force of this model.
   f.accel_B_mps2[2] = static_cast<float>(u[core::kU1] / plant.params().mass_kg);
   const double pd = x[core::kPhiDot], td = x[core::kThetaDot], sd = x[core::kPsiDot];
   f.gyro_B_radps[0] = static_cast<float>(pd - std::sin(th) * sd);
@@ -44,6 +48,12 @@ protocol::SensorFrame raw_sensors(const double x[12], const double u[4], const P
   const double R[3][3] = {{cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf},
                           {sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf},
                           {-st, ct * sf, ct * cf}};
+  if (dist_W != nullptr) {  // R^T d
+    for (int i = 0; i < 3; ++i) {
+      f.accel_B_mps2[i] +=
+          static_cast<float>(R[0][i] * dist_W[0] + R[1][i] * dist_W[1] + R[2][i] * dist_W[2]);
+    }
+  }
   const double range = x[core::kZ] / (cf * ct);
   for (int i = 0; i < 2; ++i) {
     const double v_B = R[0][i] * x[core::kVx] + R[1][i] * x[core::kVy] + R[2][i] * x[core::kVz];
@@ -57,7 +67,8 @@ protocol::SensorFrame raw_sensors(const double x[12], const double u[4], const P
 // Flies `seconds` from x0 towards ref with the given controller and estimator.
 // The tick period is the configured ts_s (the RTI shifts by one interval per tick).
 Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], const float ref[3],
-           double seconds, float ts_s = app::kDefaultTsS, int horizon = 0) {
+           double seconds, float ts_s = app::kDefaultTsS, int horizon = 0,
+           const double* dist_W = nullptr) {
   const uint64_t kTickUs = static_cast<uint64_t>(std::lround(ts_s * 1e6));
   McuLink link(boards::host::CycleSource::kVirtual);
   protocol::Config c = arm_config(kind);
@@ -67,6 +78,7 @@ Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], co
   c.sensor_timeout_ms = static_cast<uint16_t>(std::lround(ts_s * 1e3 * 2.5));
   link.send(c);
   Plant plant;
+  if (dist_W != nullptr) plant.set_disturbance_accel(dist_W);
   const core::Mixer<double> mixer;
   Flight out;
   for (int i = 0; i < 12; ++i) out.x[i] = x0[i];
@@ -75,7 +87,7 @@ Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], co
   for (int k = 0; k < ticks; ++k) {
     const uint64_t t = kTickUs * static_cast<uint64_t>(k);
     link.mcu.set_time_us(t);
-    protocol::SensorFrame f = raw_sensors(out.x, u, plant);
+    protocol::SensorFrame f = raw_sensors(out.x, u, plant, dist_W);
     f.sensor_seq = static_cast<uint32_t>(k);
     f.sim_time_us = t;
     f.valid |= protocol::kValidTruth;
@@ -90,6 +102,7 @@ Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], co
     EXPECT_EQ(m.sensor_seq, f.sensor_seq);
     if ((m.flags & protocol::kFlagFailsafe) != 0) ++out.failsafe_ticks;
     if ((m.flags & protocol::kFlagFallback) != 0) ++out.fallback_ticks;
+    if ((m.flags & protocol::kFlagSaturated) != 0) ++out.saturated_ticks;
 
     double w[4];
     for (int i = 0; i < 4; ++i) {
@@ -105,6 +118,11 @@ Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], co
       if (out.x[core::kVz] < 0.0) out.x[core::kVz] = 0.0;
     }
     out.min_z = std::min(out.min_z, out.x[core::kZ]);
+    if (2 * k >= ticks) {
+      double e2 = 0.0;
+      for (int i = 0; i < 3; ++i) e2 += (out.x[i] - ref[i]) * (out.x[i] - ref[i]);
+      out.max_err_late_m = std::max(out.max_err_late_m, std::sqrt(e2));
+    }
     out.max_tilt = std::max(out.max_tilt,
                             std::max(std::fabs(out.x[core::kPhi]), std::fabs(out.x[core::kTheta])));
   }
@@ -139,6 +157,51 @@ TEST_P(ClosedLoopStep, PaperStepWithGroundTruthReachesTheSetpoint) {
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(f.x[i], ref[i], 0.15) << "axis " << i;
   for (int i = 6; i < 12; ++i) EXPECT_NEAR(f.x[i], 0.0, 0.05) << "rate " << i;
   EXPECT_LT(f.max_tilt, 0.6);  // the soft bound is 0.5 rad
+}
+
+class ClosedLoopWind : public ::testing::TestWithParam<ControllerKind> {};
+
+TEST_P(ClosedLoopWind, OneNewtonWindLeavesTwoCentimetresOnTruthTenOnTheEkf) {
+  // 1 N along (+x, +y) / sqrt(2) on the 2.11 kg plant: without the disturbance estimate the
+  // PID (no horizontal integrator) sat 1.5 m off. Hover at (0, 0, 1) m for 20 s; the error
+  // over the last 10 s: <= 2 cm on the truth estimator (the figure); on the EKF,
+  // whose disturbance states read the accelerometer's excess over the thrust and whose x/y
+  // only integrate velocity, <= 10 cm (pid and nmpc-pid: 5.8 and 5.6 cm, nmpc-full 0.1 cm).
+  const double d = 1.0 / 2.11 / std::sqrt(2.0);
+  const double dist[3] = {d, d, 0.0};
+  const double x0[12] = {0.0, 0.0, 1.0};
+  const float ref[3] = {0.0f, 0.0f, 1.0f};
+  for (const protocol::Estimator est : {protocol::Estimator::kTruth, protocol::Estimator::kEkf}) {
+    const Flight f = fly(GetParam(), est, x0, ref, 20.0, app::kDefaultTsS, 0, dist);
+    std::printf("%s %s: error over 10-20 s <= %.4f m, saturated ticks %d\n",
+                kind_name({GetParam(), 0}).c_str(),
+                est == protocol::Estimator::kEkf ? "EKF" : "truth", f.max_err_late_m,
+                f.saturated_ticks);
+    EXPECT_EQ(f.failsafe_ticks, 0);
+    EXPECT_EQ(f.nonfinite, 0);
+    EXPECT_LE(f.max_err_late_m, est == protocol::Estimator::kEkf ? 0.10 : 0.02);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Controllers, ClosedLoopWind,
+                         ::testing::Values(ControllerKind::kPid, ControllerKind::kNmpcPid,
+                                           ControllerKind::kNmpcFull),
+                         kind_name);
+
+TEST(ClosedLoopSaturation, FlaggedAtTheBoundsNotInAHover) {
+  // The paper step drives U1 and the torques to their bounds (and the PID's tilt to its clamp):
+  // those commands carry kFlagSaturated; holding a hover never does.
+  const double x0[12] = {0.0, 0.0, 0.15};
+  const float step[3] = {5.0f, 5.0f, 5.0f};
+  const double h0[12] = {0.0, 0.0, 1.0};
+  const float hover[3] = {0.0f, 0.0f, 1.0f};
+  for (const ControllerKind k :
+       {ControllerKind::kPid, ControllerKind::kNmpcPid, ControllerKind::kNmpcFull}) {
+    EXPECT_GT(fly(k, protocol::Estimator::kTruth, x0, step, 6.0).saturated_ticks, 5)
+        << kind_name({k, 0});
+    EXPECT_EQ(fly(k, protocol::Estimator::kTruth, h0, hover, 3.0).saturated_ticks, 0)
+        << kind_name({k, 0});
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Controllers, ClosedLoopStep,

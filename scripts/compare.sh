@@ -40,5 +40,30 @@ Many runs over gusts, model mismatch, sensor noise and link faults, each judged 
 [EKF sensor noise and delays](campaigns/ekf-sensors/campaign.md),
 [model mismatch](campaigns/model-mismatch/campaign.md), [gust envelope](campaigns/gust-envelope/campaign.md);
 what they found: docs/campaigns.md, "Results of the shipped campaigns".
+
+## Wind and gusts: the disturbance estimate
+
+Written by `scripts/disturbances.sh` (called here): the scenarios `wind-hold` (1 N constant wind
+along (+x, +y) / sqrt(2), error over 10-20 s) and `gust-in-wind` (1 N wind along +x, a 6 N gust
+along +y for 1 s at 8 s; error from 8 s on), lockstep on the emulated MCU, delay zero, with the
+truth estimator (its disturbance observer) and with the EKF (its disturbance states; the same
+scenario with `"estimator": "ekf"`). Every controller cancels the estimate (docs/controller.md,
+"Disturbance estimate"); before it, the 1 N wind left 1.5 m (pid, nmpc-pid) and 0.6 m
+(nmpc-full), and the gust made nmpc-full diverge. "back within 5 cm": the last time after the
+gust's end the error was above 5 cm, less the gust's end (11.00 = not back by the run's end).
+Saturated: commands with `kFlagSaturated` (a rotor clipped, an input or the PID's tilt at its
+bound). The EKF's x/y integrate the flow's velocity (not observable), so its runs drift by
+about 10 cm even without wind.
+
+MD
+"$(dirname "${BASH_SOURCE[0]}")/disturbances.sh" >>docs/results.md
+cat >>docs/results.md <<'MD'
+
+Goals of the issue (lockstep, truth estimator): 1 N wind <= 2 cm for every controller: met
+(pid 1.9 cm, nmpc-pid 1.7 cm, nmpc-full 0.01 cm). 6 N gust in wind: never divergent: met;
+largest deviation <= 1 m and back within 5 cm within 3 s of the gust's end: **not met** (pid and
+nmpc-pid 1.4 m and 4.1-4.2 s, nmpc-full 2.5 m and 6.3 s): the 0.1 N m torque bound turns the
+0.29 rad of tilt the gust needs into about 1 s of rotation (1.3 rad/s^2 at most) each way, at the gust's start and
+again at its end.
 MD
 echo "[compare] docs/results.md, docs/results-position.png"

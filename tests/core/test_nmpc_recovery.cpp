@@ -3,8 +3,8 @@
 // disturbance observer and offset-free references) recovers from a 0.4 rad tilt, 3 m off and
 // 2 m/s the wrong way, alone and combined, on the nominal plant and on +-15 % mass and inertia
 // (the core's model as the plant). The same controller with the 0.2 s horizon (shooting
-// interval = control period), with its diagonal or with the DARE's terminal weight, does not:
-// the measurement behind the horizon choice (docs/controller.md, "Horizon and terminal cost").
+// interval = control period) does not: the measurement behind the horizon choice
+// (docs/controller.md, "Horizon and terminal cost").
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -25,14 +25,12 @@ struct RecoveryResult {
 
 // duration_s of closed loop toward (0, 0, 2) from x0 on a plant with scaled mass / inertia.
 RecoveryResult recover(const double x0[12], double mass_scale, double inertia_scale,
-                       int interval_periods, bool riccati, double duration_s = 10.0) {
+                       int interval_periods, double duration_s = 10.0) {
   constexpr double kPeriod = 0.02;
   Nmpc10<float> nmpc;
   auto s = Nmpc10<float>::default_settings(CostLayout::kFullState);
   s.ts_s = float(kPeriod * interval_periods);
-  s.riccati_terminal = riccati;
   EXPECT_TRUE(nmpc.configure(s));
-  EXPECT_EQ(nmpc.dense_terminal(), riccati);
   QuadModel<double> plant;
   auto p = plant.params();
   p.mass_kg *= mass_scale;
@@ -93,8 +91,7 @@ TEST(NmpcRecovery, OneSecondHorizonRecoversFromFarStatesNominalAndPlusMinus15Per
   const double scales[3][2] = {{1.0, 1.0}, {0.85, 0.85}, {1.15, 1.15}};
   for (const auto& sc : scales) {
     for (int i = 0; i < 4; ++i) {
-      const RecoveryResult r =
-          recover(starts[i], sc[0], sc[1], kFullStateIntervalPeriods, false, 20.0);
+      const RecoveryResult r = recover(starts[i], sc[0], sc[1], kFullStateIntervalPeriods, 20.0);
       EXPECT_EQ(r.failures, 0) << "start " << i << " mass x" << sc[0];
       EXPECT_LT(r.final_err_m, 0.05) << "start " << i << " mass x" << sc[0];
       EXPECT_LT(r.max_tilt_rad, 0.05) << "start " << i << " mass x" << sc[0];
@@ -102,10 +99,9 @@ TEST(NmpcRecovery, OneSecondHorizonRecoversFromFarStatesNominalAndPlusMinus15Per
   }
 }
 
-TEST(NmpcRecovery, ShortHorizonDivergesFromTheCombinedStateWithEitherTerminalWeight) {
+TEST(NmpcRecovery, ShortHorizonDivergesFromTheCombinedState) {
   // The 0.2 s horizon (shooting interval = control period) of the same OCP.
-  EXPECT_GT(recover(kCombined, 1.0, 1.0, 1, false).final_err_m, 1.0);
-  EXPECT_GT(recover(kCombined, 1.0, 1.0, 1, true).final_err_m, 1.0);
+  EXPECT_GT(recover(kCombined, 1.0, 1.0, 1).final_err_m, 1.0);
 }
 
 }  // namespace

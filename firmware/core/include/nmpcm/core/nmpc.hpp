@@ -33,7 +33,6 @@
 #include "nmpcm/core/kernels/pack.hpp"
 #include "nmpcm/core/qp.hpp"
 #include "nmpcm/core/quad_model.hpp"
-#include "nmpcm/core/riccati.hpp"
 
 namespace nmpcm::core {
 
@@ -99,10 +98,6 @@ class Nmpc {
     SoftBound soft[dim(kMaxSoft)];
     T slack_l1;  // exact-penalty weight per unit of violation
     T slack_l2;  // small quadratic slack weight (keeps the QP Hessian definite)
-    // Full-state layout: x_N's weight is the LQR value function at hover, P of the DARE of
-    // the interval's linearisation with Q, R = the stage weights (riccati.hpp), dense; WN is
-    // then unused. configure() refuses the settings if the DARE does not converge.
-    bool riccati_terminal;
   };
 
   // Stage / terminal output counts of a layout.
@@ -137,7 +132,6 @@ class Nmpc {
     s.soft[3] = SoftBound{kPsi, -kNoBound, kNoBound};
     s.slack_l1 = T(1000);
     s.slack_l2 = T(10);
-    s.riccati_terminal = false;
     return s;
   }
 
@@ -186,11 +180,6 @@ class Nmpc {
     for (int i = 0; i < n_yN; ++i)
       if (!(c.WN[i] >= T(0)) || !std::isfinite(c.WN[i])) return false;
 
-    // The DARE's terminal weight (before anything changes); a weight set it cannot take
-    // (a zero weight: not detectable) falls back to the diagonal WN.
-    T P2[dim(kNx * kNx)];
-    const bool dense = c.riccati_terminal && c.layout == CostLayout::kFullState &&
-                       riccati_terminal_weight(m, c, P2);
     settings_ = c;
     model_ = m;
     N_ = c.horizon;
@@ -208,11 +197,6 @@ class Nmpc {
         Rh_[ysel_[j] - kNx] += T(2) * c.W[j];
     }
     for (int j = 0; j < nyN_; ++j) QhN_[yNsel_[j]] += T(2) * c.WN[j];
-    dense_terminal_ = dense;
-    for (int i = 0; i < kNx * kNx; ++i) PhN_[i] = dense ? P2[i] : T(0);
-    if (dense) {
-      for (int i = 0; i < kNx; ++i) QhN_[i] = PhN_[i * kNx + i];
-    }
     model_.input_bounds(ulo_, uhi_);
     select_relevant_states(c);
 
@@ -244,12 +228,6 @@ class Nmpc {
     set_reference_constant(y, yN);
     return true;
   }
-
-  // The terminal weight (kNx x kNx, row-major) of the riccati_terminal setting: 2 P (the
-  // Gauss-Newton Hessian block), all zeros otherwise.
-  const T* terminal_hessian() const { return PhN_; }
-  // Whether the terminal weight is the dense DARE solution (riccati_terminal).
-  bool dense_terminal() const { return dense_terminal_; }
 
   // The active settings (weights resolved).
   const Settings& settings() const { return settings_; }
@@ -412,22 +390,6 @@ class Nmpc {
 
   static constexpr T eps() { return std::numeric_limits<T>::epsilon(); }
 
-  // The riccati_terminal weight for model m and settings c (W resolved): P2 = 2 P (kNx x kNx).
-  // False if the DARE failed.
-  static bool riccati_terminal_weight(const Model& m, const Settings& c, T P2[dim(kNx * kNx)]) {
-    T A[dim(kNx * kNx)], B[dim(kNx * kNu)];
-    hover_linearization<Model, kIntegratorSteps>(m, c.ts_s, A, B);
-    if (solve_dare<T, kNx, kNu>(A, B, c.W, c.W + kNx, P2) != DareStatus::kConverged) return false;
-    for (int i = 0; i < kNx * kNx; ++i) P2[i] *= T(2);
-    return true;
-  }
-  // The terminal gradient's and adjoint's product 2 P v on the relevant states (dense case).
-  T terminal_row(int i, const T* v, const int* rel, int nr) const {
-    T acc = T(0);
-    for (int j = 0; j < nr; ++j) acc += PhN_[rel[i] * kNx + rel[j]] * v[rel[j]];
-    return acc;
-  }
-
   static constexpr T kQpInfinity = T(1e20);
 
   // Configuration.
@@ -438,11 +400,9 @@ class Nmpc {
   int nyN_ = 0;
   int ysel_[dim(kMaxNy)] = {};  // output j of a stage: state index, or kNx + input index
   int yNsel_[dim(kMaxNyN)] = {};
-  T Qh_[dim(kNx)] = {};         // 2 * stage state weights (diagonal)
-  T Rh_[dim(kNu)] = {};         // 2 * stage input weights
-  T QhN_[dim(kNx)] = {};        // 2 * terminal weights
-  T PhN_[dim(kNx * kNx)] = {};  // 2 P, the dense terminal weight (riccati_terminal)
-  bool dense_terminal_ = false;
+  T Qh_[dim(kNx)] = {};   // 2 * stage state weights (diagonal)
+  T Rh_[dim(kNu)] = {};   // 2 * stage input weights
+  T QhN_[dim(kNx)] = {};  // 2 * terminal weights
   T ulo_[dim(kNu)] = {};
   T uhi_[dim(kNu)] = {};
   int ns_ = 0;     // slacks

@@ -1,10 +1,10 @@
-// The LQR value function at hover: the terminal cost that makes the full-state NMPC stable by
-// construction (docs/controller.md, "Terminal cost"). With x_N's cost x' P x, P the solution
-// of the discrete algebraic Riccati equation (DARE) of the interval's linearisation at hover,
-//   P = Q + A' P A - A' P B (R + B' P B)^-1 B' P A,
-// the OCP's cost-to-go beyond the horizon is the infinite-horizon LQR's (exact near hover,
-// where no bound is active), so the RTI's plan is the LQR's there and its closed loop is
-// stable for any horizon.
+// The LQR value function at hover, the textbook terminal cost of a stabilising MPC: P of the
+// discrete algebraic Riccati equation (DARE) of one interval's linearisation at hover,
+//   P = Q + A' P A - A' P B (R + B' P B)^-1 B' P A.
+// docs/controller.md ("Horizon and terminal cost") has what it gave as the full-state NMPC's
+// terminal weight: near hover it makes the plan the infinite-horizon LQR's, but with the torque
+// bound a 0.2 s plan cannot reach that region from far states, and it diverged there as the
+// diagonal weight did; the 1 s horizon is what the firmware flies.
 //
 // solve_dare(): the structure-preserving doubling algorithm (SDA; Chu, Fan, Lin 2005)
 //   A_0 = A, G_0 = B R^-1 B', H_0 = Q;  W = I + G_k H_k
@@ -12,8 +12,7 @@
 // H_k -> P quadratically (each step doubles the horizon it sums: 2^k intervals), about 20
 // steps where the plain Riccati recursion takes thousands on this model (its slowest closed-loop
 // mode is seconds long against a 20 ms interval). Q and R diagonal (the OCP's weights), Q > 0
-// and R > 0. No heap, any scalar type; the work (n = 12) is a few hundred thousand
-// multiply-adds, once per configure().
+// and R > 0. No heap, any scalar type; a few hundred thousand multiply-adds for n = 12.
 #pragma once
 
 #include <cmath>

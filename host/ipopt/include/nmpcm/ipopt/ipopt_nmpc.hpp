@@ -18,8 +18,6 @@
 // Host only: heap, exceptions (std::invalid_argument from the constructor on bad settings).
 #pragma once
 
-#include <stdexcept>
-
 #include <memory>
 
 #include "nmpcm/core/nmpc.hpp"
@@ -60,11 +58,6 @@ struct IpoptNmpcSettings {
   // and kIntegratorSteps = integrator_steps.
   template <class NmpcSettings>
   static IpoptNmpcSettings from_nmpc(const NmpcSettings& s, int integrator_steps) {
-    // The dense DARE terminal weight (riccati_terminal) is not posed here: refuse it rather
-    // than solve another OCP.
-    if (s.riccati_terminal) {
-      throw std::invalid_argument("IpoptNmpcSettings: riccati_terminal is not supported");
-    }
     IpoptNmpcSettings o;
     o.horizon = s.horizon;
     o.ts_s = static_cast<double>(s.ts_s);

@@ -203,10 +203,6 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::condense_backward(T* H) {
   T LA[dim(kNx * kNx)];
   for (int i = 0; i < nr * nr; ++i) L[i] = T(0);
   for (int i = 0; i < nr; ++i) L[i * nr + i] = QhN_[rel_[i]];
-  if (dense_terminal_) {  // the DARE's terminal weight (riccati_terminal)
-    for (int i = 0; i < nr; ++i)
-      for (int j = 0; j < nr; ++j) L[i * nr + j] = PhN_[rel_[i] * kNx + rel_[j]];
-  }
   for (int i = N_ - 1; i >= 0; --i) {
     T* ltb = LtB_ + i * kNu * kNx;
     T* hdiag = H + i * kNu * kMaxVars + i * kNu;

@@ -68,9 +68,6 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::input_gradient(const int* rel) {
     T gx[dim(kNx)];
     terminal_gradient(gx);
     for (int i = 0; i < nr; ++i) lam[i] = QhN_[rel[i]] * e_[N_ * kNx + rel[i]] + gx[rel[i]];
-    if (dense_terminal_) {
-      for (int i = 0; i < nr; ++i) lam[i] = terminal_row(i, e_ + N_ * kNx, rel, nr) + gx[rel[i]];
-    }
   }
   for (int n = N_ - 1; n >= 0; --n) {
     const T* AB = AB_ + n * kNx * kNw;
@@ -170,16 +167,6 @@ template <typename T, int kMaxHorizon, int kIntegratorSteps, class Model>
 inline void Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::terminal_gradient(T gx[dim(kNx)]) const {
   for (int i = 0; i < kNx; ++i) gx[i] = T(0);
   const T* x = xs_ + N_ * kNx;
-  if (dense_terminal_) {  // 2 P (x - yN); the full-state layout's hN is x
-    T d[dim(kNx)];
-    for (int i = 0; i < kNx; ++i) d[i] = x[i] - yN_[i];
-    for (int i = 0; i < kNx; ++i) {
-      T acc = T(0);
-      for (int j = 0; j < kNx; ++j) acc += PhN_[i * kNx + j] * d[j];
-      gx[i] = acc;
-    }
-    return;
-  }
   for (int j = 0; j < nyN_; ++j) {
     const int s = yNsel_[j];
     gx[s] += T(2) * settings_.WN[j] * (x[s] - yN_[j]);

@@ -126,10 +126,6 @@ inline T Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::multiplier_bound() const
   T m = T(0);
   for (int i = 0; i < kNx; ++i) {
     lam[i] = QhN_[i] * dx_[N_ * kNx + i] + gx[i];
-    if (dense_terminal_) {
-      lam[i] = gx[i];
-      for (int j = 0; j < kNx; ++j) lam[i] += PhN_[i * kNx + j] * dx_[N_ * kNx + j];
-    }
     m = std::fabs(lam[i]) > m ? std::fabs(lam[i]) : m;
   }
   for (int k = N_ - 1; k >= 1; --k) {
@@ -180,15 +176,9 @@ inline T Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::objective_of(const T* xs
       J += settings_.W[j] * d * d;
     }
   }
-  if (dense_terminal_) {  // (x - yN)' P (x - yN), PhN_ = 2 P
-    for (int i = 0; i < kNx; ++i)
-      for (int j = 0; j < kNx; ++j)
-        J += T(0.5) * (xs[N_ * kNx + i] - yN_[i]) * PhN_[i * kNx + j] * (xs[N_ * kNx + j] - yN_[j]);
-  } else {
-    for (int j = 0; j < nyN_; ++j) {
-      const T d = xs[N_ * kNx + yNsel_[j]] - yN_[j];
-      J += settings_.WN[j] * d * d;
-    }
+  for (int j = 0; j < nyN_; ++j) {
+    const T d = xs[N_ * kNx + yNsel_[j]] - yN_[j];
+    J += settings_.WN[j] * d * d;
   }
   for (int j = 0; j < ns_; ++j)
     J += settings_.slack_l1 * sl[j] + settings_.slack_l2 * sl[j] * sl[j];

@@ -45,6 +45,12 @@ enum class CostLayout : uint8_t {
   kPaper,      // y = [z phi theta psi U1 U2 U3 U4], yN = [z phi theta psi] (NMPC-PID)
   kFullState,  // y = [x(12) u(4)], yN = [x(12)]
 };
+// The full-state layout's shooting interval in control periods: N = 10 intervals of 5 x 20 ms
+// plan 1 s ahead, which is what makes it recover from states far from its references (a 0.2 s
+// horizon diverges there, with the diagonal or the DARE's terminal weight: docs/controller.md,
+// "Horizon and terminal cost"). The App and the host's IPOPT baseline set ts_s from it.
+inline constexpr int kFullStateIntervalPeriods = 5;
+
 template <typename T, int kMaxHorizon, int kIntegratorSteps, class Model = QuadModel<T>>
 class Nmpc {
  public:
@@ -229,6 +235,12 @@ class Nmpc {
   const Model& model() const { return model_; }
   // Active horizon N.
   int horizon() const { return N_; }
+  // Offset-free MPC: the estimated external acceleration [m/s^2, world] (disturbance force /
+  // mass) the prediction model adds to its velocity equations from the next linearisation on
+  // (QuadModel::set_disturbance_accel; held constant over the horizon). configure() clears it.
+  void set_disturbance_accel(const T accel_W_mps2[3]) {
+    model_.set_disturbance_accel(accel_W_mps2);
+  }
 
   // Initial guess: every node at x, every input at u (clipped). Clears the warm start.
   void reset_trajectory(const T x[dim(kNx)], const T u[dim(kNu)]) {

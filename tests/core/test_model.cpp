@@ -284,10 +284,39 @@ TYPED_TEST(ModelTest, ReducedSensitivityRowsEqualFullRows) {
       int j = -1;
       for (int k = 0; k < M::kRedCols; ++k)
         if (M::kRedCol[k] == c) j = k;
-      if (j >= 0 && M::red_input_row(j) >= 0)
-        dAr[M::red_input_row(j)] += m.red_input(jac, M::red_input_row(j));
+      for (int r = 0; r < M::kRedQ; ++r)
+        if (j >= 0 && M::red_input_in(r, j)) dAr[r] += m.red_input(jac, r);
       for (int i = 0; i < M::kRedQ; ++i)
         EXPECT_EQ(dAr[i], dA[(M::kRedQRow[i]) * nc + c]) << i << "," << c;
+    }
+  }
+}
+
+// The all-rows set (the full-state layout's): every row of AB column by column, bit for bit the
+// 12-row second-order integrate_sens(), at random points, for 1 and 5 steps.
+TYPED_TEST(ModelTest, ColumnWiseSensitivitiesOnAllRowsEqualIntegrateSens) {
+  using T = TypeParam;
+  using M = QuadModel<T>;
+  static_assert(HasAllRowsSens<M>::value, "the quadrotor has the all-rows hook");
+  const M m;
+  Rng rng(33);
+  for (int trial = 0; trial < 6; ++trial) {
+    T x[kNx], u[kNu];
+    random_point(&rng, x, u);
+    T xn1[kNx], xn2[kNx], xn3[kNx], xn4[kNx];
+    T AB1[kNx * kNw], AB2[kNx * kNw], AB3[kNx * kNw], AB4[kNx * kNw];
+    for (int i = 0; i < kNx * kNw; ++i) AB2[i] = AB4[i] = T(1234.5);
+    Rk4<M, 5>::integrate_sens(m, x, u, T(0.02), xn1, AB1);
+    Rk4<M, 5>::integrate_sens_columns(m, x, u, T(0.02), xn2, AB2);
+    Rk4<M, 1>::integrate_sens(m, x, u, T(0.05), xn3, AB3);
+    Rk4<M, 1>::integrate_sens_columns(m, x, u, T(0.05), xn4, AB4);
+    for (int i = 0; i < kNx; ++i) {
+      EXPECT_EQ(xn1[i], xn2[i]) << i;
+      EXPECT_EQ(xn3[i], xn4[i]) << i;
+    }
+    for (int i = 0; i < kNx * kNw; ++i) {
+      EXPECT_EQ(AB1[i], AB2[i]) << "S = 5, row " << i / kNw << ", column " << i % kNw;
+      EXPECT_EQ(AB3[i], AB4[i]) << "S = 1, row " << i / kNw << ", column " << i % kNw;
     }
   }
 }

@@ -75,5 +75,51 @@ TYPED_TEST(NmpcTest, ReducedSensitivitiesGiveTheSameRti) {
     }
   }
 }
+// The quadrotor without the all-rows hook: the full-state layout then integrates the
+// sensitivities with the 12-row integrate_sens() and condenses with the general twins.
+template <typename T>
+struct QuadWithoutAllRows : QuadModel<T> {
+  void all_rows() const = delete;
+};
+
+// In the full-state layout prepare() forms the sensitivities column by column and condenses
+// and propagates over the all-rows patterns; the inputs, QP iterations and the whole
+// trajectory are bit for bit those of the general path (the same sums; where the fast path
+// adds a structurally nonzero entry that is zero at run time it adds an exact zero), over the
+// paper step's transient.
+TYPED_TEST(NmpcTest, AllRowsFastPathsGiveTheSameFullStateRti) {
+  using T = TypeParam;
+  using General = Nmpc<T, 10, 5, QuadWithoutAllRows<T>>;
+  static_assert(!HasAllRowsSens<QuadWithoutAllRows<T>>::value, "hook hidden");
+  static Nmpc10<T> a;
+  static General b;
+  ASSERT_TRUE(a.configure(Nmpc10<T>::default_settings(CostLayout::kFullState)));
+  ASSERT_TRUE(b.configure(General::default_settings(CostLayout::kFullState)));
+  using Plant = Rk4<QuadModel<double>, 5>;
+  const QuadModel<double> plant;
+  double x[12] = {};
+  x[kZ] = 0.15;
+  for (int k = 0; k < 60; ++k) {
+    T xt[12];
+    for (int i = 0; i < 12; ++i) xt[i] = T(x[i]);
+    T y[16], yN[12];
+    test::full_state_references(a.model(), xt, y, yN);
+    a.set_reference_constant(y, yN);
+    b.set_reference_constant(y, yN);
+    T ua[4], ub[4];
+    a.prepare();
+    b.prepare();
+    ASSERT_EQ(a.feedback(xt, ua), b.feedback(xt, ub));
+    for (int i = 0; i < 4; ++i) ASSERT_EQ(ua[i], ub[i]) << "step " << k;
+    EXPECT_EQ(a.qp_iterations(), b.qp_iterations());
+    for (int i = 0; i < 11 * 12; ++i) ASSERT_EQ(a.states()[i], b.states()[i]) << k << " " << i;
+    double ud[4];
+    for (int i = 0; i < 4; ++i) ud[i] = double(ua[i]);
+    double xn[12];
+    Plant::integrate(plant, x, ud, 0.02, xn);
+    for (int i = 0; i < 12; ++i) x[i] = xn[i];
+  }
+  EXPECT_GT(x[kZ], 0.5);  // the step is under way: the transient was compared
+}
 }  // namespace
 }  // namespace nmpcm::core

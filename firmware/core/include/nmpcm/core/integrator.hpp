@@ -149,6 +149,16 @@ class Rk4 {
     red_groups<M>(m, jac, st, AB, std::make_integer_sequence<int, red_group_count<M>()>{});
   }
 
+  // integrate_sens() column by column on every row (a model with HasAllRowsSens, model.hpp):
+  // integrate_sens_reduced() on the model's all-rows set, bit-identical to integrate_sens()
+  // and complete (every row and column of AB written).
+  template <class M = Model>
+  static void integrate_sens_columns(const M& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
+                                     T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
+    const typename M::AllRows rows = m.all_rows();
+    integrate_sens_reduced(rows, x, u, dt_s, x_next, AB);
+  }
+
   // integrate_sens() on all kNw columns of the sensitivity.
   static void integrate_sens_full(const Model& m, const T x[dim(kNx)], const T u[dim(kNu)], T dt_s,
                                   T x_next[dim(kNx)], T AB[dim(kNx * kNw)]) {
@@ -393,7 +403,7 @@ class Rk4 {
         const int c = j >= 0 ? M::kSensCol[M::kRedCol[j]] : -1;
         for (int r = 0; r < 2 * M::kRedQ; ++r) init[r][l] = c == reduced_row<M>(r) ? T(1) : T(0);
         for (int r = 0; r < M::kRedQ; ++r) {
-          const bool in = j >= 0 && M::red_input_row(j) == r;
+          const bool in = j >= 0 && M::red_input_in(r, j);
           in_mask[r][l] = in ? T(1) : T(0);
           input[r] = input[r] || in;
           varies[r] = varies[r] || (j >= 0 && M::red_varies(r, j));

@@ -128,8 +128,8 @@ struct HasSecondOrderSens<
 //       indices); the other compact columns are the identity's on the reduced rows;
 //   static constexpr bool red_varies(r, j);  whether acceleration row r (kRedQRow order)
 //       varies in column kRedCol[j] (where it does not, the rows keep the identity's values);
-//   static constexpr int red_input_row(j);  the acceleration row with a direct input term in
-//       column j, or -1;
+//   static constexpr bool red_input_in(r, j);  whether acceleration row r has a direct input
+//       term in column j;
 //   struct RedJac;  void accel_red(x, u, T a[kNq], RedJac*) const;  a in full and the
 //       reduced rows' Jacobian at (x, u);
 //   template <class V> static void red_sens(const RedJac&, const V q[kRedQ],
@@ -139,12 +139,12 @@ struct HasSecondOrderSens<
 // Rk4::integrate_sens_reduced() then forms only those 2 kRedQ rows of the sensitivity, column
 // by column; the NMPC uses it when its cost and soft bounds read only these states.
 template <class Model, class = void>
-struct HasReducedSens : std::false_type {};
+struct HasReducedHooks : std::false_type {};
 template <class Model>
-struct HasReducedSens<
+struct HasReducedHooks<
     Model, std::void_t<decltype(Model::kRedQ), decltype(Model::kRedQRow[0]),
                        decltype(Model::kRedCols), decltype(Model::kRedCol[0]),
-                       decltype(Model::red_varies(0, 0)), decltype(Model::red_input_row(0)),
+                       decltype(Model::red_varies(0, 0)), decltype(Model::red_input_in(0, 0)),
                        decltype(std::declval<const Model&>().accel_red(
                            static_cast<const typename Model::Scalar*>(nullptr),
                            static_cast<const typename Model::Scalar*>(nullptr),
@@ -156,8 +156,25 @@ struct HasReducedSens<
                            static_cast<const typename Model::Scalar*>(nullptr),
                            static_cast<typename Model::Scalar*>(nullptr))),
                        decltype(std::declval<const Model&>().red_input(
-                           std::declval<const typename Model::RedJac&>(), 0))>>
-    : std::bool_constant<HasSecondOrderSens<Model>::value> {};
+                           std::declval<const typename Model::RedJac&>(), 0))>> : std::true_type {};
+template <class Model>
+struct HasReducedSens
+    : std::bool_constant<HasReducedHooks<Model>::value && HasSecondOrderSens<Model>::value> {};
+
+// Detection of the all-rows hook (on top of the reduced ones): Model::AllRows, a row set with
+// the reduced hooks' members (kRedQ = kNq, kRedQRow = 0..kNq-1, and the rest as above, plus
+// kNx, kNu, kNq, kSensCols, kSensCol and sens_fixed_columns) covering every state, and
+// `AllRows all_rows() const`. Rk4::integrate_sens_columns() then forms every row of the
+// sensitivity column by column; the NMPC uses it and the condensing's compile-time patterns
+// (detail/reduced_rows.hpp) when it condenses on all states.
+template <class Model, class = void>
+struct HasAllRowsSens : std::false_type {};
+template <class Model>
+struct HasAllRowsSens<
+    Model, std::void_t<typename Model::AllRows, decltype(std::declval<const Model&>().all_rows())>>
+    : std::bool_constant<HasReducedSens<Model>::value &&
+                         HasReducedHooks<typename Model::AllRows>::value &&
+                         2 * Model::AllRows::kRedQ == Model::kNx> {};
 
 // Detection of Model::state_coupling(i, j): static constexpr, true when f_i can depend on x_j
 // (the structural pattern of df/dx). The NMPC condenses on the states its cost and

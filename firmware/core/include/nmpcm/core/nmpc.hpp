@@ -340,6 +340,11 @@ class Nmpc {
   using Rows = detail::ReducedRows<T, Model, kIntegratorSteps, kMaxVars>;
   static constexpr int kSmallNr = Rows::kSmallNr;  // R's compile-time size
   static constexpr bool kReducedPossible = Rows::kReducedPossible;
+  // All states in R (the full-state layout): the fast paths on the model's all-rows set, whose
+  // sensitivities are formed column by column (Rk4::integrate_sens_columns).
+  using AllRows = detail::ReducedRows<T, Model, kIntegratorSteps, kMaxVars,
+                                      typename detail::AllRowsOf<Model>::type>;
+  static constexpr bool kAllRowsPossible = HasAllRowsSens<Model>::value;
 
   // prepare() (detail/nmpc_condensing.hpp).
   void select_relevant_states(const Settings& c);

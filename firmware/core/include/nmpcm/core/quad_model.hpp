@@ -345,8 +345,11 @@ class QuadModel {
   // Whether acceleration row r (0: vz', 1..3: the rate derivatives) of the reduced rows varies
   // in integrated column j (kRedCol index); q row r varies where v row r does.
   static constexpr bool red_varies(int r, int j) { return j < kRedColsRot || r == 0; }
-  // The input whose column j is: its acceleration row (U1: vz', U2..U4: the rates), or -1.
-  static constexpr int red_input_row(int j) { return kRedCol[j] >= 6 ? kRedCol[j] - 6 : -1; }
+  // Whether acceleration row r has a direct input term in column j: the input whose column j
+  // is drives one row (U1: vz', U2..U4: the rates).
+  static constexpr bool red_input_in(int r, int j) {
+    return kRedCol[j] >= 6 && kRedCol[j] - 6 == r;
+  }
   static_assert(kSensCol[6] == kNx + kU1, "kSensCol 6..9: U1..U4");
 
   // The reduced rows' Jacobian at one point: d(vz')/d(phi, theta, U1) and
@@ -388,7 +391,7 @@ class QuadModel {
     dA[3] = j.r_p * v[1] + j.r_q * v[2];
   }
 
-  // The input term d(acceleration row r)/d(its input) (red_input_row()).
+  // The input term d(acceleration row r)/d(its input) (red_input_in()).
   T red_input(const RedJac& j, int r) const {
     return r == 0 ? j.vz_u1 : (r == 1 ? inv_ixx_ : (r == 2 ? inv_iyy_ : inv_izz_));
   }
@@ -403,6 +406,79 @@ class QuadModel {
       }
     }
   }
+
+  // All rows, column by column (optional model hook, model.hpp HasAllRowsSens): the reduced
+  // hooks' form above for the row set of all 12 states, q rows x, y, z and the angles, v rows
+  // the velocity and the rates (reduced_row(i) = i). What the full-state layout condenses on:
+  // Rk4::integrate_sens_reduced<AllRows> forms every row of AB, column by column, with the
+  // same sums as integrate_sens() (bit for bit). Per column: the torques and the initial rates
+  // vary in every row (kRedColsRot); the initial angles and U1 only in the position and
+  // velocity rows (the rotational subsystem reads neither), the angle rows keep the identity's
+  // values and the rate rows zero there. The acceleration terms come from the model's own
+  // accel_of() and trans_jac(), so a term added to the translational accelerations that does
+  // not depend on x (an external force) changes a and nothing here.
+  class AllRows {
+   public:
+    using Scalar = T;
+    static constexpr int kNx = QuadModel::kNx;
+    static constexpr int kNu = QuadModel::kNu;
+    static constexpr int kNq = QuadModel::kNq;
+    static constexpr int kSensCols = QuadModel::kSensCols;
+    static constexpr const int* kSensCol = QuadModel::kSensCol;
+    static constexpr int kRedQ = 6;
+    static constexpr int kRedQRow[kRedQ] = {kX, kY, kZ, kPhi, kTheta, kPsi};
+    static constexpr int kRedCols = 10;
+    static constexpr int kRedColsRot = 6;
+    static constexpr int kRedCol[kRedCols] = {3, 4, 5, 7, 8, 9, 0, 1, 2, 6};
+    static constexpr bool red_varies(int r, int j) { return j < kRedColsRot || r < 3; }
+    // U1 drives the three translational accelerations, U2..U4 one rate each.
+    static constexpr bool red_input_in(int r, int j) {
+      return kRedCol[j] == 6 ? r < 3 : (kRedCol[j] >= 7 && kRedCol[j] - 7 + 3 == r);
+    }
+    // The Jacobian at one point: d(translational acceleration)/d(angles) (ja[2][2] is zero
+    // and not read), d/dU1, and d(rate')/d(rates) off the diagonal.
+    struct RedJac {
+      T ja[3][3];
+      T jt[3];
+      T p_q, p_r, q_p, q_r, r_p, r_q;
+    };
+
+    explicit AllRows(const QuadModel& m) : m_(&m) {}
+
+    void accel_red(const T x[kNx], const T u[kNu], T a[kNq], RedJac* j) const {
+      Trig t;
+      t.compute(x);
+      m_->accel_of(t, x, u, a);
+      m_->trans_jac(t, u[kU1], j->ja, j->jt);
+      T jw[3][3];
+      m_->rot_jac(x, jw);
+      j->p_q = jw[0][1];
+      j->p_r = jw[0][2];
+      j->q_p = jw[1][0];
+      j->q_r = jw[1][2];
+      j->r_p = jw[2][0];
+      j->r_q = jw[2][1];
+    }
+    // accel_sens()'s rows in one column (or lanes of columns), by the same expressions.
+    template <class V>
+    __attribute__((always_inline)) static void red_sens(const RedJac& j, const V q[kRedQ],
+                                                        const V v[kRedQ], V dA[kRedQ]) {
+      dA[0] = j.ja[0][0] * q[3] + j.ja[0][1] * q[4] + j.ja[0][2] * q[5];
+      dA[1] = j.ja[1][0] * q[3] + j.ja[1][1] * q[4] + j.ja[1][2] * q[5];
+      dA[2] = j.ja[2][0] * q[3] + j.ja[2][1] * q[4];
+      dA[3] = j.p_q * v[4] + j.p_r * v[5];
+      dA[4] = j.q_p * v[3] + j.q_r * v[5];
+      dA[5] = j.r_p * v[3] + j.r_q * v[4];
+    }
+    T red_input(const RedJac& j, int r) const {
+      return r < 3 ? j.jt[r] : (r == 3 ? m_->inv_ixx_ : (r == 4 ? m_->inv_iyy_ : m_->inv_izz_));
+    }
+    void sens_fixed_columns(T dt_s, T AB[kNx * kNw]) const { m_->sens_fixed_columns(dt_s, AB); }
+
+   private:
+    const QuadModel* m_;
+  };
+  AllRows all_rows() const { return AllRows(*this); }
 
  private:
   struct Trig {

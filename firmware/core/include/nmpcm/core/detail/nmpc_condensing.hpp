@@ -123,6 +123,10 @@ inline void Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::linearize_and_condens
             done = true;
           }
         }
+        if constexpr (kAllRowsPossible && nr == kNx) {
+          AllRows::block_reduced(G, ltb, hblk);
+          done = true;
+        }
         if (!done) Rows::template block_general<nr>(G, ltb, hblk);
       }
       if (k < N_) {
@@ -133,6 +137,10 @@ inline void Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::linearize_and_condens
             Rows::forward_reduced(ABk, G, G2);
             done = true;
           }
+        }
+        if constexpr (kAllRowsPossible && nr == kNx) {
+          AllRows::forward_reduced(ABk, G, G2);
+          done = true;
         }
         if (!done) Rows::template forward_general<nr>(ABk, rel, G, G2);
         T* const t = G;
@@ -179,7 +187,14 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::linearize_intervals(bool reduced)
   if (!ab_reduced_) {
     for (int k = 0; k < N_; ++k) {
       T xn[dim(kNx)];
-      Integrator::integrate_sens(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn, AB_ + k * kNx * kNw);
+      // All rows: column by column where the model has the hook (the same bits).
+      if constexpr (kAllRowsPossible) {
+        Integrator::integrate_sens_columns(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn,
+                                           AB_ + k * kNx * kNw);
+      } else {
+        Integrator::integrate_sens(model_, xs_ + k * kNx, us_ + k * kNu, ts, xn,
+                                   AB_ + k * kNx * kNw);
+      }
       for (int i = 0; i < kNx; ++i) gap_[k * kNx + i] = xn[i] - xs_[(k + 1) * kNx + i];
     }
   }
@@ -215,6 +230,14 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::condense_backward(T* H) {
         continue;
       }
     }
+    if constexpr (kAllRowsPossible && nr == kNx && !PU::kVectorized) {
+      // All rows (R = all states in order): in place, over the all-rows patterns.
+      const typename AllRows::InPlaceAB A{AB_ + i * kNx * kNw};
+      AllRows::diag_block_reduced(A, L, Rh_, ltb, hdiag);
+      if (i == 0) break;
+      AllRows::lyapunov_reduced(A, Qh_, L, LA);
+      continue;
+    }
     T Ar[dim(nr * nr)];
     T Br[dim(nr * kNu)];
     Rows::template gather_general<nr>(AB_ + i * kNx * kNw, rel_, Ar, Br);
@@ -225,6 +248,10 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::condense_backward(T* H) {
         Rows::lyapunov_reduced(typename Rows::GatheredAB{Ar, Br}, Qh_, L, LA);
         continue;
       }
+    }
+    if constexpr (kAllRowsPossible && nr == kNx) {
+      AllRows::lyapunov_reduced(typename AllRows::GatheredAB{Ar, Br}, Qh_, L, LA);
+      continue;
     }
     Rows::template lyapunov_general<nr>(Ar, Qh_, rel_, L, LA);
   }

@@ -49,6 +49,10 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::free_response(const T dx0[dim(kNx
         continue;
       }
     }
+    if constexpr (kAllRowsPossible && nr == kNx) {
+      AllRows::propagate_reduced(AB, gap_ + k * kNx, ek, en);
+      continue;
+    }
     Rows::template propagate_general<nr>(AB, rel, gap_ + k * kNx, ek, en);
   }
 }
@@ -87,6 +91,10 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::input_gradient(const int* rel) {
         Rows::adjoint_reduced(AB, lam, lam2);
         done = true;
       }
+    }
+    if constexpr (kAllRowsPossible && nr == kNx) {
+      AllRows::adjoint_reduced(AB, lam, lam2);
+      done = true;
     }
     if (!done) Rows::template adjoint_general<nr>(AB, rel, lam, lam2);
     for (int j = 0; j < nr; ++j) lam[j] = lam2[j];

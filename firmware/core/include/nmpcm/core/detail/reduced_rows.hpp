@@ -33,9 +33,32 @@ constexpr bool reduced_sens_fits(int nr) {
 
 namespace detail {
 
+// The model's all-rows set (model.hpp HasAllRowsSens), or the model itself without one.
+template <class Model, bool = HasAllRowsSens<Model>::value>
+struct AllRowsOf {
+  using type = Model;
+};
+template <class Model>
+struct AllRowsOf<Model, true> {
+  using type = typename Model::AllRows;
+};
+
+// The rows of a row set (the reduced hooks' members, model.hpp HasReducedHooks), 0 without.
+template <class Set>
+constexpr int row_set_size() {
+  if constexpr (HasReducedHooks<Set>::value) {
+    return 2 * Set::kRedQ;
+  } else {
+    return 0;
+  }
+}
+
 // T: scalar; Model, kSteps: the NMPC's model and integrator; kHStride: the row stride of the
-// condensed Hessian (Nmpc::kMaxVars).
-template <typename T, class Model, int kSteps, int kHStride>
+// condensed Hessian (Nmpc::kMaxVars); Set: the row set the fast paths run on (its rows
+// row(0..kNr) in the integrator's reduced_row order, its column structure from its hooks):
+// the model's reduced rows (Set = Model, the paper layout), or all its rows (Set =
+// Model::AllRows, model.hpp HasAllRowsSens: the full-state layout).
+template <typename T, class Model, int kSteps, int kHStride, class Set = Model>
 struct ReducedRows {
   using Integrator = Rk4<Model, kSteps>;
   static constexpr int kNx = Model::kNx;
@@ -47,6 +70,16 @@ struct ReducedRows {
   // The model's reduced sensitivity rows as R: when they are kSmallNr states (the quadrotor: z,
   // the angles, vz, the rates).
   static constexpr bool kReducedPossible = reduced_sens_fits<Model>(kSmallNr);
+  // The fast paths' row set: whether it has the hooks, its size, and its row i's state.
+  static constexpr bool kSetOk = row_set_size<Set>() > 0;
+  static constexpr int kNr = kSetOk ? row_set_size<Set>() : kSmallNr;
+  static constexpr int row(int i) {
+    if constexpr (kSetOk) {
+      return Integrator::template reduced_row<Set>(i);
+    } else {
+      return i;
+    }
+  }
 
   // ---- The fast paths on the reduced rows ----
 
@@ -57,9 +90,9 @@ struct ReducedRows {
   // model's red_varies says so (an input with no kRedCol column has the identity's column in
   // integrate_sens_reduced: zero).
   struct Pattern {
-    bool nz[dim(kSmallNr)][dim(kSmallNr)];
-    bool bz[dim(kSmallNr)][dim(kNu)];  // pattern of B on R
-    bool gz[dim(kSmallNr)][dim(kNu)];  // pattern of G = Gamma_{k,n} on R
+    bool nz[dim(kNr)][dim(kNr)];
+    bool bz[dim(kNr)][dim(kNu)];  // pattern of B on R
+    bool gz[dim(kNr)][dim(kNu)];  // pattern of G = Gamma_{k,n} on R
     constexpr Pattern() : nz(), bz(), gz() {
       bool reach[dim(kNx)][dim(kNx)] = {};  // reach[i][j]: x_i depends on x_j
       for (int i = 0; i < kNx; ++i) {
@@ -74,20 +107,19 @@ struct ReducedRows {
       for (int m = 0; m < kNx; ++m)  // transitive closure (Warshall)
         for (int i = 0; i < kNx; ++i)
           for (int j = 0; j < kNx; ++j) reach[i][j] = reach[i][j] || (reach[i][m] && reach[m][j]);
-      if constexpr (kReducedPossible) {
-        for (int i = 0; i < kSmallNr; ++i)
-          for (int j = 0; j < kSmallNr; ++j)
-            nz[i][j] = reach[Integrator::reduced_row(i)][Integrator::reduced_row(j)];
+      if constexpr (kSetOk) {
+        for (int i = 0; i < kNr; ++i)
+          for (int j = 0; j < kNr; ++j) nz[i][j] = reach[row(i)][row(j)];
         // B on R: row i (q or v row of acceleration row i % kRedQ) in input a's column where
         // the model says that row varies (red_varies); G = A..A B: B's pattern through A's.
-        for (int j = 0; j < Model::kRedCols; ++j) {
-          const int a = Model::kSensCol[Model::kRedCol[j]] - kNx;
+        for (int j = 0; j < Set::kRedCols; ++j) {
+          const int a = Set::kSensCol[Set::kRedCol[j]] - kNx;
           if (a < 0) continue;
-          for (int i = 0; i < kSmallNr; ++i) bz[i][a] = Model::red_varies(i % Model::kRedQ, j);
+          for (int i = 0; i < kNr; ++i) bz[i][a] = Set::red_varies(i % Set::kRedQ, j);
         }
-        for (int i = 0; i < kSmallNr; ++i)
+        for (int i = 0; i < kNr; ++i)
           for (int a = 0; a < kNu; ++a)
-            for (int m = 0; m < kSmallNr; ++m) gz[i][a] = gz[i][a] || (nz[i][m] && bz[m][a]);
+            for (int m = 0; m < kNr; ++m) gz[i][a] = gz[i][a] || (nz[i][m] && bz[m][a]);
       }
     }
   };
@@ -95,30 +127,30 @@ struct ReducedRows {
   // One step of the backward Lyapunov recursion on the reduced rows, L <- Qh + A' L A (Ar: A
   // on R, LA: workspace), with A's structural pattern at compile time: the same sums in the
   // same order as lyapunov_general (structural zeros
-  // skipped, the other zero entries add exact zeros). Where a Pack of kSmallNr is scalars (the
+  // skipped, the other zero entries add exact zeros). Where a Pack of kNr is scalars (the
   // Cortex-M7) L A is formed entry by entry over A's pattern too; with SSE by whole rows.
   // A(m, c): entry (m, c) of A on R.
   template <class AOf>
   __attribute__((always_inline)) static void lyapunov_reduced(const AOf& A, const T* Qh, T* L,
                                                               T* LA) {
-    constexpr int nr = kSmallNr;
+    constexpr int nr = kNr;
     static constexpr Pattern pat{};
     using PR = Pack<T, nr>;
     if constexpr (PR::kVectorized) {
       for (int r = 0; r < nr; ++r) {
         PR acc = PR::zero();
         const T* lr = L + r * nr;
-#pragma GCC unroll 8
+#pragma GCC unroll 12
         for (int m = 0; m < nr; ++m) acc.fma(lr[m], A.row(m));
         acc.store(LA + r * nr);
       }
     } else {
       for (int r = 0; r < nr; ++r) {
         const T* lr = L + r * nr;
-#pragma GCC unroll 8
+#pragma GCC unroll 12
         for (int c = 0; c < nr; ++c) {
           T acc = T(0);
-#pragma GCC unroll 8
+#pragma GCC unroll 12
           for (int m = 0; m < nr; ++m) {
             if (pat.nz[m][c]) acc += lr[m] * A(m, c);
           }
@@ -126,15 +158,15 @@ struct ReducedRows {
         }
       }
     }
-#pragma GCC unroll 8
+#pragma GCC unroll 12
     for (int r = 0; r < nr; ++r) {
       PR acc = PR::zero();
-#pragma GCC unroll 8
+#pragma GCC unroll 12
       for (int m = 0; m < nr; ++m) {
         if (pat.nz[m][r]) acc.fma_from(r, A(m, r), LA + m * nr);
       }
       T* lr = L + r * nr;
-      lr[r] = acc[r] + Qh[Integrator::reduced_row(r)];
+      lr[r] = acc[r] + Qh[row(r)];
       for (int c = r + 1; c < nr; ++c) lr[c] = L[c * nr + r] = acc[c];
     }
   }
@@ -144,16 +176,14 @@ struct ReducedRows {
   struct GatheredAB {
     const T* Ar;
     const T* Br;
-    T operator()(int m, int c) const { return Ar[m * kSmallNr + c]; }
-    const T* row(int m) const { return Ar + m * kSmallNr; }
+    T operator()(int m, int c) const { return Ar[m * kNr + c]; }
+    const T* row(int m) const { return Ar + m * kNr; }
     T b(int r, int a) const { return Br[r * kNu + a]; }
   };
   struct InPlaceAB {
     const T* AB;
-    T operator()(int m, int c) const {
-      return AB[Integrator::reduced_row(m) * kNw + Integrator::reduced_row(c)];
-    }
-    T b(int r, int a) const { return AB[Integrator::reduced_row(r) * kNw + kNx + a]; }
+    T operator()(int m, int c) const { return AB[row(m) * kNw + row(c)]; }
+    T b(int r, int a) const { return AB[row(r) * kNw + kNx + a]; }
   };
 
   // L B (into ltb, transposed: nr x nu) and the diagonal block Rh + B' L B (upper triangle
@@ -161,14 +191,14 @@ struct ReducedRows {
   // vectorised): B's structural zeros and the lower triangle left out; the same sums in the
   // same order as diag_block_general.
   static void diag_block_reduced(const InPlaceAB& A, const T* L, const T* Rh, T* ltb, T* hdiag) {
-    constexpr int nr = kSmallNr;
+    constexpr int nr = kNr;
     static constexpr Pattern pat{};
     for (int c = 0; c < nr; ++c) {
       const T* lc = L + c * nr;
 #pragma GCC unroll 4
       for (int a = 0; a < kNu; ++a) {
         T acc = T(0);
-#pragma GCC unroll 8
+#pragma GCC unroll 12
         for (int r = 0; r < nr; ++r) {
           if (pat.bz[r][a]) acc += lc[r] * A.b(r, a);
         }
@@ -180,7 +210,7 @@ struct ReducedRows {
 #pragma GCC unroll 4
       for (int b = a; b < kNu; ++b) {
         T acc = a == b ? Rh[a] : T(0);
-#pragma GCC unroll 8
+#pragma GCC unroll 12
         for (int r = 0; r < nr; ++r) {
           if (pat.bz[r][b]) acc += ltb[r * kNu + a] * A.b(r, b);
         }
@@ -197,28 +227,27 @@ struct ReducedRows {
     static constexpr Pattern pat{};
     using PU = Pack<T, kNu>;
     if constexpr (PU::kVectorized) {
-#pragma GCC unroll 8
-      for (int i = 0; i < kSmallNr; ++i) {
+#pragma GCC unroll 12
+      for (int i = 0; i < kNr; ++i) {
         PU acc = PU::zero();
-        const T* arow = ABk + Integrator::reduced_row(i) * kNw;
-#pragma GCC unroll 8
-        for (int m = 0; m < kSmallNr; ++m) {
+        const T* arow = ABk + row(i) * kNw;
+#pragma GCC unroll 12
+        for (int m = 0; m < kNr; ++m) {
           if (!pat.nz[i][m]) continue;
-          acc.fma(arow[Integrator::reduced_row(m)], G + m * kNu);
+          acc.fma(arow[row(m)], G + m * kNu);
         }
         acc.store(G2 + i * kNu);
       }
     } else {  // scalar lanes: G's structural zeros skipped too
-#pragma GCC unroll 8
-      for (int i = 0; i < kSmallNr; ++i) {
-        const T* arow = ABk + Integrator::reduced_row(i) * kNw;
+#pragma GCC unroll 12
+      for (int i = 0; i < kNr; ++i) {
+        const T* arow = ABk + row(i) * kNw;
 #pragma GCC unroll 4
         for (int a = 0; a < kNu; ++a) {
           T acc = T(0);
-#pragma GCC unroll 8
-          for (int m = 0; m < kSmallNr; ++m) {
-            if (pat.nz[i][m] && pat.gz[m][a])
-              acc += arow[Integrator::reduced_row(m)] * G[m * kNu + a];
+#pragma GCC unroll 12
+          for (int m = 0; m < kNr; ++m) {
+            if (pat.nz[i][m] && pat.gz[m][a]) acc += arow[row(m)] * G[m * kNu + a];
           }
           G2[i * kNu + a] = acc;
         }
@@ -231,27 +260,26 @@ struct ReducedRows {
   // same order as propagate_general and adjoint_general, the structural zeros' terms left out.
   static void propagate_reduced(const T* AB, const T* gap, const T* ek, T* en) {
     static constexpr Pattern pat{};
-#pragma GCC unroll 8
-    for (int i = 0; i < kSmallNr; ++i) {
-      const int r = Integrator::reduced_row(i);
+#pragma GCC unroll 12
+    for (int i = 0; i < kNr; ++i) {
+      const int r = row(i);
       T acc = gap[r];
-#pragma GCC unroll 8
-      for (int j = 0; j < kSmallNr; ++j) {
-        if (pat.nz[i][j])
-          acc += AB[r * kNw + Integrator::reduced_row(j)] * ek[Integrator::reduced_row(j)];
+#pragma GCC unroll 12
+      for (int j = 0; j < kNr; ++j) {
+        if (pat.nz[i][j]) acc += AB[r * kNw + row(j)] * ek[row(j)];
       }
       en[r] = acc;
     }
   }
   static void adjoint_reduced(const T* AB, const T* lam, T* lam2) {
     static constexpr Pattern pat{};
-#pragma GCC unroll 8
-    for (int i = 0; i < kSmallNr; ++i) {
+#pragma GCC unroll 12
+    for (int i = 0; i < kNr; ++i) {
       const T l = lam[i];
-      const T* arow = AB + Integrator::reduced_row(i) * kNw;
-#pragma GCC unroll 8
-      for (int j = 0; j < kSmallNr; ++j) {
-        if (pat.nz[i][j]) lam2[j] += arow[Integrator::reduced_row(j)] * l;
+      const T* arow = AB + row(i) * kNw;
+#pragma GCC unroll 12
+      for (int j = 0; j < kNr; ++j) {
+        if (pat.nz[i][j]) lam2[j] += arow[row(j)] * l;
       }
     }
   }
@@ -263,8 +291,8 @@ struct ReducedRows {
     using PU = Pack<T, kNu>;
     PU hb[dim(kNu)];
     for (int b = 0; b < kNu; ++b) hb[b] = PU::zero();
-#pragma GCC unroll 8
-    for (int i = 0; i < kSmallNr; ++i) {
+#pragma GCC unroll 12
+    for (int i = 0; i < kNr; ++i) {
       const PU li = PU::load(ltb + i * kNu);
 #pragma GCC unroll 4
       for (int b = 0; b < kNu; ++b) {

@@ -414,18 +414,28 @@ class Nmpc {
   T us_[dim(kMaxHorizon * kNu)] = {};        // N x nu
   T slack_[dim(kMaxSoft)] = {};
   // Linearisation.
-  T AB_[dim(kMaxHorizon * kNx * kNw)] = {};   // N x (nx x (nx+nu)): [A_k B_k]
-  T gap_[dim(kMaxHorizon * kNx)] = {};        // N x nx: phi(x_k,u_k) - x_{k+1}
-  T LtB_[dim(kMaxHorizon * kNx * kNu)] = {};  // N x (nr x nu): L_{i+1} B_i on R
-  int nrel_ = kNx;                            // relevant states R (see linearize_and_condense)
+  T AB_[dim(kMaxHorizon * kNx * kNw)] = {};  // N x (nx x (nx+nu)): [A_k B_k]
+  T gap_[dim(kMaxHorizon * kNx)] = {};       // N x nx: phi(x_k,u_k) - x_{k+1}
+  int nrel_ = kNx;                           // relevant states R (see linearize_and_condense)
   int rel_[dim(kNx)] = {};
   T dx_[dim((kMaxHorizon + 1) * kNx)] = {};  // (N+1) x nx: state step; during solve_qp() the
                                              // free response e to dx0 and the gaps
-  // Line-search trial point (solve_to_convergence only).
-  T xt_[dim((kMaxHorizon + 1) * kNx)] = {};
-  T ut_[dim(kMaxHorizon * kNu)] = {};
-  T st_[dim(kMaxSoft)] = {};
   Qp qp_{};
+  // Workspace that lives only between a QP solve and the next QP preparation: the condensing's
+  // L_{i+1} B_i (N x (nr x nu), prepare() before the factorisation) and the line search's trial
+  // point (solve_to_convergence() after the QP). It is the QP's R storage
+  // (DenseQp::workspace(), free then) when that is large enough, else its own (N < 4).
+  static constexpr int kLtbSize = kMaxHorizon * kNx * kNu;
+  static constexpr int kTrialSize = (kMaxHorizon + 1) * kNx + kMaxHorizon * kNu + kMaxSoft;
+  static constexpr int kScratchSize = kLtbSize > kTrialSize ? kLtbSize : kTrialSize;
+  static constexpr bool kScratchInQp = Qp::kWorkspace >= kScratchSize;
+  T own_scratch_[dim(kScratchInQp ? 1 : kScratchSize)] = {};
+  T* scratch() { return kScratchInQp ? qp_.workspace() : own_scratch_; }
+  T* ltb_store() { return scratch(); }
+  // Trial point: states (N+1) x nx, inputs N x nu, slacks.
+  T* trial_x() { return scratch(); }
+  T* trial_u() { return scratch() + (kMaxHorizon + 1) * kNx; }
+  T* trial_s() { return scratch() + (kMaxHorizon + 1) * kNx + kMaxHorizon * kNu; }
   // Flags and counters.
   bool prepared_ = false;
   bool pending_shift_ = false;

@@ -144,6 +144,12 @@ class DenseQp {
   int n_vars() const { return n_; }
   int n_cons() const { return m_; }
 
+  // R's storage lent to the caller as workspace (kWorkspace values): free from the end of a
+  // solve() until the next prepare_factorization() (or a solve() that prepares), which rebuild
+  // R from the active set and overwrite it. (The NMPC condenses and runs its line search there.)
+  static constexpr int kWorkspace = static_cast<int>(kNtri);
+  T* workspace() { return R_; }
+
   // Problem data, written by the caller before solve().
   T* H() {  // kMaxVars x kMaxVars, upper triangle read; marks H as new
     factor_ = Factor::kInputH;

@@ -114,7 +114,7 @@ inline void Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::linearize_and_condens
       }
       if (k - 1 > n) {
         // Row b of the block (row n nu + b of H, upper triangle): sum_i G[i][b] LtB[i][:].
-        const T* ltb = LtB_ + (k - 1) * kNu * kNx;
+        const T* ltb = ltb_store() + (k - 1) * kNu * kNx;
         T* hblk = H + n * kNu * kMaxVars + (k - 1) * kNu;
         bool done = false;
         if constexpr (kReducedPossible && nr == kSmallNr) {
@@ -219,7 +219,7 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::condense_backward(T* H) {
   for (int i = 0; i < nr * nr; ++i) L[i] = T(0);
   for (int i = 0; i < nr; ++i) L[i * nr + i] = QhN_[rel_[i]];
   for (int i = N_ - 1; i >= 0; --i) {
-    T* ltb = LtB_ + i * kNu * kNx;
+    T* ltb = ltb_store() + i * kNu * kNx;
     T* hdiag = H + i * kNu * kMaxVars + i * kNu;
     if constexpr (kReducedPossible && nr == kSmallNr && !PU::kVectorized) {
       if (ab_reduced_) {  // scalar lanes: everything in place, over the patterns

@@ -100,10 +100,13 @@ inline T Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::line_search() {
   if (D > T(0)) D = T(0);
   T alpha = T(1);
   for (int it = 0; it < 30; ++it) {
-    for (int i = 0; i < (N_ + 1) * kNx; ++i) xt_[i] = xs_[i] + alpha * dx_[i];
-    for (int i = 0; i < N_ * kNu; ++i) ut_[i] = us_[i] + alpha * z[i];
-    for (int j = 0; j < ns_; ++j) st_[j] = slack_[j] + alpha * (z[N_ * kNu + j] - slack_[j]);
-    const T m1 = objective_of(xt_, ut_, st_) + mu * violation(xt_, ut_, st_);
+    T* const xt = trial_x();
+    T* const ut = trial_u();
+    T* const st = trial_s();
+    for (int i = 0; i < (N_ + 1) * kNx; ++i) xt[i] = xs_[i] + alpha * dx_[i];
+    for (int i = 0; i < N_ * kNu; ++i) ut[i] = us_[i] + alpha * z[i];
+    for (int j = 0; j < ns_; ++j) st[j] = slack_[j] + alpha * (z[N_ * kNu + j] - slack_[j]);
+    const T m1 = objective_of(xt, ut, st) + mu * violation(xt, ut, st);
     if (m1 <= m0 + T(1e-4) * alpha * D + T(16) * eps() * (T(1) + std::fabs(m0))) return alpha;
     alpha *= T(0.5);
   }

@@ -1,7 +1,9 @@
 // The fast paths of detail/reduced_rows.hpp against their reference twins, bit for bit:
-// random [A B] with the model's structural pattern on the reduced rows (Pattern; every other
-// entry random), random L, G, gaps and adjoints, float and double. A fast path that reordered
-// a sum, dropped a term that is not a structural zero, or read outside R fails here.
+// random [A B] with the model's structural pattern on the row set (Pattern; every other
+// entry random), random L, G, gaps, adjoints and steps, float and double, on both row sets
+// (the quadrotor's reduced rows, the paper layout's, and all its rows, the full-state layout's). A
+// fast path that reordered a sum, dropped a term that is not a structural zero, or read outside R
+// fails here.
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -13,10 +15,18 @@
 namespace nmpcm::core {
 namespace {
 
-template <typename T>
+// A scalar and a row set.
+template <typename Scalar, class RowSet>
+struct Cfg {
+  using T = Scalar;
+  using Set = RowSet;
+};
+template <class P>
 class ReducedRowsTest : public ::testing::Test {};
-using Scalars = ::testing::Types<float, double>;
-TYPED_TEST_SUITE(ReducedRowsTest, Scalars);
+using Cfgs = ::testing::Types<Cfg<float, QuadModel<float>>, Cfg<double, QuadModel<double>>,
+                              Cfg<float, QuadModel<float>::AllRows>,
+                              Cfg<double, QuadModel<double>::AllRows>>;
+TYPED_TEST_SUITE(ReducedRowsTest, Cfgs);
 
 constexpr int kStride = 44;  // Nmpc<T, 10, 5>::kMaxVars
 
@@ -25,11 +35,12 @@ bool same_bits(T a, T b) {
   return std::memcmp(&a, &b, sizeof a) == 0;
 }
 
-template <typename T>
+template <class P>
 struct Case {
-  using Rows = detail::ReducedRows<T, QuadModel<T>, 5, kStride>;
-  static constexpr int nr = Rows::kSmallNr, nx = Rows::kNx, nu = Rows::kNu, nw = Rows::kNw;
-  static_assert(Rows::kReducedPossible, "the quadrotor's reduced rows are R");
+  using T = typename P::T;
+  using Rows = detail::ReducedRows<T, QuadModel<T>, 5, kStride, typename P::Set>;
+  static constexpr int nr = Rows::kNr, nx = Rows::kNx, nu = Rows::kNu, nw = Rows::kNw;
+  static_assert(Rows::kSetOk, "the row set has the hooks");
   typename Rows::Pattern pat{};
   int rel[nr];
   T AB[nx * nw];
@@ -41,7 +52,7 @@ struct Case {
   explicit Case(uint64_t seed) {
     test::Rng rng(seed);
     auto r = [&] { return T(rng.uniform(-1, 1)); };
-    for (int i = 0; i < nr; ++i) rel[i] = Rows::Integrator::reduced_row(i);
+    for (int i = 0; i < nr; ++i) rel[i] = Rows::row(i);
     for (T& v : AB) v = r();
     for (int i = 0; i < nr; ++i) {
       for (int j = 0; j < nr; ++j)
@@ -69,8 +80,8 @@ TYPED_TEST(ReducedRowsTest, PatternHasStructuralZerosToSkip) {
 }
 
 TYPED_TEST(ReducedRowsTest, DiagBlockEqualsItsTwin) {
-  using T = TypeParam;
-  using C = Case<T>;
+  using T = typename TypeParam::T;
+  using C = Case<TypeParam>;
   using Rows = typename C::Rows;
   for (uint64_t seed = 1; seed <= 20; ++seed) {
     const C c(seed);
@@ -87,8 +98,8 @@ TYPED_TEST(ReducedRowsTest, DiagBlockEqualsItsTwin) {
 }
 
 TYPED_TEST(ReducedRowsTest, LyapunovEqualsItsTwinInPlaceAndGathered) {
-  using T = TypeParam;
-  using C = Case<T>;
+  using T = typename TypeParam::T;
+  using C = Case<TypeParam>;
   using Rows = typename C::Rows;
   for (uint64_t seed = 1; seed <= 20; ++seed) {
     const C c(seed);
@@ -113,8 +124,8 @@ TYPED_TEST(ReducedRowsTest, LyapunovEqualsItsTwinInPlaceAndGathered) {
 }
 
 TYPED_TEST(ReducedRowsTest, ForwardAndBlockEqualTheirTwins) {
-  using T = TypeParam;
-  using C = Case<T>;
+  using T = typename TypeParam::T;
+  using C = Case<TypeParam>;
   using Rows = typename C::Rows;
   for (uint64_t seed = 1; seed <= 20; ++seed) {
     const C c(seed);
@@ -134,9 +145,9 @@ TYPED_TEST(ReducedRowsTest, ForwardAndBlockEqualTheirTwins) {
   }
 }
 
-TYPED_TEST(ReducedRowsTest, PropagateAndAdjointEqualTheirTwins) {
-  using T = TypeParam;
-  using C = Case<T>;
+TYPED_TEST(ReducedRowsTest, PropagateAdjointAndStepEqualTheirTwins) {
+  using T = typename TypeParam::T;
+  using C = Case<TypeParam>;
   using Rows = typename C::Rows;
   for (uint64_t seed = 1; seed <= 20; ++seed) {
     const C c(seed);
@@ -157,6 +168,13 @@ TYPED_TEST(ReducedRowsTest, PropagateAndAdjointEqualTheirTwins) {
     Rows::adjoint_reduced(c.AB, lam, l1);
     Rows::template adjoint_general<C::nr>(c.AB, c.rel, lam, l2);
     for (int i = 0; i < C::nr; ++i) ASSERT_TRUE(same_bits(l1[i], l2[i])) << seed << " " << i;
+    T du[C::nu];
+    for (T& v : du) v = T(rng.uniform(-1, 1));
+    T dn1[C::nx] = {}, dn2[C::nx] = {};
+    Rows::step_reduced(c.AB, gap, ek, du, dn1);
+    Rows::template step_general<C::nr>(c.AB, c.rel, gap, ek, du, dn2);
+    for (int i = 0; i < C::nr; ++i)
+      ASSERT_TRUE(same_bits(dn1[c.rel[i]], dn2[c.rel[i]])) << seed << " " << i;
   }
 }
 

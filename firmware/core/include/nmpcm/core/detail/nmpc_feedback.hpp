@@ -208,14 +208,16 @@ inline void Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::compute_step(const T 
       return;
     }
   }
+  int all[dim(kNx)];
+  for (int i = 0; i < kNx; ++i) all[i] = i;
   for (int k = 0; k < N_; ++k) {
     const T* AB = AB_ + k * kNx * kNw;
     const T* du = z + k * kNu;
-    for (int r = 0; r < kNx; ++r) {
-      T acc = gap_[k * kNx + r];
-      for (int m = 0; m < kNx; ++m) acc += AB[r * kNw + m] * dx_[k * kNx + m];
-      for (int a = 0; a < kNu; ++a) acc += AB[r * kNw + kNx + a] * du[a];
-      dx_[(k + 1) * kNx + r] = acc;
+    if constexpr (kAllRowsPossible) {
+      AllRows::step_reduced(AB, gap_ + k * kNx, dx_ + k * kNx, du, dx_ + (k + 1) * kNx);
+    } else {
+      Rows::template step_general<kNx>(AB, all, gap_ + k * kNx, dx_ + k * kNx, du,
+                                       dx_ + (k + 1) * kNx);
     }
   }
 }

@@ -12,6 +12,7 @@
 //   block_reduced         block_general       an off-diagonal block G' L B
 //   propagate_reduced     propagate_general   e_{k+1} = A e_k + gap_k (feedback)
 //   adjoint_reduced       adjoint_general     lam_k += A' lam_{k+1} (feedback)
+//   step_reduced          step_general        dx_{k+1} = A dx_k + B du_k + gap_k (feedback)
 // Not for direct use outside the core: Nmpc is the interface.
 #pragma once
 
@@ -284,6 +285,28 @@ struct ReducedRows {
     }
   }
 
+  // The state step dn = A_k dk + B_k du + gap_k on R (dk, dn, gap: kNx values by state): the
+  // same sums in the same order as step_general, the structural zeros of A and B left out.
+  static void step_reduced(const T* __restrict AB, const T* __restrict gap, const T* __restrict dk,
+                           const T* __restrict du, T* __restrict dn) {
+    static constexpr Pattern pat{};
+#pragma GCC unroll 12
+    for (int i = 0; i < kNr; ++i) {
+      const int r = row(i);
+      const T* arow = AB + r * kNw;
+      T acc = gap[r];
+#pragma GCC unroll 12
+      for (int j = 0; j < kNr; ++j) {
+        if (pat.nz[i][j]) acc += arow[row(j)] * dk[row(j)];
+      }
+#pragma GCC unroll 4
+      for (int a = 0; a < kNu; ++a) {
+        if (pat.bz[i][a]) acc += arow[kNx + a] * du[a];
+      }
+      dn[r] = acc;
+    }
+  }
+
   // The block H_{n,k-1} = G' LtB_{k-1} (rows n nu + b, b < nu; hblk: its first entry in H)
   // with G's structural zeros skipped: the same sums in the same order as block_general.
   static void block_reduced(const T* G, const T* ltb, T* hblk) {
@@ -412,6 +435,20 @@ struct ReducedRows {
       T acc = gap[r];
       for (int j = 0; j < nr; ++j) acc += ABk[r * kNw + rel[j]] * ek[rel[j]];
       en[r] = acc;
+    }
+  }
+
+  // dn = A_k dk + B_k du + gap on R (by state): the twin of step_reduced.
+  template <int nr>
+  __attribute__((always_inline)) static void step_general(const T* ABk, const int* rel,
+                                                          const T* gap, const T* dk, const T* du,
+                                                          T* dn) {
+    for (int i = 0; i < nr; ++i) {
+      const int r = rel[i];
+      T acc = gap[r];
+      for (int j = 0; j < nr; ++j) acc += ABk[r * kNw + rel[j]] * dk[rel[j]];
+      for (int a = 0; a < kNu; ++a) acc += ABk[r * kNw + kNx + a] * du[a];
+      dn[r] = acc;
     }
   }
 

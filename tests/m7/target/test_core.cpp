@@ -63,6 +63,36 @@ NMPCM_TEST(Core, Rk4SensitivitiesMatchFiniteDifferences) {
   NMPCM_EXPECT_NEAR(worst, 0.0, 1e-7);
 }
 
+// The full-state layout's column-wise sensitivities on all rows (Rk4::integrate_sens_columns)
+// are bit for bit the 12-row integrate_sens() with the target's FPU and fused multiply-adds,
+// in float, at the sample point and a hover-like one.
+NMPCM_TEST(Core, ColumnWiseAllRowsSensitivitiesEqualIntegrateSensBitForBit) {
+  using Model = core::QuadModel<float>;
+  using Rk = core::Rk4<Model, 5>;
+  constexpr int kNx = Model::kNx, kNu = Model::kNu, kNw = kNx + kNu;
+  const Model model;
+  double xd[kNx], ud[kNu];
+  sample_point(xd, ud);
+  int mismatches = 0;
+  for (int pt = 0; pt < 2; ++pt) {
+    float x[kNx], u[kNu];
+    for (int i = 0; i < kNx; ++i) x[i] = pt == 0 ? static_cast<float>(xd[i]) : 0.0f;
+    for (int i = 0; i < kNu; ++i) u[i] = pt == 0 ? static_cast<float>(ud[i]) : 0.0f;
+    if (pt == 1) {
+      x[core::kZ] = 1.0f;
+      x[core::kPhi] = 0.01f;
+      u[core::kU1] = 20.7f;
+    }
+    static float AB1[kNx * kNw], AB2[kNx * kNw];
+    float xn1[kNx], xn2[kNx];
+    Rk::integrate_sens(model, x, u, 0.02f, xn1, AB1);
+    Rk::integrate_sens_columns(model, x, u, 0.02f, xn2, AB2);
+    for (int i = 0; i < kNx; ++i) mismatches += xn1[i] == xn2[i] ? 0 : 1;
+    for (int i = 0; i < kNx * kNw; ++i) mismatches += AB1[i] == AB2[i] ? 0 : 1;
+  }
+  NMPCM_EXPECT_EQ(mismatches, 0);
+}
+
 // U -> rotor speeds -> U is the identity inside the rotor limits; beyond, saturation is reported.
 NMPCM_TEST(Core, MixerInvertsAndReportsSaturation) {
   const core::Mixer<float> mixer;

@@ -49,6 +49,10 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::free_response(const T dx0[dim(kNx
         continue;
       }
     }
+    if constexpr (kAllRowsPossible && nr == kNx) {
+      AllRows::propagate_reduced(AB, gap_ + k * kNx, ek, en);
+      continue;
+    }
     Rows::template propagate_general<nr>(AB, rel, gap_ + k * kNx, ek, en);
   }
 }
@@ -87,6 +91,10 @@ Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::input_gradient(const int* rel) {
         Rows::adjoint_reduced(AB, lam, lam2);
         done = true;
       }
+    }
+    if constexpr (kAllRowsPossible && nr == kNx) {
+      AllRows::adjoint_reduced(AB, lam, lam2);
+      done = true;
     }
     if (!done) Rows::template adjoint_general<nr>(AB, rel, lam, lam2);
     for (int j = 0; j < nr; ++j) lam[j] = lam2[j];
@@ -200,14 +208,16 @@ inline void Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::compute_step(const T 
       return;
     }
   }
+  int all[dim(kNx)];
+  for (int i = 0; i < kNx; ++i) all[i] = i;
   for (int k = 0; k < N_; ++k) {
     const T* AB = AB_ + k * kNx * kNw;
     const T* du = z + k * kNu;
-    for (int r = 0; r < kNx; ++r) {
-      T acc = gap_[k * kNx + r];
-      for (int m = 0; m < kNx; ++m) acc += AB[r * kNw + m] * dx_[k * kNx + m];
-      for (int a = 0; a < kNu; ++a) acc += AB[r * kNw + kNx + a] * du[a];
-      dx_[(k + 1) * kNx + r] = acc;
+    if constexpr (kAllRowsPossible) {
+      AllRows::step_reduced(AB, gap_ + k * kNx, dx_ + k * kNx, du, dx_ + (k + 1) * kNx);
+    } else {
+      Rows::template step_general<kNx>(AB, all, gap_ + k * kNx, dx_ + k * kNx, du,
+                                       dx_ + (k + 1) * kNx);
     }
   }
 }

@@ -235,7 +235,9 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       eo.backend = "local";
       eo.progress = &err;
       eo.progress_tty = &err == &std::cerr && isatty(STDERR_FILENO) != 0;
-      eo.passed = [&](const PlannedRun& r) { return judge_run(spec, dir, r).passed; };
+      eo.passed = [&](const PlannedRun&, const json& result, const json& report) {
+        return judge_result(spec, result, report).passed;
+      };
       const ExecStats st = execute_runs(dir, runs, todo, eo);
       if (st.interrupted) {
         err << "campaign: interrupted: " << st.completed << " runs completed, " << st.remaining

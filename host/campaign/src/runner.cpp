@@ -137,21 +137,25 @@ std::string run_command(const std::string& rig, const std::string& dir, const Pl
   return c;
 }
 
-bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why_not) {
+bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why_not,
+                 const json* result, json* report) {
   const fs::path rd = fs::path(dir) / "runs" / run.id;
   const auto no = [&](const std::string& why) {
     if (why_not) *why_not = why;
     return false;
   };
-  json res;
-  if (!read_json_file((rd / "result.json").string(), res)) return no("no result.json");
+  json read_res;
+  if (!result && !read_json_file((rd / "result.json").string(), read_res))
+    return no("no result.json");
+  const json& res = result ? *result : read_res;
   if (res.value("key", "") != run.key)
     return no("result.json is of other parameters (the spec changed)");
   const std::string status = res.value("status", "");
   if (status != "finished")
     return no("the last attempt ended in " + (status.empty() ? std::string("?") : status));
   json rep, man;
-  if (!read_json_file((rd / "report.json").string(), rep)) return no("no report.json");
+  json& rep_out = report ? *report : rep;
+  if (!read_json_file((rd / "report.json").string(), rep_out)) return no("no report.json");
   if (!read_json_file((rd / "manifest.json").string(), man)) return no("no manifest.json");
   if (man.value("controller", "") != run.controller) return no("manifest: other controller");
   if (man.value("mcu", "") != run.mcu) return no("manifest: other MCU");
@@ -229,11 +233,19 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
   struct Slot {
     size_t run = 0;
     pid_t pid = 0;
-    bool checking = false;  // the log check stage
     Clock::time_point started;
-    json result;  // filled by the run stage
+    bool timed_out = false;
+  };
+  // A child that ended, reaped but not yet booked (result.json, the judgement).
+  struct Ended {
+    size_t run = 0;
+    int status = 0;
+    struct rusage ru;
+    double wall_s = 0;
+    bool timed_out = false;
   };
   std::vector<Slot> active;
+  std::vector<Ended> ended;
 
   // SIGCHLD, SIGINT and SIGTERM are taken synchronously (sigtimedwait) while the runs go.
   sigset_t mask, old_mask;
@@ -280,123 +292,124 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
     s.run = ri;
     s.started = Clock::now();
     s.pid = spawn(dir, argv, fs::absolute(rd / "rig.out").string(), old_mask);
-    active.push_back(std::move(s));
+    active.push_back(s);
+  };
+  const auto fill = [&] {
+    while (!st.interrupted && next < todo.size() && static_cast<int>(active.size()) < jobs)
+      start_run(todo[next++]);
   };
 
-  const auto finish = [&](Slot& s) {
-    const PlannedRun& r = runs[s.run];
+  // result.json of an ended run, and its judgement for the progress line.
+  const auto book = [&](const Ended& e) {
+    const PlannedRun& r = runs[e.run];
     const fs::path rd = fs::path(dir) / "runs" / r.id;
-    s.result["id"] = r.id;
-    s.result["key"] = r.key;
-    s.result["backend"] = opt.backend;
-    s.result["host"] = hostname();
-    write_file_atomic((rd / "result.json").string(), s.result.dump(2) + "\n");
+    json res;
+    res["exit_code"] = WIFEXITED(e.status) ? WEXITSTATUS(e.status) : -1;
+    res["signal"] = WIFSIGNALED(e.status) ? WTERMSIG(e.status) : 0;
+    res["wall_s"] = e.wall_s;
+    res["max_rss_kb"] = static_cast<int64_t>(e.ru.ru_maxrss);
+    res["user_s"] = static_cast<double>(e.ru.ru_utime.tv_sec) +
+                    1e-6 * static_cast<double>(e.ru.ru_utime.tv_usec);
+    res["sys_s"] = static_cast<double>(e.ru.ru_stime.tv_sec) +
+                   1e-6 * static_cast<double>(e.ru.ru_stime.tv_usec);
+    res["log_ok"] = nullptr;
+    json report;
+    if (e.timed_out) {
+      res["status"] = "timeout";
+      res["timeout_s"] = opt.timeout_s;
+    } else if (!read_json_file((rd / "report.json").string(), report)) {
+      res["status"] = "error";
+      std::string tail = read_text(rd / "rig.out");
+      if (tail.size() > 600) tail = tail.substr(tail.size() - 600);
+      res["error"] = tail;
+    } else {
+      res["status"] = "finished";
+      if (opt.check_logs) {
+        json check;
+        if (read_json_file((rd / "check.json").string(), check) && check.contains("ok")) {
+          res["log_ok"] = check["ok"];
+        } else {
+          // A report but no verdict: the check did not run to its end (the rig died in it);
+          // no verdict on the log, the run is not done.
+          res["status"] = "error";
+          std::string tail = read_text(rd / "rig.out");
+          if (tail.size() > 600) tail = tail.substr(tail.size() - 600);
+          res["error"] =
+              "the log check of `nmpcm-rig run --check-log` wrote no check.json: " + tail;
+        }
+      }
+    }
+    res["id"] = r.id;
+    res["key"] = r.key;
+    res["backend"] = opt.backend;
+    res["host"] = hostname();
+    write_file_atomic((rd / "result.json").string(), res.dump(2) + "\n");
     ++st.completed;
-    if (opt.passed && !opt.passed(r)) ++st.failed;
+    if (opt.passed && !opt.passed(r, res, report)) ++st.failed;
   };
 
-  const auto on_exit = [&](Slot& s, int status,
-                           const struct rusage& ru) -> bool {  // true: slot is free
-    const PlannedRun& r = runs[s.run];
-    const fs::path rd = fs::path(dir) / "runs" / r.id;
-    const double wall = std::chrono::duration<double>(Clock::now() - s.started).count();
-    const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    const int sig = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
-    if (!s.checking) {
-      s.result["exit_code"] = code;
-      s.result["signal"] = sig;
-      s.result["wall_s"] = wall;
-      s.result["max_rss_kb"] = static_cast<int64_t>(ru.ru_maxrss);
-      s.result["user_s"] =
-          static_cast<double>(ru.ru_utime.tv_sec) + 1e-6 * static_cast<double>(ru.ru_utime.tv_usec);
-      if (s.result.value("status", "") == "timeout") {
-        s.result["log_ok"] = nullptr;
-        finish(s);
-        return true;
-      }
-      const bool have_report = fs::exists(rd / "report.json");
-      s.result["status"] = have_report ? "finished" : "error";
-      if (!have_report) {
-        std::string tail = read_text(rd / "rig.out");
-        if (tail.size() > 600) tail = tail.substr(tail.size() - 600);
-        s.result["error"] = tail;
-      }
-      if (have_report && opt.check_logs) {
-        s.checking = true;
-        s.started = Clock::now();
-        s.pid = spawn(dir, {opt.rig, "check", "runs/" + r.id + "/run.lcm"},
-                      fs::absolute(rd / "check.out").string(), old_mask);
-        return false;
-      }
-      s.result["log_ok"] = nullptr;
-      finish(s);
-      return true;
-    }
-    s.result["log_ok"] = code == 0 && s.result.value("check_status", "") != "timeout";
-    s.result["check_exit_code"] = code;
-    if (code == 126 || code == 127) {
-      // The check could not even start (exec failed): no verdict on the log, the run is not done.
-      s.result["status"] = "error";
-      s.result["log_ok"] = nullptr;
-      s.result["error"] = "nmpcm-rig check could not run: " + read_text(rd / "check.out");
-    }
-    finish(s);
-    return true;
+  const auto kill_all = [&] {
+    for (auto& s : active) kill_group(s.pid);
+    for (auto& s : active) waitpid(s.pid, nullptr, 0);
+    active.clear();
   };
 
   try {
-    while (true) {
-      while (!st.interrupted && next < todo.size() && static_cast<int>(active.size()) < jobs)
-        start_run(todo[next++]);
+    fill();
+    while (!active.empty()) {
       print(false);
-      if (active.empty()) break;
-
+      // Sleep until a child ends, a signal comes or the nearest timeout is due.
+      double wait_s = 1.0;
+      for (const auto& s : active) {
+        if (s.timed_out) continue;
+        const double el = std::chrono::duration<double>(Clock::now() - s.started).count();
+        wait_s = std::min(wait_s, opt.timeout_s - el);
+      }
+      wait_s = std::clamp(wait_s, 0.0, 1.0);
       struct timespec ts {
-        0, 100 * 1000 * 1000
+        static_cast<time_t>(wait_s), static_cast<long>((wait_s - std::floor(wait_s)) * 1e9)
       };
       siginfo_t info;
       const int sig = sigtimedwait(&mask, &info, &ts);
       if (sig == SIGINT || sig == SIGTERM) {
         st.interrupted = true;
         st.signal = sig;
-        for (auto& s : active) kill_group(s.pid);
-        for (auto& s : active) waitpid(s.pid, nullptr, 0);
-        active.clear();
+        kill_all();
         break;
       }
-      // Reap whatever ended (signals coalesce: poll every child).
+      // Reap every child that ended (signals coalesce: poll each of ours; a wait for any child,
+      // -1, could reap a process of the program that called us, e.g. a test's daemons).
       for (size_t i = 0; i < active.size();) {
-        int status = 0;
-        struct rusage ru;
-        std::memset(&ru, 0, sizeof(ru));
-        const pid_t p = wait4(active[i].pid, &status, WNOHANG, &ru);
-        if (p == active[i].pid) {
-          kill(-p, SIGKILL);  // anything the child left in its group (a pty firmware, QEMU)
-          if (on_exit(active[i], status, ru)) {
-            active.erase(active.begin() + static_cast<long>(i));
-            print(false);
-            continue;
-          }
+        Ended e;
+        std::memset(&e.ru, 0, sizeof(e.ru));
+        const pid_t p = wait4(active[i].pid, &e.status, WNOHANG, &e.ru);
+        if (p != active[i].pid) {
+          ++i;
+          continue;
         }
-        ++i;
+        kill(-p, SIGKILL);  // anything the child left in its group (a pty firmware, QEMU)
+        e.run = active[i].run;
+        e.wall_s = std::chrono::duration<double>(Clock::now() - active[i].started).count();
+        e.timed_out = active[i].timed_out;
+        ended.push_back(e);
+        active.erase(active.begin() + static_cast<long>(i));
       }
+      // The next runs start before the ended ones are booked, so no slot waits for the bookkeeping.
+      fill();
+      for (const auto& e : ended) book(e);
+      if (!ended.empty()) print(false);
+      ended.clear();
       // Timeouts: kill the group; the run is failed as a hang.
       for (auto& s : active) {
         const double el = std::chrono::duration<double>(Clock::now() - s.started).count();
-        if (el > opt.timeout_s) {
-          if (!s.checking) {
-            s.result["status"] = "timeout";
-          } else {
-            s.result["check_status"] = "timeout";
-          }
-          s.result["timeout_s"] = opt.timeout_s;
+        if (!s.timed_out && el > opt.timeout_s) {
+          s.timed_out = true;
           kill_group(s.pid);
         }
       }
     }
   } catch (...) {
-    for (auto& s : active) kill_group(s.pid);
-    for (auto& s : active) waitpid(s.pid, nullptr, 0);
+    kill_all();
     sigprocmask(SIG_SETMASK, &old_mask, nullptr);
     throw;
   }

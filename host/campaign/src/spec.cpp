@@ -595,6 +595,9 @@ std::vector<PlannedRun> expand(const CampaignSpec& spec) {
               a.insert(a.end(), {"--duration", b});
             }
             if (horizon) a.insert(a.end(), {"--horizon", std::to_string(*horizon)});
+            // The log check runs in the run process itself, after the session (the code of
+            // `nmpcm-rig check`): no second process per run.
+            if (spec.check_logs) a.push_back("--check-log");
             a.insert(a.end(), spec.rig_args.begin(), spec.rig_args.end());
 
             const json key_doc = {{"scenario_json", scen}, {"args", a}};

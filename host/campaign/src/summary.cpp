@@ -170,25 +170,29 @@ std::string pct(double x) {
 }  // namespace
 
 RunOutcome judge_run(const CampaignSpec& spec, const std::string& dir, const PlannedRun& run) {
-  RunOutcome o;
   const fs::path rd = fs::path(dir) / "runs" / run.id;
   std::string why;
+  json result, report;
   // A hang or an error is a result (reported as such, and run again by the next invocation);
   // a finished run counts only with its report and a manifest that matches the run.
-  if (!read_json_file((rd / "result.json").string(), o.result) ||
-      o.result.value("key", "") != run.key ||
-      (o.result.value("status", "") == "finished" && !run_is_done(dir, run, &why))) {
+  if (!read_json_file((rd / "result.json").string(), result) ||
+      result.value("key", "") != run.key ||
+      (result.value("status", "") == "finished" &&
+       !run_is_done(dir, run, &why, &result, &report))) {
+    RunOutcome o;
     o.status = "missing";
-    o.result = json::object();
     o.reason =
         "not run (" + (why.empty() ? std::string("no result.json of these parameters") : why) + ")";
     return o;
   }
+  return judge_result(spec, result, report);
+}
+
+RunOutcome judge_result(const CampaignSpec& spec, const json& result, const json& report) {
+  RunOutcome o;
+  o.result = result;
   o.status = o.result.value("status", "error");
-  json report;
-  if (o.status == "finished" && read_json_file((rd / "report.json").string(), report) &&
-      report.is_object())
-    o.figures = report;
+  if (o.status == "finished" && report.is_object()) o.figures = report;
   o.figures["log_ok"] = o.result.contains("log_ok") ? o.result["log_ok"] : json(nullptr);
   o.figures["exit_code"] = o.result.value("exit_code", -1);
   o.figures["timed_out"] = o.status == "timeout";

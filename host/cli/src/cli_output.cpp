@@ -92,6 +92,29 @@ void ProgressPrinter::finish() {
   drawn_ = false;
 }
 
+void print_log_check(std::ostream& out, std::ostream& err, const std::string& log,
+                     const rig::LogCheckResult& c) {
+  out << log << ": " << c.events << " good events, " << c.good_bytes << " of " << c.file_bytes
+      << " bytes" << (c.truncated ? " (truncated)" : "") << "\n";
+  for (const auto& n : c.notes) out << "  " << n << "\n";
+  if (c.bad_offset >= 0 && !c.truncated)
+    out << "first bad event at byte offset " << c.bad_offset << "\n";
+  for (const auto& p : c.problems) err << "nmpcm-rig check: " << p << "\n";
+  out << (c.ok ? "OK" : (c.readable ? "READABLE (incomplete)" : "BAD")) << "\n";
+}
+
+nlohmann::json log_check_json(const rig::LogCheckResult& c) {
+  return {{"ok", c.ok},
+          {"readable", c.readable},
+          {"events", c.events},
+          {"good_bytes", c.good_bytes},
+          {"file_bytes", c.file_bytes},
+          {"bad_offset", c.bad_offset},
+          {"has_end", c.has_end},
+          {"problems", c.problems},
+          {"notes", c.notes}};
+}
+
 std::string log_path_of(const std::string& arg) {
   return std::filesystem::is_directory(arg) ? arg + "/run.lcm" : arg;
 }

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "nmpcm/rig/log_check.hpp"
 #include "nmpcm/rig/session.hpp"
 
 namespace nmpcm::cli {
@@ -28,6 +29,15 @@ class ProgressPrinter {
   bool drawn_ = false;
   double last_wall_ = -1e9;
 };
+
+// What `nmpcm-rig check LOG` prints for a checked log: the counts and notes on out, the
+// problems on err, the verdict (OK, READABLE (incomplete), BAD) last on out.
+void print_log_check(std::ostream& out, std::ostream& err, const std::string& log,
+                     const rig::LogCheckResult& c);
+
+// The check as JSON (run --check-log's OUT/check.json): ok, readable, events, good_bytes,
+// file_bytes, bad_offset, has_end, problems, notes.
+nlohmann::json log_check_json(const rig::LogCheckResult& c);
 
 // A log argument: the run's run.lcm, or its folder (then FOLDER/run.lcm).
 std::string log_path_of(const std::string& arg);

@@ -26,13 +26,7 @@ class CheckCommand final : public Command {
   int run(std::ostream& out, std::ostream& err) override {
     const std::string log = log_path_of(log_);
     const rig::LogCheckResult c = rig::check_log_file(log, truncate_);
-    out << log << ": " << c.events << " good events, " << c.good_bytes << " of " << c.file_bytes
-        << " bytes" << (c.truncated ? " (truncated)" : "") << "\n";
-    for (const auto& n : c.notes) out << "  " << n << "\n";
-    if (c.bad_offset >= 0 && !c.truncated)
-      out << "first bad event at byte offset " << c.bad_offset << "\n";
-    for (const auto& p : c.problems) err << "nmpcm-rig check: " << p << "\n";
-    out << (c.ok ? "OK" : (c.readable ? "READABLE (incomplete)" : "BAD")) << "\n";
+    print_log_check(out, err, log, c);
     return c.ok ? 0 : 1;
   }
 

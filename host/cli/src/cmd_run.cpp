@@ -2,7 +2,10 @@
 #include <CLI/CLI.hpp>
 
 #include <chrono>
+#include <filesystem>
+#include <fstream>
 #include <ostream>
+#include <sstream>
 #include <stdexcept>
 
 #include "cli_output.hpp"
@@ -16,6 +19,12 @@ namespace nmpcm::cli {
 
 namespace {
 
+void write_text_file(const std::string& path, const std::string& text) {
+  std::ofstream f(path, std::ios::binary | std::ios::trunc);
+  f << text;
+  if (!f) throw std::runtime_error("cannot write " + path);
+}
+
 class RunCommand final : public Command {
  public:
   explicit RunCommand(CLI::App& app);
@@ -24,6 +33,8 @@ class RunCommand final : public Command {
  private:
   // The options CLI11 cannot type itself, parsed once into opt_ (SessionError: status 1).
   void type_options();
+  // --check-log: OUT/check.out and OUT/check.json of the session's log.
+  static void check_log(std::ostream& out, const rig::SessionResult& r);
 
   rig::SessionOptions opt_;  // the typed options the session takes
   // Text of the options parsed by the rig's own parsers (their errors name the option).
@@ -38,6 +49,7 @@ class RunCommand final : public Command {
   bool no_wire_ = false;
   bool no_rt_ = false;
   bool quiet_ = false;
+  bool check_log_ = false;
   double control_rate_hz_ = 0;       // > 0: --control-rate
   double cpi_ = 0;                   // > 0: --cpi
   double reconnect_timeout_s_ = 30;  // --reconnect-timeout
@@ -127,6 +139,10 @@ RunCommand::RunCommand(CLI::App& app) {
                   "serial: how long --reconnect waits [s]")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  run->add_flag("--check-log", check_log_,
+                "After the session, check OUT/run.lcm as `nmpcm-rig check` does, in this process: "
+                "its output to OUT/check.out, the verdict to OUT/check.json (the exit status does "
+                "not change)");
   run->add_flag("-q,--quiet", quiet_,
                 "No progress line (the summary and the report path are still printed)");
 }
@@ -137,6 +153,17 @@ void RunCommand::type_options() {
   opt_.delay = rig::DelayPolicy::parse(delay_);
   opt_.fault = rig::parse_fault_option(fault_);
   opt_.on_reset = rig::parse_on_reset(on_reset_);
+}
+
+void RunCommand::check_log(std::ostream& out, const rig::SessionResult& r) {
+  const rig::LogCheckResult c = rig::check_log_file(r.log_path, false);
+  const std::filesystem::path dir(r.out_dir);
+  std::ostringstream text;
+  print_log_check(text, text, r.log_path, c);
+  write_text_file((dir / "check.out").string(), text.str());
+  write_text_file((dir / "check.json").string(), log_check_json(c).dump(2) + "\n");
+  out << "log check: " << (c.ok ? "OK" : (c.readable ? "READABLE (incomplete)" : "BAD")) << " ("
+      << (dir / "check.out").string() << ")\n";
 }
 
 int RunCommand::run(std::ostream& out, std::ostream& err) {
@@ -177,6 +204,7 @@ int RunCommand::run(std::ostream& out, std::ostream& err) {
     const rig::SessionResult r = rig::run_session(opt_);
     progress.finish();
     print_summary(out, r);
+    if (check_log_) check_log(out, r);
     if (r.report.value("interrupted", false)) {
       err << "nmpcm-rig run: interrupted; the log and report.json are complete up to t = "
           << r.report.value("duration_s", 0.0) << " s\n";

@@ -75,6 +75,10 @@ TEST(CampaignRun, AHeavierPlantFailsTheCriterionAndTheGatesSetTheExitStatus) {
     const bool heavy = r["values"]["disturbances.mass_scale"].get<double>() > 1.1;
     EXPECT_EQ(r["passed"].get<bool>(), !heavy) << r.dump();
     EXPECT_EQ(r["log_ok"], true) << "every log passes nmpcm-rig check";
+    // The check ran in the run process (run --check-log): its verdict and text are in the folder.
+    EXPECT_EQ(t::read_json(r["dir"].get<std::string>() + "/check.json")["ok"], true);
+    EXPECT_NE(t::read_text(r["dir"].get<std::string>() + "/check.out").find("\nOK\n"),
+              std::string::npos);
     EXPECT_GT(r["max_rss_kb"].get<int64_t>(), 1000);
     for (const char* f :
          {"run.lcm", "manifest.json", "report.json", "report.md", "scenario.json", "result.json"}) {

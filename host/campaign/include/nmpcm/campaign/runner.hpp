@@ -5,7 +5,8 @@
 //   DIR/plan.json              the spec and the planned runs (written by `campaign SPEC`)
 //   DIR/runs/<id>/scenario.json  the run's scenario (the base with the parameters set)
 //   DIR/runs/<id>/{run.lcm, manifest.json, report.json, report.md}  the ordinary run folder
-//   DIR/runs/<id>/rig.out, check.out   the rig's output, `nmpcm-rig check`'s output
+//   DIR/runs/<id>/rig.out      the rig's output
+//   DIR/runs/<id>/check.out, check.json  the log check (`run --check-log`): text, verdict
 //   DIR/runs/<id>/result.json  written last (atomically): the run's exit, wall time, max RSS,
 //                              log check; a run without it is not done
 #pragma once
@@ -24,13 +25,15 @@ namespace nmpcm::campaign {
 struct ExecOptions {
   std::string rig;         // the nmpcm-rig executable
   int jobs = 1;            // runs at a time
-  double timeout_s = 600;  // wall limit per run (and per log check): killed and failed past it
-  bool check_logs = true;  // `nmpcm-rig check runs/<id>/run.lcm` after each run
+  double timeout_s = 600;  // wall limit per run (its log check included): killed, failed past it
+  bool check_logs = true;  // check each run's log (`nmpcm-rig run --check-log`)
   std::string backend = "local";     // recorded in result.json
   std::ostream* progress = nullptr;  // progress lines (done / failed / remaining, ETA)
   bool progress_tty = false;         // redraw one line in place
-  // Judges a finished run (its result.json written) for the progress line's "failed".
-  std::function<bool(const PlannedRun&)> passed;
+  // Judges an ended run from its result.json content and report.json content (null when it
+  // has none), for the progress line's "failed".
+  std::function<bool(const PlannedRun&, const nlohmann::json& result, const nlohmann::json& report)>
+      passed;
 };
 
 struct ExecStats {
@@ -51,7 +54,10 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
 // "finished", report.json exists and manifest.json matches the run's
 // parameters (scenario, controller, MCU, seed, fault, delay). A run that hung
 // or ended without a report is not done: the next invocation runs it again.
-bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why_not = nullptr);
+// result: result.json's content when the caller has read it already (else it is read);
+// report: receives report.json's content.
+bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why_not = nullptr,
+                 const nlohmann::json* result = nullptr, nlohmann::json* report = nullptr);
 
 // plan.json: the spec (text and origin), the rig used, and every run.
 void write_plan(const std::string& dir, const CampaignSpec& spec,

@@ -30,6 +30,12 @@ struct RunOutcome {
 // reason naming it.
 RunOutcome judge_run(const CampaignSpec& spec, const std::string& dir, const PlannedRun& run);
 
+// The same judgement of a run whose result.json content and report.json content are known
+// (report: null or not an object when the run has none), e.g. by the runner that just wrote
+// them: reads no file.
+RunOutcome judge_result(const CampaignSpec& spec, const nlohmann::json& result,
+                        const nlohmann::json& report);
+
 // The campaign summary (campaign.json's content): totals, gates, per controller
 // and per (controller, cell) pass rates and metric percentiles, the worst runs
 // with their commands, resources. `rig` names the executable in the commands.

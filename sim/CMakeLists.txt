@@ -20,7 +20,8 @@ target_compile_options(nmpcm_sim PRIVATE ${NMPCM_HOST_WARNINGS})
 # Defaults found relative to the source tree; env vars override at run time.
 target_compile_definitions(nmpcm_sim PRIVATE
   NMPCM_SIM_SCENARIO_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenarios"
-  NMPCM_SIM_MODEL_PATH="${CMAKE_CURRENT_SOURCE_DIR}/models/quadrotor.xml")
+  NMPCM_SIM_MODEL_PATH="${CMAKE_CURRENT_SOURCE_DIR}/models/quadrotor.xml"
+  NMPCM_SIM_SCENE_MODEL_PATH="${CMAKE_CURRENT_SOURCE_DIR}/models/quadrotor_scene.xml")
 
 # Benchmark of the plant + sensors (prints steps/s): build/bin/bench_sim [SCENARIO]; built on
 # demand (`cmake --build build --target bench_sim`, or the `benchmarks` target).

@@ -4,24 +4,18 @@
      rotors in the X layout at arm 0.159 m (0.159 / sqrt(2) = 0.112430 per axis).
      The hub and arms collide with the ground plane (and nothing else), so a
      vehicle whose motors stop lands instead of falling through the floor.
-     QuadPlant overrides timestep, mass and inertia from its configuration. -->
+     QuadPlant overrides timestep, mass and inertia from its configuration.
+     Physics only, what every run loads: no textures (the floor and sky of
+     nmpcm-rig render are quadrotor_scene.xml's, which includes this file; the
+     ground here is in geom group 3, which the render does not draw), and a
+     small MuJoCo stack (nstack, in mjtNum): a resting vehicle uses about 300 of
+     it, the default would be 1.28 M (10 MB, allocated and cleared every run). -->
 <mujoco model="nmpcm_quadrotor">
   <compiler angle="radian" inertiafromgeom="false"/>
+  <size nstack="100000"/>
   <option timestep="0.001" gravity="0 0 -9.8" integrator="Euler" density="0" viscosity="0"/>
-  <visual>
-    <global offwidth="1920" offheight="1080"/>
-    <quality shadowsize="2048"/>
-  </visual>
-  <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.25 0.28 0.32" rgb2="0.35 0.38 0.42"
-             width="512" height="512"/>
-    <material name="grid" texture="grid" texrepeat="20 20" reflectance="0.1"/>
-    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.9" rgb2="0.95 0.95 1.0"
-             width="256" height="256"/>
-  </asset>
   <worldbody>
-    <light name="sun" pos="0 0 30" dir="0 0 -1" directional="true" diffuse="0.8 0.8 0.8"/>
-    <geom name="ground" type="plane" size="50 50 0.1" material="grid" contype="1" conaffinity="1"/>
+    <geom name="ground" type="plane" size="50 50 0.1" rgba="0.3 0.33 0.37 1" group="3" contype="1" conaffinity="1"/>
     <body name="quad" pos="0 0 0.15">
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="2.11" diaginertia="0.0785 0.0785 0.105"/>

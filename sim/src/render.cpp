@@ -10,6 +10,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <vector>
 
@@ -155,6 +156,11 @@ bool egl_available(std::string* why_not) {
   }
 }
 
+std::string default_scene_model_path() {
+  if (const char* env = std::getenv("NMPCM_SIM_SCENE_MODEL"); env && *env) return env;
+  return NMPCM_SIM_SCENE_MODEL_PATH;
+}
+
 int render_trajectory(const std::vector<TrajectorySample>& samples,
                       const std::vector<std::array<double, 3>>& ref_path, const RenderOptions& opt,
                       const std::string& out_path) {
@@ -168,7 +174,8 @@ int render_trajectory(const std::vector<TrajectorySample>& samples,
 
   EglContext egl;  // first, so a machine without GL fails before any work
 
-  const std::string model_path = opt.model_path.empty() ? default_model_path() : opt.model_path;
+  const std::string model_path =
+      opt.model_path.empty() ? default_scene_model_path() : opt.model_path;
   char err[1000] = "";
   mjModel* m = mj_loadXML(model_path.c_str(), nullptr, err, sizeof(err));
   if (!m) throw RenderError("render_trajectory: cannot load " + model_path + ": " + err);

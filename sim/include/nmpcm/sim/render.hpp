@@ -34,10 +34,14 @@ struct RenderOptions {
   std::string frames_dir;  // non-empty: write frame_00000.png ... here instead of a video
   int max_frames = 0;      // 0: the whole trajectory
   std::string ffmpeg = "ffmpeg";
-  std::string model_path;  // empty: default_model_path()
+  std::string model_path;  // empty: default_scene_model_path()
   // Called after each frame with (frames done, frames in total), e.g. for a progress line.
   std::function<void(int, int)> on_frame;
 };
+
+// Path of sim/models/quadrotor_scene.xml, the physics model with a floor, a sky and a light
+// ($NMPCM_SIM_SCENE_MODEL overrides).
+std::string default_scene_model_path();
 
 // Renders samples (interpolated to fps) with the reference path drawn as a
 // polyline, to out_path (MP4 via ffmpeg) or to options.frames_dir as PNGs.

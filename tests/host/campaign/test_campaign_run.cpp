@@ -13,28 +13,13 @@
 #include <thread>
 
 #include "campaign_test_util.hpp"
-#include "nmpcm/campaign/cli.hpp"
 
 using nlohmann::json;
 namespace fs = std::filesystem;
 namespace t = nmpcm::campaign::test;
+using t::campaign;
 
 namespace {
-
-// Runs `nmpcm-rig campaign args...` in-process.
-int campaign(std::vector<std::string> args, std::string* out_text = nullptr,
-             std::string* err_text = nullptr) {
-  args.insert(args.begin(), "campaign");
-  args.insert(args.end(), {"--rig", NMPCM_RIG_EXE});
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  std::ostringstream out, err;
-  const int rc =
-      nmpcm::campaign::run_campaign_cli(static_cast<int>(argv.size()), argv.data(), out, err);
-  if (out_text) *out_text = out.str();
-  if (err_text) *err_text = err.str();
-  return rc;
-}
 
 // The hover scenario, 1 s, the plant's mass nominal and 30 % heavier, two controllers.
 json mass_spec() {

@@ -48,9 +48,10 @@ resources() {
 import json, sys
 s = json.load(open(sys.argv[1]))
 r = s["resources"]
-m, w = r["max_rss_kb"], r["run_wall_s"]
-print("%d runs, %d passed; rig max RSS per run p50 %.1f MB, max %.1f MB; run wall p50 %.3f s"
-      % (s["totals"]["runs"], s["totals"]["passed"], m["p50"] / 1024, m["max"] / 1024, w["p50"]))
+m, w, c = r["max_rss_kb"], r["run_wall_s"], r["run_cpu_s"]
+print("%d runs, %d passed; rig max RSS per run p50 %.1f MB, max %.1f MB; run wall p50 %.3f s, "
+      "CPU p50 %.3f s" % (s["totals"]["runs"], s["totals"]["passed"], m["p50"] / 1024,
+                          m["max"] / 1024, w["p50"], c["p50"]))
 EOF
 }
 

@@ -263,7 +263,7 @@ json summarize(const CampaignSpec& spec, const std::string& dir,
 
   // Totals.
   size_t passed = 0, timeouts = 0, errors = 0, missing = 0, log_failures = 0;
-  std::vector<double> rss, wall;
+  std::vector<double> rss, wall, cpu;
   for (const auto& o : outs) {
     passed += o.passed ? 1 : 0;
     timeouts += o.status == "timeout" ? 1 : 0;
@@ -276,6 +276,7 @@ json summarize(const CampaignSpec& spec, const std::string& dir,
     if (o.status != "missing") {
       rss.push_back(o.result.value("max_rss_kb", 0.0));
       wall.push_back(o.result.value("wall_s", 0.0));
+      cpu.push_back(o.result.value("user_s", 0.0) + o.result.value("sys_s", 0.0));
     }
   }
   const size_t n = runs.size();
@@ -289,7 +290,8 @@ json summarize(const CampaignSpec& spec, const std::string& dir,
                  {"missing", missing},
                  {"log_failures", log_failures}};
   s["totals"] = totals;
-  s["resources"] = {{"max_rss_kb", stats(rss)}, {"run_wall_s", stats(wall)}};
+  s["resources"] = {
+      {"max_rss_kb", stats(rss)}, {"run_wall_s", stats(wall)}, {"run_cpu_s", stats(cpu)}};
 
   // Gates.
   const GateContext gctx(totals, outs);
@@ -518,7 +520,11 @@ std::string summary_markdown(const json& s) {
     << g(rs["max_rss_kb"].value("p50", json(nullptr)), "%.0f") << " kB, max "
     << g(rs["max_rss_kb"].value("max", json(nullptr)), "%.0f") << " kB; wall time p50 "
     << g(rs["run_wall_s"].value("p50", json(nullptr)), "%.3f") << " s, max "
-    << g(rs["run_wall_s"].value("max", json(nullptr)), "%.3f") << " s.\n";
+    << g(rs["run_wall_s"].value("max", json(nullptr)), "%.3f")
+    << " s; CPU time (user + system) p50 "
+    << g(rs.contains("run_cpu_s") ? rs["run_cpu_s"].value("p50", json(nullptr)) : json(nullptr),
+         "%.3f")
+    << " s.\n";
   if (s.contains("plots") && !s["plots"].empty()) {
     m << "\n## Plots\n\n";
     for (const auto& p : s["plots"])

@@ -70,6 +70,12 @@ TEST(CampaignRun, AHeavierPlantFailsTheCriterionAndTheGatesSetTheExitStatus) {
       EXPECT_TRUE(fs::exists(r["dir"].get<std::string>() + "/" + f)) << f;
     }
   }
+  // The rig's memory and CPU per run process (wait4), summarised in campaign.json and .md.
+  EXPECT_EQ(s["resources"]["max_rss_kb"]["n"], 4);
+  EXPECT_GT(s["resources"]["max_rss_kb"]["p50"].get<double>(), 1000);
+  EXPECT_GT(s["resources"]["run_cpu_s"]["p50"].get<double>(), 0);
+  EXPECT_NE(t::read_text(dir + "/c/campaign.md").find("Rig process per run: max RSS p50 "),
+            std::string::npos);
   for (const auto& c : s["controllers"])
     EXPECT_DOUBLE_EQ(c["pass_rate"].get<double>(), 0.5) << c.dump();
   ASSERT_EQ(s["cells"].size(), 4u);

@@ -3,9 +3,11 @@
 # sim/campaigns/throughput-200.json with --jobs 1 and then --jobs 2, back to back, PAIRS times
 # (default 2: 1 2 1 2), each timed whole (expansion, runs with their log checks, summary and
 # plots); prints the machine load (uptime) before each, both times, the ratio of each pair and
-# of the sums, and the rig's memory per run process (max RSS from wait4, campaign.json).
+# of the sums, the same for the run phase alone (the campaign's "N runs in T s": without the
+# expansion, summary and plots), and the rig's memory and CPU per run process (wait4, from
+# campaign.json).
 #
-#   scripts/campaign_scaling.sh [--pairs N] [--spec SPEC.json] [--rig PATH] [--out DIR]
+#   scripts/campaign_scaling.sh [--pairs N] [--spec SPEC.json] [--limit N] [--rig PATH] [--out DIR]
 #
 # About 1-2 minutes per pair on a quiet 2-core machine. Exit 0 when every campaign passed its
 # gates.
@@ -16,26 +18,28 @@ pairs=2
 spec=sim/campaigns/throughput-200.json
 rig=${NMPCM_RIG:-build/bin/nmpcm-rig}
 out=${TMPDIR:-/tmp}/nmpcm-campaign-scaling
+limit=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --pairs) pairs=$2; shift 2 ;;
     --spec) spec=$2; shift 2 ;;
     --rig) rig=$2; shift 2 ;;
+    --limit) limit=(--limit "$2"); shift 2 ;;
     --out) out=$2; shift 2 ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
     *) echo "campaign_scaling.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
 [[ -x "$rig" ]] || { echo "campaign_scaling.sh: no rig at $rig (build nmpcm-rig, or --rig)" >&2; exit 2; }
 
 status=0
-declare -a t1 t2
+declare -a t1 t2 r1 r2
 # One campaign into a fresh folder; prints its wall time [s].
 run_one() {
   local jobs=$1 dir=$2 start end
   rm -rf "$dir"
   start=$(date +%s.%N)
-  if ! "$rig" campaign "$spec" --out "$dir" --jobs "$jobs" > "$dir.out" 2> "$dir.err"; then
+  if ! "$rig" campaign "$spec" --out "$dir" --jobs "$jobs" "${limit[@]}" > "$dir.out" 2> "$dir.err"; then
     echo "campaign_scaling.sh: --jobs $jobs failed its gates or did not run: $dir.out, $dir.err" >&2
     status=1
   fi
@@ -61,15 +65,19 @@ for ((p = 1; p <= pairs; ++p)); do
   for j in 1 2; do
     echo "  load before --jobs $j: $(uptime | sed 's/.*load average: //')"
     t=$(run_one "$j" "$out/j$j-$p")
-    printf '  pair %d --jobs %d: %.1f s; %s\n' "$p" "$j" "$t" "$(resources "$out/j$j-$p")"
-    if [[ $j == 1 ]]; then t1[$p]=$t; else t2[$p]=$t; fi
+    r=$(sed -n 's/^campaign: [0-9]* runs in \([0-9.]*\) s.*/\1/p' "$out/j$j-$p.err")
+    printf '  pair %d --jobs %d: %.1f s (runs %.1f s); %s\n' "$p" "$j" "$t" "${r:-0}" \
+      "$(resources "$out/j$j-$p")"
+    if [[ $j == 1 ]]; then t1[$p]=$t; r1[$p]=${r:-0}; else t2[$p]=$t; r2[$p]=${r:-0}; fi
   done
-  printf '  pair %d ratio --jobs 2 / --jobs 1: %.3f\n' "$p" "$(echo "${t2[$p]} / ${t1[$p]}" | bc -l)"
+  printf '  pair %d ratio --jobs 2 / --jobs 1: %.3f (run phase %.3f)\n' "$p" \
+    "$(echo "${t2[$p]} / ${t1[$p]}" | bc -l)" "$(echo "${r2[$p]} / ${r1[$p]}" | bc -l)"
 done
-s1=0; s2=0
+s1=0; s2=0; q1=0; q2=0
 for ((p = 1; p <= pairs; ++p)); do
   s1=$(echo "$s1 + ${t1[$p]}" | bc -l); s2=$(echo "$s2 + ${t2[$p]}" | bc -l)
+  q1=$(echo "$q1 + ${r1[$p]}" | bc -l); q2=$(echo "$q2 + ${r2[$p]}" | bc -l)
 done
-printf 'jobs 1: %.1f s, jobs 2: %.1f s (sums over %d pairs); ratio %.3f (target <= 0.55)\n' \
-  "$s1" "$s2" "$pairs" "$(echo "$s2 / $s1" | bc -l)"
+printf 'jobs 1: %.1f s, jobs 2: %.1f s (sums over %d pairs); ratio %.3f (target <= 0.55); run phase %.3f\n' \
+  "$s1" "$s2" "$pairs" "$(echo "$s2 / $s1" | bc -l)" "$(echo "$q2 / $q1" | bc -l)"
 exit $status

@@ -4,6 +4,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -245,6 +246,10 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
                "resumes\n";
         return 128 + st.signal;
       }
+      char b[96];
+      std::snprintf(b, sizeof(b), "campaign: %zu runs in %.2f s on %d jobs\n", st.completed,
+                    st.wall_s, jobs);
+      err << b;
     } else {
       err << " through Slurm\n";
       if (!todo.empty()) {

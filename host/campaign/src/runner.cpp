@@ -416,6 +416,7 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
   // Discard pending SIGCHLDs before unblocking (their default action is to ignore them anyway).
   sigprocmask(SIG_SETMASK, &old_mask, nullptr);
   st.remaining = todo.size() - st.completed;
+  st.wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
   if (opt.progress) {
     print(true);
     if (opt.progress_tty) *opt.progress << "\n";

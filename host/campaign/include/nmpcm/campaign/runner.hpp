@@ -40,6 +40,7 @@ struct ExecStats {
   size_t completed = 0;  // runs that got a result.json in this call
   size_t failed = 0;     // of those, judged failed
   size_t remaining = 0;  // not run (interrupted)
+  double wall_s = 0;     // [s] from the first start to the last child booked
   bool interrupted =
       false;  // SIGINT / SIGTERM: the running children were killed, their runs stay not done
   int signal = 0;

@@ -56,6 +56,9 @@ TEST(CampaignRun, AHeavierPlantFailsTheCriterionAndTheGatesSetTheExitStatus) {
   const json s = t::read_json(dir + "/c/campaign.json");
   EXPECT_EQ(s["totals"]["runs"], 4);
   EXPECT_EQ(s["totals"]["passed"], 2);
+  // The runner judges each run as it ends, from what it just read (the progress line).
+  EXPECT_NE(err.find("campaign: 4/4 done, 2 failed, 0 remaining"), std::string::npos) << err;
+  EXPECT_NE(err.find("campaign: 4 runs in "), std::string::npos) << err;
   for (const auto& r : s["runs"]) {
     const bool heavy = r["values"]["disturbances.mass_scale"].get<double>() > 1.1;
     EXPECT_EQ(r["passed"].get<bool>(), !heavy) << r.dump();

@@ -4,6 +4,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -235,7 +236,9 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       eo.backend = "local";
       eo.progress = &err;
       eo.progress_tty = &err == &std::cerr && isatty(STDERR_FILENO) != 0;
-      eo.passed = [&](const PlannedRun& r) { return judge_run(spec, dir, r).passed; };
+      eo.passed = [&](const PlannedRun&, const json& result, const json& report) {
+        return judge_result(spec, result, report).passed;
+      };
       const ExecStats st = execute_runs(dir, runs, todo, eo);
       if (st.interrupted) {
         err << "campaign: interrupted: " << st.completed << " runs completed, " << st.remaining
@@ -243,6 +246,10 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
                "resumes\n";
         return 128 + st.signal;
       }
+      char b[96];
+      std::snprintf(b, sizeof(b), "campaign: %zu runs in %.2f s on %d jobs\n", st.completed,
+                    st.wall_s, jobs);
+      err << b;
     } else {
       err << " through Slurm\n";
       if (!todo.empty()) {

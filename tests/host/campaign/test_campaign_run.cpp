@@ -13,28 +13,13 @@
 #include <thread>
 
 #include "campaign_test_util.hpp"
-#include "nmpcm/campaign/cli.hpp"
 
 using nlohmann::json;
 namespace fs = std::filesystem;
 namespace t = nmpcm::campaign::test;
+using t::campaign;
 
 namespace {
-
-// Runs `nmpcm-rig campaign args...` in-process.
-int campaign(std::vector<std::string> args, std::string* out_text = nullptr,
-             std::string* err_text = nullptr) {
-  args.insert(args.begin(), "campaign");
-  args.insert(args.end(), {"--rig", NMPCM_RIG_EXE});
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  std::ostringstream out, err;
-  const int rc =
-      nmpcm::campaign::run_campaign_cli(static_cast<int>(argv.size()), argv.data(), out, err);
-  if (out_text) *out_text = out.str();
-  if (err_text) *err_text = err.str();
-  return rc;
-}
 
 // The hover scenario, 1 s, the plant's mass nominal and 30 % heavier, two controllers.
 json mass_spec() {
@@ -71,16 +56,29 @@ TEST(CampaignRun, AHeavierPlantFailsTheCriterionAndTheGatesSetTheExitStatus) {
   const json s = t::read_json(dir + "/c/campaign.json");
   EXPECT_EQ(s["totals"]["runs"], 4);
   EXPECT_EQ(s["totals"]["passed"], 2);
+  // The runner judges each run as it ends, from what it just read (the progress line).
+  EXPECT_NE(err.find("campaign: 4/4 done, 2 failed, 0 remaining"), std::string::npos) << err;
+  EXPECT_NE(err.find("campaign: 4 runs in "), std::string::npos) << err;
   for (const auto& r : s["runs"]) {
     const bool heavy = r["values"]["disturbances.mass_scale"].get<double>() > 1.1;
     EXPECT_EQ(r["passed"].get<bool>(), !heavy) << r.dump();
     EXPECT_EQ(r["log_ok"], true) << "every log passes nmpcm-rig check";
+    // The check ran in the run process (run --check-log): its verdict and text are in the folder.
+    EXPECT_EQ(t::read_json(r["dir"].get<std::string>() + "/check.json")["ok"], true);
+    EXPECT_NE(t::read_text(r["dir"].get<std::string>() + "/check.out").find("\nOK\n"),
+              std::string::npos);
     EXPECT_GT(r["max_rss_kb"].get<int64_t>(), 1000);
     for (const char* f :
          {"run.lcm", "manifest.json", "report.json", "report.md", "scenario.json", "result.json"}) {
       EXPECT_TRUE(fs::exists(r["dir"].get<std::string>() + "/" + f)) << f;
     }
   }
+  // The rig's memory and CPU per run process (wait4), summarised in campaign.json and .md.
+  EXPECT_EQ(s["resources"]["max_rss_kb"]["n"], 4);
+  EXPECT_GT(s["resources"]["max_rss_kb"]["p50"].get<double>(), 1000);
+  EXPECT_GT(s["resources"]["run_cpu_s"]["p50"].get<double>(), 0);
+  EXPECT_NE(t::read_text(dir + "/c/campaign.md").find("Rig process per run: max RSS p50 "),
+            std::string::npos);
   for (const auto& c : s["controllers"])
     EXPECT_DOUBLE_EQ(c["pass_rate"].get<double>(), 0.5) << c.dump();
   ASSERT_EQ(s["cells"].size(), 4u);

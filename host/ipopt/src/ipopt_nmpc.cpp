@@ -147,16 +147,24 @@ class OcpTnlp : public Ipopt::TNLP {
     return true;
   }
 
+  // The cost residual of output state s: the yaw's on the circle, as the RTI's
+  // (core::AngleState of the model).
+  static double residual(int s, double d) {
+    return s == core::AngleState<core::QuadModel<double>>::value ? core::wrap_residual(d) : d;
+  }
+
   bool eval_f(Index, const Number* x, bool, Number& obj) override {
     double J = 0;
     for (int k = 0; k < N_; ++k) {
       for (int j = 0; j < ny_; ++j) {
-        const double d = x[x_index(k) + ysel_[j]] - yref_[static_cast<size_t>(k * ny_ + j)];
+        const double d =
+            residual(ysel_[j], x[x_index(k) + ysel_[j]] - yref_[static_cast<size_t>(k * ny_ + j)]);
         J += s_.W[j] * d * d;
       }
     }
     for (int j = 0; j < nyN_; ++j) {
-      const double d = x[x_index(N_) + yNsel_[j]] - yN_[static_cast<size_t>(j)];
+      const double d =
+          residual(yNsel_[j], x[x_index(N_) + yNsel_[j]] - yN_[static_cast<size_t>(j)]);
       J += s_.WN[j] * d * d;
     }
     for (int j = 0; j < ns_; ++j) {
@@ -172,12 +180,12 @@ class OcpTnlp : public Ipopt::TNLP {
     for (int k = 0; k < N_; ++k) {
       for (int j = 0; j < ny_; ++j) {
         const int i = x_index(k) + ysel_[j];
-        g[i] += 2 * s_.W[j] * (x[i] - yref_[static_cast<size_t>(k * ny_ + j)]);
+        g[i] += 2 * s_.W[j] * residual(ysel_[j], x[i] - yref_[static_cast<size_t>(k * ny_ + j)]);
       }
     }
     for (int j = 0; j < nyN_; ++j) {
       const int i = x_index(N_) + yNsel_[j];
-      g[i] += 2 * s_.WN[j] * (x[i] - yN_[static_cast<size_t>(j)]);
+      g[i] += 2 * s_.WN[j] * residual(yNsel_[j], x[i] - yN_[static_cast<size_t>(j)]);
     }
     for (int j = 0; j < ns_; ++j) g[s_index(j)] = s_.slack_l1 + 2 * s_.slack_l2 * x[s_index(j)];
     return true;

@@ -168,6 +168,24 @@ template <class Model>
 struct HasStateCoupling<Model, std::void_t<decltype(Model::state_coupling(0, 0))>>
     : std::true_type {};
 
+// Model::kAngleState (optional): the index of a state that lives on the circle (the
+// quadrotor's yaw). The NMPC takes that state's cost residual wrapped to [-pi, pi], so a
+// reference across +-pi is reached the short way. -1 (the default): none.
+template <class Model, class = void>
+struct AngleState : std::integral_constant<int, -1> {};
+template <class Model>
+struct AngleState<Model, std::void_t<decltype(Model::kAngleState)>>
+    : std::integral_constant<int, Model::kAngleState> {};
+
+// A residual of the angle state wrapped to [-pi, pi]: unchanged (bit for bit) inside it.
+template <typename T>
+constexpr T wrap_residual(T d) {
+  const T pi = T(3.14159265358979323846);
+  while (d > pi) d -= T(2) * pi;
+  while (d < -pi) d += T(2) * pi;
+  return d;
+}
+
 // The sensitivity right-hand side the integrator uses: the structured one when the model has it.
 template <class Model>
 void call_f_sens(const Model& model, const typename Model::Scalar* x,

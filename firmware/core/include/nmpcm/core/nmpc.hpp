@@ -54,9 +54,10 @@ class Nmpc {
   static constexpr int kNx = Model::kNx;
   static constexpr int kNu = Model::kNu;
   static constexpr int kNw = kNx + kNu;
-  static constexpr int kMaxNy = kNx + kNu;  // stage outputs
-  static constexpr int kMaxNyN = kNx;       // terminal outputs
-  static constexpr int kMaxSoft = 4;        // soft-bounded states
+  static constexpr int kAngle = AngleState<Model>::value;  // residual on the circle, or -1
+  static constexpr int kMaxNy = kNx + kNu;                 // stage outputs
+  static constexpr int kMaxNyN = kNx;                      // terminal outputs
+  static constexpr int kMaxSoft = 4;                       // soft-bounded states
   static constexpr int kMaxRowsPerStage = 2 * kMaxSoft;
   static constexpr int kMaxVars = kMaxHorizon * kNu + kMaxSoft;
   // QP rows: one two-sided row per stage and soft bound, lower - s <= x_k[state] <= upper + s

@@ -36,7 +36,8 @@ class QuadModel {
   using Scalar = T;
   static constexpr int kNx = kStateSize;
   static constexpr int kNu = kInputSize;
-  static constexpr int kNw = kNx + kNu;  // columns of the sensitivity matrix [dx/dx0 dx/du]
+  static constexpr int kNw = kNx + kNu;     // columns of the sensitivity matrix [dx/dx0 dx/du]
+  static constexpr int kAngleState = kPsi;  // yaw: cost residuals on the circle (model.hpp)
 
   // Run-time model parameters (Config.mass_kg changes mass_kg).
   struct Params {

@@ -156,7 +156,9 @@ inline void Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::stage_gradient(int n,
   for (int j = 0; j < ny_; ++j) {
     const int s = ysel_[j];
     const T w2 = T(2) * settings_.W[j];
-    if (s < kNx)
+    if (s == kAngle)  // on the circle (AngleState, model.hpp)
+      gx[s] += w2 * wrap_residual(x[s] - y[j]);
+    else if (s < kNx)
       gx[s] += w2 * (x[s] - y[j]);
     else
       gu[s - kNx] += w2 * (u[s - kNx] - y[j]);
@@ -169,7 +171,8 @@ inline void Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::terminal_gradient(T g
   const T* x = xs_ + N_ * kNx;
   for (int j = 0; j < nyN_; ++j) {
     const int s = yNsel_[j];
-    gx[s] += T(2) * settings_.WN[j] * (x[s] - yN_[j]);
+    const T d = x[s] - yN_[j];
+    gx[s] += T(2) * settings_.WN[j] * (s == kAngle ? wrap_residual(d) : d);
   }
 }
 

@@ -172,12 +172,13 @@ inline T Nmpc<T, kMaxHorizon, kIntegratorSteps, Model>::objective_of(const T* xs
     for (int j = 0; j < ny_; ++j) {
       const int s = ysel_[j];
       const T v = s < kNx ? xs[k * kNx + s] : us[k * kNu + s - kNx];
-      const T d = v - y[j];
+      const T d = s == kAngle ? wrap_residual(v - y[j]) : v - y[j];
       J += settings_.W[j] * d * d;
     }
   }
   for (int j = 0; j < nyN_; ++j) {
-    const T d = xs[N_ * kNx + yNsel_[j]] - yN_[j];
+    const T d0 = xs[N_ * kNx + yNsel_[j]] - yN_[j];
+    const T d = yNsel_[j] == kAngle ? wrap_residual(d0) : d0;
     J += settings_.WN[j] * d * d;
   }
   for (int j = 0; j < ns_; ++j)

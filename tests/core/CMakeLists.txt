@@ -37,3 +37,7 @@ add_executable(test_core_strict test_core_strict.cpp)
 target_link_libraries(test_core_strict PRIVATE nmpcm::core)
 nmpcm_strict(test_core_strict)
 nmpcm_add_command_test(core.strict_no_heap LABEL unit COMMAND test_core_strict DEPENDS test_core_strict)
+# Closed-loop tracking of smooth references (RefPoint previews) and yaw steps across +-pi.
+nmpcm_add_test(test_core_tracking LABEL unit
+  SOURCES test_tracking.cpp
+  LIBS nmpcm::core)

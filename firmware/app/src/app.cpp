@@ -35,14 +35,6 @@ static_assert(static_cast<uint8_t>(SolverStatus::kNotRun) >
 // Accepted controller model mass [kg] (Config.mass_kg, 0 = keep).
 constexpr float kMinMassKg = 0.5f;
 constexpr float kMaxMassKg = 5.0f;
-constexpr float kPi = 3.14159265358979323846f;
-
-float wrap_pi(float a) {
-  if (!std::isfinite(a)) return a;
-  a = std::fmod(a + kPi, 2.0f * kPi);
-  if (a < 0.0f) a += 2.0f * kPi;
-  return a - kPi;
-}
 
 bool is_nmpc(ControllerKind k) {
   return k == ControllerKind::kNmpcPid || k == ControllerKind::kNmpcFull;
@@ -504,42 +496,54 @@ void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
   }
 }
 
+void App::reference_preview(const protocol::SensorFrame& m, core::RefPoint<float>* preview,
+                            int n) const {
+  const bool attitude = m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kAttitude);
+  const core::RefPoint<float> r =
+      core::setpoint_ref(m.ref_pos_W_m, m.ref_yaw_rad, attitude, m.ref_att_rad);
+  for (int k = 0; k <= n; ++k) preview[k] = r;
+}
+
 SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
                                  uint16_t* qp_iterations, bool* fallback) {
   *qp_iterations = 0;
   *fallback = false;
   const float* x = x_est_;
-  const bool attitude = m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kAttitude);
+  const int n = nmpc_.settings().horizon;
+  reference_preview(m, preview_, n);
+  const core::RefPoint<float>& r0 = preview_[0];
   // The PID runs on every tick: it is the kPid command, the NMPC-PID's reference source
-  // and the fallback when a solve fails.
+  // and the fallback when a solve fails. It tracks the present reference (stage 0), with
+  // feed-forward when the preview is smooth.
   const float dt = tick_dt_s_;
-  const core::CascadedPid<float>::Output pid =
-      attitude ? pid_.update_attitude(x, m.ref_pos_W_m[2], m.ref_att_rad[0], m.ref_att_rad[1],
-                                      m.ref_yaw_rad, dt)
-               : pid_.update_position(x, m.ref_pos_W_m, m.ref_yaw_rad, dt);
+  const core::CascadedPid<float>::Output pid = pid_.update(x, r0, dt);
   for (int i = 0; i < 4; ++i) u[i] = pid.u[i];
   if (config_.controller == ControllerKind::kPid) return SolverStatus::kNotRun;
 
   // Yaw reference unwrapped next to the current yaw, so the NMPC never turns the long way.
-  const float psi_ref = x[core::kPsi] + wrap_pi(m.ref_yaw_rad - x[core::kPsi]);
+  const float psi_ref = core::yaw_near(x[core::kPsi], r0.yaw);
   float y[Nmpc::kMaxNy] = {};
   float yN[Nmpc::kMaxNyN] = {};
   const float hover = config_.mass_kg * 9.8f;
+  bool per_stage = false;
   if (config_.controller == ControllerKind::kNmpcPid) {
     // Paper layout y = [z phi theta psi U1 U2 U3 U4]: attitude and input references from the PID.
-    y[0] = m.ref_pos_W_m[2];
+    y[0] = r0.pos_W[2];
     y[1] = pid.phi_ref_rad;
     y[2] = pid.theta_ref_rad;
     y[3] = psi_ref;
     for (int i = 0; i < 4; ++i) y[4 + i] = pid.u[i];
     for (int i = 0; i < 4; ++i) yN[i] = y[i];
+  } else if (r0.smooth && !r0.attitude) {
+    // Full state, smooth trajectory: every stage its own reference (flatness).
+    per_stage = true;
   } else {
     // Full state y = [x(12) u(4)]: the guidance law of core/full_state_reference.hpp toward
     // the setpoint (carrot position, velocity toward it), hover thrust (attitude mode: x/y
     // held where they are, roll/pitch from the sticks).
-    core::full_state_reference(x, m.ref_pos_W_m, psi_ref, hover,
-                               core::full_state_guidance_defaults<float>(), attitude, m.ref_att_rad,
-                               y, yN);
+    core::full_state_reference(x, r0.pos_W, psi_ref, hover,
+                               core::full_state_guidance_defaults<float>(), r0.attitude, r0.att, y,
+                               yN);
   }
   if (!controller_primed_) {
     float u0[4] = {hover, 0.0f, 0.0f, 0.0f};
@@ -547,7 +551,14 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     controller_primed_ = true;
     nmpc_prepared_ = false;
   }
-  nmpc_.set_reference_constant(y, yN);
+  if (per_stage) {
+    core::full_state_preview_reference(
+        x, preview_, n, config_.ts_s, config_.mass_kg, 9.8f,
+        core::full_state_guidance_defaults<float>(),
+        [this](int k, const float* yk) { nmpc_.set_reference(k, yk); });
+  } else {
+    nmpc_.set_reference_constant(y, yN);
+  }
   float u_nmpc[4];
   const core::SolverStatus cs = nmpc_.feedback(x, u_nmpc);
   nmpc_prepared_ = false;

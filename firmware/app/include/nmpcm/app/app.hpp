@@ -18,6 +18,7 @@
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/nmpc.hpp"
 #include "nmpcm/core/pid.hpp"
+#include "nmpcm/core/ref_point.hpp"
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/protocol/messages.hpp"
 
@@ -138,6 +139,11 @@ class App {
   void sync_decoder_counters();
   template <class Msg>
   void send(const Msg& msg);
+  // The reference the controllers track this tick: preview[k] for stage k at the frame's
+  // time + k Ts, k = 0..n (n = the horizon). Today every stage is the frame's setpoint
+  // (core::setpoint_ref: derivatives zero, not smooth).
+  void reference_preview(const protocol::SensorFrame& m, core::RefPoint<float>* preview,
+                         int n) const;
   // Runs the selected controller on x_est_; fills u[4]; returns the solver status.
   protocol::SolverStatus run_controller(const protocol::SensorFrame& m, float u[4],
                                         uint16_t* qp_iterations, bool* fallback);
@@ -175,6 +181,7 @@ class App {
   Ekf<float> ekf_{};
   using Nmpc = core::Nmpc<float, kMaxHorizon, kIntegratorSteps>;
   Nmpc nmpc_{};
+  core::RefPoint<float> preview_[kMaxHorizon + 1]{};  // this tick's reference_preview()
 };
 
 /// The firmware's build id (git describe), NUL-terminated; defined in build_id.cpp.

@@ -10,12 +10,24 @@
 //   velocity  e / |e| * min(v_max, k_v |e|, sqrt(2 a_brake |e|))   (toward the setpoint,
 //             slowing down linearly near it; a_brake <= 0: no braking-distance limit)
 //   attitude  roll/pitch 0, yaw psi_ref; rates 0; U1 hover thrust, torques 0.
-// Every stage and the terminal get the same values. No heap, any scalar type.
+// Every stage and the terminal get the same values.
+//
+// A smooth trajectory (a RefPoint preview with `smooth` set, stage k at t + k Ts) instead
+// gives every stage its own reference by differential flatness (full_state_preview_reference):
+//   position, velocity  the preview's;
+//   thrust              U1 = m |a + g e_z| (the model's z-up world, ZYX Euler angles);
+//   roll, pitch         the ZYX angles that point the body z axis along a + g e_z at the
+//                       preview's yaw;
+//   rates               roll/pitch by finite differences of the stages, yaw rate the
+//                       preview's; torques 0.
+// Yaw references are unwrapped next to the current yaw (yaw on the circle: a step across
+// +-pi takes the short way). No heap, any scalar type.
 #pragma once
 
 #include <cmath>
 
 #include "nmpcm/core/quad_params.hpp"
+#include "nmpcm/core/ref_point.hpp"
 
 namespace nmpcm::core {
 
@@ -63,6 +75,104 @@ void full_state_reference(const T x[12], const T p_set[3], T psi_ref, T hover_th
   y[kPsi] = psi_ref;
   y[12 + kU1] = hover_thrust_N;
   for (int i = 0; i < 12; ++i) yN[i] = y[i];
+}
+
+/// Wraps an angle to [-pi, pi] (non-finite: unchanged).
+template <typename T>
+T wrap_angle(T a) {
+  const T pi = T(3.14159265358979323846);
+  if (!std::isfinite(a)) return a;
+  a = std::fmod(a + pi, T(2) * pi);
+  if (a < T(0)) a += T(2) * pi;
+  return a - pi;
+}
+
+/// The yaw reference next to the current yaw psi: psi + wrap(yaw_ref - psi) (the short way).
+template <typename T>
+T yaw_near(T psi, T yaw_ref) {
+  return psi + wrap_angle(yaw_ref - psi);
+}
+
+/// Differential flatness of the model (quad_model.hpp: m v' = R(phi, theta, psi) e_z U1 - m g
+/// e_z, R = Rz(psi) Ry(theta) Rx(phi)): the thrust U1 and the roll/pitch that give world
+/// acceleration acc_W at yaw psi. att[2] = roll, pitch.
+template <typename T>
+void flat_attitude_thrust(const T acc_W[3], T psi, T mass_kg, T gravity_mps2, T att[2], T* u1_N) {
+  const T f[3] = {acc_W[0], acc_W[1], acc_W[2] + gravity_mps2};
+  T fn = std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+  if (!(fn > T(1e-6))) fn = T(1e-6);  // free fall: no direction; keep it level
+  *u1_N = mass_kg * fn;
+  const T c = std::cos(psi), s = std::sin(psi);
+  // Body z axis rotated back by -psi: (sin theta cos phi, -sin phi, cos theta cos phi).
+  const T bx = (c * f[0] + s * f[1]) / fn;
+  T by = (-s * f[0] + c * f[1]) / fn;
+  const T bz = f[2] / fn;
+  by = by > T(1) ? T(1) : (by < T(-1) ? T(-1) : by);
+  att[0] = std::asin(-by);
+  att[1] = std::atan2(bx, bz);
+}
+
+/// Per-stage full-state references from a smooth preview (preview[0..n], stage k at
+/// t + k ts_s) for the state x (12), guidance g for a drone far from the trajectory: calls set(k,
+/// y) for every stage k < n with y = [x(12) u(4)] and set(n, yN) with yN = [x(12)]
+/// (Nmpc::set_reference's form), one stage at a time so that no N x 16 buffer is needed. Yaw
+/// unwrapped next to x's yaw at stage 0 and continuous along the preview.
+template <typename T, class Set>
+void full_state_preview_reference(const T x[12], const RefPoint<T>* preview, int n, T ts_s,
+                                  T mass_kg, T gravity_mps2, const FullStateGuidance<T>& g,
+                                  Set&& set) {
+  const T psi0 = yaw_near(x[kPsi], preview[0].yaw);
+  // Off the trajectory the guidance law leads back to it: every stage's velocity gains the
+  // guidance's toward the trajectory, k_v e (at most v_max), and farther than the carrot
+  // (e.g. at its start) every stage's position moves to within the carrot of the drone.
+  T e[3];
+  for (int i = 0; i < 3; ++i) e[i] = preview[0].pos_W[i] - x[i];
+  const T en = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+  T v = g.k_v_per_s * en;
+  if (v > g.v_max_mps) v = g.v_max_mps;
+  const T vs = en > T(1e-6) ? v / en : T(0);
+  const T far = en > g.carrot_m ? (en - g.carrot_m) / en : T(0);
+  T shift[3], vcorr[3];
+  for (int i = 0; i < 3; ++i) {
+    shift[i] = e[i] * far;
+    vcorr[i] = e[i] * vs;
+  }
+  T att[3][2];  // roll/pitch of stages k - 1, k, k + 1 (rolling)
+  T u1[3];
+  flat_attitude_thrust(preview[0].acc_W, psi0, mass_kg, gravity_mps2, att[1], &u1[1]);
+  att[0][0] = att[1][0];
+  att[0][1] = att[1][1];
+  T y[16];
+  for (int k = 0; k <= n; ++k) {
+    const RefPoint<T>& r = preview[k];
+    if (k < n) {
+      const T psi_next = psi0 + (preview[k + 1].yaw - preview[0].yaw);
+      flat_attitude_thrust(preview[k + 1].acc_W, psi_next, mass_kg, gravity_mps2, att[2], &u1[2]);
+    } else {
+      att[2][0] = att[1][0];
+      att[2][1] = att[1][1];
+    }
+    for (int i = 0; i < 16; ++i) y[i] = T(0);
+    for (int i = 0; i < 3; ++i) {
+      y[kX + i] = r.pos_W[i] - shift[i];
+      y[kVx + i] = r.vel_W[i] + vcorr[i];
+    }
+    y[kPhi] = att[1][0];
+    y[kTheta] = att[1][1];
+    y[kPsi] = psi0 + (r.yaw - preview[0].yaw);
+    // Central differences inside the preview, one-sided at its ends.
+    const T span = (k == 0 || k == n) ? ts_s : T(2) * ts_s;
+    y[kPhiDot] = (att[2][0] - att[0][0]) / span;
+    y[kThetaDot] = (att[2][1] - att[0][1]) / span;
+    y[kPsiDot] = r.yaw_rate;
+    y[12 + kU1] = u1[1];
+    set(k, static_cast<const T*>(y));
+    for (int j = 0; j < 2; ++j) {
+      att[0][j] = att[1][j];
+      att[1][j] = att[2][j];
+    }
+    u1[1] = u1[2];
+  }
 }
 
 }  // namespace nmpcm::core

@@ -10,6 +10,10 @@
 //   attitude:  roll/pitch error -> angular acceleration (PID, derivative on measured rates)
 //              -> torque = inertia * acceleration (+ gyroscopic feed-forward cancelled)
 //   yaw:       wrapped yaw error -> yaw torque, same form.
+// A smooth reference (RefPoint::smooth) adds feed-forward: the reference velocity in every
+// derivative term (kd (v_ref - v)), the reference acceleration to the commanded one (x, y
+// and z), and the reference yaw rate in the yaw loop's derivative term. A raw setpoint runs
+// the loops exactly as above.
 // Every output is clamped to the NMPC's input bounds (U1 in [17.5, 25] N, |U2..U4| <= 0.1 N m).
 // Anti-windup: an integrator only integrates while its loop's output is not saturated in
 // the direction the error pushes (conditional integration), and is clamped to a limit.
@@ -19,6 +23,7 @@
 #include <cmath>
 
 #include "nmpcm/core/quad_params.hpp"
+#include "nmpcm/core/ref_point.hpp"
 
 namespace nmpcm::core {
 
@@ -117,18 +122,54 @@ class CascadedPid {
     int_phi_ = T(0);
     int_theta_ = T(0);
     int_psi_ = T(0);
+    prev_acc_n_ = 0;
   }
 
   /// Position mode: x[12] state, pos_ref_W_m[3] setpoint, yaw_ref_rad, dt_s since the
   /// last update (<= 0 or non-finite: integrators frozen).
   Output update_position(const T x[kStateSize], const T pos_ref_W_m[3], T yaw_ref_rad, T dt_s) {
+    return position_loop(x, pos_ref_W_m, yaw_ref_rad, nullptr, dt_s);
+  }
+
+  /// Attitude mode: altitude setpoint z_ref_m, roll/pitch/yaw references [rad].
+  Output update_attitude(const T x[kStateSize], T z_ref_m, T roll_ref_rad, T pitch_ref_rad,
+                         T yaw_ref_rad, T dt_s) {
+    return attitude_loop(x, z_ref_m, roll_ref_rad, pitch_ref_rad, yaw_ref_rad, nullptr, dt_s);
+  }
+
+  /// One reference sample: attitude or position mode as r says; r.smooth adds the
+  /// feed-forward of velocity, acceleration and yaw rate.
+  Output update(const T x[kStateSize], const RefPoint<T>& r, T dt_s) {
+    const RefPoint<T>* ff = r.smooth ? &r : nullptr;
+    if (r.attitude) return attitude_loop(x, r.pos_W[2], r.att[0], r.att[1], r.yaw, ff, dt_s);
+    return position_loop(x, r.pos_W, r.yaw, ff, dt_s);
+  }
+
+  /// Wraps an angle to [-pi, pi].
+  static T wrap_pi(T a) {
+    const T pi = T(3.14159265358979323846);
+    if (!std::isfinite(a)) return a;
+    a = std::fmod(a + pi, T(2) * pi);
+    if (a < T(0)) a += T(2) * pi;
+    return a - pi;
+  }
+
+ private:
+  Output position_loop(const T x[kStateSize], const T pos_ref_W_m[3], T yaw_ref_rad,
+                       const RefPoint<T>* ff, T dt_s) {
     const Gains& g = gains_;
     const T dt = valid_dt(dt_s);
     // Horizontal: world acceleration request.
     const T ex = pos_ref_W_m[0] - x[kX];
     const T ey = pos_ref_W_m[1] - x[kY];
-    T ax = g.kp_xy * ex + g.ki_xy * int_x_ - g.kd_xy * x[kVx];
-    T ay = g.kp_xy * ey + g.ki_xy * int_y_ - g.kd_xy * x[kVy];
+    T ax, ay;
+    if (ff == nullptr) {
+      ax = g.kp_xy * ex + g.ki_xy * int_x_ - g.kd_xy * x[kVx];
+      ay = g.kp_xy * ey + g.ki_xy * int_y_ - g.kd_xy * x[kVy];
+    } else {
+      ax = g.kp_xy * ex + g.ki_xy * int_x_ + g.kd_xy * (ff->vel_W[0] - x[kVx]) + ff->acc_W[0];
+      ay = g.kp_xy * ey + g.ki_xy * int_y_ + g.kd_xy * (ff->vel_W[1] - x[kVy]) + ff->acc_W[1];
+    }
     const bool sat_x = std::fabs(ax) > g.max_accel_xy;
     const bool sat_y = std::fabs(ay) > g.max_accel_xy;
     ax = clamp(ax, -g.max_accel_xy, g.max_accel_xy);
@@ -143,12 +184,32 @@ class CascadedPid {
         clamp((cpsi * ax + spsi * ay) / g.gravity_mps2, -g.max_tilt_rad, g.max_tilt_rad);
     const T phi_ref =
         clamp((spsi * ax - cpsi * ay) / g.gravity_mps2, -g.max_tilt_rad, g.max_tilt_rad);
-    return update_attitude(x, pos_ref_W_m[2], phi_ref, theta_ref, yaw_ref_rad, dt_s);
+    if (ff != nullptr) {
+      // The reference's jerk (its acceleration differenced over the ticks) gives the roll and
+      // pitch references' rates, fed forward in the attitude loop: without them the attitude
+      // loop's lag leaves an acceleration error the slow position loop cannot take out.
+      // The jerk differenced once more (snap) gives their angular accelerations.
+      T j[2] = {T(0), T(0)}, sn[2] = {T(0), T(0)};
+      if (prev_acc_n_ > 0 && dt > T(0)) {
+        for (int i = 0; i < 2; ++i) j[i] = (ff->acc_W[i] - prev_acc_[i]) / dt;
+        if (prev_acc_n_ > 1)
+          for (int i = 0; i < 2; ++i) sn[i] = (j[i] - prev_jerk_[i]) / dt;
+      }
+      for (int i = 0; i < 2; ++i) {
+        prev_acc_[i] = ff->acc_W[i];
+        prev_jerk_[i] = j[i];
+      }
+      prev_acc_n_ = prev_acc_n_ < 2 ? prev_acc_n_ + 1 : 2;
+      rate_ff_[0] = (spsi * j[0] - cpsi * j[1]) / g.gravity_mps2;
+      rate_ff_[1] = (cpsi * j[0] + spsi * j[1]) / g.gravity_mps2;
+      ang_acc_ff_[0] = (spsi * sn[0] - cpsi * sn[1]) / g.gravity_mps2;
+      ang_acc_ff_[1] = (cpsi * sn[0] + spsi * sn[1]) / g.gravity_mps2;
+    }
+    return attitude_loop(x, pos_ref_W_m[2], phi_ref, theta_ref, yaw_ref_rad, ff, dt_s);
   }
 
-  /// Attitude mode: altitude setpoint z_ref_m, roll/pitch/yaw references [rad].
-  Output update_attitude(const T x[kStateSize], T z_ref_m, T roll_ref_rad, T pitch_ref_rad,
-                         T yaw_ref_rad, T dt_s) {
+  Output attitude_loop(const T x[kStateSize], T z_ref_m, T roll_ref_rad, T pitch_ref_rad,
+                       T yaw_ref_rad, const RefPoint<T>* ff, T dt_s) {
     const Gains& g = gains_;
     const T dt = valid_dt(dt_s);
     Output out{};
@@ -157,7 +218,9 @@ class CascadedPid {
 
     // Altitude -> thrust with hover feed-forward and tilt compensation.
     const T ez = z_ref_m - x[kZ];
-    const T az = g.kp_z * ez + g.ki_z * int_z_ - g.kd_z * x[kVz];
+    const T az = ff == nullptr ? g.kp_z * ez + g.ki_z * int_z_ - g.kd_z * x[kVz]
+                               : g.kp_z * ez + g.ki_z * int_z_ + g.kd_z * (ff->vel_W[2] - x[kVz]) +
+                                     ff->acc_W[2];
     T tilt = std::cos(x[kPhi]) * std::cos(x[kTheta]);
     tilt = clamp(tilt, T(0.5), T(1));  // beyond 60 deg of tilt thrust cannot hold altitude
     const T u1_raw = g.mass_kg * (g.gravity_mps2 + az) / tilt;
@@ -170,12 +233,25 @@ class CascadedPid {
     const T e_phi = roll_ref_rad - x[kPhi];
     const T e_theta = pitch_ref_rad - x[kTheta];
     const T e_psi = wrap_pi(yaw_ref_rad - x[kPsi]);
-    const T u2_raw = g.ixx_kgm2 * (g.kp_att * e_phi + g.ki_att * int_phi_ - g.kd_att * phid) -
-                     thetad * psid * (g.iyy_kgm2 - g.izz_kgm2);
-    const T u3_raw = g.iyy_kgm2 * (g.kp_att * e_theta + g.ki_att * int_theta_ - g.kd_att * thetad) -
-                     psid * phid * (g.izz_kgm2 - g.ixx_kgm2);
-    const T u4_raw = g.izz_kgm2 * (g.kp_yaw * e_psi + g.ki_yaw * int_psi_ - g.kd_yaw * psid) -
-                     phid * thetad * (g.ixx_kgm2 - g.iyy_kgm2);
+    // Roll/pitch reference rates: fed forward only along a smooth position reference.
+    const bool rff = ff != nullptr && !ff->attitude;
+    const T u2_raw = rff ? g.ixx_kgm2 * (g.kp_att * e_phi + g.ki_att * int_phi_ +
+                                         g.kd_att * (rate_ff_[0] - phid) + ang_acc_ff_[0]) -
+                               thetad * psid * (g.iyy_kgm2 - g.izz_kgm2)
+                         : g.ixx_kgm2 * (g.kp_att * e_phi + g.ki_att * int_phi_ - g.kd_att * phid) -
+                               thetad * psid * (g.iyy_kgm2 - g.izz_kgm2);
+    const T u3_raw =
+        rff ? g.iyy_kgm2 * (g.kp_att * e_theta + g.ki_att * int_theta_ +
+                            g.kd_att * (rate_ff_[1] - thetad) + ang_acc_ff_[1]) -
+                  psid * phid * (g.izz_kgm2 - g.ixx_kgm2)
+            : g.iyy_kgm2 * (g.kp_att * e_theta + g.ki_att * int_theta_ - g.kd_att * thetad) -
+                  psid * phid * (g.izz_kgm2 - g.ixx_kgm2);
+    const T u4_raw = ff == nullptr
+                         ? g.izz_kgm2 * (g.kp_yaw * e_psi + g.ki_yaw * int_psi_ - g.kd_yaw * psid) -
+                               phid * thetad * (g.ixx_kgm2 - g.iyy_kgm2)
+                         : g.izz_kgm2 * (g.kp_yaw * e_psi + g.ki_yaw * int_psi_ +
+                                         g.kd_yaw * (ff->yaw_rate - psid)) -
+                               phid * thetad * (g.ixx_kgm2 - g.iyy_kgm2);
     const T tm = g.torque_max_Nm;
     out.u[kU2] = clamp(u2_raw, -tm, tm);
     out.u[kU3] = clamp(u3_raw, -tm, tm);
@@ -197,16 +273,6 @@ class CascadedPid {
     return out;
   }
 
-  /// Wraps an angle to [-pi, pi].
-  static T wrap_pi(T a) {
-    const T pi = T(3.14159265358979323846);
-    if (!std::isfinite(a)) return a;
-    a = std::fmod(a + pi, T(2) * pi);
-    if (a < T(0)) a += T(2) * pi;
-    return a - pi;
-  }
-
- private:
   static T clamp(T v, T lo, T hi) { return v < lo ? lo : (v > hi ? hi : v); }
   static T valid_dt(T dt_s) { return (std::isfinite(dt_s) && dt_s > T(0)) ? dt_s : T(0); }
   // True when the raw output is beyond a bound and the error pushes it further out.
@@ -221,6 +287,11 @@ class CascadedPid {
   Gains gains_;
   T int_z_{0}, int_x_{0}, int_y_{0};          // [m s]
   T int_phi_{0}, int_theta_{0}, int_psi_{0};  // [rad s]
+  T prev_acc_[2]{};                           // [m/s^2] last smooth reference's x/y acceleration
+  T prev_jerk_[2]{};                          // [m/s^3] its difference quotient
+  T rate_ff_[2]{};                            // [rad/s] roll/pitch reference rates fed forward
+  T ang_acc_ff_[2]{};                         // [rad/s^2] and their angular accelerations
+  int prev_acc_n_ = 0;                        // how many of prev_acc_, prev_jerk_ are valid
 };
 
 }  // namespace nmpcm::core

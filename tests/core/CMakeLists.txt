@@ -41,3 +41,7 @@ nmpcm_add_command_test(core.strict_no_heap LABEL unit COMMAND test_core_strict D
 nmpcm_add_test(test_core_tracking LABEL unit
   SOURCES test_tracking.cpp
   LIBS nmpcm::core)
+# The paper's PID gain set beside the tuned one on the paper step (docs/results.md).
+nmpcm_add_test(test_core_paper_pid LABEL unit
+  SOURCES test_paper_pid.cpp
+  LIBS nmpcm::core)

@@ -12,6 +12,7 @@
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/model.hpp"
 #include "nmpcm/core/nmpc.hpp"
+#include "nmpcm/core/paper_pid.hpp"
 #include "nmpcm/core/pid.hpp"
 #include "nmpcm/core/qp.hpp"
 #include "nmpcm/core/quad_model.hpp"
@@ -28,6 +29,8 @@ template class Nmpc<float, 4, 1>;
 template class Nmpc<double, 10, 5>;
 template class CascadedPid<float>;
 template class CascadedPid<double>;
+template class PaperPid<float>;
+template class PaperPid<double>;
 template class Mixer<float>;
 template class Mixer<double>;
 // The kernels' reference forms (the QP instantiates the dispatching ones).

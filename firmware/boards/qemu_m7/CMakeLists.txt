@@ -43,13 +43,15 @@ target_include_directories(nmpcm-m7-tests PRIVATE ${_tt})
 
 # ---- Closed-loop RTI benchmark images -----------------------------------------
 # One image per "N:steps:precision[:layout]" entry (layout: paper = NMPC-PID, the
-# default; full = full-state NMPC): bin/nmpcm-m7-bench-N<N>-S<steps>-<precision>[-full].elf.
+# default; full = full-state NMPC; paper-traj, full-traj = the same on the figure eight as a
+# smooth RefPoint preview): bin/nmpcm-m7-bench-N<N>-S<steps>-<precision>[-<layout>].elf.
 # scripts/bench_m7.sh runs them and builds the ones it selects on demand (it reads the list
 # bench-images.txt written here); the set is a horizon sweep at 5 RK4 steps (the paper's), a
-# step sweep at N = 10, double precision at a few horizons, and the full-state layout.
+# step sweep at N = 10, double precision at a few horizons, the full-state layout, and both
+# layouts at N = 10 on the figure eight (the per-stage references' cost).
 # Only the images the tests run (NMPCM_M7_BENCH_TESTED) are part of `all`.
 set(NMPCM_M7_BENCH_CONFIGS
-  "4:5:float;6:5:float;8:5:float;10:5:float;12:5:float;14:5:float;16:5:float;18:5:float;20:5:float;10:1:float;10:3:float;10:7:float;10:9:float;4:5:double;10:5:double;16:5:double;20:5:double;10:5:float:full;20:5:float:full"
+  "4:5:float;6:5:float;8:5:float;10:5:float;12:5:float;14:5:float;16:5:float;18:5:float;20:5:float;10:1:float;10:3:float;10:7:float;10:9:float;4:5:double;10:5:double;16:5:double;20:5:double;10:5:float:full;20:5:float:full;10:5:float:paper-traj;10:5:float:full-traj"
   CACHE STRING "Benchmark images: N:steps:precision[:layout] entries")
 set(NMPCM_M7_BENCH_TESTED "10:5:float;4:5:float")
 set(_bench_list "")
@@ -64,8 +66,8 @@ foreach(cfg IN LISTS NMPCM_M7_BENCH_CONFIGS)
     list(GET parts 3 bl)
   endif()
   set(bname nmpcm-m7-bench-N${bn}-S${bs}-${bp})
-  if(bl STREQUAL "full")
-    set(bname ${bname}-full)
+  if(NOT bl STREQUAL "paper")
+    set(bname ${bname}-${bl})
   endif()
   nmpcm_qemu_m7_image(${bname}
     SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_rti.cpp
@@ -79,11 +81,15 @@ foreach(cfg IN LISTS NMPCM_M7_BENCH_CONFIGS)
     set(_dbl 1)
   endif()
   set(_full 0)
-  if(bl STREQUAL "full")
+  if(bl MATCHES "^full")
     set(_full 1)
   endif()
+  set(_traj 0)
+  if(bl MATCHES "-traj$")
+    set(_traj 1)
+  endif()
   target_compile_definitions(${bname} PRIVATE NMPCM_BENCH_HORIZON=${bn} NMPCM_BENCH_STEPS=${bs}
-    NMPCM_BENCH_DOUBLE=${_dbl} NMPCM_BENCH_FULL=${_full})
+    NMPCM_BENCH_DOUBLE=${_dbl} NMPCM_BENCH_FULL=${_full} NMPCM_BENCH_TRAJ=${_traj})
   string(APPEND _bench_list "${bname} ${bn} ${bs} ${bp} ${bl}\n")
 endforeach()
 file(WRITE ${CMAKE_BINARY_DIR}/bench-images.txt "${_bench_list}")

@@ -6,12 +6,18 @@
 //   NMPCM_BENCH_DOUBLE   0 float, 1 double (the controller's scalar)
 //   NMPCM_BENCH_FULL     0 NMPC-PID (the paper's cost layout: the cascaded PID gives the
 //                        attitude and input references), 1 full-state NMPC
+//   NMPCM_BENCH_TRAJ     0 the paper's step (raw setpoint), 1 the shipped figure8 as a smooth
+//                        RefPoint preview (PID feed-forward; full state: per-stage flatness
+//                        references, full_state_preview_reference), started on it
 // The plant is the controller's own nominal model (QuadModel<double>, RK4 with 8 steps per
 // control period), so the loop measures the controller, not model mismatch. Scenario: the
-// paper's step from (0, 0, 0.15) m to (5, 5, 5) m, Ts = 0.02 s, kTicks control steps.
+// paper's step from (0, 0, 0.15) m to (5, 5, 5) m (or the figure eight), Ts = 0.02 s,
+// kTicks control steps.
 //
 // Per tick the instruction counter (bsp::instructions(), -icount shift=0) is read around
 //   feedback phase: PID + references + Nmpc::feedback(x0)   (what the command waits for)
+//   reference:      the PID and references alone (part of the feedback phase; the preview
+//                   itself is sampled before it, as the firmware's trajectory evaluator would)
 //   preparation:    Nmpc::prepare() for the next tick       (after the command is out)
 // and one line is printed by semihosting at the end (scripts/bench_m7.sh parses it):
 //   BENCH key=value ...
@@ -21,10 +27,12 @@
 #include <cstdint>
 
 #include "nmpcm/boards/qemu_m7/bsp.hpp"
+#include "nmpcm/core/full_state_reference.hpp"
 #include "nmpcm/core/integrator.hpp"
 #include "nmpcm/core/nmpc.hpp"
 #include "nmpcm/core/pid.hpp"
 #include "nmpcm/core/quad_model.hpp"
+#include "nmpcm/core/ref_point.hpp"
 
 #ifndef NMPCM_BENCH_HORIZON
 #error "NMPCM_BENCH_HORIZON must be defined"
@@ -37,6 +45,9 @@
 #endif
 #ifndef NMPCM_BENCH_FULL
 #define NMPCM_BENCH_FULL 0
+#endif
+#ifndef NMPCM_BENCH_TRAJ
+#define NMPCM_BENCH_TRAJ 0
 #endif
 
 namespace {
@@ -55,6 +66,7 @@ constexpr const char* kPrecision = "float";
 constexpr int kHorizon = NMPCM_BENCH_HORIZON;
 constexpr int kSteps = NMPCM_BENCH_STEPS;
 constexpr bool kFullState = NMPCM_BENCH_FULL != 0;
+constexpr bool kTraj = NMPCM_BENCH_TRAJ != 0;
 constexpr int kTicks = 500;     // 10 s of the paper's step at Ts = 0.02 s
 constexpr double kTs = 0.02;    // [s] control period = shooting interval
 constexpr int kPlantSteps = 8;  // RK4 steps of the plant per control period
@@ -69,6 +81,24 @@ core::CascadedPid<Scalar> g_pid;
 uint32_t g_prepare[kTicks];
 uint32_t g_feedback[kTicks];
 uint32_t g_total[kTicks];
+uint32_t g_reference[kTicks];
+core::RefPoint<Scalar> g_preview[kHorizon + 1];
+
+// The shipped figure8 (sim/scenarios/figure8.json): x = 2 sin(w t), y = sin(2 w t), z = 1.5,
+// w = 2 pi / 10 s; exact derivatives.
+core::RefPoint<Scalar> figure8_at(double t) {
+  const double w = 2.0 * 3.14159265358979323846 / 10.0;
+  core::RefPoint<Scalar> r{};
+  r.pos_W[0] = static_cast<Scalar>(2.0 * std::sin(w * t));
+  r.pos_W[1] = static_cast<Scalar>(std::sin(2.0 * w * t));
+  r.pos_W[2] = Scalar(1.5);
+  r.vel_W[0] = static_cast<Scalar>(2.0 * w * std::cos(w * t));
+  r.vel_W[1] = static_cast<Scalar>(2.0 * w * std::cos(2.0 * w * t));
+  r.acc_W[0] = static_cast<Scalar>(-2.0 * w * w * std::sin(w * t));
+  r.acc_W[1] = static_cast<Scalar>(-4.0 * w * w * std::sin(2.0 * w * t));
+  r.smooth = true;
+  return r;
+}
 
 struct Summary {
   uint64_t mean;
@@ -123,6 +153,13 @@ int main() {
   double x[core::kStateSize] = {};
   x[core::kZ] = 0.15;
   const double target[3] = {5.0, 5.0, 5.0};
+  if (kTraj) {  // on the figure eight at t = 0
+    const core::RefPoint<Scalar> r0 = figure8_at(0.0);
+    for (int i = 0; i < 3; ++i) {
+      x[core::kX + i] = static_cast<double>(r0.pos_W[i]);
+      x[core::kVx + i] = static_cast<double>(r0.vel_W[i]);
+    }
+  }
   const Scalar target_T[3] = {Scalar(5), Scalar(5), Scalar(5)};
 
   // Initial guess: hover at the start (the PID's hover thrust).
@@ -146,9 +183,28 @@ int main() {
     for (int i = 0; i < core::kStateSize; ++i) x0[i] = static_cast<Scalar>(x[i]);
     Scalar u[core::kInputSize];
 
+    if (kTraj)
+      for (int j = 0; j <= kHorizon; ++j) g_preview[j] = figure8_at((k + j) * kTs);
     const uint64_t t0 = bsp::instructions();
     // Feedback phase: references from the PID (NMPC-PID) or the setpoint (full state).
-    if (kFullState) {
+    if (kTraj && kFullState) {
+      core::full_state_preview_reference(
+          x0, g_preview, kHorizon, static_cast<Scalar>(kTs), g_nmpc.model().params().mass_kg,
+          g_nmpc.model().params().gravity_mps2, core::full_state_guidance_defaults<Scalar>(),
+          [](int j, const Scalar* yj) { g_nmpc.set_reference(j, yj); });
+    } else if (kTraj) {
+      const auto pid = g_pid.update(x0, g_preview[0], static_cast<Scalar>(kTs));
+      const Scalar y[8] = {g_preview[0].pos_W[2],
+                           pid.phi_ref_rad,
+                           pid.theta_ref_rad,
+                           Scalar(0),
+                           pid.u[0],
+                           pid.u[1],
+                           pid.u[2],
+                           pid.u[3]};
+      const Scalar yN[4] = {y[0], y[1], y[2], y[3]};
+      g_nmpc.set_reference_constant(y, yN);
+    } else if (kFullState) {
       Scalar y[Controller::kMaxNy] = {};
       Scalar yN[Controller::kMaxNyN] = {};
       for (int i = 0; i < 3; ++i) y[i] = yN[i] = target_T[i];
@@ -161,12 +217,14 @@ int main() {
       const Scalar yN[4] = {target_T[2], pid.phi_ref_rad, pid.theta_ref_rad, Scalar(0)};
       g_nmpc.set_reference_constant(y, yN);
     }
+    const uint64_t tr = bsp::instructions();
     const core::SolverStatus status = g_nmpc.feedback(x0, u);
     const uint64_t t1 = bsp::instructions();
     g_nmpc.prepare();
     const uint64_t t2 = bsp::instructions();
 
     g_feedback[k] = static_cast<uint32_t>(t1 - t0);
+    g_reference[k] = static_cast<uint32_t>(tr - t0);
     g_prepare[k] = static_cast<uint32_t>(t2 - t1);
     g_total[k] = static_cast<uint32_t>(t2 - t0);
     const int it = g_nmpc.qp_iterations();
@@ -186,7 +244,11 @@ int main() {
   }
   {
     double e2 = 0.0;
-    for (int i = 0; i < 3; ++i) e2 += (x[i] - target[i]) * (x[i] - target[i]);
+    const core::RefPoint<Scalar> rf = figure8_at(kTicks * kTs);
+    for (int i = 0; i < 3; ++i) {
+      const double p = kTraj ? static_cast<double>(rf.pos_W[i]) : target[i];
+      e2 += (x[i] - p) * (x[i] - p);
+    }
     err_final = std::sqrt(e2);
   }
   const size_t stack_bytes = bsp::stack_high_water_bytes();
@@ -194,11 +256,13 @@ int main() {
   bsp::TextBuf t;
   t.str("BENCH horizon=").i64(kHorizon).str(" integrator_steps=").i64(kSteps);
   t.str(" precision=").str(kPrecision).str(" layout=").str(kFullState ? "full" : "paper");
+  if (kTraj) t.str("-traj");
   t.str(" ticks=").i64(kTicks);
   bsp::semihost_write(t.c_str());
   print_summary("prepare", summarise(g_prepare, kTicks));
   print_summary("feedback", summarise(g_feedback, kTicks));
   print_summary("total", summarise(g_total, kTicks));
+  print_summary("reference", summarise(g_reference, kTicks));
   t.clear();
   t.str(" qp_iterations_mean=").f(static_cast<double>(qp_iter_sum) / kTicks, 2);
   t.str(" qp_iterations_max=").i64(qp_iter_max).str(" not_optimal=").i64(not_optimal);

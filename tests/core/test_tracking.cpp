@@ -164,6 +164,32 @@ TEST(TrajectoryTracking, YawStepAcrossPiTakesTheShortWayEveryController) {
   }
 }
 
+// A 3 rad yaw step near the torque bound's pace: 3 rad bang-bang at 0.1 N m / 0.105 kg m^2
+// takes 3.6 s. Settling (last time outside 0.05 rad) and overshoot, every controller; the
+// full-state NMPC's yaw guidance (full_state_reference.hpp) within 4.5 s and 5 % overshoot.
+TEST(TrajectoryTracking, YawStepOfThreeRadiansSettlesNearTheTorqueBoundsPace) {
+  const double p[3] = {0, 0, 1};
+  const Trajectory tr = yaw_steps(p, {0, 1}, {0, 3.0});
+  double x0[12] = {};
+  x0[kZ] = 1;
+  for (Kind k : {Kind::kPid, Kind::kNmpcPid, Kind::kNmpcFull}) {
+    const TrackResult r = track(k, tr, x0, 10, 0);
+    double settle = 0, peak = 0;
+    for (size_t i = 0; i < r.t_s.size(); ++i) {
+      if (std::fabs(r.yaw_rad[i] - 3.0) > 0.05) settle = r.t_s[i] - 1.0;
+      peak = std::max(peak, r.yaw_rad[i]);
+    }
+    const double overshoot_pct = 100 * (peak - 3.0) / 3.0;
+    std::printf("[ yaw 0 -> 3 ] %-9s settles (0.05 rad) %.2f s after the step, overshoot %.1f %%\n",
+                name(k), settle, overshoot_pct);
+    if (k == Kind::kNmpcFull) {
+      EXPECT_LE(settle, 4.5);
+      EXPECT_LE(overshoot_pct, 5.0);
+    }
+    EXPECT_LE(r.max_input_violation, 1e-4) << name(k);
+  }
+}
+
 // The NMPC's own cost takes the yaw residual on the circle: at yaw 3.0 rad with a yaw
 // reference of -3.0 rad given as is (not unwrapped next to the yaw), both layouts' first
 // yaw torque turns toward +pi (0.28 rad away), not back through 0 (6 rad away).

@@ -9,7 +9,8 @@
 //   position  p + e * min(1, carrot / |e|)        (a carrot at most `carrot_m` ahead)
 //   velocity  e / |e| * min(v_max, k_v |e|, sqrt(2 a_brake |e|))   (toward the setpoint,
 //             slowing down linearly near it; a_brake <= 0: no braking-distance limit)
-//   attitude  roll/pitch 0, yaw psi_ref; rates 0; U1 hover thrust, torques 0.
+//   attitude  roll/pitch 0, yaw psi_ref; roll/pitch rates 0, yaw rate toward psi_ref
+//             min(k_yaw |e_psi|, sqrt(2 a_yaw |e_psi|)); U1 hover thrust, torques 0.
 // Every stage and the terminal get the same values.
 //
 // A smooth trajectory (a RefPoint preview with `smooth` set, stage k at t + k Ts) instead
@@ -38,12 +39,16 @@ struct FullStateGuidance {
   T v_max_mps;     // [m/s] largest velocity reference
   T k_v_per_s;     // [1/s] velocity reference per metre of error near the setpoint
   T a_brake_mps2;  // [m/s^2] braking-distance limit sqrt(2 a |e|); <= 0: none
+  // Yaw: a yaw-rate reference toward the yaw setpoint, min(k_yaw |e|, sqrt(2 a |e|)) (the
+  // terminal rate weight otherwise makes every 0.2 s plan end at rest: 0.35 rad/s). 0: none.
+  T yaw_a_brake_radps2;  // [rad/s^2] braking limit (the torque bound allows 0.95)
+  T k_yaw_per_s;         // [1/s] rate reference per radian of yaw error near the setpoint
 };
 
 /// The defaults the full-state weights are tuned with (Nmpc::default_weights).
 template <typename T>
 constexpr FullStateGuidance<T> full_state_guidance_defaults() {
-  return FullStateGuidance<T>{T(0.25), T(3.5), T(0.9), T(0)};
+  return FullStateGuidance<T>{T(0.25), T(3.5), T(0.9), T(0), T(0.5), T(1.5)};
 }
 
 /// Stage reference y = [x(12) u(4)] and terminal reference yN = [x(12)] toward setpoint
@@ -73,6 +78,15 @@ void full_state_reference(const T x[12], const T p_set[3], T psi_ref, T hover_th
   y[kPhi] = attitude ? att_ref[0] : T(0);
   y[kTheta] = attitude ? att_ref[1] : T(0);
   y[kPsi] = psi_ref;
+  // Yaw guidance beyond 0.05 rad of yaw error; within it the yaw weight alone, as for the
+  // paper step (whose yaw stays within micro-radians of 0: its commands stay bit for bit).
+  const T e_psi = psi_ref - x[kPsi];
+  const T ae = std::fabs(e_psi);
+  if (ae > T(0.05) && g.yaw_a_brake_radps2 > T(0)) {
+    T r = std::sqrt(T(2) * g.yaw_a_brake_radps2 * ae);
+    if (r > g.k_yaw_per_s * ae) r = g.k_yaw_per_s * ae;
+    y[kPsiDot] = e_psi > T(0) ? r : -r;
+  }
   y[12 + kU1] = hover_thrust_N;
   for (int i = 0; i < 12; ++i) yN[i] = y[i];
 }

@@ -126,21 +126,23 @@ void flat_attitude_thrust(const T acc_W[3], T psi, T mass_kg, T gravity_mps2, T 
   att[1] = std::atan2(bx, bz);
 }
 
-/// Per-stage full-state references from a smooth preview (preview[0..n], stage k at
-/// t + k ts_s) for the state x (12), guidance g for a drone far from the trajectory: calls set(k,
-/// y) for every stage k < n with y = [x(12) u(4)] and set(n, yN) with yN = [x(12)]
-/// (Nmpc::set_reference's form), one stage at a time so that no N x 16 buffer is needed. Yaw
-/// unwrapped next to x's yaw at stage 0 and continuous along the preview.
-template <typename T, class Set>
-void full_state_preview_reference(const T x[12], const RefPoint<T>* preview, int n, T ts_s,
-                                  T mass_kg, T gravity_mps2, const FullStateGuidance<T>& g,
-                                  Set&& set) {
-  const T psi0 = yaw_near(x[kPsi], preview[0].yaw);
+/// Per-stage full-state references from a smooth preview (preview[k], k = 0..n, stage k at
+/// t + k ts_s: an array of RefPoint<T>, or any object whose operator[](int) gives one; each
+/// stage is read once, in order) for the state x (12), guidance g for a drone off the
+/// trajectory: calls set(k, y) for every stage k < n with y = [x(12) u(4)] and set(n, yN)
+/// with yN = [x(12)] (Nmpc::set_reference's form), one stage at a time so that no N x 16
+/// buffer is needed. Yaw unwrapped next to x's yaw at stage 0 and continuous along the preview.
+template <typename T, class Preview, class Set>
+void full_state_preview_reference(const T x[12], const Preview& preview, int n, T ts_s, T mass_kg,
+                                  T gravity_mps2, const FullStateGuidance<T>& g, Set&& set) {
+  RefPoint<T> cur = preview[0];
+  const T yaw0 = cur.yaw;
+  const T psi0 = yaw_near(x[kPsi], yaw0);
   // Off the trajectory the guidance law leads back to it: every stage's velocity gains the
   // guidance's toward the trajectory, k_v e (at most v_max), and farther than the carrot
   // (e.g. at its start) every stage's position moves to within the carrot of the drone.
   T e[3];
-  for (int i = 0; i < 3; ++i) e[i] = preview[0].pos_W[i] - x[i];
+  for (int i = 0; i < 3; ++i) e[i] = cur.pos_W[i] - x[i];
   const T en = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
   T v = g.k_v_per_s * en;
   if (v > g.v_max_mps) v = g.v_max_mps;
@@ -153,32 +155,33 @@ void full_state_preview_reference(const T x[12], const RefPoint<T>* preview, int
   }
   T att[3][2];  // roll/pitch of stages k - 1, k, k + 1 (rolling)
   T u1[3];
-  flat_attitude_thrust(preview[0].acc_W, psi0, mass_kg, gravity_mps2, att[1], &u1[1]);
+  flat_attitude_thrust(cur.acc_W, psi0, mass_kg, gravity_mps2, att[1], &u1[1]);
   att[0][0] = att[1][0];
   att[0][1] = att[1][1];
   T y[16];
+  RefPoint<T> next = cur;
   for (int k = 0; k <= n; ++k) {
-    const RefPoint<T>& r = preview[k];
     if (k < n) {
-      const T psi_next = psi0 + (preview[k + 1].yaw - preview[0].yaw);
-      flat_attitude_thrust(preview[k + 1].acc_W, psi_next, mass_kg, gravity_mps2, att[2], &u1[2]);
+      next = preview[k + 1];
+      const T psi_next = psi0 + (next.yaw - yaw0);
+      flat_attitude_thrust(next.acc_W, psi_next, mass_kg, gravity_mps2, att[2], &u1[2]);
     } else {
       att[2][0] = att[1][0];
       att[2][1] = att[1][1];
     }
     for (int i = 0; i < 16; ++i) y[i] = T(0);
     for (int i = 0; i < 3; ++i) {
-      y[kX + i] = r.pos_W[i] - shift[i];
-      y[kVx + i] = r.vel_W[i] + vcorr[i];
+      y[kX + i] = cur.pos_W[i] - shift[i];
+      y[kVx + i] = cur.vel_W[i] + vcorr[i];
     }
     y[kPhi] = att[1][0];
     y[kTheta] = att[1][1];
-    y[kPsi] = psi0 + (r.yaw - preview[0].yaw);
+    y[kPsi] = psi0 + (cur.yaw - yaw0);
     // Central differences inside the preview, one-sided at its ends.
     const T span = (k == 0 || k == n) ? ts_s : T(2) * ts_s;
     y[kPhiDot] = (att[2][0] - att[0][0]) / span;
     y[kThetaDot] = (att[2][1] - att[0][1]) / span;
-    y[kPsiDot] = r.yaw_rate;
+    y[kPsiDot] = cur.yaw_rate;
     y[12 + kU1] = u1[1];
     set(k, static_cast<const T*>(y));
     for (int j = 0; j < 2; ++j) {
@@ -186,6 +189,7 @@ void full_state_preview_reference(const T x[12], const RefPoint<T>* preview, int
       att[1][j] = att[2][j];
     }
     u1[1] = u1[2];
+    cur = next;
   }
 }
 

@@ -185,13 +185,24 @@ void parse_reference(const Reader& top, Scenario* s) {
     ref.period_s = r.positive("period_s", 10, true);
     ref.start_s = r.number("start_s", 0, 0);
     ref.yaw_rad = r.number("yaw", ref.yaw_rad);
+  } else if (type == "helix") {
+    ref.type = Reference::Type::kHelix;
+    r.vec("center", ref.center_W_m, 3, true);
+    ref.radius_m = r.positive("radius_m", 1, true);
+    ref.period_s = r.positive("period_s", 10, true);
+    ref.climb_mps = r.number("climb_mps", 0);
+    ref.start_s = r.number("start_s", 0, 0);
+    ref.yaw_rad = r.number("yaw", ref.yaw_rad);
+    ref.yaw_end_rad = r.number("yaw_end", ref.yaw_rad);
+    ref.yaw_turn_s = r.positive("yaw_turn_s", ref.period_s);
   } else if (type == "attitude") {
     ref.type = Reference::Type::kAttitude;
     ref.linear = parse_interpolate(r);
     parse_points(r, true, &ref);
   } else {
     r.fail(r.key("type"),
-           "expected \"step\", \"waypoints\", \"figure8\" or \"attitude\", got \"" + type + "\"");
+           "expected \"step\", \"waypoints\", \"figure8\", \"helix\" or \"attitude\", got \"" +
+               type + "\"");
   }
   r.finish();
 }
@@ -384,6 +395,16 @@ ReferenceSample Scenario::reference_at(double t_s) const {
       r.pos_W_m[1] = ref.center_W_m[1] + ref.amplitude_m[1] * std::sin(2.0 * w * tp);
       r.pos_W_m[2] = ref.center_W_m[2];
       r.yaw_rad = ref.yaw_rad;
+      break;
+    }
+    case Reference::Type::kHelix: {
+      const double tp = std::max(0.0, t_s - ref.start_s);
+      const double w = 2.0 * kPi / ref.period_s;
+      r.pos_W_m[0] = ref.center_W_m[0] + ref.radius_m * std::cos(w * tp);
+      r.pos_W_m[1] = ref.center_W_m[1] + ref.radius_m * std::sin(w * tp);
+      r.pos_W_m[2] = ref.center_W_m[2] + ref.climb_mps * tp;
+      const double s = std::min(tp / ref.yaw_turn_s, 1.0);
+      r.yaw_rad = ref.yaw_rad + (ref.yaw_end_rad - ref.yaw_rad) * 0.5 * (1.0 - std::cos(kPi * s));
       break;
     }
   }

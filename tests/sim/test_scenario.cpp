@@ -95,6 +95,32 @@ TEST(Scenario, Figure8AndWindGust) {
   EXPECT_FALSE(w.disturbances.gusts.empty());
 }
 
+// helix-yaw: r = 2 m around (0, 0) from (2, 0, 1), 10 s a lap, 0.1 m/s up, yaw 0 -> pi/2
+// over the first lap (half-cosine), then held; the fast figure eight reaches 3 m/s.
+TEST(Scenario, HelixAndFastFigure8) {
+  const Scenario h = nmpcm::sim::load_scenario("helix-yaw");
+  const auto a = h.reference_at(0.0);
+  EXPECT_NEAR(a.pos_W_m[0], 2.0, 1e-12);
+  EXPECT_NEAR(a.pos_W_m[1], 0.0, 1e-12);
+  EXPECT_NEAR(a.pos_W_m[2], 1.0, 1e-12);
+  EXPECT_NEAR(a.yaw_rad, 0.0, 1e-12);
+  const auto q =
+      h.reference_at(2.5);  // a quarter lap: at (0, 2), 0.25 m up, yaw pi/4 * (1 - 1/sqrt2)
+  EXPECT_NEAR(q.pos_W_m[0], 0.0, 1e-12);
+  EXPECT_NEAR(q.pos_W_m[1], 2.0, 1e-12);
+  EXPECT_NEAR(q.pos_W_m[2], 1.25, 1e-12);
+  EXPECT_NEAR(q.yaw_rad, M_PI / 4 * (1 - std::sqrt(0.5)), 1e-12);
+  EXPECT_NEAR(h.reference_at(5.0).yaw_rad, M_PI / 4, 1e-12);
+  EXPECT_NEAR(h.reference_at(15.0).yaw_rad, M_PI / 2, 1e-12);
+  const Scenario f = nmpcm::sim::load_scenario("figure8-fast");
+  const auto p0 = f.reference_at(0.0), p1 = f.reference_at(0.001);
+  EXPECT_GE(std::hypot(p1.pos_W_m[0] - p0.pos_W_m[0], p1.pos_W_m[1] - p0.pos_W_m[1]) / 0.001, 3.0);
+  EXPECT_NE(error_of(R"({"name": "m", "duration_s": 5, "reference": {"type": "helix",
+                        "center": [0, 0, 1], "period_s": 10}})")
+                .find("radius_m"),
+            std::string::npos);
+}
+
 TEST(Scenario, DefaultsAndBothPhysicsKeys) {
   const Scenario s = parse_scenario(kMinimal, "min.json");
   EXPECT_EQ(s.seed, 1u);

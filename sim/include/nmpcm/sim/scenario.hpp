@@ -38,7 +38,7 @@ struct ReferencePoint {
 
 // The reference as a function of time.
 struct Reference {
-  enum class Type : uint8_t { kStep, kWaypoints, kFigure8, kAttitude };
+  enum class Type : uint8_t { kStep, kWaypoints, kFigure8, kAttitude, kHelix };
   Type type = Type::kStep;
   // kStep: before at_s the initial position/yaw of the scenario, from at_s on position/yaw.
   double at_s = 0;
@@ -53,6 +53,12 @@ struct Reference {
   double amplitude_m[2] = {1, 1};
   double period_s = 10;
   double start_s = 0;
+  // kHelix (also center_W_m, period_s, start_s): x = cx + r cos(w t'), y = cy + r sin(w t'),
+  // z = cz + climb t'; yaw from yaw_rad to yaw_end_rad over yaw_turn_s (half-cosine).
+  double radius_m = 1;
+  double climb_mps = 0;
+  double yaw_end_rad = 0;
+  double yaw_turn_s = 10;
 };
 
 // IMU: specific force and angular rate in the body frame.

@@ -142,6 +142,8 @@ const Refusal kRefusals[] = {
     {"unknown_estimator", [](protocol::Config* c) { c->estimator = 5; },
      ConfigRefusal::kBadController},
     {"arm_not_0_or_1", [](protocol::Config* c) { c->arm = 2; }, ConfigRefusal::kBadController},
+    {"unknown_pid_gains", [](protocol::Config* c) { c->pid_gains = 2; },
+     ConfigRefusal::kBadPidGains},
     {"horizon_too_long", [](protocol::Config* c) { c->horizon = app::kMaxHorizon + 1; },
      ConfigRefusal::kBadHorizon},
     {"timeout_too_long",

@@ -73,6 +73,7 @@ void App::boot() {
   for (float& v : x_est_) v = 0.0f;
   for (float& v : u_last_) v = 0.0f;
   pid_.reset();
+  paper_pid_.reset();
   ekf_.reset();
   reconfigure_controllers();
   safe_motors();
@@ -221,6 +222,9 @@ ConfigRefusal App::validate(const protocol::Config& m) const {
       if (!std::isfinite(w) || w < 0.0f || w > kMaxWeight) return ConfigRefusal::kBadWeights;
     }
   }
+  if (m.pid_gains > static_cast<uint8_t>(protocol::PidGains::kPaper)) {
+    return ConfigRefusal::kBadPidGains;
+  }
   if (m.arm == 1 && failsafe_ != FailsafeReason::kNone && !disarmed_since_failsafe_) {
     return ConfigRefusal::kRearmNeedsDisarm;
   }
@@ -261,6 +265,7 @@ void App::apply(const protocol::Config& m) {
   if (m.ts_s != 0.0f) config_.ts_s = m.ts_s;
   if (m.mass_kg != 0.0f) config_.mass_kg = m.mass_kg;
   config_.weights_valid = m.weights_valid == 1;
+  config_.pid_gains = static_cast<protocol::PidGains>(m.pid_gains);
   for (int i = 0; i < 16; ++i)
     config_.stage_weights[i] = config_.weights_valid ? m.stage_weights[i] : 0.0f;
   reconfigure_controllers();
@@ -272,6 +277,7 @@ void App::apply(const protocol::Config& m) {
       failsafe_after_us_ = 0;
       armed_ = true;
       pid_.reset();
+      paper_pid_.reset();
       // The EKF starts over from the next IMU frame (at rest, as on the ground): nothing a
       // previous flight or a hostile frame left in it carries into this one.
       ekf_.reset();
@@ -496,12 +502,10 @@ void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
   }
 }
 
-void App::reference_preview(const protocol::SensorFrame& m, core::RefPoint<float>* preview,
-                            int n) const {
+core::RefPoint<float> App::reference_preview(const protocol::SensorFrame& m, int k) const {
+  (void)k;  // the setpoint holds over the horizon
   const bool attitude = m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kAttitude);
-  const core::RefPoint<float> r =
-      core::setpoint_ref(m.ref_pos_W_m, m.ref_yaw_rad, attitude, m.ref_att_rad);
-  for (int k = 0; k <= n; ++k) preview[k] = r;
+  return core::setpoint_ref(m.ref_pos_W_m, m.ref_yaw_rad, attitude, m.ref_att_rad);
 }
 
 SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
@@ -510,13 +514,21 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   *fallback = false;
   const float* x = x_est_;
   const int n = nmpc_.settings().horizon;
-  reference_preview(m, preview_, n);
-  const core::RefPoint<float>& r0 = preview_[0];
+  const Preview preview{this, &m};
+  const core::RefPoint<float> r0 = preview[0];
   // The PID runs on every tick: it is the kPid command, the NMPC-PID's reference source
   // and the fallback when a solve fails. It tracks the present reference (stage 0), with
   // feed-forward when the preview is smooth.
   const float dt = tick_dt_s_;
-  const core::CascadedPid<float>::Output pid = pid_.update(x, r0, dt);
+  core::CascadedPid<float>::Output pid{};
+  if (config_.pid_gains == protocol::PidGains::kPaper) {
+    const core::PaperPid<float>::Output o = paper_pid_.update(x, r0, dt);
+    for (int i = 0; i < 4; ++i) pid.u[i] = o.u[i];
+    pid.phi_ref_rad = o.phi_ref_rad;
+    pid.theta_ref_rad = o.theta_ref_rad;
+  } else {
+    pid = pid_.update(x, r0, dt);
+  }
   for (int i = 0; i < 4; ++i) u[i] = pid.u[i];
   if (config_.controller == ControllerKind::kPid) return SolverStatus::kNotRun;
 
@@ -553,7 +565,7 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   }
   if (per_stage) {
     core::full_state_preview_reference(
-        x, preview_, n, config_.ts_s, config_.mass_kg, 9.8f,
+        x, preview, n, config_.ts_s, config_.mass_kg, 9.8f,
         core::full_state_guidance_defaults<float>(),
         [this](int k, const float* yk) { nmpc_.set_reference(k, yk); });
   } else {

@@ -92,6 +92,11 @@ RunCommand::RunCommand(CLI::App& app) {
       ->check(CLI::Range(0, 100000));
   run->add_option("--horizon", opt_.horizon, "NMPC horizon N (0 = the firmware's default)")
       ->check(CLI::Range(0, 255));
+  run->add_option("--pid-gains", opt_.pid_gains,
+                  "The PID's gain set (pid, and nmpc-pid's references): tuned, or paper (the "
+                  "paper's own cascaded PID)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"tuned", "paper"}));
   run->add_option("--timeout-ms", timeout_ms_, "Wall time to wait for each answer before failing")
       ->capture_default_str()
       ->check(CLI::Range(1, 600000));

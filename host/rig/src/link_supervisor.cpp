@@ -31,6 +31,8 @@ const char* refusal_name(uint8_t r) {
       return "bad weights";
     case proto::ConfigRefusal::kRearmNeedsDisarm:
       return "re-arm needs a disarm first";
+    case proto::ConfigRefusal::kBadPidGains:
+      return "unknown PID gain set";
   }
   return "unknown reason";
 }

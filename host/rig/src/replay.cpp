@@ -132,6 +132,8 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
     cfg.arm = 1;
     cfg.controller = static_cast<uint8_t>(man["controller_mcu_kind"].get<int>());
     cfg.horizon = static_cast<uint8_t>(man.value("horizon", 0));
+    cfg.pid_gains =
+        static_cast<uint8_t>(parse_pid_gains(man.value("pid_gains", std::string("tuned"))));
     cfg.estimator = static_cast<uint8_t>(sc.estimator);
     cfg.ts_s = static_cast<float>(sc.control_period_s);
     c.send(cfg);

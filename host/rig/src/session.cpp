@@ -182,6 +182,7 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
   man["physics_dt_s"] = sc_.physics_dt_s;
   man["control_period_s"] = sc_.control_period_s;
   man["horizon"] = opt_.horizon;
+  man["pid_gains"] = opt_.pid_gains;
   man["command_timeout_ms"] = opt_.command_timeout.count();
   man["tick_wait_ms"] = link_.tick_wait().count();
   man["sensor_timeout_ms"] = sensor_timeout_ms_;  // 0 = the firmware's default (50 ms)
@@ -262,6 +263,7 @@ void Session::connect() {
   cfg.arm = 1;
   cfg.controller = static_cast<uint8_t>(opt_.controller.mcu_kind);
   cfg.horizon = static_cast<uint8_t>(opt_.horizon);
+  cfg.pid_gains = static_cast<uint8_t>(parse_pid_gains(opt_.pid_gains));
   cfg.estimator = static_cast<uint8_t>(sc_.estimator);
   cfg.sensor_timeout_ms = sensor_timeout_ms_;
   cfg.ts_s = static_cast<float>(sc_.control_period_s);

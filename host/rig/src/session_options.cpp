@@ -97,6 +97,12 @@ SessionMode parse_session_mode(const std::string& text) {
   throw SessionError("--mode '" + text + "': expected lockstep or realtime");
 }
 
+protocol::PidGains parse_pid_gains(const std::string& text) {
+  if (text == "tuned") return protocol::PidGains::kTuned;
+  if (text == "paper") return protocol::PidGains::kPaper;
+  throw SessionError("--pid-gains '" + text + "': expected tuned or paper");
+}
+
 const char* to_string(SessionMode mode) {
   return mode == SessionMode::kRealtime ? "realtime" : "lockstep";
 }
@@ -167,6 +173,7 @@ SessionOptions options_from_manifest(const nlohmann::json& man) {
     o.delay = DelayPolicy::parse(man.value("delay", std::string("zero")));
     o.duration_s = man.value("duration_override_s", 0.0);
     o.horizon = man.value("horizon", 0);
+    o.pid_gains = man.value("pid_gains", std::string("tuned"));
     o.command_timeout = std::chrono::milliseconds(man.value("command_timeout_ms", 2000));
     o.record_wire = man.value("record_wire", true);
     o.virtual_cycles = man.value("virtual_cycles", false);

@@ -91,6 +91,46 @@ TEST(ClosedLoop, PaperStepWithTheCascadedPidAlone) {
   EXPECT_EQ(r.report["timing"]["qp_iterations"]["max"].get<double>(), 0.0);
 }
 
+// yaw-steps-pi: 0 -> 3.0 rad (1 s) -> -3.0 rad (11 s) -> 3.0 rad (16 s) at (0, 0, 1) m. The
+// short way between 3.0 and -3.0 crosses +-pi (0.28 rad), the long way crosses 0 (6 rad):
+// every controller's yaw (the plant's, in [-pi, pi]) stays near +-pi after 11 s and ends on
+// the reference (on the circle).
+TEST(ClosedLoop, YawStepsAcrossPiTakeTheShortWayEveryController) {
+  for (const char* c : {"pid", "nmpc-pid", "nmpc-full"}) {
+    SessionOptions o;
+    o.scenario = "yaw-steps-pi";
+    o.controller = nmpcm::rig::ControllerChoice::parse(c);
+    o.out_dir = scratch_dir(std::string("yaw-steps-pi-") + c);
+    const SessionResult r = run_session(o);
+    const RunLog log = read_log(r.log_path);
+    ASSERT_FALSE(log.truth.empty());
+    double nearest_zero = 10;
+    for (const auto& t : log.truth)
+      if (t.utime > 11500000) nearest_zero = std::min(nearest_zero, std::fabs(t.state[5]));
+    const auto& last = log.truth.back();
+    const double err = std::remainder(last.state[5] - last.ref_yaw_rad, 2 * M_PI);
+    EXPECT_GT(nearest_zero, 2.5) << c << ": turned through 0, the long way";
+    EXPECT_LT(std::fabs(err), 0.05) << c;
+    EXPECT_EQ(r.report["constraints"]["input_violations"].get<int>(), 0) << c;
+  }
+}
+
+// --pid-gains paper reaches the MCU (Config.pid_gains): the paper's own PID on the paper
+// step settles late, as in the paper's Table II (14.1 s), where the tuned set settles in
+// about 5.3 s. (Its overshoot is in z alone; the rig's overshoot is the error norm's.)
+TEST(ClosedLoop, PaperStepWithThePapersPidGains) {
+  SessionOptions o = paper_step("pid");
+  o.pid_gains = "paper";
+  o.duration_s = 25;
+  o.out_dir = scratch_dir("paper-step-pid-paper-gains");
+  const SessionResult r = run_session(o);
+  const auto& tr = r.report["tracking"];
+  ASSERT_TRUE(tr["settled"].get<bool>()) << r.report.dump(2);
+  EXPECT_GT(tr["settling_time_s"].get<double>(), 10.0);
+  EXPECT_LT(tr["settling_time_s"].get<double>(), 20.0);
+  EXPECT_EQ(r.report["constraints"]["input_violations"].get<int>(), 0);
+}
+
 TEST(ClosedLoop, LockstepRunIsBitForBitRepeatableForASeed) {
   SessionOptions a = options("rep-a", hover_scenario(2.0), "nmpc-pid");
   SessionOptions b = options("rep-b", hover_scenario(2.0), "nmpc-pid");

@@ -99,6 +99,14 @@ enum class ConfigRefusal : uint8_t {
   kBadMass = 5,
   kBadWeights = 6,
   kRearmNeedsDisarm = 7,
+  kBadPidGains = 8,
+};
+
+// Config.pid_gains: the cascaded PID's gain set (the `pid` controller and the NMPC-PID
+// layout's reference source).
+enum class PidGains : uint8_t {
+  kTuned = 0,  // core::CascadedPid's default gains (tuned on the paper step)
+  kPaper = 1,  // the paper's own PID (core::PaperPid)
 };
 
 // HelloAck.capabilities bits.

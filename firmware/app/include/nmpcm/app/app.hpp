@@ -17,6 +17,7 @@
 #include "nmpcm/app/ekf.hpp"
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/nmpc.hpp"
+#include "nmpcm/core/paper_pid.hpp"
 #include "nmpcm/core/pid.hpp"
 #include "nmpcm/core/ref_point.hpp"
 #include "nmpcm/protocol/codec.hpp"
@@ -58,6 +59,7 @@ struct AppConfig {
   uint16_t sensor_timeout_ms = kDefaultSensorTimeoutMs;  // [ms]
   bool weights_valid = false;                            // stage_weights replace the layout's W
   float stage_weights[16] = {};                          // diag W (first ny used)
+  protocol::PidGains pid_gains = protocol::PidGains::kTuned;  // the PID's gain set
 };
 
 /// Counters reported in Status (and a few more for tests / logs).
@@ -139,11 +141,17 @@ class App {
   void sync_decoder_counters();
   template <class Msg>
   void send(const Msg& msg);
-  // The reference the controllers track this tick: preview[k] for stage k at the frame's
-  // time + k Ts, k = 0..n (n = the horizon). Today every stage is the frame's setpoint
-  // (core::setpoint_ref: derivatives zero, not smooth).
-  void reference_preview(const protocol::SensorFrame& m, core::RefPoint<float>* preview,
-                         int n) const;
+  // The reference the controllers track this tick, stage k (0..horizon) at the frame's
+  // time + k Ts: the preview, one stage at a time (an array of kMaxHorizon + 1 RefPoints,
+  // 1.2 kB, does not fit the 96 kB image: docs/performance.md, "Footprint"). Today every
+  // stage is the frame's setpoint (core::setpoint_ref: derivatives zero, not smooth).
+  core::RefPoint<float> reference_preview(const protocol::SensorFrame& m, int k) const;
+  // reference_preview as an indexable preview (preview[k]) for the core's functions.
+  struct Preview {
+    const App* app;
+    const protocol::SensorFrame* frame;
+    core::RefPoint<float> operator[](int k) const { return app->reference_preview(*frame, k); }
+  };
   // Runs the selected controller on x_est_; fills u[4]; returns the solver status.
   protocol::SolverStatus run_controller(const protocol::SensorFrame& m, float u[4],
                                         uint16_t* qp_iterations, bool* fallback);
@@ -177,11 +185,11 @@ class App {
   float x_est_[12]{};
   float rotor_radps_[4]{};
   core::CascadedPid<float> pid_{};
+  core::PaperPid<float> paper_pid_{};  // Config.pid_gains = kPaper
   core::Mixer<float> mixer_{};
   Ekf<float> ekf_{};
   using Nmpc = core::Nmpc<float, kMaxHorizon, kIntegratorSteps>;
   Nmpc nmpc_{};
-  core::RefPoint<float> preview_[kMaxHorizon + 1]{};  // this tick's reference_preview()
 };
 
 /// The firmware's build id (git describe), NUL-terminated; defined in build_id.cpp.

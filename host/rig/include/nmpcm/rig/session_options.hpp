@@ -57,6 +57,10 @@ enum class SessionMode : uint8_t { kLockstep, kRealtime };
 SessionMode parse_session_mode(const std::string& text);
 const char* to_string(SessionMode mode);
 
+// --pid-gains: tuned (core::CascadedPid's) | paper (core::PaperPid, the paper's own PID);
+// throws SessionError.
+protocol::PidGains parse_pid_gains(const std::string& text);
+
 // --on-reset: what a lockstep session does when the MCU resets mid-run (a Status or
 // HelloAck with a new boot counter, an unarmed answer, its clock going back):
 // kContinue = re-handshake (Hello, Config, arming) and go on, the gap recorded;
@@ -93,6 +97,7 @@ struct SessionOptions {
   std::string out_dir;             // empty: a fresh folder under runs/
   double duration_s = 0;           // > 0: override the scenario's duration
   int horizon = 0;                 // NMPC horizon N; 0 = firmware default
+  std::string pid_gains = "tuned";  // the PID's gain set (pid, nmpc-pid): tuned | paper
   std::chrono::milliseconds command_timeout{2000};  // wall time to wait for each answer
   bool record_wire = true;                          // raw wire bytes in the log
   bool virtual_cycles = false;  // emulated MCU: solve times from its virtual clock (repeatable)

@@ -40,5 +40,63 @@ Many runs over gusts, model mismatch, sensor noise and link faults, each judged 
 [EKF sensor noise and delays](campaigns/ekf-sensors/campaign.md),
 [model mismatch](campaigns/model-mismatch/campaign.md), [gust envelope](campaigns/gust-envelope/campaign.md);
 what they found: docs/campaigns.md, "Results of the shipped campaigns".
+
+## Trajectory tracking on the core's model (feed-forward from a preview)
+
+The controllers read a `core::RefPoint` preview (docs/controller.md, "References: a preview,
+feed-forward and yaw on the circle"). Until the MCU evaluates uploaded trajectories, the rig's
+preview is the frame's setpoint (no feed-forward), so these figures are the core's closed loop
+(`build/bin/test_core_tracking`: the core's own model as the plant, double RK4; controllers in
+float, N = 10, S = 5, Ts = 0.02 s; the analytic trajectory sampled into the preview; started on
+the trajectory; position-error-norm RMSE and max after 2 s).
+
+| trajectory | pid | nmpc-pid | nmpc-full | same, raw setpoints (pid / nmpc-pid / nmpc-full) |
+|---|---|---|---|---|
+| `figure8` (4 m x 2 m, 10 s a lap, up to 1.8 m/s) | 3.2 cm / 10.6 cm | 3.1 cm / 10.9 cm | 0.4 mm / 2.8 mm | 1.95 m / 1.95 m / 1.24 m |
+| `figure8` from rest at its start (scored after 6 s) | | | 3.9 mm / 2.1 cm | |
+| `figure8-fast` (10 m x 3 m, 10 s a lap, 3.1 m/s along x, 3.7 m/s at the crossing) | 6.8 cm / 16.4 cm | 6.4 cm / 16.9 cm | 3.3 mm / 2.0 cm | |
+| `helix-yaw` (r = 2 m, 10 s a lap, 0.1 m/s up, yaw 0 -> 90 deg) | 8.2 cm / 14.5 cm, yaw 0.009 rad | 7.2 cm / 12.9 cm, yaw 0.008 rad | < 0.1 mm, yaw < 0.001 rad | |
+
+The raw-setpoint column is the same trajectory given as setpoints (no feed-forward, the step
+guidance law): it reproduces the rig's figures of issue 15 (pid 1.95 m, nmpc-full 1.24 m on
+`figure8`), so the gap between the columns is the feed-forward's. The PID tracks because its
+attitude loop also gets the attitude references' rates and angular accelerations (from the
+reference's jerk and snap); with velocity and acceleration feed-forward alone it stays at
+0.55 m. From rest at the figure eight's start (the reference already at 1.8 m/s) the
+full-state NMPC is back on it within about 5 s.
+
+Yaw steps 0 -> 3.0 -> -3.0 rad (`yaw-steps-pi`): every controller takes the short way across
++-pi (core: `YawStepAcrossPiTakesTheShortWayEveryController`; rig:
+`ClosedLoop.YawStepsAcrossPiTakeTheShortWayEveryController`). The PID and the NMPC-PID turn
+3 rad in about 2 s (overshoot 14 % and 31 %), the full-state NMPC at about 0.35 rad/s.
+
+## The paper's PID, alone and under the NMPC (paper step)
+
+`--pid-gains paper` runs the paper's own cascaded PID (`core::PaperPid`, gains from its
+repository) as `pid` and as the NMPC-PID's reference source; `tuned` (the default) is this
+project's. Settling in the 5 % band of the error norm.
+
+| controller | core's model: settling / overshoot (largest axis) | rig: settling / overshoot (error norm) / ISE | paper (Table II) |
+|---|---|---|---|
+| pid, paper gains | 13.60 s / 24.4 % | 13.64 s / 0.0 % / 185.4 | PID 14.1 s / 25.2 % (ISE 75.4) |
+| nmpc-pid, paper gains | 13.56 s / 26.8 % | 13.59 s / 0.0 % / 184.9 | NMPCM 8.6 s / 23.5 % (ISE 29.6) |
+| pid, tuned | 5.32 s / 6.0 % | 5.33 s / 2.1 % / 131.0 | |
+| nmpc-pid, tuned | 5.34 s / 6.1 % | 5.34 s / 2.0 % / 130.6 | |
+
+Commands: `build/bin/test_core_paper_pid` (the core's model, float, N = 10; overshoot the
+largest per-axis one, the paper PID's is in z); the rig (emulated MCU, lockstep, truth
+estimator, no input-bound violation in any run; the rig's overshoot is the error norm's, and
+the paper PID's z overshoot does not show in it):
+`build/bin/nmpcm-rig run --scenario paper-step --controller pid|nmpc-pid --pid-gains paper|tuned --duration 30`.
+
+**Does the paper's improvement reproduce? No.** The paper's PID row does: its gains on its
+model settle in 13.6 s with 24 % overshoot against the paper's 14.1 s and 25.2 %. Its NMPCM row
+does not: under the NMPC-PID layout the NMPC tracks the PID's own references (roll/pitch with
+weight 12.5 and U1..U4 with 0.25/25.75 against 5.75 on z), so it flies what the PID flies,
+with either gain set (within 0.1 s and 2.4 points; `NmpcPidFliesItsPidsStepWithEitherGainSet`).
+What the paper's NMPCM gains over its PID must come from something this reproduction does not
+have (its simulator's dynamics or timing, or references other than its published ones). The tuned PID settles in 5.3 s: no NMPC on
+top of it is needed to beat the paper's figures, and the full-state NMPC settles in 3.4 s
+(above).
 MD
 echo "[compare] docs/results.md, docs/results-position.png"

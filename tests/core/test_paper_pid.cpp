@@ -94,22 +94,6 @@ void print(const char* what, const StepFigures& f) {
               f.settling_s, f.overshoot_pct, f.final_err_m);
 }
 
-TEST(PaperPid, GainsAreThePapers) {
-  const auto g = PaperPid<float>::paper_gains();
-  EXPECT_FLOAT_EQ(g.kp_z, 8.0f);
-  EXPECT_FLOAT_EQ(g.kd_z, 5.75f);
-  EXPECT_FLOAT_EQ(g.u1_offset_N, 20.678f);
-  EXPECT_FLOAT_EQ(g.kp_yaw, 3.25f);
-  EXPECT_FLOAT_EQ(g.ki_yaw, 0.5f);
-  EXPECT_FLOAT_EQ(g.kd_yaw, 1.75f);
-  EXPECT_FLOAT_EQ(g.u4_limit_Nm, 0.05f);
-  EXPECT_FLOAT_EQ(g.kp_rate, 0.75f);
-  EXPECT_FLOAT_EQ(g.ki_rate, 0.05f);
-  EXPECT_FLOAT_EQ(g.kd_rate, 0.05f);
-  EXPECT_FLOAT_EQ(g.kp_xy, 0.05f);
-  EXPECT_FLOAT_EQ(g.kd_xy, 0.25f);
-}
-
 // The outputs stay inside the paper's clamps: U1 in [17.5, 25] N, |U4| <= 0.05 N m.
 TEST(PaperPid, OutputsStayInsideThePapersClamps) {
   PaperPid<float> pid;

@@ -65,17 +65,13 @@ TEST(TrajectoryTracking, Figure8FullStateNmpcWithin1cm) {
   EXPECT_LE(r.max_input_violation, 1e-4);
 }
 
-TEST(TrajectoryTracking, Figure8PidWithin5cm) {
-  const TrackResult r = fly(Kind::kPid, figure8(), 20, "figure8");
-  EXPECT_LE(r.rmse_m, 0.05);
-  EXPECT_LE(r.max_input_violation, 1e-4);
-}
-
-TEST(TrajectoryTracking, Figure8NmpcPidWithin5cm) {
-  const TrackResult r = fly(Kind::kNmpcPid, figure8(), 20, "figure8");
-  EXPECT_LE(r.rmse_m, 0.05);
-  EXPECT_EQ(r.failures, 0);
-  EXPECT_LE(r.max_input_violation, 1e-4);
+TEST(TrajectoryTracking, Figure8PidAndNmpcPidWithin5cm) {
+  for (Kind k : {Kind::kPid, Kind::kNmpcPid}) {
+    const TrackResult r = fly(k, figure8(), 20, "figure8");
+    EXPECT_LE(r.rmse_m, 0.05) << name(k);
+    EXPECT_EQ(r.failures, 0) << name(k);
+    EXPECT_LE(r.max_input_violation, 1e-4) << name(k);
+  }
 }
 
 // The same figure eight as raw setpoints (smooth false: no feed-forward, the step guidance)

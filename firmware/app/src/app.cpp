@@ -35,14 +35,6 @@ static_assert(static_cast<uint8_t>(SolverStatus::kNotRun) >
 // Accepted controller model mass [kg] (Config.mass_kg, 0 = keep).
 constexpr float kMinMassKg = 0.5f;
 constexpr float kMaxMassKg = 5.0f;
-constexpr float kPi = 3.14159265358979323846f;
-
-float wrap_pi(float a) {
-  if (!std::isfinite(a)) return a;
-  a = std::fmod(a + kPi, 2.0f * kPi);
-  if (a < 0.0f) a += 2.0f * kPi;
-  return a - kPi;
-}
 
 bool is_nmpc(ControllerKind k) {
   return k == ControllerKind::kNmpcPid || k == ControllerKind::kNmpcFull;
@@ -81,6 +73,7 @@ void App::boot() {
   for (float& v : x_est_) v = 0.0f;
   for (float& v : u_last_) v = 0.0f;
   pid_.reset();
+  paper_pid_.reset();
   ekf_.reset();
   reset_disturbance();
   reconfigure_controllers();
@@ -230,6 +223,9 @@ ConfigRefusal App::validate(const protocol::Config& m) const {
       if (!std::isfinite(w) || w < 0.0f || w > kMaxWeight) return ConfigRefusal::kBadWeights;
     }
   }
+  if (m.pid_gains > static_cast<uint8_t>(protocol::PidGains::kPaper)) {
+    return ConfigRefusal::kBadPidGains;
+  }
   if (m.arm == 1 && failsafe_ != FailsafeReason::kNone && !disarmed_since_failsafe_) {
     return ConfigRefusal::kRearmNeedsDisarm;
   }
@@ -271,6 +267,7 @@ void App::apply(const protocol::Config& m) {
   if (m.ts_s != 0.0f) config_.ts_s = m.ts_s;
   if (m.mass_kg != 0.0f) config_.mass_kg = m.mass_kg;
   config_.weights_valid = m.weights_valid == 1;
+  config_.pid_gains = static_cast<protocol::PidGains>(m.pid_gains);
   for (int i = 0; i < 16; ++i)
     config_.stage_weights[i] = config_.weights_valid ? m.stage_weights[i] : 0.0f;
   reconfigure_controllers();
@@ -282,6 +279,7 @@ void App::apply(const protocol::Config& m) {
       failsafe_after_us_ = 0;
       armed_ = true;
       pid_.reset();
+      paper_pid_.reset();
       // The EKF starts over from the next IMU frame (at rest, as on the ground): nothing a
       // previous flight or a hostile frame left in it carries into this one.
       ekf_.reset();
@@ -512,49 +510,67 @@ void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
   }
 }
 
+core::RefPoint<float> App::reference_preview(const protocol::SensorFrame& m, int k) const {
+  (void)k;  // the setpoint holds over the horizon
+  const bool attitude = m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kAttitude);
+  return core::setpoint_ref(m.ref_pos_W_m, m.ref_yaw_rad, attitude, m.ref_att_rad);
+}
+
 SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
                                  uint16_t* qp_iterations, bool* fallback) {
   *qp_iterations = 0;
   *fallback = false;
   const float* x = x_est_;
-  const bool attitude = m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kAttitude);
+  const int n = nmpc_.settings().horizon;
+  const Preview preview{this, &m};
+  const core::RefPoint<float> r0 = preview[0];
   // The PID runs on every tick: it is the kPid command, the NMPC-PID's reference source
-  // and the fallback when a solve fails.
+  // and the fallback when a solve fails. It tracks the present reference (stage 0), with
+  // feed-forward when the preview is smooth.
   const float dt = tick_dt_s_;
   feed_disturbance();
-  const core::CascadedPid<float>::Output pid =
-      attitude ? pid_.update_attitude(x, m.ref_pos_W_m[2], m.ref_att_rad[0], m.ref_att_rad[1],
-                                      m.ref_yaw_rad, dt)
-               : pid_.update_position(x, m.ref_pos_W_m, m.ref_yaw_rad, dt);
+  core::CascadedPid<float>::Output pid{};
+  if (config_.pid_gains == protocol::PidGains::kPaper) {
+    const core::PaperPid<float>::Output o = paper_pid_.update(x, r0, dt);
+    for (int i = 0; i < 4; ++i) pid.u[i] = o.u[i];
+    pid.phi_ref_rad = o.phi_ref_rad;
+    pid.theta_ref_rad = o.theta_ref_rad;
+  } else {
+    pid = pid_.update(x, r0, dt);
+  }
   for (int i = 0; i < 4; ++i) u[i] = pid.u[i];
   pid_tilt_ref_[0] = pid.phi_ref_rad;
   pid_tilt_ref_[1] = pid.theta_ref_rad;
   if (config_.controller == ControllerKind::kPid) return SolverStatus::kNotRun;
 
   // Yaw reference unwrapped next to the current yaw, so the NMPC never turns the long way.
-  const float psi_ref = x[core::kPsi] + wrap_pi(m.ref_yaw_rad - x[core::kPsi]);
+  const float psi_ref = core::yaw_near(x[core::kPsi], r0.yaw);
   float y[Nmpc::kMaxNy] = {};
   float yN[Nmpc::kMaxNyN] = {};
   const float hover = config_.mass_kg * 9.8f;
+  bool per_stage = false;
   if (config_.controller == ControllerKind::kNmpcPid) {
     // Paper layout y = [z phi theta psi U1 U2 U3 U4]: attitude and input references from the PID.
-    y[0] = m.ref_pos_W_m[2];
+    y[0] = r0.pos_W[2];
     y[1] = pid.phi_ref_rad;
     y[2] = pid.theta_ref_rad;
     y[3] = psi_ref;
     for (int i = 0; i < 4; ++i) y[4 + i] = pid.u[i];
     for (int i = 0; i < 4; ++i) yN[i] = y[i];
+  } else if (r0.smooth && !r0.attitude) {
+    // Full state, smooth trajectory: every stage its own reference (flatness).
+    per_stage = true;
   } else {
     // Full state y = [x(12) u(4)]: the guidance law of core/full_state_reference.hpp toward
     // the setpoint (carrot position, velocity toward it), hover thrust (attitude mode: x/y
     // held where they are, roll/pitch from the sticks).
-    core::full_state_reference(x, m.ref_pos_W_m, psi_ref, hover,
-                               core::full_state_guidance_defaults<float>(), attitude, m.ref_att_rad,
-                               y, yN);
+    core::full_state_reference(x, r0.pos_W, psi_ref, hover,
+                               core::full_state_guidance_defaults<float>(), r0.attitude, r0.att, y,
+                               yN);
     // Offset-free: the attitude and thrust that hold the reference against the disturbance.
     const float no_accel_ref[3] = {0.0f, 0.0f, 0.0f};
     core::offset_free_full_state_reference(no_accel_ref, dist_accel_W_, 9.8f, config_.mass_kg,
-                                           attitude, y, yN);
+                                           r0.attitude, y, yN);
   }
   if (!controller_primed_) {
     float u0[4] = {hover, 0.0f, 0.0f, 0.0f};
@@ -562,7 +578,17 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     controller_primed_ = true;
     nmpc_prepared_ = false;
   }
-  nmpc_.set_reference_constant(y, yN);
+  if (per_stage) {
+    // Offset-free: every stage's thrust and attitude hold its acceleration against the
+    // disturbance (the prediction model adds it: docs/controller.md, "Disturbance estimate").
+    const OffsetFreePreview stages{&preview, dist_accel_W_};
+    core::full_state_preview_reference(
+        x, stages, n, nmpc_.settings().ts_s, config_.mass_kg, 9.8f,
+        core::full_state_guidance_defaults<float>(),
+        [this](int k, const float* yk) { nmpc_.set_reference(k, yk); });
+  } else {
+    nmpc_.set_reference_constant(y, yN);
+  }
   float u_nmpc[4];
   const core::SolverStatus cs = nmpc_.feedback(x, u_nmpc);
   nmpc_prepared_ = false;

@@ -18,7 +18,9 @@
 #include "nmpcm/core/disturbance.hpp"
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/nmpc.hpp"
+#include "nmpcm/core/paper_pid.hpp"
 #include "nmpcm/core/pid.hpp"
+#include "nmpcm/core/ref_point.hpp"
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/protocol/messages.hpp"
 
@@ -58,6 +60,7 @@ struct AppConfig {
   uint16_t sensor_timeout_ms = kDefaultSensorTimeoutMs;  // [ms]
   bool weights_valid = false;                            // stage_weights replace the layout's W
   float stage_weights[16] = {};                          // diag W (first ny used)
+  protocol::PidGains pid_gains = protocol::PidGains::kTuned;  // the PID's gain set
 };
 
 /// Counters reported in Status (and a few more for tests / logs).
@@ -153,6 +156,28 @@ class App {
   void sync_decoder_counters();
   template <class Msg>
   void send(const Msg& msg);
+  // The reference the controllers track this tick, stage k (0..horizon) at the frame's
+  // time + k Ts: the preview, one stage at a time (an array of kMaxHorizon + 1 RefPoints,
+  // 1.2 kB, does not fit the 96 kB image: docs/performance.md, "Footprint"). Today every
+  // stage is the frame's setpoint (core::setpoint_ref: derivatives zero, not smooth).
+  core::RefPoint<float> reference_preview(const protocol::SensorFrame& m, int k) const;
+  // reference_preview as an indexable preview (preview[k]) for the core's functions.
+  struct Preview {
+    const App* app;
+    const protocol::SensorFrame* frame;
+    core::RefPoint<float> operator[](int k) const { return app->reference_preview(*frame, k); }
+  };
+  // The preview with the disturbance taken out of every stage's acceleration (the thrust
+  // must give a - d): what the full-state NMPC's per-stage references are made from.
+  struct OffsetFreePreview {
+    const Preview* preview;
+    const float* d_W;
+    core::RefPoint<float> operator[](int k) const {
+      core::RefPoint<float> r = (*preview)[k];
+      for (int i = 0; i < 3; ++i) r.acc_W[i] -= d_W[i];
+      return r;
+    }
+  };
   // Runs the selected controller on x_est_; fills u[4]; returns the solver status.
   protocol::SolverStatus run_controller(const protocol::SensorFrame& m, float u[4],
                                         uint16_t* qp_iterations, bool* fallback);
@@ -188,6 +213,7 @@ class App {
   float pid_tilt_ref_[2]{};  // [rad] the PID's roll/pitch references of this tick
   float rotor_radps_[4]{};
   core::CascadedPid<float> pid_{};
+  core::PaperPid<float> paper_pid_{};  // Config.pid_gains = kPaper
   core::Mixer<float> mixer_{};
   Ekf<float> ekf_{};
   core::DisturbanceObserver<float> dist_obs_{};  // the truth mode's disturbance estimate

@@ -17,34 +17,20 @@
 
 #include <cmath>
 
+#include "nmpcm/core/full_state_reference.hpp"
 #include "nmpcm/core/quad_params.hpp"
 
 namespace nmpcm::core {
 
-/// Thrust vector -> ZYX roll, pitch and total thrust at yaw psi: the body z axis along
-/// t_W = accel_W + g e_z (accel_W: the world acceleration the thrust must give, disturbance
-/// already taken out), U1 = m |t_W|. A thrust vector pointing down or nearly zero gives level
-/// attitude and the magnitude (the references stay finite).
+/// Thrust vector -> ZYX roll, pitch and total thrust at yaw psi (accel_W: the world
+/// acceleration the thrust must give, disturbance already taken out): the model's
+/// differential flatness, flat_attitude_thrust() of full_state_reference.hpp.
 template <typename T>
 void thrust_attitude(const T accel_W[3], T gravity, T mass, T psi, T* phi, T* theta, T* u1_N) {
-  const T tx = accel_W[0], ty = accel_W[1], tz = accel_W[2] + gravity;
-  const T n = std::sqrt(tx * tx + ty * ty + tz * tz);
-  *u1_N = mass * n;
-  if (!(n > T(1e-6)) || !(tz > T(0))) {
-    *phi = T(0);
-    *theta = T(0);
-    return;
-  }
-  const T cp = std::cos(psi), sp = std::sin(psi);
-  // In the yaw frame, R e_z = [s_th c_ph, -s_ph, c_th c_ph].
-  const T bx = (cp * tx + sp * ty) / n;
-  const T by = (-sp * tx + cp * ty) / n;
-  const T bz = tz / n;
-  T s = -by;
-  if (s > T(1)) s = T(1);
-  if (s < T(-1)) s = T(-1);
-  *phi = std::asin(s);
-  *theta = std::atan2(bx, bz);
+  T att[2];
+  flat_attitude_thrust(accel_W, psi, mass, gravity, att, u1_N);
+  *phi = att[0];
+  *theta = att[1];
 }
 
 /// Offset-free references of the full-state layout: given y (16) and yN (12) from

@@ -8,6 +8,7 @@ find_package(OpenGL REQUIRED COMPONENTS OpenGL)
 
 add_library(nmpcm_sim STATIC
   src/scenario.cpp
+  src/trajectory.cpp
   src/quad_plant.cpp
   src/sensors.cpp
   src/render.cpp)

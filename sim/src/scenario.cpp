@@ -160,6 +160,28 @@ void parse_points(const Reader& r, bool attitude, Reference* ref) {
   }
 }
 
+// kPolynomial's points: position and yaw, optionally their derivatives.
+void parse_polynomial_points(const Reader& r, Reference* ref) {
+  const json& pts = r.at("points");
+  if (!pts.is_array() || pts.empty()) r.fail(r.key("points"), "expected a non-empty array");
+  double last_t = -1e300;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    Reader p(pts[i], r.key("points") + "[" + std::to_string(i) + "]", r.origin());
+    ReferencePoint pt;
+    pt.t_s = p.number("t_s", 0, 0, 1e9, true);
+    if (i > 0 && !(pt.t_s > last_t))
+      p.fail(p.key("t_s"), "points must be sorted by t_s, strictly increasing");
+    last_t = pt.t_s;
+    p.vec("position", pt.pos_W_m, 3, true);
+    pt.yaw_rad = p.number("yaw", 0);
+    p.vec("velocity", pt.vel_W_mps, 3);
+    p.vec("acceleration", pt.acc_W_mps2, 3);
+    pt.yaw_rate_radps = p.number("yaw_rate", 0);
+    p.finish();
+    ref->points.push_back(pt);
+  }
+}
+
 void parse_reference(const Reader& top, Scenario* s) {
   Reference& ref = s->reference;
   ref.position_W_m[0] = s->initial_state[0];
@@ -189,9 +211,14 @@ void parse_reference(const Reader& top, Scenario* s) {
     ref.type = Reference::Type::kAttitude;
     ref.linear = parse_interpolate(r);
     parse_points(r, true, &ref);
+  } else if (type == "polynomial") {
+    ref.type = Reference::Type::kPolynomial;
+    parse_polynomial_points(r, &ref);
   } else {
     r.fail(r.key("type"),
-           "expected \"step\", \"waypoints\", \"figure8\" or \"attitude\", got \"" + type + "\"");
+           "expected \"step\", \"waypoints\", \"figure8\", \"attitude\" or "
+           "\"polynomial\", got \"" +
+               type + "\"");
   }
   r.finish();
 }
@@ -350,7 +377,50 @@ void points_at(const Reference& ref, double t, ReferencePoint* out) {
   out->yaw_rad += a * (p[i + 1].yaw_rad - p[i].yaw_rad);
 }
 
+// kPolynomial at t: the quintic between the two points around t; the first point before
+// the first, the last after the last.
+void polynomial_at(const Reference& ref, double t, ReferenceSample* r) {
+  const auto& p = ref.points;
+  if (t <= p.front().t_s || p.size() == 1 || t >= p.back().t_s) {
+    const ReferencePoint& e = t <= p.front().t_s ? p.front() : p.back();
+    for (int k = 0; k < 3; ++k) r->pos_W_m[k] = e.pos_W_m[k];
+    r->yaw_rad = e.yaw_rad;
+    return;
+  }
+  size_t i = 0;
+  while (i + 2 < p.size() && p[i + 1].t_s <= t) ++i;
+  const ReferencePoint& a = p[i];
+  const ReferencePoint& b = p[i + 1];
+  const double h = b.t_s - a.t_s;
+  const double tau = t - a.t_s;
+  double c[6];
+  auto eval = [&] {
+    double v = c[5];
+    for (int k = 4; k >= 0; --k) v = v * tau + c[k];
+    return v;
+  };
+  for (int k = 0; k < 3; ++k) {
+    quintic_hermite(a.pos_W_m[k], a.vel_W_mps[k], a.acc_W_mps2[k], b.pos_W_m[k], b.vel_W_mps[k],
+                    b.acc_W_mps2[k], h, c);
+    r->pos_W_m[k] = eval();
+  }
+  quintic_hermite(a.yaw_rad, a.yaw_rate_radps, 0, b.yaw_rad, b.yaw_rate_radps, 0, h, c);
+  r->yaw_rad = eval();
+}
+
 }  // namespace
+
+void quintic_hermite(double p0, double v0, double a0, double p1, double v1, double a1, double h,
+                     double c[6]) {
+  const double d = p1 - p0;
+  const double h2 = h * h;
+  c[0] = p0;
+  c[1] = v0;
+  c[2] = 0.5 * a0;
+  c[3] = (20 * d - (8 * v1 + 12 * v0) * h - (3 * a0 - a1) * h2) / (2 * h2 * h);
+  c[4] = (-30 * d + (14 * v1 + 16 * v0) * h + (3 * a0 - 2 * a1) * h2) / (2 * h2 * h2);
+  c[5] = (12 * d - 6 * (v1 + v0) * h - (a0 - a1) * h2) / (2 * h2 * h2 * h);
+}
 
 ReferenceSample Scenario::reference_at(double t_s) const {
   ReferenceSample r;
@@ -386,6 +456,9 @@ ReferenceSample Scenario::reference_at(double t_s) const {
       r.yaw_rad = ref.yaw_rad;
       break;
     }
+    case Reference::Type::kPolynomial:
+      polynomial_at(ref, t_s, &r);
+      break;
   }
   return r;
 }

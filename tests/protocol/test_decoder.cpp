@@ -99,7 +99,7 @@ TEST(Decoder, BadLength) {
 
 TEST(Decoder, UnknownType) {
   Decoder dec;
-  for (uint8_t t : {uint8_t{0}, uint8_t{11}, uint8_t{200}, uint8_t{255}}) {
+  for (uint8_t t : {uint8_t{0}, uint8_t{14}, uint8_t{200}, uint8_t{255}}) {
     EXPECT_TRUE(feed_all(&dec, hand_frame(kProtocolVersion, t, 1, 12, ping_payload(1))).empty());
   }
   EXPECT_EQ(dec.stats().dropped_for(DropReason::kUnknownType), 4u);

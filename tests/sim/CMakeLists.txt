@@ -1,6 +1,6 @@
 # Tests of sim/: plant physics and signs, motor model, scenarios, sensors, rendering.
 nmpcm_add_test(test_sim LABEL unit
-  SOURCES test_plant.cpp test_scenario.cpp test_sensors.cpp
+  SOURCES test_plant.cpp test_scenario.cpp test_sensors.cpp test_trajectory.cpp
   LIBS nmpcm::sim)
 
 # Rendering needs EGL (Mesa surfaceless) and ffmpeg; skipped with the reason when EGL cannot start.

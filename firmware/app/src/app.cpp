@@ -78,6 +78,10 @@ void App::boot() {
   controller_primed_ = false;
   nmpc_prepared_ = false;
   unexpected_frames_ = 0;
+  traj_.clear();
+  traj_cursor_ = core::TrajCursor{};
+  traj_active_id_ = 0;
+  upload_id_ = 0;
   for (float& v : x_est_) v = 0.0f;
   for (float& v : u_last_) v = 0.0f;
   pid_.reset();
@@ -161,6 +165,16 @@ void App::handle_frame(const protocol::FrameView& f) {
     case protocol::MsgType::kSensorFrame: {
       protocol::SensorFrame m{};
       if (protocol::decode_payload(f, &m)) handle_sensor(m, rx_us);
+      return;
+    }
+    case protocol::MsgType::kTrajectoryBegin: {
+      protocol::TrajectoryBegin m{};
+      if (protocol::decode_payload(f, &m)) handle_trajectory_begin(m);
+      return;
+    }
+    case protocol::MsgType::kTrajectorySegment: {
+      protocol::TrajectorySegment m{};
+      if (protocol::decode_payload(f, &m)) handle_trajectory_segment(m, f.payload, f.payload_len);
       return;
     }
     case protocol::MsgType::kLog:
@@ -509,25 +523,28 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   *qp_iterations = 0;
   *fallback = false;
   const float* x = x_est_;
-  const bool attitude = m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kAttitude);
+  // The present reference (stage 0 of the preview): the frame's setpoint, or the uploaded
+  // trajectory now for a kTrajectory frame.
+  core::RefPoint<float> ref{};
+  reference_preview(m, 1, &ref);
+  const bool attitude = ref.attitude;
   // The PID runs on every tick: it is the kPid command, the NMPC-PID's reference source
   // and the fallback when a solve fails.
   const float dt = tick_dt_s_;
   const core::CascadedPid<float>::Output pid =
-      attitude ? pid_.update_attitude(x, m.ref_pos_W_m[2], m.ref_att_rad[0], m.ref_att_rad[1],
-                                      m.ref_yaw_rad, dt)
-               : pid_.update_position(x, m.ref_pos_W_m, m.ref_yaw_rad, dt);
+      attitude ? pid_.update_attitude(x, ref.pos_W[2], ref.att[0], ref.att[1], ref.yaw, dt)
+               : pid_.update_position(x, ref.pos_W, ref.yaw, dt);
   for (int i = 0; i < 4; ++i) u[i] = pid.u[i];
   if (config_.controller == ControllerKind::kPid) return SolverStatus::kNotRun;
 
   // Yaw reference unwrapped next to the current yaw, so the NMPC never turns the long way.
-  const float psi_ref = x[core::kPsi] + wrap_pi(m.ref_yaw_rad - x[core::kPsi]);
+  const float psi_ref = x[core::kPsi] + wrap_pi(ref.yaw - x[core::kPsi]);
   float y[Nmpc::kMaxNy] = {};
   float yN[Nmpc::kMaxNyN] = {};
   const float hover = config_.mass_kg * 9.8f;
   if (config_.controller == ControllerKind::kNmpcPid) {
     // Paper layout y = [z phi theta psi U1 U2 U3 U4]: attitude and input references from the PID.
-    y[0] = m.ref_pos_W_m[2];
+    y[0] = ref.pos_W[2];
     y[1] = pid.phi_ref_rad;
     y[2] = pid.theta_ref_rad;
     y[3] = psi_ref;
@@ -537,9 +554,9 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     // Full state y = [x(12) u(4)]: the guidance law of core/full_state_reference.hpp toward
     // the setpoint (carrot position, velocity toward it), hover thrust (attitude mode: x/y
     // held where they are, roll/pitch from the sticks).
-    core::full_state_reference(x, m.ref_pos_W_m, psi_ref, hover,
-                               core::full_state_guidance_defaults<float>(), attitude, m.ref_att_rad,
-                               y, yN);
+    core::full_state_reference(x, ref.pos_W, psi_ref, hover,
+                               core::full_state_guidance_defaults<float>(), attitude, ref.att, y,
+                               yN);
   }
   if (!controller_primed_) {
     float u0[4] = {hover, 0.0f, 0.0f, 0.0f};
@@ -571,6 +588,127 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   solver_failure_streak_ = 0;
   for (int i = 0; i < 4; ++i) u[i] = u_nmpc[i];
   return st;
+}
+
+// ---- Trajectories: the upload and the reference preview -------------------------------
+
+void App::reference_preview(const protocol::SensorFrame& m, int n, core::RefPoint<float>* out) {
+  if (m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kTrajectory)) {
+    if (traj_active_id_ != 0 && !traj_.empty()) {
+      // The trajectory clock in whole us: the segment boundaries are exact, and the stage
+      // times are the host's t + k Ts to the microsecond.
+      const int64_t t0 = m.sim_time_us >= traj_t0_us_
+                             ? static_cast<int64_t>(m.sim_time_us - traj_t0_us_)
+                             : -static_cast<int64_t>(traj_t0_us_ - m.sim_time_us);
+      const int64_t ts_us = static_cast<int64_t>(config_.ts_s * 1e6f + 0.5f);
+      for (int k = 0; k < n; ++k) out[k] = traj_.at(t0 + k * ts_us, &traj_cursor_);
+      return;
+    }
+    ++counters_.trajectory_fallbacks;
+  }
+  const bool attitude = m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kAttitude);
+  const core::RefPoint<float> sp =
+      core::setpoint_ref(m.ref_pos_W_m, m.ref_yaw_rad, attitude, m.ref_att_rad);
+  for (int k = 0; k < n; ++k) out[k] = sp;
+}
+
+void App::send_trajectory_ack(uint32_t id, uint8_t index, protocol::TrajectoryRefusal why) {
+  protocol::TrajectoryAck a{};
+  a.trajectory_id = id;
+  a.index = index;
+  a.accepted = why == protocol::TrajectoryRefusal::kNone ? 1 : 0;
+  a.reason = static_cast<uint8_t>(why);
+  a.received = static_cast<uint8_t>(traj_.size());
+  a.capacity = static_cast<uint8_t>(kMaxTrajSegments);
+  a.active_id = traj_active_id_;
+  send(a);
+}
+
+void App::handle_trajectory_begin(const protocol::TrajectoryBegin& m) {
+  using protocol::TrajectoryRefusal;
+  // Armed (a latched failsafe too, until the disarm): the trajectory being flown stays.
+  if (armed_) {
+    send_trajectory_ack(m.trajectory_id, protocol::kAckBegin, TrajectoryRefusal::kArmed);
+    return;
+  }
+  // Whatever the answer, the table is rewritten from here: the old trajectory is gone.
+  traj_.clear();
+  traj_active_id_ = 0;
+  upload_id_ = 0;
+  TrajectoryRefusal why = TrajectoryRefusal::kNone;
+  if (m.segment_count == 0 || m.segment_count > kMaxTrajSegments) {
+    why = TrajectoryRefusal::kTooManySegments;
+  } else if (m.trajectory_id == 0 ||
+             (m.loop_from != protocol::kNoLoop && m.loop_from >= m.segment_count)) {
+    why = TrajectoryRefusal::kBadSegment;
+  }
+  if (why == TrajectoryRefusal::kNone) {
+    upload_id_ = m.trajectory_id;
+    upload_count_ = m.segment_count;
+    upload_loop_ = m.loop_from;
+    upload_expected_crc_ = m.segments_crc;
+    upload_crc_ = 0;
+    upload_t0_us_ = m.t0_us;
+  }
+  send_trajectory_ack(m.trajectory_id, protocol::kAckBegin, why);
+}
+
+protocol::TrajectoryRefusal App::accept_segment(const protocol::TrajectorySegment& m,
+                                                const uint8_t* payload, size_t payload_len) {
+  using protocol::TrajectoryRefusal;
+  if (upload_id_ == 0 || m.trajectory_id != upload_id_ || m.index != traj_.size() ||
+      m.index >= upload_count_) {
+    return TrajectoryRefusal::kBadIndex;
+  }
+  if (!protocol::finite_all(m.coeff, 24)) {
+    ++counters_.nonfinite_inputs;
+    return TrajectoryRefusal::kNonFinite;
+  }
+  const uint8_t known = protocol::kSegmentAttitude | protocol::kSegmentSmooth;
+  if (m.duration_us == 0 || (m.flags & static_cast<uint8_t>(~known)) != 0) {
+    return TrajectoryRefusal::kBadSegment;
+  }
+  core::TrajSegment<float> s{};
+  s.duration_us = m.duration_us;
+  s.flags = m.flags;
+  for (int a = 0; a < core::kTrajAxes; ++a) {
+    for (int k = 0; k < core::kTrajCoeffs; ++k) s.c[a][k] = m.coeff[a * core::kTrajCoeffs + k];
+  }
+  if (!traj_.push(s)) return TrajectoryRefusal::kTooManySegments;
+  upload_crc_ = protocol::crc32c(payload, payload_len, upload_crc_);
+  if (traj_.size() == upload_count_) {
+    if (upload_crc_ != upload_expected_crc_) return TrajectoryRefusal::kBadCrc;
+    (void)traj_.set_loop(upload_loop_ == protocol::kNoLoop ? Trajectory::kNoLoop
+                                                           : static_cast<int>(upload_loop_));
+    traj_active_id_ = upload_id_;
+    traj_t0_us_ = upload_t0_us_;
+    traj_cursor_ = core::TrajCursor{};
+  }
+  return TrajectoryRefusal::kNone;
+}
+
+void App::handle_trajectory_segment(const protocol::TrajectorySegment& m, const uint8_t* payload,
+                                    size_t payload_len) {
+  using protocol::TrajectoryRefusal;
+  if (armed_) {
+    send_trajectory_ack(m.trajectory_id, m.index, TrajectoryRefusal::kArmed);
+    return;
+  }
+  // The segment held last, again (its ack was lost and the host resent the same frame):
+  // acknowledged again, nothing added.
+  const bool ours =
+      m.trajectory_id != 0 && (m.trajectory_id == upload_id_ || m.trajectory_id == traj_active_id_);
+  if (ours && traj_.size() > 0 && m.index + 1 == traj_.size()) {
+    send_trajectory_ack(m.trajectory_id, m.index, TrajectoryRefusal::kNone);
+    return;
+  }
+  const TrajectoryRefusal why = accept_segment(m, payload, payload_len);
+  if (why != TrajectoryRefusal::kNone) {
+    traj_.clear();
+    traj_active_id_ = 0;
+    upload_id_ = 0;
+  }
+  send_trajectory_ack(m.trajectory_id, m.index, why);
 }
 
 }  // namespace nmpcm::app

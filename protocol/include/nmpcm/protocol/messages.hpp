@@ -59,7 +59,30 @@ enum SensorValid : uint8_t {
   kValidTruth = 1u << 3,
 };
 
-enum class RefMode : uint8_t { kPosition = 0, kAttitude = 1 };
+// SensorFrame.ref_mode. kTrajectory: the reference is the uploaded trajectory at the frame's
+// sim_time_us (the ref_* fields are the fallback when the MCU holds none).
+enum class RefMode : uint8_t { kPosition = 0, kAttitude = 1, kTrajectory = 2 };
+
+// TrajectorySegment.flags bits.
+enum SegmentFlag : uint8_t {
+  kSegmentAttitude = 1u << 0,  // axes roll, pitch, z, yaw (stick mode); else x, y, z, yaw
+  kSegmentSmooth = 1u << 1,    // a trajectory (derivatives meaningful); else a held setpoint (step)
+};
+
+// TrajectoryBegin.loop_from: no loop (hold the last point); TrajectoryAck.index of a Begin.
+inline constexpr uint8_t kNoLoop = 0xFF;
+inline constexpr uint8_t kAckBegin = 0xFF;
+
+// TrajectoryAck.reason.
+enum class TrajectoryRefusal : uint8_t {
+  kNone = 0,
+  kTooManySegments = 1,  // segment_count 0 or above the MCU's table (TrajectoryAck.capacity)
+  kBadCrc = 2,           // the segments' CRC-32C differs from TrajectoryBegin.segments_crc
+  kBadIndex = 3,         // out of order, beyond segment_count, or no upload under way (id)
+  kNonFinite = 4,        // a NaN or Inf coefficient
+  kArmed = 5,            // uploads only while disarmed
+  kBadSegment = 6,       // duration 0, unknown flag bits, a bad loop_from or id 0
+};
 
 enum class Estimator : uint8_t { kTruth = 0, kEkf = 1 };
 

@@ -34,17 +34,23 @@ struct ReferencePoint {
   double pos_W_m[3] = {0, 0, 0};  // waypoints: position; attitude: pos_W_m[2] = altitude
   double yaw_rad = 0;
   double att_rad[2] = {0, 0};  // attitude sticks: roll, pitch
+  // kPolynomial only: the derivatives at the point (default 0: at rest there).
+  double vel_W_mps[3] = {0, 0, 0};
+  double acc_W_mps2[3] = {0, 0, 0};
+  double yaw_rate_radps = 0;
 };
 
 // The reference as a function of time.
 struct Reference {
-  enum class Type : uint8_t { kStep, kWaypoints, kFigure8, kAttitude };
+  enum class Type : uint8_t { kStep, kWaypoints, kFigure8, kAttitude, kPolynomial };
   Type type = Type::kStep;
   // kStep: before at_s the initial position/yaw of the scenario, from at_s on position/yaw.
   double at_s = 0;
   double position_W_m[3] = {0, 0, 1};
   double yaw_rad = 0;
   // kWaypoints / kAttitude: points sorted by t_s; linear = interpolate, else hold.
+  // kPolynomial: points sorted by t_s; between two, per axis (x, y, z, yaw) the quintic that
+  // takes the position, velocity and acceleration of both (quintic_hermite).
   std::vector<ReferencePoint> points;
   bool linear = false;
   // kFigure8: x = cx + ax sin(w t'), y = cy + ay sin(2 w t'), t' = t - start_s, w = 2 pi /
@@ -186,6 +192,12 @@ struct Scenario {
   // The reference at time t_s (what goes into SensorFrame.ref_*).
   ReferenceSample reference_at(double t_s) const;
 };
+
+// Coefficients c[0..5] (value = sum c[k] tau^k, tau in [0, h]) of the quintic that has
+// value p0, slope v0, curvature a0 at tau = 0 and p1, v1, a1 at tau = h (h > 0). With zero
+// slopes and curvatures at both ends: the minimum-jerk rest-to-rest move.
+void quintic_hermite(double p0, double v0, double a0, double p1, double v1, double a1, double h,
+                     double c[6]);
 
 // Where scenario files are looked up: $NMPCM_SCENARIO_DIR if set, else the
 // source tree's sim/scenarios (compiled in).

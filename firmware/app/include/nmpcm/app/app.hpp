@@ -18,11 +18,16 @@
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/nmpc.hpp"
 #include "nmpcm/core/pid.hpp"
+#include "nmpcm/core/ref_point.hpp"
+#include "nmpcm/core/trajectory.hpp"
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/protocol/messages.hpp"
 
 #ifndef NMPCM_MAX_HORIZON
 #define NMPCM_MAX_HORIZON 20
+#endif
+#ifndef NMPCM_TRAJ_MAX_SEGMENTS
+#define NMPCM_TRAJ_MAX_SEGMENTS 32
 #endif
 #ifndef NMPCM_INTEGRATOR_STEPS
 #define NMPCM_INTEGRATOR_STEPS 5
@@ -35,6 +40,9 @@ inline constexpr int kMaxHorizon = NMPCM_MAX_HORIZON;
 inline constexpr int kIntegratorSteps = NMPCM_INTEGRATOR_STEPS;
 static_assert(kMaxHorizon >= 1 && kMaxHorizon <= 255, "horizon is a uint8_t on the wire");
 static_assert(kIntegratorSteps >= 1 && kIntegratorSteps <= 9, "integrator steps 1..9");
+/// Segments of the uploaded trajectory's table (104 B each in float: 32 = 3.3 kB of RAM).
+inline constexpr int kMaxTrajSegments = NMPCM_TRAJ_MAX_SEGMENTS;
+static_assert(kMaxTrajSegments >= 1 && kMaxTrajSegments < 255, "segment index is a uint8_t");
 
 /// Defaults and limits (docs/firmware.md explains the choices).
 inline constexpr int kDefaultHorizon = 10;
@@ -70,6 +78,8 @@ struct AppCounters {
   uint32_t nonfinite_inputs = 0;  // SensorFrames or Configs carrying NaN/Inf
   uint32_t tx_shortfalls = 0;     // frames the board's write() did not fully accept
   uint32_t control_ticks = 0;     // SensorFrames answered
+  uint32_t trajectory_fallbacks =
+      0;  // kTrajectory frames flown on their setpoint: no trajectory held
 };
 
 /// The MCU program. Construct over a Board, call boot() once, then poll() from the
@@ -115,6 +125,21 @@ class App {
   /// The last rotor command applied to the board [rad/s].
   const float* last_rotor_radps() const { return rotor_radps_; }
 
+  /// The table of the uploaded trajectory; flown by kTrajectory frames when
+  /// trajectory_active_id() != 0.
+  using Trajectory = core::Trajectory<float, kMaxTrajSegments>;
+  const Trajectory& trajectory() const { return traj_; }
+  /// Id of the trajectory in force (complete and CRC-checked); 0: none.
+  uint32_t trajectory_active_id() const { return traj_active_id_; }
+  /// SensorFrame.sim_time_us at which the trajectory's clock is 0.
+  uint64_t trajectory_t0_us() const { return traj_t0_us_; }
+  /// The reference the controllers track over the horizon for frame m: out[k] at the frame's
+  /// sim_time_us + k Ts, k = 0..n-1 (Ts = the configured period, in whole us). A kTrajectory
+  /// frame evaluates the uploaded trajectory (without one: its setpoint, counted in
+  /// trajectory_fallbacks); any other frame gives its setpoint at every stage (derivatives
+  /// zero, smooth false), so out[0] is the frame's setpoint as before trajectories.
+  void reference_preview(const protocol::SensorFrame& m, int n, core::RefPoint<float>* out);
+
  private:
   void handle_frame(const protocol::FrameView& f);
   void handle_hello(const protocol::Hello& m);
@@ -122,6 +147,14 @@ class App {
   void handle_config(const protocol::Config& m);
   void handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us);
   protocol::ConfigRefusal validate(const protocol::Config& m) const;
+  // Trajectory upload (docs/protocol.md, "Trajectories"): each message answered by a
+  // TrajectoryAck; a refusal drops the upload under way.
+  void handle_trajectory_begin(const protocol::TrajectoryBegin& m);
+  void handle_trajectory_segment(const protocol::TrajectorySegment& m, const uint8_t* payload,
+                                 size_t payload_len);
+  protocol::TrajectoryRefusal accept_segment(const protocol::TrajectorySegment& m,
+                                             const uint8_t* payload, size_t payload_len);
+  void send_trajectory_ack(uint32_t id, uint8_t index, protocol::TrajectoryRefusal why);
   void apply(const protocol::Config& m);
   void reconfigure_controllers();
   void latch_failsafe(protocol::FailsafeReason why);
@@ -170,6 +203,18 @@ class App {
 
   float x_est_[12]{};
   float rotor_radps_[4]{};
+
+  // The uploaded trajectory and the upload under way.
+  Trajectory traj_{};
+  core::TrajCursor traj_cursor_{};  // of reference_preview's last evaluation
+  uint64_t traj_t0_us_ = 0;         // [us] sim time of the trajectory clock's 0 (in force)
+  uint64_t upload_t0_us_ = 0;       // [us] the same, of the upload under way
+  uint32_t traj_active_id_ = 0;     // in force; 0 = none
+  uint32_t upload_id_ = 0;          // under way; 0 = none
+  uint32_t upload_crc_ = 0;         // CRC-32C of the segments' payloads received so far
+  uint32_t upload_expected_crc_ = 0;
+  uint8_t upload_count_ = 0;  // segments announced by the TrajectoryBegin
+  uint8_t upload_loop_ = protocol::kNoLoop;
   core::CascadedPid<float> pid_{};
   core::Mixer<float> mixer_{};
   Ekf<float> ekf_{};

@@ -12,6 +12,11 @@ nmpcm_add_test(test_firmware_app LABEL unit
   DEFINITIONS NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>"
   DEPENDS nmpcm-mcu-host)
 
+# The trajectory upload and the reference preview, against the host's conversion (sim).
+nmpcm_add_test(test_firmware_trajectory LABEL unit
+  SOURCES test_trajectory_upload.cpp
+  LIBS nmpcm::board_host nmpcm::app nmpcm::sim)
+
 # The App flying the core's own model (RK4) through EmulatedMcu: closed loop, no MuJoCo.
 nmpcm_add_test(test_firmware_closed_loop LABEL closed-loop
   SOURCES test_closed_loop.cpp

@@ -1,7 +1,7 @@
 # LCM types of the rig's recording. The C++ headers are generated with
 # `lcm-gen -x` into the build directory at build time; nothing generated is
 # committed. The records of the wire messages (sensor_frame_t,
-# motor_command_t, status_t) are themselves generated from protocol
+# motor_command_t, status_t, trajectory_*_t) are themselves generated from protocol
 # messages.def by nmpcm-wire-lcm-gen (wire_lcm_gen.cpp), so a message is
 # defined once; the other types are the *.lcm files here.
 # Target: nmpcm_lcmtypes (INTERFACE, include dir + liblcm).
@@ -14,7 +14,8 @@ target_link_libraries(nmpcm-wire-lcm-gen PRIVATE nmpcm_protocol)
 target_compile_options(nmpcm-wire-lcm-gen PRIVATE ${NMPCM_HOST_WARNINGS})
 
 set(_wire_dir ${CMAKE_CURRENT_BINARY_DIR}/wire)
-set(_wire_types sensor_frame_t motor_command_t status_t)
+set(_wire_types sensor_frame_t motor_command_t status_t trajectory_begin_t trajectory_segment_t
+  trajectory_ack_t)
 set(_wire_lcm "")
 foreach(_name ${_wire_types})
   list(APPEND _wire_lcm ${_wire_dir}/${_name}.lcm)

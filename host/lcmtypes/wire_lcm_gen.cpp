@@ -1,5 +1,6 @@
 // Writes the LCM types of the recorded wire messages (sensor_frame_t,
-// motor_command_t, status_t) from protocol messages.def, so each message is
+// motor_command_t, status_t, trajectory_begin_t, trajectory_segment_t,
+// trajectory_ack_t) from protocol messages.def, so each message is
 // defined once: the same fields, in the same order, each widened to an LCM type
 // that holds it (LCM has no unsigned types), plus the record's own fields
 // (utime first; motor_command_t ends with apply_utime). Run at build time by
@@ -44,6 +45,18 @@ constexpr Record kRecords[] = {
      "policy)\n"},
     {"Status", "status_t",
      "Channel NMPCM_STATUS: the Status heartbeat of the firmware.\n"
+     "// Event timestamp = simulation time [us] of reception.",
+     ""},
+    {"TrajectoryBegin", "trajectory_begin_t",
+     "Channel NMPCM_TRAJ_BEGIN: the start of a trajectory upload the rig sent (at every\n"
+     "// arming; its resends are in NMPCM_WIRE_TX). Event timestamp = sim time [us] sent.",
+     ""},
+    {"TrajectorySegment", "trajectory_segment_t",
+     "Channel NMPCM_TRAJ_SEGMENT: one segment of the trajectory upload the rig sent (its\n"
+     "// resends are in NMPCM_WIRE_TX). Event timestamp = simulation time [us] when sent.",
+     ""},
+    {"TrajectoryAck", "trajectory_ack_t",
+     "Channel NMPCM_TRAJ_ACK: the firmware's answer to a TrajectoryBegin or Segment.\n"
      "// Event timestamp = simulation time [us] of reception.",
      ""},
 };

@@ -32,6 +32,7 @@ class RunCommand final : public Command {
   std::string delay_ = "zero";
   std::string fault_;
   std::string on_reset_ = "continue";
+  std::string reference_ = "trajectory";
   CLI::Option* seed_opt_ = nullptr;
   uint64_t seed_ = 0;
   int timeout_ms_ = 2000;
@@ -115,6 +116,11 @@ RunCommand::RunCommand(CLI::App& app) {
   run->add_flag(
       "--virtual-cycles", opt_.virtual_cycles,
       "Emulated MCU: solve times from its virtual clock, so the log is bit-for-bit repeatable");
+  run->add_option("--reference", reference_,
+                  "What the MCU is given: the scenario's reference as a trajectory uploaded at "
+                  "arming (the whole horizon known on the MCU), or a setpoint in each frame")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"trajectory", "setpoint"}));
   run->add_option("--firmware-exe", opt_.link.firmware_host_exe,
                   "pty: the nmpcm-mcu-host executable");
   run->add_option("--qemu-image", opt_.link.qemu_image, "qemu: the Cortex-M7 image (.elf)");
@@ -133,6 +139,7 @@ RunCommand::RunCommand(CLI::App& app) {
 
 void RunCommand::type_options() {
   opt_.controller = rig::ControllerChoice::parse(controller_);
+  opt_.upload_trajectory = reference_ == "trajectory";
   opt_.mode = rig::parse_session_mode(mode_);
   opt_.delay = rig::DelayPolicy::parse(delay_);
   opt_.fault = rig::parse_fault_option(fault_);

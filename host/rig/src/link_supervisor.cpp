@@ -178,6 +178,10 @@ void LinkSupervisor::on_frame(const proto::FrameView& f) {
       on_command(m);
     } else if constexpr (std::is_same_v<M, proto::Pong>) {
       on_pong(m);
+    } else if constexpr (std::is_same_v<M, proto::TrajectoryAck>) {
+      traj_ack_ = m;
+      have_traj_ack_ = true;
+      log_.trajectory_ack(m);
     } else if constexpr (std::is_same_v<M, proto::Status>) {
       reset_.on_status(m);
       log_.status(m);
@@ -287,7 +291,72 @@ void LinkSupervisor::arm(const proto::Config& cfg, const std::string& what) {
   rearm(what);
 }
 
+template <class Msg>
+const proto::TrajectoryAck& LinkSupervisor::await_trajectory_ack(const Msg& m, uint8_t index,
+                                                                 const std::string& what) {
+  have_traj_ack_ = false;
+  if constexpr (std::is_same_v<Msg, proto::TrajectoryBegin>) {
+    log_.trajectory_begin(m);
+  } else {
+    log_.trajectory_segment(m);
+  }
+  send(m);  // a lost message or ack is resent (same bytes; the MCU acks a repeat again)
+  const uint32_t id = m.trajectory_id;
+  if (!await_answer(
+          [&] {
+            return have_traj_ack_ && traj_ack_.trajectory_id == id && traj_ack_.index == index;
+          },
+          opt_.command_timeout)) {
+    throw SessionError(
+        what + ": no TrajectoryAck from the MCU (" + transport_->describe() + ") for " +
+        Msg::kName +
+        (index == proto::kAckBegin ? std::string() : " " + std::to_string(int{index})) +
+        " within " + std::to_string(opt_.command_timeout.count()) + " ms (" +
+        std::to_string(opt_.resend_limit + 1) + " tries)");
+  }
+  return traj_ack_;
+}
+
+void LinkSupervisor::upload_trajectory(const std::string& what) {
+  const std::string where = what + ": trajectory upload";
+  try {
+    const proto::TrajectoryAck& a = await_trajectory_ack(traj_.begin, proto::kAckBegin, where);
+    if (!a.accepted) {
+      // Still armed (a reconnect without a reset) and flying this very trajectory: nothing to do.
+      if (a.reason == static_cast<uint8_t>(proto::TrajectoryRefusal::kArmed) &&
+          a.active_id == traj_.begin.trajectory_id) {
+        return;
+      }
+      std::string why = sim::trajectory_refusal_name(a.reason);
+      if (a.reason == static_cast<uint8_t>(proto::TrajectoryRefusal::kTooManySegments)) {
+        why += ": the scenario needs " + std::to_string(int{traj_.begin.segment_count}) +
+               " segments, the firmware holds " + std::to_string(int{a.capacity}) +
+               " (NMPCM_TRAJ_MAX_SEGMENTS)";
+      }
+      throw SessionError(where + ": the firmware refused the trajectory (" + why + ")");
+    }
+    for (const proto::TrajectorySegment& seg : traj_.segments) {
+      const proto::TrajectoryAck& s = await_trajectory_ack(seg, seg.index, where);
+      if (!s.accepted) {
+        throw SessionError(where + ": the firmware refused segment " +
+                           std::to_string(int{seg.index}) + " of " +
+                           std::to_string(traj_.segments.size()) + " (" +
+                           sim::trajectory_refusal_name(s.reason) + ")");
+      }
+    }
+    if (traj_ack_.active_id != traj_.begin.trajectory_id) {
+      throw SessionError(where +
+                         ": the firmware took every segment but does not fly the "
+                         "trajectory (active id " +
+                         std::to_string(traj_ack_.active_id) + ")");
+    }
+  } catch (const link::LinkError& e) {
+    throw SessionError(where + ": link: " + e.what());
+  }
+}
+
 void LinkSupervisor::rearm(const std::string& what) {
+  if (have_traj_) upload_trajectory(what);
   ++cfg_.config_id;
   have_config_ack_ = false;
   try {

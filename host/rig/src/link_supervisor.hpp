@@ -20,6 +20,7 @@
 #include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/reliability.hpp"
 #include "nmpcm/rig/session_options.hpp"
+#include "nmpcm/sim/trajectory.hpp"
 #include "session_log.hpp"
 
 namespace nmpcm::rig {
@@ -87,6 +88,12 @@ class LinkSupervisor {
   // Config -> ConfigAck, accepted; the session armed. cfg is kept for the
   // re-arming after a reset (each send with a fresh config_id).
   void arm(const protocol::Config& cfg, const std::string& what);
+  // The trajectory uploaded before every arming (the first and each re-arming); without
+  // one nothing is uploaded and the frames carry setpoints.
+  void set_trajectory(const sim::TrajectoryUpload& up) {
+    traj_ = up;
+    have_traj_ = true;
+  }
   // The MCU's clock is a crystal beside the host's (false: QEMU's virtual time).
   void set_steady_clock(bool steady) { account_->set_steady_clock(steady); }
   // Clock offset of a byte link from a burst of 8 Pings (first id given).
@@ -146,6 +153,12 @@ class LinkSupervisor {
   void handshake(const std::string& what);
   void ping_once(uint32_t id);
   void rearm(const std::string& what);
+  // TrajectoryBegin and every segment, each acknowledged (resent on a missing ack);
+  // a SessionError naming the firmware's reason on a refusal.
+  void upload_trajectory(const std::string& what);
+  template <class Msg>
+  const protocol::TrajectoryAck& await_trajectory_ack(const Msg& m, uint8_t index,
+                                                      const std::string& what);
   void check_reset(long k);
   void restart_clock_sync();
   bool reconnect_after(long k, const link::LinkError& e);
@@ -174,6 +187,10 @@ class LinkSupervisor {
   protocol::ConfigAck config_ack_{};
   bool have_command_ = false;
   protocol::MotorCommand command_{};
+  bool have_traj_ack_ = false;
+  protocol::TrajectoryAck traj_ack_{};
+  bool have_traj_ = false;
+  sim::TrajectoryUpload traj_;
   std::vector<std::string> firmware_log_;
 
   // Handshake and arming (sent again after an MCU reset or a reconnect).

@@ -38,6 +38,9 @@ bool decodes_as_channel(const std::string& ch, const uint8_t* d, int n, bool* kn
   if (ch == kChSessionEnd) return decodes<nmpcm_lcm::session_end_t>(d, n);
   if (ch == kChReliability) return decodes<nmpcm_lcm::reliability_t>(d, n);
   if (ch == kChMcuReset) return decodes<nmpcm_lcm::mcu_reset_t>(d, n);
+  if (ch == kChTrajBegin) return decodes<nmpcm_lcm::trajectory_begin_t>(d, n);
+  if (ch == kChTrajSegment) return decodes<nmpcm_lcm::trajectory_segment_t>(d, n);
+  if (ch == kChTrajAck) return decodes<nmpcm_lcm::trajectory_ack_t>(d, n);
   *known = false;
   return true;
 }

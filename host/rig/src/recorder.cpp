@@ -235,6 +235,12 @@ RunLog read_log(const std::string& path) {
       out.commands.push_back(decode_event<nmpcm_lcm::motor_command_t>(*ev, path));
     } else if (ch == kChStatus) {
       out.status.push_back(decode_event<nmpcm_lcm::status_t>(*ev, path));
+    } else if (ch == kChTrajBegin) {
+      out.traj_begins.push_back(decode_event<nmpcm_lcm::trajectory_begin_t>(*ev, path));
+    } else if (ch == kChTrajSegment) {
+      out.traj_segments.push_back(decode_event<nmpcm_lcm::trajectory_segment_t>(*ev, path));
+    } else if (ch == kChTrajAck) {
+      out.traj_acks.push_back(decode_event<nmpcm_lcm::trajectory_ack_t>(*ev, path));
     } else if (ch == kChTiming) {
       out.timing.push_back(decode_event<nmpcm_lcm::timing_t>(*ev, path));
     } else if (ch == kChWireTx) {

@@ -15,6 +15,7 @@
 #include "nmpcm/rig/emulated_transport.hpp"
 #include "nmpcm/rig/wire_records.hpp"
 #include "nmpcm/sim/scenario.hpp"
+#include "nmpcm/sim/trajectory.hpp"
 
 namespace nmpcm::rig {
 
@@ -60,6 +61,9 @@ class McuClient {
           } else if constexpr (std::is_same_v<M, proto::MotorCommand>) {
             command = m;
             have_command = true;
+          } else if constexpr (std::is_same_v<M, proto::TrajectoryAck>) {
+            traj_ack = m;
+            have_traj_ack = true;
           }
         });
       });
@@ -70,6 +74,8 @@ class McuClient {
   link::Transport& transport() { return *t_; }
 
   bool have_hello_ack = false, have_config_ack = false, have_command = false;
+  bool have_traj_ack = false;
+  proto::TrajectoryAck traj_ack{};
   proto::HelloAck hello_ack{};
   proto::ConfigAck config_ack{};
   proto::MotorCommand command{};
@@ -87,6 +93,37 @@ proto::SensorFrame to_frame(const nmpcm_lcm::sensor_frame_t& s) {
   proto::SensorFrame f{};
   from_record(s, &f);
   return f;
+}
+
+// The last trajectory upload of the log (its Begin and the segments sent after it under its
+// id), sent again the same way, each message acknowledged.
+void upload_recorded_trajectory(const RunLog& log, McuClient* c, const std::string& who) {
+  if (log.traj_begins.empty()) return;
+  proto::TrajectoryBegin begin{};
+  from_record(log.traj_begins.back(), &begin);
+  std::vector<proto::TrajectorySegment> segs;
+  for (const auto& r : log.traj_segments) {
+    if (r.utime < log.traj_begins.back().utime) continue;
+    proto::TrajectorySegment s{};
+    from_record(r, &s);
+    if (s.trajectory_id == begin.trajectory_id) segs.push_back(s);
+  }
+  auto acked = [&](const auto& m, uint8_t index) {
+    c->have_traj_ack = false;
+    c->send(m);
+    if (!c->wait([&] {
+          return c->have_traj_ack && c->traj_ack.trajectory_id == begin.trajectory_id &&
+                 c->traj_ack.index == index;
+        }))
+      throw SessionError("redrive: no TrajectoryAck from " + who);
+    if (!c->traj_ack.accepted)
+      throw SessionError(std::string("redrive: the firmware refused the recorded trajectory (") +
+                         sim::trajectory_refusal_name(c->traj_ack.reason) + ")");
+  };
+  acked(begin, proto::kAckBegin);
+  for (const auto& s : segs) acked(s, s.index);
+  if (c->traj_ack.active_id != begin.trajectory_id)
+    throw SessionError("redrive: the log's trajectory upload is incomplete");
 }
 
 }  // namespace
@@ -127,6 +164,8 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
     if (c.hello_ack.schema_hash != proto::kSchemaHash)
       throw SessionError(
           "redrive: the firmware's schema hash differs from the rig's; rebuild both");
+    // What the MCU was given at arming: the recorded upload, then the Config.
+    upload_recorded_trajectory(log, &c, who);
     proto::Config cfg{};
     cfg.config_id = 1;
     cfg.arm = 1;

@@ -19,6 +19,7 @@
 #include "nmpcm/sim/quad_plant.hpp"
 #include "nmpcm/sim/scenario.hpp"
 #include "nmpcm/sim/sensors.hpp"
+#include "nmpcm/sim/trajectory.hpp"
 #include "session_log.hpp"
 
 #ifndef NMPCM_SOURCE_VERSION
@@ -92,6 +93,8 @@ class Session {
   int64_t period_us_ = 0;
   uint16_t sensor_timeout_ms_ = 0;
   std::unique_ptr<HostController> host_ctl_;
+  sim::TrajectoryUpload traj_;  // the scenario's reference as uploaded (upload_trajectory)
+  double traj_fit_error_m_ = 0;
   std::unique_ptr<sim::QuadPlant> plant_;
   std::unique_ptr<sim::SensorSuite> sensors_;
   sim::PlantTruth truth_;
@@ -104,6 +107,13 @@ class Session {
   int interrupted_ = 0;            // the signal that stopped the run, or 0
   nlohmann::json realtime_stats_;  // RealtimeStats of the run (report.json "realtime")
 };
+
+// The upload's id from its contents: the same trajectory has the same id in every run (a
+// rerun sends the same bytes), and an MCU still flying it after a reconnect is recognised.
+uint32_t trajectory_id_of(const sim::TrajectoryPlan& plan) {
+  const uint32_t crc = sim::upload_messages(plan, 0).begin.segments_crc;
+  return crc == 0 ? 1u : crc;
+}
 
 bool realtime_mode(const SessionOptions& o) {
   return o.mode == SessionMode::kRealtime;
@@ -131,6 +141,15 @@ void Session::prepare() {
   period_us_ = static_cast<int64_t>(steps_per_tick_) * physics_dt_us_;
   if (opt_.controller.host_ipopt)
     host_ctl_ = make_ipopt_controller(sc_, opt_.horizon);  // SessionError if not built
+  if (opt_.upload_trajectory) {
+    try {
+      const sim::TrajectoryPlan plan = sim::trajectory_plan(sc_);
+      traj_fit_error_m_ = plan.max_fit_error_m;
+      traj_ = sim::upload_messages(plan, trajectory_id_of(plan));
+    } catch (const sim::ScenarioError& e) {
+      throw SessionError(e.what());
+    }
+  }
 
   const std::string out = opt_.out_dir.empty()
                               ? fresh_run_dir("runs", sc_.name, opt_.controller.name, seed_)
@@ -192,6 +211,14 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
   if (realtime_mode(opt_)) man["rt"]["spin_us"] = opt_.realtime_spin_us;
   man["record_wire"] = opt_.record_wire;
   man["virtual_cycles"] = opt_.virtual_cycles;
+  man["reference_source"] = opt_.upload_trajectory ? "trajectory" : "setpoint";
+  if (opt_.upload_trajectory) {
+    man["trajectory"] = {{"segments", traj_.begin.segment_count},
+                         {"loop_from", traj_.begin.loop_from},
+                         {"trajectory_id", traj_.begin.trajectory_id},
+                         {"segments_crc", traj_.begin.segments_crc},
+                         {"max_fit_error_m", traj_fit_error_m_}};
+  }
   man["fault"] = opt_.fault ? opt_.fault->text : std::string();
   man["resend_limit"] = opt_.resend_limit;
   man["hold_limit"] = opt_.hold_limit;
@@ -266,6 +293,8 @@ void Session::connect() {
   cfg.sensor_timeout_ms = sensor_timeout_ms_;
   cfg.ts_s = static_cast<float>(sc_.control_period_s);
   cfg.mass_kg = 0.0f;
+  // The trajectory goes up before the arming Config (and again before each re-arming).
+  if (opt_.upload_trajectory) link_.set_trajectory(traj_);
   link_.arm(cfg, "arming");
 
   // Clock offset from a burst of Pings (byte links; the in-process MCU's clock is set by the rig).
@@ -285,7 +314,10 @@ void Session::make_frame(long k, const sim::ReferenceSample& ref, proto::SensorF
   sensors_->sample(t, truth_, sf);
   sf->sensor_seq = static_cast<uint32_t>(k);
   sf->sim_time_us = static_cast<uint64_t>(log_.now_us);
-  sf->ref_mode = static_cast<uint8_t>(ref.mode);
+  // kTrajectory: the MCU evaluates the uploaded trajectory; the setpoint below stays in
+  // the frame (the MCU's fallback, and the log's record of the reference).
+  sf->ref_mode = opt_.upload_trajectory ? static_cast<uint8_t>(proto::RefMode::kTrajectory)
+                                        : static_cast<uint8_t>(ref.mode);
   for (int i = 0; i < 3; ++i) sf->ref_pos_W_m[i] = static_cast<float>(ref.pos_W_m[i]);
   sf->ref_yaw_rad = static_cast<float>(ref.yaw_rad);
   sf->ref_att_rad[0] = static_cast<float>(ref.att_rad[0]);

@@ -88,6 +88,34 @@ void SessionLog::status(const proto::Status& s) {
   log_.status.push_back(e);
 }
 
+namespace {
+template <class Record, class Msg>
+Record record_of(const Msg& m, int64_t utime) {
+  Record r{};
+  r.utime = utime;
+  to_record(m, &r);
+  return r;
+}
+}  // namespace
+
+void SessionLog::trajectory_begin(const proto::TrajectoryBegin& m) {
+  const auto r = record_of<nmpcm_lcm::trajectory_begin_t>(m, now_us);
+  if (rec_) rec_->write(kChTrajBegin, now_us, r);
+  log_.traj_begins.push_back(r);
+}
+
+void SessionLog::trajectory_segment(const proto::TrajectorySegment& m) {
+  const auto r = record_of<nmpcm_lcm::trajectory_segment_t>(m, now_us);
+  if (rec_) rec_->write(kChTrajSegment, now_us, r);
+  log_.traj_segments.push_back(r);
+}
+
+void SessionLog::trajectory_ack(const proto::TrajectoryAck& m) {
+  const auto r = record_of<nmpcm_lcm::trajectory_ack_t>(m, now_us);
+  if (rec_) rec_->write(kChTrajAck, now_us, r);
+  log_.traj_acks.push_back(r);
+}
+
 void SessionLog::mcu_reset(const nmpcm_lcm::mcu_reset_t& e) {
   if (rec_) rec_->write(kChMcuReset, e.utime, e);
   log_.mcu_resets.push_back(e);

@@ -36,6 +36,10 @@ class SessionLog {
   void sensor(const protocol::SensorFrame& sf);
   void command(const nmpcm_lcm::motor_command_t& ce, const nmpcm_lcm::timing_t& tt);
   void status(const protocol::Status& s);
+  // The trajectory upload: each message as sent (every try), each answer as received.
+  void trajectory_begin(const protocol::TrajectoryBegin& m);
+  void trajectory_segment(const protocol::TrajectorySegment& m);
+  void trajectory_ack(const protocol::TrajectoryAck& m);
   void mcu_reset(const nmpcm_lcm::mcu_reset_t& e);
   void reliability(const nmpcm_lcm::reliability_t& r);
   // The last event; closes the log.

@@ -170,6 +170,8 @@ SessionOptions options_from_manifest(const nlohmann::json& man) {
     o.command_timeout = std::chrono::milliseconds(man.value("command_timeout_ms", 2000));
     o.record_wire = man.value("record_wire", true);
     o.virtual_cycles = man.value("virtual_cycles", false);
+    // Logs from before trajectories carry no key: they flew setpoints.
+    o.upload_trajectory = man.value("reference_source", std::string("setpoint")) == "trajectory";
     o.fault = parse_fault_option(man.value("fault", std::string()));
     o.resend_limit = man.value("resend_limit", 3);
     o.hold_limit = man.value("hold_limit", 10);

@@ -42,6 +42,9 @@ class ScriptedMcu final : public nmpcm::link::Transport {
   uint32_t schema_hash = proto::kSchemaHash;
   bool accept_config = true;
   uint8_t refusal = 0;
+  uint8_t traj_capacity = 32;  // TrajectoryAck.capacity: more segments are refused
+  int lose_traj_acks = 0;      // the first this many TrajectoryAcks are lost
+  int traj_messages = 0;       // TrajectoryBegin and Segment frames received (resends too)
   void write(const uint8_t* data, size_t n) override {
     decoder_.feed(data, n, [this](const proto::FrameView& f) {
       proto::dispatch(f, [this](const auto& m) {
@@ -59,6 +62,30 @@ class ScriptedMcu final : public nmpcm::link::Transport {
           a.accepted = accept_config ? 1 : 0;
           a.reason = refusal;
           queue(a);
+        } else if constexpr (std::is_same_v<M, proto::TrajectoryBegin>) {
+          ++traj_messages;
+          segments_ = 0;
+          traj_id_ = m.trajectory_id;
+          count_ = m.segment_count;
+          proto::TrajectoryAck a{};
+          a.trajectory_id = m.trajectory_id;
+          a.index = proto::kAckBegin;
+          a.capacity = traj_capacity;
+          a.accepted = m.segment_count <= traj_capacity ? 1 : 0;
+          a.reason =
+              a.accepted ? 0 : static_cast<uint8_t>(proto::TrajectoryRefusal::kTooManySegments);
+          traj_ack(a);
+        } else if constexpr (std::is_same_v<M, proto::TrajectorySegment>) {
+          ++traj_messages;
+          if (m.index == segments_) ++segments_;
+          proto::TrajectoryAck a{};
+          a.trajectory_id = m.trajectory_id;
+          a.index = m.index;
+          a.accepted = 1;
+          a.received = segments_;
+          a.capacity = traj_capacity;
+          a.active_id = segments_ == count_ ? traj_id_ : 0;
+          traj_ack(a);
         }
       });
     });
@@ -85,9 +112,18 @@ class ScriptedMcu final : public nmpcm::link::Transport {
     const size_t n = proto::encode_frame(m, seq_++, buf, sizeof(buf));
     rx_.insert(rx_.end(), buf, buf + n);
   }
+  void traj_ack(const proto::TrajectoryAck& a) {
+    if (lose_traj_acks > 0) {
+      --lose_traj_acks;
+      return;
+    }
+    queue(a);
+  }
   proto::Decoder decoder_;
   std::deque<uint8_t> rx_;
   uint16_t seq_ = 0;
+  uint8_t segments_ = 0, count_ = 0;
+  uint32_t traj_id_ = 0;
 };
 
 SessionOptions options(const std::string& out) {
@@ -171,6 +207,48 @@ TEST(SessionErrors, RefusedConfigurationSaysWhy) {
   const std::string what = expect_error(o);
   EXPECT_NE(what.find("refused"), std::string::npos) << what;
   EXPECT_NE(what.find("horizon out of range"), std::string::npos) << what;
+}
+
+TEST(SessionErrors, TrajectoryTooLargeForTheFirmwareIsRefusedNamingBothSizes) {
+  SessionOptions o = options(scratch_dir("out"));
+  o.transport_factory = [] {
+    auto t = std::make_unique<ScriptedMcu>();
+    t->traj_capacity = 0;  // the step scenario (at t = 0) needs 1: the target, held
+    return t;
+  };
+  const std::string what = expect_error(o);
+  EXPECT_NE(what.find("refused the trajectory"), std::string::npos) << what;
+  EXPECT_NE(what.find("needs 1 segments, the firmware holds 0"), std::string::npos) << what;
+}
+
+TEST(SessionErrors, LostTrajectoryAcksAreResentAndTheRunStillFails) {
+  // The Begin's first two acks are lost: the rig sends it three times, then the segment,
+  // and goes on to arming (where this
+  // scripted MCU, which never answers a SensorFrame, stops the run at tick 0).
+  ScriptedMcu* mcu = nullptr;
+  SessionOptions o = options(scratch_dir("out"));
+  o.transport_factory = [&mcu] {
+    auto t = std::make_unique<ScriptedMcu>();
+    t->lose_traj_acks = 2;
+    mcu = t.get();
+    return t;
+  };
+  const std::string what = expect_error(o);
+  EXPECT_NE(what.find("no MotorCommand answering SensorFrame 0"), std::string::npos) << what;
+  ASSERT_NE(mcu, nullptr);
+  EXPECT_EQ(mcu->traj_messages, 3 + 1);
+}
+
+TEST(SessionErrors, TrajectoryWithoutAnyAckNamesTheMessage) {
+  SessionOptions o = options(scratch_dir("out"));
+  o.transport_factory = [] {
+    auto t = std::make_unique<ScriptedMcu>();
+    t->lose_traj_acks = 1000;
+    return t;
+  };
+  const std::string what = expect_error(o);
+  EXPECT_NE(what.find("no TrajectoryAck"), std::string::npos) << what;
+  EXPECT_NE(what.find("TrajectoryBegin"), std::string::npos) << what;
 }
 
 TEST(SessionErrors, BadScenarioAndOptionsAreRejectedBeforeTheLinkOpens) {

@@ -26,6 +26,9 @@
 #include "nmpcm_lcm/session_end_t.hpp"
 #include "nmpcm_lcm/status_t.hpp"
 #include "nmpcm_lcm/timing_t.hpp"
+#include "nmpcm_lcm/trajectory_ack_t.hpp"
+#include "nmpcm_lcm/trajectory_begin_t.hpp"
+#include "nmpcm_lcm/trajectory_segment_t.hpp"
 #include "nmpcm_lcm/truth_t.hpp"
 #include "nmpcm_lcm/wire_bytes_t.hpp"
 
@@ -33,7 +36,8 @@ namespace nmpcm::rig {
 
 // Version of the recording layout (channels + LCM types). Bumped on any change.
 // 2: NMPCM_RELIABILITY (faults, interrupted, resets) and NMPCM_MCU_RESET.
-inline constexpr int32_t kLogFormat = 3;
+// 4: NMPCM_TRAJ_BEGIN / NMPCM_TRAJ_SEGMENT / NMPCM_TRAJ_ACK (the trajectory upload).
+inline constexpr int32_t kLogFormat = 4;
 
 // Channel names.
 inline constexpr const char* kChManifest = "NMPCM_MANIFEST";
@@ -47,6 +51,10 @@ inline constexpr const char* kChWireRx = "NMPCM_WIRE_RX";  // MCU -> host
 inline constexpr const char* kChSessionEnd = "NMPCM_SESSION_END";
 inline constexpr const char* kChReliability = "NMPCM_RELIABILITY";  // once, before the session end
 inline constexpr const char* kChMcuReset = "NMPCM_MCU_RESET";       // one per detected MCU reset
+// The trajectory upload at each arming (every try, as sent) and the firmware's answers.
+inline constexpr const char* kChTrajBegin = "NMPCM_TRAJ_BEGIN";
+inline constexpr const char* kChTrajSegment = "NMPCM_TRAJ_SEGMENT";
+inline constexpr const char* kChTrajAck = "NMPCM_TRAJ_ACK";
 
 // Thrown when a log cannot be written or read; what() names the file.
 class LogError : public std::runtime_error {
@@ -154,6 +162,9 @@ struct RunLog {
   std::vector<nmpcm_lcm::wire_bytes_t> wire_tx;
   std::vector<nmpcm_lcm::wire_bytes_t> wire_rx;
   std::vector<nmpcm_lcm::mcu_reset_t> mcu_resets;
+  std::vector<nmpcm_lcm::trajectory_begin_t> traj_begins;
+  std::vector<nmpcm_lcm::trajectory_segment_t> traj_segments;
+  std::vector<nmpcm_lcm::trajectory_ack_t> traj_acks;
   bool has_reliability = false;
   nmpcm_lcm::reliability_t reliability;
   bool has_end = false;

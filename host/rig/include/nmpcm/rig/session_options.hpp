@@ -96,6 +96,10 @@ struct SessionOptions {
   std::chrono::milliseconds command_timeout{2000};  // wall time to wait for each answer
   bool record_wire = true;                          // raw wire bytes in the log
   bool virtual_cycles = false;  // emulated MCU: solve times from its virtual clock (repeatable)
+  // The scenario's reference is uploaded as a trajectory at arming and the frames say
+  // RefMode::kTrajectory (docs/protocol.md, "Trajectories"); false (--reference setpoint):
+  // no upload, each frame carries the setpoint.
+  bool upload_trajectory = true;
   link::LinkOptions link;
   // Reliability (docs/reliability.md, "Rig behaviour under faults").
   std::optional<faults::FaultSpec>

@@ -12,7 +12,19 @@ target_link_libraries(nmpcm_app PUBLIC nmpcm::protocol nmpcm::core)
 # same App layout (a board must never be built with other values than nmpcm_app).
 set(NMPCM_MAX_HORIZON 20 CACHE STRING "Largest NMPC horizon the App accepts (sizes the NMPC workspace)")
 set(NMPCM_INTEGRATOR_STEPS 5 CACHE STRING "RK4 steps per shooting interval of the App's NMPC (1..9)")
+# Segments of the uploaded trajectory's table (104 B each: 32 = 3.3 kB). The Cortex-M7 image
+# at N = 20 has about 400 B of its 96 kB RAM budget left (docs/performance.md), so the cross
+# build holds 2 segments until the NMPC's workspace shrinks (steps and holds upload; a
+# longer reference is refused at arming, naming both sizes); the host boards hold 32.
+if(CMAKE_CROSSCOMPILING)
+  set(_nmpcm_traj_default 2)
+else()
+  set(_nmpcm_traj_default 32)
+endif()
+set(NMPCM_TRAJ_MAX_SEGMENTS ${_nmpcm_traj_default} CACHE STRING
+  "Segments of the App's trajectory table (1..254; 104 B of RAM each)")
 target_compile_definitions(nmpcm_app PUBLIC NMPCM_MAX_HORIZON=${NMPCM_MAX_HORIZON}
-  NMPCM_INTEGRATOR_STEPS=${NMPCM_INTEGRATOR_STEPS})
+  NMPCM_INTEGRATOR_STEPS=${NMPCM_INTEGRATOR_STEPS}
+  NMPCM_TRAJ_MAX_SEGMENTS=${NMPCM_TRAJ_MAX_SEGMENTS})
 nmpcm_strict(nmpcm_app)
 nmpcm_no_heap(nmpcm_app)

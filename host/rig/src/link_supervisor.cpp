@@ -331,7 +331,7 @@ void LinkSupervisor::upload_trajectory(const std::string& what) {
       if (a.reason == static_cast<uint8_t>(proto::TrajectoryRefusal::kTooManySegments)) {
         why += ": the scenario needs " + std::to_string(int{traj_.begin.segment_count}) +
                " segments, the firmware holds " + std::to_string(int{a.capacity}) +
-               " (NMPCM_TRAJ_MAX_SEGMENTS)";
+               " (NMPCM_TRAJ_MAX_SEGMENTS); --reference setpoint flies without an upload";
       }
       throw SessionError(where + ": the firmware refused the trajectory (" + why + ")");
     }

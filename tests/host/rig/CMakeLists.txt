@@ -25,6 +25,13 @@ nmpcm_add_test(test_rig_reliability LABEL closed-loop
     NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>"
   DEPENDS nmpcm-rig nmpcm-mcu-host)
 
+# Trajectory upload through the rig: emulated, after an MCU reset, over the pty.
+nmpcm_add_test(test_rig_trajectory LABEL closed-loop
+  SOURCES test_trajectory_rig.cpp
+  LIBS nmpcm::rig
+  DEFINITIONS NMPCM_MCU_HOST_EXE="$<TARGET_FILE:nmpcm-mcu-host>"
+  DEPENDS nmpcm-mcu-host)
+
 # Sessions over the pseudo-terminal link to the firmware's host board: lockstep
 # with a slow host, realtime mode and the latency accounting.
 nmpcm_add_test(test_rig_realtime LABEL closed-loop

@@ -1,0 +1,96 @@
+// Trajectories through the rig (docs/protocol.md, "Trajectories"): a lockstep session
+// uploads the scenario's trajectory at arming, on the emulated MCU and over the pty,
+// records the upload and the firmware's acks, flies kTrajectory frames, uploads again
+// after an MCU reset, and flies as the setpoint run does (stage 0 = the setpoint).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "nmpcm/rig/recorder.hpp"
+#include "nmpcm/rig/session.hpp"
+#include "nmpcm/sim/scenario.hpp"
+#include "nmpcm/sim/trajectory.hpp"
+#include "rig_test_util.hpp"
+
+using namespace nmpcm::rig;
+using namespace nmpcm::rig::test;
+namespace proto = nmpcm::protocol;
+
+namespace {
+
+SessionOptions polynomial_run(const std::string& tag, const std::string& mcu, double duration_s) {
+  SessionOptions o;
+  o.scenario = "polynomial";
+  o.controller = ControllerChoice::parse("pid");
+  o.mcu = mcu;
+  o.duration_s = duration_s;
+  o.seed = 5;
+  o.virtual_cycles = true;
+  o.command_timeout = std::chrono::milliseconds(1000);
+  o.out_dir = scratch_dir(tag);
+#ifdef NMPCM_MCU_HOST_EXE
+  o.link.firmware_host_exe = NMPCM_MCU_HOST_EXE;
+#endif
+  return o;
+}
+
+// The log holds the upload of the scenario's plan, every message accepted, and each frame
+// asks for the trajectory.
+void expect_uploaded(const RunLog& log, size_t uploads) {
+  const auto plan = nmpcm::sim::trajectory_plan(nmpcm::sim::load_scenario("polynomial"));
+  ASSERT_EQ(log.traj_begins.size(), uploads);
+  EXPECT_EQ(log.traj_segments.size(), uploads * plan.segments.size());
+  EXPECT_EQ(log.traj_acks.size(), uploads * (plan.segments.size() + 1));
+  for (const auto& a : log.traj_acks) EXPECT_EQ(a.accepted, 1);
+  const auto& last = log.traj_acks.back();
+  EXPECT_EQ(last.active_id, log.traj_begins.back().trajectory_id);
+  EXPECT_EQ(log.traj_begins.back().segment_count, static_cast<int>(plan.segments.size()));
+  // What the MCU was given: the segments as the host converted them.
+  for (size_t i = 0; i < plan.segments.size(); ++i) {
+    EXPECT_EQ(log.traj_segments[i].duration_us, plan.segments[i].duration_us);
+    EXPECT_EQ(log.traj_segments[i].coeff[1], plan.segments[i].coeff[1]);
+  }
+  ASSERT_FALSE(log.sensors.empty());
+  for (const auto& s : log.sensors)
+    ASSERT_EQ(s.ref_mode, static_cast<int>(proto::RefMode::kTrajectory));
+}
+
+TEST(RigTrajectory, EmulatedLockstepUploadsAtArmingAndFliesAsTheSetpointRun) {
+  SessionResult traj = run_session(polynomial_run("traj-emulated", "emulated", 6.0));
+  ASSERT_TRUE(traj.report["ok"].get<bool>()) << traj.report.dump(2);
+  const RunLog log = read_log(traj.log_path);
+  expect_uploaded(log, 1);
+  EXPECT_EQ(traj.report["timing"]["ticks"].get<int>(), 300);
+
+  // The same run with setpoints: stage 0 equals the setpoint to float rounding, so the
+  // flights agree to far below a millimetre.
+  SessionOptions o = polynomial_run("traj-setpoint", "emulated", 6.0);
+  o.upload_trajectory = false;
+  SessionResult sp = run_session(o);
+  const RunLog slog = read_log(sp.log_path);
+  EXPECT_TRUE(slog.traj_begins.empty());
+  ASSERT_EQ(slog.truth.size(), log.truth.size());
+  double worst = 0;
+  for (size_t k = 0; k < log.truth.size(); ++k)
+    for (int i = 0; i < 3; ++i)
+      worst = std::max(worst, std::fabs(log.truth[k].state[i] - slog.truth[k].state[i]));
+  EXPECT_LT(worst, 1e-4);
+  // And it moved along the trajectory (the reference went from (0, 0, 1) to about (2, 0.8)).
+  EXPECT_GT(log.truth.back().state[0], 1.0);
+}
+
+TEST(RigTrajectory, MCUResetIsFollowedByASecondUpload) {
+  SessionOptions o = polynomial_run("traj-reset", "emulated", 4.0);
+  o.fault = parse_fault_option("mcu-reset-at:2");
+  SessionResult r = run_session(o);
+  ASSERT_TRUE(r.report["ok"].get<bool>()) << r.report.dump(2);
+  expect_uploaded(read_log(r.log_path), 2);
+}
+
+TEST(RigTrajectory, PtyLockstepUploadsAtArming) {
+  SessionResult r = run_session(polynomial_run("traj-pty", "pty", 2.0));
+  ASSERT_TRUE(r.report["ok"].get<bool>()) << r.report.dump(2);
+  expect_uploaded(read_log(r.log_path), 1);
+}
+
+}  // namespace

@@ -137,7 +137,10 @@ bool parse_interpolate(const Reader& r) {
   r.fail(r.key("interpolate"), "expected \"hold\" or \"linear\"");
 }
 
-void parse_points(const Reader& r, bool attitude, Reference* ref) {
+// The points of a piecewise reference: each a Reader with its t_s read and checked (sorted;
+// strictly increasing when `strict`), then own(p, &pt) for the rest.
+template <class Own>
+void parse_point_list(const Reader& r, bool strict, Reference* ref, Own&& own) {
   const json& pts = r.at("points");
   if (!pts.is_array() || pts.empty()) r.fail(r.key("points"), "expected a non-empty array");
   double last_t = -1e300;
@@ -146,40 +149,36 @@ void parse_points(const Reader& r, bool attitude, Reference* ref) {
     ReferencePoint pt;
     pt.t_s = p.number("t_s", 0, 0, 1e9, true);
     if (pt.t_s < last_t) p.fail(p.key("t_s"), "points must be sorted by t_s");
+    if (strict && i > 0 && !(pt.t_s > last_t))
+      p.fail(p.key("t_s"), "points must be sorted by t_s, strictly increasing");
     last_t = pt.t_s;
     pt.yaw_rad = p.number("yaw", 0);
-    if (attitude) {
-      pt.att_rad[0] = p.number("roll", 0, -1.0, 1.0);
-      pt.att_rad[1] = p.number("pitch", 0, -1.0, 1.0);
-      pt.pos_W_m[2] = p.number("altitude", 0, -100, 1000, true);
-    } else {
-      p.vec("position", pt.pos_W_m, 3, true);
-    }
+    own(p, &pt);
     p.finish();
     ref->points.push_back(pt);
   }
 }
 
+void parse_points(const Reader& r, bool attitude, Reference* ref) {
+  parse_point_list(r, false, ref, [attitude](const Reader& p, ReferencePoint* pt) {
+    if (attitude) {
+      pt->att_rad[0] = p.number("roll", 0, -1.0, 1.0);
+      pt->att_rad[1] = p.number("pitch", 0, -1.0, 1.0);
+      pt->pos_W_m[2] = p.number("altitude", 0, -100, 1000, true);
+    } else {
+      p.vec("position", pt->pos_W_m, 3, true);
+    }
+  });
+}
+
 // kPolynomial's points: position and yaw, optionally their derivatives.
 void parse_polynomial_points(const Reader& r, Reference* ref) {
-  const json& pts = r.at("points");
-  if (!pts.is_array() || pts.empty()) r.fail(r.key("points"), "expected a non-empty array");
-  double last_t = -1e300;
-  for (size_t i = 0; i < pts.size(); ++i) {
-    Reader p(pts[i], r.key("points") + "[" + std::to_string(i) + "]", r.origin());
-    ReferencePoint pt;
-    pt.t_s = p.number("t_s", 0, 0, 1e9, true);
-    if (i > 0 && !(pt.t_s > last_t))
-      p.fail(p.key("t_s"), "points must be sorted by t_s, strictly increasing");
-    last_t = pt.t_s;
-    p.vec("position", pt.pos_W_m, 3, true);
-    pt.yaw_rad = p.number("yaw", 0);
-    p.vec("velocity", pt.vel_W_mps, 3);
-    p.vec("acceleration", pt.acc_W_mps2, 3);
-    pt.yaw_rate_radps = p.number("yaw_rate", 0);
-    p.finish();
-    ref->points.push_back(pt);
-  }
+  parse_point_list(r, true, ref, [](const Reader& p, ReferencePoint* pt) {
+    p.vec("position", pt->pos_W_m, 3, true);
+    p.vec("velocity", pt->vel_W_mps, 3);
+    p.vec("acceleration", pt->acc_W_mps2, 3);
+    pt->yaw_rate_radps = p.number("yaw_rate", 0);
+  });
 }
 
 void parse_reference(const Reader& top, Scenario* s) {

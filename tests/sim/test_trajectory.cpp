@@ -162,6 +162,29 @@ TEST(TrajectoryPlan, PolynomialIsItsOwnQuinticsAndSmooth) {
   EXPECT_NEAR(r.acc_W[2], 0.0, 1e-4);
 }
 
+TEST(TrajectoryPlan, PolynomialPointsMustStrictlyIncreaseAndKeysAreChecked) {
+  auto error_of = [](const std::string& pts) {
+    try {
+      nmpcm::sim::parse_scenario(
+          R"({"name": "p", "duration_s": 5, "reference": {"type": "polynomial", "points": [)" +
+              pts + "]}}",
+          "bad.json");
+    } catch (const nmpcm::sim::ScenarioError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error_of(R"({"t_s": 1, "position": [0, 0, 1]}, {"t_s": 1, "position": [1, 0, 1]})")
+                .find("reference.points[1].t_s"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"({"t_s": 1, "position": [0, 0, 1], "velocity": [1, 2]})")
+                .find("reference.points[0].velocity"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"({"t_s": 1, "position": [0, 0, 1], "jerk": [0, 0, 0]})").find("unknown key"),
+            std::string::npos);
+  EXPECT_EQ(error_of(R"({"t_s": 1, "position": [0, 0, 1], "yaw_rate": 0.5})"), "");
+}
+
 TEST(TrajectoryPlan, QuinticHermiteTakesItsEndConditions) {
   double c[6];
   const double h = 1.7;

@@ -85,6 +85,9 @@ NMPCM_TEST(Protocol, EveryMessageRoundTrips) {
   NMPCM_EXPECT_EQ(round_trip<proto::Log>(8, 5), 0);
   NMPCM_EXPECT_EQ(round_trip<proto::Ping>(9, 6), 0);
   NMPCM_EXPECT_EQ(round_trip<proto::Pong>(10, 7), 0);
+  NMPCM_EXPECT_EQ(round_trip<proto::TrajectoryBegin>(11, 8), 0);
+  NMPCM_EXPECT_EQ(round_trip<proto::TrajectorySegment>(12, 9), 0);
+  NMPCM_EXPECT_EQ(round_trip<proto::TrajectoryAck>(13, 10), 0);
 }
 
 NMPCM_TEST(Protocol, FloatsAreLittleEndianBinary32OnTheWire) {

@@ -40,6 +40,7 @@ struct TrajSegment {
 struct TrajCursor {
   int index = 0;
   uint64_t start_us = 0;  // [us] start of segment `index` on the trajectory clock
+  uint64_t lap_us = 0;    // [us] whole loop periods taken off the clock (looped trajectories)
 };
 
 /// A table of at most kMaxSegments segments. Fill with clear() + push(); evaluate with at().
@@ -91,8 +92,19 @@ class Trajectory {
       if (loop_from_ == kNoLoop) {
         hold_end = true;
       } else {
+        // Into [loop start, end) by whole periods: the cursor keeps the laps taken, so
+        // increasing times cost a subtraction per lap, not a 64-bit division per stage.
         const uint64_t period = total_us_ - loop_start_us_;
-        t = loop_start_us_ + (t - loop_start_us_) % period;
+        uint64_t lap = cur->lap_us;
+        if (lap > t - loop_start_us_) lap = 0;  // the cursor is a lap ahead of t
+        uint64_t te = t - lap;
+        if (te >= total_us_) {
+          const uint64_t n = te - total_us_ < period ? 1u : (te - loop_start_us_) / period;
+          lap += n * period;
+          te -= n * period;
+        }
+        cur->lap_us = lap;
+        t = te;
       }
     }
     if (hold_end) {

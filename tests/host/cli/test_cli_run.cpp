@@ -43,7 +43,8 @@ TEST(CliRun, RunWritesTheRunFolderAndPrintsTheSummary) {
   EXPECT_TRUE(r["constraints"].contains("input_violations"));
   for (const char* k : {"p50", "p99", "max"}) EXPECT_TRUE(r["timing"]["solve_us"].contains(k)) << k;
   EXPECT_EQ(r["timing"]["ticks"].get<int>(), 100);
-  EXPECT_EQ(r["link"]["frames_sent"].get<int>(), 102);  // Hello, Config, 100 SensorFrames
+  // Hello, the trajectory upload (Begin, 1 segment: a step at t = 0), Config, 100 SensorFrames
+  EXPECT_EQ(r["link"]["frames_sent"].get<int>(), 104);
 
   std::ifstream mf(dir + "/out/manifest.json");
   const nlohmann::json man = nlohmann::json::parse(mf);

@@ -154,7 +154,9 @@ class Reconnect : public ::testing::Test {
 };
 
 TEST_F(Reconnect, UnpluggedDeviceComesBackAndTheRunFinishes) {
-  Relay relay(&mcu_, dir_ + "/ttyFAKE0", 60);  // after ~50 ticks of the run
+  // After ~50 ticks of the run: Hello, the trajectory upload (Begin + 1 segment), Config and 8
+  // Pings come first; delimiter 62 is a SensorFrame's (every 5 ticks a Ping follows).
+  Relay relay(&mcu_, dir_ + "/ttyFAKE0", 62);
   ASSERT_TRUE(relay.start());
   SessionResult r;
   ASSERT_NO_THROW(r = run_session(serial_run("on", dir_ + "/ttyFAKE0", true)));
@@ -168,7 +170,7 @@ TEST_F(Reconnect, UnpluggedDeviceComesBackAndTheRunFinishes) {
 }
 
 TEST_F(Reconnect, WithoutTheOptionAnUnplugEndsTheRunWithAClearError) {
-  Relay relay(&mcu_, dir_ + "/ttyFAKE0", 60);
+  Relay relay(&mcu_, dir_ + "/ttyFAKE0", 62);
   ASSERT_TRUE(relay.start());
   try {
     run_session(serial_run("off", dir_ + "/ttyFAKE0", false));

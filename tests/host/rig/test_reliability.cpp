@@ -97,7 +97,11 @@ TEST(RigFaults, EveryCorruptedFrameIsDetectedUnderHeavyCorruption) {
 
 TEST(RigFaults, LostCommandsAreHeldThenTheSessionAborts) {
   // Every command from the MCU lost half the time, no resend: held ticks, no deadlock.
+  // Seed 15: without resends a lost answer before the first tick (HelloAck, the trajectory
+  // upload's acks, ConfigAck) ends the run at arming; this seed's fault stream lets those
+  // through, so what is tested is the tick loop's hold (seed 11 lost the ConfigAck).
   SessionOptions o = paper_step("hold", "down.drop:0.3", 2.0);
+  o.seed = 15;
   o.resend_limit = 0;
   o.hold_limit = 1000;
   const SessionResult r = run_session(o);
@@ -109,6 +113,7 @@ TEST(RigFaults, LostCommandsAreHeldThenTheSessionAborts) {
 
   // Hold limit 0: the first lost command ends the session with a clear error.
   SessionOptions a = paper_step("abort", "down.drop:0.3", 2.0);
+  a.seed = 15;
   a.resend_limit = 1;
   a.hold_limit = 0;
   try {

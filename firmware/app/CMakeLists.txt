@@ -12,7 +12,14 @@ target_link_libraries(nmpcm_app PUBLIC nmpcm::protocol nmpcm::core)
 # same App layout (a board must never be built with other values than nmpcm_app).
 set(NMPCM_MAX_HORIZON 20 CACHE STRING "Largest NMPC horizon the App accepts (sizes the NMPC workspace)")
 set(NMPCM_INTEGRATOR_STEPS 5 CACHE STRING "RK4 steps per shooting interval of the App's NMPC (1..9)")
+# Segments of the uploaded trajectory's table (104 B each: 32 = 3.3 kB), the same on every
+# board (docs/performance.md, "Footprint"; a longer reference is refused at arming, naming
+# both sizes).
+set(_nmpcm_traj_default 32)
+set(NMPCM_TRAJ_MAX_SEGMENTS ${_nmpcm_traj_default} CACHE STRING
+  "Segments of the App's trajectory table (1..254; 104 B of RAM each)")
 target_compile_definitions(nmpcm_app PUBLIC NMPCM_MAX_HORIZON=${NMPCM_MAX_HORIZON}
-  NMPCM_INTEGRATOR_STEPS=${NMPCM_INTEGRATOR_STEPS})
+  NMPCM_INTEGRATOR_STEPS=${NMPCM_INTEGRATOR_STEPS}
+  NMPCM_TRAJ_MAX_SEGMENTS=${NMPCM_TRAJ_MAX_SEGMENTS})
 nmpcm_strict(nmpcm_app)
 nmpcm_no_heap(nmpcm_app)

@@ -21,11 +21,15 @@
 #include "nmpcm/core/paper_pid.hpp"
 #include "nmpcm/core/pid.hpp"
 #include "nmpcm/core/ref_point.hpp"
+#include "nmpcm/core/trajectory.hpp"
 #include "nmpcm/protocol/codec.hpp"
 #include "nmpcm/protocol/messages.hpp"
 
 #ifndef NMPCM_MAX_HORIZON
 #define NMPCM_MAX_HORIZON 20
+#endif
+#ifndef NMPCM_TRAJ_MAX_SEGMENTS
+#define NMPCM_TRAJ_MAX_SEGMENTS 32
 #endif
 #ifndef NMPCM_INTEGRATOR_STEPS
 #define NMPCM_INTEGRATOR_STEPS 5
@@ -38,6 +42,9 @@ inline constexpr int kMaxHorizon = NMPCM_MAX_HORIZON;
 inline constexpr int kIntegratorSteps = NMPCM_INTEGRATOR_STEPS;
 static_assert(kMaxHorizon >= 1 && kMaxHorizon <= 255, "horizon is a uint8_t on the wire");
 static_assert(kIntegratorSteps >= 1 && kIntegratorSteps <= 9, "integrator steps 1..9");
+/// Segments of the uploaded trajectory's table (104 B each in float: 32 = 3.3 kB of RAM).
+inline constexpr int kMaxTrajSegments = NMPCM_TRAJ_MAX_SEGMENTS;
+static_assert(kMaxTrajSegments >= 1 && kMaxTrajSegments < 255, "segment index is a uint8_t");
 
 /// Defaults and limits (docs/firmware.md explains the choices).
 inline constexpr int kDefaultHorizon = 10;
@@ -74,6 +81,8 @@ struct AppCounters {
   uint32_t nonfinite_inputs = 0;  // SensorFrames or Configs carrying NaN/Inf
   uint32_t tx_shortfalls = 0;     // frames the board's write() did not fully accept
   uint32_t control_ticks = 0;     // SensorFrames answered
+  uint32_t trajectory_fallbacks =
+      0;  // kTrajectory frames flown on their setpoint: no trajectory held
 };
 
 /// The MCU program. Construct over a Board, call boot() once, then poll() from the
@@ -122,6 +131,22 @@ class App {
   /// The last rotor command applied to the board [rad/s].
   const float* last_rotor_radps() const { return rotor_radps_; }
 
+  /// The table of the uploaded trajectory; flown by kTrajectory frames when
+  /// trajectory_active_id() != 0.
+  using Trajectory = core::Trajectory<float, kMaxTrajSegments>;
+  const Trajectory& trajectory() const { return traj_; }
+  /// Id of the trajectory in force (complete and CRC-checked); 0: none.
+  uint32_t trajectory_active_id() const { return traj_active_id_; }
+  /// SensorFrame.sim_time_us at which the trajectory's clock is 0.
+  uint64_t trajectory_t0_us() const { return traj_t0_us_; }
+  /// The reference the controllers track over the horizon for frame m: out[k] at the frame's
+  /// sim_time_us + k Ts, k = 0..n-1 (Ts = the NMPC's shooting interval, in whole us: the
+  /// control period, or 5 periods in the full-state layout). A kTrajectory
+  /// frame evaluates the uploaded trajectory (without one: its setpoint, counted in
+  /// trajectory_fallbacks); any other frame gives its setpoint at every stage (derivatives
+  /// zero, smooth false), so out[0] is the frame's setpoint as before trajectories.
+  void reference_preview(const protocol::SensorFrame& m, int n, core::RefPoint<float>* out);
+
  private:
   void handle_frame(const protocol::FrameView& f);
   void handle_hello(const protocol::Hello& m);
@@ -129,6 +154,14 @@ class App {
   void handle_config(const protocol::Config& m);
   void handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us);
   protocol::ConfigRefusal validate(const protocol::Config& m) const;
+  // Trajectory upload (docs/protocol.md, "Trajectories"): each message answered by a
+  // TrajectoryAck; a refusal drops the upload under way.
+  void handle_trajectory_begin(const protocol::TrajectoryBegin& m);
+  void handle_trajectory_segment(const protocol::TrajectorySegment& m, const uint8_t* payload,
+                                 size_t payload_len);
+  protocol::TrajectoryRefusal accept_segment(const protocol::TrajectorySegment& m,
+                                             const uint8_t* payload, size_t payload_len);
+  void send_trajectory_ack(uint32_t id, uint8_t index, protocol::TrajectoryRefusal why);
   void apply(const protocol::Config& m);
   void reconfigure_controllers();
   void latch_failsafe(protocol::FailsafeReason why);
@@ -158,14 +191,15 @@ class App {
   void send(const Msg& msg);
   // The reference the controllers track this tick, stage k (0..horizon) at the frame's
   // time + k Ts: the preview, one stage at a time (an array of kMaxHorizon + 1 RefPoints,
-  // 1.2 kB, does not fit the 96 kB image: docs/performance.md, "Footprint"). Today every
-  // stage is the frame's setpoint (core::setpoint_ref: derivatives zero, not smooth).
-  core::RefPoint<float> reference_preview(const protocol::SensorFrame& m, int k) const;
+  // 1.2 kB, would not fit the 96 kB image: docs/performance.md, "Footprint").
+  core::RefPoint<float> reference_stage(const protocol::SensorFrame& m, int k);
+  // True when frame m asks for the trajectory and one is in force.
+  bool trajectory_in_force(const protocol::SensorFrame& m) const;
   // reference_preview as an indexable preview (preview[k]) for the core's functions.
   struct Preview {
-    const App* app;
+    App* app;
     const protocol::SensorFrame* frame;
-    core::RefPoint<float> operator[](int k) const { return app->reference_preview(*frame, k); }
+    core::RefPoint<float> operator[](int k) const { return app->reference_stage(*frame, k); }
   };
   // The preview with the disturbance taken out of every stage's acceleration (the thrust
   // must give a - d): what the full-state NMPC's per-stage references are made from.
@@ -212,6 +246,18 @@ class App {
   float dist_accel_W_[3]{};  // [m/s^2, world] disturbance estimate (update_disturbance())
   float pid_tilt_ref_[2]{};  // [rad] the PID's roll/pitch references of this tick
   float rotor_radps_[4]{};
+
+  // The uploaded trajectory and the upload under way.
+  Trajectory traj_{};
+  core::TrajCursor traj_cursor_{};  // of reference_stage's last evaluation
+  uint64_t traj_t0_us_ = 0;         // [us] sim time of the trajectory clock's 0 (in force)
+  uint64_t upload_t0_us_ = 0;       // [us] the same, of the upload under way
+  uint32_t traj_active_id_ = 0;     // in force; 0 = none
+  uint32_t upload_id_ = 0;          // under way; 0 = none
+  uint32_t upload_crc_ = 0;         // CRC-32C of the segments' payloads received so far
+  uint32_t upload_expected_crc_ = 0;
+  uint8_t upload_count_ = 0;  // segments announced by the TrajectoryBegin
+  uint8_t upload_loop_ = protocol::kNoLoop;
   core::CascadedPid<float> pid_{};
   core::PaperPid<float> paper_pid_{};  // Config.pid_gains = kPaper
   core::Mixer<float> mixer_{};

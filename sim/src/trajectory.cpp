@@ -18,6 +18,8 @@ constexpr int kAxes = core::kTrajAxes;
 constexpr int kCoeffs = core::kTrajCoeffs;
 // A held last point's segment: any length works (the evaluator holds it past the end).
 constexpr uint64_t kHoldTailUs = 1000000;
+// How far past a run's end a preview can look: 20 stages of the full-state layout's 0.1 s.
+constexpr double kPreviewReach_s = 2.0;
 
 // One segment in double, on absolute sim time [start_us, end_us).
 struct Piece {
@@ -243,14 +245,14 @@ std::vector<Piece> fit_smooth(const Reference& ref, StateFn state, uint64_t star
 // throws when more than `room` are needed.
 std::vector<Piece> fit_within(const Reference& ref, StateFn state, uint64_t start_us,
                               uint64_t t0_us, uint64_t t1_us, size_t m0, size_t room,
-                              const std::string& who, const char* what, size_t table,
-                              double* err) {
+                              const std::string& who, const char* what, const char* per,
+                              size_t table, double* err) {
   for (size_t m = std::max<size_t>(1, m0);; ++m) {
     if (m > room) {
       throw ScenarioError(who + "the " + what + " needs more than " + std::to_string(room) +
-                          " segments to stay within " +
-                          std::to_string(kTrajectoryFitTolerance_m * 1e3) + " mm (the table holds " +
-                          std::to_string(table) + ")");
+                          " segments" + per + " to stay within " +
+                          std::to_string(kTrajectoryFitTolerance_m * 1e3) +
+                          " mm (the table holds " + std::to_string(table) + ")");
     }
     std::vector<Piece> per = fit_smooth(ref, state, start_us, t0_us, t1_us, m, err);
     if (*err <= kTrajectoryFitTolerance_m) return per;
@@ -286,10 +288,11 @@ TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments) {
       polynomial_pieces(ref, &pieces);
       break;
     case Reference::Type::kHelix: {
-      // Not periodic (it climbs): fitted from its start to the scenario's end, with a piece
-      // boundary where the yaw turn ends (its second derivative jumps there).
+      // Not periodic (it climbs): fitted from its start to past the scenario's end by the
+      // longest preview (20 stages of 0.1 s), with a piece boundary where the yaw turn ends
+      // (its second derivative jumps there).
       const uint64_t start = first_us_at_or_after(ref.start_s);
-      const double end_s = std::max(s.duration_s, ref.start_s + 1e-3);
+      const double end_s = std::max(s.duration_s, ref.start_s) + kPreviewReach_s;
       const uint64_t end = first_us_at_or_after(end_s) - start;
       double c[kAxes], dummy_v[kAxes], dummy_a[kAxes];
       helix_state(ref, 0, c, dummy_v, dummy_a);
@@ -306,7 +309,7 @@ TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments) {
         double err = 0;
         std::vector<Piece> per =
             fit_within(ref, helix_state, start, part.first, part.second, m0,
-                       max_segments - pieces.size(), who, "helix", max_segments, &err);
+                       max_segments - pieces.size(), who, "helix", "", max_segments, &err);
         pieces.insert(pieces.end(), per.begin(), per.end());
         worst = std::max(worst, err);
       }
@@ -335,9 +338,9 @@ TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments) {
                             std::to_string(max_segments) + ")");
       }
       double err = 0;
-      std::vector<Piece> per = fit_within(ref, figure8_state, start, 0, period, m,
-                                          max_segments - head, who, "figure eight (one period)",
-                                          max_segments, &err);
+      std::vector<Piece> per =
+          fit_within(ref, figure8_state, start, 0, period, m, max_segments - head, who,
+                     "figure eight", " per period", max_segments, &err);
       pieces.insert(pieces.end(), per.begin(), per.end());
       plan.max_fit_error_m = err;
       plan.loop_from = static_cast<uint8_t>(head);

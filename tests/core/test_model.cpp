@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "core_test_util.hpp"
 #include "nmpcm/core/integrator.hpp"
@@ -427,3 +428,16 @@ TEST(ModelTest, SetParamsRejectsInvalid) {
 
 }  // namespace
 }  // namespace nmpcm::core
+
+// The NMPC's yaw residual wrap: unchanged inside [-pi, pi], the short way outside it, one
+// fmod (not 1e30 / 2 pi loop turns) far outside it, and a non-finite residual returned.
+TEST(ModelAngle, WrapResidualIsBoundedForAnyInput) {
+  using nmpcm::core::wrap_residual;
+  EXPECT_EQ(wrap_residual(1.25f), 1.25f);
+  EXPECT_NEAR(wrap_residual(3.0f + 6.2831853f), 3.0f, 1e-5f);
+  EXPECT_NEAR(wrap_residual(-3.5f), -3.5f + 6.2831853f, 1e-6f);
+  const float far = wrap_residual(1e30f);
+  EXPECT_LE(std::fabs(far), 3.1415927f);
+  EXPECT_TRUE(std::isinf(wrap_residual(std::numeric_limits<float>::infinity())));
+  EXPECT_TRUE(std::isnan(wrap_residual(std::numeric_limits<float>::quiet_NaN())));
+}

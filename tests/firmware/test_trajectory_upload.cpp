@@ -87,7 +87,8 @@ TEST(FirmwareTrajectory, UploadIsAcknowledgedSegmentBySegmentAndTakesEffectAtThe
 // The preview of a kTrajectory frame: stage k at t + k Ts, as the host evaluates the plan
 // (float against double: within 2 um) and as the scenario defines it (<= 1 mm).
 TEST(FirmwareTrajectory, PreviewEqualsTheHostsEvaluationAndTheScenarioAtEveryStage) {
-  for (const char* name : {"figure8", "polynomial", "attitude-steps", "paper-step"}) {
+  for (const char* name : {"figure8", "figure8-fast", "helix-yaw", "yaw-steps-pi", "polynomial",
+                           "attitude-steps", "paper-step"}) {
     SCOPED_TRACE(name);
     const sim::Scenario sc = sim::load_scenario(name);
     const sim::TrajectoryPlan plan = sim::trajectory_plan(sc);
@@ -153,40 +154,53 @@ TEST(FirmwareTrajectory, TrajectoryFrameWithoutATrajectoryFliesItsSetpointAndIsC
   EXPECT_EQ(m.a.counters().trajectory_fallbacks, 1u);
 }
 
-// Armed, a kTrajectory frame commands what a position frame carrying stage 0 as its
-// setpoint commands (the controllers of today fly the trajectory's present point).
-TEST(FirmwareTrajectory, StageZeroDrivesTheControllersInTrajectoryMode) {
-  for (ControllerKind kind : {ControllerKind::kPid, ControllerKind::kNmpcFull}) {
-    Mcu traj, sp;
-    float torque_seen = 0.0f;
-    traj.upload(upload_of("figure8", 5));
-    traj.send(arm_config(kind, 2));
-    sp.send(arm_config(kind, 2));
-    for (uint32_t k = 0; k < 10; ++k) {
-      const uint64_t t = 1000000 + 20000u * k;
-      protocol::SensorFrame ft = trajectory_frame(t);
-      ft.sensor_seq = k;
-      core::RefPoint<float> r0;
-      traj.a.reference_preview(ft, 1, &r0);
-      protocol::SensorFrame fs = hover_frame(k, t);
-      for (int i = 0; i < 3; ++i) fs.ref_pos_W_m[i] = r0.pos_W[i];
-      fs.ref_yaw_rad = r0.yaw;
-      traj.board.tx.clear();
-      sp.board.tx.clear();
-      traj.send(ft);
-      sp.send(fs);
-      FrameSink a, b;
-      a.feed(traj.board.tx.data(), traj.board.tx.size());
-      b.feed(sp.board.tx.data(), sp.board.tx.size());
-      const auto ca = a.take<protocol::MotorCommand>();
-      const auto cb = b.take<protocol::MotorCommand>();
-      ASSERT_EQ(ca.size(), 1u);
-      ASSERT_EQ(cb.size(), 1u);
-      for (int i = 0; i < 4; ++i) EXPECT_EQ(ca[0].u[i], cb[0].u[i]) << "tick " << k;
-      torque_seen = std::max(torque_seen, std::fabs(ca[0].u[1]) + std::fabs(ca[0].u[2]));
+// Armed, a kTrajectory frame of a held (step) trajectory commands exactly what a position
+// frame carrying stage 0 as its setpoint commands (steps keep the setpoint's guidance); a
+// smooth one (the figure eight) feeds its derivatives forward, so its commands differ.
+TEST(FirmwareTrajectory, HeldTrajectoryCommandsAsItsSetpointAndASmoothOneFeedsForward) {
+  struct Case {
+    const char* scenario;
+    bool smooth;
+  };
+  for (const Case c : {Case{"paper-step", false}, Case{"figure8", true}}) {
+    for (ControllerKind kind : {ControllerKind::kPid, ControllerKind::kNmpcFull}) {
+      SCOPED_TRACE(c.scenario);
+      Mcu traj, sp;
+      float torque_seen = 0.0f, largest_difference = 0.0f;
+      traj.upload(upload_of(c.scenario, 5));
+      traj.send(arm_config(kind, 2));
+      sp.send(arm_config(kind, 2));
+      for (uint32_t k = 0; k < 10; ++k) {
+        const uint64_t t = 1000000 + 20000u * k;
+        protocol::SensorFrame ft = trajectory_frame(t);
+        ft.sensor_seq = k;
+        core::RefPoint<float> r0;
+        traj.a.reference_preview(ft, 1, &r0);
+        ASSERT_EQ(r0.smooth, c.smooth);
+        protocol::SensorFrame fs = hover_frame(k, t);
+        for (int i = 0; i < 3; ++i) fs.ref_pos_W_m[i] = r0.pos_W[i];
+        fs.ref_yaw_rad = r0.yaw;
+        traj.board.tx.clear();
+        sp.board.tx.clear();
+        traj.send(ft);
+        sp.send(fs);
+        FrameSink a, b;
+        a.feed(traj.board.tx.data(), traj.board.tx.size());
+        b.feed(sp.board.tx.data(), sp.board.tx.size());
+        const auto ca = a.take<protocol::MotorCommand>();
+        const auto cb = b.take<protocol::MotorCommand>();
+        ASSERT_EQ(ca.size(), 1u);
+        ASSERT_EQ(cb.size(), 1u);
+        for (int i = 0; i < 4; ++i) {
+          if (!c.smooth) EXPECT_EQ(ca[0].u[i], cb[0].u[i]) << "tick " << k;
+          largest_difference = std::max(largest_difference, std::fabs(ca[0].u[i] - cb[0].u[i]));
+        }
+        torque_seen = std::max(torque_seen, std::fabs(ca[0].u[1]) + std::fabs(ca[0].u[2]));
+      }
+      if (c.smooth) EXPECT_GT(largest_difference, 1e-3f);
+      // The reference's present point is not where the drone hovers: it is steered there.
+      EXPECT_GT(torque_seen, 1e-4f);
     }
-    // The figure eight's present point is not where the drone hovers: it is steered there.
-    EXPECT_GT(torque_seen, 1e-4f);
   }
 }
 

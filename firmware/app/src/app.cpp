@@ -524,7 +524,6 @@ void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
   }
 }
 
-
 SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
                                  uint16_t* qp_iterations, bool* fallback) {
   *qp_iterations = 0;
@@ -533,10 +532,6 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   const int n = nmpc_.settings().horizon;
   const Preview preview{this, &m};
   const core::RefPoint<float> r0 = preview[0];
-  if (m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kTrajectory) &&
-      !trajectory_in_force(m)) {
-    ++counters_.trajectory_fallbacks;
-  }
   // The PID runs on every tick: it is the kPid command, the NMPC-PID's reference source
   // and the fallback when a solve fails. It tracks the present reference (stage 0), with
   // feed-forward when the preview is smooth.
@@ -670,6 +665,7 @@ bool App::command_saturated(const float u[4], float phi_ref_rad, float theta_ref
     if (std::fabs(phi_ref_rad) >= tilt || std::fabs(theta_ref_rad) >= tilt) return true;
   }
   return false;
+}
 
 // ---- Trajectories: the upload and the reference preview -------------------------------
 
@@ -685,11 +681,19 @@ core::RefPoint<float> App::reference_stage(const protocol::SensorFrame& m, int k
     const int64_t t0 = m.sim_time_us >= traj_t0_us_
                            ? static_cast<int64_t>(m.sim_time_us - traj_t0_us_)
                            : -static_cast<int64_t>(traj_t0_us_ - m.sim_time_us);
-    const int64_t ts_us = static_cast<int64_t>(nmpc_.settings().ts_s * 1e6f + 0.5f);
+    // Stage k of the full-state NMPC is k of its shooting intervals ahead; the PID and the
+    // paper layout read stage 0 only (their interval is the control period).
+    const float ts =
+        config_.controller == ControllerKind::kNmpcFull ? nmpc_.settings().ts_s : config_.ts_s;
+    const int64_t ts_us = static_cast<int64_t>(ts * 1e6f + 0.5f);
     return traj_.at(t0 + k * ts_us, &traj_cursor_);
   }
-  // A kTrajectory frame without a trajectory in force flies its setpoint (counted once a
-  // tick, in run_controller).
+  // A kTrajectory frame without a trajectory in force flies its setpoint, counted once a
+  // tick (stage 0: every controller reads it once; only a smooth stage 0, which needs a
+  // trajectory in force, makes the full-state NMPC read it again).
+  if (k == 0 && m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kTrajectory)) {
+    ++counters_.trajectory_fallbacks;
+  }
   const bool attitude = m.ref_mode == static_cast<uint8_t>(protocol::RefMode::kAttitude);
   return core::setpoint_ref(m.ref_pos_W_m, m.ref_yaw_rad, attitude, m.ref_att_rad);
 }

@@ -1,7 +1,7 @@
 // Trajectories through the rig (docs/protocol.md, "Trajectories"): a lockstep session
 // uploads the scenario's trajectory at arming, on the emulated MCU and over the pty,
 // records the upload and the firmware's acks, flies kTrajectory frames, uploads again
-// after an MCU reset, and flies as the setpoint run does (stage 0 = the setpoint).
+// after an MCU reset, and tracks better than the setpoint run (the preview fed forward).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -55,27 +55,38 @@ void expect_uploaded(const RunLog& log, size_t uploads) {
     ASSERT_EQ(s.ref_mode, static_cast<int>(proto::RefMode::kTrajectory));
 }
 
-TEST(RigTrajectory, EmulatedLockstepUploadsAtArmingAndFliesAsTheSetpointRun) {
+// Position-error-norm RMSE of a run against its reference in effect (the truth records').
+double tracking_rmse(const RunLog& log) {
+  double sum = 0;
+  for (const auto& t : log.truth) {
+    double e2 = 0;
+    for (int i = 0; i < 3; ++i) e2 += std::pow(t.state[i] - t.ref_pos_W_m[i], 2);
+    sum += e2;
+  }
+  return std::sqrt(sum / static_cast<double>(log.truth.size()));
+}
+
+TEST(RigTrajectory, EmulatedLockstepUploadTracksBetterThanTheSetpointRun) {
   SessionResult traj = run_session(polynomial_run("traj-emulated", "emulated", 6.0));
   ASSERT_TRUE(traj.report["ok"].get<bool>()) << traj.report.dump(2);
   const RunLog log = read_log(traj.log_path);
   expect_uploaded(log, 1);
   EXPECT_EQ(traj.report["timing"]["ticks"].get<int>(), 300);
 
-  // The same run with setpoints: stage 0 equals the setpoint to float rounding, so the
-  // flights agree to far below a millimetre.
+  // The same run with setpoints: the same reference in effect, no feed-forward.
   SessionOptions o = polynomial_run("traj-setpoint", "emulated", 6.0);
   o.upload_trajectory = false;
   SessionResult sp = run_session(o);
   const RunLog slog = read_log(sp.log_path);
   EXPECT_TRUE(slog.traj_begins.empty());
   ASSERT_EQ(slog.truth.size(), log.truth.size());
-  double worst = 0;
   for (size_t k = 0; k < log.truth.size(); ++k)
     for (int i = 0; i < 3; ++i)
-      worst = std::max(worst, std::fabs(log.truth[k].state[i] - slog.truth[k].state[i]));
-  EXPECT_LT(worst, 1e-4);
-  // And it moved along the trajectory (the reference went from (0, 0, 1) to about (2, 0.8)).
+      ASSERT_EQ(log.truth[k].ref_pos_W_m[i], slog.truth[k].ref_pos_W_m[i]);
+  // The preview's velocity and acceleration fed forward: well under half the setpoint run's
+  // error, and both moved along the trajectory (from (0, 0, 1) to about (2, 0.8)).
+  const double e_traj = tracking_rmse(log), e_sp = tracking_rmse(slog);
+  EXPECT_LT(e_traj, 0.5 * e_sp) << "trajectory " << e_traj << " m, setpoints " << e_sp << " m";
   EXPECT_GT(log.truth.back().state[0], 1.0);
 }
 

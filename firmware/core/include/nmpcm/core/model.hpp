@@ -38,6 +38,8 @@
 //   carries the stage sensitivities of the kAccDep rows only.
 #pragma once
 
+#include <cmath>
+
 #include <cstddef>
 #include <type_traits>
 #include <utility>
@@ -195,9 +197,16 @@ struct AngleState<Model, std::void_t<decltype(Model::kAngleState)>>
     : std::integral_constant<int, Model::kAngleState> {};
 
 // A residual of the angle state wrapped to [-pi, pi]: unchanged (bit for bit) inside it.
+// Far outside it (an untrusted reference or a diverged iterate) one fmod first, so the loops
+// below run at most a few times; a non-finite residual is returned as it is (the NMPC's
+// NaN checks see it).
 template <typename T>
-constexpr T wrap_residual(T d) {
+T wrap_residual(T d) {
   const T pi = T(3.14159265358979323846);
+  if (!(std::fabs(d) < T(16) * pi)) {
+    if (!std::isfinite(d)) return d;
+    d = std::fmod(d, T(2) * pi);
+  }
   while (d > pi) d -= T(2) * pi;
   while (d < -pi) d += T(2) * pi;
   return d;

@@ -41,14 +41,32 @@ Many runs over gusts, model mismatch, sensor noise and link faults, each judged 
 [model mismatch](campaigns/model-mismatch/campaign.md), [gust envelope](campaigns/gust-envelope/campaign.md);
 what they found: docs/campaigns.md, "Results of the shipped campaigns".
 
-## Trajectory tracking on the core's model (feed-forward from a preview)
+## Trajectory tracking (feed-forward from the uploaded trajectory)
 
-The controllers read a `core::RefPoint` preview (docs/controller.md, "References: a preview,
-feed-forward and yaw on the circle"). Until the MCU evaluates uploaded trajectories, the rig's
-preview is the frame's setpoint (no feed-forward), so these figures are the core's closed loop
-(`build/bin/test_core_tracking`: the core's own model as the plant, double RK4; controllers in
-float, N = 10, S = 5, Ts = 0.02 s; the analytic trajectory sampled into the preview; started on
-the trajectory; position-error-norm RMSE and max after 2 s).
+The rig uploads every scenario's reference to the MCU at arming (docs/protocol.md,
+"Trajectories"); the controllers read a `core::RefPoint` preview of it (docs/controller.md,
+"References: a preview, feed-forward and yaw on the circle"). Lockstep on the emulated MCU,
+truth estimator, delay zero; position-error-norm RMSE / max over the default scoring window
+(1 s to the end); `figure8`, `figure8-fast` and `helix-yaw` start on their trajectory (its
+velocity at t = 0):
+`build/bin/nmpcm-rig run --scenario SCENARIO --controller CONTROLLER --mcu emulated` (report.json
+`tracking.rmse_m`, `tracking.max_m`).
+
+| scenario | pid | nmpc-pid | nmpc-full |
+|---|---|---|---|
+| `figure8` (4 m x 2 m, 10 s a lap, up to 1.8 m/s) | 3.93 cm / 10.7 cm | 3.76 cm / 10.9 cm | 0.35 cm / 1.6 cm |
+| `figure8-fast` (10 m x 3 m, 10 s a lap, 3.1-3.7 m/s) | 7.93 cm / 19.1 cm | 7.51 cm / 19.2 cm | 1.16 cm / 5.8 cm |
+| `helix-yaw` (r = 2 m, 10 s a lap, yaw 0 -> 90 deg) | 7.82 cm / 14.4 cm | 6.85 cm / 12.8 cm | 0.04 cm / 0.11 cm |
+
+Goals: nmpc-full <= 5 cm on `figure8` and the helix, <= 10 cm on the >= 3 m/s figure eight;
+pid and nmpc-pid <= 10 cm on `figure8`: all met. From rest (the drone at hover while the
+reference already moves at 1.8 m/s) the first seconds of catching up dominate: nmpc-full on
+`figure8` 18.6 cm from 1 s, 1.5 cm from 3 s, 0.26 cm from 6 s.
+
+The same on the core's model (`build/bin/test_core_tracking`: the core's own model as the
+plant, double RK4; controllers in float, N = 10, S = 5, Ts = 0.02 s; the analytic trajectory
+sampled into the preview; started on the trajectory; RMSE and max after 2 s), beside the same
+trajectory given as raw setpoints (no feed-forward: the rig's figures before the upload):
 
 | trajectory | pid | nmpc-pid | nmpc-full | same, raw setpoints (pid / nmpc-pid / nmpc-full) |
 |---|---|---|---|---|
@@ -68,7 +86,8 @@ full-state NMPC is back on it within about 5 s.
 Yaw steps 0 -> 3.0 -> -3.0 rad (`yaw-steps-pi`): every controller takes the short way across
 +-pi (core: `YawStepAcrossPiTakesTheShortWayEveryController`; rig:
 `ClosedLoop.YawStepsAcrossPiTakeTheShortWayEveryController`). The PID and the NMPC-PID turn
-3 rad in about 2 s (overshoot 14 % and 31 %), the full-state NMPC at about 0.35 rad/s.
+3 rad in about 2 s (overshoot 14 % and 31 %); the full-state NMPC settles it in about 3.4 s
+without overshoot (its yaw-rate guidance, docs/controller.md).
 
 ## The paper's PID, alone and under the NMPC (paper step)
 

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <deque>
 #include <filesystem>
+#include <memory>
 #include <thread>
 #include <vector>
 
@@ -44,7 +45,9 @@ class ScriptedMcu final : public nmpcm::link::Transport {
   uint8_t refusal = 0;
   uint8_t traj_capacity = 32;  // TrajectoryAck.capacity: more segments are refused
   int lose_traj_acks = 0;      // the first this many TrajectoryAcks are lost
-  int traj_messages = 0;       // TrajectoryBegin and Segment frames received (resends too)
+  // TrajectoryBegin and Segment frames received (resends too), in a counter the test owns
+  // (the session destroys its transport before expect_error returns).
+  std::shared_ptr<int> traj_messages = std::make_shared<int>(0);
   void write(const uint8_t* data, size_t n) override {
     decoder_.feed(data, n, [this](const proto::FrameView& f) {
       proto::dispatch(f, [this](const auto& m) {
@@ -63,7 +66,7 @@ class ScriptedMcu final : public nmpcm::link::Transport {
           a.reason = refusal;
           queue(a);
         } else if constexpr (std::is_same_v<M, proto::TrajectoryBegin>) {
-          ++traj_messages;
+          ++*traj_messages;
           segments_ = 0;
           traj_id_ = m.trajectory_id;
           count_ = m.segment_count;
@@ -76,7 +79,7 @@ class ScriptedMcu final : public nmpcm::link::Transport {
               a.accepted ? 0 : static_cast<uint8_t>(proto::TrajectoryRefusal::kTooManySegments);
           traj_ack(a);
         } else if constexpr (std::is_same_v<M, proto::TrajectorySegment>) {
-          ++traj_messages;
+          ++*traj_messages;
           if (m.index == segments_) ++segments_;
           proto::TrajectoryAck a{};
           a.trajectory_id = m.trajectory_id;
@@ -225,18 +228,18 @@ TEST(SessionErrors, LostTrajectoryAcksAreResentAndTheRunStillFails) {
   // The Begin's first two acks are lost: the rig sends it three times, then the segment,
   // and goes on to arming (where this
   // scripted MCU, which never answers a SensorFrame, stops the run at tick 0).
-  ScriptedMcu* mcu = nullptr;
+  std::shared_ptr<int> traj_messages;
   SessionOptions o = options(scratch_dir("out"));
-  o.transport_factory = [&mcu] {
+  o.transport_factory = [&traj_messages] {
     auto t = std::make_unique<ScriptedMcu>();
     t->lose_traj_acks = 2;
-    mcu = t.get();
+    traj_messages = t->traj_messages;
     return t;
   };
   const std::string what = expect_error(o);
   EXPECT_NE(what.find("no MotorCommand answering SensorFrame 0"), std::string::npos) << what;
-  ASSERT_NE(mcu, nullptr);
-  EXPECT_EQ(mcu->traj_messages, 3 + 1);
+  ASSERT_NE(traj_messages, nullptr);
+  EXPECT_EQ(*traj_messages, 3 + 1);
 }
 
 TEST(SessionErrors, TrajectoryWithoutAnyAckNamesTheMessage) {

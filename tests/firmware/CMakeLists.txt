@@ -41,3 +41,8 @@ add_subdirectory(teensyduino)
 # checkout of PaulStoffregen/cores (or its teensy4/) at test time, skipped otherwise.
 nmpcm_add_command_test(firmware.teensy_core_build LABEL board TIMEOUT 1200 SKIP_RETURN_CODE 77
   COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_teensy_core.sh --from-env)
+
+# The EKF along a fast figure eight through the rig's sensor models (sim::SensorSuite).
+nmpcm_add_test(test_firmware_ekf_flight LABEL unit
+  SOURCES test_ekf_flight.cpp
+  LIBS nmpcm::app nmpcm::sim)

@@ -192,6 +192,28 @@ TEST(FirmwareEkf, RejectsNonFiniteAndOutOfRangeMeasurements) {
   for (int i = 0; i < 12; ++i) EXPECT_TRUE(std::isfinite(ekf.state()[i]));
 }
 
+// Armed in flight (the rig's scenarios that start on their trajectory): the first IMU frame
+// comes before the first range sample and the drone already moves. Height and velocity are
+// unknown to init(), so the first range and flow readings are taken, not gated out.
+TEST(FirmwareEkf, InitInFlightWithoutRangeTakesTheFirstRangeAndFlow) {
+  app::Ekf<float> ekf;
+  const float acc[3] = {0.0f, 0.0f, 9.8f};
+  const float gyro[3] = {0.0f, 0.0f, 0.0f};
+  ASSERT_EQ(ekf.init(acc, 0.0f, false), app::EkfStatus::kOk);
+  EXPECT_EQ(ekf.state()[app::Ekf<float>::kPz], 0.0f);
+  ASSERT_EQ(ekf.predict(acc, gyro, 0.02f), app::EkfStatus::kOk);
+  EXPECT_EQ(ekf.update_range(1.5f), app::EkfStatus::kOk);
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kPz], 1.5f, 0.01f);
+  // 3.5 m/s forward, 1.5 m over the ground: 2.33 rad/s of flow.
+  const float flow[2] = {3.5f / 1.5f, 0.0f};
+  EXPECT_EQ(ekf.update_flow(flow, 1.5f), app::EkfStatus::kOk);
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kVx], 3.5f, 0.05f);
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kVy], 0.0f, 0.05f);
+  EXPECT_EQ(ekf.rejected(), 0u);
+  // With the height known, a reading far from it is still an outlier.
+  EXPECT_EQ(ekf.update_range(5.0f), app::EkfStatus::kRejected);
+}
+
 // The disturbance states: hover tilted against a constant external force F = m d. At rest
 // thrust + F balance the weight, so the accelerometer reads f_B = R^T g e_z while the thrust
 // alone gives U1 / m e_z: the filter's measurement R (f_B - U1 / m e_z) is d. Noise 0.35 m/s^2

@@ -13,7 +13,14 @@
 // Observability: z, velocity, roll, pitch (through the coupling of tilt into the
 // predicted velocity that flow corrects) and the roll/pitch gyro biases. x/y come only
 // from integrating velocity (they drift) and yaw only from the gyro (it drifts; there
-// is no magnetometer). Accelerometer bias is not estimated.
+// is no magnetometer). Accelerometer bias is not estimated. Yaw is dead-reckoned outside
+// the covariance (its row and column are held at zero, see condition()): every
+// measurement is invariant to a rotation of the world about z, and a yaw variance (it
+// grows with the unobservable z gyro bias) only let the linearisation turn flow noise
+// into yaw, world-velocity and position jumps (10-50 cm on a 3.7 m/s figure eight).
+// Start: init() may run in flight (armed in the air, moving): z without a range reading
+// and the velocity have wide priors (Noise::init_height_m, init_vel_mps), so the first
+// range and flow readings set them instead of being gated out.
 // Disturbance states (3, offset-free control): d_W = F_ext / m [m/s^2, world], a random walk
 // (Noise::dist_rw_mps2), measured by what the accelerometer feels beyond the applied thrust:
 //   z_W = R(euler) (f_B - U1 / m e_z)  =  d_W + accelerometer noise
@@ -61,7 +68,8 @@ class Ekf {
     T flow_vel_mps;     // [m/s] extra velocity noise of flow (texture, vibration)
     T range_m;          // [m] range noise
     T init_pos_m;       // [m]
-    T init_vel_mps;     // [m/s]
+    T init_height_m;    // [m] z without a range reading at init(): unknown until the first
+    T init_vel_mps;     // [m/s] wide: init() may run in flight, moving
     T init_att_rad;     // [rad]
     T init_bias_radps;  // [rad/s]
     T gate_sigma;       // innovation gate in standard deviations
@@ -80,7 +88,8 @@ class Ekf {
     n.flow_vel_mps = T(0.05);
     n.range_m = T(0.02);
     n.init_pos_m = T(0.1);
-    n.init_vel_mps = T(0.2);
+    n.init_height_m = T(10);
+    n.init_vel_mps = T(5);
     n.init_att_rad = T(0.1);
     n.init_bias_radps = T(0.02);
     n.gate_sigma = T(5);
@@ -112,8 +121,10 @@ class Ekf {
   /// Measurements rejected by the gate so far.
   uint32_t rejected() const { return rejected_; }
 
-  /// Starts at rest: roll/pitch from the gravity direction in accel_B, yaw 0, x = y = 0,
-  /// z from the range (if range_valid), zero velocity and bias.
+  /// Starts: roll/pitch from the specific force's direction in accel_B (gravity at rest, the
+  /// thrust axis in flight), yaw 0 and x = y = 0 (they define the filter's world frame),
+  /// z from the range (if range_valid; else unknown: init_height_m), velocity 0 with the
+  /// wide init_vel_mps prior, zero bias.
   EkfStatus init(const T accel_B[3], T range_m, bool range_valid) {
     if (!finite3(accel_B)) return EkfStatus::kNonFinite;
     for (int i = 0; i < 3; ++i) {
@@ -126,18 +137,18 @@ class Ekf {
       s_[kPhi] = std::atan2(ay, az);
       s_[kTheta] = std::atan2(-ax, std::sqrt(ay * ay + az * az));
     }
-    if (range_valid && std::isfinite(range_m) && range_m > T(0)) {
-      s_[kPz] = range_m * std::cos(s_[kPhi]) * std::cos(s_[kTheta]);
-    }
+    const bool height_known = range_valid && std::isfinite(range_m) && range_m > T(0);
+    if (height_known) s_[kPz] = range_m * std::cos(s_[kPhi]) * std::cos(s_[kTheta]);
     for (int i = 0; i < kN; ++i)
       for (int j = 0; j < kN; ++j) P_[i][j] = T(0);
     for (int i = 0; i < 3; ++i) {
-      P_[kPx + i][kPx + i] = sq(noise_.init_pos_m);
+      P_[kPx + i][kPx + i] = sq(i == 2 && !height_known ? noise_.init_height_m : noise_.init_pos_m);
       P_[kVx + i][kVx + i] = sq(noise_.init_vel_mps);
       P_[kPhi + i][kPhi + i] = sq(noise_.init_att_rad);
       P_[kBgx + i][kBgx + i] = sq(noise_.init_bias_radps);
       Pd_[i] = sq(noise_.init_dist_mps2);
     }
+    condition();  // yaw out of the covariance from the start
     initialized_ = true;
     return EkfStatus::kOk;
   }
@@ -424,15 +435,23 @@ class Ekf {
     if (s_[kPsi] < -pi) s_[kPsi] += T(2) * pi;
   }
   // Symmetrises P and bounds its diagonal: float round-off must not make it indefinite,
-  // and the unobservable x/y/yaw variances must not grow without bound.
+  // and the unobservable x/y variances must not grow without bound.
   void condition() {
+    // Yaw is dead-reckoned from the gyro, outside the covariance: flow, range and the IMU
+    // are invariant to a rotation of the world about z, so no measurement sees it, and its
+    // variance (growing with the unobservable z gyro bias) would only let the linearisation
+    // turn flow noise into jumps of the world velocity and position.
+    for (int i = 0; i < kN; ++i) {
+      P_[kPsi][i] = T(0);
+      P_[i][kPsi] = T(0);
+    }
     for (int i = 0; i < kN; ++i) {
       for (int j = i + 1; j < kN; ++j) {
         const T m = T(0.5) * (P_[i][j] + P_[j][i]);
         P_[i][j] = m;
         P_[j][i] = m;
       }
-      if (P_[i][i] < T(1e-9)) P_[i][i] = T(1e-9);
+      if (i != kPsi && P_[i][i] < T(1e-9)) P_[i][i] = T(1e-9);
       if (P_[i][i] > T(1e4)) P_[i][i] = T(1e4);
     }
   }

@@ -1,0 +1,177 @@
+// The EKF on the rig's own sensor models (sim::SensorSuite with the shipped figure8-fast
+// settings: 500 Hz IMU, 100 Hz flow and range 10 ms late, noise and bias walk) along an
+// exact fast figure eight (10 m x 3 m, 10 s a lap, 3.1 m/s along x, 3.7 m/s at the
+// crossing, tilted up to 0.25 rad), fed at the 50 Hz control rate the way App::estimate()
+// feeds it. The flight starts on the trajectory, in motion and before the first range
+// sample has arrived: the filter must find its height and velocity from the first
+// measurements and then keep x/y, which only the flow's velocity gives, within a bound.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "nmpcm/app/ekf.hpp"
+#include "nmpcm/protocol/messages.hpp"
+#include "nmpcm/sim/quad_plant.hpp"
+#include "nmpcm/sim/scenario.hpp"
+#include "nmpcm/sim/sensors.hpp"
+
+namespace nmpcm::test {
+namespace {
+
+constexpr double kG = 9.8;  // the plant's gravity (sim/models/quadrotor.xml)
+constexpr double kPi = 3.14159265358979323846;
+
+// The figure eight of sim/scenarios/figure8-fast.json: p = c + (A sin wt, B sin 2wt, 0).
+struct Kin {
+  double p[3], v[3], a[3];
+};
+Kin figure_eight(double t) {
+  const double A = 5.0, B = 1.5, w = 2.0 * kPi / 10.0;
+  Kin k{};
+  k.p[0] = A * std::sin(w * t);
+  k.v[0] = A * w * std::cos(w * t);
+  k.a[0] = -A * w * w * std::sin(w * t);
+  k.p[1] = B * std::sin(2.0 * w * t);
+  k.v[1] = 2.0 * B * w * std::cos(2.0 * w * t);
+  k.a[1] = -4.0 * B * w * w * std::sin(2.0 * w * t);
+  k.p[2] = 1.5;
+  return k;
+}
+
+// Body -> world rotation of a quadrotor flying a (yaw 0): body z along a + g e_z.
+void attitude(const Kin& k, double R[3][3]) {
+  double z[3] = {k.a[0], k.a[1], k.a[2] + kG};
+  const double nz = std::sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2]);
+  for (double& c : z) c /= nz;
+  // y_B = z_B x (1, 0, 0) normalised, x_B = y_B x z_B.
+  double y[3] = {0.0, z[2], -z[1]};
+  const double ny = std::sqrt(y[1] * y[1] + y[2] * y[2]);
+  for (double& c : y) c /= ny;
+  const double x[3] = {y[1] * z[2] - y[2] * z[1], y[2] * z[0] - y[0] * z[2],
+                       y[0] * z[1] - y[1] * z[0]};
+  for (int i = 0; i < 3; ++i) {
+    R[i][0] = x[i];
+    R[i][1] = y[i];
+    R[i][2] = z[i];
+  }
+}
+
+// The plant's truth at t (what QuadPlant would report flying the trajectory exactly).
+sim::PlantTruth truth_at(double t) {
+  const Kin k = figure_eight(t);
+  double R[3][3], Rp[3][3], Rm[3][3];
+  attitude(k, R);
+  const double h = 1e-4;
+  attitude(figure_eight(t + h), Rp);
+  attitude(figure_eight(t - h), Rm);
+  sim::PlantTruth tr;
+  tr.t_s = t;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) tr.R_WB[3 * i + j] = R[i][j];
+  // [w]x = R^T dR/dt.
+  double W[3][3];
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      double acc = 0.0;
+      for (int m = 0; m < 3; ++m) acc += R[m][i] * (Rp[m][j] - Rm[m][j]) / (2.0 * h);
+      W[i][j] = acc;
+    }
+  tr.omega_B_radps[0] = W[2][1];
+  tr.omega_B_radps[1] = W[0][2];
+  tr.omega_B_radps[2] = W[1][0];
+  const double f_W[3] = {k.a[0], k.a[1], k.a[2] + kG};
+  for (int i = 0; i < 3; ++i) {
+    tr.vel_B_mps[i] = R[0][i] * k.v[0] + R[1][i] * k.v[1] + R[2][i] * k.v[2];
+    tr.specific_force_B_mps2[i] = R[0][i] * f_W[0] + R[1][i] * f_W[1] + R[2][i] * f_W[2];
+    tr.accel_W_mps2[i] = k.a[i];
+    tr.x[i] = k.p[i];
+    tr.x[6 + i] = k.v[i];
+  }
+  tr.x[3] = std::atan2(R[2][1], R[2][2]);
+  tr.x[4] = -std::asin(R[2][0]);
+  tr.x[5] = std::atan2(R[1][0], R[0][0]);
+  return tr;
+}
+
+struct FlightErrors {
+  double pos_rms = 0, pos_max = 0, vel_rms = 0, z_max = 0, yaw_max = 0, tilt_max = 0;
+  uint32_t rejected = 0;
+};
+
+// Two laps; errors from 1 s on (the first second finds height and velocity).
+FlightErrors fly_figure_eight(uint64_t seed) {
+  const sim::Scenario sc = sim::load_scenario("figure8-fast");
+  sim::SensorSuite sensors(sc.sensors, seed);
+  app::Ekf<float> ekf;
+  FlightErrors e;
+  double sum_p = 0, sum_v = 0;
+  int n = 0;
+  const int physics_per_tick = 20;  // 1 kHz physics, 50 Hz frames
+  bool have_last = false;
+  double last_t = 0;
+  for (int step = 0; step <= 20000; ++step) {
+    const double t = 1e-3 * step;
+    const sim::PlantTruth tr = truth_at(t);
+    if (step % physics_per_tick != 0) {
+      sensors.observe(tr);
+      continue;
+    }
+    protocol::SensorFrame f{};
+    sensors.sample(t, tr, &f);
+    if ((f.valid & protocol::kValidImu) == 0) continue;
+    const bool range_ok = (f.valid & protocol::kValidRange) != 0;
+    if (!ekf.initialized()) {
+      EXPECT_FALSE(range_ok) << "the first frame should come before the first range sample";
+      EXPECT_EQ(ekf.init(f.accel_B_mps2, f.range_m, range_ok), app::EkfStatus::kOk);
+    } else {
+      ekf.predict(f.accel_B_mps2, f.gyro_B_radps, static_cast<float>(t - last_t));
+    }
+    if (range_ok) ekf.update_range(f.range_m);
+    if (range_ok && (f.valid & protocol::kValidFlow) != 0)
+      ekf.update_flow(f.flow_B_radps, f.range_m);
+    have_last = true;
+    last_t = t;
+    float x[12];
+    ekf.state12(x);
+    e.tilt_max = std::fmax(e.tilt_max, std::acos(tr.R_WB[8]));
+    if (t < 1.0) continue;
+    double ep = 0, ev = 0;
+    for (int i = 0; i < 3; ++i) {
+      ep += std::pow(x[i] - tr.x[i], 2);
+      ev += std::pow(x[6 + i] - tr.x[6 + i], 2);
+    }
+    sum_p += ep;
+    sum_v += ev;
+    ++n;
+    e.pos_max = std::fmax(e.pos_max, std::sqrt(ep));
+    e.z_max = std::fmax(e.z_max, std::fabs(x[2] - tr.x[2]));
+    e.yaw_max = std::fmax(e.yaw_max, std::fabs(x[5] - tr.x[5]));
+  }
+  EXPECT_TRUE(have_last);
+  e.pos_rms = std::sqrt(sum_p / n);
+  e.vel_rms = std::sqrt(sum_v / n);
+  e.rejected = ekf.rejected();
+  return e;
+}
+
+TEST(FirmwareEkfFlight, FastFigureEightOnTheRigsSensorsKeepsPositionWithinABound) {
+  for (uint64_t seed : {1u, 12u}) {
+    const FlightErrors e = fly_figure_eight(seed);
+    std::printf(
+        "seed %llu: position rms %.4f max %.4f m (z max %.4f), velocity rms %.4f m/s, yaw max "
+        "%.4f rad, tilt up to %.3f rad, %u rejected\n",
+        static_cast<unsigned long long>(seed), e.pos_rms, e.pos_max, e.z_max, e.vel_rms, e.yaw_max,
+        e.tilt_max, e.rejected);
+    EXPECT_GT(e.tilt_max, 0.2) << "the flight is tilted (flow under tilt)";
+    EXPECT_LT(e.z_max, 0.03) << "height found from the first range sample";
+    EXPECT_LT(e.vel_rms, 0.06);
+    EXPECT_LT(e.pos_rms, 0.06);
+    EXPECT_LT(e.pos_max, 0.12);
+    EXPECT_LT(e.yaw_max, 0.02) << "yaw follows the gyro; flow noise does not move it";
+    EXPECT_LT(e.rejected, 5u) << "the gate rejects only outliers";
+  }
+}
+
+}  // namespace
+}  // namespace nmpcm::test

@@ -63,6 +63,24 @@ pid and nmpc-pid <= 10 cm on `figure8`: all met. From rest (the drone at hover w
 reference already moves at 1.8 m/s) the first seconds of catching up dominate: nmpc-full on
 `figure8` 18.6 cm from 1 s, 1.5 cm from 3 s, 0.26 cm from 6 s.
 
+On the EKF (no truth feedback: IMU, flow and range with the noise and delays as shipped;
+docs/firmware.md, "Estimator"), `figure8-fast-ekf` is `figure8-fast` with `"estimator": "ekf"`:
+the session starts on the trajectory at 3.7 m/s, so the EKF starts in flight, before its first
+range sample. Same command, seed 12 (the scenario's):
+
+| scenario | pid | nmpc-pid | nmpc-full |
+|---|---|---|---|
+| `figure8-fast-ekf` (as `figure8-fast`, on the EKF) | 11.73 cm / 21.3 cm | 11.92 cm / 21.4 cm | 5.64 cm / 9.4 cm |
+
+Goal: nmpc-full <= 15 cm on a >= 3 m/s figure eight on the EKF: met (`ClosedLoop.FastFigureEightOnTheEkfWithTheFullStateNmpcWithin15Cm`).
+Over seeds 1, 2, 3, 4 and 12 (`--seed N`) nmpc-full stays within 5.3-6.2 cm. Most of the
+gap to the truth estimator's 1.16 cm is the EKF's own x/y error (the flow's integrated
+velocity error and the yaw the gyro drifts, 4.8-5.1 cm RMS along this path in
+`test_firmware_ekf_flight`); the rest is the noisier state the controllers feed back. The
+IPOPT baseline is not in this table: the rig feeds it the plant's truth, not the EKF, and no
+feed-forward. Before the EKF's fixes (an in-flight start, yaw out of the covariance;
+docs/firmware.md) the EKF diverged here: nmpc-full 11.1 m, pid 24 m.
+
 The same on the core's model (`build/bin/test_core_tracking`: the core's own model as the
 plant, double RK4; controllers in float, N = 10, S = 5, Ts = 0.02 s; the analytic trajectory
 sampled into the preview; started on the trajectory; RMSE and max after 2 s), beside the same

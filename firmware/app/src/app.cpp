@@ -294,7 +294,7 @@ void App::apply(const protocol::Config& m) {
       armed_ = true;
       pid_.reset();
       paper_pid_.reset();
-      // The EKF starts over from the next IMU frame (at rest, as on the ground): nothing a
+      // The EKF starts over from the next IMU frame (on the ground or in flight): nothing a
       // previous flight or a hostile frame left in it carries into this one.
       ekf_.reset();
       reset_disturbance();

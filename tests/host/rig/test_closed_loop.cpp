@@ -217,3 +217,24 @@ TEST(ClosedLoop, IpoptBaselineAppliesItsRealSolveTimeAsTheDelay) {
   // does depends on the measured delay, i.e. on how loaded this host is).
   EXPECT_GT(log.timing.front().u[0], 2.11 * 9.8);
 }
+
+// figure8-fast-ekf: the 3.1-3.7 m/s figure eight on the EKF (IMU, flow, range as shipped), the
+// session started on the trajectory, moving, before the first range sample. The full-state
+// NMPC's position RMSE over the run stays within 15 cm (issue 16's figure; 5.6 cm measured at
+// seed 12); every frame was estimated (no tick held for want of an estimate: the NMPC ran).
+TEST(ClosedLoop, FastFigureEightOnTheEkfWithTheFullStateNmpcWithin15Cm) {
+  SessionOptions o;
+  o.scenario = "figure8-fast-ekf";
+  o.controller = nmpcm::rig::ControllerChoice::parse("nmpc-full");
+  o.out_dir = scratch_dir("figure8-fast-ekf-nmpc-full");
+  const SessionResult r = run_session(o);
+  ASSERT_TRUE(r.report["ok"].get<bool>()) << r.report.dump(2);
+  const RunLog log = read_log(r.log_path);
+  ASSERT_FALSE(log.commands.empty());
+  for (const auto& c : log.commands)
+    ASSERT_NE(c.flags & nmpcm::protocol::kFlagEstimatorEkf, 0) << "tick " << c.sensor_seq;
+  const auto& tr = r.report["tracking"];
+  EXPECT_LT(tr["rmse_m"].get<double>(), 0.15) << r.report.dump(2);
+  EXPECT_LT(tr["max_m"].get<double>(), 0.3);
+  EXPECT_EQ(r.report["constraints"]["input_violations"].get<int>(), 0);
+}

@@ -16,7 +16,8 @@ target_compile_definitions(nmpcm_rig_log PRIVATE
 
 add_library(nmpcm_rig STATIC src/session.cpp src/session_options.cpp src/session_log.cpp src/link_supervisor.cpp
   src/realtime.cpp src/timing.cpp src/emulated_transport.cpp src/host_controller.cpp src/replay.cpp
-  src/reliability.cpp src/interrupt.cpp src/log_check.cpp src/failsafe_latency.cpp)
+  src/reliability.cpp src/interrupt.cpp src/log_check.cpp src/failsafe_latency.cpp
+  src/kworker_boost.cpp)
 add_library(nmpcm::rig ALIAS nmpcm_rig)
 target_link_libraries(nmpcm_rig PUBLIC nmpcm::rig_log nmpcm::sim nmpcm::link nmpcm::faults
   PRIVATE nmpcm::board_host nmpcm::ipopt)

@@ -44,6 +44,7 @@ class RunCommand final : public Command {
   std::string fault_;
   std::string on_reset_ = "continue";
   std::string poll_ = "auto";
+  std::string boost_kworkers_ = "auto";
   std::string reference_ = "trajectory";
   CLI::Option* seed_opt_ = nullptr;
   uint64_t seed_ = 0;
@@ -110,6 +111,12 @@ RunCommand::RunCommand(CLI::App& app) {
                   "(busy with >= 2 CPUs, else sleep); docs/link.md")
       ->capture_default_str()
       ->check(CLI::IsMember({"auto", "busy", "sleep"}));
+  run->add_option("--boost-kworkers", boost_kworkers_,
+                  "realtime: raise the kernel's unbound workqueue workers (kworker/u*, which "
+                  "move a pty's bytes) to SCHED_FIFO for the run: on | off | auto (on over pty "
+                  "with CAP_SYS_NICE and >= 2 CPUs); restored at the end; docs/link.md")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "on", "off"}));
   run->add_option("--wakeup-sample", opt_.wakeup_sample_s,
                   "realtime: seconds of wake-up latency sampled at the start (report.json "
                   "timing.rt.wakeup; 0 = none)")
@@ -178,6 +185,7 @@ void RunCommand::type_options() {
   opt_.fault = rig::parse_fault_option(fault_);
   opt_.on_reset = rig::parse_on_reset(on_reset_);
   opt_.poll = rig::parse_poll_mode(poll_);
+  opt_.boost_kworkers = rig::parse_boost_mode(boost_kworkers_);
 }
 
 void RunCommand::check_log(std::ostream& out, const rig::SessionResult& r) {

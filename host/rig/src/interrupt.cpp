@@ -2,6 +2,8 @@
 
 #include <csignal>
 
+#include "nmpcm/rig/kworker_boost.hpp"
+
 namespace nmpcm::rig {
 
 namespace {
@@ -10,7 +12,10 @@ volatile std::sig_atomic_t g_signal = 0;
 
 extern "C" void on_stop_signal(int sig) {
   if (g_signal != 0) {
-    std::signal(sig, SIG_DFL);  // second signal: the default action next time
+    // Second signal: the user wants out; the kernel workers the run raised go back to
+    // their policy now (async-signal-safe), and the default action is next.
+    kworker_boost_emergency_restore();
+    std::signal(sig, SIG_DFL);
   }
   g_signal = sig;
 }

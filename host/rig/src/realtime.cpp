@@ -193,7 +193,7 @@ RealtimeGuard::RealtimeGuard(bool want, int mcu_pid, bool mcu_fifo) {
   ::sched_getparam(0, &old);
   old_priority_ = old.sched_priority;
   sched_param p{};
-  p.sched_priority = std::min(40, ::sched_get_priority_max(SCHED_FIFO));
+  p.sched_priority = std::min(kRigFifoPriority, ::sched_get_priority_max(SCHED_FIFO));
   if (::sched_setscheduler(0, SCHED_FIFO, &p) == 0) {
     sched_fifo_ = true;
   } else {

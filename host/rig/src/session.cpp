@@ -14,6 +14,7 @@
 #include "link_supervisor.hpp"
 #include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/interrupt.hpp"
+#include "nmpcm/rig/kworker_boost.hpp"
 #include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/report.hpp"
 #include "nmpcm/rig/timing.hpp"
@@ -110,6 +111,8 @@ class Session {
   PollDecision poll_;              // realtime: the poll mode in effect
   nlohmann::json wakeup_;          // realtime: the wake-up sample at the start (or null)
   IdleKeepers keepers_;            // realtime, busy: one SCHED_IDLE spinner per CPU
+  BoostDecision boost_;            // realtime: --boost-kworkers in effect
+  std::unique_ptr<KworkerBoost> kworker_boost_;  // realtime, boost on: the raised workers
 };
 
 // The upload's id from its contents: the same trajectory has the same id in every run (a
@@ -192,6 +195,15 @@ void Session::prepare() {
     // Started before the guard raises this thread's priority and pins it: the keepers
     // begin as normal threads (one at SCHED_FIFO on the rig's CPU would never yield it).
     if (poll_.mode == PollMode::kBusy) keepers_.start();
+    // The pty's kernel workers at the rig's priority for the run (the rescan thread, like
+    // the keepers, is created before this thread becomes SCHED_FIFO).
+    boost_ =
+        resolve_boost_mode(opt_.boost_kworkers, true, opt_.mcu, allowed_cpus(), has_cap_sys_nice());
+    if (boost_.on) {
+      kworker_boost_ = std::make_unique<KworkerBoost>();
+      kworker_boost_->boost(kworker_boost_priority());
+      kworker_boost_->start_rescans(kKworkerRescanPeriod);
+    }
     rt_guard_ = std::make_unique<RealtimeGuard>(opt_.realtime_priority, link_.transport().mcu_pid(),
                                                 opt_.mcu == "pty");
   }
@@ -234,6 +246,7 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
   if (realtime_mode(opt_)) {
     man["rt"]["spin_us"] = opt_.realtime_spin_us;
     man["rt"]["poll"] = poll_.to_json();
+    man["rt"]["kworker_boost"] = boost_.to_json();
     man["rt"]["wakeup"] = wakeup_;  // null: not sampled (--wakeup-sample 0)
   }
   man["record_wire"] = opt_.record_wire;
@@ -558,6 +571,10 @@ void Session::run_realtime() {
       {"late_steps", st.late_steps}, {"max_step_lateness_us", st.max_step_lateness_us},
       {"pings", st.pings},           {"pongs", st.pongs},
       {"busy_polls", st.busy_polls}, {"idle_keepers", idle_keepers}};
+  // Every raised worker back to its policy before the report (the destructor does it
+  // too when the loop throws).
+  if (kworker_boost_) kworker_boost_->restore();
+  realtime_stats_["kworker_boost"] = kworker_boost_ ? kworker_boost_->to_json() : nlohmann::json();
 }
 
 void Session::write_end(bool ok, const std::string& error) {

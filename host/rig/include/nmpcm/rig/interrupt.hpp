@@ -1,7 +1,8 @@
 // Ctrl-C for sessions: SIGINT/SIGTERM set a flag the lockstep loop checks every
 // tick; the session then ends cleanly (session_end with the error "interrupted",
 // the log closed, report.json with "interrupted": true). A second signal while a
-// stop is pending restores the default action (a stuck session can still be killed).
+// stop is pending restores the default action (a stuck session can still be killed)
+// and puts the kernel workers a real-time run raised back (kworker_boost.hpp).
 #pragma once
 
 namespace nmpcm::rig {

@@ -100,6 +100,11 @@ class IdleKeepers {
   std::vector<pthread_t> threads_;
 };
 
+// The rig thread's SCHED_FIFO priority in real-time mode (capped at the system's
+// maximum); nmpcm-mcu-host runs one below, the pty's kernel workers (--boost-kworkers,
+// kworker_boost.hpp) at it.
+inline constexpr int kRigFifoPriority = 40;
+
 // SCHED_FIFO and memory locking for the real-time loop, when permitted (never
 // required), and with >= 2 CPUs the calling thread and the MCU's process (pty,
 // qemu: every thread of it) pinned to different CPUs, so the firmware's solve

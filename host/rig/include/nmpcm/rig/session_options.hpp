@@ -67,6 +67,15 @@ enum class PollMode : uint8_t { kAuto, kBusy, kSleep };
 PollMode parse_poll_mode(const std::string& text);
 const char* to_string(PollMode mode);
 
+// --boost-kworkers: whether a real-time run raises the kernel's unbound workqueue
+// workers (the pty's flush_to_ldisc) to SCHED_FIFO for its duration (kworker_boost.hpp,
+// docs/link.md): kOn = in real-time mode whatever the link; kOff = never; kAuto = over
+// the pty when permitted and with >= 2 CPUs. Lockstep never raises them.
+enum class BoostMode : uint8_t { kAuto, kOn, kOff };
+// Parses auto | on | off; throws SessionError.
+BoostMode parse_boost_mode(const std::string& text);
+const char* to_string(BoostMode mode);
+
 // --pid-gains: tuned (core::CascadedPid's) | paper (core::PaperPid, the paper's own PID);
 // throws SessionError.
 protocol::PidGains parse_pid_gains(const std::string& text);
@@ -102,7 +111,8 @@ struct SessionOptions {
   SessionMode mode = SessionMode::kLockstep;
   bool realtime_priority = true;   // realtime: try SCHED_FIFO and mlockall (never required)
   int64_t realtime_spin_us = 150;  // realtime: busy-poll this long before each due time (--spin-us)
-  PollMode poll = PollMode::kAuto;  // realtime: --poll (docs/link.md, "Poll modes")
+  PollMode poll = PollMode::kAuto;              // realtime: --poll (docs/link.md, "Poll modes")
+  BoostMode boost_kworkers = BoostMode::kAuto;  // realtime: --boost-kworkers
   // realtime: [s] the machine's wake-up latency sampled at the session's start
   // (measure_wakeup, 1 ms interval) into report.json timing.rt.wakeup; 0 = not sampled.
   double wakeup_sample_s = 0.5;

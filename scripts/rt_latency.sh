@@ -1,19 +1,23 @@
 #!/usr/bin/env bash
 # Real time at 1 kHz over the pty, measured back to back as the machine is ("idle") and
 # with a compiler load beside it ("loaded": JOBS loops of `c++ -O2` compiling a
-# translation unit that includes <regex>, like a `make -j2`), for each poll mode.
+# translation unit that includes <regex>, like a `make -j2`), for each poll mode and
+# each --boost-kworkers setting (the pty's kernel workers at SCHED_FIFO or not).
 # Prints, per case, the deadline misses, the total latency p50/p99, who the misses are
 # attributed to, the wake-up sample and `uptime` (docs/link.md, "Figures").
 #
-#   scripts/rt_latency.sh [--duration S] [--modes "busy sleep"] [--jobs N] [--rig PATH]
-#                         [--out DIR]
+#   scripts/rt_latency.sh [--duration S] [--modes "busy sleep"] [--boosts "auto"] [--jobs N]
+#                         [--no-idle] [--rig PATH] [--out DIR]
 #
-# Defaults: 10 s per run (the hover scenario's duration), modes "busy sleep", 2 compiler jobs, build/bin/nmpcm-rig,
-# out runs/rt-latency-<time>. Needs python3 and a C++ compiler (c++).
+# Defaults: 10 s per run (the hover scenario's duration), modes "busy sleep", boosts "auto",
+# 2 compiler jobs, build/bin/nmpcm-rig, out runs/rt-latency-<time>. --no-idle: loaded cases
+# only. Needs python3 and a C++ compiler (c++).
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 duration=10
 modes="busy sleep"
+boosts="auto"
+idle=1
 jobs=2
 rig="$here/build/bin/nmpcm-rig"
 out="runs/rt-latency-$(date -u +%Y%m%d-%H%M%S)"
@@ -21,10 +25,12 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --duration) duration=$2; shift 2 ;;
     --modes) modes=$2; shift 2 ;;
+    --boosts) boosts=$2; shift 2 ;;
+    --no-idle) idle=0; shift ;;
     --jobs) jobs=$2; shift 2 ;;
     --rig) rig=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
-    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
     *) echo "rt_latency.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -62,39 +68,45 @@ stop_load() {
 }
 trap stop_load EXIT
 
-summary() {  # dir case mode
-  python3 - "$1" "$2" "$3" <<'EOF'
+summary() {  # dir case mode boost
+  python3 - "$1" "$2" "$3" "$4" <<'EOF'
 import json, sys
-d, case, mode = sys.argv[1:]
+d, case, mode, boost = sys.argv[1:]
 r = json.load(open(d + "/report.json"))
 t = r["timing"]; l = t["latency_us"]["total"]; rt = r["realtime"]
 c = t.get("deadline_miss_cause") or {}
 w = (t["rt"].get("wakeup") or {}).get("latency_us") or {}
 n = max(1, rt["frames"])
-print("%-7s %-6s misses %5d / %d (%6.2f %%)  total p50 %5.0f us  p99 %6.0f us  "
+kb = rt.get("kworker_boost") or {}
+print("%-7s %-6s boost %-4s (%s kworkers at FIFO %s)" % (case, mode, boost, kb.get("boosted", 0),
+      kb.get("priority", "-")))
+print("        misses %5d / %d (%6.2f %%)  total p50 %5.0f us  p99 %6.0f us  "
       "cause %s (host %s, mcu %s)  wake-up p99 %s us  poll %s" % (
-      case, mode, t["deadline_misses"], rt["frames"], 100.0 * t["deadline_misses"] / n,
+      t["deadline_misses"], rt["frames"], 100.0 * t["deadline_misses"] / n,
       l["p50"] or -1, l["p99"] or -1, c.get("verdict"), c.get("host"), c.get("mcu"),
       "%.0f" % w["p99"] if w.get("p99") is not None else "-", t["rt"]["poll"]["mode"]))
 EOF
 }
 
-run_case() {  # case mode
-  local dir="$out/$1-$2"
+run_case() {  # case mode boost
+  local dir="$out/$1-$2-boost-$3"
   local up
   up=$(uptime)
   "$rig" run --scenario hover --controller nmpc-pid --mcu pty --mode realtime \
-    --control-rate 1000 --duration "$duration" --poll "$2" -q --out "$dir" > "$dir.txt" 2>&1 ||
+    --control-rate 1000 --duration "$duration" --poll "$2" --boost-kworkers "$3" -q --out "$dir" > "$dir.txt" 2>&1 ||
     { echo "$1 $2: the run failed (see $dir.txt)"; return; }
-  summary "$dir" "$1" "$2"
+  summary "$dir" "$1" "$2" "$3"
   echo "        uptime before: $up"
 }
 
-echo "rt_latency.sh: $duration s at 1 kHz over pty per case, modes: $modes, load: $jobs compiler loop(s)"
+echo "rt_latency.sh: $duration s at 1 kHz over pty per case, modes: $modes, boosts: $boosts," \
+  "load: $jobs compiler loop(s)"
 for mode in $modes; do
-  run_case idle "$mode"
-  start_load
-  run_case loaded "$mode"
-  stop_load
+  for boost in $boosts; do
+    [ "$idle" = 1 ] && run_case idle "$mode" "$boost"
+    start_load
+    run_case loaded "$mode" "$boost"
+    stop_load
+  done
 done
 echo "runs in $out"

@@ -2,7 +2,7 @@
 # sessions on the in-process emulated MCU.
 find_program(NMPCM_LCM_LOGPLAYER lcm-logplayer REQUIRED)
 nmpcm_add_test(test_rig_unit LABEL unit
-  SOURCES test_recorder.cpp test_session_errors.cpp test_timing.cpp
+  SOURCES test_recorder.cpp test_session_errors.cpp test_timing.cpp test_kworker_boost.cpp
   LIBS nmpcm::rig
   INCLUDES ${PROJECT_SOURCE_DIR}/firmware/boards/host/include
   DEFINITIONS NMPCM_LCM_LOGPLAYER="${NMPCM_LCM_LOGPLAYER}")

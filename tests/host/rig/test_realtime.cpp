@@ -10,6 +10,7 @@
 #include "nmpcm/link/transport.hpp"
 #include "nmpcm/protocol/messages.hpp"
 #include "nmpcm/rig/emulated_transport.hpp"
+#include "nmpcm/rig/kworker_boost.hpp"
 #include "nmpcm/rig/latency_report.hpp"
 #include "nmpcm/rig/realtime.hpp"
 #include "nmpcm/rig/recorder.hpp"
@@ -289,6 +290,41 @@ TEST(Realtime, BusyPollOnPtyAnswersTheFramesAndReportsTheMode) {
   EXPECT_EQ(q.report["timing"]["rt"]["poll"]["mode"], "sleep");
   EXPECT_TRUE(q.report["timing"]["rt"]["wakeup"].is_null());
   EXPECT_EQ(q.report["realtime"]["frames"].get<int>(), 50);
+}
+
+// --boost-kworkers on over the pty: the unbound workers were raised at the rig's priority,
+// every one of them accounted for at the end (restored, exited, or changed by another
+// program), and the decision in the manifest. Needs CAP_SYS_NICE (skips without).
+TEST(Realtime, BoostedKworkersOnPtyAreReportedAndRestored) {
+  if (!has_cap_sys_nice())
+    GTEST_SKIP() << "no CAP_SYS_NICE: the kernel workers cannot be raised (run as root)";
+  SessionOptions o = realtime_options("pty", "rt-pty-boost");
+  o.scenario_json = hover_scenario(1.0);
+  o.boost_kworkers = BoostMode::kOn;
+  const SessionResult r = run_session(o);
+  EXPECT_EQ(r.report["realtime"]["frames"].get<int>(), 50);
+  const auto& kb = r.report.at("realtime").at("kworker_boost");
+  ASSERT_TRUE(kb.is_object()) << r.report["realtime"].dump();
+  EXPECT_EQ(kb["priority"].get<int>(), kworker_boost_priority());
+  EXPECT_GE(kb["boosted"].get<int>(), 1);  // an unbound pool always keeps an idle worker
+  EXPECT_EQ(kb["refused"].get<int>(), 0);
+  EXPECT_EQ(kb["restore_failed"].get<int>(), 0);
+  EXPECT_EQ(kb["restored"].get<int>() + kb["gone"].get<int>() + kb["changed"].get<int>(),
+            kb["boosted"].get<int>());
+  EXPECT_GE(kb["scans"].get<int>(), 2);  // 1 s of rescans every 250 ms after the first
+  ASSERT_EQ(kb["threads"].size(), kb["boosted"].get<size_t>());
+  for (const auto& t : kb["threads"])
+    EXPECT_EQ(t["comm"].get<std::string>().rfind("kworker/u", 0), 0u) << t.dump();
+  const auto& dec = r.manifest.at("rt").at("kworker_boost");
+  EXPECT_EQ(dec["requested"], "on");
+  EXPECT_EQ(dec["on"], true);
+  // Off: nothing raised, the report says null.
+  SessionOptions s = realtime_options("pty", "rt-pty-noboost");
+  s.scenario_json = hover_scenario(0.5);
+  s.boost_kworkers = BoostMode::kOff;
+  const SessionResult q = run_session(s);
+  EXPECT_TRUE(q.report["realtime"]["kworker_boost"].is_null());
+  EXPECT_EQ(q.manifest["rt"]["kworker_boost"]["on"], false);
 }
 
 // Lockstep over the pty: Ping/Pong give an offset, the split is the estimate's.

@@ -227,24 +227,27 @@ void LinkSupervisor::on_pong(const proto::Pong& m) {
   last_pong_id_ = m.ping_id;
 }
 
-void LinkSupervisor::ping_once(uint32_t id) {
+void LinkSupervisor::ping_once(uint32_t id, long k) {
   proto::Ping p;
   p.ping_id = id;
   p.host_tx_us = static_cast<uint64_t>(host_clock_.now_us());
-  send(p);
   try {
+    send(p);
     // A lost Ping is a lost clock sample, nothing more: no long wait (the MCU's sensor
     // timeout runs meanwhile on a byte link).
     if (!pump_until([&] { return last_pong_id_ == id; }, std::min(opt_.command_timeout, kPingWait)))
       ++timeouts_;
   } catch (const link::LinkError& e) {
-    throw SessionError(std::string("ping: link: ") + e.what());
+    // An unplug during the Ping: --reconnect waits for the device, re-handshakes and
+    // re-arms as at a tick (its own Ping burst gives the clock back); the Pong is lost.
+    if (!reconnect_after(k, e, k >= 0 ? "a Ping" : "a Ping burst"))
+      throw SessionError(std::string("ping: link: ") + e.what());
   }
 }
 
 void LinkSupervisor::ping_burst(uint32_t first_id) {
   if (virtual_clock()) return;  // the in-process MCU's clock is set by the rig
-  for (uint32_t id = first_id; id < first_id + 8; ++id) ping_once(id);
+  for (uint32_t id = first_id; id < first_id + 8; ++id) ping_once(id, -1);
 }
 
 double LinkSupervisor::take_ping_rtt_us() {
@@ -505,12 +508,12 @@ void LinkSupervisor::check_reset(long k) {
 
 // --reconnect: a disconnected device (USB unplugged, EOF/EIO) is waited for; when it is back
 // the rig re-handshakes and re-arms, and the tick whose frame was lost is held (timeout policy).
-bool LinkSupervisor::reconnect_after(long k, const link::LinkError& e) {
+bool LinkSupervisor::reconnect_after(long k, const link::LinkError& e, const char* during) {
   if (!opt_.link.reconnect || e.kind() != link::LinkErrorKind::kDisconnected) return false;
   const auto wait = opt_.link.reconnect_timeout;
-  const std::string where = "tick " + std::to_string(k) +
-                            " (t = " + std::to_string(static_cast<double>(log_.now_us) * 1e-6) +
-                            " s)";
+  std::string where = during ? std::string(during) : std::string();
+  if (k >= 0) where += (during ? " after tick " : "tick ") + std::to_string(k);
+  where += " (t = " + std::to_string(static_cast<double>(log_.now_us) * 1e-6) + " s)";
   std::fprintf(stderr, "rig: %s at %s; waiting up to %.1f s for it to come back (--reconnect)\n",
                e.what(), where.c_str(), static_cast<double>(wait.count()) * 1e-3);
   bool back = false;

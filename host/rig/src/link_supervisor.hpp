@@ -104,7 +104,7 @@ class LinkSupervisor {
   // Lockstep, after tick k's command: a Ping every 5 ticks keeps the clock offset
   // (and its drift) current on a byte link.
   void ping_if_due(long k) {
-    if (!virtual_clock() && k % 5 == 4) ping_once(static_cast<uint32_t>(100 + k));
+    if (!virtual_clock() && k % 5 == 4) ping_once(static_cast<uint32_t>(100 + k), k);
   }
   // Lockstep, after tick k's physics: an MCU reset seen on the way is handled
   // (re-handshake; re-arm or stop).
@@ -151,7 +151,9 @@ class LinkSupervisor {
   // Hello -> HelloAck (a fresh nonce each time, derived from the seed); `what`
   // names the step in errors.
   void handshake(const std::string& what);
-  void ping_once(uint32_t id);
+  // One Ping and its Pong (after tick k; -1: a burst outside the ticks). A disconnect on
+  // the way is waited for under --reconnect as one at a tick is (the Pong is then lost).
+  void ping_once(uint32_t id, long k);
   void rearm(const std::string& what);
   // TrajectoryBegin and every segment, each acknowledged (resent on a missing ack);
   // a SessionError naming the firmware's reason on a refusal.
@@ -161,7 +163,7 @@ class LinkSupervisor {
                                                       const std::string& what);
   void check_reset(long k);
   void restart_clock_sync();
-  bool reconnect_after(long k, const link::LinkError& e);
+  bool reconnect_after(long k, const link::LinkError& e, const char* during = nullptr);
   void close_reset_gap(long first, long end_tick);
 
   const SessionOptions& opt_;

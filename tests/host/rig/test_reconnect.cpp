@@ -169,6 +169,25 @@ TEST_F(Reconnect, UnpluggedDeviceComesBackAndTheRunFinishes) {
   EXPECT_EQ(j["constraints"]["input_violations"].get<int>(), 0);
 }
 
+TEST_F(Reconnect, UnpluggedDuringAPingComesBackAndTheRunFinishes) {
+  // Delimiter 66 is the Ping after tick 44 (12 before the ticks, then per 5 ticks 5 frames
+  // and a Ping: tick k's frame is delimiter 13 + k + k / 5): the relay passes it to the MCU
+  // and unplugs, so the rig loses the link while it waits for the Pong.
+  Relay relay(&mcu_, dir_ + "/ttyFAKE0", 66);
+  ASSERT_TRUE(relay.start());
+  SessionResult r;
+  ::testing::internal::CaptureStderr();
+  EXPECT_NO_THROW(r = run_session(serial_run("ping", dir_ + "/ttyFAKE0", true)));
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  relay.stop();
+  EXPECT_EQ(relay.unplugs(), 1);
+  EXPECT_NE(err.find("at a Ping after tick 44"), std::string::npos) << err;
+  const auto& j = r.report;
+  EXPECT_TRUE(j["ok"].get<bool>()) << j.dump(2);
+  EXPECT_EQ(j["timing"]["ticks"].get<int>(), 200);
+  EXPECT_EQ(j["link"]["reconnects"].get<int>(), 1) << j["link"].dump();
+}
+
 TEST_F(Reconnect, WithoutTheOptionAnUnplugEndsTheRunWithAClearError) {
   Relay relay(&mcu_, dir_ + "/ttyFAKE0", 62);
   ASSERT_TRUE(relay.start());

@@ -7,17 +7,19 @@
 # attributed to, the wake-up sample and `uptime` (docs/link.md, "Figures").
 #
 #   scripts/rt_latency.sh [--duration S] [--modes "busy sleep"] [--boosts "auto"] [--jobs N]
-#                         [--no-idle] [--rig PATH] [--out DIR]
+#                         [--no-idle] [--extra "RUN ARGS"] [--rig PATH] [--out DIR]
 #
 # Defaults: 10 s per run (the hover scenario's duration), modes "busy sleep", boosts "auto",
 # 2 compiler jobs, build/bin/nmpcm-rig, out runs/rt-latency-<time>. --no-idle: loaded cases
-# only. Needs python3 and a C++ compiler (c++).
+# only; --extra: more `nmpcm-rig run` arguments for every case. Needs python3 and a C++
+# compiler (c++).
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 duration=10
 modes="busy sleep"
 boosts="auto"
 idle=1
+extra=""
 jobs=2
 rig="$here/build/bin/nmpcm-rig"
 out="runs/rt-latency-$(date -u +%Y%m%d-%H%M%S)"
@@ -27,6 +29,7 @@ while [ $# -gt 0 ]; do
     --modes) modes=$2; shift 2 ;;
     --boosts) boosts=$2; shift 2 ;;
     --no-idle) idle=0; shift ;;
+    --extra) extra=$2; shift 2 ;;
     --jobs) jobs=$2; shift 2 ;;
     --rig) rig=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
@@ -93,7 +96,7 @@ run_case() {  # case mode boost
   local up
   up=$(uptime)
   "$rig" run --scenario hover --controller nmpc-pid --mcu pty --mode realtime \
-    --control-rate 1000 --duration "$duration" --poll "$2" --boost-kworkers "$3" -q --out "$dir" > "$dir.txt" 2>&1 ||
+    --control-rate 1000 --duration "$duration" --poll "$2" --boost-kworkers "$3" $extra -q --out "$dir" > "$dir.txt" 2>&1 ||
     { echo "$1 $2: the run failed (see $dir.txt)"; return; }
   summary "$dir" "$1" "$2" "$3"
   echo "        uptime before: $up"

@@ -117,6 +117,11 @@ RunCommand::RunCommand(CLI::App& app) {
                   "with CAP_SYS_NICE and >= 2 CPUs); restored at the end; docs/link.md")
       ->capture_default_str()
       ->check(CLI::IsMember({"auto", "on", "off"}));
+  run->add_option("--kworker-priority", opt_.kworker_priority,
+                  "realtime: the raised workers' SCHED_FIFO priority (0 = one above the rig's: 41; "
+                  "docs/link.md)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 99));
   run->add_option("--wakeup-sample", opt_.wakeup_sample_s,
                   "realtime: seconds of wake-up latency sampled at the start (report.json "
                   "timing.rt.wakeup; 0 = none)")

@@ -139,7 +139,7 @@ nlohmann::json BoostDecision::to_json() const {
 }
 
 int kworker_boost_priority() {
-  return std::min(kRigFifoPriority, ::sched_get_priority_max(SCHED_FIFO));
+  return std::min(kRigFifoPriority + 1, ::sched_get_priority_max(SCHED_FIFO));
 }
 
 // ---------------------------------------------------------------- emergency table

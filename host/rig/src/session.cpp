@@ -195,13 +195,14 @@ void Session::prepare() {
     // Started before the guard raises this thread's priority and pins it: the keepers
     // begin as normal threads (one at SCHED_FIFO on the rig's CPU would never yield it).
     if (poll_.mode == PollMode::kBusy) keepers_.start();
-    // The pty's kernel workers at the rig's priority for the run (the rescan thread, like
+    // The pty's kernel workers above the rig's priority for the run (the rescan thread, like
     // the keepers, is created before this thread becomes SCHED_FIFO).
     boost_ =
         resolve_boost_mode(opt_.boost_kworkers, true, opt_.mcu, allowed_cpus(), has_cap_sys_nice());
     if (boost_.on) {
       kworker_boost_ = std::make_unique<KworkerBoost>();
-      kworker_boost_->boost(kworker_boost_priority());
+      kworker_boost_->boost(opt_.kworker_priority > 0 ? opt_.kworker_priority
+                                                      : kworker_boost_priority());
       kworker_boost_->start_rescans(kKworkerRescanPeriod);
     }
     rt_guard_ = std::make_unique<RealtimeGuard>(opt_.realtime_priority, link_.transport().mcu_pid(),

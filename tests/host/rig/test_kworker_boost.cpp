@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "nmpcm/rig/kworker_boost.hpp"
+#include "nmpcm/rig/realtime.hpp"
 #include "rig_test_util.hpp"
 
 using namespace nmpcm::rig;
@@ -228,5 +229,5 @@ TEST(BoostDecision, AutoNeedsRealtimeAPtyTheCapabilityAndTwoCpus) {
   EXPECT_FALSE(resolve_boost_mode(BoostMode::kOff, true, "pty", 2, true).on);
   EXPECT_EQ(parse_boost_mode("on"), BoostMode::kOn);
   EXPECT_THROW(parse_boost_mode("yes"), SessionError);
-  EXPECT_EQ(kworker_boost_priority(), 40);  // the rig's (kRigFifoPriority)
+  EXPECT_EQ(kworker_boost_priority(), kRigFifoPriority + 1);  // one above the rig's
 }

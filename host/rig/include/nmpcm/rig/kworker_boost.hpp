@@ -67,11 +67,12 @@ struct BoostDecision {
 BoostDecision resolve_boost_mode(BoostMode requested, bool realtime, const std::string& mcu,
                                  int cpus, bool cap_sys_nice);
 
-// The workers' SCHED_FIFO priority: the rig's own (RealtimeGuard, kRigFifoPriority),
-// above nmpcm-mcu-host's (one below), the keepers (SCHED_IDLE) and every normal
-// thread. Equal to the rig: a worker never preempts the rig's thread (FIFO does not
-// preempt equals), and the scheduler places a woken worker on the CPU of the
-// lower-priority MCU process instead, so the two busy-pollers cannot starve it.
+// The workers' SCHED_FIFO priority: one above the rig's (RealtimeGuard,
+// kRigFifoPriority, 40), so above nmpcm-mcu-host's (39), the keepers (SCHED_IDLE) and
+// every normal thread. A woken worker then preempts whatever runs on the CPU it is
+// placed on, the two busy-pollers included, and never waits behind another worker's
+// long work item (writeback, at the same priority) while the other CPU runs the rig or
+// the MCU: docs/link.md has the measurements against the rig's own priority.
 int kworker_boost_priority();
 
 // How often a session re-scans /proc for workers the pool created during the run.

@@ -102,7 +102,7 @@ class IdleKeepers {
 
 // The rig thread's SCHED_FIFO priority in real-time mode (capped at the system's
 // maximum); nmpcm-mcu-host runs one below, the pty's kernel workers (--boost-kworkers,
-// kworker_boost.hpp) at it.
+// kworker_boost.hpp) one above.
 inline constexpr int kRigFifoPriority = 40;
 
 // SCHED_FIFO and memory locking for the real-time loop, when permitted (never

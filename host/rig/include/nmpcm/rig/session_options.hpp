@@ -113,6 +113,8 @@ struct SessionOptions {
   int64_t realtime_spin_us = 150;  // realtime: busy-poll this long before each due time (--spin-us)
   PollMode poll = PollMode::kAuto;              // realtime: --poll (docs/link.md, "Poll modes")
   BoostMode boost_kworkers = BoostMode::kAuto;  // realtime: --boost-kworkers
+  int kworker_priority =
+      0;  // realtime: their SCHED_FIFO priority (--kworker-priority; 0: the rig's + 1)
   // realtime: [s] the machine's wake-up latency sampled at the session's start
   // (measure_wakeup, 1 ms interval) into report.json timing.rt.wakeup; 0 = not sampled.
   double wakeup_sample_s = 0.5;

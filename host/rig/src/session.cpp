@@ -248,6 +248,7 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
     man["rt"]["spin_us"] = opt_.realtime_spin_us;
     man["rt"]["poll"] = poll_.to_json();
     man["rt"]["kworker_boost"] = boost_.to_json();
+    man["rt"]["kworker_boost"]["priority_option"] = opt_.kworker_priority;  // 0: the default
     man["rt"]["wakeup"] = wakeup_;  // null: not sampled (--wakeup-sample 0)
   }
   man["record_wire"] = opt_.record_wire;

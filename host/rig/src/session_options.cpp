@@ -204,10 +204,13 @@ SessionOptions options_from_manifest(const nlohmann::json& man) {
     // A rerun asks for the poll mode the run asked for (auto decides anew on this machine).
     if (man.contains("rt") && man["rt"].contains("poll") && man["rt"]["poll"].is_object())
       o.poll = parse_poll_mode(man["rt"]["poll"].value("requested", std::string("auto")));
+    // And the kernel workers' boost it asked for (auto decides anew too).
     if (man.contains("rt") && man["rt"].contains("kworker_boost") &&
-        man["rt"]["kworker_boost"].is_object())
+        man["rt"]["kworker_boost"].is_object()) {
       o.boost_kworkers =
           parse_boost_mode(man["rt"]["kworker_boost"].value("requested", std::string("auto")));
+      o.kworker_priority = man["rt"]["kworker_boost"].value("priority_option", 0);
+    }
   } catch (const nlohmann::json::exception& e) {
     throw SessionError(std::string("manifest: missing or malformed key: ") + e.what());
   }

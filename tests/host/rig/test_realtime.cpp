@@ -318,6 +318,9 @@ TEST(Realtime, BoostedKworkersOnPtyAreReportedAndRestored) {
   const auto& dec = r.manifest.at("rt").at("kworker_boost");
   EXPECT_EQ(dec["requested"], "on");
   EXPECT_EQ(dec["on"], true);
+  const SessionOptions again = options_from_manifest(r.manifest);  // replay --rerun
+  EXPECT_EQ(again.boost_kworkers, BoostMode::kOn);
+  EXPECT_EQ(again.kworker_priority, 0);
   // Off: nothing raised, the report says null.
   SessionOptions s = realtime_options("pty", "rt-pty-noboost");
   s.scenario_json = hover_scenario(0.5);

@@ -274,6 +274,11 @@ std::string latency_markdown(const nlohmann::json& r) {
     << ", mlockall: " << (rt.value("mlock", false) ? "yes" : "no");
   if (rt.contains("poll") && rt["poll"].is_object())
     o << ", poll: " << rt["poll"].value("mode", std::string("?"));
+  if (rt.contains("kworker_boost") && rt["kworker_boost"].is_object()) {
+    const auto& kb = rt["kworker_boost"];
+    o << ", the pty's kernel workers: " << (kb.value("on", false) ? "raised" : "not raised") << " ("
+      << kb.value("why", std::string()) << ")";
+  }
   o << ".\n";
   const std::string cause = miss_cause_line(tm);
   if (!cause.empty()) o << "\n" << cause << "\n";

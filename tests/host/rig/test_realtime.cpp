@@ -318,6 +318,9 @@ TEST(Realtime, BoostedKworkersOnPtyAreReportedAndRestored) {
   const auto& dec = r.manifest.at("rt").at("kworker_boost");
   EXPECT_EQ(dec["requested"], "on");
   EXPECT_EQ(dec["on"], true);
+  EXPECT_NE(latency_markdown(r.report).find("the pty's kernel workers: raised (on: as asked)"),
+            std::string::npos)
+      << latency_markdown(r.report);
   const SessionOptions again = options_from_manifest(r.manifest);  // replay --rerun
   EXPECT_EQ(again.boost_kworkers, BoostMode::kOn);
   EXPECT_EQ(again.kworker_priority, 0);

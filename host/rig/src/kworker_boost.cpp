@@ -166,11 +166,13 @@ void emergency_add(int tid, int policy, int priority) {
   }
 }
 
-void emergency_remove(int tid) {
+// False when the tid was not in the table (the emergency restore has taken it).
+bool emergency_remove(int tid) {
   for (int i = 0; i < kEmergencySlots; ++i) {
     int t = tid;
-    if (g_tid[i].compare_exchange_strong(t, 0)) return;
+    if (g_tid[i].compare_exchange_strong(t, 0)) return true;
   }
+  return false;
 }
 
 extern "C" void on_fatal_signal(int sig) {
@@ -313,10 +315,14 @@ int KworkerBoost::restore() {
   for (auto& [tid, r] : raised_) {
     if (!r.live) continue;
     r.live = false;
-    if (system_) emergency_remove(tid);
+    const bool in_table = !system_ || emergency_remove(tid);
     ProcThread now;
     if (!read_proc_thread(proc_root_, tid, &now) || now.start_time != r.original.start_time) {
       ++gone_;
+      continue;
+    }
+    if (!in_table && now.policy == r.original.policy) {
+      ++restored_;  // by the emergency restore (the second Ctrl-C)
       continue;
     }
     if (now.policy != SCHED_FIFO || now.rt_priority != priority_) {

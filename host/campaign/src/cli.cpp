@@ -159,7 +159,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
   std::vector<std::string> sbatch_args;
   int jobs = 0, chunk = 1;
   long limit = -1;
-  bool dry_run = false, no_wait = false;
+  bool dry_run = false, no_wait = false, exec_runs = false;
   double poll_s = 2.0;
   app.add_option("spec", spec_path, "The campaign spec (JSON; sim/campaigns/ has examples)")
       ->required();
@@ -176,6 +176,9 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       ->capture_default_str();
   app.add_option("--rig", rig,
                  "The nmpcm-rig executable (default: $NMPCM_RIG, else beside this program)");
+  app.add_flag("--exec-runs", exec_runs,
+               "Exec the rig for every run (default: fork each run from this process when the "
+               "rig is this program, without exec and library loading)");
   app.add_option("--partition", partition, "slurm: the partition");
   app.add_option("--time", time_limit, "slurm: the time limit of each array task (sbatch --time)");
   app.add_option("--sbatch-arg", sbatch_args,
@@ -233,6 +236,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       eo.jobs = jobs;
       eo.timeout_s = spec.timeout_s;
       eo.check_logs = spec.check_logs;
+      eo.fork_runs = !exec_runs;
       eo.backend = "local";
       eo.progress = &err;
       eo.progress_tty = &err == &std::cerr && isatty(STDERR_FILENO) != 0;

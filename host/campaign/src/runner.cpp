@@ -11,9 +11,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <ostream>
 #include <sstream>
 
@@ -38,16 +40,32 @@ std::string hostname() {
   return b;
 }
 
-// fork + exec argv in dir, stdout and stderr to out_path, in a session (and process group) of
-// its own: a terminal's Ctrl-C or hangup reaches the campaign only, which kills the children
-// itself; and with the kernel's autogroup scheduling (sched_autogroup_enabled) each run is
-// scheduled as its own group, as if started from its own terminal; in one session all --jobs
-// children would share one group's CPU share on a loaded machine.
+InProcessRig g_in_process_rig = nullptr;
+
+// True when path is the executable of this process (same file: device and inode).
+bool is_self_exe(const std::string& path) {
+  struct stat a, b;
+  return stat(path.c_str(), &a) == 0 && stat("/proc/self/exe", &b) == 0 && a.st_dev == b.st_dev &&
+         a.st_ino == b.st_ino;
+}
+
+// fork (+ exec argv, unless entry is given) in dir, stdout and stderr to out_path, in a session
+// (and process group) of its own: a terminal's Ctrl-C or hangup reaches the campaign only, which
+// kills the children itself; and with the kernel's autogroup scheduling (sched_autogroup_enabled)
+// each run is scheduled as its own group, as if started from its own terminal; in one session all
+// --jobs children would share one group's CPU share on a loaded machine. With entry the child runs
+// entry(argv[1..]) in the forked copy of this process and _exits with its status (no exec: the
+// rig's libraries are mapped and relocated already); an exception out of it aborts the child, as it
+// would abort the exec'd rig.
 pid_t spawn(const std::string& dir, const std::vector<std::string>& argv,
-            const std::string& out_path, const sigset_t& old_mask) {
+            const std::string& out_path, const sigset_t& old_mask, InProcessRig entry) {
   std::vector<char*> cargv;
   for (const auto& a : argv) cargv.push_back(const_cast<char*>(a.c_str()));
   cargv.push_back(nullptr);
+  // Nothing buffered in this process may be written twice (by the child too).
+  std::cout.flush();
+  std::cerr.flush();
+  std::fflush(nullptr);
   const pid_t pid = fork();
   if (pid < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
   if (pid == 0) {
@@ -66,6 +84,19 @@ pid_t spawn(const std::string& dir, const std::vector<std::string>& argv,
     if (devnull >= 0) {
       dup2(devnull, 0);
       close(devnull);
+    }
+    if (entry) {
+      int rc = 1;
+      try {
+        rc = entry(std::vector<std::string>(argv.begin() + 1, argv.end()));
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "terminate called after throwing an exception: %s\n", e.what());
+        std::abort();
+      }
+      std::cout.flush();
+      std::cerr.flush();
+      std::fflush(nullptr);
+      _exit(rc & 0xff);
     }
     execv(cargv[0], cargv.data());
     std::fprintf(stderr, "exec %s: %s\n", cargv[0], std::strerror(errno));
@@ -95,6 +126,10 @@ std::string fmt_duration(double s) {
 }
 
 }  // namespace
+
+void set_in_process_rig(InProcessRig entry) {
+  g_in_process_rig = entry;
+}
 
 bool read_json_file(const std::string& path, json& out) {
   std::ifstream f(path);
@@ -229,6 +264,8 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
   if (access(opt.rig.c_str(), X_OK) != 0)
     throw std::runtime_error("the rig '" + opt.rig + "' is not an executable");
   const int jobs = std::max(1, opt.jobs);
+  const InProcessRig entry =
+      opt.fork_runs && g_in_process_rig && is_self_exe(opt.rig) ? g_in_process_rig : nullptr;
 
   struct Slot {
     size_t run = 0;
@@ -291,7 +328,7 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
     Slot s;
     s.run = ri;
     s.started = Clock::now();
-    s.pid = spawn(dir, argv, fs::absolute(rd / "rig.out").string(), old_mask);
+    s.pid = spawn(dir, argv, fs::absolute(rd / "rig.out").string(), old_mask, entry);
     active.push_back(s);
   };
   const auto fill = [&] {
@@ -312,6 +349,8 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
                     1e-6 * static_cast<double>(e.ru.ru_utime.tv_usec);
     res["sys_s"] = static_cast<double>(e.ru.ru_stime.tv_sec) +
                    1e-6 * static_cast<double>(e.ru.ru_stime.tv_usec);
+    res["minor_faults"] = static_cast<int64_t>(e.ru.ru_minflt);
+    res["major_faults"] = static_cast<int64_t>(e.ru.ru_majflt);
     res["log_ok"] = nullptr;
     json report;
     if (e.timed_out) {
@@ -339,6 +378,7 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
         }
       }
     }
+    res["launch"] = entry ? "fork" : "exec";
     res["id"] = r.id;
     res["key"] = r.key;
     res["backend"] = opt.backend;

@@ -263,7 +263,7 @@ json summarize(const CampaignSpec& spec, const std::string& dir,
 
   // Totals.
   size_t passed = 0, timeouts = 0, errors = 0, missing = 0, log_failures = 0;
-  std::vector<double> rss, wall, cpu;
+  std::vector<double> rss, wall, cpu, faults;
   for (const auto& o : outs) {
     passed += o.passed ? 1 : 0;
     timeouts += o.status == "timeout" ? 1 : 0;
@@ -277,6 +277,7 @@ json summarize(const CampaignSpec& spec, const std::string& dir,
       rss.push_back(o.result.value("max_rss_kb", 0.0));
       wall.push_back(o.result.value("wall_s", 0.0));
       cpu.push_back(o.result.value("user_s", 0.0) + o.result.value("sys_s", 0.0));
+      faults.push_back(o.result.value("minor_faults", 0.0));
     }
   }
   const size_t n = runs.size();
@@ -290,8 +291,10 @@ json summarize(const CampaignSpec& spec, const std::string& dir,
                  {"missing", missing},
                  {"log_failures", log_failures}};
   s["totals"] = totals;
-  s["resources"] = {
-      {"max_rss_kb", stats(rss)}, {"run_wall_s", stats(wall)}, {"run_cpu_s", stats(cpu)}};
+  s["resources"] = {{"max_rss_kb", stats(rss)},
+                    {"run_wall_s", stats(wall)},
+                    {"run_cpu_s", stats(cpu)},
+                    {"minor_faults", stats(faults)}};
 
   // Gates.
   const GateContext gctx(totals, outs);
@@ -524,7 +527,11 @@ std::string summary_markdown(const json& s) {
     << " s; CPU time (user + system) p50 "
     << g(rs.contains("run_cpu_s") ? rs["run_cpu_s"].value("p50", json(nullptr)) : json(nullptr),
          "%.3f")
-    << " s.\n";
+    << " s; minor page faults p50 "
+    << g(rs.contains("minor_faults") ? rs["minor_faults"].value("p50", json(nullptr))
+                                     : json(nullptr),
+         "%.0f")
+    << ".\n";
   if (s.contains("plots") && !s["plots"].empty()) {
     m << "\n## Plots\n\n";
     for (const auto& p : s["plots"])

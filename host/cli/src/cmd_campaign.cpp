@@ -3,12 +3,15 @@
 // subcommand passes everything after `campaign` through unparsed.
 #include <CLI/CLI.hpp>
 
+#include <iostream>
 #include <ostream>
 #include <string>
 #include <vector>
 
 #include "commands.hpp"
 #include "nmpcm/campaign/cli.hpp"
+#include "nmpcm/campaign/runner.hpp"
+#include "nmpcm/cli/cli.hpp"
 
 namespace nmpcm::cli {
 
@@ -32,6 +35,10 @@ class CampaignCommand final : public Command {
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
+    // The runs fork from this process and call the rig's entry point (no exec per run).
+    campaign::set_in_process_rig([](const std::vector<std::string>& run_args) {
+      return run_cli(run_args, std::cout, std::cerr);
+    });
     return campaign::run_campaign_cli(static_cast<int>(args.size()), argv.data(), out, err);
   }
 };

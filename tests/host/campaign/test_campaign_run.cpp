@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <sstream>
@@ -216,4 +217,55 @@ TEST(CampaignRun, ARunPastItsTimeoutIsKilledAndCountedAsAHang) {
   // Not done: the next invocation tries it again.
   EXPECT_EQ(campaign({dir + "/spec.json", "--out", dir + "/c"}, &out, &err), 1) << out << err;
   EXPECT_NE(err.find("1 runs, 0 done already, 1 to run"), std::string::npos) << err;
+}
+
+// `nmpcm-rig campaign` forks each run from itself (no exec of the rig per run) when the rig is
+// that very program; --exec-runs execs it. Either way a run is a child of its own writing the
+// same run folder: the same files, the same report figures and log verdict, the rusage of the
+// run's own process.
+TEST(CampaignRun, ForkedRunsWriteTheSameRunFoldersAsExecdRuns) {
+  const std::string dir = t::scratch_dir("f");
+  json spec = mass_spec();
+  spec["controllers"] = {"nmpc-pid"};
+  t::write_json(dir + "/spec.json", spec);
+  const std::string rig = NMPCM_RIG_EXE;
+  for (const char* mode : {"fork", "exec"}) {
+    const std::string cmd = rig + " campaign " + dir + "/spec.json --out " + dir + "/" + mode +
+                            " --jobs 2 --rig " + rig +
+                            (std::string(mode) == "exec" ? " --exec-runs" : "") + " > " + dir +
+                            "/" + mode + ".log 2>&1";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd << t::read_text(dir + "/" + mode + ".log");
+  }
+  for (const char* id : {"0000", "0001"}) {
+    const std::string f = dir + "/fork/runs/" + id, e = dir + "/exec/runs/" + id;
+    const json rf = t::read_json(f + "/result.json"), re = t::read_json(e + "/result.json");
+    EXPECT_EQ(rf["launch"], "fork");
+    EXPECT_EQ(re["launch"], "exec");
+    EXPECT_EQ(rf["status"], "finished");
+    EXPECT_EQ(rf["exit_code"], re["exit_code"]);
+    EXPECT_EQ(rf["log_ok"], true);
+    EXPECT_EQ(re["log_ok"], true);
+    // wait4 of the run's own process: its CPU time and page faults, not the campaign's.
+    EXPECT_GT(rf["user_s"].get<double>() + rf["sys_s"].get<double>(), 0);
+    EXPECT_GT(rf["minor_faults"].get<int64_t>(), 100);
+    EXPECT_GT(rf["max_rss_kb"].get<int64_t>(), 1000);
+    std::vector<std::string> ff, fe;
+    for (const auto& x : fs::directory_iterator(f)) ff.push_back(x.path().filename().string());
+    for (const auto& x : fs::directory_iterator(e)) fe.push_back(x.path().filename().string());
+    std::sort(ff.begin(), ff.end());
+    std::sort(fe.begin(), fe.end());
+    EXPECT_EQ(ff, fe);
+    const json pf = t::read_json(f + "/report.json"), pe = t::read_json(e + "/report.json");
+    EXPECT_EQ(pf["tracking"], pe["tracking"]) << id;
+    EXPECT_EQ(pf["ok"], pe["ok"]);
+    EXPECT_EQ(t::read_json(f + "/check.json")["ok"], true);
+    // The run's output went to its own rig.out, once (nothing of the campaign's buffers).
+    for (const std::string& out : {t::read_text(f + "/rig.out"), t::read_text(e + "/rig.out")}) {
+      const size_t at = out.find("log check: OK");
+      EXPECT_NE(at, std::string::npos) << out;
+      EXPECT_EQ(out.find("log check: OK", at + 1), std::string::npos) << out;
+      EXPECT_EQ(out.find("campaign"), std::string::npos) << out;
+    }
+  }
+  EXPECT_EQ(t::read_json(dir + "/fork/campaign.json")["totals"]["passed"], 1);
 }

@@ -22,6 +22,14 @@
 
 namespace nmpcm::campaign {
 
+// The rig's entry point (`nmpcm-rig ARGS...` without the program name: its exit status), for
+// runs forked from this process instead of exec'ing the rig: nmpcm-rig registers it
+// (host/cli/src/cmd_campaign.cpp). Each run is still a child process of its own (own session,
+// folder, output, rusage); it skips exec, the dynamic loader and the relocation of the rig's
+// shared libraries, which this process has done once.
+using InProcessRig = int (*)(const std::vector<std::string>& args);
+void set_in_process_rig(InProcessRig entry);
+
 struct ExecOptions {
   std::string rig;         // the nmpcm-rig executable
   int jobs = 1;            // runs at a time
@@ -30,6 +38,9 @@ struct ExecOptions {
   std::string backend = "local";     // recorded in result.json
   std::ostream* progress = nullptr;  // progress lines (done / failed / remaining, ETA)
   bool progress_tty = false;         // redraw one line in place
+  // Fork each run from this process (the registered InProcessRig) when `rig` is this very
+  // executable; false: always fork + exec `rig`. result.json's "launch" says which.
+  bool fork_runs = true;
   // Judges an ended run from its result.json content and report.json content (null when it
   // has none), for the progress line's "failed".
   std::function<bool(const PlannedRun&, const nlohmann::json& result, const nlohmann::json& report)>

@@ -7,12 +7,18 @@
      QuadPlant overrides timestep, mass and inertia from its configuration.
      Physics only, what every run loads: no textures (the floor and sky of
      nmpcm-rig render are quadrotor_scene.xml's, which includes this file; the
-     ground here is in geom group 3, which the render does not draw), and a
-     small MuJoCo stack (nstack, in mjtNum): a resting vehicle uses about 300 of
-     it, the default would be 1.28 M (10 MB, allocated and cleared every run). -->
+     ground here is in geom group 3, which the render does not draw), a small
+     MuJoCo stack (nstack, in mjtNum): a resting vehicle uses about 300 of it, a
+     tumbling crash 374, the default would be 1.28 M (10 MB); and constraint and
+     contact buffers for this one vehicle on a plane (njmax rows, nconmax
+     contacts): a tumbling crash has at most 8 contacts and 32 rows; MuJoCo's
+     defaults (500 and 100) make mjData 3.2 MB, cleared page by page when each run
+     loads the model (twice: the compiler's check and the plant's data), 1480 of
+     a run's 2100 page faults (docs/campaigns.md "Throughput"). Past these
+     bounds MuJoCo warns on stderr and drops contacts. -->
 <mujoco model="nmpcm_quadrotor">
   <compiler angle="radian" inertiafromgeom="false"/>
-  <size nstack="100000"/>
+  <size nstack="100000" njmax="100" nconmax="25"/>
   <option timestep="0.001" gravity="0 0 -9.8" integrator="Euler" density="0" viscosity="0"/>
   <worldbody>
     <geom name="ground" type="plane" size="50 50 0.1" rgba="0.3 0.33 0.37 1" group="3" contype="1" conaffinity="1"/>

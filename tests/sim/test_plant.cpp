@@ -373,6 +373,33 @@ TEST(QuadPlant, MotorsOffLandsOnTheGround) {
   EXPECT_NEAR(t.specific_force_B_mps2[2], 9.8, 0.2);
 }
 
+TEST(QuadPlant, ATumblingCrashStaysWithinTheContactBuffers) {
+  // The model's njmax / nconmax are sized for one vehicle on a plane (sim/models/quadrotor.xml):
+  // rotors off, thrown at the ground tilted, spinning and moving, the hub and arms hit it with
+  // up to 8 contacts. Past the buffers MuJoCo would warn and drop contacts (and the vehicle
+  // would sink into the floor).
+  for (int k = 0; k < 6; ++k) {
+    QuadPlant plant;
+    double x0[12];
+    state_at(x0, 0, 0, 0.2 + 0.1 * k);
+    x0[3] = 0.4 * k - 1.0;   // roll
+    x0[4] = 0.9 - 0.3 * k;   // pitch
+    x0[6] = 0.5 * (k % 3);   // forward
+    x0[8] = -1.0 * (k % 4);  // down
+    x0[9] = 3.0 - k;         // roll rate
+    x0[11] = 2.0 * (k % 2);  // yaw rate
+    plant.reset(x0, false);
+    testing::internal::CaptureStderr();
+    plant.step_until(2.0);
+    const std::string warnings = testing::internal::GetCapturedStderr();
+    EXPECT_EQ(warnings.find("MuJoCo warning"), std::string::npos) << k << ": " << warnings;
+    PlantTruth t;
+    plant.truth(&t);
+    EXPECT_GT(t.x[2], 0.0) << k << ": resting on the ground, not in it";
+    EXPECT_LT(t.x[2], 0.2) << k;
+  }
+}
+
 TEST(QuadPlant, BadModelPathIsAClearError) {
   PlantConfig cfg;
   cfg.model_path = "/nonexistent/quad.xml";

@@ -4,7 +4,8 @@
 The campaign writes DIR/campaign.json (every run with its parameter values, status,
 pass/fail and metrics), then calls
   nmpcm_campaign.py DIR
-which writes into DIR:
+which writes into DIR (`nmpcm_campaign.py --wait DIR`: imports first, then waits for a line
+on stdin before it reads campaign.json, and exits drawing nothing at the end of its input):
   envelope-<k>-<controller>.png  per heat map of the spec and per controller: the pass
                                  rate and the median of the heat map's metric over the
                                  two parameters (other parameters and seeds pooled;
@@ -216,10 +217,15 @@ def write_html(summary, plots, out_dir):
 
 
 def main(argv):
+    wait = len(argv) == 3 and argv[1] == "--wait"
+    if wait:
+        argv = argv[:1] + argv[2:]
     if len(argv) != 2:
         print(__doc__)
         return 2
     out_dir = argv[1]
+    if wait and not sys.stdin.readline().strip():
+        return 0  # the campaign ended without a summary (interrupted): nothing to draw
     with open(os.path.join(out_dir, "campaign.json")) as f:
         summary = json.load(f)
     plots = []

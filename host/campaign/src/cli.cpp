@@ -64,9 +64,10 @@ int default_jobs() {
 // Summarises, writes campaign.{json,md,html} (+ JUnit), prints the verdict; 0 when every gate
 // holds.
 int finish(const CampaignSpec& spec, const std::string& dir, const std::vector<PlannedRun>& runs,
-           const std::string& rig, const std::string& junit, std::ostream& out, std::ostream& err) {
+           const std::string& rig, const std::string& junit, std::ostream& out, std::ostream& err,
+           Plotter* plotter = nullptr) {
   const json s = summarize(spec, dir, runs, rig);
-  const std::string warn = write_summary(dir, s);
+  const std::string warn = write_summary(dir, s, plotter);
   if (!warn.empty()) err << "campaign: warning: " << warn << "\n";
   if (!junit.empty()) {
     write_file_atomic(junit, junit_xml(s));
@@ -227,6 +228,11 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
     for (const auto& r : runs) {
       if (!run_is_done(dir, r)) todo.push_back(r.index);
     }
+    // With two jobs or more the plot script starts now, as one of them: its imports (most of
+    // its CPU) overlap the runs instead of following them; with one job nothing runs beside a
+    // run.
+    Plotter plotter;
+    if (backend == "local" && jobs >= 2 && !todo.empty()) plotter.start(dir);
     err << "campaign " << spec.name << ": " << runs.size() << " runs, " << runs.size() - todo.size()
         << " done already, " << todo.size() << " to run";
     if (backend == "local") {
@@ -274,7 +280,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
         if (!slurm_wait(job, so, poll_s, err)) return 130;
       }
     }
-    return finish(spec, dir, runs, rig_exe, junit, out, err);
+    return finish(spec, dir, runs, rig_exe, junit, out, err, &plotter);
   } catch (const std::exception& e) {
     err << "campaign: error: " << e.what() << "\n";
     return 1;

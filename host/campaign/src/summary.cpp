@@ -1,12 +1,19 @@
 #include "nmpcm/campaign/summary.hpp"
 
+#include <fcntl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <map>
 #include <sstream>
 
@@ -581,7 +588,69 @@ std::string junit_xml(const json& s) {
   return x.str();
 }
 
-std::string write_summary(const std::string& dir, const json& summary_in) {
+namespace {
+
+std::string plot_script() {
+  const char* env_script = std::getenv("NMPCM_CAMPAIGN_PLOT");
+  return env_script && *env_script ? env_script : NMPCM_CAMPAIGN_PLOT_SCRIPT;
+}
+
+}  // namespace
+
+bool Plotter::start(const std::string& dir) {
+  const std::string script = plot_script();
+  if (started() || !fs::exists("/usr/bin/python3") || !fs::exists(script)) return false;
+  int p[2];
+  if (pipe2(p, O_CLOEXEC) != 0) return false;
+  const std::string log = (fs::path(dir) / "plot.log").string();
+  std::cout.flush();
+  std::cerr.flush();
+  std::fflush(nullptr);
+  const pid_t pid = fork();
+  if (pid < 0) {
+    close(p[0]);
+    close(p[1]);
+    return false;
+  }
+  if (pid == 0) {
+    dup2(p[0], 0);  // dup2 clears close-on-exec on the copy
+    const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) {
+      dup2(fd, 1);
+      dup2(fd, 2);
+    }
+    execl("/usr/bin/python3", "python3", script.c_str(), "--wait", dir.c_str(),
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  close(p[0]);
+  pid_ = pid;
+  fd_ = p[1];
+  return true;
+}
+
+int Plotter::finish() {
+  if (!started()) return -1;
+  const char go[] = "go\n";
+  const bool sent = write(fd_, go, sizeof(go) - 1) == static_cast<ssize_t>(sizeof(go) - 1);
+  close(fd_);
+  fd_ = -1;
+  int status = 0;
+  while (waitpid(pid_, &status, 0) < 0 && errno == EINTR) {
+  }
+  pid_ = -1;
+  return sent && WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+Plotter::~Plotter() {
+  if (fd_ >= 0) close(fd_);  // no go: the script sees the end of its input and exits
+  if (pid_ > 0) {
+    while (waitpid(pid_, nullptr, 0) < 0 && errno == EINTR) {
+    }
+  }
+}
+
+std::string write_summary(const std::string& dir, const json& summary_in, Plotter* plotter) {
   const fs::path d(dir);
   json summary = summary_in;
   // Plots of an earlier summary go; the script draws them again from campaign.json.
@@ -593,9 +662,13 @@ std::string write_summary(const std::string& dir, const json& summary_in) {
   }
   write_file_atomic((d / "campaign.json").string(), summary.dump(1) + "\n");
   std::string warning;
-  const char* env_script = std::getenv("NMPCM_CAMPAIGN_PLOT");
-  const std::string script = env_script && *env_script ? env_script : NMPCM_CAMPAIGN_PLOT_SCRIPT;
-  if (!fs::exists("/usr/bin/python3")) {
+  const std::string script = plot_script();
+  if (plotter && plotter->started()) {
+    if (plotter->finish() != 0) {
+      warning = "the plot script failed (see " + (d / "plot.log").string() +
+                "; needs python3-matplotlib)";
+    }
+  } else if (!fs::exists("/usr/bin/python3")) {
     warning = "no /usr/bin/python3: no plots and no campaign.html";
   } else if (!fs::exists(script)) {
     warning = "plot script " + script + " not found: no plots and no campaign.html";

@@ -53,8 +53,31 @@ std::string summary_markdown(const nlohmann::json& summary);
 // <error>).
 std::string junit_xml(const nlohmann::json& summary);
 
-// Writes campaign.json and campaign.md into dir, then runs the plot script
-// (PNG plots and campaign.html); returns "" or a warning when plotting failed.
-std::string write_summary(const std::string& dir, const nlohmann::json& summary);
+// The plot script started ahead of the summary: `python3 nmpcm_campaign.py --wait DIR` imports
+// matplotlib and numpy (about half a second of CPU, most of the script's) and then waits on its
+// stdin for write_summary's go, so that with --jobs >= 2 its imports run beside the runs, as one
+// of the jobs. Destroyed without the go, it closes the pipe and the script exits drawing nothing.
+class Plotter {
+ public:
+  Plotter() = default;
+  Plotter(const Plotter&) = delete;
+  Plotter& operator=(const Plotter&) = delete;
+  ~Plotter();
+  // Starts the script (output to DIR/plot.log); false when python3 or the script is missing
+  // (write_summary then says so).
+  bool start(const std::string& dir);
+  bool started() const { return pid_ > 0; }
+  // The go: the script draws; returns its exit status (-1 when it did not exit normally).
+  int finish();
+
+ private:
+  int pid_ = -1;
+  int fd_ = -1;  // the write end of the script's stdin
+};
+
+// Writes campaign.json and campaign.md into dir, then runs the plot script (PNG plots and
+// campaign.html; the one of plotter when started); returns "" or a warning when plotting failed.
+std::string write_summary(const std::string& dir, const nlohmann::json& summary,
+                          Plotter* plotter = nullptr);
 
 }  // namespace nmpcm::campaign

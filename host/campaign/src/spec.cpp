@@ -470,6 +470,25 @@ std::vector<json> expand_cells(const CampaignSpec& spec) {
   return cells;
 }
 
+namespace {
+
+// rig_args ask for `--mode realtime` and say nothing of --poll: the runs then block in their
+// reads (--poll sleep) instead of the rig's default on >= 2 CPUs, busy polling, with which
+// --jobs runs (each with its in-process firmware polling too) would spin against each other
+// for the cores.
+bool realtime_without_poll(const std::vector<std::string>& args) {
+  bool realtime = false, poll = false;
+  for (size_t i = 0; i < args.size(); ++i) {
+    if (args[i] == "--mode=realtime" ||
+        (args[i] == "--mode" && i + 1 < args.size() && args[i + 1] == "realtime"))
+      realtime = true;
+    if (args[i] == "--poll" || args[i].rfind("--poll=", 0) == 0) poll = true;
+  }
+  return realtime && !poll;
+}
+
+}  // namespace
+
 std::vector<PlannedRun> expand(const CampaignSpec& spec) {
   const Where w{spec.origin};
   const std::vector<json> cells = expand_cells(spec);
@@ -599,6 +618,7 @@ std::vector<PlannedRun> expand(const CampaignSpec& spec) {
             // `nmpcm-rig check`): no second process per run.
             if (spec.check_logs) a.push_back("--check-log");
             a.insert(a.end(), spec.rig_args.begin(), spec.rig_args.end());
+            if (realtime_without_poll(spec.rig_args)) a.insert(a.end(), {"--poll", "sleep"});
 
             const json key_doc = {{"scenario_json", scen}, {"args", a}};
             r.key = fnv1a_hex(key_doc.dump());

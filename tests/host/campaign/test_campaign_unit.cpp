@@ -4,6 +4,7 @@
 // as the runner leaves them.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <set>
@@ -186,6 +187,31 @@ TEST(CampaignSpec, ListModeTakesTheIthValuesTogetherAndRigKeysBecomeOptions) {
 
   j["parameters"][1]["values"] = {3, 4, 5};
   EXPECT_NE(spec_error(j).find("key 'parameters[1].values'"), std::string::npos) << spec_error(j);
+}
+
+// Real-time runs block in their reads (--poll sleep) unless the spec says how they poll:
+// --jobs runs busy-polling beside each other would fight for the cores.
+TEST(CampaignSpec, RealtimeRunsSleepInTheirReadsUnlessTheSpecSetsPoll) {
+  const auto args_of = [](const std::vector<std::string>& rig_args) {
+    json j = base_spec();
+    j["controllers"] = {"pid"};
+    j["rig_args"] = rig_args;
+    return nc::expand(nc::parse_spec(j.dump(), "unit.json")).at(0).rig_args;
+  };
+  const auto tail = [](const std::vector<std::string>& a, size_t n) {
+    return std::vector<std::string>(a.end() - static_cast<long>(std::min(n, a.size())), a.end());
+  };
+  using V = std::vector<std::string>;
+  EXPECT_EQ(tail(args_of({"--mode", "realtime"}), 4), V({"--mode", "realtime", "--poll", "sleep"}));
+  EXPECT_EQ(tail(args_of({"--mode=realtime"}), 3), V({"--mode=realtime", "--poll", "sleep"}));
+  EXPECT_EQ(tail(args_of({"--mode", "realtime", "--poll", "busy"}), 4),
+            V({"--mode", "realtime", "--poll", "busy"}));
+  EXPECT_EQ(tail(args_of({"--poll=auto", "--mode", "realtime"}), 3),
+            V({"--poll=auto", "--mode", "realtime"}));
+  for (const V& lockstep : {V{}, V{"--mode", "lockstep"}}) {
+    const V a = args_of(lockstep);
+    EXPECT_EQ(std::find(a.begin(), a.end(), "--poll"), a.end());
+  }
 }
 
 TEST(CampaignSpec, DerivedKeysComputeGustComponentsFromMagnitudeAndDirection) {

@@ -7,13 +7,15 @@
 # expansion, summary and plots), the rig's memory, CPU and page faults per run process (wait4,
 # from campaign.json), and the CPU time of each whole campaign (user + system, the runs and the
 # plot script included) split into the runs' and the rest (expansion, bookkeeping, summary,
-# plots); from these, the ratio the CPU time predicts for an otherwise idle machine,
-# (rest + runs(--jobs 2) / 2) / (rest + runs(--jobs 1)), a figure that holds on a loaded machine
-# too, where the wall-clock ratio measures the scheduler's share.
+# plots); from these, the bounds the CPU time sets on the ratio on an otherwise idle machine:
+# at least CPU(--jobs 2) / 2 / CPU(--jobs 1) (everything in parallel), at most
+# (rest + runs(--jobs 2) / 2) / CPU(--jobs 1) (the rest all serial; with --jobs 2 the
+# campaign's bookkeeping and the plot script's imports run beside the runs). These hold on a
+# loaded machine too, where the wall-clock ratio measures the scheduler's share.
 #
 #   scripts/campaign_scaling.sh [--pairs N] [--spec SPEC.json] [--limit N] [--rig PATH] [--out DIR]
 #
-# About 1-2 minutes per pair on a quiet 2-core machine. Exit 0 when every campaign passed its
+# About half a minute per pair on a 2-core machine (20 s quiet). Exit 0 when every campaign passed its
 # gates.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,7 +32,7 @@ while [[ $# -gt 0 ]]; do
     --rig) rig=$2; shift 2 ;;
     --limit) limit=(--limit "$2"); shift 2 ;;
     --out) out=$2; shift 2 ;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
     *) echo "campaign_scaling.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -96,8 +98,9 @@ for ((p = 1; p <= pairs; ++p)); do
       t2[$p]=$t; r2[$p]=${r:-0}; c2[$p]=$c; u2[$p]=$u
     fi
   done
-  printf '  pair %d ratio --jobs 2 / --jobs 1: %.3f (run phase %.3f); CPU-predicted %.3f\n' "$p" \
+  printf '  pair %d ratio --jobs 2 / --jobs 1: %.3f (run phase %.3f); CPU bounds %.3f-%.3f\n' "$p" \
     "$(echo "${t2[$p]} / ${t1[$p]}" | bc -l)" "$(echo "${r2[$p]} / ${r1[$p]}" | bc -l)" \
+    "$(echo "${c2[$p]} / 2 / ${c1[$p]}" | bc -l)" \
     "$(echo "(${c1[$p]} - ${u1[$p]} + ${u2[$p]} / 2) / ${c1[$p]}" | bc -l)"
 done
 s1=0; s2=0; q1=0; q2=0; k1=0; k2=0; v1=0; v2=0
@@ -109,6 +112,7 @@ for ((p = 1; p <= pairs; ++p)); do
 done
 printf 'jobs 1: %.1f s, jobs 2: %.1f s (sums over %d pairs); ratio %.3f (target <= 0.55); run phase %.3f\n' \
   "$s1" "$s2" "$pairs" "$(echo "$s2 / $s1" | bc -l)" "$(echo "$q2 / $q1" | bc -l)"
-printf 'CPU: jobs 1: %.2f s (runs %.2f s), jobs 2: %.2f s (runs %.2f s); runs jobs 2 / jobs 1 %.3f; CPU-predicted ratio %.3f\n' \
-  "$k1" "$v1" "$k2" "$v2" "$(echo "$v2 / $v1" | bc -l)" "$(echo "($k1 - $v1 + $v2 / 2) / $k1" | bc -l)"
+printf 'CPU: jobs 1: %.2f s (runs %.2f s), jobs 2: %.2f s (runs %.2f s); runs jobs 2 / jobs 1 %.3f; ratio bounds %.3f-%.3f\n' \
+  "$k1" "$v1" "$k2" "$v2" "$(echo "$v2 / $v1" | bc -l)" "$(echo "$k2 / 2 / $k1" | bc -l)" \
+  "$(echo "($k1 - $v1 + $v2 / 2) / $k1" | bc -l)"
 exit $status

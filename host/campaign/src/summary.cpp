@@ -1,6 +1,7 @@
 #include "nmpcm/campaign/summary.hpp"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -643,8 +644,11 @@ int Plotter::finish() {
 }
 
 Plotter::~Plotter() {
-  if (fd_ >= 0) close(fd_);  // no go: the script sees the end of its input and exits
+  // No go (interrupted, an error): the script has nothing to draw; it would see the end of its
+  // input after its imports, but need not finish them.
+  if (fd_ >= 0) close(fd_);
   if (pid_ > 0) {
+    kill(pid_, SIGTERM);
     while (waitpid(pid_, nullptr, 0) < 0 && errno == EINTR) {
     }
   }

@@ -137,7 +137,7 @@ TEST(CampaignRun, CtrlCKillsTheRunningChildAndASecondInvocationResumes) {
     freopen(log.c_str(), "w", stderr);
     freopen("/dev/null", "w", stdout);
     execl(NMPCM_RIG_EXE, NMPCM_RIG_EXE, "campaign", (dir + "/spec.json").c_str(), "--out",
-          (dir + "/c").c_str(), "--jobs", "1", "--rig", NMPCM_RIG_EXE, static_cast<char*>(nullptr));
+          (dir + "/c").c_str(), "--jobs", "2", "--rig", NMPCM_RIG_EXE, static_cast<char*>(nullptr));
     _exit(127);
   }
   const auto t0 = std::chrono::steady_clock::now();
@@ -155,6 +155,9 @@ TEST(CampaignRun, CtrlCKillsTheRunningChildAndASecondInvocationResumes) {
   ASSERT_LT(done_first, 8u) << "the campaign ended before the interrupt; nothing to resume";
   EXPECT_NE(t::read_text(dir + "/first.log").find("the same command resumes"), std::string::npos);
   EXPECT_FALSE(fs::exists(dir + "/c/campaign.json")) << "no summary of an interrupted campaign";
+  // The plot script, started beside the runs (--jobs 2), was ended without drawing.
+  EXPECT_TRUE(fs::exists(dir + "/c/plot.log"));
+  EXPECT_FALSE(fs::exists(dir + "/c/campaign.html"));
   std::vector<std::string> first_results;
   for (size_t i = 0; i < 8; ++i) {
     char id[8];

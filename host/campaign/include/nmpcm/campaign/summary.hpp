@@ -56,7 +56,7 @@ std::string junit_xml(const nlohmann::json& summary);
 // The plot script started ahead of the summary: `python3 nmpcm_campaign.py --wait DIR` imports
 // matplotlib and numpy (about half a second of CPU, most of the script's) and then waits on its
 // stdin for write_summary's go, so that with --jobs >= 2 its imports run beside the runs, as one
-// of the jobs. Destroyed without the go, it closes the pipe and the script exits drawing nothing.
+// of the jobs. Destroyed without the go, it ends the script (SIGTERM), which has drawn nothing.
 class Plotter {
  public:
   Plotter() = default;

@@ -64,9 +64,10 @@ int default_jobs() {
 // Summarises, writes campaign.{json,md,html} (+ JUnit), prints the verdict; 0 when every gate
 // holds.
 int finish(const CampaignSpec& spec, const std::string& dir, const std::vector<PlannedRun>& runs,
-           const std::string& rig, const std::string& junit, std::ostream& out, std::ostream& err) {
+           const std::string& rig, const std::string& junit, std::ostream& out, std::ostream& err,
+           Plotter* plotter = nullptr) {
   const json s = summarize(spec, dir, runs, rig);
-  const std::string warn = write_summary(dir, s);
+  const std::string warn = write_summary(dir, s, plotter);
   if (!warn.empty()) err << "campaign: warning: " << warn << "\n";
   if (!junit.empty()) {
     write_file_atomic(junit, junit_xml(s));
@@ -159,7 +160,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
   std::vector<std::string> sbatch_args;
   int jobs = 0, chunk = 1;
   long limit = -1;
-  bool dry_run = false, no_wait = false;
+  bool dry_run = false, no_wait = false, exec_runs = false;
   double poll_s = 2.0;
   app.add_option("spec", spec_path, "The campaign spec (JSON; sim/campaigns/ has examples)")
       ->required();
@@ -176,6 +177,9 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       ->capture_default_str();
   app.add_option("--rig", rig,
                  "The nmpcm-rig executable (default: $NMPCM_RIG, else beside this program)");
+  app.add_flag("--exec-runs", exec_runs,
+               "Exec the rig for every run (default: fork each run from this process when the "
+               "rig is this program, without exec and library loading)");
   app.add_option("--partition", partition, "slurm: the partition");
   app.add_option("--time", time_limit, "slurm: the time limit of each array task (sbatch --time)");
   app.add_option("--sbatch-arg", sbatch_args,
@@ -224,6 +228,11 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
     for (const auto& r : runs) {
       if (!run_is_done(dir, r)) todo.push_back(r.index);
     }
+    // With two jobs or more the plot script starts now, as one of them: its imports (most of
+    // its CPU) overlap the runs instead of following them; with one job nothing runs beside a
+    // run.
+    Plotter plotter;
+    if (backend == "local" && jobs >= 2 && !todo.empty()) plotter.start(dir);
     err << "campaign " << spec.name << ": " << runs.size() << " runs, " << runs.size() - todo.size()
         << " done already, " << todo.size() << " to run";
     if (backend == "local") {
@@ -233,6 +242,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       eo.jobs = jobs;
       eo.timeout_s = spec.timeout_s;
       eo.check_logs = spec.check_logs;
+      eo.fork_runs = !exec_runs;
       eo.backend = "local";
       eo.progress = &err;
       eo.progress_tty = &err == &std::cerr && isatty(STDERR_FILENO) != 0;
@@ -270,7 +280,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
         if (!slurm_wait(job, so, poll_s, err)) return 130;
       }
     }
-    return finish(spec, dir, runs, rig_exe, junit, out, err);
+    return finish(spec, dir, runs, rig_exe, junit, out, err, &plotter);
   } catch (const std::exception& e) {
     err << "campaign: error: " << e.what() << "\n";
     return 1;

@@ -3,3 +3,8 @@ nmpcm_add_test(test_ipopt_nmpc LABEL unit
   SOURCES test_ipopt_nmpc.cpp
   LIBS nmpcm::ipopt
   INCLUDES ${PROJECT_SOURCE_DIR}/tests/core)
+
+# The gust-rejection limit of the paper's model (host/ipopt gust_bound.hpp).
+nmpcm_add_test(test_gust_bound LABEL unit
+  SOURCES test_gust_bound.cpp
+  LIBS nmpcm::ipopt)

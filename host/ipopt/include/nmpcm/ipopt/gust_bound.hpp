@@ -1,0 +1,83 @@
+// The physical limit of gust rejection: the smallest largest position deviation (and the
+// shortest time back within a radius) ANY controller can reach against a horizontal gust, on
+// the paper's model and its input bounds (U1 in [u1_min, u1_max], |U2..U4| <= torque_max),
+// solved to convergence by IPOPT as one optimal control problem over the whole gust:
+//
+//   min  t  (+ a 1e-8 regularisation of the inputs about the trim)
+//   s.t. x_0 = the trimmed hover in the wind (at the origin, yaw 0, at rest),
+//        x_{k+1} = phi(x_k, u_k, d_k)  (the core's RK4 over one control period, inputs held),
+//        d_k = (wind + gust(t_k)) / m  (gust(t) = force on [0, duration), zero after),
+//        u_lo <= u_k <= u_hi,  u_k = trim for k < delay_periods (the gust not yet detected),
+//        ||p_k||^2 <= t for every k in the scored window (p: position, the hover point at 0).
+//
+// The disturbance is known exactly (its whole profile) from t = delay_periods * ts_s on: the
+// optimum is a lower bound on what any causal controller can do with that detection delay.
+// end_unknown: the controller cannot know when the gust will end; a second branch (the same
+// gust lasting to the end of the horizon, scored alike) must use the same inputs until the
+// end is detected (delay_periods after it). The max over both branches is then a lower bound
+// for a causal controller that must also hold against a gust longer than the first.
+// The settling figure is a bisection on T: the smallest T such that the deviation over
+// [end + T, end + after_s] can be kept <= radius with the drone at rest at end + after_s.
+//
+// Host only: heap, exceptions (std::invalid_argument on bad settings).
+#pragma once
+
+#include <vector>
+
+#include "nmpcm/core/quad_model.hpp"
+
+namespace nmpcm::ipopt {
+
+struct GustBoundSettings {
+  core::QuadModel<double>::Params model = core::QuadModel<double>::default_params();
+  double ts_s = 0.02;            // control period (inputs piecewise constant)
+  double gust_N[3] = {0, 6, 0};  // world force of the gust
+  double gust_duration_s = 1.0;
+  double wind_N[3] = {0, 0, 0};  // constant wind (the start is trimmed for it)
+  double after_s = 3.0;          // horizon after the gust's end
+  int delay_periods = 0;         // inputs held at the trim for the first periods
+  // Scored window of the deviation: [score_from_s, gust end + after_s]; 0 = the whole run.
+  double score_from_s = 0.0;
+  bool rest_at_end = false;  // velocities, angles (but yaw) and rates zero at the end
+  // The end not known in advance: a second branch where the same gust never ends, scored
+  // alike, with the same inputs as the first until delay_periods after the gust's end.
+  bool end_unknown = false;
+  double tol = 1e-8;  // IPOPT "tol"
+  int max_iterations = 3000;
+  int print_level = 0;
+};
+
+struct GustBoundResult {
+  bool converged = false;
+  int status = 0;  // Ipopt::ApplicationReturnStatus
+  int iterations = 0;
+  double max_dev_m = 0;     // largest position deviation over the scored window, every branch
+  double max_tilt_rad = 0;  // largest |roll| or |pitch| of the optimum, every branch
+  double trim[4] = {};      // the hover input in the wind
+  double x0[12] = {};       // the trimmed start
+  int intervals = 0;
+  std::vector<double> states;  // (intervals + 1) x 12, the first branch
+  std::vector<double> inputs;  // intervals x 4, the first branch
+};
+
+// The trimmed hover in a constant world force wind_N (roll, pitch, U1 such that the
+// accelerations vanish): x0 (12, at the origin, at rest) and u (4). False if no trim exists
+// within the input bounds.
+bool gust_trim(const core::QuadModel<double>::Params& model, const double wind_N[3], double x0[12],
+               double u[4]);
+
+// Solves the OCP above. Throws std::invalid_argument on bad settings.
+GustBoundResult solve_gust_bound(const GustBoundSettings& s);
+
+// The smallest T (to resolution_s) after the gust's end from which the deviation can stay
+// <= radius_m up to end + after_s, the drone at rest there; after_s (and *found false) when
+// even T = after_s is infeasible.
+double min_settling_s(const GustBoundSettings& s, double radius_m, double resolution_s,
+                      bool* found = nullptr);
+
+// The largest position deviation of the inputs of r applied to the model (the core's RK4 with
+// sub_steps steps per period), over the scored window of s: the trajectory re-simulated
+// independently of the optimiser's states.
+double simulate_max_dev(const GustBoundSettings& s, const GustBoundResult& r, int sub_steps);
+
+}  // namespace nmpcm::ipopt

@@ -1,0 +1,415 @@
+// The gust-rejection limit as one IPOPT problem (see gust_bound.hpp).
+#include "nmpcm/ipopt/gust_bound.hpp"
+
+#include <IpIpoptApplication.hpp>
+#include <IpSolveStatistics.hpp>
+#include <IpTNLP.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "nmpcm/core/integrator.hpp"
+
+namespace nmpcm::ipopt {
+namespace {
+
+using Model = core::QuadModel<double>;
+constexpr int kNx = 12;
+constexpr int kNu = 4;
+constexpr int kNw = kNx + kNu;
+constexpr int kSteps = 4;  // RK4 steps per control period in the OCP
+using Rk = core::Rk4<Model, kSteps>;
+constexpr double kInf = 2e19;
+constexpr double kReg = 1e-8;  // input regularisation: makes the optimum unique, not the bound
+
+int intervals_of(const GustBoundSettings& s) {
+  return static_cast<int>(std::lround((s.gust_duration_s + s.after_s) / s.ts_s));
+}
+
+// Branch 0: the gust as set; branch 1 (end_unknown): the same gust never ending.
+void accel_at(const GustBoundSettings& s, int branch, int k, double a[3]) {
+  const double t = (k + 0.5) * s.ts_s;  // the interval's midpoint: on or off for all of it
+  const bool on = branch == 1 || t < s.gust_duration_s;
+  for (int i = 0; i < 3; ++i) a[i] = (s.wind_N[i] + (on ? s.gust_N[i] : 0.0)) / s.model.mass_kg;
+}
+
+class GustTnlp : public Ipopt::TNLP {
+ public:
+  using Index = Ipopt::Index;
+  using Number = Ipopt::Number;
+
+  GustTnlp(const GustBoundSettings& s, const double x0[kNx], const double trim[kNu])
+      : s_(s), K_(intervals_of(s)), B_(s.end_unknown ? 2 : 1) {
+    model_.set_params(s.model);
+    model_.input_bounds(ulo_, uhi_);
+    std::copy(x0, x0 + kNx, x0_);
+    std::copy(trim, trim + kNu, trim_);
+    for (int k = 1; k <= K_; ++k)
+      if (k * s.ts_s >= s.score_from_s - 1e-9) scored_.push_back(k);
+    // Non-anticipative: both branches share their inputs until the end is detected.
+    shared_ = B_ == 2 ? std::min(K_, static_cast<int>(std::lround(s.gust_duration_s / s.ts_s)) +
+                                         s.delay_periods)
+                      : 0;
+    n_ = B_ * branch_size() + 1;
+    m_ = B_ * (K_ * kNx + static_cast<int>(scored_.size())) + shared_ * kNu;
+    w_.assign(static_cast<size_t>(n_), 0.0);
+  }
+  int intervals() const { return K_; }
+  int branches() const { return B_; }
+  int branch_size() const { return K_ * kNw + kNx; }
+  int x_index(int k, int b = 0) const { return b * branch_size() + k * kNw; }
+  int u_index(int k, int b = 0) const { return b * branch_size() + k * kNw + kNx; }
+  int t_index() const { return B_ * branch_size(); }
+  const std::vector<double>& solution() const { return w_; }
+
+  bool get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag,
+                    IndexStyleEnum& index_style) override {
+    n = n_;
+    m = m_;
+    nnz_jac_g =
+        B_ * (K_ * (kNx * kNw + kNx) + static_cast<int>(scored_.size()) * 4) + shared_ * kNu * 2;
+    nnz_h_lag = 0;  // limited-memory quasi-Newton
+    index_style = C_STYLE;
+    return true;
+  }
+
+  bool get_bounds_info(Index n, Number* x_l, Number* x_u, Index m, Number* g_l,
+                       Number* g_u) override {
+    for (Index i = 0; i < n; ++i) {
+      x_l[i] = -kInf;
+      x_u[i] = kInf;
+    }
+    for (int b = 0; b < B_; ++b) {
+      for (int i = 0; i < kNx; ++i) x_l[x_index(0, b) + i] = x_u[x_index(0, b) + i] = x0_[i];
+      for (int k = 0; k < K_; ++k) {
+        for (int a = 0; a < kNu; ++a) {
+          const bool held = k < s_.delay_periods;
+          x_l[u_index(k, b) + a] = held ? trim_[a] : ulo_[a];
+          x_u[u_index(k, b) + a] = held ? trim_[a] : uhi_[a];
+        }
+      }
+    }
+    if (s_.rest_at_end) {
+      for (int i : {core::kPhi, core::kTheta, core::kVx, core::kVy, core::kVz, core::kPhiDot,
+                    core::kThetaDot, core::kPsiDot})
+        x_l[x_index(K_) + i] = x_u[x_index(K_) + i] = x0_[i];
+    }
+    x_l[t_index()] = 0.0;
+    for (Index r = 0; r < m; ++r) g_l[r] = g_u[r] = 0.0;
+    for (int b = 0; b < B_; ++b) {
+      const int r0 = b * row_block() + K_ * kNx;
+      for (int j = 0; j < static_cast<int>(scored_.size()); ++j) g_l[r0 + j] = -kInf;
+    }
+    return true;
+  }
+
+  bool get_starting_point(Index, bool init_x, Number* x, bool init_z, Number*, Number*, Index,
+                          bool init_lambda, Number*) override {
+    if (init_z || init_lambda) return false;
+    if (!init_x) return true;
+    // The trimmed hover, left alone: the gust pushes it away (a feasible start).
+    double dev = 0;
+    for (int b = 0; b < B_; ++b) {
+      double xk[kNx];
+      std::copy(x0_, x0_ + kNx, xk);
+      for (int k = 0; k < K_; ++k) {
+        std::copy(xk, xk + kNx, x + x_index(k, b));
+        std::copy(trim_, trim_ + kNu, x + u_index(k, b));
+        const Model m = model_at(b, k);
+        double xn[kNx];
+        Rk::integrate(m, xk, trim_, s_.ts_s, xn);
+        std::copy(xn, xn + kNx, xk);
+      }
+      std::copy(xk, xk + kNx, x + x_index(K_, b));
+      for (int k : scored_) dev = std::max(dev, pos2(x + x_index(k, b)));
+    }
+    x[t_index()] = dev;
+    return true;
+  }
+
+  bool eval_f(Index, const Number* x, bool, Number& obj) override {
+    double J = x[t_index()];
+    for (int b = 0; b < B_; ++b)
+      for (int k = 0; k < K_; ++k)
+        for (int a = 0; a < kNu; ++a) {
+          const double d = x[u_index(k, b) + a] - trim_[a];
+          J += kReg * d * d;
+        }
+    obj = J;
+    return true;
+  }
+
+  bool eval_grad_f(Index n, const Number* x, bool, Number* g) override {
+    std::fill(g, g + n, 0.0);
+    for (int b = 0; b < B_; ++b)
+      for (int k = 0; k < K_; ++k)
+        for (int a = 0; a < kNu; ++a)
+          g[u_index(k, b) + a] = 2 * kReg * (x[u_index(k, b) + a] - trim_[a]);
+    g[t_index()] = 1.0;
+    return true;
+  }
+
+  bool eval_g(Index, const Number* x, bool, Index, Number* g) override {
+    for (int b = 0; b < B_; ++b) {
+      Number* gb = g + b * row_block();
+      for (int k = 0; k < K_; ++k) {
+        const Model m = model_at(b, k);
+        double xn[kNx];
+        Rk::integrate(m, x + x_index(k, b), x + u_index(k, b), s_.ts_s, xn);
+        for (int i = 0; i < kNx; ++i) gb[k * kNx + i] = xn[i] - x[x_index(k + 1, b) + i];
+      }
+      int r = K_ * kNx;
+      for (int k : scored_) gb[r++] = pos2(x + x_index(k, b)) - x[t_index()];
+    }
+    int r = B_ * row_block();
+    for (int k = 0; k < shared_; ++k)
+      for (int a = 0; a < kNu; ++a) g[r++] = x[u_index(k, 0) + a] - x[u_index(k, 1) + a];
+    return true;
+  }
+
+  bool eval_jac_g(Index, const Number* x, bool, Index, Index, Index* iRow, Index* jCol,
+                  Number* values) override {
+    int e = 0;
+    if (values == nullptr) {
+      for (int b = 0; b < B_; ++b) {
+        const int r0 = b * row_block();
+        for (int k = 0; k < K_; ++k) {
+          for (int i = 0; i < kNx; ++i) {
+            for (int c = 0; c < kNw; ++c) {
+              iRow[e] = r0 + k * kNx + i;
+              jCol[e] = x_index(k, b) + c;
+              ++e;
+            }
+            iRow[e] = r0 + k * kNx + i;
+            jCol[e] = x_index(k + 1, b) + i;
+            ++e;
+          }
+        }
+        int r = r0 + K_ * kNx;
+        for (int k : scored_) {
+          for (int i = 0; i < 3; ++i) {
+            iRow[e] = r;
+            jCol[e] = x_index(k, b) + i;
+            ++e;
+          }
+          iRow[e] = r;
+          jCol[e] = t_index();
+          ++e;
+          ++r;
+        }
+      }
+      int r = B_ * row_block();
+      for (int k = 0; k < shared_; ++k) {
+        for (int a = 0; a < kNu; ++a) {
+          for (int b = 0; b < 2; ++b) {
+            iRow[e] = r;
+            jCol[e] = u_index(k, b) + a;
+            ++e;
+          }
+          ++r;
+        }
+      }
+      return true;
+    }
+    double AB[kNx * kNw];
+    for (int b = 0; b < B_; ++b) {
+      for (int k = 0; k < K_; ++k) {
+        const Model m = model_at(b, k);
+        double xn[kNx];
+        Rk::integrate_sens(m, x + x_index(k, b), x + u_index(k, b), s_.ts_s, xn, AB);
+        for (int i = 0; i < kNx; ++i) {
+          for (int c = 0; c < kNw; ++c) values[e++] = AB[i * kNw + c];
+          values[e++] = -1.0;
+        }
+      }
+      for (int k : scored_) {
+        for (int i = 0; i < 3; ++i) values[e++] = 2 * x[x_index(k, b) + i];
+        values[e++] = -1.0;
+      }
+    }
+    for (int k = 0; k < shared_ * kNu; ++k) {
+      values[e++] = 1.0;
+      values[e++] = -1.0;
+    }
+    return true;
+  }
+
+  void finalize_solution(Ipopt::SolverReturn, Index n, const Number* x, const Number*,
+                         const Number*, Index, const Number*, const Number*, Number,
+                         const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
+    std::copy(x, x + n, w_.begin());
+  }
+
+ private:
+  static double pos2(const double* x) { return x[0] * x[0] + x[1] * x[1] + x[2] * x[2]; }
+  int row_block() const { return K_ * kNx + static_cast<int>(scored_.size()); }
+  Model model_at(int b, int k) const {
+    Model m = model_;
+    double a[3];
+    accel_at(s_, b, k, a);
+    m.set_disturbance_accel(a);
+    return m;
+  }
+
+  GustBoundSettings s_;
+  int K_;
+  int B_;
+  int shared_ = 0;
+  Model model_;
+  double ulo_[kNu], uhi_[kNu];
+  double x0_[kNx] = {}, trim_[kNu] = {};
+  std::vector<int> scored_;
+  int n_ = 0, m_ = 0;
+  std::vector<double> w_;
+};
+
+}  // namespace
+
+bool gust_trim(const Model::Params& p, const double wind_N[3], double x0[12], double u[4]) {
+  // The thrust must cancel m g up and the wind: its direction gives roll and pitch (yaw 0),
+  // found by Newton on the model's accelerations (f) in (phi, theta, U1).
+  Model m;
+  if (!m.set_params(p)) return false;
+  const double a_w[3] = {wind_N[0] / p.mass_kg, wind_N[1] / p.mass_kg, wind_N[2] / p.mass_kg};
+  m.set_disturbance_accel(a_w);
+  double v[3] = {0, 0, m.hover_thrust_N()};  // phi, theta, U1
+  const auto acc = [&](const double q[3], double out[3]) {
+    double x[kNx] = {}, uu[kNu] = {q[2], 0, 0, 0}, xd[kNx];
+    x[core::kPhi] = q[0];
+    x[core::kTheta] = q[1];
+    m.f(x, uu, xd);
+    for (int i = 0; i < 3; ++i) out[i] = xd[core::kVx + i];
+  };
+  for (int it = 0; it < 50; ++it) {
+    double r[3], J[3][3];
+    acc(v, r);
+    if (std::fabs(r[0]) + std::fabs(r[1]) + std::fabs(r[2]) < 1e-13) break;
+    for (int c = 0; c < 3; ++c) {
+      double q[3] = {v[0], v[1], v[2]}, rp[3];
+      const double h = 1e-7 * (1 + std::fabs(v[c]));
+      q[c] += h;
+      acc(q, rp);
+      for (int i = 0; i < 3; ++i) J[i][c] = (rp[i] - r[i]) / h;
+    }
+    // Solve J d = -r (Cramer).
+    const auto det3 = [](double A[3][3]) {
+      return A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) -
+             A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
+             A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
+    };
+    const double D = det3(J);
+    if (std::fabs(D) < 1e-14) return false;
+    for (int c = 0; c < 3; ++c) {
+      double A[3][3];
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) A[i][j] = j == c ? -r[i] : J[i][j];
+      v[c] += det3(A) / D;
+    }
+  }
+  double r[3];
+  acc(v, r);
+  std::fill(x0, x0 + kNx, 0.0);
+  x0[core::kPhi] = v[0];
+  x0[core::kTheta] = v[1];
+  u[0] = v[2];
+  u[1] = u[2] = u[3] = 0;
+  return std::fabs(r[0]) + std::fabs(r[1]) + std::fabs(r[2]) < 1e-9 && v[2] >= p.u1_min_N &&
+         v[2] <= p.u1_max_N;
+}
+
+GustBoundResult solve_gust_bound(const GustBoundSettings& s) {
+  if (!(s.ts_s > 0) || !(s.gust_duration_s > 0) || !(s.after_s >= 0) || s.delay_periods < 0 ||
+      intervals_of(s) < 1 || s.delay_periods > intervals_of(s))
+    throw std::invalid_argument("solve_gust_bound: bad settings");
+  GustBoundResult r;
+  if (!gust_trim(s.model, s.wind_N, r.x0, r.trim))
+    throw std::invalid_argument("solve_gust_bound: no trim in that wind");
+  Ipopt::SmartPtr<GustTnlp> nlp = new GustTnlp(s, r.x0, r.trim);
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
+  Ipopt::OptionsList& o = *app->Options();
+  o.SetNumericValue("tol", s.tol);
+  o.SetNumericValue("constr_viol_tol", 1e-9);
+  o.SetNumericValue("acceptable_tol", 1e-6);
+  o.SetIntegerValue("max_iter", s.max_iterations);
+  o.SetIntegerValue("print_level", s.print_level);
+  o.SetStringValue("sb", "yes");
+  o.SetStringValue("hessian_approximation", "limited-memory");
+  o.SetStringValue("mu_strategy", "adaptive");
+  o.SetStringValue("fixed_variable_treatment", "make_parameter");
+  o.SetNumericValue("bound_relax_factor", 0.0);  // the input bounds exactly
+  if (app->Initialize() != Ipopt::Solve_Succeeded)
+    throw std::runtime_error("solve_gust_bound: IPOPT failed to initialise");
+  const Ipopt::ApplicationReturnStatus st = app->OptimizeTNLP(nlp);
+  r.status = static_cast<int>(st);
+  r.converged = st == Ipopt::Solve_Succeeded || st == Ipopt::Solved_To_Acceptable_Level;
+  Ipopt::SmartPtr<Ipopt::SolveStatistics> ss = app->Statistics();
+  r.iterations = IsValid(ss) ? ss->IterationCount() : 0;
+  const int K = nlp->intervals();
+  r.intervals = K;
+  const std::vector<double>& w = nlp->solution();
+  r.states.resize(static_cast<size_t>((K + 1) * kNx));
+  r.inputs.resize(static_cast<size_t>(K * kNu));
+  for (int k = 0; k <= K; ++k)
+    for (int i = 0; i < kNx; ++i)
+      r.states[static_cast<size_t>(k * kNx + i)] = w[static_cast<size_t>(nlp->x_index(k) + i)];
+  for (int k = 0; k < K; ++k)
+    for (int a = 0; a < kNu; ++a)
+      r.inputs[static_cast<size_t>(k * kNu + a)] = w[static_cast<size_t>(nlp->u_index(k) + a)];
+  for (int b = 0; b < nlp->branches(); ++b) {
+    for (int k = 0; k <= K; ++k) {
+      const double* x = &w[static_cast<size_t>(nlp->x_index(k, b))];
+      if (k * s.ts_s >= s.score_from_s - 1e-9)
+        r.max_dev_m = std::max(r.max_dev_m, std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]));
+      r.max_tilt_rad =
+          std::max({r.max_tilt_rad, std::fabs(x[core::kPhi]), std::fabs(x[core::kTheta])});
+    }
+  }
+  return r;
+}
+
+double min_settling_s(const GustBoundSettings& s, double radius_m, double resolution_s,
+                      bool* found) {
+  // Feasible(T): the deviation over [end + T, end + after_s] can be held <= radius.
+  const auto feasible = [&](double T) {
+    GustBoundSettings q = s;
+    q.score_from_s = s.gust_duration_s + T;
+    q.rest_at_end = true;
+    const GustBoundResult r = solve_gust_bound(q);
+    return r.converged && r.max_dev_m <= radius_m;
+  };
+  double lo = 0, hi = s.after_s;
+  if (found != nullptr) *found = feasible(hi);
+  if (found != nullptr && !*found) return hi;
+  if (feasible(lo)) return lo;
+  while (hi - lo > resolution_s) {
+    const double mid = 0.5 * (lo + hi);
+    (feasible(mid) ? hi : lo) = mid;
+  }
+  return hi;
+}
+
+double simulate_max_dev(const GustBoundSettings& s, const GustBoundResult& r, int sub_steps) {
+  Model base;
+  base.set_params(s.model);
+  double x[kNx];
+  std::copy(r.x0, r.x0 + kNx, x);
+  const double h = s.ts_s / sub_steps;
+  double dev = 0;
+  for (int k = 0; k < r.intervals; ++k) {
+    Model m = base;
+    double a[3];
+    accel_at(s, 0, k, a);
+    m.set_disturbance_accel(a);
+    for (int j = 0; j < sub_steps; ++j) {
+      double xn[kNx];
+      core::Rk4<Model, 1>::integrate(m, x, &r.inputs[static_cast<size_t>(k * kNu)], h, xn);
+      std::copy(xn, xn + kNx, x);
+    }
+    if ((k + 1) * s.ts_s >= s.score_from_s - 1e-9)
+      dev = std::max(dev, std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]));
+  }
+  return dev;
+}
+
+}  // namespace nmpcm::ipopt

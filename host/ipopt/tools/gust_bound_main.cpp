@@ -1,0 +1,122 @@
+// nmpcm-gust-bound: the gust-rejection limit of the paper's model and bounds (gust_bound.hpp)
+// as a markdown table: per gust (magnitude, direction, wind, detection delay) the smallest
+// largest deviation any controller can reach over the gust and after_s after it, the tilt
+// the optimum uses, and the shortest time back within the radius after the gust's end.
+//   nmpcm-gust-bound [--forces 2,4,6,8] [--angles 0,45] [--winds 0,1] [--delays 0,1]
+//                    [--ends known,unknown] [--duration 1] [--after 3] [--radius 0.05]
+//                    [--no-settling]
+// ends: known = the whole profile known from the detection on; unknown = the end not known
+// in advance (the same inputs as for a gust that never ends, until the end is detected).
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "nmpcm/ipopt/gust_bound.hpp"
+
+namespace {
+
+std::vector<double> parse_list(const char* s) {
+  std::vector<double> v;
+  std::string cur;
+  for (const char* p = s;; ++p) {
+    if (*p == ',' || *p == '\0') {
+      if (!cur.empty()) v.push_back(std::atof(cur.c_str()));
+      cur.clear();
+      if (*p == '\0') break;
+    } else {
+      cur += *p;
+    }
+  }
+  return v;
+}
+
+int usage() {
+  std::fprintf(stderr,
+               "usage: nmpcm-gust-bound [--forces 2,4,6,8] [--angles 0,45] [--winds 0,1]\n"
+               "                        [--delays 0,1] [--ends known,unknown] [--duration 1]\n"
+               "                        [--after 3] [--radius 0.05] [--no-settling]\n");
+  return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<double> forces{2, 4, 6, 8}, angles{0, 45}, winds{0, 1}, delays{0, 1};
+  double duration = 1.0, after = 3.0, radius = 0.05;
+  bool settling = true;
+  std::vector<bool> ends{false, true};  // end_unknown
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const bool has = i + 1 < argc;
+    if (a == "--forces" && has) {
+      forces = parse_list(argv[++i]);
+    } else if (a == "--angles" && has) {
+      angles = parse_list(argv[++i]);
+    } else if (a == "--winds" && has) {
+      winds = parse_list(argv[++i]);
+    } else if (a == "--delays" && has) {
+      delays = parse_list(argv[++i]);
+    } else if (a == "--ends" && has) {
+      const std::string v = argv[++i];
+      ends.clear();
+      if (v.find("known") == 0 || v.find(",known") != std::string::npos) ends.push_back(false);
+      if (v.find("unknown") != std::string::npos) ends.push_back(true);
+      if (ends.empty()) return usage();
+    } else if (a == "--duration" && has) {
+      duration = std::atof(argv[++i]);
+    } else if (a == "--after" && has) {
+      after = std::atof(argv[++i]);
+    } else if (a == "--radius" && has) {
+      radius = std::atof(argv[++i]);
+    } else if (a == "--no-settling") {
+      settling = false;
+    } else {
+      return usage();
+    }
+  }
+  std::printf(
+      "| gust [N] | direction [deg] | wind +x [N] | detection delay [periods] | end | min max "
+      "deviation [m] | largest roll/pitch of the optimum [rad] | min time back within %.0f cm "
+      "after the end [s] |\n",
+      radius * 100);
+  std::printf("|---|---|---|---|---|---|---|---|\n");
+  int failures = 0;
+  for (double f : forces) {
+    for (double ang : angles) {
+      for (double wind : winds) {
+        for (double d : delays) {
+          for (bool unknown : ends) {
+            nmpcm::ipopt::GustBoundSettings s;
+            s.end_unknown = unknown;
+            const double th = ang * M_PI / 180.0;
+            s.gust_N[0] = f * std::cos(th);
+            s.gust_N[1] = f * std::sin(th);
+            s.gust_N[2] = 0;
+            s.wind_N[0] = wind;
+            s.gust_duration_s = duration;
+            s.after_s = after;
+            s.delay_periods = static_cast<int>(d);
+            const nmpcm::ipopt::GustBoundResult r = nmpcm::ipopt::solve_gust_bound(s);
+            if (!r.converged) ++failures;
+            std::string back = "-";
+            if (settling) {
+              bool found = false;
+              const double T = nmpcm::ipopt::min_settling_s(s, radius, 0.01, &found);
+              char buf[32];
+              std::snprintf(buf, sizeof buf, found ? "%.2f" : "> %.2f", T);
+              back = buf;
+            }
+            std::printf("| %.1f | %.0f | %.1f | %d | %s | %.3f%s | %.3f | %s |\n", f, ang, wind,
+                        s.delay_periods, unknown ? "unknown" : "known", r.max_dev_m,
+                        r.converged ? "" : " (not converged)", r.max_tilt_rad, back.c_str());
+            std::fflush(stdout);
+          }
+        }
+      }
+    }
+  }
+  return failures == 0 ? 0 : 1;
+}

@@ -29,6 +29,15 @@ struct Flight {
   int nonfinite = 0;
   int saturated_ticks = 0;    // commands flagged kFlagSaturated
   double max_err_late_m = 0;  // largest |p - ref| over the second half of the flight
+  double max_err_m = 0;       // largest |p - ref| over the flight (from the Gust's start)
+  int saturated_after = 0;    // flagged commands after the gust's end + 3 s (Gust)
+};
+
+// A gust: an extra external acceleration [m/s^2, world] on [t0_s, t1_s).
+struct Gust {
+  double t0_s = 0;
+  double t1_s = 0;
+  double accel_W[3] = {};
 };
 
 // Sensors of the plant state x under input u (specific force, body rates, flow, range).
@@ -68,7 +77,7 @@ protocol::SensorFrame raw_sensors(const double x[12], const double u[4], const P
 // The tick period is the configured ts_s (the RTI shifts by one interval per tick).
 Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], const float ref[3],
            double seconds, float ts_s = app::kDefaultTsS, int horizon = 0,
-           const double* dist_W = nullptr) {
+           const double* dist_W = nullptr, const Gust* gust = nullptr) {
   const uint64_t kTickUs = static_cast<uint64_t>(std::lround(ts_s * 1e6));
   McuLink link(boards::host::CycleSource::kVirtual);
   protocol::Config c = arm_config(kind);
@@ -79,6 +88,10 @@ Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], co
   link.send(c);
   Plant plant;
   if (dist_W != nullptr) plant.set_disturbance_accel(dist_W);
+  double base_W[3] = {};
+  if (dist_W != nullptr)
+    for (int i = 0; i < 3; ++i) base_W[i] = dist_W[i];
+  double now_W[3] = {base_W[0], base_W[1], base_W[2]};
   const core::Mixer<double> mixer;
   Flight out;
   for (int i = 0; i < 12; ++i) out.x[i] = x0[i];
@@ -87,7 +100,14 @@ Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], co
   for (int k = 0; k < ticks; ++k) {
     const uint64_t t = kTickUs * static_cast<uint64_t>(k);
     link.mcu.set_time_us(t);
-    protocol::SensorFrame f = raw_sensors(out.x, u, plant, dist_W);
+    if (gust != nullptr) {
+      const double ts = static_cast<double>(t) * 1e-6;
+      const bool on = ts >= gust->t0_s && ts < gust->t1_s;
+      for (int i = 0; i < 3; ++i) now_W[i] = base_W[i] + (on ? gust->accel_W[i] : 0.0);
+      plant.set_disturbance_accel(now_W);
+    }
+    protocol::SensorFrame f =
+        raw_sensors(out.x, u, plant, dist_W != nullptr || gust != nullptr ? now_W : nullptr);
     f.sensor_seq = static_cast<uint32_t>(k);
     f.sim_time_us = t;
     f.valid |= protocol::kValidTruth;
@@ -103,6 +123,9 @@ Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], co
     if ((m.flags & protocol::kFlagFailsafe) != 0) ++out.failsafe_ticks;
     if ((m.flags & protocol::kFlagFallback) != 0) ++out.fallback_ticks;
     if ((m.flags & protocol::kFlagSaturated) != 0) ++out.saturated_ticks;
+    if ((m.flags & protocol::kFlagSaturated) != 0 && gust != nullptr &&
+        static_cast<double>(t) * 1e-6 >= gust->t1_s + 3.0)
+      ++out.saturated_after;
 
     double w[4];
     for (int i = 0; i < 4; ++i) {
@@ -118,11 +141,11 @@ Flight fly(ControllerKind kind, protocol::Estimator est, const double x0[12], co
       if (out.x[core::kVz] < 0.0) out.x[core::kVz] = 0.0;
     }
     out.min_z = std::min(out.min_z, out.x[core::kZ]);
-    if (2 * k >= ticks) {
-      double e2 = 0.0;
-      for (int i = 0; i < 3; ++i) e2 += (out.x[i] - ref[i]) * (out.x[i] - ref[i]);
-      out.max_err_late_m = std::max(out.max_err_late_m, std::sqrt(e2));
-    }
+    double e2 = 0.0;
+    for (int i = 0; i < 3; ++i) e2 += (out.x[i] - ref[i]) * (out.x[i] - ref[i]);
+    if (gust == nullptr || static_cast<double>(t) * 1e-6 >= gust->t0_s)
+      out.max_err_m = std::max(out.max_err_m, std::sqrt(e2));
+    if (2 * k >= ticks) out.max_err_late_m = std::max(out.max_err_late_m, std::sqrt(e2));
     out.max_tilt = std::max(out.max_tilt,
                             std::max(std::fabs(out.x[core::kPhi]), std::fabs(out.x[core::kTheta])));
   }
@@ -184,6 +207,49 @@ TEST_P(ClosedLoopWind, OneNewtonWindLeavesTwoCentimetresOnTruthTenOnTheEkf) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Controllers, ClosedLoopWind,
+                         ::testing::Values(ControllerKind::kPid, ControllerKind::kNmpcPid,
+                                           ControllerKind::kNmpcFull),
+                         kind_name);
+
+class ClosedLoopGust : public ::testing::TestWithParam<ControllerKind> {};
+
+TEST_P(ClosedLoopGust, SixNewtonsInAnyDirectionRecoversAndUnsaturates) {
+  // Issue 16's gust: 6 N for 1 s at 4 s (the wind's transient over), from 0, 45, 90 and
+  // 180 deg, with and without a 1 N wind along +x, holding (0, 0, 1) m on the truth
+  // estimator. Never divergent: the largest error from the gust on stays below 2 m (the
+  // 1 s gust alone pushes an untilted 2.11 kg drone 1.42 m; the limit any controller can
+  // reach is about 1 m: docs/results.md, "Wind and gusts"); 9 s after the gust's end the
+  // drone is back within 5 cm and from 3 s after it no command is saturated (no wind-up);
+  // while the gust lasts, the bounds are hit and flagged.
+  const double x0[12] = {0.0, 0.0, 1.0};
+  const float ref[3] = {0.0f, 0.0f, 1.0f};
+  const double m = 2.11;
+  for (const double wind_N : {0.0, 1.0}) {
+    for (const double deg : {0.0, 45.0, 90.0, 180.0}) {
+      Gust g;
+      g.t0_s = 4.0;
+      g.t1_s = 5.0;
+      g.accel_W[0] = 6.0 / m * std::cos(deg * M_PI / 180.0);
+      g.accel_W[1] = 6.0 / m * std::sin(deg * M_PI / 180.0);
+      const double wind[3] = {wind_N / m, 0.0, 0.0};
+      const Flight f = fly(GetParam(), protocol::Estimator::kTruth, x0, ref, 14.0, app::kDefaultTsS,
+                           0, wind, &g);
+      std::printf(
+          "%s gust %3.0f deg wind %.0f N: max error %.3f m, final %.4f m, "
+          "saturated %d (after end + 3 s: %d)\n",
+          kind_name({GetParam(), 0}).c_str(), deg, wind_N, f.max_err_m,
+          std::hypot(f.x[0], f.x[1], f.x[2] - 1.0), f.saturated_ticks, f.saturated_after);
+      EXPECT_EQ(f.failsafe_ticks, 0);
+      EXPECT_EQ(f.nonfinite, 0);
+      EXPECT_LT(f.max_err_m, 2.0) << deg << " deg, wind " << wind_N;
+      EXPECT_LT(std::hypot(f.x[0], f.x[1], f.x[2] - 1.0), 0.05) << deg << " deg, wind " << wind_N;
+      EXPECT_GT(f.saturated_ticks, 0);
+      EXPECT_EQ(f.saturated_after, 0);
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Controllers, ClosedLoopGust,
                          ::testing::Values(ControllerKind::kPid, ControllerKind::kNmpcPid,
                                            ControllerKind::kNmpcFull),
                          kind_name);

@@ -325,6 +325,14 @@ void App::reconfigure_controllers() {
   s.ts_s = config_.ts_s;
   if (layout == core::CostLayout::kFullState) {
     s.ts_s = config_.ts_s * static_cast<float>(core::kFullStateIntervalPeriods);  // 1 s horizon
+    // Gusts: no more tilt than the 0.1 N m torques take back in time when a gust ends
+    // (kFullStateMaxTiltRad).
+    for (int j = 0; j < s.num_soft; ++j) {
+      if (s.soft[j].state == core::kPhi || s.soft[j].state == core::kTheta) {
+        s.soft[j].lower = -kFullStateMaxTiltRad;
+        s.soft[j].upper = kFullStateMaxTiltRad;
+      }
+    }
   }
   s.model.mass_kg = config_.mass_kg;
   if (config_.weights_valid) {

@@ -56,6 +56,11 @@ inline constexpr uint16_t kMaxSensorTimeoutMs = 2000;
 inline constexpr uint64_t kStatusPeriodUs = 100000;  // [us] Status at 10 Hz of MCU time
 inline constexpr int kSolverFailureStreak = 5;       // consecutive failed solves -> failsafe
 inline constexpr float kMaxWeight = 1.0e6f;          // Config.stage_weights accepted range [0, max]
+// [rad] the full-state NMPC's soft |roll|, |pitch| bound (per axis; the core's default is
+// 0.5 rad). A 6 N gust needs 0.29 rad; more tilt at the gust's end is more than the 0.1 N m
+// torques take back before the drone overshoots (0.5 rad: 2.7 m, 0.4 rad: 1.7 m at 45 deg;
+// docs/controller.md, "Gusts at the bounds"). The nominal figures never reach it.
+inline constexpr float kFullStateMaxTiltRad = 0.3f;
 
 /// The configuration in force (set by Config; defaults at boot).
 struct AppConfig {

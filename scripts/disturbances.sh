@@ -15,6 +15,13 @@ rig="$build/bin/nmpcm-rig"
 out="$root/runs/disturbances"
 rm -rf "$out"
 mkdir -p "$out"
+# fly SCENARIO_FILE RUN_PREFIX: every controller, lockstep, zero delay; runs at PREFIX-<controller>.
+fly() {
+  for c in pid nmpc-pid nmpc-full; do
+    "$rig" run --scenario "$1" --controller "$c" --delay zero --out "$2-$c" -q >/dev/null
+    "$rig" export "$2-$c" --out "$2-$c/csv" >/dev/null
+  done
+}
 for sc in wind-hold gust-in-wind; do
   python3 - "$root/sim/scenarios/$sc.json" "$out/$sc-ekf.json" <<'PY'
 import json, sys
@@ -26,11 +33,7 @@ PY
   for est in truth ekf; do
     file="$root/sim/scenarios/$sc.json"
     [ "$est" = ekf ] && file="$out/$sc-ekf.json"
-    for c in pid nmpc-pid nmpc-full; do
-      run="$out/$sc-$est-$c"
-      "$rig" run --scenario "$file" --controller "$c" --delay zero --out "$run" -q >/dev/null
-      "$rig" export "$run" --out "$run/csv" >/dev/null
-    done
+    fly "$file" "$out/$sc-$est"
   done
 done
 for wind in 0 1; do
@@ -47,11 +50,7 @@ s["disturbances"]["wind_N"] = [w, 0, 0]
 s["name"] = f"gust-dir{sys.argv[3]}-wind{sys.argv[4]}"
 json.dump(s, open(sys.argv[2], "w"))
 PY
-    for c in pid nmpc-pid nmpc-full; do
-      run="$out/dir-$ang-wind$wind-$c"
-      "$rig" run --scenario "$file" --controller "$c" --delay zero --out "$run" -q >/dev/null
-      "$rig" export "$run" --out "$run/csv" >/dev/null
-    done
+    fly "$file" "$out/dir-$ang-wind$wind"
   done
 done
 python3 - "$out" <<'PY'
@@ -71,9 +70,11 @@ def errors(d):
     return err
 
 
-def saturated(d):
-    return sum(1 for row in csv.DictReader(open(os.path.join(d, "csv", "NMPCM_COMMAND.csv")))
-               if int(row["flags"]) & 4)
+def saturated(d, from_s=0.0):
+    rows = list(csv.DictReader(open(os.path.join(d, "csv", "NMPCM_COMMAND.csv"))))
+    t0 = int(rows[0]["utime"]) if rows else 0
+    return sum(1 for row in rows
+               if int(row["flags"]) & 4 and (int(row["utime"]) - t0) * 1e-6 >= from_s - 1e-9)
 
 
 print("| scenario | estimator | controller | window [s] | max error [m] | final error [m] "
@@ -100,8 +101,9 @@ for sc in ["wind-hold", "gust-in-wind"]:
                   f"| {back} | {sat} | {diverged} |")
 print()
 print("| gust direction [deg] | wind +x [N] | controller | max error [m] | back within 5 cm "
-      "after the gust's end [s] | final error [m] | ticks flagged saturated | diverged |")
-print("|---|---|---|---|---|---|---|---|")
+      "after the gust's end [s] | final error [m] | ticks flagged saturated | of them from 3 s "
+      "after the gust's end | diverged |")
+print("|---|---|---|---|---|---|---|---|---|")
 for wind in [0, 1]:
     for ang in [0, 45, 90, 180]:
         for c in ["pid", "nmpc-pid", "nmpc-full"]:
@@ -112,5 +114,5 @@ for wind in [0, 1]:
             mx = max(win)
             diverged = "yes" if mx > 5.0 or not math.isfinite(mx) else "no"
             print(f"| {ang} | {wind} | {c} | {mx:.4f} | {last_out - 9.0:.2f} | {win[-1]:.4f} "
-                  f"| {saturated(d)} | {diverged} |")
+                  f"| {saturated(d)} | {saturated(d, 12.0)} | {diverged} |")
 PY

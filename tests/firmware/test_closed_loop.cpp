@@ -179,7 +179,7 @@ TEST_P(ClosedLoopStep, PaperStepWithGroundTruthReachesTheSetpoint) {
   EXPECT_LE(f.fallback_ticks, 25 * 50 / 100);
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(f.x[i], ref[i], 0.15) << "axis " << i;
   for (int i = 6; i < 12; ++i) EXPECT_NEAR(f.x[i], 0.0, 0.05) << "rate " << i;
-  EXPECT_LT(f.max_tilt, 0.6);  // the soft bound is 0.5 rad
+  EXPECT_LT(f.max_tilt, 0.6);  // the soft bounds: 0.5 rad (paper layout), 0.3 rad (full state)
 }
 
 class ClosedLoopWind : public ::testing::TestWithParam<ControllerKind> {};

@@ -10,6 +10,7 @@
 #include <stdexcept>
 
 #include "nmpcm/core/integrator.hpp"
+#include "shooting_blocks.hpp"
 
 namespace nmpcm::ipopt {
 namespace {
@@ -76,10 +77,7 @@ class GustTnlp : public Ipopt::TNLP {
 
   bool get_bounds_info(Index n, Number* x_l, Number* x_u, Index m, Number* g_l,
                        Number* g_u) override {
-    for (Index i = 0; i < n; ++i) {
-      x_l[i] = -kInf;
-      x_u[i] = kInf;
-    }
+    detail::all_free(n, x_l, x_u, kInf);
     for (int b = 0; b < B_; ++b) {
       for (int i = 0; i < kNx; ++i) x_l[x_index(0, b) + i] = x_u[x_index(0, b) + i] = x0_[i];
       for (int k = 0; k < K_; ++k) {
@@ -174,18 +172,7 @@ class GustTnlp : public Ipopt::TNLP {
     if (values == nullptr) {
       for (int b = 0; b < B_; ++b) {
         const int r0 = b * row_block();
-        for (int k = 0; k < K_; ++k) {
-          for (int i = 0; i < kNx; ++i) {
-            for (int c = 0; c < kNw; ++c) {
-              iRow[e] = r0 + k * kNx + i;
-              jCol[e] = x_index(k, b) + c;
-              ++e;
-            }
-            iRow[e] = r0 + k * kNx + i;
-            jCol[e] = x_index(k + 1, b) + i;
-            ++e;
-          }
-        }
+        e += detail::shooting_jac_structure(K_, r0, x_index(0, b), iRow + e, jCol + e);
         int r = r0 + K_ * kNx;
         for (int k : scored_) {
           for (int i = 0; i < 3; ++i) {
@@ -218,10 +205,7 @@ class GustTnlp : public Ipopt::TNLP {
         const Model m = model_at(b, k);
         double xn[kNx];
         Rk::integrate_sens(m, x + x_index(k, b), x + u_index(k, b), s_.ts_s, xn, AB);
-        for (int i = 0; i < kNx; ++i) {
-          for (int c = 0; c < kNw; ++c) values[e++] = AB[i * kNw + c];
-          values[e++] = -1.0;
-        }
+        e += detail::shooting_jac_values(AB, values + e);
       }
       for (int k : scored_) {
         for (int i = 0; i < 3; ++i) values[e++] = 2 * x[x_index(k, b) + i];

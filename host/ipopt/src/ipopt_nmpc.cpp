@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "shooting_blocks.hpp"
+
 namespace nmpcm::ipopt {
 namespace {
 
@@ -115,10 +117,7 @@ class OcpTnlp : public Ipopt::TNLP {
 
   bool get_bounds_info(Index n, Number* x_l, Number* x_u, Index m, Number* g_l,
                        Number* g_u) override {
-    for (Index i = 0; i < n; ++i) {
-      x_l[i] = -kIpoptInf;
-      x_u[i] = kIpoptInf;
-    }
+    detail::all_free(n, x_l, x_u, kIpoptInf);
     for (int i = 0; i < kNx; ++i) x_l[i] = x_u[i] = x0_[i];
     for (int k = 0; k < N_; ++k) {
       for (int a = 0; a < kNu; ++a) {
@@ -210,18 +209,7 @@ class OcpTnlp : public Ipopt::TNLP {
                   Number* values) override {
     int e = 0;
     if (values == nullptr) {
-      for (int k = 0; k < N_; ++k) {
-        for (int i = 0; i < kNx; ++i) {
-          for (int c = 0; c < kNw; ++c) {
-            iRow[e] = k * kNx + i;
-            jCol[e] = x_index(k) + c;
-            ++e;
-          }
-          iRow[e] = k * kNx + i;
-          jCol[e] = x_index(k + 1) + i;
-          ++e;
-        }
-      }
+      e += detail::shooting_jac_structure(N_, 0, 0, iRow, jCol);
       int r = N_ * kNx;
       for (int k = 1; k <= N_; ++k) {
         for (const Row& row : rows_) {
@@ -240,10 +228,7 @@ class OcpTnlp : public Ipopt::TNLP {
     for (int k = 0; k < N_; ++k) {
       double xn[kNx];
       sens_(model_, x + x_index(k), x + u_index(k), s_.ts_s, xn, AB);
-      for (int i = 0; i < kNx; ++i) {
-        for (int c = 0; c < kNw; ++c) values[e++] = AB[i * kNw + c];
-        values[e++] = -1.0;
-      }
+      e += detail::shooting_jac_values(AB, values + e);
     }
     for (int k = 1; k <= N_; ++k) {
       for (const Row& row : rows_) {

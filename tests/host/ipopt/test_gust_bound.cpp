@@ -11,7 +11,7 @@
 namespace nmpcm::ipopt {
 namespace {
 
-GustBoundSettings gust(double force_N, double after_s = 1.5) {
+GustBoundSettings gust(double force_N, double after_s = 1.0) {
   GustBoundSettings s;
   s.gust_N[0] = 0;
   s.gust_N[1] = force_N;

@@ -1,13 +1,19 @@
 #!/usr/bin/env bash
-# The gust-rejection limit of docs/results.md ("Wind and gusts"): IPOPT's minimum of the
-# largest deviation over a gust and the 3 s after it on the paper's model and input bounds
-# (host/ipopt gust_bound.hpp), for 2-8 N gusts along +x (0 deg) and the diagonal (45 deg),
-# with and without a 1 N wind along +x, the gust known from its onset or one control period
-# later, its end known in advance or not. Prints a markdown table (a few minutes).
-#   scripts/gust_bound.sh                 # the table
-#   scripts/gust_bound.sh --forces 6      # arguments go to nmpcm-gust-bound
+# The gust-rejection limit of docs/results.md ("Wind and gusts", "The physical limit"): IPOPT's
+# minimum of the largest deviation over a gust and the 3 s after it on the paper's model and
+# input bounds (host/ipopt gust_bound.hpp): 6 N along +x with and without a 1 N wind along +x,
+# the gust known from its onset or one control period later, its end known in advance or
+# not; 6 N at 45 deg; 2, 4 and 8 N. Prints one markdown table (about 5 minutes on a quiet
+# machine; the 45 deg rows are the slow ones).
+#   scripts/gust_bound.sh              # the table
+#   scripts/gust_bound.sh ARGS...      # one nmpcm-gust-bound run with ARGS instead (see --help)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${NMPCM_BUILD_DIR:-$root/build}"
 cmake --build "$build" --target nmpcm-gust-bound >/dev/null
-exec "$build/bin/nmpcm-gust-bound" "$@"
+bound="$build/bin/nmpcm-gust-bound"
+if [ $# -gt 0 ]; then exec "$bound" "$@"; fi
+"$bound" --forces 6 --angles 0 --winds 0,1 --delays 0,1 --ends known
+"$bound" --forces 6 --angles 0 --winds 0,1 --delays 0,1 --ends unknown --no-settling | tail -n +3
+"$bound" --forces 6 --angles 45 --winds 0 --delays 0,1 --no-settling | tail -n +3
+"$bound" --forces 2,4,8 --angles 0 --winds 0 --delays 0,1 --no-settling | tail -n +3

@@ -1,7 +1,8 @@
 // nmpcm-gust-bound: the gust-rejection limit of the paper's model and bounds (gust_bound.hpp)
 // as a markdown table: per gust (magnitude, direction, wind, detection delay) the smallest
-// largest deviation any controller can reach over the gust and after_s after it, the tilt
-// the optimum uses, and the shortest time back within the radius after the gust's end.
+// largest deviation any controller can reach over the gust and after_s after it, and the
+// shortest time back within the radius after the gust's end (a bisection: slow for 45 deg
+// and for an unknown end; --no-settling skips it).
 //   nmpcm-gust-bound [--forces 2,4,6,8] [--angles 0,45] [--winds 0,1] [--delays 0,1]
 //                    [--ends known,unknown] [--duration 1] [--after 3] [--radius 0.05]
 //                    [--no-settling]
@@ -79,10 +80,10 @@ int main(int argc, char** argv) {
   }
   std::printf(
       "| gust [N] | direction [deg] | wind +x [N] | detection delay [periods] | end | min max "
-      "deviation [m] | largest roll/pitch of the optimum [rad] | min time back within %.0f cm "
+      "deviation [m] | min time back within %.0f cm "
       "after the end [s] |\n",
       radius * 100);
-  std::printf("|---|---|---|---|---|---|---|---|\n");
+  std::printf("|---|---|---|---|---|---|---|\n");
   int failures = 0;
   for (double f : forces) {
     for (double ang : angles) {
@@ -109,9 +110,9 @@ int main(int argc, char** argv) {
               std::snprintf(buf, sizeof buf, found ? "%.2f" : "> %.2f", T);
               back = buf;
             }
-            std::printf("| %.1f | %.0f | %.1f | %d | %s | %.3f%s | %.3f | %s |\n", f, ang, wind,
+            std::printf("| %.1f | %.0f | %.1f | %d | %s | %.3f%s | %s |\n", f, ang, wind,
                         s.delay_periods, unknown ? "unknown" : "known", r.max_dev_m,
-                        r.converged ? "" : " (not converged)", r.max_tilt_rad, back.c_str());
+                        r.converged ? "" : " (not converged)", back.c_str());
             std::fflush(stdout);
           }
         }

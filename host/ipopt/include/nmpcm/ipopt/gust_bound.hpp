@@ -51,10 +51,12 @@ struct GustBoundResult {
   bool converged = false;
   int status = 0;  // Ipopt::ApplicationReturnStatus
   int iterations = 0;
-  double max_dev_m = 0;     // largest position deviation over the scored window, every branch
-  double max_tilt_rad = 0;  // largest |roll| or |pitch| of the optimum, every branch
-  double trim[4] = {};      // the hover input in the wind
-  double x0[12] = {};       // the trimmed start
+  double max_dev_m = 0;  // largest position deviation over the scored window, every branch
+  // Largest |roll| or |pitch| of the optimum, every branch. The min-max optimum is not unique
+  // where the deviation is below its peak: a property of this solution, not of the limit.
+  double max_tilt_rad = 0;
+  double trim[4] = {};  // the hover input in the wind
+  double x0[12] = {};   // the trimmed start
   int intervals = 0;
   std::vector<double> states;  // (intervals + 1) x 12, the first branch
   std::vector<double> inputs;  // intervals x 4, the first branch

@@ -15,12 +15,11 @@
 namespace nmpcm::ipopt {
 namespace {
 
+constexpr int kNx = detail::kShootNx;  // the multiple-shooting layout of shooting_blocks.hpp
+constexpr int kNw = detail::kShootNw;
+constexpr int kNu = kNw - kNx;
 using Model = core::QuadModel<double>;
-constexpr int kNx = 12;
-constexpr int kNu = 4;
-constexpr int kNw = kNx + kNu;
-constexpr int kSteps = 4;  // RK4 steps per control period in the OCP
-using Rk = core::Rk4<Model, kSteps>;
+using Rk = core::Rk4<Model, 4>;  // 4 RK4 steps per control period in the OCP
 constexpr double kInf = 2e19;
 constexpr double kReg = 1e-8;  // input regularisation: makes the optimum unique, not the bound
 

@@ -11,7 +11,10 @@
 //        ||p_k||^2 <= t for every k in the scored window (p: position, the hover point at 0).
 //
 // The disturbance is known exactly (its whole profile) from t = delay_periods * ts_s on: the
-// optimum is a lower bound on what any causal controller can do with that detection delay.
+// global optimum is a lower bound on what any causal controller can do with that detection
+// delay. IPOPT returns a local optimum (the problem is nonconvex; started from the hover left
+// alone): it bounds the limit from above. Mirror-image gusts, which share one limit, can land
+// in different local optima (0.92 m at 0 deg, 0.84 m at 90 and 180 deg for 6 N).
 // end_unknown: the controller cannot know when the gust will end; a second branch (the same
 // gust lasting to the end of the horizon, scored alike) must use the same inputs until the
 // end is detected (delay_periods after it). The max over both branches is then a lower bound

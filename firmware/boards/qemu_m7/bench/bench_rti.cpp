@@ -107,6 +107,14 @@ struct Summary {
   uint32_t max;
 };
 
+// FNV-1a over n bytes, continued from h: the commands' bits (u_hash), so two builds can be
+// compared for identical results, not only for their counts.
+uint32_t fnv1a(uint32_t h, const void* p, size_t n) {
+  const auto* b = static_cast<const unsigned char*>(p);
+  for (size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 16777619u;
+  return h;
+}
+
 // Nearest-rank percentiles; sorts v in place (outside the measured region).
 Summary summarise(uint32_t* v, int n) {
   uint64_t sum = 0;
@@ -177,6 +185,7 @@ int main() {
   int not_optimal = 0;
   bool finite = true;
   double max_abs_u[core::kInputSize] = {};
+  uint32_t u_hash = 2166136261u;
   double err_final = 0.0;
   for (int k = 0; k < kTicks; ++k) {
     Scalar x0[core::kStateSize];
@@ -234,6 +243,7 @@ int main() {
 
     double ud[core::kInputSize];
     for (int i = 0; i < core::kInputSize; ++i) {
+      u_hash = fnv1a(u_hash, &u[i], sizeof(Scalar));
       ud[i] = static_cast<double>(u[i]);
       finite = finite && std::isfinite(ud[i]);
       max_abs_u[i] = std::fabs(ud[i]) > max_abs_u[i] ? std::fabs(ud[i]) : max_abs_u[i];
@@ -273,7 +283,7 @@ int main() {
   t.clear();
   t.str(" final_error_m=").f(err_final, 4).str(" max_u1_N=").f(max_abs_u[0], 3);
   t.str(" max_torque_Nm=").f(std::fmax(max_abs_u[1], std::fmax(max_abs_u[2], max_abs_u[3])), 4);
-  t.str(" finite=").i64(finite ? 1 : 0).str("\n");
+  t.str(" finite=").i64(finite ? 1 : 0).str(" u_hash=").u64(u_hash).str("\n");
   bsp::semihost_write(t.c_str());
   return finite ? 0 : 1;
 }

@@ -47,8 +47,8 @@ inline T dot(const T* a, const T* b, int len) {
 
 // out[r] = dot(a_r, b, len) for four rows (b loaded once per chunk). ref::dot4.
 template <typename T>
-inline void dot4(const T* a0, const T* a1, const T* a2, const T* a3, const T* b, int len,
-                 T out[4]) {
+__attribute__((always_inline)) inline void dot4(const T* a0, const T* a1, const T* a2, const T* a3,
+                                                const T* b, int len, T out[4]) {
 #if NMPCM_KERNELS_SSE
   if constexpr (std::is_same_v<T, float>) return sse::dot4(a0, a1, a2, a3, b, len, out);
 #endif
@@ -61,8 +61,8 @@ inline void dot4(const T* a0, const T* a1, const T* a2, const T* a3, const T* b,
 // d[c][r] = a_r' b_c over len entries (0 when len <= 0) for the four rows a_r = a + r * kStride
 // and four vectors b_c anywhere. ref::dot4x4p_lanes where kDot4x4Lanes<T>, else ref::dot4x4p.
 template <int kStride, typename T>
-inline void dot4x4p(const T* a, const T* bc0, const T* bc1, const T* bc2, const T* bc3, int len,
-                    T d[4][4]) {
+__attribute__((always_inline)) inline void dot4x4p(const T* a, const T* bc0, const T* bc1,
+                                                   const T* bc2, const T* bc3, int len, T d[4][4]) {
 #if NMPCM_KERNELS_SSE
   if constexpr (std::is_same_v<T, float>)
     return sse::dot4x4p<kStride>(a, bc0, bc1, bc2, bc3, len, d);
@@ -76,7 +76,7 @@ inline void dot4x4p(const T* a, const T* bc0, const T* bc1, const T* bc2, const 
 
 // dot4x4p() with the four rows b_c = b + c * kStride (the Cholesky's 4 x 4 blocks).
 template <int kStride, typename T>
-inline void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
+__attribute__((always_inline)) inline void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
   dot4x4p<kStride>(a, b, b + kStride, b + 2 * kStride, b + 3 * kStride, len, d);
 }
 

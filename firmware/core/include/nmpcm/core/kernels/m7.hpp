@@ -45,8 +45,9 @@ inline float dot(const float* a, const float* b, int len) {
 
 // ref::dot4: each 4-float chunk of b and of the rows comes in with one vldmia, 23
 // instructions per chunk instead of ~43.
-inline void dot4(const float* a0, const float* a1, const float* a2, const float* a3, const float* b,
-                 int len, float out[4]) {
+__attribute__((always_inline)) inline void dot4(const float* a0, const float* a1, const float* a2,
+                                                const float* a3, const float* b, int len,
+                                                float out[4]) {
   float s0[4] = {}, s1[4] = {}, s2[4] = {}, s3[4] = {};  // partial sums of row 0..3
   int k = 0;
   int blocks = len >> 2;
@@ -113,8 +114,9 @@ inline void dot4(const float* a0, const float* a1, const float* a2, const float*
 // each of b0, b1 and the four rows and 2 vfma per row and float (one chain per entry, in k
 // order as the reference: the same sums as with 4-float chunks, fewer loads and branches).
 template <int kStride>
-inline void dot4x4p(const float* a, const float* bc0, const float* bc1, const float* bc2,
-                    const float* bc3, int len, float d[4][4]) {
+__attribute__((always_inline)) inline void dot4x4p(const float* a, const float* bc0,
+                                                   const float* bc1, const float* bc2,
+                                                   const float* bc3, int len, float d[4][4]) {
   const float* a0 = a;
   const float* a1 = a + kStride;
   const float* a2 = a1 + kStride;

@@ -146,7 +146,29 @@ struct ReducedRows {
         acc.store(LA + r * nr);
       }
     } else {
-      for (int r = 0; r < nr; ++r) {
+      // Two rows of L at a time: each entry A(m, c) is loaded once for both (the same sums
+      // per entry of LA).
+      int r = 0;
+      for (; r + 2 <= nr; r += 2) {
+        const T* l0 = L + r * nr;
+        const T* l1 = l0 + nr;
+#pragma GCC unroll 12
+        for (int c = 0; c < nr; ++c) {
+          T acc0 = T(0);
+          T acc1 = T(0);
+#pragma GCC unroll 12
+          for (int m = 0; m < nr; ++m) {
+            if (pat.nz[m][c]) {
+              const T a = A(m, c);
+              acc0 += l0[m] * a;
+              acc1 += l1[m] * a;
+            }
+          }
+          LA[r * nr + c] = acc0;
+          LA[(r + 1) * nr + c] = acc1;
+        }
+      }
+      for (; r < nr; ++r) {
         const T* lr = L + r * nr;
 #pragma GCC unroll 12
         for (int c = 0; c < nr; ++c) {

@@ -216,16 +216,25 @@ struct ReducedRows {
   static void diag_block_reduced(const InPlaceAB& A, const T* L, const T* Rh, T* ltb, T* hdiag) {
     constexpr int nr = kNr;
     static constexpr Pattern pat{};
-    for (int c = 0; c < nr; ++c) {
-      const T* lc = L + c * nr;
+    // Two rows of L at a time: each entry of B is loaded once for both.
+    static_assert(nr % 2 == 0, "rows in pairs");
+    for (int c = 0; c < nr; c += 2) {
+      const T* lc0 = L + c * nr;
+      const T* lc1 = lc0 + nr;
 #pragma GCC unroll 4
       for (int a = 0; a < kNu; ++a) {
-        T acc = T(0);
+        T acc0 = T(0);
+        T acc1 = T(0);
 #pragma GCC unroll 12
         for (int r = 0; r < nr; ++r) {
-          if (pat.bz[r][a]) acc += lc[r] * A.b(r, a);
+          if (pat.bz[r][a]) {
+            const T b = A.b(r, a);
+            acc0 += lc0[r] * b;
+            acc1 += lc1[r] * b;
+          }
         }
-        ltb[c * kNu + a] = acc;
+        ltb[c * kNu + a] = acc0;
+        ltb[(c + 1) * kNu + a] = acc1;
       }
     }
 #pragma GCC unroll 4

@@ -271,17 +271,29 @@ struct ReducedRows {
         acc.store(G2 + i * kNu);
       }
     } else {  // scalar lanes: G's structural zeros skipped too
+      // kB rows at a time: each entry of G is loaded once for all of them.
+      constexpr int kB = 4;
+      static_assert(kNr % kB == 0, "rows in blocks");
 #pragma GCC unroll 12
-      for (int i = 0; i < kNr; ++i) {
-        const T* arow = ABk + row(i) * kNw;
+      for (int i = 0; i < kNr; i += kB) {
+        const T* arow[dim(kB)];
+        for (int b = 0; b < kB; ++b) arow[b] = ABk + row(i + b) * kNw;
 #pragma GCC unroll 4
         for (int a = 0; a < kNu; ++a) {
-          T acc = T(0);
+          T acc[dim(kB)];
+          for (int b = 0; b < kB; ++b) acc[b] = T(0);
 #pragma GCC unroll 12
           for (int m = 0; m < kNr; ++m) {
-            if (pat.nz[i][m] && pat.gz[m][a]) acc += arow[row(m)] * G[m * kNu + a];
+            bool any = false;
+            for (int b = 0; b < kB; ++b) any = any || (pat.nz[i + b][m] && pat.gz[m][a]);
+            if (!any) continue;
+            const T g = G[m * kNu + a];
+#pragma GCC unroll 3
+            for (int b = 0; b < kB; ++b) {
+              if (pat.nz[i + b][m] && pat.gz[m][a]) acc[b] += arow[b][row(m)] * g;
+            }
           }
-          G2[i * kNu + a] = acc;
+          for (int b = 0; b < kB; ++b) G2[(i + b) * kNu + a] = acc[b];
         }
       }
     }

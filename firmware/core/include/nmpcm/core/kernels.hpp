@@ -111,6 +111,9 @@ inline T zero_sum(const T* a, int len) {
 #if NMPCM_KERNELS_SSE
   if constexpr (std::is_same_v<T, float>) return sse::zero_sum(a, Zeros<T, kMaxLen>::value, len);
 #endif
+#if NMPCM_KERNELS_M7_VLDM
+  if constexpr (std::is_same_v<T, float>) return m7::zero_sum(a, Zeros<T, kMaxLen>::value, len);
+#endif
   return dot(a, Zeros<T, kMaxLen>::value, len);
 }
 

@@ -74,9 +74,11 @@ __attribute__((always_inline)) inline void dot4x4p(const T* a, const T* bc0, con
   ref::dot4x4p<kStride>(a, bc0, bc1, bc2, bc3, len, d);
 }
 
-// dot4x4p() with the four rows b_c = b + c * kStride (the Cholesky's 4 x 4 blocks).
+// dot4x4p() with the four rows b_c = b + c * kStride (the Cholesky's 4 x 4 blocks). Not
+// inlined: the Cholesky's two call sites as calls leave it more registers (M7, N = 10:
+// about 1 k instructions per RTI less than inline, paper and full-state layouts).
 template <int kStride, typename T>
-__attribute__((always_inline)) inline void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
+__attribute__((noinline)) inline void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
   dot4x4p<kStride>(a, b, b + kStride, b + 2 * kStride, b + 3 * kStride, len, d);
 }
 

@@ -219,5 +219,35 @@ TYPED_TEST(KernelsTest, Forward4x4MatchesReferenceBitForBit) {
   }
 }
 
+// The rotation chain (add_active's Givens rotations on J) against one rotate_columns pass per
+// rotation, bit for bit: row counts that are and are not a multiple of four, chains of every
+// length, some rotations skipped.
+TYPED_TEST(KernelsTest, RotationChainMatchesOneRotationAtATimeBitForBit) {
+  using T = TypeParam;
+  Data<T> m(13), cs(14);
+  for (int n = 1; n <= 7; ++n) {
+    for (int lo = 0; lo < 6; ++lo) {
+      for (int hi = lo + 1; hi < 12; ++hi) {
+        T c[kMaxLen], s[kMaxLen];
+        bool on[kMaxLen];
+        for (int j = lo + 1; j <= hi; ++j) {
+          const T a = *cs.at(2 * j), b = *cs.at(2 * j + 1);
+          const T h = std::sqrt(a * a + b * b);
+          c[j] = a / h;
+          s[j] = b / h;
+          on[j] = (j + n) % 5 != 0;
+        }
+        std::vector<T> got = m.buf, want = m.buf;
+        kernels::rotate_columns_chain<kStride>(got.data(), n, lo, hi, c, s, on);
+        for (int j = hi; j > lo; --j) {
+          if (on[j]) kernels::rotate_columns<kStride>(want.data(), n, j - 1, c[j], s[j]);
+        }
+        EXPECT_EQ(std::memcmp(got.data(), want.data(), got.size() * sizeof(T)), 0)
+            << "n " << n << " lo " << lo << " hi " << hi;
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace nmpcm::core

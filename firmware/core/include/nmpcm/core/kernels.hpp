@@ -166,4 +166,64 @@ inline void rotate_columns(T* m, int n, int j, T c, T s) {
   }
 }
 
+// The chain of rotations (c[j], s[j]) on columns j - 1 and j for j = hi, hi - 1, ..., lo + 1
+// in that order (those with on[j] false skipped), on the n rows of m: the same as
+// rotate_columns(m, n, j - 1, c[j], s[j]) for each j in turn, with the same operations on
+// every entry, row by row (four rows at a time): each entry is loaded and stored once and
+// the entry passed on down the chain stays in a register.
+template <int kStride, typename T>
+inline void rotate_columns_chain(T* m, int n, int lo, int hi, const T* c, const T* s,
+                                 const bool* on) {
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    T* r0 = m + i * kStride;
+    T* r1 = r0 + kStride;
+    T* r2 = r1 + kStride;
+    T* r3 = r2 + kStride;
+    T x0 = r0[hi], x1 = r1[hi], x2 = r2[hi], x3 = r3[hi];
+    for (int j = hi; j > lo; --j) {
+      const T t0 = r0[j - 1], t1 = r1[j - 1], t2 = r2[j - 1], t3 = r3[j - 1];
+      if (on[j]) {
+        const T cj = c[j], sj = s[j];
+        r0[j] = cj * x0 - sj * t0;
+        r1[j] = cj * x1 - sj * t1;
+        r2[j] = cj * x2 - sj * t2;
+        r3[j] = cj * x3 - sj * t3;
+        x0 = cj * t0 + sj * x0;
+        x1 = cj * t1 + sj * x1;
+        x2 = cj * t2 + sj * x2;
+        x3 = cj * t3 + sj * x3;
+      } else {
+        r0[j] = x0;
+        r1[j] = x1;
+        r2[j] = x2;
+        r3[j] = x3;
+        x0 = t0;
+        x1 = t1;
+        x2 = t2;
+        x3 = t3;
+      }
+    }
+    r0[lo] = x0;
+    r1[lo] = x1;
+    r2[lo] = x2;
+    r3[lo] = x3;
+  }
+  for (; i < n; ++i) {
+    T* row = m + i * kStride;
+    T x = row[hi];
+    for (int j = hi; j > lo; --j) {
+      const T t = row[j - 1];
+      if (on[j]) {
+        row[j] = c[j] * x - s[j] * t;
+        x = c[j] * t + s[j] * x;
+      } else {
+        row[j] = x;
+        x = t;
+      }
+    }
+    row[lo] = x;
+  }
+}
+
 }  // namespace nmpcm::core::kernels

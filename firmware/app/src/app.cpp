@@ -72,6 +72,7 @@ void App::boot() {
   unexpected_frames_ = 0;
   traj_.clear();
   traj_cursor_ = core::TrajCursor{};
+  traj_cursor0_ = core::TrajCursor{};
   traj_active_id_ = 0;
   upload_id_ = 0;
   for (float& v : x_est_) v = 0.0f;
@@ -530,8 +531,8 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   *fallback = false;
   const float* x = x_est_;
   const int n = nmpc_.settings().horizon;
-  const Preview preview{this, &m};
-  const core::RefPoint<float> r0 = preview[0];
+  const core::RefPoint<float> r0 = reference_stage(m, 0);
+  const Preview preview{this, &m, &r0};
   // The PID runs on every tick: it is the kPid command, the NMPC-PID's reference source
   // and the fallback when a solve fails. It tracks the present reference (stage 0), with
   // feed-forward when the preview is smooth.
@@ -686,6 +687,13 @@ core::RefPoint<float> App::reference_stage(const protocol::SensorFrame& m, int k
     const float ts =
         config_.controller == ControllerKind::kNmpcFull ? nmpc_.settings().ts_s : config_.ts_s;
     const int64_t ts_us = static_cast<int64_t>(ts * 1e6f + 0.5f);
+    // Stage 0 from its own cursor (the clock only moves on: no search from the first
+    // segment each tick); the later stages walk on from where stage 0 found its segment.
+    if (k == 0) {
+      const core::RefPoint<float> r = traj_.at(t0, &traj_cursor0_);
+      traj_cursor_ = traj_cursor0_;
+      return r;
+    }
     return traj_.at(t0 + k * ts_us, &traj_cursor_);
   }
   // A kTrajectory frame without a trajectory in force flies its setpoint, counted once a
@@ -773,6 +781,7 @@ protocol::TrajectoryRefusal App::accept_segment(const protocol::TrajectorySegmen
     traj_active_id_ = upload_id_;
     traj_t0_us_ = upload_t0_us_;
     traj_cursor_ = core::TrajCursor{};
+    traj_cursor0_ = core::TrajCursor{};
   }
   return TrajectoryRefusal::kNone;
 }

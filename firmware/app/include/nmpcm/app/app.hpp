@@ -195,11 +195,15 @@ class App {
   core::RefPoint<float> reference_stage(const protocol::SensorFrame& m, int k);
   // True when frame m asks for the trajectory and one is in force.
   bool trajectory_in_force(const protocol::SensorFrame& m) const;
-  // reference_preview as an indexable preview (preview[k]) for the core's functions.
+  // reference_preview as an indexable preview (preview[k]) for the core's functions, with
+  // stage 0 evaluated once a tick (r0).
   struct Preview {
     App* app;
     const protocol::SensorFrame* frame;
-    core::RefPoint<float> operator[](int k) const { return app->reference_stage(*frame, k); }
+    const core::RefPoint<float>* r0;
+    core::RefPoint<float> operator[](int k) const {
+      return k == 0 ? *r0 : app->reference_stage(*frame, k);
+    }
   };
   // The preview with the disturbance taken out of every stage's acceleration (the thrust
   // must give a - d): what the full-state NMPC's per-stage references are made from.
@@ -249,12 +253,13 @@ class App {
 
   // The uploaded trajectory and the upload under way.
   Trajectory traj_{};
-  core::TrajCursor traj_cursor_{};  // of reference_stage's last evaluation
-  uint64_t traj_t0_us_ = 0;         // [us] sim time of the trajectory clock's 0 (in force)
-  uint64_t upload_t0_us_ = 0;       // [us] the same, of the upload under way
-  uint32_t traj_active_id_ = 0;     // in force; 0 = none
-  uint32_t upload_id_ = 0;          // under way; 0 = none
-  uint32_t upload_crc_ = 0;         // CRC-32C of the segments' payloads received so far
+  core::TrajCursor traj_cursor_{};   // of reference_stage's last evaluation of a stage k >= 1
+  core::TrajCursor traj_cursor0_{};  // of stage 0's: it moves with the clock, never rewinds
+  uint64_t traj_t0_us_ = 0;          // [us] sim time of the trajectory clock's 0 (in force)
+  uint64_t upload_t0_us_ = 0;        // [us] the same, of the upload under way
+  uint32_t traj_active_id_ = 0;      // in force; 0 = none
+  uint32_t upload_id_ = 0;           // under way; 0 = none
+  uint32_t upload_crc_ = 0;          // CRC-32C of the segments' payloads received so far
   uint32_t upload_expected_crc_ = 0;
   uint8_t upload_count_ = 0;  // segments announced by the TrajectoryBegin
   uint8_t upload_loop_ = protocol::kNoLoop;

@@ -47,8 +47,8 @@ inline T dot(const T* a, const T* b, int len) {
 
 // out[r] = dot(a_r, b, len) for four rows (b loaded once per chunk). ref::dot4.
 template <typename T>
-__attribute__((always_inline)) inline void dot4(const T* a0, const T* a1, const T* a2, const T* a3,
-                                                const T* b, int len, T out[4]) {
+NMPCM_M7_INLINE void dot4(const T* a0, const T* a1, const T* a2, const T* a3, const T* b, int len,
+                          T out[4]) {
 #if NMPCM_KERNELS_SSE
   if constexpr (std::is_same_v<T, float>) return sse::dot4(a0, a1, a2, a3, b, len, out);
 #endif
@@ -61,8 +61,8 @@ __attribute__((always_inline)) inline void dot4(const T* a0, const T* a1, const 
 // d[c][r] = a_r' b_c over len entries (0 when len <= 0) for the four rows a_r = a + r * kStride
 // and four vectors b_c anywhere. ref::dot4x4p_lanes where kDot4x4Lanes<T>, else ref::dot4x4p.
 template <int kStride, typename T>
-__attribute__((always_inline)) inline void dot4x4p(const T* a, const T* bc0, const T* bc1,
-                                                   const T* bc2, const T* bc3, int len, T d[4][4]) {
+NMPCM_M7_INLINE void dot4x4p(const T* a, const T* bc0, const T* bc1, const T* bc2, const T* bc3,
+                             int len, T d[4][4]) {
 #if NMPCM_KERNELS_SSE
   if constexpr (std::is_same_v<T, float>)
     return sse::dot4x4p<kStride>(a, bc0, bc1, bc2, bc3, len, d);
@@ -75,10 +75,10 @@ __attribute__((always_inline)) inline void dot4x4p(const T* a, const T* bc0, con
 }
 
 // dot4x4p() with the four rows b_c = b + c * kStride (the Cholesky's 4 x 4 blocks). Not
-// inlined: the Cholesky's two call sites as calls leave it more registers (M7, N = 10:
+// inlined on the M7: the Cholesky's two call sites as calls leave it more registers (N = 10:
 // about 1 k instructions per RTI less than inline, paper and full-state layouts).
 template <int kStride, typename T>
-__attribute__((noinline)) inline void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
+NMPCM_M7_CALL void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
   dot4x4p<kStride>(a, b, b + kStride, b + 2 * kStride, b + 3 * kStride, len, d);
 }
 
@@ -165,6 +165,12 @@ inline void rotate_columns(T* m, int n, int j, T c, T s) {
     row[j + 1] = c * t2 - s * t1;
   }
 }
+
+// Whether add_active applies its rotations with rotate_columns_chain (the M7: fewer loads and
+// stores, -34 k instructions on the full-state step's cold tick) or one rotate_columns pass
+// each (x86-64: there the chain's four rows of carries cost more, +81 k on the paper step's
+// cold tick under callgrind). Both give the same bits.
+inline constexpr bool kRotationChain = NMPCM_KERNELS_M7_VLDM != 0;
 
 // The chain of rotations (c[j], s[j]) on columns j - 1 and j for j = hi, hi - 1, ..., lo + 1
 // in that order (those with on[j] false skipped), on the n rows of m: the same as

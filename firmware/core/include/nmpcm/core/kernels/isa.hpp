@@ -20,6 +20,17 @@
 #endif
 #endif
 
+// How the QP's kernels are inlined on the M7, where the choice is measured (docs/performance.md,
+// "Full-state at 300 k"): dot4 and dot4x4p always inline, the Cholesky's dot4x4 a call.
+// Elsewhere the compiler decides.
+#if NMPCM_KERNELS_M7_VLDM
+#define NMPCM_M7_INLINE __attribute__((always_inline)) inline
+#define NMPCM_M7_CALL __attribute__((noinline)) inline
+#else
+#define NMPCM_M7_INLINE inline
+#define NMPCM_M7_CALL inline
+#endif
+
 #if NMPCM_KERNELS_SSE
 // Lane shuffle of two 4-float vectors with constant indices (0..3: a's lanes, 4..7: b's):
 // GCC's __builtin_shuffle, clang's __builtin_shufflevector (clang builds the fuzz targets).

@@ -75,21 +75,34 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_active(int id, int side, T m
   const T dall = d1 + d2;
   const T dep = settings_.dependency_tol;
   if (!(d2 > dep * dep * dall)) return false;
-  // The rotations first (they depend on d only), then all of them on J in one pass.
-  T cs[kNv];
-  T ss[kNv];
-  bool on[kNv];
-  for (int j = jl; j > q; --j) {
-    const T b = d_[j];
-    on[j] = b != T(0);
-    if (!on[j]) continue;
-    const T a = d_[j - 1];
-    T h;
-    givens(a, b, &cs[j], &ss[j], &h);
-    d_[j - 1] = h;
-    d_[j] = T(0);
+  if constexpr (kernels::kRotationChain) {
+    // The rotations first (they depend on d only), then all of them on J in one pass.
+    T cs[kNv];
+    T ss[kNv];
+    bool on[kNv];
+    for (int j = jl; j > q; --j) {
+      const T b = d_[j];
+      on[j] = b != T(0);
+      if (!on[j]) continue;
+      const T a = d_[j - 1];
+      T h;
+      givens(a, b, &cs[j], &ss[j], &h);
+      d_[j - 1] = h;
+      d_[j] = T(0);
+    }
+    if (jl > q) kernels::rotate_columns_chain<kMaxVars>(J_, n, q, jl, cs, ss, on);
+  } else {
+    for (int j = jl; j > q; --j) {
+      const T b = d_[j];
+      if (b == T(0)) continue;
+      const T a = d_[j - 1];
+      T c, s, h;
+      givens(a, b, &c, &s, &h);
+      d_[j - 1] = h;
+      d_[j] = T(0);
+      kernels::rotate_columns<kMaxVars>(J_, n, j - 1, c, s);
+    }
   }
-  if (jl > q) kernels::rotate_columns_chain<kMaxVars>(J_, n, q, jl, cs, ss, on);
   for (int i = 0; i <= q; ++i) R(i, q) = d_[i];
   act_id_[q] = static_cast<int16_t>(id);
   act_side_[q] = static_cast<int8_t>(side);

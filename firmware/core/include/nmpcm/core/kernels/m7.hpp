@@ -358,46 +358,36 @@ inline void axpy4(float* w, const float* r0, const float* r1, const float* r2, c
   ref::axpy4(w, r0, r1, r2, r3, g, len, k);
 }
 
+// acc + the sum of p[k] * 0 over blocks chunks of 8 floats, one vldmia each.
+inline float zero_sum8(const float* p, int blocks, float acc) {
+  const float zr = 0.0f;
+  __asm__ volatile(
+      "1:\n\t"
+      "vldmia %[p]!, {s0-s7}\n\t"
+      "vfma.f32 %[acc], s0, %[zr]\n\t"
+      "vfma.f32 %[acc], s1, %[zr]\n\t"
+      "vfma.f32 %[acc], s2, %[zr]\n\t"
+      "vfma.f32 %[acc], s3, %[zr]\n\t"
+      "vfma.f32 %[acc], s4, %[zr]\n\t"
+      "vfma.f32 %[acc], s5, %[zr]\n\t"
+      "vfma.f32 %[acc], s6, %[zr]\n\t"
+      "vfma.f32 %[acc], s7, %[zr]\n\t"
+      "subs %[n], %[n], #1\n\t"
+      "bne 1b\n\t"
+      : [p] "+r"(p), [n] "+r"(blocks), [acc] "+t"(acc)
+      : [zr] "t"(zr)
+      : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7");
+  return acc;
+}
+
 // ref::zero_sum in its outcome (0 when all entries are finite, NaN otherwise; the sign of a
-// zero may differ): 8 floats per vldmia, each times zero into one sum; for len >= 8 the tail
+// zero may differ): 8 floats per vldmia, each times zero into one sum; for len >= 8 a tail
 // is one more 8-float chunk ending at a + len (overlapping the last full one), shorter runs
 // go to dot() with the zeros.
 inline float zero_sum(const float* a, const float* zeros, int len) {
   if (len < 8) return dot(a, zeros, len);
-  float acc[1];
-  const float* pa = a;
-  const float* pt = a + len - 8;
-  int blocks = len >> 3;
-  const int zero = 0;
-  __asm__ volatile(
-      "vmov s8, %[z]\n\t"
-      "vmov s9, %[z]\n\t"
-      "vldmia %[pt], {s0-s7}\n\t"
-      "vfma.f32 s9, s0, s8\n\t"
-      "vfma.f32 s9, s1, s8\n\t"
-      "vfma.f32 s9, s2, s8\n\t"
-      "vfma.f32 s9, s3, s8\n\t"
-      "vfma.f32 s9, s4, s8\n\t"
-      "vfma.f32 s9, s5, s8\n\t"
-      "vfma.f32 s9, s6, s8\n\t"
-      "vfma.f32 s9, s7, s8\n\t"
-      "1:\n\t"
-      "vldmia %[pa]!, {s0-s7}\n\t"
-      "vfma.f32 s9, s0, s8\n\t"
-      "vfma.f32 s9, s1, s8\n\t"
-      "vfma.f32 s9, s2, s8\n\t"
-      "vfma.f32 s9, s3, s8\n\t"
-      "vfma.f32 s9, s4, s8\n\t"
-      "vfma.f32 s9, s5, s8\n\t"
-      "vfma.f32 s9, s6, s8\n\t"
-      "vfma.f32 s9, s7, s8\n\t"
-      "subs %[n], %[n], #1\n\t"
-      "bne 1b\n\t"
-      "vstr s9, [%[acc]]\n\t"
-      : [pa] "+r"(pa), [n] "+r"(blocks)
-      : [pt] "r"(pt), [acc] "r"(acc), [z] "r"(zero)
-      : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7", "s8", "s9");
-  return acc[0];
+  const float acc = zero_sum8(a, len >> 3, 0.0f);
+  return (len & 7) != 0 ? zero_sum8(a + len - 8, 1, acc) : acc;
 }
 
 }  // namespace nmpcm::core::kernels::m7

@@ -125,6 +125,29 @@ struct ReducedRows {
     }
   };
 
+  // Rows l and l + kNr of a product with M over the reduced rows: out[j] = sum_k l[k] M(k, j)
+  // and out[kCols + j] the same for the second row, j < kCols, over the k where on(k, j) (in
+  // k order); each entry M(k, j) is read once for both rows.
+  template <int kCols, class On, class Entry>
+  __attribute__((always_inline)) static void two_rows_times(const T* l, On on, Entry m, T* out) {
+    const T* l1 = l + kNr;
+#pragma GCC unroll 12
+    for (int j = 0; j < kCols; ++j) {
+      T acc0 = T(0);
+      T acc1 = T(0);
+#pragma GCC unroll 12
+      for (int k = 0; k < kNr; ++k) {
+        if (on(k, j)) {
+          const T x = m(k, j);
+          acc0 += l[k] * x;
+          acc1 += l1[k] * x;
+        }
+      }
+      out[j] = acc0;
+      out[kCols + j] = acc1;
+    }
+  }
+
   // One step of the backward Lyapunov recursion on the reduced rows, L <- Qh + A' L A (Ar: A
   // on R, LA: workspace), with A's structural pattern at compile time: the same sums in the
   // same order as lyapunov_general (structural zeros
@@ -148,37 +171,11 @@ struct ReducedRows {
     } else {
       // Two rows of L at a time: each entry A(m, c) is loaded once for both (the same sums
       // per entry of LA).
-      int r = 0;
-      for (; r + 2 <= nr; r += 2) {
-        const T* l0 = L + r * nr;
-        const T* l1 = l0 + nr;
-#pragma GCC unroll 12
-        for (int c = 0; c < nr; ++c) {
-          T acc0 = T(0);
-          T acc1 = T(0);
-#pragma GCC unroll 12
-          for (int m = 0; m < nr; ++m) {
-            if (pat.nz[m][c]) {
-              const T a = A(m, c);
-              acc0 += l0[m] * a;
-              acc1 += l1[m] * a;
-            }
-          }
-          LA[r * nr + c] = acc0;
-          LA[(r + 1) * nr + c] = acc1;
-        }
-      }
-      for (; r < nr; ++r) {
-        const T* lr = L + r * nr;
-#pragma GCC unroll 12
-        for (int c = 0; c < nr; ++c) {
-          T acc = T(0);
-#pragma GCC unroll 12
-          for (int m = 0; m < nr; ++m) {
-            if (pat.nz[m][c]) acc += lr[m] * A(m, c);
-          }
-          LA[r * nr + c] = acc;
-        }
+      static_assert(nr % 2 == 0, "rows in pairs");
+      for (int r = 0; r < nr; r += 2) {
+        two_rows_times<nr>(
+            L + r * nr, [](int m, int c) { return pat.nz[m][c]; },
+            [&A](int m, int c) { return A(m, c); }, LA + r * nr);
       }
     }
 #pragma GCC unroll 12
@@ -219,23 +216,9 @@ struct ReducedRows {
     // Two rows of L at a time: each entry of B is loaded once for both.
     static_assert(nr % 2 == 0, "rows in pairs");
     for (int c = 0; c < nr; c += 2) {
-      const T* lc0 = L + c * nr;
-      const T* lc1 = lc0 + nr;
-#pragma GCC unroll 4
-      for (int a = 0; a < kNu; ++a) {
-        T acc0 = T(0);
-        T acc1 = T(0);
-#pragma GCC unroll 12
-        for (int r = 0; r < nr; ++r) {
-          if (pat.bz[r][a]) {
-            const T b = A.b(r, a);
-            acc0 += lc0[r] * b;
-            acc1 += lc1[r] * b;
-          }
-        }
-        ltb[c * kNu + a] = acc0;
-        ltb[(c + 1) * kNu + a] = acc1;
-      }
+      two_rows_times<kNu>(
+          L + c * nr, [](int r, int a) { return pat.bz[r][a]; },
+          [&A](int r, int a) { return A.b(r, a); }, ltb + c * kNu);
     }
 #pragma GCC unroll 4
     for (int a = 0; a < kNu; ++a) {

@@ -47,8 +47,8 @@ inline T dot(const T* a, const T* b, int len) {
 
 // out[r] = dot(a_r, b, len) for four rows (b loaded once per chunk). ref::dot4.
 template <typename T>
-inline void dot4(const T* a0, const T* a1, const T* a2, const T* a3, const T* b, int len,
-                 T out[4]) {
+NMPCM_M7_INLINE void dot4(const T* a0, const T* a1, const T* a2, const T* a3, const T* b, int len,
+                          T out[4]) {
 #if NMPCM_KERNELS_SSE
   if constexpr (std::is_same_v<T, float>) return sse::dot4(a0, a1, a2, a3, b, len, out);
 #endif
@@ -61,8 +61,8 @@ inline void dot4(const T* a0, const T* a1, const T* a2, const T* a3, const T* b,
 // d[c][r] = a_r' b_c over len entries (0 when len <= 0) for the four rows a_r = a + r * kStride
 // and four vectors b_c anywhere. ref::dot4x4p_lanes where kDot4x4Lanes<T>, else ref::dot4x4p.
 template <int kStride, typename T>
-inline void dot4x4p(const T* a, const T* bc0, const T* bc1, const T* bc2, const T* bc3, int len,
-                    T d[4][4]) {
+NMPCM_M7_INLINE void dot4x4p(const T* a, const T* bc0, const T* bc1, const T* bc2, const T* bc3,
+                             int len, T d[4][4]) {
 #if NMPCM_KERNELS_SSE
   if constexpr (std::is_same_v<T, float>)
     return sse::dot4x4p<kStride>(a, bc0, bc1, bc2, bc3, len, d);
@@ -74,9 +74,11 @@ inline void dot4x4p(const T* a, const T* bc0, const T* bc1, const T* bc2, const 
   ref::dot4x4p<kStride>(a, bc0, bc1, bc2, bc3, len, d);
 }
 
-// dot4x4p() with the four rows b_c = b + c * kStride (the Cholesky's 4 x 4 blocks).
+// dot4x4p() with the four rows b_c = b + c * kStride (the Cholesky's 4 x 4 blocks). Not
+// inlined on the M7: the Cholesky's two call sites as calls leave it more registers (N = 10:
+// about 1 k instructions per RTI less than inline, paper and full-state layouts).
 template <int kStride, typename T>
-inline void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
+NMPCM_M7_CALL void dot4x4(const T* a, const T* b, int len, T d[4][4]) {
   dot4x4p<kStride>(a, b, b + kStride, b + 2 * kStride, b + 3 * kStride, len, d);
 }
 
@@ -110,6 +112,9 @@ template <int kMaxLen, typename T>
 inline T zero_sum(const T* a, int len) {
 #if NMPCM_KERNELS_SSE
   if constexpr (std::is_same_v<T, float>) return sse::zero_sum(a, Zeros<T, kMaxLen>::value, len);
+#endif
+#if NMPCM_KERNELS_M7_VLDM
+  if constexpr (std::is_same_v<T, float>) return m7::zero_sum(a, Zeros<T, kMaxLen>::value, len);
 #endif
   return dot(a, Zeros<T, kMaxLen>::value, len);
 }
@@ -158,6 +163,72 @@ inline void rotate_columns(T* m, int n, int j, T c, T s) {
     const T t2 = row[j + 1];
     row[j] = c * t1 + s * t2;
     row[j + 1] = c * t2 - s * t1;
+  }
+}
+
+// Whether add_active applies its rotations with rotate_columns_chain (the M7: fewer loads and
+// stores, -34 k instructions on the full-state step's cold tick) or one rotate_columns pass
+// each (x86-64: there the chain's four rows of carries cost more, +81 k on the paper step's
+// cold tick under callgrind). Both give the same bits.
+inline constexpr bool kRotationChain = NMPCM_KERNELS_M7_VLDM != 0;
+
+// The chain of rotations (c[j], s[j]) on columns j - 1 and j for j = hi, hi - 1, ..., lo + 1
+// in that order (those with on[j] false skipped), on the n rows of m: the same as
+// rotate_columns(m, n, j - 1, c[j], s[j]) for each j in turn, with the same operations on
+// every entry, row by row (four rows at a time): each entry is loaded and stored once and
+// the entry passed on down the chain stays in a register.
+template <int kStride, typename T>
+inline void rotate_columns_chain(T* m, int n, int lo, int hi, const T* c, const T* s,
+                                 const bool* on) {
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    T* r0 = m + i * kStride;
+    T* r1 = r0 + kStride;
+    T* r2 = r1 + kStride;
+    T* r3 = r2 + kStride;
+    T x0 = r0[hi], x1 = r1[hi], x2 = r2[hi], x3 = r3[hi];
+    for (int j = hi; j > lo; --j) {
+      const T t0 = r0[j - 1], t1 = r1[j - 1], t2 = r2[j - 1], t3 = r3[j - 1];
+      if (on[j]) {
+        const T cj = c[j], sj = s[j];
+        r0[j] = cj * x0 - sj * t0;
+        r1[j] = cj * x1 - sj * t1;
+        r2[j] = cj * x2 - sj * t2;
+        r3[j] = cj * x3 - sj * t3;
+        x0 = cj * t0 + sj * x0;
+        x1 = cj * t1 + sj * x1;
+        x2 = cj * t2 + sj * x2;
+        x3 = cj * t3 + sj * x3;
+      } else {
+        r0[j] = x0;
+        r1[j] = x1;
+        r2[j] = x2;
+        r3[j] = x3;
+        x0 = t0;
+        x1 = t1;
+        x2 = t2;
+        x3 = t3;
+      }
+    }
+    r0[lo] = x0;
+    r1[lo] = x1;
+    r2[lo] = x2;
+    r3[lo] = x3;
+  }
+  for (; i < n; ++i) {
+    T* row = m + i * kStride;
+    T x = row[hi];
+    for (int j = hi; j > lo; --j) {
+      const T t = row[j - 1];
+      if (on[j]) {
+        row[j] = c[j] * x - s[j] * t;
+        x = c[j] * t + s[j] * x;
+      } else {
+        row[j] = x;
+        x = t;
+      }
+    }
+    row[lo] = x;
   }
 }
 

@@ -125,6 +125,29 @@ struct ReducedRows {
     }
   };
 
+  // Rows l and l + kNr of a product with M over the reduced rows: out[j] = sum_k l[k] M(k, j)
+  // and out[kCols + j] the same for the second row, j < kCols, over the k where on(k, j) (in
+  // k order); each entry M(k, j) is read once for both rows.
+  template <int kCols, class On, class Entry>
+  __attribute__((always_inline)) static void two_rows_times(const T* l, On on, Entry m, T* out) {
+    const T* l1 = l + kNr;
+#pragma GCC unroll 12
+    for (int j = 0; j < kCols; ++j) {
+      T acc0 = T(0);
+      T acc1 = T(0);
+#pragma GCC unroll 12
+      for (int k = 0; k < kNr; ++k) {
+        if (on(k, j)) {
+          const T x = m(k, j);
+          acc0 += l[k] * x;
+          acc1 += l1[k] * x;
+        }
+      }
+      out[j] = acc0;
+      out[kCols + j] = acc1;
+    }
+  }
+
   // One step of the backward Lyapunov recursion on the reduced rows, L <- Qh + A' L A (Ar: A
   // on R, LA: workspace), with A's structural pattern at compile time: the same sums in the
   // same order as lyapunov_general (structural zeros
@@ -146,17 +169,13 @@ struct ReducedRows {
         acc.store(LA + r * nr);
       }
     } else {
-      for (int r = 0; r < nr; ++r) {
-        const T* lr = L + r * nr;
-#pragma GCC unroll 12
-        for (int c = 0; c < nr; ++c) {
-          T acc = T(0);
-#pragma GCC unroll 12
-          for (int m = 0; m < nr; ++m) {
-            if (pat.nz[m][c]) acc += lr[m] * A(m, c);
-          }
-          LA[r * nr + c] = acc;
-        }
+      // Two rows of L at a time: each entry A(m, c) is loaded once for both (the same sums
+      // per entry of LA).
+      static_assert(nr % 2 == 0, "rows in pairs");
+      for (int r = 0; r < nr; r += 2) {
+        two_rows_times<nr>(
+            L + r * nr, [](int m, int c) { return pat.nz[m][c]; },
+            [&A](int m, int c) { return A(m, c); }, LA + r * nr);
       }
     }
 #pragma GCC unroll 12
@@ -194,17 +213,12 @@ struct ReducedRows {
   static void diag_block_reduced(const InPlaceAB& A, const T* L, const T* Rh, T* ltb, T* hdiag) {
     constexpr int nr = kNr;
     static constexpr Pattern pat{};
-    for (int c = 0; c < nr; ++c) {
-      const T* lc = L + c * nr;
-#pragma GCC unroll 4
-      for (int a = 0; a < kNu; ++a) {
-        T acc = T(0);
-#pragma GCC unroll 12
-        for (int r = 0; r < nr; ++r) {
-          if (pat.bz[r][a]) acc += lc[r] * A.b(r, a);
-        }
-        ltb[c * kNu + a] = acc;
-      }
+    // Two rows of L at a time: each entry of B is loaded once for both.
+    static_assert(nr % 2 == 0, "rows in pairs");
+    for (int c = 0; c < nr; c += 2) {
+      two_rows_times<kNu>(
+          L + c * nr, [](int r, int a) { return pat.bz[r][a]; },
+          [&A](int r, int a) { return A.b(r, a); }, ltb + c * kNu);
     }
 #pragma GCC unroll 4
     for (int a = 0; a < kNu; ++a) {
@@ -240,17 +254,29 @@ struct ReducedRows {
         acc.store(G2 + i * kNu);
       }
     } else {  // scalar lanes: G's structural zeros skipped too
+      // kB rows at a time: each entry of G is loaded once for all of them.
+      constexpr int kB = 4;
+      static_assert(kNr % kB == 0, "rows in blocks");
 #pragma GCC unroll 12
-      for (int i = 0; i < kNr; ++i) {
-        const T* arow = ABk + row(i) * kNw;
+      for (int i = 0; i < kNr; i += kB) {
+        const T* arow[dim(kB)];
+        for (int b = 0; b < kB; ++b) arow[b] = ABk + row(i + b) * kNw;
 #pragma GCC unroll 4
         for (int a = 0; a < kNu; ++a) {
-          T acc = T(0);
+          T acc[dim(kB)];
+          for (int b = 0; b < kB; ++b) acc[b] = T(0);
 #pragma GCC unroll 12
           for (int m = 0; m < kNr; ++m) {
-            if (pat.nz[i][m] && pat.gz[m][a]) acc += arow[row(m)] * G[m * kNu + a];
+            bool any = false;
+            for (int b = 0; b < kB; ++b) any = any || (pat.nz[i + b][m] && pat.gz[m][a]);
+            if (!any) continue;
+            const T g = G[m * kNu + a];
+#pragma GCC unroll 3
+            for (int b = 0; b < kB; ++b) {
+              if (pat.nz[i + b][m] && pat.gz[m][a]) acc[b] += arow[b][row(m)] * g;
+            }
           }
-          G2[i * kNu + a] = acc;
+          for (int b = 0; b < kB; ++b) G2[(i + b) * kNu + a] = acc[b];
         }
       }
     }

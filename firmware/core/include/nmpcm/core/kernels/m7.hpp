@@ -45,8 +45,9 @@ inline float dot(const float* a, const float* b, int len) {
 
 // ref::dot4: each 4-float chunk of b and of the rows comes in with one vldmia, 23
 // instructions per chunk instead of ~43.
-inline void dot4(const float* a0, const float* a1, const float* a2, const float* a3, const float* b,
-                 int len, float out[4]) {
+__attribute__((always_inline)) inline void dot4(const float* a0, const float* a1, const float* a2,
+                                                const float* a3, const float* b, int len,
+                                                float out[4]) {
   float s0[4] = {}, s1[4] = {}, s2[4] = {}, s3[4] = {};  // partial sums of row 0..3
   int k = 0;
   int blocks = len >> 2;
@@ -113,8 +114,9 @@ inline void dot4(const float* a0, const float* a1, const float* a2, const float*
 // each of b0, b1 and the four rows and 2 vfma per row and float (one chain per entry, in k
 // order as the reference: the same sums as with 4-float chunks, fewer loads and branches).
 template <int kStride>
-inline void dot4x4p(const float* a, const float* bc0, const float* bc1, const float* bc2,
-                    const float* bc3, int len, float d[4][4]) {
+__attribute__((always_inline)) inline void dot4x4p(const float* a, const float* bc0,
+                                                   const float* bc1, const float* bc2,
+                                                   const float* bc3, int len, float d[4][4]) {
   const float* a0 = a;
   const float* a1 = a + kStride;
   const float* a2 = a1 + kStride;
@@ -354,6 +356,38 @@ inline void axpy4(float* w, const float* r0, const float* r1, const float* r2, c
     k = (len >> 2) << 2;
   }
   ref::axpy4(w, r0, r1, r2, r3, g, len, k);
+}
+
+// acc + the sum of p[k] * 0 over blocks chunks of 8 floats, one vldmia each.
+inline float zero_sum8(const float* p, int blocks, float acc) {
+  const float zr = 0.0f;
+  __asm__ volatile(
+      "1:\n\t"
+      "vldmia %[p]!, {s0-s7}\n\t"
+      "vfma.f32 %[acc], s0, %[zr]\n\t"
+      "vfma.f32 %[acc], s1, %[zr]\n\t"
+      "vfma.f32 %[acc], s2, %[zr]\n\t"
+      "vfma.f32 %[acc], s3, %[zr]\n\t"
+      "vfma.f32 %[acc], s4, %[zr]\n\t"
+      "vfma.f32 %[acc], s5, %[zr]\n\t"
+      "vfma.f32 %[acc], s6, %[zr]\n\t"
+      "vfma.f32 %[acc], s7, %[zr]\n\t"
+      "subs %[n], %[n], #1\n\t"
+      "bne 1b\n\t"
+      : [p] "+r"(p), [n] "+r"(blocks), [acc] "+t"(acc)
+      : [zr] "t"(zr)
+      : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7");
+  return acc;
+}
+
+// ref::zero_sum in its outcome (0 when all entries are finite, NaN otherwise; the sign of a
+// zero may differ): 8 floats per vldmia, each times zero into one sum; for len >= 8 a tail
+// is one more 8-float chunk ending at a + len (overlapping the last full one), shorter runs
+// go to dot() with the zeros.
+inline float zero_sum(const float* a, const float* zeros, int len) {
+  if (len < 8) return dot(a, zeros, len);
+  const float acc = zero_sum8(a, len >> 3, 0.0f);
+  return (len & 7) != 0 ? zero_sum8(a + len - 8, 1, acc) : acc;
 }
 
 }  // namespace nmpcm::core::kernels::m7

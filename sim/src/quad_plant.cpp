@@ -2,6 +2,7 @@
 #include "nmpcm/sim/quad_plant.hpp"
 
 #include <mujoco/mujoco.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <cmath>
@@ -23,7 +24,57 @@ void mujoco_warning_handler(const char* msg) {
   std::fprintf(stderr, "MuJoCo warning: %s\n", msg);
 }
 
+// The model of preload_model(), and the identity of its file when it was loaded.
+struct PreloadedModel {
+  std::mutex mu;
+  std::string path;
+  off_t size = 0;
+  struct timespec mtime {};
+  mjModel* m = nullptr;
+};
+PreloadedModel& preloaded() {
+  static PreloadedModel p;  // never freed: processes forked from this one use it
+  return p;
+}
+
+bool file_identity(const std::string& path, off_t& size, struct timespec& mtime) {
+  struct stat st;
+  if (stat(path.c_str(), &st) != 0) return false;
+  size = st.st_size;
+  mtime = st.st_mtim;
+  return true;
+}
+
+// A copy of the preloaded model when it is of this file as it is now, else nullptr.
+mjModel* copy_preloaded(const std::string& path) {
+  PreloadedModel& p = preloaded();
+  std::lock_guard<std::mutex> lock(p.mu);
+  off_t size = 0;
+  struct timespec mtime {};
+  if (!p.m || p.path != path || !file_identity(path, size, mtime) || size != p.size ||
+      mtime.tv_sec != p.mtime.tv_sec || mtime.tv_nsec != p.mtime.tv_nsec)
+    return nullptr;
+  return mj_copyModel(nullptr, p.m);
+}
+
 }  // namespace
+
+bool preload_model(const std::string& path) {
+  detail::install_mujoco_handlers();
+  PreloadedModel& p = preloaded();
+  std::lock_guard<std::mutex> lock(p.mu);
+  if (p.m) mj_deleteModel(p.m);
+  p.m = nullptr;
+  if (!file_identity(path, p.size, p.mtime)) return false;
+  char err[1000] = "";
+  try {
+    p.m = mj_loadXML(path.c_str(), nullptr, err, sizeof(err));
+  } catch (const SimError&) {
+    p.m = nullptr;  // a QuadPlant of this file reports the error itself
+  }
+  p.path = path;
+  return p.m != nullptr;
+}
 
 void detail::install_mujoco_handlers() {
   static std::once_flag once;
@@ -171,7 +222,8 @@ QuadPlant::QuadPlant(const PlantConfig& config) : impl_(std::make_unique<Impl>()
     throw SimError("QuadPlant: motor speed limits must satisfy 0 <= min_radps < max_radps");
   const std::string path = config.model_path.empty() ? default_model_path() : config.model_path;
   char err[1000] = "";
-  s.m = mj_loadXML(path.c_str(), nullptr, err, sizeof(err));
+  s.m = copy_preloaded(path);
+  if (!s.m) s.m = mj_loadXML(path.c_str(), nullptr, err, sizeof(err));
   if (!s.m) throw SimError("QuadPlant: cannot load MuJoCo model " + path + ": " + err);
   s.body = mj_name2id(s.m, mjOBJ_BODY, "quad");
   const int accel = mj_name2id(s.m, mjOBJ_SENSOR, "imu_accel");

@@ -12,6 +12,7 @@
 #include "nmpcm/campaign/cli.hpp"
 #include "nmpcm/campaign/runner.hpp"
 #include "nmpcm/cli/cli.hpp"
+#include "nmpcm/sim/quad_plant.hpp"
 
 namespace nmpcm::cli {
 
@@ -35,7 +36,9 @@ class CampaignCommand final : public Command {
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
-    // The runs fork from this process and call the rig's entry point (no exec per run).
+    // The runs fork from this process and call the rig's entry point (no exec per run), and
+    // copy the MuJoCo model compiled here once instead of each parsing and compiling its XML.
+    sim::preload_model();
     campaign::set_in_process_rig([](const std::vector<std::string>& run_args) {
       return run_cli(run_args, std::cout, std::cerr);
     });

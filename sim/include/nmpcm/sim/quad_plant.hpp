@@ -48,6 +48,12 @@ struct PlantConfig {
 // Path of sim/models/quadrotor.xml ($NMPCM_SIM_MODEL overrides).
 std::string default_model_path();
 
+// Parses and compiles the MJCF model at path once for this process: every later QuadPlant of the
+// same file (same path, size and modification time) copies the compiled model (mj_copyModel)
+// instead of parsing and compiling the XML again, in this process and in the processes forked
+// from it (a campaign's runs). False, and nothing kept, when the model does not load.
+bool preload_model(const std::string& path = default_model_path());
+
 // Converts a body->world quaternion (w, x, y, z) to ZYX Euler [phi theta psi].
 void quat_to_euler_zyx(double euler_rad[3], const double quat_WB[4]);
 // Inverse of quat_to_euler_zyx.

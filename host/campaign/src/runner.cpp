@@ -27,11 +27,20 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-std::string read_text(const fs::path& p) {
-  std::ifstream f(p);
+// The whole file into out; false when it cannot be opened.
+bool read_text(const fs::path& p, std::string& out) {
+  std::ifstream f(p, std::ios::binary);
+  if (!f) return false;
   std::stringstream ss;
   ss << f.rdbuf();
-  return ss.str();
+  out = ss.str();
+  return true;
+}
+
+std::string read_text(const fs::path& p) {
+  std::string s;
+  read_text(p, s);
+  return s;
 }
 
 std::string hostname() {
@@ -132,10 +141,13 @@ void set_in_process_rig(InProcessRig entry) {
 }
 
 bool read_json_file(const std::string& path, json& out) {
-  std::ifstream f(path);
-  if (!f) return false;
+  // Read whole, then parse from memory: nlohmann::json reads an istream a character at a time
+  // through its virtual calls, which took a third of the campaign process's CPU time (perf) in
+  // the summary and the bookkeeping of many short runs (four files per run).
+  std::string text;
+  if (!read_text(path, text)) return false;
   try {
-    out = json::parse(f);
+    out = json::parse(text);
     return true;
   } catch (const json::exception&) {
     return false;

@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 
 #include <iostream>
+#include <memory>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -17,6 +18,9 @@
 namespace nmpcm::cli {
 
 namespace {
+
+// The command line the forked runs parse, built once before the first fork.
+std::unique_ptr<PreparedCli> g_runs_cli;
 
 class CampaignCommand final : public Command {
  public:
@@ -39,8 +43,9 @@ class CampaignCommand final : public Command {
     // The runs fork from this process and call the rig's entry point (no exec per run), and
     // copy the MuJoCo model compiled here once instead of each parsing and compiling its XML.
     sim::preload_model();
+    g_runs_cli = std::make_unique<PreparedCli>();
     campaign::set_in_process_rig([](const std::vector<std::string>& run_args) {
-      return run_cli(run_args, std::cout, std::cerr);
+      return g_runs_cli->run(run_args, std::cout, std::cerr);
     });
     return campaign::run_campaign_cli(static_cast<int>(args.size()), argv.data(), out, err);
   }

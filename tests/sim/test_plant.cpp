@@ -2,9 +2,16 @@
 // agreement with the controller's model, motor lag, disturbances, determinism.
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+#include <sys/stat.h>
+
 #include <cmath>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "nmpcm/core/mixer.hpp"
 #include "nmpcm/core/quad_model.hpp"
@@ -298,35 +305,69 @@ TEST(QuadPlant, ScheduledRotorFaultAndRuntimeThrustScale) {
   EXPECT_THROW(plant.set_rotor_thrust_scale(4, 1.0), nmpcm::sim::SimError);
 }
 
-TEST(QuadPlant, TwoRunsAreBitIdentical) {
-  auto run = [](std::vector<double>* out) {
-    PlantConfig cfg;
-    cfg.motor.time_constant_s = 0.03;
-    cfg.disturbances.wind_W_N[1] = 0.7;
-    QuadPlant plant(cfg);
-    double x0[12] = {0, 0, 1, 0.05, -0.02, 0.3, 0, 0, 0, 0.1, 0, -0.1};
-    plant.reset(x0, true);
-    std::mt19937_64 rng(42);
-    std::uniform_real_distribution<double> dw(-30, 30);
-    const double w0 = plant.hover_speed_radps();
-    for (int k = 0; k < 3000; ++k) {
-      if (k % 20 == 0) {
-        double cmd[4];
-        for (double& c : cmd) c = w0 + dw(rng);
-        plant.set_rotor_commands(cmd);
-      }
-      plant.step();
-      PlantTruth t;
-      plant.truth(&t);
-      out->insert(out->end(), t.x, t.x + 12);
-      out->insert(out->end(), t.specific_force_B_mps2, t.specific_force_B_mps2 + 3);
+// 3000 steps under random rotor commands with motor lag and wind: the state and specific force
+// of every step into out. The model of model_path (empty: the default).
+void random_command_run(std::vector<double>* out, const std::string& model_path = "") {
+  PlantConfig cfg;
+  cfg.model_path = model_path;
+  cfg.motor.time_constant_s = 0.03;
+  cfg.disturbances.wind_W_N[1] = 0.7;
+  QuadPlant plant(cfg);
+  double x0[12] = {0, 0, 1, 0.05, -0.02, 0.3, 0, 0, 0, 0.1, 0, -0.1};
+  plant.reset(x0, true);
+  std::mt19937_64 rng(42);
+  std::uniform_real_distribution<double> dw(-30, 30);
+  const double w0 = plant.hover_speed_radps();
+  for (int k = 0; k < 3000; ++k) {
+    if (k % 20 == 0) {
+      double cmd[4];
+      for (double& c : cmd) c = w0 + dw(rng);
+      plant.set_rotor_commands(cmd);
     }
-  };
+    plant.step();
+    PlantTruth t;
+    plant.truth(&t);
+    out->insert(out->end(), t.x, t.x + 12);
+    out->insert(out->end(), t.specific_force_B_mps2, t.specific_force_B_mps2 + 3);
+  }
+}
+
+TEST(QuadPlant, TwoRunsAreBitIdentical) {
   std::vector<double> a, b;
-  run(&a);
-  run(&b);
+  random_command_run(&a);
+  random_command_run(&b);
   ASSERT_EQ(a.size(), b.size());
   EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(double)));
+}
+
+TEST(QuadPlant, APreloadedModelIsCopiedUntilItsFileChanges) {
+  // A copy of the model, loaded from its XML; then preloaded and the file overwritten with
+  // garbage of the same size and modification time: a plant of that file is the preloaded
+  // copy (it builds, and flies bit for bit as the XML did). Once the file's time changes, a
+  // plant reads the file again (and fails on the garbage).
+  const std::string path = testing::TempDir() + "preloaded_quadrotor.xml";
+  std::filesystem::copy_file(nmpcm::sim::default_model_path(), path,
+                             std::filesystem::copy_options::overwrite_existing);
+  std::vector<double> from_xml, from_copy;
+  random_command_run(&from_xml, path);
+  ASSERT_TRUE(nmpcm::sim::preload_model(path));
+  struct stat st;
+  ASSERT_EQ(0, stat(path.c_str(), &st));
+  {
+    std::ofstream f(path, std::ios::binary | std::ios::trunc);
+    f << std::string(static_cast<size_t>(st.st_size), 'x');
+  }
+  const struct timespec times[2] = {st.st_atim, st.st_mtim};
+  ASSERT_EQ(0, utimensat(AT_FDCWD, path.c_str(), times, 0));
+  random_command_run(&from_copy, path);
+  ASSERT_EQ(from_xml.size(), from_copy.size());
+  EXPECT_EQ(0, std::memcmp(from_xml.data(), from_copy.data(), from_xml.size() * sizeof(double)));
+  const struct timespec later[2] = {st.st_atim, {st.st_mtim.tv_sec + 1, st.st_mtim.tv_nsec}};
+  ASSERT_EQ(0, utimensat(AT_FDCWD, path.c_str(), later, 0));
+  PlantConfig cfg;
+  cfg.model_path = path;
+  EXPECT_THROW(QuadPlant{cfg}, nmpcm::sim::SimError);
+  std::filesystem::remove(path);
 }
 
 TEST(QuadPlant, ReadingTruthDoesNotChangeTheTrajectory) {

@@ -27,20 +27,11 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-// The whole file into out; false when it cannot be opened.
-bool read_text(const fs::path& p, std::string& out) {
-  std::ifstream f(p, std::ios::binary);
-  if (!f) return false;
+std::string read_text(const fs::path& p) {
+  std::ifstream f(p);
   std::stringstream ss;
   ss << f.rdbuf();
-  out = ss.str();
-  return true;
-}
-
-std::string read_text(const fs::path& p) {
-  std::string s;
-  read_text(p, s);
-  return s;
+  return ss.str();
 }
 
 std::string hostname() {
@@ -141,13 +132,10 @@ void set_in_process_rig(InProcessRig entry) {
 }
 
 bool read_json_file(const std::string& path, json& out) {
-  // Read whole, then parse from memory: nlohmann::json reads an istream a character at a time
-  // through its virtual calls, which took a third of the campaign process's CPU time (perf) in
-  // the summary and the bookkeeping of many short runs (four files per run).
-  std::string text;
-  if (!read_text(path, text)) return false;
+  std::ifstream f(path);
+  if (!f) return false;
   try {
-    out = json::parse(text);
+    out = json::parse(f);
     return true;
   } catch (const json::exception&) {
     return false;

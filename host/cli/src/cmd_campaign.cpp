@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 
 #include <iostream>
+#include <memory>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -12,10 +13,14 @@
 #include "nmpcm/campaign/cli.hpp"
 #include "nmpcm/campaign/runner.hpp"
 #include "nmpcm/cli/cli.hpp"
+#include "nmpcm/sim/quad_plant.hpp"
 
 namespace nmpcm::cli {
 
 namespace {
+
+// The command line the forked runs parse, built once before the first fork.
+std::unique_ptr<PreparedCli> g_runs_cli;
 
 class CampaignCommand final : public Command {
  public:
@@ -35,9 +40,12 @@ class CampaignCommand final : public Command {
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
-    // The runs fork from this process and call the rig's entry point (no exec per run).
+    // The runs fork from this process and call the rig's entry point (no exec per run), and
+    // copy the MuJoCo model compiled here once instead of each parsing and compiling its XML.
+    sim::preload_model();
+    g_runs_cli = std::make_unique<PreparedCli>();
     campaign::set_in_process_rig([](const std::vector<std::string>& run_args) {
-      return run_cli(run_args, std::cout, std::cerr);
+      return g_runs_cli->run(run_args, std::cout, std::cerr);
     });
     return campaign::run_campaign_cli(static_cast<int>(args.size()), argv.data(), out, err);
   }

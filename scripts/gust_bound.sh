@@ -4,8 +4,10 @@
 # input bounds (host/ipopt gust_bound.hpp): 6 N along +x with and without a 1 N wind along +x,
 # the gust known from its onset or one control period later, its end known in advance or
 # not; the same at 90 and 180 deg (mirror images: one limit, IPOPT's local optima differ) and
-# at 90 deg across the wind; 6 N at 45 deg; 2, 4 and 8 N. Prints one markdown table (about
-# 15 minutes on a quiet machine; the 45 and 90 deg rows are the slow ones).
+# at 90 deg across the wind; 90 and 180 deg two periods late with an unknown end (one period to
+# detect the gust plus about the rig's 20 ms motor lag, which the paper's model does not have);
+# 6 N at 45 deg; 2, 4 and 8 N. Prints one markdown table (about 20 minutes on a quiet machine;
+# the 45 and 90 deg rows are the slow ones).
 #   scripts/gust_bound.sh              # the table
 #   scripts/gust_bound.sh ARGS...      # one nmpcm-gust-bound run with ARGS instead (see --help)
 set -euo pipefail
@@ -17,6 +19,7 @@ if [ $# -gt 0 ]; then exec "$bound" "$@"; fi
 "$bound" --forces 6 --angles 0 --winds 0,1 --delays 0,1 --ends known
 "$bound" --forces 6 --angles 0 --winds 0,1 --delays 0,1 --ends unknown --no-settling | tail -n +3
 "$bound" --forces 6 --angles 90,180 --winds 0 --delays 0,1 --no-settling | tail -n +3
+"$bound" --forces 6 --angles 90,180 --winds 0 --delays 2 --ends unknown --no-settling | tail -n +3
 "$bound" --forces 6 --angles 90 --winds 1 --delays 0,1 --no-settling | tail -n +3
 "$bound" --forces 6 --angles 45 --winds 0 --delays 0,1 --no-settling | tail -n +3
 "$bound" --forces 2,4,8 --angles 0 --winds 0 --delays 0,1 --no-settling | tail -n +3

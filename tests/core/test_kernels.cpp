@@ -249,5 +249,54 @@ TYPED_TEST(KernelsTest, RotationChainMatchesOneRotationAtATimeBitForBit) {
   }
 }
 
+// The ascending rotation chain (drop_active's Givens rotations on J) against one
+// rotate_columns pass per rotation in ascending order, bit for bit, as above.
+TYPED_TEST(KernelsTest, AscendingRotationChainMatchesOneRotationAtATimeBitForBit) {
+  using T = TypeParam;
+  Data<T> m(15), cs(16);
+  for (int n = 1; n <= 7; ++n) {
+    for (int lo = 0; lo < 6; ++lo) {
+      for (int hi = lo + 1; hi < 12; ++hi) {
+        T c[kMaxLen], s[kMaxLen];
+        bool on[kMaxLen];
+        for (int l = lo; l < hi; ++l) {
+          const T a = *cs.at(2 * l), b = *cs.at(2 * l + 1);
+          const T h = std::sqrt(a * a + b * b);
+          c[l] = a / h;
+          s[l] = b / h;
+          on[l] = (l + n) % 5 != 0;
+        }
+        std::vector<T> got = m.buf, want = m.buf;
+        kernels::rotate_columns_chain_up<kStride>(got.data(), n, lo, hi, c, s, on);
+        for (int l = lo; l < hi; ++l) {
+          if (on[l]) kernels::rotate_columns<kStride>(want.data(), n, l, c[l], s[l]);
+        }
+        EXPECT_EQ(std::memcmp(got.data(), want.data(), got.size() * sizeof(T)), 0)
+            << "n " << n << " lo " << lo << " hi " << hi;
+      }
+    }
+  }
+}
+
+// dot4_chain (the QP's primal direction) has the arithmetic of the plain loop, one sum per row
+// in k order, for every length and alignment.
+TYPED_TEST(KernelsTest, Dot4ChainMatchesThePlainLoopBitForBit) {
+  using T = TypeParam;
+  Data<T> a(17), b(18);
+  for (int off = 0; off < 4; ++off) {
+    for (int len = 0; len <= kMaxLen; ++len) {
+      const T* rows = a.at(off);
+      const T* y = b.at(3 - off);
+      T got[4];
+      kernels::dot4_chain<kStride>(rows, y, len, got);
+      for (int r = 0; r < 4; ++r) {
+        T want = T(0);
+        for (int k = 0; k < len; ++k) want += rows[r * kStride + k] * y[k];
+        EXPECT_TRUE(same_bits(got[r], want)) << "len " << len << " off " << off << " row " << r;
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace nmpcm::core

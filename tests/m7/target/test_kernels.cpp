@@ -104,6 +104,31 @@ NMPCM_TEST(Kernels, Dot4FormsMatchReferenceBitForBit) {
   NMPCM_EXPECT_EQ(bad, 0);
 }
 
+// dot4_chain: the asm and dispatching forms against ref::dot4_chain and against the plain
+// loop (one sum per row in k order, the QP's primal direction before the kernel).
+NMPCM_TEST(Kernels, Dot4ChainFormsMatchThePlainLoopBitForBit) {
+  fill(g_a, kBuf, 25u);
+  fill(g_b, kBuf, 26u);
+  int bad = 0;
+  for (int off = 0; off < 4; ++off) {
+    for (int len = 0; len <= kMaxLen; ++len) {
+      const float* rows = g_a + off;
+      const float* y = g_b + 3 - off;
+      float want[4] = {}, got[4], disp[4], loop[4];
+      ref::dot4_chain<kStride>(rows, y, len, want);
+      kernels::m7::dot4_chain<kStride>(rows, y, len, got);
+      kernels::dot4_chain<kStride>(rows, y, len, disp);
+      for (int r = 0; r < 4; ++r) {
+        float s = 0.0f;
+        for (int k = 0; k < len; ++k) s += rows[r * kStride + k] * y[k];
+        loop[r] = s;
+      }
+      bad += !same(got, want, 4) + !same(disp, want, 4) + !same(loop, want, 4);
+    }
+  }
+  NMPCM_EXPECT_EQ(bad, 0);
+}
+
 NMPCM_TEST(Kernels, Dot4x4FormsMatchReferenceBitForBit) {
   fill(g_a, kBuf, 31u);
   fill(g_b, kBuf, 32u);

@@ -58,6 +58,17 @@ NMPCM_M7_INLINE void dot4(const T* a0, const T* a1, const T* a2, const T* a3, co
   ref::dot4(a0, a1, a2, a3, b, len, out);
 }
 
+// out[r] = a_r' b over len entries, one sum per row in k order (a plain loop's arithmetic),
+// for the four rows a_r = a + r * kStride. ref::dot4_chain.
+template <int kStride, typename T>
+NMPCM_M7_INLINE void dot4_chain(const T* a, const T* b, int len, T out[4]) {
+#if NMPCM_KERNELS_M7_VLDM
+  if constexpr (std::is_same_v<T, float>) return m7::dot4_chain<kStride>(a, b, len, out);
+#endif
+  out[0] = out[1] = out[2] = out[3] = T(0);
+  ref::dot4_chain<kStride>(a, b, len, out);
+}
+
 // d[c][r] = a_r' b_c over len entries (0 when len <= 0) for the four rows a_r = a + r * kStride
 // and four vectors b_c anywhere. ref::dot4x4p_lanes where kDot4x4Lanes<T>, else ref::dot4x4p.
 template <int kStride, typename T>
@@ -229,6 +240,66 @@ inline void rotate_columns_chain(T* m, int n, int lo, int hi, const T* c, const 
       }
     }
     row[lo] = x;
+  }
+}
+
+// The chain of rotations (c[l], s[l]) on columns l and l + 1 for l = lo, lo + 1, ..., hi - 1
+// in that order (those with on[l] false skipped), on the n rows of m: the same as
+// rotate_columns(m, n, l, c[l], s[l]) for each l in turn (drop_active's rotations on J), with
+// the same operations on every entry, four rows at a time, the entry passed on up the chain
+// in a register.
+template <int kStride, typename T>
+inline void rotate_columns_chain_up(T* m, int n, int lo, int hi, const T* c, const T* s,
+                                    const bool* on) {
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    T* r0 = m + i * kStride;
+    T* r1 = r0 + kStride;
+    T* r2 = r1 + kStride;
+    T* r3 = r2 + kStride;
+    T x0 = r0[lo], x1 = r1[lo], x2 = r2[lo], x3 = r3[lo];
+    for (int l = lo; l < hi; ++l) {
+      const T t0 = r0[l + 1], t1 = r1[l + 1], t2 = r2[l + 1], t3 = r3[l + 1];
+      if (on[l]) {
+        const T cl = c[l], sl = s[l];
+        r0[l] = cl * x0 + sl * t0;
+        r1[l] = cl * x1 + sl * t1;
+        r2[l] = cl * x2 + sl * t2;
+        r3[l] = cl * x3 + sl * t3;
+        x0 = cl * t0 - sl * x0;
+        x1 = cl * t1 - sl * x1;
+        x2 = cl * t2 - sl * x2;
+        x3 = cl * t3 - sl * x3;
+      } else {
+        r0[l] = x0;
+        r1[l] = x1;
+        r2[l] = x2;
+        r3[l] = x3;
+        x0 = t0;
+        x1 = t1;
+        x2 = t2;
+        x3 = t3;
+      }
+    }
+    r0[hi] = x0;
+    r1[hi] = x1;
+    r2[hi] = x2;
+    r3[hi] = x3;
+  }
+  for (; i < n; ++i) {
+    T* row = m + i * kStride;
+    T x = row[lo];
+    for (int l = lo; l < hi; ++l) {
+      const T t = row[l + 1];
+      if (on[l]) {
+        row[l] = c[l] * x + s[l] * t;
+        x = c[l] * t - s[l] * x;
+      } else {
+        row[l] = x;
+        x = t;
+      }
+    }
+    row[hi] = x;
   }
 }
 

@@ -110,6 +110,57 @@ __attribute__((always_inline)) inline void dot4(const float* a0, const float* a1
   ref::detail::dot4_tail(a0, a1, a2, a3, b, len, k, s0, s1, s2, s3, out);  // the asm did the chunks
 }
 
+// ref::dot4_chain (out zeroed first): per 4-float chunk one vldmia of b and of each row and
+// the four products of each row on its own chain, 21 instructions per 16 multiply-adds.
+template <int kStride>
+__attribute__((always_inline)) inline void dot4_chain(const float* a, const float* b, int len,
+                                                      float out[4]) {
+  out[0] = out[1] = out[2] = out[3] = 0.0f;
+  int blocks = len >> 2;
+  if (blocks > 0) {
+    const float* pb = b;
+    const float* p0 = a;
+    const float* p1 = a + kStride;
+    const float* p2 = a + 2 * kStride;
+    const float* p3 = a + 3 * kStride;
+    const int zero = 0;
+    __asm__ volatile(
+        "vmov s16, s17, %[z], %[z]\n\t"
+        "vmov s18, s19, %[z], %[z]\n\t"
+        "1:\n\t"
+        "vldmia %[pb]!, {s0-s3}\n\t"
+        "vldmia %[p0]!, {s4-s7}\n\t"
+        "vldmia %[p1]!, {s8-s11}\n\t"
+        "vfma.f32 s16, s4, s0\n\t"
+        "vfma.f32 s16, s5, s1\n\t"
+        "vfma.f32 s16, s6, s2\n\t"
+        "vfma.f32 s16, s7, s3\n\t"
+        "vldmia %[p2]!, {s12-s15}\n\t"
+        "vfma.f32 s17, s8, s0\n\t"
+        "vfma.f32 s17, s9, s1\n\t"
+        "vfma.f32 s17, s10, s2\n\t"
+        "vfma.f32 s17, s11, s3\n\t"
+        "vldmia %[p3]!, {s4-s7}\n\t"
+        "vfma.f32 s18, s12, s0\n\t"
+        "vfma.f32 s18, s13, s1\n\t"
+        "vfma.f32 s18, s14, s2\n\t"
+        "vfma.f32 s18, s15, s3\n\t"
+        "vfma.f32 s19, s4, s0\n\t"
+        "vfma.f32 s19, s5, s1\n\t"
+        "vfma.f32 s19, s6, s2\n\t"
+        "vfma.f32 s19, s7, s3\n\t"
+        "subs %[n], %[n], #1\n\t"
+        "bne 1b\n\t"
+        "vstmia %[out], {s16-s19}\n\t"
+        :
+        [pb] "+r"(pb), [p0] "+r"(p0), [p1] "+r"(p1), [p2] "+r"(p2), [p3] "+r"(p3), [n] "+r"(blocks)
+        : [out] "r"(out), [z] "r"(zero)
+        : "cc", "memory", "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7", "s8", "s9", "s10", "s11",
+          "s12", "s13", "s14", "s15", "s16", "s17", "s18", "s19");
+  }
+  ref::dot4_chain<kStride>(a, b, len, out, (len >> 2) << 2);  // the asm did the chunks
+}
+
 // ref::dot4x4p. Per pass an odd 4-float chunk, then 8-float chunks: per chunk one vldmia for
 // each of b0, b1 and the four rows and 2 vfma per row and float (one chain per entry, in k
 // order as the reference: the same sums as with 4-float chunks, fewer loads and branches).

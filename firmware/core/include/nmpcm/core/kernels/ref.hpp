@@ -107,6 +107,25 @@ inline void dot4(const T* a0, const T* a1, const T* a2, const T* a3, const T* b,
   detail::dot4_from(a0, a1, a2, a3, b, len, 0, s0, s1, s2, s3, out);
 }
 
+// out[r] = a_r' b over len entries for the four rows a_r = a + r * kStride: one sum per row, in
+// k order from 0 (the arithmetic of the plain loop s += a_r[k] * b[k]), continued from entry k
+// with the partial sums out[0..3].
+template <int kStride, typename T>
+inline void dot4_chain(const T* a, const T* b, int len, T out[4], int k = 0) {
+  T s0 = out[0], s1 = out[1], s2 = out[2], s3 = out[3];
+  for (; k < len; ++k) {
+    const T bk = b[k];
+    s0 += a[k] * bk;
+    s1 += a[kStride + k] * bk;
+    s2 += a[2 * kStride + k] * bk;
+    s3 += a[3 * kStride + k] * bk;
+  }
+  out[0] = s0;
+  out[1] = s1;
+  out[2] = s2;
+  out[3] = s3;
+}
+
 // d[c][r] = a_r' b_c over len entries (0 when len <= 0), a_r = a + r * kStride: one sum per
 // entry, in k order.
 template <int kStride, typename T>

@@ -150,16 +150,22 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k, bool rotate_w
   // diagonal) does not fit the packed column and waits in zs_[l].
   T* const sub = zs_;
   for (int l = k; l < q - 1; ++l) {
-    for (int i = 0; i <= l; ++i) R(i, l) = R(i, l + 1);
+    kernels::copy(&R(0, l), &R(0, l + 1), l + 1);  // packed columns: adjacent, no overlap
     sub[l] = R(l + 1, l + 1);
     act_id_[l] = act_id_[l + 1];
     act_side_[l] = act_side_[l + 1];
     u_[l] = u_[l + 1];
   }
+  // The rotations on R (and w_) first; on J (M7) all of them in one pass afterwards (they
+  // depend on R only), else each as it comes.
+  T cs[kNv];
+  T ss[kNv];
+  bool on[kNv];
   for (int l = k; l < q - 1; ++l) {
     const T a = R(l, l);
     const T b = sub[l];
-    if (b == T(0)) continue;
+    on[l] = b != T(0);
+    if (!on[l]) continue;
     T c, s, h;
     givens(a, b, &c, &s, &h);
     R(l, l) = h;
@@ -175,7 +181,15 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k, bool rotate_w
       R(l, col) = c * t1 + s * t2;
       R(l + 1, col) = c * t2 - s * t1;
     }
-    kernels::rotate_columns<kMaxVars>(J_, n, l, c, s);
+    if constexpr (kernels::kRotationChain) {
+      cs[l] = c;
+      ss[l] = s;
+    } else {
+      kernels::rotate_columns<kMaxVars>(J_, n, l, c, s);
+    }
+  }
+  if constexpr (kernels::kRotationChain) {
+    if (k < q - 1) kernels::rotate_columns_chain_up<kMaxVars>(J_, n, k, q - 1, cs, ss, on);
   }
   q_ = q - 1;
 }

@@ -252,9 +252,20 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::form_j() {
     for (int c = 0; c < b; ++c) {
       const int v = v0 + c;
       T* row = J_ + v * kMaxVars;
-      const T* xc = x[c];
-      for (int k = v; k < n; ++k) row[n - 1 - k] = xc[k];
-      for (int col = n - v; col < n; ++col) row[col] = T(0);
+      // row[col] = x_c(n-1-col) for col < n - v, reversed from the top of x_c: four entries
+      // per pass, loads before stores (no aliasing between x_c and J), then the zeros.
+      const T* src = x[c] + (n - 1);
+      const int len = n - v;
+      int col = 0;
+      for (; col + 4 <= len; col += 4) {
+        const T e0 = src[-col], e1 = src[-col - 1], e2 = src[-col - 2], e3 = src[-col - 3];
+        row[col] = e0;
+        row[col + 1] = e1;
+        row[col + 2] = e2;
+        row[col + 3] = e3;
+      }
+      for (; col < len; ++col) row[col] = src[-col];
+      for (; col < n; ++col) row[col] = T(0);
     }
   }
   factor_ = Factor::kJ;

@@ -162,7 +162,11 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::dual_iterations(int max_iter
       }
       const bool primal_step = d2 > dep2 * dall;
       if (primal_step) {
-        for (int i = 0; i < n; ++i) {
+        int i = 0;
+        for (; i + 4 <= n; i += 4) {
+          kernels::dot4_chain<kMaxVars>(J_ + i * kMaxVars + q, d_ + q, n - q, zs_ + i);
+        }
+        for (; i < n; ++i) {
           const T* row = J_ + i * kMaxVars;
           T s = T(0);
           for (int j = q; j < n; ++j) s += row[j] * d_[j];

@@ -326,20 +326,33 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
       off += n - v;
     }
   }
-  for (int i = 0; i < n; ++i) {
-    T* mi = J_ + i * kMaxVars;
-    const int a = perm_[i];
-    const T* pa = R_ + first_[a];
-    int j = i;
-    while (j < n) {  // runs of b >= a (row a of H's upper triangle) and b < a (column a)
-      for (int b = perm_[j]; b >= a; b = perm_[j]) {
-        mi[j] = pa[b];
-        if (++j == n) break;
-      }
-      if (j == n) break;
-      for (int b = perm_[j]; b < a; b = perm_[j]) {
-        mi[j] = R_[first_[b] + a];
-        if (++j == n) break;
+  // perm_ is a few ascending runs (the free variables, the bounds in re-add order, the equal
+  // bounds). Row i (variable a) takes, in its own run (j >= i), b > a: row a of H's upper
+  // triangle; in each later run first the b < a (column a), then the b > a (row a): where the
+  // run crosses a (sp_[r]) only moves forward from one row of a run to the next, so every
+  // entry is moved without a comparison.
+  int16_t rs[kNv + 1];  // run r: positions [rs[r], rs[r + 1])
+  int16_t sp[kNv];      // run r: its first position whose variable is above the row's
+  int nr = 0;
+  for (int j = 0; j < n; ++j) {
+    if (j == 0 || perm_[j] < perm_[j - 1]) rs[nr++] = static_cast<int16_t>(j);
+  }
+  rs[nr] = static_cast<int16_t>(n);
+  for (int r0 = 0; r0 < nr; ++r0) {
+    for (int r = r0 + 1; r < nr; ++r) sp[r] = rs[r];
+    const int end0 = rs[r0 + 1];
+    for (int i = rs[r0]; i < end0; ++i) {
+      T* mi = J_ + i * kMaxVars;
+      const int a = perm_[i];
+      const T* pa = R_ + first_[a];
+      for (int j = i; j < end0; ++j) mi[j] = pa[perm_[j]];
+      for (int r = r0 + 1; r < nr; ++r) {
+        const int end = rs[r + 1];
+        int split = sp[r];
+        while (split < end && perm_[split] < a) ++split;
+        sp[r] = static_cast<int16_t>(split);
+        for (int j = rs[r]; j < split; ++j) mi[j] = R_[first_[perm_[j]] + a];
+        for (int j = split; j < end; ++j) mi[j] = pa[perm_[j]];
       }
     }
   }
@@ -362,11 +375,14 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::unpermute_rows() {
       state_[v] = 1;
       const int src = pos[v];
       T* const rv = J_ + v * kMaxVars;
+      // The row at position p is zero from column n - p on (form_j), and so is row v until it
+      // is overwritten here: only the first n - min(p, v) entries need moving.
+      const int len = n - (src < v ? src : v);
       if (src == v0) {
-        kernels::copy(rv, w_, n);
+        kernels::copy(rv, w_, len);
         break;
       }
-      kernels::copy(rv, J_ + src * kMaxVars, n);
+      kernels::copy(rv, J_ + src * kMaxVars, len);
       v = src;
     }
   }

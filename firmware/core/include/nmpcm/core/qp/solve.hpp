@@ -155,10 +155,11 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::dual_iterations(int max_iter
       // Primal direction zs = J2 d2 and its curvature d2'd2 = zs'n_p.
       T d2 = T(0);
       T dall = T(0);
-      for (int j = 0; j < n; ++j) {
+      for (int j = 0; j < q; ++j) dall += d_[j] * d_[j];
+      for (int j = q; j < n; ++j) {
         const T dj2 = d_[j] * d_[j];
         dall += dj2;
-        if (j >= q) d2 += dj2;
+        d2 += dj2;
       }
       const bool primal_step = d2 > dep2 * dall;
       if (primal_step) {

@@ -103,7 +103,7 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_active(int id, int side, T m
       kernels::rotate_columns<kMaxVars>(J_, n, j - 1, c, s);
     }
   }
-  for (int i = 0; i <= q; ++i) R(i, q) = d_[i];
+  kernels::copy(&R(0, q), d_, q + 1);  // R's column q, contiguous (packed by columns)
   act_id_[q] = static_cast<int16_t>(id);
   act_side_[q] = static_cast<int8_t>(side);
   u_[q] = multiplier;

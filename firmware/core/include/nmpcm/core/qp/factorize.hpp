@@ -338,6 +338,8 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
     if (j == 0 || perm_[j] < perm_[j - 1]) rs[nr++] = static_cast<int16_t>(j);
   }
   rs[nr] = static_cast<int16_t>(n);
+  int16_t col[kNv];  // col[j] + a: where H(perm_[j], a) is in R_ (for perm_[j] < a)
+  for (int j = 0; j < n; ++j) col[j] = first_[perm_[j]];
   for (int r0 = 0; r0 < nr; ++r0) {
     for (int r = r0 + 1; r < nr; ++r) sp[r] = rs[r];
     const int end0 = rs[r0 + 1];
@@ -351,7 +353,7 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
         int split = sp[r];
         while (split < end && perm_[split] < a) ++split;
         sp[r] = static_cast<int16_t>(split);
-        for (int j = rs[r]; j < split; ++j) mi[j] = R_[first_[perm_[j]] + a];
+        for (int j = rs[r]; j < split; ++j) mi[j] = R_[col[j] + a];
         for (int j = split; j < end; ++j) mi[j] = pa[perm_[j]];
       }
     }

@@ -25,10 +25,11 @@ int DenseQp<T, kMaxVars, kMaxCons, kRowStore>::most_violated(int* p_side, T* p_s
     const T zi = z_[i];
     const T s_lo = zi - lb_[i];
     const T s_hi = ub_[i] - zi;
-    if (s_lo < -tol * (T(1) + std::fabs(lb_[i])) && s_lo < p_viol) {
+    // (s < p_viol first: p_viol <= 0, so a satisfied bound needs no tolerance computed)
+    if (s_lo < p_viol && s_lo < -tol * (T(1) + std::fabs(lb_[i]))) {
       p = i, *p_side = 1, p_viol = s_lo, *p_slack = s_lo;
     }
-    if (s_hi < -tol * (T(1) + std::fabs(ub_[i])) && s_hi < p_viol) {
+    if (s_hi < p_viol && s_hi < -tol * (T(1) + std::fabs(ub_[i]))) {
       p = i, *p_side = -1, p_viol = s_hi, *p_slack = s_hi;
     }
   }

@@ -123,7 +123,7 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_primal() {
   const int n = n_;
   const int q = q_;
   T* const y = zs_;
-  for (int j = 0; j < q; ++j) y[j] = r_[j];
+  kernels::copy(y, r_, q);
   for (int j = q; j < n; ++j) y[j] = -w_[j];
   int iz = 0;
   for (; iz + 4 <= n; iz += 4) {

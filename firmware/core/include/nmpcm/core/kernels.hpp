@@ -183,6 +183,64 @@ inline void rotate_columns(T* m, int n, int j, T c, T s) {
 // cold tick under callgrind). Both give the same bits.
 inline constexpr bool kRotationChain = NMPCM_KERNELS_M7_VLDM != 0;
 
+namespace detail {
+
+// One rotation of a chain on the entry x carried along it and the next entry t: the entry
+// written (out) and the one carried on. Descending (pair t, x): rotate_columns' second column
+// out, its first carried; ascending (pair x, t): its first out, its second carried.
+template <bool kUp, typename T>
+inline void chain_step(T c, T s, T x, T t, T* out, T* carry) {
+  if constexpr (kUp) {
+    *out = c * x + s * t;
+    *carry = c * t - s * x;
+  } else {
+    *out = c * x - s * t;
+    *carry = c * t + s * x;
+  }
+}
+
+// The chain from column `from` to column `to` (one step towards it per rotation j, rotation j
+// on columns j and j + d, d = +1 up or -1 down), on the n rows of m, four rows at a time.
+template <int kStride, bool kUp, typename T>
+inline void rotation_chain(T* m, int n, int from, int to, const T* c, const T* s, const bool* on) {
+  constexpr int d = kUp ? 1 : -1;
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    T* r[4] = {m + i * kStride, m + (i + 1) * kStride, m + (i + 2) * kStride,
+               m + (i + 3) * kStride};
+    T x[4] = {r[0][from], r[1][from], r[2][from], r[3][from]};
+    for (int j = from; j != to; j += d) {
+      const T t[4] = {r[0][j + d], r[1][j + d], r[2][j + d], r[3][j + d]};
+      if (on[j]) {
+        const T cj = c[j], sj = s[j];
+        for (int k = 0; k < 4; ++k) chain_step<kUp>(cj, sj, x[k], t[k], &r[k][j], &x[k]);
+      } else {
+        for (int k = 0; k < 4; ++k) {
+          r[k][j] = x[k];
+          x[k] = t[k];
+        }
+      }
+    }
+    for (int k = 0; k < 4; ++k) r[k][to] = x[k];
+  }
+  for (; i < n; ++i) {
+    T* row = m + i * kStride;
+    T x = row[from];
+    for (int j = from; j != to; j += d) {
+      const T t = row[j + d];
+      if (on[j]) {
+        chain_step<kUp>(c[j], s[j], x, t, &row[j], &x);
+      } else {
+        row[j] = x;
+        x = t;
+      }
+    }
+    row[to] = x;
+  }
+}
+
+}  // namespace detail
+
 // The chain of rotations (c[j], s[j]) on columns j - 1 and j for j = hi, hi - 1, ..., lo + 1
 // in that order (those with on[j] false skipped), on the n rows of m: the same as
 // rotate_columns(m, n, j - 1, c[j], s[j]) for each j in turn, with the same operations on
@@ -191,116 +249,16 @@ inline constexpr bool kRotationChain = NMPCM_KERNELS_M7_VLDM != 0;
 template <int kStride, typename T>
 inline void rotate_columns_chain(T* m, int n, int lo, int hi, const T* c, const T* s,
                                  const bool* on) {
-  int i = 0;
-  for (; i + 4 <= n; i += 4) {
-    T* r0 = m + i * kStride;
-    T* r1 = r0 + kStride;
-    T* r2 = r1 + kStride;
-    T* r3 = r2 + kStride;
-    T x0 = r0[hi], x1 = r1[hi], x2 = r2[hi], x3 = r3[hi];
-    for (int j = hi; j > lo; --j) {
-      const T t0 = r0[j - 1], t1 = r1[j - 1], t2 = r2[j - 1], t3 = r3[j - 1];
-      if (on[j]) {
-        const T cj = c[j], sj = s[j];
-        r0[j] = cj * x0 - sj * t0;
-        r1[j] = cj * x1 - sj * t1;
-        r2[j] = cj * x2 - sj * t2;
-        r3[j] = cj * x3 - sj * t3;
-        x0 = cj * t0 + sj * x0;
-        x1 = cj * t1 + sj * x1;
-        x2 = cj * t2 + sj * x2;
-        x3 = cj * t3 + sj * x3;
-      } else {
-        r0[j] = x0;
-        r1[j] = x1;
-        r2[j] = x2;
-        r3[j] = x3;
-        x0 = t0;
-        x1 = t1;
-        x2 = t2;
-        x3 = t3;
-      }
-    }
-    r0[lo] = x0;
-    r1[lo] = x1;
-    r2[lo] = x2;
-    r3[lo] = x3;
-  }
-  for (; i < n; ++i) {
-    T* row = m + i * kStride;
-    T x = row[hi];
-    for (int j = hi; j > lo; --j) {
-      const T t = row[j - 1];
-      if (on[j]) {
-        row[j] = c[j] * x - s[j] * t;
-        x = c[j] * t + s[j] * x;
-      } else {
-        row[j] = x;
-        x = t;
-      }
-    }
-    row[lo] = x;
-  }
+  detail::rotation_chain<kStride, false>(m, n, hi, lo, c, s, on);
 }
 
 // The chain of rotations (c[l], s[l]) on columns l and l + 1 for l = lo, lo + 1, ..., hi - 1
-// in that order (those with on[l] false skipped), on the n rows of m: the same as
-// rotate_columns(m, n, l, c[l], s[l]) for each l in turn (drop_active's rotations on J), with
-// the same operations on every entry, four rows at a time, the entry passed on up the chain
-// in a register.
+// in that order (those with on[l] false skipped): the same as rotate_columns(m, n, l, c[l],
+// s[l]) for each l in turn (drop_active's rotations on J), as rotate_columns_chain.
 template <int kStride, typename T>
 inline void rotate_columns_chain_up(T* m, int n, int lo, int hi, const T* c, const T* s,
                                     const bool* on) {
-  int i = 0;
-  for (; i + 4 <= n; i += 4) {
-    T* r0 = m + i * kStride;
-    T* r1 = r0 + kStride;
-    T* r2 = r1 + kStride;
-    T* r3 = r2 + kStride;
-    T x0 = r0[lo], x1 = r1[lo], x2 = r2[lo], x3 = r3[lo];
-    for (int l = lo; l < hi; ++l) {
-      const T t0 = r0[l + 1], t1 = r1[l + 1], t2 = r2[l + 1], t3 = r3[l + 1];
-      if (on[l]) {
-        const T cl = c[l], sl = s[l];
-        r0[l] = cl * x0 + sl * t0;
-        r1[l] = cl * x1 + sl * t1;
-        r2[l] = cl * x2 + sl * t2;
-        r3[l] = cl * x3 + sl * t3;
-        x0 = cl * t0 - sl * x0;
-        x1 = cl * t1 - sl * x1;
-        x2 = cl * t2 - sl * x2;
-        x3 = cl * t3 - sl * x3;
-      } else {
-        r0[l] = x0;
-        r1[l] = x1;
-        r2[l] = x2;
-        r3[l] = x3;
-        x0 = t0;
-        x1 = t1;
-        x2 = t2;
-        x3 = t3;
-      }
-    }
-    r0[hi] = x0;
-    r1[hi] = x1;
-    r2[hi] = x2;
-    r3[hi] = x3;
-  }
-  for (; i < n; ++i) {
-    T* row = m + i * kStride;
-    T x = row[lo];
-    for (int l = lo; l < hi; ++l) {
-      const T t = row[l + 1];
-      if (on[l]) {
-        row[l] = c[l] * x + s[l] * t;
-        x = c[l] * t - s[l] * x;
-      } else {
-        row[l] = x;
-        x = t;
-      }
-    }
-    row[hi] = x;
-  }
+  detail::rotation_chain<kStride, true>(m, n, lo, hi, c, s, on);
 }
 
 }  // namespace nmpcm::core::kernels

@@ -25,10 +25,11 @@ int DenseQp<T, kMaxVars, kMaxCons, kRowStore>::most_violated(int* p_side, T* p_s
     const T zi = z_[i];
     const T s_lo = zi - lb_[i];
     const T s_hi = ub_[i] - zi;
-    if (s_lo < -tol * (T(1) + std::fabs(lb_[i])) && s_lo < p_viol) {
+    // (s < p_viol first: p_viol <= 0, so a satisfied bound needs no tolerance computed)
+    if (s_lo < p_viol && s_lo < -tol * (T(1) + std::fabs(lb_[i]))) {
       p = i, *p_side = 1, p_viol = s_lo, *p_slack = s_lo;
     }
-    if (s_hi < -tol * (T(1) + std::fabs(ub_[i])) && s_hi < p_viol) {
+    if (s_hi < p_viol && s_hi < -tol * (T(1) + std::fabs(ub_[i]))) {
       p = i, *p_side = -1, p_viol = s_hi, *p_slack = s_hi;
     }
   }
@@ -103,7 +104,7 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::add_active(int id, int side, T m
       kernels::rotate_columns<kMaxVars>(J_, n, j - 1, c, s);
     }
   }
-  for (int i = 0; i <= q; ++i) R(i, q) = d_[i];
+  kernels::copy(&R(0, q), d_, q + 1);  // R's column q, contiguous (packed by columns)
   act_id_[q] = static_cast<int16_t>(id);
   act_side_[q] = static_cast<int8_t>(side);
   u_[q] = multiplier;
@@ -150,16 +151,22 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k, bool rotate_w
   // diagonal) does not fit the packed column and waits in zs_[l].
   T* const sub = zs_;
   for (int l = k; l < q - 1; ++l) {
-    for (int i = 0; i <= l; ++i) R(i, l) = R(i, l + 1);
+    kernels::copy(&R(0, l), &R(0, l + 1), l + 1);  // packed columns: adjacent, no overlap
     sub[l] = R(l + 1, l + 1);
     act_id_[l] = act_id_[l + 1];
     act_side_[l] = act_side_[l + 1];
     u_[l] = u_[l + 1];
   }
+  // The rotations on R (and w_) first; on J (M7) all of them in one pass afterwards (they
+  // depend on R only), else each as it comes.
+  T cs[kNv];
+  T ss[kNv];
+  bool on[kNv];
   for (int l = k; l < q - 1; ++l) {
     const T a = R(l, l);
     const T b = sub[l];
-    if (b == T(0)) continue;
+    on[l] = b != T(0);
+    if (!on[l]) continue;
     T c, s, h;
     givens(a, b, &c, &s, &h);
     R(l, l) = h;
@@ -175,7 +182,15 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::drop_active(int k, bool rotate_w
       R(l, col) = c * t1 + s * t2;
       R(l + 1, col) = c * t2 - s * t1;
     }
-    kernels::rotate_columns<kMaxVars>(J_, n, l, c, s);
+    if constexpr (kernels::kRotationChain) {
+      cs[l] = c;
+      ss[l] = s;
+    } else {
+      kernels::rotate_columns<kMaxVars>(J_, n, l, c, s);
+    }
+  }
+  if constexpr (kernels::kRotationChain) {
+    if (k < q - 1) kernels::rotate_columns_chain_up<kMaxVars>(J_, n, k, q - 1, cs, ss, on);
   }
   q_ = q - 1;
 }

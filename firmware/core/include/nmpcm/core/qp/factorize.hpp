@@ -252,9 +252,20 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::form_j() {
     for (int c = 0; c < b; ++c) {
       const int v = v0 + c;
       T* row = J_ + v * kMaxVars;
-      const T* xc = x[c];
-      for (int k = v; k < n; ++k) row[n - 1 - k] = xc[k];
-      for (int col = n - v; col < n; ++col) row[col] = T(0);
+      // row[col] = x_c(n-1-col) for col < n - v, reversed from the top of x_c: four entries
+      // per pass, loads before stores (no aliasing between x_c and J), then the zeros.
+      const T* src = x[c] + (n - 1);
+      const int len = n - v;
+      int col = 0;
+      for (; col + 4 <= len; col += 4) {
+        const T e0 = src[-col], e1 = src[-col - 1], e2 = src[-col - 2], e3 = src[-col - 3];
+        row[col] = e0;
+        row[col + 1] = e1;
+        row[col + 2] = e2;
+        row[col + 3] = e3;
+      }
+      for (; col < len; ++col) row[col] = src[-col];
+      for (; col < n; ++col) row[col] = T(0);
     }
   }
   factor_ = Factor::kJ;
@@ -315,20 +326,35 @@ bool DenseQp<T, kMaxVars, kMaxCons, kRowStore>::permute_for_bounds(int prev_q) {
       off += n - v;
     }
   }
-  for (int i = 0; i < n; ++i) {
-    T* mi = J_ + i * kMaxVars;
-    const int a = perm_[i];
-    const T* pa = R_ + first_[a];
-    int j = i;
-    while (j < n) {  // runs of b >= a (row a of H's upper triangle) and b < a (column a)
-      for (int b = perm_[j]; b >= a; b = perm_[j]) {
-        mi[j] = pa[b];
-        if (++j == n) break;
-      }
-      if (j == n) break;
-      for (int b = perm_[j]; b < a; b = perm_[j]) {
-        mi[j] = R_[first_[b] + a];
-        if (++j == n) break;
+  // perm_ is a few ascending runs (the free variables, the bounds in re-add order, the equal
+  // bounds). Row i (variable a) takes, in its own run (j >= i), b > a: row a of H's upper
+  // triangle; in each later run first the b < a (column a), then the b > a (row a): where the
+  // run crosses a (sp_[r]) only moves forward from one row of a run to the next, so every
+  // entry is moved without a comparison.
+  int16_t rs[kNv + 1];  // run r: positions [rs[r], rs[r + 1])
+  int16_t sp[kNv];      // run r: its first position whose variable is above the row's
+  int nr = 0;
+  for (int j = 0; j < n; ++j) {
+    if (j == 0 || perm_[j] < perm_[j - 1]) rs[nr++] = static_cast<int16_t>(j);
+  }
+  rs[nr] = static_cast<int16_t>(n);
+  int16_t col[kNv];  // col[j] + a: where H(perm_[j], a) is in R_ (for perm_[j] < a)
+  for (int j = 0; j < n; ++j) col[j] = first_[perm_[j]];
+  for (int r0 = 0; r0 < nr; ++r0) {
+    for (int r = r0 + 1; r < nr; ++r) sp[r] = rs[r];
+    const int end0 = rs[r0 + 1];
+    for (int i = rs[r0]; i < end0; ++i) {
+      T* mi = J_ + i * kMaxVars;
+      const int a = perm_[i];
+      const T* pa = R_ + first_[a];
+      for (int j = i; j < end0; ++j) mi[j] = pa[perm_[j]];
+      for (int r = r0 + 1; r < nr; ++r) {
+        const int end = rs[r + 1];
+        int split = sp[r];
+        while (split < end && perm_[split] < a) ++split;
+        sp[r] = static_cast<int16_t>(split);
+        for (int j = rs[r]; j < split; ++j) mi[j] = R_[col[j] + a];
+        for (int j = split; j < end; ++j) mi[j] = pa[perm_[j]];
       }
     }
   }
@@ -351,11 +377,14 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::unpermute_rows() {
       state_[v] = 1;
       const int src = pos[v];
       T* const rv = J_ + v * kMaxVars;
+      // The row at position p is zero from column n - p on (form_j), and so is row v until it
+      // is overwritten here: only the first n - min(p, v) entries need moving.
+      const int len = n - (src < v ? src : v);
       if (src == v0) {
-        kernels::copy(rv, w_, n);
+        kernels::copy(rv, w_, len);
         break;
       }
-      kernels::copy(rv, J_ + src * kMaxVars, n);
+      kernels::copy(rv, J_ + src * kMaxVars, len);
       v = src;
     }
   }

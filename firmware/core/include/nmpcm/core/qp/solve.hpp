@@ -123,7 +123,7 @@ void DenseQp<T, kMaxVars, kMaxCons, kRowStore>::eqp_primal() {
   const int n = n_;
   const int q = q_;
   T* const y = zs_;
-  for (int j = 0; j < q; ++j) y[j] = r_[j];
+  kernels::copy(y, r_, q);
   for (int j = q; j < n; ++j) y[j] = -w_[j];
   int iz = 0;
   for (; iz + 4 <= n; iz += 4) {
@@ -155,14 +155,19 @@ QpStatus DenseQp<T, kMaxVars, kMaxCons, kRowStore>::dual_iterations(int max_iter
       // Primal direction zs = J2 d2 and its curvature d2'd2 = zs'n_p.
       T d2 = T(0);
       T dall = T(0);
-      for (int j = 0; j < n; ++j) {
+      for (int j = 0; j < q; ++j) dall += d_[j] * d_[j];
+      for (int j = q; j < n; ++j) {
         const T dj2 = d_[j] * d_[j];
         dall += dj2;
-        if (j >= q) d2 += dj2;
+        d2 += dj2;
       }
       const bool primal_step = d2 > dep2 * dall;
       if (primal_step) {
-        for (int i = 0; i < n; ++i) {
+        int i = 0;
+        for (; i + 4 <= n; i += 4) {
+          kernels::dot4_chain<kMaxVars>(J_ + i * kMaxVars + q, d_ + q, n - q, zs_ + i);
+        }
+        for (; i < n; ++i) {
           const T* row = J_ + i * kMaxVars;
           T s = T(0);
           for (int j = q; j < n; ++j) s += row[j] * d_[j];

@@ -292,9 +292,10 @@ TEST(Realtime, BusyPollOnPtyAnswersTheFramesAndReportsTheMode) {
   EXPECT_EQ(q.report["realtime"]["frames"].get<int>(), 50);
 }
 
-// --boost-kworkers on over the pty: the unbound workers were raised at the rig's priority,
-// every one of them accounted for at the end (restored, exited, or changed by another
-// program), and the decision in the manifest. Needs CAP_SYS_NICE (skips without).
+// --boost-kworkers on over the pty: the unbound workers were raised (or found raised by
+// another run) at the rig's priority, every one this run raised accounted for at the end (restored,
+// exited, or changed by another program), and the decision in the manifest. Needs CAP_SYS_NICE
+// (skips without).
 TEST(Realtime, BoostedKworkersOnPtyAreReportedAndRestored) {
   if (!has_cap_sys_nice())
     GTEST_SKIP() << "no CAP_SYS_NICE: the kernel workers cannot be raised (run as root)";
@@ -306,7 +307,9 @@ TEST(Realtime, BoostedKworkersOnPtyAreReportedAndRestored) {
   const auto& kb = r.report.at("realtime").at("kworker_boost");
   ASSERT_TRUE(kb.is_object()) << r.report["realtime"].dump();
   EXPECT_EQ(kb["priority"].get<int>(), kworker_boost_priority());
-  EXPECT_GE(kb["boosted"].get<int>(), 1);  // an unbound pool always keeps an idle worker
+  // An unbound pool always keeps an idle worker: this run raised it, or found it already
+  // raised (not SCHED_OTHER: skipped) by another real-time run, e.g. a test ctest runs beside.
+  EXPECT_GE(kb["boosted"].get<int>() + kb["skipped"].get<int>(), 1) << kb.dump();
   EXPECT_EQ(kb["refused"].get<int>(), 0);
   EXPECT_EQ(kb["restore_failed"].get<int>(), 0);
   EXPECT_EQ(kb["restored"].get<int>() + kb["gone"].get<int>() + kb["changed"].get<int>(),

@@ -161,8 +161,11 @@ TEST(TrajectoryTracking, YawStepAcrossPiTakesTheShortWayEveryController) {
 }
 
 // A 3 rad yaw step near the torque bound's pace: 3 rad bang-bang at 0.1 N m / 0.105 kg m^2
-// takes 3.6 s. Settling (last time outside 0.05 rad) and overshoot, every controller; the
-// full-state NMPC's yaw guidance (full_state_reference.hpp) within 4.5 s and 5 % overshoot.
+// takes 3.6 s. Settling (last time outside 0.05 rad) and overshoot, every controller within
+// 4.5 s and 5 % overshoot: the full-state NMPC by its yaw guidance (full_state_reference.hpp),
+// the PID by its yaw loop's braking profile (CascadedPid::Gains::yaw_a_brake_radps2; without
+// it 15 % overshoot), the NMPC-PID by tracking the PID's braked yaw reference (31 % with the
+// raw setpoint).
 TEST(TrajectoryTracking, YawStepOfThreeRadiansSettlesNearTheTorqueBoundsPace) {
   const double p[3] = {0, 0, 1};
   const Trajectory tr = yaw_steps(p, {0, 1}, {0, 3.0});
@@ -178,10 +181,8 @@ TEST(TrajectoryTracking, YawStepOfThreeRadiansSettlesNearTheTorqueBoundsPace) {
     const double overshoot_pct = 100 * (peak - 3.0) / 3.0;
     std::printf("[ yaw 0 -> 3 ] %-9s settles (0.05 rad) %.2f s after the step, overshoot %.1f %%\n",
                 name(k), settle, overshoot_pct);
-    if (k == Kind::kNmpcFull) {
-      EXPECT_LE(settle, 4.5);
-      EXPECT_LE(overshoot_pct, 5.0);
-    }
+    EXPECT_LE(settle, 4.5) << name(k);
+    EXPECT_LE(overshoot_pct, 5.0) << name(k);
     EXPECT_LE(r.max_input_violation, 1e-4) << name(k);
   }
 }

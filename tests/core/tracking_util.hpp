@@ -155,7 +155,8 @@ TrackResult track(
     if (kind != Kind::kPid) {
       const float psi_ref = yaw_near(xt[kPsi], r0.yaw);
       if (kind == Kind::kNmpcPid) {
-        const float y[8] = {r0.pos_W[2], p.phi_ref_rad, p.theta_ref_rad, psi_ref,
+        // As the App: yaw from the PID's braking profile.
+        const float y[8] = {r0.pos_W[2], p.phi_ref_rad, p.theta_ref_rad, p.psi_ref_rad,
                             p.u[0],      p.u[1],        p.u[2],          p.u[3]};
         const float yN[4] = {y[0], y[1], y[2], y[3]};
         c.set_reference_constant(y, yN);

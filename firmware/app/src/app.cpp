@@ -571,7 +571,9 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     y[0] = r0.pos_W[2];
     y[1] = pid.phi_ref_rad;
     y[2] = pid.theta_ref_rad;
-    y[3] = psi_ref;
+    // Yaw: the tuned PID's reference on its braking profile (the raw setpoint makes the
+    // 0.2 s horizon turn a 3 rad step faster than the torque bound can stop: 31 % overshoot).
+    y[3] = config_.pid_gains == protocol::PidGains::kPaper ? psi_ref : pid.psi_ref_rad;
     for (int i = 0; i < 4; ++i) y[4 + i] = pid.u[i];
     for (int i = 0; i < 4; ++i) yN[i] = y[i];
   } else if (r0.smooth && !r0.attitude) {
@@ -588,6 +590,15 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     const float no_accel_ref[3] = {0.0f, 0.0f, 0.0f};
     core::offset_free_full_state_reference(no_accel_ref, dist_accel_W_, 9.8f, config_.mass_kg,
                                            r0.attitude, y, yN);
+    // Yaw: at most what the yaw-rate reference covers over the horizon ahead of the yaw. The
+    // 1 s plan's terminal attitude weight otherwise asks for the whole step by its end, faster
+    // than the yaw torque can stop (3 rad steps: 12 % overshoot); the yaw-rate guidance
+    // (full_state_reference.hpp) sets the pace.
+    const float lead = y[core::kPsi] - x[core::kPsi];
+    const float horizon_s = static_cast<float>(n) * nmpc_.settings().ts_s;
+    const float max_lead = std::fabs(y[core::kPsiDot]) * horizon_s;
+    if (max_lead > 0.0f && std::fabs(lead) > max_lead)
+      y[core::kPsi] = yN[core::kPsi] = x[core::kPsi] + (lead > 0.0f ? max_lead : -max_lead);
   }
   if (!controller_primed_) {
     float u0[4] = {hover, 0.0f, 0.0f, 0.0f};

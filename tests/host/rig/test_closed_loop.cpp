@@ -94,7 +94,9 @@ TEST(ClosedLoop, PaperStepWithTheCascadedPidAlone) {
 // yaw-steps-pi: 0 -> 3.0 rad (1 s) -> -3.0 rad (11 s) -> 3.0 rad (16 s) at (0, 0, 1) m. The
 // short way between 3.0 and -3.0 crosses +-pi (0.28 rad), the long way crosses 0 (6 rad):
 // every controller's yaw (the plant's, in [-pi, pi]) stays near +-pi after 11 s and ends on
-// the reference (on the circle).
+// the reference (on the circle). The first step, 3 rad, overshoots by at most 5 % (the PID's
+// yaw braking profile, the NMPC-PID tracking it, the full-state NMPC's yaw lead bounded by
+// its rate guidance over the horizon: 15 %, 35 % and 12 % without them).
 TEST(ClosedLoop, YawStepsAcrossPiTakeTheShortWayEveryController) {
   for (const char* c : {"pid", "nmpc-pid", "nmpc-full"}) {
     SessionOptions o;
@@ -105,8 +107,14 @@ TEST(ClosedLoop, YawStepsAcrossPiTakeTheShortWayEveryController) {
     const RunLog log = read_log(r.log_path);
     ASSERT_FALSE(log.truth.empty());
     double nearest_zero = 10;
-    for (const auto& t : log.truth)
+    double yaw = log.truth.front().state[5], peak = yaw;  // unwrapped, over the first step
+    for (const auto& t : log.truth) {
       if (t.utime > 11500000) nearest_zero = std::min(nearest_zero, std::fabs(t.state[5]));
+      yaw += std::remainder(t.state[5] - yaw, 2 * M_PI);
+      if (t.utime < 11000000) peak = std::max(peak, yaw);
+    }
+    EXPECT_GT(peak, 2.9) << c << ": the first step not reached";
+    EXPECT_LT(peak, 3.0 * 1.05) << c << ": overshoot";
     const auto& last = log.truth.back();
     const double err = std::remainder(last.state[5] - last.ref_yaw_rad, 2 * M_PI);
     EXPECT_GT(nearest_zero, 2.5) << c << ": turned through 0, the long way";

@@ -56,6 +56,12 @@ class CascadedPid {
     T ki_yaw;         // [1/s^3]
     T kd_yaw;         // [1/s]
     T yaw_int_limit;  // [rad s]
+    // Braking limit of the yaw loop [rad/s^2]: beyond the linear zone the yaw error the loop
+    // acts on is reduced so the rate it settles at, kp_yaw / kd_yaw |e|, stays on the
+    // braking profile sqrt(2 a |e|) (the torque bound allows 0.1 N m / izz = 0.95 rad/s^2;
+    // 0.35 leaves the NMPC-PID, which tracks this loop's yaw reference, room: 3 rad steps
+    // settle in 3.5-3.9 s with 1 % overshoot, TrajectoryTracking tests); <= 0: none.
+    T yaw_a_brake_radps2;
     // Model and bounds (QuadParams by default; mass may be reconfigured at run time).
     T mass_kg;
     T gravity_mps2;
@@ -69,6 +75,7 @@ class CascadedPid {
     T u[kInputSize];  // [N, N m, N m, N m]
     T phi_ref_rad;    // roll reference the attitude loop tracked
     T theta_ref_rad;  // pitch reference the attitude loop tracked
+    T psi_ref_rad;    // yaw reference the yaw loop tracked: the yaw plus its braked error
   };
 
   /// Gains tuned on the paper's step (0, 0, 0.15) -> (5, 5, 5) m on the paper's model
@@ -93,6 +100,7 @@ class CascadedPid {
     g.ki_yaw = T(0.1);
     g.kd_yaw = T(3.0);
     g.yaw_int_limit = T(0.2);
+    g.yaw_a_brake_radps2 = T(0.35);
     g.mass_kg = static_cast<T>(p.mass_kg);
     g.gravity_mps2 = static_cast<T>(p.gravity_mps2);
     g.ixx_kgm2 = static_cast<T>(p.ixx_kgm2);
@@ -243,7 +251,8 @@ class CascadedPid {
     const T phid = x[kPhiDot], thetad = x[kThetaDot], psid = x[kPsiDot];
     const T e_phi = roll_ref_rad - x[kPhi];
     const T e_theta = pitch_ref_rad - x[kTheta];
-    const T e_psi = wrap_pi(yaw_ref_rad - x[kPsi]);
+    const T e_psi = braked_yaw_error(wrap_pi(yaw_ref_rad - x[kPsi]));
+    out.psi_ref_rad = x[kPsi] + e_psi;
     // Roll/pitch reference rates: fed forward only along a smooth position reference.
     const bool rff = ff != nullptr && !ff->attitude;
     const T u2_raw = rff ? g.ixx_kgm2 * (g.kp_att * e_phi + g.ki_att * int_phi_ +
@@ -279,9 +288,24 @@ class CascadedPid {
       out.u[kU1] = clamp(g.mass_kg * g.gravity_mps2, g.u1_min_N, g.u1_max_N);
       out.u[kU2] = out.u[kU3] = out.u[kU4] = T(0);
       out.phi_ref_rad = out.theta_ref_rad = T(0);
+      out.psi_ref_rad = std::isfinite(x[kPsi]) ? x[kPsi] : T(0);
       reset();
     }
     return out;
+  }
+
+  // The yaw error on the braking profile (Gains::yaw_a_brake_radps2): unchanged within the
+  // linear zone |e| <= 2 a (kd / kp)^2 (0.39 rad with the defaults), beyond it
+  // (kd / kp) sqrt(2 a |e|), continuous at the zone's edge. Without it a 3 rad step asks
+  // for 4 rad/s, which the torque bound cannot stop in time (15 % overshoot).
+  T braked_yaw_error(T e) const {
+    const Gains& g = gains_;
+    if (!(g.yaw_a_brake_radps2 > T(0)) || !(g.kp_yaw > T(0)) || !(g.kd_yaw > T(0))) return e;
+    const T tau = g.kd_yaw / g.kp_yaw;
+    const T ae = std::fabs(e);
+    if (ae <= T(2) * g.yaw_a_brake_radps2 * tau * tau) return e;
+    const T eb = tau * std::sqrt(T(2) * g.yaw_a_brake_radps2 * ae);
+    return e > T(0) ? eb : -eb;
   }
 
   static T clamp(T v, T lo, T hi) { return v < lo ? lo : (v > hi ? hi : v); }

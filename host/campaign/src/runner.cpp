@@ -1,8 +1,12 @@
 #include "nmpcm/campaign/runner.hpp"
 
 #include <fcntl.h>
+#include <limits.h>
+#include <poll.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/resource.h>
+#include <sys/signalfd.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -15,6 +19,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <initializer_list>
 #include <iostream>
 #include <ostream>
 #include <sstream>
@@ -58,7 +63,8 @@ bool is_self_exe(const std::string& path) {
 // rig's libraries are mapped and relocated already); an exception out of it aborts the child, as it
 // would abort the exec'd rig.
 pid_t spawn(const std::string& dir, const std::vector<std::string>& argv,
-            const std::string& out_path, const sigset_t& old_mask, InProcessRig entry) {
+            const std::string& out_path, const sigset_t& old_mask, InProcessRig entry,
+            std::initializer_list<int> close_fds) {
   std::vector<char*> cargv;
   for (const auto& a : argv) cargv.push_back(const_cast<char*>(a.c_str()));
   cargv.push_back(nullptr);
@@ -69,6 +75,7 @@ pid_t spawn(const std::string& dir, const std::vector<std::string>& argv,
   const pid_t pid = fork();
   if (pid < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
   if (pid == 0) {
+    for (int fd : close_fds) close(fd);
     setsid();
     sigprocmask(SIG_SETMASK, &old_mask, nullptr);
     signal(SIGINT, SIG_DFL);
@@ -258,6 +265,109 @@ void read_plan(const std::string& dir, CampaignSpec& spec, std::vector<PlannedRu
   }
 }
 
+namespace {
+
+// The campaign and its workers talk over pipes in fixed-size messages (each one write() below
+// PIPE_BUF, so atomic). A request is the index of a run; a worker reports that it started the
+// run (its pid, to time it out or kill it) and that the run ended (wait4's status and rusage).
+struct WorkerRequest {
+  uint64_t run;
+};
+struct WorkerReport {
+  enum Kind : int32_t { kStarted = 0, kEnded = 1, kFailed = 2 };
+  int32_t kind;
+  int32_t status;
+  uint64_t run;
+  int64_t pid;
+  int64_t started_ns;  // when the worker began the run (steady clock: the same in every process)
+  double wall_s;
+  struct rusage ru;
+  char error[256];
+};
+static_assert(sizeof(WorkerReport) < PIPE_BUF, "a worker's report must be one atomic write");
+
+bool read_full(int fd, void* buf, size_t n) {
+  char* p = static_cast<char*>(buf);
+  while (n > 0) {
+    const ssize_t k = read(fd, p, n);
+    if (k < 0 && errno == EINTR) continue;
+    if (k <= 0) return false;
+    p += k;
+    n -= static_cast<size_t>(k);
+  }
+  return true;
+}
+
+bool write_full(int fd, const void* buf, size_t n) {
+  const char* p = static_cast<const char*>(buf);
+  while (n > 0) {
+    const ssize_t k = write(fd, p, n);
+    if (k < 0 && errno == EINTR) continue;
+    if (k <= 0) return false;
+    p += k;
+    n -= static_cast<size_t>(k);
+  }
+  return true;
+}
+
+// A worker: a child of the campaign forked once, which prepares, starts (spawn: fork, or fork +
+// exec) and reaps the runs the campaign sends it, one at a time, and reports each. The runs fork
+// from the worker, not from the campaign: between two runs a worker writes next to nothing, so a
+// fork copies few pages on write; the campaign itself, which parses the runs' reports and writes
+// their results while they run, forks nothing and so takes no copy-on-write fault (each of which
+// costs a page copy and, on a VM, an inter-processor TLB-flush interrupt that also stalls the run
+// on the other core). The worker ends at the end of its requests, or with the campaign
+// (PR_SET_PDEATHSIG).
+[[noreturn]] void worker_main(int req_fd, int rep_fd, pid_t campaign, const std::string& dir,
+                              const std::vector<PlannedRun>& runs, const ExecOptions& opt,
+                              const sigset_t& old_mask, InProcessRig entry) {
+  prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (getppid() != campaign) _exit(0);
+  for (;;) {
+    WorkerRequest rq;
+    if (!read_full(req_fd, &rq, sizeof(rq))) _exit(0);
+    WorkerReport rp;
+    std::memset(&rp, 0, sizeof(rp));
+    rp.run = rq.run;
+    const auto started = Clock::now();
+    pid_t pid = -1;
+    try {
+      const PlannedRun& r = runs.at(rq.run);
+      const fs::path rd = fs::path(dir) / "runs" / r.id;
+      fs::remove_all(rd);  // nothing of an earlier, other or unfinished attempt survives
+      fs::create_directories(rd);
+      write_file_atomic((rd / "scenario.json").string(), r.scenario_json.dump(2) + "\n");
+      std::vector<std::string> argv{opt.rig};
+      argv.insert(argv.end(), r.rig_args.begin(), r.rig_args.end());
+      pid = spawn(dir, argv, fs::absolute(rd / "rig.out").string(), old_mask, entry,
+                  {req_fd, rep_fd});
+    } catch (const std::exception& e) {
+      rp.kind = WorkerReport::kFailed;
+      std::snprintf(rp.error, sizeof(rp.error), "%s", e.what());
+      if (!write_full(rep_fd, &rp, sizeof(rp))) _exit(1);
+      continue;
+    }
+    rp.kind = WorkerReport::kStarted;
+    rp.pid = pid;
+    rp.started_ns =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(started.time_since_epoch()).count();
+    if (!write_full(rep_fd, &rp, sizeof(rp))) {
+      kill_group(pid);
+      _exit(1);
+    }
+    int status = 0;
+    while (wait4(pid, &status, 0, &rp.ru) < 0 && errno == EINTR) {
+    }
+    kill(-pid, SIGKILL);  // anything the run left in its group (a pty firmware, QEMU)
+    rp.kind = WorkerReport::kEnded;
+    rp.status = status;
+    rp.wall_s = std::chrono::duration<double>(Clock::now() - started).count();
+    if (!write_full(rep_fd, &rp, sizeof(rp))) _exit(1);
+  }
+}
+
+}  // namespace
+
 ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& runs,
                        const std::vector<size_t>& todo, const ExecOptions& opt) {
   ExecStats st;
@@ -267,34 +377,39 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
   const InProcessRig entry =
       opt.fork_runs && g_in_process_rig && is_self_exe(opt.rig) ? g_in_process_rig : nullptr;
 
-  struct Slot {
+  struct Worker {
+    pid_t pid = -1;
+    int req = -1;  // requests to the worker (write end)
+    int rep = -1;  // its reports (read end)
+    bool busy = false;
     size_t run = 0;
-    pid_t pid = 0;
+    pid_t run_pid = 0;  // 0 until the worker reported the start
     Clock::time_point started;
     bool timed_out = false;
   };
-  // A child that ended, reaped but not yet booked (result.json, the judgement).
-  struct Ended {
-    size_t run = 0;
-    int status = 0;
-    struct rusage ru;
-    double wall_s = 0;
-    bool timed_out = false;
-  };
-  std::vector<Slot> active;
-  std::vector<Ended> ended;
+  std::vector<Worker> workers;
 
-  // SIGCHLD, SIGINT and SIGTERM are taken synchronously (sigtimedwait) while the runs go.
+  // SIGINT and SIGTERM are taken synchronously (a signalfd beside the workers' pipes) while the
+  // runs go; the workers inherit the mask, so a terminal's Ctrl-C reaches only this process.
   sigset_t mask, old_mask;
   sigemptyset(&mask);
-  sigaddset(&mask, SIGCHLD);
   sigaddset(&mask, SIGINT);
   sigaddset(&mask, SIGTERM);
   sigprocmask(SIG_BLOCK, &mask, &old_mask);
+  const int sfd = signalfd(-1, &mask, SFD_CLOEXEC);
+  if (sfd < 0) {
+    sigprocmask(SIG_SETMASK, &old_mask, nullptr);
+    throw std::runtime_error(std::string("signalfd: ") + std::strerror(errno));
+  }
 
   const auto t0 = Clock::now();
   size_t next = 0;
   double last_print = -1e9;
+  const auto busy_count = [&] {
+    size_t n = 0;
+    for (const auto& w : workers) n += w.busy ? 1 : 0;
+    return n;
+  };
   const auto print = [&](bool force) {
     if (!opt.progress) return;
     const double el = std::chrono::duration<double>(Clock::now() - t0).count();
@@ -308,7 +423,7 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
     std::snprintf(
         b, sizeof(b),
         "campaign: %zu/%zu done, %zu failed, %zu remaining (%zu running), %s elapsed, ETA %s",
-        st.completed, todo.size(), st.failed, remaining, active.size(), fmt_duration(el).c_str(),
+        st.completed, todo.size(), st.failed, remaining, busy_count(), fmt_duration(el).c_str(),
         st.completed ? fmt_duration(eta).c_str() : "?");
     if (opt.progress_tty) {
       *opt.progress << "\r" << b << "\033[K" << std::flush;
@@ -317,28 +432,66 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
     }
   };
 
-  const auto start_run = [&](size_t ri) {
-    const PlannedRun& r = runs[ri];
-    const fs::path rd = fs::path(dir) / "runs" / r.id;
-    fs::remove_all(rd);  // nothing of an earlier, other or unfinished attempt survives
-    fs::create_directories(rd);
-    write_file_atomic((rd / "scenario.json").string(), r.scenario_json.dump(2) + "\n");
-    std::vector<std::string> argv{opt.rig};
-    argv.insert(argv.end(), r.rig_args.begin(), r.rig_args.end());
-    Slot s;
-    s.run = ri;
-    s.started = Clock::now();
-    s.pid = spawn(dir, argv, fs::absolute(rd / "rig.out").string(), old_mask, entry);
-    active.push_back(s);
+  const auto start_workers = [&] {
+    const size_t n = std::min(static_cast<size_t>(jobs), todo.size());
+    // Nothing buffered in this process may be written twice (by a worker too).
+    std::cout.flush();
+    std::cerr.flush();
+    std::fflush(nullptr);
+    for (size_t i = 0; i < n; ++i) {
+      int rq[2], rp[2];
+      if (pipe2(rq, O_CLOEXEC) != 0)
+        throw std::runtime_error("pipe: " + std::string(strerror(errno)));
+      if (pipe2(rp, O_CLOEXEC) != 0) {
+        close(rq[0]);
+        close(rq[1]);
+        throw std::runtime_error("pipe: " + std::string(strerror(errno)));
+      }
+      const pid_t self = getpid();
+      const pid_t pid = fork();
+      if (pid < 0) {
+        for (int fd : {rq[0], rq[1], rp[0], rp[1]}) close(fd);
+        throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
+      }
+      if (pid == 0) {
+        close(rq[1]);
+        close(rp[0]);
+        close(sfd);
+        for (const auto& w : workers) {
+          close(w.req);
+          close(w.rep);
+        }
+        worker_main(rq[0], rp[1], self, dir, runs, opt, old_mask, entry);
+      }
+      close(rq[0]);
+      close(rp[1]);
+      Worker w;
+      w.pid = pid;
+      w.req = rq[1];
+      w.rep = rp[0];
+      workers.push_back(w);
+    }
   };
   const auto fill = [&] {
-    while (!st.interrupted && next < todo.size() && static_cast<int>(active.size()) < jobs)
-      start_run(todo[next++]);
+    for (auto& w : workers) {
+      if (st.interrupted || next >= todo.size()) return;
+      if (w.busy) continue;
+      WorkerRequest rq;
+      rq.run = todo[next++];
+      w.busy = true;
+      w.run = rq.run;
+      w.run_pid = 0;
+      w.timed_out = false;
+      w.started = Clock::now();
+      if (!write_full(w.req, &rq, sizeof(rq)))
+        throw std::runtime_error("a campaign worker is gone (" + std::string(strerror(errno)) +
+                                 ")");
+    }
   };
 
   // result.json of an ended run, and its judgement for the progress line.
-  const auto book = [&](const Ended& e) {
-    const PlannedRun& r = runs[e.run];
+  const auto book = [&](size_t ri, const WorkerReport& e, bool timed_out) {
+    const PlannedRun& r = runs[ri];
     const fs::path rd = fs::path(dir) / "runs" / r.id;
     json res;
     res["exit_code"] = WIFEXITED(e.status) ? WEXITSTATUS(e.status) : -1;
@@ -353,7 +506,7 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
     res["major_faults"] = static_cast<int64_t>(e.ru.ru_majflt);
     res["log_ok"] = nullptr;
     json report;
-    if (e.timed_out) {
+    if (timed_out) {
       res["status"] = "timeout";
       res["timeout_s"] = opt.timeout_s;
     } else if (!read_json_file((rd / "report.json").string(), report)) {
@@ -388,72 +541,109 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
     if (opt.passed && !opt.passed(r, res, report)) ++st.failed;
   };
 
-  const auto kill_all = [&] {
-    for (auto& s : active) kill_group(s.pid);
-    for (auto& s : active) waitpid(s.pid, nullptr, 0);
-    active.clear();
+  // Kills the running runs (their process groups), lets the workers reap them, ends the workers.
+  const auto stop_all = [&](bool kill_runs) {
+    for (auto& w : workers) {
+      if (!w.busy || !kill_runs) continue;
+      WorkerReport rp;
+      while (w.run_pid == 0 && read_full(w.rep, &rp, sizeof(rp))) {
+        if (rp.kind == WorkerReport::kStarted) w.run_pid = static_cast<pid_t>(rp.pid);
+        if (rp.kind != WorkerReport::kStarted) break;  // failed to start: nothing runs
+      }
+      if (w.run_pid > 0) kill_group(w.run_pid);
+    }
+    for (auto& w : workers) {
+      if (kill_runs && w.busy && w.run_pid > 0) {
+        // The worker reaps the killed run and reports it; the report is dropped (no result.json:
+        // the run is not done).
+        WorkerReport rp;
+        while (read_full(w.rep, &rp, sizeof(rp)) && rp.kind != WorkerReport::kEnded) {
+        }
+      }
+      close(w.req);
+      close(w.rep);
+      while (waitpid(w.pid, nullptr, 0) < 0 && errno == EINTR) {
+      }
+    }
+    workers.clear();
   };
 
   try {
+    start_workers();
     fill();
-    while (!active.empty()) {
+    while (busy_count() > 0) {
       print(false);
-      // Sleep until a child ends, a signal comes or the nearest timeout is due.
+      // Sleep until a worker reports, a signal comes or the nearest timeout is due.
       double wait_s = 1.0;
-      for (const auto& s : active) {
-        if (s.timed_out) continue;
-        const double el = std::chrono::duration<double>(Clock::now() - s.started).count();
+      for (const auto& w : workers) {
+        if (!w.busy || w.timed_out) continue;
+        const double el = std::chrono::duration<double>(Clock::now() - w.started).count();
         wait_s = std::min(wait_s, opt.timeout_s - el);
       }
       wait_s = std::clamp(wait_s, 0.0, 1.0);
-      struct timespec ts {
-        static_cast<time_t>(wait_s), static_cast<long>((wait_s - std::floor(wait_s)) * 1e9)
-      };
-      siginfo_t info;
-      const int sig = sigtimedwait(&mask, &info, &ts);
-      if (sig == SIGINT || sig == SIGTERM) {
-        st.interrupted = true;
-        st.signal = sig;
-        kill_all();
-        break;
+      std::vector<struct pollfd> fds;
+      fds.push_back({sfd, POLLIN, 0});
+      for (const auto& w : workers) fds.push_back({w.rep, POLLIN, 0});
+      const int n = poll(fds.data(), fds.size(), static_cast<int>(std::ceil(wait_s * 1e3)));
+      if (n < 0 && errno != EINTR)
+        throw std::runtime_error("poll: " + std::string(strerror(errno)));
+      if (n > 0 && (fds[0].revents & POLLIN)) {
+        struct signalfd_siginfo si;
+        if (read(sfd, &si, sizeof(si)) == static_cast<ssize_t>(sizeof(si))) {
+          st.interrupted = true;
+          st.signal = static_cast<int>(si.ssi_signo);
+          stop_all(true);
+          break;
+        }
       }
-      // Reap every child that ended (signals coalesce: poll each of ours; a wait for any child,
-      // -1, could reap a process of the program that called us, e.g. a test's daemons).
-      for (size_t i = 0; i < active.size();) {
-        Ended e;
-        std::memset(&e.ru, 0, sizeof(e.ru));
-        const pid_t p = wait4(active[i].pid, &e.status, WNOHANG, &e.ru);
-        if (p != active[i].pid) {
-          ++i;
+      // Every report that came: the next runs are sent before the ended ones are booked, so no
+      // worker waits for the bookkeeping.
+      std::vector<std::pair<size_t, WorkerReport>> ended;
+      std::vector<bool> timed_out;
+      for (size_t i = 0; n > 0 && i < workers.size(); ++i) {
+        if (!(fds[i + 1].revents & (POLLIN | POLLHUP | POLLERR))) continue;
+        Worker& w = workers[i];
+        WorkerReport rp;
+        if (!read_full(w.rep, &rp, sizeof(rp)))
+          throw std::runtime_error("a campaign worker ended unexpectedly");
+        if (!w.busy || rp.run != w.run)
+          throw std::runtime_error("a campaign worker reported a run it was not given");
+        if (rp.kind == WorkerReport::kStarted) {
+          // The timeout counts from the run's start as the worker times it (its wall_s).
+          w.run_pid = static_cast<pid_t>(rp.pid);
+          w.started = Clock::time_point(
+              std::chrono::duration_cast<Clock::duration>(std::chrono::nanoseconds(rp.started_ns)));
           continue;
         }
-        kill(-p, SIGKILL);  // anything the child left in its group (a pty firmware, QEMU)
-        e.run = active[i].run;
-        e.wall_s = std::chrono::duration<double>(Clock::now() - active[i].started).count();
-        e.timed_out = active[i].timed_out;
-        ended.push_back(e);
-        active.erase(active.begin() + static_cast<long>(i));
+        if (rp.kind == WorkerReport::kFailed) throw std::runtime_error(rp.error);
+        ended.emplace_back(w.run, rp);
+        timed_out.push_back(w.timed_out);
+        w.busy = false;
+        w.run_pid = 0;
       }
-      // The next runs start before the ended ones are booked, so no slot waits for the bookkeeping.
       fill();
-      for (const auto& e : ended) book(e);
+      for (size_t k = 0; k < ended.size(); ++k) book(ended[k].first, ended[k].second, timed_out[k]);
       if (!ended.empty()) print(false);
-      ended.clear();
       // Timeouts: kill the group; the run is failed as a hang.
-      for (auto& s : active) {
-        const double el = std::chrono::duration<double>(Clock::now() - s.started).count();
-        if (!s.timed_out && el > opt.timeout_s) {
-          s.timed_out = true;
-          kill_group(s.pid);
+      for (auto& w : workers) {
+        if (!w.busy || w.timed_out || w.run_pid <= 0) continue;
+        const double el = std::chrono::duration<double>(Clock::now() - w.started).count();
+        if (el > opt.timeout_s) {
+          w.timed_out = true;
+          kill_group(w.run_pid);
         }
       }
     }
+    stop_all(false);
   } catch (...) {
-    kill_all();
+    stop_all(true);
+    close(sfd);
     sigprocmask(SIG_SETMASK, &old_mask, nullptr);
     throw;
   }
-  // Discard pending SIGCHLDs before unblocking (their default action is to ignore them anyway).
+  close(sfd);
+  // A signal that came after the last run stays pending until unblocked: its default action
+  // then ends the process as it would have without a campaign.
   sigprocmask(SIG_SETMASK, &old_mask, nullptr);
   st.remaining = todo.size() - st.completed;
   st.wall_s = std::chrono::duration<double>(Clock::now() - t0).count();

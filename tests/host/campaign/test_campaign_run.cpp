@@ -11,7 +11,9 @@
 #include <chrono>
 #include <filesystem>
 #include <sstream>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "campaign_test_util.hpp"
 
@@ -33,6 +35,20 @@ json mass_spec() {
           {"gates", {"pass_rate >= 0.5"}},
           {"metrics", {"tracking.final_error_m", "tracking.ise"}},
           {"heatmaps", {{{"x", "disturbances.mass_scale"}, {"y", "disturbances.mass_scale"}}}}};
+}
+
+// The processes (other than zombies) whose command line names `word`: a campaign's workers and
+// its forked runs carry the campaign's command line.
+std::vector<std::string> processes_naming(const std::string& word) {
+  std::vector<std::string> found;
+  for (const auto& e : fs::directory_iterator("/proc")) {
+    const std::string pid = e.path().filename().string();
+    if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::string cmd = t::read_text(e.path().string() + "/cmdline");
+    std::replace(cmd.begin(), cmd.end(), '\0', ' ');
+    if (cmd.find(word) != std::string::npos) found.push_back(pid + ": " + cmd);
+  }
+  return found;
 }
 
 size_t count_results(const std::string& dir) {
@@ -150,6 +166,9 @@ TEST(CampaignRun, CtrlCKillsTheRunningChildAndASecondInvocationResumes) {
   ASSERT_EQ(waitpid(pid, &status, 0), pid);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 128 + SIGINT) << t::read_text(dir + "/first.log");
+  // Nothing of the campaign outlives it: its workers and the runs they had started are gone.
+  for (const auto& p : processes_naming(dir + "/spec.json"))
+    ADD_FAILURE() << "still running: " << p;
   const size_t done_first = count_results(dir + "/c");
   ASSERT_GE(done_first, 2u);
   ASSERT_LT(done_first, 8u) << "the campaign ended before the interrupt; nothing to resume";

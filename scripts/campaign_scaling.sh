@@ -7,7 +7,9 @@
 # expansion, summary and plots), the rig's memory, CPU and page faults per run process (wait4,
 # from campaign.json), and the CPU time of each whole campaign (user + system, the runs and the
 # plot script included) split into the runs' and the rest (expansion, bookkeeping, summary,
-# plots); from these, the bounds the CPU time sets on the ratio on an otherwise idle machine:
+# plots), and per phase (the campaign's `campaign: phases` line: wall time, the campaign
+# process's CPU and its children's: the workers with their runs, the plot script); from these,
+# the bounds the CPU time sets on the ratio on an otherwise idle machine:
 # at least CPU(--jobs 2) / 2 / CPU(--jobs 1) (everything in parallel), at most
 # (rest + runs(--jobs 2) / 2) / CPU(--jobs 1) (the rest all serial; with --jobs 2 the
 # campaign's bookkeeping and the plot script's imports run beside the runs). These hold on a
@@ -32,7 +34,7 @@ while [[ $# -gt 0 ]]; do
     --rig) rig=$2; shift 2 ;;
     --limit) limit=(--limit "$2"); shift 2 ;;
     --out) out=$2; shift 2 ;;
-    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
     *) echo "campaign_scaling.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -92,6 +94,8 @@ for ((p = 1; p <= pairs; ++p)); do
     u=$(runs_cpu "$out/j$j-$p")
     printf '  pair %d --jobs %d CPU: %.2f s, of which the runs %.2f s, the rest %.2f s\n' "$p" "$j" \
       "$c" "$u" "$(echo "$c - $u" | bc -l)"
+    sed -n 's/^campaign: phases \[s\]: /    phases [s, wall (CPU of the campaign + its children)]: /p' \
+      "$out/j$j-$p.err"
     if [[ $j == 1 ]]; then
       t1[$p]=$t; r1[$p]=${r:-0}; c1[$p]=$c; u1[$p]=$u
     else

@@ -1,9 +1,11 @@
 #include "nmpcm/campaign/cli.hpp"
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
 
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -56,6 +58,47 @@ int parse_args(CLI::App& app, int argc, char** argv, std::ostream& out, std::ost
   return -1;
 }
 
+// Wall and CPU time (user + system) of the campaign's phases: this process's own, and its
+// children's (the runs, the workers, the plot script; counted when reaped), for the line
+// `campaign: phases [s]: ...` on stderr (scripts/campaign_scaling.sh reads it).
+class Phases {
+ public:
+  Phases() : t0_(std::chrono::steady_clock::now()), last_(now()) {
+    // What the process spent before (start: the loader, the model, the runs' command line).
+    line_ = "campaign: phases [s]: start (CPU " + fmt(last_.self) + ")";
+  }
+  void mark(const char* name) {
+    const Mark m = now();
+    line_ += std::string(", ") + name + " " + fmt(m.wall - last_.wall) + " (CPU " +
+             fmt(m.self - last_.self) + " + children " + fmt(m.children - last_.children) + ")";
+    last_ = m;
+  }
+  const std::string& line() const { return line_; }
+
+ private:
+  struct Mark {
+    double wall, self, children;
+  };
+  static double cpu(int who) {
+    struct rusage ru;
+    getrusage(who, &ru);
+    return static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+           1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+  }
+  Mark now() const {
+    return {std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count(),
+            cpu(RUSAGE_SELF), cpu(RUSAGE_CHILDREN)};
+  }
+  static std::string fmt(double x) {
+    char b[24];
+    std::snprintf(b, sizeof(b), "%.3f", x);
+    return b;
+  }
+  std::chrono::steady_clock::time_point t0_;
+  Mark last_;
+  std::string line_;
+};
+
 int default_jobs() {
   const long n = sysconf(_SC_NPROCESSORS_ONLN);
   return n > 0 ? static_cast<int>(n) : 1;
@@ -65,9 +108,11 @@ int default_jobs() {
 // holds.
 int finish(const CampaignSpec& spec, const std::string& dir, const std::vector<PlannedRun>& runs,
            const std::string& rig, const std::string& junit, std::ostream& out, std::ostream& err,
-           Plotter* plotter = nullptr) {
+           Plotter* plotter = nullptr, Phases* phases = nullptr) {
   const json s = summarize(spec, dir, runs, rig);
+  if (phases) phases->mark("summary");
   const std::string warn = write_summary(dir, s, plotter);
+  if (phases) phases->mark("write+plots");
   if (!warn.empty()) err << "campaign: warning: " << warn << "\n";
   if (!junit.empty()) {
     write_file_atomic(junit, junit_xml(s));
@@ -88,6 +133,7 @@ int finish(const CampaignSpec& spec, const std::string& dir, const std::vector<P
   }
   out << "summary: " << (fs::path(dir) / "campaign.md").string()
       << " (campaign.json, campaign.html)\n";
+  if (phases) err << phases->line() << "\n";
   return s["ok"].get<bool>() ? 0 : 1;
 }
 
@@ -195,6 +241,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
   if (const int rc = parse_args(app, argc, argv, out, err); rc >= 0) return rc;
   if (jobs <= 0) jobs = default_jobs();
 
+  Phases phases;
   CampaignSpec spec;
   std::vector<PlannedRun> runs;
   try {
@@ -233,6 +280,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
     // run.
     Plotter plotter;
     if (backend == "local" && jobs >= 2 && !todo.empty()) plotter.start(dir);
+    phases.mark("plan");
     err << "campaign " << spec.name << ": " << runs.size() << " runs, " << runs.size() - todo.size()
         << " done already, " << todo.size() << " to run";
     if (backend == "local") {
@@ -260,6 +308,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       std::snprintf(b, sizeof(b), "campaign: %zu runs in %.2f s on %d jobs\n", st.completed,
                     st.wall_s, jobs);
       err << b;
+      phases.mark("runs");
     } else {
       err << " through Slurm\n";
       if (!todo.empty()) {
@@ -279,8 +328,9 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
         }
         if (!slurm_wait(job, so, poll_s, err)) return 130;
       }
+      phases.mark("slurm");
     }
-    return finish(spec, dir, runs, rig_exe, junit, out, err, &plotter);
+    return finish(spec, dir, runs, rig_exe, junit, out, err, &plotter, &phases);
   } catch (const std::exception& e) {
     err << "campaign: error: " << e.what() << "\n";
     return 1;

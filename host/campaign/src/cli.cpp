@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <ostream>
 
 #include "nmpcm/campaign/runner.hpp"
@@ -108,8 +109,9 @@ int default_jobs() {
 // holds.
 int finish(const CampaignSpec& spec, const std::string& dir, const std::vector<PlannedRun>& runs,
            const std::string& rig, const std::string& junit, std::ostream& out, std::ostream& err,
-           Plotter* plotter = nullptr, Phases* phases = nullptr) {
-  const json s = summarize(spec, dir, runs, rig);
+           Plotter* plotter = nullptr, Phases* phases = nullptr,
+           const std::map<size_t, RunOutcome>* booked = nullptr) {
+  const json s = summarize(spec, dir, runs, rig, booked);
   if (phases) phases->mark("summary");
   const std::string warn = write_summary(dir, s, plotter);
   if (phases) phases->mark("write+plots");
@@ -279,6 +281,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
     // its CPU) overlap the runs instead of following them; with one job nothing runs beside a
     // run.
     Plotter plotter;
+    std::map<size_t, RunOutcome> booked;
     if (backend == "local" && jobs >= 2 && !todo.empty()) plotter.start(dir);
     phases.mark("plan");
     err << "campaign " << spec.name << ": " << runs.size() << " runs, " << runs.size() - todo.size()
@@ -294,8 +297,10 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       eo.backend = "local";
       eo.progress = &err;
       eo.progress_tty = &err == &std::cerr && isatty(STDERR_FILENO) != 0;
-      eo.passed = [&](const PlannedRun&, const json& result, const json& report) {
-        return judge_result(spec, result, report).passed;
+      // Each run is judged once, as it is booked (beside the runs still going); the summary
+      // takes these outcomes instead of reading the runs' files again.
+      eo.passed = [&](const PlannedRun& r, const json& result, const json& report) {
+        return (booked[r.index] = judge_booked(spec, dir, r, result, report)).passed;
       };
       const ExecStats st = execute_runs(dir, runs, todo, eo);
       if (st.interrupted) {
@@ -330,7 +335,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       }
       phases.mark("slurm");
     }
-    return finish(spec, dir, runs, rig_exe, junit, out, err, &plotter, &phases);
+    return finish(spec, dir, runs, rig_exe, junit, out, err, &plotter, &phases, &booked);
   } catch (const std::exception& e) {
     err << "campaign: error: " << e.what() << "\n";
     return 1;

@@ -195,10 +195,20 @@ bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why
   const std::string status = res.value("status", "");
   if (status != "finished")
     return no("the last attempt ended in " + (status.empty() ? std::string("?") : status));
-  json rep, man;
+  json rep;
   json& rep_out = report ? *report : rep;
   if (!read_json_file((rd / "report.json").string(), rep_out)) return no("no report.json");
-  if (!read_json_file((rd / "manifest.json").string(), man)) return no("no manifest.json");
+  return manifest_matches(dir, run, why_not);
+}
+
+bool manifest_matches(const std::string& dir, const PlannedRun& run, std::string* why_not) {
+  const auto no = [&](const std::string& why) {
+    if (why_not) *why_not = why;
+    return false;
+  };
+  json man;
+  if (!read_json_file((fs::path(dir) / "runs" / run.id / "manifest.json").string(), man))
+    return no("no manifest.json");
   if (man.value("controller", "") != run.controller) return no("manifest: other controller");
   if (man.value("mcu", "") != run.mcu) return no("manifest: other MCU");
   if (man.value("fault", "") != run.fault) return no("manifest: other fault spec");

@@ -196,11 +196,24 @@ RunOutcome judge_run(const CampaignSpec& spec, const std::string& dir, const Pla
   return judge_result(spec, result, report);
 }
 
+RunOutcome judge_booked(const CampaignSpec& spec, const std::string& dir, const PlannedRun& run,
+                        const json& result, const json& report) {
+  std::string why;
+  if (result.value("status", "") == "finished" && !manifest_matches(dir, run, &why)) {
+    RunOutcome o;
+    o.status = "missing";
+    o.reason = "not run (" + why + ")";
+    return o;
+  }
+  return judge_result(spec, result, report);
+}
+
 RunOutcome judge_result(const CampaignSpec& spec, const json& result, const json& report) {
   RunOutcome o;
   o.result = result;
   o.status = o.result.value("status", "error");
-  if (o.status == "finished" && report.is_object()) o.figures = report;
+  const bool has_report = o.status == "finished" && report.is_object();
+  if (has_report) o.figures = report;
   o.figures["log_ok"] = o.result.contains("log_ok") ? o.result["log_ok"] : json(nullptr);
   o.figures["exit_code"] = o.result.value("exit_code", -1);
   o.figures["timed_out"] = o.status == "timeout";
@@ -232,14 +245,34 @@ RunOutcome judge_result(const CampaignSpec& spec, const json& result, const json
     o.passed = false;
     o.reason = std::string("criteria cannot be evaluated: ") + e.what();
   }
+  // Judged: of the report only what the summary reads stays (a campaign's outcomes are held
+  // together, and a report is some 50 times larger).
+  json kept = json::object();
+  for (const char* own : {"log_ok", "exit_code", "timed_out", "run_wall_s", "max_rss_kb"})
+    kept[own] = o.figures[own];
+  const auto keep = [&](std::string path) {
+    path = path.substr(0, path.find('['));  // an array element: the whole array
+    const json* v = path.empty() ? nullptr : json_at(o.figures, path);
+    if (v) json_set(kept, path, *v);
+  };
+  for (const auto& m : spec.metrics) keep(m);
+  for (const auto& h : spec.heatmaps) keep(h.metric);
+  if (!spec.worst_metric.empty()) keep(spec.worst_metric);
+  for (const auto& gexpr : spec.gates)
+    for (const auto& n : gexpr.names()) keep(n);
+  o.figures = std::move(kept);
   return o;
 }
 
 json summarize(const CampaignSpec& spec, const std::string& dir,
-               const std::vector<PlannedRun>& runs, const std::string& rig) {
+               const std::vector<PlannedRun>& runs, const std::string& rig,
+               const std::map<size_t, RunOutcome>* booked) {
   std::vector<RunOutcome> outs;
   outs.reserve(runs.size());
-  for (const auto& r : runs) outs.push_back(judge_run(spec, dir, r));
+  for (const auto& r : runs) {
+    const auto it = booked ? booked->find(r.index) : decltype(booked->end())();
+    outs.push_back(booked && it != booked->end() ? it->second : judge_run(spec, dir, r));
+  }
 
   // Every metric the summary shows: the spec's, the heat maps', the worst-run ranking.
   std::vector<std::string> metrics = spec.metrics;

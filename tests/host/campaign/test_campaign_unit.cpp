@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <set>
 
 #include "campaign_test_util.hpp"
@@ -407,6 +408,56 @@ TEST(CampaignSummary, GatesDecideOkAndJunitHasOneTestcasePerRun) {
   EXPECT_NE(x.find("tests=\"4\" failures=\"2\" errors=\"1\""), std::string::npos) << x;
   EXPECT_NE(x.find("<error type=\"timeout\""), std::string::npos) << x;
   EXPECT_NE(x.find("<failure type=\"not-run\""), std::string::npos) << x;
+}
+
+// The runner judges each run as it books it (judge_booked) and the summary takes those outcomes:
+// the same summary as one judged from the folders, and of a report only the figures it reads.
+TEST(CampaignSummary, BookedOutcomesGiveTheSameSummaryAsTheFoldersAndKeepOnlyReadFigures) {
+  const std::string dir = t::scratch_dir("b");
+  json j = base_spec();
+  j["controllers"] = {"pid"};
+  j["parameters"] = {{{"key", "disturbances.mass_scale"}, {"values", {0.9, 1.0, 1.1, 1.2}}}};
+  j["criteria"] = "ok and tracking.ise <= 1";
+  j["metrics"] = {"tracking.ise"};
+  j["gates"] = {"pass_rate >= 0.25", "max(tracking.u_max[1]) <= 3"};
+  const nc::CampaignSpec spec = nc::parse_spec(j.dump(), dir + "/spec.json");
+  const auto runs = nc::expand(spec);
+  ASSERT_EQ(runs.size(), 4u);
+  const json big = {{"ok", true},
+                    {"tracking", {{"ise", 0.5}, {"u_max", {1, 2}}, {"rmse_m", 0.1}}},
+                    {"timing", {{"p99_us", 17}}}};
+  fake_run(dir, runs[0], "finished", big);
+  fake_run(dir, runs[1], "finished",
+           {{"ok", true}, {"tracking", {{"ise", 2.0}, {"u_max", {1, 3}}}}});
+  fake_run(dir, runs[2], "timeout", {});
+  fake_run(dir, runs[3], "finished", big);
+  // Run 3's rig wrote a manifest of another controller: not a result of this run.
+  json man = t::read_json(dir + "/runs/0003/manifest.json");
+  man["controller"] = "nmpc";
+  t::write_json(dir + "/runs/0003/manifest.json", man);
+
+  std::map<size_t, nc::RunOutcome> booked;
+  for (const auto& r : runs) {
+    json report;
+    const std::string rd = dir + "/runs/" + r.id;
+    if (std::filesystem::exists(rd + "/report.json")) report = t::read_json(rd + "/report.json");
+    booked[r.index] = nc::judge_booked(spec, dir, r, t::read_json(rd + "/result.json"), report);
+  }
+  EXPECT_EQ(booked[3].status, "missing");
+  EXPECT_EQ(booked[3].reason, "not run (manifest: other controller)");
+  EXPECT_EQ(booked[0].figures["tracking"], json({{"ise", 0.5}, {"u_max", {1, 2}}}))
+      << "the metric and the gate's array are kept, rmse_m is not read";
+  EXPECT_FALSE(booked[0].figures.contains("timing"));
+  EXPECT_EQ(booked[0].figures["log_ok"], true);
+
+  json a = nc::summarize(spec, dir, runs, "nmpcm-rig", &booked);
+  json b = nc::summarize(spec, dir, runs, "nmpcm-rig");
+  a.erase("generated_utc");
+  b.erase("generated_utc");
+  EXPECT_EQ(a, b);
+  EXPECT_EQ(a["totals"]["passed"], 1);
+  EXPECT_EQ(a["totals"]["missing"], 1);
+  EXPECT_TRUE(a["gates"][1]["pass"].get<bool>()) << a["gates"][1].dump();
 }
 
 TEST(CampaignResume, ARunIsDoneOnlyWithItsResultAndAMatchingManifest) {

@@ -71,6 +71,11 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
 bool run_is_done(const std::string& dir, const PlannedRun& run, std::string* why_not = nullptr,
                  const nlohmann::json* result = nullptr, nlohmann::json* report = nullptr);
 
+// True when runs/<id>/manifest.json matches the run's parameters (the part of run_is_done that
+// reads the manifest).
+bool manifest_matches(const std::string& dir, const PlannedRun& run,
+                      std::string* why_not = nullptr);
+
 // plan.json: the spec (text and origin), the rig used, and every run.
 void write_plan(const std::string& dir, const CampaignSpec& spec,
                 const std::vector<PlannedRun>& runs);

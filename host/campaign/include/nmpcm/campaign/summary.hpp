@@ -5,6 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <map>
 #include <string>
 #include <vector>
 
@@ -18,8 +19,10 @@ struct RunOutcome {
       status;  // "finished", "timeout" (killed as a hang), "error" (no report), "missing" (not run)
   bool passed = false;
   std::string reason;  // why it failed; for a pass, the figures the criteria read
-  nlohmann::json figures = nlohmann::json::object();  // report.json plus the campaign's own figures
-  nlohmann::json result = nlohmann::json::object();   // result.json
+  // The campaign's own figures, and of report.json the figures the summary reads (the metrics,
+  // the heat maps' and the worst-run ranking's metric, the gates' names), at their paths.
+  nlohmann::json figures = nlohmann::json::object();
+  nlohmann::json result = nlohmann::json::object();  // result.json
 };
 
 // The figures a criterion can read besides report.json's:
@@ -36,11 +39,19 @@ RunOutcome judge_run(const CampaignSpec& spec, const std::string& dir, const Pla
 RunOutcome judge_result(const CampaignSpec& spec, const nlohmann::json& result,
                         const nlohmann::json& report);
 
+// judge_run of a run that has just been booked (its result.json written from result, its
+// report.json read into report): reads only its manifest.json (does it match the run?).
+RunOutcome judge_booked(const CampaignSpec& spec, const std::string& dir, const PlannedRun& run,
+                        const nlohmann::json& result, const nlohmann::json& report);
+
 // The campaign summary (campaign.json's content): totals, gates, per controller
 // and per (controller, cell) pass rates and metric percentiles, the worst runs
 // with their commands, resources. `rig` names the executable in the commands.
+// booked: the outcomes of runs judged already (judge_booked, by PlannedRun::index), e.g. those
+// this invocation ran; every other run is judged from its folder (judge_run).
 nlohmann::json summarize(const CampaignSpec& spec, const std::string& dir,
-                         const std::vector<PlannedRun>& runs, const std::string& rig);
+                         const std::vector<PlannedRun>& runs, const std::string& rig,
+                         const std::map<size_t, RunOutcome>* booked = nullptr);
 
 // Gate figures: runs, passed, failed, pass_rate, timeouts (= hangs), errors,
 // missing, log_failures; aggregates over finished runs: min, max, mean, p50,

@@ -246,4 +246,10 @@ def main(argv):
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv))
+    status = main(sys.argv)
+    # Every file is written and closed: the interpreter's teardown (freeing matplotlib's and
+    # numpy's modules, some 0.15 s of CPU) is skipped, as it would come after the last plot and
+    # so at the end of every campaign.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)

@@ -12,6 +12,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <ostream>
 
 #include "nmpcm/campaign/runner.hpp"
@@ -99,6 +100,10 @@ class Phases {
   Mark last_;
   std::string line_;
 };
+
+// At most this many workers are forked before the spec is read (more jobs than runs would leave
+// them idle); execute_runs forks the rest itself.
+constexpr int kEarlyWorkers = 64;
 
 int default_jobs() {
   const long n = sysconf(_SC_NPROCESSORS_ONLN);
@@ -244,6 +249,17 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
   if (jobs <= 0) jobs = default_jobs();
 
   Phases phases;
+  // The run workers are forked first, while this process holds little more than the rig: each
+  // run is forked from a worker, and so copies the page tables of that memory only, not those
+  // of the spec's expansion and plan below (200 runs: 4.3 MB of heap against 0.5 MB).
+  std::unique_ptr<RunWorkers> workers;
+  if (backend == "local" && !dry_run) {
+    try {
+      workers = std::make_unique<RunWorkers>(std::min(jobs, kEarlyWorkers));
+    } catch (const std::exception&) {
+      workers.reset();  // execute_runs forks them itself, or says why it cannot
+    }
+  }
   CampaignSpec spec;
   std::vector<PlannedRun> runs;
   try {
@@ -294,6 +310,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       eo.timeout_s = spec.timeout_s;
       eo.check_logs = spec.check_logs;
       eo.fork_runs = !exec_runs;
+      eo.workers = workers.get();
       eo.backend = "local";
       eo.progress = &err;
       eo.progress_tty = &err == &std::cerr && isatty(STDERR_FILENO) != 0;

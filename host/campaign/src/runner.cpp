@@ -21,6 +21,7 @@
 #include <fstream>
 #include <initializer_list>
 #include <iostream>
+#include <memory>
 #include <ostream>
 #include <sstream>
 
@@ -280,8 +281,12 @@ namespace {
 // The campaign and its workers talk over pipes in fixed-size messages (each one write() below
 // PIPE_BUF, so atomic). A request is the index of a run; a worker reports that it started the
 // run (its pid, to time it out or kill it) and that the run ended (wait4's status and rusage).
+// A request: this header, then `bytes` of NUL-terminated strings: the run folder, the
+// scenario JSON to write into it, the rig's output file, then argv (the rig and its arguments).
 struct WorkerRequest {
   uint64_t run;
+  uint32_t fork_entry;  // 1: fork and call the registered InProcessRig, 0: fork + exec argv[0]
+  uint32_t bytes;
 };
 struct WorkerReport {
   enum Kind : int32_t { kStarted = 0, kEnded = 1, kFailed = 2 };
@@ -326,31 +331,40 @@ bool write_full(int fd, const void* buf, size_t n) {
 // fork copies few pages on write; the campaign itself, which parses the runs' reports and writes
 // their results while they run, forks nothing and so takes no copy-on-write fault (each of which
 // costs a page copy and, on a VM, an inter-processor TLB-flush interrupt that also stalls the run
-// on the other core). The worker ends at the end of its requests, or with the campaign
-// (PR_SET_PDEATHSIG).
-[[noreturn]] void worker_main(int req_fd, int rep_fd, pid_t campaign, const std::string& dir,
-                              const std::vector<PlannedRun>& runs, const ExecOptions& opt,
-                              const sigset_t& old_mask, InProcessRig entry) {
+// on the other core). A request carries all a run needs, so the workers can be forked before the
+// campaign expands its spec (RunWorkers): a run's fork then copies the page tables of the rig
+// alone, not of the 200 planned runs' JSON besides. The worker ends at the end of its requests,
+// or with the campaign (PR_SET_PDEATHSIG).
+[[noreturn]] void worker_main(int req_fd, int rep_fd, pid_t campaign, const sigset_t& run_mask) {
   prctl(PR_SET_PDEATHSIG, SIGKILL);
   if (getppid() != campaign) _exit(0);
+  std::string payload;
   for (;;) {
     WorkerRequest rq;
     if (!read_full(req_fd, &rq, sizeof(rq))) _exit(0);
+    payload.resize(rq.bytes);
+    if (!read_full(req_fd, payload.data(), payload.size())) _exit(0);
+    std::vector<std::string> parts;
+    for (size_t at = 0; at < payload.size();) {
+      const size_t end = payload.find('\0', at);
+      if (end == std::string::npos) break;
+      parts.emplace_back(payload, at, end - at);
+      at = end + 1;
+    }
     WorkerReport rp;
     std::memset(&rp, 0, sizeof(rp));
     rp.run = rq.run;
     const auto started = Clock::now();
     pid_t pid = -1;
     try {
-      const PlannedRun& r = runs.at(rq.run);
-      const fs::path rd = fs::path(dir) / "runs" / r.id;
+      if (parts.size() < 4) throw std::runtime_error("a campaign worker got a malformed request");
+      const fs::path rd = parts[0];
       fs::remove_all(rd);  // nothing of an earlier, other or unfinished attempt survives
       fs::create_directories(rd);
-      write_file_atomic((rd / "scenario.json").string(), r.scenario_json.dump(2) + "\n");
-      std::vector<std::string> argv{opt.rig};
-      argv.insert(argv.end(), r.rig_args.begin(), r.rig_args.end());
-      pid = spawn(dir, argv, fs::absolute(rd / "rig.out").string(), old_mask, entry,
-                  {req_fd, rep_fd});
+      write_file_atomic((rd / "scenario.json").string(), parts[1]);
+      const std::vector<std::string> argv(parts.begin() + 3, parts.end());
+      pid = spawn(rd.parent_path().parent_path().string(), argv, parts[2], run_mask,
+                  rq.fork_entry ? g_in_process_rig : nullptr, {req_fd, rep_fd});
     } catch (const std::exception& e) {
       rp.kind = WorkerReport::kFailed;
       std::snprintf(rp.error, sizeof(rp.error), "%s", e.what());
@@ -378,6 +392,91 @@ bool write_full(int fd, const void* buf, size_t n) {
 
 }  // namespace
 
+struct RunWorkers::Worker {
+  pid_t pid = -1;
+  int req = -1;  // requests to the worker (write end)
+  int rep = -1;  // its reports (read end)
+};
+
+RunWorkers::RunWorkers(int n) {
+  // The workers block SIGINT and SIGTERM (a terminal's Ctrl-C reaches the campaign only, which
+  // stops them); their runs get this process's mask back.
+  sigset_t mask, run_mask;
+  sigemptyset(&mask);
+  sigaddset(&mask, SIGINT);
+  sigaddset(&mask, SIGTERM);
+  sigprocmask(SIG_BLOCK, &mask, &run_mask);
+  // Nothing buffered in this process may be written twice (by a worker too).
+  std::cout.flush();
+  std::cerr.flush();
+  std::fflush(nullptr);
+  try {
+    for (int i = 0; i < n; ++i) {
+      int rq[2], rp[2];
+      if (pipe2(rq, O_CLOEXEC) != 0)
+        throw std::runtime_error("pipe: " + std::string(strerror(errno)));
+      if (pipe2(rp, O_CLOEXEC) != 0) {
+        close(rq[0]);
+        close(rq[1]);
+        throw std::runtime_error("pipe: " + std::string(strerror(errno)));
+      }
+      const pid_t self = getpid();
+      const pid_t pid = fork();
+      if (pid < 0) {
+        for (int fd : {rq[0], rq[1], rp[0], rp[1]}) close(fd);
+        throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
+      }
+      if (pid == 0) {
+        close(rq[1]);
+        close(rp[0]);
+        for (const auto& w : workers_) {
+          close(w.req);
+          close(w.rep);
+        }
+        worker_main(rq[0], rp[1], self, run_mask);
+      }
+      close(rq[0]);
+      close(rp[1]);
+      Worker w;
+      w.pid = pid;
+      w.req = rq[1];
+      w.rep = rp[0];
+      workers_.push_back(w);
+    }
+  } catch (...) {
+    sigprocmask(SIG_SETMASK, &run_mask, nullptr);
+    stop();
+    throw;
+  }
+  sigprocmask(SIG_SETMASK, &run_mask, nullptr);
+}
+
+RunWorkers::~RunWorkers() {
+  stop();
+}
+
+size_t RunWorkers::size() const {
+  return workers_.size();
+}
+
+int RunWorkers::request_fd(size_t i) const {
+  return workers_.at(i).req;
+}
+
+int RunWorkers::report_fd(size_t i) const {
+  return workers_.at(i).rep;
+}
+
+void RunWorkers::stop() {
+  for (auto& w : workers_) {
+    close(w.req);
+    close(w.rep);
+    while (waitpid(w.pid, nullptr, 0) < 0 && errno == EINTR) {
+    }
+  }
+  workers_.clear();
+}
+
 ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& runs,
                        const std::vector<size_t>& todo, const ExecOptions& opt) {
   ExecStats st;
@@ -387,8 +486,16 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
   const InProcessRig entry =
       opt.fork_runs && g_in_process_rig && is_self_exe(opt.rig) ? g_in_process_rig : nullptr;
 
+  // The workers: the caller's (forked early, before the plan was built), or forked now.
+  std::unique_ptr<RunWorkers> own;
+  const size_t needed = std::min(static_cast<size_t>(jobs), std::max<size_t>(todo.size(), 1));
+  RunWorkers* pool = opt.workers;
+  if (!pool || pool->size() < needed) {
+    if (pool) pool->stop();
+    own = std::make_unique<RunWorkers>(static_cast<int>(needed));
+    pool = own.get();
+  }
   struct Worker {
-    pid_t pid = -1;
     int req = -1;  // requests to the worker (write end)
     int rep = -1;  // its reports (read end)
     bool busy = false;
@@ -398,6 +505,12 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
     bool timed_out = false;
   };
   std::vector<Worker> workers;
+  for (size_t i = 0; i < pool->size() && i < static_cast<size_t>(jobs); ++i) {
+    Worker w;
+    w.req = pool->request_fd(i);
+    w.rep = pool->report_fd(i);
+    workers.push_back(w);
+  }
 
   // SIGINT and SIGTERM are taken synchronously (a signalfd beside the workers' pipes) while the
   // runs go; the workers inherit the mask, so a terminal's Ctrl-C reaches only this process.
@@ -442,58 +555,27 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
     }
   };
 
-  const auto start_workers = [&] {
-    const size_t n = std::min(static_cast<size_t>(jobs), todo.size());
-    // Nothing buffered in this process may be written twice (by a worker too).
-    std::cout.flush();
-    std::cerr.flush();
-    std::fflush(nullptr);
-    for (size_t i = 0; i < n; ++i) {
-      int rq[2], rp[2];
-      if (pipe2(rq, O_CLOEXEC) != 0)
-        throw std::runtime_error("pipe: " + std::string(strerror(errno)));
-      if (pipe2(rp, O_CLOEXEC) != 0) {
-        close(rq[0]);
-        close(rq[1]);
-        throw std::runtime_error("pipe: " + std::string(strerror(errno)));
-      }
-      const pid_t self = getpid();
-      const pid_t pid = fork();
-      if (pid < 0) {
-        for (int fd : {rq[0], rq[1], rp[0], rp[1]}) close(fd);
-        throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
-      }
-      if (pid == 0) {
-        close(rq[1]);
-        close(rp[0]);
-        close(sfd);
-        for (const auto& w : workers) {
-          close(w.req);
-          close(w.rep);
-        }
-        worker_main(rq[0], rp[1], self, dir, runs, opt, old_mask, entry);
-      }
-      close(rq[0]);
-      close(rp[1]);
-      Worker w;
-      w.pid = pid;
-      w.req = rq[1];
-      w.rep = rp[0];
-      workers.push_back(w);
-    }
-  };
   const auto fill = [&] {
     for (auto& w : workers) {
       if (st.interrupted || next >= todo.size()) return;
       if (w.busy) continue;
+      const PlannedRun& r = runs[todo[next++]];
+      const fs::path rd = fs::absolute(fs::path(dir) / "runs" / r.id);
+      std::string payload;
+      for (const std::string& part :
+           {rd.string(), r.scenario_json.dump(2) + "\n", (rd / "rig.out").string(), opt.rig})
+        payload += part + '\0';
+      for (const auto& a : r.rig_args) payload += a + '\0';
       WorkerRequest rq;
-      rq.run = todo[next++];
+      rq.run = r.index;
+      rq.fork_entry = entry ? 1 : 0;
+      rq.bytes = static_cast<uint32_t>(payload.size());
       w.busy = true;
       w.run = rq.run;
       w.run_pid = 0;
       w.timed_out = false;
       w.started = Clock::now();
-      if (!write_full(w.req, &rq, sizeof(rq)))
+      if (!write_full(w.req, &rq, sizeof(rq)) || !write_full(w.req, payload.data(), payload.size()))
         throw std::runtime_error("a campaign worker is gone (" + std::string(strerror(errno)) +
                                  ")");
     }
@@ -570,16 +652,12 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
         while (read_full(w.rep, &rp, sizeof(rp)) && rp.kind != WorkerReport::kEnded) {
         }
       }
-      close(w.req);
-      close(w.rep);
-      while (waitpid(w.pid, nullptr, 0) < 0 && errno == EINTR) {
-      }
     }
     workers.clear();
+    pool->stop();  // the workers end (a pool serves one campaign)
   };
 
   try {
-    start_workers();
     fill();
     while (busy_count() > 0) {
       print(false);

@@ -1,5 +1,6 @@
-// Executes planned runs as `nmpcm-rig run` child processes, several at a time,
-// each into its own run folder; and the campaign folder's files (plan, results).
+// Executes planned runs as `nmpcm-rig run` child processes, several at a time (one worker
+// process per job forks them), each into its own run folder; and the campaign folder's files
+// (plan, results).
 //
 // Campaign folder layout (the same on every backend):
 //   DIR/plan.json              the spec and the planned runs (written by `campaign SPEC`)
@@ -30,6 +31,26 @@ namespace nmpcm::campaign {
 using InProcessRig = int (*)(const std::vector<std::string>& args);
 void set_in_process_rig(InProcessRig entry);
 
+// The processes that start and reap the runs (one per job; runner.cpp). Forked as early as
+// possible, before the spec is expanded, a worker holds little memory, and so does each run
+// forked from it: fewer page tables to copy at each fork and to tear down at each run's end.
+// execute_runs forks its own when given none; a pool serves one execute_runs, which stops it.
+class RunWorkers {
+ public:
+  explicit RunWorkers(int n);  // throws std::runtime_error when a pipe or a fork fails
+  RunWorkers(const RunWorkers&) = delete;
+  RunWorkers& operator=(const RunWorkers&) = delete;
+  ~RunWorkers();
+  size_t size() const;
+  int request_fd(size_t i) const;  // worker i's requests (write end)
+  int report_fd(size_t i) const;   // worker i's reports (read end)
+  void stop();                     // closes the requests and reaps the workers
+
+ private:
+  struct Worker;
+  std::vector<Worker> workers_;
+};
+
 struct ExecOptions {
   std::string rig;         // the nmpcm-rig executable
   int jobs = 1;            // runs at a time
@@ -41,6 +62,7 @@ struct ExecOptions {
   // Fork each run from this process (the registered InProcessRig) when `rig` is this very
   // executable; false: always fork + exec `rig`. result.json's "launch" says which.
   bool fork_runs = true;
+  RunWorkers* workers = nullptr;  // forked early by the caller; null: execute_runs forks them
   // Judges an ended run from its result.json content and report.json content (null when it
   // has none), for the progress line's "failed".
   std::function<bool(const PlannedRun&, const nlohmann::json& result, const nlohmann::json& report)>
@@ -57,8 +79,10 @@ struct ExecStats {
   int signal = 0;
 };
 
-// Runs `todo` (indices into runs) in folder dir. SIGINT and SIGTERM are held
-// while it runs and stop it cleanly. Each child is in its own process group.
+// Runs `todo` (indices into runs) in folder dir: forks min(jobs, todo) workers, each of which
+// prepares, starts and reaps the runs it is sent, one at a time, and reports their rusage; this
+// process books them. SIGINT and SIGTERM are held while it runs and stop it cleanly (the
+// running runs killed, the workers ended). Each run is in its own session and process group.
 ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& runs,
                        const std::vector<size_t>& todo, const ExecOptions& opt);
 

@@ -231,8 +231,8 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
   app.add_option("--rig", rig,
                  "The nmpcm-rig executable (default: $NMPCM_RIG, else beside this program)");
   app.add_flag("--exec-runs", exec_runs,
-               "Exec the rig for every run (default: fork each run from this process when the "
-               "rig is this program, without exec and library loading)");
+               "Exec the rig for every run (default: fork each run from a worker of this process "
+               "when the rig is this program, without exec and library loading)");
   app.add_option("--partition", partition, "slurm: the partition");
   app.add_option("--time", time_limit, "slurm: the time limit of each array task (sbatch --time)");
   app.add_option("--sbatch-arg", sbatch_args,

@@ -301,10 +301,11 @@ struct WorkerReport {
 };
 static_assert(sizeof(WorkerReport) < PIPE_BUF, "a worker's report must be one atomic write");
 
-bool read_full(int fd, void* buf, size_t n) {
-  char* p = static_cast<char*>(buf);
+// All n bytes through io (read or write), resumed after a signal; false at an error or the end.
+template <typename Byte, typename Io>
+bool io_full(int fd, Byte* p, size_t n, Io io) {
   while (n > 0) {
-    const ssize_t k = read(fd, p, n);
+    const ssize_t k = io(fd, p, n);
     if (k < 0 && errno == EINTR) continue;
     if (k <= 0) return false;
     p += k;
@@ -313,16 +314,12 @@ bool read_full(int fd, void* buf, size_t n) {
   return true;
 }
 
+bool read_full(int fd, void* buf, size_t n) {
+  return io_full(fd, static_cast<char*>(buf), n, ::read);
+}
+
 bool write_full(int fd, const void* buf, size_t n) {
-  const char* p = static_cast<const char*>(buf);
-  while (n > 0) {
-    const ssize_t k = write(fd, p, n);
-    if (k < 0 && errno == EINTR) continue;
-    if (k <= 0) return false;
-    p += k;
-    n -= static_cast<size_t>(k);
-  }
-  return true;
+  return io_full(fd, static_cast<const char*>(buf), n, ::write);
 }
 
 // A worker: a child of the campaign forked once, which prepares, starts (spawn: fork, or fork +

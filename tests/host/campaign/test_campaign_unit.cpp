@@ -356,13 +356,19 @@ void fake_run(const std::string& dir, const nc::PlannedRun& r, const std::string
   t::write_json(rd + "/manifest.json", man);
 }
 
+// A spec of four pid runs over the plant's mass.
+json four_mass_runs_spec() {
+  json j = base_spec();
+  j["controllers"] = {"pid"};
+  j["parameters"] = {{{"key", "disturbances.mass_scale"}, {"values", {0.9, 1.0, 1.1, 1.2}}}};
+  return j;
+}
+
 }  // namespace
 
 TEST(CampaignSummary, GatesDecideOkAndJunitHasOneTestcasePerRun) {
   const std::string dir = t::scratch_dir("c");
-  json j = base_spec();
-  j["controllers"] = {"pid"};
-  j["parameters"] = {{{"key", "disturbances.mass_scale"}, {"values", {0.9, 1.0, 1.1, 1.2}}}};
+  json j = four_mass_runs_spec();
   j["criteria"] = "ok and log_ok and tracking.ise <= 1";
   j["gates"] = {"pass_rate >= 0.25", "p50(tracking.ise) == 1.25", "max(tracking.ise) == 2"};
   nc::CampaignSpec spec = nc::parse_spec(j.dump(), dir + "/spec.json");
@@ -414,9 +420,7 @@ TEST(CampaignSummary, GatesDecideOkAndJunitHasOneTestcasePerRun) {
 // the same summary as one judged from the folders, and of a report only the figures it reads.
 TEST(CampaignSummary, BookedOutcomesGiveTheSameSummaryAsTheFoldersAndKeepOnlyReadFigures) {
   const std::string dir = t::scratch_dir("b");
-  json j = base_spec();
-  j["controllers"] = {"pid"};
-  j["parameters"] = {{{"key", "disturbances.mass_scale"}, {"values", {0.9, 1.0, 1.1, 1.2}}}};
+  json j = four_mass_runs_spec();
   j["criteria"] = "ok and tracking.ise <= 1";
   j["metrics"] = {"tracking.ise"};
   j["gates"] = {"pass_rate >= 0.25", "max(tracking.u_max[1]) <= 3"};

@@ -510,7 +510,7 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
   }
 
   // SIGINT and SIGTERM are taken synchronously (a signalfd beside the workers' pipes) while the
-  // runs go; the workers inherit the mask, so a terminal's Ctrl-C reaches only this process.
+  // runs go; the workers block them (RunWorkers), so a terminal's Ctrl-C reaches only this process.
   sigset_t mask, old_mask;
   sigemptyset(&mask);
   sigaddset(&mask, SIGINT);

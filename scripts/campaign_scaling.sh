@@ -12,8 +12,10 @@
 # the bounds the CPU time sets on the ratio on an otherwise idle machine:
 # at least CPU(--jobs 2) / 2 / CPU(--jobs 1) (everything in parallel), at most
 # (rest + runs(--jobs 2) / 2) / CPU(--jobs 1) (the rest all serial; with --jobs 2 the
-# campaign's bookkeeping and the plot script's imports run beside the runs). These hold on a
-# loaded machine too, where the wall-clock ratio measures the scheduler's share.
+# workers, the campaign's bookkeeping and the plot script's imports run beside the runs), and
+# the estimate (S + (CPU(--jobs 2) - S) / 2) / CPU(--jobs 1), S the --jobs 2 campaign's time
+# outside its run phase (its phases line). These hold on a loaded machine too (S less so),
+# where the wall-clock ratio measures the scheduler's share.
 #
 #   scripts/campaign_scaling.sh [--pairs N] [--spec SPEC.json] [--limit N] [--rig PATH] [--out DIR]
 #
@@ -34,14 +36,14 @@ while [[ $# -gt 0 ]]; do
     --rig) rig=$2; shift 2 ;;
     --limit) limit=(--limit "$2"); shift 2 ;;
     --out) out=$2; shift 2 ;;
-    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
     *) echo "campaign_scaling.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
 [[ -x "$rig" ]] || { echo "campaign_scaling.sh: no rig at $rig (build nmpcm-rig, or --rig)" >&2; exit 2; }
 
 status=0
-declare -a t1 t2 r1 r2 c1 c2 u1 u2
+declare -a t1 t2 r1 r2 c1 c2 u1 u2 z2
 # One campaign into a fresh folder; prints its wall time [s]; its CPU time (user + system of
 # the campaign and all its children) goes to $dir.cpu.
 run_one() {
@@ -100,12 +102,18 @@ for ((p = 1; p <= pairs; ++p)); do
       t1[$p]=$t; r1[$p]=${r:-0}; c1[$p]=$c; u1[$p]=$u
     else
       t2[$p]=$t; r2[$p]=${r:-0}; c2[$p]=$c; u2[$p]=$u
+      # The serial part of --jobs 2: all but its run phase (start CPU, plan, summary,
+      # write+plots wall).
+      z2[$p]=$(sed -n 's/^campaign: phases \[s\]: start (CPU \([0-9.]*\)), plan \([0-9.]*\) .*summary \([0-9.]*\) .*write+plots \([0-9.]*\) .*/\1 + \2 + \3 + \4/p' \
+        "$out/j$j-$p.err" | bc -l)
+      z2[$p]=${z2[$p]:-0}
     fi
   done
-  printf '  pair %d ratio --jobs 2 / --jobs 1: %.3f (run phase %.3f); CPU bounds %.3f-%.3f\n' "$p" \
+  printf '  pair %d ratio --jobs 2 / --jobs 1: %.3f (run phase %.3f); CPU bounds %.3f-%.3f; estimate %.3f (serial %.2f s)\n' "$p" \
     "$(echo "${t2[$p]} / ${t1[$p]}" | bc -l)" "$(echo "${r2[$p]} / ${r1[$p]}" | bc -l)" \
     "$(echo "${c2[$p]} / 2 / ${c1[$p]}" | bc -l)" \
-    "$(echo "(${c1[$p]} - ${u1[$p]} + ${u2[$p]} / 2) / ${c1[$p]}" | bc -l)"
+    "$(echo "(${c1[$p]} - ${u1[$p]} + ${u2[$p]} / 2) / ${c1[$p]}" | bc -l)" \
+    "$(echo "(${z2[$p]} + (${c2[$p]} - ${z2[$p]}) / 2) / ${c1[$p]}" | bc -l)" "${z2[$p]}"
 done
 s1=0; s2=0; q1=0; q2=0; k1=0; k2=0; v1=0; v2=0
 for ((p = 1; p <= pairs; ++p)); do

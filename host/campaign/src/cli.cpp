@@ -260,6 +260,11 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       workers.reset();  // execute_runs forks them itself, or says why it cannot
     }
   }
+  // With two jobs or more the plot script starts now, as one of them: its imports (most of its
+  // CPU) overlap the expansion and the runs instead of following them; with one job nothing runs
+  // beside a run.
+  Plotter plotter;
+  if (backend == "local" && jobs >= 2 && !dry_run) plotter.start(dir);
   CampaignSpec spec;
   std::vector<PlannedRun> runs;
   try {
@@ -287,18 +292,19 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
     return 0;
   }
 
+  bool plan_written = false;
   try {
-    write_plan(dir, spec, runs);
+    // The local backend writes plan.json once the first runs are under way (beside them); the
+    // Slurm backend before it submits.
+    if (backend != "local") {
+      write_plan(dir, spec, runs);
+      plan_written = true;
+    }
     std::vector<size_t> todo;
     for (const auto& r : runs) {
       if (!run_is_done(dir, r)) todo.push_back(r.index);
     }
-    // With two jobs or more the plot script starts now, as one of them: its imports (most of
-    // its CPU) overlap the runs instead of following them; with one job nothing runs beside a
-    // run.
-    Plotter plotter;
     std::map<size_t, RunOutcome> booked;
-    if (backend == "local" && jobs >= 2 && !todo.empty()) plotter.start(dir);
     phases.mark("plan");
     err << "campaign " << spec.name << ": " << runs.size() << " runs, " << runs.size() - todo.size()
         << " done already, " << todo.size() << " to run";
@@ -311,6 +317,10 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       eo.check_logs = spec.check_logs;
       eo.fork_runs = !exec_runs;
       eo.workers = workers.get();
+      eo.started = [&] {
+        write_plan(dir, spec, runs);
+        plan_written = true;
+      };
       eo.backend = "local";
       eo.progress = &err;
       eo.progress_tty = &err == &std::cerr && isatty(STDERR_FILENO) != 0;
@@ -355,6 +365,12 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
     return finish(spec, dir, runs, rig_exe, junit, out, err, &plotter, &phases, &booked);
   } catch (const std::exception& e) {
     err << "campaign: error: " << e.what() << "\n";
+    if (!plan_written) {
+      try {
+        write_plan(dir, spec, runs);  // the folder says what was planned, even if nothing ran
+      } catch (const std::exception&) {
+      }
+    }
     return 1;
   }
 }

@@ -656,6 +656,7 @@ ExecStats execute_runs(const std::string& dir, const std::vector<PlannedRun>& ru
 
   try {
     fill();
+    if (opt.started) opt.started();
     while (busy_count() > 0) {
       print(false);
       // Sleep until a worker reports, a signal comes or the nearest timeout is due.

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/mman.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -636,7 +637,7 @@ bool Plotter::start(const std::string& dir) {
   if (started() || !fs::exists("/usr/bin/python3") || !fs::exists(script)) return false;
   int p[2];
   if (pipe2(p, O_CLOEXEC) != 0) return false;
-  const std::string log = (fs::path(dir) / "plot.log").string();
+  const int log_fd = memfd_create("nmpcm-plot-log", MFD_CLOEXEC);
   std::cout.flush();
   std::cerr.flush();
   std::fflush(nullptr);
@@ -644,14 +645,14 @@ bool Plotter::start(const std::string& dir) {
   if (pid < 0) {
     close(p[0]);
     close(p[1]);
+    if (log_fd >= 0) close(log_fd);
     return false;
   }
   if (pid == 0) {
     dup2(p[0], 0);  // dup2 clears close-on-exec on the copy
-    const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (fd >= 0) {
-      dup2(fd, 1);
-      dup2(fd, 2);
+    if (log_fd >= 0) {
+      dup2(log_fd, 1);
+      dup2(log_fd, 2);
     }
     execl("/usr/bin/python3", "python3", script.c_str(), "--wait", dir.c_str(),
           static_cast<char*>(nullptr));
@@ -660,7 +661,23 @@ bool Plotter::start(const std::string& dir) {
   close(p[0]);
   pid_ = pid;
   fd_ = p[1];
+  log_fd_ = log_fd;
+  dir_ = dir;
   return true;
+}
+
+void Plotter::save_log() {
+  if (log_fd_ < 0) return;
+  std::string text;
+  char b[4096];
+  ssize_t n;
+  lseek(log_fd_, 0, SEEK_SET);
+  while ((n = read(log_fd_, b, sizeof(b))) > 0) text.append(b, static_cast<size_t>(n));
+  close(log_fd_);
+  log_fd_ = -1;
+  std::error_code ec;
+  if (!fs::is_directory(dir_, ec)) return;  // the campaign ended before its folder was made
+  std::ofstream((fs::path(dir_) / "plot.log").string(), std::ios::trunc) << text;
 }
 
 int Plotter::finish() {
@@ -673,6 +690,7 @@ int Plotter::finish() {
   while (waitpid(pid_, &status, 0) < 0 && errno == EINTR) {
   }
   pid_ = -1;
+  save_log();
   return sent && WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
@@ -685,6 +703,7 @@ Plotter::~Plotter() {
     while (waitpid(pid_, nullptr, 0) < 0 && errno == EINTR) {
     }
   }
+  save_log();
 }
 
 std::string write_summary(const std::string& dir, const json& summary_in, Plotter* plotter) {

@@ -63,6 +63,9 @@ struct ExecOptions {
   // executable; false: always fork + exec `rig`. result.json's "launch" says which.
   bool fork_runs = true;
   RunWorkers* workers = nullptr;  // forked early by the caller; null: execute_runs forks them
+  // Called once the first runs are sent to the workers (e.g. to write plan.json beside them);
+  // an exception from it stops the runs and propagates.
+  std::function<void()> started;
   // Judges an ended run from its result.json content and report.json content (null when it
   // has none), for the progress line's "failed".
   std::function<bool(const PlannedRun&, const nlohmann::json& result, const nlohmann::json& report)>

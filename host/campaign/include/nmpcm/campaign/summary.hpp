@@ -74,8 +74,9 @@ class Plotter {
   Plotter(const Plotter&) = delete;
   Plotter& operator=(const Plotter&) = delete;
   ~Plotter();
-  // Starts the script (output to DIR/plot.log); false when python3 or the script is missing
-  // (write_summary then says so).
+  // Starts the script; false when python3 or the script is missing (write_summary then says
+  // so). DIR need not exist yet: the script's output is held in an anonymous file and written to
+  // DIR/plot.log when the script has ended (finish, or the destructor when DIR exists).
   bool start(const std::string& dir);
   bool started() const { return pid_ > 0; }
   // The go: the script draws; returns its exit status (-1 when it did not exit normally).
@@ -83,7 +84,10 @@ class Plotter {
 
  private:
   int pid_ = -1;
-  int fd_ = -1;  // the write end of the script's stdin
+  void save_log();
+  int fd_ = -1;      // the write end of the script's stdin
+  int log_fd_ = -1;  // the script's output (a memfd)
+  std::string dir_;
 };
 
 // Writes campaign.json and campaign.md into dir, then runs the plot script (PNG plots and

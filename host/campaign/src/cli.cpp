@@ -1,14 +1,18 @@
 #include "nmpcm/campaign/cli.hpp"
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
 
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
+#include <memory>
 #include <ostream>
 
 #include "nmpcm/campaign/runner.hpp"
@@ -56,6 +60,51 @@ int parse_args(CLI::App& app, int argc, char** argv, std::ostream& out, std::ost
   return -1;
 }
 
+// Wall and CPU time (user + system) of the campaign's phases: this process's own, and its
+// children's (the runs, the workers, the plot script; counted when reaped), for the line
+// `campaign: phases [s]: ...` on stderr (scripts/campaign_scaling.sh reads it).
+class Phases {
+ public:
+  Phases() : t0_(std::chrono::steady_clock::now()), last_(now()) {
+    // What the process spent before (start: the loader, the model, the runs' command line).
+    line_ = "campaign: phases [s]: start (CPU " + fmt(last_.self) + ")";
+  }
+  void mark(const char* name) {
+    const Mark m = now();
+    line_ += std::string(", ") + name + " " + fmt(m.wall - last_.wall) + " (CPU " +
+             fmt(m.self - last_.self) + " + children " + fmt(m.children - last_.children) + ")";
+    last_ = m;
+  }
+  const std::string& line() const { return line_; }
+
+ private:
+  struct Mark {
+    double wall, self, children;
+  };
+  static double cpu(int who) {
+    struct rusage ru;
+    getrusage(who, &ru);
+    return static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+           1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+  }
+  Mark now() const {
+    return {std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count(),
+            cpu(RUSAGE_SELF), cpu(RUSAGE_CHILDREN)};
+  }
+  static std::string fmt(double x) {
+    char b[24];
+    std::snprintf(b, sizeof(b), "%.3f", x);
+    return b;
+  }
+  std::chrono::steady_clock::time_point t0_;
+  Mark last_;
+  std::string line_;
+};
+
+// At most this many workers are forked before the spec is read (more jobs than runs would leave
+// them idle); execute_runs forks the rest itself.
+constexpr int kEarlyWorkers = 64;
+
 int default_jobs() {
   const long n = sysconf(_SC_NPROCESSORS_ONLN);
   return n > 0 ? static_cast<int>(n) : 1;
@@ -65,9 +114,12 @@ int default_jobs() {
 // holds.
 int finish(const CampaignSpec& spec, const std::string& dir, const std::vector<PlannedRun>& runs,
            const std::string& rig, const std::string& junit, std::ostream& out, std::ostream& err,
-           Plotter* plotter = nullptr) {
-  const json s = summarize(spec, dir, runs, rig);
+           Plotter* plotter = nullptr, Phases* phases = nullptr,
+           const std::map<size_t, RunOutcome>* booked = nullptr) {
+  const json s = summarize(spec, dir, runs, rig, booked);
+  if (phases) phases->mark("summary");
   const std::string warn = write_summary(dir, s, plotter);
+  if (phases) phases->mark("write+plots");
   if (!warn.empty()) err << "campaign: warning: " << warn << "\n";
   if (!junit.empty()) {
     write_file_atomic(junit, junit_xml(s));
@@ -88,6 +140,7 @@ int finish(const CampaignSpec& spec, const std::string& dir, const std::vector<P
   }
   out << "summary: " << (fs::path(dir) / "campaign.md").string()
       << " (campaign.json, campaign.html)\n";
+  if (phases) err << phases->line() << "\n";
   return s["ok"].get<bool>() ? 0 : 1;
 }
 
@@ -178,8 +231,8 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
   app.add_option("--rig", rig,
                  "The nmpcm-rig executable (default: $NMPCM_RIG, else beside this program)");
   app.add_flag("--exec-runs", exec_runs,
-               "Exec the rig for every run (default: fork each run from this process when the "
-               "rig is this program, without exec and library loading)");
+               "Exec the rig for every run (default: fork each run from a worker of this process "
+               "when the rig is this program, without exec and library loading)");
   app.add_option("--partition", partition, "slurm: the partition");
   app.add_option("--time", time_limit, "slurm: the time limit of each array task (sbatch --time)");
   app.add_option("--sbatch-arg", sbatch_args,
@@ -195,6 +248,23 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
   if (const int rc = parse_args(app, argc, argv, out, err); rc >= 0) return rc;
   if (jobs <= 0) jobs = default_jobs();
 
+  Phases phases;
+  // The run workers are forked first, while this process holds little more than the rig: each
+  // run is forked from a worker, and so copies the page tables of that memory only, not those
+  // of the spec's expansion and plan below (200 runs: 4.3 MB of heap against 0.5 MB).
+  std::unique_ptr<RunWorkers> workers;
+  if (backend == "local" && !dry_run) {
+    try {
+      workers = std::make_unique<RunWorkers>(std::min(jobs, kEarlyWorkers));
+    } catch (const std::exception&) {
+      workers.reset();  // execute_runs forks them itself, or says why it cannot
+    }
+  }
+  // With two jobs or more the plot script starts now, as one of them: its imports (most of its
+  // CPU) overlap the expansion and the runs instead of following them; with one job nothing runs
+  // beside a run.
+  Plotter plotter;
+  if (backend == "local" && jobs >= 2 && !dry_run) plotter.start(dir);
   CampaignSpec spec;
   std::vector<PlannedRun> runs;
   try {
@@ -222,17 +292,20 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
     return 0;
   }
 
+  bool plan_written = false;
   try {
-    write_plan(dir, spec, runs);
+    // The local backend writes plan.json once the first runs are under way (beside them); the
+    // Slurm backend before it submits.
+    if (backend != "local") {
+      write_plan(dir, spec, runs);
+      plan_written = true;
+    }
     std::vector<size_t> todo;
     for (const auto& r : runs) {
       if (!run_is_done(dir, r)) todo.push_back(r.index);
     }
-    // With two jobs or more the plot script starts now, as one of them: its imports (most of
-    // its CPU) overlap the runs instead of following them; with one job nothing runs beside a
-    // run.
-    Plotter plotter;
-    if (backend == "local" && jobs >= 2 && !todo.empty()) plotter.start(dir);
+    std::map<size_t, RunOutcome> booked;
+    phases.mark("plan");
     err << "campaign " << spec.name << ": " << runs.size() << " runs, " << runs.size() - todo.size()
         << " done already, " << todo.size() << " to run";
     if (backend == "local") {
@@ -243,11 +316,18 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       eo.timeout_s = spec.timeout_s;
       eo.check_logs = spec.check_logs;
       eo.fork_runs = !exec_runs;
+      eo.workers = workers.get();
+      eo.started = [&] {
+        write_plan(dir, spec, runs);
+        plan_written = true;
+      };
       eo.backend = "local";
       eo.progress = &err;
       eo.progress_tty = &err == &std::cerr && isatty(STDERR_FILENO) != 0;
-      eo.passed = [&](const PlannedRun&, const json& result, const json& report) {
-        return judge_result(spec, result, report).passed;
+      // Each run is judged once, as it is booked (beside the runs still going); the summary
+      // takes these outcomes instead of reading the runs' files again.
+      eo.passed = [&](const PlannedRun& r, const json& result, const json& report) {
+        return (booked[r.index] = judge_booked(spec, dir, r, result, report)).passed;
       };
       const ExecStats st = execute_runs(dir, runs, todo, eo);
       if (st.interrupted) {
@@ -260,6 +340,7 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
       std::snprintf(b, sizeof(b), "campaign: %zu runs in %.2f s on %d jobs\n", st.completed,
                     st.wall_s, jobs);
       err << b;
+      phases.mark("runs");
     } else {
       err << " through Slurm\n";
       if (!todo.empty()) {
@@ -279,10 +360,17 @@ int run_campaign_cli(int argc, char** argv, std::ostream& out, std::ostream& err
         }
         if (!slurm_wait(job, so, poll_s, err)) return 130;
       }
+      phases.mark("slurm");
     }
-    return finish(spec, dir, runs, rig_exe, junit, out, err, &plotter);
+    return finish(spec, dir, runs, rig_exe, junit, out, err, &plotter, &phases, &booked);
   } catch (const std::exception& e) {
     err << "campaign: error: " << e.what() << "\n";
+    if (!plan_written) {
+      try {
+        write_plan(dir, spec, runs);  // the folder says what was planned, even if nothing ran
+      } catch (const std::exception&) {
+      }
+    }
     return 1;
   }
 }

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/mman.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -196,11 +197,24 @@ RunOutcome judge_run(const CampaignSpec& spec, const std::string& dir, const Pla
   return judge_result(spec, result, report);
 }
 
+RunOutcome judge_booked(const CampaignSpec& spec, const std::string& dir, const PlannedRun& run,
+                        const json& result, const json& report) {
+  std::string why;
+  if (result.value("status", "") == "finished" && !manifest_matches(dir, run, &why)) {
+    RunOutcome o;
+    o.status = "missing";
+    o.reason = "not run (" + why + ")";
+    return o;
+  }
+  return judge_result(spec, result, report);
+}
+
 RunOutcome judge_result(const CampaignSpec& spec, const json& result, const json& report) {
   RunOutcome o;
   o.result = result;
   o.status = o.result.value("status", "error");
-  if (o.status == "finished" && report.is_object()) o.figures = report;
+  const bool has_report = o.status == "finished" && report.is_object();
+  if (has_report) o.figures = report;
   o.figures["log_ok"] = o.result.contains("log_ok") ? o.result["log_ok"] : json(nullptr);
   o.figures["exit_code"] = o.result.value("exit_code", -1);
   o.figures["timed_out"] = o.status == "timeout";
@@ -232,14 +246,34 @@ RunOutcome judge_result(const CampaignSpec& spec, const json& result, const json
     o.passed = false;
     o.reason = std::string("criteria cannot be evaluated: ") + e.what();
   }
+  // Judged: of the report only what the summary reads stays (a campaign's outcomes are held
+  // together, and a report is some 50 times larger).
+  json kept = json::object();
+  for (const char* own : {"log_ok", "exit_code", "timed_out", "run_wall_s", "max_rss_kb"})
+    kept[own] = o.figures[own];
+  const auto keep = [&](std::string path) {
+    path = path.substr(0, path.find('['));  // an array element: the whole array
+    const json* v = path.empty() ? nullptr : json_at(o.figures, path);
+    if (v) json_set(kept, path, *v);
+  };
+  for (const auto& m : spec.metrics) keep(m);
+  for (const auto& h : spec.heatmaps) keep(h.metric);
+  if (!spec.worst_metric.empty()) keep(spec.worst_metric);
+  for (const auto& gexpr : spec.gates)
+    for (const auto& n : gexpr.names()) keep(n);
+  o.figures = std::move(kept);
   return o;
 }
 
 json summarize(const CampaignSpec& spec, const std::string& dir,
-               const std::vector<PlannedRun>& runs, const std::string& rig) {
+               const std::vector<PlannedRun>& runs, const std::string& rig,
+               const std::map<size_t, RunOutcome>* booked) {
   std::vector<RunOutcome> outs;
   outs.reserve(runs.size());
-  for (const auto& r : runs) outs.push_back(judge_run(spec, dir, r));
+  for (const auto& r : runs) {
+    const auto it = booked ? booked->find(r.index) : decltype(booked->end())();
+    outs.push_back(booked && it != booked->end() ? it->second : judge_run(spec, dir, r));
+  }
 
   // Every metric the summary shows: the spec's, the heat maps', the worst-run ranking.
   std::vector<std::string> metrics = spec.metrics;
@@ -603,7 +637,7 @@ bool Plotter::start(const std::string& dir) {
   if (started() || !fs::exists("/usr/bin/python3") || !fs::exists(script)) return false;
   int p[2];
   if (pipe2(p, O_CLOEXEC) != 0) return false;
-  const std::string log = (fs::path(dir) / "plot.log").string();
+  const int log_fd = memfd_create("nmpcm-plot-log", MFD_CLOEXEC);
   std::cout.flush();
   std::cerr.flush();
   std::fflush(nullptr);
@@ -611,14 +645,14 @@ bool Plotter::start(const std::string& dir) {
   if (pid < 0) {
     close(p[0]);
     close(p[1]);
+    if (log_fd >= 0) close(log_fd);
     return false;
   }
   if (pid == 0) {
     dup2(p[0], 0);  // dup2 clears close-on-exec on the copy
-    const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (fd >= 0) {
-      dup2(fd, 1);
-      dup2(fd, 2);
+    if (log_fd >= 0) {
+      dup2(log_fd, 1);
+      dup2(log_fd, 2);
     }
     execl("/usr/bin/python3", "python3", script.c_str(), "--wait", dir.c_str(),
           static_cast<char*>(nullptr));
@@ -627,7 +661,23 @@ bool Plotter::start(const std::string& dir) {
   close(p[0]);
   pid_ = pid;
   fd_ = p[1];
+  log_fd_ = log_fd;
+  dir_ = dir;
   return true;
+}
+
+void Plotter::save_log() {
+  if (log_fd_ < 0) return;
+  std::string text;
+  char b[4096];
+  ssize_t n;
+  lseek(log_fd_, 0, SEEK_SET);
+  while ((n = read(log_fd_, b, sizeof(b))) > 0) text.append(b, static_cast<size_t>(n));
+  close(log_fd_);
+  log_fd_ = -1;
+  std::error_code ec;
+  if (!fs::is_directory(dir_, ec)) return;  // the campaign ended before its folder was made
+  std::ofstream((fs::path(dir_) / "plot.log").string(), std::ios::trunc) << text;
 }
 
 int Plotter::finish() {
@@ -640,6 +690,7 @@ int Plotter::finish() {
   while (waitpid(pid_, &status, 0) < 0 && errno == EINTR) {
   }
   pid_ = -1;
+  save_log();
   return sent && WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
@@ -652,6 +703,7 @@ Plotter::~Plotter() {
     while (waitpid(pid_, nullptr, 0) < 0 && errno == EINTR) {
     }
   }
+  save_log();
 }
 
 std::string write_summary(const std::string& dir, const json& summary_in, Plotter* plotter) {

@@ -5,6 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <map>
 #include <string>
 #include <vector>
 
@@ -18,8 +19,10 @@ struct RunOutcome {
       status;  // "finished", "timeout" (killed as a hang), "error" (no report), "missing" (not run)
   bool passed = false;
   std::string reason;  // why it failed; for a pass, the figures the criteria read
-  nlohmann::json figures = nlohmann::json::object();  // report.json plus the campaign's own figures
-  nlohmann::json result = nlohmann::json::object();   // result.json
+  // The campaign's own figures, and of report.json the figures the summary reads (the metrics,
+  // the heat maps' and the worst-run ranking's metric, the gates' names), at their paths.
+  nlohmann::json figures = nlohmann::json::object();
+  nlohmann::json result = nlohmann::json::object();  // result.json
 };
 
 // The figures a criterion can read besides report.json's:
@@ -36,11 +39,19 @@ RunOutcome judge_run(const CampaignSpec& spec, const std::string& dir, const Pla
 RunOutcome judge_result(const CampaignSpec& spec, const nlohmann::json& result,
                         const nlohmann::json& report);
 
+// judge_run of a run that has just been booked (its result.json written from result, its
+// report.json read into report): reads only its manifest.json (does it match the run?).
+RunOutcome judge_booked(const CampaignSpec& spec, const std::string& dir, const PlannedRun& run,
+                        const nlohmann::json& result, const nlohmann::json& report);
+
 // The campaign summary (campaign.json's content): totals, gates, per controller
 // and per (controller, cell) pass rates and metric percentiles, the worst runs
 // with their commands, resources. `rig` names the executable in the commands.
+// booked: the outcomes of runs judged already (judge_booked, by PlannedRun::index), e.g. those
+// this invocation ran; every other run is judged from its folder (judge_run).
 nlohmann::json summarize(const CampaignSpec& spec, const std::string& dir,
-                         const std::vector<PlannedRun>& runs, const std::string& rig);
+                         const std::vector<PlannedRun>& runs, const std::string& rig,
+                         const std::map<size_t, RunOutcome>* booked = nullptr);
 
 // Gate figures: runs, passed, failed, pass_rate, timeouts (= hangs), errors,
 // missing, log_failures; aggregates over finished runs: min, max, mean, p50,
@@ -63,8 +74,9 @@ class Plotter {
   Plotter(const Plotter&) = delete;
   Plotter& operator=(const Plotter&) = delete;
   ~Plotter();
-  // Starts the script (output to DIR/plot.log); false when python3 or the script is missing
-  // (write_summary then says so).
+  // Starts the script; false when python3 or the script is missing (write_summary then says
+  // so). DIR need not exist yet: the script's output is held in an anonymous file and written to
+  // DIR/plot.log when the script has ended (finish, or the destructor when DIR exists).
   bool start(const std::string& dir);
   bool started() const { return pid_ > 0; }
   // The go: the script draws; returns its exit status (-1 when it did not exit normally).
@@ -72,7 +84,10 @@ class Plotter {
 
  private:
   int pid_ = -1;
-  int fd_ = -1;  // the write end of the script's stdin
+  void save_log();
+  int fd_ = -1;      // the write end of the script's stdin
+  int log_fd_ = -1;  // the script's output (a memfd)
+  std::string dir_;
 };
 
 // Writes campaign.json and campaign.md into dir, then runs the plot script (PNG plots and

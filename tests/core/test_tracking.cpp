@@ -119,6 +119,23 @@ TEST(TrajectoryTracking, FastFigure8PidAndNmpcPidWithin10cm) {
   }
 }
 
+// 10 m x 3 m in 8 s a lap: up to 3.7 m/s^2 along y (0.38 rad of tilt, 22 N of thrust, 0.9
+// rad/s^2 of roll acceleration: inside every bound), beyond the PID's 2.5 m/s^2 clamp of its
+// feedback. The reference's acceleration is fed forward past that clamp, so the PID (and the
+// NMPC-PID, which tracks its references) follows within 0.16 m RMSE; cut to the clamp with
+// the feedback it trailed 0.97 m (2.1 m at most).
+TEST(TrajectoryTracking, Figure8BeyondThePidsAccelerationClampPidAndNmpcPidWithin25cm) {
+  const Trajectory tr = figure_eight(5, 1.5, 1.5, 8, 0);
+  double a_max = 0;
+  for (double t = 0; t < 8; t += 0.01) a_max = std::max(a_max, std::fabs(tr(t).acc_W[1]));
+  EXPECT_GE(a_max, 3.5);
+  for (Kind k : {Kind::kPid, Kind::kNmpcPid}) {
+    const TrackResult r = fly(k, tr, 16, "figure8 at 8 s a lap");
+    EXPECT_LE(r.rmse_m, 0.25) << name(k);
+    EXPECT_LE(r.max_input_violation, 1e-4) << name(k);
+  }
+}
+
 TEST(TrajectoryTracking, HelixWithYawTurnFullStateNmpcWithin1cm) {
   const TrackResult r = fly(Kind::kNmpcFull, helix_yaw(), 20, "helix-yaw");
   EXPECT_LE(r.rmse_m, 0.01);

@@ -485,8 +485,7 @@ void App::handle_sensor(const protocol::SensorFrame& m, uint64_t rx_us) {
       ++counters_.nonfinite_inputs;
       latch_failsafe(FailsafeReason::kNonFinite);
     } else if (armed()) {  // run_controller() may have latched the solver-failure failsafe
-      if (ms == core::MixStatus::kSaturated ||
-          command_saturated(u, pid_tilt_ref_[0], pid_tilt_ref_[1])) {
+      if (ms == core::MixStatus::kSaturated || command_saturated(u)) {
         flags = static_cast<uint16_t>(flags | protocol::kFlagSaturated);
       }
       for (int i = 0; i < 4; ++i) {
@@ -556,8 +555,12 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
     pid = pid_.update(x, r0, dt);
   }
   for (int i = 0; i < 4; ++i) u[i] = pid.u[i];
-  pid_tilt_ref_[0] = pid.phi_ref_rad;
-  pid_tilt_ref_[1] = pid.theta_ref_rad;
+  if (config_.pid_gains == protocol::PidGains::kPaper) {
+    const float tilt = pid_.gains().max_tilt_rad;
+    pid_tilt_clamped_ = std::fabs(pid.phi_ref_rad) >= tilt || std::fabs(pid.theta_ref_rad) >= tilt;
+  } else {
+    pid_tilt_clamped_ = pid_.tilt_clamped();
+  }
   if (config_.controller == ControllerKind::kPid) return SolverStatus::kNotRun;
 
   // Yaw reference unwrapped next to the current yaw, so the NMPC never turns the long way.
@@ -662,16 +665,15 @@ void App::feed_disturbance() {
   nmpc_.set_disturbance_accel(dist_accel_W_);
 }
 
-bool App::command_saturated(const float u[4], float phi_ref_rad, float theta_ref_rad) const {
+bool App::command_saturated(const float u[4]) const {
   const core::QuadModel<float>::Params& p = nmpc_.model().params();
   if (u[0] <= p.u1_min_N || u[0] >= p.u1_max_N) return true;
   for (int i = 1; i < 4; ++i) {
     if (std::fabs(u[i]) >= p.torque_max_Nm) return true;
   }
   if (config_.controller != ControllerKind::kNmpcFull) {
-    // The PID's position loop at its tilt clamp (the PID alone and the NMPC-PID's references).
-    const float tilt = pid_.gains().max_tilt_rad;
-    if (std::fabs(phi_ref_rad) >= tilt || std::fabs(theta_ref_rad) >= tilt) return true;
+    // The PID's position loop at a tilt clamp (the PID alone and the NMPC-PID's references).
+    if (pid_tilt_clamped_) return true;
   }
   return false;
 }

@@ -189,7 +189,7 @@ class App {
   void reset_disturbance();
   // True if u (4) sits at an input bound, or the PID's tilt references at their clamp:
   // reported as kFlagSaturated with the mixer's clipping.
-  bool command_saturated(const float u[4], float phi_ref_rad, float theta_ref_rad) const;
+  bool command_saturated(const float u[4]) const;
   // Refreshes the counters mirrored from the decoder's statistics.
   void sync_decoder_counters();
   template <class Msg>
@@ -252,8 +252,8 @@ class App {
   float tick_dt_s_ = 0.0f;  // [s] sample time since the previous valid SensorFrame
 
   float x_est_[12]{};
-  float dist_accel_W_[3]{};  // [m/s^2, world] disturbance estimate (update_disturbance())
-  float pid_tilt_ref_[2]{};  // [rad] the PID's roll/pitch references of this tick
+  float dist_accel_W_[3]{};        // [m/s^2, world] disturbance estimate (update_disturbance())
+  bool pid_tilt_clamped_ = false;  // the PID's roll/pitch references of this tick at a clamp
   float rotor_radps_[4]{};
 
   // The uploaded trajectory and the upload under way.

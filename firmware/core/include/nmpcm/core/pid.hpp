@@ -40,12 +40,14 @@ class CascadedPid {
     T kd_z;         // [1/s]
     T z_int_limit;  // [m s] clamp of the integral
     // Horizontal position loop, world frame.
-    T kp_xy;         // [1/s^2]
-    T ki_xy;         // [1/s^3]
-    T kd_xy;         // [1/s]
-    T xy_int_limit;  // [m s]
-    T max_accel_xy;  // [m/s^2] clamp of the commanded horizontal acceleration
-    T max_tilt_rad;  // [rad] clamp of the roll/pitch references
+    T kp_xy;              // [1/s^2]
+    T ki_xy;              // [1/s^3]
+    T kd_xy;              // [1/s]
+    T xy_int_limit;       // [m s]
+    T max_accel_xy;       // [m/s^2] clamp of the commanded horizontal acceleration
+    T max_tilt_rad;       // [rad] clamp of the roll/pitch references of the feedback (per axis)
+    T max_traj_tilt_rad;  // [rad] clamp of the total tilt with a reference's acceleration fed
+                          // forward (norm of roll and pitch)
     // Roll/pitch loop.
     T kp_att;         // [1/s^2]
     T ki_att;         // [1/s^3]
@@ -85,6 +87,7 @@ class CascadedPid {
     g.xy_int_limit = T(2.0);
     g.max_accel_xy = T(2.5);
     g.max_tilt_rad = T(0.3);
+    g.max_traj_tilt_rad = T(0.5);  // U1 = m g / cos(0.5) = 23.6 N, inside the 25 N bound
     g.kp_att = T(16.0);
     g.ki_att = T(0.5);
     g.kd_att = T(6.0);
@@ -142,6 +145,7 @@ class CascadedPid {
   /// Attitude mode: altitude setpoint z_ref_m, roll/pitch/yaw references [rad].
   Output update_attitude(const T x[kStateSize], T z_ref_m, T roll_ref_rad, T pitch_ref_rad,
                          T yaw_ref_rad, T dt_s) {
+    tilt_clamped_ = false;
     return attitude_loop(x, z_ref_m, roll_ref_rad, pitch_ref_rad, yaw_ref_rad, nullptr, dt_s);
   }
 
@@ -149,9 +153,15 @@ class CascadedPid {
   /// feed-forward of velocity, acceleration and yaw rate.
   Output update(const T x[kStateSize], const RefPoint<T>& r, T dt_s) {
     const RefPoint<T>* ff = r.smooth ? &r : nullptr;
-    if (r.attitude) return attitude_loop(x, r.pos_W[2], r.att[0], r.att[1], r.yaw, ff, dt_s);
+    if (r.attitude) {
+      tilt_clamped_ = false;
+      return attitude_loop(x, r.pos_W[2], r.att[0], r.att[1], r.yaw, ff, dt_s);
+    }
     return position_loop(x, r.pos_W, r.yaw, ff, dt_s);
   }
+
+  /// Whether the last update's roll/pitch references sat at a tilt clamp (position mode).
+  bool tilt_clamped() const { return tilt_clamped_; }
 
   /// Wraps an angle to [-pi, pi].
   static T wrap_pi(T a) {
@@ -175,8 +185,8 @@ class CascadedPid {
       ax = g.kp_xy * ex + g.ki_xy * int_x_ - g.kd_xy * x[kVx];
       ay = g.kp_xy * ey + g.ki_xy * int_y_ - g.kd_xy * x[kVy];
     } else {
-      ax = g.kp_xy * ex + g.ki_xy * int_x_ + g.kd_xy * (ff->vel_W[0] - x[kVx]) + ff->acc_W[0];
-      ay = g.kp_xy * ey + g.ki_xy * int_y_ + g.kd_xy * (ff->vel_W[1] - x[kVy]) + ff->acc_W[1];
+      ax = g.kp_xy * ex + g.ki_xy * int_x_ + g.kd_xy * (ff->vel_W[0] - x[kVx]);
+      ay = g.kp_xy * ey + g.ki_xy * int_y_ + g.kd_xy * (ff->vel_W[1] - x[kVy]);
     }
     const bool sat_x = std::fabs(ax) > g.max_accel_xy;
     const bool sat_y = std::fabs(ay) > g.max_accel_xy;
@@ -190,11 +200,22 @@ class CascadedPid {
     // m ydd = (s_psi s_theta c_phi - c_psi s_phi) U1 with U1 ~ m g.
     const T cpsi = std::cos(x[kPsi]);
     const T spsi = std::sin(x[kPsi]);
-    const T theta_ref =
-        clamp((cpsi * ax + spsi * ay) / g.gravity_mps2, -g.max_tilt_rad, g.max_tilt_rad);
-    const T phi_ref =
-        clamp((spsi * ax - cpsi * ay) / g.gravity_mps2, -g.max_tilt_rad, g.max_tilt_rad);
+    T theta_ref = clamp((cpsi * ax + spsi * ay) / g.gravity_mps2, -g.max_tilt_rad, g.max_tilt_rad);
+    T phi_ref = clamp((spsi * ax - cpsi * ay) / g.gravity_mps2, -g.max_tilt_rad, g.max_tilt_rad);
+    tilt_clamped_ = std::fabs(theta_ref) >= g.max_tilt_rad || std::fabs(phi_ref) >= g.max_tilt_rad;
     if (ff != nullptr) {
+      // The reference's own acceleration, added after both clamps: a trajectory that needs
+      // more than the feedback's clamps is flown by its feed-forward (up to max_traj_tilt_rad
+      // of total tilt, the direction kept) instead of being cut to them and left behind.
+      theta_ref += (cpsi * ff->acc_W[0] + spsi * ff->acc_W[1]) / g.gravity_mps2;
+      phi_ref += (spsi * ff->acc_W[0] - cpsi * ff->acc_W[1]) / g.gravity_mps2;
+      const T tilt2 = theta_ref * theta_ref + phi_ref * phi_ref;
+      if (tilt2 > g.max_traj_tilt_rad * g.max_traj_tilt_rad) {
+        const T k = g.max_traj_tilt_rad / std::sqrt(tilt2);
+        theta_ref *= k;
+        phi_ref *= k;
+        tilt_clamped_ = true;
+      }
       // The reference's jerk (its acceleration differenced over the ticks) gives the roll and
       // pitch references' rates, fed forward in the attitude loop: without them the attitude
       // loop's lag leaves an acceleration error the slow position loop cannot take out.
@@ -304,6 +325,7 @@ class CascadedPid {
   T rate_ff_[2]{};                            // [rad/s] roll/pitch reference rates fed forward
   T ang_acc_ff_[2]{};                         // [rad/s^2] and their angular accelerations
   int prev_acc_n_ = 0;                        // how many of prev_acc_, prev_jerk_ are valid
+  bool tilt_clamped_ = false;                 // tilt_clamped()
 };
 
 }  // namespace nmpcm::core

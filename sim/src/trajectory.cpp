@@ -288,9 +288,10 @@ TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments) {
       polynomial_pieces(ref, &pieces);
       break;
     case Reference::Type::kHelix: {
-      // Not periodic (it climbs): fitted from its start to past the scenario's end by the
-      // longest preview (20 stages of 0.1 s), with a piece boundary where the yaw turn ends
-      // (its second derivative jumps there).
+      // Fitted from its start to past the scenario's end by the longest preview (20 stages
+      // of 0.1 s), with a piece boundary where the yaw turn ends (its second derivative jumps
+      // there). A circle (no climb) is periodic once its yaw turn has ended: one lap from
+      // there, looped, so that any number of laps fits the table (as the figure eight).
       const uint64_t start = first_us_at_or_after(ref.start_s);
       const double end_s = std::max(s.duration_s, ref.start_s) + kPreviewReach_s;
       const uint64_t end = first_us_at_or_after(end_s) - start;
@@ -298,14 +299,18 @@ TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments) {
       helix_state(ref, 0, c, dummy_v, dummy_a);
       push(&pieces, hold(0, start, c, 0));
       const uint64_t turn = std::min(end, first_us_at_or_after(std::max(ref.yaw_turn_s, 0.0)));
+      const uint64_t lap = static_cast<uint64_t>(std::llround(ref.period_s * 1e6));
+      const bool loop = ref.climb_mps == 0 && turn < end && lap > 0 && turn + lap < end;
+      const uint64_t fit_end = loop ? turn + lap : end;
       const double w = 2.0 * kPi / ref.period_s;
       const double r = std::max(std::fabs(ref.radius_m), 1e-9);
       const double h = std::pow(720.0 * kTrajectoryFitTolerance_m / r, 1.0 / 6.0) / w;
       double worst = 0;
-      for (const auto& part : {std::pair<uint64_t, uint64_t>{0, turn}, {turn, end}}) {
+      for (const auto& part : {std::pair<uint64_t, uint64_t>{0, turn}, {turn, fit_end}}) {
         if (part.second <= part.first) continue;
         const size_t m0 = static_cast<size_t>(std::floor(us_to_s(part.second - part.first) / h));
         if (pieces.size() >= max_segments) break;  // refused below, with the count
+        if (loop && part.first == turn) plan.loop_from = static_cast<uint8_t>(pieces.size());
         double err = 0;
         std::vector<Piece> per =
             fit_within(ref, helix_state, start, part.first, part.second, m0,
@@ -313,9 +318,11 @@ TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments) {
         pieces.insert(pieces.end(), per.begin(), per.end());
         worst = std::max(worst, err);
       }
-      double pe[kAxes];
-      helix_state(ref, us_to_s(end), pe, dummy_v, dummy_a);
-      push(&pieces, hold(start + end, start + end + kHoldTailUs, pe, core::kTrajSmooth));
+      if (!loop) {
+        double pe[kAxes];
+        helix_state(ref, us_to_s(end), pe, dummy_v, dummy_a);
+        push(&pieces, hold(start + end, start + end + kHoldTailUs, pe, core::kTrajSmooth));
+      }
       plan.max_fit_error_m = worst;
       break;
     }

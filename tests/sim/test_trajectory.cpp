@@ -142,6 +142,32 @@ TEST(TrajectoryPlan, FigureEightLoopsOnePeriodWithinATenthOfAMillimetre) {
   EXPECT_LE(w.pos_m, 2e-4);
 }
 
+TEST(TrajectoryPlan, CircleLoopsOneLapAfterItsYawTurnAndAClimbingHelixDoesNot) {
+  // 20 laps of 3 s: fitted over the whole run it needed about 160 segments (the firmware
+  // holds 32); looped, the yaw turn's lap and one lap.
+  const Scenario s = nmpcm::sim::parse_scenario(
+      R"({"name": "c", "duration_s": 60, "reference": {"type": "helix", "center": [1, -1, 2],
+          "radius_m": 2, "period_s": 3, "start_s": 0.5, "yaw": 0.3, "yaw_end": 1.2,
+          "yaw_turn_s": 2.5}})",
+      "inline");
+  const TrajectoryPlan plan = nmpcm::sim::trajectory_plan(s);
+  ASSERT_NE(plan.loop_from, nmpcm::protocol::kNoLoop);
+  EXPECT_LE(plan.segments.size(), 32u);
+  uint64_t lap = 0;
+  for (size_t i = plan.loop_from; i < plan.segments.size(); ++i)
+    lap += plan.segments[i].duration_us;
+  EXPECT_EQ(lap, 3000000u);
+  const Worst w = check_against_scenario(s);  // every stage time of all 20 laps
+  EXPECT_LE(w.pos_m, 1e-3);
+  EXPECT_LE(w.yaw_rad, 1e-3);
+  const Scenario climbing = nmpcm::sim::parse_scenario(
+      R"({"name": "h", "duration_s": 8, "reference": {"type": "helix", "center": [0, 0, 1],
+          "radius_m": 2, "period_s": 4, "climb_mps": 0.2}})",
+      "inline");
+  EXPECT_EQ(nmpcm::sim::trajectory_plan(climbing).loop_from, nmpcm::protocol::kNoLoop);
+  expect_exact(climbing.source_json);
+}
+
 TEST(TrajectoryPlan, PolynomialIsItsOwnQuinticsAndSmooth) {
   const Scenario s = nmpcm::sim::load_scenario("polynomial");
   const TrajectoryPlan plan = nmpcm::sim::trajectory_plan(s);

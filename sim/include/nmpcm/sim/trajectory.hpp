@@ -22,7 +22,7 @@ inline constexpr double kTrajectoryFitTolerance_m = 1e-4;
 // The segments that reproduce a scenario's reference on the trajectory clock (= sim time).
 struct TrajectoryPlan {
   std::vector<protocol::TrajectorySegment> segments;  // trajectory_id 0 until upload_messages
-  uint8_t loop_from = protocol::kNoLoop;  // figure eight: the first segment of the period
+  uint8_t loop_from = protocol::kNoLoop;  // figure eight, circle: the first segment of the period
   uint64_t t0_us = 0;                     // [us] sim time of the trajectory clock's 0
   double max_fit_error_m = 0;             // [m] largest deviation sampled on the fitted segments
 };

@@ -38,7 +38,8 @@ into `runs/compare/report/`, with `report.html`).
 Many runs over gusts, model mismatch, sensor noise and link faults, each judged by pass criteria
 (docs/campaigns.md, specs in sim/campaigns/): [link faults](campaigns/link-faults/campaign.md),
 [EKF sensor noise and delays](campaigns/ekf-sensors/campaign.md),
-[model mismatch](campaigns/model-mismatch/campaign.md), [gust envelope](campaigns/gust-envelope/campaign.md);
+[model mismatch](campaigns/model-mismatch/campaign.md), [gust envelope](campaigns/gust-envelope/campaign.md),
+[the envelope at random](campaigns/envelope-random/campaign.md) (trajectories, wind, gusts, mass, inertia, motor lag);
 what they found: docs/campaigns.md, "Results of the shipped campaigns".
 
 ## Trajectory tracking (feed-forward from the uploaded trajectory)

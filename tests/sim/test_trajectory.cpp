@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <memory>
 #include <string>
 
@@ -166,6 +167,22 @@ TEST(TrajectoryPlan, CircleLoopsOneLapAfterItsYawTurnAndAClimbingHelixDoesNot) {
       "inline");
   EXPECT_EQ(nmpcm::sim::trajectory_plan(climbing).loop_from, nmpcm::protocol::kNoLoop);
   expect_exact(climbing.source_json);
+}
+
+// The base scenarios of the envelope-random campaign (sim/campaigns/envelope/, beside the
+// scenario directory): each fits the firmware's 32 segments, so every run arms.
+TEST(TrajectoryPlan, EnvelopeCampaignScenariosFitTheFirmwaresTable) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(nmpcm::sim::scenario_dir()) / ".." / "campaigns" / "envelope";
+  int n = 0;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.path().extension() != ".json") continue;
+    SCOPED_TRACE(e.path().string());
+    const Scenario s = nmpcm::sim::load_scenario(e.path().string());
+    EXPECT_LE(nmpcm::sim::trajectory_plan(s, 32).segments.size(), 32u);
+    ++n;
+  }
+  EXPECT_GE(n, 12);
 }
 
 TEST(TrajectoryPlan, PolynomialIsItsOwnQuinticsAndSmooth) {

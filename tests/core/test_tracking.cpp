@@ -65,7 +65,7 @@ TEST(TrajectoryTracking, Figure8FullStateNmpcWithin1cm) {
   EXPECT_LE(r.max_input_violation, 1e-4);
 }
 
-TEST(TrajectoryTracking, Figure8PidAndNmpcPidWithin5cm) {
+TEST(TrajectoryTracking, Figure8PidAndNmpcPidWithin10cm) {
   for (Kind k : {Kind::kPid, Kind::kNmpcPid}) {
     const TrackResult r = fly(k, figure8(), 20, "figure8");
     EXPECT_LE(r.rmse_m, 0.05) << name(k);
@@ -132,6 +132,18 @@ TEST(TrajectoryTracking, Figure8BeyondThePidsAccelerationClampPidAndNmpcPidWithi
   for (Kind k : {Kind::kPid, Kind::kNmpcPid}) {
     const TrackResult r = fly(k, tr, 16, "figure8 at 8 s a lap");
     EXPECT_LE(r.rmse_m, 0.25) << name(k);
+    EXPECT_LE(r.max_input_violation, 1e-4) << name(k);
+  }
+}
+
+// A circle r = 3 m, 8 s a lap, turning the yaw by pi over the lap: the PID's roll and pitch
+// references are the acceleration rotated by the yaw, so the turn moves them; their rate
+// includes the yaw rate's part (fed forward with the jerk's): 5.8 cm RMSE, 0.39 m without.
+TEST(TrajectoryTracking, CircleWithAYawTurnOfPiPidAndNmpcPidWithin10cm) {
+  const Trajectory tr = helix(3, 8, 1.5, 0, 0, kTrackPi, 8);
+  for (Kind k : {Kind::kPid, Kind::kNmpcPid}) {
+    const TrackResult r = fly(k, tr, 16, "circle, yaw turn of pi");
+    EXPECT_LE(r.rmse_m, 0.10) << name(k);
     EXPECT_LE(r.max_input_violation, 1e-4) << name(k);
   }
 }

@@ -231,8 +231,14 @@ class CascadedPid {
         prev_jerk_[i] = j[i];
       }
       prev_acc_n_ = prev_acc_n_ < 2 ? prev_acc_n_ + 1 : 2;
-      rate_ff_[0] = (spsi * j[0] - cpsi * j[1]) / g.gravity_mps2;
-      rate_ff_[1] = (cpsi * j[0] + spsi * j[1]) / g.gravity_mps2;
+      // The references are the acceleration rotated by the yaw: while the yaw turns, that
+      // rotation moves them too (psi' times the acceleration rotated by 90 deg). Without it
+      // the attitude loop trailed them through a yaw turn (a circle turning yaw by pi: pid
+      // 0.35 m RMSE, 4.5 cm without the turn).
+      const T psid = ff->yaw_rate;
+      const T a0 = ff->acc_W[0], a1 = ff->acc_W[1];
+      rate_ff_[0] = (spsi * j[0] - cpsi * j[1] + psid * (cpsi * a0 + spsi * a1)) / g.gravity_mps2;
+      rate_ff_[1] = (cpsi * j[0] + spsi * j[1] + psid * (cpsi * a1 - spsi * a0)) / g.gravity_mps2;
       ang_acc_ff_[0] = (spsi * sn[0] - cpsi * sn[1]) / g.gravity_mps2;
       ang_acc_ff_[1] = (cpsi * sn[0] + spsi * sn[1]) / g.gravity_mps2;
     }

@@ -65,7 +65,7 @@ TEST(TrajectoryTracking, Figure8FullStateNmpcWithin1cm) {
   EXPECT_LE(r.max_input_violation, 1e-4);
 }
 
-TEST(TrajectoryTracking, Figure8PidAndNmpcPidWithin5cm) {
+TEST(TrajectoryTracking, Figure8PidAndNmpcPidWithin10cm) {
   for (Kind k : {Kind::kPid, Kind::kNmpcPid}) {
     const TrackResult r = fly(k, figure8(), 20, "figure8");
     EXPECT_LE(r.rmse_m, 0.05) << name(k);
@@ -114,6 +114,35 @@ TEST(TrajectoryTracking, FastFigure8FullStateNmpcWithin1cm) {
 TEST(TrajectoryTracking, FastFigure8PidAndNmpcPidWithin10cm) {
   for (Kind k : {Kind::kPid, Kind::kNmpcPid}) {
     const TrackResult r = fly(k, figure8_fast(), 20, "figure8-fast");
+    EXPECT_LE(r.rmse_m, 0.10) << name(k);
+    EXPECT_LE(r.max_input_violation, 1e-4) << name(k);
+  }
+}
+
+// 10 m x 3 m in 8 s a lap: up to 3.7 m/s^2 along y (0.38 rad of tilt, 22 N of thrust, 0.9
+// rad/s^2 of roll acceleration: inside every bound), beyond the PID's 2.5 m/s^2 clamp of its
+// feedback. The reference's acceleration is fed forward past that clamp, so the PID (and the
+// NMPC-PID, which tracks its references) follows within 0.16 m RMSE; cut to the clamp with
+// the feedback it trailed 0.97 m (2.1 m at most).
+TEST(TrajectoryTracking, Figure8BeyondThePidsAccelerationClampPidAndNmpcPidWithin25cm) {
+  const Trajectory tr = figure_eight(5, 1.5, 1.5, 8, 0);
+  double a_max = 0;
+  for (double t = 0; t < 8; t += 0.01) a_max = std::max(a_max, std::fabs(tr(t).acc_W[1]));
+  EXPECT_GE(a_max, 3.5);
+  for (Kind k : {Kind::kPid, Kind::kNmpcPid}) {
+    const TrackResult r = fly(k, tr, 16, "figure8 at 8 s a lap");
+    EXPECT_LE(r.rmse_m, 0.25) << name(k);
+    EXPECT_LE(r.max_input_violation, 1e-4) << name(k);
+  }
+}
+
+// A circle r = 3 m, 8 s a lap, turning the yaw by pi over the lap: the PID's roll and pitch
+// references are the acceleration rotated by the yaw, so the turn moves them; their rate
+// includes the yaw rate's part (fed forward with the jerk's): 5.8 cm RMSE, 0.39 m without.
+TEST(TrajectoryTracking, CircleWithAYawTurnOfPiPidAndNmpcPidWithin10cm) {
+  const Trajectory tr = helix(3, 8, 1.5, 0, 0, kTrackPi, 8);
+  for (Kind k : {Kind::kPid, Kind::kNmpcPid}) {
+    const TrackResult r = fly(k, tr, 16, "circle, yaw turn of pi");
     EXPECT_LE(r.rmse_m, 0.10) << name(k);
     EXPECT_LE(r.max_input_violation, 1e-4) << name(k);
   }

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <memory>
 #include <string>
 
@@ -140,6 +141,48 @@ TEST(TrajectoryPlan, FigureEightLoopsOnePeriodWithinATenthOfAMillimetre) {
   EXPECT_EQ(period, 7300000u);
   const Worst w = check_against_scenario(s);  // three laps and more through the loop
   EXPECT_LE(w.pos_m, 2e-4);
+}
+
+TEST(TrajectoryPlan, CircleLoopsOneLapAfterItsYawTurnAndAClimbingHelixDoesNot) {
+  // 20 laps of 3 s: fitted over the whole run it needed about 160 segments (the firmware
+  // holds 32); looped, the yaw turn's lap and one lap.
+  const Scenario s = nmpcm::sim::parse_scenario(
+      R"({"name": "c", "duration_s": 60, "reference": {"type": "helix", "center": [1, -1, 2],
+          "radius_m": 2, "period_s": 3, "start_s": 0.5, "yaw": 0.3, "yaw_end": 1.2,
+          "yaw_turn_s": 2.5}})",
+      "inline");
+  const TrajectoryPlan plan = nmpcm::sim::trajectory_plan(s);
+  ASSERT_NE(plan.loop_from, nmpcm::protocol::kNoLoop);
+  EXPECT_LE(plan.segments.size(), 32u);
+  uint64_t lap = 0;
+  for (size_t i = plan.loop_from; i < plan.segments.size(); ++i)
+    lap += plan.segments[i].duration_us;
+  EXPECT_EQ(lap, 3000000u);
+  const Worst w = check_against_scenario(s);  // every stage time of all 20 laps
+  EXPECT_LE(w.pos_m, 1e-3);
+  EXPECT_LE(w.yaw_rad, 1e-3);
+  const Scenario climbing = nmpcm::sim::parse_scenario(
+      R"({"name": "h", "duration_s": 8, "reference": {"type": "helix", "center": [0, 0, 1],
+          "radius_m": 2, "period_s": 4, "climb_mps": 0.2}})",
+      "inline");
+  EXPECT_EQ(nmpcm::sim::trajectory_plan(climbing).loop_from, nmpcm::protocol::kNoLoop);
+  expect_exact(climbing.source_json);
+}
+
+// The base scenarios of the envelope-random campaign (sim/campaigns/envelope/, beside the
+// scenario directory): each fits the firmware's 32 segments, so every run arms.
+TEST(TrajectoryPlan, EnvelopeCampaignScenariosFitTheFirmwaresTable) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(nmpcm::sim::scenario_dir()) / ".." / "campaigns" / "envelope";
+  int n = 0;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.path().extension() != ".json") continue;
+    SCOPED_TRACE(e.path().string());
+    const Scenario s = nmpcm::sim::load_scenario(e.path().string());
+    EXPECT_LE(nmpcm::sim::trajectory_plan(s, 32).segments.size(), 32u);
+    ++n;
+  }
+  EXPECT_GE(n, 12);
 }
 
 TEST(TrajectoryPlan, PolynomialIsItsOwnQuinticsAndSmooth) {

@@ -11,7 +11,7 @@ nmpcm_add_test(test_core_kernels LABEL unit
   SOURCES test_kernels.cpp
   LIBS nmpcm::core)
 nmpcm_add_test(test_core_model LABEL unit
-  SOURCES test_model.cpp test_disturbance.cpp test_riccati.cpp
+  SOURCES test_model.cpp test_disturbance.cpp test_riccati.cpp test_full_state_reference.cpp
   LIBS nmpcm::core Eigen3::Eigen)
 # The NMPC's tests in one file per group (the typed fixture NmpcTest is shared through
 # nmpc_test_util.hpp); nmpcm_add_test() compiles them as one unity unit (each file alone

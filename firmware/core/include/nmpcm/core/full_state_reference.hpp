@@ -7,8 +7,15 @@
 // reference is a guidance law on the position error e = p_set - p (docs/controller.md,
 // "Full-state weights"):
 //   position  p + e * min(1, carrot / |e|)        (a carrot at most `carrot_m` ahead)
-//   velocity  e / |e| * min(v_max, k_v |e|, sqrt(2 a_brake |e|))   (toward the setpoint,
-//             slowing down linearly near it; a_brake <= 0: no braking-distance limit)
+//   velocity  e / |e| * min(v_max, max(k_v |e|, v_ret), sqrt(2 a_brake |e|))   (toward the
+//             setpoint, slowing down near it; a_brake <= 0: no braking-distance limit), with
+//             the return profile v_ret = min(k_near |e|, sqrt(2 a_return |e|)) (linear within
+//             2 a_return / k_near^2 of the setpoint, the braking profile of a_return beyond)
+//             faded in as the drone's speed toward the setpoint, s, rises from -v_blend to 0:
+//             k_v |e| + clamp(1 + s / v_blend, 0, 1) (v_ret - k_v |e|). So a drone pushed
+//             away (a gust) is asked for no more than k_v |e| (pushing back harder tilts it
+//             further and it swings further at the gust's end), and one on its way back comes
+//             in on v_ret instead of the slow exponential tail of k_v |e|.
 //   attitude  roll/pitch 0, yaw psi_ref; roll/pitch rates 0, yaw rate toward psi_ref
 //             min(k_yaw |e_psi|, sqrt(2 a_yaw |e_psi|)); U1 hover thrust, torques 0.
 // Every stage and the terminal get the same values.
@@ -39,6 +46,11 @@ struct FullStateGuidance {
   T v_max_mps;     // [m/s] largest velocity reference
   T k_v_per_s;     // [1/s] velocity reference per metre of error near the setpoint
   T a_brake_mps2;  // [m/s^2] braking-distance limit sqrt(2 a |e|); <= 0: none
+  // Return profile v_ret = min(k_near |e|, sqrt(2 a_return |e|)), faded in over v_blend of
+  // speed toward the setpoint (see the header's comment; a_return <= 0: none).
+  T k_near_per_s;   // [1/s] velocity reference per metre of error next to the setpoint
+  T a_return_mps2;  // [m/s^2] deceleration the return profile's braking part plans for
+  T v_blend_mps;    // [m/s] speed away from the setpoint that fades v_ret out; <= 0: no fade
   // Yaw: a yaw-rate reference toward the yaw setpoint, min(k_yaw |e|, sqrt(2 a |e|)) (the
   // terminal rate weight otherwise makes every 0.2 s plan end at rest: 0.35 rad/s). 0: none.
   T yaw_a_brake_radps2;  // [rad/s^2] braking limit (the torque bound allows 0.95)
@@ -48,7 +60,8 @@ struct FullStateGuidance {
 /// The defaults the full-state weights are tuned with (Nmpc::default_weights).
 template <typename T>
 constexpr FullStateGuidance<T> full_state_guidance_defaults() {
-  return FullStateGuidance<T>{T(0.25), T(3.5), T(0.9), T(0), T(0.5), T(1.5)};
+  return FullStateGuidance<T>{T(0.25), T(3.5), T(0.9), T(0),  T(1.5),
+                              T(0.35), T(0.3), T(0.5), T(1.5)};
 }
 
 /// Stage reference y = [x(12) u(4)] and terminal reference yN = [x(12)] toward setpoint
@@ -64,6 +77,17 @@ void full_state_reference(const T x[12], const T p_set[3], T psi_ref, T hover_th
   const T en = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
   const T carrot = en > g.carrot_m && en > T(0) ? g.carrot_m / en : T(1);
   T v = g.k_v_per_s * en;
+  if (g.a_return_mps2 > T(0) && en > T(1e-6)) {
+    T vr = std::sqrt(T(2) * g.a_return_mps2 * en);
+    if (vr > g.k_near_per_s * en) vr = g.k_near_per_s * en;
+    if (vr > v) {
+      T toward = T(0);  // the drone's speed toward the setpoint
+      for (int i = 0; i < 3; ++i) toward += x[kVx + i] * e[i];
+      T w = g.v_blend_mps > T(0) ? T(1) + toward / (en * g.v_blend_mps) : T(1);
+      w = w < T(0) ? T(0) : (w > T(1) ? T(1) : w);
+      v += w * (vr - v);
+    }
+  }
   if (v > g.v_max_mps) v = g.v_max_mps;
   if (g.a_brake_mps2 > T(0)) {
     const T vb = std::sqrt(T(2) * g.a_brake_mps2 * en);

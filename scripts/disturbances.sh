@@ -7,7 +7,7 @@
 # and without wind, truth estimator. Prints two markdown tables on stdout; the runs go to
 # runs/disturbances/<scenario>-<estimator>-<controller>/ and runs/disturbances/dir-*/.
 #   scripts/disturbances.sh            # the table
-#   scripts/disturbances.sh >> FILE    # what scripts/compare.sh does for docs/results.md
+#   scripts/compare.sh                 # writes both tables into docs/results.md
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${NMPCM_BUILD_DIR:-$root/build}"

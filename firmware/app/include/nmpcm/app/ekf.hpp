@@ -18,6 +18,19 @@
 // measurement is invariant to a rotation of the world about z, and a yaw variance (it
 // grows with the unobservable z gyro bias) only let the linearisation turn flow noise
 // into yaw, world-velocity and position jumps (10-50 cm on a 3.7 m/s figure eight).
+// Measurement delay: flow and range reach the frame late (the sensor's latency, plus half
+// its averaging window in the frame: sim/src/sensors.cpp), and a delayed flow compared with
+// the current velocity drags the estimate behind the truth (7.6 cm RMS on a 3.7 m/s figure
+// eight with the rig's 10 ms flow latency, 26 cm at 50 ms). A reading is compared with the
+// prediction Noise::flow_delay_s (range_delay_s) back instead: predict() keeps a short
+// history of the predicted body velocity and slant range (kHistory entries at least
+// kHistorySpacing_s apart), the innovation is taken against it interpolated, and the
+// correction is applied to the current state (the usual delayed-measurement approximation)
+// and to the history alike. The delays are parameters, as in PX4's EKF2 (EKF2_OF_DELAY):
+// the firmware is not told the sensors' latencies; the defaults are the rig's. Picking
+// them from the data (the innovations of candidate delays, or the misfit of 0.2 s
+// differences) did not work: the filter pulls the state onto the delay in use, and the
+// differences' misfits differ by 1-2 % between candidates (docs/firmware.md, "EKF").
 // Start: init() may run in flight (armed in the air, moving): z without a range reading
 // and the velocity have wide priors (Noise::init_height_m, init_vel_mps), so the first
 // range and flow readings set them instead of being gated out.
@@ -59,6 +72,11 @@ class Ekf {
   static constexpr int kN = 12;  // error-state size
   enum Index : int { kPx = 0, kPy, kPz, kVx, kVy, kVz, kPhi, kTheta, kPsi, kBgx, kBgy, kBgz };
 
+  /// Delayed measurements (see the top): the history of predictions, kHistory entries at
+  /// least kHistorySpacing_s apart (0.1 s back at a 1 kHz control rate, 0.4 s at 50 Hz).
+  static constexpr int kHistory = 20;
+  static constexpr T kHistorySpacing_s = T(0.005);
+
   /// Noise densities and initial uncertainties (1 sigma).
   struct Noise {
     T accel_mps2;       // [m/s^2] accelerometer white noise per sample interval
@@ -76,6 +94,8 @@ class Ekf {
     T dist_rw_mps2;     // [m/s^2/sqrt(s)] random walk of the disturbance acceleration
     T init_dist_mps2;   // [m/s^2] initial uncertainty of the disturbance
     T dist_limit_mps2;  // [m/s^2] bound of |d| per axis
+    T flow_delay_s;   // [s] age of a flow reading in its frame: the prediction it is compared with
+    T range_delay_s;  // [s] the same for the range (0: compared with the current prediction)
   };
 
   /// Defaults matching the rig's sensor models at about their noise levels.
@@ -98,6 +118,11 @@ class Ekf {
     n.dist_rw_mps2 = T(0.25);
     n.init_dist_mps2 = T(1);
     n.dist_limit_mps2 = T(5);
+    // The rig's flow: 10 ms latency, and the mean of the two 100 Hz samples in a 20 ms frame
+    // is 5 ms older than the newest (docs/simulator.md). The range: not compensated (its
+    // vertical motion is slow, and compensating it cost x/y accuracy at 20x IMU noise).
+    n.flow_delay_s = T(0.015);
+    n.range_delay_s = T(0);
     return n;
   }
 
@@ -115,6 +140,10 @@ class Ekf {
       d_[i] = T(0);
       Pd_[i] = T(0);
     }
+    hist_n_ = 0;
+    hist_head_ = 0;
+    time_s_ = T(0);
+    hist_append_t_ = T(0);
   }
   /// True after init().
   bool initialized() const { return initialized_; }
@@ -150,6 +179,7 @@ class Ekf {
     }
     condition();  // yaw out of the covariance from the start
     initialized_ = true;
+    push_history();
     return EkfStatus::kOk;
   }
 
@@ -245,6 +275,8 @@ class Ekf {
       }
     }
     condition();
+    time_s_ += dt_s;
+    push_history();
     return EkfStatus::kOk;
   }
 
@@ -260,7 +292,11 @@ class Ekf {
     H[kPz] = T(1) / c;
     H[kPhi] = s_[kPz] * sphi / (cphi * c);
     H[kTheta] = s_[kPz] * sth / (cth * c);
-    return scalar_update(H, range_m - s_[kPz] / c, sq(noise_.range_m));
+    const T r = sq(noise_.range_m);
+    const T before[3] = {body_velocity(0), body_velocity(1), predicted_range()};
+    const EkfStatus st = scalar_update(H, range_m - delayed(noise_.range_delay_s, 2), r);
+    shift_history(before);
+    return st;
   }
 
   /// Fuses gyro-compensated flow [rad/s] (body x/y ground velocity / range) using the
@@ -272,25 +308,28 @@ class Ekf {
       return EkfStatus::kNonFinite;
     }
     if (range_m < T(0.05) || range_m > T(40)) return EkfStatus::kOutOfRange;
+    const T r = sq(noise_.flow_radps * range_m) + sq(noise_.flow_vel_mps);
+    const T meas[2] = {flow_B_radps[0] * range_m, flow_B_radps[1] * range_m};
+    const T before[3] = {body_velocity(0), body_velocity(1), predicted_range()};
     EkfStatus result = EkfStatus::kOk;
     for (int axis = 0; axis < 2; ++axis) {
       T R[3][3], dR[3][3][3];
       rotation(s_[kPhi], s_[kTheta], s_[kPsi], R, dR);
       T H[kN] = {};
-      T pred = T(0);
-      for (int k = 0; k < 3; ++k) {
-        H[kVx + k] = R[k][axis];  // (R^T v)_axis = sum_k R[k][axis] v_k
-        pred += R[k][axis] * s_[kVx + k];
-      }
+      for (int k = 0; k < 3; ++k) H[kVx + k] = R[k][axis];  // (R^T v)_axis = sum_k R[k][axis] v_k
       for (int j = 0; j < 3; ++j) {
         T acc = T(0);
         for (int k = 0; k < 3; ++k) acc += dR[j][k][axis] * s_[kVx + k];
         H[kPhi + j] = acc;
       }
-      const T r = sq(noise_.flow_radps * range_m) + sq(noise_.flow_vel_mps);
-      const EkfStatus st = scalar_update(H, flow_B_radps[axis] * range_m - pred, r);
+      // The innovation against the prediction delay back, moved by this frame's earlier
+      // corrections (the history is shifted once, after both axes).
+      const T moved = body_velocity(axis) - before[axis];
+      const T innovation = meas[axis] - (delayed(noise_.flow_delay_s, axis) + moved);
+      const EkfStatus st = scalar_update(H, innovation, r);
       if (st != EkfStatus::kOk) result = st;
     }
+    shift_history(before);
     return result;
   }
 
@@ -423,6 +462,59 @@ class Ekf {
     return EkfStatus::kOk;
   }
 
+  // Predicted measurements of the current state: body-frame velocity (R^T v)_axis, and
+  // the slant range p_z / (cos phi cos theta).
+  T body_velocity(int axis) const {
+    T R[3][3], dR[3][3][3];
+    rotation(s_[kPhi], s_[kTheta], s_[kPsi], R, dR);
+    return R[0][axis] * s_[kVx] + R[1][axis] * s_[kVy] + R[2][axis] * s_[kVz];
+  }
+  T predicted_range() const {
+    const T c = std::cos(s_[kPhi]) * std::cos(s_[kTheta]);
+    return c > T(0.1) ? s_[kPz] / c : s_[kPz] / T(0.1);
+  }
+  // Appends the current predictions to the history (at most one entry per
+  // kHistorySpacing_s: the newest is overwritten in between).
+  void push_history() {
+    const bool append = hist_n_ == 0 || time_s_ - hist_append_t_ >= kHistorySpacing_s - T(1e-6);
+    if (append) {
+      hist_head_ = (hist_head_ + 1) % kHistory;
+      if (hist_n_ < kHistory) ++hist_n_;
+      hist_append_t_ = time_s_;
+    }
+    hist_t_[hist_head_] = time_s_;
+    hist_[hist_head_][0] = body_velocity(0);
+    hist_[hist_head_][1] = body_velocity(1);
+    hist_[hist_head_][2] = predicted_range();
+  }
+  // Quantity q (0, 1 body velocity x/y, 2 range) predicted at time t, interpolated
+  // linearly in the history (the oldest entry before it, the newest after it).
+  T predicted_at(T t, int q) const {
+    int newer = hist_head_;
+    if (t >= hist_t_[newer]) return hist_[newer][q];
+    for (int k = 1; k < hist_n_; ++k) {
+      const int older = (hist_head_ - k + kHistory) % kHistory;
+      if (hist_t_[older] <= t) {
+        const T span = hist_t_[newer] - hist_t_[older];
+        const T w = span > T(0) ? (t - hist_t_[older]) / span : T(1);
+        return hist_[older][q] + w * (hist_[newer][q] - hist_[older][q]);
+      }
+      newer = older;
+    }
+    return hist_[newer][q];
+  }
+  // Quantity q predicted lag_s ago.
+  T delayed(T lag_s, int q) const { return predicted_at(time_s_ - lag_s, q); }
+  // Moves the whole history by what the last updates changed in the current predictions
+  // (before: body velocity x/y and range before them).
+  void shift_history(const T before[3]) {
+    const T delta[3] = {body_velocity(0) - before[0], body_velocity(1) - before[1],
+                        predicted_range() - before[2]};
+    for (int k = 0; k < hist_n_; ++k) {
+      const int i = (hist_head_ - k + kHistory) % kHistory;
+      for (int q = 0; q < 3; ++q) hist_[i][q] += delta[q];
+    }
+  }
   // Keeps roll/pitch away from the Euler singularity and yaw wrapped.
   void constrain_angles() {
     const T lim = T(1.3);
@@ -459,11 +551,16 @@ class Ekf {
   Noise noise_;
   bool initialized_ = false;
   uint32_t rejected_ = 0;
-  T s_[kN] = {};         // filter state, Index order
-  T P_[kN][kN] = {};     // covariance
-  T gyro_last_[3] = {};  // [rad/s] last gyro sample (for the Euler-rate output)
-  T d_[3] = {};          // [m/s^2, world] disturbance acceleration estimate
-  T Pd_[3] = {};         // [(m/s^2)^2] its variances (decoupled block, see the top)
+  T s_[kN] = {};              // filter state, Index order
+  T P_[kN][kN] = {};          // covariance
+  T gyro_last_[3] = {};       // [rad/s] last gyro sample (for the Euler-rate output)
+  T d_[3] = {};               // [m/s^2, world] disturbance acceleration estimate
+  T Pd_[3] = {};              // [(m/s^2)^2] its variances (decoupled block, see the top)
+  T time_s_ = T(0);           // [s] since init()
+  T hist_[kHistory][3] = {};  // predicted body velocity x, y [m/s] and slant range [m]
+  T hist_t_[kHistory] = {};   // [s] their times
+  T hist_append_t_ = T(0);    // [s] when the newest entry was appended
+  int hist_n_ = 0, hist_head_ = 0;
 };
 
 }  // namespace nmpcm::app

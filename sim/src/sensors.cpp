@@ -1,5 +1,7 @@
 // Sensor models. Each sensor samples the truth at its own instants k / rate_hz,
-// adds its noise and faults, and delivers the sample delay_s later.
+// adds its noise and faults, and delivers the sample delay_s later. A frame carries
+// the mean of the IMU, flow and range samples delivered since the previous frame
+// (as a flight controller's driver averages a fast IMU), the newest truth sample.
 #include "nmpcm/sim/sensors.hpp"
 
 #include <algorithm>
@@ -23,14 +25,17 @@ struct Sample {
   double v[12] = {};
 };
 
-// Sampling clock + delay line of one sensor.
+// Sampling clock + delay line of one sensor. Delivered samples are accumulated until
+// the next frame: the frame carries their mean (averaged) or the newest one (truth).
 struct Channel {
   double rate_hz = 1, delay_s = 0;
   bool enabled = true;
+  bool average = true;  // false: the newest sample (the truth state is not averaged)
+  int width = 12;       // values per sample
   int64_t next_k = 0;
   std::deque<Sample> in_flight;
-  bool fresh = false;  // a sample was delivered since the last frame
-  Sample latest;
+  int n_valid = 0;      // valid samples delivered since the last frame
+  double sum[12] = {};  // their sum (average) or the newest one (!average)
 
   bool due(double t_s) const {
     return enabled && static_cast<double>(next_k) / rate_hz <= t_s + kTimeEps_s;
@@ -38,11 +43,28 @@ struct Channel {
   double next_time() const { return static_cast<double>(next_k) / rate_hz; }
   void deliver(double t_s) {
     while (!in_flight.empty() && in_flight.front().t_deliver_s <= t_s + kTimeEps_s) {
-      latest = in_flight.front();
+      const Sample& s = in_flight.front();
+      if (s.valid) {
+        // A non-finite value (a NaN / Inf fault) is not flagged invalid: it poisons the
+        // mean, as it would in a driver that averages, and the firmware sees it.
+        if (!average || n_valid == 0) {
+          for (int k = 0; k < width; ++k) sum[k] = 0;
+          if (!average) n_valid = 0;
+        }
+        for (int k = 0; k < width; ++k) sum[k] += s.v[k];
+        ++n_valid;
+      }
       in_flight.pop_front();
-      fresh = true;
     }
   }
+  // Hands out the mean of the valid samples delivered since the last call; false if none.
+  bool take(float* out, int n, int first = 0) {
+    if (n_valid == 0) return false;
+    const double scale = average ? 1.0 / n_valid : 1.0;
+    for (int k = 0; k < n; ++k) out[k] = static_cast<float>(sum[first + k] * scale);
+    return true;
+  }
+  void clear() { n_valid = 0; }
 };
 
 bool hits(FaultTarget f, FaultTarget channel_target, int component_group) {
@@ -90,16 +112,18 @@ struct SensorSuite::Impl {
     normal_flow.reset();
     normal_range.reset();
     uniform.reset();
-    auto setup = [](Channel& c, bool en, double rate, double delay) {
+    auto setup = [](Channel& c, bool en, double rate, double delay, int width, bool average) {
       c = Channel();
       c.enabled = en;
       c.rate_hz = rate;
       c.delay_s = delay;
+      c.width = width;
+      c.average = average;
     };
-    setup(imu, cfg.imu.enabled, cfg.imu.rate_hz, cfg.imu.delay_s);
-    setup(flow, cfg.flow.enabled, cfg.flow.rate_hz, cfg.flow.delay_s);
-    setup(range, cfg.range.enabled, cfg.range.rate_hz, cfg.range.delay_s);
-    setup(truth, cfg.truth.enabled, cfg.truth.rate_hz, cfg.truth.delay_s);
+    setup(imu, cfg.imu.enabled, cfg.imu.rate_hz, cfg.imu.delay_s, 6, true);
+    setup(flow, cfg.flow.enabled, cfg.flow.rate_hz, cfg.flow.delay_s, 2, true);
+    setup(range, cfg.range.enabled, cfg.range.rate_hz, cfg.range.delay_s, 1, true);
+    setup(truth, cfg.truth.enabled, cfg.truth.rate_hz, cfg.truth.delay_s, 12, false);
     for (int k = 0; k < 3; ++k) {
       accel_bias[k] = cfg.imu.accel_bias_init[k];
       gyro_bias[k] = cfg.imu.gyro_bias_init[k];
@@ -270,31 +294,13 @@ bool SensorSuite::sample(double t_s, const PlantTruth& truth, protocol::SensorFr
   s.observe(tr);
   out->sim_time_us = static_cast<uint64_t>(std::llround(t_s * 1e6));
   out->valid = 0;
-  auto take = [](Channel& c) {
-    const bool ok = c.fresh && c.latest.valid;
-    c.fresh = false;
-    return ok;
-  };
-  if (take(s.imu)) {
+  if (s.imu.take(out->accel_B_mps2, 3) && s.imu.take(out->gyro_B_radps, 3, 3)) {
     out->valid |= protocol::kValidImu;
-    for (int k = 0; k < 3; ++k) {
-      out->accel_B_mps2[k] = static_cast<float>(s.imu.latest.v[k]);
-      out->gyro_B_radps[k] = static_cast<float>(s.imu.latest.v[3 + k]);
-    }
   }
-  if (take(s.flow)) {
-    out->valid |= protocol::kValidFlow;
-    out->flow_B_radps[0] = static_cast<float>(s.flow.latest.v[0]);
-    out->flow_B_radps[1] = static_cast<float>(s.flow.latest.v[1]);
-  }
-  if (take(s.range)) {
-    out->valid |= protocol::kValidRange;
-    out->range_m = static_cast<float>(s.range.latest.v[0]);
-  }
-  if (take(s.truth)) {
-    out->valid |= protocol::kValidTruth;
-    for (int k = 0; k < 12; ++k) out->truth_state[k] = static_cast<float>(s.truth.latest.v[k]);
-  }
+  if (s.flow.take(out->flow_B_radps, 2)) out->valid |= protocol::kValidFlow;
+  if (s.range.take(&out->range_m, 1)) out->valid |= protocol::kValidRange;
+  if (s.truth.take(out->truth_state, 12)) out->valid |= protocol::kValidTruth;
+  for (Channel* c : {&s.imu, &s.flow, &s.range, &s.truth}) c->clear();
   return out->valid != 0;
 }
 

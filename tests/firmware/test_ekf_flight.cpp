@@ -26,8 +26,10 @@ constexpr double kPi = 3.14159265358979323846;
 struct Kin {
   double p[3], v[3], a[3];
 };
+// hover: A = B = 0, a hold at (0, 0, 1.5).
+bool g_hover = false;
 Kin figure_eight(double t) {
-  const double A = 5.0, B = 1.5, w = 2.0 * kPi / 10.0;
+  const double A = g_hover ? 0.0 : 5.0, B = g_hover ? 0.0 : 1.5, w = 2.0 * kPi / 10.0;
   Kin k{};
   k.p[0] = A * std::sin(w * t);
   k.v[0] = A * w * std::cos(w * t);
@@ -99,10 +101,15 @@ struct FlightErrors {
   uint32_t rejected = 0;
 };
 
-// Two laps; errors from 1 s on (the first second finds height and velocity).
-FlightErrors fly_figure_eight(uint64_t seed) {
+// Two laps; errors from 1 s on (the first second finds height and velocity). imu_noise_x
+// scales the IMU's noise densities; delay_s (>= 0) replaces the flow and range delays.
+FlightErrors fly_figure_eight(uint64_t seed, double imu_noise_x = 1, double delay_s = -1) {
   const sim::Scenario sc = sim::load_scenario("figure8-fast");
-  sim::SensorSuite sensors(sc.sensors, seed);
+  sim::SensorSettings ss = sc.sensors;
+  ss.imu.accel_noise_density *= imu_noise_x;
+  ss.imu.gyro_noise_density *= imu_noise_x;
+  if (delay_s >= 0) ss.flow.delay_s = ss.range.delay_s = delay_s;
+  sim::SensorSuite sensors(ss, seed);
   app::Ekf<float> ekf;
   FlightErrors e;
   double sum_p = 0, sum_v = 0;
@@ -122,7 +129,9 @@ FlightErrors fly_figure_eight(uint64_t seed) {
     if ((f.valid & protocol::kValidImu) == 0) continue;
     const bool range_ok = (f.valid & protocol::kValidRange) != 0;
     if (!ekf.initialized()) {
-      EXPECT_FALSE(range_ok) << "the first frame should come before the first range sample";
+      if (ss.range.delay_s > 0) {
+        EXPECT_FALSE(range_ok) << "the first frame should come before the first range sample";
+      }
       EXPECT_EQ(ekf.init(f.accel_B_mps2, f.range_m, range_ok), app::EkfStatus::kOk);
     } else {
       ekf.predict(f.accel_B_mps2, f.gyro_B_radps, static_cast<float>(t - last_t));
@@ -165,12 +174,44 @@ TEST(FirmwareEkfFlight, FastFigureEightOnTheRigsSensorsKeepsPositionWithinABound
         e.tilt_max, e.rejected);
     EXPECT_GT(e.tilt_max, 0.2) << "the flight is tilted (flow under tilt)";
     EXPECT_LT(e.z_max, 0.03) << "height found from the first range sample";
-    EXPECT_LT(e.vel_rms, 0.06);
-    EXPECT_LT(e.pos_rms, 0.06);
-    EXPECT_LT(e.pos_max, 0.12);
+    EXPECT_LT(e.vel_rms, 0.04);
+    EXPECT_LT(e.pos_rms, 0.03);
+    EXPECT_LT(e.pos_max, 0.06);
     EXPECT_LT(e.yaw_max, 0.02) << "yaw follows the gyro; flow noise does not move it";
     EXPECT_LT(e.rejected, 5u) << "the gate rejects only outliers";
   }
+}
+
+// Flow and range 0-50 ms late (the rig's frames add 5 ms of averaging): the EKF compares the
+// flow with its prediction 15 ms back (Noise::flow_delay_s), so the shipped 10 ms is tracked
+// closely and the others degrade without divergence. Compared with the current state
+// instead, 10 ms gave 7.6 cm RMS, 50 ms 26 cm (docs/firmware.md, "Estimator").
+TEST(FirmwareEkfFlight, FlowDelaySweep) {
+  for (double delay_s : {0.0, 0.01, 0.03, 0.05}) {
+    for (uint64_t seed : {1u, 12u}) {
+      const FlightErrors e = fly_figure_eight(seed, 1.0, delay_s);
+      std::printf("delay %2.0f ms seed %2llu: position rms %.4f max %.4f m\n", 1e3 * delay_s,
+                  static_cast<unsigned long long>(seed), e.pos_rms, e.pos_max);
+      EXPECT_LT(e.pos_rms, delay_s == 0.01 ? 0.02 : 0.25) << delay_s;
+      EXPECT_LT(e.z_max, 0.03) << delay_s;
+    }
+  }
+}
+
+// Hover (the same sensors, the figure eight's amplitudes 0) with the IMU 5x and 20x noisier
+// than shipped (the ekf-sensors campaign's levels): the estimate holds within a few cm.
+TEST(FirmwareEkfFlight, HoverAtFiveAndTwentyTimesTheImuNoiseHoldsTheEstimate) {
+  g_hover = true;
+  for (double noise_x : {5.0, 20.0}) {
+    for (uint64_t seed : {1u, 12u}) {
+      const FlightErrors e = fly_figure_eight(seed, noise_x);
+      std::printf("hover, IMU noise %2.0fx, seed %2llu: position rms %.4f max %.4f m\n", noise_x,
+                  static_cast<unsigned long long>(seed), e.pos_rms, e.pos_max);
+      EXPECT_LT(e.pos_rms, 0.05) << noise_x;
+      EXPECT_LT(e.pos_max, 0.1) << noise_x;
+    }
+  }
+  g_hover = false;
 }
 
 }  // namespace

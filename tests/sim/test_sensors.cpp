@@ -221,6 +221,83 @@ TEST(Sensors, DelaysAreHonoured) {
   EXPECT_EQ(checked_truth, 47);  // deliveries at 30, 40, ..., 490 ms
 }
 
+Fault make_fault(FaultTarget target, FaultKind kind, double start_s, double duration_s = -1,
+                 double value = 0, double probability = 1) {
+  Fault f;
+  f.target = target;
+  f.kind = kind;
+  f.start_s = start_s;
+  f.duration_s = duration_s;
+  f.value = value;
+  f.probability = probability;
+  return f;
+}
+
+TEST(Sensors, FrameCarriesTheMeanOfTheSamplesSinceThePreviousFrame) {
+  // A 500 Hz IMU and 100 Hz flow / range in a 50 Hz frame stream: each frame holds the
+  // mean of the 10 IMU (2 flow, 2 range) samples delivered since the previous frame.
+  SensorSettings s;
+  s.imu.rate_hz = 500;
+  s.flow.rate_hz = 100;
+  s.range.rate_hz = 100;
+  s.truth.enabled = false;
+  // The IMU drops out for 4 ms (samples at 102 and 104 ms): the frame at 120 ms
+  // averages the other 8 of its window.
+  SensorSuite suite(s, 1, {make_fault(FaultTarget::kImu, FaultKind::kDropout, 0.101, 0.004)});
+  int checked = 0;
+  for (int k = 0; k <= 200; ++k) {  // physics at 1 kHz
+    const double t = k * 0.001;
+    const double h = 1.0 + t;
+    if (k % 20 != 0) {
+      suite.observe(truth_at(t, h));
+      continue;
+    }
+    SensorFrame f{};
+    suite.sample(t, truth_at(t, h), &f);
+    if (k == 0) continue;
+    ASSERT_TRUE(f.valid & protocol::kValidImu) << k;
+    // gyro x = sample time: samples at t - 18, ..., t ms (t - 9 ms on average).
+    const double imu_mean = k == 120 ? (0.106 + 0.120) / 2 : t - 0.009;
+    EXPECT_NEAR(f.gyro_B_radps[0], imu_mean, 1e-6) << k;
+    // range = h at the sample: samples at t - 10 and t ms.
+    ASSERT_TRUE(f.valid & protocol::kValidRange) << k;
+    EXPECT_NEAR(f.range_m, h - 0.005, 1e-5) << k;
+    ASSERT_TRUE(f.valid & protocol::kValidFlow) << k;
+    EXPECT_NEAR(f.flow_B_radps[0], 0.5 / (h - 0.005), 1e-3) << k;
+    ++checked;
+  }
+  EXPECT_EQ(checked, 10);
+}
+
+TEST(Sensors, AveragedImuNoiseFallsAsTheSquareRootOfTheSamplesPerFrame) {
+  SensorSettings s = noisy();
+  s.imu.rate_hz = 500;
+  s.imu.accel_bias_rw = 0;
+  s.imu.gyro_bias_rw = 0;
+  s.flow.enabled = s.range.enabled = s.truth.enabled = false;
+  SensorSuite suite(s, 5);
+  std::vector<double> ax, gy;
+  PlantTruth tr = truth_at(0.0);
+  for (int k = 0; k < 400000; ++k) {  // 400 s of physics at 1 kHz, frames at 50 Hz
+    tr.t_s = k * 0.001;
+    if (k % 20 != 0) {
+      suite.observe(tr);
+      continue;
+    }
+    SensorFrame f{};
+    suite.sample(tr.t_s, tr, &f);
+    if (k == 0) continue;
+    ASSERT_TRUE(f.valid & protocol::kValidImu) << k;
+    ax.push_back(f.accel_B_mps2[0]);
+    gy.push_back(f.gyro_B_radps[1]);
+  }
+  // Per sample density * sqrt(500); the mean of 10: / sqrt(10).
+  const double sa = 0.01 * std::sqrt(500.0) / std::sqrt(10.0);
+  const double sg = 0.002 * std::sqrt(500.0) / std::sqrt(10.0);
+  EXPECT_NEAR(std_of(ax), sa, 0.03 * sa);
+  EXPECT_NEAR(std_of(gy), sg, 0.03 * sg);
+}
+
 TEST(Sensors, RangeLimitsTiltAndFlow) {
   SensorSettings s;
   s.range.max_m = 2.5;
@@ -253,18 +330,6 @@ TEST(Sensors, RangeLimitsTiltAndFlow) {
   EXPECT_GE(suite.stats().range_invalid, 3u);
   f = frame(2.0, 0.0);
   EXPECT_TRUE(f.valid & protocol::kValidRange);
-}
-
-Fault make_fault(FaultTarget target, FaultKind kind, double start_s, double duration_s = -1,
-                 double value = 0, double probability = 1) {
-  Fault f;
-  f.target = target;
-  f.kind = kind;
-  f.start_s = start_s;
-  f.duration_s = duration_s;
-  f.value = value;
-  f.probability = probability;
-  return f;
 }
 
 TEST(Sensors, FaultHooks) {

@@ -30,12 +30,15 @@ class SensorSuite {
   // samples at its own rate (sample instants k / rate_hz) and delays are exact.
   void observe(const PlantTruth& truth);
   // observe(truth) at t_s, then fills the IMU/flow/range/truth fields of out
-  // with each sensor's newest sample delivered by t_s (sample time + delay <= t_s)
-  // and sets out->valid bits; sim_time_us = t_s. A group's bit is clear when
-  // it is disabled, has no sample yet, is invalid (range limits) or dropped.
-  // ref_* and sensor_seq are left alone. Returns true if any bit is set.
-  // A sample is handed out once: a group whose newest sample already went into
-  // an earlier frame has its bit clear (no stale repeats; e.g. a 20 Hz sensor
+  // and sets out->valid bits; sim_time_us = t_s. IMU, flow and range: the mean
+  // of the valid samples delivered since the previous frame (sample time +
+  // delay <= t_s; a 500 Hz IMU in a 50 Hz frame stream: the mean of 10, so the
+  // frame's white noise is the sample's / sqrt(10)); a dropped or out-of-range
+  // sample is left out, a non-finite one (NaN / Inf fault) makes the mean
+  // non-finite. Truth: the newest sample delivered. A group's bit is clear when
+  // it is disabled, has no valid sample since the previous frame (none yet,
+  // invalid, dropped). ref_* and sensor_seq are left alone. Returns true if any
+  // bit is set. A sample is handed out once: no stale repeats (a 20 Hz sensor
   // in a 50 Hz frame stream is valid in every second or third frame). The
   // fields of a group whose bit is clear are left as they were.
   bool sample(double t_s, const PlantTruth& truth, protocol::SensorFrame* out);

@@ -266,5 +266,65 @@ TEST(FirmwareEkfDisturbance, ConvergesToAConstantForceHeldWhenNotObservableBound
   for (int i = 0; i < 3; ++i) EXPECT_EQ(ekf.disturbance_accel()[i], before[i]);
 }
 
+// A hover start whose first frame is one noisy IMU sample (the rig's first frame, 20x the
+// shipped noise: 0.15 rad of roll in it), then clean frames: the tilt follows the mean of
+// the frames, not the first one, and keeps its prior variance (flow still corrects it).
+TEST(FirmwareEkf, TiltIsAlignedOnTheMeanOfTheFirstFramesNotTheFirstAlone) {
+  app::Ekf<float> ekf;
+  const float first[3] = {0.0f, 1.5f, 9.7f};  // roll atan2(1.5, 9.7) = 0.153 rad
+  const float level[3] = {0.0f, 0.0f, 9.8f};
+  const float gyro[3] = {0.0f, 0.0f, 0.0f};
+  ASSERT_EQ(ekf.init(first, 1.0f, true), app::EkfStatus::kOk);
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kPhi], 0.153f, 0.002f);
+  const float p0 = ekf.covariance()[app::Ekf<float>::kPhi * 13];
+  for (int k = 0; k < app::Ekf<float>::kAlignFrames; ++k) {
+    ASSERT_EQ(ekf.predict(level, gyro, 0.02f), app::EkfStatus::kOk);
+  }
+  // The mean of 11 frames: roll atan2(1.5 / 11, 9.79) = 0.0139 rad.
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kPhi], 0.0139f, 0.002f);
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kTheta], 0.0f, 1e-4f);
+  EXPECT_GE(ekf.covariance()[app::Ekf<float>::kPhi * 13], p0);
+  // After the alignment the accelerometer no longer sets the tilt (it is the thrust axis in
+  // flight): a tilted reading moves nothing.
+  const float tilted[3] = {0.0f, 2.0f, 9.6f};
+  ASSERT_EQ(ekf.predict(tilted, gyro, 0.02f), app::EkfStatus::kOk);
+  EXPECT_NEAR(ekf.state()[app::Ekf<float>::kPhi], 0.0139f, 0.002f);
+}
+
+// The disturbance measurement's noise is estimated from the data: with the accelerometer 5x
+// noisier than Noise::accel_mps2 the estimate assumes about that noise (the filter slows
+// down) and its own scatter stays at what the default noise gives with the default IMU.
+TEST(FirmwareEkfDisturbance, NoisierAccelerometerSlowsTheEstimateInsteadOfShakingIt) {
+  const double m = 2.11, sigma_default = 0.35;
+  const float f0[3] = {0.0f, 0.0f, float(kG)};
+  auto scatter = [&](double sigma, float* assumed) {
+    app::Ekf<float> ekf;
+    EXPECT_EQ(ekf.init(f0, 1.0f, true), app::EkfStatus::kOk);
+    std::mt19937 rng(5);
+    std::normal_distribution<double> n(0.0, sigma);
+    double sum = 0, sq = 0;
+    int count = 0;
+    for (int k = 0; k < 1500; ++k) {
+      const float f[3] = {float(n(rng)), float(n(rng)), float(kG + n(rng))};
+      EXPECT_EQ(ekf.update_disturbance(f, float(m * kG), float(m), 0.02f, true),
+                app::EkfStatus::kOk);
+      if (k < 500) continue;
+      sum += ekf.disturbance_accel()[0];
+      sq += ekf.disturbance_accel()[0] * ekf.disturbance_accel()[0];
+      ++count;
+    }
+    *assumed = ekf.disturbance_noise_mps2();
+    const double mean = sum / count;
+    return std::sqrt(sq / count - mean * mean);
+  };
+  float assumed_default = 0, assumed_noisy = 0;
+  const double s_default = scatter(sigma_default, &assumed_default);
+  const double s_noisy = scatter(5 * sigma_default, &assumed_noisy);
+  EXPECT_NEAR(assumed_default, sigma_default, 0.05);  // never below the default
+  EXPECT_NEAR(assumed_noisy, 5 * sigma_default, 0.25 * sigma_default);
+  // A fixed gain would scale the scatter with the noise (5x); estimated, sqrt(5) = 2.2x.
+  EXPECT_LT(s_noisy, 3.0 * s_default);
+}
+
 }  // namespace
 }  // namespace nmpcm::test

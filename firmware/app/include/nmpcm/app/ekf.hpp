@@ -43,6 +43,8 @@
 // others: it is kept as its own diagonal (3 variances), which is the same filter at a
 // fraction of a 15 x 15 update. Not observable (on the ground, thrust off, no IMU): held, its
 // variance growing to a bound; the estimate is clamped to +-Noise::dist_limit_mps2 per axis.
+// The pseudo-measurement's noise is estimated from its tick-to-tick differences, never below
+// Noise::accel_mps2: a noisier IMU slows the estimate instead of shaking it.
 // Fixed size, no heap; float on the MCU (double in some tests).
 #pragma once
 
@@ -76,6 +78,13 @@ class Ekf {
   /// least kHistorySpacing_s apart (0.1 s back at a 1 kHz control rate, 0.4 s at 50 Hz).
   static constexpr int kHistory = 20;
   static constexpr T kHistorySpacing_s = T(0.005);
+  /// After init(), the next kAlignFrames predict() calls move roll and pitch to the tilt of
+  /// the mean specific force of the frames so far (init() takes one frame's: the rig's first
+  /// frame holds one IMU sample, at 20x the shipped noise 0.18 rad off, and the controllers
+  /// flew that tilt until the flow corrected it: 0.8 m hover RMS for the PID).
+  static constexpr int kAlignFrames = 10;
+  /// Time constant of the disturbance measurement's noise estimate.
+  static constexpr T kDistNoiseTau_s = T(2);
 
   /// Noise densities and initial uncertainties (1 sigma).
   struct Noise {
@@ -140,6 +149,9 @@ class Ekf {
       d_[i] = T(0);
       Pd_[i] = T(0);
     }
+    dist_var_ = T(0);
+    dist_have_prev_ = false;
+    align_left_ = 0;
     hist_n_ = 0;
     hist_head_ = 0;
     time_s_ = T(0);
@@ -162,10 +174,10 @@ class Ekf {
     reset();
     const T ax = accel_B[0], ay = accel_B[1], az = accel_B[2];
     const T norm = std::sqrt(ax * ax + ay * ay + az * az);
-    if (norm > T(1)) {
-      s_[kPhi] = std::atan2(ay, az);
-      s_[kTheta] = std::atan2(-ax, std::sqrt(ay * ay + az * az));
-    }
+    if (norm > T(1)) (void)tilt_of(accel_B, &s_[kPhi], &s_[kTheta]);
+    for (int i = 0; i < 3; ++i) align_sum_[i] = accel_B[i];
+    align_tilt_[0] = s_[kPhi];
+    align_tilt_[1] = s_[kTheta];
     const bool height_known = range_valid && std::isfinite(range_m) && range_m > T(0);
     if (height_known) s_[kPz] = range_m * std::cos(s_[kPhi]) * std::cos(s_[kTheta]);
     for (int i = 0; i < kN; ++i)
@@ -178,6 +190,8 @@ class Ekf {
       Pd_[i] = sq(noise_.init_dist_mps2);
     }
     condition();  // yaw out of the covariance from the start
+    dist_var_ = sq(noise_.accel_mps2);
+    align_left_ = kAlignFrames;
     initialized_ = true;
     push_history();
     return EkfStatus::kOk;
@@ -276,6 +290,10 @@ class Ekf {
     }
     condition();
     time_s_ += dt_s;
+    if (align_left_ > 0) {
+      --align_left_;
+      align_tilt(accel_B);
+    }
     push_history();
     return EkfStatus::kOk;
   }
@@ -345,7 +363,10 @@ class Ekf {
       Pd_[i] += sq(noise_.dist_rw_mps2) * dt_s;
       if (Pd_[i] > var_max) Pd_[i] = var_max;
     }
-    if (!observable) return EkfStatus::kOutOfRange;
+    if (!observable) {
+      dist_have_prev_ = false;
+      return EkfStatus::kOutOfRange;
+    }
     if (!finite3(accel_B) || !std::isfinite(u1_applied_N) || !std::isfinite(mass_kg)) {
       return EkfStatus::kNonFinite;
     }
@@ -353,10 +374,29 @@ class Ekf {
     T R[3][3], dR[3][3][3];
     rotation(s_[kPhi], s_[kTheta], s_[kPsi], R, dR);
     const T excess_B[3] = {accel_B[0], accel_B[1], accel_B[2] - u1_applied_N / mass_kg};
-    const T r = sq(noise_.accel_mps2);
+    T z[3];
+    for (int i = 0; i < 3; ++i)
+      z[i] = R[i][0] * excess_B[0] + R[i][1] * excess_B[1] + R[i][2] * excess_B[2];
+    // The measurement's noise, from the tick-to-tick differences (white noise of variance r
+    // gives differences of variance 2 r; a force step is one difference, clipped), pooled over
+    // the axes, never below Noise::accel_mps2: a noisier IMU makes the estimate slower
+    // instead of noisier.
+    if (dist_have_prev_) {
+      const T clip = T(25) * dist_var_;
+      T e2 = T(0);
+      for (int i = 0; i < 3; ++i) {
+        const T half = T(0.5) * sq(z[i] - dist_prev_z_[i]);
+        e2 += (half < clip ? half : clip) / T(3);
+      }
+      const T a = dt_s < kDistNoiseTau_s ? dt_s / kDistNoiseTau_s : T(1);
+      dist_var_ += a * (e2 - dist_var_);
+      if (dist_var_ < sq(noise_.accel_mps2)) dist_var_ = sq(noise_.accel_mps2);
+    }
+    for (int i = 0; i < 3; ++i) dist_prev_z_[i] = z[i];
+    dist_have_prev_ = true;
+    const T r = dist_var_;
     for (int i = 0; i < 3; ++i) {
-      const T z = R[i][0] * excess_B[0] + R[i][1] * excess_B[1] + R[i][2] * excess_B[2];
-      const T innovation = z - d_[i];
+      const T innovation = z[i] - d_[i];
       // No innovation gate: a gust is a step the estimate must follow, not an outlier
       // (predict() already refuses accelerometer samples no IMU can produce).
       const T S = Pd_[i] + r;
@@ -373,6 +413,8 @@ class Ekf {
   /// The disturbance estimate d_W = F_ext / m [m/s^2, world] (3) and its variances (3).
   const T* disturbance_accel() const { return d_; }
   const T* disturbance_variance() const { return Pd_; }
+  /// The noise [m/s^2, 1 sigma] the disturbance update now assumes for its measurement.
+  T disturbance_noise_mps2() const { return std::sqrt(dist_var_); }
 
   /// The controllers' 12-state: [x y z phi theta psi vx vy vz phid thetad psid]; Euler
   /// rates from the last gyro sample minus the bias estimate.
@@ -460,6 +502,29 @@ class Ekf {
     constrain_angles();
     condition();
     return EkfStatus::kOk;
+  }
+
+  // Roll and pitch from the direction of the mean specific force of the frames since init()
+  // (init()'s rule on more than one frame): the state moves by the change of that tilt, its
+  // covariance stays (a common acceleration, e.g. a wind's, is in every frame alike, so the
+  // mean is no surer of the tilt than one frame: the flow corrects it as before).
+  void align_tilt(const T accel_B[3]) {
+    for (int i = 0; i < 3; ++i) align_sum_[i] += accel_B[i];
+    T phi, theta;
+    if (!tilt_of(align_sum_, &phi, &theta)) return;
+    s_[kPhi] += phi - align_tilt_[0];
+    s_[kTheta] += theta - align_tilt_[1];
+    align_tilt_[0] = phi;
+    align_tilt_[1] = theta;
+    constrain_angles();
+  }
+  // Roll and pitch of a specific force f_B = R^T (0, 0, |f|); false if |f| is too small.
+  static bool tilt_of(const T f[3], T* phi, T* theta) {
+    const T norm = std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+    if (!(norm > T(1e-3))) return false;
+    *phi = std::atan2(f[1], f[2]);
+    *theta = std::atan2(-f[0], std::sqrt(f[1] * f[1] + f[2] * f[2]));
+    return true;
   }
 
   // Predicted measurements of the current state: body-frame velocity (R^T v)_axis, and
@@ -551,12 +616,18 @@ class Ekf {
   Noise noise_;
   bool initialized_ = false;
   uint32_t rejected_ = 0;
-  T s_[kN] = {};              // filter state, Index order
-  T P_[kN][kN] = {};          // covariance
-  T gyro_last_[3] = {};       // [rad/s] last gyro sample (for the Euler-rate output)
-  T d_[3] = {};               // [m/s^2, world] disturbance acceleration estimate
-  T Pd_[3] = {};              // [(m/s^2)^2] its variances (decoupled block, see the top)
-  T time_s_ = T(0);           // [s] since init()
+  T s_[kN] = {};           // filter state, Index order
+  T P_[kN][kN] = {};       // covariance
+  T gyro_last_[3] = {};    // [rad/s] last gyro sample (for the Euler-rate output)
+  T d_[3] = {};            // [m/s^2, world] disturbance acceleration estimate
+  T Pd_[3] = {};           // [(m/s^2)^2] its variances (decoupled block, see the top)
+  T time_s_ = T(0);        // [s] since init()
+  T dist_var_ = T(0);      // [(m/s^2)^2] noise of the disturbance measurement (estimated)
+  T dist_prev_z_[3] = {};  // the previous tick's measurement
+  bool dist_have_prev_ = false;
+  int align_left_ = 0;        // frames of the accelerometer tilt alignment still to come
+  T align_sum_[3] = {};       // [m/s^2] sum of their specific forces
+  T align_tilt_[2] = {};      // [rad] roll, pitch of that sum at the previous frame
   T hist_[kHistory][3] = {};  // predicted body velocity x, y [m/s] and slant range [m]
   T hist_t_[kHistory] = {};   // [s] their times
   T hist_append_t_ = T(0);    // [s] when the newest entry was appended

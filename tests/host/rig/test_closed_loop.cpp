@@ -1,15 +1,19 @@
 // Closed-loop sessions on the in-process emulated MCU (the firmware's host board,
 // every byte through the real protocol codec): hover stays put, a step reaches
 // its target with NMPC-PID, the PID alone flies too, a lockstep run is
-// bit-for-bit repeatable for a seed, and the delay policy reaches the plant.
+// bit-for-bit repeatable for a seed, the delay policy reaches the plant, and the EKF
+// flies a fast figure eight and holds a hover with a noisier IMU.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstring>
+#include <fstream>
+#include <string>
 
 #include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/recorder.hpp"
 #include "nmpcm/rig/session.hpp"
+#include "nmpcm/sim/scenario.hpp"
 #include "rig_test_util.hpp"
 
 using namespace nmpcm::rig;
@@ -220,7 +224,7 @@ TEST(ClosedLoop, IpoptBaselineAppliesItsRealSolveTimeAsTheDelay) {
 
 // figure8-fast-ekf: the 3.1-3.7 m/s figure eight on the EKF (IMU, flow, range as shipped), the
 // session started on the trajectory, moving, before the first range sample. The full-state
-// NMPC's position RMSE over the run stays within 15 cm (issue 16's figure; 5.6 cm measured at
+// NMPC's position RMSE over the run stays within 15 cm (issue 16's figure; 2.3 cm measured at
 // seed 12); every frame was estimated (no tick held for want of an estimate: the NMPC ran).
 TEST(ClosedLoop, FastFigureEightOnTheEkfWithTheFullStateNmpcWithin15Cm) {
   SessionOptions o;
@@ -237,4 +241,30 @@ TEST(ClosedLoop, FastFigureEightOnTheEkfWithTheFullStateNmpcWithin15Cm) {
   EXPECT_LT(tr["rmse_m"].get<double>(), 0.15) << r.report.dump(2);
   EXPECT_LT(tr["max_m"].get<double>(), 0.3);
   EXPECT_EQ(r.report["constraints"]["input_violations"].get<int>(), 0);
+}
+
+// sim/scenarios/hover.json on the EKF with the IMU's noise densities imu_noise_x times the
+// shipped ones (the ekf-sensors campaign's levels), the session's position RMSE [m].
+double ekf_hover_rmse(const std::string& controller, double imu_noise_x) {
+  std::ifstream in(nmpcm::sim::scenario_dir() + "/hover.json");
+  nlohmann::json s = nlohmann::json::parse(in);
+  s["estimator"] = "ekf";
+  s["sensors"]["imu"]["accel_noise_density"] = 0.004 * imu_noise_x;
+  s["sensors"]["imu"]["gyro_noise_density"] = 0.0005 * imu_noise_x;
+  SessionOptions o = options("hover-ekf-" + std::to_string(static_cast<int>(imu_noise_x)) + "x",
+                             s.dump(), controller);
+  const SessionResult r = run_session(o);
+  EXPECT_TRUE(r.report["ok"].get<bool>()) << r.report.dump(2);
+  EXPECT_EQ(r.report["constraints"]["input_violations"].get<int>(), 0);
+  return r.report["rmse_m"].get<double>();
+}
+
+// Hover on the EKF with a noisier IMU: no drift. Before frames carried the mean of their IMU
+// samples and the EKF aligned its tilt on the first frames, the PID's hover RMSE was 45 cm at
+// 5x and 2.7 m at 20x, the full-state NMPC's 7.5 cm and 1.6 m (docs/firmware.md).
+TEST(ClosedLoop, EkfHoverAtFiveAndTwentyTimesTheImuNoiseDoesNotDrift) {
+  EXPECT_LT(ekf_hover_rmse("pid", 5), 0.10);
+  EXPECT_LT(ekf_hover_rmse("pid", 20), 0.40);
+  EXPECT_LT(ekf_hover_rmse("nmpc-full", 5), 0.03);
+  EXPECT_LT(ekf_hover_rmse("nmpc-full", 20), 0.10);
 }

@@ -311,7 +311,8 @@ class Ekf {
     H[kPhi] = s_[kPz] * sphi / (cphi * c);
     H[kTheta] = s_[kPz] * sth / (cth * c);
     const T r = sq(noise_.range_m);
-    const T before[3] = {body_velocity(0), body_velocity(1), predicted_range()};
+    T before[3];
+    predictions(before);
     const EkfStatus st = scalar_update(H, range_m - delayed(noise_.range_delay_s, 2), r);
     shift_history(before);
     return st;
@@ -328,7 +329,8 @@ class Ekf {
     if (range_m < T(0.05) || range_m > T(40)) return EkfStatus::kOutOfRange;
     const T r = sq(noise_.flow_radps * range_m) + sq(noise_.flow_vel_mps);
     const T meas[2] = {flow_B_radps[0] * range_m, flow_B_radps[1] * range_m};
-    const T before[3] = {body_velocity(0), body_velocity(1), predicted_range()};
+    T before[3];
+    predictions(before);
     EkfStatus result = EkfStatus::kOk;
     for (int axis = 0; axis < 2; ++axis) {
       T R[3][3], dR[3][3][3];
@@ -342,7 +344,9 @@ class Ekf {
       }
       // The innovation against the prediction delay back, moved by this frame's earlier
       // corrections (the history is shifted once, after both axes).
-      const T moved = body_velocity(axis) - before[axis];
+      T now[3] = {before[0], before[1], before[2]};
+      if (axis > 0) predictions(now);
+      const T moved = now[axis] - before[axis];
       const T innovation = meas[axis] - (delayed(noise_.flow_delay_s, axis) + moved);
       const EkfStatus st = scalar_update(H, innovation, r);
       if (st != EkfStatus::kOk) result = st;
@@ -527,16 +531,17 @@ class Ekf {
     return true;
   }
 
-  // Predicted measurements of the current state: body-frame velocity (R^T v)_axis, and
-  // the slant range p_z / (cos phi cos theta).
-  T body_velocity(int axis) const {
-    T R[3][3], dR[3][3][3];
-    rotation(s_[kPhi], s_[kTheta], s_[kPsi], R, dR);
-    return R[0][axis] * s_[kVx] + R[1][axis] * s_[kVy] + R[2][axis] * s_[kVz];
-  }
-  T predicted_range() const {
-    const T c = std::cos(s_[kPhi]) * std::cos(s_[kTheta]);
-    return c > T(0.1) ? s_[kPz] / c : s_[kPz] / T(0.1);
+  // Predicted measurements of the current state: body-frame velocity (R^T v)_x, (R^T v)_y
+  // (columns 0 and 1 of R = Rz Ry Rx) and the slant range p_z / (cos phi cos theta).
+  void predictions(T p[3]) const {
+    const T sf = std::sin(s_[kPhi]), cf = std::cos(s_[kPhi]);
+    const T st = std::sin(s_[kTheta]), ct = std::cos(s_[kTheta]);
+    const T sp = std::sin(s_[kPsi]), cp = std::cos(s_[kPsi]);
+    const T vx = s_[kVx], vy = s_[kVy], vz = s_[kVz];
+    p[0] = cp * ct * vx + sp * ct * vy - st * vz;
+    p[1] = (cp * st * sf - sp * cf) * vx + (sp * st * sf + cp * cf) * vy + ct * sf * vz;
+    const T c = cf * ct;
+    p[2] = s_[kPz] / (c > T(0.1) ? c : T(0.1));
   }
   // Appends the current predictions to the history (at most one entry per
   // kHistorySpacing_s: the newest is overwritten in between).
@@ -548,9 +553,7 @@ class Ekf {
       hist_append_t_ = time_s_;
     }
     hist_t_[hist_head_] = time_s_;
-    hist_[hist_head_][0] = body_velocity(0);
-    hist_[hist_head_][1] = body_velocity(1);
-    hist_[hist_head_][2] = predicted_range();
+    predictions(hist_[hist_head_]);
   }
   // Quantity q (0, 1 body velocity x/y, 2 range) predicted at time t, interpolated
   // linearly in the history (the oldest entry before it, the newest after it).
@@ -573,8 +576,9 @@ class Ekf {
   // Moves the whole history by what the last updates changed in the current predictions
   // (before: body velocity x/y and range before them).
   void shift_history(const T before[3]) {
-    const T delta[3] = {body_velocity(0) - before[0], body_velocity(1) - before[1],
-                        predicted_range() - before[2]};
+    T delta[3];
+    predictions(delta);
+    for (int q = 0; q < 3; ++q) delta[q] -= before[q];
     for (int k = 0; k < hist_n_; ++k) {
       const int i = (hist_head_ - k + kHistory) % kHistory;
       for (int q = 0; q < 3; ++q) hist_[i][q] += delta[q];

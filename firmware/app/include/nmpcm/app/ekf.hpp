@@ -111,7 +111,11 @@ class Ekf {
   static Noise default_noise() {
     Noise n{};
     n.accel_mps2 = T(0.35);
-    n.gyro_radps = T(0.02);
+    // Above the rig's gyro at every level (0.0035 rad/s per averaged frame as shipped, 0.071 at
+    // 20x): with 0.02 the attitude leant on the gyro and corrected an error from the flow
+    // slowly; 0.1 lowered the closed-loop errors at 20x (the PID's hover 21 -> 13 cm) and
+    // left 1x within 0.3 cm (docs/firmware.md, "Noise and delay envelope").
+    n.gyro_radps = T(0.1);
     n.gyro_bias_rw = T(0.002);
     n.flow_radps = T(0.05);
     n.flow_vel_mps = T(0.05);

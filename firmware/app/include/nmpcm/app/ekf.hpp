@@ -21,8 +21,8 @@
 // Measurement delay: flow and range reach the frame late (the sensor's latency, plus half
 // its averaging window in the frame: sim/src/sensors.cpp), and a delayed flow compared with
 // the current velocity drags the estimate behind the truth (7.6 cm RMS on a 3.7 m/s figure
-// eight with the rig's 10 ms flow latency, 26 cm at 50 ms). A reading is compared with the
-// prediction Noise::flow_delay_s (range_delay_s) back instead: predict() keeps a short
+// eight with the rig's 10 ms flow latency, 26 cm at 50 ms; test_ekf_flight). A reading is compared
+// with the prediction Noise::flow_delay_s (range_delay_s) back instead: predict() keeps a short
 // history of the predicted body velocity and slant range (kHistory entries at least
 // kHistorySpacing_s apart), the innovation is taken against it interpolated, and the
 // correction is applied to the current state (the usual delayed-measurement approximation)
@@ -30,10 +30,11 @@
 // the firmware is not told the sensors' latencies; the defaults are the rig's. Picking
 // them from the data (the innovations of candidate delays, or the misfit of 0.2 s
 // differences) did not work: the filter pulls the state onto the delay in use, and the
-// differences' misfits differ by 1-2 % between candidates (docs/firmware.md, "EKF").
+// differences' misfits differ by 1-2 % between candidates (docs/firmware.md, "Estimator").
 // Start: init() may run in flight (armed in the air, moving): z without a range reading
 // and the velocity have wide priors (Noise::init_height_m, init_vel_mps), so the first
-// range and flow readings set them instead of being gated out.
+// range and flow readings set them instead of being gated out. For kAlignFrames frames
+// after init() the tilt follows the mean specific force of the frames so far.
 // Disturbance states (3, offset-free control): d_W = F_ext / m [m/s^2, world], a random walk
 // (Noise::dist_rw_mps2), measured by what the accelerometer feels beyond the applied thrust:
 //   z_W = R(euler) (f_B - U1 / m e_z)  =  d_W + accelerometer noise

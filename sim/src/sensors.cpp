@@ -34,8 +34,10 @@ struct Channel {
   int width = 12;       // values per sample
   int64_t next_k = 0;
   std::deque<Sample> in_flight;
-  int n_valid = 0;      // valid samples delivered since the last frame
-  double sum[12] = {};  // their sum (average) or the newest one (!average)
+  int n_valid = 0;        // valid samples delivered since the last frame
+  double sum[12] = {};    // per value: the sum of their finite values (the newest: !average)
+  int n_finite[12] = {};  // per value: how many were finite
+  double bad[12] = {};    // per value: the last non-finite one (a NaN / Inf fault)
 
   bool due(double t_s) const {
     return enabled && static_cast<double>(next_k) / rate_hz <= t_s + kTimeEps_s;
@@ -45,26 +47,37 @@ struct Channel {
     while (!in_flight.empty() && in_flight.front().t_deliver_s <= t_s + kTimeEps_s) {
       const Sample& s = in_flight.front();
       if (s.valid) {
-        // A non-finite value (a NaN / Inf fault) is not flagged invalid: it poisons the
-        // mean, as it would in a driver that averages, and the firmware sees it.
-        if (!average || n_valid == 0) {
-          for (int k = 0; k < width; ++k) sum[k] = 0;
-          if (!average) n_valid = 0;
+        if (!average) clear();
+        for (int k = 0; k < width; ++k) {
+          // A non-finite value (a NaN / Inf fault) is left out of the mean, as a driver
+          // discards a corrupt sample; only a frame with no finite value carries it.
+          if (std::isfinite(s.v[k])) {
+            sum[k] += s.v[k];
+            ++n_finite[k];
+          } else {
+            bad[k] = s.v[k];
+          }
         }
-        for (int k = 0; k < width; ++k) sum[k] += s.v[k];
         ++n_valid;
       }
       in_flight.pop_front();
     }
   }
   // Hands out the mean of the valid samples delivered since the last call; false if none.
-  bool take(float* out, int n, int first = 0) {
+  bool take(float* out, int n, int first = 0) const {
     if (n_valid == 0) return false;
-    const double scale = average ? 1.0 / n_valid : 1.0;
-    for (int k = 0; k < n; ++k) out[k] = static_cast<float>(sum[first + k] * scale);
+    for (int k = first; k < first + n; ++k) {
+      out[k - first] = static_cast<float>(n_finite[k] > 0 ? sum[k] / n_finite[k] : bad[k]);
+    }
     return true;
   }
-  void clear() { n_valid = 0; }
+  void clear() {
+    n_valid = 0;
+    for (int k = 0; k < 12; ++k) {
+      sum[k] = 0;
+      n_finite[k] = 0;
+    }
+  }
 };
 
 bool hits(FaultTarget f, FaultTarget channel_target, int component_group) {

@@ -269,6 +269,40 @@ TEST(Sensors, FrameCarriesTheMeanOfTheSamplesSinceThePreviousFrame) {
   EXPECT_EQ(checked, 10);
 }
 
+TEST(Sensors, NonFiniteSamplesAreLeftOutOfTheMeanUnlessNoFiniteOneIsLeft) {
+  // NaN on half the gyro samples from 0.1 s, on every one from 0.3 s; the accel untouched.
+  SensorSettings s;
+  s.imu.rate_hz = 500;
+  s.flow.enabled = s.range.enabled = s.truth.enabled = false;
+  SensorSuite suite(s, 4,
+                    {make_fault(FaultTarget::kGyro, FaultKind::kNan, 0.1, 0.2, 0, 0.5),
+                     make_fault(FaultTarget::kGyro, FaultKind::kNan, 0.3, -1, 0, 1.0)});
+  int finite_frames = 0;
+  for (int k = 0; k <= 400; ++k) {
+    const double t = k * 0.001;
+    if (k % 20 != 0) {
+      suite.observe(truth_at(t));
+      continue;
+    }
+    SensorFrame f{};
+    suite.sample(t, truth_at(t), &f);
+    if (k == 0) continue;
+    ASSERT_TRUE(f.valid & protocol::kValidImu) << k;
+    EXPECT_NEAR(f.accel_B_mps2[2], 9.8, 1e-5) << k;
+    if (t > 0.3 + 1e-9) {
+      EXPECT_TRUE(std::isnan(f.gyro_B_radps[0])) << k;  // no finite sample left
+    } else if (t >= 0.12 && t <= 0.3 + 1e-9) {
+      // Some of the window's 10 samples are NaN: the mean of the others, within the window
+      // (gyro x = sample time, t - 18 ... t ms).
+      ASSERT_TRUE(std::isfinite(f.gyro_B_radps[0])) << k;
+      EXPECT_GE(f.gyro_B_radps[0], t - 0.0181) << k;
+      EXPECT_LE(f.gyro_B_radps[0], t + 1e-6) << k;
+      ++finite_frames;
+    }
+  }
+  EXPECT_EQ(finite_frames, 10);
+}
+
 TEST(Sensors, AveragedImuNoiseFallsAsTheSquareRootOfTheSamplesPerFrame) {
   SensorSettings s = noisy();
   s.imu.rate_hz = 500;

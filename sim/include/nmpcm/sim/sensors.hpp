@@ -34,8 +34,8 @@ class SensorSuite {
   // of the valid samples delivered since the previous frame (sample time +
   // delay <= t_s; a 500 Hz IMU in a 50 Hz frame stream: the mean of 10, so the
   // frame's white noise is the sample's / sqrt(10)); a dropped or out-of-range
-  // sample is left out, a non-finite one (NaN / Inf fault) makes the mean
-  // non-finite. Truth: the newest sample delivered. A group's bit is clear when
+  // sample is left out, and so is a non-finite value (NaN / Inf fault) unless
+  // no finite one is left. Truth: the newest sample delivered. A group's bit is clear when
   // it is disabled, has no valid sample since the previous frame (none yet,
   // invalid, dropped). ref_* and sensor_seq are left alone. Returns true if any
   // bit is set. A sample is handed out once: no stale repeats (a 20 Hz sensor

@@ -18,9 +18,23 @@
 // measurement is invariant to a rotation of the world about z, and a yaw variance (it
 // grows with the unobservable z gyro bias) only let the linearisation turn flow noise
 // into yaw, world-velocity and position jumps (10-50 cm on a 3.7 m/s figure eight).
+// Measurement delay: flow and range reach the frame late (the sensor's latency, plus half
+// its averaging window in the frame: sim/src/sensors.cpp), and a delayed flow compared with
+// the current velocity drags the estimate behind the truth (7.6 cm RMS on a 3.7 m/s figure
+// eight with the rig's 10 ms flow latency, 26 cm at 50 ms; test_ekf_flight). A reading is compared
+// with the prediction Noise::flow_delay_s (range_delay_s) back instead: predict() keeps a short
+// history of the predicted body velocity and slant range (kHistory entries at least
+// kHistorySpacing_s apart), the innovation is taken against it interpolated, and the
+// correction is applied to the current state (the usual delayed-measurement approximation)
+// and to the history alike. The delays are parameters, as in PX4's EKF2 (EKF2_OF_DELAY):
+// the firmware is not told the sensors' latencies; the defaults are the rig's. Picking
+// them from the data (the innovations of candidate delays, or the misfit of 0.2 s
+// differences) did not work: the filter pulls the state onto the delay in use, and the
+// differences' misfits differ by 1-2 % between candidates (docs/firmware.md, "Estimator").
 // Start: init() may run in flight (armed in the air, moving): z without a range reading
 // and the velocity have wide priors (Noise::init_height_m, init_vel_mps), so the first
-// range and flow readings set them instead of being gated out.
+// range and flow readings set them instead of being gated out. For kAlignFrames frames
+// after init() the tilt follows the mean specific force of the frames so far.
 // Disturbance states (3, offset-free control): d_W = F_ext / m [m/s^2, world], a random walk
 // (Noise::dist_rw_mps2), measured by what the accelerometer feels beyond the applied thrust:
 //   z_W = R(euler) (f_B - U1 / m e_z)  =  d_W + accelerometer noise
@@ -30,6 +44,8 @@
 // others: it is kept as its own diagonal (3 variances), which is the same filter at a
 // fraction of a 15 x 15 update. Not observable (on the ground, thrust off, no IMU): held, its
 // variance growing to a bound; the estimate is clamped to +-Noise::dist_limit_mps2 per axis.
+// The pseudo-measurement's noise is estimated from its tick-to-tick differences, never below
+// Noise::accel_mps2: a noisier IMU slows the estimate instead of shaking it.
 // Fixed size, no heap; float on the MCU (double in some tests).
 #pragma once
 
@@ -59,6 +75,18 @@ class Ekf {
   static constexpr int kN = 12;  // error-state size
   enum Index : int { kPx = 0, kPy, kPz, kVx, kVy, kVz, kPhi, kTheta, kPsi, kBgx, kBgy, kBgz };
 
+  /// Delayed measurements (see the top): the history of predictions, kHistory entries at
+  /// least kHistorySpacing_s apart (0.1 s back at a 1 kHz control rate, 0.4 s at 50 Hz).
+  static constexpr int kHistory = 20;
+  static constexpr T kHistorySpacing_s = T(0.005);
+  /// After init(), the next kAlignFrames predict() calls move roll and pitch to the tilt of
+  /// the mean specific force of the frames so far (init() takes one frame's: the rig's first
+  /// frame holds one IMU sample, at 20x the shipped noise 0.18 rad off, and the controllers
+  /// flew that tilt until the flow corrected it: 0.8 m hover RMS for the PID).
+  static constexpr int kAlignFrames = 10;
+  /// Time constant of the disturbance measurement's noise estimate.
+  static constexpr T kDistNoiseTau_s = T(2);
+
   /// Noise densities and initial uncertainties (1 sigma).
   struct Noise {
     T accel_mps2;       // [m/s^2] accelerometer white noise per sample interval
@@ -76,13 +104,19 @@ class Ekf {
     T dist_rw_mps2;     // [m/s^2/sqrt(s)] random walk of the disturbance acceleration
     T init_dist_mps2;   // [m/s^2] initial uncertainty of the disturbance
     T dist_limit_mps2;  // [m/s^2] bound of |d| per axis
+    T flow_delay_s;   // [s] age of a flow reading in its frame: the prediction it is compared with
+    T range_delay_s;  // [s] the same for the range (0: compared with the current prediction)
   };
 
   /// Defaults matching the rig's sensor models at about their noise levels.
   static Noise default_noise() {
     Noise n{};
     n.accel_mps2 = T(0.35);
-    n.gyro_radps = T(0.02);
+    // Above the rig's gyro at every level (0.0035 rad/s per averaged frame as shipped, 0.071 at
+    // 20x): with 0.02 the attitude leant on the gyro and corrected an error from the flow
+    // slowly; 0.1 lowered the closed-loop errors at 20x (the PID's hover 21 -> 13 cm) and
+    // left 1x within 0.3 cm (docs/firmware.md, "Noise and delay envelope").
+    n.gyro_radps = T(0.1);
     n.gyro_bias_rw = T(0.002);
     n.flow_radps = T(0.05);
     n.flow_vel_mps = T(0.05);
@@ -98,6 +132,11 @@ class Ekf {
     n.dist_rw_mps2 = T(0.25);
     n.init_dist_mps2 = T(1);
     n.dist_limit_mps2 = T(5);
+    // The rig's flow: 10 ms latency, and the mean of the two 100 Hz samples in a 20 ms frame
+    // is 5 ms older than the newest (docs/simulator.md). The range: not compensated (its
+    // vertical motion is slow, and compensating it cost x/y accuracy at 20x IMU noise).
+    n.flow_delay_s = T(0.015);
+    n.range_delay_s = T(0);
     return n;
   }
 
@@ -115,6 +154,13 @@ class Ekf {
       d_[i] = T(0);
       Pd_[i] = T(0);
     }
+    dist_var_ = T(0);
+    dist_have_prev_ = false;
+    align_left_ = 0;
+    hist_n_ = 0;
+    hist_head_ = 0;
+    time_s_ = T(0);
+    hist_append_t_ = T(0);
   }
   /// True after init().
   bool initialized() const { return initialized_; }
@@ -133,10 +179,10 @@ class Ekf {
     reset();
     const T ax = accel_B[0], ay = accel_B[1], az = accel_B[2];
     const T norm = std::sqrt(ax * ax + ay * ay + az * az);
-    if (norm > T(1)) {
-      s_[kPhi] = std::atan2(ay, az);
-      s_[kTheta] = std::atan2(-ax, std::sqrt(ay * ay + az * az));
-    }
+    if (norm > T(1)) (void)tilt_of(accel_B, &s_[kPhi], &s_[kTheta]);
+    for (int i = 0; i < 3; ++i) align_sum_[i] = accel_B[i];
+    align_tilt_[0] = s_[kPhi];
+    align_tilt_[1] = s_[kTheta];
     const bool height_known = range_valid && std::isfinite(range_m) && range_m > T(0);
     if (height_known) s_[kPz] = range_m * std::cos(s_[kPhi]) * std::cos(s_[kTheta]);
     for (int i = 0; i < kN; ++i)
@@ -149,7 +195,10 @@ class Ekf {
       Pd_[i] = sq(noise_.init_dist_mps2);
     }
     condition();  // yaw out of the covariance from the start
+    dist_var_ = sq(noise_.accel_mps2);
+    align_left_ = kAlignFrames;
     initialized_ = true;
+    push_history();
     return EkfStatus::kOk;
   }
 
@@ -245,6 +294,12 @@ class Ekf {
       }
     }
     condition();
+    time_s_ += dt_s;
+    if (align_left_ > 0) {
+      --align_left_;
+      align_tilt(accel_B);
+    }
+    push_history();
     return EkfStatus::kOk;
   }
 
@@ -260,7 +315,12 @@ class Ekf {
     H[kPz] = T(1) / c;
     H[kPhi] = s_[kPz] * sphi / (cphi * c);
     H[kTheta] = s_[kPz] * sth / (cth * c);
-    return scalar_update(H, range_m - s_[kPz] / c, sq(noise_.range_m));
+    const T r = sq(noise_.range_m);
+    T before[3];
+    predictions(before);
+    const EkfStatus st = scalar_update(H, range_m - delayed(noise_.range_delay_s, 2), r);
+    shift_history(before);
+    return st;
   }
 
   /// Fuses gyro-compensated flow [rad/s] (body x/y ground velocity / range) using the
@@ -272,25 +332,31 @@ class Ekf {
       return EkfStatus::kNonFinite;
     }
     if (range_m < T(0.05) || range_m > T(40)) return EkfStatus::kOutOfRange;
+    const T r = sq(noise_.flow_radps * range_m) + sq(noise_.flow_vel_mps);
+    const T meas[2] = {flow_B_radps[0] * range_m, flow_B_radps[1] * range_m};
+    T before[3];
+    predictions(before);
     EkfStatus result = EkfStatus::kOk;
     for (int axis = 0; axis < 2; ++axis) {
       T R[3][3], dR[3][3][3];
       rotation(s_[kPhi], s_[kTheta], s_[kPsi], R, dR);
       T H[kN] = {};
-      T pred = T(0);
-      for (int k = 0; k < 3; ++k) {
-        H[kVx + k] = R[k][axis];  // (R^T v)_axis = sum_k R[k][axis] v_k
-        pred += R[k][axis] * s_[kVx + k];
-      }
+      for (int k = 0; k < 3; ++k) H[kVx + k] = R[k][axis];  // (R^T v)_axis = sum_k R[k][axis] v_k
       for (int j = 0; j < 3; ++j) {
         T acc = T(0);
         for (int k = 0; k < 3; ++k) acc += dR[j][k][axis] * s_[kVx + k];
         H[kPhi + j] = acc;
       }
-      const T r = sq(noise_.flow_radps * range_m) + sq(noise_.flow_vel_mps);
-      const EkfStatus st = scalar_update(H, flow_B_radps[axis] * range_m - pred, r);
+      // The innovation against the prediction delay back, moved by this frame's earlier
+      // corrections (the history is shifted once, after both axes).
+      T now[3] = {before[0], before[1], before[2]};
+      if (axis > 0) predictions(now);
+      const T moved = now[axis] - before[axis];
+      const T innovation = meas[axis] - (delayed(noise_.flow_delay_s, axis) + moved);
+      const EkfStatus st = scalar_update(H, innovation, r);
       if (st != EkfStatus::kOk) result = st;
     }
+    shift_history(before);
     return result;
   }
 
@@ -306,7 +372,10 @@ class Ekf {
       Pd_[i] += sq(noise_.dist_rw_mps2) * dt_s;
       if (Pd_[i] > var_max) Pd_[i] = var_max;
     }
-    if (!observable) return EkfStatus::kOutOfRange;
+    if (!observable) {
+      dist_have_prev_ = false;
+      return EkfStatus::kOutOfRange;
+    }
     if (!finite3(accel_B) || !std::isfinite(u1_applied_N) || !std::isfinite(mass_kg)) {
       return EkfStatus::kNonFinite;
     }
@@ -314,10 +383,29 @@ class Ekf {
     T R[3][3], dR[3][3][3];
     rotation(s_[kPhi], s_[kTheta], s_[kPsi], R, dR);
     const T excess_B[3] = {accel_B[0], accel_B[1], accel_B[2] - u1_applied_N / mass_kg};
-    const T r = sq(noise_.accel_mps2);
+    T z[3];
+    for (int i = 0; i < 3; ++i)
+      z[i] = R[i][0] * excess_B[0] + R[i][1] * excess_B[1] + R[i][2] * excess_B[2];
+    // The measurement's noise, from the tick-to-tick differences (white noise of variance r
+    // gives differences of variance 2 r; a force step is one difference, clipped), pooled over
+    // the axes, never below Noise::accel_mps2: a noisier IMU makes the estimate slower
+    // instead of noisier.
+    if (dist_have_prev_) {
+      const T clip = T(25) * dist_var_;
+      T e2 = T(0);
+      for (int i = 0; i < 3; ++i) {
+        const T half = T(0.5) * sq(z[i] - dist_prev_z_[i]);
+        e2 += (half < clip ? half : clip) / T(3);
+      }
+      const T a = dt_s < kDistNoiseTau_s ? dt_s / kDistNoiseTau_s : T(1);
+      dist_var_ += a * (e2 - dist_var_);
+      if (dist_var_ < sq(noise_.accel_mps2)) dist_var_ = sq(noise_.accel_mps2);
+    }
+    for (int i = 0; i < 3; ++i) dist_prev_z_[i] = z[i];
+    dist_have_prev_ = true;
+    const T r = dist_var_;
     for (int i = 0; i < 3; ++i) {
-      const T z = R[i][0] * excess_B[0] + R[i][1] * excess_B[1] + R[i][2] * excess_B[2];
-      const T innovation = z - d_[i];
+      const T innovation = z[i] - d_[i];
       // No innovation gate: a gust is a step the estimate must follow, not an outlier
       // (predict() already refuses accelerometer samples no IMU can produce).
       const T S = Pd_[i] + r;
@@ -334,6 +422,8 @@ class Ekf {
   /// The disturbance estimate d_W = F_ext / m [m/s^2, world] (3) and its variances (3).
   const T* disturbance_accel() const { return d_; }
   const T* disturbance_variance() const { return Pd_; }
+  /// The noise [m/s^2, 1 sigma] the disturbance update now assumes for its measurement.
+  T disturbance_noise_mps2() const { return std::sqrt(dist_var_); }
 
   /// The controllers' 12-state: [x y z phi theta psi vx vy vz phid thetad psid]; Euler
   /// rates from the last gyro sample minus the bias estimate.
@@ -423,6 +513,82 @@ class Ekf {
     return EkfStatus::kOk;
   }
 
+  // Roll and pitch from the direction of the mean specific force of the frames since init()
+  // (init()'s rule on more than one frame): the state moves by the change of that tilt, its
+  // covariance stays (a common acceleration, e.g. a wind's, is in every frame alike, so the
+  // mean is no surer of the tilt than one frame: the flow corrects it as before).
+  void align_tilt(const T accel_B[3]) {
+    for (int i = 0; i < 3; ++i) align_sum_[i] += accel_B[i];
+    T phi, theta;
+    if (!tilt_of(align_sum_, &phi, &theta)) return;
+    s_[kPhi] += phi - align_tilt_[0];
+    s_[kTheta] += theta - align_tilt_[1];
+    align_tilt_[0] = phi;
+    align_tilt_[1] = theta;
+    constrain_angles();
+  }
+  // Roll and pitch of a specific force f_B = R^T (0, 0, |f|); false if |f| is too small.
+  static bool tilt_of(const T f[3], T* phi, T* theta) {
+    const T norm = std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+    if (!(norm > T(1e-3))) return false;
+    *phi = std::atan2(f[1], f[2]);
+    *theta = std::atan2(-f[0], std::sqrt(f[1] * f[1] + f[2] * f[2]));
+    return true;
+  }
+
+  // Predicted measurements of the current state: body-frame velocity (R^T v)_x, (R^T v)_y
+  // (columns 0 and 1 of R = Rz Ry Rx) and the slant range p_z / (cos phi cos theta).
+  void predictions(T p[3]) const {
+    const T sf = std::sin(s_[kPhi]), cf = std::cos(s_[kPhi]);
+    const T st = std::sin(s_[kTheta]), ct = std::cos(s_[kTheta]);
+    const T sp = std::sin(s_[kPsi]), cp = std::cos(s_[kPsi]);
+    const T vx = s_[kVx], vy = s_[kVy], vz = s_[kVz];
+    p[0] = cp * ct * vx + sp * ct * vy - st * vz;
+    p[1] = (cp * st * sf - sp * cf) * vx + (sp * st * sf + cp * cf) * vy + ct * sf * vz;
+    const T c = cf * ct;
+    p[2] = s_[kPz] / (c > T(0.1) ? c : T(0.1));
+  }
+  // Appends the current predictions to the history (at most one entry per
+  // kHistorySpacing_s: the newest is overwritten in between).
+  void push_history() {
+    const bool append = hist_n_ == 0 || time_s_ - hist_append_t_ >= kHistorySpacing_s - T(1e-6);
+    if (append) {
+      hist_head_ = (hist_head_ + 1) % kHistory;
+      if (hist_n_ < kHistory) ++hist_n_;
+      hist_append_t_ = time_s_;
+    }
+    hist_t_[hist_head_] = time_s_;
+    predictions(hist_[hist_head_]);
+  }
+  // Quantity q (0, 1 body velocity x/y, 2 range) predicted at time t, interpolated
+  // linearly in the history (the oldest entry before it, the newest after it).
+  T predicted_at(T t, int q) const {
+    int newer = hist_head_;
+    if (t >= hist_t_[newer]) return hist_[newer][q];
+    for (int k = 1; k < hist_n_; ++k) {
+      const int older = (hist_head_ - k + kHistory) % kHistory;
+      if (hist_t_[older] <= t) {
+        const T span = hist_t_[newer] - hist_t_[older];
+        const T w = span > T(0) ? (t - hist_t_[older]) / span : T(1);
+        return hist_[older][q] + w * (hist_[newer][q] - hist_[older][q]);
+      }
+      newer = older;
+    }
+    return hist_[newer][q];
+  }
+  // Quantity q predicted lag_s ago.
+  T delayed(T lag_s, int q) const { return predicted_at(time_s_ - lag_s, q); }
+  // Moves the whole history by what the last updates changed in the current predictions
+  // (before: body velocity x/y and range before them).
+  void shift_history(const T before[3]) {
+    T delta[3];
+    predictions(delta);
+    for (int q = 0; q < 3; ++q) delta[q] -= before[q];
+    for (int k = 0; k < hist_n_; ++k) {
+      const int i = (hist_head_ - k + kHistory) % kHistory;
+      for (int q = 0; q < 3; ++q) hist_[i][q] += delta[q];
+    }
+  }
   // Keeps roll/pitch away from the Euler singularity and yaw wrapped.
   void constrain_angles() {
     const T lim = T(1.3);
@@ -459,11 +625,22 @@ class Ekf {
   Noise noise_;
   bool initialized_ = false;
   uint32_t rejected_ = 0;
-  T s_[kN] = {};         // filter state, Index order
-  T P_[kN][kN] = {};     // covariance
-  T gyro_last_[3] = {};  // [rad/s] last gyro sample (for the Euler-rate output)
-  T d_[3] = {};          // [m/s^2, world] disturbance acceleration estimate
-  T Pd_[3] = {};         // [(m/s^2)^2] its variances (decoupled block, see the top)
+  T s_[kN] = {};           // filter state, Index order
+  T P_[kN][kN] = {};       // covariance
+  T gyro_last_[3] = {};    // [rad/s] last gyro sample (for the Euler-rate output)
+  T d_[3] = {};            // [m/s^2, world] disturbance acceleration estimate
+  T Pd_[3] = {};           // [(m/s^2)^2] its variances (decoupled block, see the top)
+  T time_s_ = T(0);        // [s] since init()
+  T dist_var_ = T(0);      // [(m/s^2)^2] noise of the disturbance measurement (estimated)
+  T dist_prev_z_[3] = {};  // the previous tick's measurement
+  bool dist_have_prev_ = false;
+  int align_left_ = 0;        // frames of the accelerometer tilt alignment still to come
+  T align_sum_[3] = {};       // [m/s^2] sum of their specific forces
+  T align_tilt_[2] = {};      // [rad] roll, pitch of that sum at the previous frame
+  T hist_[kHistory][3] = {};  // predicted body velocity x, y [m/s] and slant range [m]
+  T hist_t_[kHistory] = {};   // [s] their times
+  T hist_append_t_ = T(0);    // [s] when the newest entry was appended
+  int hist_n_ = 0, hist_head_ = 0;
 };
 
 }  // namespace nmpcm::app

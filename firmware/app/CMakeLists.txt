@@ -1,8 +1,17 @@
 # The portable MCU program (no heap, no exceptions, float): link handling,
 # control tick, estimator and failsafe over the Board interface. Linked by every
 # board: host (EmulatedMcu, nmpcm-mcu-host), qemu_m7 and teensy41.
+# The build id (git describe + dirty flag) is taken at every build, not only at configure
+# time, so a firmware image and the rig's manifests name the tree they were built from.
 configure_file(src/build_id.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp @ONLY)
+add_custom_target(nmpcm_build_id
+  COMMAND ${CMAKE_COMMAND} -DSRC_DIR=${PROJECT_SOURCE_DIR}
+    -DIN=${CMAKE_CURRENT_SOURCE_DIR}/src/build_id.cpp.in -DOUT=${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp
+    -P ${PROJECT_SOURCE_DIR}/cmake/nmpcm_build_id.cmake
+  BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp
+  COMMENT "" VERBATIM)
 add_library(nmpcm_app STATIC src/app.cpp ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp)
+add_dependencies(nmpcm_app nmpcm_build_id)
 add_library(nmpcm::app ALIAS nmpcm_app)
 # app.hpp includes the core's and the protocol's headers: both are public. The strict MCU
 # flags are nmpcm_app's own (PRIVATE, below) and do not reach the code that links it.

@@ -21,5 +21,6 @@ add_library(nmpcm_rig STATIC src/session.cpp src/session_options.cpp src/session
 add_library(nmpcm::rig ALIAS nmpcm_rig)
 target_link_libraries(nmpcm_rig PUBLIC nmpcm::rig_log nmpcm::sim nmpcm::link nmpcm::faults
   PRIVATE nmpcm::board_host nmpcm::ipopt)
-target_compile_definitions(nmpcm_rig PRIVATE NMPCM_SOURCE_VERSION="${NMPCM_GIT_DESCRIBE}")
+# The manifests' source_version is nmpcm::app::kBuildId (the tree, taken at every build).
+target_link_libraries(nmpcm_rig PRIVATE nmpcm::app)
 target_compile_options(nmpcm_rig PRIVATE ${NMPCM_HOST_WARNINGS})

@@ -42,6 +42,11 @@ add_subdirectory(teensyduino)
 nmpcm_add_command_test(firmware.teensy_core_build LABEL board TIMEOUT 1200 SKIP_RETURN_CODE 77
   COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_teensy_core.sh --from-env)
 
+# The build id every image and manifest carries, taken at each build (cmake/nmpcm_build_id.cmake)
+# in a scratch git repository: a new commit, an edit (-dirty), no checkout ("unknown").
+nmpcm_add_command_test(firmware.build_id_follows_the_tree LABEL board
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_build_id.sh)
+
 # The EKF along a fast figure eight through the rig's sensor models (sim::SensorSuite).
 nmpcm_add_test(test_firmware_ekf_flight LABEL unit
   SOURCES test_ekf_flight.cpp

@@ -12,6 +12,7 @@
 #include <fstream>
 
 #include "link_supervisor.hpp"
+#include "nmpcm/app/app.hpp"
 #include "nmpcm/rig/host_controller.hpp"
 #include "nmpcm/rig/interrupt.hpp"
 #include "nmpcm/rig/kworker_boost.hpp"
@@ -23,10 +24,6 @@
 #include "nmpcm/sim/sensors.hpp"
 #include "nmpcm/sim/trajectory.hpp"
 #include "session_log.hpp"
-
-#ifndef NMPCM_SOURCE_VERSION
-#define NMPCM_SOURCE_VERSION "unknown"
-#endif
 
 namespace nmpcm::rig {
 
@@ -216,7 +213,7 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
   if (have_firmware) std::memcpy(build_id, ack.build_id, sizeof(ack.build_id));
   nlohmann::json man;
   man["log_format"] = kLogFormat;
-  man["source_version"] = NMPCM_SOURCE_VERSION;
+  man["source_version"] = std::string(app::kBuildId);
   man["scenario"] = sc_.name;
   man["scenario_arg"] = opt_.scenario;
   man["scenario_source_path"] = sc_.source_path;
@@ -300,7 +297,7 @@ void Session::write_manifest(bool have_firmware) {
   nmpcm_lcm::manifest_t m;
   m.utime = 0;
   m.log_format = kLogFormat;
-  m.source_version = NMPCM_SOURCE_VERSION;
+  m.source_version = std::string(app::kBuildId);
   m.firmware_build_id =
       man["firmware"].is_null() ? std::string() : man["firmware"]["build_id"].get<std::string>();
   m.schema_hash = proto::kSchemaHash;

@@ -20,14 +20,6 @@ option(NMPCM_SANITIZE "Build host code with AddressSanitizer + UndefinedBehavior
 
 include(NmpcmFlags)   # nmpcm_strict(target), sanitizer setup
 
-# The build id every firmware image and the rig report: git describe + dirty flag.
-execute_process(COMMAND git describe --always --dirty --abbrev=12
-  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
-  OUTPUT_VARIABLE NMPCM_GIT_DESCRIBE OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT NMPCM_GIT_DESCRIBE)
-  set(NMPCM_GIT_DESCRIBE "unknown")
-endif()
-
 if(CMAKE_CROSSCOMPILING)
   add_subdirectory(protocol)
   add_subdirectory(firmware)

@@ -3,11 +3,12 @@
 # board: host (EmulatedMcu, nmpcm-mcu-host), qemu_m7 and teensy41.
 # The build id (git describe + dirty flag) is taken at every build, not only at configure
 # time, so a firmware image and the rig's manifests name the tree they were built from.
-configure_file(src/build_id.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp @ONLY)
-add_custom_target(nmpcm_build_id
-  COMMAND ${CMAKE_COMMAND} -DSRC_DIR=${PROJECT_SOURCE_DIR}
-    -DIN=${CMAKE_CURRENT_SOURCE_DIR}/src/build_id.cpp.in -DOUT=${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp
-    -P ${PROJECT_SOURCE_DIR}/cmake/nmpcm_build_id.cmake
+# The same script writes it once at configure time, so the file exists before the first build.
+set(_nmpcm_build_id_cmd ${CMAKE_COMMAND} -DSRC_DIR=${PROJECT_SOURCE_DIR}
+  -DIN=${CMAKE_CURRENT_SOURCE_DIR}/src/build_id.cpp.in -DOUT=${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp
+  -P ${PROJECT_SOURCE_DIR}/cmake/nmpcm_build_id.cmake)
+execute_process(COMMAND ${_nmpcm_build_id_cmd})
+add_custom_target(nmpcm_build_id COMMAND ${_nmpcm_build_id_cmd}
   BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp
   COMMENT "" VERBATIM)
 add_library(nmpcm_app STATIC src/app.cpp ${CMAKE_CURRENT_BINARY_DIR}/build_id.cpp)

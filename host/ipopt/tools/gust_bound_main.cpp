@@ -5,9 +5,12 @@
 // and for an unknown end; --no-settling skips it).
 //   nmpcm-gust-bound [--forces 2,4,6,8] [--angles 0,45] [--winds 0,1] [--delays 0,1]
 //                    [--ends known,unknown] [--duration 1] [--after 3] [--radius 0.05]
-//                    [--no-settling]
+//                    [--no-settling] [--trajectory PREFIX]
 // ends: known = the whole profile known from the detection on; unknown = the end not known
 // in advance (the same inputs as for a gust that never ends, until the end is detected).
+// --trajectory PREFIX: each optimum's first branch (the gust that ends) as CSV, one row per
+// control period (t, the 12 states, the 4 inputs held from t), to
+// PREFIX-<force>N-<direction>deg-wind<wind>-delay<periods>-<end>.csv.
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -38,8 +41,34 @@ int usage() {
   std::fprintf(stderr,
                "usage: nmpcm-gust-bound [--forces 2,4,6,8] [--angles 0,45] [--winds 0,1]\n"
                "                        [--delays 0,1] [--ends known,unknown] [--duration 1]\n"
-               "                        [--after 3] [--radius 0.05] [--no-settling]\n");
+               "                        [--after 3] [--radius 0.05] [--no-settling]\n"
+               "                        [--trajectory PREFIX]\n");
   return 2;
+}
+
+// The first branch of r as CSV; false (and a message) if the file cannot be written.
+bool write_trajectory(const std::string& path, const nmpcm::ipopt::GustBoundSettings& s,
+                      const nmpcm::ipopt::GustBoundResult& r) {
+  FILE* f = std::fopen(path.c_str(), "w");
+  if (f == nullptr) {
+    std::fprintf(stderr, "nmpcm-gust-bound: cannot write %s\n", path.c_str());
+    return false;
+  }
+  std::fprintf(f, "t_s,x,y,z,phi,theta,psi,vx,vy,vz,phid,thetad,psid,u1_N,u2_Nm,u3_Nm,u4_Nm\n");
+  for (int k = 0; k <= r.intervals; ++k) {
+    std::fprintf(f, "%.3f", k * s.ts_s);
+    for (int i = 0; i < 12; ++i) std::fprintf(f, ",%.9g", r.states[k * 12 + i]);
+    for (int i = 0; i < 4; ++i) {
+      if (k < r.intervals)
+        std::fprintf(f, ",%.9g", r.inputs[k * 4 + i]);
+      else
+        std::fprintf(f, ",");
+    }
+    std::fprintf(f, "\n");
+  }
+  const bool ok = std::fclose(f) == 0;
+  if (!ok) std::fprintf(stderr, "nmpcm-gust-bound: cannot write %s\n", path.c_str());
+  return ok;
 }
 
 }  // namespace
@@ -48,6 +77,7 @@ int main(int argc, char** argv) {
   std::vector<double> forces{2, 4, 6, 8}, angles{0, 45}, winds{0, 1}, delays{0, 1};
   double duration = 1.0, after = 3.0, radius = 0.05;
   bool settling = true;
+  std::string trajectory;               // file prefix, empty: none
   std::vector<bool> ends{false, true};  // end_unknown
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -72,6 +102,8 @@ int main(int argc, char** argv) {
       after = std::atof(argv[++i]);
     } else if (a == "--radius" && has) {
       radius = std::atof(argv[++i]);
+    } else if (a == "--trajectory" && has) {
+      trajectory = argv[++i];
     } else if (a == "--no-settling") {
       settling = false;
     } else {
@@ -102,6 +134,12 @@ int main(int argc, char** argv) {
             s.delay_periods = static_cast<int>(d);
             const nmpcm::ipopt::GustBoundResult r = nmpcm::ipopt::solve_gust_bound(s);
             if (!r.converged) ++failures;
+            if (!trajectory.empty()) {
+              char name[128];
+              std::snprintf(name, sizeof name, "-%gN-%gdeg-wind%g-delay%d-%s.csv", f, ang, wind,
+                            s.delay_periods, unknown ? "unknown" : "known");
+              if (!write_trajectory(trajectory + name, s, r)) ++failures;
+            }
             std::string back = "-";
             if (settling) {
               bool found = false;

@@ -1,6 +1,6 @@
 // The full-state NMPC's guidance law (core/full_state_reference.hpp): the velocity
-// reference's return profile near the setpoint, linear beyond it, and the fade that keeps a
-// drone pushed away from the setpoint on the linear law.
+// reference's return profile near the setpoint, linear beyond it, and the fade that asks a
+// drone pushed away from the setpoint for the gentler pushed-away law.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -57,18 +57,32 @@ TEST(FullStateGuidance, VelocityReferenceIsContinuousAcrossTheZones) {
   }
 }
 
-TEST(FullStateGuidance, DroneMovingAwayIsAskedForTheLinearLawOnly) {
+TEST(FullStateGuidance, DroneMovingAwayIsAskedForThePushedAwayLawOnly) {
   const auto g = full_state_guidance_defaults<double>();
+  ASSERT_LT(g.k_away_per_s, g.k_v_per_s);
   const double d = 0.5;
-  const double lin = -g.k_v_per_s * d, ret = -std::sqrt(2.0 * g.a_return_mps2 * d);
-  // Moving away at v_blend or faster: the linear law.
-  EXPECT_NEAR(vx_ref(d, g.v_blend_mps, g), lin, 1e-12);
-  EXPECT_NEAR(vx_ref(d, 2.0, g), lin, 1e-12);
-  // Half of v_blend away: half-way between the two.
-  EXPECT_NEAR(vx_ref(d, 0.5 * g.v_blend_mps, g), 0.5 * (lin + ret), 1e-12);
+  const double away = -g.k_away_per_s * d, ret = -std::sqrt(2.0 * g.a_return_mps2 * d);
+  // Moving away at v_blend or faster: k_away |e|, less than a drone at rest is asked for.
+  EXPECT_NEAR(vx_ref(d, g.v_blend_mps, g), away, 1e-12);
+  EXPECT_NEAR(vx_ref(d, 2.0, g), away, 1e-12);
+  EXPECT_GT(vx_ref(d, 2.0, g), -g.k_v_per_s * d + 0.1);
+  // Half of v_blend away: the linear law half-way to k_away, then half-way to the return
+  // profile.
+  const double lin_half = -(g.k_v_per_s + 0.5 * (g.k_away_per_s - g.k_v_per_s)) * d;
+  EXPECT_NEAR(vx_ref(d, 0.5 * g.v_blend_mps, g), 0.5 * (lin_half + ret), 1e-12);
   // Moving toward the setpoint: the return profile, however fast.
   EXPECT_NEAR(vx_ref(d, -0.1, g), ret, 1e-12);
   EXPECT_NEAR(vx_ref(d, -2.0, g), ret, 1e-12);
+  // Far out (beyond the return profile) and moving away: k_away |e| as well.
+  EXPECT_NEAR(vx_ref(3.0, 1.0, g), -g.k_away_per_s * 3.0, 1e-12);
+}
+
+TEST(FullStateGuidance, PushedAwayGainEqualToKvGivesTheLinearLaw) {
+  auto g = full_state_guidance_defaults<double>();
+  g.k_away_per_s = g.k_v_per_s;
+  for (const double d : {0.5, 3.0}) {
+    EXPECT_NEAR(vx_ref(d, 2.0, g), -g.k_v_per_s * d, 1e-12) << d;
+  }
 }
 
 TEST(FullStateGuidance, WithoutAReturnProfileTheLawIsLinear) {

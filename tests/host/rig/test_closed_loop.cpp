@@ -276,3 +276,45 @@ TEST(ClosedLoop, EkfHoverAtFiveAndTwentyTimesTheImuNoiseDoesNotDrift) {
   EXPECT_LT(ekf_hover_rmse("nmpc-full", 5), 0.03);
   EXPECT_LT(ekf_hover_rmse("nmpc-full", 20), 0.10);
 }
+
+// Issue 16's gust along the axes: sim/scenarios/gust-in-wind.json's 6 N gust for 1 s at 8 s
+// turned to 0 and 180 deg (along and against its 1 N wind along +x) and at 90 deg without the
+// wind, nmpc-full on the truth estimator. Back within 5 cm within 3 s of the gust's end (the
+// last tick over 5 cm, less the end): 3.40-3.54 s while a drone pushed away was asked to come
+// back at 0.9 |e| (the tilt that takes, left at the gust's end, swung it 0.9 m past the
+// setpoint); the pushed-away law k_away |e| (full_state_reference.hpp) gives 2.7-2.8 s. The
+// largest deviation stays below 1.2 m (1.12-1.14 m; the limit any controller can reach with
+// the gust's end unknown is about 1 m: docs/results.md, "The physical limit").
+TEST(ClosedLoop, SixNewtonGustAlongTheAxesFullStateBackWithinFiveCmInThreeSeconds) {
+  struct Case {
+    double deg, wind_N;
+  };
+  for (const Case c : {Case{0, 1}, Case{180, 1}, Case{90, 0}}) {
+    std::ifstream in(nmpcm::sim::scenario_dir() + "/gust-in-wind.json");
+    nlohmann::json s = nlohmann::json::parse(in);
+    auto& g = s["disturbances"]["gusts"][0];
+    const double t0 = g["t_s"].get<double>(), t1 = t0 + g["duration_s"].get<double>();
+    const double a = c.deg * M_PI / 180.0;
+    g["force_N"] = {6.0 * std::cos(a), 6.0 * std::sin(a), 0.0};
+    s["disturbances"]["wind_N"] = {c.wind_N, 0.0, 0.0};
+    const std::string name = "gust-" + std::to_string(static_cast<int>(c.deg)) + "-wind" +
+                             std::to_string(static_cast<int>(c.wind_N));
+    const SessionResult r = run_session(options(name, s.dump(), "nmpc-full"));
+    ASSERT_TRUE(r.report["ok"].get<bool>()) << r.report.dump(2);
+    const RunLog log = read_log(r.log_path);
+    ASSERT_FALSE(log.truth.empty());
+    double max_err = 0, last_out = t1;
+    for (const auto& t : log.truth) {
+      const double ts = static_cast<double>(t.utime) * 1e-6;
+      if (ts < t0) continue;
+      const double e = dist3(t.state, t.ref_pos_W_m);
+      max_err = std::max(max_err, e);
+      if (e > 0.05) last_out = ts;
+    }
+    std::printf("%s: max error %.3f m, back within 5 cm %.2f s after the gust's end\n",
+                name.c_str(), max_err, last_out - t1);
+    EXPECT_LT(max_err, 1.2) << name;
+    EXPECT_LE(last_out - t1, 3.0) << name;
+    EXPECT_LT(last_out, log.truth.back().utime * 1e-6 - 1.0) << name << ": not back by the end";
+  }
+}

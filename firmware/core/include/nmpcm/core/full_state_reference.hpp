@@ -7,15 +7,18 @@
 // reference is a guidance law on the position error e = p_set - p (docs/controller.md,
 // "Full-state weights"):
 //   position  p + e * min(1, carrot / |e|)        (a carrot at most `carrot_m` ahead)
-//   velocity  e / |e| * min(v_max, max(k_v |e|, v_ret), sqrt(2 a_brake |e|))   (toward the
+//   velocity  e / |e| * min(v_max, max(v_lin, v_ret), sqrt(2 a_brake |e|))   (toward the
 //             setpoint, slowing down near it; a_brake <= 0: no braking-distance limit), with
-//             the return profile v_ret = min(k_near |e|, sqrt(2 a_return |e|)) (linear within
+//             the linear law v_lin = k_v |e|, lowered to k_away |e| as the drone's speed away
+//             from the setpoint rises from 0 to v_blend (v_lin = (k_v + clamp(-s / v_blend,
+//             0, 1) (k_away - k_v)) |e|, s the speed toward the setpoint), and the return
+//             profile v_ret = min(k_near |e|, sqrt(2 a_return |e|)) (linear within
 //             2 a_return / k_near^2 of the setpoint, the braking profile of a_return beyond)
-//             faded in as the drone's speed toward the setpoint, s, rises from -v_blend to 0:
-//             k_v |e| + clamp(1 + s / v_blend, 0, 1) (v_ret - k_v |e|). So a drone pushed
-//             away (a gust) is asked for no more than k_v |e| (pushing back harder tilts it
-//             further and it swings further at the gust's end), and one on its way back comes
-//             in on v_ret instead of the slow exponential tail of k_v |e|.
+//             faded in as s rises from -v_blend to 0: v_lin + clamp(1 + s / v_blend, 0, 1)
+//             (v_ret - v_lin). So a drone pushed away (a gust) is asked for no more than
+//             k_away |e| (pushing back harder tilts it further, and the tilt left at the
+//             gust's end swings it past the setpoint), and one on its way back comes in on
+//             v_ret instead of the slow exponential tail of k_v |e|.
 //   attitude  roll/pitch 0, yaw psi_ref; roll/pitch rates 0, yaw rate toward psi_ref
 //             min(k_yaw |e_psi|, sqrt(2 a_yaw |e_psi|)); U1 hover thrust, torques 0.
 // Every stage and the terminal get the same values.
@@ -55,13 +58,16 @@ struct FullStateGuidance {
   // terminal rate weight otherwise makes every 0.2 s plan end at rest: 0.35 rad/s). 0: none.
   T yaw_a_brake_radps2;  // [rad/s^2] braking limit (the torque bound allows 0.95)
   T k_yaw_per_s;         // [1/s] rate reference per radian of yaw error near the setpoint
+  // [1/s] pushed away: the linear law's k_v becomes k_away as the drone's speed away from
+  // the setpoint rises from 0 to v_blend (k_away = k_v: no change; v_blend <= 0: none).
+  T k_away_per_s;
 };
 
 /// The defaults the full-state weights are tuned with (Nmpc::default_weights).
 template <typename T>
 constexpr FullStateGuidance<T> full_state_guidance_defaults() {
-  return FullStateGuidance<T>{T(0.25), T(3.5), T(0.9), T(0),  T(1.5),
-                              T(0.35), T(0.3), T(0.5), T(1.5)};
+  return FullStateGuidance<T>{T(0.25), T(3.5), T(0.9), T(0),   T(1.5),
+                              T(0.35), T(0.3), T(0.5), T(1.5), T(0.4)};
 }
 
 /// Stage reference y = [x(12) u(4)] and terminal reference yN = [x(12)] toward setpoint
@@ -77,12 +83,17 @@ void full_state_reference(const T x[12], const T p_set[3], T psi_ref, T hover_th
   const T en = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
   const T carrot = en > g.carrot_m && en > T(0) ? g.carrot_m / en : T(1);
   T v = g.k_v_per_s * en;
+  T toward = T(0);  // the drone's speed toward the setpoint, times en
+  for (int i = 0; i < 3; ++i) toward += x[kVx + i] * e[i];
+  if (toward < T(0) && g.v_blend_mps > T(0)) {
+    T w = -toward / (en * g.v_blend_mps);
+    w = w > T(1) ? T(1) : w;
+    v += w * (g.k_away_per_s - g.k_v_per_s) * en;
+  }
   if (g.a_return_mps2 > T(0) && en > T(1e-6)) {
     T vr = std::sqrt(T(2) * g.a_return_mps2 * en);
     if (vr > g.k_near_per_s * en) vr = g.k_near_per_s * en;
     if (vr > v) {
-      T toward = T(0);  // the drone's speed toward the setpoint
-      for (int i = 0; i < 3; ++i) toward += x[kVx + i] * e[i];
       T w = g.v_blend_mps > T(0) ? T(1) + toward / (en * g.v_blend_mps) : T(1);
       w = w < T(0) ? T(0) : (w > T(1) ? T(1) : w);
       v += w * (vr - v);

@@ -134,6 +134,40 @@ TEST_P(ConfigRefusalTest, OutOfRangeOrNonFiniteConfigIsRefusedWithItsReasonAndCh
   EXPECT_EQ(a.config().controller, ControllerKind::kPid);
   EXPECT_EQ(a.config().horizon, app::kDefaultHorizon);
   EXPECT_FLOAT_EQ(a.config().ts_s, app::kDefaultTsS);
+  EXPECT_EQ(a.ekf().noise().flow_delay_s, app::Ekf<float>::default_noise().flow_delay_s);
+  EXPECT_EQ(a.ekf().noise().range_delay_s, app::Ekf<float>::default_noise().range_delay_s);
+}
+
+// Config's flow and range delays reach the EKF (up to the history's bound, 90 ms), and a
+// Config without them (sensor_delays_valid = 0) brings back the defaults.
+TEST(FirmwareApp, ConfigSensorDelaysReachTheEkfAndTheirAbsenceRestoresTheDefaults) {
+  MemoryBoard board;
+  app::App a(board);
+  a.boot();
+  EXPECT_FLOAT_EQ(app::kMaxSensorDelayS, 0.09f);
+  protocol::Config c = arm_config(ControllerKind::kPid, 5, 1);
+  c.estimator = static_cast<uint8_t>(protocol::Estimator::kEkf);
+  c.sensor_delays_valid = 1;
+  c.flow_delay_s = app::kMaxSensorDelayS;
+  c.range_delay_s = 0.035f;
+  std::vector<uint8_t> b = encode(c);
+  a.on_bytes(b.data(), b.size());
+  EXPECT_TRUE(a.armed());
+  EXPECT_EQ(a.ekf().noise().flow_delay_s, app::kMaxSensorDelayS);
+  EXPECT_EQ(a.ekf().noise().range_delay_s, 0.035f);
+  EXPECT_EQ(a.config().range_delay_s, 0.035f);
+  protocol::Config none = arm_config(ControllerKind::kPid, 6, 1);
+  none.estimator = c.estimator;
+  b = encode(none);
+  a.on_bytes(b.data(), b.size());
+  EXPECT_EQ(a.ekf().noise().flow_delay_s, app::Ekf<float>::default_noise().flow_delay_s);
+  EXPECT_EQ(a.ekf().noise().range_delay_s, app::Ekf<float>::default_noise().range_delay_s);
+  FrameSink sink;
+  sink.feed(board.tx.data(), board.tx.size());
+  const auto acks = sink.take<protocol::ConfigAck>();
+  ASSERT_EQ(acks.size(), 2u);
+  EXPECT_EQ(acks[0].accepted, 1);
+  EXPECT_EQ(acks[1].accepted, 1);
 }
 
 const Refusal kRefusals[] = {
@@ -179,6 +213,32 @@ const Refusal kRefusals[] = {
      ConfigRefusal::kBadWeights},
     {"weights_flag_not_0_or_1", [](protocol::Config* c) { c->weights_valid = 3; },
      ConfigRefusal::kBadWeights},
+    {"flow_delay_beyond_the_history",
+     [](protocol::Config* c) {
+       c->sensor_delays_valid = 1;
+       c->flow_delay_s = app::kMaxSensorDelayS + 0.001f;
+     },
+     ConfigRefusal::kBadSensorDelay},
+    {"range_delay_beyond_the_history",
+     [](protocol::Config* c) {
+       c->sensor_delays_valid = 1;
+       c->range_delay_s = 0.2f;
+     },
+     ConfigRefusal::kBadSensorDelay},
+    {"flow_delay_negative",
+     [](protocol::Config* c) {
+       c->sensor_delays_valid = 1;
+       c->flow_delay_s = -0.001f;
+     },
+     ConfigRefusal::kBadSensorDelay},
+    {"range_delay_nan",
+     [](protocol::Config* c) {
+       c->sensor_delays_valid = 1;
+       c->range_delay_s = std::nanf("");
+     },
+     ConfigRefusal::kBadSensorDelay},
+    {"delays_flag_not_0_or_1", [](protocol::Config* c) { c->sensor_delays_valid = 2; },
+     ConfigRefusal::kBadSensorDelay},
 };
 
 INSTANTIATE_TEST_SUITE_P(Reasons, ConfigRefusalTest, ::testing::ValuesIn(kRefusals),

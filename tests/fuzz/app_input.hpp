@@ -50,8 +50,9 @@ inline constexpr int kHostileCount = 16;
 // Config record: flags u8, controller u8, horizon u8, timeout sel u8, ts sel u8, mass sel
 // u8; then (flags bit 3) arm u8, (bit 4) weights_valid u8, (bit 5) estimator u8, raw;
 // then if weights_valid == 1: base sel u8 (kWeightBase) and count u8 (% 4) x
-// (index u8 % 16, hostile float).
-//   flags bit 0 arm, bit 1 weights_valid, bit 2 estimator EKF
+// (index u8 % 16, hostile float); then (bit 6) flow and range delay sel u8 each
+// (kDelayS; the last: hostile float), sensor_delays_valid = 1.
+//   flags bit 0 arm, bit 1 weights_valid, bit 2 estimator EKF, bit 6 sensor delays
 //   controller: value < 250 ? value % 4 : value (out of range)
 //   horizon: value % 24 (0 keep, 21..23 above kMaxHorizon = 20)
 inline constexpr uint8_t kCfgArm = 1u << 0;
@@ -60,6 +61,10 @@ inline constexpr uint8_t kCfgEkf = 1u << 2;
 inline constexpr uint8_t kCfgRawArm = 1u << 3;
 inline constexpr uint8_t kCfgRawWeightsValid = 1u << 4;
 inline constexpr uint8_t kCfgRawEstimator = 1u << 5;
+inline constexpr uint8_t kCfgDelays = 1u << 6;
+inline constexpr int kDelaySelCount = 9;  // last: hostile float
+inline constexpr float kDelayS[kDelaySelCount - 1] = {
+    0.0f, 0.015f, 0.05f, 0.09f, 0.0901f, -0.001f, std::numeric_limits<float>::quiet_NaN(), 0.03f};
 inline constexpr int kTimeoutSelCount = 10;  // last: raw u16
 inline constexpr uint16_t kTimeoutMs[kTimeoutSelCount - 1] = {0,    50,   40, 100, 200,
                                                               2000, 2001, 1,  39};
@@ -131,12 +136,14 @@ class InputWriter {
     u8(0);
     u32(nonce);
   }
-  // controller 0..3, ts/mass/timeout selectors as above, weights: -1 none, else base sel.
+  // controller 0..3, ts/mass/timeout selectors as above, weights: -1 none, else base sel;
+  // delays: -1 none, else the flow's delay sel (the range's: range_delay_sel).
   void config(bool arm, uint8_t controller, uint8_t horizon, bool ekf = false,
-              uint8_t timeout_sel = 0, uint8_t ts_sel = 0, uint8_t mass_sel = 0, int weights = -1) {
+              uint8_t timeout_sel = 0, uint8_t ts_sel = 0, uint8_t mass_sel = 0, int weights = -1,
+              int delays = -1, uint8_t range_delay_sel = 0) {
     u8(kOpConfig);
     u8(static_cast<uint8_t>((arm ? kCfgArm : 0) | (weights >= 0 ? kCfgWeights : 0) |
-                            (ekf ? kCfgEkf : 0)));
+                            (ekf ? kCfgEkf : 0) | (delays >= 0 ? kCfgDelays : 0)));
     u8(controller);
     u8(horizon);
     u8(timeout_sel);
@@ -145,6 +152,10 @@ class InputWriter {
     if (weights >= 0) {
       u8(static_cast<uint8_t>(weights));
       u8(0);
+    }
+    if (delays >= 0) {
+      u8(static_cast<uint8_t>(delays));
+      u8(range_delay_sel);
     }
   }
   // One field override in a sensor record: field index, hostile selector (0..12 only).

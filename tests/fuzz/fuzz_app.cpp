@@ -498,6 +498,13 @@ class Harness {
         c.stage_weights[idx] = r.hostile();
       }
     }
+    if (fl & fuzz::kCfgDelays) {
+      c.sensor_delays_valid = 1;
+      for (float* d : {&c.flow_delay_s, &c.range_delay_s}) {
+        const uint8_t sel = static_cast<uint8_t>(r.u8() % fuzz::kDelaySelCount);
+        *d = sel < fuzz::kDelaySelCount - 1 ? fuzz::kDelayS[sel] : r.hostile();
+      }
+    }
     c.config_id = config_id_++;
     return c;
   }
@@ -617,8 +624,10 @@ class Harness {
         if (armed_before) FUZZ_CHECK(app_->failsafe() != FailsafeReason::kNone);
       }
     } else if (f.as(&cf)) {
-      const bool nonfinite = !finite(cf.ts_s) || !finite(cf.mass_kg) ||
-                             (cf.weights_valid == 1 && !all_finite(cf.stage_weights, 16));
+      const bool nonfinite =
+          !finite(cf.ts_s) || !finite(cf.mass_kg) ||
+          (cf.weights_valid == 1 && !all_finite(cf.stage_weights, 16)) ||
+          (cf.sensor_delays_valid == 1 && (!finite(cf.flow_delay_s) || !finite(cf.range_delay_s)));
       const bool newly_armed = !armed_before && app_->armed();
       // Only an accepted Config with arm = 1 arms; never one with a non-finite value, nor
       // a re-arm after a failsafe without an accepted disarm in between.
@@ -699,6 +708,8 @@ class Harness {
     if (c.weights_valid) {
       for (float w : c.stage_weights) FUZZ_CHECK(finite(w) && w >= 0.0f && w <= app::kMaxWeight);
     }
+    for (float d : {c.flow_delay_s, c.range_delay_s})
+      FUZZ_CHECK(finite(d) && d >= 0.0f && d <= app::kMaxSensorDelayS);
     // Counters agree with a decoder fed the same bytes; the App's own frames decode.
     const protocol::DecoderStats& sh = board_.shadow().stats();
     FUZZ_CHECK(app_->counters().frames_ok == sh.frames_ok);

@@ -122,14 +122,18 @@ int main(int argc, char** argv) {
   }
   {  // Configs refused for every reason, then accepted limits.
     InputWriter w;
-    w.config(false, 0, 23);                    // bad horizon
-    w.config(false, 0, 0, false, 6);           // timeout 2001 ms
-    w.config(false, 0, 0, false, 0, 6);        // ts 0.0019
-    w.config(false, 0, 0, false, 0, 8);        // ts NaN
-    w.config(false, 0, 0, false, 0, 0, 6);     // mass NaN
-    w.config(false, 0, 0, false, 0, 0, 4);     // mass 0.49
-    w.config(false, 0, 0, false, 2, 1);        // timeout 40 ms < 2 * 20 ms: accepted (= 2 ts)
-    w.config(true, 1, 20, false, 5, 4, 3, 2);  // N = 20, ts 0.1, timeout 2 s, mass 5, W = 1e6
+    w.config(false, 0, 23);                          // bad horizon
+    w.config(false, 0, 0, false, 6);                 // timeout 2001 ms
+    w.config(false, 0, 0, false, 0, 6);              // ts 0.0019
+    w.config(false, 0, 0, false, 0, 8);              // ts NaN
+    w.config(false, 0, 0, false, 0, 0, 6);           // mass NaN
+    w.config(false, 0, 0, false, 0, 0, 4);           // mass 0.49
+    w.config(false, 0, 0, false, 2, 1);              // timeout 40 ms < 2 * 20 ms: accepted (= 2 ts)
+    w.config(false, 0, 0, true, 0, 0, 0, -1, 4, 0);  // flow delay 90.1 ms
+    w.config(false, 0, 0, true, 0, 0, 0, -1, 0, 6);  // range delay NaN
+    w.config(false, 0, 0, true, 0, 0, 0, -1, 5, 0);  // flow delay -1 ms
+    w.config(true, 1, 20, false, 5, 4, 3, 2);        // N = 20, ts 0.1, timeout 2 s, mass 5, W = 1e6
+    w.config(true, 1, 20, true, 5, 4, 3, 2, 3, 3);   // and the EKF's delays at 90 ms
     w.sensor(0, 0, 0);
     w.sensor(0, 0, 0);
     ok &= write_file(dir, "config-limits", w);

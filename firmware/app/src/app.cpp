@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <initializer_list>
 
 #include "nmpcm/core/full_state_reference.hpp"
 
@@ -80,6 +81,7 @@ void App::boot() {
   pid_.reset();
   paper_pid_.reset();
   ekf_.reset();
+  configure_ekf_delays();
   reset_disturbance();
   reconfigure_controllers();
   safe_motors();
@@ -241,6 +243,14 @@ ConfigRefusal App::validate(const protocol::Config& m) const {
   if (m.pid_gains > static_cast<uint8_t>(protocol::PidGains::kPaper)) {
     return ConfigRefusal::kBadPidGains;
   }
+  if (m.sensor_delays_valid > 1) return ConfigRefusal::kBadSensorDelay;
+  if (m.sensor_delays_valid == 1) {
+    for (float d : {m.flow_delay_s, m.range_delay_s}) {
+      if (!std::isfinite(d) || d < 0.0f || d > kMaxSensorDelayS) {
+        return ConfigRefusal::kBadSensorDelay;
+      }
+    }
+  }
   if (m.arm == 1 && failsafe_ != FailsafeReason::kNone && !disarmed_since_failsafe_) {
     return ConfigRefusal::kRearmNeedsDisarm;
   }
@@ -253,7 +263,9 @@ void App::handle_config(const protocol::Config& m) {
   const ConfigRefusal why = validate(m);
   if (why != ConfigRefusal::kNone) {
     if (!protocol::finite_all(&m.ts_s, 1) || !protocol::finite_all(&m.mass_kg, 1) ||
-        (m.weights_valid == 1 && !protocol::finite_all(m.stage_weights, 16))) {
+        (m.weights_valid == 1 && !protocol::finite_all(m.stage_weights, 16)) ||
+        (m.sensor_delays_valid == 1 && (!protocol::finite_all(&m.flow_delay_s, 1) ||
+                                        !protocol::finite_all(&m.range_delay_s, 1)))) {
       ++counters_.nonfinite_inputs;
     }
     ack.accepted = 0;
@@ -285,6 +297,10 @@ void App::apply(const protocol::Config& m) {
   config_.pid_gains = static_cast<protocol::PidGains>(m.pid_gains);
   for (int i = 0; i < 16; ++i)
     config_.stage_weights[i] = config_.weights_valid ? m.stage_weights[i] : 0.0f;
+  const Ekf<float>::Noise defaults = Ekf<float>::default_noise();
+  config_.flow_delay_s = m.sensor_delays_valid == 1 ? m.flow_delay_s : defaults.flow_delay_s;
+  config_.range_delay_s = m.sensor_delays_valid == 1 ? m.range_delay_s : defaults.range_delay_s;
+  configure_ekf_delays();
   reconfigure_controllers();
 
   if (m.arm == 1) {
@@ -312,6 +328,15 @@ void App::apply(const protocol::Config& m) {
     safe_motors();
     board_.set_led(false);
   }
+}
+
+void App::configure_ekf_delays() {
+  // The delays change only which past prediction a reading is compared with: the filter
+  // keeps its state (a running EKF told new delays goes on from where it is).
+  Ekf<float>::Noise n = Ekf<float>::default_noise();
+  n.flow_delay_s = config_.flow_delay_s;
+  n.range_delay_s = config_.range_delay_s;
+  ekf_.set_noise(n);
 }
 
 void App::reconfigure_controllers() {

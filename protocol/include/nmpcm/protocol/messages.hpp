@@ -123,6 +123,8 @@ enum class ConfigRefusal : uint8_t {
   kBadWeights = 6,
   kRearmNeedsDisarm = 7,
   kBadPidGains = 8,
+  kBadSensorDelay =
+      9,  // sensor_delays_valid not 0/1, or a delay non-finite, < 0 or beyond the EKF's history
 };
 
 // Config.pid_gains: the cascaded PID's gain set (the `pid` controller and the NMPC-PID

@@ -56,6 +56,9 @@ inline constexpr uint16_t kMaxSensorTimeoutMs = 2000;
 inline constexpr uint64_t kStatusPeriodUs = 100000;  // [us] Status at 10 Hz of MCU time
 inline constexpr int kSolverFailureStreak = 5;       // consecutive failed solves -> failsafe
 inline constexpr float kMaxWeight = 1.0e6f;          // Config.stage_weights accepted range [0, max]
+// [s] Config.flow_delay_s / range_delay_s accepted range [0, max]: what the EKF's history of
+// predictions holds at every control rate (Ekf::kMaxDelay_s, 90 ms).
+inline constexpr float kMaxSensorDelayS = Ekf<float>::kMaxDelay_s;
 // [rad] the full-state NMPC's soft |roll|, |pitch| bound (per axis; the core's default is
 // 0.5 rad). A 6 N gust needs 0.29 rad; more tilt at the gust's end is more than the 0.1 N m
 // torques take back before the drone overshoots (0.5 rad: 2.7 m, 0.4 rad: 1.7 m at 45 deg;
@@ -73,6 +76,9 @@ struct AppConfig {
   bool weights_valid = false;                            // stage_weights replace the layout's W
   float stage_weights[16] = {};                          // diag W (first ny used)
   protocol::PidGains pid_gains = protocol::PidGains::kTuned;  // the PID's gain set
+  // The EKF's flow and range delays (Config.sensor_delays_valid; else Ekf::default_noise's).
+  float flow_delay_s = Ekf<float>::default_noise().flow_delay_s;    // [s]
+  float range_delay_s = Ekf<float>::default_noise().range_delay_s;  // [s]
 };
 
 /// Counters reported in Status (and a few more for tests / logs).
@@ -126,6 +132,8 @@ class App {
   uint64_t last_valid_sensor_us() const { return last_valid_sensor_us_; }
   /// Configuration in force.
   const AppConfig& config() const { return config_; }
+  /// The raw-sensor estimator (its noise model carries Config's delays).
+  const Ekf<float>& ekf() const { return ekf_; }
   /// Counters.
   const AppCounters& counters() const { return counters_; }
   /// The last state estimate used by the controller (12, state layout).
@@ -169,6 +177,7 @@ class App {
   void send_trajectory_ack(uint32_t id, uint8_t index, protocol::TrajectoryRefusal why);
   void apply(const protocol::Config& m);
   void reconfigure_controllers();
+  void configure_ekf_delays();  // config_'s flow / range delays into the EKF's noise model
   void latch_failsafe(protocol::FailsafeReason why);
   void safe_motors();
   void send_status(uint64_t now_us);

@@ -27,10 +27,10 @@
 // kHistorySpacing_s apart), the innovation is taken against it interpolated, and the
 // correction is applied to the current state (the usual delayed-measurement approximation)
 // and to the history alike. The delays are parameters, as in PX4's EKF2 (EKF2_OF_DELAY):
-// the firmware is not told the sensors' latencies; the defaults are the rig's. Picking
-// them from the data (the innovations of candidate delays, or the misfit of 0.2 s
-// differences) did not work: the filter pulls the state onto the delay in use, and the
-// differences' misfits differ by 1-2 % between candidates (docs/firmware.md, "Estimator").
+// the host sends its sensors' in Config (the App's set_noise()); the defaults are the rig's
+// shipped sensors. Picking them from the data (the innovations of candidate delays, or the
+// misfit of 0.2 s differences) did not work: the filter pulls the state onto the delay in
+// use, and the differences' misfits differ by 1-2 % between candidates (docs/firmware.md).
 // Start: init() may run in flight (armed in the air, moving): z without a range reading
 // and the velocity have wide priors (Noise::init_height_m, init_vel_mps), so the first
 // range and flow readings set them instead of being gated out. For kAlignFrames frames
@@ -79,6 +79,12 @@ class Ekf {
   /// least kHistorySpacing_s apart (0.1 s back at a 1 kHz control rate, 0.4 s at 50 Hz).
   static constexpr int kHistory = 20;
   static constexpr T kHistorySpacing_s = T(0.005);
+  /// Longest flow or range delay the history holds at every predict() rate once full: the
+  /// head is the current prediction, and each older entry holds the prediction just before
+  /// the next newer append, so the oldest is at least (kHistory - 2) spacings plus one
+  /// predict() step back (90 ms; 0.38 s at 50 Hz, where every predict() appends). A longer
+  /// delay would be compared with the oldest entry (Config refuses it: kMaxSensorDelayS).
+  static constexpr T kMaxDelay_s = T(kHistory - 2) * kHistorySpacing_s;
   /// After init(), the next kAlignFrames predict() calls move roll and pitch to the tilt of
   /// the mean specific force of the frames so far (init() takes one frame's: the rig's first
   /// frame holds one IMU sample, at 20x the shipped noise 0.18 rad off, and the controllers
@@ -106,6 +112,7 @@ class Ekf {
     T dist_limit_mps2;  // [m/s^2] bound of |d| per axis
     T flow_delay_s;   // [s] age of a flow reading in its frame: the prediction it is compared with
     T range_delay_s;  // [s] the same for the range (0: compared with the current prediction)
+                      // (both 0..kMaxDelay_s; the App sets them from Config)
   };
 
   /// Defaults matching the rig's sensor models at about their noise levels.
@@ -144,6 +151,7 @@ class Ekf {
 
   /// Replaces the noise model (takes effect at the next call).
   void set_noise(const Noise& n) { noise_ = n; }
+  const Noise& noise() const { return noise_; }
   /// Forgets everything; the next init() starts over.
   void reset() {
     initialized_ = false;

@@ -91,6 +91,53 @@ bool hits(FaultTarget f, FaultTarget channel_target, int component_group) {
 
 }  // namespace
 
+double reading_age_s(double rate_hz, double delay_s, double frame_period_s, double physics_dt_s) {
+  if (!(rate_hz > 0) || !(frame_period_s > 0) || !(delay_s >= 0)) return delay_s;
+  // The delivery rule of Channel::deliver: sample k is in the first frame at or after
+  // k / rate_hz + delay_s (within kTimeEps_s).
+  auto delivered_by = [&](int64_t k, double t_s) {
+    return static_cast<double>(k) / rate_hz + delay_s <= t_s + kTimeEps_s;
+  };
+  // When sample k reads the truth: its instant, or the physics step at or after it.
+  auto read_at = [&](int64_t k) {
+    const double t = static_cast<double>(k) / rate_hz;
+    if (!(physics_dt_s > 0)) return t;
+    return std::ceil(t / physics_dt_s - kTimeEps_s / physics_dt_s) * physics_dt_s;
+  };
+  const int64_t j0 =
+      static_cast<int64_t>(std::ceil((delay_s + 1.0 / rate_hz) / frame_period_s)) + 1;
+  int64_t k = 0;
+  while (delivered_by(k, static_cast<double>(j0 - 1) * frame_period_s)) ++k;
+  double sum_s = 0;
+  int frames = 0;
+  for (int64_t j = j0; j < j0 + 1000; ++j) {
+    const double t_frame_s = static_cast<double>(j) * frame_period_s;
+    double ages_s = 0;
+    int n = 0;
+    for (; delivered_by(k, t_frame_s); ++k, ++n) {
+      ages_s += t_frame_s - read_at(k);
+    }
+    if (n > 0) {
+      sum_s += ages_s / n;
+      ++frames;
+    }
+  }
+  return frames > 0 ? sum_s / frames : delay_s;
+}
+
+void set_config_sensor_delays(const Scenario& sc, protocol::Config* cfg) {
+  const bool ekf = sc.estimator == protocol::Estimator::kEkf;
+  cfg->sensor_delays_valid = ekf ? 1 : 0;
+  cfg->flow_delay_s =
+      ekf ? static_cast<float>(reading_age_s(sc.sensors.flow.rate_hz, sc.sensors.flow.delay_s,
+                                             sc.control_period_s, sc.physics_dt_s))
+          : 0.0f;
+  cfg->range_delay_s =
+      ekf ? static_cast<float>(reading_age_s(sc.sensors.range.rate_hz, sc.sensors.range.delay_s,
+                                             sc.control_period_s, sc.physics_dt_s))
+          : 0.0f;
+}
+
 uint64_t derive_seed(uint64_t run_seed, uint32_t stream) {
   // splitmix64 of (seed, stream): independent, reproducible streams.
   uint64_t z = run_seed + 0x9E3779B97F4A7C15ull * (static_cast<uint64_t>(stream) + 1);

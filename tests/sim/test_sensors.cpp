@@ -269,6 +269,45 @@ TEST(Sensors, FrameCarriesTheMeanOfTheSamplesSinceThePreviousFrame) {
   EXPECT_EQ(checked, 10);
 }
 
+// reading_age_s (what the rig sends the EKF in Config) is the age the suite's frames really
+// have: the range reads h = 1 + t at its sample instant, so a frame's range tells the mean
+// instant of its samples (the truth of the 1 ms physics step that read them). Rates in and
+// out of step with the 50 Hz frames and the physics, delays 0-50 ms; frames from 0.1 s on.
+TEST(Sensors, ReadingAgeIsTheMeanAgeOfTheFramesReadings) {
+  EXPECT_NEAR(nmpcm::sim::reading_age_s(100, 0.01, 0.02), 0.015, 1e-9);
+  EXPECT_NEAR(nmpcm::sim::reading_age_s(100, 0.015, 0.02), 0.025, 1e-9);
+  EXPECT_NEAR(nmpcm::sim::reading_age_s(50, 0.0, 0.02), 0.0, 1e-9);
+  for (double rate_hz : {100.0, 30.0, 250.0}) {
+    for (double delay_s : {0.0, 0.01, 0.015, 0.03, 0.05}) {
+      SensorSettings s;
+      s.range.rate_hz = rate_hz;
+      s.range.delay_s = delay_s;
+      s.flow.enabled = s.truth.enabled = false;
+      SensorSuite suite(s, 1);
+      double sum_s = 0;
+      int frames = 0;
+      for (int k = 0; frames < 150; ++k) {  // physics at 1 kHz, frames every 20 ms
+        const double t = k * 0.001;
+        if (k % 20 != 0) {
+          suite.observe(truth_at(t, 1.0 + t));
+          continue;
+        }
+        SensorFrame f{};
+        suite.sample(t, truth_at(t, 1.0 + t), &f);
+        if (k < 100) continue;  // past the first deliveries
+        if ((f.valid & protocol::kValidRange) == 0) {
+          ASSERT_LT(rate_hz, 50) << "a gap after the first delivery at " << t;
+          continue;
+        }
+        sum_s += t - (static_cast<double>(f.range_m) - 1.0);
+        ++frames;
+      }
+      EXPECT_NEAR(sum_s / frames, nmpcm::sim::reading_age_s(rate_hz, delay_s, 0.02, 0.001), 2e-5)
+          << rate_hz << " Hz, " << delay_s << " s";
+    }
+  }
+}
+
 TEST(Sensors, NonFiniteSamplesAreLeftOutOfTheMeanUnlessNoFiniteOneIsLeft) {
   // NaN on half the gyro samples from 0.1 s, on every one from 0.3 s; the accel untouched.
   SensorSettings s;

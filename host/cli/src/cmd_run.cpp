@@ -134,6 +134,12 @@ RunCommand::RunCommand(CLI::App& app) {
                   "paper's own cascaded PID)")
       ->capture_default_str()
       ->check(CLI::IsMember({"tuned", "paper"}));
+  run->add_option("--ekf-delays", opt_.ekf_delays,
+                  "The EKF's flow and range delays sent in Config: sensors (each reading's age "
+                  "from the scenario's sensor rates and delays), or firmware (none sent: the "
+                  "firmware's 15 ms flow, 0 range)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"sensors", "firmware"}));
   run->add_option("--timeout-ms", timeout_ms_, "Wall time to wait for each answer before failing")
       ->capture_default_str()
       ->check(CLI::Range(1, 600000));

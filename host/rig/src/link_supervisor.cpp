@@ -33,6 +33,8 @@ const char* refusal_name(uint8_t r) {
       return "re-arm needs a disarm first";
     case proto::ConfigRefusal::kBadPidGains:
       return "unknown PID gain set";
+    case proto::ConfigRefusal::kBadSensorDelay:
+      return "flow or range delay beyond what the firmware's EKF holds";
   }
   return "unknown reason";
 }
@@ -376,8 +378,17 @@ void LinkSupervisor::rearm(const std::string& what) {
     throw SessionError(what + ": link: " + e.what());
   }
   if (!config_ack_.accepted) {
+    std::string detail;
+    if (config_ack_.reason == static_cast<uint8_t>(proto::ConfigRefusal::kBadSensorDelay)) {
+      char b[128];
+      std::snprintf(b, sizeof(b),
+                    ": the scenario's sensors give flow %.1f ms, range %.1f ms of reading age",
+                    1e3 * static_cast<double>(cfg_.flow_delay_s),
+                    1e3 * static_cast<double>(cfg_.range_delay_s));
+      detail = b;
+    }
     throw SessionError(what + ": the firmware refused the configuration (" +
-                       refusal_name(config_ack_.reason) + ") for controller " +
+                       refusal_name(config_ack_.reason) + detail + ") for controller " +
                        opt_.controller.name);
   }
   reset_.armed();

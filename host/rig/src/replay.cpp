@@ -15,6 +15,7 @@
 #include "nmpcm/rig/emulated_transport.hpp"
 #include "nmpcm/rig/wire_records.hpp"
 #include "nmpcm/sim/scenario.hpp"
+#include "nmpcm/sim/sensors.hpp"
 #include "nmpcm/sim/trajectory.hpp"
 
 namespace nmpcm::rig {
@@ -175,6 +176,9 @@ RedriveResult redrive(const RunLog& log, const RedriveOptions& opt) {
         static_cast<uint8_t>(parse_pid_gains(man.value("pid_gains", std::string("tuned"))));
     cfg.estimator = static_cast<uint8_t>(sc.estimator);
     cfg.ts_s = static_cast<float>(sc.control_period_s);
+    if (man.value("ekf_delays", std::string("firmware")) == "sensors") {
+      sim::set_config_sensor_delays(sc, &cfg);
+    }
     c.send(cfg);
     if (!c.wait([&] { return c.have_config_ack && c.config_ack.config_id == cfg.config_id; }))
       throw SessionError("redrive: no ConfigAck from " + who);

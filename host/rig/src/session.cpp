@@ -234,6 +234,14 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
   man["control_period_s"] = sc_.control_period_s;
   man["horizon"] = opt_.horizon;
   man["pid_gains"] = opt_.pid_gains;
+  man["ekf_delays"] = opt_.ekf_delays;
+  {
+    proto::Config delays{};
+    if (opt_.ekf_delays == "sensors") sim::set_config_sensor_delays(sc_, &delays);
+    man["ekf_delays_sent"] = delays.sensor_delays_valid == 1;
+    man["ekf_flow_delay_s"] = delays.flow_delay_s;
+    man["ekf_range_delay_s"] = delays.range_delay_s;
+  }
   man["command_timeout_ms"] = opt_.command_timeout.count();
   man["tick_wait_ms"] = link_.tick_wait().count();
   man["sensor_timeout_ms"] = sensor_timeout_ms_;  // 0 = the firmware's default (50 ms)
@@ -314,6 +322,9 @@ void Session::write_manifest(bool have_firmware) {
 }
 
 void Session::connect() {
+  if (opt_.ekf_delays != "sensors" && opt_.ekf_delays != "firmware") {
+    throw SessionError("--ekf-delays: '" + opt_.ekf_delays + "' is not sensors or firmware");
+  }
   // Handshake: Hello -> HelloAck with our nonce and schema.
   log_.now_us = 0;
   link_.transport().set_mcu_time_us(0);
@@ -333,6 +344,7 @@ void Session::connect() {
   cfg.sensor_timeout_ms = sensor_timeout_ms_;
   cfg.ts_s = static_cast<float>(sc_.control_period_s);
   cfg.mass_kg = 0.0f;
+  if (opt_.ekf_delays == "sensors") sim::set_config_sensor_delays(sc_, &cfg);
   // The trajectory goes up before the arming Config (and again before each re-arming).
   if (opt_.upload_trajectory) link_.set_trajectory(traj_);
   link_.arm(cfg, "arming");

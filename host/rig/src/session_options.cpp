@@ -192,6 +192,8 @@ SessionOptions options_from_manifest(const nlohmann::json& man) {
     o.duration_s = man.value("duration_override_s", 0.0);
     o.horizon = man.value("horizon", 0);
     o.pid_gains = man.value("pid_gains", std::string("tuned"));
+    // Logs from before Config carried the delays: the firmware's defaults.
+    o.ekf_delays = man.value("ekf_delays", std::string("firmware"));
     o.command_timeout = std::chrono::milliseconds(man.value("command_timeout_ms", 2000));
     o.record_wire = man.value("record_wire", true);
     o.virtual_cycles = man.value("virtual_cycles", false);

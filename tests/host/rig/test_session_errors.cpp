@@ -212,6 +212,23 @@ TEST(SessionErrors, RefusedConfigurationSaysWhy) {
   EXPECT_NE(what.find("horizon out of range"), std::string::npos) << what;
 }
 
+// An EKF scenario whose flow is 200 ms late (a 205 ms reading age in 20 ms frames): the real
+// firmware (the in-process MCU) refuses the arming Config, and the rig names the delays.
+TEST(SessionErrors, SensorDelayBeyondTheEkfsHistoryIsRefusedNamingTheDelays) {
+  SessionOptions o = options(scratch_dir("out"));
+  std::string sc =
+      step_scenario("test-step", 1.0, 0, 0, 1, 1, R"(, "sensors": {"flow": {"delay_s": 0.2}})");
+  const std::string truth = R"("estimator": "truth")";
+  sc.replace(sc.find(truth), truth.size(), R"("estimator": "ekf")");
+  o.scenario_json = sc;
+  const std::string what = expect_error(o);
+  EXPECT_NE(what.find("refused the configuration (flow or range delay beyond what the "
+                      "firmware's EKF holds"),
+            std::string::npos)
+      << what;
+  EXPECT_NE(what.find("flow 205.0 ms, range 5.0 ms"), std::string::npos) << what;
+}
+
 TEST(SessionErrors, TrajectoryTooLargeForTheFirmwareIsRefusedNamingBothSizes) {
   SessionOptions o = options(scratch_dir("out"));
   o.transport_factory = [] {

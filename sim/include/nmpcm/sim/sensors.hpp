@@ -54,6 +54,23 @@ class SensorSuite {
   std::unique_ptr<Impl> impl_;
 };
 
+// Mean age [s] of a sensor's reading in the frames of a stream every frame_period_s (at
+// t = j frame_period_s, as the rig samples): a frame carries the mean of the samples
+// delivered since the previous one (instants k / rate_hz, each delay_s late), so its reading
+// is delay_s plus how much older the mean of their instants is than the frame (100 Hz, 10 ms
+// late, 20 ms frames: 15 ms; 15 ms late: 25 ms, the newest sample then 20 ms old). The mean
+// over 1000 frames after the first delivery, frames without a sample left out. physics_dt_s
+// > 0: a sample reads the truth of the first physics step at or after its instant (observe()),
+// so a rate out of step with the physics reads up to one step younger.
+double reading_age_s(double rate_hz, double delay_s, double frame_period_s,
+                     double physics_dt_s = 0);
+
+// Config's EKF delays for a scenario (Config.sensor_delays_valid, flow_delay_s,
+// range_delay_s): the flow's and the range's reading_age_s at the control period with the
+// EKF estimator; with the truth estimator none (valid 0: the truth state is used as it
+// comes, whatever the truth sensor's delay).
+void set_config_sensor_delays(const Scenario& sc, protocol::Config* cfg);
+
 // Seed of sensor stream `stream` (0 imu, 1 flow, 2 range, 3 truth, 4 faults) from a run seed.
 uint64_t derive_seed(uint64_t run_seed, uint32_t stream);
 

@@ -124,6 +124,9 @@ struct SessionOptions {
   double duration_s = 0;            // > 0: override the scenario's duration
   int horizon = 0;                  // NMPC horizon N; 0 = firmware default
   std::string pid_gains = "tuned";  // the PID's gain set (pid, nmpc-pid): tuned | paper
+  // The EKF's flow and range delays in the arming Config: "sensors" = the scenario's
+  // (sim::set_config_sensor_delays); "firmware" = none sent (Ekf::default_noise's 15 ms, 0).
+  std::string ekf_delays = "sensors";
   std::chrono::milliseconds command_timeout{2000};  // wall time to wait for each answer
   bool record_wire = true;                          // raw wire bytes in the log
   bool virtual_cycles = false;  // emulated MCU: solve times from its virtual clock (repeatable)

@@ -101,9 +101,17 @@ struct FlightErrors {
   uint32_t rejected = 0;
 };
 
+// What the EKF is told about the flow and range delays.
+enum class EkfDelays {
+  kDefault,       // Ekf::default_noise(): flow 15 ms, range 0 (the shipped sensors' flow)
+  kSent,          // the rig's Config: each reading's age in its frame (sim::reading_age_s)
+  kSentFlowOnly,  // the flow's age, the range compared with the current prediction
+};
+
 // Two laps; errors from 1 s on (the first second finds height and velocity). imu_noise_x
 // scales the IMU's noise densities; delay_s (>= 0) replaces the flow and range delays.
-FlightErrors fly_figure_eight(uint64_t seed, double imu_noise_x = 1, double delay_s = -1) {
+FlightErrors fly_figure_eight(uint64_t seed, double imu_noise_x = 1, double delay_s = -1,
+                              EkfDelays told = EkfDelays::kDefault) {
   const sim::Scenario sc = sim::load_scenario("figure8-fast");
   sim::SensorSettings ss = sc.sensors;
   ss.imu.accel_noise_density *= imu_noise_x;
@@ -111,6 +119,15 @@ FlightErrors fly_figure_eight(uint64_t seed, double imu_noise_x = 1, double dela
   if (delay_s >= 0) ss.flow.delay_s = ss.range.delay_s = delay_s;
   sim::SensorSuite sensors(ss, seed);
   app::Ekf<float> ekf;
+  if (told != EkfDelays::kDefault) {
+    app::Ekf<float>::Noise n = app::Ekf<float>::default_noise();
+    n.flow_delay_s = static_cast<float>(sim::reading_age_s(ss.flow.rate_hz, ss.flow.delay_s, 0.02));
+    n.range_delay_s =
+        told == EkfDelays::kSent
+            ? static_cast<float>(sim::reading_age_s(ss.range.rate_hz, ss.range.delay_s, 0.02))
+            : 0.0f;
+    ekf.set_noise(n);
+  }
   FlightErrors e;
   double sum_p = 0, sum_v = 0;
   int n = 0;
@@ -196,6 +213,39 @@ TEST(FirmwareEkfFlight, FlowDelaySweep) {
       EXPECT_LT(e.z_max, 0.03) << delay_s;
     }
   }
+}
+
+// Flow and range 0, 10, 30 and 50 ms late: told each reading's age (what the rig's Config
+// sends: 5, 15, 35, 55 ms), the EKF keeps the figure eight's position within 3 cm RMS; with the
+// fixed 15 ms of Ekf::default_noise() it is worse at 0 ms and 5x or more so at 30 and 50 ms
+// (at 10 ms the flow's age is 15 ms: the same up to the range's compensation). Hovering, the
+// delays barely matter (no velocity to be late), and the sent ones are no worse.
+TEST(FirmwareEkfFlight, SentSensorDelaysBeatTheFixedFifteenMilliseconds) {
+  for (bool hover : {false, true}) {
+    g_hover = hover;
+    for (double delay_s : {0.0, 0.01, 0.03, 0.05}) {
+      for (uint64_t seed : {1u, 12u}) {
+        const FlightErrors fixed = fly_figure_eight(seed, 1.0, delay_s, EkfDelays::kDefault);
+        const FlightErrors sent = fly_figure_eight(seed, 1.0, delay_s, EkfDelays::kSent);
+        const FlightErrors flow_only =
+            fly_figure_eight(seed, 1.0, delay_s, EkfDelays::kSentFlowOnly);
+        std::printf(
+            "%s, delay %2.0f ms, seed %2llu: position rms fixed 15 ms %.4f, sent %.4f, sent "
+            "flow only %.4f m (max %.4f, %.4f, %.4f)\n",
+            hover ? "hover" : "figure eight", 1e3 * delay_s, static_cast<unsigned long long>(seed),
+            fixed.pos_rms, sent.pos_rms, flow_only.pos_rms, fixed.pos_max, sent.pos_max,
+            flow_only.pos_max);
+        EXPECT_LT(sent.pos_rms, hover ? 0.02 : 0.03) << delay_s;
+        EXPECT_LT(sent.z_max, 0.03) << delay_s;
+        if (hover || delay_s == 0.01) {  // 10 ms: the flow's age is the fixed 15 ms
+          EXPECT_LT(sent.pos_rms, fixed.pos_rms + 0.002) << delay_s;
+        } else {
+          EXPECT_LT(sent.pos_rms, (delay_s == 0.0 ? 0.8 : 0.2) * fixed.pos_rms) << delay_s;
+        }
+      }
+    }
+  }
+  g_hover = false;
 }
 
 // Hover (the same sensors, the figure eight's amplitudes 0) with the IMU 5x and 20x noisier

@@ -36,7 +36,7 @@ add_subdirectory(host)
 # Benchmarks no test runs are built on demand (their scripts build them): `cmake --build build
 # --target benchmarks` builds every one.
 add_custom_target(benchmarks)
-add_dependencies(benchmarks nmpcm-bench nmpcm-app-bench bench_sim)
+add_dependencies(benchmarks nmpcm-bench nmpcm-app-bench nmpcm-ekf-bench bench_sim)
 
 if(NMPCM_BUILD_M7)
   include(ExternalProject)

@@ -106,6 +106,17 @@ TEST(FirmwareApp, StatusIsSentAtTenHertzOfMcuTime) {
   }
 }
 
+// The ConfigAcks the App sent on board: n of them, each accepted.
+std::vector<protocol::ConfigAck> expect_config_acks_accepted(const MemoryBoard& board, size_t n) {
+  FrameSink sink;
+  sink.feed(board.tx.data(), board.tx.size());
+  const auto acks = sink.take<protocol::ConfigAck>();
+  EXPECT_EQ(acks.size(), n);
+  for (const auto& a : acks) EXPECT_EQ(a.accepted, 1) << a.config_id;
+  if (acks.empty()) return {protocol::ConfigAck{}};  // keeps .back() defined; the count failed
+  return acks;
+}
+
 struct Refusal {
   const char* name;
   void (*mutate)(protocol::Config*);
@@ -162,12 +173,7 @@ TEST(FirmwareApp, ConfigSensorDelaysReachTheEkfAndTheirAbsenceRestoresTheDefault
   a.on_bytes(b.data(), b.size());
   EXPECT_EQ(a.ekf().noise().flow_delay_s, app::Ekf<float>::default_noise().flow_delay_s);
   EXPECT_EQ(a.ekf().noise().range_delay_s, app::Ekf<float>::default_noise().range_delay_s);
-  FrameSink sink;
-  sink.feed(board.tx.data(), board.tx.size());
-  const auto acks = sink.take<protocol::ConfigAck>();
-  ASSERT_EQ(acks.size(), 2u);
-  EXPECT_EQ(acks[0].accepted, 1);
-  EXPECT_EQ(acks[1].accepted, 1);
+  expect_config_acks_accepted(board, 2);
 }
 
 const Refusal kRefusals[] = {
@@ -276,13 +282,7 @@ TEST(FirmwareApp, ValidConfigIsAppliedAndZeroFieldsKeepTheirValues) {
   EXPECT_FLOAT_EQ(a.config().mass_kg, 2.3f);
   EXPECT_EQ(a.config().sensor_timeout_ms, 80);
   EXPECT_FALSE(a.config().weights_valid);
-  FrameSink sink;
-  sink.feed(board.tx.data(), board.tx.size());
-  const auto acks = sink.take<protocol::ConfigAck>();
-  ASSERT_EQ(acks.size(), 2u);
-  EXPECT_EQ(acks[0].accepted, 1);
-  EXPECT_EQ(acks[1].accepted, 1);
-  EXPECT_EQ(acks[1].config_id, 4u);
+  EXPECT_EQ(expect_config_acks_accepted(board, 2).back().config_id, 4u);
 }
 
 TEST(FirmwareApp, DisarmedAppAnswersWithTheSafeCommandAndArmsOnlyByConfig) {

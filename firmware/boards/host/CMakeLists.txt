@@ -17,3 +17,8 @@ target_compile_options(nmpcm-mcu-host PRIVATE ${NMPCM_HOST_WARNINGS})
 add_executable(nmpcm-app-bench EXCLUDE_FROM_ALL bench/app_tick_bench.cpp)
 target_link_libraries(nmpcm-app-bench PRIVATE nmpcm::board_host nmpcm::protocol nmpcm::core CLI11::CLI11)
 target_compile_options(nmpcm-app-bench PRIVATE ${NMPCM_HOST_WARNINGS})
+
+# The EKF's instructions per frame at given flow / range delays (callgrind; see the source).
+add_executable(nmpcm-ekf-bench EXCLUDE_FROM_ALL bench/ekf_frame_bench.cpp)
+target_link_libraries(nmpcm-ekf-bench PRIVATE nmpcm::app)
+target_compile_options(nmpcm-ekf-bench PRIVATE ${NMPCM_HOST_WARNINGS})

@@ -251,6 +251,32 @@ TEST(ClosedLoop, FastFigureEightOnTheEkfWithTheFullStateNmpcWithin15Cm) {
   EXPECT_EQ(r.report["constraints"]["input_violations"].get<int>(), 0);
 }
 
+// figure8-fast-ekf with the flow and range 50 ms late: the rig sends their ages (55 ms) in
+// Config, and the full-state NMPC on the EKF tracks within 8 cm RMS (4.5 cm measured); with
+// --ekf-delays firmware (none sent: the fixed 15 ms) it is more than twice as far off (18 cm).
+TEST(ClosedLoop, FastFigureEightWithFiftyMillisecondSensorsNeedsTheDelaysSent) {
+  std::ifstream in(nmpcm::sim::scenario_dir() + "/figure8-fast-ekf.json");
+  nlohmann::json s = nlohmann::json::parse(in);
+  s["sensors"]["flow"]["delay_s"] = 0.05;
+  s["sensors"]["range"]["delay_s"] = 0.05;
+  double rmse_m[2] = {0, 0};
+  int i = 0;
+  for (const char* mode : {"sensors", "firmware"}) {
+    SessionOptions o = options(std::string("figure8-fast-ekf-50ms-") + mode, s.dump(), "nmpc-full");
+    o.ekf_delays = mode;
+    const SessionResult r = run_session(o);
+    ASSERT_TRUE(r.report["ok"].get<bool>()) << r.report.dump(2);
+    EXPECT_EQ(r.manifest["ekf_delays_sent"].get<bool>(), i == 0);
+    if (i == 0) {
+      EXPECT_NEAR(r.manifest["ekf_flow_delay_s"].get<double>(), 0.055, 1e-6);
+      EXPECT_NEAR(r.manifest["ekf_range_delay_s"].get<double>(), 0.055, 1e-6);
+    }
+    rmse_m[i++] = r.report["tracking"]["rmse_m"].get<double>();
+  }
+  EXPECT_LT(rmse_m[0], 0.08);
+  EXPECT_GT(rmse_m[1], 2.0 * rmse_m[0]);
+}
+
 // sim/scenarios/hover.json on the EKF with the IMU's noise densities imu_noise_x times the
 // shipped ones (the ekf-sensors campaign's levels), the session's position RMSE [m].
 double ekf_hover_rmse(const std::string& controller, double imu_noise_x) {

@@ -139,9 +139,10 @@ class Ekf {
     n.dist_rw_mps2 = T(0.25);
     n.init_dist_mps2 = T(1);
     n.dist_limit_mps2 = T(5);
-    // The rig's flow: 10 ms latency, and the mean of the two 100 Hz samples in a 20 ms frame
-    // is 5 ms older than the newest (docs/simulator.md). The range: not compensated (its
-    // vertical motion is slow, and compensating it cost x/y accuracy at 20x IMU noise).
+    // What a Config without delays leaves (sensor_delays_valid = 0; the rig sends each
+    // reading's age). The shipped flow: 10 ms latency, and the mean of the two 100 Hz samples
+    // in a 20 ms frame is 5 ms older than the newest (docs/simulator.md). The range: compared
+    // with the current prediction (its 15 ms changes the rig's flights by 1 mm at most).
     n.flow_delay_s = T(0.015);
     n.range_delay_s = T(0);
     return n;

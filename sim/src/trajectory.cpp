@@ -290,8 +290,9 @@ TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments) {
     case Reference::Type::kHelix: {
       // Fitted from its start to past the scenario's end by the longest preview (20 stages
       // of 0.1 s), with a piece boundary where the yaw turn ends (its second derivative jumps
-      // there). A circle (no climb) is periodic once its yaw turn has ended: one lap from
-      // there, looped, so that any number of laps fits the table (as the figure eight).
+      // there). Once its yaw turn has ended a helix is one lap repeated, each climb_mps *
+      // period above the last: that lap, looped with the climb per lap as the loop offset,
+      // so that any number of laps fits the table (as the figure eight).
       const uint64_t start = first_us_at_or_after(ref.start_s);
       const double end_s = std::max(s.duration_s, ref.start_s) + kPreviewReach_s;
       const uint64_t end = first_us_at_or_after(end_s) - start;
@@ -300,7 +301,7 @@ TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments) {
       push(&pieces, hold(0, start, c, 0));
       const uint64_t turn = std::min(end, first_us_at_or_after(std::max(ref.yaw_turn_s, 0.0)));
       const uint64_t lap = static_cast<uint64_t>(std::llround(ref.period_s * 1e6));
-      const bool loop = ref.climb_mps == 0 && turn < end && lap > 0 && turn + lap < end;
+      const bool loop = turn < end && lap > 0 && turn + lap < end;
       const uint64_t fit_end = loop ? turn + lap : end;
       const double w = 2.0 * kPi / ref.period_s;
       const double r = std::max(std::fabs(ref.radius_m), 1e-9);
@@ -318,7 +319,15 @@ TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments) {
         pieces.insert(pieces.end(), per.begin(), per.end());
         worst = std::max(worst, err);
       }
-      if (!loop) {
+      if (loop) {
+        const double rise = ref.climb_mps * us_to_s(lap);
+        if (!(std::fabs(rise) <= protocol::kMaxLoopOffsetM)) {
+          throw ScenarioError(who + "the helix climbs " + std::to_string(rise) +
+                              " m per lap, more than the " +
+                              std::to_string(protocol::kMaxLoopOffsetM) + " m the MCU takes");
+        }
+        plan.loop_offset[2] = static_cast<float>(rise);
+      } else {
         double pe[kAxes];
         helix_state(ref, us_to_s(end), pe, dummy_v, dummy_a);
         push(&pieces, hold(start + end, start + end + kHoldTailUs, pe, core::kTrajSmooth));
@@ -388,6 +397,7 @@ TrajectoryUpload upload_messages(const TrajectoryPlan& plan, uint32_t trajectory
   up.begin.loop_from = plan.loop_from;
   up.begin.segments_crc = crc;
   up.begin.t0_us = plan.t0_us;
+  for (int a = 0; a < kAxes; ++a) up.begin.loop_offset[a] = plan.loop_offset[a];
   return up;
 }
 
@@ -403,6 +413,9 @@ PlanEvaluator::PlanEvaluator(const TrajectoryPlan& plan) : t0_us_(plan.t0_us) {
     if (!table_->push(d)) throw ScenarioError("trajectory: a plan of more than 255 segments");
   }
   table_->set_loop(plan.loop_from == protocol::kNoLoop ? Table::kNoLoop : plan.loop_from);
+  double offset[kAxes];
+  for (int a = 0; a < kAxes; ++a) offset[a] = static_cast<double>(plan.loop_offset[a]);
+  table_->set_loop_offset(offset);
 }
 
 PlanEvaluator::~PlanEvaluator() = default;
@@ -428,6 +441,8 @@ const char* trajectory_refusal_name(uint8_t reason) {
       return "the MCU is armed (uploads only while disarmed)";
     case R::kBadSegment:
       return "bad segment (zero duration, unknown flags, bad loop index or id 0)";
+    case R::kBadLoopOffset:
+      return "bad loop offset (non-finite, above 100 m or 2 pi rad per lap, or without a loop)";
   }
   return "unknown reason";
 }

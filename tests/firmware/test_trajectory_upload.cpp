@@ -1,9 +1,11 @@
 // The App's trajectory upload through the real codec (TrajectoryBegin / Segment / Ack):
 // acknowledged and CRC-checked, refused with the right reason (too many segments, bad
-// CRC, out of order, NaN, armed, zero duration), the preview equal to the host's
-// evaluation and to the scenario's reference, and stage 0 flying today's controllers.
+// CRC, out of order, NaN, armed, zero duration, bad loop offset), the preview equal to the
+// host's evaluation and to the scenario's reference (also over 20 laps of a climbing helix,
+// its loop offset), and stage 0 flying today's controllers.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -86,44 +88,99 @@ TEST(FirmwareTrajectory, UploadIsAcknowledgedSegmentBySegmentAndTakesEffectAtThe
 
 // The preview of a kTrajectory frame: stage k at t + k Ts, as the host evaluates the plan
 // (float against double: within 2 um) and as the scenario defines it (<= 1 mm).
+void expect_preview_as_host_and_scenario(const sim::Scenario& sc) {
+  const sim::TrajectoryPlan plan = sim::trajectory_plan(sc);
+  Mcu m;
+  m.send(arm_config(ControllerKind::kPid, 1, 0));  // disarmed, ts = 0.02 s
+  const auto acks = m.upload(sim::upload_messages(plan, 9));
+  ASSERT_EQ(acks.back().active_id, 9u);
+  sim::PlanEvaluator host(plan);
+  constexpr int kStages = 21;
+  core::RefPoint<float> preview[kStages];
+  double worst_host = 0, worst_scenario = 0;
+  for (uint64_t t = 0; t <= static_cast<uint64_t>(sc.duration_s * 1e6); t += 20000) {
+    m.a.reference_preview(trajectory_frame(t), kStages, preview);
+    for (int k = 0; k < kStages; ++k) {
+      const int64_t tk = static_cast<int64_t>(t) + 20000 * k;
+      const core::RefPoint<double> h = host.at(tk);
+      const sim::ReferenceSample r = sc.reference_at(static_cast<double>(tk) * 1e-6);
+      ASSERT_EQ(preview[k].attitude, h.attitude);
+      ASSERT_EQ(preview[k].smooth, h.smooth);
+      for (int i = 0; i < 3; ++i) {
+        worst_host = std::max(worst_host, std::fabs(preview[k].pos_W[i] - h.pos_W[i]));
+        worst_host = std::max(worst_host, std::fabs(preview[k].vel_W[i] - h.vel_W[i]));
+        worst_scenario = std::max(worst_scenario, std::fabs(preview[k].pos_W[i] - r.pos_W_m[i]));
+      }
+      worst_host = std::max(worst_host, std::fabs(preview[k].yaw - h.yaw));
+      worst_scenario = std::max(worst_scenario, std::fabs(preview[k].yaw - r.yaw_rad));
+      if (preview[k].attitude) {
+        for (int i = 0; i < 2; ++i)
+          worst_scenario = std::max(worst_scenario, std::fabs(preview[k].att[i] - r.att_rad[i]));
+      }
+    }
+  }
+  EXPECT_LE(worst_host, 2e-6);
+  EXPECT_LE(worst_scenario, 1e-3);
+}
+
 TEST(FirmwareTrajectory, PreviewEqualsTheHostsEvaluationAndTheScenarioAtEveryStage) {
   for (const char* name : {"figure8", "figure8-fast", "helix-yaw", "yaw-steps-pi", "polynomial",
                            "attitude-steps", "paper-step"}) {
     SCOPED_TRACE(name);
-    const sim::Scenario sc = sim::load_scenario(name);
-    const sim::TrajectoryPlan plan = sim::trajectory_plan(sc);
-    Mcu m;
-    m.send(arm_config(ControllerKind::kPid, 1, 0));  // disarmed, ts = 0.02 s
-    const auto acks = m.upload(sim::upload_messages(plan, 9));
-    ASSERT_EQ(acks.back().active_id, 9u);
-    sim::PlanEvaluator host(plan);
-    constexpr int kStages = 21;
-    core::RefPoint<float> preview[kStages];
-    double worst_host = 0, worst_scenario = 0;
-    for (uint64_t t = 0; t <= static_cast<uint64_t>(sc.duration_s * 1e6); t += 20000) {
-      m.a.reference_preview(trajectory_frame(t), kStages, preview);
-      for (int k = 0; k < kStages; ++k) {
-        const int64_t tk = static_cast<int64_t>(t) + 20000 * k;
-        const core::RefPoint<double> h = host.at(tk);
-        const sim::ReferenceSample r = sc.reference_at(static_cast<double>(tk) * 1e-6);
-        ASSERT_EQ(preview[k].attitude, h.attitude);
-        ASSERT_EQ(preview[k].smooth, h.smooth);
-        for (int i = 0; i < 3; ++i) {
-          worst_host = std::max(worst_host, std::fabs(preview[k].pos_W[i] - h.pos_W[i]));
-          worst_host = std::max(worst_host, std::fabs(preview[k].vel_W[i] - h.vel_W[i]));
-          worst_scenario = std::max(worst_scenario, std::fabs(preview[k].pos_W[i] - r.pos_W_m[i]));
-        }
-        worst_host = std::max(worst_host, std::fabs(preview[k].yaw - h.yaw));
-        worst_scenario = std::max(worst_scenario, std::fabs(preview[k].yaw - r.yaw_rad));
-        if (preview[k].attitude) {
-          for (int i = 0; i < 2; ++i)
-            worst_scenario = std::max(worst_scenario, std::fabs(preview[k].att[i] - r.att_rad[i]));
-        }
-      }
-    }
-    EXPECT_LE(worst_host, 2e-6);
-    EXPECT_LE(worst_scenario, 1e-3);
+    expect_preview_as_host_and_scenario(sim::load_scenario(name));
   }
+}
+
+// 20 laps of a climbing helix (0.3 m a lap, from 1 m to 7 m), and of a descending one: the
+// yaw turn and one lap in the table, the MCU's preview the host's and the scenario's at
+// every stage of every lap (the laps counted on the MCU as on the host).
+sim::Scenario twenty_lap_helix(double climb_mps) {
+  return sim::parse_scenario(
+      R"({"name": "helix-20", "duration_s": 80, "reference": {"type": "helix",
+          "center": [0, 0, )" +
+          std::to_string(climb_mps > 0 ? 1.0 : 7.0) +
+          R"(], "radius_m": 1.5, "period_s": 4, "yaw": 0, "yaw_end": 1.5708, "yaw_turn_s": 3,
+          "climb_mps": )" +
+          std::to_string(climb_mps) + "}}",
+      "inline");
+}
+
+TEST(FirmwareTrajectory, PreviewOfTwentyLapClimbingHelixEqualsTheHostsAndTheScenario) {
+  for (double climb : {0.075, -0.075}) {
+    SCOPED_TRACE(climb);
+    const sim::Scenario sc = twenty_lap_helix(climb);
+    const sim::TrajectoryPlan plan = sim::trajectory_plan(sc);
+    EXPECT_LE(plan.segments.size(), static_cast<size_t>(app::kMaxTrajSegments));
+    EXPECT_NE(plan.loop_offset[2], 0.0f);
+    expect_preview_as_host_and_scenario(sc);
+  }
+}
+
+// A loop offset at its bounds (100 m, 2 pi rad per lap) is taken, and lap n is lap 0 moved
+// by n offsets (position and yaw; velocity unchanged); the next upload without one has none.
+TEST(FirmwareTrajectory, LoopOffsetAtItsBoundsIsTakenAndMovesEachLapByIt) {
+  Mcu m;
+  sim::TrajectoryUpload up = upload_of("figure8", 12);
+  const float offset[4] = {protocol::kMaxLoopOffsetM, -protocol::kMaxLoopOffsetM, 0.25f,
+                           protocol::kMaxLoopOffsetRad};
+  std::copy(offset, offset + 4, up.begin.loop_offset);
+  ASSERT_EQ(m.upload(up).back().active_id, 12u);
+  uint64_t period = 0;
+  for (size_t i = up.begin.loop_from; i < up.segments.size(); ++i)
+    period += up.segments[i].duration_us;
+  core::RefPoint<float> lap0, lap3;
+  m.a.reference_preview(trajectory_frame(2345678), 1, &lap0);
+  m.a.reference_preview(trajectory_frame(2345678 + 3 * period), 1, &lap3);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(lap3.pos_W[i], lap0.pos_W[i] + 3 * offset[i], 1e-4) << i;
+    EXPECT_NEAR(lap3.vel_W[i], lap0.vel_W[i], 1e-5) << i;
+  }
+  EXPECT_NEAR(lap3.yaw, lap0.yaw + 3 * offset[3], 1e-5);
+  // The same segments without an offset: every lap where lap 0 is.
+  ASSERT_EQ(m.upload(upload_of("figure8", 13)).back().active_id, 13u);
+  m.a.reference_preview(trajectory_frame(2345678 + 3 * period), 1, &lap3);
+  EXPECT_NEAR(lap3.pos_W[0], lap0.pos_W[0], 1e-5);
+  EXPECT_NEAR(lap3.yaw, lap0.yaw, 1e-6);
 }
 
 TEST(FirmwareTrajectory, FramesWithoutTrajectoryModeKeepTheirSetpointAtEveryStage) {
@@ -265,6 +322,27 @@ const UploadFault kUploadFaults[] = {
     {"loop_beyond_the_table",
      [](sim::TrajectoryUpload* u) { u->begin.loop_from = u->begin.segment_count; },
      TrajectoryRefusal::kBadSegment},
+    {"nan_loop_offset",
+     [](sim::TrajectoryUpload* u) {
+       u->begin.loop_offset[2] = std::numeric_limits<float>::quiet_NaN();
+     },
+     TrajectoryRefusal::kBadLoopOffset},
+    {"inf_loop_offset",
+     [](sim::TrajectoryUpload* u) {
+       u->begin.loop_offset[0] = -std::numeric_limits<float>::infinity();
+     },
+     TrajectoryRefusal::kBadLoopOffset},
+    {"loop_offset_beyond_100_m", [](sim::TrajectoryUpload* u) { u->begin.loop_offset[1] = 100.5f; },
+     TrajectoryRefusal::kBadLoopOffset},
+    {"loop_offset_beyond_a_turn_of_yaw",
+     [](sim::TrajectoryUpload* u) { u->begin.loop_offset[3] = -6.3f; },
+     TrajectoryRefusal::kBadLoopOffset},
+    {"loop_offset_without_a_loop",
+     [](sim::TrajectoryUpload* u) {
+       u->begin.loop_from = protocol::kNoLoop;
+       u->begin.loop_offset[2] = 0.5f;
+     },
+     TrajectoryRefusal::kBadLoopOffset},
 };
 
 INSTANTIATE_TEST_SUITE_P(Faults, TrajectoryRefusalTest, ::testing::ValuesIn(kUploadFaults),

@@ -1,7 +1,8 @@
 // Scenario references as MCU trajectories (sim/trajectory.hpp): the segments, evaluated as
 // the firmware does (core::Trajectory<float>), give the scenario's own reference at every
 // stage time of a horizon (<= 1 mm, <= 1 mrad), for every reference type; the quintic
-// Hermite takes its end conditions; the conversion refuses a table too small.
+// Hermite takes its end conditions; the conversion refuses a table too small; a climbing
+// helix is one lap looped with its climb per lap as the loop offset, exact over ten minutes.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -34,6 +35,7 @@ std::unique_ptr<Table> mcu_table(const TrajectoryPlan& plan) {
   }
   EXPECT_TRUE(
       t->set_loop(plan.loop_from == nmpcm::protocol::kNoLoop ? Table::kNoLoop : plan.loop_from));
+  t->set_loop_offset(plan.loop_offset);
   return t;
 }
 
@@ -143,7 +145,7 @@ TEST(TrajectoryPlan, FigureEightLoopsOnePeriodWithinATenthOfAMillimetre) {
   EXPECT_LE(w.pos_m, 2e-4);
 }
 
-TEST(TrajectoryPlan, CircleLoopsOneLapAfterItsYawTurnAndAClimbingHelixDoesNot) {
+TEST(TrajectoryPlan, CircleLoopsOneLapAfterItsYawTurn) {
   // 20 laps of 3 s: fitted over the whole run it needed about 160 segments (the firmware
   // holds 32); looped, the yaw turn's lap and one lap.
   const Scenario s = nmpcm::sim::parse_scenario(
@@ -161,12 +163,77 @@ TEST(TrajectoryPlan, CircleLoopsOneLapAfterItsYawTurnAndAClimbingHelixDoesNot) {
   const Worst w = check_against_scenario(s);  // every stage time of all 20 laps
   EXPECT_LE(w.pos_m, 1e-3);
   EXPECT_LE(w.yaw_rad, 1e-3);
-  const Scenario climbing = nmpcm::sim::parse_scenario(
-      R"({"name": "h", "duration_s": 8, "reference": {"type": "helix", "center": [0, 0, 1],
-          "radius_m": 2, "period_s": 4, "climb_mps": 0.2}})",
+  for (float o : plan.loop_offset) EXPECT_EQ(o, 0.0f);
+}
+
+// A climbing (or descending) helix of 20 laps: fitted over the whole run it needed about
+// 160 segments and was refused; now its yaw turn, one lap looped, and the climb per lap as
+// the loop offset, within a millimetre of the scenario at every stage time of every lap.
+TEST(TrajectoryPlan, ClimbingHelixLoopsOneLapClimbingItsOffsetPerLap) {
+  for (const char* climb : {"0.15", "-0.07"}) {
+    SCOPED_TRACE(climb);
+    const Scenario s = nmpcm::sim::parse_scenario(
+        std::string(R"({"name": "h", "duration_s": 80, "reference": {"type": "helix",
+          "center": [1, -1, 4], "radius_m": 2, "period_s": 4, "start_s": 0.5, "yaw": 0.3,
+          "yaw_end": 1.2, "yaw_turn_s": 2.5, "climb_mps": )") +
+            climb + "}}",
+        "inline");
+    const TrajectoryPlan plan = nmpcm::sim::trajectory_plan(s);
+    ASSERT_NE(plan.loop_from, nmpcm::protocol::kNoLoop);
+    EXPECT_LE(plan.segments.size(), 32u);
+    uint64_t lap = 0;
+    for (size_t i = plan.loop_from; i < plan.segments.size(); ++i)
+      lap += plan.segments[i].duration_us;
+    EXPECT_EQ(lap, 4000000u);
+    EXPECT_EQ(plan.loop_offset[0], 0.0f);
+    EXPECT_EQ(plan.loop_offset[1], 0.0f);
+    EXPECT_EQ(plan.loop_offset[2], static_cast<float>(4.0 * std::stod(climb)));
+    EXPECT_EQ(plan.loop_offset[3], 0.0f);
+    const Worst w = check_against_scenario(s);
+    EXPECT_LE(w.pos_m, 1e-3);
+    EXPECT_LE(w.yaw_rad, 1e-3);
+  }
+}
+
+// Ten minutes of a climbing helix (150 laps of 4 s, 0.37 m a lap up to 56 m): the float
+// table's laps are counted, not summed, so at every stage time its position is the double
+// evaluation of the same coefficients within the float rounding of the result (and the
+// scenario within a millimetre), whichever order the times come in.
+TEST(TrajectoryPlan, LoopOffsetStaysExactInFloatOverATenMinuteFlight) {
+  const Scenario s = nmpcm::sim::parse_scenario(
+      R"({"name": "long", "duration_s": 600, "reference": {"type": "helix",
+          "center": [0, 0, 1], "radius_m": 1.5, "period_s": 4, "climb_mps": 0.0925}})",
       "inline");
-  EXPECT_EQ(nmpcm::sim::trajectory_plan(climbing).loop_from, nmpcm::protocol::kNoLoop);
-  expect_exact(climbing.source_json);
+  const TrajectoryPlan plan = nmpcm::sim::trajectory_plan(s);
+  ASSERT_NE(plan.loop_from, nmpcm::protocol::kNoLoop);
+  auto table = mcu_table(plan);
+  nmpcm::sim::PlanEvaluator host(plan);
+  nmpcm::core::TrajCursor cur;
+  double worst_z_ulps = 0, worst_xy = 0, worst_scenario = 0;
+  for (int64_t t = 0; t <= 600000000; t += 9973) {
+    const auto f = table->at(t, &cur);
+    const auto d = host.at(t);
+    const auto ref = s.reference_at(static_cast<double>(t) * 1e-6);
+    const double ulp = std::nextafter(f.pos_W[2], 1e9f) - f.pos_W[2];
+    worst_z_ulps = std::max(worst_z_ulps, std::fabs(f.pos_W[2] - d.pos_W[2]) / ulp);
+    for (int i = 0; i < 3; ++i) {
+      if (i < 2) worst_xy = std::max(worst_xy, std::fabs(f.pos_W[i] - d.pos_W[i]));
+      worst_scenario = std::max(worst_scenario, std::fabs(f.pos_W[i] - ref.pos_W_m[i]));
+    }
+  }
+  EXPECT_GT(table->at(600000000, &cur).pos_W[2], 56.0f);  // 150 laps up
+  EXPECT_LE(worst_z_ulps, 2.0);
+  EXPECT_LE(worst_xy, 2e-6);
+  EXPECT_LE(worst_scenario, 1e-3);
+  // Backwards and jumping (a stale cursor a lap or many ahead): the same points as a fresh
+  // cursor gives.
+  for (int64_t t : {599999999ll, 7ll, 123456789ll, 4000000ll, 3999999ll, 600000000ll, 0ll}) {
+    nmpcm::core::TrajCursor fresh;
+    const auto a = table->at(t, &cur);
+    const auto b = table->at(t, &fresh);
+    EXPECT_EQ(a.pos_W[2], b.pos_W[2]) << t;
+    EXPECT_NEAR(a.pos_W[2], s.reference_at(static_cast<double>(t) * 1e-6).pos_W_m[2], 1e-3) << t;
+  }
 }
 
 // The base scenarios of the envelope-random campaign (sim/campaigns/envelope/, beside the

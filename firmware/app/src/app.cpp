@@ -760,6 +760,8 @@ void App::handle_trajectory_begin(const protocol::TrajectoryBegin& m) {
   } else if (m.trajectory_id == 0 ||
              (m.loop_from != protocol::kNoLoop && m.loop_from >= m.segment_count)) {
     why = TrajectoryRefusal::kBadSegment;
+  } else if (!loop_offset_ok(m)) {
+    why = TrajectoryRefusal::kBadLoopOffset;
   }
   if (why == TrajectoryRefusal::kNone) {
     upload_id_ = m.trajectory_id;
@@ -768,8 +770,24 @@ void App::handle_trajectory_begin(const protocol::TrajectoryBegin& m) {
     upload_expected_crc_ = m.segments_crc;
     upload_crc_ = 0;
     upload_t0_us_ = m.t0_us;
+    traj_.set_loop_offset(m.loop_offset);  // the table is cleared if the upload fails
   }
   send_trajectory_ack(m.trajectory_id, protocol::kAckBegin, why);
+}
+
+bool App::loop_offset_ok(const protocol::TrajectoryBegin& m) {
+  if (!protocol::finite_all(m.loop_offset, 4)) {
+    ++counters_.nonfinite_inputs;
+    return false;
+  }
+  bool zero = true;
+  for (int a = 0; a < 4; ++a) {
+    const float bound = a < 3 ? protocol::kMaxLoopOffsetM : protocol::kMaxLoopOffsetRad;
+    if (std::fabs(m.loop_offset[a]) > bound) return false;
+    zero = zero && m.loop_offset[a] == 0.0f;
+  }
+  // An offset displaces the laps of a loop: without one it would mean nothing.
+  return zero || m.loop_from != protocol::kNoLoop;
 }
 
 protocol::TrajectoryRefusal App::accept_segment(const protocol::TrajectorySegment& m,

@@ -114,8 +114,12 @@ class Session {
 
 // The upload's id from its contents: the same trajectory has the same id in every run (a
 // rerun sends the same bytes), and an MCU still flying it after a reconnect is recognised.
+// The loop offset is part of it: the same lap climbing at another rate is another trajectory.
 uint32_t trajectory_id_of(const sim::TrajectoryPlan& plan) {
-  const uint32_t crc = sim::upload_messages(plan, 0).begin.segments_crc;
+  uint32_t crc = sim::upload_messages(plan, 0).begin.segments_crc;
+  uint8_t offset[sizeof(plan.loop_offset)];
+  std::memcpy(offset, plan.loop_offset, sizeof(offset));  // the host is little-endian
+  crc = proto::crc32c(offset, sizeof(offset), crc);
   return crc == 0 ? 1u : crc;
 }
 
@@ -252,11 +256,10 @@ nlohmann::json Session::manifest_json(bool have_firmware) const {
   man["virtual_cycles"] = opt_.virtual_cycles;
   man["reference_source"] = opt_.upload_trajectory ? "trajectory" : "setpoint";
   if (opt_.upload_trajectory) {
-    man["trajectory"] = {{"segments", traj_.begin.segment_count},
-                         {"loop_from", traj_.begin.loop_from},
-                         {"trajectory_id", traj_.begin.trajectory_id},
-                         {"segments_crc", traj_.begin.segments_crc},
-                         {"max_fit_error_m", traj_fit_error_m_}};
+    man["trajectory"] = {
+        {"segments", traj_.begin.segment_count},    {"loop_from", traj_.begin.loop_from},
+        {"loop_offset", traj_.begin.loop_offset},   {"trajectory_id", traj_.begin.trajectory_id},
+        {"segments_crc", traj_.begin.segments_crc}, {"max_fit_error_m", traj_fit_error_m_}};
   }
   man["fault"] = opt_.fault ? opt_.fault->text : std::string();
   man["resend_limit"] = opt_.resend_limit;

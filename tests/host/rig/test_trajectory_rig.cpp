@@ -4,6 +4,7 @@
 // after an MCU reset, and tracks better than the setpoint run (the preview fed forward).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "nmpcm/rig/recorder.hpp"
@@ -96,6 +97,41 @@ TEST(RigTrajectory, MCUResetIsFollowedByASecondUpload) {
   SessionResult r = run_session(o);
   ASSERT_TRUE(r.report["ok"].get<bool>()) << r.report.dump(2);
   expect_uploaded(read_log(r.log_path), 2);
+}
+
+// 20 laps of a climbing helix (5 s a lap, 0.3 m up a lap: 1 m to 7 m) flown by the
+// full-state NMPC: fitted over the run it needed about 160 segments and the rig refused it
+// before arming; looped with the climb per lap as the loop offset it fits the firmware's
+// table, is accepted, and every stage of the horizon is the helix on every lap: within 5 mm
+// of it from the third lap to the top (2.0 mm measured; an MCU that ignored the offset would
+// fly each lap back at the bottom). The log holds the offset the MCU was given.
+TEST(RigTrajectory, TwentyLapClimbingHelixIsAcceptedAndTrackedToTheTop) {
+  SessionOptions o = polynomial_run("traj-helix-20", "emulated", 0.0);
+  o.controller = ControllerChoice::parse("nmpc-full");
+  o.scenario = "helix-20";
+  o.scenario_json = R"({"name": "helix-20", "duration_s": 100,
+      "initial_state": {"position": [1.5, 0, 1]},
+      "reference": {"type": "helix", "center": [0, 0, 1], "radius_m": 1.5, "period_s": 5,
+                    "climb_mps": 0.06}})";
+  SessionResult r = run_session(o);
+  ASSERT_TRUE(r.report["ok"].get<bool>()) << r.report.dump(2);
+  const RunLog log = read_log(r.log_path);
+  ASSERT_EQ(log.traj_begins.size(), 1u);
+  EXPECT_LE(log.traj_begins[0].segment_count, 32);
+  EXPECT_NE(log.traj_begins[0].loop_from, proto::kNoLoop);
+  EXPECT_FLOAT_EQ(static_cast<float>(log.traj_begins[0].loop_offset[2]), 0.3f);
+  for (const auto& a : log.traj_acks) EXPECT_EQ(a.accepted, 1);
+  ASSERT_EQ(log.truth.size(), 5001u);  // t = 0 and every tick
+  double worst = 0;
+  for (const auto& t : log.truth) {
+    if (t.utime < 10000000) continue;  // the first two laps: from rest onto the helix
+    double e2 = 0;
+    for (int i = 0; i < 3; ++i) e2 += std::pow(t.state[i] - t.ref_pos_W_m[i], 2);
+    worst = std::max(worst, std::sqrt(e2));
+  }
+  EXPECT_LT(worst, 0.005);
+  EXPECT_NEAR(log.truth.back().ref_pos_W_m[2], 7.0, 1e-6);
+  EXPECT_NEAR(log.truth.back().state[2], 7.0, 0.01);
 }
 
 TEST(RigTrajectory, PtyLockstepUploadsAtArming) {

@@ -82,7 +82,13 @@ enum class TrajectoryRefusal : uint8_t {
   kNonFinite = 4,        // a NaN or Inf coefficient
   kArmed = 5,            // uploads only while disarmed
   kBadSegment = 6,       // duration 0, unknown flag bits, a bad loop_from or id 0
+  kBadLoopOffset = 7,  // loop_offset non-finite, beyond kMaxLoopOffset*, or non-zero without a loop
 };
+
+// TrajectoryBegin.loop_offset: the largest displacement per lap the MCU takes, per position
+// axis [m] and in yaw [rad] (more is no flight; the clock's laps stay exact in float to 2^24).
+inline constexpr float kMaxLoopOffsetM = 100.0f;
+inline constexpr float kMaxLoopOffsetRad = 6.2831853f;
 
 enum class Estimator : uint8_t { kTruth = 0, kEkf = 1 };
 

@@ -22,16 +22,20 @@ inline constexpr double kTrajectoryFitTolerance_m = 1e-4;
 // The segments that reproduce a scenario's reference on the trajectory clock (= sim time).
 struct TrajectoryPlan {
   std::vector<protocol::TrajectorySegment> segments;  // trajectory_id 0 until upload_messages
-  uint8_t loop_from = protocol::kNoLoop;  // figure eight, circle: the first segment of the period
-  uint64_t t0_us = 0;                     // [us] sim time of the trajectory clock's 0
-  double max_fit_error_m = 0;             // [m] largest deviation sampled on the fitted segments
+  uint8_t loop_from = protocol::kNoLoop;  // figure eight, helix: the first segment of the period
+  // [m, m, m, rad] x, y, z, yaw added per lap (a climbing helix: its climb per lap in z)
+  float loop_offset[core::kTrajAxes] = {};
+  uint64_t t0_us = 0;          // [us] sim time of the trajectory clock's 0
+  double max_fit_error_m = 0;  // [m] largest deviation sampled on the fitted segments
 };
 
 // Converts the reference of s: steps and held waypoints/sticks are constant segments,
 // linear ones degree 1, polynomial references their own quintics, a figure eight one
 // period of quintic Hermite segments (position, velocity, acceleration matched at both
-// ends; as many as keep the error within kTrajectoryFitTolerance_m) repeated by the loop.
-// Throws ScenarioError if more than max_segments are needed.
+// ends; as many as keep the error within kTrajectoryFitTolerance_m) repeated by the loop,
+// a helix its yaw turn fitted and then one lap looped (a climbing one with its climb per lap
+// as the loop offset). Throws ScenarioError if more than max_segments are needed or the
+// climb per lap is beyond protocol::kMaxLoopOffsetM.
 TrajectoryPlan trajectory_plan(const Scenario& s, size_t max_segments = 254);
 
 // The upload of plan under trajectory_id (> 0): the TrajectoryBegin (its CRC over the

@@ -167,6 +167,9 @@ class App {
   protocol::TrajectoryRefusal accept_segment(const protocol::TrajectorySegment& m,
                                              const uint8_t* payload, size_t payload_len);
   void send_trajectory_ack(uint32_t id, uint8_t index, protocol::TrajectoryRefusal why);
+  // m.loop_offset finite (else counted in nonfinite_inputs), within kMaxLoopOffset* and
+  // zero without a loop.
+  bool loop_offset_ok(const protocol::TrajectoryBegin& m);
   void apply(const protocol::Config& m);
   void reconfigure_controllers();
   void latch_failsafe(protocol::FailsafeReason why);

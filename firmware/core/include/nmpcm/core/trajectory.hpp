@@ -7,9 +7,14 @@
 // link). Per axis a polynomial of degree kTrajDegree in the local time tau [s] in
 // [0, duration]. Before 0 the first point applies; after the last segment either the last
 // point is held (derivatives zero) or, for a periodic trajectory, the clock wraps to the
-// start of segment loop_from. Evaluation is Horner per axis; the segment search walks on
-// from a cursor, so the N + 1 increasing stage times of one preview cost one search.
-// No heap, no exceptions, any scalar type (float on the MCU).
+// start of segment loop_from. A looped trajectory may carry a loop offset (x, y, z, yaw),
+// added once per lap taken: lap n (n >= 0 wraps) is the loop's segments displaced by
+// n * offset, so a climbing helix is one lap of segments climbing offset z per lap.
+// The laps are counted as an integer in the cursor and the displacement is n * offset,
+// one product (n is exact in T up to 2^24 laps in float: a 1 s lap for 194 days), not a
+// sum over the laps; the derivatives are the segment's. Evaluation is Horner per axis; the
+// segment search walks on from a cursor, so the N + 1 increasing stage times of one
+// preview cost one search. No heap, no exceptions, any scalar type (float on the MCU).
 #pragma once
 
 #include <cstddef>
@@ -39,8 +44,9 @@ struct TrajSegment {
 /// Where the last evaluation found its segment (one per caller that evaluates in order).
 struct TrajCursor {
   int index = 0;
+  uint32_t laps = 0;      // [-] whole loop periods taken off the clock (saturates at UINT32_MAX)
   uint64_t start_us = 0;  // [us] start of segment `index` on the trajectory clock
-  uint64_t lap_us = 0;    // [us] whole loop periods taken off the clock (looped trajectories)
+  uint64_t lap_us = 0;    // [us] the laps' time (looped trajectories)
 };
 
 /// A table of at most kMaxSegments segments. Fill with clear() + push(); evaluate with at().
@@ -56,6 +62,8 @@ class Trajectory {
     total_us_ = 0;
     loop_from_ = kNoLoop;
     loop_start_us_ = 0;
+    for (T& o : offset_) o = static_cast<T>(0);
+    has_offset_ = false;
   }
   /// Appends s; false when the table is full or s.duration_us is 0.
   bool push(const TrajSegment<T>& s) {
@@ -77,6 +85,16 @@ class Trajectory {
     for (int k = 0; k < i; ++k) loop_start_us_ += seg_[k].duration_us;
     return true;
   }
+  /// The displacement per lap of a looped table: x, y, z [m], yaw [rad] (attitude
+  /// segments take z and yaw). Without a loop it has no effect. Cleared by clear().
+  void set_loop_offset(const T offset[kTrajAxes]) {
+    has_offset_ = false;
+    for (int a = 0; a < kTrajAxes; ++a) {
+      offset_[a] = offset[a];
+      if (offset[a] != static_cast<T>(0)) has_offset_ = true;
+    }
+  }
+  const T* loop_offset() const { return offset_; }
   int size() const { return n_; }
   bool empty() const { return n_ == 0; }
   int loop_from() const { return loop_from_; }
@@ -88,6 +106,7 @@ class Trajectory {
   RefPoint<T> at(int64_t t_us, TrajCursor* cur) const {
     uint64_t t = t_us < 0 ? 0u : static_cast<uint64_t>(t_us);
     bool hold_end = false;
+    uint32_t laps = 0;  // of this t (0 before the first wrap, whatever the cursor holds)
     if (t >= total_us_) {
       if (loop_from_ == kNoLoop) {
         hold_end = true;
@@ -96,14 +115,20 @@ class Trajectory {
         // increasing times cost a subtraction per lap, not a 64-bit division per stage.
         const uint64_t period = total_us_ - loop_start_us_;
         uint64_t lap = cur->lap_us;
-        if (lap > t - loop_start_us_) lap = 0;  // the cursor is a lap ahead of t
+        laps = cur->laps;
+        if (lap > t - loop_start_us_) {  // the cursor is a lap ahead of t
+          lap = 0;
+          laps = 0;
+        }
         uint64_t te = t - lap;
         if (te >= total_us_) {
           const uint64_t n = te - total_us_ < period ? 1u : (te - loop_start_us_) / period;
           lap += n * period;
           te -= n * period;
+          laps = n > UINT32_MAX - laps ? UINT32_MAX : laps + static_cast<uint32_t>(n);
         }
         cur->lap_us = lap;
+        cur->laps = laps;
         t = te;
       }
     }
@@ -120,10 +145,18 @@ class Trajectory {
       cur->start_us += seg_[cur->index].duration_us;
       ++cur->index;
     }
-    return eval(seg_[cur->index], static_cast<uint32_t>(t - cur->start_us), false);
+    RefPoint<T> r = eval(seg_[cur->index], static_cast<uint32_t>(t - cur->start_us), false);
+    if (has_offset_ && laps != 0) displace(&r, static_cast<T>(laps));
+    return r;
   }
 
  private:
+  // r moved by n laps' offset: position (z only for an attitude point) and yaw.
+  void displace(RefPoint<T>* r, T n) const {
+    for (int i = r->attitude ? 2 : 0; i < 3; ++i) r->pos_W[i] += n * offset_[i];
+    r->yaw += n * offset_[3];
+  }
+
   // Segment s at local time tau_us; held: the point at tau with derivatives zero.
   static RefPoint<T> eval(const TrajSegment<T>& s, uint32_t tau_us, bool held) {
     const T tau = static_cast<T>(tau_us) * static_cast<T>(1e-6);
@@ -167,6 +200,8 @@ class Trajectory {
   int loop_from_ = kNoLoop;
   uint64_t total_us_ = 0;
   uint64_t loop_start_us_ = 0;
+  T offset_[kTrajAxes] = {};  // [m, m, m, rad] per lap
+  bool has_offset_ = false;
 };
 
 }  // namespace nmpcm::core

@@ -333,6 +333,24 @@ TEST(TrajectoryPlan, RefusesMoreSegmentsThanTheTableHolds) {
   EXPECT_EQ(nmpcm::sim::trajectory_plan(wp, 4).segments.size(), 4u);
 }
 
+// A helix climbing more than the MCU's 100 m per lap: refused before any upload, naming it.
+TEST(TrajectoryPlan, RefusesAClimbPerLapBeyondTheMcusBound) {
+  auto plan_of = [](const char* climb) {
+    return nmpcm::sim::trajectory_plan(nmpcm::sim::parse_scenario(
+        std::string(R"({"name": "up", "duration_s": 30, "reference": {"type": "helix",
+          "center": [0, 0, 1], "radius_m": 2, "period_s": 10, "climb_mps": )") +
+            climb + "}}",
+        "inline"));
+  };
+  EXPECT_EQ(plan_of("-10").loop_offset[2], -100.0f);  // at the bound: taken
+  try {
+    plan_of("10.5");
+    FAIL() << "expected a ScenarioError";
+  } catch (const nmpcm::sim::ScenarioError& e) {
+    EXPECT_NE(std::string(e.what()).find("m per lap"), std::string::npos) << e.what();
+  }
+}
+
 TEST(TrajectoryPlan, UploadCrcCoversTheSegmentsWithTheirId) {
   const Scenario s = nmpcm::sim::load_scenario("figure8");
   const TrajectoryPlan plan = nmpcm::sim::trajectory_plan(s);

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <deque>
 #include <filesystem>
@@ -43,8 +44,9 @@ class ScriptedMcu final : public nmpcm::link::Transport {
   uint32_t schema_hash = proto::kSchemaHash;
   bool accept_config = true;
   uint8_t refusal = 0;
-  uint8_t traj_capacity = 32;  // TrajectoryAck.capacity: more segments are refused
-  int lose_traj_acks = 0;      // the first this many TrajectoryAcks are lost
+  uint8_t traj_capacity = 32;      // TrajectoryAck.capacity: more segments are refused
+  float traj_max_offset_m = 1e9f;  // a TrajectoryBegin.loop_offset beyond: kBadLoopOffset
+  int lose_traj_acks = 0;          // the first this many TrajectoryAcks are lost
   // TrajectoryBegin and Segment frames received (resends too), in a counter the test owns
   // (the session destroys its transport before expect_error returns).
   std::shared_ptr<int> traj_messages = std::make_shared<int>(0);
@@ -77,6 +79,12 @@ class ScriptedMcu final : public nmpcm::link::Transport {
           a.accepted = m.segment_count <= traj_capacity ? 1 : 0;
           a.reason =
               a.accepted ? 0 : static_cast<uint8_t>(proto::TrajectoryRefusal::kTooManySegments);
+          for (float o : m.loop_offset) {
+            if (a.accepted && std::fabs(o) > traj_max_offset_m) {
+              a.accepted = 0;
+              a.reason = static_cast<uint8_t>(proto::TrajectoryRefusal::kBadLoopOffset);
+            }
+          }
           traj_ack(a);
         } else if constexpr (std::is_same_v<M, proto::TrajectorySegment>) {
           ++*traj_messages;
@@ -222,6 +230,23 @@ TEST(SessionErrors, TrajectoryTooLargeForTheFirmwareIsRefusedNamingBothSizes) {
   const std::string what = expect_error(o);
   EXPECT_NE(what.find("refused the trajectory"), std::string::npos) << what;
   EXPECT_NE(what.find("needs 1 segments, the firmware holds 0"), std::string::npos) << what;
+}
+
+// A climbing helix's loop offset (0.3 m a lap) beyond what this MCU takes (0.1 m): the rig
+// stops before arming and says why.
+TEST(SessionErrors, RefusedLoopOffsetStopsBeforeArmingSayingWhy) {
+  SessionOptions o = options(scratch_dir("out"));
+  o.scenario = "climbing";
+  o.scenario_json = R"({"name": "climbing", "duration_s": 30, "reference": {"type": "helix",
+      "center": [0, 0, 1], "radius_m": 1.5, "period_s": 5, "climb_mps": 0.06}})";
+  o.transport_factory = [] {
+    auto t = std::make_unique<ScriptedMcu>();
+    t->traj_max_offset_m = 0.1f;
+    return t;
+  };
+  const std::string what = expect_error(o);
+  EXPECT_NE(what.find("refused the trajectory"), std::string::npos) << what;
+  EXPECT_NE(what.find("bad loop offset"), std::string::npos) << what;
 }
 
 TEST(SessionErrors, LostTrajectoryAcksAreResentAndTheRunStillFails) {

@@ -145,6 +145,18 @@ TEST(TrajectoryPlan, FigureEightLoopsOnePeriodWithinATenthOfAMillimetre) {
   EXPECT_LE(w.pos_m, 2e-4);
 }
 
+// The duration [us] of the looped part of plan, which must loop and fit the firmware's 32
+// segments (0 if it does not loop).
+uint64_t looped_lap_us(const TrajectoryPlan& plan) {
+  EXPECT_NE(plan.loop_from, nmpcm::protocol::kNoLoop);
+  EXPECT_LE(plan.segments.size(), 32u);
+  if (plan.loop_from == nmpcm::protocol::kNoLoop) return 0;
+  uint64_t lap = 0;
+  for (size_t i = plan.loop_from; i < plan.segments.size(); ++i)
+    lap += plan.segments[i].duration_us;
+  return lap;
+}
+
 TEST(TrajectoryPlan, CircleLoopsOneLapAfterItsYawTurn) {
   // 20 laps of 3 s: fitted over the whole run it needed about 160 segments (the firmware
   // holds 32); looped, the yaw turn's lap and one lap.
@@ -154,12 +166,7 @@ TEST(TrajectoryPlan, CircleLoopsOneLapAfterItsYawTurn) {
           "yaw_turn_s": 2.5}})",
       "inline");
   const TrajectoryPlan plan = nmpcm::sim::trajectory_plan(s);
-  ASSERT_NE(plan.loop_from, nmpcm::protocol::kNoLoop);
-  EXPECT_LE(plan.segments.size(), 32u);
-  uint64_t lap = 0;
-  for (size_t i = plan.loop_from; i < plan.segments.size(); ++i)
-    lap += plan.segments[i].duration_us;
-  EXPECT_EQ(lap, 3000000u);
+  EXPECT_EQ(looped_lap_us(plan), 3000000u);
   const Worst w = check_against_scenario(s);  // every stage time of all 20 laps
   EXPECT_LE(w.pos_m, 1e-3);
   EXPECT_LE(w.yaw_rad, 1e-3);
@@ -179,12 +186,7 @@ TEST(TrajectoryPlan, ClimbingHelixLoopsOneLapClimbingItsOffsetPerLap) {
             climb + "}}",
         "inline");
     const TrajectoryPlan plan = nmpcm::sim::trajectory_plan(s);
-    ASSERT_NE(plan.loop_from, nmpcm::protocol::kNoLoop);
-    EXPECT_LE(plan.segments.size(), 32u);
-    uint64_t lap = 0;
-    for (size_t i = plan.loop_from; i < plan.segments.size(); ++i)
-      lap += plan.segments[i].duration_us;
-    EXPECT_EQ(lap, 4000000u);
+    EXPECT_EQ(looped_lap_us(plan), 4000000u);
     EXPECT_EQ(plan.loop_offset[0], 0.0f);
     EXPECT_EQ(plan.loop_offset[1], 0.0f);
     EXPECT_EQ(plan.loop_offset[2], static_cast<float>(4.0 * std::stod(climb)));

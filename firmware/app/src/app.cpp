@@ -5,6 +5,8 @@
 #include <cstring>
 
 #include "nmpcm/core/full_state_reference.hpp"
+#include "nmpcm/core/integrator.hpp"
+#include "nmpcm/core/quad_model.hpp"
 
 namespace nmpcm::app {
 
@@ -77,6 +79,7 @@ void App::boot() {
   upload_id_ = 0;
   for (float& v : x_est_) v = 0.0f;
   for (float& v : u_last_) v = 0.0f;
+  for (float& v : u_motor_) v = 0.0f;
   pid_.reset();
   paper_pid_.reset();
   ekf_.reset();
@@ -336,6 +339,11 @@ void App::reconfigure_controllers() {
     }
   }
   s.model.mass_kg = config_.mass_kg;
+  if (layout == core::CostLayout::kFullState) {
+    s.model.ixx_kgm2 *= kFullStateInertiaScale;
+    s.model.iyy_kgm2 *= kFullStateInertiaScale;
+    s.model.izz_kgm2 *= kFullStateInertiaScale;
+  }
   if (config_.weights_valid) {
     Nmpc::default_weights(layout, s.W, s.WN);  // WN stays the layout's
     for (int i = 0; i < Nmpc::ny(layout); ++i) s.W[i] = config_.stage_weights[i];
@@ -563,6 +571,13 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   }
   if (config_.controller == ControllerKind::kPid) return SolverStatus::kNotRun;
 
+  // The full-state NMPC plans from the state the motors' lag will have brought (its
+  // references are kFullStateMotorLagS ahead too: reference_stage()).
+  float x_lead[12];
+  if (config_.controller == ControllerKind::kNmpcFull) {
+    predict_over_motor_lag(x_lead);
+    x = x_lead;
+  }
   // Yaw reference unwrapped next to the current yaw, so the NMPC never turns the long way.
   const float psi_ref = core::yaw_near(x[core::kPsi], r0.yaw);
   float y[Nmpc::kMaxNy] = {};
@@ -645,6 +660,29 @@ SolverStatus App::run_controller(const protocol::SensorFrame& m, float u[4],
   return st;
 }
 
+void App::predict_over_motor_lag(float x_out[12]) {
+  // First-order lag of time constant tau on the commands (the rig's motors: on the rotor
+  // speeds; to first order the same on U). Over a tick, U_motor moves towards the command
+  // in force by 1 - e^(-dt / tau).
+  constexpr float tau = kFullStateMotorLagS;
+  if (!controller_primed_) {
+    // Arming or a restart: the rotors at hover, as the NMPC's own first plan assumes.
+    u_motor_[0] = config_.mass_kg * 9.8f;
+    u_motor_[1] = u_motor_[2] = u_motor_[3] = 0.0f;
+  } else {
+    const float a = std::exp(-tick_dt_s_ / tau);
+    for (int i = 0; i < 4; ++i) u_motor_[i] = u_last_[i] + (u_motor_[i] - u_last_[i]) * a;
+  }
+  const float* u_cmd = controller_primed_ ? u_last_ : u_motor_;
+  // Over the next tau, U_motor continues towards the command in force (the new one acts,
+  // to first order, tau later: what the plan starts from). Its mean over [0, tau] is
+  // u_cmd + (u_motor - u_cmd) (1 - 1/e); one RK4 step of the model under that mean.
+  constexpr float kMeanDecay = 0.63212056f;  // 1 - e^-1
+  float u_mean[4];
+  for (int i = 0; i < 4; ++i) u_mean[i] = u_cmd[i] + (u_motor_[i] - u_cmd[i]) * kMeanDecay;
+  core::Rk4<core::QuadModel<float>, 1>::integrate(nmpc_.model(), x_est_, u_mean, tau, x_out);
+}
+
 // Offset-free control: the disturbance estimate (docs/controller.md, "Disturbance estimate").
 
 void App::reset_disturbance() {
@@ -700,9 +738,15 @@ core::RefPoint<float> App::reference_stage(const protocol::SensorFrame& m, int k
   if (trajectory_in_force(m)) {
     // The trajectory clock in whole us: the segment boundaries are exact, and the stage
     // times are the host's t + k Ts to the microsecond (Ts the NMPC's shooting interval).
-    const int64_t t0 = m.sim_time_us >= traj_t0_us_
-                           ? static_cast<int64_t>(m.sim_time_us - traj_t0_us_)
-                           : -static_cast<int64_t>(traj_t0_us_ - m.sim_time_us);
+    // The full-state NMPC plans from the state kFullStateMotorLagS ahead
+    // (predict_over_motor_lag()): its stages are that much later.
+    const int64_t lead_us = config_.controller == ControllerKind::kNmpcFull
+                                ? static_cast<int64_t>(kFullStateMotorLagS * 1e6f + 0.5f)
+                                : 0;
+    const int64_t t0 =
+        (m.sim_time_us >= traj_t0_us_ ? static_cast<int64_t>(m.sim_time_us - traj_t0_us_)
+                                      : -static_cast<int64_t>(traj_t0_us_ - m.sim_time_us)) +
+        lead_us;
     // Stage k of the full-state NMPC is k of its shooting intervals ahead; the PID and the
     // paper layout read stage 0 only (their interval is the control period).
     const float ts =

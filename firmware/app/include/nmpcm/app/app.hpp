@@ -61,6 +61,15 @@ inline constexpr float kMaxWeight = 1.0e6f;          // Config.stage_weights acc
 // torques take back before the drone overshoots (0.5 rad: 2.7 m, 0.4 rad: 1.7 m at 45 deg;
 // docs/controller.md, "Gusts at the bounds"). The nominal figures never reach it.
 inline constexpr float kFullStateMaxTiltRad = 0.3f;
+// [s] the motors' time constant the full-state NMPC compensates (docs/controller.md, "Motor
+// lag"): the rig's default (20 ms), which the paper's model (inputs act at once) lacks. The
+// App starts each plan from the state predicted this far ahead under the inputs already sent.
+inline constexpr float kFullStateMotorLagS = 0.02f;
+// [-] the full-state NMPC's model inertia over the paper's: the heaviest the flight envelope
+// flies (sim/campaigns/envelope-random.json: 0.8-1.25). A model that overrates the torques'
+// authority brakes too late and swings from bound to bound; one that underrates it is only
+// slower (docs/controller.md, "Motor lag").
+inline constexpr float kFullStateInertiaScale = 1.25f;
 
 /// The configuration in force (set by Config; defaults at boot).
 struct AppConfig {
@@ -146,7 +155,8 @@ class App {
   uint64_t trajectory_t0_us() const { return traj_t0_us_; }
   /// The reference the controllers track over the horizon for frame m: out[k] at the frame's
   /// sim_time_us + k Ts, k = 0..n-1 (Ts = the NMPC's shooting interval, in whole us: the
-  /// control period, or 5 periods in the full-state layout). A kTrajectory
+  /// control period, or 5 periods in the full-state layout; the full-state NMPC's stages
+  /// start kFullStateMotorLagS later, where its plan starts). A kTrajectory
   /// frame evaluates the uploaded trajectory (without one: its setpoint, counted in
   /// trajectory_fallbacks); any other frame gives its setpoint at every stage (derivatives
   /// zero, smooth false), so out[0] is the frame's setpoint as before trajectories.
@@ -221,6 +231,9 @@ class App {
       return r;
     }
   };
+  // The full-state NMPC's lag compensation: advances u_motor_ over the tick (hover when not
+  // primed) and predicts x_est_ kFullStateMotorLagS ahead under the inputs in flight (x_out).
+  void predict_over_motor_lag(float x_out[12]);
   // Runs the selected controller on x_est_; fills u[4]; returns the solver status.
   protocol::SolverStatus run_controller(const protocol::SensorFrame& m, float u[4],
                                         uint16_t* qp_iterations, bool* fallback);
@@ -249,6 +262,7 @@ class App {
   uint64_t next_status_us_ = 0;
   uint64_t last_sensor_sim_us_ = 0;
   float u_last_[4]{};       // [N, N m] U of the last command applied
+  float u_motor_[4]{};      // [N, N m] U the motors deliver now: u_last_ through the lag
   float tick_dt_s_ = 0.0f;  // [s] sample time since the previous valid SensorFrame
 
   float x_est_[12]{};

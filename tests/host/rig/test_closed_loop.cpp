@@ -2,7 +2,8 @@
 // every byte through the real protocol codec): hover stays put, a step reaches
 // its target with NMPC-PID, the PID alone flies too, a lockstep run is
 // bit-for-bit repeatable for a seed, the delay policy reaches the plant, and the EKF
-// flies a fast figure eight and holds a hover with a noisier IMU.
+// flies a fast figure eight and holds a hover with a noisier IMU; the full-state NMPC
+// leaves its torque bounds on slow motors and a heavier drone.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -275,4 +276,28 @@ TEST(ClosedLoop, EkfHoverAtFiveAndTwentyTimesTheImuNoiseDoesNotDrift) {
   EXPECT_LT(ekf_hover_rmse("pid", 20), 0.40);
   EXPECT_LT(ekf_hover_rmse("nmpc-full", 5), 0.03);
   EXPECT_LT(ekf_hover_rmse("nmpc-full", 20), 0.10);
+}
+
+// The envelope campaign's fast figure eight (sim/campaigns/envelope/f8-3x1-7s.json) on motors
+// 2.4 times slower than the rig's default (48 ms; the paper's model has no lag at all) and a
+// drone of 1.24 times the model's inertia, no wind: the envelope-random campaign's failing
+// corner (docs/controller.md, "Motor lag"). Without the App's lag compensation and inertia
+// margin the full-state NMPC swung its roll and pitch torques from bound to bound (1564 of
+// the 2000 roll/pitch commands at a bound, RMSE 0.20 m); with them 83 and 4 mm.
+TEST(ClosedLoop, FullStateNmpcOnSlowMotorsAndAHeavierDroneLeavesTheTorqueBounds) {
+  std::ifstream in(nmpcm::sim::scenario_dir() + "/../campaigns/envelope/f8-3x1-7s.json");
+  ASSERT_TRUE(in.good());
+  nlohmann::json s = nlohmann::json::parse(in);
+  s["motor"]["time_constant_s"] = 0.048;
+  s["disturbances"]["inertia_scale"] = 1.24;
+  SessionOptions o = options("f8-3x1-slow-motors", s.dump(), "nmpc-full");
+  const SessionResult r = run_session(o);
+  ASSERT_TRUE(r.report["ok"].get<bool>()) << r.report.dump(2);
+  const auto& bound = r.report["input_bound_ticks"];
+  const int at_bound = bound["u2"].get<int>() + bound["u3"].get<int>();
+  std::printf("roll/pitch torques at a bound: %d ticks; RMSE %.4f m\n", at_bound,
+              r.report["rmse_m"].get<double>());
+  EXPECT_LT(at_bound, 400);
+  EXPECT_LT(r.report["rmse_m"].get<double>(), 0.05);
+  EXPECT_EQ(r.report["constraints"]["input_violations"].get<int>(), 0);
 }

@@ -144,6 +144,34 @@ TEST(FirmwareTrajectory, FramesWithoutTrajectoryModeKeepTheirSetpointAtEveryStag
   EXPECT_EQ(m.a.counters().trajectory_fallbacks, 0u);
 }
 
+// The full-state NMPC plans from the state predicted kFullStateMotorLagS ahead
+// (docs/controller.md, "Motor lag and inertia"): its stages are that much later than the
+// other controllers' (here stage 0 against the PID's on the figure eight).
+TEST(FirmwareTrajectory, FullStateNmpcReadsTheTrajectoryTheMotorLagLater) {
+  Mcu full, pid;
+  full.upload(upload_of("figure8", 7));
+  pid.upload(upload_of("figure8", 7));
+  full.send(arm_config(ControllerKind::kNmpcFull, 2));
+  pid.send(arm_config(ControllerKind::kPid, 2));
+  const uint64_t lead_us = static_cast<uint64_t>(app::kFullStateMotorLagS * 1e6f + 0.5f);
+  ASSERT_EQ(lead_us, 20000u);
+  const uint64_t t = 3000000;
+  core::RefPoint<float> r_full, r_pid_later, r_pid_now;
+  full.a.reference_preview(trajectory_frame(t), 1, &r_full);
+  pid.a.reference_preview(trajectory_frame(t + lead_us), 1, &r_pid_later);
+  Mcu pid_now;
+  pid_now.upload(upload_of("figure8", 7));
+  pid_now.send(arm_config(ControllerKind::kPid, 2));
+  pid_now.a.reference_preview(trajectory_frame(t), 1, &r_pid_now);
+  float moved = 0.0f;
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(r_full.pos_W[i], r_pid_later.pos_W[i]) << "axis " << i;
+    EXPECT_EQ(r_full.vel_W[i], r_pid_later.vel_W[i]) << "axis " << i;
+    moved = std::max(moved, std::fabs(r_full.pos_W[i] - r_pid_now.pos_W[i]));
+  }
+  EXPECT_GT(moved, 1e-3f);  // the figure eight moves in 20 ms: the lead is seen
+}
+
 TEST(FirmwareTrajectory, TrajectoryFrameWithoutATrajectoryFliesItsSetpointAndIsCounted) {
   Mcu m;
   protocol::SensorFrame f = trajectory_frame(1000000);

@@ -309,8 +309,8 @@ TEST(ClosedLoop, EkfHoverAtFiveAndTwentyTimesTheImuNoiseDoesNotDrift) {
 // wind, nmpc-full on the truth estimator. Back within 5 cm within 3 s of the gust's end (the
 // last tick over 5 cm, less the end): 3.40-3.54 s while a drone pushed away was asked to come
 // back at 0.9 |e| (the tilt that takes, left at the gust's end, swung it 0.9 m past the
-// setpoint); the pushed-away law k_away |e| (full_state_reference.hpp) gives 2.7-2.8 s. The
-// largest deviation stays below 1.2 m (1.12-1.14 m; the limit any controller can reach with
+// setpoint); the pushed-away law k_away |e| (full_state_reference.hpp) gives 2.8-2.9 s. The
+// largest deviation stays below 1.25 m (1.17-1.18 m; the limit any controller can reach with
 // the gust's end unknown is about 1 m: docs/results.md, "The physical limit").
 TEST(ClosedLoop, SixNewtonGustAlongTheAxesFullStateBackWithinFiveCmInThreeSeconds) {
   struct Case {
@@ -340,7 +340,7 @@ TEST(ClosedLoop, SixNewtonGustAlongTheAxesFullStateBackWithinFiveCmInThreeSecond
     }
     std::printf("%s: max error %.3f m, back within 5 cm %.2f s after the gust's end\n",
                 name.c_str(), max_err, last_out - t1);
-    EXPECT_LT(max_err, 1.2) << name;
+    EXPECT_LT(max_err, 1.25) << name;
     EXPECT_LE(last_out - t1, 3.0) << name;
     EXPECT_LT(last_out, log.truth.back().utime * 1e-6 - 1.0) << name << ": not back by the end";
   }

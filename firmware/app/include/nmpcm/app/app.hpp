@@ -68,11 +68,13 @@ inline constexpr float kFullStateMaxTiltRad = 0.3f;
 // lag"): the rig's default (20 ms), which the paper's model (inputs act at once) lacks. The
 // App starts each plan from the state predicted this far ahead under the inputs already sent.
 inline constexpr float kFullStateMotorLagS = 0.02f;
-// [-] the full-state NMPC's model inertia over the paper's: the heaviest the flight envelope
-// flies (sim/campaigns/envelope-random.json: 0.8-1.25). A model that overrates the torques'
+// [-] the full-state NMPC's model inertia over the paper's (the flight envelope flies
+// 0.8-1.25, sim/campaigns/envelope-random.json). A model that overrates the torques'
 // authority brakes too late and swings from bound to bound; one that underrates it is only
-// slower (docs/controller.md, "Motor lag").
-inline constexpr float kFullStateInertiaScale = 1.25f;
+// slower, and slower at a gust's onset and end: 1.15 passes the envelope as 1.25 does at
+// 1.4 cm less of a 6 N gust's deviation and 0.14 s less to return (docs/controller.md,
+// "Motor lag").
+inline constexpr float kFullStateInertiaScale = 1.15f;
 
 /// The configuration in force (set by Config; defaults at boot).
 struct AppConfig {

@@ -67,7 +67,7 @@ struct FullStateGuidance {
 template <typename T>
 constexpr FullStateGuidance<T> full_state_guidance_defaults() {
   return FullStateGuidance<T>{T(0.25), T(3.5), T(0.9), T(0),   T(1.5),
-                              T(0.35), T(0.3), T(0.5), T(1.5), T(0.4)};
+                              T(0.35), T(0.3), T(0.5), T(1.5), T(0.25)};
 }
 
 /// Stage reference y = [x(12) u(4)] and terminal reference yN = [x(12)] toward setpoint

@@ -45,14 +45,22 @@ class GustTnlp : public Ipopt::TNLP {
     model_.input_bounds(ulo_, uhi_);
     std::copy(x0, x0 + kNx, x0_);
     std::copy(trim, trim + kNu, trim_);
-    for (int k = 1; k <= K_; ++k)
-      if (k * s.ts_s >= s.score_from_s - 1e-9) scored_.push_back(k);
+    // Deviation rows: pos2 <= t where scored, pos2 <= cap^2 elsewhere (if capped).
+    const bool capped = std::isfinite(s.max_dev_cap_m);
+    for (int b = 0; b < B_; ++b) {
+      row0_[b] = b == 0 ? 0 : row0_[b - 1] + K_ * kNx + static_cast<int>(rows_[b - 1].size());
+      for (int k = 1; k <= K_; ++k) {
+        const bool scored =
+            k * s.ts_s >= s.score_from_s - 1e-9 && (b == 0 || !s.score_first_branch_only);
+        if (scored || capped) rows_[b].push_back({k, scored});
+      }
+    }
     // Non-anticipative: both branches share their inputs until the end is detected.
     shared_ = B_ == 2 ? std::min(K_, static_cast<int>(std::lround(s.gust_duration_s / s.ts_s)) +
                                          s.delay_periods)
                       : 0;
     n_ = B_ * branch_size() + 1;
-    m_ = B_ * (K_ * kNx + static_cast<int>(scored_.size())) + shared_ * kNu;
+    m_ = shared_row0() + shared_ * kNu;
     w_.assign(static_cast<size_t>(n_), 0.0);
   }
   int intervals() const { return K_; }
@@ -67,8 +75,8 @@ class GustTnlp : public Ipopt::TNLP {
                     IndexStyleEnum& index_style) override {
     n = n_;
     m = m_;
-    nnz_jac_g =
-        B_ * (K_ * (kNx * kNw + kNx) + static_cast<int>(scored_.size()) * 4) + shared_ * kNu * 2;
+    nnz_jac_g = B_ * K_ * (kNx * kNw + kNx) + shared_ * kNu * 2;
+    for (int b = 0; b < B_; ++b) nnz_jac_g += static_cast<int>(rows_[b].size()) * 4;
     nnz_h_lag = 0;  // limited-memory quasi-Newton
     index_style = C_STYLE;
     return true;
@@ -93,10 +101,15 @@ class GustTnlp : public Ipopt::TNLP {
         x_l[x_index(K_) + i] = x_u[x_index(K_) + i] = x0_[i];
     }
     x_l[t_index()] = 0.0;
+    const double cap2 = s_.max_dev_cap_m * s_.max_dev_cap_m;
+    if (std::isfinite(s_.max_dev_cap_m)) x_u[t_index()] = cap2;
     for (Index r = 0; r < m; ++r) g_l[r] = g_u[r] = 0.0;
     for (int b = 0; b < B_; ++b) {
-      const int r0 = b * row_block() + K_ * kNx;
-      for (int j = 0; j < static_cast<int>(scored_.size()); ++j) g_l[r0 + j] = -kInf;
+      const int r0 = row0_[b] + K_ * kNx;
+      for (size_t j = 0; j < rows_[b].size(); ++j) {
+        g_l[r0 + static_cast<int>(j)] = -kInf;
+        if (!rows_[b][j].scored) g_u[r0 + static_cast<int>(j)] = cap2;
+      }
     }
     return true;
   }
@@ -119,7 +132,8 @@ class GustTnlp : public Ipopt::TNLP {
         std::copy(xn, xn + kNx, xk);
       }
       std::copy(xk, xk + kNx, x + x_index(K_, b));
-      for (int k : scored_) dev = std::max(dev, pos2(x + x_index(k, b)));
+      for (const Row& row : rows_[b])
+        if (row.scored) dev = std::max(dev, pos2(x + x_index(row.k, b)));
     }
     x[t_index()] = dev;
     return true;
@@ -149,7 +163,7 @@ class GustTnlp : public Ipopt::TNLP {
 
   bool eval_g(Index, const Number* x, bool, Index, Number* g) override {
     for (int b = 0; b < B_; ++b) {
-      Number* gb = g + b * row_block();
+      Number* gb = g + row0_[b];
       for (int k = 0; k < K_; ++k) {
         const Model m = model_at(b, k);
         double xn[kNx];
@@ -157,9 +171,10 @@ class GustTnlp : public Ipopt::TNLP {
         for (int i = 0; i < kNx; ++i) gb[k * kNx + i] = xn[i] - x[x_index(k + 1, b) + i];
       }
       int r = K_ * kNx;
-      for (int k : scored_) gb[r++] = pos2(x + x_index(k, b)) - x[t_index()];
+      for (const Row& row : rows_[b])
+        gb[r++] = pos2(x + x_index(row.k, b)) - (row.scored ? x[t_index()] : 0.0);
     }
-    int r = B_ * row_block();
+    int r = shared_row0();
     for (int k = 0; k < shared_; ++k)
       for (int a = 0; a < kNu; ++a) g[r++] = x[u_index(k, 0) + a] - x[u_index(k, 1) + a];
     return true;
@@ -170,13 +185,13 @@ class GustTnlp : public Ipopt::TNLP {
     int e = 0;
     if (values == nullptr) {
       for (int b = 0; b < B_; ++b) {
-        const int r0 = b * row_block();
+        const int r0 = row0_[b];
         e += detail::shooting_jac_structure(K_, r0, x_index(0, b), iRow + e, jCol + e);
         int r = r0 + K_ * kNx;
-        for (int k : scored_) {
+        for (const Row& row : rows_[b]) {
           for (int i = 0; i < 3; ++i) {
             iRow[e] = r;
-            jCol[e] = x_index(k, b) + i;
+            jCol[e] = x_index(row.k, b) + i;
             ++e;
           }
           iRow[e] = r;
@@ -185,7 +200,7 @@ class GustTnlp : public Ipopt::TNLP {
           ++r;
         }
       }
-      int r = B_ * row_block();
+      int r = shared_row0();
       for (int k = 0; k < shared_; ++k) {
         for (int a = 0; a < kNu; ++a) {
           for (int b = 0; b < 2; ++b) {
@@ -206,9 +221,9 @@ class GustTnlp : public Ipopt::TNLP {
         Rk::integrate_sens(m, x + x_index(k, b), x + u_index(k, b), s_.ts_s, xn, AB);
         e += detail::shooting_jac_values(AB, values + e);
       }
-      for (int k : scored_) {
-        for (int i = 0; i < 3; ++i) values[e++] = 2 * x[x_index(k, b) + i];
-        values[e++] = -1.0;
+      for (const Row& row : rows_[b]) {
+        for (int i = 0; i < 3; ++i) values[e++] = 2 * x[x_index(row.k, b) + i];
+        values[e++] = row.scored ? -1.0 : 0.0;  // a cap row has no t (a structural zero)
       }
     }
     for (int k = 0; k < shared_ * kNu; ++k) {
@@ -226,7 +241,10 @@ class GustTnlp : public Ipopt::TNLP {
 
  private:
   static double pos2(const double* x) { return x[0] * x[0] + x[1] * x[1] + x[2] * x[2]; }
-  int row_block() const { return K_ * kNx + static_cast<int>(scored_.size()); }
+  // The shared-input rows follow every branch's block (dynamics, then deviation rows).
+  int shared_row0() const {
+    return row0_[B_ - 1] + K_ * kNx + static_cast<int>(rows_[B_ - 1].size());
+  }
   Model model_at(int b, int k) const {
     Model m = model_;
     double a[3];
@@ -242,7 +260,12 @@ class GustTnlp : public Ipopt::TNLP {
   Model model_;
   double ulo_[kNu], uhi_[kNu];
   double x0_[kNx] = {}, trim_[kNu] = {};
-  std::vector<int> scored_;
+  struct Row {
+    int k;        // the state x_k
+    bool scored;  // pos2 <= t; otherwise pos2 <= cap^2
+  };
+  std::vector<Row> rows_[2];
+  int row0_[2] = {};
   int n_ = 0, m_ = 0;
   std::vector<double> w_;
 };
@@ -303,7 +326,7 @@ bool gust_trim(const Model::Params& p, const double wind_N[3], double x0[12], do
 
 GustBoundResult solve_gust_bound(const GustBoundSettings& s) {
   if (!(s.ts_s > 0) || !(s.gust_duration_s > 0) || !(s.after_s >= 0) || s.delay_periods < 0 ||
-      intervals_of(s) < 1 || s.delay_periods > intervals_of(s))
+      intervals_of(s) < 1 || s.delay_periods > intervals_of(s) || !(s.max_dev_cap_m > 0))
     throw std::invalid_argument("solve_gust_bound: bad settings");
   GustBoundResult r;
   if (!gust_trim(s.model, s.wind_N, r.x0, r.trim))
@@ -342,8 +365,10 @@ GustBoundResult solve_gust_bound(const GustBoundSettings& s) {
   for (int b = 0; b < nlp->branches(); ++b) {
     for (int k = 0; k <= K; ++k) {
       const double* x = &w[static_cast<size_t>(nlp->x_index(k, b))];
-      if (k * s.ts_s >= s.score_from_s - 1e-9)
-        r.max_dev_m = std::max(r.max_dev_m, std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]));
+      const double dev = std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+      if (k * s.ts_s >= s.score_from_s - 1e-9 && (b == 0 || !s.score_first_branch_only))
+        r.max_dev_m = std::max(r.max_dev_m, dev);
+      r.max_dev_run_m = std::max(r.max_dev_run_m, dev);
       r.max_tilt_rad =
           std::max({r.max_tilt_rad, std::fabs(x[core::kPhi]), std::fabs(x[core::kTheta])});
     }
@@ -351,25 +376,79 @@ GustBoundResult solve_gust_bound(const GustBoundSettings& s) {
   return r;
 }
 
-double min_settling_s(const GustBoundSettings& s, double radius_m, double resolution_s,
-                      bool* found) {
-  // Feasible(T): the deviation over [end + T, end + after_s] can be held <= radius.
-  const auto feasible = [&](double T) {
+SettlingBound settling_bound(const GustBoundSettings& s, double radius_m, double resolution_s,
+                             const GustBoundResult* min_max) {
+  if (!(radius_m > 0) || !(resolution_s > 0))
+    throw std::invalid_argument("settling_bound: bad radius or resolution");
+  SettlingBound out;
+  // Feasible(T): the deviation over [end + T, end + after_s] can be held <= radius (the first
+  // branch), every branch within the cap. A solve that does not converge counts as infeasible.
+  // Without a cap the second branch of an unknown end constrains nothing (it is not scored):
+  // the problem is the known end's, solved without the idle branch.
+  const bool idle_branch = s.end_unknown && !std::isfinite(s.max_dev_cap_m);
+  const auto solve = [&](double T) {
     GustBoundSettings q = s;
+    if (idle_branch) q.end_unknown = false;
     q.score_from_s = s.gust_duration_s + T;
     q.rest_at_end = true;
+    q.score_first_branch_only = true;
     const GustBoundResult r = solve_gust_bound(q);
+    out.log.push_back({T, r.status, r.iterations, r.max_dev_m, r.max_dev_run_m});
+    ++out.solves;
+    if (!r.converged) ++out.not_converged;
+    return r;
+  };
+  const auto feasible = [&](double T) {
+    const GustBoundResult r = solve(T);
     return r.converged && r.max_dev_m <= radius_m;
   };
   double lo = 0, hi = s.after_s;
-  if (found != nullptr) *found = feasible(hi);
-  if (found != nullptr && !*found) return hi;
-  if (feasible(lo)) return lo;
+  out.settling_s = hi;
+  if (std::isfinite(s.max_dev_cap_m)) {
+    // A cap below the min-max deviation cannot be kept whatever T: no bisection (near that
+    // point IPOPT tends to run out of iterations rather than detect the infeasibility).
+    GustBoundSettings q = s;
+    q.score_from_s = 0;
+    q.rest_at_end = false;
+    q.score_first_branch_only = false;
+    const GustBoundResult mm = min_max != nullptr ? *min_max : solve_gust_bound(q);
+    if (min_max == nullptr) ++out.solves;
+    if (mm.converged && mm.max_dev_m > s.max_dev_cap_m) {
+      out.outcome = SettlingBound::Outcome::kInfeasible;
+      out.status_at_after = mm.status;
+      return out;
+    }
+  }
+  const GustBoundResult last = solve(hi);
+  out.status_at_after = last.status;
+  if (!last.converged) {
+    const bool infeasible = last.status == Ipopt::Infeasible_Problem_Detected;
+    out.outcome =
+        infeasible ? SettlingBound::Outcome::kInfeasible : SettlingBound::Outcome::kNotConverged;
+    return out;
+  }
+  if (last.max_dev_m > radius_m) {
+    out.outcome = SettlingBound::Outcome::kNotBack;
+    return out;
+  }
+  out.outcome = SettlingBound::Outcome::kSettled;
+  if (feasible(lo)) {
+    out.settling_s = lo;
+    return out;
+  }
   while (hi - lo > resolution_s) {
     const double mid = 0.5 * (lo + hi);
     (feasible(mid) ? hi : lo) = mid;
   }
-  return hi;
+  out.settling_s = hi;
+  return out;
+}
+
+double min_settling_s(const GustBoundSettings& s, double radius_m, double resolution_s,
+                      bool* found) {
+  const SettlingBound b = settling_bound(s, radius_m, resolution_s);
+  if (found != nullptr) *found = b.outcome == SettlingBound::Outcome::kSettled;
+  return b.settling_s;
 }
 
 double simulate_max_dev(const GustBoundSettings& s, const GustBoundResult& r, int sub_steps) {

@@ -19,12 +19,20 @@
 // gust lasting to the end of the horizon, scored alike) must use the same inputs until the
 // end is detected (delay_periods after it). The max over both branches is then a lower bound
 // for a causal controller that must also hold against a gust longer than the first.
+// max_dev_cap_m: every branch's deviation over the whole run also stays <= the cap (rows of
+// their own outside the scored window, an upper bound on t inside it).
 // The settling figure is a bisection on T: the smallest T such that the deviation over
-// [end + T, end + after_s] can be kept <= radius with the drone at rest at end + after_s.
+// [end + T, end + after_s] can be kept <= radius with the drone at rest at end + after_s, the
+// deviation of every branch <= max_dev_cap_m meanwhile. With end_unknown only the first branch
+// (the gust that ends) is scored and at rest at the end; the second must keep the cap with the
+// same inputs until the end is detected: a controller that anticipates the end pays for it if
+// the gust lasts. Without a cap the second branch constrains nothing: the known-end problem
+// (solved as such).
 //
 // Host only: heap, exceptions (std::invalid_argument on bad settings).
 #pragma once
 
+#include <limits>
 #include <vector>
 
 #include "nmpcm/core/quad_model.hpp"
@@ -45,6 +53,10 @@ struct GustBoundSettings {
   // The end not known in advance: a second branch where the same gust never ends, scored
   // alike, with the same inputs as the first until delay_periods after the gust's end.
   bool end_unknown = false;
+  // Every branch's deviation over the whole run <= this; infinity: no cap.
+  double max_dev_cap_m = std::numeric_limits<double>::infinity();
+  // The epigraph (the score) on the first branch only: the second is held by the cap alone.
+  bool score_first_branch_only = false;
   double tol = 1e-8;  // IPOPT "tol"
   int max_iterations = 3000;
   int print_level = 0;
@@ -54,7 +66,9 @@ struct GustBoundResult {
   bool converged = false;
   int status = 0;  // Ipopt::ApplicationReturnStatus
   int iterations = 0;
-  double max_dev_m = 0;  // largest position deviation over the scored window, every branch
+  // Largest position deviation over the scored window, every scored branch.
+  double max_dev_m = 0;
+  double max_dev_run_m = 0;  // largest position deviation over the whole run, every branch
   // Largest |roll| or |pitch| of the optimum, every branch. The min-max optimum is not unique
   // where the deviation is below its peak: a property of this solution, not of the limit.
   double max_tilt_rad = 0;
@@ -74,9 +88,39 @@ bool gust_trim(const core::QuadModel<double>::Params& model, const double wind_N
 // Solves the OCP above. Throws std::invalid_argument on bad settings.
 GustBoundResult solve_gust_bound(const GustBoundSettings& s);
 
+// The bisection for the shortest time back within a radius (see above).
+struct SettlingBound {
+  enum class Outcome {
+    kSettled,       // settling_s found (to the resolution)
+    kNotBack,       // even T = after_s is not within the radius (IPOPT converged above it)
+    kInfeasible,    // the cap is below the min-max deviation (IPOPT's optimum), or IPOPT
+                    // found the constraints locally infeasible at T = after_s
+    kNotConverged,  // T = after_s: IPOPT stopped without converging (no figure)
+  };
+  Outcome outcome = Outcome::kNotConverged;
+  double settling_s = 0;    // kSettled: the smallest feasible T found; otherwise after_s
+  int solves = 0;           // IPOPT runs of the bisection
+  int not_converged = 0;    // of them stopped without converging (taken as infeasible T)
+  int status_at_after = 0;  // Ipopt::ApplicationReturnStatus of the deciding solve
+  struct Solve {
+    double T;    // the settling time tried
+    int status;  // Ipopt::ApplicationReturnStatus
+    int iterations;
+    double max_dev_m;      // the first branch over [end + T, end + after_s]
+    double max_dev_run_m;  // every branch over the whole run
+  };
+  std::vector<Solve> log;  // every solve, in order
+};
+
 // The smallest T (to resolution_s) after the gust's end from which the deviation can stay
-// <= radius_m up to end + after_s, the drone at rest there; after_s (and *found false) when
-// even T = after_s is infeasible.
+// <= radius_m up to end + after_s, the drone at rest there, every branch within
+// s.max_dev_cap_m (known or unknown end, as s says). With a cap, the min-max optimum of s
+// (solve_gust_bound with score_from_s 0, as min_max if given, else solved here) decides first
+// whether the cap can be kept at all. Throws std::invalid_argument on bad settings.
+SettlingBound settling_bound(const GustBoundSettings& s, double radius_m, double resolution_s,
+                             const GustBoundResult* min_max = nullptr);
+
+// settling_bound's figure: settling_s, or after_s (and *found false) when it is not kSettled.
 double min_settling_s(const GustBoundSettings& s, double radius_m, double resolution_s,
                       bool* found = nullptr);
 

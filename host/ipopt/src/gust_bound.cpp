@@ -411,6 +411,7 @@ SettlingBound settling_bound(const GustBoundSettings& s, double radius_m, double
     q.score_from_s = 0;
     q.rest_at_end = false;
     q.score_first_branch_only = false;
+    q.max_dev_cap_m = std::numeric_limits<double>::infinity();
     const GustBoundResult mm = min_max != nullptr ? *min_max : solve_gust_bound(q);
     if (min_max == nullptr) ++out.solves;
     if (mm.converged && mm.max_dev_m > s.max_dev_cap_m) {

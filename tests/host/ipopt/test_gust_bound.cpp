@@ -1,7 +1,8 @@
 // The gust-rejection limit (gust_bound.hpp): IPOPT's optimum respects the paper's input
 // bounds, its trajectory is the model's (re-simulated with a finer integrator it reaches the
 // same deviation), and the limit behaves as physics says: larger gusts, a detection delay and
-// an unknown end cost deviation; a windless trim is level hover.
+// an unknown end cost deviation, an unknown end and a tighter deviation cap cost return time;
+// a windless trim is level hover.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -70,6 +71,51 @@ TEST(GustBoundTest, UnknownEndCostsDeviation) {
   EXPECT_GT(unknown.max_dev_m, known.max_dev_m + 0.01);
   // The first branch's trajectory is the model's and within the max over both branches.
   EXPECT_LE(simulate_max_dev(s, unknown, 16), unknown.max_dev_m + 0.005);
+}
+
+// A small settling problem (a few seconds per bisection): 2 N along +y for 1 s, 50 ms
+// periods, 1 s after the end.
+GustBoundSettings small_settling() {
+  GustBoundSettings s = gust(2.0, 1.0);
+  s.ts_s = 0.05;
+  return s;
+}
+
+TEST(GustBoundTest, UnknownEndSettlesNoSoonerThanKnownAndLaterUnderATighterCap) {
+  GustBoundSettings s = small_settling();
+  const SettlingBound known = settling_bound(s, 0.05, 0.1);
+  s.end_unknown = true;
+  const GustBoundResult mm = solve_gust_bound(s);
+  ASSERT_TRUE(mm.converged);
+  // Caps 1.5x and 1.2x the unknown end's min-max deviation (0.10 m: the peak at the onset).
+  s.max_dev_cap_m = 1.5 * mm.max_dev_m;
+  const SettlingBound loose = settling_bound(s, 0.05, 0.1, &mm);
+  s.max_dev_cap_m = 1.2 * mm.max_dev_m;
+  const SettlingBound tight = settling_bound(s, 0.05, 0.1, &mm);
+  for (const SettlingBound* b : {&known, &loose, &tight}) {
+    ASSERT_EQ(b->outcome, SettlingBound::Outcome::kSettled);
+    EXPECT_EQ(b->not_converged, 0);
+    EXPECT_GT(b->settling_s, 0.0);  // 5 cm is below the deviation at the gust's end
+  }
+  EXPECT_GE(loose.settling_s, known.settling_s);
+  EXPECT_GE(tight.settling_s, loose.settling_s);
+  // The known end's return leaves the min-max: it swings out to 0.18 m after the end, which
+  // the tight cap forbids to the gust that ends and to the one that does not alike.
+  EXPECT_GT(tight.settling_s, known.settling_s);
+  EXPECT_LE(tight.log.back().max_dev_run_m, s.max_dev_cap_m * (1 + 1e-6));
+}
+
+TEST(GustBoundTest, CapBelowTheMinMaxDeviationIsInfeasible) {
+  GustBoundSettings s = small_settling();
+  s.end_unknown = true;
+  const GustBoundResult mm = solve_gust_bound(s);
+  ASSERT_TRUE(mm.converged);
+  s.max_dev_cap_m = 0.8 * mm.max_dev_m;
+  const SettlingBound b = settling_bound(s, 0.05, 0.1);
+  EXPECT_EQ(b.outcome, SettlingBound::Outcome::kInfeasible);
+  bool found = true;
+  min_settling_s(s, 0.05, 0.1, &found);
+  EXPECT_FALSE(found);
 }
 
 TEST(GustBoundTest, TrimCancelsTheWind) {

@@ -39,7 +39,8 @@ class GustTnlp : public Ipopt::TNLP {
   using Index = Ipopt::Index;
   using Number = Ipopt::Number;
 
-  GustTnlp(const GustBoundSettings& s, const double x0[kNx], const double trim[kNu])
+  GustTnlp(const GustBoundSettings& s, const double x0[kNx], const double trim[kNu],
+           const std::vector<double>* start)
       : s_(s), K_(intervals_of(s)), B_(s.end_unknown ? 2 : 1) {
     model_.set_params(s.model);
     model_.input_bounds(ulo_, uhi_);
@@ -62,6 +63,7 @@ class GustTnlp : public Ipopt::TNLP {
     n_ = B_ * branch_size() + 1;
     m_ = shared_row0() + shared_ * kNu;
     w_.assign(static_cast<size_t>(n_), 0.0);
+    if (start != nullptr && static_cast<int>(start->size()) == n_) start_ = *start;
   }
   int intervals() const { return K_; }
   int branches() const { return B_; }
@@ -118,6 +120,16 @@ class GustTnlp : public Ipopt::TNLP {
                           bool init_lambda, Number*) override {
     if (init_z || init_lambda) return false;
     if (!init_x) return true;
+    if (!start_.empty()) {
+      // A previous solution of the same layout; t raised to this problem's scored rows.
+      std::copy(start_.begin(), start_.end(), x);
+      double dev = 0;
+      for (int b = 0; b < B_; ++b)
+        for (const Row& row : rows_[b])
+          if (row.scored) dev = std::max(dev, pos2(x + x_index(row.k, b)));
+      x[t_index()] = dev;
+      return true;
+    }
     // The trimmed hover, left alone: the gust pushes it away (a feasible start).
     double dev = 0;
     for (int b = 0; b < B_; ++b) {
@@ -268,6 +280,7 @@ class GustTnlp : public Ipopt::TNLP {
   int row0_[2] = {};
   int n_ = 0, m_ = 0;
   std::vector<double> w_;
+  std::vector<double> start_;  // empty: the hover left alone
 };
 
 }  // namespace
@@ -324,14 +337,14 @@ bool gust_trim(const Model::Params& p, const double wind_N[3], double x0[12], do
          v[2] <= p.u1_max_N;
 }
 
-GustBoundResult solve_gust_bound(const GustBoundSettings& s) {
+GustBoundResult solve_gust_bound(const GustBoundSettings& s, const std::vector<double>* start) {
   if (!(s.ts_s > 0) || !(s.gust_duration_s > 0) || !(s.after_s >= 0) || s.delay_periods < 0 ||
       intervals_of(s) < 1 || s.delay_periods > intervals_of(s) || !(s.max_dev_cap_m > 0))
     throw std::invalid_argument("solve_gust_bound: bad settings");
   GustBoundResult r;
   if (!gust_trim(s.model, s.wind_N, r.x0, r.trim))
     throw std::invalid_argument("solve_gust_bound: no trim in that wind");
-  Ipopt::SmartPtr<GustTnlp> nlp = new GustTnlp(s, r.x0, r.trim);
+  Ipopt::SmartPtr<GustTnlp> nlp = new GustTnlp(s, r.x0, r.trim, start);
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
   Ipopt::OptionsList& o = *app->Options();
   o.SetNumericValue("tol", s.tol);
@@ -354,6 +367,7 @@ GustBoundResult solve_gust_bound(const GustBoundSettings& s) {
   const int K = nlp->intervals();
   r.intervals = K;
   const std::vector<double>& w = nlp->solution();
+  r.solution = w;
   r.states.resize(static_cast<size_t>((K + 1) * kNx));
   r.inputs.resize(static_cast<size_t>(K * kNu));
   for (int k = 0; k <= K; ++k)
@@ -386,21 +400,26 @@ SettlingBound settling_bound(const GustBoundSettings& s, double radius_m, double
   // Without a cap the second branch of an unknown end constrains nothing (it is not scored):
   // the problem is the known end's, solved without the idle branch.
   const bool idle_branch = s.end_unknown && !std::isfinite(s.max_dev_cap_m);
+  // Each solve starts from the last feasible solution (the min-max optimum first): it keeps
+  // the cap and the dynamics, so only t (and, once, the rest at the end) must move.
+  std::vector<double> start;
   const auto solve = [&](double T) {
     GustBoundSettings q = s;
     if (idle_branch) q.end_unknown = false;
     q.score_from_s = s.gust_duration_s + T;
     q.rest_at_end = true;
     q.score_first_branch_only = true;
-    const GustBoundResult r = solve_gust_bound(q);
+    GustBoundResult r = solve_gust_bound(q, &start);
     out.log.push_back({T, r.status, r.iterations, r.max_dev_m, r.max_dev_run_m});
     ++out.solves;
     if (!r.converged) ++out.not_converged;
     return r;
   };
   const auto feasible = [&](double T) {
-    const GustBoundResult r = solve(T);
-    return r.converged && r.max_dev_m <= radius_m;
+    GustBoundResult r = solve(T);
+    const bool ok = r.converged && r.max_dev_m <= radius_m;
+    if (ok) start = std::move(r.solution);
+    return ok;
   };
   double lo = 0, hi = s.after_s;
   out.settling_s = hi;
@@ -419,8 +438,9 @@ SettlingBound settling_bound(const GustBoundSettings& s, double radius_m, double
       out.status_at_after = mm.status;
       return out;
     }
+    if (mm.converged) start = mm.solution;
   }
-  const GustBoundResult last = solve(hi);
+  GustBoundResult last = solve(hi);
   out.status_at_after = last.status;
   if (!last.converged) {
     const bool infeasible = last.status == Ipopt::Infeasible_Problem_Detected;
@@ -433,6 +453,7 @@ SettlingBound settling_bound(const GustBoundSettings& s, double radius_m, double
     return out;
   }
   out.outcome = SettlingBound::Outcome::kSettled;
+  start = std::move(last.solution);
   if (feasible(lo)) {
     out.settling_s = lo;
     return out;

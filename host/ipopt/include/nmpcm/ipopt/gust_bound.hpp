@@ -75,8 +75,9 @@ struct GustBoundResult {
   double trim[4] = {};  // the hover input in the wind
   double x0[12] = {};   // the trimmed start
   int intervals = 0;
-  std::vector<double> states;  // (intervals + 1) x 12, the first branch
-  std::vector<double> inputs;  // intervals x 4, the first branch
+  std::vector<double> states;    // (intervals + 1) x 12, the first branch
+  std::vector<double> inputs;    // intervals x 4, the first branch
+  std::vector<double> solution;  // IPOPT's whole variable vector (every branch), for a start
 };
 
 // The trimmed hover in a constant world force wind_N (roll, pitch, U1 such that the
@@ -85,8 +86,10 @@ struct GustBoundResult {
 bool gust_trim(const core::QuadModel<double>::Params& model, const double wind_N[3], double x0[12],
                double u[4]);
 
-// Solves the OCP above. Throws std::invalid_argument on bad settings.
-GustBoundResult solve_gust_bound(const GustBoundSettings& s);
+// Solves the OCP above, from start (a previous result's solution of the same size) if given,
+// else from the hover left alone. Throws std::invalid_argument on bad settings.
+GustBoundResult solve_gust_bound(const GustBoundSettings& s,
+                                 const std::vector<double>* start = nullptr);
 
 // The bisection for the shortest time back within a radius (see above).
 struct SettlingBound {

@@ -70,6 +70,15 @@ constexpr FullStateGuidance<T> full_state_guidance_defaults() {
                               T(0.35), T(0.3), T(0.5), T(1.5), T(0.25)};
 }
 
+/// min(k e, sqrt(2 a e)) for e >= 0: linear next to 0, beyond 2 a / k^2 the speed from which
+/// a deceleration of a stops within e (the return profile and the yaw-rate guidance).
+template <typename T>
+T braking_profile(T k, T a, T e) {
+  const T r = std::sqrt(T(2) * a * e);
+  const T lin = k * e;
+  return r > lin ? lin : r;
+}
+
 /// Stage reference y = [x(12) u(4)] and terminal reference yN = [x(12)] toward setpoint
 /// p_set (3) from state x (12). attitude: x/y guidance off (x/y held where they are),
 /// roll/pitch references from att_ref (2) instead of 0.
@@ -91,8 +100,7 @@ void full_state_reference(const T x[12], const T p_set[3], T psi_ref, T hover_th
     v += w * (g.k_away_per_s - g.k_v_per_s) * en;
   }
   if (g.a_return_mps2 > T(0) && en > T(1e-6)) {
-    T vr = std::sqrt(T(2) * g.a_return_mps2 * en);
-    if (vr > g.k_near_per_s * en) vr = g.k_near_per_s * en;
+    const T vr = braking_profile(g.k_near_per_s, g.a_return_mps2, en);
     if (vr > v) {
       T w = g.v_blend_mps > T(0) ? T(1) + toward / (en * g.v_blend_mps) : T(1);
       w = w < T(0) ? T(0) : (w > T(1) ? T(1) : w);
@@ -118,8 +126,7 @@ void full_state_reference(const T x[12], const T p_set[3], T psi_ref, T hover_th
   const T e_psi = psi_ref - x[kPsi];
   const T ae = std::fabs(e_psi);
   if (ae > T(0.05) && g.yaw_a_brake_radps2 > T(0)) {
-    T r = std::sqrt(T(2) * g.yaw_a_brake_radps2 * ae);
-    if (r > g.k_yaw_per_s * ae) r = g.k_yaw_per_s * ae;
+    const T r = braking_profile(g.k_yaw_per_s, g.yaw_a_brake_radps2, ae);
     y[kPsiDot] = e_psi > T(0) ? r : -r;
   }
   y[12 + kU1] = hover_thrust_N;
